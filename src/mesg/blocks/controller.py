@@ -1,0 +1,334 @@
+"""The loop controller Gc(s): a lag-lead, designed from specifications.
+
+The seed says only "a lag-lead compensator" run at 20 kHz. mesg designs one by a fixed
+procedure from the specifications in :class:`~mesg.params.ControllerSpec`, on the
+*nominal* parameters (what the designer believes), as follows.
+
+1. The design plant is the decoupled axis: with proper stiffness compensation and the
+   inner decoupler D(s), each axis of the loop is the return ratio
+   g(s) = Kv Ka Ks Gc(s) / (Je s^2 + C s). (Anisotropic sets use the geometric mean of
+   the two axes.)
+2. Gc(s) = K (s + w_lz)/(s + w_lz/beta) * (1 + s/w_z)/(1 + s/w_p): a lag with zero
+   ``lag_zero_hz`` and DC boost beta = ``lag_ratio``, and a lead of ratio
+   alpha = ``lead_ratio`` = w_p/w_z centred (w_z = w_c/sqrt(alpha),
+   w_p = w_c sqrt(alpha)) on the crossover w_c, where it gives its largest phase.
+3. The mid-band gain K is fixed by the stiffness specification: the suspension
+   stiffness S_k(w) = |Ks Ka Kv Gc(jw) - (1 - k) Kn| must rise by
+   ``stiffness_increase_pct`` from no (k = 0) to proper (k = 1) compensation at
+   ``stiffness_ref_hz`` (seed Fig. 11: 30.3 %, which needs a loop stiffness near
+   4.3 Kn).
+4. Steps 2 and 3 are solved together: w_c is the root of |g(j w_c)| = 1 with K
+   re-solved at each trial w_c (Brent's method, nested).
+5. The result is checked against ``min_phase_margin_deg`` with the sampled loop's
+   delay approximated as a pure delay of half a sample (zero-order hold) plus
+   ``compute_delay_samples``; a shortfall is a warning, not an error, so that a user
+   can still inspect the design. :mod:`mesg.digital` (issue 4) gives the exact figure.
+
+The defaults (lead ratio 10, lag zero 2 Hz with boost 10, computation delay 0.25
+sample) give on Table 1 a crossover near 1.27 kHz and about 37 deg of phase margin
+with the delay; the seed group's earlier report of at least 15 deg of sampling lag at
+crossover is matched by the 0.75 sample of total delay (17 deg at 1.27 kHz).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.optimize import brentq
+
+from mesg.errors import DesignError, MesgWarning
+from mesg.lti import SisoMargins, StateSpaceBlock, siso_margins
+from mesg.params.model import GyroParams
+
+
+@njit(cache=True)
+def zpk_value(s: complex, gain: float, zeros: np.ndarray, poles: np.ndarray) -> complex:
+    """gain * prod(s - zeros) / prod(s - poles)."""
+    value = gain + 0j
+    for z in zeros:
+        value *= s - z
+    for p in poles:
+        value /= s - p
+    return value
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A SISO controller in zero-pole-gain form, applied identically on both axes.
+
+    Attributes
+    ----------
+    gain : float
+        Leading coefficient ratio num[0]/den[0].
+    zeros, poles : ndarray of complex
+        In rad/s.
+    """
+
+    gain: float
+    zeros: np.ndarray
+    poles: np.ndarray
+
+    @classmethod
+    def from_polynomials(cls, num: tuple[float, ...], den: tuple[float, ...]) -> Controller:
+        """Gc = num(s)/den(s), coefficients highest power first."""
+        num_a, den_a = np.asarray(num, float), np.asarray(den, float)
+        return cls(float(num_a[0] / den_a[0]), np.roots(num_a).astype(complex),
+                   np.roots(den_a).astype(complex))
+
+    @property
+    def num(self) -> np.ndarray:
+        """Numerator coefficients in s, highest power first (den monic)."""
+        return self.gain * np.real_if_close(np.poly(self.zeros)) if self.zeros.size \
+            else np.array([self.gain])
+
+    @property
+    def den(self) -> np.ndarray:
+        """Monic denominator coefficients in s, highest power first."""
+        return np.real_if_close(np.poly(self.poles)) if self.poles.size else np.array([1.0])
+
+    def __call__(self, s: np.ndarray) -> np.ndarray:
+        """Gc at each complex ``s``."""
+        s = np.asarray(s, dtype=complex)
+        value = np.full(s.shape, self.gain, dtype=complex)
+        for z in self.zeros:
+            value *= s - z
+        for p in self.poles:
+            value /= s - p
+        return value
+
+    def statespace(self) -> StateSpaceBlock:
+        """Both axes' controllers: inputs err_x/y, outputs u_x/u_y.
+
+        Real first-order sections in cascade, (s - z)/(s - p) = 1 + (p - z)/(s - p),
+        which keeps the realisation well scaled; complex roots (explicit Gc only) use
+        a companion form of the normalised polynomials.
+        """
+        real = np.all(np.abs(self.zeros.imag) == 0) and np.all(np.abs(self.poles.imag) == 0)
+        if real:
+            A, B, C, D = _cascade(self.gain, self.zeros.real, self.poles.real)
+        else:
+            from scipy.signal import tf2ss
+            A, B, C, D = tf2ss(self.num, self.den)
+        n = A.shape[0]
+        zero = np.zeros((n, n))
+        zb = np.zeros((n, 1))
+        return StateSpaceBlock(
+            np.block([[A, zero], [zero, A]]), np.block([[B, zb], [zb, B]]),
+            np.block([[C, zb.T], [zb.T, C]]), np.diag([D.item(), D.item()]),
+            ("err_x", "err_y"), ("u_x", "u_y"),
+            tuple(f"controller.{axis}{i}" for axis in "xy" for i in range(n)))
+
+
+def _cascade(gain: float, zeros: np.ndarray, poles: np.ndarray):
+    """Realise gain * prod(s - z)/prod(s - p) (real roots) as a cascade."""
+    n = poles.size
+    A, B = np.zeros((n, n)), np.zeros((n, 1))
+    C, D = np.zeros((1, n)), np.array([[gain]])
+    # Pair each pole with a zero (or with none when the zeros run out): section
+    # y = (s - z)/(s - p) x, or y = 1/(s - p) x.
+    padded = list(zeros) + [None] * (n - zeros.size)
+    if zeros.size > n:
+        raise DesignError(f"controller is improper: {zeros.size} zeros, {n} poles")
+    # Signal into stage i is  feed_C x + feed_D * input.
+    feed_C, feed_D = np.zeros((1, n)), np.array([[1.0]])
+    for i, (p, z) in enumerate(zip(poles, padded, strict=True)):
+        A[i] += feed_C[0]
+        A[i, i] += p
+        B[i] = feed_D[0]
+        if z is None:
+            out_C, out_D = np.zeros((1, n)), np.zeros((1, 1))
+            out_C[0, i] = 1.0
+        else:
+            out_C = feed_C.copy()
+            out_C[0, i] += p - z
+            out_D = feed_D.copy()
+        feed_C, feed_D = out_C, out_D
+    C, D = gain * feed_C, gain * feed_D
+    return A, B, C, D
+
+
+def design_plant(params: GyroParams) -> tuple[float, float, float, float]:
+    """(Kv Ka Ks, Je, C, Kn) of the decoupled axis the design uses (geometric mean of
+    the two axes for an anisotropic set)."""
+    e, r = params.electronics, params.rotor
+
+    def mean(pair):
+        return math.sqrt(pair[0] * pair[1]) if pair[0] > 0 and pair[1] > 0 else 0.5 * sum(pair)
+
+    gain = mean(tuple(kv * ka * ks for kv, ka, ks in zip(e.Kv, e.Ka, e.Ks, strict=True)))
+    return gain, mean(r.Je), mean(r.C), mean(e.Kn)
+
+
+def decoupled_axis_loop(s: np.ndarray, controller: Controller, params: GyroParams,
+                        delay_s: float = 0.0) -> np.ndarray:
+    """g(s) = Kv Ka Ks Gc(s) / (Je s^2 + C s) e^(-s delay), the return ratio of one
+    axis with proper stiffness compensation and the inner decoupler."""
+    k_loop, je, c, _ = design_plant(params)
+    s = np.asarray(s, dtype=complex)
+    return k_loop * controller(s) / ((je * s + c) * s) * np.exp(-s * delay_s)
+
+
+def stiffness_increase_pct(controller: Controller, params: GyroParams, f_hz: float) -> float:
+    """100 (S_1/S_0 - 1) at ``f_hz``, S_k = |Ks Ka Kv Gc - (1 - k) Kn| (DESIGN §2)."""
+    k_loop, _, _, kn = design_plant(params)
+    value = k_loop * complex(controller(np.array([2j * np.pi * f_hz]))[0])
+    return 100.0 * (abs(value) / abs(value - kn) - 1.0)
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """A controller and what it achieves on the nominal decoupled axis.
+
+    Attributes
+    ----------
+    controller : Controller
+    designed : bool
+        False for an explicit Gc from the parameter file.
+    crossover_hz : float
+        Gain crossover of the decoupled-axis loop (continuous), Hz.
+    margins : SisoMargins
+        Continuous decoupled-axis loop.
+    margins_with_delay : SisoMargins
+        The same with the sampled loop's delay (hold + computation) as a pure delay.
+    delay_s : float
+        That delay.
+    stiffness_increase_pct : float
+        Achieved at ``reference_hz``.
+    reference_hz : float
+    stiffness_ratio : float
+        |Kv Ka Ks Gc| / Kn at ``reference_hz``: loop stiffness in units of Kn.
+    lead_center_hz, lead_ratio, lag_zero_hz, lag_ratio : float
+        The lag-lead's shape (nan for an explicit Gc).
+    meets_specs : bool
+        Phase margin with delay >= the specification.
+    """
+
+    controller: Controller
+    designed: bool
+    crossover_hz: float
+    margins: SisoMargins
+    margins_with_delay: SisoMargins
+    delay_s: float
+    stiffness_increase_pct: float
+    reference_hz: float
+    stiffness_ratio: float
+    lead_center_hz: float
+    lead_ratio: float
+    lag_zero_hz: float
+    lag_ratio: float
+    min_phase_margin_deg: float
+
+    @property
+    def meets_specs(self) -> bool:
+        """True when the phase margin with the sampling delay meets the spec."""
+        return self.margins_with_delay.phase_margin_deg >= self.min_phase_margin_deg
+
+
+def _lag_lead(k_mid: float, wc: float, alpha: float, w_lz: float, beta: float) -> Controller:
+    wz, wp = wc / math.sqrt(alpha), wc * math.sqrt(alpha)
+    # K (s + w_lz)/(s + w_lz/beta) (1 + s/wz)/(1 + s/wp) = K wp/wz (s+w_lz)(s+wz)/(...)
+    return Controller(k_mid * wp / wz, np.array([-w_lz, -wz], dtype=complex),
+                      np.array([-w_lz / beta, -wp], dtype=complex))
+
+
+def design_controller(params: GyroParams) -> ControllerDesign:
+    """Design Gc(s) from ``params.controller`` on the nominal set ``params``.
+
+    Parameters
+    ----------
+    params : GyroParams
+        The nominal parameter set; an explicit ``num``/``den`` in its controller
+        section is used as is and only evaluated.
+
+    Returns
+    -------
+    ControllerDesign
+
+    Raises
+    ------
+    DesignError
+        The stiffness specification cannot be met by any gain, or no crossover exists
+        below the Nyquist frequency.
+
+    Warns
+    -----
+    MesgWarning
+        The phase margin with the sampling delay is below the specification.
+    """
+    spec = params.controller
+    k_loop, je, c, kn = design_plant(params)
+    fs = params.electronics.sample_rate_hz
+    delay = params.electronics.loop_delay_s
+    w_ref = 2 * math.pi * spec.stiffness_ref_hz
+    if spec.explicit:
+        controller = Controller.from_polynomials(spec.num, spec.den)
+        return _summarise(controller, params, False, math.nan, delay)
+
+    target = spec.stiffness_increase_pct / 100.0
+    w_lz, beta, alpha = 2 * math.pi * spec.lag_zero_hz, spec.lag_ratio, spec.lead_ratio
+
+    def gain_for(wc: float) -> float:
+        shape = complex(_lag_lead(1.0, wc, alpha, w_lz, beta)(np.array([1j * w_ref]))[0])
+        shape *= k_loop
+
+        def excess(log_k: float) -> float:
+            value = math.exp(log_k) * shape
+            return abs(value) / abs(value - kn) - 1.0 - target
+
+        # The increase falls from +inf (loop stiffness = Kn) to 0 (infinite gain).
+        low = math.log(kn / abs(shape)) + 1e-12
+        high = low + 60.0
+        if excess(high) > 0:
+            raise DesignError(f"[controller] stiffness_increase_pct = "
+                              f"{spec.stiffness_increase_pct:g}: unreachable")
+        return math.exp(brentq(excess, low + 1e-9, high, xtol=1e-15))
+
+    def crossover_error(log_wc: float) -> float:
+        wc = math.exp(log_wc)
+        controller = _lag_lead(gain_for(wc), wc, alpha, w_lz, beta)
+        return math.log(abs(decoupled_axis_loop(np.array([1j * wc]), controller, params)[0]))
+
+    lo, hi = math.log(2 * math.pi * 1.0), math.log(2 * math.pi * fs / 2)
+    if np.sign(crossover_error(lo)) == np.sign(crossover_error(hi)):
+        raise DesignError(
+            f"[controller]: no crossover of the decoupled axis between 1 Hz and the Nyquist "
+            f"frequency {fs / 2:g} Hz for stiffness_increase_pct = "
+            f"{spec.stiffness_increase_pct:g}, lead_ratio = {alpha:g}")
+    wc = math.exp(brentq(crossover_error, lo, hi, xtol=1e-14))
+    controller = _lag_lead(gain_for(wc), wc, alpha, w_lz, beta)
+    design = _summarise(controller, params, True, wc / (2 * math.pi), delay)
+    if not design.meets_specs:
+        warnings.warn(
+            f"[controller]: phase margin with the sampling delay is "
+            f"{design.margins_with_delay.phase_margin_deg:.1f} deg, below "
+            f"min_phase_margin_deg = {spec.min_phase_margin_deg:g}", MesgWarning, stacklevel=2)
+    return design
+
+
+def _summarise(controller: Controller, params: GyroParams, designed: bool, lead_hz: float,
+               delay: float) -> ControllerDesign:
+    spec = params.controller
+    fs = params.electronics.sample_rate_hz
+    k_loop, _, _, kn = design_plant(params)
+    band = (1e-2, 50.0 * fs)
+    margins = siso_margins(lambda s: decoupled_axis_loop(s, controller, params), *band)
+    # A pure delay stands for the sampling only below the Nyquist frequency.
+    delayed = siso_margins(lambda s: decoupled_axis_loop(s, controller, params, delay),
+                           band[0], fs / 2)
+    crossover = max((c.frequency_hz for c in margins.gain_crossings), default=math.nan)
+    ref = spec.stiffness_ref_hz
+    gc_ref = abs(complex(controller(np.array([2j * math.pi * ref]))[0]))
+    return ControllerDesign(
+        controller=controller, designed=designed, crossover_hz=crossover, margins=margins,
+        margins_with_delay=delayed, delay_s=delay,
+        stiffness_increase_pct=stiffness_increase_pct(controller, params, ref),
+        reference_hz=ref, stiffness_ratio=k_loop * gc_ref / kn if kn > 0 else math.inf,
+        lead_center_hz=lead_hz,
+        lead_ratio=spec.lead_ratio if designed else math.nan,
+        lag_zero_hz=spec.lag_zero_hz if designed else math.nan,
+        lag_ratio=spec.lag_ratio if designed else math.nan,
+        min_phase_margin_deg=spec.min_phase_margin_deg)

@@ -1,0 +1,146 @@
+"""Decoupling compensators, built from the *nominal* parameter set.
+
+Inner-loop decoupler (seed Eq. 7), generalised to an anisotropic rotor and per-axis
+electronics so that the torque path stays diagonal::
+
+    D = P^-1 M diag(P / a),  P = diag(Kv Ka)
+      = [[1, b_x P_y / (P_x a_y)], [-b_y P_x / (P_y a_x), 1]]
+
+which is the seed's [[1, b/a], [-b/a, 1]] = M/a when isotropic; then M^-1 P D is
+diagonal, so the inner loop's positions decouple exactly (seed Eq. 12) when the
+nominal set equals the true one. Each off-diagonal term (H s + lambda)/(s (Je s + C))
+has a pole at s = 0: the realisation carries it as an integrator state, whose
+closed-loop mode the stability analysis reports like any other.
+
+Outer-loop decouplers act on the drive voltage Vd (post-processing, outside the loop):
+
+* ``paper`` (seed Eq. 9): O = Kv^-1 B M^-1 Kv, B = [[0, b_x], [-b_y, 0]] the
+  off-diagonal part of M. Isotropic: [[b^2, a b], [-a b, b^2]] / (a^2 + b^2), i.e.
+  -i b / (a - i b) in complex form. Exact (full decoupling, seed Eq. 10) for the paper
+  formulation.
+* ``rigid-body``: O = Kv^-1 Hm N'^-1 Kv with N' = [[Je_x s + c, H], [-H, Je_y s + c]],
+  Hm = [[0, H], [-H, 0]]: isotropic -i H / (Je s + c - i H). With c = 0 it is exact for
+  the rigid-body formulation, and it equals the paper O built with C = lambda = 0. Its
+  poles sit at (-c +- i H)/Je: with c = 0 undamped at the nutation frequency, so as a
+  filter it is only marginally stable (it works by cancelling a loop zero there). The
+  ``outer_damping`` ratio zeta sets c = zeta H / sqrt(1 - zeta^2), which gives its
+  poles exactly that damping ratio (isotropic).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from numba import njit
+
+from mesg.blocks.rotor import mass_matrix
+from mesg.lti import StateSpaceBlock
+from mesg.params.model import (
+    H_SPIN,
+    JE_X,
+    JE_Y,
+    KA_X,
+    KA_Y,
+    KV_X,
+    KV_Y,
+    GyroParams,
+)
+
+
+class OuterDecoupler(enum.StrEnum):
+    """Which outer-loop decoupler O(s) the full loop uses."""
+
+    PAPER = "paper"
+    RIGID_BODY = "rigid-body"
+
+    @property
+    def code(self) -> int:
+        """Integer passed to the compiled kernels (0 means no outer decoupler)."""
+        return 1 if self is OuterDecoupler.PAPER else 2
+
+
+def damping_coefficient(params: GyroParams, outer_damping: float) -> float:
+    """c of the rigid-body outer decoupler for damping ratio ``outer_damping``."""
+    if not 0.0 <= outer_damping < 1.0:
+        raise ValueError(f"outer_damping = {outer_damping!r}: expected 0 <= zeta < 1")
+    return outer_damping * params.rotor.H / math.sqrt(1.0 - outer_damping**2)
+
+
+@njit(cache=True)
+def inner_decoupler(s: complex, q: np.ndarray) -> tuple[complex, complex, complex, complex]:
+    """D(s) from the nominal vector ``q`` as (d11, d12, d21, d22)."""
+    a_x, b_x, mb_y, a_y = mass_matrix(s, q)
+    p_x = q[KV_X] * q[KA_X]
+    p_y = q[KV_Y] * q[KA_Y]
+    return 1.0 + 0j, b_x * p_y / (p_x * a_y), mb_y * p_x / (p_y * a_x), 1.0 + 0j
+
+
+@njit(cache=True)
+def outer_decoupler(s: complex, q: np.ndarray, kind: int, damping: float
+                    ) -> tuple[complex, complex, complex, complex]:
+    """O(s) from the nominal vector ``q``: kind 1 = paper (Eq. 9), 2 = rigid-body."""
+    if kind == 1:
+        a_x, b_x, mb_y, a_y = mass_matrix(s, q)
+        b_y = -mb_y
+        det = a_x * a_y + b_x * b_y
+        o11, o12 = b_x * b_y / det, b_x * a_x / det
+        o21, o22 = -b_y * a_y / det, b_x * b_y / det
+    else:
+        h = q[H_SPIN]
+        n11 = q[JE_X] * s + damping
+        n22 = q[JE_Y] * s + damping
+        det = n11 * n22 + h * h
+        o11, o12 = h * h / det, h * n11 / det
+        o21, o22 = -h * n22 / det, h * h / det
+    # Kv^-1 (.) Kv
+    return o11, o12 * q[KV_Y] / q[KV_X], o21 * q[KV_X] / q[KV_Y], o22
+
+
+def inner_statespace(nominal: GyroParams) -> StateSpaceBlock:
+    """D(s): inputs u_x/u_y, outputs ud_x/ud_y; two states per off-diagonal term
+    (the integrator of its pole at s = 0, then the -C/Je pole)."""
+    r, e = nominal.rotor, nominal.electronics
+    p = (e.Kv[0] * e.Ka[0], e.Kv[1] * e.Ka[1])
+    A = np.zeros((4, 4))
+    B = np.zeros((4, 2))
+    C = np.zeros((2, 4))
+    # ud_x += (p_y/p_x) (H s + lam_x)/(s (Je_y s + C_y)) u_y ; states 0, 1
+    # ud_y -= (p_x/p_y) (H s + lam_y)/(s (Je_x s + C_x)) u_x ; states 2, 3
+    for block, (source, gain, lam, je, c) in enumerate(
+            ((1, p[1] / p[0], r.lam[0], r.Je[1], r.C[1]),
+             (0, -p[0] / p[1], r.lam[1], r.Je[0], r.C[0]))):
+        i = 2 * block
+        A[i, i + 1] = 1.0
+        A[i + 1, i + 1] = -c / je
+        B[i + 1, source] = 1.0
+        C[block, i] = gain * lam / je
+        C[block, i + 1] = gain * r.H / je
+    return StateSpaceBlock(A, B, C, np.eye(2), ("u_x", "u_y"), ("ud_x", "ud_y"),
+                           ("inner.x_int", "inner.x_vel", "inner.y_int", "inner.y_vel"))
+
+
+def outer_statespace(nominal: GyroParams, kind: OuterDecoupler, outer_damping: float = 0.0
+                     ) -> StateSpaceBlock:
+    """O(s): inputs drive_x/drive_y (Vd), outputs rate_out_x/rate_out_y."""
+    r, e = nominal.rotor, nominal.electronics
+    kv = np.diag(e.Kv)
+    kv_inv = np.diag([1.0 / e.Kv[0], 1.0 / e.Kv[1]])
+    J_inv = np.diag([1.0 / r.Je[0], 1.0 / r.Je[1]])
+    gyro = np.array([[0.0, r.H], [-r.H, 0.0]])
+    zero, eye = np.zeros((2, 2)), np.eye(2)
+    names = ("drive_x", "drive_y"), ("rate_out_x", "rate_out_y")
+    if kind is OuterDecoupler.PAPER:
+        spring = np.array([[0.0, r.lam[0]], [-r.lam[1], 0.0]])
+        A = np.block([[zero, eye], [-J_inv @ spring, -J_inv @ (np.diag(r.C) + gyro)]])
+        B = np.vstack([zero, J_inv @ kv])
+        C = kv_inv @ np.hstack([spring, gyro])  # B(s) z = Lambda z + Hm dz/dt
+        states = ("outer.z_x", "outer.z_y", "outer.dz_x", "outer.dz_y")
+    else:
+        c = damping_coefficient(nominal, outer_damping)
+        A = -J_inv @ (c * eye + gyro)
+        B = J_inv @ kv
+        C = kv_inv @ gyro
+        states = ("outer.z_x", "outer.z_y")
+    return StateSpaceBlock(A, B, C, np.zeros((2, 2)), *names, states)

@@ -1,0 +1,136 @@
+"""The spinning rotor, seed Eq. 1, in two formulations.
+
+Rigid-body formulation (the physics of Eq. 1)::
+
+    M(s) theta = T + N(s) Omega
+    M = [[a_x, b_x], [-b_y, a_y]],  a_i = Je_i s^2 + C_i s,  b_i = H s + lambda_i
+    N = -[[Je_x s, H], [-H, Je_y s]]
+
+Paper (block-diagram) formulation, seed Eq. 4-5: theta = G(s) T - Omega/s with
+G = M^-1, i.e. N = -M/s. The two agree only when C = lambda = 0: the block diagram
+feeds the case rate through the damping terms too, which gives its scale factor a
+lambda/s rise below C/(2 pi Jz).
+
+The torquer (seed Eq. 2, with its V_x/V_y typo corrected) is T = -Kv Vc + Kn theta,
+the pick-off pos = Ks theta; both are diagonal gains handled by the loop.
+
+The state-space form of the rigid body uses the absolute rate q = dtheta/dt + Omega as
+state, so the case angular acceleration never appears as an input derivative:
+J dq/dt = T - (C + Hm) q + C Omega - Lambda theta, dtheta/dt = q - Omega.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+from numba import njit
+
+from mesg.lti import StateSpaceBlock
+from mesg.params.model import (
+    C_X,
+    C_Y,
+    H_SPIN,
+    JE_X,
+    JE_Y,
+    LAM_X,
+    LAM_Y,
+    GyroParams,
+)
+
+
+class Formulation(enum.StrEnum):
+    """Which rotor model: the physics of Eq. 1 or the paper's block diagram."""
+
+    RIGID_BODY = "rigid-body"
+    PAPER = "paper"
+
+    @property
+    def code(self) -> int:
+        """Integer passed to the compiled kernels."""
+        return 0 if self is Formulation.RIGID_BODY else 1
+
+
+@njit(cache=True)
+def mass_matrix(s: complex, p: np.ndarray) -> tuple[complex, complex, complex, complex]:
+    """M(s) of the rotor as (m11, m12, m21, m22)."""
+    a_x = (p[JE_X] * s + p[C_X]) * s
+    a_y = (p[JE_Y] * s + p[C_Y]) * s
+    b_x = p[H_SPIN] * s + p[LAM_X]
+    b_y = p[H_SPIN] * s + p[LAM_Y]
+    return a_x, b_x, -b_y, a_y
+
+
+@njit(cache=True)
+def rate_matrix(s: complex, p: np.ndarray, formulation: int
+                ) -> tuple[complex, complex, complex, complex]:
+    """N(s), the case-rate input matrix, as (n11, n12, n21, n22)."""
+    if formulation == 0:
+        h = p[H_SPIN]
+        return -p[JE_X] * s, -h + 0j, h + 0j, -p[JE_Y] * s
+    m11, m12, m21, m22 = mass_matrix(s, p)
+    return -m11 / s, -m12 / s, -m21 / s, -m22 / s
+
+
+@njit(cache=True)
+def _rotor_frf_kernel(s_values: np.ndarray, p: np.ndarray, formulation: int,
+                      out_m: np.ndarray, out_n: np.ndarray) -> None:
+    for k in range(s_values.size):
+        m = mass_matrix(s_values[k], p)
+        n = rate_matrix(s_values[k], p, formulation)
+        out_m[k, 0, 0], out_m[k, 0, 1], out_m[k, 1, 0], out_m[k, 1, 1] = m
+        out_n[k, 0, 0], out_n[k, 0, 1], out_n[k, 1, 0], out_n[k, 1, 1] = n
+
+
+def rotor_matrices(s: np.ndarray, params: GyroParams, formulation: Formulation
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """M(s) and N(s) at each complex ``s``.
+
+    Parameters
+    ----------
+    s : ndarray of complex, shape (n,)
+    params : GyroParams
+    formulation : Formulation
+
+    Returns
+    -------
+    M, N : ndarray of complex, shape (n, 2, 2)
+    """
+    s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.complex128)
+    out_m = np.empty((s.size, 2, 2), dtype=np.complex128)
+    out_n = np.empty_like(out_m)
+    _rotor_frf_kernel(s, params.plant_vector(), formulation.code, out_m, out_n)
+    return out_m, out_n
+
+
+def rotor_statespace(params: GyroParams, formulation: Formulation) -> StateSpaceBlock:
+    """State space of the rotor: inputs torque_x/y (N m) and rate_x/y (rad/s), outputs
+    theta_x/y (rad).
+
+    Rigid-body: states theta_x, theta_y, q_x, q_y (q = absolute rate). Paper: states
+    theta_x, theta_y, dtheta_x, dtheta_y of G(s) T, plus psi_x, psi_y = integral of
+    the case rate, with theta = G T - psi.
+    """
+    r = params.rotor
+    J_inv = np.diag([1.0 / r.Je[0], 1.0 / r.Je[1]])
+    damping = np.diag(r.C)
+    gyro = np.array([[0.0, r.H], [-r.H, 0.0]])
+    spring = np.array([[0.0, r.lam[0]], [-r.lam[1], 0.0]])
+    zero, eye = np.zeros((2, 2)), np.eye(2)
+    inputs = ("torque_x", "torque_y", "rate_x", "rate_y")
+    outputs = ("theta_x", "theta_y")
+    if formulation is Formulation.RIGID_BODY:
+        A = np.block([[zero, eye], [-J_inv @ spring, -J_inv @ (damping + gyro)]])
+        B = np.block([[zero, -eye], [J_inv, J_inv @ damping]])
+        C = np.hstack([eye, zero])
+        states = ("rotor.theta_x", "rotor.theta_y", "rotor.q_x", "rotor.q_y")
+    else:
+        A = np.zeros((6, 6))
+        A[:4, :4] = np.block([[zero, eye], [-J_inv @ spring, -J_inv @ (damping + gyro)]])
+        B = np.zeros((6, 4))
+        B[2:4, :2] = J_inv
+        B[4:6, 2:] = eye
+        C = np.hstack([eye, zero, -eye])
+        states = ("rotor.theta_x", "rotor.theta_y", "rotor.dtheta_x", "rotor.dtheta_y",
+                  "rotor.psi_x", "rotor.psi_y")
+    return StateSpaceBlock(A, B, C, np.zeros((2, 4)), inputs, outputs, states)

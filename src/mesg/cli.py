@@ -1,0 +1,230 @@
+"""The ``mesg`` command line: parses, calls the library, prints or writes.
+
+Every error the library raises on purpose (:class:`~mesg.errors.MesgError`) and every
+argument error becomes one line on stderr and a non-zero exit status (2 for bad
+arguments, 1 for bad input files or values); warnings print as one line each. No
+traceback is ever shown: an unexpected failure prints one line too and exits 70.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+
+from mesg import __version__
+from mesg.blocks.decouplers import OuterDecoupler
+from mesg.blocks.rotor import Formulation
+from mesg.errors import ConfigurationError, MesgError
+from mesg.io import frf_to_csv, frf_to_json, write_atomic
+from mesg.loop import Configuration, Loop, LoopOptions, closed_loop_frf
+from mesg.params import load_params
+from mesg.stability import stability
+from mesg.summary import (
+    format_params_text,
+    format_stability_text,
+    params_summary,
+    stability_summary,
+)
+
+MAX_POINTS = 10_000_000
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports an error as one line instead of usage + message."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        raise _UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def _positive_float(option: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a number") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a finite number > 0")
+        return value
+    return parse
+
+
+def _ratio(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--stiffness-comp {text!r}: expected a number "
+                                         "(0 none, 1 proper)") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"--stiffness-comp {text!r}: expected a finite "
+                                         "ratio >= 0 (0 none, 1 proper)")
+    return value
+
+
+def _points(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--points {text!r}: expected an integer") from None
+    if not 1 <= value <= MAX_POINTS:
+        raise argparse.ArgumentTypeError(f"--points {text!r}: expected 1 to {MAX_POINTS}")
+    return value
+
+
+def _freq_list(text: str) -> np.ndarray:
+    values = []
+    for item in text.split(","):
+        try:
+            value = float(item)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--freq-hz item {item!r}: expected a number") \
+                from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"--freq-hz item {item!r}: expected a finite "
+                                             "frequency > 0 Hz")
+        values.append(value)
+    return np.array(values)
+
+
+def _add_params(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", metavar="FILE",
+                        help="TOML parameter file applied over the embedded seed Table 1")
+    parser.add_argument("--nominal", metavar="FILE",
+                        help="TOML file applied over the --params set: what the designer "
+                             "believes (designs Gc, builds Kc, D, O)")
+
+
+def _add_loop(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--loop", choices=[c.value for c in Configuration], default="full")
+    parser.add_argument("--model", choices=[f.value for f in Formulation],
+                        default="rigid-body", help="rotor formulation of the true plant")
+    parser.add_argument("--stiffness-comp", type=_ratio, metavar="K",
+                        help="stiffness-compensation ratio: 0 none, 1 proper (default: 0 for "
+                             "plain, 1 otherwise)")
+    parser.add_argument("--outer", choices=[o.value for o in OuterDecoupler], default="paper",
+                        help="outer decoupler of the full loop: the seed's Eq. 9 (exact for "
+                             "the paper model) or the one exact for the rigid body")
+    parser.add_argument("--outer-damping", type=float, default=0.0, metavar="ZETA",
+                        help="damping ratio of the rigid-body outer decoupler (default 0)")
+    _add_params(parser)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``mesg``."""
+    parser = _Parser(prog="mesg", description="Torque-rebalance loops of dual-axis "
+                     "spinning-rotor gyroscopes (default: the MESG of Sun et al. 2016).")
+    parser.add_argument("--version", action="version", version=f"mesg {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("params", help="parameters, derived values and the controller")
+    _add_params(p)
+    p.add_argument("--format", choices=["text", "json"], default="text")
+
+    p = sub.add_parser("frf", help="exact frequency responses of a loop")
+    _add_loop(p)
+    grid = p.add_mutually_exclusive_group(required=True)
+    grid.add_argument("--freq-hz", type=_freq_list, metavar="F1,F2,...")
+    grid.add_argument("--f-min", type=_positive_float("--f-min"), metavar="HZ")
+    p.add_argument("--f-max", type=_positive_float("--f-max"), metavar="HZ")
+    p.add_argument("--points", type=_points, default=200, metavar="N",
+                   help="log-spaced points from --f-min to --f-max (default 200)")
+    p.add_argument("--format", choices=["csv", "json"],
+                   help="output format (default: from --out's suffix, else csv)")
+    p.add_argument("--out", metavar="FILE", help="write here (atomically) instead of stdout")
+
+    p = sub.add_parser("stability", help="every pole of the interconnection, verdict, margins")
+    _add_loop(p)
+    p.add_argument("--format", choices=["text", "json"], default="text")
+    return parser
+
+
+def _load(args) -> tuple:
+    plant = load_params(args.params)
+    nominal = load_params(args.nominal, base=plant) if args.nominal else plant
+    return plant, nominal
+
+
+def _loop(args) -> Loop:
+    plant, nominal = _load(args)
+    options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
+                          args.outer_damping)
+    return Loop.build(plant, options, nominal=nominal)
+
+
+def _frequencies(args) -> np.ndarray:
+    if args.freq_hz is not None:
+        if args.f_max is not None:
+            raise ConfigurationError("--f-max: not allowed with --freq-hz")
+        return args.freq_hz
+    if args.f_max is None:
+        raise ConfigurationError("--f-min needs --f-max")
+    if args.f_max <= args.f_min:
+        raise ConfigurationError(f"--f-max {args.f_max:g}: must exceed --f-min {args.f_min:g}")
+    return np.geomspace(args.f_min, args.f_max, args.points)
+
+
+def _emit(text: str, out: str | None) -> None:
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        write_atomic(out, text)
+
+
+def _run(args) -> None:
+    if args.command == "params":
+        plant, nominal = _load(args)
+        loop = Loop.build(plant, nominal=nominal)
+        summary = params_summary(plant, nominal, loop.design)
+        _emit(json.dumps(summary, indent=1) + "\n" if args.format == "json"
+              else format_params_text(summary), None)
+    elif args.command == "frf":
+        frequencies = _frequencies(args)
+        frf = closed_loop_frf(_loop(args), frequencies)
+        fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
+                              else "csv")
+        _emit(frf_to_json(frf) if fmt == "json" else frf_to_csv(frf), args.out)
+    elif args.command == "stability":
+        summary = stability_summary(stability(_loop(args)))
+        _emit(json.dumps(summary, indent=1) + "\n" if args.format == "json"
+              else format_stability_text(summary), None)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mesg`` console script; returns the exit status."""
+    def show_warning(message, category, filename, lineno, file=None, line=None):
+        sys.stderr.write(f"mesg: warning: {message}\n")
+
+    parser = build_parser()
+    with warnings.catch_warnings():
+        warnings.showwarning = show_warning
+        try:
+            args = parser.parse_args(argv)
+            _run(args)
+        except _UsageError as exc:
+            sys.stderr.write(f"{exc}\n")
+            return 2
+        except MesgError as exc:
+            sys.stderr.write(f"mesg: error: {exc}\n")
+            return 1
+        except KeyboardInterrupt:
+            sys.stderr.write("mesg: interrupted\n")
+            return 130
+        except BrokenPipeError:
+            return 0
+        except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
+            sys.stderr.write(f"mesg: internal error: {type(exc).__name__}: {exc}\n")
+            return 70
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

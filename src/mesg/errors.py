@@ -1,0 +1,37 @@
+"""Exceptions and warnings of mesg.
+
+Each exception subclasses the built-in it refines, so callers that already catch
+``ValueError`` or ``OSError`` keep working (the pattern of ``control/exception.py``).
+Messages name the parameter, file or line, the bad value, and what is allowed; the
+command line prints them as one line.
+"""
+
+from __future__ import annotations
+
+
+class MesgError(Exception):
+    """Base class of every error raised on purpose by mesg."""
+
+
+class ParameterError(MesgError, ValueError):
+    """A parameter file or value is invalid (unknown key, wrong type, out of range)."""
+
+
+class ParameterFileError(ParameterError):
+    """A parameter file cannot be read or parsed (missing, unreadable, TOML syntax)."""
+
+
+class ConfigurationError(MesgError, ValueError):
+    """A loop configuration or analysis option is invalid or inconsistent."""
+
+
+class DesignError(MesgError, ValueError):
+    """The controller design procedure cannot meet its specifications."""
+
+
+class MesgWarning(UserWarning):
+    """A legal but physically odd value, or a result the user should look at."""
+
+
+class OutputError(MesgError, OSError):
+    """An output file cannot be written (missing folder, permissions)."""

@@ -1,0 +1,151 @@
+"""Loop configurations, options and signal names (DESIGN §1).
+
+A :class:`Loop` bundles what defines one rebalance loop: the true plant, the nominal
+set the designer believes (which designs Gc and builds Kc, D and O), the controller
+design and the :class:`LoopOptions`. It is immutable and cheap to rebuild with other
+options (:meth:`Loop.with_options`).
+
+Configurations set which compensators are present; the stiffness-compensation ratio
+k (0 none, 1 proper, <1 under-, >1 over-compensated) defaults to 0 for ``plain`` and 1
+otherwise, and may be overridden except for ``plain``, which by definition has none.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, replace
+
+from mesg.blocks.controller import ControllerDesign, design_controller
+from mesg.blocks.decouplers import OuterDecoupler
+from mesg.blocks.rotor import Formulation
+from mesg.errors import ConfigurationError
+from mesg.params.model import GyroParams
+
+INPUTS = ("rate_x", "rate_y", "excite_x", "excite_y")
+OUTPUTS = ("pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y")
+INPUT_UNITS = {"rate_x": "rad/s", "rate_y": "rad/s", "excite_x": "V", "excite_y": "V"}
+OUTPUT_UNITS = dict.fromkeys(OUTPUTS, "V")
+
+
+class Configuration(enum.StrEnum):
+    """Which compensators the loop contains."""
+
+    PLAIN = "plain"          # no Kc, no D, no O
+    STIFFNESS = "stiffness"  # Kc only
+    INNER = "inner"          # Kc + D
+    FULL = "full"            # Kc + D + O
+
+    @property
+    def has_inner(self) -> bool:
+        return self in (Configuration.INNER, Configuration.FULL)
+
+    @property
+    def has_outer(self) -> bool:
+        return self is Configuration.FULL
+
+
+@dataclass(frozen=True)
+class LoopOptions:
+    """How the loop is configured.
+
+    Attributes
+    ----------
+    configuration : Configuration
+    formulation : Formulation
+        Rotor model of the true plant (rigid-body or paper).
+    stiffness_comp : float or None
+        Ratio k; None takes the configuration's default (0 plain, 1 otherwise).
+    outer : OuterDecoupler
+        O(s) of the full loop: the seed's (``paper``, exact for the paper formulation)
+        or the one exact for the rigid body.
+    outer_damping : float
+        Damping ratio given to the rigid-body outer decoupler's nutation poles
+        (0 = exact, marginally stable).
+    """
+
+    configuration: Configuration = Configuration.FULL
+    formulation: Formulation = Formulation.RIGID_BODY
+    stiffness_comp: float | None = None
+    outer: OuterDecoupler = OuterDecoupler.PAPER
+    outer_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "configuration", _enum(Configuration, self.configuration,
+                                                        "loop"))
+        object.__setattr__(self, "formulation", _enum(Formulation, self.formulation, "model"))
+        object.__setattr__(self, "outer", _enum(OuterDecoupler, self.outer, "outer"))
+        k = self.stiffness_comp
+        if k is not None:
+            if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k) \
+                    or k < 0:
+                raise ConfigurationError(f"stiffness_comp = {k!r}: expected a finite ratio "
+                                         ">= 0 (0 none, 1 proper)")
+            if self.configuration is Configuration.PLAIN and k != 0:
+                raise ConfigurationError(
+                    f"stiffness_comp = {k!r} with loop 'plain': the plain loop has no "
+                    "stiffness compensation; use loop 'stiffness' for k != 0")
+        d = self.outer_damping
+        if isinstance(d, bool) or not isinstance(d, int | float) or not 0.0 <= d < 1.0:
+            raise ConfigurationError(f"outer_damping = {d!r}: expected a damping ratio "
+                                     "0 <= zeta < 1")
+
+    @property
+    def k(self) -> float:
+        """The stiffness-compensation ratio in force."""
+        if self.stiffness_comp is not None:
+            return float(self.stiffness_comp)
+        return 0.0 if self.configuration is Configuration.PLAIN else 1.0
+
+
+def _enum(kind: type[enum.StrEnum], value: object, option: str):
+    try:
+        return kind(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in kind)
+        raise ConfigurationError(f"{option} = {value!r}: expected one of {allowed}") from None
+
+
+@dataclass(frozen=True)
+class Loop:
+    """One rebalance loop: true plant, nominal set, controller and options.
+
+    Build with :meth:`build`, which designs the controller on the nominal set.
+    """
+
+    plant: GyroParams
+    nominal: GyroParams
+    design: ControllerDesign
+    options: LoopOptions
+
+    @classmethod
+    def build(cls, plant: GyroParams, options: LoopOptions | None = None, *,
+              nominal: GyroParams | None = None,
+              design: ControllerDesign | None = None) -> Loop:
+        """Assemble a loop.
+
+        Parameters
+        ----------
+        plant : GyroParams
+            The true parameters.
+        options : LoopOptions, optional
+            Defaults to the full loop, rigid-body formulation, proper compensation.
+        nominal : GyroParams, optional
+            What the designer believes; defaults to ``plant``.
+        design : ControllerDesign, optional
+            Reuse a design (it must come from ``nominal``); designed when omitted.
+        """
+        nominal = plant if nominal is None else nominal
+        return cls(plant, nominal, design_controller(nominal) if design is None else design,
+                   LoopOptions() if options is None else options)
+
+    def with_options(self, **changes) -> Loop:
+        """The same loop with some :class:`LoopOptions` fields changed."""
+        return replace(self, options=replace(self.options, **changes))
+
+    @property
+    def stiffness_gain(self) -> tuple[float, float]:
+        """k Kc per axis, Kc from the nominal set (V/V from pos to the amplifier input)."""
+        e = self.nominal.electronics
+        return tuple(self.options.k * kn / (ks * kv * ka)
+                     for kn, ks, kv, ka in zip(e.Kn, e.Ks, e.Kv, e.Ka, strict=True))

@@ -1,0 +1,162 @@
+"""Exact continuous-time frequency responses of the rebalance loop.
+
+At each frequency the loop is solved in closed form from the blocks (DESIGN §1)::
+
+    M theta = -Kv Vc + Kn theta + N Omega                   rotor + torquer
+    Vc = Ka (D Gc (Ks theta - phi_e) + k Kc Ks theta)        controller, D, stiffness comp
+    =>  (M + P D Gc Ks + k P Kc Ks - Kn) theta = P D Gc phi_e + N Omega,   P = Kv Ka
+    pos = Ks theta,  drive = Vd = Ka D Gc (Ks theta - phi_e),  rate_out = O Vd
+
+a 2x2 complex solve per frequency (Cramer's rule) in one compiled, parallel pass with
+no temporaries; true parameters in M, N, Kv, Ka, Ks, Kn, nominal ones in Kc, D, O and
+the design of Gc. Nothing is approximated, so the result is exact to rounding: the
+tests compare it with the seed's closed forms, the complex (isotropic) form, the
+state-space interconnection, python-control and mpmath.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from mesg.blocks.controller import zpk_value
+from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_decoupler
+from mesg.blocks.rotor import mass_matrix, rate_matrix
+from mesg.errors import ConfigurationError
+from mesg.loop.config import INPUTS, OUTPUTS, Loop
+from mesg.params.model import KA_X, KA_Y, KN_X, KN_Y, KS_X, KS_Y, KV_X, KV_Y
+from mesg.response import FrequencyResponse
+
+
+@njit(cache=True, parallel=True)
+def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
+                        outer, outer_c, kc, out):  # pragma: no cover - compiled
+    px = p[KV_X] * p[KA_X]
+    py = p[KV_Y] * p[KA_Y]
+    ksx, ksy = p[KS_X], p[KS_Y]
+    kax, kay = p[KA_X], p[KA_Y]
+    for index in prange(s_values.size):
+        s = s_values[index]
+        m11, m12, m21, m22 = mass_matrix(s, p)
+        n11, n12, n21, n22 = rate_matrix(s, p, formulation)
+        gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
+        if inner:
+            d11, d12, d21, d22 = inner_decoupler(s, q)
+        else:
+            d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
+        # Loop matrix L = M + P D Gc Ks + k P Kc Ks - Kn.
+        l11 = m11 + px * (d11 * gc + kc[0]) * ksx - p[KN_X]
+        l12 = m12 + px * d12 * gc * ksy
+        l21 = m21 + py * d21 * gc * ksx
+        l22 = m22 + py * (d22 * gc + kc[1]) * ksy - p[KN_Y]
+        inv_det = 1.0 / (l11 * l22 - l12 * l21)
+        i11, i12, i21, i22 = l22 * inv_det, -l12 * inv_det, -l21 * inv_det, l11 * inv_det
+        # Right-hand side columns: rate_x, rate_y (N), excite_x, excite_y (P D Gc).
+        r1 = (n11, n12, px * d11 * gc, px * d12 * gc)
+        r2 = (n21, n22, py * d21 * gc, py * d22 * gc)
+        if outer != 0:
+            o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
+        for col in range(4):
+            th_x = i11 * r1[col] + i12 * r2[col]
+            th_y = i21 * r1[col] + i22 * r2[col]
+            e_x = ksx * th_x - (1.0 if col == 2 else 0.0)
+            e_y = ksy * th_y - (1.0 if col == 3 else 0.0)
+            v_x = kax * gc * (d11 * e_x + d12 * e_y)
+            v_y = kay * gc * (d21 * e_x + d22 * e_y)
+            out[index, 0, col] = ksx * th_x
+            out[index, 1, col] = ksy * th_y
+            out[index, 2, col] = v_x
+            out[index, 3, col] = v_y
+            if outer != 0:
+                out[index, 4, col] = o11 * v_x + o12 * v_y
+                out[index, 5, col] = o21 * v_x + o22 * v_y
+            else:
+                out[index, 4, col] = v_x
+                out[index, 5, col] = v_y
+
+
+@njit(cache=True, parallel=True)
+def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, kc,
+                         out):  # pragma: no cover - compiled
+    px = p[KV_X] * p[KA_X]
+    py = p[KV_Y] * p[KA_Y]
+    for index in prange(s_values.size):
+        s = s_values[index]
+        m11, m12, m21, m22 = mass_matrix(s, p)
+        gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
+        if inner:
+            d11, d12, d21, d22 = inner_decoupler(s, q)
+        else:
+            d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
+        # Plant seen from the controller output: theta = -(M + k P Kc Ks - Kn)^-1 P D u
+        l11 = m11 + px * kc[0] * p[KS_X] - p[KN_X]
+        l22 = m22 + py * kc[1] * p[KS_Y] - p[KN_Y]
+        inv_det = 1.0 / (l11 * l22 - m12 * m21)
+        i11, i12, i21, i22 = l22 * inv_det, -m12 * inv_det, -m21 * inv_det, l11 * inv_det
+        # L = Gc Ks (.)^-1 P D
+        a11, a12 = i11 * px * d11 + i12 * py * d21, i11 * px * d12 + i12 * py * d22
+        a21, a22 = i21 * px * d11 + i22 * py * d21, i21 * px * d12 + i22 * py * d22
+        out[index, 0, 0] = gc * p[KS_X] * a11
+        out[index, 0, 1] = gc * p[KS_X] * a12
+        out[index, 1, 0] = gc * p[KS_Y] * a21
+        out[index, 1, 1] = gc * p[KS_Y] * a22
+
+
+def _s_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    f = np.ascontiguousarray(np.atleast_1d(frequency_hz), dtype=np.float64)
+    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ConfigurationError("frequencies must be a non-empty list of finite values "
+                                 "> 0 Hz")
+    return f, 2j * np.pi * f
+
+
+def _controller_arrays(loop: Loop):
+    c = loop.design.controller
+    return (float(c.gain), np.ascontiguousarray(c.zeros, dtype=np.complex128),
+            np.ascontiguousarray(c.poles, dtype=np.complex128))
+
+
+def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
+    """Every input to every output of the closed loop at ``frequency_hz``.
+
+    Parameters
+    ----------
+    loop : Loop
+    frequency_hz : array_like, shape (n,)
+        Positive frequencies, Hz (any order).
+
+    Returns
+    -------
+    FrequencyResponse
+        Inputs :data:`~mesg.loop.INPUTS` (rate in rad/s, excitation in V), outputs
+        :data:`~mesg.loop.OUTPUTS` (V); ``data`` shaped (n, 6, 4).
+    """
+    f, s = _s_axis(frequency_hz)
+    opts = loop.options
+    outer = opts.outer.code if opts.configuration.has_outer else 0
+    outer_c = damping_coefficient(loop.nominal, opts.outer_damping)
+    out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
+    _closed_loop_kernel(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+                        *_controller_arrays(loop), opts.formulation.code,
+                        opts.configuration.has_inner, outer, outer_c,
+                        np.array(loop.stiffness_gain), out)
+    return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
+        "configuration": opts.configuration.value, "model": opts.formulation.value,
+        "stiffness_comp": opts.k, "outer": opts.outer.value if outer else None,
+        "domain": "continuous"})
+
+
+def loop_return_ratio(loop: Loop, s: np.ndarray) -> np.ndarray:
+    """The 2x2 return ratio broken at the controller output (the DAC), shape (n, 2, 2).
+
+    L(s) = Gc Ks (M + k P Kc Ks - Kn)^-1 P D: stiffness compensation and D stay
+    inside, so with matched parameters and D each axis is the decoupled loop
+    Kv Ka Ks Gc / (Je s^2 + C s) the controller was designed on. The closed loop is
+    (I + L)^-1. The rate input and the formulation do not enter.
+    """
+    s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.complex128)
+    out = np.empty((s.size, 2, 2), dtype=np.complex128)
+    _return_ratio_kernel(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+                         *_controller_arrays(loop), loop.options.configuration.has_inner,
+                         np.array(loop.stiffness_gain), out)
+    return out

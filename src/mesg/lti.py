@@ -1,0 +1,301 @@
+"""Small linear-systems toolkit shared by the blocks, the loop and the analyses.
+
+Pure functions on arrays, with no knowledge of gyroscopes:
+
+* :class:`StateSpaceBlock` — a continuous-time state space with named inputs, outputs
+  and states, and :func:`connect`, which closes named signal connections among blocks
+  (solving the algebraic loop of their feedthroughs) into one interconnection.
+* :func:`siso_margins` — gain and phase crossings of a SISO loop transfer function given
+  as a callable of s, each crossing refined to machine precision with Brent's method
+  on the exact function (not interpolated from a grid).
+* :func:`disk_margin` — the balanced (skew 0) disk margin of a MIMO loop from its
+  frequency response, with the unstructured (full-block) perturbation: a lower bound of
+  the multi-loop margin.
+
+python-control offers all of these; we keep our own because its MIMO algebra loses
+accuracy at the coefficient scales of a micromachined gyro (DESIGN §5-6) and because
+its margins are SISO-only or report one crossing by default. Tests cross-check ours
+against it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from mesg.errors import ConfigurationError
+
+
+@dataclass(frozen=True)
+class StateSpaceBlock:
+    """dx/dt = A x + B u, y = C x + D u, with named signals.
+
+    Attributes
+    ----------
+    A, B, C, D : ndarray
+        Real matrices of shapes (n, n), (n, m), (p, n), (p, m).
+    inputs, outputs, states : tuple of str
+        Signal and state names; ``len(inputs) == m`` etc.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    states: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        n, m, p = len(self.states), len(self.inputs), len(self.outputs)
+        for name, matrix, shape in (("A", self.A, (n, n)), ("B", self.B, (n, m)),
+                                    ("C", self.C, (p, n)), ("D", self.D, (p, m))):
+            if np.shape(matrix) != shape:
+                raise ValueError(f"StateSpaceBlock.{name} has shape {np.shape(matrix)}, "
+                                 f"expected {shape} from the signal names")
+
+    @classmethod
+    def gain(cls, matrix: np.ndarray, inputs: Sequence[str], outputs: Sequence[str]
+             ) -> StateSpaceBlock:
+        """A static block y = matrix u."""
+        matrix = np.atleast_2d(np.asarray(matrix, dtype=float))
+        return cls(np.zeros((0, 0)), np.zeros((0, len(inputs))), np.zeros((len(outputs), 0)),
+                   matrix, tuple(inputs), tuple(outputs), ())
+
+    def frequency_response(self, s: np.ndarray) -> np.ndarray:
+        """C (sI - A)^-1 B + D at each complex ``s``, shape (len(s), p, m).
+
+        A dense solve per point after balancing; meant for checks, not speed.
+        """
+        from scipy.linalg import matrix_balance
+
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        n = self.A.shape[0]
+        if n == 0:
+            return np.broadcast_to(self.D, (s.size, *self.D.shape)).astype(complex)
+        A_bal, (scale, perm) = matrix_balance(self.A, permute=False, separate=True)
+        B_bal = self.B / scale[:, None]
+        C_bal = self.C * scale[None, :]
+        out = np.empty((s.size, *self.D.shape), dtype=complex)
+        eye = np.eye(n)
+        for index, point in enumerate(s):
+            out[index] = C_bal @ np.linalg.solve(point * eye - A_bal, B_bal) + self.D
+        return out
+
+
+def append(blocks: Sequence[StateSpaceBlock]) -> StateSpaceBlock:
+    """Stack blocks side by side (block-diagonal), keeping every name."""
+    from scipy.linalg import block_diag
+
+    return StateSpaceBlock(
+        block_diag(*[b.A for b in blocks]) if blocks else np.zeros((0, 0)),
+        block_diag(*[b.B for b in blocks]),
+        block_diag(*[b.C for b in blocks]),
+        block_diag(*[b.D for b in blocks]),
+        tuple(name for b in blocks for name in b.inputs),
+        tuple(name for b in blocks for name in b.outputs),
+        tuple(name for b in blocks for name in b.states),
+    )
+
+
+def connect(blocks: Sequence[StateSpaceBlock], external_inputs: Sequence[str],
+            external_outputs: Sequence[str]) -> StateSpaceBlock:
+    """Interconnect blocks by signal name.
+
+    Every block input is either an external input or the sum of the block outputs
+    that share its name (a name may appear as several block inputs; it must be
+    produced by exactly one block unless it is external). External outputs may be any
+    block output.
+
+    Parameters
+    ----------
+    blocks : sequence of StateSpaceBlock
+    external_inputs : sequence of str
+        Names fed from outside; each must be an input of at least one block and the
+        output of none.
+    external_outputs : sequence of str
+        Block outputs to expose.
+
+    Returns
+    -------
+    StateSpaceBlock
+        The interconnection, states in block order.
+
+    Raises
+    ------
+    ConfigurationError
+        A block input has no source, a signal has two sources, or the algebraic loop
+        of the feedthroughs is singular.
+    """
+    sys = append(blocks)
+    out_index: dict[str, int] = {}
+    for index, name in enumerate(sys.outputs):
+        if name in out_index:
+            raise ConfigurationError(f"signal '{name}' is produced by two blocks")
+        out_index[name] = index
+    ext_index = {name: i for i, name in enumerate(external_inputs)}
+    for name in external_inputs:
+        if name in out_index:
+            raise ConfigurationError(f"external input '{name}' is also a block output")
+    m_internal, p_internal = len(sys.inputs), len(sys.outputs)
+    F = np.zeros((m_internal, p_internal))  # block inputs from block outputs
+    G = np.zeros((m_internal, len(external_inputs)))  # block inputs from outside
+    for row, name in enumerate(sys.inputs):
+        if name in ext_index:
+            G[row, ext_index[name]] = 1.0
+        elif name in out_index:
+            F[row, out_index[name]] = 1.0
+        else:
+            raise ConfigurationError(f"block input '{name}' is connected to nothing")
+    # u = F y + G w,  y = C x + D u  =>  (I - F D) u = F C x + G w
+    loop = np.eye(m_internal) - F @ sys.D
+    if np.linalg.cond(loop) > 1e12:
+        raise ConfigurationError("the interconnection has a singular algebraic loop")
+    to_u_x = np.linalg.solve(loop, F @ sys.C)
+    to_u_w = np.linalg.solve(loop, G)
+    A = sys.A + sys.B @ to_u_x
+    B = sys.B @ to_u_w
+    C_all = sys.C + sys.D @ to_u_x
+    D_all = sys.D @ to_u_w
+    try:
+        rows = [out_index[name] for name in external_outputs]
+    except KeyError as exc:
+        raise ConfigurationError(f"external output {exc} is produced by no block") from None
+    return StateSpaceBlock(A, B, C_all[rows], D_all[rows], tuple(external_inputs),
+                           tuple(external_outputs), sys.states)
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """One crossing of a SISO loop: where and the margin it gives.
+
+    Attributes
+    ----------
+    frequency_hz : float
+    margin : float
+        Phase margin in degrees for a gain crossing (180 + arg L, wrapped to
+        (-180, 180]); gain margin in dB (-20 log10 |L|) for a phase crossing.
+    """
+
+    frequency_hz: float
+    margin: float
+
+
+@dataclass(frozen=True)
+class SisoMargins:
+    """Every gain and phase crossing of a SISO loop in a frequency band."""
+
+    gain_crossings: tuple[Crossing, ...]
+    phase_crossings: tuple[Crossing, ...]
+
+    @property
+    def phase_margin_deg(self) -> float:
+        """The smallest phase margin over the gain crossings (nan if none)."""
+        return min((c.margin for c in self.gain_crossings), default=float("nan"))
+
+    @property
+    def gain_margin_db(self) -> float:
+        """The gain margin closest to 0 dB in absolute value (nan if none); negative
+        means the loop tolerates only a gain decrease of that size."""
+        return min((c.margin for c in self.phase_crossings), key=abs, default=float("nan"))
+
+
+def siso_margins(loop: Callable[[np.ndarray], np.ndarray], f_min_hz: float, f_max_hz: float,
+                 points: int = 4000) -> SisoMargins:
+    """Gain and phase crossings of a SISO loop transfer function.
+
+    Parameters
+    ----------
+    loop : callable
+        ``loop(s)`` returns L(s) for an array of complex ``s`` (the return ratio; the
+        closed loop is 1/(1 + L)).
+    f_min_hz, f_max_hz : float
+        Band searched, Hz.
+    points : int
+        Log-spaced grid used to bracket crossings; each bracket is then refined by
+        Brent's method on ``loop`` itself.
+
+    Returns
+    -------
+    SisoMargins
+    """
+    f = np.geomspace(f_min_hz, f_max_hz, points)
+    values = loop(2j * np.pi * f)
+
+    def at(freq: float) -> complex:
+        return complex(loop(np.array([2j * np.pi * freq]))[0])
+
+    gains = []
+    log_mag = np.log(np.abs(values))
+    for i in np.flatnonzero(np.sign(log_mag[:-1]) != np.sign(log_mag[1:])):
+        fc = brentq(lambda x: np.log(abs(at(x))), f[i], f[i + 1], xtol=1e-14 * f[i],
+                    rtol=1e-15)
+        phase = np.degrees(np.angle(at(fc)))
+        gains.append(Crossing(fc, float((phase + 360.0) % 360.0 - 180.0)))
+    phases = []
+    imag = values.imag
+    for i in np.flatnonzero(np.sign(imag[:-1]) != np.sign(imag[1:])):
+        if values.real[i] >= 0 and values.real[i + 1] >= 0:
+            continue
+        fp = brentq(lambda x: at(x).imag, f[i], f[i + 1], xtol=1e-14 * f[i], rtol=1e-15)
+        value = at(fp)
+        if value.real < 0:
+            phases.append(Crossing(fp, float(-20.0 * np.log10(abs(value)))))
+    return SisoMargins(tuple(gains), tuple(phases))
+
+
+@dataclass(frozen=True)
+class DiskMargin:
+    """Balanced disk margin of a (MIMO) loop.
+
+    Attributes
+    ----------
+    alpha : float
+        Disk size: the loop stays stable for every simultaneous complex gain
+        perturbation inside the disk of radius ``alpha`` (balanced, skew 0).
+    frequency_hz : float
+        Where the margin is smallest.
+    gain_margin_db : (float, float)
+        The guaranteed gain range (decrease, increase), dB.
+    phase_margin_deg : float
+        The guaranteed phase variation, degrees.
+    """
+
+    alpha: float
+    frequency_hz: float
+    gain_margin_db: tuple[float, float]
+    phase_margin_deg: float
+
+
+def disk_margin(frequency_hz: np.ndarray, loop_response: np.ndarray) -> DiskMargin:
+    """Balanced disk margin from a loop's frequency response.
+
+    Parameters
+    ----------
+    frequency_hz : ndarray, shape (n,)
+    loop_response : ndarray, shape (n, m, m)
+        L(j 2 pi f), closed loop (I + L)^-1.
+
+    Returns
+    -------
+    DiskMargin
+        alpha = 1 / max_f sigma_max(S - I/2), S = (I + L)^-1 — exact for SISO, the
+        unstructured (conservative) bound for MIMO.
+    """
+    L = np.asarray(loop_response, dtype=complex)
+    m = L.shape[-1]
+    eye = np.eye(m)
+    S = np.linalg.inv(eye + L)
+    sigma = np.linalg.svd(S - 0.5 * eye, compute_uv=False)[:, 0]
+    worst = int(np.argmax(sigma))
+    alpha = 1.0 / sigma[worst]
+    if alpha >= 2.0:
+        gm = (float("-inf"), float("inf"))
+    else:
+        gm = (20 * np.log10((1 - alpha / 2) / (1 + alpha / 2)),
+              20 * np.log10((1 + alpha / 2) / (1 - alpha / 2)))
+    pm = float(np.degrees(2 * np.arctan(alpha / 2)))
+    return DiskMargin(float(alpha), float(frequency_hz[worst]), (float(gm[0]), float(gm[1])), pm)

@@ -1,0 +1,342 @@
+"""Reading and validating parameter files.
+
+A parameter file is TOML with the sections ``[rotor]``, ``[electronics]`` and
+``[controller]`` and the paper's symbols as keys (SI units). Every key is optional: a
+file overrides the set it is applied to (the embedded Table 1 by default), so a user
+writes only what differs. ``H`` and ``lambda`` are derived from the spin rate unless
+given.
+
+Validation follows DESIGN §5: the message names the file, the line where it can be
+found, the key, the bad value and what is allowed; an unknown key suggests the nearest
+valid one. A legal but physically odd value raises a :class:`~mesg.errors.MesgWarning`.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import re
+import tomllib
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from mesg.errors import MesgWarning, ParameterError, ParameterFileError
+from mesg.params.model import ControllerSpec, Electronics, GyroParams, Pair, Rotor
+
+DEFAULT_PARAMS_FILE = "params/default.toml"
+
+
+@dataclass(frozen=True)
+class _Rule:
+    """What one key accepts: a positive/non-negative number, optionally per axis."""
+
+    per_axis: bool
+    minimum: float  # exclusive when ``strict``
+    strict: bool
+    unit: str
+
+    def describe(self) -> str:
+        bound = f"{'>' if self.strict else '>='} {self.minimum:g}"
+        shape = "a number or [x, y] of numbers" if self.per_axis else "a number"
+        return f"{shape} {bound} ({self.unit})"
+
+
+_POS = dict(minimum=0.0, strict=True)
+_NONNEG = dict(minimum=0.0, strict=False)
+
+_SCHEMA: dict[str, dict[str, _Rule]] = {
+    "rotor": {
+        "Jz": _Rule(False, unit="kg m^2", **_POS),
+        "Je": _Rule(True, unit="kg m^2", **_POS),
+        "spin_rpm": _Rule(False, unit="rev/min", **_POS),
+        "C": _Rule(True, unit="N m s/rad", **_NONNEG),
+        "H": _Rule(False, unit="N m s", **_POS),
+        "lambda": _Rule(True, unit="N m/rad", **_NONNEG),
+    },
+    "electronics": {
+        "Kv": _Rule(True, unit="N m/V", **_POS),
+        "Ka": _Rule(True, unit="V/V", **_POS),
+        "Ks": _Rule(True, unit="V/rad", **_POS),
+        "Kn": _Rule(True, unit="N m/rad", **_NONNEG),
+        "dac_limit_v": _Rule(False, unit="V", **_POS),
+        "sample_rate_hz": _Rule(False, unit="Hz", **_POS),
+        "compute_delay_samples": _Rule(False, unit="samples", **_NONNEG),
+    },
+    "controller": {
+        "stiffness_increase_pct": _Rule(False, unit="%", **_POS),
+        "stiffness_ref_hz": _Rule(False, unit="Hz", **_POS),
+        "lead_ratio": _Rule(False, minimum=1.0, strict=True, unit="pole/zero ratio"),
+        "lag_zero_hz": _Rule(False, unit="Hz", **_POS),
+        "lag_ratio": _Rule(False, minimum=1.0, strict=False, unit="DC boost"),
+        "min_phase_margin_deg": _Rule(False, unit="deg", **_NONNEG),
+    },
+}
+_POLY_KEYS = ("num", "den")
+
+
+def _nearest(word: str, choices: list[str]) -> str:
+    match = difflib.get_close_matches(word, choices, n=1, cutoff=0.5)
+    return f"; did you mean '{match[0]}'?" if match else ""
+
+
+def _line_of(text: str | None, section: str, key: str) -> str:
+    """' (line N)' where ``key`` is set inside ``[section]`` of ``text``, or ''."""
+    if text is None:
+        return ""
+    current = None
+    for number, line in enumerate(text.splitlines(), start=1):
+        header = re.match(r"\s*\[\s*([A-Za-z0-9_]+)\s*\]", line)
+        if header:
+            current = header.group(1)
+        elif current == section and re.match(rf"\s*\"?{re.escape(key)}\"?\s*=", line):
+            return f" (line {number})"
+    return ""
+
+
+class _Context:
+    """Where values come from, for error messages."""
+
+    def __init__(self, name: str, text: str | None):
+        self.name = name
+        self.text = text
+
+    def where(self, section: str, key: str | None = None) -> str:
+        if key is None:
+            return f"{self.name}: [{section}]"
+        return f"{self.name}{_line_of(self.text, section, key)}: [{section}] {key}"
+
+
+def _number(value: Any, where: str, rule: _Rule) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{where} = {value!r}: expected {rule.describe()}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ParameterError(f"{where} = {value!r}: must be finite; expected {rule.describe()}")
+    too_small = number <= rule.minimum if rule.strict else number < rule.minimum
+    if too_small:
+        raise ParameterError(f"{where} = {value!r}: out of range; expected {rule.describe()}")
+    return number
+
+
+def _value(value: Any, where: str, rule: _Rule) -> float | Pair:
+    if isinstance(value, list):
+        if not rule.per_axis:
+            raise ParameterError(f"{where} = {value!r}: expected {rule.describe()}")
+        if len(value) != 2:
+            raise ParameterError(
+                f"{where} = {value!r}: a per-axis list needs exactly 2 values [x, y], "
+                f"got {len(value)}")
+        return (_number(value[0], where + "[0]", rule), _number(value[1], where + "[1]", rule))
+    number = _number(value, where, rule)
+    return (number, number) if rule.per_axis else number
+
+
+def _polynomial(value: Any, where: str) -> tuple[float, ...]:
+    if not isinstance(value, list) or not value:
+        raise ParameterError(f"{where} = {value!r}: expected a non-empty list of numbers "
+                             "(coefficients in s, highest power first)")
+    coefficients = []
+    for index, item in enumerate(value):
+        if isinstance(item, bool) or not isinstance(item, int | float) or not math.isfinite(item):
+            raise ParameterError(f"{where}[{index}] = {item!r}: expected a finite number")
+        coefficients.append(float(item))
+    if coefficients[0] == 0.0:
+        raise ParameterError(f"{where} = {value!r}: the leading coefficient must be non-zero")
+    return tuple(coefficients)
+
+
+def _check_structure(data: Mapping[str, Any], ctx: _Context) -> None:
+    for section, body in data.items():
+        if section not in _SCHEMA:
+            raise ParameterError(
+                f"{ctx.name}: unknown section [{section}]{_nearest(section, list(_SCHEMA))} "
+                f"Allowed: {', '.join('[' + s + ']' for s in _SCHEMA)}")
+        if not isinstance(body, Mapping):
+            raise ParameterError(f"{ctx.name}: '{section}' must be a table [{section}], "
+                                 f"got {body!r}")
+        allowed = list(_SCHEMA[section]) + (list(_POLY_KEYS) if section == "controller" else [])
+        for key in body:
+            if key not in allowed:
+                raise ParameterError(
+                    f"{ctx.where(section, key)}: unknown key{_nearest(key, allowed)} "
+                    f"Allowed in [{section}]: {', '.join(allowed)}")
+
+
+def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    merged = copy.deepcopy(dict(base))
+    for section, body in override.items():
+        merged.setdefault(section, {})
+        merged[section].update(body)
+    return merged
+
+
+def _read_toml(path: Path) -> tuple[dict[str, Any], str]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterFileError(f"{path}: no such parameter file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterFileError(f"{path}: cannot read parameter file ({exc})") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterFileError(f"{path}: TOML syntax error: {exc}") from None
+
+
+def _default_mapping() -> dict[str, Any]:
+    text = resources.files("mesg").joinpath(DEFAULT_PARAMS_FILE).read_text(encoding="utf-8")
+    return tomllib.loads(text)
+
+
+def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | None = None,
+                        source: str = "<mapping>", text: str | None = None) -> GyroParams:
+    """Build a validated :class:`GyroParams` from a TOML-shaped mapping.
+
+    Parameters
+    ----------
+    data : mapping
+        Sections ``rotor``, ``electronics``, ``controller``; any subset of keys.
+    base : mapping, optional
+        The mapping ``data`` overrides; the embedded Table 1 when omitted.
+    source : str
+        Name used in error messages and kept in ``GyroParams.source``.
+    text : str, optional
+        The file text ``data`` was parsed from, to quote line numbers in errors.
+
+    Returns
+    -------
+    GyroParams
+
+    Raises
+    ------
+    ParameterError
+        Unknown section or key, wrong type, non-finite or out-of-range value, wrong
+        per-axis length, inconsistent controller polynomials.
+    """
+    ctx = _Context(source, text)
+    _check_structure(data, ctx)
+    merged = _merge(_default_mapping() if base is None else base, data)
+
+    def get(section: str, key: str) -> Any:
+        rule = _SCHEMA[section][key]
+        owner = ctx if key in data.get(section, {}) else _Context("base parameters", None)
+        return _value(merged[section][key], owner.where(section, key), rule)
+
+    rotor_in, elec_in = merged.get("rotor", {}), merged.get("electronics", {})
+    for section, body in (("rotor", rotor_in), ("electronics", elec_in)):
+        for key in _SCHEMA[section]:
+            if key not in body and key not in ("H", "lambda"):
+                raise ParameterError(f"{ctx.where(section, key)}: missing; expected "
+                                     f"{_SCHEMA[section][key].describe()}")
+
+    spin_rpm = get("rotor", "spin_rpm")
+    omega = spin_rpm * 2.0 * math.pi / 60.0
+    C = get("rotor", "C")
+    # H and lambda follow the spin rate and C unless the merged mapping states them.
+    H = get("rotor", "H") if "H" in rotor_in else get("rotor", "Jz") * omega
+    lam = get("rotor", "lambda") if "lambda" in rotor_in else (C[0] * omega, C[1] * omega)
+    rotor = Rotor(Jz=get("rotor", "Jz"), Je=get("rotor", "Je"), spin_rpm=spin_rpm, C=C,
+                  H=H, lam=lam)
+    electronics = Electronics(
+        Kv=get("electronics", "Kv"), Ka=get("electronics", "Ka"), Ks=get("electronics", "Ks"),
+        Kn=get("electronics", "Kn"), dac_limit_v=get("electronics", "dac_limit_v"),
+        sample_rate_hz=get("electronics", "sample_rate_hz"),
+        compute_delay_samples=get("electronics", "compute_delay_samples"))
+    controller = _controller(merged.get("controller", {}), data.get("controller", {}), ctx)
+    params = GyroParams(rotor=rotor, electronics=electronics, controller=controller,
+                        source=source)
+    _warn_if_odd(params, ctx)
+    return params
+
+
+def _controller(merged: Mapping[str, Any], given: Mapping[str, Any], ctx: _Context
+                ) -> ControllerSpec:
+    specs = {}
+    for key, rule in _SCHEMA["controller"].items():
+        if key in merged:
+            where = ctx.where("controller", key) if key in given else f"base [controller] {key}"
+            specs[key] = _value(merged[key], where, rule)
+    has_num, has_den = "num" in merged, "den" in merged
+    if has_num != has_den:
+        missing = "den" if has_num else "num"
+        raise ParameterError(f"{ctx.where('controller')}: an explicit Gc needs both num and "
+                             f"den; '{missing}' is missing")
+    if has_num:
+        num = _polynomial(merged["num"], ctx.where("controller", "num"))
+        den = _polynomial(merged["den"], ctx.where("controller", "den"))
+        if len(num) > len(den):
+            raise ParameterError(f"{ctx.where('controller', 'num')}: Gc must be proper; num "
+                                 f"has degree {len(num) - 1} > den degree {len(den) - 1}")
+        specs["num"], specs["den"] = num, den
+    return ControllerSpec(**specs)
+
+
+def _warn_if_odd(params: GyroParams, ctx: _Context) -> None:
+    r = params.rotor
+    for axis, je in zip("xy", r.Je, strict=True):
+        ratio = r.Jz / je
+        if ratio > 2.0 * (1.0 + 1e-3):
+            warnings.warn(f"{ctx.name}: Jz/Je_{axis} = {ratio:.3g} exceeds 2, which no rigid "
+                          "body allows (Jx + Jy >= Jz)", MesgWarning, stacklevel=3)
+        elif ratio < 1.0:
+            warnings.warn(f"{ctx.name}: Jz/Je_{axis} = {ratio:.3g} < 1: a rotor longer than "
+                          "it is wide; nutation falls below the spin rate", MesgWarning,
+                          stacklevel=3)
+    e = params.electronics
+    if e.compute_delay_samples > 1.0:
+        warnings.warn(f"{ctx.name}: compute_delay_samples = {e.compute_delay_samples:g} "
+                      "exceeds one sample", MesgWarning, stacklevel=3)
+
+
+def load_params(path: str | Path | None = None, *, base: GyroParams | None = None
+                ) -> GyroParams:
+    """Load a parameter set.
+
+    Parameters
+    ----------
+    path : path, optional
+        A TOML parameter file. Without it the embedded default (seed Table 1) is
+        returned.
+    base : GyroParams, optional
+        The set the file overrides (the embedded default when omitted). Used to build a
+        nominal set as "the true set plus what the designer believes differently".
+
+    Returns
+    -------
+    GyroParams
+
+    Raises
+    ------
+    ParameterFileError
+        The file is missing, unreadable or not valid TOML (the message gives the line).
+    ParameterError
+        A value is invalid (see :func:`params_from_mapping`).
+    """
+    base_mapping = None if base is None else _base_mapping(base)
+    if path is None:
+        if base is not None:
+            return base
+        return params_from_mapping({}, source="default (seed Table 1)")
+    path = Path(path)
+    data, text = _read_toml(path)
+    source = str(path) if base is None else f"{base.source} + {path}"
+    return params_from_mapping(data, base=base_mapping, source=source, text=text)
+
+
+def _base_mapping(params: GyroParams) -> dict[str, Any]:
+    """A mapping that rebuilds ``params`` exactly, with H and lambda left derived
+    when they equal the derived values (so that an override of C or spin_rpm in the
+    file still moves them)."""
+    mapping = params.to_mapping()
+    r = params.rotor
+    omega = r.spin_rad_s
+    if r.H == r.Jz * omega:
+        del mapping["rotor"]["H"]
+    if r.lam == (r.C[0] * omega, r.C[1] * omega):
+        del mapping["rotor"]["lambda"]
+    return mapping

@@ -1,0 +1,78 @@
+"""The frequency-response container and pure metrics on it.
+
+One container for every FRF in mesg, model or measured: a frequency axis in Hz, a
+complex array shaped (n_freq, n_out, n_in) — frequency first — and the names of the
+inputs and outputs (the signal names of DESIGN §1 for loop responses). Like
+scikit-rf's split of a Frequency from the Network it carries, the math lives in pure
+functions on arrays; the object only names them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mesg.errors import ConfigurationError
+
+
+def db(values: np.ndarray) -> np.ndarray:
+    """20 log10 |values| (DESIGN §5)."""
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(np.abs(values))
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """A batched frequency response.
+
+    Attributes
+    ----------
+    frequency_hz : ndarray, shape (n,)
+        Strictly increasing, positive.
+    data : ndarray of complex, shape (n, n_out, n_in)
+    inputs, outputs : tuple of str
+    metadata : dict
+        Free-form description (configuration, file header, ...).
+    """
+
+    frequency_hz: np.ndarray
+    data: np.ndarray
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.frequency_hz, dtype=float)
+        d = np.asarray(self.data, dtype=complex)
+        if f.ndim != 1 or d.shape != (f.size, len(self.outputs), len(self.inputs)):
+            raise ValueError(f"FrequencyResponse data has shape {d.shape}, expected "
+                             f"{(f.size, len(self.outputs), len(self.inputs))}")
+        object.__setattr__(self, "frequency_hz", f)
+        object.__setattr__(self, "data", d)
+
+    def path(self, input_name: str, output_name: str) -> np.ndarray:
+        """The complex response from ``input_name`` to ``output_name``, shape (n,)."""
+        return self.data[:, self._index(self.outputs, output_name, "output"),
+                         self._index(self.inputs, input_name, "input")]
+
+    def select(self, inputs: Sequence[str], outputs: Sequence[str]) -> FrequencyResponse:
+        """The sub-response on the named inputs and outputs."""
+        rows = [self._index(self.outputs, name, "output") for name in outputs]
+        cols = [self._index(self.inputs, name, "input") for name in inputs]
+        return FrequencyResponse(self.frequency_hz, self.data[:, rows][:, :, cols],
+                                 tuple(inputs), tuple(outputs), dict(self.metadata))
+
+    @staticmethod
+    def _index(names: tuple[str, ...], name: str, kind: str) -> int:
+        try:
+            return names.index(name)
+        except ValueError:
+            raise ConfigurationError(f"unknown {kind} '{name}'; allowed: "
+                                     f"{', '.join(names)}") from None
+
+
+def coupling_ratio(cross: np.ndarray, sensing: np.ndarray) -> np.ndarray:
+    """Cross-axis coupling as the ratio cross/sensing (take :func:`db` for dB)."""
+    return np.asarray(cross) / np.asarray(sensing)

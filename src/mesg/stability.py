@@ -1,0 +1,236 @@
+"""Stability of the whole interconnection, and its margins.
+
+The verdict comes from every eigenvalue of the closed loop's state space
+(:func:`mesg.loop.loop_statespace`), including the modes that the decouplers cancel in
+the input-output responses. Each pole is labelled with
+
+* the block it belongs to — the largest share of its participation factors
+  |v_k w_k| (right and left eigenvectors), which do not depend on state scaling;
+* whether it is *hidden*: uncontrollable from the loop inputs or unobservable at its
+  outputs (Popov-Belevitch-Hautus test on the eigenvectors, after balancing and
+  normalising B's columns and C's rows).
+
+The paper formulation's -Omega/s is an integrator of the case rate (the case angle):
+its two poles at s = 0 are driven by the input alone and are reported as *exogenous*,
+outside the verdict.
+
+Verdicts: ``unstable`` if a loop pole has Re p > tol, ``marginal`` if the largest real
+part is within tol of 0 (e.g. the undamped rigid-body outer decoupler), else
+``stable``; tol = 1e-9 |p| + 1e-12 rad/s.
+
+Margins are taken with the loop broken at the controller output (the DAC), where the
+digital controller meets the analog plant (:func:`mesg.loop.loop_return_ratio`):
+loop-at-a-time SISO margins of each axis, l_x = L_xx - L_xy L_yx / (1 + L_yy), and
+the balanced MIMO disk margin, each in continuous time and with the sampled loop's
+delay (hold + computation) as a pure delay below the Nyquist frequency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eig, matrix_balance
+
+from mesg.blocks.rotor import Formulation, rotor_statespace
+from mesg.loop.config import Loop
+from mesg.loop.frf import loop_return_ratio
+from mesg.loop.statespace import loop_statespace
+from mesg.lti import DiskMargin, SisoMargins, StateSpaceBlock, disk_margin, siso_margins
+
+HIDDEN_TOLERANCE = 1e-7
+_INPUT_GROUPS = {"rate": [0, 1], "excite": [2, 3]}  # columns of loop_statespace's B
+
+
+@dataclass(frozen=True)
+class Pole:
+    """One closed-loop eigenvalue.
+
+    Attributes
+    ----------
+    value : complex
+        rad/s.
+    frequency_hz : float
+        |value| / 2 pi.
+    damping : float
+        -Re(value)/|value| (1 for a pole at 0).
+    block : str
+        The block whose states participate most (rotor, controller, inner, outer).
+    hidden : bool
+        Uncontrollable or unobservable from the loop's inputs and outputs.
+    excited_by : tuple of str
+        Which input groups ("rate", "excite") reach the mode; a mode cancelled in the
+        excitation path only (the rigid body's nutation behind D) lists "rate" alone.
+    exogenous : bool
+        The paper formulation's case-angle integrator; not a loop mode.
+    note : str
+        "rotor nutation" or "rotor precession" when the pole is one of the true
+        rotor's open-loop modes, kept in the loop by a cancellation; else "".
+    """
+
+    value: complex
+    frequency_hz: float
+    damping: float
+    block: str
+    hidden: bool
+    excited_by: tuple[str, ...]
+    exogenous: bool
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class AxisMargins:
+    """Loop-at-a-time margins of one axis, continuous and with the sampling delay."""
+
+    axis: str
+    continuous: SisoMargins
+    with_delay: SisoMargins
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Poles, verdict and margins of one loop."""
+
+    poles: tuple[Pole, ...]
+    verdict: str
+    max_real: float
+    axes: tuple[AxisMargins, ...]
+    disk: DiskMargin
+    disk_with_delay: DiskMargin
+    delay_s: float
+    decoupled: bool
+
+    @property
+    def stable(self) -> bool:
+        """True for the verdict ``stable``."""
+        return self.verdict == "stable"
+
+
+def _participation(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    values, left, right = eig(A, left=True, right=True)
+    weights = np.abs(left.conj() * right)
+    weights /= weights.sum(axis=0, keepdims=True)
+    return values, left, right, weights
+
+
+def rotor_modes(loop: Loop) -> dict[str, np.ndarray]:
+    """Open-loop modes of the true rotor, roots of det M(s) = 0, as
+    {"rotor nutation": ..., "rotor precession": ...} (each the conjugate pair)."""
+    model = rotor_statespace(loop.plant, Formulation.RIGID_BODY)
+    values = np.linalg.eigvals(model.A)
+    values = values[np.argsort(np.abs(values))]
+    return {"rotor precession": values[:2], "rotor nutation": values[2:]}
+
+
+def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None = None
+                   ) -> tuple[Pole, ...]:
+    """Eigenvalues of ``model.A`` with their block, hidden and exogenous labels.
+
+    Parameters
+    ----------
+    model : StateSpaceBlock
+        A closed loop from :func:`mesg.loop.loop_statespace`.
+    known : dict, optional
+        Named reference poles (rad/s); a pole within 1e-6 relative of one is noted
+        with its name.
+
+    Returns
+    -------
+    tuple of Pole
+        Sorted by frequency.
+    """
+    A_bal, (scale, _) = matrix_balance(model.A, permute=False, separate=True)
+    B = model.B / scale[:, None]
+    C = model.C * scale[None, :]
+    B = B / np.maximum(np.linalg.norm(B, axis=0, keepdims=True), 1e-300)
+    C = C / np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
+    values, left, right, weights = _participation(A_bal)
+    blocks = [name.split(".")[0] for name in model.states]
+    exogenous_states = np.array([name.startswith("rotor.psi") for name in model.states])
+    poles = []
+    for i, value in enumerate(values):
+        v, w = right[:, i], left[:, i]
+        reach = {group: np.linalg.norm(w.conj() @ B[:, cols]) / np.linalg.norm(w)
+                 for group, cols in _INPUT_GROUPS.items() if max(cols) < B.shape[1]}
+        controllable = max(reach.values())
+        observable = np.linalg.norm(C @ v) / np.linalg.norm(v)
+        note = next((name for name, refs in (known or {}).items()
+                     if np.min(np.abs(refs - value)) < 1e-6 * abs(value)), "")
+        share: dict[str, float] = {}
+        for block, weight in zip(blocks, weights[:, i], strict=True):
+            share[block] = share.get(block, 0.0) + weight
+        exogenous = bool(weights[exogenous_states, i].sum() > 0.5)
+        magnitude = abs(value)
+        poles.append(Pole(
+            value=complex(value), frequency_hz=magnitude / (2 * np.pi),
+            damping=float(-value.real / magnitude) if magnitude > 0 else 1.0,
+            block=max(share, key=share.get),
+            hidden=bool(min(controllable, observable) < HIDDEN_TOLERANCE),
+            excited_by=tuple(g for g, r in reach.items() if r >= HIDDEN_TOLERANCE),
+            exogenous=exogenous, note=note))
+    return tuple(sorted(poles, key=lambda p: (p.frequency_hz, p.value.imag)))
+
+
+def verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
+    """('stable' | 'marginal' | 'unstable', largest real part) over the loop poles."""
+    loop_poles = [p for p in poles if not p.exogenous]
+    if not loop_poles:
+        return "stable", float("-inf")
+    worst = max(loop_poles, key=lambda p: p.value.real - _tolerance(p))
+    max_real = max(p.value.real for p in loop_poles)
+    if worst.value.real > _tolerance(worst):
+        return "unstable", max_real
+    if worst.value.real >= -_tolerance(worst):
+        return "marginal", max_real
+    return "stable", max_real
+
+
+def _tolerance(pole: Pole) -> float:
+    return 1e-9 * abs(pole.value) + 1e-12
+
+
+def stability(loop: Loop, points: int = 4000) -> StabilityReport:
+    """Poles, verdict and margins of ``loop``.
+
+    Parameters
+    ----------
+    loop : Loop
+    points : int
+        Log-spaced frequencies bracketing margin crossings and sampling the disk margin.
+
+    Returns
+    -------
+    StabilityReport
+    """
+    poles = classify_poles(loop_statespace(loop), rotor_modes(loop))
+    state, max_real = verdict(poles)
+    fs = loop.plant.electronics.sample_rate_hz
+    delay = loop.plant.electronics.loop_delay_s
+    band = (1e-2, 50.0 * fs)
+
+    def ratio(s: np.ndarray, with_delay: bool) -> np.ndarray:
+        L = loop_return_ratio(loop, s)
+        return L * np.exp(-s * delay)[:, None, None] if with_delay else L
+
+    def axis_loop(index: int, with_delay: bool):
+        other = 1 - index
+
+        def l_axis(s: np.ndarray) -> np.ndarray:
+            L = ratio(s, with_delay)
+            return (L[:, index, index] - L[:, index, other] * L[:, other, index]
+                    / (1.0 + L[:, other, other]))
+        return l_axis
+
+    axes = tuple(
+        AxisMargins(axis, siso_margins(axis_loop(i, False), *band, points),
+                    siso_margins(axis_loop(i, True), band[0], fs / 2, points))
+        for i, axis in enumerate("xy"))
+    f = np.geomspace(*band, points)
+    f_delay = np.geomspace(band[0], fs / 2, points)
+    L = ratio(2j * np.pi * f, False)
+    off = np.abs(L[:, [0, 1], [1, 0]]) / np.abs(L[:, [0, 1], [0, 1]])
+    return StabilityReport(
+        poles=poles, verdict=state, max_real=max_real, axes=axes,
+        disk=disk_margin(f, L),
+        disk_with_delay=disk_margin(f_delay, ratio(2j * np.pi * f_delay, True)),
+        delay_s=delay, decoupled=bool(np.max(off) < 1e-9))

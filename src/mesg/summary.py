@@ -1,0 +1,195 @@
+"""Plain-data summaries of a parameter set, a controller design and a stability
+report, and their text rendering — what ``mesg params`` and ``mesg stability`` print.
+
+The dictionaries are JSON-ready (floats, strings, lists); the text forms are for a
+terminal.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mesg.blocks.controller import ControllerDesign
+from mesg.lti import DiskMargin, SisoMargins
+from mesg.params import GyroParams, derived
+from mesg.params.loading import _SCHEMA
+from mesg.stability import StabilityReport
+
+
+def _clean(value: float) -> float | None:
+    return None if value is None or (isinstance(value, float) and not math.isfinite(value)) \
+        else value
+
+
+def _margins(m: SisoMargins) -> dict:
+    return {"phase_margin_deg": _clean(m.phase_margin_deg),
+            "gain_margin_db": _clean(m.gain_margin_db),
+            "gain_crossings": [{"frequency_hz": c.frequency_hz, "phase_margin_deg": c.margin}
+                               for c in m.gain_crossings],
+            "phase_crossings": [{"frequency_hz": c.frequency_hz, "gain_margin_db": c.margin}
+                                for c in m.phase_crossings]}
+
+
+def _disk(d: DiskMargin) -> dict:
+    return {"alpha": d.alpha, "frequency_hz": d.frequency_hz,
+            "gain_margin_db": [_clean(d.gain_margin_db[0]), _clean(d.gain_margin_db[1])],
+            "phase_margin_deg": d.phase_margin_deg}
+
+
+def units() -> dict[str, dict[str, str]]:
+    """Units of every parameter-file key, by section."""
+    return {section: {key: rule.unit for key, rule in rules.items()}
+            for section, rules in _SCHEMA.items()}
+
+
+def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDesign) -> dict:
+    """Parameters, derived values and the controller, JSON-ready."""
+    d = derived(params)
+    c = design.controller
+    return {
+        "source": params.source,
+        "nominal_source": nominal.source,
+        "parameters": params.to_mapping(),
+        "nominal_parameters": nominal.to_mapping(),
+        "units": units(),
+        "derived": {
+            "H": d.H, "lambda": list(d.lam), "Kc": list(d.Kc), "nutation_hz": d.nutation_hz,
+            "negative_stiffness_hz": list(d.negative_stiffness_hz),
+            "precession_corner_hz": list(d.precession_corner_hz),
+            "scale_factor_mv_per_dps": list(d.scale_factor_mv_per_dps),
+            "range_dps": list(d.range_dps),
+        },
+        "controller": {
+            "num": [float(x) for x in c.num.real], "den": [float(x) for x in c.den.real],
+            "zeros_rad_s": [[z.real, z.imag] for z in c.zeros],
+            "poles_rad_s": [[p.real, p.imag] for p in c.poles],
+            "designed": design.designed,
+            "specs": nominal.to_mapping()["controller"],
+            "achieved": {
+                "crossover_hz": _clean(design.crossover_hz),
+                "lead_center_hz": _clean(design.lead_center_hz),
+                "stiffness_increase_pct": design.stiffness_increase_pct,
+                "reference_hz": design.reference_hz,
+                "stiffness_ratio_kn": design.stiffness_ratio,
+                "delay_s": design.delay_s,
+                "continuous": _margins(design.margins),
+                "with_delay": _margins(design.margins_with_delay),
+                "meets_specs": design.meets_specs,
+            },
+        },
+    }
+
+
+def _pair_text(values) -> str:
+    values = list(values) if isinstance(values, list | tuple) else [values]
+    if len(values) == 2 and values[0] == values[1]:
+        values = values[:1]
+    return ", ".join(f"{v:.6g}" for v in values)
+
+
+def format_params_text(summary: dict) -> str:
+    """Render :func:`params_summary` for a terminal."""
+    lines = [f"parameters: {summary['source']}"]
+    if summary["nominal_source"] != summary["source"]:
+        lines.append(f"nominal (designs Gc, Kc, D, O): {summary['nominal_source']}")
+    for section, body in summary["parameters"].items():
+        if section == "controller":
+            continue
+        lines.append(f"[{section}]")
+        for key, value in body.items():
+            unit = summary["units"][section].get(key, "")
+            lines.append(f"  {key:<24} {_pair_text(value):<28} {unit}")
+    dv = summary["derived"]
+    lines += ["derived",
+              f"  {'H':<24} {_pair_text(dv['H']):<28} N m s",
+              f"  {'lambda':<24} {_pair_text(dv['lambda']):<28} N m/rad",
+              f"  {'Kc':<24} {_pair_text(dv['Kc']):<28} V/rad",
+              f"  {'nutation':<24} {_pair_text(dv['nutation_hz']):<28} Hz",
+              f"  {'negative stiffness pole':<24} {_pair_text(dv['negative_stiffness_hz']):<28} Hz",
+              f"  {'precession corner':<24} {_pair_text(dv['precession_corner_hz']):<28} Hz",
+              f"  {'scale factor':<24} {_pair_text(dv['scale_factor_mv_per_dps']):<28} mV/(deg/s)",
+              f"  {'measuring range':<24} {_pair_text(dv['range_dps']):<28} deg/s (+-)"]
+    c = summary["controller"]
+    a = c["achieved"]
+    lines.append("controller Gc(s) " + ("(designed from the specs below)" if c["designed"]
+                                        else "(explicit num/den)"))
+    for key in ("num", "den"):
+        lines.append(f"  {key} [" + ", ".join(f"{x:.10g}" for x in c[key]) + "]")
+    if c["designed"]:
+        for key, value in c["specs"].items():
+            unit = summary["units"]["controller"].get(key, "")
+            lines.append(f"  spec {key:<24} {value:<12.6g} {unit}")
+    lines += [
+        "  achieved on the nominal decoupled axis:",
+        f"    crossover                {a['crossover_hz']:.6g} Hz",
+        f"    phase margin             {a['continuous']['phase_margin_deg']:.2f} deg continuous, "
+        f"{a['with_delay']['phase_margin_deg']:.2f} deg with {a['delay_s'] * 1e6:.2f} us "
+        "sampling delay",
+        f"    gain margin with delay   {_num(a['with_delay']['gain_margin_db'])} dB",
+        f"    stiffness increase       {a['stiffness_increase_pct']:.4g} % at "
+        f"{a['reference_hz']:.4g} Hz (loop stiffness {a['stiffness_ratio_kn']:.4g} Kn)",
+        f"    meets specs              {'yes' if a['meets_specs'] else 'NO'}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _num(value) -> str:
+    return "none" if value is None else f"{value:.3f}"
+
+
+def stability_summary(report: StabilityReport) -> dict:
+    """Poles, verdict and margins, JSON-ready."""
+    return {
+        "verdict": report.verdict,
+        "max_real_rad_s": report.max_real,
+        "poles": [{"re": p.value.real, "im": p.value.imag, "frequency_hz": p.frequency_hz,
+                   "damping": p.damping, "block": p.block, "hidden": p.hidden,
+                   "excited_by": list(p.excited_by), "exogenous": p.exogenous,
+                   "note": p.note} for p in report.poles],
+        "margins": {
+            "break_point": "controller output (DAC)",
+            "delay_s": report.delay_s,
+            "decoupled": report.decoupled,
+            "axes": [{"axis": a.axis, "continuous": _margins(a.continuous),
+                      "with_delay": _margins(a.with_delay)} for a in report.axes],
+            "disk": _disk(report.disk),
+            "disk_with_delay": _disk(report.disk_with_delay),
+        },
+    }
+
+
+def format_stability_text(summary: dict) -> str:
+    """Render :func:`stability_summary` for a terminal."""
+    lines = [f"verdict: {summary['verdict']} (largest real part of a loop pole "
+             f"{summary['max_real_rad_s']:.4g} rad/s)",
+             f"{'re (rad/s)':>14} {'im (rad/s)':>14} {'f (Hz)':>11} {'damping':>9}  block"
+             "       flags"]
+    for p in summary["poles"]:
+        flags = []
+        if p["exogenous"]:
+            flags.append("exogenous (case-angle integrator)")
+        elif p["hidden"]:
+            flags.append("hidden")
+        elif p["excited_by"] != ["rate", "excite"]:
+            flags.append("not excited by " + ", ".join(
+                g for g in ("rate", "excite") if g not in p["excited_by"]))
+        if p["note"]:
+            flags.append(p["note"])
+        lines.append(f"{p['re']:>14.6g} {p['im']:>14.6g} {p['frequency_hz']:>11.5g} "
+                     f"{p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
+    m = summary["margins"]
+    lines.append(f"margins, loop broken at the {m['break_point']}"
+                 f"{' (axes decoupled)' if m['decoupled'] else ''}:")
+    for a in m["axes"]:
+        c, d = a["continuous"], a["with_delay"]
+        lines.append(f"  axis {a['axis']} loop-at-a-time: PM {_num(c['phase_margin_deg'])} deg, "
+                     f"GM {_num(c['gain_margin_db'])} dB continuous; PM "
+                     f"{_num(d['phase_margin_deg'])} deg, GM {_num(d['gain_margin_db'])} dB with "
+                     f"{m['delay_s'] * 1e6:.2f} us delay")
+    for key, label in (("disk", "continuous"), ("disk_with_delay", "with delay")):
+        dm = m[key]
+        lines.append(f"  MIMO disk margin ({label}): alpha {dm['alpha']:.4g} at "
+                     f"{dm['frequency_hz']:.5g} Hz, gain {_num(dm['gain_margin_db'][0])}/"
+                     f"+{_num(dm['gain_margin_db'][1])} dB, phase +-{dm['phase_margin_deg']:.2f}"
+                     " deg")
+    return "\n".join(lines) + "\n"
