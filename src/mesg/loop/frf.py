@@ -4,9 +4,14 @@ At each frequency the loop is solved in closed form from the blocks (DESIGN §1)
 
     M theta = -Kv Vc + Kn theta + N Omega                   rotor + torquer
     Vc = Ka (D Gc (Ks theta - phi_e) + k Kc Ks theta)        controller, D, stiffness comp
-    =>  (M + P D Gc Ks + k P Kc Ks - Kn) theta = P D Gc phi_e + N Omega,   P = Kv Ka
-    pos = Ks theta,  drive = Vd = Ka D Gc (Ks theta - phi_e),  rate_out = O Vd
+    =>  L theta = P D Gc phi_e + N Omega,   P = Kv Ka
+        L = R + P D Gc Ks,  R = M + k P Kc Ks - Kn
+    pos = Ks theta,  drive = Vd = Ka D Gc e,  rate_out = O Vd
+    e = Ks theta - phi_e = Ks L^-1 (N Omega - R Ks^-1 phi_e)
 
+(the last form is the same error signal without the cancellation of Ks theta
+against phi_e inside the loop's bandwidth, where it would cost log10|loop gain|
+digits)
 a 2x2 complex solve per frequency (Cramer's rule) in one compiled, parallel pass with
 no temporaries; true parameters in M, N, Kv, Ka, Ks, Kn, nominal ones in Kc, D, O and
 the design of Gc. Nothing is approximated, so the result is exact to rounding: the
@@ -44,23 +49,31 @@ def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation
             d11, d12, d21, d22 = inner_decoupler(s, q)
         else:
             d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
-        # Loop matrix L = M + P D Gc Ks + k P Kc Ks - Kn.
-        l11 = m11 + px * (d11 * gc + kc[0]) * ksx - p[KN_X]
+        # R = M + k P Kc Ks - Kn, loop matrix L = R + P D Gc Ks.
+        r11 = m11 + px * kc[0] * ksx - p[KN_X]
+        r22 = m22 + py * kc[1] * ksy - p[KN_Y]
+        l11 = r11 + px * d11 * gc * ksx
         l12 = m12 + px * d12 * gc * ksy
         l21 = m21 + py * d21 * gc * ksx
-        l22 = m22 + py * (d22 * gc + kc[1]) * ksy - p[KN_Y]
+        l22 = r22 + py * d22 * gc * ksy
         inv_det = 1.0 / (l11 * l22 - l12 * l21)
         i11, i12, i21, i22 = l22 * inv_det, -l12 * inv_det, -l21 * inv_det, l11 * inv_det
-        # Right-hand side columns: rate_x, rate_y (N), excite_x, excite_y (P D Gc).
-        r1 = (n11, n12, px * d11 * gc, px * d12 * gc)
-        r2 = (n21, n22, py * d21 * gc, py * d22 * gc)
+        # Right-hand sides for theta, columns rate_x, rate_y (N), excite_x, excite_y
+        # (P D Gc). The error e = Ks theta - phi_e is solved for separately: for the
+        # excitation, Ks L^-1 P D Gc - I = -Ks L^-1 R Ks^-1 with R = L - P D Gc Ks,
+        # which avoids the cancellation of Ks theta against phi_e where the loop
+        # gain is large.
+        t1 = (n11, n12, px * d11 * gc, px * d12 * gc)
+        t2 = (n21, n22, py * d21 * gc, py * d22 * gc)
+        e1 = (n11, n12, -r11 / ksx, -m12 / ksy)
+        e2 = (n21, n22, -m21 / ksx, -r22 / ksy)
         if outer != 0:
             o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
         for col in range(4):
-            th_x = i11 * r1[col] + i12 * r2[col]
-            th_y = i21 * r1[col] + i22 * r2[col]
-            e_x = ksx * th_x - (1.0 if col == 2 else 0.0)
-            e_y = ksy * th_y - (1.0 if col == 3 else 0.0)
+            th_x = i11 * t1[col] + i12 * t2[col]
+            th_y = i21 * t1[col] + i22 * t2[col]
+            e_x = ksx * (i11 * e1[col] + i12 * e2[col])
+            e_y = ksy * (i21 * e1[col] + i22 * e2[col])
             v_x = kax * gc * (d11 * e_x + d12 * e_y)
             v_y = kay * gc * (d21 * e_x + d22 * e_y)
             out[index, 0, col] = ksx * th_x

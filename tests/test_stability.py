@@ -1,0 +1,149 @@
+"""Stability of the whole interconnection: verdicts, hidden modes, margins."""
+
+from dataclasses import replace
+
+import control
+import numpy as np
+import pytest
+
+import mesg
+from mesg.loop.statespace import return_ratio_statespace, to_control
+from mesg.stability import stability
+
+
+@pytest.fixture(scope="module")
+def table1():
+    return mesg.load_params()
+
+
+@pytest.fixture(scope="module")
+def design(table1):
+    return mesg.design_controller(table1)
+
+
+def _report(table1, design, *args, **kwargs):
+    return stability(mesg.Loop.build(table1, mesg.LoopOptions(*args, **kwargs),
+                                     design=design))
+
+
+@pytest.mark.parametrize("configuration", ["plain", "stiffness", "inner", "full"])
+@pytest.mark.parametrize("formulation", ["rigid-body", "paper"])
+def test_table1_stable_in_every_configuration_with_proper_compensation(
+        table1, design, configuration, formulation):
+    report = _report(table1, design, configuration, formulation)
+    assert report.verdict == "stable"
+    loop_poles = [p for p in report.poles if not p.exogenous]
+    assert max(p.value.real for p in loop_poles) < -10.0
+
+
+def test_plain_loop_stable_without_stiffness_compensation(table1, design):
+    report = _report(table1, design, "plain", stiffness_comp=0.0)
+    assert report.verdict == "stable"
+
+
+@pytest.mark.parametrize("gain_factor", [0.5, 1.0, 2.0, 4.0])
+def test_inner_loop_without_stiffness_compensation_is_unstable(table1, design, gain_factor):
+    # DESIGN §1: with D but no Kc the loop is unstable for lag-leads near the spec:
+    # the seed's "stiffness compensation is a precondition".
+    controller = replace(design.controller, gain=design.controller.gain * gain_factor)
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner", stiffness_comp=0.0),
+                           design=replace(design, controller=controller))
+    report = stability(loop)
+    assert report.verdict == "unstable"
+    # The input-output responses alone would not show it for every gain; the poles do.
+    assert report.max_real > 0
+
+
+def test_rigid_body_outer_decoupler_is_marginal_and_damping_makes_it_stable(table1, design):
+    exact = _report(table1, design, "full", "rigid-body", outer="rigid-body")
+    assert exact.verdict == "marginal"
+    outer = [p for p in exact.poles if p.block == "outer"]
+    assert len(outer) == 2
+    nutation_hz = table1.rotor.H / table1.rotor.Je[0] / (2 * np.pi)
+    for pole in outer:
+        assert pole.frequency_hz == pytest.approx(nutation_hz, rel=1e-9)
+        assert abs(pole.value.real) < 1e-9 * abs(pole.value)
+    damped = _report(table1, design, "full", "rigid-body", outer="rigid-body",
+                     outer_damping=0.01)
+    assert damped.verdict == "stable"
+    for pole in (p for p in damped.poles if p.block == "outer"):
+        assert pole.damping == pytest.approx(0.01, rel=1e-9)
+
+
+def test_inner_decoupler_keeps_rotor_modes_as_hidden_modes(table1, design):
+    rotor = table1.rotor
+    # Nutation and precession of the free rotor: roots of (Je s^2 + C s)^2 + (H s + lam)^2.
+    a = np.polynomial.Polynomial([0, rotor.C[0], rotor.Je[0]])
+    b = np.polynomial.Polynomial([rotor.lam[0], rotor.H])
+    free = (a**2 + b**2).roots()
+    paper = _report(table1, design, "inner", "paper")
+    rigid = _report(table1, design, "inner", "rigid-body")
+    for report in (paper, rigid):
+        values = np.array([p.value for p in report.poles])
+        for root in free:
+            assert np.min(np.abs(values - root)) < 1e-6 * abs(root)
+    nutation = [p for p in paper.poles if p.note == "rotor nutation"]
+    assert len(nutation) == 2
+    assert all(p.hidden for p in nutation)
+    assert nutation[0].damping == pytest.approx(0.0117, abs=5e-4)
+    assert nutation[0].frequency_hz == pytest.approx(398.86, abs=0.05)
+    # In the rigid-body formulation the rate input still reaches them; the excitation
+    # (the seed's verification path) does not.
+    for pole in (p for p in rigid.poles if p.note):
+        assert pole.excited_by == ("rate",)
+        assert not pole.hidden
+
+
+def test_plain_loop_has_no_cancelled_modes(table1, design):
+    report = _report(table1, design, "plain", stiffness_comp=0.0)
+    assert not any(p.hidden for p in report.poles)
+    assert not any(p.note for p in report.poles)
+
+
+def test_paper_formulation_case_angle_integrator_is_exogenous(table1, design):
+    report = _report(table1, design, "stiffness", "paper")
+    exogenous = [p for p in report.poles if p.exogenous]
+    assert len(exogenous) == 2
+    assert all(abs(p.value) < 1e-9 for p in exogenous)
+    assert report.verdict == "stable"
+
+
+def test_poles_agree_with_python_control(table1, design):
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full", "rigid-body"), design=design)
+    ours = np.sort_complex(np.array([p.value for p in stability(loop).poles]))
+    theirs = np.sort_complex(control.poles(to_control(mesg.loop_statespace(loop))))
+    assert np.max(np.abs(ours - theirs) / np.abs(theirs)) < 1e-8
+
+
+def test_decoupled_axis_margins_match_the_design(table1, design):
+    report = _report(table1, design, "inner")
+    assert report.decoupled
+    for axis in report.axes:
+        assert axis.continuous.phase_margin_deg == pytest.approx(
+            design.margins.phase_margin_deg, abs=1e-9)
+        assert axis.with_delay.phase_margin_deg == pytest.approx(
+            design.margins_with_delay.phase_margin_deg, abs=1e-9)
+    # A pure delay leaves |L| and so the crossover alone: PM drops by 360 f_c tau.
+    fc = report.axes[0].continuous.gain_crossings[-1].frequency_hz
+    assert report.axes[0].with_delay.phase_margin_deg == pytest.approx(
+        report.axes[0].continuous.phase_margin_deg - 360 * fc * report.delay_s, abs=1e-6)
+    assert report.axes[0].with_delay.phase_margin_deg >= 30.0
+
+
+def test_siso_margin_agrees_with_python_control(table1, design):
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner"), design=design)
+    L = to_control(return_ratio_statespace(loop))[0, 0]  # u_x -> -u_x, y loop open
+    # Loop-at-a-time on a decoupled loop is the SISO loop itself.
+    _, pm, _, _, _, _ = control.stability_margins(L, returnall=False)
+    assert pm == pytest.approx(stability(loop).axes[0].continuous.phase_margin_deg, abs=1e-4)
+
+
+def test_disk_margin_agrees_with_python_control(table1, design):
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("plain", stiffness_comp=0.0),
+                           design=design)
+    report = stability(loop)
+    L = to_control(return_ratio_statespace(loop))[:, :2]
+    omega = 2 * np.pi * np.geomspace(1e-2, 1e6, 4000)
+    dm, _, dpm = control.disk_margins(L, omega, skew=0.0)
+    assert report.disk.alpha == pytest.approx(dm, rel=1e-6)
+    assert report.disk.phase_margin_deg == pytest.approx(dpm, rel=1e-6)
