@@ -154,21 +154,28 @@ def _load(args) -> tuple:
 
 
 def _loop(args) -> Loop:
+    try:
+        options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
+                              args.outer_damping)
+    except ConfigurationError as exc:
+        raise _UsageError(f"mesg {args.command}: {exc}") from None
     plant, nominal = _load(args)
-    options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
-                          args.outer_damping)
     return Loop.build(plant, options, nominal=nominal)
 
 
 def _frequencies(args) -> np.ndarray:
     if args.freq_hz is not None:
         if args.f_max is not None:
-            raise ConfigurationError("--f-max: not allowed with --freq-hz")
+            raise _UsageError("mesg frf: --f-max: not allowed with --freq-hz")
+        if np.any(np.diff(args.freq_hz) <= 0):
+            raise _UsageError(f"mesg frf: --freq-hz {','.join(f'{f:g}' for f in args.freq_hz)}"
+                              ": frequencies must be strictly increasing")
         return args.freq_hz
     if args.f_max is None:
-        raise ConfigurationError("--f-min needs --f-max")
+        raise _UsageError("mesg frf: --f-min needs --f-max")
     if args.f_max <= args.f_min:
-        raise ConfigurationError(f"--f-max {args.f_max:g}: must exceed --f-min {args.f_min:g}")
+        raise _UsageError(f"mesg frf: --f-max {args.f_max:g}: must exceed --f-min "
+                          f"{args.f_min:g}")
     return np.geomspace(args.f_min, args.f_max, args.points)
 
 
@@ -198,6 +205,10 @@ def _run(args) -> None:
               else format_stability_text(summary), None)
 
 
+def _one_line(message: str) -> str:
+    return message.replace("\r", "\\r").replace("\n", "\\n")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mesg`` console script; returns the exit status."""
     def show_warning(message, category, filename, lineno, file=None, line=None):
@@ -213,7 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.write(f"{exc}\n")
             return 2
         except MesgError as exc:
-            sys.stderr.write(f"mesg: error: {exc}\n")
+            sys.stderr.write(f"mesg: error: {_one_line(str(exc))}\n")
             return 1
         except KeyboardInterrupt:
             sys.stderr.write("mesg: interrupted\n")

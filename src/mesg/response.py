@@ -49,6 +49,8 @@ class FrequencyResponse:
         if f.ndim != 1 or d.shape != (f.size, len(self.outputs), len(self.inputs)):
             raise ValueError(f"FrequencyResponse data has shape {d.shape}, expected "
                              f"{(f.size, len(self.outputs), len(self.inputs))}")
+        if np.any(np.diff(f) <= 0):
+            raise ValueError("FrequencyResponse frequency_hz must be strictly increasing")
         object.__setattr__(self, "frequency_hz", f)
         object.__setattr__(self, "data", d)
 

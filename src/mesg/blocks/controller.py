@@ -268,6 +268,10 @@ def design_controller(params: GyroParams) -> ControllerDesign:
         controller = Controller.from_polynomials(spec.num, spec.den)
         return _summarise(controller, params, False, math.nan, delay)
 
+    if kn <= 0.0:
+        raise DesignError("[electronics] Kn = 0: with no negative stiffness the "
+                          "[controller] stiffness_increase_pct specification has no meaning; "
+                          "give an explicit Gc as [controller] num and den")
     target = spec.stiffness_increase_pct / 100.0
     w_lz, beta, alpha = 2 * math.pi * spec.lag_zero_hz, spec.lag_ratio, spec.lead_ratio
 

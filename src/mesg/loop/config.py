@@ -144,6 +144,22 @@ class Loop:
         return replace(self, options=replace(self.options, **changes))
 
     @property
+    def net_stiffness(self) -> tuple[float, float]:
+        """k Kv Ka Kc Ks - Kn per axis: the torquer's net spring with compensation, N m/rad.
+
+        Written as k Kn_nom (Kv Ka Ks)/(Kv Ka Ks)_nom - Kn so that proper compensation
+        of a matched plant cancels to exactly 0 rather than to a rounding residue of
+        order eps Kn, which would swamp the rotor's own C s at low frequency.
+        """
+        true, nom = self.plant.electronics, self.nominal.electronics
+        out = []
+        for axis in range(2):
+            gain = true.Kv[axis] * true.Ka[axis] * true.Ks[axis]
+            gain_nom = nom.Kv[axis] * nom.Ka[axis] * nom.Ks[axis]
+            out.append(self.options.k * nom.Kn[axis] * (gain / gain_nom) - true.Kn[axis])
+        return tuple(out)
+
+    @property
     def stiffness_gain(self) -> tuple[float, float]:
         """k Kc per axis, Kc from the nominal set (V/V from pos to the amplifier input)."""
         e = self.nominal.electronics

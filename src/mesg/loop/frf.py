@@ -29,13 +29,13 @@ from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_d
 from mesg.blocks.rotor import mass_matrix, rate_matrix
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
-from mesg.params.model import KA_X, KA_Y, KN_X, KN_Y, KS_X, KS_Y, KV_X, KV_Y
+from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
 from mesg.response import FrequencyResponse
 
 
 @njit(cache=True, parallel=True)
 def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
-                        outer, outer_c, kc, out):  # pragma: no cover - compiled
+                        outer, outer_c, net, out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
     ksx, ksy = p[KS_X], p[KS_Y]
@@ -50,8 +50,8 @@ def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation
         else:
             d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
         # R = M + k P Kc Ks - Kn, loop matrix L = R + P D Gc Ks.
-        r11 = m11 + px * kc[0] * ksx - p[KN_X]
-        r22 = m22 + py * kc[1] * ksy - p[KN_Y]
+        r11 = m11 + net[0]
+        r22 = m22 + net[1]
         l11 = r11 + px * d11 * gc * ksx
         l12 = m12 + px * d12 * gc * ksy
         l21 = m21 + py * d21 * gc * ksx
@@ -89,7 +89,7 @@ def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation
 
 
 @njit(cache=True, parallel=True)
-def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, kc,
+def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
                          out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
@@ -102,8 +102,8 @@ def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, kc,
         else:
             d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
         # Plant seen from the controller output: theta = -(M + k P Kc Ks - Kn)^-1 P D u
-        l11 = m11 + px * kc[0] * p[KS_X] - p[KN_X]
-        l22 = m22 + py * kc[1] * p[KS_Y] - p[KN_Y]
+        l11 = m11 + net[0]
+        l22 = m22 + net[1]
         inv_det = 1.0 / (l11 * l22 - m12 * m21)
         i11, i12, i21, i22 = l22 * inv_det, -m12 * inv_det, -m21 * inv_det, l11 * inv_det
         # L = Gc Ks (.)^-1 P D
@@ -120,6 +120,8 @@ def _s_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
         raise ConfigurationError("frequencies must be a non-empty list of finite values "
                                  "> 0 Hz")
+    if np.any(np.diff(f) <= 0):
+        raise ConfigurationError("frequencies must be strictly increasing")
     return f, 2j * np.pi * f
 
 
@@ -136,7 +138,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     ----------
     loop : Loop
     frequency_hz : array_like, shape (n,)
-        Positive frequencies, Hz (any order).
+        Positive, strictly increasing frequencies, Hz.
 
     Returns
     -------
@@ -152,7 +154,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     _closed_loop_kernel(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                         *_controller_arrays(loop), opts.formulation.code,
                         opts.configuration.has_inner, outer, outer_c,
-                        np.array(loop.stiffness_gain), out)
+                        np.array(loop.net_stiffness), out)
     return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
         "configuration": opts.configuration.value, "model": opts.formulation.value,
         "stiffness_comp": opts.k, "outer": opts.outer.value if outer else None,
@@ -171,5 +173,5 @@ def loop_return_ratio(loop: Loop, s: np.ndarray) -> np.ndarray:
     out = np.empty((s.size, 2, 2), dtype=np.complex128)
     _return_ratio_kernel(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                          *_controller_arrays(loop), loop.options.configuration.has_inner,
-                         np.array(loop.stiffness_gain), out)
+                         np.array(loop.net_stiffness), out)
     return out

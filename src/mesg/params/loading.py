@@ -80,12 +80,13 @@ _POLY_KEYS = ("num", "den")
 
 
 def _nearest(word: str, choices: list[str]) -> str:
-    match = difflib.get_close_matches(word, choices, n=1, cutoff=0.5)
-    return f"; did you mean '{match[0]}'?" if match else ""
+    match = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    return f"; did you mean '{match[0]}'?" if match else "."
 
 
-def _line_of(text: str | None, section: str, key: str) -> str:
-    """' (line N)' where ``key`` is set inside ``[section]`` of ``text``, or ''."""
+def _line_of(text: str | None, section: str, key: str | None = None) -> str:
+    """' (line N)' where ``key`` is set inside ``[section]`` of ``text`` (or where the
+    section starts when ``key`` is None), or ''."""
     if text is None:
         return ""
     current = None
@@ -93,7 +94,12 @@ def _line_of(text: str | None, section: str, key: str) -> str:
         header = re.match(r"\s*\[\s*([A-Za-z0-9_]+)\s*\]", line)
         if header:
             current = header.group(1)
-        elif current == section and re.match(rf"\s*\"?{re.escape(key)}\"?\s*=", line):
+            if key is None and current == section:
+                return f" (line {number})"
+        elif key is None and re.match(rf"\s*{re.escape(section)}\s*=", line):
+            return f" (line {number})"
+        elif current == section and re.match(
+                rf"\s*[\"']?{re.escape(key or '')}[\"']?\s*=", line):
             return f" (line {number})"
     return ""
 
@@ -107,14 +113,29 @@ class _Context:
 
     def where(self, section: str, key: str | None = None) -> str:
         if key is None:
-            return f"{self.name}: [{section}]"
-        return f"{self.name}{_line_of(self.text, section, key)}: [{section}] {key}"
+            return f"{self.name}{_line_of(self.text, section)}: [{section}]"
+        return f"{self.name}{_line_of(self.text, section, key)}: [{section}] {_shown(key)}"
+
+
+def _shown(name: str) -> str:
+    """A key or section name as printed: quoted when it holds odd characters, so that
+    a message stays on one line."""
+    return name if re.fullmatch(r"[A-Za-z0-9_]+", name) else repr(name)
+
+
+def _huge(value: int) -> str:
+    digits = str(abs(value))
+    return digits if len(digits) < 20 else f"{digits[0]}.{digits[1:4]}e+{len(digits) - 1}"
 
 
 def _number(value: Any, where: str, rule: _Rule) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(f"{where} = {value!r}: expected {rule.describe()}")
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:
+        raise ParameterError(f"{where} = {_huge(value)}: too large for a float; expected "
+                             f"{rule.describe()}") from None
     if not math.isfinite(number):
         raise ParameterError(f"{where} = {value!r}: must be finite; expected {rule.describe()}")
     too_small = number <= rule.minimum if rule.strict else number < rule.minimum
@@ -142,8 +163,15 @@ def _polynomial(value: Any, where: str) -> tuple[float, ...]:
                              "(coefficients in s, highest power first)")
     coefficients = []
     for index, item in enumerate(value):
-        if isinstance(item, bool) or not isinstance(item, int | float) or not math.isfinite(item):
-            raise ParameterError(f"{where}[{index}] = {item!r}: expected a finite number")
+        bad = isinstance(item, bool) or not isinstance(item, int | float)
+        try:
+            bad = bad or not math.isfinite(float(item))
+        except OverflowError:
+            bad = True
+        if bad:
+            shown = _huge(item) if isinstance(item, int) and not isinstance(item, bool) \
+                else repr(item)
+            raise ParameterError(f"{where}[{index}] = {shown}: expected a finite number")
         coefficients.append(float(item))
     if coefficients[0] == 0.0:
         raise ParameterError(f"{where} = {value!r}: the leading coefficient must be non-zero")
@@ -154,11 +182,12 @@ def _check_structure(data: Mapping[str, Any], ctx: _Context) -> None:
     for section, body in data.items():
         if section not in _SCHEMA:
             raise ParameterError(
-                f"{ctx.name}: unknown section [{section}]{_nearest(section, list(_SCHEMA))} "
+                f"{ctx.name}{_line_of(ctx.text, section)}: unknown section "
+                f"[{_shown(section)}]{_nearest(section, list(_SCHEMA))} "
                 f"Allowed: {', '.join('[' + s + ']' for s in _SCHEMA)}")
         if not isinstance(body, Mapping):
-            raise ParameterError(f"{ctx.name}: '{section}' must be a table [{section}], "
-                                 f"got {body!r}")
+            raise ParameterError(f"{ctx.name}{_line_of(ctx.text, section)}: '{section}' must "
+                                 f"be a table [{section}], got {body!r}")
         allowed = list(_SCHEMA[section]) + (list(_POLY_KEYS) if section == "controller" else [])
         for key in body:
             if key not in allowed:
