@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 import sys
+import time
 import warnings
 from collections.abc import Sequence
 
@@ -24,6 +25,8 @@ from mesg.errors import ConfigurationError, MesgError
 from mesg.io import frf_to_csv, frf_to_json, write_atomic
 from mesg.loop import Configuration, Loop, LoopOptions, closed_loop_frf
 from mesg.params import load_params
+from mesg.report import write_report
+from mesg.reproduction import reproduce
 from mesg.stability import stability
 from mesg.summary import (
     format_params_text,
@@ -125,6 +128,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mesg {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
+    p = sub.add_parser("reproduce", help="rebuild the seed paper's analysis: figures, claims, "
+                       "report")
+    p.add_argument("--params", metavar="FILE",
+                   help="TOML parameter file applied over the embedded seed Table 1")
+    p.add_argument("--out", metavar="DIR", default="mesg-report",
+                   help="output folder (default ./mesg-report)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
     p = sub.add_parser("params", help="parameters, derived values and the controller")
     _add_params(p)
     p.add_argument("--format", choices=["text", "json"], default="text")
@@ -186,8 +197,24 @@ def _emit(text: str, out: str | None) -> None:
         write_atomic(out, text)
 
 
+def _reproduce(args) -> None:
+    def say(line: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(f"mesg: {line}\n")
+
+    start = time.perf_counter()
+    params = load_params(args.params)
+    say(f"reproducing the seed's analysis on {params.source}")
+    rep = reproduce(params)
+    say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
+    write_report(rep, args.out, say)
+    say(f"done in {time.perf_counter() - start:.1f} s")
+
+
 def _run(args) -> None:
-    if args.command == "params":
+    if args.command == "reproduce":
+        _reproduce(args)
+    elif args.command == "params":
         plant, nominal = _load(args)
         loop = Loop.build(plant, nominal=nominal)
         summary = params_summary(plant, nominal, loop.design)

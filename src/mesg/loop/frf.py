@@ -33,7 +33,6 @@ from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
 from mesg.response import FrequencyResponse
 
 
-@njit(cache=True, parallel=True)
 def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
                         outer, outer_c, net, out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
@@ -88,7 +87,6 @@ def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation
                 out[index, 5, col] = v_y
 
 
-@njit(cache=True, parallel=True)
 def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
                          out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
@@ -113,6 +111,19 @@ def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net
         out[index, 0, 1] = gc * p[KS_X] * a12
         out[index, 1, 0] = gc * p[KS_Y] * a21
         out[index, 1, 1] = gc * p[KS_Y] * a22
+
+
+# Each kernel is compiled twice: a parallel launch costs milliseconds, which dominates
+# the many short calls of margin searches and mismatch studies.
+PARALLEL_MIN_POINTS = 4096
+_CLOSED_LOOP = (njit(cache=True)(_closed_loop_kernel),
+                njit(cache=True, parallel=True)(_closed_loop_kernel))
+_RETURN_RATIO = (njit(cache=True)(_return_ratio_kernel),
+                 njit(cache=True, parallel=True)(_return_ratio_kernel))
+
+
+def _kernel(pair, n: int):
+    return pair[n >= PARALLEL_MIN_POINTS]
 
 
 def _s_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -151,7 +162,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     outer = opts.outer.code if opts.configuration.has_outer else 0
     outer_c = damping_coefficient(loop.nominal, opts.outer_damping)
     out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
-    _closed_loop_kernel(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+    _kernel(_CLOSED_LOOP, f.size)(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                         *_controller_arrays(loop), opts.formulation.code,
                         opts.configuration.has_inner, outer, outer_c,
                         np.array(loop.net_stiffness), out)
@@ -171,7 +182,7 @@ def loop_return_ratio(loop: Loop, s: np.ndarray) -> np.ndarray:
     """
     s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.complex128)
     out = np.empty((s.size, 2, 2), dtype=np.complex128)
-    _return_ratio_kernel(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+    _kernel(_RETURN_RATIO, s.size)(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                          *_controller_arrays(loop), loop.options.configuration.has_inner,
                          np.array(loop.net_stiffness), out)
     return out

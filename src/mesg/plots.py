@@ -1,0 +1,218 @@
+"""Figures of the reproduction, one function per seed figure.
+
+Each function takes a :class:`~mesg.reproduction.Reproduction` and returns a
+``matplotlib.figure.Figure`` built without pyplot (no global figure state), laid out
+with ``tight_layout`` (constrained layout and minor log grids double the rendering
+time of a report), titled
+with the seed figure it corresponds to, axes labelled with units, a legend, and a log
+frequency axis where the seed uses one. :data:`FIGURES` lists them in report order.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from mesg.reproduction import (
+    SEED_POSITION_ATTENUATION_DB,
+    STIFFNESS_RATIOS,
+    Reproduction,
+    rate_coupling_db,
+    suspension_stiffness,
+)
+from mesg.response import db
+
+_FLOOR_DB = -400.0  # exact zeros are drawn here rather than at -inf
+
+
+def _figure(title: str, panels: int = 1, height: float = 4.2) -> tuple[Figure, list]:
+    figure = Figure(figsize=(6.4 * min(panels, 2) if panels > 1 else 7.0, height))
+    axes = figure.subplots(1, panels, squeeze=False)[0].tolist()
+    figure.suptitle(title, fontsize=11)
+    return figure, axes
+
+
+def _finish(figure: Figure) -> Figure:
+    figure.tight_layout()
+    return figure
+
+
+def _clip(values: np.ndarray) -> np.ndarray:
+    return np.maximum(values, _FLOOR_DB)
+
+
+def fig4_rate_coupling(rep: Reproduction) -> Figure:
+    """Seed Fig. 4: cross-axis rate coupling without decoupling, inner, inner + outer."""
+    figure, (left, right) = _figure("Seed Fig. 4 — cross-axis rate coupling "
+                                    "|rate_x→rate_out_x| / |rate_x→rate_out_y|", 2)
+    for ax, model in ((left, "paper"), (right, "rigid-body")):
+        f = rep.responses[f"stiffness/{model}"].frequency_hz
+        curves = [("no decoupling (Kc only)", f"stiffness/{model}", "-"),
+                  ("inner D(s)", f"inner/{model}", "--"),
+                  ("inner + seed O(s) (Eq. 9)", f"full/{model}/outer=paper", "-.")]
+        if model == "rigid-body":
+            curves.append(("inner + rigid-body O(s)", "full/rigid-body/outer=rigid-body", ":"))
+        for label, key, style in curves:
+            ax.semilogx(f, _clip(rate_coupling_db(rep.responses[key])), style, label=label)
+        ax.plot([1.0, 1.0], [-56.2, -102.0], "kv", ms=6, label="seed abstract (1 Hz)")
+        ax.plot([1.0, 1.0], [-90.24, -146.0], "k^", ms=6, label="seed conclusion (1 Hz)")
+        ax.set_title(f"{model} formulation", fontsize=10)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("coupling (dB)")
+        ax.set_ylim(-400, 20)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize=7, loc="center right")
+    return _finish(figure)
+
+
+def fig6_position_coupling(rep: Reproduction) -> Figure:
+    """Seed Fig. 6: position coupling excite_x → pos_y without (I1) and with (I2) D."""
+    figure, (ax,) = _figure("Seed Fig. 6 — position coupling excite_x → pos_y")
+    i1, i2 = rep.responses["stiffness/paper"], rep.responses["inner/paper"]
+    ax.semilogx(i1.frequency_hz, db(i1.path("excite_x", "pos_y")), label="I1: without D(s)")
+    ax.semilogx(i2.frequency_hz, _clip(db(i2.path("excite_x", "pos_y"))), "--",
+                label="I2: with D(s) (floating-point floor, Eq. 12)")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|pos_y / excite_x| (dB, V/V)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _finish(figure)
+
+
+def fig8_outer_coupling(rep: Reproduction) -> Figure:
+    """Seed Fig. 8: excitation to the drive (O1) and to the rate output (O2)."""
+    figure, (ax,) = _figure("Seed Fig. 8 — outer decoupler on the excitation path")
+    inner, full = rep.responses["inner/paper"], rep.responses["full/paper/outer=paper"]
+    f = inner.frequency_hz
+    ax.semilogx(f, db(inner.path("excite_x", "drive_y")), label="O1: excite_x → drive_y (no O)")
+    ax.semilogx(f, db(full.path("excite_x", "rate_out_y")), "--",
+                label="O2: excite_x → rate_out_y (seed O)")
+    ax.semilogx(f, db(inner.path("excite_x", "drive_x")), ":", label="excite_x → drive_x (no O)")
+    ax.semilogx(f, _clip(db(full.path("excite_x", "rate_out_x"))), "-.",
+                label="excite_x → rate_out_x (seed O): removed")
+    ax.set_ylim(-120, 60)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|output / excite_x| (dB, V/V)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _finish(figure)
+
+
+def fig10_closed_loop(rep: Reproduction) -> Figure:
+    """Seed Fig. 10: closed loop excite_x → pos_x for under/proper/over compensation."""
+    figure, (ax,) = _figure("Seed Fig. 10 — closed loop excite_x → pos_x (Kc only)")
+    for name, k in STIFFNESS_RATIOS.items():
+        frf = rep.responses[name]
+        ax.semilogx(frf.frequency_hz, db(frf.path("excite_x", "pos_x")),
+                    label=f"{name}: k = {k:g}")
+    ax.axvspan(10, 100, color="0.9", label="10–100 Hz")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|pos_x / excite_x| (dB, V/V)")
+    ax.set_ylim(-40, 6)
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _finish(figure)
+
+
+def fig11_stiffness(rep: Reproduction) -> Figure:
+    """Seed Fig. 11: suspension stiffness with and without compensation."""
+    figure, (ax,) = _figure("Seed Fig. 11 — suspension stiffness |Ks Ka Kv Gc − (1 − k) Kn|")
+    f = rep.responses["C1"].frequency_hz
+    for name, k in STIFFNESS_RATIOS.items():
+        ax.loglog(f, suspension_stiffness(rep.design, rep.params, k, f), label=f"{name}: k = {k:g}")
+    ref = rep.design.reference_hz
+    ax.axvline(ref, color="k", lw=0.8, ls=":",
+               label=f"+{rep.design.stiffness_increase_pct:.1f} % at {ref:.3g} Hz")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("stiffness (N m/rad)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _finish(figure)
+
+
+def scale_factor(rep: Reproduction) -> Figure:
+    """Scale factor |rate_x → drive_y| in both formulations (the paper form's λ/s)."""
+    figure, (ax,) = _figure("Scale factor (seed §2.1): |rate_x → drive_y|, Kc only")
+    to_dps = math.pi / 180 * 1e3
+    for model, style in (("paper", "-"), ("rigid-body", "--")):
+        frf = rep.responses[f"stiffness/{model}"]
+        ax.loglog(frf.frequency_hz, np.abs(frf.path("rate_x", "drive_y")) * to_dps, style,
+                  label=f"{model} formulation")
+    e = rep.params.electronics
+    ax.axhline(rep.params.rotor.H / e.Kv[0] * to_dps, color="k", lw=0.8, ls=":",
+               label="H/Kv")
+    ax.axhline(16.05, color="r", lw=0.8, ls=":", label="seed 16.05")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("scale factor (mV/(°/s))")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _finish(figure)
+
+
+def pole_map(rep: Reproduction) -> Figure:
+    """Closed-loop poles of each configuration, hidden and cancelled modes marked."""
+    figure = Figure(figsize=(12.0, 6.4))
+    figure.suptitle("Closed-loop poles of the whole interconnection (proper compensation; "
+                    "plain: none)", fontsize=11)
+    axes = figure.subplots(2, 4, sharey=True)
+    for row, model in enumerate(("rigid-body", "paper")):
+        for col, configuration in enumerate(("plain", "stiffness", "inner", "full")):
+            ax = axes[row][col]
+            key = f"{configuration}/{model}" + ("/outer=paper" if configuration == "full" else "")
+            poles = rep.stability[key].poles
+            kinds = (("loop mode", lambda p: not (p.hidden or p.note or p.exogenous), "x", "k"),
+                     ("hidden", lambda p: p.hidden, "o", "tab:blue"),
+                     ("rotor mode kept by a cancellation", lambda p: bool(p.note) and not
+                      p.hidden, "D", "tab:orange"),
+                     ("exogenous (case angle)", lambda p: p.exogenous, "s", "tab:green"))
+            for label, keep, marker, color in kinds:
+                chosen = [p for p in poles if keep(p)]
+                if chosen:
+                    ax.plot([p.value.real for p in chosen],
+                            [p.value.imag / (2 * np.pi) for p in chosen], marker,
+                            color=color, mfc="none", ms=7, ls="none", label=label)
+            ax.set_xscale("symlog", linthresh=10.0)
+            ax.set_title(f"{configuration}, {model}: {rep.stability[key].verdict}", fontsize=9)
+            ax.grid(True, alpha=0.3)
+            if row == 1:
+                ax.set_xlabel("Re (rad/s)")
+            if col == 0:
+                ax.set_ylabel("Im / 2π (Hz)")
+            ax.legend(fontsize=6, loc="lower left")
+    return _finish(figure)
+
+
+def mismatch(rep: Reproduction) -> Figure:
+    """Position-coupling attenuation at 1 Hz vs error of each nominal parameter."""
+    figure, (ax,) = _figure("Seed Figs. 6, 12 — position-coupling attenuation at 1 Hz vs "
+                            "nominal error", height=4.6)
+    for result in rep.mismatch:
+        line, = ax.semilogx(100 * result.relative_error, result.attenuation_db,
+                            label=result.parameter)
+        for label, error in result.at_seed.items():
+            if error is not None:
+                ax.plot(100 * error, SEED_POSITION_ATTENUATION_DB[label], "o",
+                        color=line.get_color(), mfc="none")
+    for label, value in SEED_POSITION_ATTENUATION_DB.items():
+        ax.axhline(value, color="k", lw=0.8, ls="--" if label == "simulated" else ":",
+                   label=f"seed {label} {value} dB")
+    ax.set_xlabel("nominal over-estimate (%)")
+    ax.set_ylabel("attenuation (dB)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    return _finish(figure)
+
+
+FIGURES: tuple[tuple[str, Callable[[Reproduction], Figure]], ...] = (
+    ("fig4_rate_coupling", fig4_rate_coupling),
+    ("fig6_position_coupling", fig6_position_coupling),
+    ("fig8_outer_coupling", fig8_outer_coupling),
+    ("fig10_closed_loop", fig10_closed_loop),
+    ("fig11_stiffness", fig11_stiffness),
+    ("scale_factor", scale_factor),
+    ("pole_map", pole_map),
+    ("mismatch", mismatch),
+)

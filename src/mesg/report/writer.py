@@ -1,0 +1,176 @@
+"""Write the reproduction folder."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+from mesg import __version__
+from mesg.errors import OutputError
+from mesg.io import write_atomic
+from mesg.plots import FIGURES
+from mesg.report.readings import DEFAULTS_TEXT, INCONSISTENCIES, TITLES, readings
+from mesg.reproduction import Reproduction
+from mesg.summary import params_summary
+
+FILES = ("summary.json", "report.md", "report.html")
+
+
+def _number(value: float | None) -> float | None:
+    if value is None or not math.isfinite(value):
+        return None
+    return value
+
+
+def summary_document(rep: Reproduction) -> dict:
+    """The content of ``summary.json``."""
+    return {
+        "claims": [{"id": c.id, "description": c.description,
+                    "seed_value": _number(c.seed_value), "value": _number(c.value),
+                    "unit": c.unit, "where": c.where, "model": c.model, "note": c.note}
+                   for c in rep.claims],
+        "parameters": rep.params.to_mapping(),
+        "controller": params_summary(rep.params, rep.params, rep.design)["controller"],
+        "mismatch": [{"parameter": m.parameter, "at_seed_relative_error": m.at_seed}
+                     for m in rep.mismatch],
+        "version": __version__,
+    }
+
+
+def _fmt(value: float | None) -> str:
+    if value is None:
+        return "—"
+    if value == 0:
+        return "0"
+    if abs(value) >= 1e4 or abs(value) < 1e-2:
+        return f"{value:.4g}"
+    return f"{value:.4g}" if abs(value) < 100 else f"{value:.1f}"
+
+
+def claims_markdown_table(rep: Reproduction) -> str:
+    """The claims as a Markdown table (also used in the README)."""
+    rows = ["| id | seed | mesg | unit | model | where | note |",
+            "| --- | ---: | ---: | --- | --- | --- | --- |"]
+    for c in rep.claims:
+        rows.append(f"| `{c.id}` | {_fmt(c.seed_value)} | {_fmt(c.value)} | {c.unit} | "
+                    f"{c.model} | {c.where} | {c.note} |")
+    return "\n".join(rows) + "\n"
+
+
+def _markdown(rep: Reproduction, paragraphs: dict[str, str]) -> str:
+    summary = params_summary(rep.params, rep.params, rep.design)
+    c = summary["controller"]
+    out = [f"# mesg reproduction of Sun et al., Sensors 2016, 16, 1747 (mesg {__version__})",
+           "", f"Parameters: {rep.params.source}.", "", "## Claims", "",
+           claims_markdown_table(rep), "## Figures", ""]
+    for name, _ in FIGURES:
+        out += [f"### {TITLES[name]}", "", f"![{TITLES[name]}]({name}.png)", "",
+                paragraphs[name], ""]
+    out += ["## Parameters", "", "```json", json.dumps(rep.params.to_mapping(), indent=1),
+            "```", "", "## Controller", "",
+            "Gc(s) = (" + ", ".join(f"{x:.10g}" for x in c["num"]) + ") / ("
+            + ", ".join(f"{x:.10g}" for x in c["den"]) + ") (coefficients in s, highest "
+            "power first).", "",
+            f"Crossover {c['achieved']['crossover_hz']:.5g} Hz, phase margin "
+            f"{c['achieved']['continuous']['phase_margin_deg']:.2f}° continuous and "
+            f"{c['achieved']['with_delay']['phase_margin_deg']:.2f}° with the "
+            f"{1e6 * c['achieved']['delay_s']:.1f} µs sampling delay; stiffness increase "
+            f"{c['achieved']['stiffness_increase_pct']:.2f} % at "
+            f"{c['achieved']['reference_hz']:.4g} Hz.", "",
+            "## Defaults the seed leaves out", ""]
+    out += [f"* **{name}.** {text}" for name, text in DEFAULTS_TEXT]
+    out += ["", "## The seed's own inconsistencies", ""]
+    out += [f"* {text}" for text in INCONSISTENCIES]
+    return "\n".join(out) + "\n"
+
+
+_STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
+          "line-height:1.45}table{border-collapse:collapse;font-size:.85em}"
+          "td,th{border:1px solid #ccc;padding:.25em .5em;vertical-align:top}"
+          "td.n{text-align:right;white-space:nowrap}img{max-width:100%}"
+          "code,pre{background:#f4f4f4}")
+
+
+def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes]) -> str:
+    e = html.escape
+    summary = params_summary(rep.params, rep.params, rep.design)
+    rows = "".join(
+        f"<tr><td><code>{e(c.id)}</code></td><td class=n>{e(_fmt(c.seed_value))}</td>"
+        f"<td class=n>{e(_fmt(c.value))}</td><td>{e(c.unit)}</td><td>{e(c.model)}</td>"
+        f"<td>{e(c.where)}</td><td>{e(c.note)}</td></tr>" for c in rep.claims)
+    figures = "".join(
+        f"<h3>{e(TITLES[name])}</h3><img alt='{e(TITLES[name])}' "
+        f"src='data:image/png;base64,{base64.b64encode(pngs[name]).decode()}'>"
+        f"<p>{e(paragraphs[name])}</p>" for name, _ in FIGURES)
+    defaults = "".join(f"<li><b>{e(n)}.</b> {e(t)}</li>" for n, t in DEFAULTS_TEXT)
+    seed = "".join(f"<li>{e(t)}</li>" for t in INCONSISTENCIES)
+    return (
+        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
+        f"<title>mesg reproduction</title><style>{_STYLE}</style></head><body>"
+        f"<h1>mesg reproduction of Sun et al., Sensors 2016, 16, 1747</h1>"
+        f"<p>mesg {e(__version__)}; parameters: {e(rep.params.source)}.</p>"
+        "<h2>Claims</h2><table><tr><th>id</th><th>seed</th><th>mesg</th><th>unit</th>"
+        f"<th>model</th><th>where</th><th>note</th></tr>{rows}</table>"
+        f"<h2>Figures</h2>{figures}"
+        f"<h2>Parameters and controller</h2><pre>{e(json.dumps(summary['parameters'], indent=1))}"
+        f"</pre><pre>{e(json.dumps(summary['controller'], indent=1))}</pre>"
+        f"<h2>Defaults the seed leaves out</h2><ul>{defaults}</ul>"
+        f"<h2>The seed's own inconsistencies</h2><ul>{seed}</ul></body></html>\n")
+
+
+def write_report(rep: Reproduction, out_dir: str | Path,
+                 progress: Callable[[str], None] | None = None) -> list[Path]:
+    """Write figures (PNG and SVG), ``summary.json``, ``report.md`` and ``report.html``.
+
+    Parameters
+    ----------
+    rep : Reproduction
+    out_dir : path
+        Created if missing (its parent must exist).
+    progress : callable, optional
+        Called with a short line as each file is written.
+
+    Returns
+    -------
+    list of Path
+        Every file written.
+    """
+    out = Path(out_dir)
+    if not out.parent.is_dir():
+        raise OutputError(f"{out}: cannot create the report folder, '{out.parent}' does not "
+                          "exist")
+    try:
+        out.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot create the report folder ({exc.strerror})") from None
+    if not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    say = progress or (lambda line: None)
+    written: list[Path] = []
+    pngs: dict[str, bytes] = {}
+    for name, draw in FIGURES:
+        figure = draw(rep)
+        for fmt in ("png", "svg"):
+            buffer = io.BytesIO()
+            figure.savefig(buffer, format=fmt, dpi=110, metadata=_metadata(fmt))
+            written.append(write_atomic(out / f"{name}.{fmt}", buffer.getvalue()))
+            if fmt == "png":
+                pngs[name] = buffer.getvalue()
+        say(f"figure {name}")
+    paragraphs = readings(rep)
+    written.append(write_atomic(out / "summary.json",
+                                json.dumps(summary_document(rep), indent=1) + "\n"))
+    written.append(write_atomic(out / "report.md", _markdown(rep, paragraphs)))
+    written.append(write_atomic(out / "report.html", _html(rep, paragraphs, pngs)))
+    say(f"summary.json, report.md, report.html in {out}")
+    return written
+
+
+def _metadata(fmt: str) -> dict:
+    # No dates or versions in the files, so reruns give identical bytes.
+    return {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}

@@ -1,0 +1,356 @@
+"""The seed paper's analysis, rebuilt: every number it states beside ours.
+
+:func:`reproduce` runs the analyses behind the seed's figures and claims on one
+parameter set (Table 1 by default) and returns a :class:`Reproduction`: the claims
+(seed value, ours, where in the seed, which rotor model, why they differ), the
+frequency responses behind each figure, the stability of every configuration and the
+mismatch study. Rendering (figures, report files) lives in :mod:`mesg.plots` and
+:mod:`mesg.report`; this module only computes.
+
+Choices the seed leaves open, made here and stated in the claims' notes:
+
+* "No decoupling" in the seed's Fig. 4 has accurate stiffness compensation (its
+  §2.3): our ``stiffness`` configuration. The coupling is the cross-axis-to-sensing
+  ratio of the rate output, |rate_x -> rate_out_x| / |rate_x -> rate_out_y|.
+* Fig. 10's C1/C2/C3 are k = 0, 1, 2 in the ``stiffness`` configuration: C1 is the
+  uncompensated loop against which DESIGN §2 defines the 30.3 % stiffness increase, C3
+  is over-compensated by the same amount.
+* The mismatch study keeps Gc designed on the true set and mismatches one nominal
+  parameter at a time in Kc and D (the parameters of the decouplers), so that it shows
+  what the decoupler's knowledge of the plant alone does.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from mesg.blocks.controller import ControllerDesign, design_controller
+from mesg.errors import MesgWarning
+from mesg.loop import Loop, LoopOptions, closed_loop_frf
+from mesg.params import GyroParams, derived, params_from_mapping
+from mesg.response import FrequencyResponse, db
+from mesg.stability import StabilityReport, stability
+
+FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 1200)
+MISMATCH_PARAMETERS = ("Je", "C", "H", "lambda", "Kn", "Ks")
+MISMATCH_RANGE = (1e-6, 10.0)  # relative over-estimate searched, +0.0001 % to +1000 %
+SEED_POSITION_ATTENUATION_DB = {"simulated": 16.85, "measured": 14.36}
+STIFFNESS_RATIOS = {"C1": 0.0, "C2": 1.0, "C3": 2.0}
+MODELS = ("paper", "rigid-body")
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One number of the seed beside ours.
+
+    Attributes
+    ----------
+    id : str
+    description : str
+    seed_value : float or None
+        What the seed states (None where it states no number).
+    value : float
+        What mesg computes.
+    unit : str
+    where : str
+        Section, table, figure or equation of the seed.
+    model : str
+        "paper", "rigid-body" or "both" (formulation-independent).
+    note : str
+        Why the two differ where they do, in one line.
+    """
+
+    id: str
+    description: str
+    seed_value: float | None
+    value: float
+    unit: str
+    where: str
+    model: str
+    note: str
+
+
+@dataclass(frozen=True)
+class MismatchResult:
+    """Position-coupling attenuation at 1 Hz against one nominal parameter's error.
+
+    Attributes
+    ----------
+    parameter : str
+    relative_error : ndarray
+        Over-estimates searched (nominal = true (1 + e)).
+    attenuation_db : ndarray
+        Attenuation at 1 Hz for each.
+    at_seed : dict
+        {"simulated": e or None, "measured": e or None}: the error giving the seed's
+        16.85 dB and 14.36 dB, None when no error in the range reaches it.
+    """
+
+    parameter: str
+    relative_error: np.ndarray
+    attenuation_db: np.ndarray
+    at_seed: dict[str, float | None]
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """Everything :func:`reproduce` computed."""
+
+    params: GyroParams
+    design: ControllerDesign
+    claims: tuple[Claim, ...]
+    responses: dict[str, FrequencyResponse]
+    stability: dict[str, StabilityReport]
+    mismatch: tuple[MismatchResult, ...]
+
+    def claim(self, claim_id: str) -> Claim:
+        """The claim with id ``claim_id``."""
+        for claim in self.claims:
+            if claim.id == claim_id:
+                return claim
+        raise KeyError(claim_id)
+
+
+def rate_coupling_db(frf: FrequencyResponse) -> np.ndarray:
+    """Cross-axis-to-sensing ratio of the rate output for a rate about x, dB."""
+    return db(frf.path("rate_x", "rate_out_x") / frf.path("rate_x", "rate_out_y"))
+
+
+def position_attenuation_db(without_d: FrequencyResponse, with_d: FrequencyResponse
+                            ) -> np.ndarray:
+    """How much D reduces the excite_x -> pos_y coupling, dB (seed Figs. 6, 12)."""
+    return db(without_d.path("excite_x", "pos_y") / with_d.path("excite_x", "pos_y"))
+
+
+def suspension_stiffness(design: ControllerDesign, params: GyroParams, k: float,
+                         frequency_hz: np.ndarray) -> np.ndarray:
+    """|Ks Ka Kv Gc(jw) - (1 - k) Kn| per axis x, N m/rad (DESIGN §2, seed Fig. 11)."""
+    e = params.electronics
+    gc = design.controller(2j * np.pi * np.asarray(frequency_hz))
+    return np.abs(e.Ks[0] * e.Ka[0] * e.Kv[0] * gc - (1.0 - k) * e.Kn[0])
+
+
+def _key(configuration: str, model: str, outer: str = "paper", k: float | None = None) -> str:
+    key = f"{configuration}/{model}"
+    if configuration == "full":
+        key += f"/outer={outer}"
+    if k is not None:
+        key += f"/k={k:g}"
+    return key
+
+
+def _at(frf: FrequencyResponse, f_hz: float, values: np.ndarray) -> float:
+    return float(np.interp(math.log(f_hz), np.log(frf.frequency_hz), values))
+
+
+def _value_at(loop: Loop, f_hz: float, metric: Callable[[FrequencyResponse], np.ndarray]
+              ) -> float:
+    return float(metric(closed_loop_frf(loop, np.array([f_hz])))[0])
+
+
+def _mismatched(params: GyroParams, parameter: str, relative_error: float) -> GyroParams:
+    mapping = params.to_mapping()
+    section = "rotor" if parameter in ("Je", "C", "H", "lambda") else "electronics"
+    value = mapping[section][parameter]
+    scale = 1.0 + relative_error
+    mapping[section][parameter] = [v * scale for v in value] if isinstance(value, list) \
+        else value * scale
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MesgWarning)  # a grossly wrong Je is odd but wanted
+        return params_from_mapping({}, base=mapping, source=f"{parameter} x {scale:g}")
+
+
+def mismatch_attenuation(params: GyroParams, design: ControllerDesign, parameter: str,
+                         relative_error: float, f_hz: float = 1.0) -> float:
+    """Position-coupling attenuation at ``f_hz`` when the nominal ``parameter`` is
+    over-estimated by ``relative_error`` (Gc kept from ``design``), dB."""
+    nominal = _mismatched(params, parameter, relative_error)
+    without_d = Loop.build(params, LoopOptions("stiffness"), nominal=nominal, design=design)
+    with_d = Loop.build(params, LoopOptions("inner"), nominal=nominal, design=design)
+    f = np.array([f_hz])
+    return float(position_attenuation_db(closed_loop_frf(without_d, f),
+                                         closed_loop_frf(with_d, f))[0])
+
+
+def _mismatch_study(params: GyroParams, design: ControllerDesign) -> tuple[MismatchResult, ...]:
+    grid = np.geomspace(*MISMATCH_RANGE, 49)
+    results = []
+    for parameter in MISMATCH_PARAMETERS:
+        values = np.array([mismatch_attenuation(params, design, parameter, e) for e in grid])
+        at_seed: dict[str, float | None] = {}
+        for label, target in SEED_POSITION_ATTENUATION_DB.items():
+            excess = values - target
+            crossings = np.flatnonzero(np.sign(excess[:-1]) != np.sign(excess[1:]))
+            if crossings.size == 0:
+                at_seed[label] = None
+                continue
+            i = int(crossings[0])
+            root = brentq(lambda x, t=target, name=parameter: mismatch_attenuation(
+                params, design, name, math.exp(x)) - t,
+                math.log(grid[i]), math.log(grid[i + 1]), xtol=1e-12)
+            at_seed[label] = math.exp(root)
+        results.append(MismatchResult(parameter, grid, values, at_seed))
+    return tuple(results)
+
+
+def _mismatch_note(results: tuple[MismatchResult, ...]) -> str:
+    reached = [f"{r.parameter} +{100 * r.at_seed['simulated']:.3g} %" for r in results
+               if r.at_seed["simulated"] is not None]
+    floor = {r.parameter: r.attenuation_db[-1] for r in results}
+    unreached = [f"{p} (>= {floor[p]:.0f} dB at +1000 %)" for p in floor
+                 if p not in " ".join(reached)]
+    text = "ideal continuous model decouples positions to the floating-point floor (Eq. 12); "
+    if reached:
+        text += "16.85 dB needs a nominal " + ", ".join(reached)
+    if unreached:
+        text += "; no error in " + ", ".join(unreached) + " gets there"
+    return text
+
+
+def reproduce(params: GyroParams) -> Reproduction:
+    """Rebuild the seed's analysis on ``params``.
+
+    Parameters
+    ----------
+    params : GyroParams
+        Usually the embedded Table 1.
+
+    Returns
+    -------
+    Reproduction
+    """
+    design = design_controller(params)
+    f = FREQUENCY_HZ
+
+    def build(configuration: str, model: str = "paper", outer: str = "paper",
+              k: float | None = None) -> Loop:
+        return Loop.build(params, LoopOptions(configuration, model, k, outer), design=design)
+
+    responses: dict[str, FrequencyResponse] = {}
+    reports: dict[str, StabilityReport] = {}
+    for model in MODELS:
+        for configuration in ("plain", "stiffness", "inner", "full"):
+            loop = build(configuration, model)
+            key = _key(configuration, model)
+            responses[key] = closed_loop_frf(loop, f)
+            reports[key] = stability(loop)
+    rigid_outer = build("full", "rigid-body", "rigid-body")
+    responses[_key("full", "rigid-body", "rigid-body")] = closed_loop_frf(rigid_outer, f)
+    reports[_key("full", "rigid-body", "rigid-body")] = stability(rigid_outer)
+    for name, k in STIFFNESS_RATIOS.items():
+        configuration = "plain" if k == 0 else "stiffness"
+        responses[name] = closed_loop_frf(build(configuration, k=None if k == 0 else k), f)
+    mismatch = _mismatch_study(params, design)
+    claims = _claims(params, design, build, responses, reports, mismatch)
+    return Reproduction(params, design, claims, responses, reports, mismatch)
+
+
+def _claims(params, design, build, responses, reports, mismatch) -> tuple[Claim, ...]:
+    d = derived(params)
+    claims = [
+        Claim("H", "spin angular momentum H = Jz omega", 1.80e-9, d.H, "N m s", "Table 1",
+              "both", "Table 1 rounds Jz omega = 1.797e-9 to 1.80e-9"),
+        Claim("lambda", "orthogonal-damping elastic coefficient lambda = C omega", 5.29e-8,
+              d.lam[0], "N m/rad", "Table 1", "both", "agrees"),
+        Claim("Kc", "stiffness-compensation coefficient Kn/(Ks Kv Ka)", 1.16, d.Kc[0], "V/rad",
+              "Table 1, Eq. 3", "both", "agrees to Table 1's rounding"),
+        Claim("nutation_hz", "nutation frequency H/Je", 400.0, d.nutation_hz, "Hz",
+              "§2.4, §3.2", "both", "the seed reads 400 Hz off its figures"),
+        Claim("negative_stiffness_hz", "unstable pole of the negative spring alone sqrt(Kn/Je)",
+              None, d.negative_stiffness_hz[0], "Hz", "Eq. 2", "both",
+              "not stated by the seed; why compensation matters"),
+    ]
+    sf = abs(responses[_key("stiffness", "rigid-body")].path("rate_x", "drive_y")[0])
+    claims += [
+        Claim("scale_factor_mv_per_dps", "scale factor at the drive voltage, rigid body, "
+              f"{FREQUENCY_HZ[0]:g} Hz", 16.05, 1e3 * sf * math.pi / 180, "mV/(deg/s)", "§2.1",
+              "rigid-body", "H/Kv = 16.17 with H = Jz omega; the seed's 16.05 is 0.7 % lower "
+              "(not derivable from Table 1)"),
+        Claim("range_dps", "measuring range: rate that drives the DAC to +-1.25 V",
+              196.1, d.range_dps[0], "deg/s", "§2.1", "both",
+              "196.06 with Table 1's rounded H = 1.80e-9; Jz omega gives 196.4"),
+    ]
+    ref = params.controller.stiffness_ref_hz
+    claims.append(Claim(
+        "stiffness_increase_pct", "suspension-stiffness increase, proper vs no compensation",
+        30.3, design.stiffness_increase_pct, "%", "§3.1, Fig. 11", "both",
+        f"a design specification met at {ref:.4g} Hz (DESIGN §2); the seed's controller is "
+        "not given"))
+    c2 = db(responses["C2"].path("excite_x", "pos_x"))
+    band = (FREQUENCY_HZ >= 10) & (FREQUENCY_HZ <= 100)
+    claims.append(Claim(
+        "closed_loop_flatness_db", "C2 (proper) closed loop excite_x -> pos_x: largest "
+        "deviation from 0 dB in 10-100 Hz", 0.0, float(np.max(np.abs(c2[band]))), "dB",
+        "§3.1, Fig. 10", "both", "flat to a fraction of a dB, as the seed says"))
+    peaks = {name: float(np.max(db(responses[name].path("excite_x", "pos_x"))))
+             for name in STIFFNESS_RATIOS}
+    smallest = min(peaks, key=peaks.get)
+    for name, k in STIFFNESS_RATIOS.items():
+        note = ("seed: proper compensation has the smallest peak" if name == "C2" else "")
+        if name == "C2" and smallest != "C2":
+            note = (f"not reproduced: {smallest} (k = {STIFFNESS_RATIOS[smallest]:g}) peaks "
+                    "lower with our lag-lead; extra positive spring adds loop stiffness")
+        claims.append(Claim(
+            f"resonance_peak_db_{name.lower()}", f"{name} (k = {k:g}) closed-loop resonance "
+            "peak, excite_x -> pos_x", None, peaks[name], "dB", "§3.1, Fig. 10", "both",
+            note or "the seed gives no number"))
+    seed_coupling = {"plain": -56.2, "inner": None, "full": -102.0}
+    for configuration, label in (("stiffness", "plain"), ("inner", "inner"), ("full", "full")):
+        for model in MODELS:
+            value = _value_at(build(configuration, model), 1.0, rate_coupling_db)
+            claims.append(Claim(
+                f"coupling_1hz_db_{label}_{model.replace('-', '_')}",
+                f"rate coupling at 1 Hz, {'no decoupling (Kc only)' if label == 'plain' else label}"
+                f"{', seed O(s)' if label == 'full' else ''}",
+                seed_coupling[label], value, "dB", "abstract, Fig. 4, Eq. 6, 10", model,
+                _coupling_note(label, model, value)))
+    value = _value_at(build("full", "rigid-body", "rigid-body"), 1.0, rate_coupling_db)
+    claims.append(Claim(
+        "coupling_1hz_db_full_rigid_body_rigid_outer", "rate coupling at 1 Hz, full loop with "
+        "the rigid-body outer decoupler", None, value, "dB", "Fig. 4", "rigid-body",
+        "exact decoupling (floating-point floor); its O has undamped poles at the nutation "
+        "frequency (marginal)"))
+    note = _mismatch_note(mismatch)
+    for f_hz, seed, where in ((1.0, 16.85, "§2.4, Fig. 6 (simulated); 14.36 measured, Fig. 12"),
+                              (10.0, 8.58, "§3.2, Fig. 12 (measured)")):
+        att = _value_at_pair(build("stiffness"), build("inner"), f_hz)
+        claims.append(Claim(
+            f"position_attenuation_{f_hz:g}hz_db", f"inner-loop position-coupling attenuation "
+            f"at {f_hz:g} Hz, excite_x -> pos_y without vs with D", seed, att, "dB", where,
+            "both", note))
+    inner, full = build("inner"), build("full")
+    f10 = np.array([10.0])
+    o1 = closed_loop_frf(inner, f10).path("excite_x", "drive_y")[0]
+    o2 = closed_loop_frf(full, f10).path("excite_x", "rate_out_y")[0]
+    claims.append(Claim(
+        "outer_attenuation_10hz_db", "outer-loop attenuation at 10 Hz, excite_x -> drive_y "
+        "(O1) vs rate_out_y (O2)", 6.3, float(db(o1 / o2)), "dB", "§2.4, Fig. 8", "both",
+        "O maps D's column (1, -b/a) to (0, -b/a): the y output of an x excitation is "
+        "unchanged, the x output vanishes; the seed's 6.3 dB is not reproducible"))
+    return tuple(claims)
+
+
+def _value_at_pair(without_d: Loop, with_d: Loop, f_hz: float) -> float:
+    f = np.array([f_hz])
+    return float(position_attenuation_db(closed_loop_frf(without_d, f),
+                                         closed_loop_frf(with_d, f))[0])
+
+
+def _coupling_note(label: str, model: str, value: float) -> str:
+    if label == "plain":
+        return ("the seed's abstract says -56.2 dB, its conclusion -90.24 dB for the same "
+                "curve; ours follows (Je s^2 + C s)/(H s + lambda) (Eq. 6)")
+    if label == "inner":
+        return ("D alone does not decouple the rate outputs (seed §2.3)" +
+                ("; ~ Je s/H = -52 dB, +20 dB/decade" if model == "rigid-body" else ""))
+    if model == "paper":
+        return ("exact in the paper formulation (Eq. 10): the floating-point floor, not the "
+                "seed's -102 dB (abstract) or -146 dB (conclusion) from Simulink")
+    return ("the seed's O is exact only for the paper formulation; on the rigid body it "
+            "removes almost nothing, as the seed's experiment found")
