@@ -202,9 +202,8 @@ def _mismatch_study(params: GyroParams, design: ControllerDesign) -> tuple[Misma
 def _mismatch_note(results: tuple[MismatchResult, ...]) -> str:
     reached = [f"{r.parameter} +{100 * r.at_seed['simulated']:.3g} %" for r in results
                if r.at_seed["simulated"] is not None]
-    floor = {r.parameter: r.attenuation_db[-1] for r in results}
-    unreached = [f"{p} (>= {floor[p]:.0f} dB at +1000 %)" for p in floor
-                 if p not in " ".join(reached)]
+    unreached = [f"{r.parameter} (never below {np.min(r.attenuation_db):.0f} dB up to +1000 %)"
+                 for r in results if r.at_seed["simulated"] is None]
     text = "ideal continuous model decouples positions to the floating-point floor (Eq. 12); "
     if reached:
         text += "16.85 dB needs a nominal " + ", ".join(reached)
@@ -316,14 +315,16 @@ def _claims(params, design, build, responses, reports, mismatch) -> tuple[Claim,
         "the rigid-body outer decoupler", None, value, "dB", "Fig. 4", "rigid-body",
         "exact decoupling (floating-point floor); its O has undamped poles at the nutation "
         "frequency (marginal)"))
-    note = _mismatch_note(mismatch)
+    notes = {1.0: _mismatch_note(mismatch),
+             10.0: "ideal continuous model decouples positions to the floating-point floor "
+                   "(Eq. 12); the measured 8.58 dB reflects imperfections (see the 1 Hz claim)"}
     for f_hz, seed, where in ((1.0, 16.85, "§2.4, Fig. 6 (simulated); 14.36 measured, Fig. 12"),
                               (10.0, 8.58, "§3.2, Fig. 12 (measured)")):
         att = _value_at_pair(build("stiffness"), build("inner"), f_hz)
         claims.append(Claim(
             f"position_attenuation_{f_hz:g}hz_db", f"inner-loop position-coupling attenuation "
             f"at {f_hz:g} Hz, excite_x -> pos_y without vs with D", seed, att, "dB", where,
-            "both", note))
+            "both", notes[f_hz]))
     inner, full = build("inner"), build("full")
     f10 = np.array([10.0])
     o1 = closed_loop_frf(inner, f10).path("excite_x", "drive_y")[0]

@@ -32,6 +32,8 @@ def readings(rep: Reproduction) -> dict[str, str]:
                         for p, at in found.items() if at["simulated"] is not None)
     unreached = ", ".join(p for p, at in found.items() if at["simulated"] is None)
     nutation = [p for p in rep.stability["inner/paper"].poles if p.note == "rotor nutation"]
+    d_floor = min(float(r.attenuation_db.min()) for r in rep.mismatch
+                  if r.parameter in ("Je", "C", "H", "lambda"))
     return {
         "fig4_rate_coupling": (
             "Without decoupling the rate coupling at 1 Hz is "
@@ -91,8 +93,9 @@ def readings(rep: Reproduction) -> dict[str, str]:
             "driven by the input alone."),
         "mismatch": (
             "Mismatching one parameter of D(s) (Je, C, H, lambda) by as much as +1000 % "
-            "still leaves about 100 dB of attenuation at 1 Hz: D's errors are suppressed by "
-            "the loop gain, which is very large at 1 Hz. The seed's figures are reached "
+            f"still leaves at least {d_floor:.0f} dB of attenuation at 1 Hz: D's errors are "
+            "suppressed by the loop gain, which is very large at 1 Hz. The seed's figures are "
+            "reached "
             f"only through the stiffness compensation: {reached or 'none'}"
             f"{'; not by ' + unreached if unreached else ''}. A residual spring, not D(s), "
             "limits the measured position decoupling in the continuous model; the digital "

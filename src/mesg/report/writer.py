@@ -42,9 +42,14 @@ def summary_document(rep: Reproduction) -> dict:
     }
 
 
-def _fmt(value: float | None) -> str:
+FLOOR_DB = 250.0  # beyond this a dB figure is rounding noise of an exact zero
+
+
+def _fmt(value: float | None, unit: str = "") -> str:
     if value is None:
         return "—"
+    if unit == "dB" and abs(value) >= FLOOR_DB:
+        return f"{'≤ −' if value < 0 else '≥ '}{FLOOR_DB:.0f} (floor)"
     if value == 0:
         return "0"
     if abs(value) >= 1e4 or abs(value) < 1e-2:
@@ -57,7 +62,7 @@ def claims_markdown_table(rep: Reproduction) -> str:
     rows = ["| id | seed | mesg | unit | model | where | note |",
             "| --- | ---: | ---: | --- | --- | --- | --- |"]
     for c in rep.claims:
-        rows.append(f"| `{c.id}` | {_fmt(c.seed_value)} | {_fmt(c.value)} | {c.unit} | "
+        rows.append(f"| `{c.id}` | {_fmt(c.seed_value)} | {_fmt(c.value, c.unit)} | {c.unit} | "
                     f"{c.model} | {c.where} | {c.note} |")
     return "\n".join(rows) + "\n"
 
@@ -101,7 +106,7 @@ def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes])
     summary = params_summary(rep.params, rep.params, rep.design)
     rows = "".join(
         f"<tr><td><code>{e(c.id)}</code></td><td class=n>{e(_fmt(c.seed_value))}</td>"
-        f"<td class=n>{e(_fmt(c.value))}</td><td>{e(c.unit)}</td><td>{e(c.model)}</td>"
+        f"<td class=n>{e(_fmt(c.value, c.unit))}</td><td>{e(c.unit)}</td><td>{e(c.model)}</td>"
         f"<td>{e(c.where)}</td><td>{e(c.note)}</td></tr>" for c in rep.claims)
     figures = "".join(
         f"<h3>{e(TITLES[name])}</h3><img alt='{e(TITLES[name])}' "
