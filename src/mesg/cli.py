@@ -25,7 +25,7 @@ from mesg.errors import ConfigurationError, MesgError
 from mesg.io import frf_to_csv, frf_to_json, write_atomic
 from mesg.loop import Configuration, Loop, LoopOptions, closed_loop_frf
 from mesg.params import load_params
-from mesg.report import write_report
+from mesg.report import prepare_output_dir, write_report
 from mesg.reproduction import reproduce
 from mesg.stability import stability
 from mesg.summary import (
@@ -204,6 +204,7 @@ def _reproduce(args) -> None:
 
     start = time.perf_counter()
     params = load_params(args.params)
+    prepare_output_dir(args.out)
     say(f"reproducing the seed's analysis on {params.source}")
     rep = reproduce(params)
     say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")

@@ -157,7 +157,7 @@ def pole_map(rep: Reproduction) -> Figure:
     figure = Figure(figsize=(12.0, 6.4))
     figure.suptitle("Closed-loop poles of the whole interconnection (proper compensation; "
                     "plain: none)", fontsize=11)
-    axes = figure.subplots(2, 4, sharey=True)
+    axes = figure.subplots(2, 4)
     for row, model in enumerate(("rigid-body", "paper")):
         for col, configuration in enumerate(("plain", "stiffness", "inner", "full")):
             ax = axes[row][col]
@@ -177,10 +177,8 @@ def pole_map(rep: Reproduction) -> Figure:
             ax.set_xscale("symlog", linthresh=10.0)
             ax.set_title(f"{configuration}, {model}: {rep.stability[key].verdict}", fontsize=9)
             ax.grid(True, alpha=0.3)
-            if row == 1:
-                ax.set_xlabel("Re (rad/s)")
-            if col == 0:
-                ax.set_ylabel("Im / 2π (Hz)")
+            ax.set_xlabel("Re (rad/s)")
+            ax.set_ylabel("Im / 2π (Hz)")
             ax.legend(fontsize=6, loc="lower left")
     return _finish(figure)
 

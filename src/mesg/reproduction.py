@@ -281,11 +281,11 @@ def _claims(params, design, build, responses, reports, mismatch) -> tuple[Claim,
         30.3, design.stiffness_increase_pct, "%", "§3.1, Fig. 11", "both",
         f"a design specification met at {ref:.4g} Hz (DESIGN §2); the seed's controller is "
         "not given"))
-    c2 = db(responses["C2"].path("excite_x", "pos_x"))
-    band = (FREQUENCY_HZ >= 10) & (FREQUENCY_HZ <= 100)
+    band = np.geomspace(10.0, 100.0, 401)
+    c2 = db(closed_loop_frf(build("stiffness"), band).path("excite_x", "pos_x"))
     claims.append(Claim(
         "closed_loop_flatness_db", "C2 (proper) closed loop excite_x -> pos_x: largest "
-        "deviation from 0 dB in 10-100 Hz", 0.0, float(np.max(np.abs(c2[band]))), "dB",
+        "deviation from 0 dB in 10-100 Hz", 0.0, float(np.max(np.abs(c2))), "dB",
         "§3.1, Fig. 10", "both", "flat to a fraction of a dB, as the seed says"))
     peaks = {name: float(np.max(db(responses[name].path("excite_x", "pos_x"))))
              for name in STIFFNESS_RATIOS}
@@ -346,7 +346,9 @@ def _value_at_pair(without_d: Loop, with_d: Loop, f_hz: float) -> float:
 def _coupling_note(label: str, model: str, value: float) -> str:
     if label == "plain":
         return ("the seed's abstract says -56.2 dB, its conclusion -90.24 dB for the same "
-                "curve; ours follows (Je s^2 + C s)/(H s + lambda) (Eq. 6)")
+                "curve; " + ("ours is Eq. 6's exact (1 + c G11)/(c G12)" if model == "paper"
+                             else "the rigid body's N(s) feeds the rate without the C, "
+                                  "lambda terms of the paper form"))
     if label == "inner":
         return ("D alone does not decouple the rate outputs (seed §2.3)" +
                 ("; ~ Je s/H = -52 dB, +20 dB/decade" if model == "rigid-body" else ""))

@@ -66,6 +66,10 @@ class Pole:
     note : str
         "rotor nutation" or "rotor precession" when the pole is one of the true
         rotor's open-loop modes, kept in the loop by a cancellation; else "".
+    z : complex or None
+        For a discrete-time loop, the eigenvalue itself; ``value`` is then its
+        s-plane equivalent ln(z)/T (-inf for z = 0), so that frequency, damping and the
+        verdict read the same in both domains.
     """
 
     value: complex
@@ -76,6 +80,7 @@ class Pole:
     excited_by: tuple[str, ...]
     exogenous: bool
     note: str = ""
+    z: complex | None = None
 
 
 @dataclass(frozen=True)
@@ -122,8 +127,9 @@ def rotor_modes(loop: Loop) -> dict[str, np.ndarray]:
     return {"rotor precession": values[:2], "rotor nutation": values[2:]}
 
 
-def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None = None
-                   ) -> tuple[Pole, ...]:
+def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None = None,
+                   period_s: float | None = None,
+                   input_groups: dict[str, list[int]] | None = None) -> tuple[Pole, ...]:
     """Eigenvalues of ``model.A`` with their block, hidden and exogenous labels.
 
     Parameters
@@ -133,6 +139,11 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
     known : dict, optional
         Named reference poles (rad/s); a pole within 1e-6 relative of one is noted
         with its name.
+    period_s : float, optional
+        Sampling period when ``model`` is a discrete-time loop (eigenvalues are z).
+    input_groups : dict, optional
+        Input-group name to the columns of ``model.B`` it covers; default rate and
+        excitation of :func:`mesg.loop.loop_statespace`.
 
     Returns
     -------
@@ -144,31 +155,42 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
     C = model.C * scale[None, :]
     B = B / np.maximum(np.linalg.norm(B, axis=0, keepdims=True), 1e-300)
     C = C / np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
-    values, left, right, weights = _participation(A_bal)
+    eigenvalues, left, right, weights = _participation(A_bal)
+    values = eigenvalues if period_s is None else _s_equivalent(eigenvalues, period_s)
+    groups = _INPUT_GROUPS if input_groups is None else input_groups
     blocks = [name.split(".")[0] for name in model.states]
     exogenous_states = np.array([name.startswith("rotor.psi") for name in model.states])
     poles = []
     for i, value in enumerate(values):
         v, w = right[:, i], left[:, i]
         reach = {group: np.linalg.norm(w.conj() @ B[:, cols]) / np.linalg.norm(w)
-                 for group, cols in _INPUT_GROUPS.items() if max(cols) < B.shape[1]}
+                 for group, cols in groups.items() if max(cols) < B.shape[1]}
         controllable = max(reach.values())
         observable = np.linalg.norm(C @ v) / np.linalg.norm(v)
         note = next((name for name, refs in (known or {}).items()
-                     if np.min(np.abs(refs - value)) < 1e-6 * abs(value)), "")
+                     if np.isfinite(value) and np.min(np.abs(refs - value)) < 1e-6 * abs(value)),
+                    "")
         share: dict[str, float] = {}
         for block, weight in zip(blocks, weights[:, i], strict=True):
             share[block] = share.get(block, 0.0) + weight
         exogenous = bool(weights[exogenous_states, i].sum() > 0.5)
         magnitude = abs(value)
+        finite = np.isfinite(magnitude) and magnitude > 0
         poles.append(Pole(
             value=complex(value), frequency_hz=magnitude / (2 * np.pi),
-            damping=float(-value.real / magnitude) if magnitude > 0 else 1.0,
+            damping=float(-value.real / magnitude) if finite else 1.0,
             block=max(share, key=share.get),
             hidden=bool(min(controllable, observable) < HIDDEN_TOLERANCE),
             excited_by=tuple(g for g, r in reach.items() if r >= HIDDEN_TOLERANCE),
-            exogenous=exogenous, note=note))
+            exogenous=exogenous, note=note,
+            z=None if period_s is None else complex(eigenvalues[i])))
     return tuple(sorted(poles, key=lambda p: (p.frequency_hz, p.value.imag)))
+
+
+def _s_equivalent(z: np.ndarray, period_s: float) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        real = np.log(np.abs(z)) / period_s  # -inf for z = 0 (a pure delay)
+    return real + 1j * (np.angle(z) / period_s)
 
 
 def verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
@@ -186,6 +208,8 @@ def verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
 
 
 def _tolerance(pole: Pole) -> float:
+    if not np.isfinite(pole.value):
+        return 0.0
     return 1e-9 * abs(pole.value) + 1e-12
 
 

@@ -33,93 +33,123 @@ from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
 from mesg.response import FrequencyResponse
 
 
-def _closed_loop_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
-                        outer, outer_c, net, out):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
+                       inner, outer, outer_c, net, out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
     ksx, ksy = p[KS_X], p[KS_Y]
     kax, kay = p[KA_X], p[KA_Y]
-    for index in prange(s_values.size):
-        s = s_values[index]
-        m11, m12, m21, m22 = mass_matrix(s, p)
-        n11, n12, n21, n22 = rate_matrix(s, p, formulation)
-        gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
-        if inner:
-            d11, d12, d21, d22 = inner_decoupler(s, q)
-        else:
-            d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
-        # R = M + k P Kc Ks - Kn, loop matrix L = R + P D Gc Ks.
-        r11 = m11 + net[0]
-        r22 = m22 + net[1]
-        l11 = r11 + px * d11 * gc * ksx
-        l12 = m12 + px * d12 * gc * ksy
-        l21 = m21 + py * d21 * gc * ksx
-        l22 = r22 + py * d22 * gc * ksy
-        inv_det = 1.0 / (l11 * l22 - l12 * l21)
-        i11, i12, i21, i22 = l22 * inv_det, -l12 * inv_det, -l21 * inv_det, l11 * inv_det
-        # Right-hand sides for theta, columns rate_x, rate_y (N), excite_x, excite_y
-        # (P D Gc). The error e = Ks theta - phi_e is solved for separately: for the
-        # excitation, Ks L^-1 P D Gc - I = -Ks L^-1 R Ks^-1 with R = L - P D Gc Ks,
-        # which avoids the cancellation of Ks theta against phi_e where the loop
-        # gain is large.
-        t1 = (n11, n12, px * d11 * gc, px * d12 * gc)
-        t2 = (n21, n22, py * d21 * gc, py * d22 * gc)
-        e1 = (n11, n12, -r11 / ksx, -m12 / ksy)
-        e2 = (n21, n22, -m21 / ksx, -r22 / ksy)
+    s = s_values[index]
+    m11, m12, m21, m22 = mass_matrix(s, p)
+    n11, n12, n21, n22 = rate_matrix(s, p, formulation)
+    gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
+    if inner:
+        d11, d12, d21, d22 = inner_decoupler(s, q)
+    else:
+        d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
+    # R = M + k P Kc Ks - Kn, loop matrix L = R + P D Gc Ks.
+    r11 = m11 + net[0]
+    r22 = m22 + net[1]
+    l11 = r11 + px * d11 * gc * ksx
+    l12 = m12 + px * d12 * gc * ksy
+    l21 = m21 + py * d21 * gc * ksx
+    l22 = r22 + py * d22 * gc * ksy
+    inv_det = 1.0 / (l11 * l22 - l12 * l21)
+    i11, i12, i21, i22 = l22 * inv_det, -l12 * inv_det, -l21 * inv_det, l11 * inv_det
+    # Right-hand sides for theta, columns rate_x, rate_y (N), excite_x, excite_y
+    # (P D Gc). The error e = Ks theta - phi_e is solved for separately: for the
+    # excitation, Ks L^-1 P D Gc - I = -Ks L^-1 R Ks^-1 with R = L - P D Gc Ks,
+    # which avoids the cancellation of Ks theta against phi_e where the loop
+    # gain is large.
+    t1 = (n11, n12, px * d11 * gc, px * d12 * gc)
+    t2 = (n21, n22, py * d21 * gc, py * d22 * gc)
+    e1 = (n11, n12, -r11 / ksx, -m12 / ksy)
+    e2 = (n21, n22, -m21 / ksx, -r22 / ksy)
+    if outer != 0:
+        o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
+    for col in range(4):
+        th_x = i11 * t1[col] + i12 * t2[col]
+        th_y = i21 * t1[col] + i22 * t2[col]
+        e_x = ksx * (i11 * e1[col] + i12 * e2[col])
+        e_y = ksy * (i21 * e1[col] + i22 * e2[col])
+        v_x = kax * gc * (d11 * e_x + d12 * e_y)
+        v_y = kay * gc * (d21 * e_x + d22 * e_y)
+        out[index, 0, col] = ksx * th_x
+        out[index, 1, col] = ksy * th_y
+        out[index, 2, col] = v_x
+        out[index, 3, col] = v_y
         if outer != 0:
-            o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
-        for col in range(4):
-            th_x = i11 * t1[col] + i12 * t2[col]
-            th_y = i21 * t1[col] + i22 * t2[col]
-            e_x = ksx * (i11 * e1[col] + i12 * e2[col])
-            e_y = ksy * (i21 * e1[col] + i22 * e2[col])
-            v_x = kax * gc * (d11 * e_x + d12 * e_y)
-            v_y = kay * gc * (d21 * e_x + d22 * e_y)
-            out[index, 0, col] = ksx * th_x
-            out[index, 1, col] = ksy * th_y
-            out[index, 2, col] = v_x
-            out[index, 3, col] = v_y
-            if outer != 0:
-                out[index, 4, col] = o11 * v_x + o12 * v_y
-                out[index, 5, col] = o21 * v_x + o22 * v_y
-            else:
-                out[index, 4, col] = v_x
-                out[index, 5, col] = v_y
+            out[index, 4, col] = o11 * v_x + o12 * v_y
+            out[index, 5, col] = o21 * v_x + o22 * v_y
+        else:
+            out[index, 4, col] = v_x
+            out[index, 5, col] = v_y
 
 
-def _return_ratio_kernel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
-                         out):  # pragma: no cover - compiled
+@njit(cache=True)
+def _closed_loop_serial(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
+                        outer, outer_c, net, out):  # pragma: no cover - compiled
+    for index in range(s_values.size):
+        _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
+                           inner, outer, outer_c, net, out)
+
+
+@njit(cache=True, parallel=True)
+def _closed_loop_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
+                        outer, outer_c, net, out):  # pragma: no cover - compiled
+    for index in prange(s_values.size):
+        _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
+                           inner, outer, outer_c, net, out)
+
+
+@njit(cache=True, inline="always")
+def _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
+                        out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
+    s = s_values[index]
+    m11, m12, m21, m22 = mass_matrix(s, p)
+    gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
+    if inner:
+        d11, d12, d21, d22 = inner_decoupler(s, q)
+    else:
+        d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
+    # Plant seen from the controller output: theta = -(M + k P Kc Ks - Kn)^-1 P D u
+    l11 = m11 + net[0]
+    l22 = m22 + net[1]
+    inv_det = 1.0 / (l11 * l22 - m12 * m21)
+    i11, i12, i21, i22 = l22 * inv_det, -m12 * inv_det, -m21 * inv_det, l11 * inv_det
+    # L = Gc Ks (.)^-1 P D
+    a11, a12 = i11 * px * d11 + i12 * py * d21, i11 * px * d12 + i12 * py * d22
+    a21, a22 = i21 * px * d11 + i22 * py * d21, i21 * px * d12 + i22 * py * d22
+    out[index, 0, 0] = gc * p[KS_X] * a11
+    out[index, 0, 1] = gc * p[KS_X] * a12
+    out[index, 1, 0] = gc * p[KS_Y] * a21
+    out[index, 1, 1] = gc * p[KS_Y] * a22
+
+
+@njit(cache=True)
+def _return_ratio_serial(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
+                         out):  # pragma: no cover - compiled
+    for index in range(s_values.size):
+        _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net, out)
+
+
+@njit(cache=True, parallel=True)
+def _return_ratio_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
+                         out):  # pragma: no cover - compiled
     for index in prange(s_values.size):
-        s = s_values[index]
-        m11, m12, m21, m22 = mass_matrix(s, p)
-        gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
-        if inner:
-            d11, d12, d21, d22 = inner_decoupler(s, q)
-        else:
-            d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
-        # Plant seen from the controller output: theta = -(M + k P Kc Ks - Kn)^-1 P D u
-        l11 = m11 + net[0]
-        l22 = m22 + net[1]
-        inv_det = 1.0 / (l11 * l22 - m12 * m21)
-        i11, i12, i21, i22 = l22 * inv_det, -m12 * inv_det, -m21 * inv_det, l11 * inv_det
-        # L = Gc Ks (.)^-1 P D
-        a11, a12 = i11 * px * d11 + i12 * py * d21, i11 * px * d12 + i12 * py * d22
-        a21, a22 = i21 * px * d11 + i22 * py * d21, i21 * px * d12 + i22 * py * d22
-        out[index, 0, 0] = gc * p[KS_X] * a11
-        out[index, 0, 1] = gc * p[KS_X] * a12
-        out[index, 1, 0] = gc * p[KS_Y] * a21
-        out[index, 1, 1] = gc * p[KS_Y] * a22
+        _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net, out)
 
 
-# Each kernel is compiled twice: a parallel launch costs milliseconds, which dominates
-# the many short calls of margin searches and mismatch studies.
+# Each kernel has a serial and a parallel driver around one per-point function: a
+# parallel launch costs milliseconds, which would dominate the many short calls of
+# margin searches and mismatch studies. (Two drivers, not one function jitted twice:
+# numba's disk cache keys on the function, so the two variants would share a file.)
 PARALLEL_MIN_POINTS = 4096
-_CLOSED_LOOP = (njit(cache=True)(_closed_loop_kernel),
-                njit(cache=True, parallel=True)(_closed_loop_kernel))
-_RETURN_RATIO = (njit(cache=True)(_return_ratio_kernel),
-                 njit(cache=True, parallel=True)(_return_ratio_kernel))
+_CLOSED_LOOP = (_closed_loop_serial, _closed_loop_parallel)
+_RETURN_RATIO = (_return_ratio_serial, _return_ratio_parallel)
 
 
 def _kernel(pair, n: int):

@@ -5,6 +5,11 @@ Every file is written atomically. The HTML is one self-contained file (figures a
 base64 PNG, styles inline) that opens offline.
 """
 
-from mesg.report.writer import claims_markdown_table, summary_document, write_report
+from mesg.report.writer import (
+    claims_markdown_table,
+    prepare_output_dir,
+    summary_document,
+    write_report,
+)
 
-__all__ = ["claims_markdown_table", "summary_document", "write_report"]
+__all__ = ["claims_markdown_table", "prepare_output_dir", "summary_document", "write_report"]

@@ -10,6 +10,8 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
+import matplotlib
+
 from mesg import __version__
 from mesg.errors import OutputError
 from mesg.io import write_atomic
@@ -128,6 +130,27 @@ def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes])
         f"<h2>The seed's own inconsistencies</h2><ul>{seed}</ul></body></html>\n")
 
 
+def prepare_output_dir(out_dir: str | Path) -> Path:
+    """Create the report folder (its parent must exist); check it before long work.
+
+    Raises
+    ------
+    OutputError
+        The parent is missing, the folder cannot be created, or a file is in its way.
+    """
+    out = Path(out_dir)
+    if not out.parent.is_dir():
+        raise OutputError(f"{out}: cannot create the report folder, '{out.parent}' does not "
+                          "exist")
+    try:
+        out.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot create the report folder ({exc.strerror})") from None
+    if not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    return out
+
+
 def write_report(rep: Reproduction, out_dir: str | Path,
                  progress: Callable[[str], None] | None = None) -> list[Path]:
     """Write figures (PNG and SVG), ``summary.json``, ``report.md`` and ``report.html``.
@@ -145,16 +168,7 @@ def write_report(rep: Reproduction, out_dir: str | Path,
     list of Path
         Every file written.
     """
-    out = Path(out_dir)
-    if not out.parent.is_dir():
-        raise OutputError(f"{out}: cannot create the report folder, '{out.parent}' does not "
-                          "exist")
-    try:
-        out.mkdir(exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot create the report folder ({exc.strerror})") from None
-    if not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
+    out = prepare_output_dir(out_dir)
     say = progress or (lambda line: None)
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
@@ -162,7 +176,9 @@ def write_report(rep: Reproduction, out_dir: str | Path,
         figure = draw(rep)
         for fmt in ("png", "svg"):
             buffer = io.BytesIO()
-            figure.savefig(buffer, format=fmt, dpi=110, metadata=_metadata(fmt))
+            # A fixed salt makes the SVG's clip-path and marker ids reproducible.
+            with matplotlib.rc_context({"svg.hashsalt": "mesg"}):
+                figure.savefig(buffer, format=fmt, dpi=110, metadata=_metadata(fmt))
             written.append(write_atomic(out / f"{name}.{fmt}", buffer.getvalue()))
             if fmt == "png":
                 pngs[name] = buffer.getvalue()
