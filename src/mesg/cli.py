@@ -21,14 +21,20 @@ import numpy as np
 from mesg import __version__
 from mesg.blocks.decouplers import OuterDecoupler
 from mesg.blocks.rotor import Formulation
+from mesg.digital import DigitalOptions, Method, digital_frf
+from mesg.digital.inputs import WAVEFORMS, make_waveform, read_profile_csv
+from mesg.digital.simulate import simulate
+from mesg.digital.stability import digital_stability
 from mesg.errors import ConfigurationError, MesgError
 from mesg.io import frf_to_csv, frf_to_json, write_atomic
-from mesg.loop import Configuration, Loop, LoopOptions, closed_loop_frf
+from mesg.io.run import format_run_summary, write_run, write_run_plot
+from mesg.loop import INPUTS, Configuration, Loop, LoopOptions, closed_loop_frf
 from mesg.params import load_params
 from mesg.report import prepare_output_dir, write_report
 from mesg.reproduction import reproduce
 from mesg.stability import stability
 from mesg.summary import (
+    digital_stability_summary,
     format_params_text,
     format_stability_text,
     params_summary,
@@ -121,6 +127,16 @@ def _add_loop(parser: argparse.ArgumentParser) -> None:
     _add_params(parser)
 
 
+def _add_digital(parser: argparse.ArgumentParser, with_domain: bool = True) -> None:
+    if with_domain:
+        parser.add_argument("--domain", choices=["continuous", "digital"],
+                            default="continuous",
+                            help="the ideal continuous loop or its 20 kHz DSP implementation")
+    parser.add_argument("--method", choices=[m.value for m in Method], default="tustin",
+                        help="discretisation of Gc, D, O in the DSP (default tustin, "
+                             "prewarped at the crossover)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mesg``."""
     parser = _Parser(prog="mesg", description="Torque-rebalance loops of dual-axis "
@@ -148,13 +164,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--f-max", type=_positive_float("--f-max"), metavar="HZ")
     p.add_argument("--points", type=_points, default=200, metavar="N",
                    help="log-spaced points from --f-min to --f-max (default 200)")
+    _add_digital(p)
     p.add_argument("--format", choices=["csv", "json"],
                    help="output format (default: from --out's suffix, else csv)")
     p.add_argument("--out", metavar="FILE", help="write here (atomically) instead of stdout")
 
     p = sub.add_parser("stability", help="every pole of the interconnection, verdict, margins")
     _add_loop(p)
+    _add_digital(p)
     p.add_argument("--format", choices=["text", "json"], default="text")
+
+    p = sub.add_parser("simulate", help="time-domain run of the 20 kHz digital loop")
+    _add_loop(p)
+    _add_digital(p, with_domain=False)
+    p.add_argument("--input", choices=list(INPUTS), required=True)
+    p.add_argument("--waveform", choices=list(WAVEFORMS), default="sine")
+    p.add_argument("--freq-hz", type=_freq_list, default=None, metavar="F[,F...]",
+                   help="sine: F; chirp: F0,F1; multisine: F1,F2,...")
+    amplitude = p.add_mutually_exclusive_group()
+    amplitude.add_argument("--amplitude-dps", type=float, metavar="DPS",
+                           help="rate amplitude, deg/s (ramp: deg/s per s)")
+    amplitude.add_argument("--amplitude-mv", type=float, metavar="MV",
+                           help="excitation amplitude, mV")
+    p.add_argument("--duration-s", type=_positive_float("--duration-s"), default=1.0)
+    p.add_argument("--start-s", type=float, default=0.0, help="step/ramp start time, s")
+    p.add_argument("--profile", metavar="CSV", help="--waveform csv: columns time_s and "
+                   "the input name (rad/s or V)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="V_PER_RTHZ",
+                   help="white pick-off noise density at the ADC, V/sqrt(Hz)")
+    p.add_argument("--adc-bits", type=int, default=None, help="ADC resolution (default ideal)")
+    p.add_argument("--adc-range-v", type=float, default=10.0, help="ADC full scale +-V")
+    p.add_argument("--seed", type=int, default=0, help="noise generator seed")
+    p.add_argument("--out", metavar="FILE", required=True, help="run.csv or run.npz")
+    p.add_argument("--plot", metavar="PNG", help="also plot the outputs")
     return parser
 
 
@@ -212,6 +254,45 @@ def _reproduce(args) -> None:
     say(f"done in {time.perf_counter() - start:.1f} s")
 
 
+def _simulate(args) -> None:
+    out_lower = args.out.lower()
+    if not out_lower.endswith((".csv", ".npz")):
+        raise _UsageError(f"mesg simulate: --out {args.out!r}: expected a .csv or .npz file")
+    is_rate = args.input.startswith("rate")
+    if is_rate and args.amplitude_mv is not None:
+        raise _UsageError("mesg simulate: --amplitude-mv is for excite_x/excite_y; use "
+                          "--amplitude-dps for a rate input")
+    if not is_rate and args.amplitude_dps is not None:
+        raise _UsageError("mesg simulate: --amplitude-dps is for rate_x/rate_y; use "
+                          "--amplitude-mv for an excitation")
+    amplitude = (math.radians(args.amplitude_dps if args.amplitude_dps is not None else 1.0)
+                 if is_rate else 1e-3 * (args.amplitude_mv if args.amplitude_mv is not None
+                                         else 5.0))
+    for name in ("amplitude_dps", "amplitude_mv", "start_s", "noise", "adc_range_v"):
+        value = getattr(args, name)
+        if value is not None and not math.isfinite(value):
+            raise _UsageError(f"mesg simulate: --{name.replace('_', '-')} {value!r}: expected "
+                              "a finite number")
+    profile = read_profile_csv(args.profile, args.input) if args.profile else None
+    try:
+        waveform = make_waveform(args.waveform, amplitude=amplitude,
+                                 frequency_hz=() if args.freq_hz is None else tuple(args.freq_hz),
+                                 duration_s=args.duration_s, start_s=args.start_s,
+                                 profile=profile)
+        options = DigitalOptions(method=args.method, adc_bits=args.adc_bits,
+                                 adc_range_v=args.adc_range_v, noise_v_per_rthz=args.noise)
+    except ConfigurationError as exc:
+        raise _UsageError(f"mesg simulate: {exc}") from None
+    loop = _loop(args)
+    result = simulate(loop, args.duration_s, {args.input: waveform}, options=options,
+                      rng=np.random.default_rng(args.seed))
+    write_run(result, args.out)
+    if args.plot:
+        write_run_plot(result, args.plot, f"{args.input} {args.waveform}, {args.loop} loop, "
+                       f"{args.model}")
+    sys.stdout.write(format_run_summary(result, args.input, waveform, amplitude))
+
+
 def _run(args) -> None:
     if args.command == "reproduce":
         _reproduce(args)
@@ -223,14 +304,23 @@ def _run(args) -> None:
               else format_params_text(summary), None)
     elif args.command == "frf":
         frequencies = _frequencies(args)
-        frf = closed_loop_frf(_loop(args), frequencies)
+        loop = _loop(args)
+        frf = closed_loop_frf(loop, frequencies) if args.domain == "continuous" else \
+            digital_frf(loop, frequencies, DigitalOptions(method=args.method))
         fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
                               else "csv")
         _emit(frf_to_json(frf) if fmt == "json" else frf_to_csv(frf), args.out)
     elif args.command == "stability":
-        summary = stability_summary(stability(_loop(args)))
+        loop = _loop(args)
+        if args.domain == "continuous":
+            summary = stability_summary(stability(loop))
+        else:
+            summary = digital_stability_summary(
+                digital_stability(loop, DigitalOptions(method=args.method)))
         _emit(json.dumps(summary, indent=1) + "\n" if args.format == "json"
               else format_stability_text(summary), None)
+    elif args.command == "simulate":
+        _simulate(args)
 
 
 def _one_line(message: str) -> str:

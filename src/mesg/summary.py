@@ -158,8 +158,63 @@ def stability_summary(report: StabilityReport) -> dict:
     }
 
 
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def digital_stability_summary(report) -> dict:
+    """Discrete poles, verdict and exact sampled-data margins, JSON-ready (same pole
+    fields as :func:`stability_summary`, plus each pole's z)."""
+    return {
+        "domain": "digital",
+        "method": report.method,
+        "sample_rate_hz": report.sample_rate_hz,
+        "verdict": report.verdict,
+        "max_abs_z": report.max_abs_z,
+        "poles": [{"z_re": p.z.real, "z_im": p.z.imag, "re": _finite(p.value.real),
+                   "im": p.value.imag, "frequency_hz": _finite(p.frequency_hz),
+                   "damping": p.damping, "block": p.block, "hidden": p.hidden,
+                   "excited_by": list(p.excited_by), "exogenous": p.exogenous,
+                   "note": p.note} for p in report.poles],
+        "margins": {
+            "break_point": "controller output in the DSP",
+            "axes": [{"axis": axis, "digital": _margins(m)} for axis, m in report.axes],
+            "disk": _disk(report.disk),
+        },
+    }
+
+
+def _format_digital(summary: dict) -> str:
+    lines = [f"verdict: {summary['verdict']} (digital, {summary['method']}, "
+             f"{summary['sample_rate_hz']:g} Hz; largest |z| of a loop pole "
+             f"{summary['max_abs_z']:.6f})",
+             f"{'|z|':>10} {'arg z (deg)':>12} {'f (Hz)':>11} {'damping':>9}  block       flags"]
+    for p in summary["poles"]:
+        z = complex(p["z_re"], p["z_im"])
+        flags = ["exogenous (case-angle integrator)"] if p["exogenous"] else \
+            (["hidden"] if p["hidden"] else [])
+        if p["note"]:
+            flags.append(p["note"])
+        f = "inf" if p["frequency_hz"] is None else f"{p['frequency_hz']:.5g}"
+        lines.append(f"{abs(z):>10.6f} {math.degrees(math.atan2(z.imag, z.real)):>12.4f} "
+                     f"{f:>11} {p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
+    m = summary["margins"]
+    lines.append(f"exact sampled-data margins, loop broken at the {m['break_point']}:")
+    for a in m["axes"]:
+        d = a["digital"]
+        lines.append(f"  axis {a['axis']} loop-at-a-time: PM {_num(d['phase_margin_deg'])} deg, "
+                     f"GM {_num(d['gain_margin_db'])} dB")
+    dm = m["disk"]
+    lines.append(f"  MIMO disk margin: alpha {dm['alpha']:.4g} at {dm['frequency_hz']:.5g} Hz, "
+                 f"gain {_num(dm['gain_margin_db'][0])}/+{_num(dm['gain_margin_db'][1])} dB, "
+                 f"phase +-{dm['phase_margin_deg']:.2f} deg")
+    return "\n".join(lines) + "\n"
+
+
 def format_stability_text(summary: dict) -> str:
-    """Render :func:`stability_summary` for a terminal."""
+    """Render :func:`stability_summary` or :func:`digital_stability_summary`."""
+    if summary.get("domain") == "digital":
+        return _format_digital(summary)
     lines = [f"verdict: {summary['verdict']} (largest real part of a loop pole "
              f"{summary['max_real_rad_s']:.4g} rad/s)",
              f"{'re (rad/s)':>14} {'im (rad/s)':>14} {'f (Hz)':>11} {'damping':>9}  block"

@@ -1,0 +1,131 @@
+"""What digitisation does to the loop: decoupling floor, measuring range, the largest
+excitation that does not saturate the DAC.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesg.digital.discretize import Method
+from mesg.digital.inputs import Waveform
+from mesg.digital.model import (
+    Y_NAMES,
+    DigitalOptions,
+    digital_frf,
+    digital_loop,
+    frequency_response_z,
+)
+from mesg.digital.simulate import simulate
+from mesg.loop import Loop, LoopOptions, closed_loop_frf
+from mesg.response import db
+
+
+@dataclass(frozen=True)
+class DecouplingFloor:
+    """Cross-axis coupling of the inner and full loops, continuous and digital.
+
+    Attributes
+    ----------
+    frequency_hz : ndarray
+    position_db : dict
+        "continuous" and each method: inner loop excite_x -> pos_y over excite_x -> pos_x.
+    position_attenuation_db : dict
+        Attenuation of that coupling by D against the same implementation without D.
+    rate_db : dict
+        Full loop (seed O) rate_x -> rate_out_x over rate_x -> rate_out_y.
+    """
+
+    frequency_hz: np.ndarray
+    position_db: dict[str, np.ndarray]
+    position_attenuation_db: dict[str, np.ndarray]
+    rate_db: dict[str, np.ndarray]
+
+
+def _position(frf):
+    return db(frf.path("excite_x", "pos_y") / frf.path("excite_x", "pos_x"))
+
+
+def _rate(frf):
+    return db(frf.path("rate_x", "rate_out_x") / frf.path("rate_x", "rate_out_y"))
+
+
+def decoupling_floor(loop: Loop, frequency_hz: np.ndarray,
+                     methods: tuple[Method, ...] = tuple(Method)) -> DecouplingFloor:
+    """Coupling of the continuous loop and of its digital implementations.
+
+    ``loop`` supplies the parameters, the design and the formulation; its
+    configuration is replaced by ``inner`` (positions), ``stiffness`` (the reference
+    without D) and ``full`` (rates).
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    inner = loop.with_options(configuration="inner")
+    plain = loop.with_options(configuration="stiffness")
+    full = loop.with_options(configuration="full")
+    position, attenuation, rate = {}, {}, {}
+    c_inner, c_plain = closed_loop_frf(inner, f), closed_loop_frf(plain, f)
+    position["continuous"] = _position(c_inner)
+    attenuation["continuous"] = db(c_plain.path("excite_x", "pos_y")
+                                   / c_inner.path("excite_x", "pos_y"))
+    rate["continuous"] = _rate(closed_loop_frf(full, f))
+    for method in methods:
+        options = DigitalOptions(method=method)
+        d_inner, d_plain = digital_frf(inner, f, options), digital_frf(plain, f, options)
+        position[method.value] = _position(d_inner)
+        attenuation[method.value] = db(d_plain.path("excite_x", "pos_y")
+                                       / d_inner.path("excite_x", "pos_y"))
+        rate[method.value] = _rate(digital_frf(full, f, options))
+    return DecouplingFloor(f, position, attenuation, rate)
+
+
+def max_excitation_v(loop: Loop, frequency_hz: np.ndarray,
+                     options: DigitalOptions | None = None) -> np.ndarray:
+    """Largest sinusoidal excitation amplitude on excite_x whose steady-state DAC command
+    stays within the DAC limit, V, at each frequency (linear loop)."""
+    system = digital_loop(loop, options or DigitalOptions()).linear()
+    rows = [Y_NAMES.index("dac_x"), Y_NAMES.index("dac_y")]
+    h = frequency_response_z(system, np.asarray(frequency_hz, dtype=float), rows,
+                             {"excite_x": (4,)})[:, :, 0]
+    return loop.plant.electronics.dac_limit_v / np.max(np.abs(h), axis=1)
+
+
+@dataclass(frozen=True)
+class _Ramped(Waveform):
+    """0 to ``level`` over ``rise_s`` (raised cosine), then held."""
+
+    level: float
+    rise_s: float
+
+    def values(self, t):
+        t = np.clip(np.asarray(t, dtype=float) / self.rise_s, 0.0, 1.0)
+        return self.level * 0.5 * (1.0 - np.cos(math.pi * t))
+
+
+def measuring_range_dps(loop: Loop, options: DigitalOptions | None = None,
+                        rise_s: float = 0.5, hold_s: float = 0.3,
+                        tolerance_dps: float = 0.01) -> float:
+    """The largest constant case rate about x (reached smoothly over ``rise_s``, then
+    held) that the digital loop rebalances without saturating its DAC, deg/s
+    (bisection on simulated runs)."""
+    def saturates(rate_dps: float) -> bool:
+        stimulus = {"rate_x": _Ramped(math.radians(rate_dps), rise_s)}
+        return simulate(loop, rise_s + hold_s, stimulus, options=options).any_saturated
+
+    e = loop.plant.electronics
+    guess = math.degrees(e.Ka[1] * e.dac_limit_v * e.Kv[1] / loop.plant.rotor.H)
+    low, high = 0.5 * guess, 1.5 * guess
+    if saturates(low) or not saturates(high):
+        raise ValueError("measuring_range_dps: the range is not bracketed by 0.5x and 1.5x "
+                         f"of {guess:.4g} deg/s")
+    while high - low > tolerance_dps:
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if saturates(mid) else (mid, high)
+    return low
+
+
+def decoupled_loop(loop: Loop, configuration: str) -> Loop:
+    """``loop`` with another configuration (same plant, nominal, design)."""
+    return Loop(loop.plant, loop.nominal, loop.design,
+                LoopOptions(configuration, loop.options.formulation))

@@ -1,0 +1,206 @@
+"""The compiled time-domain engine: one kernel for any Lur'e loop of mesg.
+
+:class:`~mesg.digital.model.LureSystem` is packed into four sparse matrices acting on
+the work vector u = [x; w; m; v] (state, inputs, ADC reading, DAC output)::
+
+    m = Q(Mq u)        Mq = [Cq Dq 0 0]
+    c = Ms u           Ms = [Cs Ds Fs 0]        v = sat(c)
+    y = My u           My = [Cy Dy Fy Gy]
+    x[k+1] = Mx u      Mx = [A E Bq Bs]
+
+stored in ELLPACK form (a fixed number of non-zeros per row, padded), so that a batch
+of systems with different numbers shares one array layout and the kernel runs them in
+parallel with ``prange``. The loop matrices are sparse — the plant, each axis's
+controller and each decoupler are separate blocks — so a step costs a few hundred
+multiply-adds, not the n^2 of a dense update.
+
+Every configuration and both formulations go through this one kernel; nothing is
+written per configuration. Results of a batch equal one-at-a-time runs exactly (the
+same arithmetic in the same order).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from mesg.digital.model import LureSystem
+
+
+@dataclass(frozen=True)
+class PackedSystem:
+    """ELLPACK matrices of one or more Lur'e systems (leading axis = batch)."""
+
+    values: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]   # Mq, Ms, My, Mx
+    columns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    n_x: int
+    n_w: int
+    n_y: int
+    adc_step: np.ndarray
+    adc_limit: np.ndarray
+    dac_limit: np.ndarray
+
+    @property
+    def batch(self) -> int:
+        return self.values[0].shape[0]
+
+
+def _work_matrices(sys: LureSystem) -> list[np.ndarray]:
+    n_x, n_w = sys.A.shape[0], sys.E.shape[1]
+    z_q = np.zeros((2, 2))
+    Mq = np.hstack([sys.Cq, sys.Dq, z_q, z_q])
+    Ms = np.hstack([sys.Cs, sys.Ds, sys.Fs, z_q])
+    My = np.hstack([sys.Cy, sys.Dy, sys.Fy, sys.Gy])
+    Mx = np.hstack([sys.A, sys.E, sys.Bq, sys.Bs])
+    assert Mq.shape[1] == n_x + n_w + 4
+    return [Mq, Ms, My, Mx]
+
+
+def pack(systems: Sequence[LureSystem]) -> PackedSystem:
+    """Pack systems of identical dimensions for :func:`run`."""
+    mats = [_work_matrices(s) for s in systems]
+    shapes = {tuple(m.shape for m in group) for group in mats}
+    if len(shapes) != 1:
+        raise ValueError("a batch needs systems of identical dimensions (same configuration "
+                         "and formulation)")
+    values, columns = [], []
+    for which in range(4):
+        width = max(int(np.max(np.count_nonzero(group[which], axis=1), initial=0))
+                    for group in mats)
+        width = max(width, 1)
+        rows = mats[0][which].shape[0]
+        v = np.zeros((len(mats), rows, width))
+        c = np.zeros((len(mats), rows, width), dtype=np.int64)
+        for b, group in enumerate(mats):
+            for r in range(rows):
+                nz = np.flatnonzero(group[which][r])
+                v[b, r, :nz.size] = group[which][r, nz]
+                c[b, r, :nz.size] = nz
+        values.append(v)
+        columns.append(c)
+    first = systems[0]
+    return PackedSystem(tuple(values), tuple(columns), first.A.shape[0], first.E.shape[1],
+                        first.Cy.shape[0],
+                        np.array([s.adc_step for s in systems]),
+                        np.array([s.adc_limit for s in systems]),
+                        np.array([s.dac_limit for s in systems]))
+
+
+@njit(cache=True, inline="always")
+def _matvec(values, columns, u, out, offset):  # pragma: no cover - compiled
+    for r in range(values.shape[0]):
+        acc = 0.0
+        for j in range(values.shape[1]):
+            acc += values[r, j] * u[columns[r, j]]
+        out[offset + r] = acc
+
+
+@njit(cache=True, inline="always")
+def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
+                  x0, w, y, saturated):  # pragma: no cover - compiled
+    """Returns the first sample at which the pick-off left its range (-1: never); from
+    there on outputs are NaN and the run stops."""
+    n_u = n_x + n_w + 4
+    u = np.zeros(n_u)
+    nxt = np.zeros(n_x)
+    c = np.zeros(2)
+    u[:n_x] = x0
+    iw, im, iv = n_x, n_x + n_w, n_x + n_w + 2
+    for k in range(w.shape[0]):
+        for j in range(n_w):
+            u[iw + j] = w[k, j]
+        # ADC; a reading beyond its range means the rotor is lost (at the stops).
+        _matvec(vq, cq, u, u, im)
+        if abs(u[im]) > adc_limit or abs(u[im + 1]) > adc_limit:
+            for kk in range(k, w.shape[0]):
+                saturated[kk] = True
+                for r in range(y.shape[1]):
+                    y[kk, r] = np.nan
+            return k
+        if adc_step > 0.0:
+            for j in range(2):
+                q = np.round(u[im + j] / adc_step) * adc_step
+                u[im + j] = min(max(q, -adc_limit), adc_limit)
+        # DSP command and DAC
+        _matvec(vs, cs, u, c, 0)
+        flag = False
+        for j in range(2):
+            if c[j] > dac_limit:
+                u[iv + j] = dac_limit
+                flag = True
+            elif c[j] < -dac_limit:
+                u[iv + j] = -dac_limit
+                flag = True
+            else:
+                u[iv + j] = c[j]
+        saturated[k] = flag
+        # Record, then advance.
+        for r in range(vy.shape[0]):
+            acc = 0.0
+            for j in range(vy.shape[1]):
+                acc += vy[r, j] * u[cy[r, j]]
+            y[k, r] = acc
+        _matvec(vx, cx, u, nxt, 0)
+        for j in range(n_x):
+            u[j] = nxt[j]
+    return -1
+
+
+@njit(cache=True)
+def _run_serial(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
+                x0, w, y, saturated, lost):  # pragma: no cover - compiled
+    for b in range(w.shape[0]):
+        lost[b] = _simulate_one(vq[b], cq[b], vs[b], cs[b], vy[b], cy[b], vx[b], cx[b], n_x,
+                                n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
+                                y[b], saturated[b])
+
+
+@njit(cache=True, parallel=True)
+def _run_parallel(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
+                  x0, w, y, saturated, lost):  # pragma: no cover - compiled
+    for b in prange(w.shape[0]):
+        lost[b] = _simulate_one(vq[b], cq[b], vs[b], cs[b], vy[b], cy[b], vx[b], cx[b], n_x,
+                                n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
+                                y[b], saturated[b])
+
+
+def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run a packed batch.
+
+    Parameters
+    ----------
+    packed : PackedSystem
+    w : ndarray, shape (batch, steps, n_w)
+        Inputs per sample (see :data:`mesg.digital.model.W_NAMES`).
+    x0 : ndarray, shape (batch, n_x), optional
+        Initial states (zero by default).
+
+    Returns
+    -------
+    y : ndarray, shape (batch, steps, n_y)
+        Recorded outputs per sample (:data:`mesg.digital.model.Y_NAMES`).
+    saturated : ndarray of bool, shape (batch, steps)
+        Whether the DAC clipped at that sample.
+    lost : ndarray of int, shape (batch,)
+        First sample at which the position reading left the ADC range (the rotor is
+        at its stops; outputs are NaN from there), -1 if never.
+    """
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    if w.ndim != 3 or w.shape[0] != packed.batch or w.shape[2] != packed.n_w:
+        raise ValueError(f"inputs have shape {w.shape}, expected ({packed.batch}, steps, "
+                         f"{packed.n_w})")
+    x0 = np.zeros((packed.batch, packed.n_x)) if x0 is None else \
+        np.ascontiguousarray(x0, dtype=np.float64)
+    y = np.empty((packed.batch, w.shape[1], packed.n_y))
+    saturated = np.empty((packed.batch, w.shape[1]), dtype=np.bool_)
+    lost = np.empty(packed.batch, dtype=np.int64)
+    kernel = _run_parallel if packed.batch > 1 else _run_serial
+    vq, vs, vy, vx = packed.values
+    cq, cs, cy, cx = packed.columns
+    kernel(vq, cq, vs, cs, vy, cy, vx, cx, packed.n_x, packed.n_w, packed.adc_step,
+           packed.adc_limit, packed.dac_limit, x0, w, y, saturated, lost)
+    return y, saturated, lost

@@ -1,0 +1,158 @@
+"""Time-domain simulation of the digital loop, one run or a batch.
+
+:func:`simulate` turns waveforms on the loop's inputs into the sample-by-sample input
+array of the Lur'e system, runs the compiled engine and returns every signal of
+DESIGN §1 plus the DAC output and a saturation flag per sample. :func:`simulate_batch`
+does the same for many loops (e.g. a Monte-Carlo population of parameter sets) in one
+call, parallel over the cores, with results equal to one-at-a-time runs.
+
+Pick-off noise is white, drawn from an explicit ``numpy.random.Generator``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesg.digital.engine import pack, run
+from mesg.digital.inputs import Waveform
+from mesg.digital.model import W_NAMES, Y_NAMES, DigitalOptions, LureSystem, digital_loop
+from mesg.errors import ConfigurationError
+from mesg.loop.config import INPUTS, Loop
+
+MAX_STEPS = 50_000_000
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Samples of one run.
+
+    Attributes
+    ----------
+    time_s : ndarray, shape (n,)
+    signals : dict of str to ndarray
+        Inputs (rate in rad/s, excitation in V) and outputs (:data:`Y_NAMES`, V).
+    saturated : ndarray of bool, shape (n,)
+        The DAC clipped at that sample.
+    lost_at_s : float or None
+        When the position reading left the ADC range (rotor at its stops; outputs
+        are NaN from there), None if it never did.
+    """
+
+    time_s: np.ndarray
+    signals: dict[str, np.ndarray]
+    saturated: np.ndarray
+    lost_at_s: float | None = None
+
+    @property
+    def any_saturated(self) -> bool:
+        return bool(self.saturated.any())
+
+
+def _steps(loop: Loop, duration_s: float) -> tuple[int, float]:
+    T = loop.plant.electronics.sample_period_s
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigurationError(f"duration {duration_s!r} s: expected a finite value > 0")
+    steps = int(round(duration_s / T))
+    if steps < 1 or steps > MAX_STEPS:
+        raise ConfigurationError(f"duration {duration_s:g} s is {steps} samples; allowed 1 to "
+                                 f"{MAX_STEPS}")
+    return steps, T
+
+
+def input_array(stimuli: Mapping[str, Waveform], steps: int, period_s: float,
+                noise_sigma: float = 0.0, rng: np.random.Generator | None = None
+                ) -> np.ndarray:
+    """The (steps, len(W_NAMES)) input array for the Lur'e system."""
+    for name in stimuli:
+        if name not in INPUTS:
+            raise ConfigurationError(f"input {name!r}: expected one of {', '.join(INPUTS)}")
+    t = np.arange(steps + 1) * period_s
+    w = np.zeros((steps, len(W_NAMES)))
+    for axis, offset in (("x", 0), ("y", 1)):
+        rate = stimuli.get(f"rate_{axis}")
+        if rate is not None:
+            values = rate.values(t)
+            w[:, 0 + offset] = values[:-1]
+            w[:, 2 + offset] = values[1:]
+        excite = stimuli.get(f"excite_{axis}")
+        if excite is not None:
+            w[:, 4 + offset] = excite.values(t[:-1])
+    if noise_sigma > 0:
+        if rng is None:
+            raise ConfigurationError("pick-off noise needs a numpy.random.Generator (rng=)")
+        w[:, 6:8] = rng.normal(0.0, noise_sigma, size=(steps, 2))
+    return w
+
+
+def initial_state(system: LureSystem, tilt_rad: tuple[float, float]) -> np.ndarray:
+    """State with the rotor tilted by ``tilt_rad`` relative to the case, at rest."""
+    x0 = np.zeros(system.A.shape[0])
+    for axis, value in zip("xy", tilt_rad, strict=True):
+        name = f"rotor.theta_{axis}"
+        x0[system.states.index(name)] = value
+    return x0
+
+
+def _result(y: np.ndarray, saturated: np.ndarray, lost: int, w: np.ndarray, period_s: float
+            ) -> SimulationResult:
+    signals = {name: y[:, i] for i, name in enumerate(Y_NAMES)}
+    for name in INPUTS:
+        signals[name] = w[:, {"rate_x": 0, "rate_y": 1, "excite_x": 4, "excite_y": 5}[name]]
+    return SimulationResult(np.arange(y.shape[0]) * period_s, signals, saturated,
+                            None if lost < 0 else lost * period_s)
+
+
+def simulate(loop: Loop, duration_s: float, stimuli: Mapping[str, Waveform], *,
+             options: DigitalOptions | None = None,
+             initial_tilt_rad: tuple[float, float] = (0.0, 0.0),
+             rng: np.random.Generator | None = None) -> SimulationResult:
+    """Run the digital loop for ``duration_s``.
+
+    Parameters
+    ----------
+    loop : Loop
+    duration_s : float
+    stimuli : mapping of input name to Waveform
+        Any of rate_x, rate_y (rad/s), excite_x, excite_y (V).
+    options : DigitalOptions, optional
+        Discretisation, ADC quantisation and pick-off noise.
+    initial_tilt_rad : (float, float)
+        Rotor tilt relative to the case at t = 0.
+    rng : numpy.random.Generator, optional
+        Required when the options ask for noise.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    system = digital_loop(loop, options or DigitalOptions())
+    steps, T = _steps(loop, duration_s)
+    w = input_array(stimuli, steps, T, system.noise_sigma, rng)
+    y, saturated, lost = run(pack([system]), w[None],
+                             initial_state(system, initial_tilt_rad)[None])
+    return _result(y[0], saturated[0], int(lost[0]), w, T)
+
+
+def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[str, Waveform],
+                   *, options: DigitalOptions | None = None,
+                   rng: np.random.Generator | None = None) -> list[SimulationResult]:
+    """:func:`simulate` for many loops of the same configuration at once, in parallel.
+
+    Each loop gets the same stimuli; noise (if any) is drawn per loop in order from
+    ``rng``, exactly as successive :func:`simulate` calls with the same generator would.
+    """
+    if not loops:
+        return []
+    systems = [digital_loop(loop, options or DigitalOptions()) for loop in loops]
+    steps, T = _steps(loops[0], duration_s)
+    periods = {loop.plant.electronics.sample_period_s for loop in loops}
+    if len(periods) != 1:
+        raise ConfigurationError("a batch needs one sample rate for all loops")
+    ws = np.stack([input_array(stimuli, steps, T, s.noise_sigma, rng) for s in systems])
+    y, saturated, lost = run(pack(systems), ws,
+                             np.zeros((len(systems), systems[0].A.shape[0])))
+    return [_result(y[i], saturated[i], int(lost[i]), ws[i], T) for i in range(len(systems))]
