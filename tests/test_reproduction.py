@@ -368,3 +368,46 @@ def test_mismatch_at_the_seed_figures(rep, gc, parameter):
     for i in (0, result.relative_error.size // 2, -1):
         assert result.attenuation_db[i] == pytest.approx(
             _attenuation(rep, parameter, float(result.relative_error[i])), abs=1e-6)
+
+
+# ----------------------------------------------------------------------------------
+# Digital claims, each against an independent route (simulation, closed forms)
+# ----------------------------------------------------------------------------------
+
+
+def test_digital_range_claim_matches_the_dac_limit(rep, params):
+    e = params.electronics
+    expected = np.degrees(e.Ka[1] * e.dac_limit_v * e.Kv[1] / params.rotor.H)
+    assert rep.claim("measuring_range_digital_dps").value == pytest.approx(expected, rel=5e-3)
+
+
+def test_max_excitation_claim_is_the_saturation_edge_in_simulation(rep, params):
+    from mesg.digital.inputs import Sine
+    from mesg.digital.simulate import simulate
+
+    loop = mesg.Loop.build(params, mesg.LoopOptions("inner", "paper"), design=rep.design)
+    edge_v = 1e-3 * rep.claim("max_excitation_10hz_mv").value
+
+    def saturates(amplitude):
+        return simulate(loop, 1.0, {"excite_x": Sine(amplitude, 10.0)}).any_saturated
+
+    # A sine starting at zero settles without overshoot here: 2 % below the edge the
+    # DAC never clips, 2 % above it does.
+    assert not saturates(0.98 * edge_v)
+    assert saturates(1.02 * edge_v)
+
+
+def test_digital_position_attenuation_claims_follow_the_digital_frf(rep, params):
+    from mesg.digital import digital_frf
+
+    f = np.array([1.0, 10.0])
+    inner = mesg.Loop.build(params, mesg.LoopOptions("inner"), design=rep.design)
+    plain = mesg.Loop.build(params, mesg.LoopOptions("stiffness"), design=rep.design)
+    att = mesg.db(digital_frf(plain, f).path("excite_x", "pos_y")
+                  / digital_frf(inner, f).path("excite_x", "pos_y"))
+    # The claim interpolates on the report's grid; the curve is smooth (20 dB/decade).
+    assert rep.claim("digital_position_attenuation_1hz_db").value == pytest.approx(att[0],
+                                                                                  abs=0.05)
+    assert rep.claim("digital_position_attenuation_10hz_db").value == pytest.approx(att[1],
+                                                                                   abs=0.05)
+    assert 30 < att[0] < 200  # finite in the DSP, unlike the continuous floor

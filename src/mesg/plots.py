@@ -204,6 +204,35 @@ def mismatch(rep: Reproduction) -> Figure:
     return _finish(figure)
 
 
+def digital_floor(rep: Reproduction) -> Figure:
+    """Decoupling floor of the 20 kHz DSP against the continuous loop, per method."""
+    fs = rep.params.electronics.sample_rate_hz
+    figure, (left, right) = _figure(f"Seed Figs. 4, 6 in the {fs / 1e3:g} kHz DSP — "
+                                    "decoupling floor per discretisation", 2)
+    floor = rep.digital_floor
+    styles = {"continuous": "k-", "tustin": "-", "zoh": "--", "matched": ":"}
+    for name, values in floor.position_attenuation_db.items():
+        label = name if name == "continuous" else \
+            f"{name} ({rep.digital_verdicts[name]})"
+        left.semilogx(floor.frequency_hz, np.minimum(values, -_FLOOR_DB), styles[name],
+                      label=label)
+    for label, value in SEED_POSITION_ATTENUATION_DB.items():
+        left.plot(1.0, value, "kv" if label == "simulated" else "k^", label=f"seed {label}")
+    left.plot(10.0, 8.58, "ks", label="seed measured, 10 Hz")
+    left.set_title("inner loop: position-coupling attenuation by D(s)", fontsize=10)
+    left.set_ylabel("attenuation (dB)")
+    for name, values in floor.rate_db.items():
+        right.semilogx(floor.frequency_hz, _clip(values), styles[name], label=name)
+    right.plot([1.0, 1.0], [-102.0, -146.0], "kv", label="seed abstract / conclusion")
+    right.set_title("full loop, paper formulation, seed O(s): rate coupling", fontsize=10)
+    right.set_ylabel("coupling (dB)")
+    for ax in (left, right):
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize=7)
+    return _finish(figure)
+
+
 FIGURES: tuple[tuple[str, Callable[[Reproduction], Figure]], ...] = (
     ("fig4_rate_coupling", fig4_rate_coupling),
     ("fig6_position_coupling", fig6_position_coupling),
@@ -213,4 +242,5 @@ FIGURES: tuple[tuple[str, Callable[[Reproduction], Figure]], ...] = (
     ("scale_factor", scale_factor),
     ("pole_map", pole_map),
     ("mismatch", mismatch),
+    ("digital_floor", digital_floor),
 )

@@ -31,6 +31,15 @@ import numpy as np
 from scipy.optimize import brentq
 
 from mesg.blocks.controller import ControllerDesign, design_controller
+from mesg.digital.analyses import (
+    DecouplingFloor,
+    decoupling_floor,
+    max_excitation_v,
+    measuring_range_dps,
+)
+from mesg.digital.discretize import Method
+from mesg.digital.model import DigitalOptions
+from mesg.digital.stability import digital_stability
 from mesg.errors import MesgWarning
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
 from mesg.params import GyroParams, derived, params_from_mapping
@@ -38,6 +47,7 @@ from mesg.response import FrequencyResponse, db
 from mesg.stability import StabilityReport, stability
 
 FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 1200)
+DIGITAL_FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 240)
 MISMATCH_PARAMETERS = ("Je", "C", "H", "lambda", "Kn", "Ks")
 MISMATCH_RANGE = (1e-6, 10.0)  # relative over-estimate searched, +0.0001 % to +1000 %
 SEED_POSITION_ATTENUATION_DB = {"simulated": 16.85, "measured": 14.36}
@@ -108,6 +118,8 @@ class Reproduction:
     responses: dict[str, FrequencyResponse]
     stability: dict[str, StabilityReport]
     mismatch: tuple[MismatchResult, ...]
+    digital_floor: DecouplingFloor
+    digital_verdicts: dict[str, str]
 
     def claim(self, claim_id: str) -> Claim:
         """The claim with id ``claim_id``."""
@@ -246,11 +258,62 @@ def reproduce(params: GyroParams) -> Reproduction:
         configuration = "plain" if k == 0 else "stiffness"
         responses[name] = closed_loop_frf(build(configuration, k=None if k == 0 else k), f)
     mismatch = _mismatch_study(params, design)
+    floor = decoupling_floor(build("inner"), DIGITAL_FREQUENCY_HZ)
+    verdicts = {m.value: digital_stability(build("inner"), DigitalOptions(method=m)).verdict
+                for m in Method}
     claims = _claims(params, design, build, responses, reports, mismatch)
-    return Reproduction(params, design, claims, responses, reports, mismatch)
+    claims += _digital_claims(params, build, floor, verdicts)
+    return Reproduction(params, design, tuple(claims), responses, reports, mismatch, floor,
+                        verdicts)
 
 
-def _claims(params, design, build, responses, reports, mismatch) -> tuple[Claim, ...]:
+def _digital_claims(params, build, floor: DecouplingFloor, verdicts: dict[str, str]
+                    ) -> tuple[Claim, ...]:
+    f = floor.frequency_hz
+    fs = params.electronics.sample_rate_hz
+    delay = params.electronics.compute_delay_samples
+
+    def at(values: np.ndarray, f_hz: float) -> float:
+        return float(np.interp(math.log(f_hz), np.log(f), values))
+
+    unstable = [m for m, v in verdicts.items() if v != "stable"]
+    stab_note = (f"; with {' and '.join(unstable)} discretisation the inner loop's hidden "
+                 "nutation mode goes unstable" if unstable else "")
+    where_1 = "§2.4, Fig. 6 (16.85 simulated); §3.2, Fig. 12 (14.36 measured)"
+    claims = [
+        Claim("digital_position_attenuation_1hz_db", "inner-loop position-coupling "
+              f"attenuation at 1 Hz, {fs / 1e3:g} kHz DSP (Tustin)", 16.85,
+              at(floor.position_attenuation_db["tustin"], 1.0), "dB", where_1, "both",
+              "digitisation alone leaves far more attenuation than the seed's figures "
+              f"(zoh {at(floor.position_attenuation_db['zoh'], 1.0):.1f}, matched "
+              f"{at(floor.position_attenuation_db['matched'], 1.0):.1f} dB){stab_note}"),
+        Claim("digital_position_attenuation_10hz_db", "inner-loop position-coupling "
+              f"attenuation at 10 Hz, {fs / 1e3:g} kHz DSP (Tustin)", 8.58,
+              at(floor.position_attenuation_db["tustin"], 10.0), "dB",
+              "§3.2, Fig. 12 (measured)", "both",
+              "falls 20 dB/decade; the measured 8.58 dB needs more than digitisation"),
+        Claim("digital_coupling_1hz_db_full_paper", "rate coupling at 1 Hz, full loop, "
+              "paper formulation, DSP (Tustin)", -102.0,
+              at(floor.rate_db["tustin"], 1.0), "dB", "abstract; conclusion -146", "paper",
+              "the exact continuous decoupling becomes a finite floor in the DSP, the same "
+              f"order as the seed's Simulink figures (zoh {at(floor.rate_db['zoh'], 1.0):.1f}"
+              f" dB)"),
+        Claim("measuring_range_digital_dps", "measuring range from simulated constant rates "
+              f"(DSP, DAC +-{params.electronics.dac_limit_v:g} V, {delay:g} sample delay)",
+              196.1, measuring_range_dps(build("inner", "rigid-body")), "deg/s", "§2.1",
+              "rigid-body",
+              "the DAC limit inferred in DESIGN §1 reproduces the range"),
+        Claim("max_excitation_10hz_mv", "largest excite_x amplitude at 10 Hz without DAC "
+              "saturation (steady state, inner loop)", 10.0,
+              1e3 * float(max_excitation_v(build("inner"), np.array([10.0]))[0]), "mV",
+              "§3.2", "both",
+              "our lag-lead saturates only near 1 V; the seed's 10 mV limit points to a "
+              "higher-gain controller, which it does not give"),
+    ]
+    return tuple(claims)
+
+
+def _claims(params, design, build, responses, reports, mismatch) -> list[Claim]:
     d = derived(params)
     claims = [
         Claim("H", "spin angular momentum H = Jz omega", 1.80e-9, d.H, "N m s", "Table 1",
@@ -334,7 +397,7 @@ def _claims(params, design, build, responses, reports, mismatch) -> tuple[Claim,
         "(O1) vs rate_out_y (O2)", 6.3, float(db(o1 / o2)), "dB", "§2.4, Fig. 8", "both",
         "O maps D's column (1, -b/a) to (0, -b/a): the y output of an x excitation is "
         "unchanged, the x output vanishes; the seed's 6.3 dB is not reproducible"))
-    return tuple(claims)
+    return claims
 
 
 def _value_at_pair(without_d: Loop, with_d: Loop, f_hz: float) -> float:

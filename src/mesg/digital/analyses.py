@@ -19,7 +19,7 @@ from mesg.digital.model import (
     frequency_response_z,
 )
 from mesg.digital.simulate import simulate
-from mesg.loop import Loop, LoopOptions, closed_loop_frf
+from mesg.loop import Loop, closed_loop_frf
 from mesg.response import db
 
 
@@ -64,19 +64,20 @@ def decoupling_floor(loop: Loop, frequency_hz: np.ndarray,
     inner = loop.with_options(configuration="inner")
     plain = loop.with_options(configuration="stiffness")
     full = loop.with_options(configuration="full")
-    position, attenuation, rate = {}, {}, {}
-    c_inner, c_plain = closed_loop_frf(inner, f), closed_loop_frf(plain, f)
-    position["continuous"] = _position(c_inner)
-    attenuation["continuous"] = db(c_plain.path("excite_x", "pos_y")
-                                   / c_inner.path("excite_x", "pos_y"))
-    rate["continuous"] = _rate(closed_loop_frf(full, f))
+    responses = {"continuous": (closed_loop_frf(inner, f), closed_loop_frf(plain, f),
+                                closed_loop_frf(full, f))}
     for method in methods:
         options = DigitalOptions(method=method)
-        d_inner, d_plain = digital_frf(inner, f, options), digital_frf(plain, f, options)
-        position[method.value] = _position(d_inner)
-        attenuation[method.value] = db(d_plain.path("excite_x", "pos_y")
-                                       / d_inner.path("excite_x", "pos_y"))
-        rate[method.value] = _rate(digital_frf(full, f, options))
+        responses[method.value] = (digital_frf(inner, f, options),
+                                   digital_frf(plain, f, options),
+                                   digital_frf(full, f, options))
+    position, attenuation, rate = {}, {}, {}
+    with np.errstate(divide="ignore"):  # the continuous coupling may be exactly 0
+        for name, (with_d, without_d, full_frf) in responses.items():
+            position[name] = _position(with_d)
+            attenuation[name] = db(without_d.path("excite_x", "pos_y")
+                                   / with_d.path("excite_x", "pos_y"))
+            rate[name] = _rate(full_frf)
     return DecouplingFloor(f, position, attenuation, rate)
 
 
@@ -123,9 +124,3 @@ def measuring_range_dps(loop: Loop, options: DigitalOptions | None = None,
         mid = 0.5 * (low + high)
         low, high = (low, mid) if saturates(mid) else (mid, high)
     return low
-
-
-def decoupled_loop(loop: Loop, configuration: str) -> Loop:
-    """``loop`` with another configuration (same plant, nominal, design)."""
-    return Loop(loop.plant, loop.nominal, loop.design,
-                LoopOptions(configuration, loop.options.formulation))

@@ -17,6 +17,7 @@ TITLES = {
     "scale_factor": "Scale factor in both formulations (seed §2.1)",
     "pole_map": "Closed-loop poles of every configuration",
     "mismatch": "Which imperfection gives the seed's 16.85 / 14.36 dB?",
+    "digital_floor": "The decoupling floor of the 20 kHz DSP",
 }
 
 
@@ -99,7 +100,19 @@ def readings(rep: Reproduction) -> dict[str, str]:
             f"only through the stiffness compensation: {reached or 'none'}"
             f"{'; not by ' + unreached if unreached else ''}. A residual spring, not D(s), "
             "limits the measured position decoupling in the continuous model; the digital "
-            "implementation is the other candidate (to be quantified with the 20 kHz loop)."),
+            "implementation is the other candidate (next figure)."),
+        "digital_floor": (
+            "In the DSP the exact decouplings become finite floors: D(s) still attenuates "
+            f"the position coupling by {_v(rep, 'digital_position_attenuation_1hz_db')} dB "
+            f"at 1 Hz and {_v(rep, 'digital_position_attenuation_10hz_db')} dB at 10 Hz "
+            "(Tustin), falling 20 dB per decade — far above the seed's 16.85 / 14.36 / "
+            "8.58 dB, so digitisation alone does not explain them either. The full loop's "
+            f"rate coupling becomes {_v(rep, 'digital_coupling_1hz_db_full_paper')} dB at "
+            "1 Hz, of the order of the seed's Simulink -102 dB. Zero-order-hold and matched "
+            "discretisation of D(s) leave its zeros off the rotor's nutation poles, and the "
+            "hidden nutation mode then grows: the inner loop is "
+            f"{rep.digital_verdicts['zoh']} with zoh and {rep.digital_verdicts['matched']} "
+            "with matched, stable with Tustin, which is why Tustin is mesg's default."),
     }
 
 
@@ -108,6 +121,9 @@ DEFAULTS_TEXT = [
      "axis Kv Ka Ks Gc/(Je s^2 + C s): the mid-band gain meets the 30.3 % stiffness increase "
      "at the reference frequency, a lead of ratio 10 is centred on the resulting crossover, "
      "a lag (zero 2 Hz, boost 10) adds low-frequency stiffness."),
+    ("Discretisation", "Tustin prewarped at the crossover for Gc, D and O: stable in every "
+     "configuration, where zero-order hold and matched pole-zero destabilise the inner "
+     "loop's hidden nutation mode."),
     ("Sampling delay", "Half a sample of zero-order hold plus 0.25 sample of computation "
      "(37.5 µs at 20 kHz): 17° of lag at the crossover, above the at least 15° the seed "
      "group reported."),
