@@ -31,3 +31,19 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert len(commands) == 1
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
     assert commands[0] in ci
+
+
+def test_python_example_runs(monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setattr(plt, "show", lambda *a, **k: None)
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = readme.split("```python", 1)[1].split("```", 1)[0]
+    namespace: dict = {}
+    exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    assert namespace["report"].verdict == "stable"
+    assert namespace["frf"].data.shape == (2000, 6, 4)
+    plt.close("all")
