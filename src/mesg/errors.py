@@ -35,3 +35,7 @@ class MesgWarning(UserWarning):
 
 class OutputError(MesgError, OSError):
     """An output file cannot be written (missing folder, permissions)."""
+
+
+class MeasuredDataError(MesgError, ValueError):
+    """An analyzer or measurement file is missing, truncated, corrupt or not an FRF."""

@@ -100,7 +100,7 @@ def _matvec(values, columns, u, out, offset):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
-                  x0, w, y, saturated):  # pragma: no cover - compiled
+                  x0, w, y, saturated, xf):  # pragma: no cover - compiled
     """Returns the first sample at which the pick-off left its range (-1: never); from
     there on outputs are NaN and the run stops."""
     n_u = n_x + n_w + 4
@@ -119,6 +119,8 @@ def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit,
                 saturated[kk] = True
                 for r in range(y.shape[1]):
                     y[kk, r] = np.nan
+            for j in range(n_x):
+                xf[j] = np.nan
             return k
         if adc_step > 0.0:
             for j in range(2):
@@ -146,29 +148,31 @@ def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit,
         _matvec(vx, cx, u, nxt, 0)
         for j in range(n_x):
             u[j] = nxt[j]
+    for j in range(n_x):
+        xf[j] = u[j]
     return -1
 
 
 @njit(cache=True)
 def _run_serial(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
-                x0, w, y, saturated, lost):  # pragma: no cover - compiled
+                x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
     for b in range(w.shape[0]):
         lost[b] = _simulate_one(vq[b], cq[b], vs[b], cs[b], vy[b], cy[b], vx[b], cx[b], n_x,
                                 n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
-                                y[b], saturated[b])
+                                y[b], saturated[b], xf[b])
 
 
 @njit(cache=True, parallel=True)
 def _run_parallel(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
-                  x0, w, y, saturated, lost):  # pragma: no cover - compiled
+                  x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
     for b in prange(w.shape[0]):
         lost[b] = _simulate_one(vq[b], cq[b], vs[b], cs[b], vy[b], cy[b], vx[b], cx[b], n_x,
                                 n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
-                                y[b], saturated[b])
+                                y[b], saturated[b], xf[b])
 
 
-def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None
-        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
+        final_state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run a packed batch.
 
     Parameters
@@ -178,6 +182,9 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None
         Inputs per sample (see :data:`mesg.digital.model.W_NAMES`).
     x0 : ndarray, shape (batch, n_x), optional
         Initial states (zero by default).
+    final_state : ndarray, shape (batch, n_x), optional
+        Filled with the state after the last step (NaN for a lost rotor), to continue
+        a run in segments (the swept-sine analyzer does).
 
     Returns
     -------
@@ -198,9 +205,13 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None
     y = np.empty((packed.batch, w.shape[1], packed.n_y))
     saturated = np.empty((packed.batch, w.shape[1]), dtype=np.bool_)
     lost = np.empty(packed.batch, dtype=np.int64)
+    xf = np.empty((packed.batch, packed.n_x)) if final_state is None else final_state
+    if xf.shape != (packed.batch, packed.n_x) or xf.dtype != np.float64:
+        raise ValueError(f"final_state must be a float64 array of shape "
+                         f"({packed.batch}, {packed.n_x})")
     kernel = _run_parallel if packed.batch > 1 else _run_serial
     vq, vs, vy, vx = packed.values
     cq, cs, cy, cx = packed.columns
     kernel(vq, cq, vs, cs, vy, cy, vx, cx, packed.n_x, packed.n_w, packed.adc_step,
-           packed.adc_limit, packed.dac_limit, x0, w, y, saturated, lost)
+           packed.adc_limit, packed.dac_limit, x0, w, y, saturated, lost, xf)
     return y, saturated, lost

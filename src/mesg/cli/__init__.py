@@ -197,6 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="noise generator seed")
     p.add_argument("--out", metavar="FILE", required=True, help="run.csv or run.npz")
     p.add_argument("--plot", metavar="PNG", help="also plot the outputs")
+
+    from mesg.cli.bench import add_bench_parsers
+
+    add_bench_parsers(sub)
     return parser
 
 
@@ -321,6 +325,10 @@ def _run(args) -> None:
               else format_stability_text(summary), None)
     elif args.command == "simulate":
         _simulate(args)
+    else:
+        from mesg.cli.bench import run_bench
+
+        run_bench(args)
 
 
 def _one_line(message: str) -> str:
@@ -355,5 +363,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

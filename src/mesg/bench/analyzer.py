@@ -1,0 +1,293 @@
+"""A virtual swept-sine dynamic signal analyzer, modelled on the Agilent 35670A.
+
+The seed measures its loop with a 35670A in swept-sine mode (seed §3). At each point
+of the sweep the analyzer steps its source to the next frequency, waits a settle time,
+then integrates both channels over an integration time, correlating each with the
+source frequency; the result is channel 2 / channel 1. This module runs exactly that
+procedure on the time-domain engine (:mod:`mesg.digital`), so the virtual measurement
+has the digital loop's sampling, delay, noise, quantisation and saturation, and the
+state carries over from one point to the next as on the bench.
+
+Correlation is a least-squares fit of a sine, a cosine and an offset over the
+integration window, which is exact for any window length (a plain correlation leaks
+when the window is not a whole number of cycles). The uncertainty comes from splitting
+the window into ``blocks`` equal parts: the standard error of the block estimates,
+times Student's t for the stated confidence, bounds the error of the ratio.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import t as student_t
+
+from mesg.digital.engine import pack, run
+from mesg.digital.inputs import Sine
+from mesg.digital.model import Y_NAMES, DigitalOptions, digital_loop
+from mesg.digital.simulate import initial_state, input_array
+from mesg.errors import ConfigurationError
+from mesg.loop.config import INPUTS, Loop
+from mesg.response import FrequencyResponse
+
+MAX_SOURCE_V = 5.0  # the 35670A's source, V peak
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Swept-sine settings (35670A presets where the seed is silent).
+
+    Attributes
+    ----------
+    f_start_hz, f_stop_hz : float
+    points : int
+        Points per sweep (ignored when ``points_per_decade`` is given).
+    points_per_decade : float or None
+    spacing : str
+        "log" or "linear".
+    settle_cycles, integrate_cycles : float
+        Settle and integration time in cycles of the point's frequency (35670A preset 5
+        and 5; the seed's procedure is not stated, mesg uses 5 and 10).
+    settle_min_s, integrate_min_s : float
+        Lower bounds in seconds (the analyzer's "or seconds, whichever is longer").
+    level_v : float
+        Source amplitude, V peak (seed §3.2: keep the excitation below 10 mV).
+    auto_level : bool
+        Adjust the source at each point so that the reference channel's amplitude is
+        within ``auto_level_tolerance_db`` of ``auto_level_target_v``.
+    auto_level_target_v, auto_level_tolerance_db : float
+    blocks : int
+        Sub-blocks of the integration window for the uncertainty estimate.
+    confidence : float
+        Confidence of the reported uncertainty (two-sided).
+    """
+
+    f_start_hz: float = 1.0
+    f_stop_hz: float = 1000.0
+    points: int = 101
+    points_per_decade: float | None = None
+    spacing: str = "log"
+    settle_cycles: float = 5.0
+    integrate_cycles: float = 10.0
+    settle_min_s: float = 0.0
+    integrate_min_s: float = 0.0
+    level_v: float = 0.005
+    auto_level: bool = False
+    auto_level_target_v: float = 0.005
+    auto_level_tolerance_db: float = 2.0
+    blocks: int = 8
+    confidence: float = 0.95
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (math.isfinite(value) and value > 0):
+                raise ConfigurationError(f"{name} = {value!r}: expected a finite value > 0")
+
+        for name in ("f_start_hz", "f_stop_hz", "settle_cycles", "integrate_cycles",
+                     "level_v", "auto_level_target_v", "auto_level_tolerance_db"):
+            positive(name)
+        for name in ("settle_min_s", "integrate_min_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigurationError(f"{name} = {value!r}: expected a finite value >= 0")
+        if self.f_stop_hz <= self.f_start_hz:
+            raise ConfigurationError(f"f_stop_hz = {self.f_stop_hz!r}: must exceed f_start_hz "
+                                     f"= {self.f_start_hz!r}")
+        if self.spacing not in ("log", "linear"):
+            raise ConfigurationError(f"spacing = {self.spacing!r}: expected 'log' or 'linear'")
+        if self.points_per_decade is None and not (isinstance(self.points, int)
+                                                   and 1 <= self.points <= 100_000):
+            raise ConfigurationError(f"points = {self.points!r}: expected an integer 1 to "
+                                     "100000")
+        if self.points_per_decade is not None:
+            positive("points_per_decade")
+        if self.level_v > MAX_SOURCE_V:
+            raise ConfigurationError(f"level_v = {self.level_v!r}: the source gives at most "
+                                     f"{MAX_SOURCE_V} V peak")
+        if not (isinstance(self.blocks, int) and 2 <= self.blocks <= 64):
+            raise ConfigurationError(f"blocks = {self.blocks!r}: expected an integer 2 to 64")
+        if not 0 < self.confidence < 1:
+            raise ConfigurationError(f"confidence = {self.confidence!r}: expected 0 < c < 1")
+
+    def frequencies(self) -> np.ndarray:
+        """The sweep's frequencies, Hz."""
+        if self.points_per_decade is not None:
+            decades = math.log10(self.f_stop_hz / self.f_start_hz)
+            n = max(2, int(round(decades * self.points_per_decade)) + 1)
+        else:
+            n = self.points
+        if n == 1:
+            return np.array([self.f_start_hz])
+        if self.spacing == "log":
+            return np.geomspace(self.f_start_hz, self.f_stop_hz, n)
+        return np.linspace(self.f_start_hz, self.f_stop_hz, n)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A virtual swept-sine measurement.
+
+    Attributes
+    ----------
+    frf : FrequencyResponse
+        Channel 2 / channel 1: input the source signal, outputs the measured signals.
+    uncertainty : ndarray, shape like ``frf.data``
+        Half-width of the confidence interval of each complex ratio (absolute).
+    saturated : ndarray of bool, shape (n,)
+        The DAC clipped during the point.
+    lost : bool
+        The rotor left the pick-off range; the points from there on are NaN.
+    level_v : ndarray, shape (n,)
+        The source level used at each point (auto-level may change it).
+    simulated_s : float
+        Total simulated time of the sweep.
+    """
+
+    frf: FrequencyResponse
+    uncertainty: np.ndarray
+    saturated: np.ndarray
+    lost: bool
+    level_v: np.ndarray
+    simulated_s: float
+
+
+def _fit(t: np.ndarray, x: np.ndarray, f_hz: float) -> complex:
+    """Complex amplitude of x ~ A sin(w t + phi) + c, as A e^{i phi}."""
+    w = 2 * math.pi * f_hz * t
+    X = np.column_stack([np.sin(w), np.cos(w), np.ones(w.size)])
+    a, b, _ = np.linalg.lstsq(X, x, rcond=None)[0]
+    return complex(a, b)
+
+
+def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
+    ratio = np.array([_fit(t, r, f_hz) for r in responses]) / _fit(t, reference, f_hz)
+    edges = np.linspace(0, t.size, blocks + 1).astype(int)
+    per_block = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        ref = _fit(t[lo:hi], reference[lo:hi], f_hz)
+        per_block.append([_fit(t[lo:hi], r[lo:hi], f_hz) / ref for r in responses])
+    per_block = np.array(per_block)
+    spread = np.sqrt(np.var(per_block.real, axis=0, ddof=1)
+                     + np.var(per_block.imag, axis=0, ddof=1))
+    factor = student_t.ppf(0.5 + confidence / 2, blocks - 1) / math.sqrt(blocks)
+    return ratio, factor * spread
+
+
+def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
+               settings: SweepSettings | None = None, *,
+               options: DigitalOptions | None = None, reference: str | None = None,
+               rng: np.random.Generator | None = None,
+               progress: Callable[[int, int], None] | None = None) -> SweepResult:
+    """Measure ``outputs`` / ``source`` with the virtual analyzer.
+
+    Parameters
+    ----------
+    loop : Loop
+    source : str
+        The loop input the analyzer's source drives (excite_x, ..., or a rate for a
+        rate table), V or rad/s.
+    outputs : sequence of str
+        Signals on channel 2 (any of :data:`mesg.digital.model.Y_NAMES`).
+    settings : SweepSettings, optional
+    options : DigitalOptions, optional
+        DSP implementation, noise, quantisation.
+    reference : str, optional
+        The auto-level reference channel (an output name); required with auto-level.
+    rng : numpy.random.Generator, optional
+        Required with noise.
+    progress : callable, optional
+        ``progress(done, total)`` after each point.
+
+    Returns
+    -------
+    SweepResult
+    """
+    settings = settings or SweepSettings()
+    options = options or DigitalOptions()
+    if source not in INPUTS:
+        raise ConfigurationError(f"source {source!r}: expected one of {', '.join(INPUTS)}")
+    for name in outputs:
+        if name not in Y_NAMES:
+            raise ConfigurationError(f"output {name!r}: expected one of {', '.join(Y_NAMES)}")
+    if settings.auto_level and reference not in Y_NAMES:
+        raise ConfigurationError(f"auto-level needs a reference channel among "
+                                 f"{', '.join(Y_NAMES)}, got {reference!r}")
+    system = digital_loop(loop, options)
+    packed = pack([system])
+    fs = loop.plant.electronics.sample_rate_hz
+    T = 1.0 / fs
+    frequencies = settings.frequencies()
+    if frequencies[-1] >= fs / 2:
+        raise ConfigurationError(f"f_stop_hz = {frequencies[-1]:g}: must lie below the Nyquist "
+                                 f"frequency {fs / 2:g} Hz")
+    rows = [Y_NAMES.index(name) for name in outputs]
+    x = initial_state(system, (0.0, 0.0))[None]
+    clock = 0.0
+    data = np.full((frequencies.size, len(outputs), 1), np.nan + 0j)
+    uncertainty = np.full(data.shape, np.nan)
+    saturated = np.zeros(frequencies.size, dtype=bool)
+    levels = np.zeros(frequencies.size)
+    level = settings.level_v
+    lost = False
+    for index, f_hz in enumerate(frequencies):
+        n_settle = max(1, int(round(max(settings.settle_cycles / f_hz,
+                                        settings.settle_min_s) * fs)))
+        n_int = max(4 * settings.blocks, int(round(max(settings.integrate_cycles / f_hz,
+                                                       settings.integrate_min_s) * fs)))
+        for _attempt in range(8 if settings.auto_level else 1):
+            stimulus = _Shifted(Sine(level, f_hz), clock)
+            w = input_array({source: stimulus}, n_settle + n_int, T, system.noise_sigma, rng)
+            final = np.empty_like(x)
+            y, sat, gone = run(packed, w[None], x, final)
+            t = clock + np.arange(n_settle + n_int) * T
+            if gone[0] >= 0:
+                lost = True
+                break
+            window = slice(n_settle, None)
+            if settings.auto_level:
+                got = abs(_fit(t[window], y[0, window, Y_NAMES.index(reference)], f_hz))
+                error_db = 20 * math.log10(got / settings.auto_level_target_v) if got > 0 \
+                    else -math.inf
+                if abs(error_db) <= settings.auto_level_tolerance_db or not math.isfinite(
+                        error_db):
+                    break
+                level = min(MAX_SOURCE_V, level * settings.auto_level_target_v / got)
+        if lost:
+            break
+        source_signal = w[:, {"rate_x": 0, "rate_y": 1, "excite_x": 4, "excite_y": 5}[source]]
+        ratio, spread = _ratio_and_uncertainty(
+            t[window], source_signal[window], [y[0, window, r] for r in rows], f_hz,
+            settings.blocks, settings.confidence)
+        data[index, :, 0] = ratio
+        uncertainty[index, :, 0] = spread
+        saturated[index] = bool(sat[0].any())
+        levels[index] = level
+        x = final
+        clock = t[-1] + T
+        if progress is not None:
+            progress(index + 1, frequencies.size)
+    if lost:
+        saturated[index:] = True
+    opts = loop.options
+    metadata = {"instrument": "virtual swept-sine analyzer (35670A model)",
+                "source": source, "configuration": opts.configuration.value,
+                "model": opts.formulation.value, "stiffness_comp": opts.k,
+                "method": options.method.value, "settle_cycles": settings.settle_cycles,
+                "integrate_cycles": settings.integrate_cycles,
+                "confidence": settings.confidence}
+    frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)
+    return SweepResult(frf, uncertainty, saturated, lost, levels, clock)
+
+
+@dataclass(frozen=True)
+class _Shifted:
+    """A waveform on the sweep's running clock: values(t) = base(t + offset)."""
+
+    base: Sine
+    offset: float
+
+    def values(self, t: np.ndarray) -> np.ndarray:
+        return self.base.values(np.asarray(t) + self.offset)

@@ -1,0 +1,271 @@
+"""Bench commands: ``sweep``, ``turntable``, ``vibration-table``, ``import``, ``compare``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mesg.bench.analyzer import SweepSettings
+from mesg.bench.procedures import (
+    PRESETS,
+    run_preset,
+    suspension_stiffness_from_sweep,
+    turntable,
+    vibration_table,
+)
+from mesg.cli import (
+    _add_digital,
+    _add_loop,
+    _freq_list,
+    _loop,
+    _points,
+    _positive_float,
+    _UsageError,
+)
+from mesg.digital import DigitalOptions, digital_frf
+from mesg.errors import ConfigurationError
+from mesg.io import frf_to_csv, write_atomic
+from mesg.io.analyzer import read_measured
+from mesg.io.sweep import overlay_png, sweep_csv, write_json
+from mesg.loop import INPUTS, OUTPUTS, closed_loop_frf
+from mesg.response import frf_errors
+
+
+def _noise_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--noise", type=float, default=0.0, metavar="V_PER_RTHZ",
+                   help="white pick-off noise density at the ADC, V/sqrt(Hz)")
+    p.add_argument("--adc-bits", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0, help="noise generator seed")
+
+
+def add_bench_parsers(sub) -> None:
+    """Register the bench subcommands on ``sub``."""
+    p = sub.add_parser("sweep", help="virtual swept-sine analyzer running a seed procedure")
+    _add_loop(p)
+    _add_digital(p, with_domain=False)
+    p.add_argument("--test", choices=list(PRESETS), required=True)
+    p.add_argument("--f-min", type=_positive_float("--f-min"), default=1.0)
+    p.add_argument("--f-max", type=_positive_float("--f-max"), default=1000.0)
+    p.add_argument("--points", type=_points, default=101)
+    p.add_argument("--settle-cycles", type=_positive_float("--settle-cycles"), default=5.0)
+    p.add_argument("--integrate-cycles", type=_positive_float("--integrate-cycles"),
+                   default=10.0)
+    p.add_argument("--level-mv", type=_positive_float("--level-mv"), default=5.0,
+                   help="source level, mV peak (seed: below 10 mV)")
+    _noise_options(p)
+    p.add_argument("--out", metavar="DIR", required=True)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("turntable", help="constant-rate tests: scale factor, linearity, range")
+    _add_loop(p)
+    _add_digital(p, with_domain=False)
+    p.add_argument("--rates-dps", type=_signed_list, default=np.array(
+        [-180.0, -120.0, -60.0, -20.0, 20.0, 60.0, 120.0, 180.0]), metavar="R1,R2,...")
+    p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
+
+    p = sub.add_parser("vibration-table", help="sinusoidal rate with installation "
+                       "misalignment: where is the decoupling visible?")
+    _add_loop(p)
+    _add_digital(p, with_domain=False)
+    p.add_argument("--freq-hz", type=_freq_list, default=np.array([1.0, 3.0, 10.0, 30.0,
+                                                                   100.0]))
+    p.add_argument("--amplitude-dps", type=_positive_float("--amplitude-dps"), default=10.0)
+    p.add_argument("--misalignment-db", type=float, default=-80.0)
+    _noise_options(p)
+    p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
+
+    p = sub.add_parser("import", help="read an analyzer file (SDF, DSA ASCII, CSV) as an FRF")
+    p.add_argument("file")
+    p.add_argument("--out", metavar="FILE", help="write the FRF as CSV (default: stdout)")
+
+    p = sub.add_parser("compare", help="a measured FRF against the model: overlay and errors")
+    p.add_argument("measured")
+    _add_loop(p)
+    _add_digital(p)
+    p.add_argument("--path", required=True, metavar="INPUT:OUTPUT",
+                   help="the model path the measurement corresponds to, e.g. excite_x:pos_y")
+    p.add_argument("--f-min", type=_positive_float("--f-min"), default=None)
+    p.add_argument("--f-max", type=_positive_float("--f-max"), default=None)
+    p.add_argument("--plot", metavar="PNG")
+
+
+def _signed_list(text: str) -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas") \
+            from None
+    if not np.all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected finite numbers")
+    return values
+
+
+def _options(args) -> tuple[DigitalOptions, np.random.Generator]:
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise _UsageError(f"mesg {args.command}: --noise {args.noise!r}: expected a finite "
+                          "density >= 0")
+    try:
+        options = DigitalOptions(method=args.method, adc_bits=args.adc_bits,
+                                 noise_v_per_rthz=args.noise)
+    except ConfigurationError as exc:
+        raise _UsageError(f"mesg {args.command}: {exc}") from None
+    return options, np.random.default_rng(args.seed)
+
+
+class _Progress:
+    def __init__(self, quiet: bool):
+        self.quiet = quiet or not sys.stderr.isatty()
+        self.last = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        width = 30
+        filled = int(width * done / total)
+        sys.stderr.write(f"\rmesg: sweep [{'#' * filled}{'.' * (width - filled)}] "
+                         f"{done}/{total}")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _sweep(args) -> None:
+    try:
+        settings = SweepSettings(args.f_min, args.f_max, points=args.points,
+                                 settle_cycles=args.settle_cycles,
+                                 integrate_cycles=args.integrate_cycles,
+                                 level_v=1e-3 * args.level_mv)
+    except ConfigurationError as exc:
+        raise _UsageError(f"mesg sweep: {exc}") from None
+    options, rng = _options(args)
+    out = Path(args.out)
+    from mesg.report import prepare_output_dir
+
+    prepare_output_dir(out)
+    loop, result = run_preset(_loop(args), args.test, settings,
+                              stiffness_comp=args.stiffness_comp, options=options, rng=rng,
+                              progress=_Progress(args.quiet))
+    f = result.frf.frequency_hz
+    model = digital_frf(loop, f, DigitalOptions(method=args.method))
+    source = result.frf.inputs[0]
+    paths = [((source, o), (source, o)) for o in result.frf.outputs if o in OUTPUTS]
+    write_atomic(out / "frf.csv", sweep_csv(result))
+    write_atomic(out / "sweep.png", overlay_png(result.frf, model, paths,
+                                                f"mesg sweep --test {args.test} (virtual "
+                                                "35670A) vs digital model", result.saturated))
+    errors = {}
+    for (_, o), _ in paths:
+        e_db, e_deg = frf_errors(result.frf.path(source, o), model.path(source, o))
+        errors[o] = {"max_abs_db": float(np.nanmax(np.abs(e_db))),
+                     "max_abs_deg": float(np.nanmax(np.abs(e_deg)))}
+    summary = {"test": args.test, "description": PRESETS[args.test].description,
+               "points": int(f.size), "saturated_points": int(result.saturated.sum()),
+               "rotor_lost": result.lost, "simulated_s": result.simulated_s,
+               "error_vs_digital_model": errors}
+    if args.test == "stiffness":
+        stiffness = suspension_stiffness_from_sweep(loop, result)
+        summary["suspension_stiffness_n_m_per_rad"] = stiffness.tolist()
+    write_json(out / "summary.json", summary)
+    sys.stdout.write(f"{args.test}: {f.size} points, {summary['saturated_points']} with the DAC "
+                     f"saturated, {result.simulated_s:.3g} s simulated; wrote frf.csv, "
+                     f"sweep.png, summary.json in {out}\n")
+    for name, e in errors.items():
+        sys.stdout.write(f"  {source} -> {name}: max |error| vs digital model "
+                         f"{e['max_abs_db']:.3g} dB, {e['max_abs_deg']:.3g} deg\n")
+
+
+def _turntable(args) -> None:
+    options = DigitalOptions(method=args.method)
+    result = turntable(_loop(args), args.rates_dps, options=options)
+    document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": result.outputs_v.tolist(),
+                "saturated": result.saturated.tolist(),
+                "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
+                "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
+                "asymmetry_pct": result.asymmetry_pct, "range_dps": result.range_dps}
+    if args.out:
+        write_json(args.out, document)
+    sys.stdout.write(f"scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
+                     f"nonlinearity {result.nonlinearity_pct_fs:.3g} % FS, asymmetry "
+                     f"{result.asymmetry_pct:.3g} %, range +-{result.range_dps:.5g} deg/s\n")
+
+
+def _vibration(args) -> None:
+    options, rng = _options(args)
+    result = vibration_table(_loop(args), args.freq_hz, args.amplitude_dps,
+                             misalignment_db=args.misalignment_db, options=options, rng=rng)
+    document = {"frequency_hz": result.frequency_hz.tolist(),
+                "amplitude_dps": result.amplitude_dps,
+                "misalignment_db": result.misalignment_db,
+                "coupling_db": result.coupling_db.tolist(),
+                "loop_coupling_db": result.loop_coupling_db.tolist(),
+                "visible": result.visible.tolist(), "saturated": result.saturated.tolist()}
+    if args.out:
+        write_json(args.out, document)
+    for f, c, own, vis in zip(result.frequency_hz, result.coupling_db,
+                              result.loop_coupling_db, result.visible, strict=True):
+        sys.stdout.write(f"{f:>8.4g} Hz: measured {c:7.2f} dB, loop alone {own:7.2f} dB, "
+                         f"misalignment {result.misalignment_db:g} dB: "
+                         f"{'visible' if vis else 'hidden by the misalignment'}\n")
+
+
+def _import(args) -> None:
+    frf = read_measured(args.file)
+    text = frf_to_csv(frf)
+    if args.out:
+        write_atomic(args.out, text)
+        sys.stderr.write(f"mesg: {frf.frequency_hz.size} points "
+                         f"({frf.metadata.get('format', '')}, {frf.metadata.get('data_type', '')}) "
+                         f"{frf.frequency_hz[0]:g} to {frf.frequency_hz[-1]:g} Hz -> {args.out}\n")
+    else:
+        sys.stdout.write(text)
+
+
+def _compare(args) -> None:
+    try:
+        model_in, model_out = args.path.split(":")
+    except ValueError:
+        raise _UsageError(f"mesg compare: --path {args.path!r}: expected INPUT:OUTPUT, e.g. "
+                          "excite_x:pos_y") from None
+    if model_in not in INPUTS or model_out not in OUTPUTS:
+        raise _UsageError(f"mesg compare: --path {args.path!r}: inputs {', '.join(INPUTS)}; "
+                          f"outputs {', '.join(OUTPUTS)}")
+    measured = read_measured(args.measured)
+    if measured.data.shape[1:] != (1, 1):
+        raise _UsageError(f"mesg compare: {args.measured} holds {measured.data.shape[2]} inputs "
+                          f"and {measured.data.shape[1]} outputs; give a single-path FRF")
+    f = measured.frequency_hz
+    keep = np.ones(f.size, dtype=bool)
+    if args.f_min is not None:
+        keep &= f >= args.f_min
+    if args.f_max is not None:
+        keep &= f <= args.f_max
+    if not keep.any():
+        raise _UsageError("mesg compare: no measured point inside --f-min/--f-max")
+    loop = _loop(args)
+    f = f[keep]
+    model = closed_loop_frf(loop, f) if args.domain == "continuous" else \
+        digital_frf(loop, f, DigitalOptions(method=args.method))
+    values = measured.data[keep, 0, 0]
+    e_db, e_deg = frf_errors(values, model.path(model_in, model_out))
+    sys.stdout.write(f"{args.measured} vs model {model_in}->{model_out} ({args.domain}), "
+                     f"{f.size} points {f[0]:g}-{f[-1]:g} Hz: magnitude error max "
+                     f"{np.max(np.abs(e_db)):.3g} dB, rms {np.sqrt(np.mean(e_db**2)):.3g} dB; "
+                     f"phase error max {np.max(np.abs(e_deg)):.3g} deg, rms "
+                     f"{np.sqrt(np.mean(e_deg**2)):.3g} deg\n")
+    if args.plot:
+        from mesg.response import FrequencyResponse
+
+        sub = FrequencyResponse(f, values[:, None, None], ("ch1",), ("ch2",))
+        write_atomic(args.plot, overlay_png(sub, model, [(("ch1", "ch2"), (model_in,
+                                                                           model_out))],
+                                            f"{Path(args.measured).name} vs model"))
+
+
+def run_bench(args) -> None:
+    """Dispatch a bench subcommand."""
+    {"sweep": _sweep, "turntable": _turntable, "vibration-table": _vibration,
+     "import": _import, "compare": _compare}[args.command](args)
