@@ -1,0 +1,55 @@
+"""Wall time of a virtual swept-sine measurement against the time it simulates.
+
+The issue's benchmark: a 101-point 1 Hz - 1 kHz log sweep with 5 settle and 10
+integration cycles per point (the inner-verify preset, Table 1, 20 kHz DSP), run on
+the compiled engine. Prints the simulated time, the wall time (best of N after a
+warm-up) and their ratio, and the engine's samples per second. Not a test: no target
+is asserted; the ratio says how much faster than the bench the virtual bench is.
+
+    python benchmarks/bench_sweep.py [--repeats 3] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import mesg
+from mesg.bench import SweepSettings
+from mesg.bench.procedures import PRESET_SETTLE_MIN_S, run_preset
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", metavar="FILE")
+    args = parser.parse_args()
+    loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions("inner", "rigid-body"))
+    settings = SweepSettings(1.0, 1000.0, points=101, settle_cycles=5, integrate_cycles=10)
+    fs = loop.plant.electronics.sample_rate_hz
+    run_preset(loop, "inner-verify", SweepSettings(10.0, 100.0, points=3))  # compile / warm up
+    walls = []
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        _, result = run_preset(loop, "inner-verify", settings)
+        walls.append(time.perf_counter() - start)
+    wall = min(walls)
+    samples = result.simulated_s * fs
+    row = {"points": 101, "settle_cycles": 5, "integrate_cycles": 10,
+           "preset_settle_min_s": PRESET_SETTLE_MIN_S, "simulated_s": result.simulated_s,
+           "wall_s": wall, "simulated_per_wall": result.simulated_s / wall,
+           "samples_per_s": samples / wall}
+    print("101-point 1 Hz-1 kHz log sweep, 5 settle + 10 integration cycles (inner-verify, "
+          f"settle at least {PRESET_SETTLE_MIN_S} s), {fs:g} Hz DSP")
+    print(f"simulated {result.simulated_s:.2f} s in {wall:.3f} s wall (best of "
+          f"{args.repeats}): {row['simulated_per_wall']:.1f}x faster than real time, "
+          f"{row['samples_per_s'] / 1e6:.2f} M samples/s")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as stream:
+            json.dump(row, stream, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
