@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mesg.bench.analyzer import SweepResult, SweepSettings, swept_sine
-from mesg.digital.inputs import Sine, Waveform
+from mesg.digital.inputs import Sine, SmoothStep, tone
 from mesg.digital.model import DigitalOptions
 from mesg.digital.simulate import simulate
 from mesg.errors import ConfigurationError
@@ -134,16 +134,6 @@ class TurntableResult:
     saturated: np.ndarray
 
 
-@dataclass(frozen=True)
-class _Smooth(Waveform):
-    level: float
-    rise_s: float
-
-    def values(self, t):
-        x = np.clip(np.asarray(t, dtype=float) / self.rise_s, 0.0, 1.0)
-        return self.level * 0.5 * (1.0 - np.cos(math.pi * x))
-
-
 def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | None = None,
               rise_s: float = 0.5, hold_s: float = 0.3) -> TurntableResult:
     """Constant rates about x, each reached smoothly and held; the steady drive_y is the
@@ -155,7 +145,7 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
         raise ConfigurationError("turntable: give at least 3 finite rates")
     outputs, saturated = [], []
     for rate in rates:
-        run = simulate(loop, rise_s + hold_s, {"rate_x": _Smooth(math.radians(rate), rise_s)},
+        run = simulate(loop, rise_s + hold_s, {"rate_x": SmoothStep(math.radians(rate), rise_s)},
                        options=options)
         tail = run.time_s >= rise_s + hold_s / 2
         outputs.append(float(np.mean(run.signals["drive_y"][tail])))
@@ -234,8 +224,6 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
             run = simulate(loop, duration, stimuli, options=options, rng=rng)
             tail = run.time_s >= settle_s
             t = run.time_s[tail]
-            from mesg.digital.inputs import tone
-
             x = tone(t, run.signals["rate_out_x"][tail], f_hz, periods=int(cycles))
             y = tone(t, run.signals["rate_out_y"][tail], f_hz, periods=int(cycles))
             values.append(20 * math.log10(abs(x) / abs(y)))

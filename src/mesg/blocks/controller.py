@@ -127,7 +127,6 @@ def _cascade(gain: float, zeros: np.ndarray, poles: np.ndarray):
     """Realise gain * prod(s - z)/prod(s - p) (real roots) as a cascade."""
     n = poles.size
     A, B = np.zeros((n, n)), np.zeros((n, 1))
-    C, D = np.zeros((1, n)), np.array([[gain]])
     # Pair each pole with a zero (or with none when the zeros run out): section
     # y = (s - z)/(s - p) x, or y = 1/(s - p) x.
     padded = list(zeros) + [None] * (n - zeros.size)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.digital.discretize import Method
-from mesg.digital.inputs import Waveform
+from mesg.digital.inputs import SmoothStep
 from mesg.digital.model import (
     Y_NAMES,
     DigitalOptions,
@@ -92,18 +92,6 @@ def max_excitation_v(loop: Loop, frequency_hz: np.ndarray,
     return loop.plant.electronics.dac_limit_v / np.max(np.abs(h), axis=1)
 
 
-@dataclass(frozen=True)
-class _Ramped(Waveform):
-    """0 to ``level`` over ``rise_s`` (raised cosine), then held."""
-
-    level: float
-    rise_s: float
-
-    def values(self, t):
-        t = np.clip(np.asarray(t, dtype=float) / self.rise_s, 0.0, 1.0)
-        return self.level * 0.5 * (1.0 - np.cos(math.pi * t))
-
-
 def measuring_range_dps(loop: Loop, options: DigitalOptions | None = None,
                         rise_s: float = 0.5, hold_s: float = 0.3,
                         tolerance_dps: float = 0.01) -> float:
@@ -111,7 +99,7 @@ def measuring_range_dps(loop: Loop, options: DigitalOptions | None = None,
     held) that the digital loop rebalances without saturating its DAC, deg/s
     (bisection on simulated runs)."""
     def saturates(rate_dps: float) -> bool:
-        stimulus = {"rate_x": _Ramped(math.radians(rate_dps), rise_s)}
+        stimulus = {"rate_x": SmoothStep(math.radians(rate_dps), rise_s)}
         return simulate(loop, rise_s + hold_s, stimulus, options=options).any_saturated
 
     e = loop.plant.electronics

@@ -60,6 +60,19 @@ class Ramp(Waveform):
 
 
 @dataclass(frozen=True)
+class SmoothStep(Waveform):
+    """From 0 to ``level`` over ``rise_s`` along a raised cosine, then held: a constant
+    rate reached without the transient overshoot a step would cause."""
+
+    level: float
+    rise_s: float
+
+    def values(self, t):
+        x = np.clip(np.asarray(t, dtype=float) / self.rise_s, 0.0, 1.0)
+        return self.level * 0.5 * (1.0 - np.cos(math.pi * x))
+
+
+@dataclass(frozen=True)
 class Sine(Waveform):
     amplitude: float
     frequency_hz: float
