@@ -10,14 +10,16 @@ continuous designs turned into difference equations by one of three methods:
   transform with the period T' = 2 tan(w0 T/2)/w0, which is the same map.
 * ``zoh``: step invariance (exact for a held input, a half-sample lag for a controller).
 * ``matched``: every pole and finite zero p maps to exp(p T), each zero at infinity but
-  one to z = -1, and the gain is matched at w0 (not at DC, where D's integrator makes
-  it infinite). Element by element, so O's four transfer functions are realised
-  separately.
+  one to z = -1, and the gain's magnitude is matched at w0 (not at DC, where D's
+  integrator makes it infinite). Element by element, so O's four transfer functions
+  are realised separately, each as a cascade of first- and second-order sections.
 
-D's pole at s = 0 (seed Eq. 7) is an integrator in every method: ``zoh`` and ``tustin``
-give z = 1 to rounding through expm/solve, which is then set to exactly 1 so that the
-DSP integrates without a spurious leak or drift; ``matched`` maps it to exp(0) = 1
-exactly.
+D's pole at s = 0 (seed Eq. 7) is an integrator in every method, and stays exactly at
+z = 1 so that the DSP integrates without a spurious leak or drift: D's realisation is
+upper triangular with the integrator first (:func:`mesg.blocks.decouplers.inner_statespace`),
+so ``zoh`` (expm) and ``tustin`` (solve) give exactly 1 on its diagonal, and
+``matched`` maps it to exp(0) = 1, kept exact by the sectioned realisation
+(:func:`realize_siso`); the tests check all three.
 
 The analog plant (rotor, torquer, pick-off, amplifier) is sampled exactly: the DAC
 holds its command for a period but updates ``compute_delay_samples`` after the sample
@@ -65,7 +67,6 @@ def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,
     """
     if block.A.shape[0] == 0:
         return block
-    integrators = np.flatnonzero(~np.any(block.A, axis=1))
     if method is Method.ZOH:
         A, B, C, D, _ = cont2discrete((block.A, block.B, block.C, block.D), period_s, "zoh")
     elif method is Method.TUSTIN:
@@ -79,12 +80,7 @@ def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,
     else:
         raise ValueError(f"discretize_block: method {method.value!r} needs transfer "
                          "functions; use matched_siso")
-    A = np.array(A)
-    for i in integrators:
-        # The continuous row was zero (a pure integrator state): its discrete row is
-        # e_i + (terms from the states it integrates); keep z = 1 exact.
-        A[i, i] = 1.0
-    return StateSpaceBlock(A, np.array(B), np.array(C), np.array(D), block.inputs,
+    return StateSpaceBlock(np.array(A), np.array(B), np.array(C), np.array(D), block.inputs,
                            block.outputs, block.states)
 
 
@@ -123,16 +119,79 @@ def matched_siso(h: Zpk, period_s: float, match_hz: float) -> Zpk:
     z0 = np.exp(s0 * period_s)
     unit = Zpk(1.0, zeros, poles)
     gain = h(np.array([s0]))[0] / unit(np.array([z0]))[0]
-    return Zpk(float(gain.real), zeros, poles)
+    # The map is real: match |H| at w0 with the sign the phase is closest to.
+    return Zpk(float(np.copysign(abs(gain), gain.real)), zeros, poles)
+
+
+def _split_roots(roots: np.ndarray) -> tuple[list[float], list[complex]]:
+    """Real roots, and one of each conjugate pair (positive imaginary part)."""
+    real, pairs = [], []
+    for r in np.asarray(roots, dtype=complex):
+        if abs(r.imag) <= 1e-12 * max(1.0, abs(r)):
+            real.append(float(r.real))
+        elif r.imag > 0:
+            pairs.append(complex(r))
+    return real, pairs
+
+
+def _series(first, second):
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    n1, n2 = A1.shape[0], A2.shape[0]
+    A = np.zeros((n1 + n2, n1 + n2))
+    A[:n1, :n1], A[n1:, n1:], A[n1:, :n1] = A1, A2, B2 @ C1
+    return A, np.vstack([B1, B2 @ D1]), np.hstack([D2 @ C1, C2]), D2 @ D1
 
 
 def realize_siso(h: Zpk) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A real state space of a proper SISO discrete Zpk with conjugate-closed roots,
-    as a cascade of real first- and second-order sections (well scaled)."""
-    from scipy.signal import zpk2ss
+    """A real state space of a proper SISO Zpk with conjugate-closed roots, as a cascade
+    of first-order sections (real poles) and second-order sections in modal form
+    [[sigma, omega], [-omega, sigma]] (complex pairs).
 
-    A, B, C, D = zpk2ss(h.zeros, h.poles, h.gain)
-    return np.real(A), np.real(B), np.real(C), np.real(D)
+    Each section's poles are its A block's exact eigenvalues, so clustered poles near
+    z = 1 (O's precession pair, D's integrator at exactly 1) keep machine accuracy,
+    which a companion-form realisation of the product polynomial does not.
+    """
+    real_p, pair_p = _split_roots(h.poles)
+    real_z, pair_z = _split_roots(h.zeros)
+    if len(h.zeros) > len(h.poles):
+        raise ValueError("realize_siso: improper transfer function")
+    sections = []
+    for p in pair_p:
+        sigma, omega = p.real, p.imag
+        if pair_z:
+            z = pair_z.pop(0)
+            c1, c0, degree = -2 * z.real, abs(z) ** 2, 2
+        elif len(real_z) >= 2:
+            z1, z2 = real_z.pop(0), real_z.pop(0)
+            c1, c0, degree = -(z1 + z2), z1 * z2, 2
+        elif real_z:
+            c1, c0, degree = 1.0, -real_z.pop(0), 1
+        else:
+            c1, c0, degree = 0.0, 1.0, 0
+        a1, a0 = -2 * sigma, sigma**2 + omega**2
+        if degree == 2:  # 1 + ((c1 - a1) z + (c0 - a0)) / den
+            n1, n0, d = c1 - a1, c0 - a0, 1.0
+        else:
+            n1, n0, d = (c1, c0, 0.0) if degree == 1 else (0.0, c0, 0.0)
+        A = np.array([[sigma, omega], [-omega, sigma]])
+        B = np.array([[0.0], [1.0]])
+        C = np.array([[(n0 + n1 * sigma) / omega, n1]])
+        sections.append((A, B, C, np.array([[d]])))
+    leftover_z = real_z + [w for z in pair_z for w in (z, z.conjugate())]
+    if any(isinstance(z, complex) for z in leftover_z):
+        raise ValueError("realize_siso: complex zeros need complex poles to pair with")
+    for p in real_p:
+        A, B = np.array([[p]]), np.array([[1.0]])
+        if leftover_z:
+            zr = leftover_z.pop(0)
+            sections.append((A, B, np.array([[p - zr]]), np.array([[1.0]])))
+        else:
+            sections.append((A, B, np.array([[1.0]]), np.array([[0.0]])))
+    system = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[float(h.gain)]]))
+    for section in sections:
+        system = _series(system, section)
+    return system
 
 
 @dataclass(frozen=True)
