@@ -8,11 +8,12 @@ the work vector u = [x; w; m; v] (state, inputs, ADC reading, DAC output)::
     y = My u           My = [Cy Dy Fy Gy]
     x[k+1] = Mx u      Mx = [A E Bq Bs]
 
-stored in ELLPACK form (a fixed number of non-zeros per row, padded), so that a batch
-of systems with different numbers shares one array layout and the kernel runs them in
-parallel with ``prange``. The loop matrices are sparse — the plant, each axis's
-controller and each decoupler are separate blocks — so a step costs a few hundred
-multiply-adds, not the n^2 of a dense update.
+stored in ELLPACK form (a fixed width of non-zeros per row, padded, with each row's
+count so the padding is never multiplied), so that a batch of systems with different
+numbers shares one array layout and the kernel runs them in parallel with ``prange``.
+The loop matrices are sparse — the plant, each axis's controller and each decoupler
+are separate blocks — so a step costs a few hundred multiply-adds, not the n^2 of a
+dense update.
 
 Every configuration and both formulations go through this one kernel; nothing is
 written per configuration. Results of a batch equal one-at-a-time runs exactly (the
@@ -36,6 +37,7 @@ class PackedSystem:
 
     values: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]   # Mq, Ms, My, Mx
     columns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    counts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]   # non-zeros per row
     n_x: int
     n_w: int
     n_y: int
@@ -66,7 +68,7 @@ def pack(systems: Sequence[LureSystem]) -> PackedSystem:
     if len(shapes) != 1:
         raise ValueError("a batch needs systems of identical dimensions (same configuration "
                          "and formulation)")
-    values, columns = [], []
+    values, columns, counts = [], [], []
     for which in range(4):
         width = max(int(np.max(np.count_nonzero(group[which], axis=1), initial=0))
                     for group in mats)
@@ -74,33 +76,36 @@ def pack(systems: Sequence[LureSystem]) -> PackedSystem:
         rows = mats[0][which].shape[0]
         v = np.zeros((len(mats), rows, width))
         c = np.zeros((len(mats), rows, width), dtype=np.int64)
+        n = np.zeros((len(mats), rows), dtype=np.int64)
         for b, group in enumerate(mats):
             for r in range(rows):
                 nz = np.flatnonzero(group[which][r])
                 v[b, r, :nz.size] = group[which][r, nz]
                 c[b, r, :nz.size] = nz
+                n[b, r] = nz.size
         values.append(v)
         columns.append(c)
+        counts.append(n)
     first = systems[0]
-    return PackedSystem(tuple(values), tuple(columns), first.A.shape[0], first.E.shape[1],
-                        first.Cy.shape[0],
+    return PackedSystem(tuple(values), tuple(columns), tuple(counts), first.A.shape[0],
+                        first.E.shape[1], first.Cy.shape[0],
                         np.array([s.adc_step for s in systems]),
                         np.array([s.adc_limit for s in systems]),
                         np.array([s.dac_limit for s in systems]))
 
 
 @njit(cache=True, inline="always")
-def _matvec(values, columns, u, out, offset):  # pragma: no cover - compiled
+def _matvec(values, columns, counts, u, out, offset):  # pragma: no cover - compiled
     for r in range(values.shape[0]):
         acc = 0.0
-        for j in range(values.shape[1]):
+        for j in range(counts[r]):
             acc += values[r, j] * u[columns[r, j]]
         out[offset + r] = acc
 
 
 @njit(cache=True, inline="always")
-def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
-                  x0, w, y, saturated, xf):  # pragma: no cover - compiled
+def _simulate_one(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
+                  adc_limit, dac_limit, x0, w, y, saturated, xf):  # pragma: no cover - compiled
     """Returns the first sample at which the pick-off left its range (-1: never); from
     there on outputs are NaN and the run stops."""
     n_u = n_x + n_w + 4
@@ -113,7 +118,7 @@ def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit,
         for j in range(n_w):
             u[iw + j] = w[k, j]
         # ADC; a reading beyond its range means the rotor is lost (at the stops).
-        _matvec(vq, cq, u, u, im)
+        _matvec(vq, cq, nq, u, u, im)
         if abs(u[im]) > adc_limit or abs(u[im + 1]) > adc_limit:
             for kk in range(k, w.shape[0]):
                 saturated[kk] = True
@@ -127,7 +132,7 @@ def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit,
                 q = np.round(u[im + j] / adc_step) * adc_step
                 u[im + j] = min(max(q, -adc_limit), adc_limit)
         # DSP command and DAC
-        _matvec(vs, cs, u, c, 0)
+        _matvec(vs, cs, ns, u, c, 0)
         flag = False
         for j in range(2):
             if c[j] > dac_limit:
@@ -142,10 +147,10 @@ def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit,
         # Record, then advance.
         for r in range(vy.shape[0]):
             acc = 0.0
-            for j in range(vy.shape[1]):
+            for j in range(ny[r]):
                 acc += vy[r, j] * u[cy[r, j]]
             y[k, r] = acc
-        _matvec(vx, cx, u, nxt, 0)
+        _matvec(vx, cx, nx, u, nxt, 0)
         for j in range(n_x):
             u[j] = nxt[j]
     for j in range(n_x):
@@ -154,19 +159,22 @@ def _simulate_one(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit,
 
 
 @njit(cache=True)
-def _run_serial(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
-                x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
+def _run_serial(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
+                adc_limit, dac_limit, x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
     for b in range(w.shape[0]):
-        lost[b] = _simulate_one(vq[b], cq[b], vs[b], cs[b], vy[b], cy[b], vx[b], cx[b], n_x,
+        lost[b] = _simulate_one(vq[b], cq[b], nq[b], vs[b], cs[b], ns[b], vy[b], cy[b], ny[b],
+                                vx[b], cx[b], nx[b], n_x,
                                 n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
                                 y[b], saturated[b], xf[b])
 
 
 @njit(cache=True, parallel=True)
-def _run_parallel(vq, cq, vs, cs, vy, cy, vx, cx, n_x, n_w, adc_step, adc_limit, dac_limit,
-                  x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
+def _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
+                  adc_limit, dac_limit, x0, w, y, saturated, lost,
+                  xf):  # pragma: no cover - compiled
     for b in prange(w.shape[0]):
-        lost[b] = _simulate_one(vq[b], cq[b], vs[b], cs[b], vy[b], cy[b], vx[b], cx[b], n_x,
+        lost[b] = _simulate_one(vq[b], cq[b], nq[b], vs[b], cs[b], ns[b], vy[b], cy[b], ny[b],
+                                vx[b], cx[b], nx[b], n_x,
                                 n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
                                 y[b], saturated[b], xf[b])
 
@@ -212,6 +220,7 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
     kernel = _run_parallel if packed.batch > 1 else _run_serial
     vq, vs, vy, vx = packed.values
     cq, cs, cy, cx = packed.columns
-    kernel(vq, cq, vs, cs, vy, cy, vx, cx, packed.n_x, packed.n_w, packed.adc_step,
-           packed.adc_limit, packed.dac_limit, x0, w, y, saturated, lost, xf)
+    nq, ns, ny, nx = packed.counts
+    kernel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,
+           packed.adc_step, packed.adc_limit, packed.dac_limit, x0, w, y, saturated, lost, xf)
     return y, saturated, lost
