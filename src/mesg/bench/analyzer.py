@@ -25,7 +25,6 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from mesg.digital.engine import pack, run
-from mesg.digital.inputs import Sine
 from mesg.digital.model import Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import initial_state, input_array
 from mesg.errors import ConfigurationError
@@ -231,6 +230,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
     saturated = np.zeros(frequencies.size, dtype=bool)
     levels = np.zeros(frequencies.size)
     level = settings.level_v
+    phase = 0.0  # the source is phase-continuous across frequency steps
     lost = False
     for index, f_hz in enumerate(frequencies):
         n_settle = max(1, int(round(max(settings.settle_cycles / f_hz,
@@ -238,7 +238,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         n_int = max(4 * settings.blocks, int(round(max(settings.integrate_cycles / f_hz,
                                                        settings.integrate_min_s) * fs)))
         for _attempt in range(8 if settings.auto_level else 1):
-            stimulus = _Shifted(Sine(level, f_hz), clock)
+            stimulus = _Continuous(level, f_hz, phase)
             w = input_array({source: stimulus}, n_settle + n_int, T, system.noise_sigma, rng)
             final = np.empty_like(x)
             y, sat, gone = run(packed, w[None], x, final)
@@ -266,6 +266,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         saturated[index] = bool(sat[0].any())
         levels[index] = level
         x = final
+        phase += 2 * math.pi * f_hz * (n_settle + n_int) * T
         clock = t[-1] + T
         if progress is not None:
             progress(index + 1, frequencies.size)
@@ -283,11 +284,14 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
 
 
 @dataclass(frozen=True)
-class _Shifted:
-    """A waveform on the sweep's running clock: values(t) = base(t + offset)."""
+class _Continuous:
+    """The source over one point, on the segment's own clock (t from 0):
+    level sin(phase + 2 pi f t), starting at the phase where the previous point ended."""
 
-    base: Sine
-    offset: float
+    level: float
+    frequency_hz: float
+    phase_rad: float
 
     def values(self, t: np.ndarray) -> np.ndarray:
-        return self.base.values(np.asarray(t) + self.offset)
+        return self.level * np.sin(self.phase_rad + 2 * math.pi * self.frequency_hz
+                                   * np.asarray(t))

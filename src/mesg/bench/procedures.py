@@ -210,6 +210,9 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     """
     if not (math.isfinite(amplitude_dps) and amplitude_dps > 0):
         raise ConfigurationError(f"amplitude {amplitude_dps!r} deg/s: expected > 0")
+    if not math.isfinite(misalignment_db):
+        raise ConfigurationError(f"misalignment {misalignment_db!r} dB: expected a finite "
+                                 "value (e.g. -80; -300 for practically none)")
     epsilon = 10 ** (misalignment_db / 20)
     amplitude = math.radians(amplitude_dps)
     f = np.asarray(frequency_hz, dtype=float)
@@ -217,7 +220,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     for f_hz in f:
         duration = settle_s + cycles / f_hz
         values = []
-        for cross in (epsilon, 0.0):
+        for index, cross in enumerate((epsilon, 0.0)):
             stimuli = {"rate_x": Sine(amplitude, f_hz)}
             if cross:
                 stimuli["rate_y"] = Sine(cross * amplitude, f_hz)
@@ -227,7 +230,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
             x = tone(t, run.signals["rate_out_x"][tail], f_hz, periods=int(cycles))
             y = tone(t, run.signals["rate_out_y"][tail], f_hz, periods=int(cycles))
             values.append(20 * math.log10(abs(x) / abs(y)))
-            if cross:
+            if index == 0:
                 saturated.append(run.any_saturated)
         measured.append(values[0])
         own.append(values[1])

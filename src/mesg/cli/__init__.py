@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 import time
 import warnings
@@ -49,7 +50,12 @@ class _UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports an error as one line instead of usage + message."""
+    """argparse that reports an error as one line instead of usage + message, and reads
+    a value such as ``-60,20,60`` or ``-inf`` as a value, not as an option."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|inf)[\w.,+\-]*$")
 
     def error(self, message: str):  # noqa: D102 - argparse API
         raise _UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")

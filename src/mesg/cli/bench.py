@@ -207,9 +207,10 @@ def _vibration(args) -> None:
         write_json(args.out, document)
     for f, c, own, vis in zip(result.frequency_hz, result.coupling_db,
                               result.loop_coupling_db, result.visible, strict=True):
+        verdict = ("rotor lost (rate beyond the range)" if not math.isfinite(c)
+                   else "visible" if vis else "hidden by the misalignment")
         sys.stdout.write(f"{f:>8.4g} Hz: measured {c:7.2f} dB, loop alone {own:7.2f} dB, "
-                         f"misalignment {result.misalignment_db:g} dB: "
-                         f"{'visible' if vis else 'hidden by the misalignment'}\n")
+                         f"misalignment {result.misalignment_db:g} dB: {verdict}\n")
 
 
 def _import(args) -> None:

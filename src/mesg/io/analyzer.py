@@ -7,9 +7,10 @@ measured trace is the analyzer's channel 2 / channel 1, input ``ch1``, output ``
   frequency axis is rebuilt from the data header: linear f_k = first + k delta, or
   logarithmic f_k = first delta^k.
 * **DSA ASCII** (``BASE.HDR`` header, ``BASE.X`` abscissa, ``BASE.TXT`` data; the
-  ``.Z`` file is ignored): ``sdfascii`` reads the data, the header is parsed here for
-  the trace type and units; the ``.TXT`` of a frequency response holds two columns
-  (real, imaginary).
+  ``.Z`` file is ignored): the header is parsed here for the trace type and units; the
+  ``.TXT`` of a frequency response holds two columns (real, imaginary). The data are
+  read here too: ``sdfascii.read_ascii_files`` packs x and y into one record array and
+  fails on a two-column ``.TXT``, i.e. on every frequency response.
 * **CSV**: a header row, then ``frequency_hz`` with either ``re`` and ``im`` columns, or
   ``magnitude_db`` and ``phase_deg``, or ``magnitude`` and ``phase_deg``; mesg's own
   FRF export (``re(IN->OUT)``/``im(IN->OUT)`` pairs) reads back whole.
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -117,8 +117,6 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
 
     ``base`` may be given with or without one of those suffixes.
     """
-    import sdfascii
-
     base = Path(base)
     if base.suffix.upper() in (".HDR", ".X", ".TXT", ".Z"):
         base = base.with_suffix("")
@@ -133,12 +131,9 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
         raise MeasuredDataError(f"{files['.HDR']}: the trace is {name} (dataType {kind}), not "
                                 "a frequency response")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)  # sdfascii's np.core use
-            records = sdfascii.read_ascii_files(str(base))
-        f = np.asarray(records["frequency"], dtype=float)
-        y = np.asarray(records["amplitude"], dtype=float)
-    except Exception as exc:  # noqa: BLE001 - numpy loadtxt errors of any kind
+        f = np.loadtxt(files[".X"], dtype=float, ndmin=1)
+        y = np.loadtxt(files[".TXT"], dtype=float, ndmin=2)
+    except (OSError, ValueError) as exc:
         raise MeasuredDataError(f"{base}: unreadable DSA ASCII data ({exc})") from None
     if y.ndim != 2 or y.shape[1] != 2:
         raise MeasuredDataError(f"{files['.TXT']}: a frequency response needs two columns "
@@ -155,7 +150,8 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
     """A frequency response from CSV (see the module docstring for the columns)."""
     path = Path(path)
     try:
-        lines = [line for line in path.read_text(encoding="utf-8").splitlines()
+        lines = [(number, line) for number, line in
+                 enumerate(path.read_text(encoding="utf-8").splitlines(), start=1)
                  if line.strip() and not line.lstrip().startswith("#")]
     except FileNotFoundError:
         raise MeasuredDataError(f"{path}: no such file") from None
@@ -163,12 +159,13 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
         raise MeasuredDataError(f"{path}: cannot read ({exc})") from None
     if len(lines) < 2:
         raise MeasuredDataError(f"{path}: needs a header row and at least one data row")
-    header = [h.strip() for h in lines[0].split(",")]
+    header_line, header_text = lines[0]
+    header = [h.strip() for h in header_text.split(",")]
     if "frequency_hz" not in header:
-        raise MeasuredDataError(f"{path} (line 1): no 'frequency_hz' column; header has "
-                                f"{', '.join(header)}")
+        raise MeasuredDataError(f"{path} (line {header_line}): no 'frequency_hz' column; "
+                                f"header has {', '.join(header)}")
     rows = []
-    for number, line in enumerate(lines[1:], start=2):
+    for number, line in lines[1:]:
         cells = line.split(",")
         if len(cells) != len(header):
             raise MeasuredDataError(f"{path} (line {number}): {len(cells)} values for "
@@ -184,10 +181,14 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
     table = np.array(rows)
     col = {name: table[:, i] for i, name in enumerate(header)}
     f = col["frequency_hz"]
-    if np.any(f <= 0) or np.any(np.diff(f) <= 0):
-        raise MeasuredDataError(f"{path}: frequency_hz must be positive and strictly "
-                                "increasing")
+    numbers = [number for number, _ in lines[1:]]
+    for i, value in enumerate(f):
+        if value <= 0 or (i and value <= f[i - 1]):
+            raise MeasuredDataError(
+                f"{path} (line {numbers[i]}): frequency_hz = {value:g} must be positive and "
+                "exceed the previous row's" + (f" ({f[i - 1]:g})" if i else ""))
     meta = {"source": str(path), "format": "CSV"}
+    header_where = f"{path} (line {header_line})"
     if "re" in col and "im" in col:
         h = col["re"] + 1j * col["im"]
     elif "phase_deg" in col and ("magnitude_db" in col or "magnitude" in col):
@@ -198,7 +199,7 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
         pairs = [m.groups() for m in pairs if m]
         if not pairs:
             raise MeasuredDataError(
-                f"{path} (line 1): expected columns re,im or magnitude_db,phase_deg or "
+                f"{header_where}: expected columns re,im or magnitude_db,phase_deg or "
                 f"magnitude,phase_deg (or mesg's re(IN->OUT)/im(IN->OUT) pairs); header has "
                 f"{', '.join(header)}")
         inputs = tuple(dict.fromkeys(i for i, _ in pairs))
@@ -207,7 +208,7 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
         for i, o in pairs:
             imag = col.get(f"im({i}->{o})")
             if imag is None:
-                raise MeasuredDataError(f"{path} (line 1): re({i}->{o}) without im({i}->{o})")
+                raise MeasuredDataError(f"{header_where}: re({i}->{o}) without im({i}->{o})")
             data[:, outputs.index(o), inputs.index(i)] = col[f"re({i}->{o})"] + 1j * imag
         return FrequencyResponse(f, data, inputs, outputs, meta)
     return FrequencyResponse(f, h[:, None, None], ("ch1",), ("ch2",), meta)

@@ -71,6 +71,17 @@ def overlay_png(measured: FrequencyResponse, model: FrequencyResponse, paths, ti
     return buffer.getvalue()
 
 
+def _strict(value):
+    """NaN and infinities (undefined results, e.g. after a lost rotor) as null."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    return value
+
+
 def write_json(path, document: dict) -> None:
-    """``document`` as indented JSON, atomically."""
-    write_atomic(path, json.dumps(document, indent=1) + "\n")
+    """``document`` as indented strict JSON (NaN/inf written as null), atomically."""
+    write_atomic(path, json.dumps(_strict(document), indent=1, allow_nan=False) + "\n")
