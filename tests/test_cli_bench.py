@@ -267,11 +267,25 @@ def test_compare_bad_path_exits_2(capsys, path):
     assert_one_line(err, "mesg compare: --path", repr(path))
 
 
-def test_compare_multi_path_file_exits_2(sweep_dir, capsys):
+def test_compare_picks_the_named_path_of_a_sweep(sweep_dir, capsys):
+    # A sweep's frf.csv holds several paths; --path selects the one it names.
     code, out, err = run(capsys, "compare", sweep_dir[0] / "frf.csv", "--loop", "inner",
-                         "--path", "excite_x:pos_x")
+                         "--path", "excite_x:pos_x", "--domain", "digital")
+    assert code == 0, err
+    assert "magnitude error max" in out
+
+
+def test_compare_a_path_the_file_does_not_hold_exits_2(sweep_dir, capsys):
+    code, out, err = run(capsys, "compare", sweep_dir[0] / "frf.csv", "--loop", "inner",
+                         "--path", "rate_x:drive_y")
     assert code == 2
-    assert_one_line(err, "single-path")
+    assert_one_line(err, "not rate_x -> drive_y")
+
+
+def test_method_without_the_digital_domain_exits_2(capsys):
+    code, _, err = run(capsys, "stability", "--loop", "inner", "--method", "zoh")
+    assert code == 2
+    assert_one_line(err, "--domain digital")
 
 
 def test_compare_empty_window_exits_2(capsys):

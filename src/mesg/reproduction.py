@@ -13,7 +13,7 @@ Choices the seed leaves open, made here and stated in the claims' notes:
   §2.3): our ``stiffness`` configuration. The coupling is the cross-axis-to-sensing
   ratio of the rate output, |rate_x -> rate_out_x| / |rate_x -> rate_out_y|.
 * Fig. 10's C1/C2/C3 are k = 0, 1, 2 in the ``stiffness`` configuration: C1 is the
-  uncompensated loop against which DESIGN §2 defines the 30.3 % stiffness increase, C3
+  uncompensated loop against which the 30.3 % stiffness increase is defined, C3
   is over-compensated by the same amount.
 * The mismatch study keeps Gc designed on the true set and mismatches one nominal
   parameter at a time in Kc and D (the parameters of the decouplers), so that it shows
@@ -142,7 +142,7 @@ def position_attenuation_db(without_d: FrequencyResponse, with_d: FrequencyRespo
 
 def suspension_stiffness(design: ControllerDesign, params: GyroParams, k: float,
                          frequency_hz: np.ndarray) -> np.ndarray:
-    """|Ks Ka Kv Gc(jw) - (1 - k) Kn| per axis x, N m/rad (DESIGN §2, seed Fig. 11)."""
+    """|Ks Ka Kv Gc(jw) - (1 - k) Kn| per axis x, N m/rad (seed Fig. 11)."""
     e = params.electronics
     gc = design.controller(2j * np.pi * np.asarray(frequency_hz))
     return np.abs(e.Ks[0] * e.Ka[0] * e.Kv[0] * gc - (1.0 - k) * e.Kn[0])
@@ -302,7 +302,7 @@ def _digital_claims(params, build, floor: DecouplingFloor, verdicts: dict[str, s
               f"(DSP, DAC +-{params.electronics.dac_limit_v:g} V, {delay:g} sample delay)",
               196.1, measuring_range_dps(build("inner", "rigid-body")), "deg/s", "§2.1",
               "rigid-body",
-              "the DAC limit inferred in DESIGN §1 reproduces the range"),
+              "a DAC limit of +-1.25 V at the controller output reproduces the seed's range"),
         Claim("max_excitation_10hz_mv", "largest excite_x amplitude at 10 Hz without DAC "
               "saturation (steady state, inner loop)", 10.0,
               1e3 * float(max_excitation_v(build("inner"), np.array([10.0]))[0]), "mV",
@@ -313,17 +313,36 @@ def _digital_claims(params, build, floor: DecouplingFloor, verdicts: dict[str, s
     return tuple(claims)
 
 
+def _agree(value: float, seed: float, tolerance: float) -> str:
+    """'agrees' within ``tolerance`` relative, else the relative difference."""
+    difference = value / seed - 1.0
+    if abs(difference) <= tolerance:
+        return "agrees to Table 1's rounding"
+    return f"differs by {100 * difference:+.2g} % (these parameters are not Table 1's)"
+
+
+def _floor_note(value: float, exact: str) -> str:
+    if value < -250.0:
+        return f"{exact}: the floating-point floor"
+    return f"{exact} for an isotropic rotor; {value:.0f} dB here (anisotropic or mismatched set)"
+
+
 def _claims(params, design, build, responses, reports, mismatch) -> list[Claim]:
     d = derived(params)
+    h_note = ("Table 1 rounds Jz omega = 1.797e-9 to 1.80e-9"
+              if abs(d.H / 1.797e-9 - 1) < 1e-3 else _agree(d.H, 1.80e-9, 0.005))
     claims = [
         Claim("H", "spin angular momentum H = Jz omega", 1.80e-9, d.H, "N m s", "Table 1",
-              "both", "Table 1 rounds Jz omega = 1.797e-9 to 1.80e-9"),
-        Claim("lambda", "orthogonal-damping elastic coefficient lambda = C omega", 5.29e-8,
-              d.lam[0], "N m/rad", "Table 1", "both", "agrees"),
-        Claim("Kc", "stiffness-compensation coefficient Kn/(Ks Kv Ka)", 1.16, d.Kc[0], "V/rad",
-              "Table 1, Eq. 3", "both", "agrees to Table 1's rounding"),
+              "both", h_note),
+        Claim("lambda", "orthogonal-damping elastic coefficient lambda = C omega (x axis)",
+              5.29e-8, d.lam[0], "N m/rad", "Table 1", "both",
+              _agree(d.lam[0], 5.29e-8, 0.005)),
+        Claim("Kc", "stiffness-compensation coefficient Kn/(Ks Kv Ka)", 1.16, d.Kc[0], "V/V",
+              "Table 1, Eq. 3", "both", _agree(d.Kc[0], 1.16, 0.005) + "; dimensionless "
+              "(Table 1 writes V/rad)"),
         Claim("nutation_hz", "nutation frequency H/Je", 400.0, d.nutation_hz, "Hz",
-              "§2.4, §3.2", "both", "the seed reads 400 Hz off its figures"),
+              "§2.4, §3.2", "both", "the seed reads 400 Hz off its figures"
+              if abs(d.nutation_hz / 400 - 1) < 0.01 else _agree(d.nutation_hz, 400.0, 0.01)),
         Claim("negative_stiffness_hz", "unstable pole of the negative spring alone sqrt(Kn/Je)",
               None, d.negative_stiffness_hz[0], "Hz", "Eq. 2", "both",
               "not stated by the seed; why compensation matters"),
@@ -342,7 +361,8 @@ def _claims(params, design, build, responses, reports, mismatch) -> list[Claim]:
     claims.append(Claim(
         "stiffness_increase_pct", "suspension-stiffness increase, proper vs no compensation",
         30.3, design.stiffness_increase_pct, "%", "§3.1, Fig. 11", "both",
-        f"a design specification met at {ref:.4g} Hz (DESIGN §2); the seed's controller is "
+        f"a specification of mesg's controller design, met at {ref:.4g} Hz; the seed's "
+        "controller is "
         "not given"))
     band = np.geomspace(10.0, 100.0, 401)
     c2 = db(closed_loop_frf(build("stiffness"), band).path("excite_x", "pos_x"))
@@ -376,7 +396,7 @@ def _claims(params, design, build, responses, reports, mismatch) -> list[Claim]:
     claims.append(Claim(
         "coupling_1hz_db_full_rigid_body_rigid_outer", "rate coupling at 1 Hz, full loop with "
         "the rigid-body outer decoupler", None, value, "dB", "Fig. 4", "rigid-body",
-        "exact decoupling (floating-point floor); its O has undamped poles at the nutation "
+        _floor_note(value, "exact decoupling") + "; its O has undamped poles at the nutation "
         "frequency (marginal)"))
     notes = {1.0: _mismatch_note(mismatch),
              10.0: "ideal continuous model decouples positions to the floating-point floor "
@@ -416,7 +436,7 @@ def _coupling_note(label: str, model: str, value: float) -> str:
         return ("D alone does not decouple the rate outputs (seed §2.3)" +
                 ("; ~ Je s/H = -52 dB, +20 dB/decade" if model == "rigid-body" else ""))
     if model == "paper":
-        return ("exact in the paper formulation (Eq. 10): the floating-point floor, not the "
+        return (_floor_note(value, "exact in the paper formulation (Eq. 10)") + ", not the "
                 "seed's -102 dB (abstract) or -146 dB (conclusion) from Simulink")
     return ("the seed's O is exact only for the paper formulation; on the rigid body it "
             "removes almost nothing, as the seed's experiment found")

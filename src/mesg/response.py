@@ -49,8 +49,16 @@ class FrequencyResponse:
         if f.ndim != 1 or d.shape != (f.size, len(self.outputs), len(self.inputs)):
             raise ValueError(f"FrequencyResponse data has shape {d.shape}, expected "
                              f"{(f.size, len(self.outputs), len(self.inputs))}")
-        if np.any(np.diff(f) <= 0):
-            raise ValueError("FrequencyResponse frequency_hz must be strictly increasing")
+        bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
+        if bad.size:
+            raise ConfigurationError(f"frequency_hz[{bad[0]}] = {f[bad[0]]!r}: frequencies must "
+                                     "be finite and > 0 Hz")
+        steps = np.flatnonzero(np.diff(f) <= 0)
+        if steps.size:
+            i = steps[0] + 1
+            raise ConfigurationError(f"frequency_hz[{i}] = {f[i]!r} does not exceed "
+                                     f"frequency_hz[{i - 1}] = {f[i - 1]!r}: frequencies must "
+                                     "strictly increase")
         object.__setattr__(self, "frequency_hz", f)
         object.__setattr__(self, "data", d)
 

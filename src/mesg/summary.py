@@ -68,9 +68,9 @@ def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDe
             "achieved": {
                 "crossover_hz": _clean(design.crossover_hz),
                 "lead_center_hz": _clean(design.lead_center_hz),
-                "stiffness_increase_pct": design.stiffness_increase_pct,
+                "stiffness_increase_pct": _clean(design.stiffness_increase_pct),
                 "reference_hz": design.reference_hz,
-                "stiffness_ratio_kn": design.stiffness_ratio,
+                "stiffness_ratio_kn": _clean(design.stiffness_ratio),
                 "delay_s": design.delay_s,
                 "continuous": _margins(design.margins),
                 "with_delay": _margins(design.margins_with_delay),
@@ -103,7 +103,7 @@ def format_params_text(summary: dict) -> str:
     lines += ["derived",
               f"  {'H':<24} {_pair_text(dv['H']):<28} N m s",
               f"  {'lambda':<24} {_pair_text(dv['lambda']):<28} N m/rad",
-              f"  {'Kc':<24} {_pair_text(dv['Kc']):<28} V/rad",
+              f"  {'Kc':<24} {_pair_text(dv['Kc']):<28} V/V (Table 1: V/rad)",
               f"  {'nutation':<24} {_pair_text(dv['nutation_hz']):<28} Hz",
               f"  {'negative stiffness pole':<24} {_pair_text(dv['negative_stiffness_hz']):<28} Hz",
               f"  {'precession corner':<24} {_pair_text(dv['precession_corner_hz']):<28} Hz",
@@ -121,13 +121,13 @@ def format_params_text(summary: dict) -> str:
             lines.append(f"  spec {key:<24} {value:<12.6g} {unit}")
     lines += [
         "  achieved on the nominal decoupled axis:",
-        f"    crossover                {a['crossover_hz']:.6g} Hz",
-        f"    phase margin             {a['continuous']['phase_margin_deg']:.2f} deg continuous, "
-        f"{a['with_delay']['phase_margin_deg']:.2f} deg with {a['delay_s'] * 1e6:.2f} us "
-        "sampling delay",
-        f"    gain margin with delay   {_num(a['with_delay']['gain_margin_db'])} dB",
-        f"    stiffness increase       {a['stiffness_increase_pct']:.4g} % at "
-        f"{a['reference_hz']:.4g} Hz (loop stiffness {a['stiffness_ratio_kn']:.4g} Kn)",
+        f"    crossover                {_num(a['crossover_hz'])} Hz",
+        f"    phase margin             {_num(a['continuous']['phase_margin_deg'])} deg "
+        f"continuous, {_num(a['with_delay']['phase_margin_deg'])} deg with "
+        f"{a['delay_s'] * 1e6:.2f} us sampling delay",
+        f"    gain margin with delay   {_gm(a['with_delay']['gain_margin_db'])} dB",
+        f"    stiffness increase       {_num(a['stiffness_increase_pct'])} % at "
+        f"{a['reference_hz']:.4g} Hz (loop stiffness {_num(a['stiffness_ratio_kn'])} Kn)",
         f"    meets specs              {'yes' if a['meets_specs'] else 'NO'}",
     ]
     return "\n".join(lines) + "\n"
@@ -135,6 +135,11 @@ def format_params_text(summary: dict) -> str:
 
 def _num(value) -> str:
     return "none" if value is None else f"{value:.3f}"
+
+
+def _gm(value) -> str:
+    """A gain margin: None means no phase crossing, i.e. unbounded."""
+    return "inf (no phase crossing)" if value is None else f"{value:.3f}"
 
 
 def stability_summary(report: StabilityReport) -> dict:
@@ -203,7 +208,7 @@ def _format_digital(summary: dict) -> str:
     for a in m["axes"]:
         d = a["digital"]
         lines.append(f"  axis {a['axis']} loop-at-a-time: PM {_num(d['phase_margin_deg'])} deg, "
-                     f"GM {_num(d['gain_margin_db'])} dB")
+                     f"GM {_gm(d['gain_margin_db'])} dB")
     dm = m["disk"]
     lines.append(f"  MIMO disk margin: alpha {dm['alpha']:.4g} at {dm['frequency_hz']:.5g} Hz, "
                  f"gain {_num(dm['gain_margin_db'][0])}/+{_num(dm['gain_margin_db'][1])} dB, "
@@ -238,8 +243,8 @@ def format_stability_text(summary: dict) -> str:
     for a in m["axes"]:
         c, d = a["continuous"], a["with_delay"]
         lines.append(f"  axis {a['axis']} loop-at-a-time: PM {_num(c['phase_margin_deg'])} deg, "
-                     f"GM {_num(c['gain_margin_db'])} dB continuous; PM "
-                     f"{_num(d['phase_margin_deg'])} deg, GM {_num(d['gain_margin_db'])} dB with "
+                     f"GM {_gm(c['gain_margin_db'])} dB continuous; PM "
+                     f"{_num(d['phase_margin_deg'])} deg, GM {_gm(d['gain_margin_db'])} dB with "
                      f"{m['delay_s'] * 1e6:.2f} us delay")
     for key, label in (("disk", "continuous"), ("disk_with_delay", "with delay")):
         dm = m[key]

@@ -211,12 +211,18 @@ def test_sweep_below_the_no_saturation_level_flags_no_point(loop, inner_loop):
     assert result.saturated.tolist() == [False] * 4
 
 
-def test_sweep_above_the_no_saturation_level_flags_every_point(loop, inner_loop):
+def test_sweep_above_the_no_saturation_level_is_flagged(loop, inner_loop):
     f = np.geomspace(10, 100, 4)
     level = 1.5 * float(np.max(max_excitation_v(inner_loop, f)))
     _, result = run_preset(loop, "inner-verify", SweepSettings(10, 100, points=4,
                                                                level_v=level))
-    assert result.saturated.tolist() == [True] * 4
+    # The first point clips; if the rotor is then lost, the points after it are not
+    # measured (NaN) rather than flagged.
+    assert result.saturated[0]
+    if result.lost:
+        assert np.all(np.isnan(result.frf.data[1:]))
+    else:
+        assert result.saturated.all()
 
 
 # --------------------------------------------------------------------------------------

@@ -118,7 +118,9 @@ def test_rate_beyond_the_range_saturates_the_dac(loops):
     assert run.lost_at_s is not None and 0.5 < run.lost_at_s < 1.0
     lost = int(round(run.lost_at_s * fs))
     assert np.all(np.isnan(run.signals["pos_x"][lost:]))
-    assert np.all(run.saturated[first:])
+    # saturated until the loss; after it nothing is measured (and nothing is flagged)
+    assert np.all(run.saturated[first:lost])
+    assert not np.any(run.saturated[lost:])
     # until then the DAC stays clipped at exactly the limit
     dac = run.signals["dac_y"][first:lost]
     assert dac.size > 100

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from mesg.digital.engine import pack, run
-from mesg.digital.model import Y_NAMES, DigitalOptions, digital_loop
+from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import initial_state, input_array
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, Loop
@@ -238,13 +238,15 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         n_int = max(4 * settings.blocks, int(round(max(settings.integrate_cycles / f_hz,
                                                        settings.integrate_min_s) * fs)))
         for _attempt in range(8 if settings.auto_level else 1):
-            stimulus = _Continuous(level, f_hz, phase)
+            used = level
+            stimulus = _Continuous(used, f_hz, phase)
             w = input_array({source: stimulus}, n_settle + n_int, T, system.noise_sigma, rng)
             final = np.empty_like(x)
             y, sat, gone = run(packed, w[None], x, final)
             t = clock + np.arange(n_settle + n_int) * T
             if gone[0] >= 0:
                 lost = True
+                saturated[index] = bool(sat[0].any())
                 break
             window = slice(n_settle, None)
             if settings.auto_level:
@@ -257,21 +259,19 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                 level = min(MAX_SOURCE_V, level * settings.auto_level_target_v / got)
         if lost:
             break
-        source_signal = w[:, {"rate_x": 0, "rate_y": 1, "excite_x": 4, "excite_y": 5}[source]]
+        source_signal = w[:, W_COLUMNS[source][0]]
         ratio, spread = _ratio_and_uncertainty(
             t[window], source_signal[window], [y[0, window, r] for r in rows], f_hz,
             settings.blocks, settings.confidence)
         data[index, :, 0] = ratio
         uncertainty[index, :, 0] = spread
         saturated[index] = bool(sat[0].any())
-        levels[index] = level
+        levels[index] = used
         x = final
         phase += 2 * math.pi * f_hz * (n_settle + n_int) * T
         clock = t[-1] + T
         if progress is not None:
             progress(index + 1, frequencies.size)
-    if lost:
-        saturated[index:] = True
     opts = loop.options
     metadata = {"instrument": "virtual swept-sine analyzer (35670A model)",
                 "source": source, "configuration": opts.configuration.value,

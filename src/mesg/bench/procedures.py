@@ -135,7 +135,8 @@ class TurntableResult:
 
 
 def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | None = None,
-              rise_s: float = 0.5, hold_s: float = 0.3) -> TurntableResult:
+              rise_s: float = 0.5, hold_s: float = 0.3,
+              rng: np.random.Generator | None = None) -> TurntableResult:
     """Constant rates about x, each reached smoothly and held; the steady drive_y is the
     mean over the last half of the hold."""
     from mesg.digital.analyses import measuring_range_dps
@@ -146,10 +147,10 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     outputs, saturated = [], []
     for rate in rates:
         run = simulate(loop, rise_s + hold_s, {"rate_x": SmoothStep(math.radians(rate), rise_s)},
-                       options=options)
+                       options=options, rng=rng)
         tail = run.time_s >= rise_s + hold_s / 2
         outputs.append(float(np.mean(run.signals["drive_y"][tail])))
-        saturated.append(run.any_saturated)
+        saturated.append(run.any_saturated or run.lost_at_s is not None)
     outputs = np.array(outputs)
     ok = ~np.array(saturated)
     if ok.sum() < 3:
@@ -165,7 +166,7 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
         asymmetry = 100.0 * (s_pos - s_neg) / (0.5 * (s_pos + s_neg))
     return TurntableResult(rates, outputs, 1e3 * slope,
                            100.0 * float(np.max(np.abs(residual))) / full_scale,
-                           float(asymmetry), measuring_range_dps(loop, options),
+                           float(asymmetry), measuring_range_dps(loop, options, rng=rng),
                            np.array(saturated))
 
 
@@ -210,6 +211,8 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     """
     if not (math.isfinite(amplitude_dps) and amplitude_dps > 0):
         raise ConfigurationError(f"amplitude {amplitude_dps!r} deg/s: expected > 0")
+    if not (math.isfinite(cycles) and cycles >= 1):
+        raise ConfigurationError(f"cycles = {cycles!r}: expected at least 1 integration cycle")
     if not math.isfinite(misalignment_db):
         raise ConfigurationError(f"misalignment {misalignment_db!r} dB: expected a finite "
                                  "value (e.g. -80; -300 for practically none)")
@@ -231,7 +234,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
             y = tone(t, run.signals["rate_out_y"][tail], f_hz, periods=int(cycles))
             values.append(20 * math.log10(abs(x) / abs(y)))
             if index == 0:
-                saturated.append(run.any_saturated)
+                saturated.append(run.any_saturated or run.lost_at_s is not None)
         measured.append(values[0])
         own.append(values[1])
     own = np.array(own)

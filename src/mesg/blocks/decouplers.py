@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from mesg.blocks.rotor import mass_matrix
+from mesg.errors import ConfigurationError
 from mesg.lti import StateSpaceBlock
 from mesg.params.model import (
     H_SPIN,
@@ -64,7 +65,8 @@ class OuterDecoupler(enum.StrEnum):
 def damping_coefficient(params: GyroParams, outer_damping: float) -> float:
     """c of the rigid-body outer decoupler for damping ratio ``outer_damping``."""
     if not 0.0 <= outer_damping < 1.0:
-        raise ValueError(f"outer_damping = {outer_damping!r}: expected 0 <= zeta < 1")
+        raise ConfigurationError(f"outer_damping = {outer_damping!r}: expected a damping "
+                                 "ratio 0 <= zeta < 1")
     return outer_damping * params.rotor.H / math.sqrt(1.0 - outer_damping**2)
 
 

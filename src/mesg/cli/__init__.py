@@ -9,7 +9,6 @@ traceback is ever shown: an unexpected failure prints one line too and exits 70.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 import sys
@@ -26,8 +25,8 @@ from mesg.digital import DigitalOptions, Method, digital_frf
 from mesg.digital.inputs import WAVEFORMS, make_waveform, read_profile_csv
 from mesg.digital.simulate import simulate
 from mesg.digital.stability import digital_stability
-from mesg.errors import ConfigurationError, MesgError
-from mesg.io import frf_to_csv, frf_to_json, write_atomic
+from mesg.errors import ConfigurationError, MesgError, MesgWarning
+from mesg.io import frf_to_csv, frf_to_json, strict_json, write_atomic
 from mesg.io.run import format_run_summary, write_run, write_run_plot
 from mesg.loop import INPUTS, Configuration, Loop, LoopOptions, closed_loop_frf
 from mesg.params import load_params
@@ -138,9 +137,9 @@ def _add_digital(parser: argparse.ArgumentParser, with_domain: bool = True) -> N
         parser.add_argument("--domain", choices=["continuous", "digital"],
                             default="continuous",
                             help="the ideal continuous loop or its 20 kHz DSP implementation")
-    parser.add_argument("--method", choices=[m.value for m in Method], default="tustin",
+    parser.add_argument("--method", choices=[m.value for m in Method], default=None,
                         help="discretisation of Gc, D, O in the DSP (default tustin, "
-                             "prewarped at the crossover)")
+                             "prewarped at the crossover); digital only")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -216,6 +215,27 @@ def _load(args) -> tuple:
     return plant, nominal
 
 
+def _method(args) -> str:
+    """The discretisation method; refused with the continuous domain, where it would be
+    silently meaningless."""
+    if getattr(args, "domain", "digital") == "continuous" and args.method is not None:
+        raise _UsageError(f"mesg {args.command}: --method {args.method} applies to the digital "
+                          "loop; add --domain digital")
+    return args.method or "tustin"
+
+
+def _warn_if_unstable(loop: Loop, options) -> None:
+    """An unstable digital loop has no steady-state response: say so next to the FRF."""
+    from mesg.digital.model import digital_loop
+
+    z = np.linalg.eigvals(digital_loop(loop, options).linear().A)
+    worst = float(np.max(np.abs(z)))
+    if worst > 1.0 + 1e-9:
+        warnings.warn(f"the digital loop ({options.method.value}) is unstable (largest |z| = "
+                      f"{worst:.6f}): its frequency response is not what a measurement would "
+                      "show; see mesg stability --domain digital", MesgWarning, stacklevel=2)
+
+
 def _loop(args) -> Loop:
     try:
         options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
@@ -289,11 +309,15 @@ def _simulate(args) -> None:
                                  frequency_hz=() if args.freq_hz is None else tuple(args.freq_hz),
                                  duration_s=args.duration_s, start_s=args.start_s,
                                  profile=profile)
-        options = DigitalOptions(method=args.method, adc_bits=args.adc_bits,
+        options = DigitalOptions(method=_method(args), adc_bits=args.adc_bits,
                                  adc_range_v=args.adc_range_v, noise_v_per_rthz=args.noise)
     except ConfigurationError as exc:
         raise _UsageError(f"mesg simulate: {exc}") from None
     loop = _loop(args)
+    nyquist = loop.plant.electronics.sample_rate_hz / 2
+    if args.freq_hz is not None and np.max(args.freq_hz) >= nyquist:
+        raise _UsageError(f"mesg simulate: --freq-hz {np.max(args.freq_hz):g}: must lie below "
+                          f"the Nyquist frequency {nyquist:g} Hz of the DSP")
     result = simulate(loop, args.duration_s, {args.input: waveform}, options=options,
                       rng=np.random.default_rng(args.seed))
     write_run(result, args.out)
@@ -310,24 +334,30 @@ def _run(args) -> None:
         plant, nominal = _load(args)
         loop = Loop.build(plant, nominal=nominal)
         summary = params_summary(plant, nominal, loop.design)
-        _emit(json.dumps(summary, indent=1) + "\n" if args.format == "json"
+        _emit(strict_json.dumps(summary) if args.format == "json"
               else format_params_text(summary), None)
     elif args.command == "frf":
         frequencies = _frequencies(args)
+        method = _method(args)
         loop = _loop(args)
-        frf = closed_loop_frf(loop, frequencies) if args.domain == "continuous" else \
-            digital_frf(loop, frequencies, DigitalOptions(method=args.method))
+        if args.domain == "continuous":
+            frf = closed_loop_frf(loop, frequencies)
+        else:
+            options = DigitalOptions(method=method)
+            _warn_if_unstable(loop, options)
+            frf = digital_frf(loop, frequencies, options)
         fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
                               else "csv")
         _emit(frf_to_json(frf) if fmt == "json" else frf_to_csv(frf), args.out)
     elif args.command == "stability":
+        method = _method(args)
         loop = _loop(args)
         if args.domain == "continuous":
             summary = stability_summary(stability(loop))
         else:
             summary = digital_stability_summary(
-                digital_stability(loop, DigitalOptions(method=args.method)))
-        _emit(json.dumps(summary, indent=1) + "\n" if args.format == "json"
+                digital_stability(loop, DigitalOptions(method=method)))
+        _emit(strict_json.dumps(summary) if args.format == "json"
               else format_stability_text(summary), None)
     elif args.command == "simulate":
         _simulate(args)

@@ -22,6 +22,7 @@ from mesg.cli import (
     _add_loop,
     _freq_list,
     _loop,
+    _method,
     _points,
     _positive_float,
     _UsageError,
@@ -109,7 +110,7 @@ def _options(args) -> tuple[DigitalOptions, np.random.Generator]:
         raise _UsageError(f"mesg {args.command}: --noise {args.noise!r}: expected a finite "
                           "density >= 0")
     try:
-        options = DigitalOptions(method=args.method, adc_bits=args.adc_bits,
+        options = DigitalOptions(method=args.method or "tustin", adc_bits=args.adc_bits,
                                  noise_v_per_rthz=args.noise)
     except ConfigurationError as exc:
         raise _UsageError(f"mesg {args.command}: {exc}") from None
@@ -150,7 +151,7 @@ def _sweep(args) -> None:
                               stiffness_comp=args.stiffness_comp, options=options, rng=rng,
                               progress=_Progress(args.quiet))
     f = result.frf.frequency_hz
-    model = digital_frf(loop, f, DigitalOptions(method=args.method))
+    model = digital_frf(loop, f, options)
     source = result.frf.inputs[0]
     paths = [((source, o), (source, o)) for o in result.frf.outputs if o in OUTPUTS]
     write_atomic(out / "frf.csv", sweep_csv(result))
@@ -158,10 +159,13 @@ def _sweep(args) -> None:
                                                 f"mesg sweep --test {args.test} (virtual "
                                                 "35670A) vs digital model", result.saturated))
     errors = {}
+    measured_points = ~np.isnan(result.frf.data[:, 0, 0])
     for (_, o), _ in paths:
-        e_db, e_deg = frf_errors(result.frf.path(source, o), model.path(source, o))
-        errors[o] = {"max_abs_db": float(np.nanmax(np.abs(e_db))),
-                     "max_abs_deg": float(np.nanmax(np.abs(e_deg)))}
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e_db, e_deg = frf_errors(result.frf.path(source, o)[measured_points],
+                                     model.path(source, o)[measured_points])
+        errors[o] = {"max_abs_db": float(np.max(np.abs(e_db))) if e_db.size else None,
+                     "max_abs_deg": float(np.max(np.abs(e_deg))) if e_deg.size else None}
     summary = {"test": args.test, "description": PRESETS[args.test].description,
                "points": int(f.size), "saturated_points": int(result.saturated.sum()),
                "rotor_lost": result.lost, "simulated_s": result.simulated_s,
@@ -170,16 +174,20 @@ def _sweep(args) -> None:
         stiffness = suspension_stiffness_from_sweep(loop, result)
         summary["suspension_stiffness_n_m_per_rad"] = stiffness.tolist()
     write_json(out / "summary.json", summary)
+    lost = (f" ROTOR LOST at point {int(np.argmin(measured_points))} "
+            f"({f[np.argmin(measured_points)]:g} Hz): the loop could not hold it (saturation "
+            "or an unstable loop); later points are not measured;") if result.lost else ""
     sys.stdout.write(f"{args.test}: {f.size} points, {summary['saturated_points']} with the DAC "
-                     f"saturated, {result.simulated_s:.3g} s simulated; wrote frf.csv, "
+                     f"saturated,{lost} {result.simulated_s:.3g} s simulated; wrote frf.csv, "
                      f"sweep.png, summary.json in {out}\n")
     for name, e in errors.items():
-        sys.stdout.write(f"  {source} -> {name}: max |error| vs digital model "
-                         f"{e['max_abs_db']:.3g} dB, {e['max_abs_deg']:.3g} deg\n")
+        if e["max_abs_db"] is not None:
+            sys.stdout.write(f"  {source} -> {name}: max |error| vs digital model "
+                             f"{e['max_abs_db']:.3g} dB, {e['max_abs_deg']:.3g} deg\n")
 
 
 def _turntable(args) -> None:
-    options = DigitalOptions(method=args.method)
+    options = DigitalOptions(method=args.method or "tustin")
     result = turntable(_loop(args), args.rates_dps, options=options)
     document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": result.outputs_v.tolist(),
                 "saturated": result.saturated.tolist(),
@@ -195,7 +203,12 @@ def _turntable(args) -> None:
 
 def _vibration(args) -> None:
     options, rng = _options(args)
-    result = vibration_table(_loop(args), args.freq_hz, args.amplitude_dps,
+    loop = _loop(args)
+    nyquist = loop.plant.electronics.sample_rate_hz / 2
+    if np.max(args.freq_hz) >= nyquist:
+        raise _UsageError(f"mesg vibration-table: --freq-hz {np.max(args.freq_hz):g}: must lie "
+                          f"below the Nyquist frequency {nyquist:g} Hz of the DSP")
+    result = vibration_table(loop, args.freq_hz, args.amplitude_dps,
                              misalignment_db=args.misalignment_db, options=options, rng=rng)
     document = {"frequency_hz": result.frequency_hz.tolist(),
                 "amplitude_dps": result.amplitude_dps,
@@ -236,27 +249,42 @@ def _compare(args) -> None:
                           f"outputs {', '.join(OUTPUTS)}")
     measured = read_measured(args.measured)
     if measured.data.shape[1:] != (1, 1):
-        raise _UsageError(f"mesg compare: {args.measured} holds {measured.data.shape[2]} inputs "
-                          f"and {measured.data.shape[1]} outputs; give a single-path FRF")
+        if model_in in measured.inputs and model_out in measured.outputs:
+            measured = measured.select([model_in], [model_out])  # mesg's own multi-path CSV
+        else:
+            raise _UsageError(
+                f"mesg compare: {args.measured} holds paths of {', '.join(measured.inputs)} -> "
+                f"{', '.join(measured.outputs)}, not {model_in} -> {model_out}")
     f = measured.frequency_hz
     keep = np.ones(f.size, dtype=bool)
     if args.f_min is not None:
         keep &= f >= args.f_min
     if args.f_max is not None:
         keep &= f <= args.f_max
-    if not keep.any():
-        raise _UsageError("mesg compare: no measured point inside --f-min/--f-max")
+    method = _method(args)
     loop = _loop(args)
+    note = ""
+    if args.domain == "digital":
+        nyquist = loop.plant.electronics.sample_rate_hz / 2
+        if f[keep].size and f[keep][-1] >= nyquist:
+            note = f" (points at or above the DSP's Nyquist frequency {nyquist:g} Hz left out)"
+        keep &= f < nyquist
+    if not keep.any():
+        raise _UsageError("mesg compare: no measured point inside the frequency window")
     f = f[keep]
     model = closed_loop_frf(loop, f) if args.domain == "continuous" else \
-        digital_frf(loop, f, DigitalOptions(method=args.method))
+        digital_frf(loop, f, DigitalOptions(method=method))
     values = measured.data[keep, 0, 0]
-    e_db, e_deg = frf_errors(values, model.path(model_in, model_out))
+    reference = model.path(model_in, model_out)
+    if np.any(reference == 0):
+        raise _UsageError(f"mesg compare: the model's {model_in} -> {model_out} is exactly 0 "
+                          "here (decoupled): compare against a path the model drives")
+    e_db, e_deg = frf_errors(values, reference)
     sys.stdout.write(f"{args.measured} vs model {model_in}->{model_out} ({args.domain}), "
                      f"{f.size} points {f[0]:g}-{f[-1]:g} Hz: magnitude error max "
                      f"{np.max(np.abs(e_db)):.3g} dB, rms {np.sqrt(np.mean(e_db**2)):.3g} dB; "
                      f"phase error max {np.max(np.abs(e_deg)):.3g} deg, rms "
-                     f"{np.sqrt(np.mean(e_deg**2)):.3g} deg\n")
+                     f"{np.sqrt(np.mean(e_deg**2)):.3g} deg{note}\n")
     if args.plot:
         from mesg.response import FrequencyResponse
 

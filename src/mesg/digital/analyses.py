@@ -12,6 +12,7 @@ import numpy as np
 from mesg.digital.discretize import Method
 from mesg.digital.inputs import SmoothStep
 from mesg.digital.model import (
+    W_COLUMNS,
     Y_NAMES,
     DigitalOptions,
     digital_frf,
@@ -19,6 +20,7 @@ from mesg.digital.model import (
     frequency_response_z,
 )
 from mesg.digital.simulate import simulate
+from mesg.errors import ConfigurationError
 from mesg.loop import Loop, closed_loop_frf
 from mesg.response import db
 
@@ -88,26 +90,30 @@ def max_excitation_v(loop: Loop, frequency_hz: np.ndarray,
     system = digital_loop(loop, options or DigitalOptions()).linear()
     rows = [Y_NAMES.index("dac_x"), Y_NAMES.index("dac_y")]
     h = frequency_response_z(system, np.asarray(frequency_hz, dtype=float), rows,
-                             {"excite_x": (4,)})[:, :, 0]
+                             {"excite_x": W_COLUMNS["excite_x"]})[:, :, 0]
     return loop.plant.electronics.dac_limit_v / np.max(np.abs(h), axis=1)
 
 
 def measuring_range_dps(loop: Loop, options: DigitalOptions | None = None,
                         rise_s: float = 0.5, hold_s: float = 0.3,
-                        tolerance_dps: float = 0.01) -> float:
+                        tolerance_dps: float = 0.01,
+                        rng: np.random.Generator | None = None) -> float:
     """The largest constant case rate about x (reached smoothly over ``rise_s``, then
     held) that the digital loop rebalances without saturating its DAC, deg/s
     (bisection on simulated runs)."""
     def saturates(rate_dps: float) -> bool:
         stimulus = {"rate_x": SmoothStep(math.radians(rate_dps), rise_s)}
-        return simulate(loop, rise_s + hold_s, stimulus, options=options).any_saturated
+        run = simulate(loop, rise_s + hold_s, stimulus, options=options, rng=rng)
+        return run.any_saturated or run.lost_at_s is not None
 
     e = loop.plant.electronics
     guess = math.degrees(e.Ka[1] * e.dac_limit_v * e.Kv[1] / loop.plant.rotor.H)
     low, high = 0.5 * guess, 1.5 * guess
     if saturates(low) or not saturates(high):
-        raise ValueError("measuring_range_dps: the range is not bracketed by 0.5x and 1.5x "
-                         f"of {guess:.4g} deg/s")
+        raise ConfigurationError(
+            "measuring range: the loop does not rebalance half of the static range "
+            f"Ka dac_limit Kv/H = {guess:.4g} deg/s without saturating, or still does at 1.5x; "
+            "the range search needs a loop near its static limit")
     while high - low > tolerance_dps:
         mid = 0.5 * (low + high)
         low, high = (low, mid) if saturates(mid) else (mid, high)

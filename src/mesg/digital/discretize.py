@@ -39,6 +39,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
+from mesg.errors import ConfigurationError
 from mesg.lti import StateSpaceBlock
 
 
@@ -72,13 +73,13 @@ def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,
     elif method is Method.TUSTIN:
         w0 = 2 * math.pi * prewarp_hz
         if not 0 < w0 * period_s < math.pi:
-            raise ValueError(f"prewarp frequency {prewarp_hz:g} Hz must lie between 0 and "
+            raise ConfigurationError(f"prewarp frequency {prewarp_hz:g} Hz must lie between 0 and "
                              f"the Nyquist frequency {0.5 / period_s:g} Hz")
         warped = 2.0 * math.tan(w0 * period_s / 2.0) / w0
         A, B, C, D, _ = cont2discrete((block.A, block.B, block.C, block.D), warped,
                                       "bilinear")
     else:
-        raise ValueError(f"discretize_block: method {method.value!r} needs transfer "
+        raise ConfigurationError(f"discretize_block: method {method.value!r} needs transfer "
                          "functions; use matched_siso")
     return StateSpaceBlock(np.array(A), np.array(B), np.array(C), np.array(D), block.inputs,
                            block.outputs, block.states)
@@ -155,7 +156,8 @@ def realize_siso(h: Zpk) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     real_p, pair_p = _split_roots(h.poles)
     real_z, pair_z = _split_roots(h.zeros)
     if len(h.zeros) > len(h.poles):
-        raise ValueError("realize_siso: improper transfer function")
+        raise ConfigurationError("realize_siso: improper transfer function (more zeros than "
+                                 "poles)")
     sections = []
     for p in pair_p:
         sigma, omega = p.real, p.imag
@@ -180,7 +182,10 @@ def realize_siso(h: Zpk) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
         sections.append((A, B, C, np.array([[d]])))
     leftover_z = real_z + [w for z in pair_z for w in (z, z.conjugate())]
     if any(isinstance(z, complex) for z in leftover_z):
-        raise ValueError("realize_siso: complex zeros need complex poles to pair with")
+        raise ConfigurationError(
+            "method 'matched': a transfer function with complex zeros but real poles (e.g. "
+            "an explicit [controller] num/den) cannot be realised in sections here; use "
+            "method 'tustin' or 'zoh'")
     for p in real_p:
         A, B = np.array([[p]]), np.array([[1.0]])
         if leftover_z:
@@ -238,7 +243,7 @@ def sample_plant(A: np.ndarray, B_drive: np.ndarray, B_rate: np.ndarray, C: np.n
         DAC update delay within the period, 0 <= delay_s < period_s.
     """
     if not 0.0 <= delay_s < period_s:
-        raise ValueError(f"DAC update delay {delay_s:g} s must lie in [0, {period_s:g}) s")
+        raise ConfigurationError(f"DAC update delay {delay_s:g} s must lie in [0, {period_s:g}) s")
     T, tau = period_s, delay_s
     Phi, G_full, _ = _integrals(A, B_drive, T)
     Phi_late, G_late, _ = _integrals(A, B_drive, T - tau)

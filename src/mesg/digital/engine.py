@@ -121,7 +121,7 @@ def _simulate_one(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
         _matvec(vq, cq, nq, u, u, im)
         if abs(u[im]) > adc_limit or abs(u[im + 1]) > adc_limit:
             for kk in range(k, w.shape[0]):
-                saturated[kk] = True
+                saturated[kk] = False
                 for r in range(y.shape[1]):
                     y[kk, r] = np.nan
             for j in range(n_x):

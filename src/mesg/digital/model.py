@@ -57,9 +57,13 @@ from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.lti import StateSpaceBlock, connect
 
+_CHUNK = 512
 W_NAMES = ("rate_x", "rate_y", "rate_next_x", "rate_next_y", "excite_x", "excite_y",
            "noise_x", "noise_y")
 Y_NAMES = OUTPUTS + ("dac_x", "dac_y")
+# Where each loop input sits in w, at sample offsets 0, 1, ... (a rate enters at k and k + 1).
+W_COLUMNS = {"rate_x": (0, 2), "rate_y": (1, 3), "excite_x": (4,), "excite_y": (5,)}
+W_NOISE = (6, 7)
 
 
 def _pair(name: str) -> tuple[str, str]:
@@ -238,13 +242,31 @@ def _outer_elements(loop: Loop) -> dict[tuple[int, int], Zpk]:
     return {key: _poly_zpk(num / scale, det / scale) for key, num in elements.items()}
 
 
+def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:
+    """The Tustin prewarp / matched gain frequency: the option, else the design's
+    crossover; either must lie below the Nyquist frequency."""
+    nyquist = loop.plant.electronics.sample_rate_hz / 2
+    if options.prewarp_hz is not None:
+        if options.prewarp_hz >= nyquist:
+            raise ConfigurationError(f"prewarp_hz = {options.prewarp_hz:g}: must lie below the "
+                                     f"Nyquist frequency {nyquist:g} Hz")
+        return options.prewarp_hz
+    crossover = loop.design.crossover_hz
+    if not (math.isfinite(crossover) and 0 < crossover < nyquist):
+        raise ConfigurationError(
+            f"prewarp_hz: the design's crossover ({crossover:g} Hz) is not below the Nyquist "
+            f"frequency {nyquist:g} Hz, so it cannot serve as the prewarp frequency; give "
+            "prewarp_hz explicitly")
+    return crossover
+
+
 def _dsp(loop: Loop, options: DigitalOptions, broken: bool) -> StateSpaceBlock:
     """The DSP's difference equations: inputs adc_x/y, excite_x/y (and u_x/y when the
     loop is broken at the controller output); outputs the DAC command cmd_x/y, drive,
     rate_out (and u_loop_x/y)."""
     opts = loop.options
     T = loop.plant.electronics.sample_period_s
-    prewarp = options.prewarp_hz or loop.design.crossover_hz
+    prewarp = _prewarp_hz(loop, options)
     u_out = "u_loop" if broken else "u"
     if options.method is Method.MATCHED:
         controller, inner, outer = _matched_blocks(loop, T, prewarp)
@@ -397,9 +419,13 @@ def frequency_response_z(system: LinearDiscrete, frequency_hz: np.ndarray,
         for offset, col in enumerate(cols[name]):
             B[:, :, j] += z[:, None] ** offset * system.B[:, col]
             D[:, :, j] += z[:, None] ** offset * system.D[rows, col]
-    M = z[:, None, None] * np.eye(n) - system.A
-    X = np.linalg.solve(M, B)
-    return np.einsum("on,fni->foi", system.C[rows], X) + D
+    out = np.empty((f.size, len(rows), len(names)), dtype=complex)
+    C = system.C[rows]
+    for start in range(0, f.size, _CHUNK):  # bounded memory: (chunk, n, n) at a time
+        part = slice(start, start + _CHUNK)
+        M = z[part, None, None] * np.eye(n) - system.A
+        out[part] = np.einsum("on,fni->foi", C, np.linalg.solve(M, B[part])) + D[part]
+    return out
 
 
 def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | None = None):
@@ -419,8 +445,7 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
                                  f"defined below the Nyquist frequency {nyquist:g} Hz")
     options = options or DigitalOptions()
     system = digital_loop(loop, options).linear()
-    cols = {"rate_x": (0, 2), "rate_y": (1, 3), "excite_x": (4,), "excite_y": (5,)}
-    data = frequency_response_z(system, f, list(range(len(OUTPUTS))), cols)
+    data = frequency_response_z(system, f, list(range(len(OUTPUTS))), W_COLUMNS)
     opts = loop.options
     return FrequencyResponse(f, data, INPUTS, OUTPUTS, {
         "configuration": opts.configuration.value, "model": opts.formulation.value,

@@ -19,7 +19,15 @@ import numpy as np
 
 from mesg.digital.engine import pack, run
 from mesg.digital.inputs import Waveform
-from mesg.digital.model import W_NAMES, Y_NAMES, DigitalOptions, LureSystem, digital_loop
+from mesg.digital.model import (
+    W_COLUMNS,
+    W_NAMES,
+    W_NOISE,
+    Y_NAMES,
+    DigitalOptions,
+    LureSystem,
+    digital_loop,
+)
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, Loop
 
@@ -72,19 +80,14 @@ def input_array(stimuli: Mapping[str, Waveform], steps: int, period_s: float,
             raise ConfigurationError(f"input {name!r}: expected one of {', '.join(INPUTS)}")
     t = np.arange(steps + 1) * period_s
     w = np.zeros((steps, len(W_NAMES)))
-    for axis, offset in (("x", 0), ("y", 1)):
-        rate = stimuli.get(f"rate_{axis}")
-        if rate is not None:
-            values = rate.values(t)
-            w[:, 0 + offset] = values[:-1]
-            w[:, 2 + offset] = values[1:]
-        excite = stimuli.get(f"excite_{axis}")
-        if excite is not None:
-            w[:, 4 + offset] = excite.values(t[:-1])
+    for name, waveform in stimuli.items():
+        values = waveform.values(t)
+        for offset, column in enumerate(W_COLUMNS[name]):
+            w[:, column] = values[offset:offset + steps]
     if noise_sigma > 0:
         if rng is None:
             raise ConfigurationError("pick-off noise needs a numpy.random.Generator (rng=)")
-        w[:, 6:8] = rng.normal(0.0, noise_sigma, size=(steps, 2))
+        w[:, list(W_NOISE)] = rng.normal(0.0, noise_sigma, size=(steps, 2))
     return w
 
 
@@ -101,7 +104,7 @@ def _result(y: np.ndarray, saturated: np.ndarray, lost: int, w: np.ndarray, peri
             ) -> SimulationResult:
     signals = {name: y[:, i] for i, name in enumerate(Y_NAMES)}
     for name in INPUTS:
-        signals[name] = w[:, {"rate_x": 0, "rate_y": 1, "excite_x": 4, "excite_y": 5}[name]]
+        signals[name] = w[:, W_COLUMNS[name][0]]
     return SimulationResult(np.arange(y.shape[0]) * period_s, signals, saturated,
                             None if lost < 0 else lost * period_s)
 

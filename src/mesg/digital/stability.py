@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.digital.model import (
+    W_COLUMNS,
+    W_NAMES,
     DigitalOptions,
     digital_loop,
     digital_return_ratio_system,
@@ -27,7 +29,8 @@ from mesg.loop.config import Loop
 from mesg.lti import DiskMargin, SisoMargins, StateSpaceBlock, disk_margin, siso_margins
 from mesg.stability import Pole, classify_poles, rotor_modes, verdict
 
-_W_GROUPS = {"rate": [0, 1, 2, 3], "excite": [4, 5]}
+_W_GROUPS = {"rate": [*W_COLUMNS["rate_x"], *W_COLUMNS["rate_y"]],
+             "excite": [*W_COLUMNS["excite_x"], *W_COLUMNS["excite_y"]]}
 
 
 @dataclass(frozen=True)
@@ -61,7 +64,7 @@ def digital_stability(loop: Loop, options: DigitalOptions | None = None,
     max_abs_z = max(abs(p.z) for p in poles if not p.exogenous)
     broken = digital_return_ratio_system(loop, options)
     fs = loop.plant.electronics.sample_rate_hz
-    n_w = 8
+    n_w = len(W_NAMES)  # the broken loop's u_x, u_y follow the loop inputs
     cols = {"u_x": (n_w,), "u_y": (n_w + 1,)}
     rows = [broken.C.shape[0] - 2, broken.C.shape[0] - 1]
 

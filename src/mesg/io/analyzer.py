@@ -35,6 +35,17 @@ SDF_IDENTIFIER = b"B\x00"
 _FRF_TYPES = {"Frequency response", "FREQ_RESP_DATA", "FRF_DATA", "Transfer function"}
 
 
+def _check_axis(f: np.ndarray, where: str) -> None:
+    """Frequencies must be finite, > 0 and strictly increasing for an FRF."""
+    for i, value in enumerate(f):
+        if not math.isfinite(value) or value <= 0:
+            raise MeasuredDataError(f"{where} (point {i}): frequency {value:g} Hz; an FRF needs "
+                                    "finite frequencies > 0 (drop a 0 Hz point first)")
+        if i and value <= f[i - 1]:
+            raise MeasuredDataError(f"{where} (point {i}): frequency {value:g} Hz does not "
+                                    f"exceed the previous {f[i - 1]:g} Hz")
+
+
 def _frequency_axis(first: float, delta: float, count: int, resolution: str, where: str
                     ) -> np.ndarray:
     k = np.arange(count)
@@ -91,6 +102,9 @@ def read_sdf(path: str | Path) -> FrequencyResponse:
     if not np.iscomplexobj(y):
         raise MeasuredDataError(f"{path}: frequency response without phase (real data)")
     f = _frequency_axis(first, delta, count, resolution, str(path))
+    _check_axis(f, str(path))
+    if not np.all(np.isfinite(y)):
+        raise MeasuredDataError(f"{path}: non-finite values in the trace")
     metadata = {"source": str(path), "format": "SDF", "data_type": kind,
                 "x_resolution": resolution, "abscissa_first_x": first,
                 "abscissa_delta_x": delta, "y_unit": data_hdr.get("yunit", {}).get("label", ""),
@@ -140,6 +154,9 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
                                 "(real, imaginary)")
     if f.size != y.shape[0] or f.size == 0:
         raise MeasuredDataError(f"{base}: {f.size} abscissa values for {y.shape[0]} data rows")
+    _check_axis(f, str(files[".X"]))
+    if not np.all(np.isfinite(y)):
+        raise MeasuredDataError(f"{files['.TXT']}: non-finite values in the trace")
     metadata = {"source": str(base), "format": "DSA ASCII", "data_type": kind,
                 "x_resolution": header.get("xResolution_type", "")}
     return FrequencyResponse(f, (y[:, 0] + 1j * y[:, 1])[:, None, None], ("ch1",), ("ch2",),

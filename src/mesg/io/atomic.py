@@ -9,6 +9,15 @@ from pathlib import Path
 from mesg.errors import OutputError
 
 
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()  # once, at import: changing it later would race other threads
+
+
 def write_atomic(path: str | Path, content: str | bytes) -> Path:
     """Write ``content`` to ``path`` atomically.
 
@@ -40,11 +49,9 @@ def write_atomic(path: str | Path, content: str | bytes) -> Path:
     except OSError as exc:
         raise OutputError(f"{path}: cannot write ({exc.strerror})") from None
     try:
-        # mkstemp creates the file 0600; give it the mode a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
         with os.fdopen(handle, "wb") as stream:
+            # mkstemp creates the file 0600; give it the mode a plain open() would.
+            os.fchmod(stream.fileno(), 0o666 & ~_UMASK)
             stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())

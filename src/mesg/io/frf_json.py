@@ -10,8 +10,7 @@ Format::
 
 from __future__ import annotations
 
-import json
-
+from mesg.io import strict_json
 from mesg.response import FrequencyResponse
 
 
@@ -23,5 +22,5 @@ def frf_to_json(frf: FrequencyResponse) -> str:
             values = frf.data[:, row, col]
             responses.append({"input": input_name, "output": output_name,
                               "re": values.real.tolist(), "im": values.imag.tolist()})
-    return json.dumps({"frequency_hz": frf.frequency_hz.tolist(), "responses": responses,
-                       "metadata": frf.metadata}, indent=1) + "\n"
+    return strict_json.dumps({"frequency_hz": frf.frequency_hz.tolist(),
+                              "responses": responses, "metadata": frf.metadata})

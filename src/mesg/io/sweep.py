@@ -9,11 +9,11 @@ then ``level_v`` and ``saturated`` (0/1).
 from __future__ import annotations
 
 import io
-import json
 
 import numpy as np
 
 from mesg.bench.analyzer import SweepResult
+from mesg.io import strict_json
 from mesg.io.atomic import write_atomic
 from mesg.response import FrequencyResponse, db
 
@@ -71,17 +71,6 @@ def overlay_png(measured: FrequencyResponse, model: FrequencyResponse, paths, ti
     return buffer.getvalue()
 
 
-def _strict(value):
-    """NaN and infinities (undefined results, e.g. after a lost rotor) as null."""
-    if isinstance(value, float):
-        return value if np.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_strict(v) for v in value]
-    return value
-
-
 def write_json(path, document: dict) -> None:
     """``document`` as indented strict JSON (NaN/inf written as null), atomically."""
-    write_atomic(path, json.dumps(_strict(document), indent=1, allow_nan=False) + "\n")
+    write_atomic(path, strict_json.dumps(document))

@@ -158,11 +158,17 @@ def _kernel(pair, n: int):
 
 def _s_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     f = np.ascontiguousarray(np.atleast_1d(frequency_hz), dtype=np.float64)
-    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ConfigurationError("frequencies must be a non-empty list of finite values "
-                                 "> 0 Hz")
-    if np.any(np.diff(f) <= 0):
-        raise ConfigurationError("frequencies must be strictly increasing")
+    if f.ndim != 1 or f.size == 0:
+        raise ConfigurationError(f"frequencies: got shape {f.shape}; expected a non-empty 1-D "
+                                 "list of values > 0 Hz")
+    bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
+    if bad.size:
+        raise ConfigurationError(f"frequency[{bad[0]}] = {f[bad[0]]!r}: expected a finite "
+                                 "value > 0 Hz")
+    steps = np.flatnonzero(np.diff(f) <= 0)
+    if steps.size:
+        raise ConfigurationError(f"frequency[{steps[0] + 1}] = {f[steps[0] + 1]!r}: frequencies "
+                                 "must be strictly increasing")
     return f, 2j * np.pi * f
 
 

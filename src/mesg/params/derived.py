@@ -21,7 +21,8 @@ class Derived:
     lam : (float, float)
         Orthogonal-damping elastic coefficients, N m/rad.
     Kc : (float, float)
-        Proper stiffness-compensation coefficient Kn/(Ks Kv Ka), V/rad (seed Eq. 3).
+        Proper stiffness-compensation coefficient Kn/(Ks Kv Ka), dimensionless (V/V:
+        DSP units per pick-off volt; seed Table 1 writes V/rad) (seed Eq. 3).
     nutation_hz : float
         Undamped nutation frequency H / sqrt(Je_x Je_y) / 2 pi, Hz.
     negative_stiffness_hz : (float, float)

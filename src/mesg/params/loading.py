@@ -39,9 +39,12 @@ class _Rule:
     minimum: float  # exclusive when ``strict``
     strict: bool
     unit: str
+    maximum: float = math.inf  # inclusive
 
     def describe(self) -> str:
         bound = f"{'>' if self.strict else '>='} {self.minimum:g}"
+        if math.isfinite(self.maximum):
+            bound += f" and <= {self.maximum:g}"
         shape = "a number or [x, y] of numbers" if self.per_axis else "a number"
         return f"{shape} {bound} ({self.unit})"
 
@@ -65,7 +68,9 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
         "Kn": _Rule(True, unit="N m/rad", **_NONNEG),
         "dac_limit_v": _Rule(False, unit="V", **_POS),
         "sample_rate_hz": _Rule(False, unit="Hz", **_POS),
-        "compute_delay_samples": _Rule(False, unit="samples", **_NONNEG),
+        # Each whole sample is a delay-line state of the digital loop: a bound keeps
+        # the model (and its memory) reasonable.
+        "compute_delay_samples": _Rule(False, unit="samples", maximum=16.0, **_NONNEG),
     },
     "controller": {
         "stiffness_increase_pct": _Rule(False, unit="%", **_POS),
@@ -139,7 +144,7 @@ def _number(value: Any, where: str, rule: _Rule) -> float:
     if not math.isfinite(number):
         raise ParameterError(f"{where} = {value!r}: must be finite; expected {rule.describe()}")
     too_small = number <= rule.minimum if rule.strict else number < rule.minimum
-    if too_small:
+    if too_small or number > rule.maximum:
         raise ParameterError(f"{where} = {value!r}: out of range; expected {rule.describe()}")
     return number
 

@@ -14,7 +14,7 @@ import matplotlib
 
 from mesg import __version__
 from mesg.errors import OutputError
-from mesg.io import write_atomic
+from mesg.io import strict_json, write_atomic
 from mesg.plots import FIGURES
 from mesg.report.readings import DEFAULTS_TEXT, INCONSISTENCIES, TITLES, readings
 from mesg.reproduction import Reproduction
@@ -184,8 +184,7 @@ def write_report(rep: Reproduction, out_dir: str | Path,
                 pngs[name] = buffer.getvalue()
         say(f"figure {name}")
     paragraphs = readings(rep)
-    written.append(write_atomic(out / "summary.json",
-                                json.dumps(summary_document(rep), indent=1) + "\n"))
+    written.append(write_atomic(out / "summary.json", strict_json.dumps(summary_document(rep))))
     written.append(write_atomic(out / "report.md", _markdown(rep, paragraphs)))
     written.append(write_atomic(out / "report.html", _html(rep, paragraphs, pngs)))
     say(f"summary.json, report.md, report.html in {out}")
