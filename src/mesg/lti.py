@@ -30,6 +30,59 @@ from mesg.errors import ConfigurationError
 
 
 @dataclass(frozen=True)
+class Zpk:
+    """gain * prod(x - zeros) / prod(x - poles), x = s or z.
+
+    Attributes
+    ----------
+    gain : float
+        Leading coefficient ratio num[0]/den[0].
+    zeros, poles : ndarray of complex
+    """
+
+    gain: float
+    zeros: np.ndarray
+    poles: np.ndarray
+
+    @classmethod
+    def from_polynomials(cls, num, den):
+        """num(x)/den(x), coefficients highest power first (leading zeros of num dropped)."""
+        num_a = np.trim_zeros(np.asarray(num, dtype=float), "f")
+        den_a = np.asarray(den, dtype=float)
+        return cls(float(num_a[0] / den_a[0]), np.roots(num_a).astype(complex),
+                   np.roots(den_a).astype(complex))
+
+    @property
+    def num(self) -> np.ndarray:
+        """Numerator coefficients, highest power first (den monic)."""
+        return self.gain * np.real_if_close(np.poly(self.zeros)) if self.zeros.size \
+            else np.array([self.gain])
+
+    @property
+    def den(self) -> np.ndarray:
+        """Monic denominator coefficients, highest power first."""
+        return np.real_if_close(np.poly(self.poles)) if self.poles.size else np.array([1.0])
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """The value at each complex ``x``."""
+        x = np.asarray(x, dtype=complex)
+        value = np.full(x.shape, self.gain, dtype=complex)
+        for z in self.zeros:
+            value = value * (x - z)
+        for p in self.poles:
+            value = value / (x - p)
+        return value
+
+
+def loop_at_a_time(L: np.ndarray, index: int) -> np.ndarray:
+    """The return ratio of axis ``index`` of a 2x2 loop with the other axis closed:
+    L_ii - L_ij L_ji / (1 + L_jj), for L shaped (n, 2, 2)."""
+    other = 1 - index
+    return (L[:, index, index] - L[:, index, other] * L[:, other, index]
+            / (1.0 + L[:, other, other]))
+
+
+@dataclass(frozen=True)
 class StateSpaceBlock:
     """dx/dt = A x + B u, y = C x + D u, with named signals.
 

@@ -157,10 +157,6 @@ def _key(configuration: str, model: str, outer: str = "paper", k: float | None =
     return key
 
 
-def _at(frf: FrequencyResponse, f_hz: float, values: np.ndarray) -> float:
-    return float(np.interp(math.log(f_hz), np.log(frf.frequency_hz), values))
-
-
 def _value_at(loop: Loop, f_hz: float, metric: Callable[[FrequencyResponse], np.ndarray]
               ) -> float:
     return float(metric(closed_loop_frf(loop, np.array([f_hz])))[0])

@@ -83,11 +83,6 @@ class FrequencyResponse:
                                      f"{', '.join(names)}") from None
 
 
-def coupling_ratio(cross: np.ndarray, sensing: np.ndarray) -> np.ndarray:
-    """Cross-axis coupling as the ratio cross/sensing (take :func:`db` for dB)."""
-    return np.asarray(cross) / np.asarray(sensing)
-
-
 def frf_errors(measured: np.ndarray, model: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Magnitude error (dB) and phase error (degrees, wrapped to (-180, 180]) of a
     measured response against a model at the same frequencies."""

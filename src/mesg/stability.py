@@ -36,7 +36,14 @@ from mesg.blocks.rotor import Formulation, rotor_statespace
 from mesg.loop.config import Loop
 from mesg.loop.frf import loop_return_ratio
 from mesg.loop.statespace import loop_statespace
-from mesg.lti import DiskMargin, SisoMargins, StateSpaceBlock, disk_margin, siso_margins
+from mesg.lti import (
+    DiskMargin,
+    SisoMargins,
+    StateSpaceBlock,
+    disk_margin,
+    loop_at_a_time,
+    siso_margins,
+)
 
 HIDDEN_TOLERANCE = 1e-7
 _INPUT_GROUPS = {"rate": [0, 1], "excite": [2, 3]}  # columns of loop_statespace's B
@@ -237,13 +244,7 @@ def stability(loop: Loop, points: int = 4000) -> StabilityReport:
         return L * np.exp(-s * delay)[:, None, None] if with_delay else L
 
     def axis_loop(index: int, with_delay: bool):
-        other = 1 - index
-
-        def l_axis(s: np.ndarray) -> np.ndarray:
-            L = ratio(s, with_delay)
-            return (L[:, index, index] - L[:, index, other] * L[:, other, index]
-                    / (1.0 + L[:, other, other]))
-        return l_axis
+        return lambda s: loop_at_a_time(ratio(s, with_delay), index)
 
     axes = tuple(
         AxisMargins(axis, siso_margins(axis_loop(i, False), *band, points),

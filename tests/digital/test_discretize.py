@@ -20,7 +20,7 @@ import pytest
 from digital_support import table1, table1_design, table1_loop
 from scipy.integrate import solve_ivp
 
-from mesg.blocks.decouplers import inner_statespace
+from mesg.blocks.decouplers import inner_statespace, outer_elements
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.discretize import (
     Method,
@@ -30,7 +30,6 @@ from mesg.digital.discretize import (
     realize_siso,
     sample_plant,
 )
-from mesg.digital.model import _outer_elements
 from mesg.loop import Loop
 from mesg.params import params_from_mapping
 
@@ -55,7 +54,9 @@ def _zpk_elements():
     elements = {"Gc": Zpk(c.gain, np.asarray(c.zeros), np.asarray(c.poles)),
                 "D12": Zpk(r.H / r.Je[1], np.array([-r.lam[0] / r.H]),
                            np.array([0.0, -r.C[1] / r.Je[1]]))}
-    for (i, j), h in _outer_elements(table1_loop("full")).items():
+    loop = table1_loop("full")
+    for (i, j), h in outer_elements(loop.nominal, loop.options.outer,
+                                    loop.options.outer_damping).items():
         elements[f"O{i}{j}"] = h
     return elements
 

@@ -2,7 +2,7 @@
 
 * :mod:`~mesg.bench.analyzer` — a swept-sine dynamic signal analyzer modelled on the
   Agilent 35670A, running on the time-domain engine.
-* :mod:`~mesg.bench.tests` — the seed's procedures as named presets (inner- and
+* :mod:`~mesg.bench.procedures` — the seed's procedures as named presets (inner- and
   outer-loop verification, closed-loop response, suspension stiffness), a turntable
   and an angular vibration table.
 """

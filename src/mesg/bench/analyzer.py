@@ -25,6 +25,7 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from mesg.digital.engine import pack, run
+from mesg.digital.inputs import fit_sine
 from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import initial_state, input_array
 from mesg.errors import ConfigurationError
@@ -153,21 +154,13 @@ class SweepResult:
     simulated_s: float
 
 
-def _fit(t: np.ndarray, x: np.ndarray, f_hz: float) -> complex:
-    """Complex amplitude of x ~ A sin(w t + phi) + c, as A e^{i phi}."""
-    w = 2 * math.pi * f_hz * t
-    X = np.column_stack([np.sin(w), np.cos(w), np.ones(w.size)])
-    a, b, _ = np.linalg.lstsq(X, x, rcond=None)[0]
-    return complex(a, b)
-
-
 def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
-    ratio = np.array([_fit(t, r, f_hz) for r in responses]) / _fit(t, reference, f_hz)
+    ratio = np.array([fit_sine(t, r, f_hz) for r in responses]) / fit_sine(t, reference, f_hz)
     edges = np.linspace(0, t.size, blocks + 1).astype(int)
     per_block = []
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        ref = _fit(t[lo:hi], reference[lo:hi], f_hz)
-        per_block.append([_fit(t[lo:hi], r[lo:hi], f_hz) / ref for r in responses])
+        ref = fit_sine(t[lo:hi], reference[lo:hi], f_hz)
+        per_block.append([fit_sine(t[lo:hi], r[lo:hi], f_hz) / ref for r in responses])
     per_block = np.array(per_block)
     spread = np.sqrt(np.var(per_block.real, axis=0, ddof=1)
                      + np.var(per_block.imag, axis=0, ddof=1))
@@ -250,7 +243,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                 break
             window = slice(n_settle, None)
             if settings.auto_level:
-                got = abs(_fit(t[window], y[0, window, Y_NAMES.index(reference)], f_hz))
+                got = abs(fit_sine(t[window], y[0, window, Y_NAMES.index(reference)], f_hz))
                 error_db = 20 * math.log10(got / settings.auto_level_target_v) if got > 0 \
                     else -math.inf
                 if abs(error_db) <= settings.auto_level_tolerance_db or not math.isfinite(

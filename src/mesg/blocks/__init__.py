@@ -9,8 +9,8 @@
 
 Frequency-response evaluators are compiled scalar functions of s and a packed
 parameter vector (:meth:`mesg.params.GyroParams.plant_vector`), so that the loop's
-kernel calls them per frequency without temporaries; each module also offers numpy
-wrappers returning arrays shaped (n_freq, 2, 2).
+kernel calls them per frequency without temporaries; state-space realisations and
+(for the decouplers) SISO element forms serve the interconnection and the DSP.
 """
 
 from mesg.blocks.controller import Controller, ControllerDesign, design_controller

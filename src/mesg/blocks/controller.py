@@ -41,7 +41,7 @@ from numba import njit
 from scipy.optimize import brentq
 
 from mesg.errors import DesignError, MesgWarning
-from mesg.lti import SisoMargins, StateSpaceBlock, siso_margins
+from mesg.lti import SisoMargins, StateSpaceBlock, Zpk, siso_margins
 from mesg.params.model import GyroParams
 
 
@@ -57,48 +57,9 @@ def zpk_value(s: complex, gain: float, zeros: np.ndarray, poles: np.ndarray) -> 
 
 
 @dataclass(frozen=True)
-class Controller:
-    """A SISO controller in zero-pole-gain form, applied identically on both axes.
-
-    Attributes
-    ----------
-    gain : float
-        Leading coefficient ratio num[0]/den[0].
-    zeros, poles : ndarray of complex
-        In rad/s.
-    """
-
-    gain: float
-    zeros: np.ndarray
-    poles: np.ndarray
-
-    @classmethod
-    def from_polynomials(cls, num: tuple[float, ...], den: tuple[float, ...]) -> Controller:
-        """Gc = num(s)/den(s), coefficients highest power first."""
-        num_a, den_a = np.asarray(num, float), np.asarray(den, float)
-        return cls(float(num_a[0] / den_a[0]), np.roots(num_a).astype(complex),
-                   np.roots(den_a).astype(complex))
-
-    @property
-    def num(self) -> np.ndarray:
-        """Numerator coefficients in s, highest power first (den monic)."""
-        return self.gain * np.real_if_close(np.poly(self.zeros)) if self.zeros.size \
-            else np.array([self.gain])
-
-    @property
-    def den(self) -> np.ndarray:
-        """Monic denominator coefficients in s, highest power first."""
-        return np.real_if_close(np.poly(self.poles)) if self.poles.size else np.array([1.0])
-
-    def __call__(self, s: np.ndarray) -> np.ndarray:
-        """Gc at each complex ``s``."""
-        s = np.asarray(s, dtype=complex)
-        value = np.full(s.shape, self.gain, dtype=complex)
-        for z in self.zeros:
-            value *= s - z
-        for p in self.poles:
-            value /= s - p
-        return value
+class Controller(Zpk):
+    """A SISO controller in zero-pole-gain form (rad/s), applied identically on both
+    axes; :class:`~mesg.lti.Zpk` gives its value, polynomials and construction."""
 
     def statespace(self) -> StateSpaceBlock:
         """Both axes' controllers: inputs err_x/y, outputs u_x/u_y.

@@ -37,7 +37,7 @@ from numba import njit
 
 from mesg.blocks.rotor import mass_matrix
 from mesg.errors import ConfigurationError
-from mesg.lti import StateSpaceBlock
+from mesg.lti import StateSpaceBlock, Zpk
 from mesg.params.model import (
     H_SPIN,
     JE_X,
@@ -146,3 +146,41 @@ def outer_statespace(nominal: GyroParams, kind: OuterDecoupler, outer_damping: f
         C = kv_inv @ gyro
         states = ("outer.z_x", "outer.z_y")
     return StateSpaceBlock(A, B, C, np.zeros((2, 2)), *names, states)
+
+
+def inner_elements(nominal: GyroParams) -> dict[tuple[int, int], Zpk]:
+    """D(s) as SISO transfer functions by (row, column) in rad/s: the identity diagonal
+    and the two off-diagonal terms, each (H s + lambda)/(s (Je s + C)) scaled as in the
+    module docstring (for element-wise discretisation)."""
+    r, e = nominal.rotor, nominal.electronics
+    p = (e.Kv[0] * e.Ka[0], e.Kv[1] * e.Ka[1])
+    one = Zpk(1.0, np.array([]), np.array([]))
+    return {(0, 0): one, (1, 1): one,
+            (0, 1): Zpk(p[1] / p[0] * r.H / r.Je[1], np.array([-r.lam[0] / r.H]),
+                        np.array([0.0, -r.C[1] / r.Je[1]])),
+            (1, 0): Zpk(-p[0] / p[1] * r.H / r.Je[0], np.array([-r.lam[1] / r.H]),
+                        np.array([0.0, -r.C[0] / r.Je[0]]))}
+
+
+def outer_elements(nominal: GyroParams, kind: OuterDecoupler, outer_damping: float = 0.0
+                   ) -> dict[tuple[int, int], Zpk]:
+    """O(s) as four SISO transfer functions by (row, column), in rad/s."""
+    r, e = nominal.rotor, nominal.electronics
+    kv = e.Kv
+    if OuterDecoupler(kind) is OuterDecoupler.PAPER:
+        a_x, a_y = np.array([r.Je[0], r.C[0], 0.0]), np.array([r.Je[1], r.C[1], 0.0])
+        b_x, b_y = np.array([r.H, r.lam[0]]), np.array([r.H, r.lam[1]])
+        det = np.polyadd(np.polymul(a_x, a_y), np.polymul(b_x, b_y))
+        numerators = {(0, 0): np.polymul(b_x, b_y),
+                      (0, 1): np.polymul(b_x, a_x) * kv[1] / kv[0],
+                      (1, 0): -np.polymul(b_y, a_y) * kv[0] / kv[1],
+                      (1, 1): np.polymul(b_x, b_y)}
+    else:
+        c = damping_coefficient(nominal, outer_damping)
+        n_x, n_y = np.array([r.Je[0], c]), np.array([r.Je[1], c])
+        det = np.polyadd(np.polymul(n_x, n_y), [r.H**2])
+        numerators = {(0, 0): np.array([r.H**2]), (0, 1): r.H * n_x * kv[1] / kv[0],
+                      (1, 0): -r.H * n_y * kv[0] / kv[1], (1, 1): np.array([r.H**2])}
+    scale = det[0]  # normalised: the coefficients span 1e-26 to 1e-15 otherwise
+    return {key: Zpk.from_polynomials(num / scale, det / scale)
+            for key, num in numerators.items()}

@@ -72,37 +72,6 @@ def rate_matrix(s: complex, p: np.ndarray, formulation: int
     return -m11 / s, -m12 / s, -m21 / s, -m22 / s
 
 
-@njit(cache=True)
-def _rotor_frf_kernel(s_values: np.ndarray, p: np.ndarray, formulation: int,
-                      out_m: np.ndarray, out_n: np.ndarray) -> None:
-    for k in range(s_values.size):
-        m = mass_matrix(s_values[k], p)
-        n = rate_matrix(s_values[k], p, formulation)
-        out_m[k, 0, 0], out_m[k, 0, 1], out_m[k, 1, 0], out_m[k, 1, 1] = m
-        out_n[k, 0, 0], out_n[k, 0, 1], out_n[k, 1, 0], out_n[k, 1, 1] = n
-
-
-def rotor_matrices(s: np.ndarray, params: GyroParams, formulation: Formulation
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """M(s) and N(s) at each complex ``s``.
-
-    Parameters
-    ----------
-    s : ndarray of complex, shape (n,)
-    params : GyroParams
-    formulation : Formulation
-
-    Returns
-    -------
-    M, N : ndarray of complex, shape (n, 2, 2)
-    """
-    s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.complex128)
-    out_m = np.empty((s.size, 2, 2), dtype=np.complex128)
-    out_n = np.empty_like(out_m)
-    _rotor_frf_kernel(s, params.plant_vector(), formulation.code, out_m, out_n)
-    return out_m, out_n
-
-
 def rotor_statespace(params: GyroParams, formulation: Formulation) -> StateSpaceBlock:
     """State space of the rotor: inputs torque_x/y (N m) and rate_x/y (rad/s), outputs
     theta_x/y (rad).

@@ -4,6 +4,12 @@
   of the DSP blocks; exact sampling of the analog plant with the DAC's computation delay.
 * :mod:`~mesg.digital.model` — the loop as a Lur'e system (linear discrete loop with the
   ADC quantiser and the DAC saturation), its z-domain FRF and linear closed loop.
+* :mod:`~mesg.digital.stability` — discrete poles, verdict, exact sampled-data margins.
+* :mod:`~mesg.digital.engine` — the compiled time-domain kernel, single and batched.
+* :mod:`~mesg.digital.inputs` — waveforms, CSV rate profiles, the sine fit.
+* :mod:`~mesg.digital.simulate` — runs of the loop in time, one or a batch.
+* :mod:`~mesg.digital.analyses` — decoupling floor, measuring range, largest
+  excitation without saturation.
 """
 
 from mesg.digital.discretize import Method

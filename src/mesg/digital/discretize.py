@@ -40,7 +40,7 @@ from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
 from mesg.errors import ConfigurationError
-from mesg.lti import StateSpaceBlock
+from mesg.lti import StateSpaceBlock, Zpk
 
 
 class Method(enum.StrEnum):
@@ -83,24 +83,6 @@ def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,
                          "functions; use matched_siso")
     return StateSpaceBlock(np.array(A), np.array(B), np.array(C), np.array(D), block.inputs,
                            block.outputs, block.states)
-
-
-@dataclass(frozen=True)
-class Zpk:
-    """gain * prod(s - zeros) / prod(s - poles) (or the same in z)."""
-
-    gain: float
-    zeros: np.ndarray
-    poles: np.ndarray
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=complex)
-        value = np.full(x.shape, self.gain, dtype=complex)
-        for z in self.zeros:
-            value = value * (x - z)
-        for p in self.poles:
-            value = value / (x - p)
-        return value
 
 
 def matched_siso(h: Zpk, period_s: float, match_hz: float) -> Zpk:

@@ -179,6 +179,15 @@ def read_profile_csv(path: str | Path, column: str) -> Sampled:
     return Sampled(np.array(times), np.array(values), str(path))
 
 
+def fit_sine(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float) -> complex:
+    """Complex amplitude A e^{i phi} of signal ~ A sin(2 pi f t + phi) + offset, by least
+    squares over the whole record (exact for any record length, unlike a correlation)."""
+    w = 2 * math.pi * frequency_hz * np.asarray(time_s, dtype=float)
+    X = np.column_stack([np.sin(w), np.cos(w), np.ones(w.size)])
+    a, b, _ = np.linalg.lstsq(X, np.asarray(signal), rcond=None)[0]
+    return complex(a, b)
+
+
 def tone(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
          periods: int | None = None) -> complex:
     """Complex amplitude A e^{i phi} of ``signal`` ~ A sin(2 pi f t + phi) + offset,
@@ -193,10 +202,7 @@ def tone(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
                                  f"{frequency_hz:g} Hz")
     use = min(whole, periods) if periods else whole
     keep = t >= t[-1] - use / frequency_hz
-    w = 2 * math.pi * frequency_hz * t[keep]
-    X = np.column_stack([np.sin(w), np.cos(w), np.ones(w.size)])
-    a, b, _ = np.linalg.lstsq(X, np.asarray(signal)[keep], rcond=None)[0]
-    return complex(a, b)
+    return fit_sine(t[keep], np.asarray(signal)[keep], frequency_hz)
 
 
 WAVEFORMS = ("constant", "step", "ramp", "sine", "chirp", "multisine", "csv")
@@ -215,6 +221,9 @@ def make_waveform(kind: str, *, amplitude: float, frequency_hz: Sequence[float] 
     if kind in ("sine", "chirp", "multisine") and not frequency_hz:
         raise ConfigurationError(f"--waveform {kind} needs --freq-hz")
     if kind == "sine":
+        if len(frequency_hz) != 1:
+            raise ConfigurationError(f"--waveform sine takes one --freq-hz, got "
+                                     f"{len(frequency_hz)}; use --waveform multisine")
         return Sine(amplitude, frequency_hz[0])
     if kind == "chirp":
         if len(frequency_hz) != 2:

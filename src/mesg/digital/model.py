@@ -38,9 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.blocks.decouplers import (
-    OuterDecoupler,
-    damping_coefficient,
+    inner_elements,
     inner_statespace,
+    outer_elements,
     outer_statespace,
 )
 from mesg.blocks.rotor import rotor_statespace
@@ -196,50 +196,18 @@ def _matched_blocks(loop: Loop, period_s: float, match_hz: float):
     c = loop.design.controller
     gc = matched_siso(Zpk(c.gain, c.zeros, c.poles), period_s, match_hz)
     controller = _siso_matrix({(0, 0): gc, (1, 1): gc}, _pair("err"), _pair("u"), "controller")
-    r, e = nominal.rotor, nominal.electronics
-    p = (e.Kv[0] * e.Ka[0], e.Kv[1] * e.Ka[1])
-    one = Zpk(1.0, np.array([]), np.array([]))
     inner = None
     if opts.configuration.has_inner:
-        d12 = Zpk(p[1] / p[0] * r.H / r.Je[1], np.array([-r.lam[0] / r.H]),
-                  np.array([0.0, -r.C[1] / r.Je[1]]))
-        d21 = Zpk(-p[0] / p[1] * r.H / r.Je[0], np.array([-r.lam[1] / r.H]),
-                  np.array([0.0, -r.C[0] / r.Je[0]]))
-        inner = _siso_matrix({(0, 0): one, (0, 1): matched_siso(d12, period_s, match_hz),
-                              (1, 0): matched_siso(d21, period_s, match_hz), (1, 1): one},
+        inner = _siso_matrix({key: matched_siso(h, period_s, match_hz)
+                              for key, h in inner_elements(nominal).items()},
                              _pair("u"), _pair("ud"), "inner")
     outer = None
     if opts.configuration.has_outer:
+        elements = outer_elements(nominal, opts.outer, opts.outer_damping)
         outer = _siso_matrix({key: matched_siso(h, period_s, match_hz)
-                              for key, h in _outer_elements(loop).items()},
+                              for key, h in elements.items()},
                              _pair("drive"), _pair("rate_out"), "outer")
     return controller, inner, outer
-
-
-def _poly_zpk(num: np.ndarray, den: np.ndarray) -> Zpk:
-    num = np.trim_zeros(np.asarray(num, float), "f")
-    den = np.asarray(den, float)
-    return Zpk(float(num[0] / den[0]), np.roots(num), np.roots(den))
-
-
-def _outer_elements(loop: Loop) -> dict[tuple[int, int], Zpk]:
-    """O(s) of the full loop as four SISO transfer functions (nominal set)."""
-    r, e = loop.nominal.rotor, loop.nominal.electronics
-    kv = e.Kv
-    if loop.options.outer is OuterDecoupler.PAPER:
-        a_x, a_y = np.array([r.Je[0], r.C[0], 0.0]), np.array([r.Je[1], r.C[1], 0.0])
-        b_x, b_y = np.array([r.H, r.lam[0]]), np.array([r.H, r.lam[1]])
-        det = np.polyadd(np.polymul(a_x, a_y), np.polymul(b_x, b_y))
-        elements = {(0, 0): np.polymul(b_x, b_y), (0, 1): np.polymul(b_x, a_x) * kv[1] / kv[0],
-                    (1, 0): -np.polymul(b_y, a_y) * kv[0] / kv[1], (1, 1): np.polymul(b_x, b_y)}
-    else:
-        c = damping_coefficient(loop.nominal, loop.options.outer_damping)
-        n_x, n_y = np.array([r.Je[0], c]), np.array([r.Je[1], c])
-        det = np.polyadd(np.polymul(n_x, n_y), [r.H**2])
-        elements = {(0, 0): np.array([r.H**2]), (0, 1): r.H * n_x * kv[1] / kv[0],
-                    (1, 0): -r.H * n_y * kv[0] / kv[1], (1, 1): np.array([r.H**2])}
-    scale = det[0]
-    return {key: _poly_zpk(num / scale, det / scale) for key, num in elements.items()}
 
 
 def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:

@@ -26,7 +26,14 @@ from mesg.digital.model import (
     frequency_response_z,
 )
 from mesg.loop.config import Loop
-from mesg.lti import DiskMargin, SisoMargins, StateSpaceBlock, disk_margin, siso_margins
+from mesg.lti import (
+    DiskMargin,
+    SisoMargins,
+    StateSpaceBlock,
+    disk_margin,
+    loop_at_a_time,
+    siso_margins,
+)
 from mesg.stability import Pole, classify_poles, rotor_modes, verdict
 
 _W_GROUPS = {"rate": [*W_COLUMNS["rate_x"], *W_COLUMNS["rate_y"]],
@@ -72,13 +79,7 @@ def digital_stability(loop: Loop, options: DigitalOptions | None = None,
         return -frequency_response_z(broken, f_hz, rows, cols)
 
     def axis_loop(index: int):
-        other = 1 - index
-
-        def l_axis(s: np.ndarray) -> np.ndarray:
-            L = ratio(np.abs(s) / (2 * np.pi))
-            return (L[:, index, index] - L[:, index, other] * L[:, other, index]
-                    / (1.0 + L[:, other, other]))
-        return l_axis
+        return lambda s: loop_at_a_time(ratio(np.abs(s) / (2 * np.pi)), index)
 
     band = (1e-2, fs / 2 * (1 - 1e-9))
     axes = tuple((axis, siso_margins(axis_loop(i), *band, points))

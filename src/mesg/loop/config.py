@@ -24,8 +24,6 @@ from mesg.params.model import GyroParams
 
 INPUTS = ("rate_x", "rate_y", "excite_x", "excite_y")
 OUTPUTS = ("pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y")
-INPUT_UNITS = {"rate_x": "rad/s", "rate_y": "rad/s", "excite_x": "V", "excite_y": "V"}
-OUTPUT_UNITS = dict.fromkeys(OUTPUTS, "V")
 
 
 class Configuration(enum.StrEnum):

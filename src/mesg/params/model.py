@@ -21,7 +21,6 @@ Pair = tuple[float, float]
 # Layout of GyroParams.plant_vector().
 JE_X, JE_Y, C_X, C_Y, LAM_X, LAM_Y, H_SPIN = 0, 1, 2, 3, 4, 5, 6
 KV_X, KV_Y, KA_X, KA_Y, KS_X, KS_Y, KN_X, KN_Y = 7, 8, 9, 10, 11, 12, 13, 14
-PLANT_VECTOR_SIZE = 15
 
 
 @dataclass(frozen=True)
@@ -106,8 +105,8 @@ class ControllerSpec:
     """Specification of the lag-lead controller Gc(s), or an explicit Gc.
 
     When ``num`` and ``den`` are given, Gc = num(s)/den(s) (highest power first) and
-    the design specifications are not used. Otherwise :func:`mesg.blocks.controller.design`
-    builds Gc from them.
+    the design specifications are not used. Otherwise
+    :func:`mesg.blocks.controller.design_controller` builds Gc from them.
     """
 
     stiffness_increase_pct: float = 30.3
