@@ -20,10 +20,9 @@ from mesg.reproduction import (
     SEED_POSITION_ATTENUATION_DB,
     STIFFNESS_RATIOS,
     Reproduction,
-    rate_coupling_db,
     suspension_stiffness,
 )
-from mesg.response import db
+from mesg.response import db, rate_coupling_db
 
 _FLOOR_DB = -400.0  # exact zeros are drawn here rather than at -inf
 
@@ -57,8 +56,9 @@ def fig4_rate_coupling(rep: Reproduction) -> Figure:
             curves.append(("inner + rigid-body O(s)", "full/rigid-body/outer=rigid-body", ":"))
         for label, key, style in curves:
             ax.semilogx(f, _clip(rate_coupling_db(rep.responses[key])), style, label=label)
-        ax.plot([1.0, 1.0], [-56.2, -102.0], "kv", ms=6, label="seed abstract (1 Hz)")
-        ax.plot([1.0, 1.0], [-90.24, -146.0], "k^", ms=6, label="seed conclusion (1 Hz)")
+        # Abstract and conclusion both at 1 Hz: drawn a little apart so they stay legible.
+        ax.plot([0.9, 0.9], [-56.2, -102.0], "kv", ms=6, label="seed abstract (1 Hz)")
+        ax.plot([1.1, 1.1], [-90.24, -146.0], "r^", ms=6, label="seed conclusion (1 Hz)")
         ax.set_title(f"{model} formulation", fontsize=10)
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("coupling (dB)")
@@ -91,8 +91,8 @@ def fig8_outer_coupling(rep: Reproduction) -> Figure:
     ax.semilogx(f, db(full.path("excite_x", "rate_out_y")), "--",
                 label="O2: excite_x → rate_out_y (seed O)")
     ax.semilogx(f, db(inner.path("excite_x", "drive_x")), ":", label="excite_x → drive_x (no O)")
-    ax.semilogx(f, _clip(db(full.path("excite_x", "rate_out_x"))), "-.",
-                label="excite_x → rate_out_x (seed O): removed")
+    ax.semilogx(f, np.maximum(db(full.path("excite_x", "rate_out_x")), -119.0), "-.",
+                label="excite_x → rate_out_x (seed O): removed (below the axis)")
     ax.set_ylim(-120, 60)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|output / excite_x| (dB, V/V)")
@@ -142,9 +142,9 @@ def scale_factor(rep: Reproduction) -> Figure:
         ax.loglog(frf.frequency_hz, np.abs(frf.path("rate_x", "drive_y")) * to_dps, style,
                   label=f"{model} formulation")
     e = rep.params.electronics
-    ax.axhline(rep.params.rotor.H / e.Kv[0] * to_dps, color="k", lw=0.8, ls=":",
-               label="H/Kv")
-    ax.axhline(16.05, color="r", lw=0.8, ls=":", label="seed 16.05")
+    ax.axhline(rep.params.rotor.H / e.Kv[0] * to_dps, color="k", lw=1.2, ls=":",
+               label=f"H/Kv = {rep.params.rotor.H / e.Kv[0] * to_dps:.2f}")
+    ax.axhline(16.05, color="r", lw=1.2, ls="--", label="seed 16.05")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("scale factor (mV/(°/s))")
     ax.grid(True, which="major", alpha=0.3)
@@ -175,11 +175,12 @@ def pole_map(rep: Reproduction) -> Figure:
                             [p.value.imag / (2 * np.pi) for p in chosen], marker,
                             color=color, mfc="none", ms=7, ls="none", label=label)
             ax.set_xscale("symlog", linthresh=10.0)
+            ax.set_ylim(-1600, 2300)  # room above the poles for the legend
             ax.set_title(f"{configuration}, {model}: {rep.stability[key].verdict}", fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.set_xlabel("Re (rad/s)")
             ax.set_ylabel("Im / 2π (Hz)")
-            ax.legend(fontsize=6, loc="lower left")
+            ax.legend(fontsize=7, loc="upper left")
     return _finish(figure)
 
 
@@ -217,19 +218,36 @@ def digital_floor(rep: Reproduction) -> Figure:
         left.semilogx(floor.frequency_hz, np.minimum(values, -_FLOOR_DB), styles[name],
                       label=label)
     for label, value in SEED_POSITION_ATTENUATION_DB.items():
-        left.plot(1.0, value, "kv" if label == "simulated" else "k^", label=f"seed {label}")
+        left.plot(0.9 if label == "simulated" else 1.1, value,
+                  "kv" if label == "simulated" else "r^", label=f"seed {label} (1 Hz)")
     left.plot(10.0, 8.58, "ks", label="seed measured, 10 Hz")
     left.set_title("inner loop: position-coupling attenuation by D(s)", fontsize=10)
     left.set_ylabel("attenuation (dB)")
     for name, values in floor.rate_db.items():
         right.semilogx(floor.frequency_hz, _clip(values), styles[name], label=name)
-    right.plot([1.0, 1.0], [-102.0, -146.0], "kv", label="seed abstract / conclusion")
+    right.plot(0.9, -102.0, "kv", label="seed abstract (1 Hz)")
+    right.plot(1.1, -146.0, "r^", label="seed conclusion (1 Hz)")
     right.set_title("full loop, paper formulation, seed O(s): rate coupling", fontsize=10)
     right.set_ylabel("coupling (dB)")
     for ax in (left, right):
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=7)
+    return _finish(figure)
+
+
+def max_excitation(rep: Reproduction) -> Figure:
+    """Largest excitation without DAC saturation vs frequency, against the seed's 10 mV."""
+    figure, (ax,) = _figure("Seed §3.2 — largest excitation without DAC saturation "
+                            "(inner loop, DSP)")
+    f = rep.digital_floor.frequency_hz
+    ax.loglog(f, 1e3 * rep.max_excitation_v, label="mesg (DAC ±"
+              f"{rep.params.electronics.dac_limit_v:g} V)")
+    ax.axhline(10.0, color="r", lw=1.2, ls="--", label="seed: keep below 10 mV")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("amplitude (mV peak)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
     return _finish(figure)
 
 
@@ -243,4 +261,5 @@ FIGURES: tuple[tuple[str, Callable[[Reproduction], Figure]], ...] = (
     ("pole_map", pole_map),
     ("mismatch", mismatch),
     ("digital_floor", digital_floor),
+    ("max_excitation", max_excitation),
 )

@@ -43,7 +43,12 @@ from mesg.digital.stability import digital_stability
 from mesg.errors import MesgWarning
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
 from mesg.params import GyroParams, derived, params_from_mapping
-from mesg.response import FrequencyResponse, db
+from mesg.response import (
+    FrequencyResponse,
+    db,
+    position_attenuation_db,
+    rate_coupling_db,
+)
 from mesg.stability import StabilityReport, stability
 
 FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 1200)
@@ -120,6 +125,7 @@ class Reproduction:
     mismatch: tuple[MismatchResult, ...]
     digital_floor: DecouplingFloor
     digital_verdicts: dict[str, str]
+    max_excitation_v: np.ndarray  # on digital_floor.frequency_hz, inner loop, DSP
 
     def claim(self, claim_id: str) -> Claim:
         """The claim with id ``claim_id``."""
@@ -127,17 +133,6 @@ class Reproduction:
             if claim.id == claim_id:
                 return claim
         raise KeyError(claim_id)
-
-
-def rate_coupling_db(frf: FrequencyResponse) -> np.ndarray:
-    """Cross-axis-to-sensing ratio of the rate output for a rate about x, dB."""
-    return db(frf.path("rate_x", "rate_out_x") / frf.path("rate_x", "rate_out_y"))
-
-
-def position_attenuation_db(without_d: FrequencyResponse, with_d: FrequencyResponse
-                            ) -> np.ndarray:
-    """How much D reduces the excite_x -> pos_y coupling, dB (seed Figs. 6, 12)."""
-    return db(without_d.path("excite_x", "pos_y") / with_d.path("excite_x", "pos_y"))
 
 
 def suspension_stiffness(design: ControllerDesign, params: GyroParams, k: float,
@@ -259,8 +254,9 @@ def reproduce(params: GyroParams) -> Reproduction:
                 for m in Method}
     claims = _claims(params, design, build, responses, reports, mismatch)
     claims += _digital_claims(params, build, floor, verdicts)
+    excitation = max_excitation_v(build("inner"), DIGITAL_FREQUENCY_HZ)
     return Reproduction(params, design, tuple(claims), responses, reports, mismatch, floor,
-                        verdicts)
+                        verdicts, excitation)
 
 
 def _digital_claims(params, build, floor: DecouplingFloor, verdicts: dict[str, str]

@@ -83,6 +83,22 @@ class FrequencyResponse:
                                      f"{', '.join(names)}") from None
 
 
+def rate_coupling_db(frf: FrequencyResponse) -> np.ndarray:
+    """Cross-axis-to-sensing ratio of the rate output for a rate about x, dB."""
+    return db(frf.path("rate_x", "rate_out_x") / frf.path("rate_x", "rate_out_y"))
+
+
+def position_coupling_db(frf: FrequencyResponse) -> np.ndarray:
+    """excite_x -> pos_y over excite_x -> pos_x, dB (the seed's position coupling)."""
+    return db(frf.path("excite_x", "pos_y") / frf.path("excite_x", "pos_x"))
+
+
+def position_attenuation_db(without_d: FrequencyResponse, with_d: FrequencyResponse
+                            ) -> np.ndarray:
+    """How much D reduces the excite_x -> pos_y coupling, dB (seed Figs. 6, 12)."""
+    return db(without_d.path("excite_x", "pos_y") / with_d.path("excite_x", "pos_y"))
+
+
 def frf_errors(measured: np.ndarray, model: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Magnitude error (dB) and phase error (degrees, wrapped to (-180, 180]) of a
     measured response against a model at the same frequencies."""

@@ -22,7 +22,7 @@ from mesg.digital.model import (
 from mesg.digital.simulate import simulate
 from mesg.errors import ConfigurationError
 from mesg.loop import Loop, closed_loop_frf
-from mesg.response import db
+from mesg.response import position_attenuation_db, position_coupling_db, rate_coupling_db
 
 
 @dataclass(frozen=True)
@@ -44,14 +44,6 @@ class DecouplingFloor:
     position_db: dict[str, np.ndarray]
     position_attenuation_db: dict[str, np.ndarray]
     rate_db: dict[str, np.ndarray]
-
-
-def _position(frf):
-    return db(frf.path("excite_x", "pos_y") / frf.path("excite_x", "pos_x"))
-
-
-def _rate(frf):
-    return db(frf.path("rate_x", "rate_out_x") / frf.path("rate_x", "rate_out_y"))
 
 
 def decoupling_floor(loop: Loop, frequency_hz: np.ndarray,
@@ -76,10 +68,9 @@ def decoupling_floor(loop: Loop, frequency_hz: np.ndarray,
     position, attenuation, rate = {}, {}, {}
     with np.errstate(divide="ignore"):  # the continuous coupling may be exactly 0
         for name, (with_d, without_d, full_frf) in responses.items():
-            position[name] = _position(with_d)
-            attenuation[name] = db(without_d.path("excite_x", "pos_y")
-                                   / with_d.path("excite_x", "pos_y"))
-            rate[name] = _rate(full_frf)
+            position[name] = position_coupling_db(with_d)
+            attenuation[name] = position_attenuation_db(without_d, with_d)
+            rate[name] = rate_coupling_db(full_frf)
     return DecouplingFloor(f, position, attenuation, rate)
 
 

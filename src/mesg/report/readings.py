@@ -18,6 +18,7 @@ TITLES = {
     "pole_map": "Closed-loop poles of every configuration",
     "mismatch": "Which imperfection gives the seed's 16.85 / 14.36 dB?",
     "digital_floor": "The decoupling floor of the 20 kHz DSP",
+    "max_excitation": "How large may the verification excitation be?",
 }
 
 
@@ -113,6 +114,13 @@ def readings(rep: Reproduction) -> dict[str, str]:
             "hidden nutation mode then grows: the inner loop is "
             f"{rep.digital_verdicts['zoh']} with zoh and {rep.digital_verdicts['matched']} "
             "with matched, stable with Tustin, which is why Tustin is mesg's default."),
+        "max_excitation": (
+            "The steady-state DAC command per volt of excitation sets the largest sine that "
+            f"does not clip: {_v(rep, 'max_excitation_10hz_mv', '.0f')} mV at 10 Hz with "
+            "mesg's lag-lead, falling towards the crossover where the controller's gain "
+            "is highest. The seed's 10 mV limit is two orders of magnitude lower: its own "
+            "controller must have had far more gain at the DAC (it is not given), so the "
+            "figure is a property of that design, not of the rotor."),
     }
 
 
