@@ -18,14 +18,14 @@ from mesg.bench.procedures import (
     vibration_table,
 )
 from mesg.cli import (
-    _add_digital,
-    _add_loop,
-    _freq_list,
-    _loop,
-    _method,
-    _points,
-    _positive_float,
-    _UsageError,
+    UsageError,
+    add_digital,
+    add_loop,
+    build_loop,
+    digital_method,
+    freq_list_arg,
+    points_arg,
+    positive_float_arg,
 )
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.errors import ConfigurationError
@@ -46,35 +46,35 @@ def _noise_options(p: argparse.ArgumentParser) -> None:
 def add_bench_parsers(sub) -> None:
     """Register the bench subcommands on ``sub``."""
     p = sub.add_parser("sweep", help="virtual swept-sine analyzer running a seed procedure")
-    _add_loop(p)
-    _add_digital(p, with_domain=False)
+    add_loop(p)
+    add_digital(p, with_domain=False)
     p.add_argument("--test", choices=list(PRESETS), required=True)
-    p.add_argument("--f-min", type=_positive_float("--f-min"), default=1.0)
-    p.add_argument("--f-max", type=_positive_float("--f-max"), default=1000.0)
-    p.add_argument("--points", type=_points, default=101)
-    p.add_argument("--settle-cycles", type=_positive_float("--settle-cycles"), default=5.0)
-    p.add_argument("--integrate-cycles", type=_positive_float("--integrate-cycles"),
+    p.add_argument("--f-min", type=positive_float_arg("--f-min"), default=1.0)
+    p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=1000.0)
+    p.add_argument("--points", type=points_arg, default=101)
+    p.add_argument("--settle-cycles", type=positive_float_arg("--settle-cycles"), default=5.0)
+    p.add_argument("--integrate-cycles", type=positive_float_arg("--integrate-cycles"),
                    default=10.0)
-    p.add_argument("--level-mv", type=_positive_float("--level-mv"), default=5.0,
+    p.add_argument("--level-mv", type=positive_float_arg("--level-mv"), default=5.0,
                    help="source level, mV peak (seed: below 10 mV)")
     _noise_options(p)
     p.add_argument("--out", metavar="DIR", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser("turntable", help="constant-rate tests: scale factor, linearity, range")
-    _add_loop(p)
-    _add_digital(p, with_domain=False)
+    add_loop(p)
+    add_digital(p, with_domain=False)
     p.add_argument("--rates-dps", type=_signed_list, default=np.array(
         [-180.0, -120.0, -60.0, -20.0, 20.0, 60.0, 120.0, 180.0]), metavar="R1,R2,...")
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
 
     p = sub.add_parser("vibration-table", help="sinusoidal rate with installation "
                        "misalignment: where is the decoupling visible?")
-    _add_loop(p)
-    _add_digital(p, with_domain=False)
-    p.add_argument("--freq-hz", type=_freq_list, default=np.array([1.0, 3.0, 10.0, 30.0,
+    add_loop(p)
+    add_digital(p, with_domain=False)
+    p.add_argument("--freq-hz", type=freq_list_arg, default=np.array([1.0, 3.0, 10.0, 30.0,
                                                                    100.0]))
-    p.add_argument("--amplitude-dps", type=_positive_float("--amplitude-dps"), default=10.0)
+    p.add_argument("--amplitude-dps", type=positive_float_arg("--amplitude-dps"), default=10.0)
     p.add_argument("--misalignment-db", type=float, default=-80.0)
     _noise_options(p)
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
@@ -85,12 +85,12 @@ def add_bench_parsers(sub) -> None:
 
     p = sub.add_parser("compare", help="a measured FRF against the model: overlay and errors")
     p.add_argument("measured")
-    _add_loop(p)
-    _add_digital(p)
+    add_loop(p)
+    add_digital(p)
     p.add_argument("--path", required=True, metavar="INPUT:OUTPUT",
                    help="the model path the measurement corresponds to, e.g. excite_x:pos_y")
-    p.add_argument("--f-min", type=_positive_float("--f-min"), default=None)
-    p.add_argument("--f-max", type=_positive_float("--f-max"), default=None)
+    p.add_argument("--f-min", type=positive_float_arg("--f-min"), default=None)
+    p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=None)
     p.add_argument("--plot", metavar="PNG")
 
 
@@ -107,13 +107,13 @@ def _signed_list(text: str) -> np.ndarray:
 
 def _options(args) -> tuple[DigitalOptions, np.random.Generator]:
     if not (math.isfinite(args.noise) and args.noise >= 0):
-        raise _UsageError(f"mesg {args.command}: --noise {args.noise!r}: expected a finite "
+        raise UsageError(f"mesg {args.command}: --noise {args.noise!r}: expected a finite "
                           "density >= 0")
     try:
         options = DigitalOptions(method=args.method or "tustin", adc_bits=args.adc_bits,
                                  noise_v_per_rthz=args.noise)
     except ConfigurationError as exc:
-        raise _UsageError(f"mesg {args.command}: {exc}") from None
+        raise UsageError(f"mesg {args.command}: {exc}") from None
     return options, np.random.default_rng(args.seed)
 
 
@@ -141,13 +141,13 @@ def _sweep(args) -> None:
                                  integrate_cycles=args.integrate_cycles,
                                  level_v=1e-3 * args.level_mv)
     except ConfigurationError as exc:
-        raise _UsageError(f"mesg sweep: {exc}") from None
+        raise UsageError(f"mesg sweep: {exc}") from None
     options, rng = _options(args)
     out = Path(args.out)
     from mesg.report import prepare_output_dir
 
     prepare_output_dir(out)
-    loop, result = run_preset(_loop(args), args.test, settings,
+    loop, result = run_preset(build_loop(args), args.test, settings,
                               stiffness_comp=args.stiffness_comp, options=options, rng=rng,
                               progress=_Progress(args.quiet))
     f = result.frf.frequency_hz
@@ -188,7 +188,7 @@ def _sweep(args) -> None:
 
 def _turntable(args) -> None:
     options = DigitalOptions(method=args.method or "tustin")
-    result = turntable(_loop(args), args.rates_dps, options=options)
+    result = turntable(build_loop(args), args.rates_dps, options=options)
     document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": result.outputs_v.tolist(),
                 "saturated": result.saturated.tolist(),
                 "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
@@ -203,10 +203,10 @@ def _turntable(args) -> None:
 
 def _vibration(args) -> None:
     options, rng = _options(args)
-    loop = _loop(args)
+    loop = build_loop(args)
     nyquist = loop.plant.electronics.sample_rate_hz / 2
     if np.max(args.freq_hz) >= nyquist:
-        raise _UsageError(f"mesg vibration-table: --freq-hz {np.max(args.freq_hz):g}: must lie "
+        raise UsageError(f"mesg vibration-table: --freq-hz {np.max(args.freq_hz):g}: must lie "
                           f"below the Nyquist frequency {nyquist:g} Hz of the DSP")
     result = vibration_table(loop, args.freq_hz, args.amplitude_dps,
                              misalignment_db=args.misalignment_db, options=options, rng=rng)
@@ -242,17 +242,17 @@ def _compare(args) -> None:
     try:
         model_in, model_out = args.path.split(":")
     except ValueError:
-        raise _UsageError(f"mesg compare: --path {args.path!r}: expected INPUT:OUTPUT, e.g. "
+        raise UsageError(f"mesg compare: --path {args.path!r}: expected INPUT:OUTPUT, e.g. "
                           "excite_x:pos_y") from None
     if model_in not in INPUTS or model_out not in OUTPUTS:
-        raise _UsageError(f"mesg compare: --path {args.path!r}: inputs {', '.join(INPUTS)}; "
+        raise UsageError(f"mesg compare: --path {args.path!r}: inputs {', '.join(INPUTS)}; "
                           f"outputs {', '.join(OUTPUTS)}")
     measured = read_measured(args.measured)
     if measured.data.shape[1:] != (1, 1):
         if model_in in measured.inputs and model_out in measured.outputs:
             measured = measured.select([model_in], [model_out])  # mesg's own multi-path CSV
         else:
-            raise _UsageError(
+            raise UsageError(
                 f"mesg compare: {args.measured} holds paths of {', '.join(measured.inputs)} -> "
                 f"{', '.join(measured.outputs)}, not {model_in} -> {model_out}")
     f = measured.frequency_hz
@@ -261,8 +261,8 @@ def _compare(args) -> None:
         keep &= f >= args.f_min
     if args.f_max is not None:
         keep &= f <= args.f_max
-    method = _method(args)
-    loop = _loop(args)
+    method = digital_method(args)
+    loop = build_loop(args)
     note = ""
     if args.domain == "digital":
         nyquist = loop.plant.electronics.sample_rate_hz / 2
@@ -270,14 +270,14 @@ def _compare(args) -> None:
             note = f" (points at or above the DSP's Nyquist frequency {nyquist:g} Hz left out)"
         keep &= f < nyquist
     if not keep.any():
-        raise _UsageError("mesg compare: no measured point inside the frequency window")
+        raise UsageError("mesg compare: no measured point inside the frequency window")
     f = f[keep]
     model = closed_loop_frf(loop, f) if args.domain == "continuous" else \
         digital_frf(loop, f, DigitalOptions(method=method))
     values = measured.data[keep, 0, 0]
     reference = model.path(model_in, model_out)
     if np.any(reference == 0):
-        raise _UsageError(f"mesg compare: the model's {model_in} -> {model_out} is exactly 0 "
+        raise UsageError(f"mesg compare: the model's {model_in} -> {model_out} is exactly 0 "
                           "here (decoupled): compare against a path the model drives")
     e_db, e_deg = frf_errors(values, reference)
     sys.stdout.write(f"{args.measured} vs model {model_in}->{model_out} ({args.domain}), "

@@ -1,0 +1,170 @@
+"""Argument parsing helpers shared by the ``mesg`` subcommands (no command logic)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import warnings
+
+import numpy as np
+
+from mesg.blocks.decouplers import OuterDecoupler
+from mesg.blocks.rotor import Formulation
+from mesg.digital import Method
+from mesg.errors import ConfigurationError, MesgWarning
+from mesg.loop import Configuration, Loop, LoopOptions
+from mesg.params import load_params
+
+MAX_POINTS = 10_000_000
+
+
+class UsageError(Exception):
+    """A bad argument or argument combination: one line, exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that reports an error as one line instead of usage + message, and reads
+    a value such as ``-60,20,60`` or ``-inf`` as a value, not as an option."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|inf)[\w.,+\-]*$")
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def positive_float_arg(option: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a number") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a finite number > 0")
+        return value
+    return parse
+
+
+def ratio_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--stiffness-comp {text!r}: expected a number "
+                                         "(0 none, 1 proper)") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"--stiffness-comp {text!r}: expected a finite "
+                                         "ratio >= 0 (0 none, 1 proper)")
+    return value
+
+
+def points_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--points {text!r}: expected an integer") from None
+    if not 1 <= value <= MAX_POINTS:
+        raise argparse.ArgumentTypeError(f"--points {text!r}: expected 1 to {MAX_POINTS}")
+    return value
+
+
+def freq_list_arg(text: str) -> np.ndarray:
+    values = []
+    for item in text.split(","):
+        try:
+            value = float(item)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"--freq-hz item {item!r}: expected a number") \
+                from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"--freq-hz item {item!r}: expected a finite "
+                                             "frequency > 0 Hz")
+        values.append(value)
+    return np.array(values)
+
+
+def add_params(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", metavar="FILE",
+                        help="TOML parameter file applied over the embedded seed Table 1")
+    parser.add_argument("--nominal", metavar="FILE",
+                        help="TOML file applied over the --params set: what the designer "
+                             "believes (designs Gc, builds Kc, D, O)")
+
+
+def add_loop(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--loop", choices=[c.value for c in Configuration], default="full")
+    parser.add_argument("--model", choices=[f.value for f in Formulation],
+                        default="rigid-body", help="rotor formulation of the true plant")
+    parser.add_argument("--stiffness-comp", type=ratio_arg, metavar="K",
+                        help="stiffness-compensation ratio: 0 none, 1 proper (default: 0 for "
+                             "plain, 1 otherwise)")
+    parser.add_argument("--outer", choices=[o.value for o in OuterDecoupler], default="paper",
+                        help="outer decoupler of the full loop: the seed's Eq. 9 (exact for "
+                             "the paper model) or the one exact for the rigid body")
+    parser.add_argument("--outer-damping", type=float, default=0.0, metavar="ZETA",
+                        help="damping ratio of the rigid-body outer decoupler (default 0)")
+    add_params(parser)
+
+
+def add_digital(parser: argparse.ArgumentParser, with_domain: bool = True) -> None:
+    if with_domain:
+        parser.add_argument("--domain", choices=["continuous", "digital"],
+                            default="continuous",
+                            help="the ideal continuous loop or its 20 kHz DSP implementation")
+    parser.add_argument("--method", choices=[m.value for m in Method], default=None,
+                        help="discretisation of Gc, D, O in the DSP (default tustin, "
+                             "prewarped at the crossover); digital only")
+
+
+def load_sets(args) -> tuple:
+    plant = load_params(args.params)
+    nominal = load_params(args.nominal, base=plant) if args.nominal else plant
+    return plant, nominal
+
+
+def digital_method(args) -> str:
+    """The discretisation method; refused with the continuous domain, where it would be
+    silently meaningless."""
+    if getattr(args, "domain", "digital") == "continuous" and args.method is not None:
+        raise UsageError(f"mesg {args.command}: --method {args.method} applies to the digital "
+                          "loop; add --domain digital")
+    return args.method or "tustin"
+
+
+def warn_if_unstable(loop: Loop, options) -> None:
+    """An unstable digital loop has no steady-state response: say so next to the FRF."""
+    from mesg.digital.model import digital_loop
+
+    z = np.linalg.eigvals(digital_loop(loop, options).linear().A)
+    worst = float(np.max(np.abs(z)))
+    if worst > 1.0 + 1e-9:
+        warnings.warn(f"the digital loop ({options.method.value}) is unstable (largest |z| = "
+                      f"{worst:.6f}): its frequency response is not what a measurement would "
+                      "show; see mesg stability --domain digital", MesgWarning, stacklevel=2)
+
+
+def build_loop(args) -> Loop:
+    try:
+        options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
+                              args.outer_damping)
+    except ConfigurationError as exc:
+        raise UsageError(f"mesg {args.command}: {exc}") from None
+    plant, nominal = load_sets(args)
+    return Loop.build(plant, options, nominal=nominal)
+
+
+def parse_frequencies(args) -> np.ndarray:
+    if args.freq_hz is not None:
+        if args.f_max is not None:
+            raise UsageError("mesg frf: --f-max: not allowed with --freq-hz")
+        if np.any(np.diff(args.freq_hz) <= 0):
+            raise UsageError(f"mesg frf: --freq-hz {','.join(f'{f:g}' for f in args.freq_hz)}"
+                              ": frequencies must be strictly increasing")
+        return args.freq_hz
+    if args.f_max is None:
+        raise UsageError("mesg frf: --f-min needs --f-max")
+    if args.f_max <= args.f_min:
+        raise UsageError(f"mesg frf: --f-max {args.f_max:g}: must exceed --f-min "
+                          f"{args.f_min:g}")
+    return np.geomspace(args.f_min, args.f_max, args.points)
