@@ -17,7 +17,7 @@ from mesg.bench.procedures import (
     turntable,
     vibration_table,
 )
-from mesg.cli import (
+from mesg.cli.common import (
     UsageError,
     add_digital,
     add_loop,
