@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from mesg.blocks.controller import ControllerDesign, design_controller
+from mesg.blocks.controller import suspension_stiffness as stiffness_of
 from mesg.digital.analyses import (
     DecouplingFloor,
     decoupling_floor,
@@ -140,7 +141,7 @@ def suspension_stiffness(design: ControllerDesign, params: GyroParams, k: float,
     """|Ks Ka Kv Gc(jw) - (1 - k) Kn| per axis x, N m/rad (seed Fig. 11)."""
     e = params.electronics
     gc = design.controller(2j * np.pi * np.asarray(frequency_hz))
-    return np.abs(e.Ks[0] * e.Ka[0] * e.Kv[0] * gc - (1.0 - k) * e.Kn[0])
+    return stiffness_of(e.Ks[0] * e.Ka[0] * e.Kv[0] * gc, e.Kn[0], k)
 
 
 def _key(configuration: str, model: str, outer: str = "paper", k: float | None = None) -> str:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mesg.bench.analyzer import SweepResult, SweepSettings, swept_sine
+from mesg.blocks.controller import suspension_stiffness
 from mesg.digital.inputs import Sine, SmoothStep, tone
 from mesg.digital.model import DigitalOptions
 from mesg.digital.simulate import simulate
@@ -100,7 +101,7 @@ def suspension_stiffness_from_sweep(loop: Loop, result: SweepResult) -> np.ndarr
     drive = result.frf.path("excite_x", "drive_x")
     pos = result.frf.path("excite_x", "pos_x")
     ka_gc = drive / (pos - 1.0)
-    return np.abs(e.Ks[0] * e.Kv[0] * ka_gc - (1.0 - loop.options.k) * e.Kn[0])
+    return suspension_stiffness(e.Ks[0] * e.Kv[0] * ka_gc, e.Kn[0], loop.options.k)
 
 
 @dataclass(frozen=True)

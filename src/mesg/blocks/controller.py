@@ -132,11 +132,19 @@ def decoupled_axis_loop(s: np.ndarray, controller: Controller, params: GyroParam
     return k_loop * controller(s) / ((je * s + c) * s) * np.exp(-s * delay_s)
 
 
+def suspension_stiffness(loop_stiffness: np.ndarray, kn: float, k: float) -> np.ndarray:
+    """The suspension stiffness S_k = |Ks Ka Kv Gc - (1 - k) Kn| (seed Fig. 11), N m/rad,
+    from the loop's own stiffness Ks Ka Kv Gc(jw) (complex, N m/rad) and the torquer's
+    negative spring Kn with compensation ratio k."""
+    return np.abs(np.asarray(loop_stiffness) - (1.0 - k) * kn)
+
+
 def stiffness_increase_pct(controller: Controller, params: GyroParams, f_hz: float) -> float:
-    """100 (S_1/S_0 - 1) at ``f_hz``, S_k = |Ks Ka Kv Gc - (1 - k) Kn| (DESIGN §2)."""
+    """100 (S_1/S_0 - 1) at ``f_hz``: the stiffness gained by proper compensation."""
     k_loop, _, _, kn = design_plant(params)
     value = k_loop * complex(controller(np.array([2j * np.pi * f_hz]))[0])
-    return 100.0 * (abs(value) / abs(value - kn) - 1.0)
+    return 100.0 * (float(suspension_stiffness(value, kn, 1.0))
+                    / float(suspension_stiffness(value, kn, 0.0)) - 1.0)
 
 
 @dataclass(frozen=True)
