@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 import warnings
@@ -41,7 +40,7 @@ from pathlib import Path
 import control
 import numba
 import numpy as np
-import scipy
+from _common import environment, prime_memory
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -218,28 +217,7 @@ def part_c(loop, batch: int, steps: int) -> dict:
             "batch_equals_sequential": equal, "simulate_batch_equals_batch": bool(sim_equal)}
 
 
-def prime_memory(megabytes: int) -> float:
-    """Touch and free ``megabytes`` of memory; returns the seconds it took.
 
-    As in bench_frf.py: on a freshly booted VM the first touch of a never-used page is
-    expensive (the host backs it on demand), and the batch's 82 MB input and output
-    arrays would pay it in the first timed calls. Touching memory once up front keeps
-    that one-off cost out of every timing.
-    """
-    if megabytes <= 0:
-        return 0.0
-    t0 = time.perf_counter()
-    block = np.ones(megabytes * (1 << 20) // 8)
-    block.sum()
-    del block
-    return time.perf_counter() - t0
-
-
-def environment() -> dict:
-    return {"python": platform.python_version(), "machine": platform.machine(),
-            "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
-            "control": control.__version__, "mesg": mesg.__version__}
 
 
 def _rate(x: float) -> str:

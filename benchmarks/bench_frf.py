@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 import warnings
@@ -32,6 +31,7 @@ import numba
 import numpy as np
 import scipy
 import scipy.linalg
+from _common import environment, prime_memory
 
 import mesg
 from mesg.loop.statespace import loop_statespace, to_control
@@ -110,28 +110,7 @@ def run_one(formulation: str, points: int, samples: int, warmup: int = 1) -> dic
     }
 
 
-def prime_memory(megabytes: int) -> float:
-    """Touch and free ``megabytes`` of memory; returns the seconds it took.
 
-    On a freshly booted VM the first touch of a never-used page costs tens of
-    microseconds (the host backs it on demand), so the first calls that allocate the
-    38 MB result at 1e5 points can run several times slower than later ones. Touching
-    memory once up front keeps that one-off cost out of both tools' timings.
-    """
-    if megabytes <= 0:
-        return 0.0
-    t0 = time.perf_counter()
-    block = np.ones(megabytes * (1 << 20) // 8)
-    block.sum()
-    del block
-    return time.perf_counter() - t0
-
-
-def environment() -> dict:
-    return {"python": platform.python_version(), "machine": platform.machine(),
-            "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
-            "control": control.__version__, "mesg": mesg.__version__}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,38 @@
+"""Helpers shared by the benchmark scripts (run from the repository root)."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import control
+import numba
+import numpy as np
+import scipy
+
+import mesg
+
+
+def prime_memory(megabytes: int) -> float:
+    """Touch ``megabytes`` of fresh memory once and return the seconds it took.
+
+    On a freshly booted VM the first touch of never-used memory costs tens of
+    microseconds per page (the host backs it on demand), so the first calls that
+    allocate large results can run several times slower than later ones. Touching
+    memory up front keeps that one-off cost out of every timing.
+    """
+    if megabytes <= 0:
+        return 0.0
+    t0 = time.perf_counter()
+    block = np.ones(megabytes * (1 << 20) // 8)
+    block.sum()
+    del block
+    return time.perf_counter() - t0
+
+
+def environment() -> dict:
+    return {"python": platform.python_version(), "machine": platform.machine(),
+            "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
+            "control": control.__version__, "mesg": mesg.__version__}
