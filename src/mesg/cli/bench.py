@@ -155,7 +155,8 @@ def _sweep(args) -> None:
     source = result.frf.inputs[0]
     paths = [((source, o), (source, o)) for o in result.frf.outputs if o in OUTPUTS]
     write_atomic(out / "frf.csv", sweep_csv(result))
-    write_atomic(out / "sweep.png", overlay_png(result.frf, model, paths,
+    dense = digital_frf(loop, np.geomspace(f[0], f[-1], 600), options)  # the model's curve
+    write_atomic(out / "sweep.png", overlay_png(result.frf, dense, paths,
                                                 f"mesg sweep --test {args.test} (virtual "
                                                 "35670A) vs digital model", result.saturated))
     errors = {}

@@ -403,7 +403,7 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
     outputs as :func:`mesg.loop.closed_loop_frf`; frequencies must lie below the
     Nyquist frequency.
     """
-    from mesg.loop.frf import _s_axis
+    from mesg.loop.frf import _s_axis, signal_metadata
     from mesg.response import FrequencyResponse
 
     f, _ = _s_axis(frequency_hz)
@@ -419,6 +419,6 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
         "configuration": opts.configuration.value, "model": opts.formulation.value,
         "stiffness_comp": opts.k,
         "outer": opts.outer.value if opts.configuration.has_outer else None,
-        "domain": "digital", "method": options.method.value,
+        "domain": "digital", "method": options.method.value, **signal_metadata(loop),
         "sample_rate_hz": loop.plant.electronics.sample_rate_hz,
         "compute_delay_samples": loop.plant.electronics.compute_delay_samples})

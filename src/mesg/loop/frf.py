@@ -205,7 +205,14 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
         "configuration": opts.configuration.value, "model": opts.formulation.value,
         "stiffness_comp": opts.k, "outer": opts.outer.value if outer else None,
-        "domain": "continuous"})
+        "domain": "continuous", **signal_metadata(loop)})
+
+
+def signal_metadata(loop: Loop) -> dict:
+    """Units of the signals and where the parameters came from, for FRF metadata."""
+    return {"units": {"rate_x": "rad/s", "rate_y": "rad/s", "excite_x": "V",
+                      "excite_y": "V", **dict.fromkeys(OUTPUTS, "V")},
+            "parameters": loop.plant.source, "nominal": loop.nominal.source}
 
 
 def loop_return_ratio(loop: Loop, s: np.ndarray) -> np.ndarray:
