@@ -34,6 +34,14 @@ from mesg.response import FrequencyResponse
 
 
 @njit(cache=True, inline="always")
+def _decoupler(s, q, inner):  # pragma: no cover - compiled
+    """D(s) when the loop has the inner decoupler, else the identity."""
+    if inner:
+        return inner_decoupler(s, q)
+    return 1.0 + 0j, 0j, 0j, 1.0 + 0j
+
+
+@njit(cache=True, inline="always")
 def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
                        inner, outer, outer_c, net, out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
@@ -44,10 +52,7 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
     m11, m12, m21, m22 = mass_matrix(s, p)
     n11, n12, n21, n22 = rate_matrix(s, p, formulation)
     gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
-    if inner:
-        d11, d12, d21, d22 = inner_decoupler(s, q)
-    else:
-        d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
+    d11, d12, d21, d22 = _decoupler(s, q, inner)
     # R = M + k P Kc Ks - Kn, loop matrix L = R + P D Gc Ks.
     r11 = m11 + net[0]
     r22 = m22 + net[1]
@@ -111,10 +116,7 @@ def _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inne
     s = s_values[index]
     m11, m12, m21, m22 = mass_matrix(s, p)
     gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
-    if inner:
-        d11, d12, d21, d22 = inner_decoupler(s, q)
-    else:
-        d11, d12, d21, d22 = 1.0 + 0j, 0j, 0j, 1.0 + 0j
+    d11, d12, d21, d22 = _decoupler(s, q, inner)
     # Plant seen from the controller output: theta = -(M + k P Kc Ks - Kn)^-1 P D u
     l11 = m11 + net[0]
     l22 = m22 + net[1]
