@@ -1,6 +1,20 @@
 """Property tests over random valid parameter sets: the exact decouplings hold to the
-floating-point floor (at least 250 dB below the sensing response)."""
+floating-point floor (at least 250 dB below the sensing response).
 
+The floor is 250 dB away from the rotor's own lightly damped modes. Within a few
+per cent of a nutation frequency the 2x2 loop matrix is nearly singular (its
+determinant carries the rotor's a^2 + b^2, which D cancels only algebraically), and
+double precision resolves the zero coupling only to about eps times the resonance's
+amplification: -250 dB is then out of reach for the smallest dampings drawn here
+(C = 1e-12, a quality factor near 2000). Those frequencies are checked against that
+bound instead (``_floor_db``); Table 1 (damping ratio 0.012) reaches -250 dB even at
+its nutation (``test_table1_decouples_to_250_db_at_its_nutation``).
+
+CI runs a fixed (derandomised) set of examples so that a run cannot fail by the draw;
+``HYPOTHESIS_PROFILE=explore`` searches 500 new examples per test.
+"""
+
+import os
 import warnings
 
 import numpy as np
@@ -52,24 +66,42 @@ def _loop(mapping, *options, **kw):
     return mesg.Loop.build(params, mesg.LoopOptions(*options, **kw), design=design)
 
 
-SETTINGS = settings(max_examples=25, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("ci", max_examples=25, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("explore", max_examples=500, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(settings.get_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci")))
+
+
+def _floor_db(params, f_hz: np.ndarray) -> np.ndarray:
+    """-250 dB, relaxed near a nutation frequency by the resonance's amplification
+    |a|^2 / |a^2 + b^2| (per axis, the worse of the two), which bounds how far double
+    precision can resolve a zero there."""
+    r = params.rotor
+    s = 2j * np.pi * f_hz
+    worst = np.ones_like(f_hz)
+    for je, c, lam in zip(r.Je, r.C, r.lam, strict=True):
+        a, b = je * s**2 + c * s, r.H * s + lam
+        worst = np.maximum(worst, np.abs(a) ** 2 / np.abs(a**2 + b**2))
+    return FLOOR_DB + 20 * np.log10(worst)
 
 
 def _rate_coupling_db(frf):
-    worst = -np.inf
+    """The worse axis's rate coupling at each frequency, dB."""
+    worst = np.full(frf.frequency_hz.shape, -np.inf)
     for axis, other in (("x", "y"), ("y", "x")):
         direct = frf.path(f"rate_{axis}", f"rate_out_{axis}")
         sensing = frf.path(f"rate_{axis}", f"rate_out_{other}")
-        worst = max(worst, float(np.max(db(direct / sensing))))
+        worst = np.maximum(worst, db(direct / sensing))
     return worst
 
 
 @SETTINGS
 @given(mapping=st.one_of(parameter_sets(False), parameter_sets(True)))
 def test_paper_formulation_full_loop_decouples_rate_to_the_floor(mapping):
-    frf = mesg.closed_loop_frf(_loop(mapping, "full", "paper"), F_HZ)
-    assert _rate_coupling_db(frf) < FLOOR_DB
+    loop = _loop(mapping, "full", "paper")
+    frf = mesg.closed_loop_frf(loop, F_HZ)
+    assert np.all(_rate_coupling_db(frf) < _floor_db(loop.plant, F_HZ))
 
 
 @SETTINGS
@@ -77,19 +109,40 @@ def test_paper_formulation_full_loop_decouples_rate_to_the_floor(mapping):
 def test_rigid_body_with_rigid_outer_decouples_rate_to_the_floor(mapping):
     # Exact for an isotropic rotor; for an anisotropic one the rigid-body outer
     # decoupler leaves M h M^-1 (h the per-axis loop) and is not exact.
-    frf = mesg.closed_loop_frf(_loop(mapping, "full", "rigid-body", outer="rigid-body"), F_HZ)
-    assert _rate_coupling_db(frf) < FLOOR_DB
+    loop = _loop(mapping, "full", "rigid-body", outer="rigid-body")
+    frf = mesg.closed_loop_frf(loop, F_HZ)
+    assert np.all(_rate_coupling_db(frf) < _floor_db(loop.plant, F_HZ))
 
 
 @SETTINGS
 @given(mapping=st.one_of(parameter_sets(False), parameter_sets(True)),
        formulation=st.sampled_from(["paper", "rigid-body"]))
 def test_inner_loop_decouples_positions_to_the_floor(mapping, formulation):
-    frf = mesg.closed_loop_frf(_loop(mapping, "inner", formulation), F_HZ)
+    loop = _loop(mapping, "inner", formulation)
+    frf = mesg.closed_loop_frf(loop, F_HZ)
     for axis, other in (("x", "y"), ("y", "x")):
         ratio = frf.path(f"excite_{axis}", f"pos_{other}") / frf.path(f"excite_{axis}",
                                                                       f"pos_{axis}")
-        assert np.max(db(ratio)) < FLOOR_DB
+        assert np.all(db(ratio) < _floor_db(loop.plant, F_HZ))
+
+
+def test_floor_bound_is_250_db_away_from_the_rotor_modes():
+    # The relaxation only bites near a nutation: everywhere else the bound is -250 dB.
+    params = params_from_mapping({"rotor": {"C": 1e-12}})
+    nutation = params.rotor.H / params.rotor.Je[0] / (2 * np.pi)
+    far = np.array([1.0, 10.0, 100.0, 5000.0])
+    assert np.all(_floor_db(params, far) < FLOOR_DB + 0.1)
+    # |a|^2/|a^2 + b^2| = x^2/|x^2 - 1| off resonance, x = f / f_nutation: 2.5 dB at 2x.
+    assert _floor_db(params, np.array([2 * nutation]))[0] < FLOOR_DB + 2.6
+    assert _floor_db(params, np.array([nutation]))[0] > FLOOR_DB + 40.0
+
+
+def test_table1_decouples_to_250_db_at_its_nutation():
+    params = mesg.load_params()
+    nutation = params.rotor.H / params.rotor.Je[0] / (2 * np.pi)
+    f = np.array([nutation * 0.999, nutation, 399.0, nutation * 1.001])
+    frf = mesg.closed_loop_frf(mesg.Loop.build(params, mesg.LoopOptions("full", "paper")), f)
+    assert np.all(_rate_coupling_db(frf) < FLOOR_DB)
 
 
 @SETTINGS

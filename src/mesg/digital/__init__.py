@@ -3,7 +3,8 @@
 * :mod:`~mesg.digital.discretize` — Tustin, zero-order-hold and matched discretisation
   of the DSP blocks; exact sampling of the analog plant with the DAC's computation delay.
 * :mod:`~mesg.digital.model` — the loop as a Lur'e system (linear discrete loop with the
-  ADC quantiser and the DAC saturation), its z-domain FRF and linear closed loop.
+  ADC quantiser and the DAC saturation) and its linear closed loop.
+* :mod:`~mesg.digital.frf` — the z-domain frequency response.
 * :mod:`~mesg.digital.stability` — discrete poles, verdict, exact sampled-data margins.
 * :mod:`~mesg.digital.engine` — the compiled time-domain kernel, single and batched.
 * :mod:`~mesg.digital.inputs` — waveforms, CSV rate profiles, the sine fit.
@@ -13,6 +14,7 @@
 """
 
 from mesg.digital.discretize import Method
-from mesg.digital.model import DigitalOptions, LureSystem, digital_frf, digital_loop
+from mesg.digital.frf import digital_frf
+from mesg.digital.model import DigitalOptions, LureSystem, digital_loop
 
 __all__ = ["DigitalOptions", "LureSystem", "Method", "digital_frf", "digital_loop"]

@@ -10,14 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.digital.discretize import Method
+from mesg.digital.frf import digital_frf, frequency_response_z
 from mesg.digital.inputs import SmoothStep
 from mesg.digital.model import (
     W_COLUMNS,
     Y_NAMES,
     DigitalOptions,
-    digital_frf,
     digital_loop,
-    frequency_response_z,
 )
 from mesg.digital.simulate import simulate
 from mesg.errors import ConfigurationError

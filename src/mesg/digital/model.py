@@ -26,8 +26,8 @@ and the DAC — and :class:`LureSystem` holds it in exactly the form the compile
 
 with w[k] = (rate_x[k], rate_y[k], rate_x[k+1], rate_y[k+1], excite_x[k],
 excite_y[k], noise_x[k], noise_y[k]). With Q and sat the identity it is linear, and
-:meth:`LureSystem.linear` gives the closed loop whose z-domain frequency response and
-eigenvalues are the digital FRF and poles.
+:meth:`LureSystem.linear` gives the closed loop whose z-domain frequency response
+(:mod:`mesg.digital.frf`) and eigenvalues are the digital FRF and poles.
 """
 
 from __future__ import annotations
@@ -54,10 +54,9 @@ from mesg.digital.discretize import (
     sample_plant,
 )
 from mesg.errors import ConfigurationError
-from mesg.loop.config import INPUTS, OUTPUTS, Loop
+from mesg.loop.config import OUTPUTS, Loop
 from mesg.lti import StateSpaceBlock, connect
 
-_CHUNK = 512
 W_NAMES = ("rate_x", "rate_y", "rate_next_x", "rate_next_y", "excite_x", "excite_y",
            "noise_x", "noise_y")
 Y_NAMES = OUTPUTS + ("dac_x", "dac_y")
@@ -278,7 +277,7 @@ def _sampled_plant(loop: Loop) -> SampledPlant:
     return sample_plant(A, B_drive, B_rate, rotor.C, rotor.states, T, fraction * T)
 
 
-def _assemble(loop: Loop, options: DigitalOptions, broken: bool) -> tuple[LureSystem, int]:
+def _assemble(loop: Loop, options: DigitalOptions, broken: bool) -> LureSystem:
     plant, dsp = _sampled_plant(loop), _dsp(loop, options, broken)
     e = loop.plant.electronics
     whole = int(math.floor(e.compute_delay_samples))
@@ -343,10 +342,9 @@ def _assemble(loop: Loop, options: DigitalOptions, broken: bool) -> tuple[LureSy
     states = plant.states + dsp.states + tuple(f"dac.delay{j}_{a}" for j in range(whole + 1)
                                                for a in "xy")
     noise_sigma = options.noise_v_per_rthz * math.sqrt(e.sample_rate_hz / 2.0)
-    system = LureSystem(A, E, Bq, Bs, Cq, Dq, Cs, Ds, Fs, Cy, Dy, Fy, Gy, states,
-                        e.sample_period_s, e.dac_limit_v, options.adc_step_v,
-                        options.adc_range_v, noise_sigma)
-    return system, whole
+    return LureSystem(A, E, Bq, Bs, Cq, Dq, Cs, Ds, Fs, Cy, Dy, Fy, Gy, states,
+                      e.sample_period_s, e.dac_limit_v, options.adc_step_v,
+                      options.adc_range_v, noise_sigma)
 
 
 def digital_loop(loop: Loop, options: DigitalOptions | None = None) -> LureSystem:
@@ -362,63 +360,11 @@ def digital_loop(loop: Loop, options: DigitalOptions | None = None) -> LureSyste
     LureSystem
         Inputs :data:`W_NAMES`, recorded outputs :data:`Y_NAMES`.
     """
-    return _assemble(loop, options or DigitalOptions(), broken=False)[0]
+    return _assemble(loop, options or DigitalOptions(), broken=False)
 
 
 def digital_return_ratio_system(loop: Loop, options: DigitalOptions | None = None
                                 ) -> LinearDiscrete:
     """The digital loop broken at the controller output: inputs W_NAMES + u_x/u_y,
     outputs Y_NAMES + u_loop_x/y (linear: ideal ADC, unsaturated DAC)."""
-    return _assemble(loop, options or DigitalOptions(), broken=True)[0].linear()
-
-
-def frequency_response_z(system: LinearDiscrete, frequency_hz: np.ndarray,
-                         rows: list[int], cols: dict[str, tuple[int, ...]]) -> np.ndarray:
-    """C (zI - A)^-1 B(z) + D(z) on z = exp(j 2 pi f T) for the chosen output rows and
-    input groups: each entry of ``cols`` lists the w columns that carry that input at
-    sample offsets 0, 1, ... (the rate enters at k and k + 1)."""
-    f = np.asarray(frequency_hz, dtype=float)
-    z = np.exp(2j * np.pi * f * system.period_s)
-    n = system.A.shape[0]
-    names = list(cols)
-    B = np.zeros((f.size, n, len(names)), dtype=complex)
-    D = np.zeros((f.size, len(rows), len(names)), dtype=complex)
-    for j, name in enumerate(names):
-        for offset, col in enumerate(cols[name]):
-            B[:, :, j] += z[:, None] ** offset * system.B[:, col]
-            D[:, :, j] += z[:, None] ** offset * system.D[rows, col]
-    out = np.empty((f.size, len(rows), len(names)), dtype=complex)
-    C = system.C[rows]
-    for start in range(0, f.size, _CHUNK):  # bounded memory: (chunk, n, n) at a time
-        part = slice(start, start + _CHUNK)
-        M = z[part, None, None] * np.eye(n) - system.A
-        out[part] = np.einsum("on,fni->foi", C, np.linalg.solve(M, B[part])) + D[part]
-    return out
-
-
-def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | None = None):
-    """The z-domain frequency response of the digital loop, every input to every output.
-
-    Returns a :class:`~mesg.response.FrequencyResponse` with the same inputs and
-    outputs as :func:`mesg.loop.closed_loop_frf`; frequencies must lie below the
-    Nyquist frequency.
-    """
-    from mesg.loop.frf import _s_axis, signal_metadata
-    from mesg.response import FrequencyResponse
-
-    f, _ = _s_axis(frequency_hz)
-    nyquist = loop.plant.electronics.sample_rate_hz / 2
-    if f[-1] >= nyquist:
-        raise ConfigurationError(f"frequency {f[-1]:g} Hz: the digital loop's response is "
-                                 f"defined below the Nyquist frequency {nyquist:g} Hz")
-    options = options or DigitalOptions()
-    system = digital_loop(loop, options).linear()
-    data = frequency_response_z(system, f, list(range(len(OUTPUTS))), W_COLUMNS)
-    opts = loop.options
-    return FrequencyResponse(f, data, INPUTS, OUTPUTS, {
-        "configuration": opts.configuration.value, "model": opts.formulation.value,
-        "stiffness_comp": opts.k,
-        "outer": opts.outer.value if opts.configuration.has_outer else None,
-        "domain": "digital", "method": options.method.value, **signal_metadata(loop),
-        "sample_rate_hz": loop.plant.electronics.sample_rate_hz,
-        "compute_delay_samples": loop.plant.electronics.compute_delay_samples})
+    return _assemble(loop, options or DigitalOptions(), broken=True).linear()

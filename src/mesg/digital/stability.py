@@ -17,13 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesg.digital.frf import frequency_response_z
 from mesg.digital.model import (
     W_COLUMNS,
     W_NAMES,
     DigitalOptions,
     digital_loop,
     digital_return_ratio_system,
-    frequency_response_z,
 )
 from mesg.loop.config import Loop
 from mesg.lti import (

@@ -71,7 +71,21 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
     t2 = (n21, n22, py * d21 * gc, py * d22 * gc)
     e1 = (n11, n12, -r11 / ksx, -m12 / ksy)
     e2 = (n21, n22, -m21 / ksx, -r22 / ksy)
-    if outer != 0:
+    # The seed's O after D: O Vd = Kv^-1 B M^-1 R M diag(P/a) Gc e (nominal M, a, b, P;
+    # R = Ka / Ka_nom), with M^-1 R M = R + M^-1 [R, M] so that M^-1 never meets M when
+    # R is scalar: forming O and Vd apart cancels M^-1 against M numerically, which
+    # near a lightly damped nutation costs digits.
+    direct = outer == 1 and inner
+    if direct:
+        am_x, bm_x, mbm_y, am_y = mass_matrix(s, q)
+        rx, ry = kax / q[KA_X], kay / q[KA_Y]
+        c12, c21 = (rx - ry) * bm_x, (ry - rx) * mbm_y
+        detm = am_x * am_y - bm_x * mbm_y
+        x11, x12 = rx - bm_x * c21 / detm, am_y * c12 / detm
+        x21, x22 = am_x * c21 / detm, ry - mbm_y * c12 / detm
+        wgx = q[KV_X] * q[KA_X] / am_x * gc
+        wgy = q[KV_Y] * q[KA_Y] / am_y * gc
+    elif outer != 0:
         o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
     for col in range(4):
         th_x = i11 * t1[col] + i12 * t2[col]
@@ -84,7 +98,11 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
         out[index, 1, col] = ksy * th_y
         out[index, 2, col] = v_x
         out[index, 3, col] = v_y
-        if outer != 0:
+        if direct:
+            w_x, w_y = wgx * e_x, wgy * e_y
+            out[index, 4, col] = bm_x * (x21 * w_x + x22 * w_y) / q[KV_X]
+            out[index, 5, col] = mbm_y * (x11 * w_x + x12 * w_y) / q[KV_Y]
+        elif outer != 0:
             out[index, 4, col] = o11 * v_x + o12 * v_y
             out[index, 5, col] = o21 * v_x + o22 * v_y
         else:

@@ -52,6 +52,8 @@ def _fmt(value: float | None, unit: str = "") -> str:
         return "—"
     if unit == "dB" and abs(value) >= FLOOR_DB:
         return f"{'≤ −' if value < 0 else '≥ '}{FLOOR_DB:.0f} (floor)"
+    if unit == "dB" and abs(value) < 1e-9:  # an exact 0 dB up to rounding
+        return "0"
     if value == 0:
         return "0"
     if abs(value) >= 1e4 or abs(value) < 1e-2:
