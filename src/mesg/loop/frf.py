@@ -79,12 +79,15 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
     if direct:
         am_x, bm_x, mbm_y, am_y = mass_matrix(s, q)
         rx, ry = kax / q[KA_X], kay / q[KA_Y]
-        c12, c21 = (rx - ry) * bm_x, (ry - rx) * mbm_y
-        detm = am_x * am_y - bm_x * mbm_y
-        x11, x12 = rx - bm_x * c21 / detm, am_y * c12 / detm
-        x21, x22 = am_x * c21 / detm, ry - mbm_y * c12 / detm
-        wgx = q[KV_X] * q[KA_X] / am_x * gc
-        wgy = q[KV_Y] * q[KA_Y] / am_y * gc
+        if rx == ry:
+            x11, x12, x21, x22 = rx + 0j, 0j, 0j, ry + 0j
+        else:
+            c12, c21 = (rx - ry) * bm_x, (ry - rx) * mbm_y
+            inv_detm = 1.0 / (am_x * am_y - bm_x * mbm_y)
+            x11, x12 = rx - bm_x * c21 * inv_detm, am_y * c12 * inv_detm
+            x21, x22 = am_x * c21 * inv_detm, ry - mbm_y * c12 * inv_detm
+        wgx = q[KV_X] * q[KA_X] * gc / am_x
+        wgy = q[KV_Y] * q[KA_Y] * gc / am_y
     elif outer != 0:
         o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
     for col in range(4):
