@@ -49,7 +49,7 @@ from support.mp_reference import (  # noqa: E402
 F_MIN_HZ, F_MAX_HZ = 0.1, 1.0e4
 REL_TOL, FLOOR_TOL = 1e-12, 1e-13
 RATIO_TARGET, RATIO_AIM = 50.0, 100.0
-MESG_REPEATS, CONTROL_REPEATS = 5, 3
+MESG_REPEATS, CONTROL_REPEATS = 20, 3  # mesg calls take ~10 ms: more repeats steady the best
 FORMULATIONS = ("rigid-body", "paper")
 
 
@@ -71,7 +71,7 @@ def balanced(model: StateSpaceBlock) -> StateSpaceBlock:
                            model.inputs, model.outputs, model.states)
 
 
-def run_one(formulation: str, points: int, samples: int, warmup: int = 1) -> dict:
+def run_one(formulation: str, points: int, samples: int, warmup: int = 3) -> dict:
     loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions("full", formulation))
     f = np.geomspace(F_MIN_HZ, F_MAX_HZ, points)
     omega = 2 * np.pi * f
