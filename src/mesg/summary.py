@@ -11,8 +11,7 @@ import math
 
 from mesg.blocks.controller import ControllerDesign
 from mesg.lti import DiskMargin, SisoMargins
-from mesg.params import GyroParams, derived
-from mesg.params.loading import _SCHEMA
+from mesg.params import GyroParams, derived, parameter_units
 from mesg.stability import StabilityReport
 
 
@@ -36,12 +35,6 @@ def _disk(d: DiskMargin) -> dict:
             "phase_margin_deg": d.phase_margin_deg}
 
 
-def units() -> dict[str, dict[str, str]]:
-    """Units of every parameter-file key, by section."""
-    return {section: {key: rule.unit for key, rule in rules.items()}
-            for section, rules in _SCHEMA.items()}
-
-
 def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDesign) -> dict:
     """Parameters, derived values and the controller, JSON-ready."""
     d = derived(params)
@@ -51,7 +44,7 @@ def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDe
         "nominal_source": nominal.source,
         "parameters": params.to_mapping(),
         "nominal_parameters": nominal.to_mapping(),
-        "units": units(),
+        "units": parameter_units(),
         "derived": {
             "H": d.H, "lambda": list(d.lam), "Kc": list(d.Kc), "nutation_hz": d.nutation_hz,
             "negative_stiffness_hz": list(d.negative_stiffness_hz),

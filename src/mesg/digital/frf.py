@@ -13,7 +13,7 @@ import numpy as np
 from mesg.digital.model import W_COLUMNS, DigitalOptions, LinearDiscrete, digital_loop
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
-from mesg.loop.frf import _s_axis, signal_metadata
+from mesg.loop.frf import frequency_axis, signal_metadata
 from mesg.response import FrequencyResponse
 
 _CHUNK = 512
@@ -50,7 +50,7 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
     outputs as :func:`mesg.loop.closed_loop_frf`; frequencies must lie below the
     Nyquist frequency.
     """
-    f, _ = _s_axis(frequency_hz)
+    f, _ = frequency_axis(frequency_hz)
     nyquist = loop.plant.electronics.sample_rate_hz / 2
     if f[-1] >= nyquist:
         raise ConfigurationError(f"frequency {f[-1]:g} Hz: the digital loop's response is "

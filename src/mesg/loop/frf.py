@@ -179,7 +179,14 @@ def _kernel(pair, n: int):
     return pair[n >= PARALLEL_MIN_POINTS]
 
 
-def _s_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def frequency_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validated frequencies (Hz, float64, contiguous) and s = j 2 pi f.
+
+    Raises
+    ------
+    ConfigurationError
+        Empty, non-finite, non-positive or not strictly increasing, naming the index.
+    """
     f = np.ascontiguousarray(np.atleast_1d(frequency_hz), dtype=np.float64)
     if f.ndim != 1 or f.size == 0:
         raise ConfigurationError(f"frequencies: got shape {f.shape}; expected a non-empty 1-D "
@@ -216,7 +223,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
         Inputs :data:`~mesg.loop.INPUTS` (rate in rad/s, excitation in V), outputs
         :data:`~mesg.loop.OUTPUTS` (V); ``data`` shaped (n, 6, 4).
     """
-    f, s = _s_axis(frequency_hz)
+    f, s = frequency_axis(frequency_hz)
     opts = loop.options
     outer = opts.outer.code if opts.configuration.has_outer else 0
     outer_c = damping_coefficient(loop.nominal, opts.outer_damping)

@@ -7,7 +7,12 @@ from a set (H, lambda, Kc, nutation frequency, scale factor, measuring range).
 """
 
 from mesg.params.derived import Derived, derived
-from mesg.params.loading import DEFAULT_PARAMS_FILE, load_params, params_from_mapping
+from mesg.params.loading import (
+    DEFAULT_PARAMS_FILE,
+    load_params,
+    parameter_units,
+    params_from_mapping,
+)
 from mesg.params.model import ControllerSpec, Electronics, GyroParams, Rotor
 
 __all__ = [
@@ -19,5 +24,6 @@ __all__ = [
     "Rotor",
     "derived",
     "load_params",
+    "parameter_units",
     "params_from_mapping",
 ]

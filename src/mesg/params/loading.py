@@ -84,6 +84,12 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
 _POLY_KEYS = ("num", "den")
 
 
+def parameter_units() -> dict[str, dict[str, str]]:
+    """Units of every parameter-file key, by section."""
+    return {section: {key: rule.unit for key, rule in rules.items()}
+            for section, rules in _SCHEMA.items()}
+
+
 def _nearest(word: str, choices: list[str]) -> str:
     match = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
     return f"; did you mean '{match[0]}'?" if match else "."
