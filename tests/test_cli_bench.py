@@ -347,9 +347,9 @@ def test_vibration_table_prints_and_writes_json(tmp_path, capsys):
     assert code == 0, err
     lines = out.splitlines()
     assert len(lines) == 2
-    assert lines[0].lstrip().startswith("1 Hz: measured")
+    assert lines[0].split()[:4] == ["10", "deg/s", "1", "Hz:"]
     assert lines[0].endswith("hidden by the misalignment")
-    assert lines[1].lstrip().startswith("100 Hz: measured")
+    assert lines[1].split()[:4] == ["10", "deg/s", "100", "Hz:"]
     assert lines[1].endswith("visible")
     document = strict_json(out_file.read_text())
     assert document["frequency_hz"] == [1.0, 100.0]
@@ -357,9 +357,23 @@ def test_vibration_table_prints_and_writes_json(tmp_path, capsys):
     assert document["amplitude_dps"] == 10.0
     assert document["visible"] == [False, True]
     assert document["saturated"] == [False, False]
+    assert document["noise_db"] == [None, None]  # no noise: -inf, written as null
+
     assert abs(document["coupling_db"][0] + 80.0) < 3.0
     assert document["coupling_db"][1] == pytest.approx(document["loop_coupling_db"][1],
                                                        abs=0.3)
+
+def test_vibration_table_with_noise_and_amplitudes(capsys):
+    # A small amplitude drowns the loop's coupling in pick-off noise; a large one does
+    # not; beyond the range the DAC saturates.
+    code, out, err = run(capsys, "vibration-table", "--loop", "full", "--model", "paper",
+                         "--freq-hz", "100", "--amplitude-dps", "0.1,10,300",
+                         "--noise", "1e-5")
+    assert code == 0, err
+    small, large, beyond = out.splitlines()
+    assert small.endswith("hidden by the pick-off noise")
+    assert large.endswith("visible")
+    assert "DAC saturated or rotor lost" in beyond
 
 
 def test_vibration_table_bad_frequency_exits_2(capsys):

@@ -213,3 +213,33 @@ def test_batch_in_the_paper_formulation(population):
     batch = simulate_batch(loops, 0.2, _STIMULI)
     for loop, a in zip(loops, batch, strict=True):
         _assert_same(a, simulate(loop, 0.2, _STIMULI))
+
+
+def test_initial_tilt_is_the_first_sample_and_the_loop_recenters_it(loops):
+    from mesg.digital.simulate import simulate
+
+    loop = loops["inner", "rigid-body"]
+    tilt = (50e-6, -20e-6)
+    run = simulate(loop, 0.5, {}, initial_tilt_rad=tilt)
+    ks = loop.plant.electronics.Ks
+    assert run.signals["pos_x"][0] == pytest.approx(ks[0] * tilt[0], rel=1e-12)
+    assert run.signals["pos_y"][0] == pytest.approx(ks[1] * tilt[1], rel=1e-12)
+    # D's integrator and the lag pull the rotor back to the case's centre.
+    assert abs(run.signals["pos_x"][-1]) < 1e-3 * abs(run.signals["pos_x"][0])
+    assert not run.any_saturated
+
+
+def test_cli_initial_tilt(tmp_path, capsys):
+    from mesg.cli import main
+
+    out = tmp_path / "tilt.csv"
+    code = main(["simulate", "--loop", "inner", "--input", "excite_x", "--waveform",
+                 "constant", "--amplitude-mv", "0", "--duration-s", "0.05",
+                 "--initial-tilt-urad", "50,-20", "--out", str(out)])
+    assert code == 0
+    row = np.genfromtxt(out, delimiter=",", names=True)[0]
+    assert row["pos_x"] == pytest.approx(590.0 * 50e-6, rel=1e-12)
+    assert row["pos_y"] == pytest.approx(590.0 * -20e-6, rel=1e-12)
+    assert main(["simulate", "--input", "excite_x", "--waveform", "constant",
+                 "--initial-tilt-urad", "1,2,3", "--out", str(out)]) == 2
+    assert "X,Y" in capsys.readouterr().err

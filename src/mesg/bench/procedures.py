@@ -182,12 +182,18 @@ class VibrationTableResult:
     coupling_db : ndarray
         Measured cross-axis coupling |rate_out_x| / |rate_out_y| with the misalignment.
     loop_coupling_db : ndarray
-        The loop's own coupling (no misalignment), same measurement.
+        The loop's own coupling: same measurement without misalignment and without
+        noise.
     misalignment_db : float
         The table's coupling, 20 log10 of the cross-rate fraction (seed §2.3: about -80).
+    noise_db : ndarray
+        The pick-off noise read as a coupling: the noise-only cross output at f over the
+        sensing output, same window (-inf without noise). It falls as the amplitude
+        rises.
     visible : ndarray of bool
-        The loop's coupling is at least 6 dB above the misalignment floor, so a change
-        of the decoupling can be seen on this table.
+        The loop's coupling is at least 6 dB above both the misalignment and the noise
+        floors, and the DAC did not saturate: a change of the decoupling can be seen on
+        this table at this amplitude.
     saturated : ndarray of bool
     """
 
@@ -196,6 +202,7 @@ class VibrationTableResult:
     coupling_db: np.ndarray
     loop_coupling_db: np.ndarray
     misalignment_db: float
+    noise_db: np.ndarray
     visible: np.ndarray
     saturated: np.ndarray
 
@@ -220,24 +227,39 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     epsilon = 10 ** (misalignment_db / 20)
     amplitude = math.radians(amplitude_dps)
     f = np.asarray(frequency_hz, dtype=float)
-    measured, own, saturated = [], [], []
+    noisy = options is not None and options.noise_v_per_rthz > 0
+    measured, own, saturated, noise = [], [], [], []
     for f_hz in f:
         duration = settle_s + cycles / f_hz
         values = []
+        sensing = math.nan
         for index, cross in enumerate((epsilon, 0.0)):
             stimuli = {"rate_x": Sine(amplitude, f_hz)}
             if cross:
                 stimuli["rate_y"] = Sine(cross * amplitude, f_hz)
-            run = simulate(loop, duration, stimuli, options=options, rng=rng)
+            # The loop's own coupling is read without noise; the table's with it.
+            run_options = options if index == 0 or not noisy else \
+                replace(options, noise_v_per_rthz=0.0)
+            run = simulate(loop, duration, stimuli, options=run_options, rng=rng)
             tail = run.time_s >= settle_s
             t = run.time_s[tail]
             x = tone(t, run.signals["rate_out_x"][tail], f_hz, periods=int(cycles))
             y = tone(t, run.signals["rate_out_y"][tail], f_hz, periods=int(cycles))
             values.append(20 * math.log10(abs(x) / abs(y)))
+            sensing = abs(y)
             if index == 0:
                 saturated.append(run.any_saturated or run.lost_at_s is not None)
+        if noisy:
+            quiet = simulate(loop, duration, {}, options=options, rng=rng)
+            tail = quiet.time_s >= settle_s
+            x = tone(quiet.time_s[tail], quiet.signals["rate_out_x"][tail], f_hz,
+                     periods=int(cycles))
+            noise.append(20 * math.log10(abs(x) / sensing))
+        else:
+            noise.append(-math.inf)
         measured.append(values[0])
         own.append(values[1])
-    own = np.array(own)
+    own, noise, saturated = np.array(own), np.array(noise), np.array(saturated)
+    visible = (own >= np.maximum(misalignment_db, noise) + 6.0) & ~saturated
     return VibrationTableResult(f, amplitude_dps, np.array(measured), own, misalignment_db,
-                                own >= misalignment_db + 6.0, np.array(saturated))
+                                noise, visible, saturated)

@@ -32,6 +32,7 @@ from mesg.cli.common import (
     parse_frequencies,
     points_arg,
     positive_float_arg,
+    signed_list_arg,
     warn_if_unstable,
 )
 from mesg.digital import DigitalOptions, digital_frf
@@ -113,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--adc-bits", type=int, default=None, help="ADC resolution (default ideal)")
     p.add_argument("--adc-range-v", type=float, default=10.0, help="ADC full scale +-V")
     p.add_argument("--seed", type=int, default=0, help="noise generator seed")
+    p.add_argument("--initial-tilt-urad", type=signed_list_arg, default=None, metavar="X,Y",
+                   help="rotor tilt relative to the case at t = 0, microradians")
     p.add_argument("--out", metavar="FILE", required=True, help="run.csv or run.npz")
     p.add_argument("--plot", metavar="PNG", help="also plot the outputs")
 
@@ -176,8 +179,14 @@ def _simulate(args) -> None:
     if args.freq_hz is not None and np.max(args.freq_hz) >= nyquist:
         raise UsageError(f"mesg simulate: --freq-hz {np.max(args.freq_hz):g}: must lie below "
                           f"the Nyquist frequency {nyquist:g} Hz of the DSP")
+    tilt = (0.0, 0.0)
+    if args.initial_tilt_urad is not None:
+        if len(args.initial_tilt_urad) != 2:
+            raise UsageError(f"mesg simulate: --initial-tilt-urad needs X,Y; got "
+                             f"{len(args.initial_tilt_urad)} values")
+        tilt = tuple(1e-6 * float(v) for v in args.initial_tilt_urad)
     result = simulate(loop, args.duration_s, {args.input: waveform}, options=options,
-                      rng=np.random.default_rng(args.seed))
+                      initial_tilt_rad=tilt, rng=np.random.default_rng(args.seed))
     write_run(result, args.out)
     if args.plot:
         write_run_plot(result, args.plot, f"{args.input} {args.waveform}, {args.loop} loop, "

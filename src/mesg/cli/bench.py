@@ -26,6 +26,7 @@ from mesg.cli.common import (
     freq_list_arg,
     points_arg,
     positive_float_arg,
+    signed_list_arg,
 )
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.errors import ConfigurationError
@@ -64,7 +65,7 @@ def add_bench_parsers(sub) -> None:
     p = sub.add_parser("turntable", help="constant-rate tests: scale factor, linearity, range")
     add_loop(p)
     add_digital(p, with_domain=False)
-    p.add_argument("--rates-dps", type=_signed_list, default=np.array(
+    p.add_argument("--rates-dps", type=signed_list_arg, default=np.array(
         [-180.0, -120.0, -60.0, -20.0, 20.0, 60.0, 120.0, 180.0]), metavar="R1,R2,...")
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
 
@@ -74,7 +75,8 @@ def add_bench_parsers(sub) -> None:
     add_digital(p, with_domain=False)
     p.add_argument("--freq-hz", type=freq_list_arg, default=np.array([1.0, 3.0, 10.0, 30.0,
                                                                    100.0]))
-    p.add_argument("--amplitude-dps", type=positive_float_arg("--amplitude-dps"), default=10.0)
+    p.add_argument("--amplitude-dps", type=freq_list_arg, default=np.array([10.0]),
+                   metavar="A1[,A2...]", help="table rate amplitudes, deg/s (default 10)")
     p.add_argument("--misalignment-db", type=float, default=-80.0)
     _noise_options(p)
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
@@ -92,17 +94,6 @@ def add_bench_parsers(sub) -> None:
     p.add_argument("--f-min", type=positive_float_arg("--f-min"), default=None)
     p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=None)
     p.add_argument("--plot", metavar="PNG")
-
-
-def _signed_list(text: str) -> np.ndarray:
-    try:
-        values = np.array([float(v) for v in text.split(",")])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas") \
-            from None
-    if not np.all(np.isfinite(values)):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected finite numbers")
-    return values
 
 
 def _options(args) -> tuple[DigitalOptions, np.random.Generator]:
@@ -209,22 +200,37 @@ def _vibration(args) -> None:
     if np.max(args.freq_hz) >= nyquist:
         raise UsageError(f"mesg vibration-table: --freq-hz {np.max(args.freq_hz):g}: must lie "
                           f"below the Nyquist frequency {nyquist:g} Hz of the DSP")
-    result = vibration_table(loop, args.freq_hz, args.amplitude_dps,
-                             misalignment_db=args.misalignment_db, options=options, rng=rng)
-    document = {"frequency_hz": result.frequency_hz.tolist(),
-                "amplitude_dps": result.amplitude_dps,
-                "misalignment_db": result.misalignment_db,
-                "coupling_db": result.coupling_db.tolist(),
-                "loop_coupling_db": result.loop_coupling_db.tolist(),
-                "visible": result.visible.tolist(), "saturated": result.saturated.tolist()}
+    documents = []
+    for amplitude in args.amplitude_dps:
+        result = vibration_table(loop, args.freq_hz, float(amplitude),
+                                 misalignment_db=args.misalignment_db, options=options,
+                                 rng=rng)
+        documents.append({"frequency_hz": result.frequency_hz.tolist(),
+                          "amplitude_dps": result.amplitude_dps,
+                          "misalignment_db": result.misalignment_db,
+                          "coupling_db": result.coupling_db.tolist(),
+                          "loop_coupling_db": result.loop_coupling_db.tolist(),
+                          "noise_db": result.noise_db.tolist(),
+                          "visible": result.visible.tolist(),
+                          "saturated": result.saturated.tolist()})
+        for f, c, own, noise, vis, sat in zip(result.frequency_hz, result.coupling_db,
+                                              result.loop_coupling_db, result.noise_db,
+                                              result.visible, result.saturated, strict=True):
+            if not math.isfinite(c) or sat:
+                verdict = "DAC saturated or rotor lost (amplitude beyond the range)"
+            elif vis:
+                verdict = "visible"
+            elif noise > result.misalignment_db:
+                verdict = "hidden by the pick-off noise"
+            else:
+                verdict = "hidden by the misalignment"
+            noise_text = f", noise {noise:7.2f} dB" if math.isfinite(noise) else ""
+            sys.stdout.write(f"{amplitude:>7.4g} deg/s {f:>8.4g} Hz: measured {c:7.2f} dB, "
+                             f"loop alone {own:7.2f} dB{noise_text}, misalignment "
+                             f"{result.misalignment_db:g} dB: {verdict}\n")
     if args.out:
-        write_json(args.out, document)
-    for f, c, own, vis in zip(result.frequency_hz, result.coupling_db,
-                              result.loop_coupling_db, result.visible, strict=True):
-        verdict = ("rotor lost (rate beyond the range)" if not math.isfinite(c)
-                   else "visible" if vis else "hidden by the misalignment")
-        sys.stdout.write(f"{f:>8.4g} Hz: measured {c:7.2f} dB, loop alone {own:7.2f} dB, "
-                         f"misalignment {result.misalignment_db:g} dB: {verdict}\n")
+        write_json(args.out, documents[0] if len(documents) == 1 else
+                   {"amplitudes": documents})
 
 
 def _import(args) -> None:

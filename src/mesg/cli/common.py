@@ -168,3 +168,14 @@ def parse_frequencies(args) -> np.ndarray:
         raise UsageError(f"mesg frf: --f-max {args.f_max:g}: must exceed --f-min "
                           f"{args.f_min:g}")
     return np.geomspace(args.f_min, args.f_max, args.points)
+
+
+def signed_list_arg(text: str) -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas") \
+            from None
+    if not np.all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected finite numbers")
+    return values
