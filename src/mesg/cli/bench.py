@@ -159,7 +159,8 @@ def _sweep(args) -> None:
         errors[o] = {"max_abs_db": float(np.max(np.abs(e_db))) if e_db.size else None,
                      "max_abs_deg": float(np.max(np.abs(e_deg))) if e_deg.size else None}
     summary = {"test": args.test, "description": PRESETS[args.test].description,
-               "points": int(f.size), "saturated_points": int(result.saturated.sum()),
+               "points": int(f.size), "frequency_hz": f.tolist(),
+               "saturated_points": int(result.saturated.sum()),
                "rotor_lost": result.lost, "simulated_s": result.simulated_s,
                "error_vs_digital_model": errors}
     if args.test == "stiffness":
@@ -298,7 +299,9 @@ def _compare(args) -> None:
         sub = FrequencyResponse(f, values[:, None, None], ("ch1",), ("ch2",))
         write_atomic(args.plot, overlay_png(sub, model, [(("ch1", "ch2"), (model_in,
                                                                            model_out))],
-                                            f"{Path(args.measured).name} vs model"))
+                                            f"{Path(args.measured).name} vs model "
+                                            f"{model_in}→{model_out} ({args.domain}, "
+                                            f"loop {args.loop}, {args.model})"))
 
 
 def run_bench(args) -> None:
