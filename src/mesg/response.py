@@ -17,6 +17,20 @@ import numpy as np
 from mesg.errors import ConfigurationError
 
 
+def check_frequency_axis(f: np.ndarray, name: str = "frequency_hz") -> None:
+    """Raise :class:`ConfigurationError` naming the first index where ``f`` is not
+    finite, not > 0 Hz, or not above its predecessor."""
+    bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
+    if bad.size:
+        raise ConfigurationError(f"{name}[{bad[0]}] = {f[bad[0]]!r}: frequencies must be "
+                                 "finite and > 0 Hz")
+    steps = np.flatnonzero(np.diff(f) <= 0)
+    if steps.size:
+        i = steps[0] + 1
+        raise ConfigurationError(f"{name}[{i}] = {f[i]!r} does not exceed {name}[{i - 1}] = "
+                                 f"{f[i - 1]!r}: frequencies must strictly increase")
+
+
 def db(values: np.ndarray) -> np.ndarray:
     """20 log10 |values| (DESIGN §5)."""
     with np.errstate(divide="ignore"):
@@ -49,16 +63,7 @@ class FrequencyResponse:
         if f.ndim != 1 or d.shape != (f.size, len(self.outputs), len(self.inputs)):
             raise ValueError(f"FrequencyResponse data has shape {d.shape}, expected "
                              f"{(f.size, len(self.outputs), len(self.inputs))}")
-        bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
-        if bad.size:
-            raise ConfigurationError(f"frequency_hz[{bad[0]}] = {f[bad[0]]!r}: frequencies must "
-                                     "be finite and > 0 Hz")
-        steps = np.flatnonzero(np.diff(f) <= 0)
-        if steps.size:
-            i = steps[0] + 1
-            raise ConfigurationError(f"frequency_hz[{i}] = {f[i]!r} does not exceed "
-                                     f"frequency_hz[{i - 1}] = {f[i - 1]!r}: frequencies must "
-                                     "strictly increase")
+        check_frequency_axis(f)
         object.__setattr__(self, "frequency_hz", f)
         object.__setattr__(self, "data", d)
 

@@ -30,7 +30,7 @@ from mesg.blocks.rotor import mass_matrix, rate_matrix
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
-from mesg.response import FrequencyResponse
+from mesg.response import FrequencyResponse, check_frequency_axis
 
 
 @njit(cache=True, inline="always")
@@ -191,14 +191,7 @@ def frequency_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if f.ndim != 1 or f.size == 0:
         raise ConfigurationError(f"frequencies: got shape {f.shape}; expected a non-empty 1-D "
                                  "list of values > 0 Hz")
-    bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
-    if bad.size:
-        raise ConfigurationError(f"frequency[{bad[0]}] = {f[bad[0]]!r}: expected a finite "
-                                 "value > 0 Hz")
-    steps = np.flatnonzero(np.diff(f) <= 0)
-    if steps.size:
-        raise ConfigurationError(f"frequency[{steps[0] + 1}] = {f[steps[0] + 1]!r}: frequencies "
-                                 "must be strictly increasing")
+    check_frequency_axis(f, "frequency")
     return f, 2j * np.pi * f
 
 
