@@ -14,8 +14,8 @@ kernel calls them per frequency without temporaries; state-space realisations an
 """
 
 from mesg.blocks.controller import Controller, ControllerDesign, design_controller
-from mesg.blocks.decouplers import OuterDecoupler
+from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler
 from mesg.blocks.rotor import Formulation
 
-__all__ = ["Controller", "ControllerDesign", "Formulation", "OuterDecoupler",
+__all__ = ["Controller", "ControllerDesign", "Formulation", "InnerDecoupler", "OuterDecoupler",
            "design_controller"]

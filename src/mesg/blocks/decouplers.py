@@ -50,6 +50,13 @@ from mesg.params.model import (
 )
 
 
+class InnerDecoupler(enum.StrEnum):
+    """Which inner-loop decoupler D(s) the inner and full loops use."""
+
+    SEED = "seed"      # seed Eq. 7, D = M/a: exact, leaves the nutation mode undamped
+    DAMPED = "damped"  # D with band-limited added damping (robust design)
+
+
 class OuterDecoupler(enum.StrEnum):
     """Which outer-loop decoupler O(s) the full loop uses."""
 

@@ -57,16 +57,21 @@ class DigitalStabilityReport:
         return self.verdict == "stable"
 
 
+def digital_poles(loop: Loop, options: DigitalOptions | None = None) -> tuple[Pole, ...]:
+    """Every eigenvalue of the linear digital loop, labelled (see the module docstring)."""
+    linear = digital_loop(loop, options or DigitalOptions()).linear()
+    model = StateSpaceBlock(linear.A, linear.B, linear.C, linear.D,
+                            tuple(f"w{i}" for i in range(linear.B.shape[1])),
+                            tuple(f"y{i}" for i in range(linear.C.shape[0])), linear.states)
+    return classify_poles(model, rotor_modes(loop), period_s=linear.period_s,
+                          input_groups=_W_GROUPS)
+
+
 def digital_stability(loop: Loop, options: DigitalOptions | None = None,
                       points: int = 4000) -> DigitalStabilityReport:
     """Poles, verdict and margins of the digital implementation of ``loop``."""
     options = options or DigitalOptions()
-    linear = digital_loop(loop, options).linear()
-    model = StateSpaceBlock(linear.A, linear.B, linear.C, linear.D,
-                            tuple(f"w{i}" for i in range(linear.B.shape[1])),
-                            tuple(f"y{i}" for i in range(linear.C.shape[0])), linear.states)
-    known = rotor_modes(loop)
-    poles = classify_poles(model, known, period_s=linear.period_s, input_groups=_W_GROUPS)
+    poles = digital_poles(loop, options)
     state, _ = verdict(poles)
     max_abs_z = max(abs(p.z) for p in poles if not p.exogenous)
     broken = digital_return_ratio_system(loop, options)

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, replace
 
 from mesg.blocks.controller import ControllerDesign, design_controller
-from mesg.blocks.decouplers import OuterDecoupler
+from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler
 from mesg.blocks.rotor import Formulation
 from mesg.errors import ConfigurationError
 from mesg.params.model import GyroParams
@@ -60,6 +60,9 @@ class LoopOptions:
     outer_damping : float
         Damping ratio given to the rigid-body outer decoupler's nutation poles
         (0 = exact, marginally stable).
+    inner : InnerDecoupler
+        D(s) of the inner and full loops: the seed's Eq. 7 (``seed``) or the damped
+        decoupler of the robust design (``damped``).
     """
 
     configuration: Configuration = Configuration.FULL
@@ -67,12 +70,14 @@ class LoopOptions:
     stiffness_comp: float | None = None
     outer: OuterDecoupler = OuterDecoupler.PAPER
     outer_damping: float = 0.0
+    inner: InnerDecoupler = InnerDecoupler.SEED
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "configuration", _enum(Configuration, self.configuration,
                                                         "loop"))
         object.__setattr__(self, "formulation", _enum(Formulation, self.formulation, "model"))
         object.__setattr__(self, "outer", _enum(OuterDecoupler, self.outer, "outer"))
+        object.__setattr__(self, "inner", _enum(InnerDecoupler, self.inner, "inner"))
         k = self.stiffness_comp
         if k is not None:
             if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k) \
