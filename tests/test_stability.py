@@ -22,6 +22,7 @@ def design(table1):
 
 
 def _report(table1, design, *args, **kwargs):
+    kwargs.setdefault("inner", "seed")  # the seed's hidden-mode findings are checked here
     return stability(mesg.Loop.build(table1, mesg.LoopOptions(*args, **kwargs),
                                      design=design))
 
@@ -46,12 +47,22 @@ def test_inner_loop_without_stiffness_compensation_is_unstable(table1, design, g
     # DESIGN §1: with D but no Kc the loop is unstable for lag-leads near the spec:
     # the seed's "stiffness compensation is a precondition".
     controller = replace(design.controller, gain=design.controller.gain * gain_factor)
-    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner", stiffness_comp=0.0),
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner", stiffness_comp=0.0,
+                                                    inner="seed"),
                            design=replace(design, controller=controller))
     report = stability(loop)
     assert report.verdict == "unstable"
     # The input-output responses alone would not show it for every gain; the poles do.
     assert report.max_real > 0
+
+
+def test_damped_decoupler_keeps_the_uncompensated_inner_loop_stable(table1, design):
+    """A finding of the robust design: the damped D makes the hidden nutation mode
+    controllable, so the loop no longer needs exact stiffness compensation to stay
+    stable (the seed's D, above, goes unstable without it)."""
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner", stiffness_comp=0.0,
+                                                    inner="damped"), design=design)
+    assert stability(loop).verdict == "stable"
 
 
 def test_rigid_body_outer_decoupler_is_marginal_and_damping_makes_it_stable(table1, design):
@@ -108,8 +119,10 @@ def test_paper_formulation_case_angle_integrator_is_exogenous(table1, design):
     assert report.verdict == "stable"
 
 
-def test_poles_agree_with_python_control(table1, design):
-    loop = mesg.Loop.build(table1, mesg.LoopOptions("full", "rigid-body"), design=design)
+@pytest.mark.parametrize("inner", ["seed", "damped"])
+def test_poles_agree_with_python_control(table1, design, inner):
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full", "rigid-body", inner=inner),
+                           design=design)
     ours = np.sort_complex(np.array([p.value for p in stability(loop).poles]))
     theirs = np.sort_complex(control.poles(to_control(mesg.loop_statespace(loop))))
     assert np.max(np.abs(ours - theirs) / np.abs(theirs)) < 1e-8
@@ -131,7 +144,7 @@ def test_decoupled_axis_margins_match_the_design(table1, design):
 
 
 def test_siso_margin_agrees_with_python_control(table1, design):
-    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner"), design=design)
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner", inner="seed"), design=design)
     L = to_control(return_ratio_statespace(loop))[0, 0]  # u_x -> -u_x, y loop open
     # Loop-at-a-time on a decoupled loop is the SISO loop itself.
     _, pm, _, _, _, _ = control.stability_margins(L, returnall=False)

@@ -13,6 +13,15 @@ Sun, Wang, Li and He (Sensors 2016, 16, 1747). Typical use::
     coupling = frf.path("excite_x", "pos_y")
 """
 
+import os
+
+# mesg's matrices are small (a few dozen states): a multi-threaded BLAS spends more time
+# waking its threads than computing (a digital-loop build measured 80 ms with OpenBLAS's
+# default threads on a 2-core machine, 2 ms with one). Effective only when mesg is
+# imported before numpy (the command line); a user's own setting wins.
+for _variable in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
 __version__ = "0.1.0"
 
 from mesg.blocks import (

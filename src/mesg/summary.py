@@ -11,8 +11,10 @@ import math
 
 from mesg.blocks.controller import ControllerDesign
 from mesg.lti import DiskMargin, SisoMargins
+from mesg.margins import BreakPointMargins, gain_margins
 from mesg.params import GyroParams, derived, parameter_units
 from mesg.stability import StabilityReport
+from mesg.verification import DesignVerification
 
 
 def _clean(value: float) -> float | None:
@@ -35,8 +37,65 @@ def _disk(d: DiskMargin) -> dict:
             "phase_margin_deg": d.phase_margin_deg}
 
 
-def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDesign) -> dict:
-    """Parameters, derived values and the controller, JSON-ready."""
+def break_point_summary(m: BreakPointMargins) -> dict:
+    """Margins at one break point, JSON-ready (inf as null: no crossing on that side)."""
+    loops = [("x", m.axes[0]), ("y", m.axes[1])]
+    if m.whirl is not None:
+        loops += [("forward whirl", m.whirl[0]), ("backward whirl", m.whirl[1])]
+    name, what, value = m.worst()
+    return {"point": m.point, "domain": m.domain,
+            "gain_margin_down_db": _clean(m.gain_margin_down_db),
+            "gain_margin_up_db": _clean(m.gain_margin_up_db),
+            "phase_margin_deg": _clean(m.phase_margin_deg),
+            "worst": {"loop": name, "quantity": what, "value": _clean(value)},
+            "loops": [{"loop": n, "gain_margin_down_db": _clean(gain_margins(x)[0]),
+                       "gain_margin_up_db": _clean(gain_margins(x)[1]), **_margins(x)}
+                      for n, x in loops],
+            "disk": _disk(m.disk)}
+
+
+def format_break_points(rows: list[dict], title: str) -> list[str]:
+    """Lines of a break-point margin table (rows of :func:`break_point_summary`)."""
+    def value(v, unit):
+        return "inf" if v is None else f"{v:.2f} {unit}"
+
+    lines = [title,
+             f"  {'domain':<10} {'break point':<11} {'GM down':>10} {'GM up':>10} "
+             f"{'PM':>10} {'disk':>6}  worst"]
+    for r in rows:
+        w = r["worst"]
+        lines.append(f"  {r['domain']:<10} {r['point']:<11} "
+                     f"{value(r['gain_margin_down_db'], 'dB'):>10} "
+                     f"{value(r['gain_margin_up_db'], 'dB'):>10} "
+                     f"{value(r['phase_margin_deg'], 'deg'):>10} {r['disk']['alpha']:>6.3f}  "
+                     f"{w['loop']}: {w['quantity']}")
+    return lines
+
+
+def verification_summary(v: DesignVerification) -> dict:
+    """What :func:`mesg.verification.verify_design` found, JSON-ready."""
+    box = v.box
+    return {
+        "meets_specs": v.meets_specs,
+        "failures": list(v.failures),
+        "inner_decoupler": v.inner,
+        "stability": [s.to_dict() for s in v.stability],
+        "specs": {"min_gain_margin_db": v.min_gain_margin_db,
+                  "min_phase_margin_deg": v.min_phase_margin_deg},
+        "break_points": [break_point_summary(m) for m in v.margins],
+        "box": None if box is None else {
+            "ranges": box.box.describe(), "domain": box.domain, "vertices": box.vertices,
+            "unstable_vertices": box.unstable_vertices,
+            "worst_point": box.worst_point, "worst_damping": box.worst_damping,
+            "nominal_damping": box.nominal_damping, "stable": box.stable},
+        "largest_box_scale": v.largest_box_scale,
+    }
+
+
+def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDesign,
+                   verification: DesignVerification | None = None) -> dict:
+    """Parameters, derived values, the controller and (given) the design's verification
+    on the DSP loop, JSON-ready."""
     d = derived(params)
     c = design.controller
     return {
@@ -67,9 +126,10 @@ def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDe
                 "delay_s": design.delay_s,
                 "continuous": _margins(design.margins),
                 "with_delay": _margins(design.margins_with_delay),
-                "meets_specs": design.meets_specs,
+                "decoupled_axis_meets_phase_spec": design.meets_specs,
             },
         },
+        "verification": None if verification is None else verification_summary(verification),
     }
 
 
@@ -121,9 +181,32 @@ def format_params_text(summary: dict) -> str:
         f"    gain margin with delay   {_gm(a['with_delay']['gain_margin_db'])} dB",
         f"    stiffness increase       {_num(a['stiffness_increase_pct'])} % at "
         f"{a['reference_hz']:.4g} Hz (loop stiffness {_num(a['stiffness_ratio_kn'])} Kn)",
-        f"    meets specs              {'yes' if a['meets_specs'] else 'NO'}",
     ]
+    v = summary.get("verification")
+    if v is not None:
+        lines += _format_verification(v)
     return "\n".join(lines) + "\n"
+
+
+def _format_verification(v: dict) -> list[str]:
+    specs = v["specs"]
+    lines = [f"verification on the DSP loop (inner decoupler: {v['inner_decoupler']}):"]
+    lines += [f"  {s['domain']} loop {s['verdict']}" for s in v["stability"]]
+    if v["break_points"]:
+        lines += format_break_points(
+            v["break_points"], f"  margins at every break point, worst first (specs: "
+            f"{specs['min_gain_margin_db']:g} dB both ways, {specs['min_phase_margin_deg']:g}"
+            " deg, in the DSP):")
+    box = v["box"]
+    if box is not None:
+        lines.append(f"  box {box['ranges']}: {box['vertices']} corners, "
+                     f"{box['unstable_vertices']} unstable; smallest pole damping "
+                     f"{box['worst_damping']:.3g} (nominal {box['nominal_damping']:.3g})")
+        lines.append(f"  largest box held: {v['largest_box_scale']:.3g} x the box's "
+                     "log-ranges")
+    lines.append(f"meets specs: {'yes' if v['meets_specs'] else 'no'}")
+    lines += [f"  - {reason}" for reason in v["failures"]]
+    return lines
 
 
 def _num(value) -> str:

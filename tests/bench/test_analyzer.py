@@ -84,8 +84,10 @@ def test_inner_verify_measures_the_inner_loop_and_reports_the_sweep(inner_sweep)
     np.testing.assert_array_equal(result.level_v, np.full(15, 0.005))
     assert result.frf.metadata["source"] == "excite_x"
     assert result.frf.metadata["configuration"] == "inner"
-    # The coupling path is tiny; it must still be far from the sensing path.
-    assert np.all(np.abs(result.frf.path("excite_x", "pos_y")) < 1e-2)
+    # The coupling path is tiny; it must still be far from the sensing path (the default
+    # damped D trades a little of the seed D's position decoupling near its 240 Hz
+    # corner, -30 dB at 200 Hz in the DSP against -43 dB, for a robust nutation mode).
+    assert np.all(np.abs(result.frf.path("excite_x", "pos_y")) < 0.05)
     assert np.all(np.abs(result.frf.path("excite_x", "pos_x") - 1) < 0.1)
 
 

@@ -51,11 +51,11 @@ def test_lead_is_centred_on_the_decoupled_axis_crossover(table1, design):
     assert design.lead_center_hz == pytest.approx(fc, rel=1e-9)
     zeros = sorted(-design.controller.zeros.real)
     poles = sorted(-design.controller.poles.real)
-    assert poles[1] / zeros[1] == pytest.approx(10.0, rel=1e-12)          # lead ratio
+    assert poles[1] / zeros[1] == pytest.approx(table1.controller.lead_ratio, rel=1e-12)
     assert math.sqrt(poles[1] * zeros[1]) == pytest.approx(2 * np.pi * fc, rel=1e-9)
     assert zeros[0] == pytest.approx(2 * np.pi * 2.0, rel=1e-12)          # lag zero 2 Hz
     assert zeros[0] / poles[0] == pytest.approx(10.0, rel=1e-12)          # lag boost 10
-    assert 1000 < fc < 1500  # DESIGN §2: above 1 kHz, near 1.27 kHz
+    assert 1000 < fc < 1500  # DESIGN §2: above 1 kHz (1.27 kHz with lead 10, 1.40 with 15)
 
 
 def test_phase_margin_with_delay_meets_spec_and_matches_python_control(table1, design):

@@ -38,7 +38,9 @@ def table1_design():
 
 def table1_loop(configuration: str = "full", formulation: str = "rigid-body",
                 **options) -> Loop:
-    """A loop on Table 1 with the shared design."""
+    """A loop on Table 1 with the shared design; the seed's D unless ``inner`` is given
+    (these tests check the seed loop's exact properties; the damped D has its own)."""
+    options.setdefault("inner", "seed")
     return Loop.build(table1(), LoopOptions(configuration, formulation, **options),
                       design=table1_design())
 

@@ -33,6 +33,7 @@ from mesg.loop import Loop, LoopOptions
 from mesg.params import params_from_mapping
 
 CONFIGURATIONS = ("plain", "stiffness", "inner", "full")
+INNER = ("seed", "damped")
 FORMULATIONS = ("rigid-body", "paper")
 OUT = ["pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y"]
 
@@ -87,9 +88,11 @@ def _gain(M, inputs, outputs, T, name):
                       M, T, inputs=inputs, outputs=outputs, name=name)
 
 
-def python_control_loop(loop: Loop):
+def python_control_loop(loop: Loop, broken_at_dac: bool = False):
     """The digital loop (tustin DSP) as a python-control discrete interconnection:
-    inputs excite_x/y, outputs OUT."""
+    inputs excite_x/y, outputs OUT; or, broken at the DAC, inputs v_x/y (what the DAC
+    holds) and outputs c_x/y (what the DSP commands)."""
+    command = ["c_x", "c_y"] if broken_at_dac else ["v_x", "v_y"]
     p, q, opts = loop.plant, loop.nominal, loop.options
     T = p.electronics.sample_period_s
     w0 = 2 * math.pi * loop.design.crossover_hz
@@ -109,14 +112,26 @@ def python_control_loop(loop: Loop):
         d21 = control.ss(control.tf([-px / py * r.H / r.Je[0], -px / py * r.lam[1] / r.Je[0]],
                                     [1, r.C[0] / r.Je[0], 0]))
         systems += [_tustin(d12, T, w0, ["u_y"], ["d12"], "D12"),
-                    _tustin(d21, T, w0, ["u_x"], ["d21"], "D21"),
-                    control.summing_junction(["u_x", "d12"], "ud_x", dt=T, name="sdx"),
-                    control.summing_junction(["u_y", "d21"], "ud_y", dt=T, name="sdy")]
+                    _tustin(d21, T, w0, ["u_x"], ["d21"], "D21")]
+        extra = {"x": [], "y": []}
+        if opts.inner.value == "damped":
+            # Diagonal 1 + c_d s/((s + w_h)(Je s + C)), c_d = ratio H, w_h = corner H/Je.
+            c_d = q.controller.inner_damping_ratio * r.H
+            w_h = q.controller.inner_damping_corner * r.H / math.sqrt(r.Je[0] * r.Je[1])
+            for i, axis in enumerate("xy"):
+                dd = control.ss(control.tf([c_d / r.Je[i], 0.0],
+                                           np.polymul([1.0, w_h], [1.0, r.C[i] / r.Je[i]])))
+                systems.append(_tustin(dd, T, w0, [f"u_{axis}"], [f"dd_{axis}"], f"DD{axis}"))
+                extra[axis] = [f"dd_{axis}"]
+        systems += [control.summing_junction(["u_x", "d12", *extra["x"]], "ud_x", dt=T,
+                                             name="sdx"),
+                    control.summing_junction(["u_y", "d21", *extra["y"]], "ud_y", dt=T,
+                                             name="sdy")]
     else:
         systems.append(_gain(np.eye(2), ["u_x", "u_y"], ["ud_x", "ud_y"], T, "noD"))
     kc = loop.stiffness_gain
-    systems += [_gain([[1.0, kc[0]]], ["ud_x", "pos_x"], ["v_x"], T, "cmdx"),
-                _gain([[1.0, kc[1]]], ["ud_y", "pos_y"], ["v_y"], T, "cmdy"),
+    systems += [_gain([[1.0, kc[0]]], ["ud_x", "pos_x"], [command[0]], T, "cmdx"),
+                _gain([[1.0, kc[1]]], ["ud_y", "pos_y"], [command[1]], T, "cmdy"),
                 _gain(np.diag(p.electronics.Ka), ["ud_x", "ud_y"], ["drive_x", "drive_y"], T,
                       "Ka")]
     if opts.configuration.has_outer:
@@ -136,6 +151,9 @@ def python_control_loop(loop: Loop):
                              T, "noO"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # python-control's notes on unused signals
+        if broken_at_dac:
+            return control.interconnect(systems, inplist=["v_x", "v_y"], outlist=command,
+                                        dt=T)
         return control.interconnect(systems, inplist=["excite_x", "excite_y"], outlist=OUT,
                                     dt=T)
 
@@ -151,22 +169,26 @@ def _match(mesg_z: np.ndarray, reference_z: np.ndarray) -> float:
 
 @pytest.fixture(scope="module")
 def loops():
-    """Loops on Table 1 with delay 0 and with the default 0.25 sample (one design each)."""
+    """Loops on Table 1 with delay 0 and with the default 0.25 sample (one design each),
+    with the seed's D and with the damped one (the default)."""
     out = {}
     for delay in (0.0, 0.25):
         p = params_from_mapping({"electronics": {"compute_delay_samples": delay}})
         base = Loop.build(p)
         for cfg in CONFIGURATIONS:
             for form in FORMULATIONS:
-                out[delay, cfg, form] = Loop.build(p, LoopOptions(cfg, form),
-                                                   design=base.design)
+                for inner in INNER:
+                    out[delay, cfg, form, inner] = Loop.build(
+                        p, LoopOptions(cfg, form, inner=inner), design=base.design)
     return out
 
 
+@pytest.mark.parametrize("inner", INNER)
 @pytest.mark.parametrize("formulation", FORMULATIONS)
 @pytest.mark.parametrize("configuration", CONFIGURATIONS)
-def test_poles_agree_with_python_control_without_delay(loops, configuration, formulation):
-    loop = loops[0.0, configuration, formulation]
+def test_poles_agree_with_python_control_without_delay(loops, configuration, formulation,
+                                                       inner):
+    loop = loops[0.0, configuration, formulation, inner]
     reference = control.poles(python_control_loop(loop))
     z = np.linalg.eigvals(digital_loop(loop, DigitalOptions()).linear().A)
     # mesg keeps the last DAC value as two states even with no delay; they feed nothing
@@ -180,26 +202,29 @@ def test_poles_agree_with_python_control_without_delay(loops, configuration, for
         assert np.sum(np.abs(reference - 1.0) < 1e-12) == 2
 
 
+@pytest.mark.parametrize("inner", INNER)
 @pytest.mark.parametrize("formulation", FORMULATIONS)
 @pytest.mark.parametrize("configuration", CONFIGURATIONS)
 def test_poles_agree_with_python_control_with_the_default_delay(loops, configuration,
-                                                                formulation):
+                                                                formulation, inner):
     """Default 0.25 sample of computation delay: the independent model splits the period
     into two zero-order-hold samplings and carries the previous DAC value."""
-    loop = loops[0.25, configuration, formulation]
+    loop = loops[0.25, configuration, formulation, inner]
     reference = control.poles(python_control_loop(loop))
     z = np.linalg.eigvals(digital_loop(loop, DigitalOptions()).linear().A)
     assert _match(z, reference) < 1e-8
     # the delay matters: the delay-free loop's poles are elsewhere
-    z0 = np.linalg.eigvals(digital_loop(loops[0.0, configuration, formulation]).linear().A)
+    z0 = np.linalg.eigvals(digital_loop(loops[0.0, configuration, formulation, inner]
+                                        ).linear().A)
     assert np.max(np.abs(np.sort(np.abs(z)) - np.sort(np.abs(z0)))) > 1e-3
 
 
+@pytest.mark.parametrize("inner", INNER)
 @pytest.mark.parametrize("configuration", ["stiffness", "full"])
 @pytest.mark.parametrize("delay", [0.0, 0.25])
-def test_excitation_response_agrees_with_python_control(loops, configuration, delay):
+def test_excitation_response_agrees_with_python_control(loops, configuration, delay, inner):
     """The same independent model gives the digital FRF from the excitation inputs."""
-    loop = loops[delay, configuration, "rigid-body"]
+    loop = loops[delay, configuration, "rigid-body", inner]
     sys = python_control_loop(loop)
     f = np.array([1.0, 10.0, 100.0, 400.0, 1000.0, 5000.0])
     z = np.exp(2j * np.pi * f * sys.dt)
@@ -209,3 +234,55 @@ def test_excitation_response_agrees_with_python_control(loops, configuration, de
     frf = digital_frf(loop, f).select(["excite_x", "excite_y"], OUT).data
     big = np.abs(ref) > 1e-6 * np.max(np.abs(ref))   # skip entries at the rounding floor
     assert np.max(np.abs(frf - ref)[big] / np.abs(ref[big])) < 1e-7
+
+
+@pytest.mark.parametrize("inner", INNER)
+def test_dac_break_point_margins_agree_with_python_control(loops, inner):
+    """Margins at the torquer command (the DAC) in the DSP, against this module's
+    independent python-control model broken at the same point (x axis, y loop closed).
+
+    python-control's own ``stability_margins`` is no reference here: on this 20-state
+    discrete loop it reports crossings near 3.2 kHz where |L| is far from 1 (its
+    polynomial route loses the digits). So every crossing mesg reports is checked on the
+    independent model's frequency response -- |L| = 1 with the reported phase margin at
+    a gain crossing, L real negative with the reported gain margin at a phase crossing --
+    and a dense grid of that response (100k points) must show no crossing mesg missed.
+    """
+    from mesg.margins import break_point_margins, gain_margins
+
+    loop = loops[0.25, "inner", "rigid-body", inner]
+    ours = break_point_margins(loop, "dac", "digital").axes[0]
+    broken = python_control_loop(loop, broken_at_dac=True)
+    A, B, C, D = broken.A, broken.B, broken.C, broken.D
+    assert np.all(D == 0)  # the DAC value acts from the next sample on
+    lx = control.ss(A + B[:, [1]] @ C[[1], :], B[:, [0]], -C[[0], :], [[0.0]], broken.dt)
+
+    def theirs(f_hz):
+        return np.atleast_1d(control.frequency_response(
+            lx, 2 * np.pi * np.atleast_1d(f_hz)).complex).ravel()
+
+    for c in ours.gain_crossings:
+        value = theirs(c.frequency_hz)[0]
+        assert abs(value) == pytest.approx(1.0, abs=1e-6)
+        assert (np.degrees(np.angle(value)) + 360) % 360 - 180 == pytest.approx(c.margin,
+                                                                                abs=1e-4)
+    for c in ours.phase_crossings:
+        if c.frequency_hz == 0.0:
+            continue
+        value = theirs(c.frequency_hz)[0]
+        assert value.real < 0 and abs(value.imag) < 1e-6 * abs(value)
+        assert -20 * np.log10(abs(value)) == pytest.approx(c.margin, abs=1e-5)
+    nyquist = 0.5 / broken.dt
+    f = np.geomspace(0.05, nyquist * (1 - 1e-6), 100_000)
+    value = theirs(f)
+    magnitude = np.log(np.abs(value))
+    gain_count = np.count_nonzero(np.sign(magnitude[:-1]) != np.sign(magnitude[1:]))
+    assert len(ours.gain_crossings) == gain_count
+    changes = np.flatnonzero(np.sign(value.imag[:-1]) != np.sign(value.imag[1:]))
+    negative = [i for i in changes if value.real[i] < 0 and value.real[i + 1] < 0]
+    assert len([c for c in ours.phase_crossings if c.frequency_hz > 0.05]) == len(negative)
+    down, up = gain_margins(ours)
+    if inner == "seed":  # the issue's measurement: under 2 dB of gain decrease near 420 Hz
+        assert down < 2.0
+    else:
+        assert down > 6.0 and up > 6.0

@@ -13,6 +13,8 @@ S = 2j * np.pi * F_HZ
 
 
 def _loop(configuration, formulation, **options):
+    """The seed's loop: these are the seed's closed forms, which its D makes exact."""
+    options.setdefault("inner", "seed")
     return mesg.Loop.build(mesg.load_params(), mesg.LoopOptions(configuration, formulation,
                                                                 **options))
 

@@ -79,26 +79,29 @@ def base_loop(name: str) -> mesg.Loop:
 
 
 def make_loop(name: str, configuration: str, formulation: str, outer: str = "paper",
-              outer_damping: float = 0.0, stiffness_comp: float | None = None) -> mesg.Loop:
+              outer_damping: float = 0.0, stiffness_comp: float | None = None,
+              inner: str = "seed") -> mesg.Loop:
     """Loop.build(plant, options, nominal=...) without designing Gc again (the design
     depends on the nominal set only)."""
     options = mesg.LoopOptions(configuration, formulation, stiffness_comp=stiffness_comp,
-                               outer=outer, outer_damping=outer_damping)
+                               outer=outer, outer_damping=outer_damping, inner=inner)
     loop = base_loop(name)
     return mesg.Loop(loop.plant, loop.nominal, loop.design, options)
 
 
-def check(actual: np.ndarray, reference: np.ndarray, what: str, scale=None) -> None:
-    rel, floor = masked_errors(actual, reference, scale=scale)
+def check(actual: np.ndarray, reference: np.ndarray, what: str, scale=None,
+          rel_floor: float = 1e-9) -> None:
+    rel, floor = masked_errors(actual, reference, scale=scale, rel_floor=rel_floor)
     assert rel <= REL_TOL and floor <= FLOOR_TOL, (
         f"{what}: max relative error {rel:.2e} (tol {REL_TOL:g}), max floor error "
         f"{floor:.2e} of the column maximum (tol {FLOOR_TOL:g})")
 
 
-def check_closed_loop(loop: mesg.Loop, actual: np.ndarray, f: float, what: str) -> None:
+def check_closed_loop(loop: mesg.Loop, actual: np.ndarray, f: float, what: str,
+                      rel_floor: float = 1e-9) -> None:
     reference = to_numpy(mp_closed_loop(loop, f))
     check(actual, reference, f"{what} at {f:g} Hz",
-          scale=rounding_scale(reference, to_numpy(mp_outer(loop, f))))
+          scale=rounding_scale(reference, to_numpy(mp_outer(loop, f))), rel_floor=rel_floor)
 
 
 def test_reference_is_not_trivial():
@@ -120,6 +123,26 @@ def test_closed_loop_matches_mpmath(name, configuration, outer, outer_damping, f
     for i, f in enumerate(FREQUENCIES_HZ):
         check_closed_loop(loop, frf.data[i], f, f"{name} {configuration} {formulation} "
                           f"outer={outer} zeta={outer_damping}")
+
+
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+@pytest.mark.parametrize("configuration, outer", [("inner", "paper"), ("full", "paper"),
+                                                  ("full", "rigid-body")])
+@pytest.mark.parametrize("name", PARAM_SETS)
+def test_damped_decoupler_matches_mpmath(name, configuration, outer, formulation):
+    """The damped D (the default) through the compiled kernel, against the mpmath
+    reference built from its definition P^-1 (M + Delta I) diag(P/a).
+
+    Its cross-axis position coupling is no longer exactly 0 but about 1e-9 of the
+    column at 1 Hz (the added damping, suppressed by (1 + L)^2), which the closed form
+    obtains through a cancellation: that entry is held to 1e-13 of its column's
+    largest entry (absolute), every entry above 1e-6 of it to 1e-12 relative."""
+    loop = make_loop(name, configuration, formulation, outer, inner="damped")
+    assert loop.inner_damping[0] > 0
+    frf = mesg.closed_loop_frf(loop, FREQUENCIES_HZ)
+    for i, f in enumerate(FREQUENCIES_HZ):
+        check_closed_loop(loop, frf.data[i], f, f"{name} {configuration} {formulation} "
+                          f"outer={outer} damped D", rel_floor=1e-6)
 
 
 @pytest.mark.parametrize("configuration, stiffness_comp",

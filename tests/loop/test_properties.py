@@ -63,6 +63,7 @@ def _loop(mapping, *options, **kw):
             design = mesg.design_controller(params)
         except DesignError:
             assume(False)
+    kw.setdefault("inner", "seed")  # the seed's exact decouplings are the properties here
     return mesg.Loop.build(params, mesg.LoopOptions(*options, **kw), design=design)
 
 
@@ -141,7 +142,8 @@ def test_table1_decouples_to_250_db_at_its_nutation():
     params = mesg.load_params()
     nutation = params.rotor.H / params.rotor.Je[0] / (2 * np.pi)
     f = np.array([nutation * 0.999, nutation, 399.0, nutation * 1.001])
-    frf = mesg.closed_loop_frf(mesg.Loop.build(params, mesg.LoopOptions("full", "paper")), f)
+    frf = mesg.closed_loop_frf(mesg.Loop.build(params, mesg.LoopOptions("full", "paper",
+                                                                       inner="seed")), f)
     assert np.all(_rate_coupling_db(frf) < FLOOR_DB)
 
 

@@ -54,7 +54,7 @@ def _tf(num, den, inp, out, name):
     return control.ss(control.tf(num, den), inputs=inp, outputs=out, name=name)
 
 
-def _python_control_loop(loop):
+def _python_control_loop(loop, broken_at_dac: bool = False):
     p, q, opts = loop.plant, loop.nominal, loop.options
     e, en = p.electronics, q.electronics
     c = loop.design.controller
@@ -74,8 +74,18 @@ def _python_control_loop(loop):
                         [1, r.C[1] / r.Je[1], 0], "uy", "d12", "D12"),
                     _tf([-px / py * r.H / r.Je[0], -px / py * r.lam[1] / r.Je[0]],
                         [1, r.C[0] / r.Je[0], 0], "ux", "d21", "D21")]
-        sums += [control.summing_junction(["ux", "d12"], "udx", name="sdx"),
-                 control.summing_junction(["uy", "d21"], "udy", name="sdy")]
+        extra_x, extra_y = [], []
+        if opts.inner.value == "damped":
+            # Diagonal 1 + c_d s/((s + w_h)(Je s + C)), c_d = ratio H, w_h = corner H/Je.
+            spec = q.controller
+            c_d = spec.inner_damping_ratio * r.H
+            w_h = spec.inner_damping_corner * r.H / np.sqrt(r.Je[0] * r.Je[1])
+            systems += [_tf([c_d / r.Je[i], 0.0], np.polymul([1.0, w_h], [1.0, r.C[i] / r.Je[i]]),
+                            f"u{axis}", f"dd{axis}", f"DD{axis}")
+                        for i, axis in enumerate("xy")]
+            extra_x, extra_y = ["ddx"], ["ddy"]
+        sums += [control.summing_junction(["ux", "d12", *extra_x], "udx", name="sdx"),
+                 control.summing_junction(["uy", "d21", *extra_y], "udy", name="sdy")]
     else:
         sums += [control.summing_junction(["ux"], "udx", name="sdx"),
                  control.summing_junction(["uy"], "udy", name="sdy")]
@@ -84,8 +94,11 @@ def _python_control_loop(loop):
                    name="Ks"),
         control.ss([], [], [], np.diag(e.Ka), inputs=["udx", "udy"],
                    outputs=["drive_x", "drive_y"], name="Ka"),
-        control.ss([], [], [], np.hstack([np.diag(e.Ka), np.diag(np.array(e.Ka) * kc)]),
-                   inputs=["udx", "udy", "posx", "posy"], outputs=["vcx", "vcy"], name="Vc"),
+        control.ss([], [], [], np.hstack([np.eye(2), np.diag(kc)]),
+                   inputs=["udx", "udy", "posx", "posy"],
+                   outputs=["cx", "cy"] if broken_at_dac else ["dacx", "dacy"], name="cmd"),
+        control.ss([], [], [], np.diag(e.Ka), inputs=["dacx", "dacy"],
+                   outputs=["vcx", "vcy"], name="Vc"),
         control.ss([], [], [], np.hstack([-np.diag(e.Kv), np.diag(e.Kn)]),
                    inputs=["vcx", "vcy", "thx", "thy"], outputs=["Tx", "Ty"], name="torquer"),
     ]
@@ -114,6 +127,9 @@ def _python_control_loop(loop):
     else:
         sums += [control.summing_junction(["drive_x"], "rate_out_x", name="sox"),
                  control.summing_junction(["drive_y"], "rate_out_y", name="soy")]
+    if broken_at_dac:
+        return control.interconnect(systems + sums + gains, inplist=["dacx", "dacy"],
+                                    outlist=["cx", "cy"])
     return control.interconnect(
         systems + sums + gains, inplist=list(mesg.INPUTS),
         outlist=["posx", "posy", "drive_x", "drive_y", "rate_out_x", "rate_out_y"])
@@ -126,9 +142,9 @@ def _frequency_response(sys, f_hz):
     return np.moveaxis(response.complex, -1, 0)  # (n_freq, n_out, n_in)
 
 
-def _compare(ours, theirs):
+def _compare(ours, theirs, floor_ratio: float = 1e-9):
     column_max = np.abs(theirs).max(axis=1, keepdims=True)
-    above = np.abs(theirs) > 1e-9 * column_max
+    above = np.abs(theirs) > floor_ratio * column_max
     rel = np.abs(ours - theirs) / np.abs(theirs)
     return rel[above].max(), (np.abs(ours - theirs) / column_max)[~above].max(initial=0)
 
@@ -136,7 +152,8 @@ def _compare(ours, theirs):
 @pytest.mark.parametrize("configuration", ["plain", "stiffness", "inner", "full"])
 @pytest.mark.parametrize("formulation", ["rigid-body", "paper"])
 def test_table1_matches_python_control(configuration, formulation):
-    loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions(configuration, formulation))
+    loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions(configuration, formulation,
+                                                                inner="seed"))
     model = _python_control_loop(loop)
     rel, floor = _compare(mesg.closed_loop_frf(loop, F_HZ).data,
                           _frequency_response(model, F_HZ))
@@ -147,10 +164,31 @@ def test_table1_matches_python_control(configuration, formulation):
     assert rel_low < 1e-5
 
 
+@pytest.mark.parametrize("configuration", ["inner", "full"])
+@pytest.mark.parametrize("formulation", ["rigid-body", "paper"])
+def test_damped_decoupler_matches_python_control(configuration, formulation):
+    """The damped D (the default), built independently as python-control transfer
+    functions, against mesg's compiled closed form. Its residual couplings (below 1e-6
+    of their column; the seed's D makes them exactly 0) come out of a cancellation that
+    python-control's state-space evaluation resolves to ~1e-7 relative only (mpmath
+    confirms mesg's to 1e-12 in test_frf_mpmath): they are compared as absolute errors
+    on the column's scale."""
+    loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions(configuration, formulation,
+                                                                inner="damped"))
+    rel, floor = _compare(mesg.closed_loop_frf(loop, F_HZ).data,
+                          _frequency_response(_python_control_loop(loop), F_HZ),
+                          floor_ratio=1e-6)
+    # python-control resolves the damped loop's entries to ~1e-7 relative at worst (its
+    # unbalanced per-frequency solve); mpmath holds mesg's to 1e-12 (test_frf_mpmath).
+    # A wiring error in either model would show as O(1).
+    assert rel < 1e-6
+    assert floor < 1e-9
+
+
 @pytest.mark.parametrize("outer_damping", [0.0, 0.05])
 def test_rigid_body_outer_decoupler_matches_python_control(outer_damping):
     loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions(
-        "full", "rigid-body", outer="rigid-body", outer_damping=outer_damping))
+        "full", "rigid-body", outer="rigid-body", outer_damping=outer_damping, inner="seed"))
     theirs = _frequency_response(_python_control_loop(loop), F_HZ)
     rel, floor = _compare(mesg.closed_loop_frf(loop, F_HZ).data, theirs)
     assert rel < 1e-9
@@ -170,3 +208,52 @@ def test_anisotropic_and_mismatched_set_matches_python_control(configuration, fo
     rel, floor = _compare(mesg.closed_loop_frf(loop, F_HZ).data, theirs)
     assert rel < 1e-9
     assert floor < 1e-9
+
+
+@pytest.mark.parametrize("inner", ["seed", "damped"])
+def test_dac_break_point_margins_agree_with_python_control(inner):
+    """Continuous margins at the torquer command (the DAC), against the independent
+    python-control interconnection broken there (x axis, the y loop closed).
+
+    python-control's stability_margins goes through a transfer function and at these
+    coefficient scales misses the crossings near the nutation (it finds one gain
+    crossing at 1370 Hz where the loop has three, and misplaces the phase crossings),
+    so the reference is the independent model's own frequency response: every crossing
+    mesg reports is checked on it (|L| = 1 with the reported phase; L real negative with
+    the reported gain margin), and a dense grid of it shows no crossing mesg missed.
+    """
+    from mesg.margins import break_point_margins, gain_margins
+
+    loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions("inner", inner=inner))
+    ours = break_point_margins(loop, "dac", "continuous").axes[0]
+    broken = _python_control_loop(loop, broken_at_dac=True)
+    A, (scale, _) = matrix_balance(broken.A, permute=False, separate=True)
+    B, C = broken.B / scale[:, None], broken.C * scale[None, :]
+    assert np.all(broken.D == 0)
+    lx = control.ss(A + B[:, [1]] @ C[[1], :], B[:, [0]], -C[[0], :], [[0.0]])
+
+    def theirs(f_hz):
+        return np.atleast_1d(control.frequency_response(
+            lx, 2 * np.pi * np.atleast_1d(f_hz)).complex).ravel()
+
+    for c in ours.gain_crossings:
+        value = theirs(c.frequency_hz)[0]
+        assert abs(value) == pytest.approx(1.0, abs=1e-6)
+        assert (np.degrees(np.angle(value)) + 360) % 360 - 180 == pytest.approx(c.margin,
+                                                                                abs=1e-4)
+    for c in ours.phase_crossings:
+        if c.frequency_hz == 0.0:
+            continue
+        value = theirs(c.frequency_hz)[0]
+        assert value.real < 0 and abs(value.imag) < 1e-6 * abs(value)
+        assert -20 * np.log10(abs(value)) == pytest.approx(c.margin, abs=1e-5)
+    f = np.geomspace(0.05, 1e6, 100_000)
+    value = theirs(f)
+    magnitude = np.log(np.abs(value))
+    assert len(ours.gain_crossings) == np.count_nonzero(
+        np.sign(magnitude[:-1]) != np.sign(magnitude[1:]))
+    changes = np.flatnonzero(np.sign(value.imag[:-1]) != np.sign(value.imag[1:]))
+    negative = [i for i in changes if value.real[i] < 0 and value.real[i + 1] < 0]
+    assert len([c for c in ours.phase_crossings if c.frequency_hz > 0.05]) == len(negative)
+    down, _ = gain_margins(ours)
+    assert (down < 2.0) if inner == "seed" else (down > 6.0)

@@ -28,7 +28,8 @@ Blocks (anisotropic generalisations as documented in mesg's docstrings):
 
 * M = [[a_x, b_x], [-b_y, a_y]], a_i = Je_i s^2 + C_i s, b_i = H s + lambda_i;
   rigid-body N = -[[Je_x s, H], [-H, Je_y s]]; paper N = -M/s.
-* D = P^-1 M diag(P/a) from the nominal set, P = diag(Kv Ka): [[1, b/a], [-b/a, 1]]
+* D = P^-1 (M + Delta I) diag(P/a) from the nominal set, P = diag(Kv Ka), Delta = 0
+  for the seed's D ([[1, b/a], [-b/a, 1]]) and c_d s^2/(s + w_h) for the damped one
   when isotropic (seed Eq. 7).
 * O paper = Kv^-1 B M^-1 Kv, B = off-diagonal part of M (seed Eq. 9 when isotropic);
   O rigid-body = Kv^-1 Hm N'^-1 Kv, N' = [[Je_x s + c, H], [-H, Je_y s + c]],
@@ -81,6 +82,8 @@ class _Set:
         self.ks = [_mpf(v) for v in e.Ks]
         self.kn = [_mpf(v) for v in e.Kn]
         self.p = [self.kv[i] * self.ka[i] for i in range(2)]
+        self.damping_ratio = _mpf(params.controller.inner_damping_ratio)
+        self.damping_corner = _mpf(params.controller.inner_damping_corner)
 
     def a(self, s, i):
         return self.je[i] * s * s + self.c[i] * s
@@ -98,9 +101,18 @@ class _Set:
             return -self.mass(s) / s
         raise ValueError(f"unknown formulation {formulation!r}")
 
-    def inner(self, s) -> mpmath.matrix:
+    def inner(self, s, kind: str = "seed") -> mpmath.matrix:
+        """D = P^-1 (M + Delta I) diag(P/a); Delta = 0 (seed) or, damped,
+        c_d s^2/(s + w_h) with c_d = ratio H and w_h = corner H/sqrt(Je_x Je_y)."""
         P = _diag(self.p)
-        return mpmath.inverse(P) * self.mass(s) * _diag(
+        core = self.mass(s)
+        if kind == "damped":
+            c_d = self.damping_ratio * self.h
+            w_h = self.damping_corner * self.h / mpmath.sqrt(self.je[0] * self.je[1])
+            core = core + c_d * s * s / (s + w_h) * _eye2()
+        elif kind != "seed":
+            raise ValueError(f"unknown inner decoupler {kind!r}")
+        return mpmath.inverse(P) * core * _diag(
             [self.p[0] / self.a(s, 0), self.p[1] / self.a(s, 1)])
 
     def outer(self, s, kind: str, zeta) -> mpmath.matrix:
@@ -153,7 +165,7 @@ def _loop_system(loop, s, broken: bool):
     I2 = _eye2()
     Ks, Ka, Kv, Kn = (_diag(true.ks), _diag(true.ka), _diag(true.kv), _diag(true.kn))
     Kc = _diag(nom.kc())
-    D = nom.inner(s) if cfg.has_inner else I2
+    D = nom.inner(s, loop.options.inner.value) if cfg.has_inner else I2
     A = mpmath.matrix(_N_UNKNOWNS, _N_UNKNOWNS)
     # e - Ks theta = -phi_e
     _put(A, _E, _E, I2)

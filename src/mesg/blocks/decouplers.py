@@ -12,6 +12,27 @@ nominal set equals the true one. Each off-diagonal term (H s + lambda)/(s (Je s 
 has a pole at s = 0: the realisation carries it as an integrator state, whose
 closed-loop mode the stability analysis reports like any other.
 
+The seed's D cancels the rotor's nutation: in complex form the loop's characteristic
+factors as (a - i b)(a + P Gc Ks), so the nutation root of a - i b = 0 stays in the
+loop, hidden, with the free rotor's damping (zeta ~ C/H), whatever Gc is, and the
+return difference at the torquer command is small there (about 0.1 on Table 1): a few
+per cent of gain or spin error destabilise it. The **damped** decoupler
+(:attr:`InnerDecoupler.DAMPED`) adds damping inside D::
+
+    D_d = P^-1 (M + Delta I) diag(P / a),   Delta(s) = c_d s * s / (s + w_h)
+
+i.e. D's diagonal becomes 1 + Delta/a_i = 1 + c_d s / ((s + w_h)(Je_i s + C_i)). Then
+the characteristic is (a - i b)(a + L a) + L a Delta with L = P Gc Ks / a, whose
+nutation root moves, for |L| >> 1, to that of a - i b + Delta: a rotor with the
+damping C + c_d |HP| -- the hidden mode becomes controllable and damped by the loop.
+The high-pass s/(s + w_h) keeps D exact at low frequency (the position decoupling at
+1 Hz is untouched: its residue is Delta/((1 + L)^2 (a - i b)), below the seed
+figures by orders); above the corner the extra diagonal term falls as c_d/(Je s).
+c_d = ``inner_damping_ratio`` * H (the added term's own damping ratio of the
+gyroscopic mode, since zeta ~ c/H) and w_h = ``inner_damping_corner`` * the nominal
+nutation frequency, so the design scales to any rotor. The stiffness path is not
+touched.
+
 Outer-loop decouplers act on the drive voltage Vd (post-processing, outside the loop):
 
 * ``paper`` (seed Eq. 9): O = Kv^-1 B M^-1 Kv, B = [[0, b_x], [-b_y, 0]] the
@@ -39,6 +60,8 @@ from mesg.blocks.rotor import mass_matrix
 from mesg.errors import ConfigurationError
 from mesg.lti import StateSpaceBlock, Zpk
 from mesg.params.model import (
+    C_X,
+    C_Y,
     H_SPIN,
     JE_X,
     JE_Y,
@@ -77,13 +100,30 @@ def damping_coefficient(params: GyroParams, outer_damping: float) -> float:
     return outer_damping * params.rotor.H / math.sqrt(1.0 - outer_damping**2)
 
 
+def added_damping(nominal: GyroParams, kind: InnerDecoupler) -> tuple[float, float]:
+    """(c_d, w_h) of the inner decoupler ``kind`` built on ``nominal``: the added damping,
+    N m s/rad, and its high-pass corner, rad/s; (0, 0) for the seed's D."""
+    if InnerDecoupler(kind) is InnerDecoupler.SEED:
+        return 0.0, 0.0
+    spec, r = nominal.controller, nominal.rotor
+    nutation = r.H / math.sqrt(r.Je[0] * r.Je[1])
+    return spec.inner_damping_ratio * r.H, spec.inner_damping_corner * nutation
+
+
 @njit(cache=True)
-def inner_decoupler(s: complex, q: np.ndarray) -> tuple[complex, complex, complex, complex]:
-    """D(s) from the nominal vector ``q`` as (d11, d12, d21, d22)."""
+def inner_decoupler(s: complex, q: np.ndarray, damping: float, corner: float
+                    ) -> tuple[complex, complex, complex, complex]:
+    """D(s) from the nominal vector ``q`` as (d11, d12, d21, d22); ``damping`` and
+    ``corner`` are (c_d, w_h) of the damped decoupler (0 for the seed's)."""
     a_x, b_x, mb_y, a_y = mass_matrix(s, q)
     p_x = q[KV_X] * q[KA_X]
     p_y = q[KV_Y] * q[KA_Y]
-    return 1.0 + 0j, b_x * p_y / (p_x * a_y), mb_y * p_x / (p_y * a_x), 1.0 + 0j
+    d11, d22 = 1.0 + 0j, 1.0 + 0j
+    if damping != 0.0:
+        high_pass = damping * s / (s + corner)
+        d11 += high_pass / (q[JE_X] * s + q[C_X])
+        d22 += high_pass / (q[JE_Y] * s + q[C_Y])
+    return d11, b_x * p_y / (p_x * a_y), mb_y * p_x / (p_y * a_x), d22
 
 
 @njit(cache=True)
@@ -107,10 +147,13 @@ def outer_decoupler(s: complex, q: np.ndarray, kind: int, damping: float
     return o11, o12 * q[KV_Y] / q[KV_X], o21 * q[KV_X] / q[KV_Y], o22
 
 
-def inner_statespace(nominal: GyroParams) -> StateSpaceBlock:
+def inner_statespace(nominal: GyroParams, kind: InnerDecoupler = InnerDecoupler.SEED
+                     ) -> StateSpaceBlock:
     """D(s): inputs u_x/u_y, outputs ud_x/ud_y; two states per off-diagonal term
-    (the integrator of its pole at s = 0, then the -C/Je pole)."""
+    (the integrator of its pole at s = 0, then the -C/Je pole), and for the damped
+    decoupler two per diagonal term (the high-pass, then the -C/Je pole)."""
     r, e = nominal.rotor, nominal.electronics
+    damping, corner = added_damping(nominal, kind)
     p = (e.Kv[0] * e.Ka[0], e.Kv[1] * e.Ka[1])
     A = np.zeros((4, 4))
     B = np.zeros((4, 2))
@@ -126,8 +169,23 @@ def inner_statespace(nominal: GyroParams) -> StateSpaceBlock:
         B[i + 1, source] = 1.0
         C[block, i] = gain * lam / je
         C[block, i + 1] = gain * r.H / je
-    return StateSpaceBlock(A, B, C, np.eye(2), ("u_x", "u_y"), ("ud_x", "ud_y"),
-                           ("inner.x_int", "inner.x_vel", "inner.y_int", "inner.y_vel"))
+    states = ("inner.x_int", "inner.x_vel", "inner.y_int", "inner.y_vel")
+    if damping == 0.0:
+        return StateSpaceBlock(A, B, C, np.eye(2), ("u_x", "u_y"), ("ud_x", "ud_y"), states)
+    # ud_i += c_d s/((s + w_h)(Je_i s + C_i)) u_i: x1' = -w_h x1 + u (the high-pass is
+    # u - w_h x1), x2' = -(C/Je) x2 + u - w_h x1, output (c_d/Je) x2.
+    A_d, B_d, C_d = np.zeros((4, 4)), np.zeros((4, 2)), np.zeros((2, 4))
+    for axis, (je, c) in enumerate(zip(r.Je, r.C, strict=True)):
+        i = 2 * axis
+        A_d[i, i] = -corner
+        A_d[i + 1, i] = -corner
+        A_d[i + 1, i + 1] = -c / je
+        B_d[i:i + 2, axis] = 1.0
+        C_d[axis, i + 1] = damping / je
+    return StateSpaceBlock(
+        np.block([[A, np.zeros((4, 4))], [np.zeros((4, 4)), A_d]]), np.vstack([B, B_d]),
+        np.hstack([C, C_d]), np.eye(2), ("u_x", "u_y"), ("ud_x", "ud_y"),
+        states + ("inner.x_hp", "inner.x_damp", "inner.y_hp", "inner.y_damp"))
 
 
 def outer_statespace(nominal: GyroParams, kind: OuterDecoupler, outer_damping: float = 0.0
@@ -155,14 +213,23 @@ def outer_statespace(nominal: GyroParams, kind: OuterDecoupler, outer_damping: f
     return StateSpaceBlock(A, B, C, np.zeros((2, 2)), *names, states)
 
 
-def inner_elements(nominal: GyroParams) -> dict[tuple[int, int], Zpk]:
-    """D(s) as SISO transfer functions by (row, column) in rad/s: the identity diagonal
-    and the two off-diagonal terms, each (H s + lambda)/(s (Je s + C)) scaled as in the
-    module docstring (for element-wise discretisation)."""
+def inner_elements(nominal: GyroParams, kind: InnerDecoupler = InnerDecoupler.SEED
+                   ) -> dict[tuple[int, int], Zpk]:
+    """D(s) as SISO transfer functions by (row, column) in rad/s: the diagonal (1, or
+    1 + c_d s/((s + w_h)(Je s + C)) when damped) and the two off-diagonal terms, each
+    (H s + lambda)/(s (Je s + C)) scaled as in the module docstring (for element-wise
+    discretisation)."""
     r, e = nominal.rotor, nominal.electronics
     p = (e.Kv[0] * e.Ka[0], e.Kv[1] * e.Ka[1])
-    one = Zpk(1.0, np.array([]), np.array([]))
-    return {(0, 0): one, (1, 1): one,
+    damping, corner = added_damping(nominal, kind)
+
+    def diagonal(axis: int) -> Zpk:
+        if damping == 0.0:
+            return Zpk(1.0, np.array([]), np.array([]))
+        den = np.polymul([1.0, corner], [1.0, r.C[axis] / r.Je[axis]])
+        return Zpk.from_polynomials(np.polyadd(den, [damping / r.Je[axis], 0.0]), den)
+
+    return {(0, 0): diagonal(0), (1, 1): diagonal(1),
             (0, 1): Zpk(p[1] / p[0] * r.H / r.Je[1], np.array([-r.lam[0] / r.H]),
                         np.array([0.0, -r.C[1] / r.Je[1]])),
             (1, 0): Zpk(-p[0] / p[1] * r.H / r.Je[0], np.array([-r.lam[1] / r.H]),

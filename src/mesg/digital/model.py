@@ -198,7 +198,7 @@ def _matched_blocks(loop: Loop, period_s: float, match_hz: float):
     inner = None
     if opts.configuration.has_inner:
         inner = _siso_matrix({key: matched_siso(h, period_s, match_hz)
-                              for key, h in inner_elements(nominal).items()},
+                              for key, h in inner_elements(nominal, opts.inner).items()},
                              _pair("u"), _pair("ud"), "inner")
     outer = None
     if opts.configuration.has_outer:
@@ -245,7 +245,8 @@ def _dsp(loop: Loop, options: DigitalOptions, broken: bool) -> StateSpaceBlock:
         base = loop.design.controller.statespace()
         controller = disc(StateSpaceBlock(base.A, base.B, base.C, base.D, base.inputs,
                                           _pair(u_out), base.states))
-        inner = disc(inner_statespace(loop.nominal)) if opts.configuration.has_inner else None
+        inner = disc(inner_statespace(loop.nominal, opts.inner)) \
+            if opts.configuration.has_inner else None
         outer = disc(outer_statespace(loop.nominal, opts.outer, opts.outer_damping)) \
             if opts.configuration.has_outer else None
     ka = np.diag(loop.plant.electronics.Ka)

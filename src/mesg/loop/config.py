@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, replace
 
 from mesg.blocks.controller import ControllerDesign, design_controller
-from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler
+from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler, added_damping
 from mesg.blocks.rotor import Formulation
 from mesg.errors import ConfigurationError
 from mesg.params.model import GyroParams
@@ -61,8 +61,9 @@ class LoopOptions:
         Damping ratio given to the rigid-body outer decoupler's nutation poles
         (0 = exact, marginally stable).
     inner : InnerDecoupler
-        D(s) of the inner and full loops: the seed's Eq. 7 (``seed``) or the damped
-        decoupler of the robust design (``damped``).
+        D(s) of the inner and full loops: the damped decoupler of the robust design
+        (``damped``, the default) or the seed's Eq. 7 (``seed``), whose exact
+        cancellations (seed Eq. 10, 12) the reproduction uses.
     """
 
     configuration: Configuration = Configuration.FULL
@@ -70,7 +71,7 @@ class LoopOptions:
     stiffness_comp: float | None = None
     outer: OuterDecoupler = OuterDecoupler.PAPER
     outer_damping: float = 0.0
-    inner: InnerDecoupler = InnerDecoupler.SEED
+    inner: InnerDecoupler = InnerDecoupler.DAMPED
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "configuration", _enum(Configuration, self.configuration,
@@ -161,6 +162,14 @@ class Loop:
             gain_nom = nom.Kv[axis] * nom.Ka[axis] * nom.Ks[axis]
             out.append(self.options.k * nom.Kn[axis] * (gain / gain_nom) - true.Kn[axis])
         return tuple(out)
+
+    @property
+    def inner_damping(self) -> tuple[float, float]:
+        """(c_d, w_h) of the loop's inner decoupler: added damping (N m s/rad) and its
+        high-pass corner (rad/s); (0, 0) for the seed's D or a loop without D."""
+        if not self.options.configuration.has_inner:
+            return 0.0, 0.0
+        return added_damping(self.nominal, self.options.inner)
 
     @property
     def stiffness_gain(self) -> tuple[float, float]:

@@ -34,16 +34,17 @@ from mesg.response import FrequencyResponse, check_frequency_axis
 
 
 @njit(cache=True, inline="always")
-def _decoupler(s, q, inner):  # pragma: no cover - compiled
-    """D(s) when the loop has the inner decoupler, else the identity."""
+def _decoupler(s, q, inner, damping):  # pragma: no cover - compiled
+    """D(s) when the loop has the inner decoupler, else the identity; ``damping`` holds
+    (c_d, w_h) of the damped decoupler (zeros for the seed's)."""
     if inner:
-        return inner_decoupler(s, q)
+        return inner_decoupler(s, q, damping[0], damping[1])
     return 1.0 + 0j, 0j, 0j, 1.0 + 0j
 
 
 @njit(cache=True, inline="always")
 def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
-                       inner, outer, outer_c, net, out):  # pragma: no cover - compiled
+                       inner, damping, outer, outer_c, net, out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
     ksx, ksy = p[KS_X], p[KS_Y]
@@ -52,7 +53,7 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
     m11, m12, m21, m22 = mass_matrix(s, p)
     n11, n12, n21, n22 = rate_matrix(s, p, formulation)
     gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
-    d11, d12, d21, d22 = _decoupler(s, q, inner)
+    d11, d12, d21, d22 = _decoupler(s, q, inner, damping)
     # R = M + k P Kc Ks - Kn, loop matrix L = R + P D Gc Ks.
     r11 = m11 + net[0]
     r22 = m22 + net[1]
@@ -75,7 +76,8 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
     # R = Ka / Ka_nom), with M^-1 R M = R + M^-1 [R, M] so that M^-1 never meets M when
     # R is scalar: forming O and Vd apart cancels M^-1 against M numerically, which
     # near a lightly damped nutation costs digits.
-    direct = outer == 1 and inner
+    # (D = M diag(P/a) exactly: the seed's D, not the damped one.)
+    direct = outer == 1 and inner and damping[0] == 0.0
     if direct:
         am_x, bm_x, mbm_y, am_y = mass_matrix(s, q)
         rx, ry = kax / q[KA_X], kay / q[KA_Y]
@@ -115,29 +117,29 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
 
 @njit(cache=True)
 def _closed_loop_serial(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
-                        outer, outer_c, net, out):  # pragma: no cover - compiled
+                        damping, outer, outer_c, net, out):  # pragma: no cover - compiled
     for index in range(s_values.size):
         _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
-                           inner, outer, outer_c, net, out)
+                           inner, damping, outer, outer_c, net, out)
 
 
 @njit(cache=True, parallel=True)
 def _closed_loop_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
-                        outer, outer_c, net, out):  # pragma: no cover - compiled
+                          damping, outer, outer_c, net, out):  # pragma: no cover - compiled
     for index in prange(s_values.size):
         _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
-                           inner, outer, outer_c, net, out)
+                           inner, damping, outer, outer_c, net, out)
 
 
 @njit(cache=True, inline="always")
-def _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
-                        out):  # pragma: no cover - compiled
+def _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, damping,
+                        net, out):  # pragma: no cover - compiled
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
     s = s_values[index]
     m11, m12, m21, m22 = mass_matrix(s, p)
     gc = zpk_value(s, gc_gain, gc_zeros, gc_poles)
-    d11, d12, d21, d22 = _decoupler(s, q, inner)
+    d11, d12, d21, d22 = _decoupler(s, q, inner, damping)
     # Plant seen from the controller output: theta = -(M + k P Kc Ks - Kn)^-1 P D u
     l11 = m11 + net[0]
     l22 = m22 + net[1]
@@ -153,17 +155,19 @@ def _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inne
 
 
 @njit(cache=True)
-def _return_ratio_serial(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
+def _return_ratio_serial(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, damping, net,
                          out):  # pragma: no cover - compiled
     for index in range(s_values.size):
-        _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net, out)
+        _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, damping,
+                            net, out)
 
 
 @njit(cache=True, parallel=True)
-def _return_ratio_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net,
-                         out):  # pragma: no cover - compiled
+def _return_ratio_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, damping, net,
+                           out):  # pragma: no cover - compiled
     for index in prange(s_values.size):
-        _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, net, out)
+        _return_ratio_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, damping,
+                            net, out)
 
 
 # Each kernel has a serial and a parallel driver around one per-point function: a
@@ -223,7 +227,8 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
     _kernel(_CLOSED_LOOP, f.size)(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                         *_controller_arrays(loop), opts.formulation.code,
-                        opts.configuration.has_inner, outer, outer_c,
+                        opts.configuration.has_inner, np.array(loop.inner_damping), outer,
+                        outer_c,
                         np.array(loop.net_stiffness), out)
     return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
         "configuration": opts.configuration.value, "model": opts.formulation.value,
@@ -250,5 +255,6 @@ def loop_return_ratio(loop: Loop, s: np.ndarray) -> np.ndarray:
     out = np.empty((s.size, 2, 2), dtype=np.complex128)
     _kernel(_RETURN_RATIO, s.size)(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                          *_controller_arrays(loop), loop.options.configuration.has_inner,
+                         np.array(loop.inner_damping),
                          np.array(loop.net_stiffness), out)
     return out

@@ -19,7 +19,7 @@ import math
 import re
 import tomllib
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -60,6 +60,10 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
         "C": _Rule(True, unit="N m s/rad", **_NONNEG),
         "H": _Rule(False, unit="N m s", **_POS),
         "lambda": _Rule(True, unit="N m/rad", **_NONNEG),
+        # Optional geometry (the seed gives none): with both, the largest tilt before
+        # the rim touches the electrodes is gap_m / radius_m.
+        "gap_m": _Rule(False, unit="m", **_POS),
+        "radius_m": _Rule(False, unit="m", **_POS),
     },
     "electronics": {
         "Kv": _Rule(True, unit="N m/V", **_POS),
@@ -79,9 +83,14 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
         "lag_zero_hz": _Rule(False, unit="Hz", **_POS),
         "lag_ratio": _Rule(False, minimum=1.0, strict=False, unit="DC boost"),
         "min_phase_margin_deg": _Rule(False, unit="deg", **_NONNEG),
+        "min_gain_margin_db": _Rule(False, unit="dB", **_NONNEG),
+        "inner_damping_ratio": _Rule(False, unit="c_d / H", maximum=10.0, **_POS),
+        "inner_damping_corner": _Rule(False, unit="w_h / nutation", maximum=100.0, **_POS),
     },
 }
 _POLY_KEYS = ("num", "den")
+# Keys that may be absent from the merged set: derived (H, lambda) or optional geometry.
+_OPTIONAL = {"rotor": ("H", "lambda", "gap_m", "radius_m"), "electronics": ()}
 
 
 def parameter_units() -> dict[str, dict[str, str]]:
@@ -270,7 +279,7 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
     rotor_in, elec_in = merged.get("rotor", {}), merged.get("electronics", {})
     for section, body in (("rotor", rotor_in), ("electronics", elec_in)):
         for key in _SCHEMA[section]:
-            if key not in body and key not in ("H", "lambda"):
+            if key not in body and key not in _OPTIONAL[section]:
                 raise ParameterError(f"{ctx.where(section, key)}: missing; expected "
                                      f"{_SCHEMA[section][key].describe()}")
 
@@ -280,8 +289,9 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
     # H and lambda follow the spin rate and C unless the merged mapping states them.
     H = get("rotor", "H") if "H" in rotor_in else get("rotor", "Jz") * omega
     lam = get("rotor", "lambda") if "lambda" in rotor_in else (C[0] * omega, C[1] * omega)
+    gap, radius = _geometry(rotor_in, get, ctx)
     rotor = Rotor(Jz=get("rotor", "Jz"), Je=get("rotor", "Je"), spin_rpm=spin_rpm, C=C,
-                  H=H, lam=lam)
+                  H=H, lam=lam, gap_m=gap, radius_m=radius)
     electronics = Electronics(
         Kv=get("electronics", "Kv"), Ka=get("electronics", "Ka"), Ks=get("electronics", "Ks"),
         Kn=get("electronics", "Kn"), dac_limit_v=get("electronics", "dac_limit_v"),
@@ -292,6 +302,20 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
                         source=source)
     _warn_if_odd(params, ctx)
     return params
+
+
+def _geometry(rotor_in: Mapping[str, Any], get: Callable[[str, str], Any], ctx: _Context
+              ) -> tuple[float | None, float | None]:
+    """``gap_m`` and ``radius_m``: both or neither (the contact check needs the ratio)."""
+    given = [key for key in ("gap_m", "radius_m") if key in rotor_in]
+    if not given:
+        return None, None
+    if len(given) == 1:
+        other = "radius_m" if given[0] == "gap_m" else "gap_m"
+        raise ParameterError(f"{ctx.where('rotor', given[0])}: given without {other}; the "
+                             "contact check needs both (largest tilt = gap_m / radius_m): "
+                             f"give {other} too, or neither")
+    return get("rotor", "gap_m"), get("rotor", "radius_m")
 
 
 def _controller(merged: Mapping[str, Any], given: Mapping[str, Any], ctx: _Context
@@ -327,6 +351,11 @@ def _warn_if_odd(params: GyroParams, ctx: _Context) -> None:
             warnings.warn(f"{ctx.name}: Jz/Je_{axis} = {ratio:.3g} < 1: a rotor longer than "
                           "it is wide; nutation falls below the spin rate", MesgWarning,
                           stacklevel=3)
+    if r.gap_m is not None and r.radius_m is not None and r.gap_m >= r.radius_m:
+        warnings.warn(f"{ctx.name}: gap_m = {r.gap_m:g} m >= radius_m = {r.radius_m:g} m: an "
+                      "electrode gap at the rim as large as the rotor's radius is not a "
+                      f"physical geometry (contact tilt {r.gap_m / r.radius_m:.3g} rad is "
+                      "beyond the small-angle model)", MesgWarning, stacklevel=3)
     e = params.electronics
     if e.compute_delay_samples > 1.0:
         warnings.warn(f"{ctx.name}: compute_delay_samples = {e.compute_delay_samples:g} "

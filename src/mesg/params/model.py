@@ -43,6 +43,10 @@ class Rotor:
         Orthogonal-damping elastic coefficient of the x and y equations, N m/rad
         (C * omega unless given). ``lam[0]`` multiplies theta_y in the x equation,
         ``lam[1]`` multiplies -theta_x in the y equation.
+    gap_m : float or None
+        Electrode gap at the rotor's rim, m (None: not given; no contact check).
+    radius_m : float or None
+        Rotor radius, m (None: not given). A file gives both or neither.
     """
 
     Jz: float
@@ -51,11 +55,21 @@ class Rotor:
     C: Pair
     H: float
     lam: Pair
+    gap_m: float | None = None
+    radius_m: float | None = None
 
     @property
     def spin_rad_s(self) -> float:
         """Spin rate in rad/s."""
         return self.spin_rpm * 2.0 * math.pi / 60.0
+
+    @property
+    def max_tilt_rad(self) -> float | None:
+        """Largest tilt before the rim touches the electrodes, gap_m / radius_m, rad
+        (the edge travels radius * tilt); None without the geometry."""
+        if self.gap_m is None or self.radius_m is None:
+            return None
+        return self.gap_m / self.radius_m
 
 
 @dataclass(frozen=True)
@@ -111,10 +125,13 @@ class ControllerSpec:
 
     stiffness_increase_pct: float = 30.3
     stiffness_ref_hz: float = math.sqrt(10.0 * 100.0)
-    lead_ratio: float = 10.0
+    lead_ratio: float = 15.0
     lag_zero_hz: float = 2.0
     lag_ratio: float = 10.0
     min_phase_margin_deg: float = 30.0
+    min_gain_margin_db: float = 6.0
+    inner_damping_ratio: float = 0.35
+    inner_damping_corner: float = 0.6
     num: tuple[float, ...] | None = None
     den: tuple[float, ...] | None = None
 
@@ -167,12 +184,22 @@ class GyroParams:
             "lag_zero_hz": c.lag_zero_hz,
             "lag_ratio": c.lag_ratio,
             "min_phase_margin_deg": c.min_phase_margin_deg,
+            "min_gain_margin_db": c.min_gain_margin_db,
+            "inner_damping_ratio": c.inner_damping_ratio,
+            "inner_damping_corner": c.inner_damping_corner,
         }
         if c.explicit:
-            controller = {"num": list(c.num), "den": list(c.den)}
+            controller = {"num": list(c.num), "den": list(c.den),
+                          "min_phase_margin_deg": c.min_phase_margin_deg,
+                          "min_gain_margin_db": c.min_gain_margin_db,
+                          "inner_damping_ratio": c.inner_damping_ratio,
+                          "inner_damping_corner": c.inner_damping_corner}
+        rotor: dict = {"Jz": r.Jz, "Je": v(r.Je), "spin_rpm": r.spin_rpm, "C": v(r.C),
+                       "H": r.H, "lambda": v(r.lam)}
+        if r.gap_m is not None and r.radius_m is not None:  # TOML has no null: omit
+            rotor.update(gap_m=r.gap_m, radius_m=r.radius_m)
         return {
-            "rotor": {"Jz": r.Jz, "Je": v(r.Je), "spin_rpm": r.spin_rpm, "C": v(r.C),
-                      "H": r.H, "lambda": v(r.lam)},
+            "rotor": rotor,
             "electronics": {"Kv": v(e.Kv), "Ka": v(e.Ka), "Ks": v(e.Ks), "Kn": v(e.Kn),
                             "dac_limit_v": e.dac_limit_v, "sample_rate_hz": e.sample_rate_hz,
                             "compute_delay_samples": e.compute_delay_samples},
