@@ -35,6 +35,7 @@ from mesg.params.model import GyroParams
 
 BOX_PARAMETERS = ("spin_rpm", "Kv", "Kn", "Je", "C", "Ks", "Ka")
 TARGETS = ("true", "estimate")
+MAX_DIMENSIONS = 14  # 16384 vertices
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,72 @@ class ParameterBox:
             else:
                 parts.append(f"{name} x{lo:.3g}..x{hi:.3g}")
         return ", ".join(parts)
+
+
+def parse_range(text: str) -> tuple[str, str, float, float]:
+    """``TARGET.PARAMETER=LOW:HIGH`` (or ``PARAMETER=...`` for the true value) as a
+    range of :class:`ParameterBox`; e.g. ``true.Kv=0.8:1.2``, ``estimate.Je=0.95:1.05``.
+
+    Raises
+    ------
+    ConfigurationError
+        Not of that form, or the factors are not numbers.
+    """
+    name, sep, values = text.partition("=")
+    low, sep2, high = values.partition(":")
+    target, dot, parameter = name.strip().rpartition(".")
+    if not sep or not sep2 or not parameter:
+        raise ConfigurationError(f"box range {text!r}: expected TARGET.PARAMETER=LOW:HIGH, "
+                                 "e.g. true.Kv=0.8:1.2")
+    try:
+        factors = float(low), float(high)
+    except ValueError:
+        raise ConfigurationError(f"box range {text!r}: LOW and HIGH must be numbers (factors "
+                                 "on the nominal value)") from None
+    return (target if dot else "true"), parameter, *factors
+
+
+def load_box(path: str) -> ParameterBox:
+    """A box from a TOML file: sections ``[true]`` and ``[estimate]``, each key a
+    parameter of :data:`BOX_PARAMETERS` with ``[low, high]`` factors, e.g.
+    ``[true]  Kv = [0.8, 1.2]``.
+
+    Raises
+    ------
+    ParameterFileError
+        Missing, unreadable or not TOML.
+    ConfigurationError
+        An unknown section or parameter, or a value that is not two factors.
+    """
+    import tomllib
+
+    from mesg.errors import ParameterFileError
+
+    try:
+        with open(path, "rb") as handle:
+            data = tomllib.load(handle)
+    except OSError as exc:
+        raise ParameterFileError(f"{path}: cannot read the box file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterFileError(f"{path}: not valid TOML ({exc})") from None
+    ranges = []
+    for target, body in data.items():
+        if target not in TARGETS or not isinstance(body, dict):
+            raise ConfigurationError(f"{path}: [{target}]: expected sections "
+                                     f"{', '.join('[' + t + ']' for t in TARGETS)}")
+        for parameter, value in body.items():
+            if not (isinstance(value, list) and len(value) == 2
+                    and all(isinstance(v, int | float) and not isinstance(v, bool)
+                            for v in value)):
+                raise ConfigurationError(f"{path}: [{target}] {parameter} = {value!r}: "
+                                         "expected [low, high] factors")
+            ranges.append((target, parameter, float(value[0]), float(value[1])))
+    if not ranges:
+        raise ConfigurationError(f"{path}: the box has no ranges")
+    try:
+        return ParameterBox(tuple(ranges))
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"{path}: {exc}") from None
 
 
 DEFAULT_BOX = ParameterBox.symmetric({"spin_rpm": (0.98, 1.02), "Kv": (0.8, 1.2),
@@ -229,6 +296,10 @@ def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptio
     """
     from scipy.optimize import minimize
 
+    if len(box.ranges) > MAX_DIMENSIONS:
+        raise ConfigurationError(f"box: {len(box.ranges)} dimensions give "
+                                 f"2^{len(box.ranges)} vertices; at most {MAX_DIMENSIONS}")
+
     def damping(log_factors: np.ndarray) -> float:
         return worst_damping(box_loop(box, log_factors, nominal, design, options), domain,
                              digital_options)
@@ -253,17 +324,25 @@ def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptio
                      damping(np.zeros(len(box.ranges))))
 
 
+def box_holds(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
+              box: ParameterBox = DEFAULT_BOX, domain: str = "digital", digital_options=None,
+              scale: float = 1.0) -> bool:
+    """True when every vertex of the box (log-ranges times ``scale``) is stable; stops at
+    the first unstable one."""
+    for vertex in _vertices(box, scale):
+        loop = box_loop(box, vertex, nominal, design, options)
+        if worst_damping(loop, domain, digital_options) <= 0:
+            return False
+    return True
+
+
 def largest_box(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                 box: ParameterBox = DEFAULT_BOX, domain: str = "digital",
                 digital_options=None, max_scale: float = 1.0, steps: int = 6) -> float:
     """The largest s in [0, max_scale] (to 1/2^steps) such that every vertex of the box
     whose log-ranges are multiplied by s is stable; 0 when the nominal loop is not."""
     def holds(scale: float) -> bool:
-        for vertex in _vertices(box, scale):
-            loop = box_loop(box, vertex, nominal, design, options)
-            if worst_damping(loop, domain, digital_options) <= 0:
-                return False
-        return True
+        return box_holds(nominal, design, options, box, domain, digital_options, scale)
 
     if holds(max_scale):
         return max_scale

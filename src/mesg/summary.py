@@ -72,6 +72,12 @@ def format_break_points(rows: list[dict], title: str) -> list[str]:
     return lines
 
 
+def with_break_points(summary: dict, margins: tuple[BreakPointMargins, ...]) -> dict:
+    """A stability summary with the margins at every break point (worst first) added;
+    an empty ``margins`` (an unstable loop has none) is kept as an empty list."""
+    return {**summary, "break_points": [break_point_summary(m) for m in margins]}
+
+
 def verification_summary(v: DesignVerification) -> dict:
     """What :func:`mesg.verification.verify_design` found, JSON-ready."""
     box = v.box
@@ -279,6 +285,8 @@ def _format_digital(summary: dict) -> str:
         f = "inf" if p["frequency_hz"] is None else f"{p['frequency_hz']:.5g}"
         lines.append(f"{abs(z):>10.6f} {math.degrees(math.atan2(z.imag, z.real)):>12.4f} "
                      f"{f:>11} {p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
+    if "break_points" in summary:
+        return "\n".join(lines + _break_point_lines(summary, "exact sampled-data")) + "\n"
     m = summary["margins"]
     lines.append(f"exact sampled-data margins, loop broken at the {m['break_point']}:")
     for a in m["axes"]:
@@ -290,6 +298,21 @@ def _format_digital(summary: dict) -> str:
                  f"gain {_num(dm['gain_margin_db'][0])}/+{_num(dm['gain_margin_db'][1])} dB, "
                  f"phase +-{dm['phase_margin_deg']:.2f} deg")
     return "\n".join(lines) + "\n"
+
+
+def _break_point_lines(summary: dict, kind: str) -> list[str]:
+    rows = summary["break_points"]
+    if not rows:
+        return [f"no margins: the loop is {summary['verdict']} (margins are defined about a "
+                "stable closed loop)"]
+    worst = rows[0]
+    lines = format_break_points(rows, f"{kind} margins at every break point, worst first "
+                                "(GM = the smallest gain decrease / increase that "
+                                "destabilises; per axis with the other closed, per whirl):")
+    w = worst["worst"]
+    lines.append(f"worst: {w['loop']} {w['quantity']} margin at the {worst['point']} "
+                 f"({worst['domain']})")
+    return lines
 
 
 def format_stability_text(summary: dict) -> str:
@@ -313,6 +336,8 @@ def format_stability_text(summary: dict) -> str:
             flags.append(p["note"])
         lines.append(f"{p['re']:>14.6g} {p['im']:>14.6g} {p['frequency_hz']:>11.5g} "
                      f"{p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
+    if "break_points" in summary:
+        return "\n".join(lines + _break_point_lines(summary, "continuous")) + "\n"
     m = summary["margins"]
     lines.append(f"margins, loop broken at the {m['break_point']}"
                  f"{' (axes decoupled)' if m['decoupled'] else ''}:")

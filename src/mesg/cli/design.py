@@ -1,0 +1,169 @@
+"""Design commands: ``robustness`` (worst case over a parameter box, and 2-D maps)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mesg.cli.common import (
+    UsageError,
+    add_inner,
+    add_params,
+    digital_method,
+    load_sets,
+    points_arg,
+)
+from mesg.errors import ConfigurationError
+from mesg.guard import EXIT_UNSTABLE
+from mesg.io import strict_json
+from mesg.loop import Loop, LoopOptions
+
+ROBUSTNESS_EPILOG = """\
+The box gives each parameter a range of factors on the nominal value, for the true plant
+(true.NAME) and, independently, for the estimates that build Kc, D and O (estimate.NAME);
+NAME is one of spin_rpm, Kv, Kn, Je, C, Ks, Ka. Default box: spin +-2 %, Kv +-20 %,
+Kn +-20 %, Je +-5 %, C x0.5..x2, on both. A box file is TOML:
+
+  [true]
+  Kv = [0.8, 1.2]
+  [estimate]
+  Je = [0.95, 1.05]
+
+exit status: 0 every vertex and the worst point found are stable, 3 some are not.
+"""
+
+
+def add_design_parsers(sub) -> None:
+    """Register the design subcommands on ``sub``."""
+    p = sub.add_parser(
+        "robustness", help="worst-case stability and margins of the design over a parameter "
+        "box (vertices, then a local search), and 2-D stability maps",
+        epilog=ROBUSTNESS_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_params(p)
+    add_inner(p)
+    p.add_argument("--domain", choices=["digital", "continuous"], default="digital",
+                   help="the DSP loop that runs (default) or its continuous model")
+    p.add_argument("--method", choices=["tustin", "zoh", "matched"], default=None,
+                   help="discretisation of the DSP (digital only; default tustin)")
+    box = p.add_mutually_exclusive_group()
+    box.add_argument("--box", metavar="FILE", help="TOML box file (see below)")
+    box.add_argument("--range", action="append", metavar="TARGET.NAME=LOW:HIGH",
+                     help="a box range, e.g. true.Kv=0.8:1.2 (repeat; replaces the default "
+                          "box)")
+    p.add_argument("--local-evaluations", type=int, default=300, metavar="N",
+                   help="budget of the local search from the worst vertex (default 300; "
+                        "0 for vertices only)")
+    p.add_argument("--map", metavar="A,B", help="also map the smallest pole damping over two "
+                   "box dimensions (e.g. true.spin_rpm,true.Kv; a bare NAME means true.NAME), "
+                   "the others nominal; needs --out")
+    p.add_argument("--map-points", type=points_arg, default=21, metavar="N",
+                   help="grid points per map axis (default 21)")
+    p.add_argument("--out", metavar="PNG", help="where the map figure goes (with --map)")
+    p.add_argument("--format", choices=["text", "json"], default="text")
+
+
+def _box(args):
+    from mesg.robustness import DEFAULT_BOX, ParameterBox, load_box, parse_range
+
+    try:
+        if args.box:
+            return load_box(args.box)
+        if args.range:
+            return ParameterBox(tuple(parse_range(text) for text in args.range))
+    except ConfigurationError as exc:
+        raise UsageError(f"mesg robustness: {exc}") from None
+    return DEFAULT_BOX
+
+
+def _robustness(args) -> int:
+    from mesg.digital import DigitalOptions
+    from mesg.margins import break_point_margins
+    from mesg.robustness import box_loop, box_search, stability_map
+    from mesg.summary import break_point_summary, format_break_points
+
+    if args.domain == "continuous" and args.method is not None:
+        raise UsageError(f"mesg robustness: --method {args.method} applies to the digital "
+                         "loop; drop --domain continuous")
+    if args.map and not args.out:
+        raise UsageError("mesg robustness: --map needs --out FILE.png")
+    if args.out and not args.map:
+        raise UsageError("mesg robustness: --out is the map figure; give --map A,B")
+    if args.out and not args.out.lower().endswith(".png"):
+        raise UsageError(f"mesg robustness: --out {args.out!r}: expected a .png file")
+    if args.local_evaluations < 0:
+        raise UsageError(f"mesg robustness: --local-evaluations {args.local_evaluations}: "
+                         "expected >= 0")
+    box = _box(args)
+    names = None
+    if args.map:
+        names = tuple(n if "." in n else f"true.{n}" for n in args.map.split(","))
+        if len(names) != 2:
+            raise UsageError(f"mesg robustness: --map {args.map!r}: expected two dimensions "
+                             "A,B")
+        unknown = [n for n in names if n not in box.names]
+        if unknown:
+            raise UsageError(f"mesg robustness: --map {unknown[0]!r}: not a dimension of the "
+                             f"box; expected two of {', '.join(box.names)}")
+    digital_options = DigitalOptions(method=digital_method(args)) \
+        if args.domain == "digital" else None
+    plant, nominal = load_sets(args)
+    options = LoopOptions("inner", "rigid-body", inner=args.inner)
+    design = Loop.build(nominal, options).design
+    result = box_search(nominal, design, options, box, args.domain, digital_options,
+                        args.local_evaluations)
+    import numpy as np
+
+    worst_log = np.log([result.worst_point[n] for n in box.names])
+    worst_loop = box_loop(box, worst_log, nominal, design, options)
+    margins = None
+    if result.worst_damping > 0:
+        margins = break_point_margins(worst_loop, "dac", args.domain, digital_options)
+    summary = {
+        "box": box.describe(), "domain": args.domain, "inner_decoupler": args.inner,
+        "vertices": result.vertices, "unstable_vertices": result.unstable_vertices,
+        "stable": result.stable, "nominal_damping": result.nominal_damping,
+        "worst_vertex": result.worst_vertex, "worst_vertex_damping": result.worst_vertex_damping,
+        "worst_point": result.worst_point, "worst_damping": result.worst_damping,
+        "dac_margins_at_worst_point": None if margins is None else break_point_summary(margins),
+    }
+    if names is not None:
+        from mesg.robustness_figure import write_map_png
+
+        grid = stability_map(nominal, design, options, box, names, args.map_points,
+                             args.domain, digital_options)
+        write_map_png(grid, args.out, f"{nominal.source}, inner decoupler {args.inner}")
+        summary["map"] = {"dimensions": list(names), "file": args.out,
+                          "unstable_fraction": float(np.mean(grid.damping <= 0))}
+    if args.format == "json":
+        sys.stdout.write(strict_json.dumps(summary))
+    else:
+        sys.stdout.write(_format(summary, format_break_points))
+    return 0 if result.stable else EXIT_UNSTABLE
+
+
+def _format(summary: dict, format_break_points) -> str:
+    def point(values: dict) -> str:
+        moved = [f"{k} x{v:.4g}" for k, v in values.items() if abs(v - 1) > 1e-12]
+        return ", ".join(moved) or "nominal"
+
+    lines = [f"box ({summary['domain']}, inner decoupler {summary['inner_decoupler']}): "
+             f"{summary['box']}",
+             f"vertices: {summary['vertices']}, unstable: {summary['unstable_vertices']}",
+             f"smallest pole damping ratio: nominal {summary['nominal_damping']:.4g}, worst "
+             f"vertex {summary['worst_vertex_damping']:.4g}, worst point "
+             f"{summary['worst_damping']:.4g}",
+             f"worst point: {point(summary['worst_point'])}"]
+    margins = summary["dac_margins_at_worst_point"]
+    if margins is None:
+        lines.append("no margins at the worst point: it is unstable")
+    else:
+        lines += format_break_points([margins], "margins at the worst point:")
+    if "map" in summary:
+        m = summary["map"]
+        lines.append(f"map {','.join(m['dimensions'])}: {100 * m['unstable_fraction']:.0f} % "
+                     f"unstable; figure {m['file']}")
+    lines.append(f"robust over the box: {'yes' if summary['stable'] else 'no'}")
+    return "\n".join(lines) + "\n"
+
+
+DESIGN_COMMANDS = {"robustness": _robustness}
