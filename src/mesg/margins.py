@@ -117,9 +117,7 @@ class BreakPointMargins:
 def gain_margins(margins: SisoMargins) -> tuple[float, float]:
     """(decrease, increase) in dB, each >= 0: the nearest critical gains below and above
     1 from the phase crossings (inf when there is none on that side)."""
-    down = [-c.margin for c in margins.phase_crossings if c.margin <= 0]
-    up = [c.margin for c in margins.phase_crossings if c.margin > 0]
-    return min(down, default=math.inf), min(up, default=math.inf)
+    return -margins.downward_gain_margin_db, margins.upward_gain_margin_db
 
 
 def continuous_return_ratio(loop: Loop, point: str) -> Callable[[np.ndarray], np.ndarray]:
@@ -210,9 +208,7 @@ def _margins(ratio_of_s: Callable[[np.ndarray], np.ndarray], band: tuple[float, 
     finite = np.all(np.isfinite(L), axis=(1, 2))
 
     def siso(pick: Callable[[np.ndarray], np.ndarray]) -> SisoMargins:
-        return siso_margins(lambda s: pick(ratio_of_s(s)), *band, points,
-                            **({"period_s": period_s} if period_s is not None
-                               and _accepts_period() else {}))
+        return siso_margins(lambda s: pick(ratio_of_s(s)), *band, points, period_s=period_s)
 
     axes = tuple(siso(lambda L, i=i: loop_at_a_time(L, i)) for i in (0, 1))
     whirl = None
@@ -220,12 +216,6 @@ def _margins(ratio_of_s: Callable[[np.ndarray], np.ndarray], band: tuple[float, 
         whirl = (siso(lambda L: L[:, 0, 0] + 1j * L[:, 1, 0]),
                  siso(lambda L: L[:, 0, 0] - 1j * L[:, 1, 0]))
     return BreakPointMargins(point, domain, axes, whirl, disk_margin(f[finite], L[finite]))
-
-
-def _accepts_period() -> bool:
-    import inspect
-
-    return "period_s" in inspect.signature(siso_margins).parameters
 
 
 def break_point_margins(loop: Loop, point: str, domain: str = DIGITAL, options=None,

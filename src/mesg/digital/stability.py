@@ -86,8 +86,8 @@ def digital_stability(loop: Loop, options: DigitalOptions | None = None,
     def axis_loop(index: int):
         return lambda s: loop_at_a_time(ratio(np.abs(s) / (2 * np.pi)), index)
 
-    band = (1e-2, fs / 2 * (1 - 1e-9))
-    axes = tuple((axis, siso_margins(axis_loop(i), *band, points))
+    band = (1e-2, fs / 2)
+    axes = tuple((axis, siso_margins(axis_loop(i), *band, points, period_s=1.0 / fs))
                  for i, axis in enumerate("xy"))
     f = np.geomspace(*band, points)
     return DigitalStabilityReport(poles, state, float(max_abs_z), axes,

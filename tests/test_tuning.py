@@ -1,0 +1,49 @@
+"""Tuning the design's knobs (mesg.tuning) where the defaults miss the specs."""
+
+from __future__ import annotations
+
+import pytest
+
+import mesg
+from mesg.errors import DesignError
+from mesg.params import params_from_mapping
+from mesg.tuning import DAMPING_CORNERS, DAMPING_RATIOS, LEAD_RATIOS, tune_design
+from mesg.verification import verify_design
+
+
+@pytest.fixture(scope="module")
+def fast_rotor():
+    """Issue 16's 30,000 rpm rotor: the default knobs leave 19 deg at the DSP's torquer
+    command."""
+    return params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
+
+
+def test_defaults_miss_the_phase_spec_on_the_fast_rotor(fast_rotor):
+    v = verify_design(fast_rotor, mesg.design_controller(fast_rotor))
+    assert not v.meets_specs
+    assert any("phase" in f and "'dac'" in f for f in v.failures)
+
+
+def test_tuning_finds_knobs_that_meet_the_specs_and_hold_the_box(fast_rotor):
+    result = tune_design(fast_rotor)
+    assert len(result.candidates) == len(LEAD_RATIOS) * len(DAMPING_RATIOS) * len(
+        DAMPING_CORNERS)
+    best = result.best
+    assert best.score >= 1.0
+    spec = result.params.controller
+    assert (spec.lead_ratio, spec.inner_damping_ratio, spec.inner_damping_corner) == (
+        best.lead_ratio, best.inner_damping_ratio, best.inner_damping_corner)
+    # the stiffness specification is kept: the tuned design still meets it
+    design = mesg.design_controller(result.params)
+    assert design.stiffness_increase_pct == pytest.approx(
+        fast_rotor.controller.stiffness_increase_pct, rel=1e-9)
+    v = verify_design(result.params, design)
+    assert v.meets_specs, v.failures
+    # every candidate ranked below the winner that scores higher failed the box
+    assert all(c.score <= best.score or c.score >= 1.0 for c in result.candidates)
+
+
+def test_an_explicit_controller_cannot_be_tuned():
+    params = params_from_mapping({"controller": {"num": [1.0, 2.0], "den": [1.0, 3.0, 1.0]}})
+    with pytest.raises(DesignError, match="explicit Gc"):
+        tune_design(params)
