@@ -200,12 +200,23 @@ def test_zero_negative_stiffness_with_explicit_controller(capsys, tmp_path):
     assert summary["controller"]["designed"] is False
 
 
-@pytest.mark.parametrize("text", ["[rotor]\nC = 0\n", "[electronics]\ncompute_delay_samples = 0\n"])
-def test_zero_values_accepted(capsys, tmp_path, text):
+@pytest.mark.parametrize(("text", "verdict"), [
+    # C = 0: D's b/a is an integrator and the hidden nutation modes are undamped, so the
+    # loop is marginal: accepted, its FRF flagged (one warning line, a "#" comment line).
+    ("[rotor]\nC = 0\n", "marginal"),
+    ("[electronics]\ncompute_delay_samples = 0\n", "stable"),
+])
+def test_zero_values_accepted(capsys, tmp_path, text, verdict):
     code, out, err = run(capsys, "frf", "--freq-hz", "1", "--params", write(tmp_path, text))
     assert code == 0, err
-    assert err == ""
-    assert out.startswith("frequency_hz,")
+    if verdict == "stable":
+        assert err == ""
+        assert out.startswith("frequency_hz,")
+    else:
+        assert_one_line(err, "mesg: warning:", "continuous loop marginal", "(MARGINAL LOOP)")
+        comment, header = out.splitlines()[:2]
+        assert comment.startswith("# stability: continuous loop marginal")
+        assert header.startswith("frequency_hz,")
 
 
 # --------------------------------------------------------------------------------------
@@ -424,16 +435,17 @@ def test_nominal_file_changes_the_frf(capsys, tmp_path):
     _assert_same(b, mesg.closed_loop_frf(loop, np.array([1.0, 10.0, 100.0])))
 
 
-@pytest.mark.parametrize(("args", "verdict"), [
-    pytest.param([], "stable", id="defaults"),
-    pytest.param(["--loop", "inner", "--stiffness-comp", "0"], "unstable",
+@pytest.mark.parametrize(("args", "verdict", "status"), [
+    pytest.param([], "stable", 0, id="defaults"),
+    pytest.param(["--loop", "inner", "--stiffness-comp", "0"], "unstable", 3,
                  id="inner-without-compensation"),
     pytest.param(["--loop", "full", "--model", "rigid-body", "--outer", "rigid-body"],
-                 "marginal", id="exact-rigid-body-outer"),
+                 "marginal", 4, id="exact-rigid-body-outer"),
 ])
-def test_stability_verdict(capsys, args, verdict):
+def test_stability_verdict(capsys, args, verdict, status):
+    # the exit status follows the verdict (0 stable, 3 unstable, 4 marginal)
     code, out, err = run(capsys, "stability", *args, "--format", "json")
-    assert code == 0 and err == ""
+    assert code == status and err == ""
     summary = json.loads(out)
     assert summary["verdict"] == verdict
     assert summary["poles"]

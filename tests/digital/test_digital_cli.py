@@ -185,7 +185,7 @@ def test_digital_stability_json(capsys):
 def test_digital_stability_json_reports_the_zoh_instability(capsys):
     code, out, err = run(capsys, "stability", "--domain", "digital", "--method", "zoh",
                          "--loop", "inner", "--format", "json")
-    assert code == 0, err
+    assert code == 3, err                # unstable: exit status 3, report printed in full
     summary = json.loads(out)
     assert summary["verdict"] == "unstable"
     assert 1.004 < summary["max_abs_z"] < 1.008

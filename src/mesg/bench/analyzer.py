@@ -29,6 +29,7 @@ from mesg.digital.inputs import fit_sine
 from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import initial_state, input_array
 from mesg.errors import ConfigurationError
+from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import INPUTS, Loop
 from mesg.response import FrequencyResponse
 
@@ -144,6 +145,9 @@ class SweepResult:
         The source level used at each point (auto-level may change it).
     simulated_s : float
         Total simulated time of the sweep.
+    stability : LoopStability or None
+        The stability of the DSP loop swept (:func:`mesg.guard.loop_stability`); an
+        unstable or marginal loop's sweep is returned all the same, flagged by this.
     """
 
     frf: FrequencyResponse
@@ -152,6 +156,7 @@ class SweepResult:
     lost: bool
     level_v: np.ndarray
     simulated_s: float
+    stability: LoopStability | None = None
 
 
 def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
@@ -207,6 +212,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
     if settings.auto_level and reference not in Y_NAMES:
         raise ConfigurationError(f"auto-level needs a reference channel among "
                                  f"{', '.join(Y_NAMES)}, got {reference!r}")
+    status = loop_stability(loop, options)
     system = digital_loop(loop, options)
     packed = pack([system])
     fs = loop.plant.electronics.sample_rate_hz
@@ -271,9 +277,9 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                 "model": opts.formulation.value, "stiffness_comp": opts.k,
                 "method": options.method.value, "settle_cycles": settings.settle_cycles,
                 "integrate_cycles": settings.integrate_cycles,
-                "confidence": settings.confidence}
+                "confidence": settings.confidence, "stability": status.to_dict()}
     frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)
-    return SweepResult(frf, uncertainty, saturated, lost, levels, clock)
+    return SweepResult(frf, uncertainty, saturated, lost, levels, clock, stability=status)
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from mesg.digital.inputs import Sine, SmoothStep, tone
 from mesg.digital.model import DigitalOptions
 from mesg.digital.simulate import simulate
 from mesg.errors import ConfigurationError
+from mesg.guard import LoopStability, loop_stability
 from mesg.loop import Loop, LoopOptions
 
 PRESET_SETTLE_MIN_S = 0.2
@@ -80,7 +81,8 @@ def run_preset(loop: Loop, name: str, settings: SweepSettings | None = None, *,
                rng: np.random.Generator | None = None,
                progress: Callable[[int, int], None] | None = None
                ) -> tuple[Loop, SweepResult]:
-    """Run a preset; returns the loop it measured and the sweep."""
+    """Run a preset; returns the loop it measured and the sweep (whose ``stability`` is
+    that of the measured loop's DSP, unstable or not: the caller decides what to refuse)."""
     try:
         preset = PRESETS[name]
     except KeyError:
@@ -124,6 +126,8 @@ class TurntableResult:
         (:func:`mesg.digital.analyses.measuring_range_dps`).
     saturated : ndarray of bool
         Whether the DAC saturated at each rate.
+    stability : LoopStability or None
+        The stability of the DSP loop run (:func:`mesg.guard.loop_stability`).
     """
 
     rates_dps: np.ndarray
@@ -133,6 +137,7 @@ class TurntableResult:
     asymmetry_pct: float
     range_dps: float
     saturated: np.ndarray
+    stability: LoopStability | None = None
 
 
 def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | None = None,
@@ -142,6 +147,7 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     mean over the last half of the hold."""
     from mesg.digital.analyses import measuring_range_dps
 
+    status = loop_stability(loop, options or DigitalOptions())
     rates = np.asarray(rates_dps, dtype=float)
     if rates.size < 3 or not np.all(np.isfinite(rates)):
         raise ConfigurationError("turntable: give at least 3 finite rates")
@@ -168,7 +174,7 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     return TurntableResult(rates, outputs, 1e3 * slope,
                            100.0 * float(np.max(np.abs(residual))) / full_scale,
                            float(asymmetry), measuring_range_dps(loop, options, rng=rng),
-                           np.array(saturated))
+                           np.array(saturated), stability=status)
 
 
 @dataclass(frozen=True)
@@ -195,6 +201,8 @@ class VibrationTableResult:
         floors, and the DAC did not saturate: a change of the decoupling can be seen on
         this table at this amplitude.
     saturated : ndarray of bool
+    stability : LoopStability or None
+        The stability of the DSP loop run (:func:`mesg.guard.loop_stability`).
     """
 
     frequency_hz: np.ndarray
@@ -205,6 +213,7 @@ class VibrationTableResult:
     noise_db: np.ndarray
     visible: np.ndarray
     saturated: np.ndarray
+    stability: LoopStability | None = None
 
 
 def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, *,
@@ -224,6 +233,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     if not math.isfinite(misalignment_db):
         raise ConfigurationError(f"misalignment {misalignment_db!r} dB: expected a finite "
                                  "value (e.g. -80; -300 for practically none)")
+    status = loop_stability(loop, options or DigitalOptions())
     epsilon = 10 ** (misalignment_db / 20)
     amplitude = math.radians(amplitude_dps)
     f = np.asarray(frequency_hz, dtype=float)
@@ -262,4 +272,4 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     own, noise, saturated = np.array(own), np.array(noise), np.array(saturated)
     visible = (own >= np.maximum(misalignment_db, noise) + 6.0) & ~saturated
     return VibrationTableResult(f, amplitude_dps, np.array(measured), own, misalignment_db,
-                                noise, visible, saturated)
+                                noise, visible, saturated, stability=status)

@@ -2,44 +2,56 @@
 
 Every error the library raises on purpose (:class:`~mesg.errors.MesgError`) and every
 argument error becomes one line on stderr and a non-zero exit status (2 for bad
-arguments, 1 for bad input files or values); warnings print as one line each. No
-traceback is ever shown: an unexpected failure prints one line too and exits 70.
+arguments, 1 for bad input files or values, 3 for a result refused because its loop is
+unstable — :mod:`mesg.guard`); warnings print as one line each. No traceback is shown:
+an unexpected failure prints one line too and exits 70 (``MESG_DEBUG=1`` re-raises it).
+
+Each subcommand is a handler in :data:`COMMANDS` (name -> function of the parsed
+arguments returning the exit status, ``None`` for 0).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 import warnings
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from mesg import __version__
-from mesg.cli.bench import add_bench_parsers, run_bench
+from mesg.cli.bench import BENCH_COMMANDS, add_bench_parsers
 from mesg.cli.common import (
+    GUARD_EPILOG,
     Parser,
     UsageError,
+    add_allow_unstable,
     add_digital,
     add_loop,
     add_params,
     build_loop,
+    check_stability,
     digital_method,
+    flag_csv,
     freq_list_arg,
     load_sets,
     parse_frequencies,
     points_arg,
     positive_float_arg,
     signed_list_arg,
-    warn_if_unstable,
+    stability_flag,
+    warn_stability,
 )
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.inputs import WAVEFORMS, make_waveform, read_profile_csv
 from mesg.digital.simulate import simulate
 from mesg.digital.stability import digital_stability
 from mesg.errors import ConfigurationError, MesgError
+from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError, loop_stability
 from mesg.io import frf_to_csv, frf_to_json, strict_json, write_atomic
 from mesg.io.run import format_run_summary, write_run, write_run_plot
 from mesg.loop import INPUTS, Loop, closed_loop_frf
@@ -55,11 +67,44 @@ from mesg.summary import (
     stability_summary,
 )
 
+EPILOG = f"""\
+exit status:
+  0    done (results of a marginal loop are printed and written, flagged)
+  1    bad input file or value (one line on stderr)
+  2    bad arguments
+  {EXIT_UNSTABLE}    unstable loop: frf, sweep, turntable, vibration-table and compare refuse
+       results of a loop that is unstable in the domain they evaluate (continuous, or
+       the DSP with its --method) unless --allow-unstable (then flagged "(UNSTABLE
+       LOOP)"); stability exits {EXIT_UNSTABLE} on an unstable verdict
+  {EXIT_MARGINAL}    stability: marginal verdict
+  70   internal error (one line on stderr)
+  130  interrupted
+simulate runs an unstable loop (to watch the rotor get lost), with a warning first.
+
+environment:
+  MESG_DEBUG=1  an internal error re-raises and shows its traceback instead of one line
+"""
+
+STABILITY_EPILOG = f"""\
+exit status: 0 stable, {EXIT_UNSTABLE} unstable, {EXIT_MARGINAL} marginal (the text or JSON
+report is printed in full in every case), 1 bad input file or value, 2 bad arguments
+"""
+
+SIMULATE_EPILOG = """\
+An unstable loop (in the DSP, with its --method) is run all the same — a time run of an
+unstable loop shows how the rotor is lost — after one warning line on stderr, and the
+summary printed says "(UNSTABLE LOOP)" on each line (a marginal one "(MARGINAL LOOP)").
+exit status: 0 done, 1 bad input file or value, 2 bad arguments
+"""
+
+_RAW = argparse.RawDescriptionHelpFormatter
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mesg``."""
     parser = Parser(prog="mesg", description="Torque-rebalance loops of dual-axis "
-                     "spinning-rotor gyroscopes (default: the MESG of Sun et al. 2016).")
+                     "spinning-rotor gyroscopes (default: the MESG of Sun et al. 2016).",
+                    epilog=EPILOG, formatter_class=_RAW)
     parser.add_argument("--version", action="version", version=f"mesg {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
@@ -75,7 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_params(p)
     p.add_argument("--format", choices=["text", "json"], default="text")
 
-    p = sub.add_parser("frf", help="exact frequency responses of a loop")
+    p = sub.add_parser("frf", help="exact frequency responses of a loop",
+                       epilog=GUARD_EPILOG, formatter_class=_RAW)
     add_loop(p)
     grid = p.add_mutually_exclusive_group(required=True)
     grid.add_argument("--freq-hz", type=freq_list_arg, metavar="F1,F2,...")
@@ -87,13 +133,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=["csv", "json"],
                    help="output format (default: from --out's suffix, else csv)")
     p.add_argument("--out", metavar="FILE", help="write here (atomically) instead of stdout")
+    add_allow_unstable(p)
 
-    p = sub.add_parser("stability", help="every pole of the interconnection, verdict, margins")
+    p = sub.add_parser("stability", help="every pole of the interconnection, verdict, margins",
+                       epilog=STABILITY_EPILOG, formatter_class=_RAW)
     add_loop(p)
     add_digital(p)
     p.add_argument("--format", choices=["text", "json"], default="text")
 
-    p = sub.add_parser("simulate", help="time-domain run of the 20 kHz digital loop")
+    p = sub.add_parser("simulate", help="time-domain run of the 20 kHz digital loop",
+                       epilog=SIMULATE_EPILOG, formatter_class=_RAW)
     add_loop(p)
     add_digital(p, with_domain=False)
     p.add_argument("--input", choices=list(INPUTS), required=True)
@@ -185,51 +234,74 @@ def _simulate(args) -> None:
             raise UsageError(f"mesg simulate: --initial-tilt-urad needs X,Y; got "
                              f"{len(args.initial_tilt_urad)} values")
         tilt = tuple(1e-6 * float(v) for v in args.initial_tilt_urad)
+    # A time run of an unstable loop is legitimate (to watch the rotor get lost): warn
+    # before it, and flag its summary, but run it.
+    status = loop_stability(loop, options)
+    warn_stability(args.command, loop, status, "running it anyway (no steady state; the rotor "
+                   f"may be lost); its summary is flagged{stability_flag(status)}")
     result = simulate(loop, args.duration_s, {args.input: waveform}, options=options,
                       initial_tilt_rad=tilt, rng=np.random.default_rng(args.seed))
     write_run(result, args.out)
     if args.plot:
         write_run_plot(result, args.plot, f"{args.input} {args.waveform}, {args.loop} loop, "
                        f"{args.model}")
-    sys.stdout.write(format_run_summary(result, args.input, waveform, amplitude))
+    summary = format_run_summary(result, args.input, waveform, amplitude)
+    if not status.stable:
+        flag = stability_flag(status)
+        summary = "".join(f"{line}{flag}\n" for line in
+                          [f"loop: the {status.describe()}", *summary.splitlines()])
+    sys.stdout.write(summary)
 
 
-def _run(args) -> None:
-    if args.command == "reproduce":
-        _reproduce(args)
-    elif args.command == "params":
-        plant, nominal = load_sets(args)
-        loop = Loop.build(plant, nominal=nominal)
-        summary = params_summary(plant, nominal, loop.design)
-        _emit(strict_json.dumps(summary) if args.format == "json"
-              else format_params_text(summary), None)
-    elif args.command == "frf":
-        frequencies = parse_frequencies(args)
-        method = digital_method(args)
-        loop = build_loop(args)
-        if args.domain == "continuous":
-            frf = closed_loop_frf(loop, frequencies)
-        else:
-            options = DigitalOptions(method=method)
-            warn_if_unstable(loop, options)
-            frf = digital_frf(loop, frequencies, options)
-        fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
-                              else "csv")
-        _emit(frf_to_json(frf) if fmt == "json" else frf_to_csv(frf), args.out)
-    elif args.command == "stability":
-        method = digital_method(args)
-        loop = build_loop(args)
-        if args.domain == "continuous":
-            summary = stability_summary(stability(loop))
-        else:
-            summary = digital_stability_summary(
-                digital_stability(loop, DigitalOptions(method=method)))
-        _emit(strict_json.dumps(summary) if args.format == "json"
-              else format_stability_text(summary), None)
-    elif args.command == "simulate":
-        _simulate(args)
+def _params(args) -> None:
+    plant, nominal = load_sets(args)
+    loop = Loop.build(plant, nominal=nominal)
+    summary = params_summary(plant, nominal, loop.design)
+    _emit(strict_json.dumps(summary) if args.format == "json"
+          else format_params_text(summary), None)
+
+
+def _frf(args) -> None:
+    frequencies = parse_frequencies(args)
+    method = digital_method(args)
+    loop = build_loop(args)
+    if args.domain == "continuous":
+        status = check_stability(args, loop)
+        frf = closed_loop_frf(loop, frequencies)
     else:
-        run_bench(args)
+        options = DigitalOptions(method=method)
+        status = check_stability(args, loop, options)
+        frf = digital_frf(loop, frequencies, options)
+    frf = replace(frf, metadata={**frf.metadata, "stability": status.to_dict()})
+    fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
+                          else "csv")
+    _emit(frf_to_json(frf) if fmt == "json" else flag_csv(frf_to_csv(frf), status), args.out)
+
+
+STABILITY_EXIT = {"stable": 0, "unstable": EXIT_UNSTABLE, "marginal": EXIT_MARGINAL}
+
+
+def _stability(args) -> int:
+    method = digital_method(args)
+    loop = build_loop(args)
+    if args.domain == "continuous":
+        report = stability(loop)
+        summary = stability_summary(report)
+    else:
+        report = digital_stability(loop, DigitalOptions(method=method))
+        summary = digital_stability_summary(report)
+    _emit(strict_json.dumps(summary) if args.format == "json"
+          else format_stability_text(summary), None)
+    return STABILITY_EXIT[report.verdict]
+
+
+#: Subcommand name -> handler (parsed arguments -> exit status, None for 0).
+COMMANDS = {"reproduce": _reproduce, "params": _params, "frf": _frf, "stability": _stability,
+            "simulate": _simulate, **BENCH_COMMANDS}
+
+
+def _run(args) -> int:
+    return COMMANDS[args.command](args) or 0
 
 
 def _one_line(message: str) -> str:
@@ -246,10 +318,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = show_warning
         try:
             args = parser.parse_args(argv)
-            _run(args)
+            return _run(args)
         except UsageError as exc:
             sys.stderr.write(f"{exc}\n")
             return 2
+        except UnstableLoopError as exc:
+            sys.stderr.write(f"mesg: error: {_one_line(str(exc))}\n")
+            return EXIT_UNSTABLE
         except MesgError as exc:
             sys.stderr.write(f"mesg: error: {_one_line(str(exc))}\n")
             return 1
@@ -258,9 +333,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 130
         except BrokenPipeError:
             return 0
-        except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback
+        except Exception as exc:  # noqa: BLE001 - the CLI shows no traceback...
+            if os.environ.get("MESG_DEBUG", "") not in ("", "0"):
+                raise  # ... unless asked to (MESG_DEBUG=1)
             sys.stderr.write(f"mesg: internal error: {type(exc).__name__}: {exc}\n")
             return 70
-    return 0
 
 

@@ -1,4 +1,9 @@
-"""Bench commands: ``sweep``, ``turntable``, ``vibration-table``, ``import``, ``compare``."""
+"""Bench commands: ``sweep``, ``turntable``, ``vibration-table``, ``import``, ``compare``.
+
+Every one that reports numbers from a steady state checks the stability of the loop it
+evaluates first (:func:`mesg.cli.common.check_stability`): the DSP with its ``--method``
+on the virtual bench, the model's domain in ``compare``.
+"""
 
 from __future__ import annotations
 
@@ -12,21 +17,27 @@ import numpy as np
 from mesg.bench.analyzer import SweepSettings
 from mesg.bench.procedures import (
     PRESETS,
+    preset_loop,
     run_preset,
     suspension_stiffness_from_sweep,
     turntable,
     vibration_table,
 )
 from mesg.cli.common import (
+    GUARD_EPILOG,
     UsageError,
+    add_allow_unstable,
     add_digital,
     add_loop,
     build_loop,
+    check_stability,
     digital_method,
+    flag_csv,
     freq_list_arg,
     points_arg,
     positive_float_arg,
     signed_list_arg,
+    stability_flag,
 )
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.errors import ConfigurationError
@@ -46,7 +57,9 @@ def _noise_options(p: argparse.ArgumentParser) -> None:
 
 def add_bench_parsers(sub) -> None:
     """Register the bench subcommands on ``sub``."""
-    p = sub.add_parser("sweep", help="virtual swept-sine analyzer running a seed procedure")
+    raw = argparse.RawDescriptionHelpFormatter
+    p = sub.add_parser("sweep", help="virtual swept-sine analyzer running a seed procedure",
+                       epilog=GUARD_EPILOG, formatter_class=raw)
     add_loop(p)
     add_digital(p, with_domain=False)
     p.add_argument("--test", choices=list(PRESETS), required=True)
@@ -61,16 +74,20 @@ def add_bench_parsers(sub) -> None:
     _noise_options(p)
     p.add_argument("--out", metavar="DIR", required=True)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_allow_unstable(p)
 
-    p = sub.add_parser("turntable", help="constant-rate tests: scale factor, linearity, range")
+    p = sub.add_parser("turntable", help="constant-rate tests: scale factor, linearity, range",
+                       epilog=GUARD_EPILOG, formatter_class=raw)
     add_loop(p)
     add_digital(p, with_domain=False)
     p.add_argument("--rates-dps", type=signed_list_arg, default=np.array(
         [-180.0, -120.0, -60.0, -20.0, 20.0, 60.0, 120.0, 180.0]), metavar="R1,R2,...")
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
+    add_allow_unstable(p)
 
     p = sub.add_parser("vibration-table", help="sinusoidal rate with installation "
-                       "misalignment: where is the decoupling visible?")
+                       "misalignment: where is the decoupling visible?",
+                       epilog=GUARD_EPILOG, formatter_class=raw)
     add_loop(p)
     add_digital(p, with_domain=False)
     p.add_argument("--freq-hz", type=freq_list_arg, default=np.array([1.0, 3.0, 10.0, 30.0,
@@ -80,12 +97,14 @@ def add_bench_parsers(sub) -> None:
     p.add_argument("--misalignment-db", type=float, default=-80.0)
     _noise_options(p)
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
+    add_allow_unstable(p)
 
     p = sub.add_parser("import", help="read an analyzer file (SDF, DSA ASCII, CSV) as an FRF")
     p.add_argument("file")
     p.add_argument("--out", metavar="FILE", help="write the FRF as CSV (default: stdout)")
 
-    p = sub.add_parser("compare", help="a measured FRF against the model: overlay and errors")
+    p = sub.add_parser("compare", help="a measured FRF against the model: overlay and errors",
+                       epilog=GUARD_EPILOG, formatter_class=raw)
     p.add_argument("measured")
     add_loop(p)
     add_digital(p)
@@ -94,6 +113,7 @@ def add_bench_parsers(sub) -> None:
     p.add_argument("--f-min", type=positive_float_arg("--f-min"), default=None)
     p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=None)
     p.add_argument("--plot", metavar="PNG")
+    add_allow_unstable(p)
 
 
 def _options(args) -> tuple[DigitalOptions, np.random.Generator]:
@@ -134,22 +154,28 @@ def _sweep(args) -> None:
     except ConfigurationError as exc:
         raise UsageError(f"mesg sweep: {exc}") from None
     options, rng = _options(args)
+    base = build_loop(args)
+    status = check_stability(args, preset_loop(base, PRESETS[args.test], args.stiffness_comp),
+                             options)
     out = Path(args.out)
     from mesg.report import prepare_output_dir
 
     prepare_output_dir(out)
-    loop, result = run_preset(build_loop(args), args.test, settings,
+    loop, result = run_preset(base, args.test, settings,
                               stiffness_comp=args.stiffness_comp, options=options, rng=rng,
                               progress=_Progress(args.quiet))
+    status = result.stability or status
+    flag = stability_flag(status)
     f = result.frf.frequency_hz
     model = digital_frf(loop, f, options)
     source = result.frf.inputs[0]
     paths = [((source, o), (source, o)) for o in result.frf.outputs if o in OUTPUTS]
-    write_atomic(out / "frf.csv", sweep_csv(result))
+    write_atomic(out / "frf.csv", flag_csv(sweep_csv(result), status))
     dense = digital_frf(loop, np.geomspace(f[0], f[-1], 600), options)  # the model's curve
     write_atomic(out / "sweep.png", overlay_png(result.frf, dense, paths,
                                                 f"mesg sweep --test {args.test} (virtual "
-                                                "35670A) vs digital model", result.saturated))
+                                                f"35670A) vs digital model{flag}",
+                                                result.saturated))
     errors = {}
     measured_points = ~np.isnan(result.frf.data[:, 0, 0])
     for (_, o), _ in paths:
@@ -162,7 +188,7 @@ def _sweep(args) -> None:
                "points": int(f.size), "frequency_hz": f.tolist(),
                "saturated_points": int(result.saturated.sum()),
                "rotor_lost": result.lost, "simulated_s": result.simulated_s,
-               "error_vs_digital_model": errors}
+               "error_vs_digital_model": errors, "stability": status.to_dict()}
     if args.test == "stiffness":
         stiffness = suspension_stiffness_from_sweep(loop, result)
         summary["suspension_stiffness_n_m_per_rad"] = stiffness.tolist()
@@ -172,26 +198,31 @@ def _sweep(args) -> None:
             "or an unstable loop); later points are not measured;") if result.lost else ""
     sys.stdout.write(f"{args.test}: {f.size} points, {summary['saturated_points']} with the DAC "
                      f"saturated,{lost} {result.simulated_s:.3g} s simulated; wrote frf.csv, "
-                     f"sweep.png, summary.json in {out}\n")
+                     f"sweep.png, summary.json in {out}{flag}\n")
     for name, e in errors.items():
         if e["max_abs_db"] is not None:
             sys.stdout.write(f"  {source} -> {name}: max |error| vs digital model "
-                             f"{e['max_abs_db']:.3g} dB, {e['max_abs_deg']:.3g} deg\n")
+                             f"{e['max_abs_db']:.3g} dB, {e['max_abs_deg']:.3g} deg{flag}\n")
 
 
 def _turntable(args) -> None:
     options = DigitalOptions(method=args.method or "tustin")
-    result = turntable(build_loop(args), args.rates_dps, options=options)
+    loop = build_loop(args)
+    status = check_stability(args, loop, options)
+    result = turntable(loop, args.rates_dps, options=options)
+    status = result.stability or status
     document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": result.outputs_v.tolist(),
                 "saturated": result.saturated.tolist(),
                 "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
                 "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
-                "asymmetry_pct": result.asymmetry_pct, "range_dps": result.range_dps}
+                "asymmetry_pct": result.asymmetry_pct, "range_dps": result.range_dps,
+                "stability": status.to_dict()}
     if args.out:
         write_json(args.out, document)
     sys.stdout.write(f"scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
                      f"nonlinearity {result.nonlinearity_pct_fs:.3g} % FS, asymmetry "
-                     f"{result.asymmetry_pct:.3g} %, range +-{result.range_dps:.5g} deg/s\n")
+                     f"{result.asymmetry_pct:.3g} %, range +-{result.range_dps:.5g} deg/s"
+                     f"{stability_flag(status)}\n")
 
 
 def _vibration(args) -> None:
@@ -201,6 +232,7 @@ def _vibration(args) -> None:
     if np.max(args.freq_hz) >= nyquist:
         raise UsageError(f"mesg vibration-table: --freq-hz {np.max(args.freq_hz):g}: must lie "
                           f"below the Nyquist frequency {nyquist:g} Hz of the DSP")
+    status = check_stability(args, loop, options)
     documents = []
     for amplitude in args.amplitude_dps:
         result = vibration_table(loop, args.freq_hz, float(amplitude),
@@ -213,7 +245,8 @@ def _vibration(args) -> None:
                           "loop_coupling_db": result.loop_coupling_db.tolist(),
                           "noise_db": result.noise_db.tolist(),
                           "visible": result.visible.tolist(),
-                          "saturated": result.saturated.tolist()})
+                          "saturated": result.saturated.tolist(),
+                          "stability": (result.stability or status).to_dict()})
         for f, c, own, noise, vis, sat in zip(result.frequency_hz, result.coupling_db,
                                               result.loop_coupling_db, result.noise_db,
                                               result.visible, result.saturated, strict=True):
@@ -228,10 +261,11 @@ def _vibration(args) -> None:
             noise_text = f", noise {noise:7.2f} dB" if math.isfinite(noise) else ""
             sys.stdout.write(f"{amplitude:>7.4g} deg/s {f:>8.4g} Hz: measured {c:7.2f} dB, "
                              f"loop alone {own:7.2f} dB{noise_text}, misalignment "
-                             f"{result.misalignment_db:g} dB: {verdict}\n")
+                             f"{result.misalignment_db:g} dB: {verdict}"
+                             f"{stability_flag(result.stability or status)}\n")
     if args.out:
         write_json(args.out, documents[0] if len(documents) == 1 else
-                   {"amplitudes": documents})
+                   {"stability": status.to_dict(), "amplitudes": documents})
 
 
 def _import(args) -> None:
@@ -271,6 +305,9 @@ def _compare(args) -> None:
         keep &= f <= args.f_max
     method = digital_method(args)
     loop = build_loop(args)
+    options = None if args.domain == "continuous" else DigitalOptions(method=method)
+    status = check_stability(args, loop, options)
+    flag = stability_flag(status)
     note = ""
     if args.domain == "digital":
         nyquist = loop.plant.electronics.sample_rate_hz / 2
@@ -280,8 +317,7 @@ def _compare(args) -> None:
     if not keep.any():
         raise UsageError("mesg compare: no measured point inside the frequency window")
     f = f[keep]
-    model = closed_loop_frf(loop, f) if args.domain == "continuous" else \
-        digital_frf(loop, f, DigitalOptions(method=method))
+    model = closed_loop_frf(loop, f) if options is None else digital_frf(loop, f, options)
     values = measured.data[keep, 0, 0]
     reference = model.path(model_in, model_out)
     if np.any(reference == 0):
@@ -292,7 +328,7 @@ def _compare(args) -> None:
                      f"{f.size} points {f[0]:g}-{f[-1]:g} Hz: magnitude error max "
                      f"{np.max(np.abs(e_db)):.3g} dB, rms {np.sqrt(np.mean(e_db**2)):.3g} dB; "
                      f"phase error max {np.max(np.abs(e_deg)):.3g} deg, rms "
-                     f"{np.sqrt(np.mean(e_deg**2)):.3g} deg{note}\n")
+                     f"{np.sqrt(np.mean(e_deg**2)):.3g} deg{note}{flag}\n")
     if args.plot:
         from mesg.response import FrequencyResponse
 
@@ -301,10 +337,14 @@ def _compare(args) -> None:
                                                                            model_out))],
                                             f"{Path(args.measured).name} vs model "
                                             f"{model_in}→{model_out} ({args.domain}, "
-                                            f"loop {args.loop}, {args.model})"))
+                                            f"loop {args.loop}, {args.model}){flag}"))
+
+
+#: Bench subcommand name -> handler (see :data:`mesg.cli.COMMANDS`).
+BENCH_COMMANDS = {"sweep": _sweep, "turntable": _turntable, "vibration-table": _vibration,
+                  "import": _import, "compare": _compare}
 
 
 def run_bench(args) -> None:
     """Dispatch a bench subcommand."""
-    {"sweep": _sweep, "turntable": _turntable, "vibration-table": _vibration,
-     "import": _import, "compare": _compare}[args.command](args)
+    BENCH_COMMANDS[args.command](args)

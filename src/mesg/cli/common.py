@@ -1,22 +1,39 @@
-"""Argument parsing helpers shared by the ``mesg`` subcommands (no command logic)."""
+"""Argument parsing helpers shared by the ``mesg`` subcommands, and the stability guard
+every command that reports steady-state numbers passes (no command logic)."""
 
 from __future__ import annotations
 
 import argparse
 import math
 import re
-import warnings
+import sys
 
 import numpy as np
 
 from mesg.blocks.decouplers import OuterDecoupler
 from mesg.blocks.rotor import Formulation
 from mesg.digital import Method
-from mesg.errors import ConfigurationError, MesgWarning
+from mesg.errors import ConfigurationError
+from mesg.guard import EXIT_UNSTABLE, LoopStability, loop_stability, require_stable
 from mesg.loop import Configuration, Loop, LoopOptions
 from mesg.params import load_params
 
 MAX_POINTS = 10_000_000
+
+GUARD_EPILOG = f"""\
+stability guard:
+  The loop this command evaluates is checked first, in the domain evaluated (the
+  continuous model; or the DSP with its --method, which is what the virtual bench runs).
+  Unstable: one line on stderr naming the loop, the domain and the largest Re(p) or |z|,
+  and exit status {EXIT_UNSTABLE} (nothing is computed or written), unless --allow-unstable:
+  then it runs, warns on stderr, and flags every output: "(UNSTABLE LOOP)" on printed
+  lines, "stability" in JSON (FRF metadata, summaries), a leading "# stability: ..."
+  comment line in CSV. A marginal loop is not refused but flagged the same way
+  ("(MARGINAL LOOP)").
+
+exit status: 0 done, 1 bad input file or value, 2 bad arguments,
+  {EXIT_UNSTABLE} the loop is unstable (refused; see above)
+"""
 
 
 class UsageError(Exception):
@@ -132,16 +149,58 @@ def digital_method(args) -> str:
     return args.method or "tustin"
 
 
-def warn_if_unstable(loop: Loop, options) -> None:
-    """An unstable digital loop has no steady-state response: say so next to the FRF."""
-    from mesg.digital.model import digital_loop
+def add_allow_unstable(parser: argparse.ArgumentParser) -> None:
+    """``--allow-unstable``, on every command that refuses the results of an unstable loop."""
+    parser.add_argument("--allow-unstable", action="store_true",
+                        help="give the results even when the loop is unstable in the domain "
+                             "evaluated, every output flagged (UNSTABLE LOOP), instead of "
+                             f"exiting with status {EXIT_UNSTABLE}")
 
-    z = np.linalg.eigvals(digital_loop(loop, options).linear().A)
-    worst = float(np.max(np.abs(z)))
-    if worst > 1.0 + 1e-9:
-        warnings.warn(f"the digital loop ({options.method.value}) is unstable (largest |z| = "
-                      f"{worst:.6f}): its frequency response is not what a measurement would "
-                      "show; see mesg stability --domain digital", MesgWarning, stacklevel=2)
+
+def loop_name(loop: Loop) -> str:
+    """The loop as the command line names it: configuration, formulation, k."""
+    options = loop.options
+    return (f"the {options.configuration.value} loop ({options.formulation.value}, "
+            f"stiffness-comp {options.k:g})")
+
+
+def stability_flag(status: LoopStability | None) -> str:
+    """`` (UNSTABLE LOOP)`` or `` (MARGINAL LOOP)`` for a printed line; empty when stable."""
+    if status is None or status.stable:
+        return ""
+    return f" ({status.verdict.upper()} LOOP)"
+
+
+def warn_stability(command: str, loop: Loop, status: LoopStability, consequence: str) -> None:
+    """One warning line on stderr for a loop that is not stable (nothing when it is)."""
+    if not status.stable:
+        sys.stderr.write(f"mesg: warning: mesg {command}, {loop_name(loop)}: the "
+                         f"{status.describe()}; {consequence}\n")
+
+
+def check_stability(args, loop: Loop, options=None) -> LoopStability:
+    """The guard of a command that prints or writes numbers from a steady state: the
+    stability of ``loop`` in the domain evaluated (continuous, or the DSP when ``options``
+    is given), checked before anything is computed.
+
+    Unstable: :class:`~mesg.guard.UnstableLoopError` (exit status 3) unless
+    ``--allow-unstable``; unstable (allowed) or marginal: one warning line, and the caller
+    flags every output with the returned status.
+    """
+    status = loop_stability(loop, options)
+    require_stable(status, f"mesg {args.command}, {loop_name(loop)}",
+                   getattr(args, "allow_unstable", False))
+    warn_stability(args.command, loop, status,
+                   "its results are flagged" + stability_flag(status))
+    return status
+
+
+def flag_csv(text: str, status: LoopStability | None) -> str:
+    """CSV text with a leading ``# stability: ...`` comment line when the loop is not stable
+    (mesg's CSV readers skip ``#`` lines); unchanged when stable."""
+    if status is None or status.stable:
+        return text
+    return f"# stability: {status.describe()}{stability_flag(status)}\n{text}"
 
 
 def build_loop(args) -> Loop:
