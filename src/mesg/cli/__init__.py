@@ -31,6 +31,7 @@ from mesg.cli.common import (
     UsageError,
     add_allow_unstable,
     add_digital,
+    add_inner,
     add_loop,
     add_params,
     build_loop,
@@ -46,6 +47,7 @@ from mesg.cli.common import (
     stability_flag,
     warn_stability,
 )
+from mesg.cli.design import DESIGN_COMMANDS, add_design_parsers
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.inputs import WAVEFORMS, make_waveform, read_profile_csv
 from mesg.digital.simulate import simulate
@@ -55,6 +57,7 @@ from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError, loop_sta
 from mesg.io import frf_to_csv, frf_to_json, strict_json, write_atomic
 from mesg.io.run import format_run_summary, write_run, write_run_plot
 from mesg.loop import INPUTS, Loop, closed_loop_frf
+from mesg.margins import all_margins
 from mesg.params import load_params
 from mesg.report import prepare_output_dir, write_report
 from mesg.reproduction import reproduce
@@ -65,7 +68,9 @@ from mesg.summary import (
     format_stability_text,
     params_summary,
     stability_summary,
+    with_break_points,
 )
+from mesg.verification import verify_design
 
 EPILOG = f"""\
 exit status:
@@ -76,7 +81,7 @@ exit status:
        results of a loop that is unstable in the domain they evaluate (continuous, or
        the DSP with its --method) unless --allow-unstable (then flagged "(UNSTABLE
        LOOP)"); stability exits {EXIT_UNSTABLE} on an unstable verdict
-  {EXIT_MARGINAL}    stability: marginal verdict
+  {EXIT_MARGINAL}    stability: marginal verdict; params: the design misses its specs
   70   internal error (one line on stderr)
   130  interrupted
 simulate runs an unstable loop (to watch the rotor get lost), with a warning first.
@@ -116,8 +121,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default ./mesg-report)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    p = sub.add_parser("params", help="parameters, derived values and the controller")
+    p = sub.add_parser("params", help="parameters, derived values, the controller and its "
+                       "verification on the DSP loop (exit 4 when it misses its specs)")
     add_params(p)
+    add_inner(p)
+    p.add_argument("--tune", action="store_true",
+                   help="search the lead ratio and the damped decoupler's knobs for the "
+                        "largest DSP margins (mesg.tuning), then verify that design")
     p.add_argument("--format", choices=["text", "json"], default="text")
 
     p = sub.add_parser("frf", help="exact frequency responses of a loop",
@@ -169,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PNG", help="also plot the outputs")
 
     add_bench_parsers(sub)
+    add_design_parsers(sub)
     return parser
 
 
@@ -253,12 +264,43 @@ def _simulate(args) -> None:
     sys.stdout.write(summary)
 
 
-def _params(args) -> None:
+def _params(args) -> int:
     plant, nominal = load_sets(args)
+    tuning = None
+    if args.tune:
+        if args.inner != "damped":
+            raise UsageError("mesg params: --tune tunes the damped decoupler's knobs with the "
+                             "lead; drop --inner seed")
+        from mesg.tuning import tune_design
+
+        same = plant is nominal
+        tuning = tune_design(nominal)
+        nominal = tuning.params
+        plant = nominal if same else replace(plant, controller=nominal.controller)
     loop = Loop.build(plant, nominal=nominal)
-    summary = params_summary(plant, nominal, loop.design)
-    _emit(strict_json.dumps(summary) if args.format == "json"
-          else format_params_text(summary), None)
+    verification = verify_design(nominal, loop.design, args.inner, plant=plant)
+    summary = params_summary(plant, nominal, loop.design, verification)
+    if tuning is not None:
+        best = tuning.best
+        summary["tuning"] = {
+            "lead_ratio": best.lead_ratio, "inner_damping_ratio": best.inner_damping_ratio,
+            "inner_damping_corner": best.inner_damping_corner,
+            "candidates": [{"lead_ratio": c.lead_ratio,
+                            "inner_damping_ratio": c.inner_damping_ratio,
+                            "inner_damping_corner": c.inner_damping_corner,
+                            "score": c.score if math.isfinite(c.score) else None}
+                           for c in tuning.candidates]}
+    text = format_params_text(summary)
+    if tuning is not None:
+        best = tuning.best
+        text += ("tuned knobs (put them in the [controller] section of your file):\n"
+                 f"  lead_ratio = {best.lead_ratio:g}\n"
+                 f"  inner_damping_ratio = {best.inner_damping_ratio:g}\n"
+                 f"  inner_damping_corner = {best.inner_damping_corner:g}\n")
+    elif not verification.meets_specs and args.inner == "damped":
+        text += "hint: mesg params --tune searches the lead and damping knobs for the specs\n"
+    _emit(strict_json.dumps(summary) if args.format == "json" else text, None)
+    return 0 if verification.meets_specs else EXIT_MARGINAL
 
 
 def _frf(args) -> None:
@@ -284,12 +326,17 @@ STABILITY_EXIT = {"stable": 0, "unstable": EXIT_UNSTABLE, "marginal": EXIT_MARGI
 def _stability(args) -> int:
     method = digital_method(args)
     loop = build_loop(args)
+    options = DigitalOptions(method=method)
     if args.domain == "continuous":
         report = stability(loop)
         summary = stability_summary(report)
     else:
-        report = digital_stability(loop, DigitalOptions(method=method))
+        report = digital_stability(loop, options)
         summary = digital_stability_summary(report)
+    # Margins are defined for a stable loop only (Nyquist about a stable closed loop).
+    margins = all_margins(loop, options, domains=(args.domain,)) \
+        if report.verdict == "stable" else ()
+    summary = with_break_points(summary, margins)
     _emit(strict_json.dumps(summary) if args.format == "json"
           else format_stability_text(summary), None)
     return STABILITY_EXIT[report.verdict]
@@ -297,7 +344,7 @@ def _stability(args) -> int:
 
 #: Subcommand name -> handler (parsed arguments -> exit status, None for 0).
 COMMANDS = {"reproduce": _reproduce, "params": _params, "frf": _frf, "stability": _stability,
-            "simulate": _simulate, **BENCH_COMMANDS}
+            "simulate": _simulate, **BENCH_COMMANDS, **DESIGN_COMMANDS}
 
 
 def _run(args) -> int:

@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 
-from mesg.blocks.decouplers import OuterDecoupler
+from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler
 from mesg.blocks.rotor import Formulation
 from mesg.digital import Method
 from mesg.errors import ConfigurationError
@@ -121,7 +121,16 @@ def add_loop(parser: argparse.ArgumentParser) -> None:
                              "the paper model) or the one exact for the rigid body")
     parser.add_argument("--outer-damping", type=float, default=0.0, metavar="ZETA",
                         help="damping ratio of the rigid-body outer decoupler (default 0)")
+    add_inner(parser)
     add_params(parser)
+
+
+def add_inner(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--inner", choices=[d.value for d in InnerDecoupler],
+                        default=InnerDecoupler.DAMPED.value,
+                        help="inner decoupler D(s) of the inner and full loops: 'damped' "
+                             "(default: the seed's D with band-limited added damping of the "
+                             "hidden nutation mode, the robust design) or 'seed' (Eq. 7)")
 
 
 def add_digital(parser: argparse.ArgumentParser, with_domain: bool = True) -> None:
@@ -206,7 +215,7 @@ def flag_csv(text: str, status: LoopStability | None) -> str:
 def build_loop(args) -> Loop:
     try:
         options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
-                              args.outer_damping)
+                              args.outer_damping, args.inner)
     except ConfigurationError as exc:
         raise UsageError(f"mesg {args.command}: {exc}") from None
     plant, nominal = load_sets(args)
