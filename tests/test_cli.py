@@ -194,8 +194,9 @@ def test_zero_negative_stiffness_with_explicit_controller(capsys, tmp_path):
     path = write(tmp_path, "[electronics]\nKn = 0\n[controller]\nnum = [1.0e3]\n"
                  "den = [1.0, 1.0e4]\n")
     code, out, err = run(capsys, "params", "--params", path, "--format", "json")
-    assert code == 0, err
+    assert code in (0, 4), err  # 4: this arbitrary Gc may miss the margin specs
     summary = json.loads(out)
+    assert summary["verification"]["meets_specs"] == (code == 0)
     assert summary["derived"]["Kc"] == [0.0, 0.0]
     assert summary["controller"]["designed"] is False
 
@@ -437,8 +438,10 @@ def test_nominal_file_changes_the_frf(capsys, tmp_path):
 
 @pytest.mark.parametrize(("args", "verdict", "status"), [
     pytest.param([], "stable", 0, id="defaults"),
-    pytest.param(["--loop", "inner", "--stiffness-comp", "0"], "unstable", 3,
-                 id="inner-without-compensation"),
+    pytest.param(["--loop", "inner", "--stiffness-comp", "0", "--inner", "seed"], "unstable",
+                 3, id="inner-without-compensation"),
+    pytest.param(["--loop", "inner", "--stiffness-comp", "0"], "stable", 0,
+                 id="damped-inner-without-compensation"),
     pytest.param(["--loop", "full", "--model", "rigid-body", "--outer", "rigid-body"],
                  "marginal", 4, id="exact-rigid-body-outer"),
 ])

@@ -59,14 +59,16 @@ def test_simulate_writes_csv_plot_and_summary(tmp_path, capsys):
                        rtol=0, atol=1e-15)
     assert np.all(data[:, -1] == 0.0)          # never saturated
     # the same numbers as the library, to the 17 digits written
-    library = simulate(table1_loop("full"), 2.0, {"rate_x": Sine(math.radians(2.0), 30.0)})
+    library = simulate(table1_loop("full", inner="damped"), 2.0,
+                       {"rate_x": Sine(math.radians(2.0), 30.0)})
     assert np.array_equal(data[:, HEADER.index("drive_y")], library.signals["drive_y"])
     # the plot is a PNG
     assert png_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert png_path.stat().st_size > 10_000
     # summary: drive_y per deg/s equals the digital FRF
     amplitude, phase = _summary(out, "drive_y")
-    h = digital_frf(table1_loop("full"), np.array([30.0])).path("rate_x", "drive_y")[0]
+    h = digital_frf(table1_loop("full", inner="damped"), np.array([30.0])).path(
+        "rate_x", "drive_y")[0]
     h = h * math.radians(1.0)
     assert abs(amplitude / abs(h) - 1.0) < 1e-5
     assert abs(phase - math.degrees(np.angle(h))) < 1e-3
@@ -83,7 +85,8 @@ def test_simulate_writes_npz(tmp_path, capsys):
         assert set(npz.files) == set(HEADER) | {"lost_at_s"}
         assert np.isnan(npz["lost_at_s"])
         assert npz["time_s"].shape == (FS // 4,)
-        library = simulate(table1_loop("inner"), 0.25, {"excite_y": Sine(4e-3, 100.0)})
+        library = simulate(table1_loop("inner", inner="damped"), 0.25,
+                           {"excite_y": Sine(4e-3, 100.0)})
         for name in ("pos_x", "pos_y", "drive_x", "dac_y"):
             assert np.array_equal(npz[name], library.signals[name])
     assert "pos_y:" in out and "V/V" in out
@@ -184,8 +187,18 @@ def test_digital_stability_json(capsys):
 
 def test_digital_stability_json_reports_the_zoh_instability(capsys):
     code, out, err = run(capsys, "stability", "--domain", "digital", "--method", "zoh",
-                         "--loop", "inner", "--format", "json")
+                         "--loop", "inner", "--inner", "seed", "--format", "json")
     assert code == 3, err                # unstable: exit status 3, report printed in full
     summary = json.loads(out)
     assert summary["verdict"] == "unstable"
     assert 1.004 < summary["max_abs_z"] < 1.008
+
+
+def test_damped_decoupler_survives_zero_order_hold(capsys):
+    """The seed's D discretised with ZOH leaves its zeros off the nutation poles and the
+    hidden mode grows (above); the damped D's loop damps that mode, so ZOH stays stable."""
+    code, out, err = run(capsys, "stability", "--domain", "digital", "--method", "zoh",
+                         "--loop", "inner", "--format", "json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["verdict"] == "stable" and summary["max_abs_z"] < 1.0
