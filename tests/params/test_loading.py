@@ -645,3 +645,104 @@ def test_derived_values_match_the_seed():
     assert rel(d.range_dps[0], 196.1) < 3e-3
     # "nutation at twice the spin rate", the seed's 400 Hz peak
     assert rel(d.nutation_hz, 2 * RPM / 60.0) < 5e-3
+
+
+# --------------------------------------------------------------------------------------
+# Rotor geometry (issue 16, "tilt against the gap"): optional [rotor] gap_m, radius_m
+# --------------------------------------------------------------------------------------
+
+GAP_M, RADIUS_M = 2.0e-6, 1.1e-3  # an illustrative geometry, not the seed's
+
+
+def test_table_1_has_no_geometry():
+    params = load_params()
+    assert params.rotor.gap_m is None and params.rotor.radius_m is None
+    assert params.rotor.max_tilt_rad is None
+    assert derived(params).max_tilt_rad is None
+    assert "gap_m" not in params.to_mapping()["rotor"]
+    assert "radius_m" not in params.to_mapping()["rotor"]
+    assert "gap_m" not in default_mapping()["rotor"]
+
+
+def test_default_file_documents_the_geometry_as_a_comment():
+    text = resources.files("mesg").joinpath(DEFAULT_PARAMS_FILE).read_text(encoding="utf-8")
+    lines = [line.strip() for line in text.splitlines()]
+    assert any(line.startswith("# gap_m =") for line in lines)
+    assert any(line.startswith("# radius_m =") for line in lines)
+
+
+def test_geometry_from_a_file_gives_the_contact_tilt(tmp_path):
+    params = load_params(write(tmp_path, f"[rotor]\ngap_m = {GAP_M!r}\nradius_m = {RADIUS_M!r}\n"))
+    assert params.rotor.gap_m == GAP_M and params.rotor.radius_m == RADIUS_M
+    # Edge travel radius * tilt reaches the gap at tilt = gap / radius.
+    assert rel(derived(params).max_tilt_rad, GAP_M / RADIUS_M) < 1e-15
+    assert rel(params.rotor.max_tilt_rad, GAP_M / RADIUS_M) < 1e-15
+    # The rest of Table 1 is untouched.
+    assert params.rotor.Jz == JZ and params.electronics.Ks == (KS, KS)
+
+
+def test_geometry_round_trips_through_to_mapping():
+    params = params_from_mapping({"rotor": {"gap_m": GAP_M, "radius_m": RADIUS_M}})
+    mapping = params.to_mapping()
+    assert mapping["rotor"]["gap_m"] == GAP_M and mapping["rotor"]["radius_m"] == RADIUS_M
+    again = params_from_mapping({}, base=mapping)
+    assert again.rotor == params.rotor
+    assert again.electronics == params.electronics
+
+
+def test_geometry_survives_a_nominal_file_over_a_base(tmp_path):
+    true = params_from_mapping({"rotor": {"gap_m": GAP_M, "radius_m": RADIUS_M}})
+    nominal = load_params(write(tmp_path, "[rotor]\ngap_m = 3e-6\n"), base=true)
+    assert nominal.rotor.gap_m == 3e-6 and nominal.rotor.radius_m == RADIUS_M
+    assert rel(nominal.rotor.max_tilt_rad, 3e-6 / RADIUS_M) < 1e-15
+
+
+def test_geometry_units():
+    from mesg.params import parameter_units
+
+    units = parameter_units()["rotor"]
+    assert units["gap_m"] == "m" and units["radius_m"] == "m"
+
+
+@pytest.mark.parametrize(("key", "toml_value", "fragments"), [
+    pytest.param("gap_m", "0", ["gap_m = 0", "out of range", "a number > 0 (m)"], id="gap-0"),
+    pytest.param("gap_m", "-2e-6", ["gap_m = -2e-06", "a number > 0"], id="gap-neg"),
+    pytest.param("radius_m", "nan", ["radius_m = nan", "finite"], id="radius-nan"),
+    pytest.param("radius_m", "inf", ["radius_m = inf", "finite"], id="radius-inf"),
+    pytest.param("gap_m", '"small"', ["gap_m = 'small'", "a number > 0"], id="gap-string"),
+    pytest.param("radius_m", "[1e-3, 1e-3]", ["radius_m = [0.001, 0.001]", "a number > 0"],
+                 id="radius-not-per-axis"),
+])
+def test_bad_geometry_is_refused_with_its_line(tmp_path, key, toml_value, fragments):
+    other = "radius_m = 1e-3" if key == "gap_m" else "gap_m = 2e-6"
+    text = f"{HEADER}[rotor]\n{key} = {toml_value}\n{other}\n"
+    with pytest.raises(ParameterError) as info:
+        load_params(write(tmp_path, text))
+    message = str(info.value)
+    assert f"line {KEY_LINE}" in message and "[rotor]" in message
+    for fragment in fragments:
+        assert fragment in message, message
+
+
+@pytest.mark.parametrize(("given", "missing"), [("gap_m", "radius_m"), ("radius_m", "gap_m")])
+def test_half_a_geometry_is_refused(tmp_path, given, missing):
+    """One of the two alone cannot give the contact tilt: refused, never silently
+    unchecked."""
+    with pytest.raises(ParameterError) as info:
+        load_params(write(tmp_path, file_text("rotor", given, "1e-3")))
+    message = str(info.value)
+    assert f"line {KEY_LINE}" in message
+    assert f"{given}: given without {missing}" in message, message
+
+
+@pytest.mark.parametrize(("gap", "radius"), [(1e-3, 1e-3), (2e-3, 1e-3)])
+def test_gap_not_below_the_radius_warns(gap, radius):
+    with pytest.warns(MesgWarning, match="gap_m .* >= radius_m"):
+        params = params_from_mapping({"rotor": {"gap_m": gap, "radius_m": radius}})
+    assert params.rotor.max_tilt_rad == gap / radius
+
+
+def test_gap_below_the_radius_does_not_warn():
+    # the module's filter turns any MesgWarning into an error
+    params = params_from_mapping({"rotor": {"gap_m": 0.999e-3, "radius_m": 1e-3}})
+    assert params.rotor.max_tilt_rad == pytest.approx(0.999, rel=1e-15)

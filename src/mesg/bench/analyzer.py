@@ -27,7 +27,7 @@ from scipy.stats import t as student_t
 from mesg.digital.engine import pack, run
 from mesg.digital.inputs import fit_sine
 from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
-from mesg.digital.simulate import initial_state, input_array
+from mesg.digital.simulate import first_contact, initial_state, input_array
 from mesg.errors import ConfigurationError
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import INPUTS, Loop
@@ -145,6 +145,10 @@ class SweepResult:
         The source level used at each point (auto-level may change it).
     simulated_s : float
         Total simulated time of the sweep.
+    contact : ndarray of bool, shape (n,)
+        The rotor's rim touched the electrodes during the point (settle or integration:
+        radius |theta| >= gap on either axis, :func:`mesg.digital.simulate.first_contact`);
+        all False without ``[rotor] gap_m`` and ``radius_m``.
     stability : LoopStability or None
         The stability of the DSP loop swept (:func:`mesg.guard.loop_stability`); an
         unstable or marginal loop's sweep is returned all the same, flagged by this.
@@ -156,6 +160,7 @@ class SweepResult:
     lost: bool
     level_v: np.ndarray
     simulated_s: float
+    contact: np.ndarray
     stability: LoopStability | None = None
 
 
@@ -227,6 +232,8 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
     data = np.full((frequencies.size, len(outputs), 1), np.nan + 0j)
     uncertainty = np.full(data.shape, np.nan)
     saturated = np.zeros(frequencies.size, dtype=bool)
+    contact = np.zeros(frequencies.size, dtype=bool)
+    pos_rows = [Y_NAMES.index("pos_x"), Y_NAMES.index("pos_y")]
     levels = np.zeros(frequencies.size)
     level = settings.level_v
     phase = 0.0  # the source is phase-continuous across frequency steps
@@ -246,6 +253,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
             if gone[0] >= 0:
                 lost = True
                 saturated[index] = bool(sat[0].any())
+                contact[index] = first_contact(loop, y[0][:, pos_rows]) is not None
                 break
             window = slice(n_settle, None)
             if settings.auto_level:
@@ -265,6 +273,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         data[index, :, 0] = ratio
         uncertainty[index, :, 0] = spread
         saturated[index] = bool(sat[0].any())
+        contact[index] = first_contact(loop, y[0][:, pos_rows]) is not None
         levels[index] = used
         x = final
         phase += 2 * math.pi * f_hz * (n_settle + n_int) * T
@@ -279,7 +288,8 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                 "integrate_cycles": settings.integrate_cycles,
                 "confidence": settings.confidence, "stability": status.to_dict()}
     frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)
-    return SweepResult(frf, uncertainty, saturated, lost, levels, clock, stability=status)
+    return SweepResult(frf, uncertainty, saturated, lost, levels, clock, contact=contact,
+                       stability=status)
 
 
 @dataclass(frozen=True)

@@ -73,7 +73,7 @@ def preset_loop(loop: Loop, preset: Preset, stiffness_comp: float | None = None)
         stiffness_comp = None
     return replace(loop, options=LoopOptions(configuration, loop.options.formulation,
                                              stiffness_comp, loop.options.outer,
-                                             loop.options.outer_damping))
+                                             loop.options.outer_damping, loop.options.inner))
 
 
 def run_preset(loop: Loop, name: str, settings: SweepSettings | None = None, *,
@@ -126,6 +126,10 @@ class TurntableResult:
         (:func:`mesg.digital.analyses.measuring_range_dps`).
     saturated : ndarray of bool
         Whether the DAC saturated at each rate.
+    contact : ndarray of bool
+        Whether the rotor's rim touched the electrodes at each rate (radius |theta| >=
+        gap; all False without ``[rotor] gap_m`` and ``radius_m``). Like saturated rates,
+        those are left out of the fit.
     stability : LoopStability or None
         The stability of the DSP loop run (:func:`mesg.guard.loop_stability`).
     """
@@ -137,6 +141,7 @@ class TurntableResult:
     asymmetry_pct: float
     range_dps: float
     saturated: np.ndarray
+    contact: np.ndarray
     stability: LoopStability | None = None
 
 
@@ -151,15 +156,16 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     rates = np.asarray(rates_dps, dtype=float)
     if rates.size < 3 or not np.all(np.isfinite(rates)):
         raise ConfigurationError("turntable: give at least 3 finite rates")
-    outputs, saturated = [], []
+    outputs, saturated, contact = [], [], []
     for rate in rates:
         run = simulate(loop, rise_s + hold_s, {"rate_x": SmoothStep(math.radians(rate), rise_s)},
                        options=options, rng=rng)
         tail = run.time_s >= rise_s + hold_s / 2
         outputs.append(float(np.mean(run.signals["drive_y"][tail])))
         saturated.append(run.any_saturated or run.lost_at_s is not None)
+        contact.append(run.contact)
     outputs = np.array(outputs)
-    ok = ~np.array(saturated)
+    ok = ~np.array(saturated) & ~np.array(contact)
     if ok.sum() < 3:
         raise ConfigurationError("turntable: fewer than 3 rates within the measuring range")
     slope, offset = np.polyfit(rates[ok], outputs[ok], 1)
@@ -174,7 +180,7 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     return TurntableResult(rates, outputs, 1e3 * slope,
                            100.0 * float(np.max(np.abs(residual))) / full_scale,
                            float(asymmetry), measuring_range_dps(loop, options, rng=rng),
-                           np.array(saturated), stability=status)
+                           np.array(saturated), contact=np.array(contact), stability=status)
 
 
 @dataclass(frozen=True)
@@ -199,8 +205,12 @@ class VibrationTableResult:
     visible : ndarray of bool
         The loop's coupling is at least 6 dB above both the misalignment and the noise
         floors, and the DAC did not saturate: a change of the decoupling can be seen on
-        this table at this amplitude.
+        this table at this amplitude (and the rotor did not touch the electrodes).
     saturated : ndarray of bool
+    contact : ndarray of bool
+        The rotor's rim touched the electrodes during the misaligned run at that
+        frequency (radius |theta| >= gap; all False without ``[rotor] gap_m`` and
+        ``radius_m``).
     stability : LoopStability or None
         The stability of the DSP loop run (:func:`mesg.guard.loop_stability`).
     """
@@ -213,6 +223,7 @@ class VibrationTableResult:
     noise_db: np.ndarray
     visible: np.ndarray
     saturated: np.ndarray
+    contact: np.ndarray
     stability: LoopStability | None = None
 
 
@@ -238,7 +249,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     amplitude = math.radians(amplitude_dps)
     f = np.asarray(frequency_hz, dtype=float)
     noisy = options is not None and options.noise_v_per_rthz > 0
-    measured, own, saturated, noise = [], [], [], []
+    measured, own, saturated, noise, contact = [], [], [], [], []
     for f_hz in f:
         duration = settle_s + cycles / f_hz
         values = []
@@ -259,6 +270,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
             sensing = abs(y)
             if index == 0:
                 saturated.append(run.any_saturated or run.lost_at_s is not None)
+                contact.append(run.contact)
         if noisy:
             quiet = simulate(loop, duration, {}, options=options, rng=rng)
             tail = quiet.time_s >= settle_s
@@ -270,6 +282,7 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
         measured.append(values[0])
         own.append(values[1])
     own, noise, saturated = np.array(own), np.array(noise), np.array(saturated)
-    visible = (own >= np.maximum(misalignment_db, noise) + 6.0) & ~saturated
+    contact = np.array(contact, dtype=bool)
+    visible = (own >= np.maximum(misalignment_db, noise) + 6.0) & ~saturated & ~contact
     return VibrationTableResult(f, amplitude_dps, np.array(measured), own, misalignment_db,
-                                noise, visible, saturated, stability=status)
+                                noise, visible, saturated, contact=contact, stability=status)

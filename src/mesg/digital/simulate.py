@@ -2,9 +2,11 @@
 
 :func:`simulate` turns waveforms on the loop's inputs into the sample-by-sample input
 array of the Lur'e system, runs the compiled engine and returns every signal of
-DESIGN §1 plus the DAC output and a saturation flag per sample. :func:`simulate_batch`
-does the same for many loops (e.g. a Monte-Carlo population of parameter sets) in one
-call, parallel over the cores, with results equal to one-at-a-time runs.
+DESIGN §1 plus the DAC output and a saturation flag per sample, and when the rotor's
+rim first touched the electrodes (with ``[rotor] gap_m`` and ``radius_m``; found from
+the recorded signals after the run). :func:`simulate_batch` does the same for many
+loops (e.g. a Monte-Carlo population of parameter sets) in one call, parallel over the
+cores, with results equal to one-at-a-time runs.
 
 Pick-off noise is white, drawn from an explicit ``numpy.random.Generator``.
 """
@@ -48,16 +50,33 @@ class SimulationResult:
     lost_at_s : float or None
         When the position reading left the ADC range (rotor at its stops; outputs
         are NaN from there), None if it never did.
+    contact_at_s : float or None
+        The first sample where the rotor's rim touched the electrodes, radius |theta|
+        >= gap on either axis (theta = pos / Ks of the true plant; the run goes on as
+        the linear model, flagged), None if it never did or the plant gives no
+        ``gap_m``/``radius_m``.
+    contact_tilt_rad : float or None
+        |theta| at that sample, larger axis, rad.
+    max_tilt_rad : float or None
+        The contact tilt gap / radius checked against, rad (None: no check).
     """
 
     time_s: np.ndarray
     signals: dict[str, np.ndarray]
     saturated: np.ndarray
     lost_at_s: float | None = None
+    contact_at_s: float | None = None
+    contact_tilt_rad: float | None = None
+    max_tilt_rad: float | None = None
 
     @property
     def any_saturated(self) -> bool:
         return bool(self.saturated.any())
+
+    @property
+    def contact(self) -> bool:
+        """True when the rotor touched the electrodes during the run."""
+        return self.contact_at_s is not None
 
 
 def _steps(loop: Loop, duration_s: float) -> tuple[int, float]:
@@ -100,13 +119,45 @@ def initial_state(system: LureSystem, tilt_rad: tuple[float, float]) -> np.ndarr
     return x0
 
 
-def _result(y: np.ndarray, saturated: np.ndarray, lost: int, w: np.ndarray, period_s: float
-            ) -> SimulationResult:
+def first_contact(loop: Loop, pos: np.ndarray) -> tuple[int, float] | None:
+    """The first sample where the rotor's rim touches the electrodes.
+
+    Parameters
+    ----------
+    loop : Loop
+        Its true plant gives Ks and the geometry (``[rotor] gap_m``, ``radius_m``).
+    pos : ndarray, shape (n, 2)
+        pos_x and pos_y (Ks theta of the true plant), V; NaN samples never touch.
+
+    Returns
+    -------
+    (int, float) or None
+        The sample index and |theta| there (larger axis, rad), where radius |theta| >=
+        gap on either axis first; None when that never happens or without the geometry.
+    """
+    rotor = loop.plant.rotor
+    if rotor.gap_m is None or rotor.radius_m is None:
+        return None
+    tilt = np.abs(np.asarray(pos, dtype=float)) / np.asarray(loop.plant.electronics.Ks)
+    with np.errstate(invalid="ignore"):
+        touching = np.any(rotor.radius_m * tilt >= rotor.gap_m, axis=1)
+    if not touching.any():
+        return None
+    index = int(np.argmax(touching))
+    return index, float(np.nanmax(tilt[index]))
+
+
+def _result(loop: Loop, y: np.ndarray, saturated: np.ndarray, lost: int, w: np.ndarray,
+            period_s: float) -> SimulationResult:
     signals = {name: y[:, i] for i, name in enumerate(Y_NAMES)}
     for name in INPUTS:
         signals[name] = w[:, W_COLUMNS[name][0]]
+    touched = first_contact(loop, np.column_stack([signals["pos_x"], signals["pos_y"]]))
     return SimulationResult(np.arange(y.shape[0]) * period_s, signals, saturated,
-                            None if lost < 0 else lost * period_s)
+                            None if lost < 0 else lost * period_s,
+                            contact_at_s=None if touched is None else touched[0] * period_s,
+                            contact_tilt_rad=None if touched is None else touched[1],
+                            max_tilt_rad=loop.plant.rotor.max_tilt_rad)
 
 
 def simulate(loop: Loop, duration_s: float, stimuli: Mapping[str, Waveform], *,
@@ -137,7 +188,7 @@ def simulate(loop: Loop, duration_s: float, stimuli: Mapping[str, Waveform], *,
     w = input_array(stimuli, steps, T, system.noise_sigma, rng)
     y, saturated, lost = run(pack([system]), w[None],
                              initial_state(system, initial_tilt_rad)[None])
-    return _result(y[0], saturated[0], int(lost[0]), w, T)
+    return _result(loop, y[0], saturated[0], int(lost[0]), w, T)
 
 
 def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[str, Waveform],
@@ -158,4 +209,5 @@ def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[st
     ws = np.stack([input_array(stimuli, steps, T, s.noise_sigma, rng) for s in systems])
     y, saturated, lost = run(pack(systems), ws,
                              np.zeros((len(systems), systems[0].A.shape[0])))
-    return [_result(y[i], saturated[i], int(lost[i]), ws[i], T) for i in range(len(systems))]
+    return [_result(loops[i], y[i], saturated[i], int(lost[i]), ws[i], T)
+            for i in range(len(systems))]

@@ -70,7 +70,8 @@ def write_run_plot(result: SimulationResult, path: str, title: str) -> None:
 def format_run_summary(result: SimulationResult, input_name: str, waveform: Waveform,
                        amplitude: float) -> str:
     """Steady-state amplitude and phase of each output at the drive frequency (per unit
-    input amplitude) for a sine, and whether the DAC saturated."""
+    input amplitude) for a sine, whether the DAC saturated, and when the rotor's rim
+    touched the electrodes (only when it did)."""
     lines = []
     freq = None
     if isinstance(waveform, Sine):
@@ -89,6 +90,10 @@ def format_run_summary(result: SimulationResult, input_name: str, waveform: Wave
             pass
     if result.lost_at_s is not None:
         lines.append(f"rotor lost: position reading left the ADC range at {result.lost_at_s:g} s")
+    if result.contact_at_s is not None:
+        lines.append(f"rotor contact at t = {result.contact_at_s:g} s: tilt "
+                     f"{1e6 * result.contact_tilt_rad:.6g} urad >= gap/radius "
+                     f"{1e6 * result.max_tilt_rad:.6g} urad")
     count = int(result.saturated.sum())
     lines.append(f"DAC saturated: {'yes' if count else 'no'} ({count} of "
                  f"{result.saturated.size} samples)")

@@ -37,6 +37,10 @@ class Derived:
     range_dps : (float, float)
         Case rate that drives the controller output to the DAC limit:
         Ka dac_limit / (H / Kv), deg/s.
+    max_tilt_rad : float or None
+        Largest tilt before the rotor's rim touches the electrodes, gap_m / radius_m,
+        rad (contact when radius * tilt >= gap); None without ``[rotor] gap_m`` and
+        ``radius_m``.
     """
 
     H: float
@@ -48,6 +52,7 @@ class Derived:
     scale_factor_v_per_rad_s: Pair
     scale_factor_mv_per_dps: Pair
     range_dps: Pair
+    max_tilt_rad: float | None = None
 
 
 def derived(params: GyroParams) -> Derived:
@@ -77,4 +82,5 @@ def derived(params: GyroParams) -> Derived:
         scale_factor_mv_per_dps=tuple(1e3 * s * RAD_PER_DEG for s in scale),
         range_dps=tuple(ka * e.dac_limit_v / s / RAD_PER_DEG
                         for ka, s in zip(e.Ka, scale, strict=True)),
+        max_tilt_rad=r.max_tilt_rad,
     )
