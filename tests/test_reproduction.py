@@ -18,7 +18,10 @@ import numpy as np
 import pytest
 
 import mesg
+from mesg.claims import NOT_EVIDENCE
 from mesg.errors import MesgWarning
+from mesg.guard import LoopStability
+from mesg.loop.statespace import loop_statespace
 from mesg.params import params_from_mapping
 from mesg.reproduction import (
     FREQUENCY_HZ,
@@ -37,14 +40,22 @@ LAM = TABLE1.C * OMEGA
 DEG = math.pi / 180.0
 
 REQUIRED_IDS = [
-    "H", "lambda", "Kc", "nutation_hz", "scale_factor_mv_per_dps", "range_dps",
+    "H", "lambda", "Kc", "nutation_hz", "negative_stiffness_hz", "open_loop_growth_per_s",
+    "open_loop_whirl_hz", "scale_factor_mv_per_dps", "range_dps",
     "stiffness_increase_pct", "closed_loop_flatness_db", "resonance_peak_db_c1",
     "resonance_peak_db_c2", "resonance_peak_db_c3",
-    *(f"coupling_1hz_db_{c}_{m}" for c in ("plain", "inner", "full")
+    *(f"coupling_1hz_db_{c}_{m}" for c in ("plain", "kc_only", "inner", "full")
       for m in ("paper", "rigid_body")),
     "coupling_1hz_db_full_rigid_body_rigid_outer", "position_attenuation_1hz_db",
     "position_attenuation_10hz_db", "outer_attenuation_10hz_db",
+    "digital_position_attenuation_1hz_db", "digital_position_attenuation_10hz_db",
+    "digital_coupling_1hz_db_full_paper", "digital_coupling_1hz_db_full_paper_no_prewarp",
+    "digital_coupling_1hz_db_full_paper_prewarp_nutation", "measuring_range_digital_dps",
+    "max_excitation_10hz_mv",
 ]
+# Claims of the formulation alone: no loop behind them.
+FORMULATION_ONLY = {"H", "lambda", "Kc", "nutation_hz", "negative_stiffness_hz",
+                    "open_loop_growth_per_s", "open_loop_whirl_hz"}
 
 
 @pytest.fixture(scope="module")
@@ -132,6 +143,66 @@ def test_claim_ids_are_unique_and_complete(rep):
         rep.claim("no such claim")
 
 
+def test_every_claim_carries_its_loops_stability(rep):
+    """Formulation-only claims carry none; every other claim one LoopStability per loop
+    it came from, and its verdict is the worst of them."""
+    for c in rep.claims:
+        if c.id in FORMULATION_ONLY:
+            assert c.stability == () and c.verdict == "none" and c.evidence, c.id
+            continue
+        assert c.stability, c.id
+        assert all(isinstance(s, LoopStability) for s in c.stability), c.id
+        assert all(s.domain in ("continuous", "digital") for s in c.stability), c.id
+        verdicts = {s.verdict for s in c.stability}
+        assert c.verdict == next(v for v in ("unstable", "marginal", "stable")
+                                 if v in verdicts), c.id
+        assert c.evidence == ("unstable" not in verdicts), c.id
+        if not c.evidence:
+            assert c.note.startswith(NOT_EVIDENCE), c.id
+    digital = [c for c in rep.claims if c.id.startswith(("digital_", "max_excitation",
+                                                         "measuring_range_digital"))]
+    assert digital and all(s.domain == "digital" and s.method == "tustin"
+                           for c in digital for s in c.stability)
+
+
+def _max_real(loop) -> float:
+    """Largest real part of the loop's poles from numpy's eigenvalues (not mesg's
+    classification); the paper formulation's two case-angle integrators at 0 dropped."""
+    poles = np.linalg.eigvals(loop_statespace(loop).A)
+    if loop.options.formulation == "paper":
+        poles = poles[np.argsort(np.abs(poles))][2:]
+    return float(np.max(poles.real))
+
+
+CLAIM_LOOPS = {  # claim id -> the loops it came from (configuration, model, k, outer)
+    "coupling_1hz_db_plain_paper": [("plain", "paper", None, "paper")],
+    "coupling_1hz_db_kc_only_rigid_body": [("stiffness", "rigid-body", None, "paper")],
+    "coupling_1hz_db_inner_rigid_body": [("inner", "rigid-body", None, "paper")],
+    "coupling_1hz_db_full_paper": [("full", "paper", None, "paper")],
+    "coupling_1hz_db_full_rigid_body_rigid_outer": [("full", "rigid-body", None,
+                                                     "rigid-body")],
+    "resonance_peak_db_c3": [("stiffness", "paper", 2.0, "paper")],
+    "position_attenuation_1hz_db": [("stiffness", "paper", None, "paper"),
+                                    ("inner", "paper", None, "paper")],
+}
+
+
+@pytest.mark.parametrize("claim_id", sorted(CLAIM_LOOPS))
+def test_claim_stability_from_the_eigenvalues(rep, claim_id):
+    claim = rep.claim(claim_id)
+    assert len(claim.stability) == len(CLAIM_LOOPS[claim_id])
+    for status, (configuration, model, k, outer) in zip(claim.stability,
+                                                        CLAIM_LOOPS[claim_id], strict=True):
+        loop = mesg.Loop.build(rep.params, mesg.LoopOptions(
+            configuration, model, k, outer, inner="seed"), design=rep.design)
+        growth = _max_real(loop)
+        assert status.growth == pytest.approx(growth, rel=1e-6, abs=1e-6)
+        if outer == "rigid-body":  # O's undamped poles at the nutation: on the axis
+            assert status.verdict == "marginal" and abs(growth) < 1e-6
+        else:
+            assert status.verdict == ("stable" if growth < 0 else "unstable")
+
+
 TABLE1_DERIVED = {
     "H": H,
     "lambda": LAM,
@@ -153,6 +224,45 @@ def test_table1_values_near_the_seed(rep):
                           ("nutation_hz", 0.005), ("range_dps", 0.005)):
         claim = rep.claim(claim_id)
         assert claim.value == pytest.approx(claim.seed_value, rel=rel), claim_id
+
+
+def test_range_holds_for_the_rigid_body_only(rep):
+    """The paper formulation's scale factor is not flat (lambda/s below C/(2 pi Jz)), so
+    a static range exists for the rigid body alone."""
+    claim = rep.claim("range_dps")
+    assert claim.model == "rigid-body"
+    f = np.array([0.1, 10.0])
+    ratios = {}
+    for model in ("paper", "rigid-body"):
+        loop = mesg.Loop.build(rep.params, mesg.LoopOptions("stiffness", model, inner="seed"),
+                               design=rep.design)
+        sf = np.abs(mesg.closed_loop_frf(loop, f).path("rate_x", "drive_y"))
+        ratios[model] = sf[0] / sf[1]
+    assert ratios["rigid-body"] == pytest.approx(1.0, abs=0.02)
+    assert ratios["paper"] > 1.5
+    corner = TABLE1.C / (2 * math.pi * TABLE1.Jz)
+    assert f"{corner:.3g} Hz" in claim.note
+
+
+def test_open_loop_poles_at_speed(rep):
+    """The rotor with the negative spring and no control, in complex form:
+    Je s^2 + C s - Kn -+ i (H s + lambda) = 0 (det(M - Kn I) = 0)."""
+    roots = np.concatenate([np.roots([TABLE1.Je, TABLE1.C + sign * 1j * H,
+                                      sign * 1j * LAM - TABLE1.Kn]) for sign in (-1, 1)])
+    growing = roots[np.argmax(roots.real)]
+    assert growing.real > 0  # spin does not stabilise the negative spring
+    assert H * H < 4 * TABLE1.Je * TABLE1.Kn
+    growth = rep.claim("open_loop_growth_per_s")
+    whirl = rep.claim("open_loop_whirl_hz")
+    assert growth.value == pytest.approx(growing.real, rel=1e-9)
+    assert whirl.value == pytest.approx(abs(growing.imag) / (2 * math.pi), rel=1e-9)
+    np.testing.assert_allclose(np.sort_complex(rep.open_loop), np.sort_complex(roots),
+                               rtol=1e-9)
+    # The non-spinning figure is kept, and its note gives the poles at speed.
+    still = rep.claim("negative_stiffness_hz")
+    assert still.value == pytest.approx(math.sqrt(TABLE1.Kn / TABLE1.Je) / (2 * math.pi))
+    assert f"{growing.real:+.4g}" in still.note
+    assert f"{abs(growing.imag) / (2 * math.pi):.4g}" in still.note
 
 
 def test_scale_factor_is_h_over_kv_at_the_lowest_frequency(rep, gc):
@@ -177,29 +287,44 @@ def test_stiffness_increase_from_the_controller_polynomials(rep, params, gc):
     assert any(x == pytest.approx(ref, rel=1e-3) for x in quoted), claim.note
 
 
-def test_no_decoupling_coupling_paper_is_eq6_exact(rep, gc):
-    """Seed Eq. 6, middle expression: (1 + c G11)/(c G12), c = Ks Ka Kv Gc, G of Eq. 5."""
+def test_kc_only_coupling_paper_is_eq6_exact(rep, gc):
+    """Seed Eq. 6, middle expression: (1 + c G11)/(c G12), c = Ks Ka Kv Gc, G of Eq. 5:
+    the ideal torquer of Eq. 4, i.e. Kn cancelled by Kc (the seed's Fig. 4 curve)."""
     s = 2j * math.pi * 1.0
     a, b = _ab(_plant(), s)
     delta = a * a + b * b
     g11, g12 = a / delta, -b / delta
     c = TABLE1.Ks * TABLE1.Ka * TABLE1.Kv * gc(s)
     eq6 = _db((1.0 + c * g11) / (c * g12))
-    assert rep.claim("coupling_1hz_db_plain_paper").value == pytest.approx(eq6, abs=1e-6)
+    claim = rep.claim("coupling_1hz_db_kc_only_paper")
+    assert claim.value == pytest.approx(eq6, abs=1e-6)
+    assert claim.seed_value == -56.2
 
 
-def test_no_decoupling_coupling_rigid_body_from_the_loop_equations(rep, gc):
-    v = _numpy_loop(1.0, gc, model="rigid-body").drive(rate=(1.0, 0.0))
-    assert rep.claim("coupling_1hz_db_plain_rigid_body").value == pytest.approx(
-        _db(v[0] / v[1]), abs=1e-6)
+@pytest.mark.parametrize("model", ["paper", "rigid-body"])
+def test_coupling_from_the_loop_equations_plain_is_k0(rep, gc, model):
+    """``plain`` has no stiffness compensation (k = 0), ``kc_only`` proper (k = 1)."""
+    suffix = model.replace("-", "_")
+    values = {}
+    for label, k in (("plain", 0.0), ("kc_only", 1.0)):
+        v = _numpy_loop(1.0, gc, k=k, model=model).drive(rate=(1.0, 0.0))
+        values[label] = _db(v[0] / v[1])
+        assert rep.claim(f"coupling_1hz_db_{label}_{suffix}").value == pytest.approx(
+            values[label], abs=1e-6)
+    # They differ: the negative spring is in the plain loop.
+    assert abs(values["plain"] - values["kc_only"]) > 0.05
+    plain = rep.claim(f"coupling_1hz_db_plain_{suffix}")
+    assert plain.seed_value is None and "k = 0" in plain.description
 
 
 def test_inner_coupling_rigid_body_is_je_s_over_h(rep):
     """With D = M/a, Vd is proportional to N Omega: coupling Je w / H (DESIGN: -52 dB)."""
     expected = _db(TABLE1.Je * 2 * math.pi * 1.0 / H)
-    value = rep.claim("coupling_1hz_db_inner_rigid_body").value
+    claim = rep.claim("coupling_1hz_db_inner_rigid_body")
+    value = claim.value
     assert value == pytest.approx(expected, abs=0.1)
     assert value == pytest.approx(-52.0, abs=0.5)
+    assert f"Je s/H = {expected:.1f} dB" in claim.note
     # ... and +20 dB/decade (the seed's "proportional to frequency") across 0.1-10 Hz.
     curve = rate_coupling_db(rep.responses["inner/rigid-body"])
     log_f = np.log10(rep.responses["inner/rigid-body"].frequency_hz)
@@ -320,14 +445,17 @@ def _mismatched_nominal(params, parameter, error):
         return params_from_mapping({}, base=mapping)
 
 
-def _attenuation(rep, parameter, error, f_hz=1.0):
+def _loops(rep, parameter, error):
     nominal = _mismatched_nominal(rep.params, parameter, error)
+    return [mesg.Loop.build(rep.params, mesg.LoopOptions(configuration, inner="seed"),
+                            nominal=nominal, design=rep.design)
+            for configuration in ("stiffness", "inner")]
+
+
+def _attenuation(rep, parameter, error, f_hz=1.0):
     f = np.array([f_hz])
-    paths = []
-    for configuration in ("stiffness", "inner"):
-        loop = mesg.Loop.build(rep.params, mesg.LoopOptions(configuration), nominal=nominal,
-                               design=rep.design)
-        paths.append(mesg.closed_loop_frf(loop, f).path("excite_x", "pos_y")[0])
+    paths = [mesg.closed_loop_frf(loop, f).path("excite_x", "pos_y")[0]
+             for loop in _loops(rep, parameter, error)]
     return _db(paths[0] / paths[1])
 
 
@@ -339,35 +467,137 @@ def _numpy_attenuation(gc, parameter, error, f_hz=1.0):
     return _db(without_d / with_d)
 
 
-def test_mismatch_study_covers_the_decoupler_parameters(rep):
+def _digital_max_abs_z(loop, options=None) -> float:
+    """Largest |z| of the DSP loop from numpy's eigenvalues; the paper formulation's two
+    case-angle integrators (z = 1) dropped."""
+    from mesg.digital.model import DigitalOptions, digital_loop
+
+    z = np.linalg.eigvals(digital_loop(loop, options or DigitalOptions()).linear().A)
+    if loop.options.formulation == "paper":
+        z = z[np.argsort(np.abs(z - 1.0))][2:]
+    return float(np.max(np.abs(z)))
+
+
+def test_mismatch_study_searches_both_signs(rep):
     assert {r.parameter for r in rep.mismatch} == {"Je", "C", "H", "lambda", "Kn", "Ks"}
+    assert MISMATCH_RANGE == (-0.9, 10.0)
     for result in rep.mismatch:
-        assert result.relative_error[0] == pytest.approx(MISMATCH_RANGE[0])
-        assert result.relative_error[-1] == pytest.approx(MISMATCH_RANGE[1])
+        e = result.relative_error
+        assert e[0] == pytest.approx(MISMATCH_RANGE[0])
+        assert e[-1] == pytest.approx(MISMATCH_RANGE[1])
+        assert np.all(np.diff(e) > 0) and (e < 0).sum() == (e > 0).sum()
+        assert result.stable.shape == e.shape
         assert set(result.at_seed) == set(SEED_POSITION_ATTENUATION_DB)
     assert SEED_POSITION_ATTENUATION_DB == {"simulated": 16.85, "measured": 14.36}
-    # At least one imperfection of this kind reaches the seed's figure (DESIGN §1).
-    assert any(r.at_seed["simulated"] is not None for r in rep.mismatch)
 
 
 @pytest.mark.parametrize("parameter", ["Je", "C", "H", "lambda", "Kn", "Ks"])
-def test_mismatch_at_the_seed_figures(rep, gc, parameter):
+def test_mismatch_grid_and_its_stability(rep, gc, parameter):
     result = next(r for r in rep.mismatch if r.parameter == parameter)
-    for label, target in SEED_POSITION_ATTENUATION_DB.items():
-        error = result.at_seed[label]
-        if error is None:
-            assert np.all(result.attenuation_db > target), label
-            continue
-        assert MISMATCH_RANGE[0] <= error <= MISMATCH_RANGE[1]
-        assert _attenuation(rep, parameter, error) == pytest.approx(target, abs=1e-6)
-        # The same from the loop equations written out here.
-        assert _numpy_attenuation(gc, parameter, error) == pytest.approx(target, abs=1e-4)
-    if result.at_seed["simulated"] is None:
-        assert np.all(result.attenuation_db > 16.85)
-    # The grid itself, spot-checked at both ends and in the middle.
-    for i in (0, result.relative_error.size // 2, -1):
+    # Spot checks at both ends and next to 0 on either side: attenuation from fresh FRFs
+    # and from the loop equations written out here, stability from numpy's eigenvalues.
+    half = result.relative_error.size // 2
+    for i in (0, half - 1, half, -1):
+        error = float(result.relative_error[i])
+        assert result.attenuation_db[i] == pytest.approx(_attenuation(rep, parameter, error),
+                                                         abs=1e-6)
         assert result.attenuation_db[i] == pytest.approx(
-            _attenuation(rep, parameter, float(result.relative_error[i])), abs=1e-6)
+            _numpy_attenuation(gc, parameter, error), abs=1e-3)
+        growth = max(_max_real(loop) for loop in _loops(rep, parameter, error))
+        assert bool(result.stable[i]) == (growth < 0), (parameter, error, growth)
+    values = result.attenuation_db[result.stable]
+    if values.size:
+        assert result.stable_minimum_db == pytest.approx(float(values.min()))
+
+
+def _hypotheses(rep):
+    return [h for r in rep.mismatch for h in r.hypotheses]
+
+
+def test_every_hypothesis_reproduces_its_seed_figure_and_its_stability(rep, gc):
+    hypotheses = _hypotheses(rep)
+    assert hypotheses
+    for h in hypotheses:
+        target = SEED_POSITION_ATTENUATION_DB[h.target]
+        assert MISMATCH_RANGE[0] <= h.relative_error <= MISMATCH_RANGE[1]
+        assert _attenuation(rep, h.parameter, h.relative_error) == pytest.approx(target,
+                                                                               abs=1e-6)
+        assert _numpy_attenuation(gc, h.parameter, h.relative_error) == pytest.approx(
+            target, abs=1e-4)
+        assert h.attenuation_10hz_db == pytest.approx(
+            _numpy_attenuation(gc, h.parameter, h.relative_error, 10.0), abs=1e-4)
+        loops = _loops(rep, h.parameter, h.relative_error)
+        continuous = [_max_real(loop) < 0 for loop in loops]
+        digital = [_digital_max_abs_z(loop) < 1 for loop in loops]
+        assert [s.stable for s in h.stability] == continuous + digital, h.label
+        assert h.stable == all(continuous + digital)
+
+
+def test_seed_figures_come_from_unstable_and_stable_hypotheses(rep, gc):
+    """Independently of the study: a Kn under-estimate gives 16.85 dB at 1 Hz in an
+    unstable loop, the Kn over-estimate that gives it is stable but misses 8.58 dB at
+    10 Hz, and the study flags and excludes the first."""
+    from scipy.optimize import brentq
+
+    def root(low, high):
+        return brentq(lambda e: _numpy_attenuation(gc, "Kn", e) - 16.85, low, high)
+
+    under, over = root(-0.89, -0.05), root(0.05, 5.0)
+    assert max(_max_real(loop) for loop in _loops(rep, "Kn", under)) > 0
+    assert max(_max_real(loop) for loop in _loops(rep, "Kn", over)) < 0
+    assert abs(_numpy_attenuation(gc, "Kn", over, 10.0) - 8.58) > 1.0
+    found = [h for h in _hypotheses(rep) if h.parameter == "Kn" and h.target == "simulated"]
+    assert sorted(h.relative_error for h in found) == pytest.approx([under, over], abs=1e-4)
+    flagged = min(found, key=lambda h: h.relative_error)
+    assert not flagged.stable and not flagged.fits_both
+    claim = rep.claim("mismatch_kn_under_simulated_10hz_db")
+    assert not claim.evidence and claim.note.startswith(NOT_EVIDENCE)
+    assert rep.claim("mismatch_kn_over_simulated_10hz_db").evidence
+    result = next(r for r in rep.mismatch if r.parameter == "Kn")
+    assert result.at_seed["simulated"] == pytest.approx(over, abs=1e-6)
+    # The 1 Hz note names the unstable hypothesis only among the excluded.
+    note = rep.claim("position_attenuation_1hz_db").note
+    candidates, _, excluded = note.partition("excluded")
+    assert flagged.label not in candidates.split("16.85 dB")[1] and flagged.label in excluded
+
+
+def test_fits_both_needs_stability_and_the_10hz_figure(rep):
+    for h in _hypotheses(rep):
+        assert h.fits_both == (h.stable and abs(h.attenuation_10hz_db - 8.58) <= 1.0)
+    both = [h.label for h in _hypotheses(rep) if h.fits_both]
+    note = rep.claim("position_attenuation_1hz_db").note
+    assert ("no stable hypothesis" in note) == (not both)
+
+
+def test_an_injected_unstable_hypothesis_is_excluded(rep, monkeypatch):
+    """Make every loop with an over-estimated nominal Kn unstable: the study flags those
+    hypotheses, at_seed drops them, and the note lists them as excluded only."""
+    import mesg.mismatch as study
+    from mesg.reproduction import _mismatch_note
+
+    true_kn = rep.params.electronics.Kn[0]
+    honest = study.loop_stability
+
+    def injected(loop, options=None, domain=None):
+        status = honest(loop, options, domain)
+        if loop.nominal.electronics.Kn[0] > true_kn * 1.01:
+            return LoopStability(status.domain, "unstable", 1.0 if options is None else 1.1,
+                                 status.method)
+        return status
+
+    monkeypatch.setattr(study, "loop_stability", injected)
+    (result,) = study.mismatch_study(rep.params, rep.design, ("Kn",))
+    over = [h for h in result.hypotheses if h.relative_error > 0]
+    assert over and all(not h.stable and not h.fits_both for h in over)
+    assert not result.stable[result.relative_error > 0.011].any()
+    assert all(v is None or v < 0 for v in result.at_seed.values())
+    parts = _mismatch_note((result,)).split("; ")
+    excluded = [part for part in parts if NOT_EVIDENCE in part]
+    candidates = [part for part in parts if " dB (" in part and " from " in part]
+    assert excluded and candidates
+    for h in over:
+        assert any(h.label in part for part in excluded), h.label
+        assert not any(h.label in part for part in candidates), h.label
 
 
 # ----------------------------------------------------------------------------------
@@ -385,7 +615,8 @@ def test_max_excitation_claim_is_the_saturation_edge_in_simulation(rep, params):
     from mesg.digital.inputs import Sine
     from mesg.digital.simulate import simulate
 
-    loop = mesg.Loop.build(params, mesg.LoopOptions("inner", "paper"), design=rep.design)
+    loop = mesg.Loop.build(params, mesg.LoopOptions("inner", "paper", inner="seed"),
+                           design=rep.design)
     edge_v = 1e-3 * rep.claim("max_excitation_10hz_mv").value
 
     def saturates(amplitude):
@@ -401,7 +632,7 @@ def test_digital_position_attenuation_claims_follow_the_digital_frf(rep, params)
     from mesg.digital import digital_frf
 
     f = np.array([1.0, 10.0])
-    inner = mesg.Loop.build(params, mesg.LoopOptions("inner"), design=rep.design)
+    inner = mesg.Loop.build(params, mesg.LoopOptions("inner", inner="seed"), design=rep.design)
     plain = mesg.Loop.build(params, mesg.LoopOptions("stiffness"), design=rep.design)
     att = mesg.db(digital_frf(plain, f).path("excite_x", "pos_y")
                   / digital_frf(inner, f).path("excite_x", "pos_y"))
@@ -411,3 +642,190 @@ def test_digital_position_attenuation_claims_follow_the_digital_frf(rep, params)
     assert rep.claim("digital_position_attenuation_10hz_db").value == pytest.approx(att[1],
                                                                                    abs=0.05)
     assert 30 < att[0] < 200  # finite in the DSP, unlike the continuous floor
+
+
+def _full_paper(rep, **changes):
+    return mesg.Loop.build(rep.params, mesg.LoopOptions("full", "paper", inner="seed",
+                                                        **changes), design=rep.design)
+
+
+def test_digital_floor_for_three_prewarps(rep):
+    """Tustin without prewarp, prewarped at the crossover (the default), at the
+    nutation: each claim from a fresh digital FRF, each loop stable by its eigenvalues."""
+    from mesg.digital import digital_frf
+    from mesg.digital.model import DigitalOptions
+
+    nutation = H / TABLE1.Je / (2 * math.pi)
+    f = np.array([1.0])
+    loop = _full_paper(rep)
+    for claim_id, prewarp in (("digital_coupling_1hz_db_full_paper", None),
+                              ("digital_coupling_1hz_db_full_paper_no_prewarp", 1e-2),
+                              ("digital_coupling_1hz_db_full_paper_prewarp_nutation",
+                               nutation)):
+        options = DigitalOptions(prewarp_hz=prewarp)
+        value = float(rate_coupling_db(digital_frf(loop, f, options))[0])
+        claim = rep.claim(claim_id)
+        assert claim.value == pytest.approx(value, abs=0.1), claim_id
+        assert claim.seed_value == -102.0
+        assert claim.evidence == (_digital_max_abs_z(loop, options) < 1), claim_id
+    floor = rep.digital_floor
+    assert floor.options["tustin"].prewarp_hz is None
+    assert floor.options["tustin_nutation"].prewarp_hz == pytest.approx(nutation, rel=1e-3)
+    # The choice is named, and it matters: tens of dB between the three.
+    values = [rep.claim(i).value for i in ("digital_coupling_1hz_db_full_paper",
+                                           "digital_coupling_1hz_db_full_paper_no_prewarp",
+                                           "digital_coupling_1hz_db_full_paper_prewarp_nutation")]
+    assert max(values) - min(values) > 20.0
+    assert "crossover" in rep.claim("digital_coupling_1hz_db_full_paper").description
+    note = rep.claim("digital_coupling_1hz_db_full_paper").note
+    for v in values:
+        assert f"{v:.0f} dB" in note
+
+
+def test_no_number_from_an_unstable_dsp_is_quoted(rep):
+    """ZOH and matched leave the hidden nutation mode unstable here (eigenvalues): their
+    floors are drawn, flagged, and quoted nowhere."""
+    from mesg.digital import digital_frf
+    from mesg.digital.model import DigitalOptions
+    from mesg.report.readings import defaults_text, readings
+
+    text = " ".join([c.note for c in rep.claims] + list(readings(rep).values())
+                    + [t for _, t in defaults_text(rep)])
+    loop = _full_paper(rep)
+    for method in ("zoh", "matched"):
+        options = DigitalOptions(method=method)
+        unstable = _digital_max_abs_z(loop, options) > 1
+        assert rep.digital_floor.stability[method]["full"].unstable == unstable
+        if not unstable:
+            continue
+        value = float(rate_coupling_db(digital_frf(loop, np.array([1.0]), options))[0])
+        assert f"{value:.1f} dB" not in text, method
+
+
+def test_max_excitation_is_set_by_the_stiffness_path(rep, params):
+    """The DAC command is Gc D e + k Kc pos; in the continuous loop, scaling Gc by 10 or
+    100 leaves the limit where the DSP claim puts it (pos ~ the excitation, so the
+    command is ~ k Kc phi_e); the note names that path and the rotor's tilt there."""
+    import dataclasses
+
+    claim = rep.claim("max_excitation_10hz_mv")
+    f = np.array([10.0])
+    kc = TABLE1.Kn / (TABLE1.Ks * TABLE1.Kv * TABLE1.Ka)
+    for scale in (1.0, 10.0, 100.0):
+        design = dataclasses.replace(rep.design, controller=dataclasses.replace(
+            rep.design.controller, gain=rep.design.controller.gain * scale))
+        loop = mesg.Loop.build(params, mesg.LoopOptions("inner", "paper", inner="seed"),
+                               design=design)
+        assert _max_real(loop) < 0
+        frf = mesg.closed_loop_frf(loop, f)
+        command = [frf.path("excite_x", f"drive_{a}")[0] / TABLE1.Ka
+                   + kc * frf.path("excite_x", f"pos_{a}")[0] for a in "xy"]
+        edge_mv = 1e3 * TABLE1.dac / max(abs(c) for c in command)
+        assert edge_mv == pytest.approx(claim.value, rel=5e-3), scale
+    assert claim.value == pytest.approx(1e3 * TABLE1.dac / kc, rel=5e-3)
+    assert "stiffness path" in claim.note and "higher-gain" not in claim.note
+    tilt_mrad = claim.value / TABLE1.Ks  # theta ~ phi_e / Ks inside the bandwidth
+    quoted = float(re.search(r"tilts ([\d.]+) mrad", claim.note).group(1))
+    assert quoted == pytest.approx(tilt_mrad, rel=0.02)
+
+
+# ----------------------------------------------------------------------------------
+# Every sentence is computed from the parameters used: a gyro that is not Table 1's
+# ----------------------------------------------------------------------------------
+
+OTHER = {"spin_rpm": 30000.0, "Je": 9.0e-13, "Kv": 2.2e-9}
+
+
+@pytest.fixture(scope="module")
+def other(params):
+    mapping = params.to_mapping()
+    for key in ("H", "lambda"):  # derived from spin and C again
+        mapping["rotor"].pop(key)
+    mapping["rotor"].update(spin_rpm=OTHER["spin_rpm"], Je=OTHER["Je"])
+    mapping["electronics"]["Kv"] = OTHER["Kv"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MesgWarning)
+        return reproduce(params_from_mapping({}, base=mapping, source="other gyro"))
+
+
+def _table1_numbers(jz, je, rpm, c, kv, ka, ks, kn, dac):
+    """Numbers that hold for one parameter set, formatted as the notes format them."""
+    h = jz * rpm * 2 * math.pi / 60
+    roots = np.concatenate([np.roots([je, c + sign * 1j * h, sign * 1j * c * rpm * 2 * math.pi
+                                      / 60 - kn]) for sign in (-1, 1)])
+    growing = roots[np.argmax(roots.real)]
+    return {
+        "H/Kv": f"{h / kv * 1e3 * DEG:.2f}",
+        "range": f"{ka * dac * kv / h / DEG:.1f}",
+        "rounded range": f"{ka * dac * kv / 1.80e-9 / DEG:.2f}",
+        "Je s/H": f"{_db(je * 2 * math.pi / h):.1f} dB",
+        "Je s/H, 0 digits": f"{_db(je * 2 * math.pi / h):.0f} dB",
+        "sqrt(Kn/Je)": f"{math.sqrt(kn / je) / (2 * math.pi):.1f}",
+        "nutation": f"{h / je / (2 * math.pi):.1f} Hz",
+        "growth": f"{growing.real:+.4g}",
+        "whirl": f"{abs(growing.imag) / (2 * math.pi):.4g}",
+        "Kc limit": f"{1e3 * dac * ks * kv * ka / kn:.0f} mV",
+    }
+
+
+def _all_text(rep) -> str:
+    from mesg.report.readings import defaults_text, readings
+
+    return "\n".join([f"{c.description} | {c.note}" for c in rep.claims]
+                     + list(readings(rep).values()) + [t for _, t in defaults_text(rep)])
+
+
+def test_no_table1_number_in_another_gyros_text(other):
+    table1 = _table1_numbers(TABLE1.Jz, TABLE1.Je, TABLE1.rpm, TABLE1.C, TABLE1.Kv,
+                             TABLE1.Ka, TABLE1.Ks, TABLE1.Kn, TABLE1.dac)
+    own = _table1_numbers(TABLE1.Jz, OTHER["Je"], OTHER["spin_rpm"], TABLE1.C, OTHER["Kv"],
+                          TABLE1.Ka, TABLE1.Ks, TABLE1.Kn, TABLE1.dac)
+    text = _all_text(other)
+    for name, token in table1.items():
+        if token == own[name] or (name == "rounded range"):
+            continue  # that set's own value (the rounded-H range only quoted for Table 1)
+        assert token not in text, (name, token)
+    assert table1["rounded range"] not in text  # H is not Table 1's: not quoted
+    for name in ("H/Kv", "Je s/H", "growth", "whirl"):
+        assert own[name] in text, (name, own[name])
+    # And the brief's examples, literally.
+    for token in ("16.17", "196.4", "-52 dB", "344.5"):
+        assert token not in text, token
+
+
+def test_another_gyros_claims_carry_their_own_stability(other):
+    """Whatever its verdicts, every loop claim carries one, and a flagged claim states no
+    conclusion (its note is the flag alone)."""
+    for c in other.claims:
+        assert bool(c.stability) == (c.id not in FORMULATION_ONLY), c.id
+        if not c.evidence:
+            assert c.note.startswith(NOT_EVIDENCE), c.id
+            assert "; " not in c.note.split(": ", 1)[0], c.id
+    from mesg.report.readings import EVIDENCE, readings
+
+    paragraphs = readings(other)
+    for name, ids in EVIDENCE.items():
+        if any(not other.claim(i).evidence for i in ids):
+            assert paragraphs[name].startswith(NOT_EVIDENCE), name
+
+
+@pytest.mark.parametrize("gap_mrad", [1.0, 3.0])
+def test_max_excitation_note_checks_the_gap(rep, params, gap_mrad):
+    """With [rotor] gap_m and radius_m the note says whether the rim touches at the DAC
+    limit: tilt = amplitude / Ks (in the bandwidth) against gap / radius."""
+    from mesg.reproduction_digital import _excitation_claim
+
+    mapping = params.to_mapping()
+    mapping["rotor"].update(gap_m=gap_mrad * 1e-6, radius_m=1e-3)
+    with_gap = params_from_mapping({}, base=mapping, source="with gap")
+
+    def build(configuration, model="paper"):
+        return mesg.Loop.build(with_gap, mesg.LoopOptions(configuration, model, inner="seed"),
+                               design=rep.design)
+
+    claim = _excitation_claim(with_gap, build)
+    tilt_mrad = claim.value / TABLE1.Ks
+    touches = tilt_mrad >= gap_mrad
+    assert ("touches the electrodes" in claim.note) == touches
+    assert ("clears the electrodes" in claim.note) == (not touches)
+    assert f"{gap_mrad:.3g} mrad" in claim.note

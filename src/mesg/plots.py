@@ -16,6 +16,9 @@ from collections.abc import Callable
 import numpy as np
 from matplotlib.figure import Figure
 
+from mesg.claims import NOT_EVIDENCE
+from mesg.guard import LoopStability
+from mesg.mismatch import SEED_ATTENUATION_10HZ_DB
 from mesg.reproduction import (
     SEED_POSITION_ATTENUATION_DB,
     STIFFNESS_RATIOS,
@@ -43,19 +46,28 @@ def _clip(values: np.ndarray) -> np.ndarray:
     return np.maximum(values, _FLOOR_DB)
 
 
+def _flagged(label: str, status: LoopStability) -> str:
+    """``label``, with the verdict appended unless the loop is stable."""
+    if status.unstable:
+        return f"{label} ({NOT_EVIDENCE})"
+    return label if status.stable else f"{label} ({status.verdict})"
+
+
 def fig4_rate_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 4: cross-axis rate coupling without decoupling, inner, inner + outer."""
     figure, (left, right) = _figure("Seed Fig. 4 — cross-axis rate coupling "
                                     "|rate_x→rate_out_x| / |rate_x→rate_out_y|", 2)
     for ax, model in ((left, "paper"), (right, "rigid-body")):
         f = rep.responses[f"stiffness/{model}"].frequency_hz
-        curves = [("no decoupling (Kc only)", f"stiffness/{model}", "-"),
+        curves = [("plain: no compensation (k = 0)", f"plain/{model}", (0, (1, 3))),
+                  ("no decoupling, Kc on (the seed's curve)", f"stiffness/{model}", "-"),
                   ("inner D(s)", f"inner/{model}", "--"),
                   ("inner + seed O(s) (Eq. 9)", f"full/{model}/outer=paper", "-.")]
         if model == "rigid-body":
             curves.append(("inner + rigid-body O(s)", "full/rigid-body/outer=rigid-body", ":"))
         for label, key, style in curves:
-            ax.semilogx(f, _clip(rate_coupling_db(rep.responses[key])), style, label=label)
+            ax.semilogx(f, _clip(rate_coupling_db(rep.responses[key])), linestyle=style,
+                        label=_flagged(label, rep.loops[key]))
         # Abstract and conclusion both at 1 Hz: drawn a little apart so they stay legible.
         ax.plot([0.9, 0.9], [-56.2, -102.0], "kv", ms=6, label="seed abstract (1 Hz)")
         ax.plot([1.1, 1.1], [-90.24, -146.0], "r^", ms=6, label="seed conclusion (1 Hz)")
@@ -185,46 +197,74 @@ def pole_map(rep: Reproduction) -> Figure:
 
 
 def mismatch(rep: Reproduction) -> Figure:
-    """Position-coupling attenuation at 1 Hz vs error of each nominal parameter."""
-    figure, (ax,) = _figure("Seed Figs. 6, 12 — position-coupling attenuation at 1 Hz vs "
-                            "nominal error", height=4.6)
-    for result in rep.mismatch:
-        line, = ax.semilogx(100 * result.relative_error, result.attenuation_db,
-                            label=result.parameter)
-        for label, error in result.at_seed.items():
-            if error is not None:
-                ax.plot(100 * error, SEED_POSITION_ATTENUATION_DB[label], "o",
-                        color=line.get_color(), mfc="none")
-    for label, value in SEED_POSITION_ATTENUATION_DB.items():
-        ax.axhline(value, color="k", lw=0.8, ls="--" if label == "simulated" else ":",
-                   label=f"seed {label} {value} dB")
-    ax.set_xlabel("nominal over-estimate (%)")
-    ax.set_ylabel("attenuation (dB)")
-    ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
+    """Position-coupling attenuation at 1 Hz vs error of each nominal parameter, under-
+    and over-estimates; stable loops solid, unstable dotted, hypotheses marked."""
+    figure, axes = _figure("Seed Figs. 6, 12 — position-coupling attenuation at 1 Hz vs "
+                           "nominal error (solid: stable loops)", 2, height=4.8)
+    for ax, sign, side in ((axes[0], -1.0, "under"), (axes[1], 1.0, "over")):
+        for result in rep.mismatch:
+            keep = np.sign(result.relative_error) == sign
+            x = 100 * np.abs(result.relative_error[keep])
+            y = result.attenuation_db[keep]
+            stable = result.stable[keep]
+            line, = ax.semilogx(x, np.where(stable, y, np.nan), label=result.parameter)
+            ax.semilogx(x, y, ":", color=line.get_color(), lw=0.9)
+            for h in result.hypotheses:
+                if np.sign(h.relative_error) == sign:
+                    ax.plot(100 * abs(h.relative_error), h.attenuation_1hz_db,
+                            "o" if h.stable else "x", color=line.get_color(),
+                            mfc=line.get_color() if h.stable else "none", ms=7)
+        for label, value in SEED_POSITION_ATTENUATION_DB.items():
+            ax.axhline(value, color="k", lw=0.8, ls="--" if label == "simulated" else ":",
+                       label=f"seed {label} {value} dB")
+        ax.plot([], [], "ko", label="hypothesis, stable loops")
+        ax.plot([], [], "kx", label=f"hypothesis, {NOT_EVIDENCE}")
+        ax.plot([], [], "k:", lw=0.9, label="unstable loop")
+        ax.set_title(f"nominal {side}-estimated", fontsize=10)
+        ax.set_xlabel(f"nominal {side}-estimate (%)")
+        ax.set_ylabel("attenuation at 1 Hz (dB)")
+        ax.set_ylim(-30, 160)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize=6, ncol=2, loc="lower left")
     return _finish(figure)
 
 
+_DIGITAL_STYLES = {"continuous": ("k", "-"), "tustin": ("tab:blue", "-"),
+                   "tustin_plain": ("tab:green", "--"), "tustin_nutation": ("tab:purple", "-."),
+                   "zoh": ("tab:red", ":"), "matched": ("tab:orange", ":")}
+
+
+def _variant_label(rep: Reproduction, name: str, loops: tuple[str, ...]) -> str:
+    if name == "continuous":
+        return "continuous"
+    status = [rep.digital_floor.stability[name][key] for key in loops]
+    label = rep.digital_labels[name]
+    if any(s.unstable for s in status):
+        return f"{label} ({NOT_EVIDENCE})"
+    return label
+
+
 def digital_floor(rep: Reproduction) -> Figure:
-    """Decoupling floor of the 20 kHz DSP against the continuous loop, per method."""
+    """Decoupling floor of the DSP against the continuous loop, per implementation:
+    Tustin without prewarp, at the crossover and at the nutation; ZOH; matched."""
     fs = rep.params.electronics.sample_rate_hz
     figure, (left, right) = _figure(f"Seed Figs. 4, 6 in the {fs / 1e3:g} kHz DSP — "
-                                    "decoupling floor per discretisation", 2)
+                                    "decoupling floor per implementation", 2, height=5.0)
     floor = rep.digital_floor
-    styles = {"continuous": "k-", "tustin": "-", "zoh": "--", "matched": ":"}
     for name, values in floor.position_attenuation_db.items():
-        label = name if name == "continuous" else \
-            f"{name} ({rep.digital_verdicts[name]})"
-        left.semilogx(floor.frequency_hz, np.minimum(values, -_FLOOR_DB), styles[name],
-                      label=label)
+        color, style = _DIGITAL_STYLES.get(name, (None, "-"))
+        left.semilogx(floor.frequency_hz, np.minimum(values, -_FLOOR_DB), color=color,
+                      linestyle=style, label=_variant_label(rep, name, ("stiffness", "inner")))
     for label, value in SEED_POSITION_ATTENUATION_DB.items():
         left.plot(0.9 if label == "simulated" else 1.1, value,
                   "kv" if label == "simulated" else "r^", label=f"seed {label} (1 Hz)")
-    left.plot(10.0, 8.58, "ks", label="seed measured, 10 Hz")
+    left.plot(10.0, SEED_ATTENUATION_10HZ_DB, "ks", label="seed measured, 10 Hz")
     left.set_title("inner loop: position-coupling attenuation by D(s)", fontsize=10)
     left.set_ylabel("attenuation (dB)")
     for name, values in floor.rate_db.items():
-        right.semilogx(floor.frequency_hz, _clip(values), styles[name], label=name)
+        color, style = _DIGITAL_STYLES.get(name, (None, "-"))
+        right.semilogx(floor.frequency_hz, _clip(values), color=color, linestyle=style,
+                       label=_variant_label(rep, name, ("full",)))
     right.plot(0.9, -102.0, "kv", label="seed abstract (1 Hz)")
     right.plot(1.1, -146.0, "r^", label="seed conclusion (1 Hz)")
     right.set_title("full loop, paper formulation, seed O(s): rate coupling", fontsize=10)
@@ -232,17 +272,27 @@ def digital_floor(rep: Reproduction) -> Figure:
     for ax in (left, right):
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6)
     return _finish(figure)
 
 
 def max_excitation(rep: Reproduction) -> Figure:
-    """Largest excitation without DAC saturation vs frequency, against the seed's 10 mV."""
-    figure, (ax,) = _figure("Seed §3.2 — largest excitation without DAC saturation "
-                            "(inner loop, DSP)")
-    f = rep.digital_floor.frequency_hz
-    ax.loglog(f, 1e3 * rep.max_excitation_v, label="mesg (DAC ±"
-              f"{rep.params.electronics.dac_limit_v:g} V)")
+    """Largest excitation without DAC saturation vs frequency, its two paths, contact,
+    against the seed's 10 mV."""
+    limit = rep.excitation
+    title = "Seed §3.2 — largest excitation without DAC saturation (inner loop, DSP)"
+    figure, (ax,) = _figure(title if limit.stability.stable else
+                            f"{title}: {NOT_EVIDENCE}")
+    f = limit.frequency_hz
+    dac = rep.params.electronics.dac_limit_v
+    ax.loglog(f, 1e3 * limit.dac_limited_v, label=f"mesg (DAC ±{dac:g} V)")
+    with np.errstate(divide="ignore"):
+        ax.loglog(f, 1e3 * dac / limit.stiffness_path_v, "--", lw=0.9,
+                  label="stiffness path k Kc pos alone")
+        ax.loglog(f, 1e3 * dac / limit.controller_path_v, ":", lw=0.9,
+                  label="controller path Gc D e alone")
+    if limit.contact_limited_v is not None:
+        ax.loglog(f, 1e3 * limit.contact_limited_v, "-.", label="rotor rim touches")
     ax.axhline(10.0, color="r", lw=1.2, ls="--", label="seed: keep below 10 mV")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("amplitude (mV peak)")

@@ -12,7 +12,6 @@ import base64
 import contextlib
 import io
 import json
-import math
 import re
 import struct
 import xml.etree.ElementTree as ET
@@ -24,6 +23,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import mesg
+from mesg.claims import NOT_EVIDENCE
 from mesg.cli import main
 from mesg.plots import FIGURES
 from mesg.reproduction import reproduce
@@ -33,13 +33,16 @@ REQUIRED_IDS = [
     "H", "lambda", "Kc", "nutation_hz", "scale_factor_mv_per_dps", "range_dps",
     "stiffness_increase_pct", "closed_loop_flatness_db", "resonance_peak_db_c1",
     "resonance_peak_db_c2", "resonance_peak_db_c3",
-    *(f"coupling_1hz_db_{c}_{m}" for c in ("plain", "inner", "full")
+    *(f"coupling_1hz_db_{c}_{m}" for c in ("plain", "kc_only", "inner", "full")
       for m in ("paper", "rigid_body")),
     "coupling_1hz_db_full_rigid_body_rigid_outer", "position_attenuation_1hz_db",
     "position_attenuation_10hz_db", "outer_attenuation_10hz_db",
 ]
 CLAIM_FIELDS = {"id": str, "description": str, "seed_value": (float, type(None)),
-                "value": float, "unit": str, "where": str, "model": str, "note": str}
+                "value": (float, type(None)), "unit": str, "where": str, "model": str,
+                "note": str, "verdict": str, "evidence": bool, "stability": list}
+FORMULATION_ONLY = {"H", "lambda", "Kc", "nutation_hz", "negative_stiffness_hz",
+                    "open_loop_growth_per_s", "open_loop_whirl_hz"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
@@ -160,9 +163,17 @@ def test_summary_schema(summary):
         assert set(claim) == set(CLAIM_FIELDS), claim
         for key, kind in CLAIM_FIELDS.items():
             assert isinstance(claim[key], kind), (claim["id"], key, claim[key])
-            assert not isinstance(claim[key], bool), (claim["id"], key)
-        assert math.isfinite(claim["value"]), claim["id"]
+            assert isinstance(claim[key], bool) == (key == "evidence"), (claim["id"], key)
+        assert claim["value"] is not None or not claim["evidence"], claim["id"]
         assert claim["model"] in ("paper", "rigid-body", "both"), claim["id"]
+        assert claim["verdict"] in ("none", "stable", "marginal", "unstable"), claim["id"]
+        assert claim["evidence"] == (claim["verdict"] != "unstable"), claim["id"]
+        assert (claim["stability"] == []) == (claim["id"] in FORMULATION_ONLY), claim["id"]
+        for status in claim["stability"]:
+            assert status["domain"] in ("continuous", "digital"), claim["id"]
+            assert status["verdict"] in ("stable", "marginal", "unstable"), claim["id"]
+            growth = "max_abs_z" if status["domain"] == "digital" else "max_real_rad_s"
+            assert isinstance(status[growth], float), claim["id"]
     ids = [c["id"] for c in summary["claims"]]
     assert len(ids) == len(set(ids))
     assert set(REQUIRED_IDS) <= set(ids)
@@ -173,6 +184,9 @@ def test_summary_matches_the_analysis(summary, rep):
     for entry, claim in zip(summary["claims"], rep.claims, strict=True):
         assert entry["value"] == claim.value, claim.id
         assert entry["seed_value"] == claim.seed_value, claim.id
+        assert entry["verdict"] == claim.verdict and entry["evidence"] == claim.evidence
+        assert [s["verdict"] for s in entry["stability"]] == [s.verdict
+                                                              for s in claim.stability]
     assert summary["parameters"] == json.loads(json.dumps(mesg.load_params().to_mapping()))
 
 
@@ -295,3 +309,115 @@ def test_pole_map_labels_its_outer_panels(figures):
         assert _UNIT.search(ax.get_xlabel())
     for ax in (axes[0], axes[4]):
         assert _UNIT.search(ax.get_ylabel())
+
+
+# --- claims from unstable loops -------------------------------------------------------
+
+
+def test_summary_mismatch_lists_every_hypothesis_with_its_stability(summary, rep):
+    entries = {m["parameter"]: m for m in summary["mismatch"]}
+    assert set(entries) == {r.parameter for r in rep.mismatch}
+    for result in rep.mismatch:
+        hypotheses = entries[result.parameter]["hypotheses"]
+        assert len(hypotheses) == len(result.hypotheses)
+        for entry, h in zip(hypotheses, result.hypotheses, strict=True):
+            assert entry["stable"] == all(s["verdict"] == "stable" for s in entry["stability"])
+            assert entry["stable"] == h.stable and entry["fits_both"] == h.fits_both
+            assert len(entry["stability"]) == 4  # without/with D, continuous and DSP
+    # The DSP variants and their verdicts, the three prewarps named.
+    digital = summary["digital"]
+    assert {"continuous", "tustin", "tustin_plain", "tustin_nutation", "zoh",
+            "matched"} <= set(digital)
+    assert digital["tustin"]["prewarp_hz"] is None
+    for name, entry in digital.items():
+        assert set(entry["stability"]) == {"inner", "stiffness", "full"}, name
+
+
+def test_unstable_claims_are_flagged_in_every_table(folder, summary, html_text):
+    """Table 1's mismatch study has unstable hypotheses: each is flagged in summary.json,
+    report.md and report.html, with its value kept."""
+    flagged = [c for c in summary["claims"] if not c["evidence"]]
+    assert flagged
+    markdown = (folder / "report.md").read_text(encoding="utf-8")
+    parser = _Tables()
+    parser.feed(html_text)
+    table = next(t for t in parser.tables if t and t[0] and t[0][0] == "id")
+    header = table[0]
+    rows = {row[0]: dict(zip(header, row, strict=True)) for row in table[1:]}
+    for claim in flagged:
+        assert claim["value"] is not None and claim["note"].startswith(NOT_EVIDENCE)
+        row = next(line for line in markdown.splitlines()
+                   if line.startswith(f"| `{claim['id']}` |"))
+        assert f"| {NOT_EVIDENCE} |" in row
+        assert rows[claim["id"]]["loop"] == NOT_EVIDENCE
+    stable = [c for c in summary["claims"] if c["verdict"] == "stable"]
+    assert stable and all(rows[c["id"]]["loop"].startswith("stable (") for c in stable)
+
+
+def test_an_injected_unstable_claim_is_not_evidence_anywhere(rep):
+    """Swap the 1 Hz position-attenuation claim for one from an unstable loop: its note,
+    the tables and the paragraphs that rest on it state no conclusion."""
+    import dataclasses
+
+    from mesg.claims import make_claim
+    from mesg.guard import LoopStability
+    from mesg.report import claims_markdown_table, summary_document
+    from mesg.report.readings import EVIDENCE, readings
+
+    original = rep.claim("position_attenuation_1hz_db")
+    unstable = LoopStability("continuous", "unstable", 444.0)
+    bad = make_claim(original.id, original.description, original.seed_value, original.value,
+                     original.unit, original.where, original.model, original.note,
+                     (original.stability[0], unstable))
+    assert bad.note.startswith(NOT_EVIDENCE) and "+444 rad/s" in bad.note
+    assert bad.value == original.value and not bad.evidence
+    injected = dataclasses.replace(rep, claims=tuple(bad if c.id == bad.id else c
+                                                     for c in rep.claims))
+    paragraphs, honest = readings(injected), readings(rep)
+    for name, ids in EVIDENCE.items():
+        if bad.id in ids:
+            assert paragraphs[name].startswith(NOT_EVIDENCE), name
+            assert not honest[name].startswith(NOT_EVIDENCE), name
+        else:
+            assert paragraphs[name] == honest[name], name
+    row = next(line for line in claims_markdown_table(injected).splitlines()
+               if line.startswith(f"| `{bad.id}` |"))
+    assert f"| {NOT_EVIDENCE} |" in row and "Eq. 12" not in row
+    entry = next(c for c in summary_document(injected)["claims"] if c["id"] == bad.id)
+    assert entry["evidence"] is False and entry["verdict"] == "unstable"
+
+
+def test_digital_floor_legend_flags_unstable_implementations(figures, rep):
+    legend = [t.get_text() for ax in figures["digital_floor"].axes
+              for t in ax.get_legend().get_texts()]
+    for name, label in rep.digital_labels.items():
+        shown = [t for t in legend if t.startswith(label)]
+        assert shown, label
+        unstable = any(s.unstable for s in rep.digital_floor.stability[name].values())
+        assert any(NOT_EVIDENCE in t for t in shown) == unstable, label
+    assert sum("Tustin" in t for t in legend) >= 6  # three prewarps, two panels
+
+
+def test_mismatch_figure_shows_both_signs_and_marks_hypotheses(figures, rep):
+    axes = figures["mismatch"].axes
+    assert len(axes) == 2
+    assert "under" in axes[0].get_xlabel() and "over" in axes[1].get_xlabel()
+    legend = [t.get_text() for t in axes[0].get_legend().get_texts()]
+    assert any(NOT_EVIDENCE in t for t in legend) and any("stable" in t for t in legend)
+    markers = [(line.get_marker(), line.get_xdata()[0]) for ax in axes for line in ax.lines
+               if line.get_marker() in ("o", "x") and len(line.get_xdata()) == 1]
+    hypotheses = [h for r in rep.mismatch for h in r.hypotheses]
+    assert len(markers) == len(hypotheses)
+    assert sorted(m for m, _ in markers) == sorted("o" if h.stable else "x"
+                                                   for h in hypotheses)
+
+
+def test_markdown_claims_rows_have_eight_cells(rep):
+    """A "|" in a note (|k Kc pos|) is escaped, so every row keeps its eight cells."""
+    from mesg.report import claims_markdown_table
+
+    rows = claims_markdown_table(rep).splitlines()
+    assert any("\\|" in row for row in rows)  # the max-excitation note has magnitudes
+    for row in rows:
+        cells = re.split(r"(?<!\\)\|", row)[1:-1]
+        assert len(cells) == 8, row

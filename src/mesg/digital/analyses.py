@@ -5,7 +5,8 @@ excitation that does not saturate the DAC (and its limiting path, and contact).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -29,49 +30,77 @@ from mesg.response import position_attenuation_db, position_coupling_db, rate_co
 class DecouplingFloor:
     """Cross-axis coupling of the inner and full loops, continuous and digital.
 
+    Each entry is keyed by the implementation: "continuous", then one name per
+    :class:`~mesg.digital.model.DigitalOptions` variant (by default the method names).
+
     Attributes
     ----------
     frequency_hz : ndarray
     position_db : dict
-        "continuous" and each method: inner loop excite_x -> pos_y over excite_x -> pos_x.
+        Inner loop excite_x -> pos_y over excite_x -> pos_x.
     position_attenuation_db : dict
         Attenuation of that coupling by D against the same implementation without D.
     rate_db : dict
         Full loop (seed O) rate_x -> rate_out_x over rate_x -> rate_out_y.
+    stability : dict
+        Per implementation, {"inner", "stiffness", "full"}: the
+        :class:`~mesg.guard.LoopStability` of each loop behind the numbers, in that
+        implementation's domain. A number from an unstable loop is no steady state.
+    options : dict
+        The DigitalOptions of each digital variant (None for "continuous").
     """
 
     frequency_hz: np.ndarray
     position_db: dict[str, np.ndarray]
     position_attenuation_db: dict[str, np.ndarray]
     rate_db: dict[str, np.ndarray]
+    stability: dict[str, dict[str, LoopStability]] = field(default_factory=dict)
+    options: dict[str, DigitalOptions | None] = field(default_factory=dict)
 
 
 def decoupling_floor(loop: Loop, frequency_hz: np.ndarray,
-                     methods: tuple[Method, ...] = tuple(Method)) -> DecouplingFloor:
+                     methods: tuple[Method, ...] = tuple(Method),
+                     variants: Mapping[str, DigitalOptions] | None = None) -> DecouplingFloor:
     """Coupling of the continuous loop and of its digital implementations.
 
-    ``loop`` supplies the parameters, the design and the formulation; its
-    configuration is replaced by ``inner`` (positions), ``stiffness`` (the reference
-    without D) and ``full`` (rates).
+    Parameters
+    ----------
+    loop : Loop
+        Supplies the parameters, the design, the formulation and the decouplers; its
+        configuration is replaced by ``inner`` (positions), ``stiffness`` (the reference
+        without D) and ``full`` (rates).
+    frequency_hz : ndarray
+    methods : tuple of Method
+        Digital implementations with default options, keyed by the method's name;
+        ignored when ``variants`` is given.
+    variants : mapping, optional
+        Name to DigitalOptions, e.g. Tustin with different prewarp frequencies.
+
+    Returns
+    -------
+    DecouplingFloor
     """
     f = np.asarray(frequency_hz, dtype=float)
-    inner = loop.with_options(configuration="inner")
-    plain = loop.with_options(configuration="stiffness")
-    full = loop.with_options(configuration="full")
-    responses = {"continuous": (closed_loop_frf(inner, f), closed_loop_frf(plain, f),
-                                closed_loop_frf(full, f))}
-    for method in methods:
-        options = DigitalOptions(method=method)
-        responses[method.value] = (digital_frf(inner, f, options),
-                                   digital_frf(plain, f, options),
-                                   digital_frf(full, f, options))
-    position, attenuation, rate = {}, {}, {}
-    with np.errstate(divide="ignore"):  # the continuous coupling may be exactly 0
-        for name, (with_d, without_d, full_frf) in responses.items():
-            position[name] = position_coupling_db(with_d)
-            attenuation[name] = position_attenuation_db(without_d, with_d)
-            rate[name] = rate_coupling_db(full_frf)
-    return DecouplingFloor(f, position, attenuation, rate)
+    loops = {"inner": loop.with_options(configuration="inner"),
+             "stiffness": loop.with_options(configuration="stiffness"),
+             "full": loop.with_options(configuration="full")}
+    if variants is None:
+        variants = {method.value: DigitalOptions(method=method) for method in methods}
+    implementations: dict[str, DigitalOptions | None] = {"continuous": None, **variants}
+    position, attenuation, rate, stability = {}, {}, {}, {}
+    for name, options in implementations.items():
+        if options is None:
+            frf = {key: closed_loop_frf(one, f) for key, one in loops.items()}
+            stability[name] = {key: loop_stability(one) for key, one in loops.items()}
+        else:
+            frf = {key: digital_frf(one, f, options) for key, one in loops.items()}
+            stability[name] = {key: loop_stability(one, options, DIGITAL)
+                               for key, one in loops.items()}
+        with np.errstate(divide="ignore"):  # the continuous coupling may be exactly 0
+            position[name] = position_coupling_db(frf["inner"])
+            attenuation[name] = position_attenuation_db(frf["stiffness"], frf["inner"])
+            rate[name] = rate_coupling_db(frf["full"])
+    return DecouplingFloor(f, position, attenuation, rate, stability, implementations)
 
 
 def max_excitation_v(loop: Loop, frequency_hz: np.ndarray,

@@ -1,12 +1,22 @@
-"""One-paragraph readings of each figure, and the report's fixed prose.
+"""One-paragraph readings of each figure, and the report's prose on defaults.
 
-Every number quoted comes from the reproduction itself, so the text cannot drift from
-the results.
+Every number quoted comes from the reproduction itself, and every conclusion is drawn
+from the numbers of the parameter set actually used, so the text cannot drift from the
+results. A paragraph whose claims come from an unstable loop states no conclusion: it
+says which loops are unstable instead (:func:`readings`).
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
+from mesg.claims import NOT_EVIDENCE
+from mesg.mismatch import MISMATCH_RANGE, SEED_ATTENUATION_10HZ_DB
+from mesg.params import derived
 from mesg.reproduction import Reproduction
+from mesg.response import rate_coupling_db
 
 TITLES = {
     "fig4_rate_coupling": "Seed Fig. 4: cross-axis rate coupling",
@@ -17,8 +27,27 @@ TITLES = {
     "scale_factor": "Scale factor in both formulations (seed §2.1)",
     "pole_map": "Closed-loop poles of every configuration",
     "mismatch": "Which imperfection gives the seed's 16.85 / 14.36 dB?",
-    "digital_floor": "The decoupling floor of the 20 kHz DSP",
+    "digital_floor": "The decoupling floor of the DSP",
     "max_excitation": "How large may the verification excitation be?",
+}
+
+# The claims each paragraph draws its conclusions from.
+EVIDENCE = {
+    "fig4_rate_coupling": [f"coupling_1hz_db_{c}_{m}" for c in ("plain", "kc_only", "inner",
+                                                                 "full")
+                           for m in ("paper", "rigid_body")],
+    "fig6_position_coupling": ["position_attenuation_1hz_db"],
+    "fig8_outer_coupling": ["outer_attenuation_10hz_db"],
+    "fig10_closed_loop": ["closed_loop_flatness_db", "resonance_peak_db_c1",
+                          "resonance_peak_db_c2", "resonance_peak_db_c3"],
+    "fig11_stiffness": ["stiffness_increase_pct"],
+    "scale_factor": ["scale_factor_mv_per_dps"],
+    "pole_map": [],
+    "mismatch": ["position_attenuation_1hz_db"],
+    "digital_floor": ["digital_position_attenuation_1hz_db",
+                      "digital_position_attenuation_10hz_db",
+                      "digital_coupling_1hz_db_full_paper"],
+    "max_excitation": ["max_excitation_10hz_mv"],
 }
 
 
@@ -26,52 +55,189 @@ def _v(rep: Reproduction, claim_id: str, digits: str = ".1f") -> str:
     return format(rep.claim(claim_id).value, digits)
 
 
+def _at(rep: Reproduction, key: str, f_hz: float) -> float:
+    frf = rep.responses[key]
+    return float(np.interp(math.log(f_hz), np.log(frf.frequency_hz), rate_coupling_db(frf)))
+
+
+def _guarded(rep: Reproduction, name: str, text: str) -> str:
+    """``text``, unless a claim it rests on is not evidence."""
+    bad = [rep.claim(i) for i in EVIDENCE[name] if not rep.claim(i).evidence]
+    if not bad:
+        return text
+    return (f"{NOT_EVIDENCE}: on these parameters the loops behind "
+            + ", ".join(c.id for c in bad) + " are unstable ("
+            + "; ".join(dict.fromkeys(s.describe() for c in bad for s in c.stability
+                                      if s.unstable))
+            + "), so their curves have no steady state and no conclusion is drawn from them.")
+
+
+def _fig4(rep: Reproduction) -> str:
+    slope = _at(rep, "stiffness/paper", 10.0) - _at(rep, "stiffness/paper", 1.0)
+    full_paper = rep.claim("coupling_1hz_db_full_paper").value
+    inner_rb = rep.claim("coupling_1hz_db_inner_rigid_body").value
+    full_rb = rep.claim("coupling_1hz_db_full_rigid_body").value
+    d_alone = (rep.claim("coupling_1hz_db_inner_paper").value
+               - rep.claim("coupling_1hz_db_kc_only_paper").value)
+    text = ("With stiffness compensation and no decoupling (the seed's curve) the rate "
+            f"coupling at 1 Hz is {_v(rep, 'coupling_1hz_db_kc_only_paper')} dB (paper "
+            f"formulation) and {_v(rep, 'coupling_1hz_db_kc_only_rigid_body')} dB (rigid "
+            f"body), changing by {slope:+.1f} dB from 1 to 10 Hz (paper); without any "
+            f"compensation (plain, k = 0) it is {_v(rep, 'coupling_1hz_db_plain_paper')} and "
+            f"{_v(rep, 'coupling_1hz_db_plain_rigid_body')} dB. D(s) alone moves it by "
+            f"{d_alone:+.1f} dB (paper). ")
+    if full_paper < -250.0:
+        text += ("With the seed's O(s) the paper formulation is decoupled exactly (Eq. 10): "
+                 f"the curve is the floating-point floor ({full_paper:.0f} dB), not the "
+                 "seed's Simulink -102 dB (abstract) or -146 dB (conclusion). ")
+    else:
+        text += f"With the seed's O(s) the paper formulation reaches {full_paper:.0f} dB. "
+    text += (f"On the rigid body the seed's O(s) leaves {full_rb:.1f} dB against "
+             f"{inner_rb:.1f} dB with D alone")
+    if abs(full_rb - inner_rb) < 3.0:
+        text += (" — almost nothing removed, which matches the seed's experimental 'no "
+                 "obvious improvement'")
+    rigid = rep.claim("coupling_1hz_db_full_rigid_body_rigid_outer")
+    return text + (f"; the rigid-body O(s) gives {_v(rep, rigid.id, '.0f')} dB, and its loop "
+                   f"is {rigid.verdict} (undamped poles at the nutation frequency).")
+
+
+def _fig8(rep: Reproduction) -> str:
+    value = rep.claim("outer_attenuation_10hz_db").value
+    exact = abs(value) < 0.01
+    text = "With D(s) in the loop an x excitation produces a y drive D21 Gc e_x. "
+    if exact:
+        text += ("The seed's O(s) maps the drive pair (1, -b/a) Ka Gc e_x to (0, -b/a) Ka Gc "
+                 "e_x: it removes the x output and leaves the y output exactly as it was, so "
+                 "O1 and O2 coincide ")
+    else:
+        text += "O1 and O2 differ "
+    return text + (f"({abs(value) if exact else value:.2f} dB at 10 Hz against the seed's "
+                   "6.3 dB). The seed's figure calls the y output the coupling axis; in its "
+                   "own §2.3 convention the direct (x) axis is the coupling loop, and that one "
+                   "O(s) removes.")
+
+
+def _fig10(rep: Reproduction) -> str:
+    flat = rep.claim("closed_loop_flatness_db").value
+    peaks = {n: rep.claim(f"resonance_peak_db_{n}").value for n in ("c1", "c2", "c3")}
+    text = (f"Proper compensation (C2) stays within {flat:.2f} dB of 0 dB from 10 to 100 Hz"
+            + (", as the seed shows" if flat < 0.5 else ", not flat as in the seed")
+            + f". Peaks: C1 {peaks['c1']:.2f} dB, C2 {peaks['c2']:.2f} dB, C3 "
+            f"{peaks['c3']:.2f} dB. ")
+    if min(peaks, key=peaks.get) == "c2":
+        return text + "Proper compensation has the smallest peak, as the seed says."
+    return text + ("The seed's 'smallest peak with proper compensation' is not reproduced "
+                   "with mesg's lag-lead (it depends on the seed's unpublished controller).")
+
+
+def _pole_map(rep: Reproduction) -> str:
+    by_verdict: dict[str, list[str]] = {}
+    for key, report in rep.stability.items():
+        by_verdict.setdefault(report.verdict, []).append(key)
+    text = "Verdicts from every pole of the interconnection: " + "; ".join(
+        f"{verdict}: {', '.join(keys)}" for verdict, keys in sorted(by_verdict.items())) + ". "
+    nutation = [p for p in rep.stability["inner/paper"].poles if p.note == "rotor nutation"]
+    if nutation:
+        text += ("D(s) cancels the rotor's nutation and precession modes; they stay in the "
+                 f"loop (nutation at {nutation[0].frequency_hz:.1f} Hz, damping ratio "
+                 f"{nutation[0].damping:.4f}), hidden from the inputs they are cancelled "
+                 "for, so only the poles of the whole interconnection show them. ")
+    return text + ("The paper formulation's two poles at 0 are the case-angle integrator of "
+                   "-Omega/s, driven by the input alone.")
+
+
+def _mismatch(rep: Reproduction) -> str:
+    low, high = MISMATCH_RANGE
+    d_params = [r for r in rep.mismatch if r.parameter in ("Je", "C", "H", "lambda")]
+    hypotheses = [h for r in rep.mismatch for h in r.hypotheses]
+    stable = [h for h in hypotheses if h.stable]
+    excluded = [h for h in hypotheses if not h.stable]
+    text = (f"One nominal parameter mis-estimated at a time, {100 * low:+.0f} % to "
+            f"{100 * high:+.0f} %; solid curves are stable loops. ")
+    minima = [r.stable_minimum_db for r in d_params if math.isfinite(r.stable_minimum_db)]
+    if minima and not any(h.stable for r in d_params for h in r.hypotheses):
+        text += (f"Mismatching D(s) alone (Je, C, H, lambda) leaves at least {min(minima):.0f}"
+                 " dB of attenuation at 1 Hz in every stable loop. ")
+    if stable:
+        text += ("The seed's 1 Hz figures come from stable loops with " + ", ".join(
+            f"{h.label} ({h.target}; {h.attenuation_10hz_db:.1f} dB at 10 Hz)" for h in stable)
+            + ". ")
+        if {h.parameter for h in stable} <= {"Kn", "Ks"}:
+            text += "Only the stiffness compensation's error (a residual spring) gets there. "
+    else:
+        text += "No stable single-parameter error gives the seed's 1 Hz figures. "
+    if excluded:
+        text += ("Excluded (" + NOT_EVIDENCE + "): "
+                 + ", ".join(f"{h.label} ({h.target})" for h in excluded) + ". ")
+    both = [h.label for h in hypotheses if h.fits_both]
+    return text + (f"Fitting both the 1 Hz figure and the measured {SEED_ATTENUATION_10HZ_DB}"
+                   " dB at 10 Hz: " + (", ".join(both) if both else
+                                       "no stable single-parameter hypothesis") + ".")
+
+
+def _digital(rep: Reproduction) -> str:
+    floor, labels = rep.digital_floor, rep.digital_labels
+    att1 = rep.claim("digital_position_attenuation_1hz_db").value
+    att10 = rep.claim("digital_position_attenuation_10hz_db").value
+    text = (f"In the DSP, with {labels['tustin']}, D(s) attenuates the position coupling by "
+            f"{att1:.1f} dB at 1 Hz and {att10:.1f} dB at 10 Hz"
+            + (", above the seed's 16.85 / 14.36 / 8.58 dB, so digitisation alone does not "
+               "explain them" if att1 > 16.85 + 1 and att10 > 8.58 + 1 else "") + ". ")
+    rates = [f"{labels[n]}: "
+             f"{float(np.interp(0.0, np.log(floor.frequency_hz), floor.rate_db[n])):.0f} dB"
+             for n in ("tustin_plain", "tustin", "tustin_nutation")
+             if n in floor.rate_db and floor.stability[n]["full"].stable]
+    if rates:
+        text += ("The full loop's exact rate decoupling becomes a floor at 1 Hz that the "
+                 "prewarp choice sets: " + "; ".join(rates) + ". ")
+    unstable = [labels[n] for n, verdict in rep.digital_verdicts.items() if verdict != "stable"]
+    if unstable:
+        worst = "; ".join(floor.stability[n]["inner"].describe()
+                          for n, verdict in rep.digital_verdicts.items() if verdict != "stable")
+        text += ("With " + " and ".join(unstable) + f" the DSP inner loop is unstable ({worst})"
+                 f": its curves are drawn but are {NOT_EVIDENCE}. ")
+    return text + f"Tustin is mesg's default; its inner loop is {rep.digital_verdicts['tustin']}."
+
+
+def _segments(frequency_hz: np.ndarray, labels: tuple[str, ...]) -> str:
+    """"the stiffness path from 0.1 to 350 Hz, the controller path from 361 to 2000 Hz"."""
+    parts, start = [], 0
+    for i in range(1, len(labels) + 1):
+        if i == len(labels) or labels[i] != labels[start]:
+            parts.append(f"the {labels[start]} path from {frequency_hz[start]:.3g} to "
+                         f"{frequency_hz[i - 1]:.3g} Hz")
+            start = i
+    return ", ".join(parts)
+
+
+def _max_excitation(rep: Reproduction) -> str:
+    claim = rep.claim("max_excitation_10hz_mv")
+    limit = rep.excitation
+    return (f"The steady-state DAC command per volt of excitation sets the largest sine that "
+            f"does not clip: {claim.value:.0f} mV at 10 Hz. The path with the larger share "
+            f"of the DAC command is {_segments(limit.frequency_hz, limit.limiting_path)}. "
+            f"At 10 Hz: {claim.note}.")
+
+
 def readings(rep: Reproduction) -> dict[str, str]:
     """A paragraph per figure name of :data:`mesg.plots.FIGURES`."""
-    found = {r.parameter: r.at_seed for r in rep.mismatch}
-    reached = ", ".join(f"{p} over-estimated by {100 * at['simulated']:.0f} % "
-                        f"({100 * at['measured']:.0f} % for 14.36 dB)"
-                        for p, at in found.items() if at["simulated"] is not None)
-    unreached = ", ".join(p for p, at in found.items() if at["simulated"] is None)
-    nutation = [p for p in rep.stability["inner/paper"].poles if p.note == "rotor nutation"]
-    d_floor = min(float(r.attenuation_db.min()) for r in rep.mismatch
-                  if r.parameter in ("Je", "C", "H", "lambda"))
-    return {
-        "fig4_rate_coupling": (
-            "Without decoupling the rate coupling at 1 Hz is "
-            f"{_v(rep, 'coupling_1hz_db_plain_paper')} dB (paper formulation) and "
-            f"{_v(rep, 'coupling_1hz_db_plain_rigid_body')} dB (rigid body), rising 20 dB per "
-            "decade as Eq. 6 predicts. D(s) alone changes little. With the seed's O(s) the "
-            "paper formulation is decoupled exactly (Eq. 10): the curve is the floating-point "
-            f"floor ({_v(rep, 'coupling_1hz_db_full_paper', '.0f')} dB), not the seed's "
-            "Simulink -102 dB (abstract) or -146 dB (conclusion). On the rigid body the seed's "
-            f"O(s) leaves {_v(rep, 'coupling_1hz_db_full_rigid_body')} dB — almost nothing "
-            "removed, which matches the seed's experimental 'no obvious improvement'; the "
-            "rigid-body O(s) decouples it exactly, at the price of undamped poles at the "
-            "nutation frequency."),
+    d = derived(rep.params)
+    sf = rep.claim("scale_factor_mv_per_dps")
+    paragraphs = {
+        "fig4_rate_coupling": _fig4(rep),
         "fig6_position_coupling": (
             "Without D(s) an x excitation moves the y position through the gyroscopic "
             "coupling, with a peak near the nutation frequency; with D(s) built from the true "
-            "parameters the y position does not move at all (Eq. 12): the I2 curve is "
-            f"rounding noise, an attenuation of {_v(rep, 'position_attenuation_1hz_db', '.0f')}"
-            " dB at 1 Hz. The seed's 16.85 dB (simulated) and 14.36 dB (measured) therefore "
-            "measure imperfections, studied in the last figure."),
-        "fig8_outer_coupling": (
-            "With D(s) in the loop an x excitation produces a y drive D21 Gc e_x. The seed's "
-            "O(s) maps the drive pair (1, -b/a) Ka Gc e_x to (0, -b/a) Ka Gc e_x: it removes "
-            "the x output and leaves the y output exactly as it was, so O1 and O2 coincide "
-            f"({_v(rep, 'outer_attenuation_10hz_db')} dB at 10 Hz against the seed's 6.3 dB). "
-            "The seed's figure calls the y output the coupling axis; in its own §2.3 "
-            "convention the direct (x) axis is the coupling loop, and that one O(s) removes."),
-        "fig10_closed_loop": (
-            "Proper compensation (C2) is flat within "
-            f"{_v(rep, 'closed_loop_flatness_db', '.2f')} dB from 10 to 100 Hz, as the seed "
-            "shows; no compensation (C1) and double compensation (C3) deviate. Peaks: "
-            f"C1 {_v(rep, 'resonance_peak_db_c1', '.2f')} dB, C2 "
-            f"{_v(rep, 'resonance_peak_db_c2', '.2f')} dB, C3 "
-            f"{_v(rep, 'resonance_peak_db_c3', '.2f')} dB. The seed's 'smallest peak with "
-            "proper compensation' depends on its unpublished controller: with ours, extra "
-            "positive spring keeps lowering the peak."),
+            "parameters "
+            + ("the y position does not move at all (Eq. 12): the I2 curve is rounding noise,"
+               " an attenuation of " if rep.claim("position_attenuation_1hz_db").value > 250
+               else "the attenuation is ")
+            + f"{_v(rep, 'position_attenuation_1hz_db', '.0f')} dB at 1 Hz. The seed's "
+            "16.85 dB (simulated) and 14.36 dB (measured) therefore measure imperfections, "
+            "studied in the mismatch figure."),
+        "fig8_outer_coupling": _fig8(rep),
+        "fig10_closed_loop": _fig10(rep),
         "fig11_stiffness": (
             "The suspension stiffness |Ks Ka Kv Gc - (1 - k) Kn| rises by "
             f"{_v(rep, 'stiffness_increase_pct')} % from no to proper compensation at "
@@ -79,69 +245,70 @@ def readings(rep: Reproduction) -> dict[str, str]:
             "seed's 30.3 %, which needs a loop stiffness of "
             f"{rep.design.stiffness_ratio:.2f} Kn."),
         "scale_factor": (
-            "The rigid body's scale factor is flat at H/Kv = "
-            f"{_v(rep, 'scale_factor_mv_per_dps', '.2f')} mV/(°/s) down to DC. The paper "
-            "formulation's -Omega/s feeds the case rate through the lambda term too, so its "
-            "scale factor rises as lambda/s below C/(2 pi Jz) ≈ "
-            f"{rep.params.rotor.C[0] / (2 * 3.141592653589793 * rep.params.rotor.Jz):.1f} Hz:"
-            " an artefact of the block form, not physics."),
-        "pole_map": (
-            "Every configuration is stable with proper compensation. D(s) cancels the rotor's "
-            "nutation and precession modes; they stay in the loop (nutation at "
-            f"{nutation[0].frequency_hz:.1f} Hz, damping ratio {nutation[0].damping:.4f}) and "
-            "are hidden from every input in the paper formulation and from the excitation in "
-            "the rigid body, so only the poles of the whole interconnection show them. The "
-            "paper formulation's two poles at 0 are the case-angle integrator of -Omega/s, "
-            "driven by the input alone."),
-        "mismatch": (
-            "Mismatching one parameter of D(s) (Je, C, H, lambda) by as much as +1000 % "
-            f"still leaves at least {d_floor:.0f} dB of attenuation at 1 Hz: D's errors are "
-            "suppressed by the loop gain, which is very large at 1 Hz. The seed's figures are "
-            "reached "
-            f"only through the stiffness compensation: {reached or 'none'}"
-            f"{'; not by ' + unreached if unreached else ''}. A residual spring, not D(s), "
-            "limits the measured position decoupling in the continuous model; the digital "
-            "implementation is the other candidate (next figure)."),
-        "digital_floor": (
-            "In the DSP the exact decouplings become finite floors: D(s) still attenuates "
-            f"the position coupling by {_v(rep, 'digital_position_attenuation_1hz_db')} dB "
-            f"at 1 Hz and {_v(rep, 'digital_position_attenuation_10hz_db')} dB at 10 Hz "
-            "(Tustin), falling 20 dB per decade — far above the seed's 16.85 / 14.36 / "
-            "8.58 dB, so digitisation alone does not explain them either. The full loop's "
-            f"rate coupling becomes {_v(rep, 'digital_coupling_1hz_db_full_paper')} dB at "
-            "1 Hz, of the order of the seed's Simulink -102 dB. Zero-order-hold and matched "
-            "discretisation of D(s) leave its zeros off the rotor's nutation poles, and the "
-            "hidden nutation mode then grows: the inner loop is "
-            f"{rep.digital_verdicts['zoh']} with zoh and {rep.digital_verdicts['matched']} "
-            "with matched, stable with Tustin, which is why Tustin is mesg's default."),
-        "max_excitation": (
-            "The steady-state DAC command per volt of excitation sets the largest sine that "
-            f"does not clip: {_v(rep, 'max_excitation_10hz_mv', '.0f')} mV at 10 Hz with "
-            "mesg's lag-lead, falling towards the crossover where the controller's gain "
-            "is highest. The seed's 10 mV limit is two orders of magnitude lower: its own "
-            "controller must have had far more gain at the DAC (it is not given), so the "
-            "figure is a property of that design, not of the rotor."),
+            f"The rigid body's scale factor is {sf.value:.2f} mV/(°/s) at "
+            f"{rep.responses['stiffness/rigid-body'].frequency_hz[0]:g} Hz against H/Kv = "
+            f"{d.scale_factor_mv_per_dps[0]:.2f}. The paper formulation's -Omega/s feeds the "
+            "case rate through the lambda term too, so its scale factor rises as lambda/s "
+            f"below C/(2 pi Jz) = {d.precession_corner_hz[0]:.2f} Hz: an artefact of the "
+            "block form, not physics."),
+        "pole_map": _pole_map(rep),
+        "mismatch": _mismatch(rep),
+        "digital_floor": _digital(rep),
+        "max_excitation": _max_excitation(rep),
     }
+    return {name: _guarded(rep, name, text) for name, text in paragraphs.items()}
 
 
-DEFAULTS_TEXT = [
-    ("Controller Gc(s)", "The seed says only 'a lag-lead'. mesg designs one on the decoupled "
-     "axis Kv Ka Ks Gc/(Je s^2 + C s): the mid-band gain meets the 30.3 % stiffness increase "
-     "at the reference frequency, a lead of ratio 10 is centred on the resulting crossover, "
-     "a lag (zero 2 Hz, boost 10) adds low-frequency stiffness."),
-    ("Discretisation", "Tustin prewarped at the crossover for Gc, D and O: stable in every "
-     "configuration, where zero-order hold and matched pole-zero destabilise the inner "
-     "loop's hidden nutation mode."),
-    ("Sampling delay", "Half a sample of zero-order hold plus 0.25 sample of computation "
-     "(37.5 µs at 20 kHz): 17° of lag at the crossover, above the at least 15° the seed "
-     "group reported."),
-    ("DAC limit", "±1.25 V at the controller output: the value that reproduces the seed's "
-     "±196.1 °/s range."),
-    ("C1/C2/C3", "k = 0, 1, 2: none, proper and double stiffness compensation."),
-    ("Coupling", "The cross-axis-to-sensing ratio of the rate output for a rate about x."),
-    ("Mismatch study", "One nominal parameter over-estimated at a time in Kc and D, with Gc "
-     "kept from the true set."),
-]
+def _by_verdict(verdicts: dict[str, str]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for name, verdict in verdicts.items():
+        out.setdefault(verdict, []).append(name)
+    return out
+
+
+def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
+    """The defaults the seed leaves out, as (name, text), from the parameters used."""
+    design, e = rep.design, rep.params.electronics
+    fs = e.sample_rate_hz
+    lag_deg = math.degrees(2 * math.pi * design.crossover_hz * e.loop_delay_s)
+    if design.designed:
+        controller = (
+            "The seed says only 'a lag-lead'. mesg designs one on the decoupled axis Kv Ka Ks "
+            "Gc/(Je s^2 + C s): the mid-band gain meets the "
+            f"{design.stiffness_increase_pct:.1f} % stiffness increase at "
+            f"{design.reference_hz:.4g} Hz, a lead of ratio {design.lead_ratio:g} is centred "
+            f"on the resulting {design.crossover_hz:.4g} Hz crossover, a lag (zero "
+            f"{design.lag_zero_hz:g} Hz, boost {design.lag_ratio:g}) adds low-frequency "
+            "stiffness.")
+    else:
+        controller = "An explicit Gc(s) from the parameter file (no design)."
+    verdicts = rep.digital_verdicts
+    rng = rep.claim("measuring_range_digital_dps")
+    reproduces = math.isfinite(rng.value) and abs(rng.value / 196.1 - 1) < 5e-3
+    return [
+        ("Controller Gc(s)", controller),
+        ("Decouplers", "The seed's D(s) (Eq. 7) and O(s) (Eq. 9) throughout, whatever "
+         "mesg's default decouplers are."),
+        ("Discretisation", "Tustin prewarped at the crossover for Gc, D and O (mesg's "
+         "default). The DSP inner loop is " + "; ".join(
+             f"{verdict} with " + ", ".join(rep.digital_labels[n] for n in names)
+             for verdict, names in _by_verdict(verdicts).items()) + "."),
+        ("Sampling delay", f"Half a sample of zero-order hold plus {e.compute_delay_samples:g}"
+         f" sample of computation ({1e6 * e.loop_delay_s:.1f} µs at {fs / 1e3:g} kHz): "
+         f"{lag_deg:.0f}° of lag at the crossover, "
+         + ("above" if lag_deg >= 15 else "below") + " the at least 15° the seed group "
+         "reported."),
+        ("DAC limit", f"±{e.dac_limit_v:g} V at the controller output"
+         + (": the value that reproduces the seed's ±196.1 °/s range." if reproduces else
+            f"; the simulated range is {rng.value:.1f} °/s against the seed's ±196.1.")),
+        ("C1/C2/C3", "k = 0, 1, 2: none, proper and double stiffness compensation."),
+        ("Coupling", "The cross-axis-to-sensing ratio of the rate output for a rate about x."),
+        ("Mismatch study", "One nominal parameter mis-estimated at a time in Kc and D, "
+         f"{100 * MISMATCH_RANGE[0]:+.0f} % to {100 * MISMATCH_RANGE[1]:+.0f} %, with Gc "
+         "kept from the true set; a hypothesis counts only when its loops are stable, "
+         "continuous and in the DSP."),
+    ]
+
 
 INCONSISTENCIES = [
     "Eq. 2's second line reads V_x for V_y.",

@@ -13,10 +13,11 @@ from pathlib import Path
 import matplotlib
 
 from mesg import __version__
+from mesg.claims import NOT_EVIDENCE
 from mesg.errors import OutputError
 from mesg.io import strict_json, write_atomic
 from mesg.plots import FIGURES
-from mesg.report.readings import DEFAULTS_TEXT, INCONSISTENCIES, TITLES, readings
+from mesg.report.readings import INCONSISTENCIES, TITLES, defaults_text, readings
 from mesg.reproduction import Reproduction
 from mesg.summary import params_summary
 
@@ -29,26 +30,48 @@ def _number(value: float | None) -> float | None:
     return value
 
 
+def _hypothesis(h) -> dict:
+    return {"parameter": h.parameter, "relative_error": h.relative_error, "target": h.target,
+            "attenuation_1hz_db": h.attenuation_1hz_db,
+            "attenuation_10hz_db": h.attenuation_10hz_db, "stable": h.stable,
+            "fits_10hz": h.fits_10hz, "fits_both": h.fits_both,
+            "stability": [s.to_dict() for s in h.stability]}
+
+
 def summary_document(rep: Reproduction) -> dict:
-    """The content of ``summary.json``."""
+    """The content of ``summary.json``: every claim with the stability of its loops
+    (``verdict``, ``evidence``, ``stability``), the mismatch study's hypotheses, the
+    DSP variants' verdicts."""
+    floor = rep.digital_floor
     return {
-        "claims": [{"id": c.id, "description": c.description,
-                    "seed_value": _number(c.seed_value), "value": _number(c.value),
-                    "unit": c.unit, "where": c.where, "model": c.model, "note": c.note}
-                   for c in rep.claims],
+        "claims": [{**c.to_dict(), "seed_value": _number(c.seed_value),
+                    "value": _number(c.value)} for c in rep.claims],
         "parameters": rep.params.to_mapping(),
         "controller": params_summary(rep.params, rep.params, rep.design)["controller"],
-        "mismatch": [{"parameter": m.parameter, "at_seed_relative_error": m.at_seed}
+        "mismatch": [{"parameter": m.parameter, "at_seed_relative_error": m.at_seed,
+                      "stable_minimum_db": _number(m.stable_minimum_db),
+                      "hypotheses": [_hypothesis(h) for h in m.hypotheses]}
                      for m in rep.mismatch],
+        "digital": {name: {"label": rep.digital_labels.get(name, name),
+                           "prewarp_hz": None if options is None else options.prewarp_hz,
+                           "method": None if options is None else options.method.value,
+                           "stability": {key: s.to_dict()
+                                         for key, s in floor.stability[name].items()}}
+                    for name, options in floor.options.items()},
         "version": __version__,
     }
 
+
+_LOOP_COLUMN = ("The loop column gives the stability of the loops each claim comes from, in "
+                f"the domain that produced it; a claim from an unstable loop reads "
+                f"'{NOT_EVIDENCE}': its value is kept, no conclusion is drawn from it. "
+                "'—' marks a claim of the formulation alone.")
 
 FLOOR_DB = 250.0  # beyond this a dB figure is rounding noise of an exact zero
 
 
 def _fmt(value: float | None, unit: str = "") -> str:
-    if value is None:
+    if value is None or math.isnan(value):
         return "—"
     if unit == "dB" and abs(value) >= FLOOR_DB:
         return f"{'≤ −' if value < 0 else '≥ '}{FLOOR_DB:.0f} (floor)"
@@ -63,11 +86,14 @@ def _fmt(value: float | None, unit: str = "") -> str:
 
 def claims_markdown_table(rep: Reproduction) -> str:
     """The claims as a Markdown table (also used in the README)."""
-    rows = ["| id | seed | mesg | unit | model | where | note |",
-            "| --- | ---: | ---: | --- | --- | --- | --- |"]
+    rows = ["| id | seed | mesg | unit | model | loop | where | note |",
+            "| --- | ---: | ---: | --- | --- | --- | --- | --- |"]
+    def cell(text: str) -> str:  # a "|" inside a cell would end it
+        return text.replace("|", "\\|")
+
     for c in rep.claims:
         rows.append(f"| `{c.id}` | {_fmt(c.seed_value)} | {_fmt(c.value, c.unit)} | {c.unit} | "
-                    f"{c.model} | {c.where} | {c.note} |")
+                    f"{c.model} | {c.stability_text()} | {cell(c.where)} | {cell(c.note)} |")
     return "\n".join(rows) + "\n"
 
 
@@ -75,7 +101,7 @@ def _markdown(rep: Reproduction, paragraphs: dict[str, str]) -> str:
     summary = params_summary(rep.params, rep.params, rep.design)
     c = summary["controller"]
     out = [f"# mesg reproduction of Sun et al., Sensors 2016, 16, 1747 (mesg {__version__})",
-           "", f"Parameters: {rep.params.source}.", "", "## Claims", "",
+           "", f"Parameters: {rep.params.source}.", "", "## Claims", "", _LOOP_COLUMN, "",
            claims_markdown_table(rep), "## Figures", ""]
     for name, _ in FIGURES:
         out += [f"### {TITLES[name]}", "", f"![{TITLES[name]}]({name}.png)", "",
@@ -92,7 +118,7 @@ def _markdown(rep: Reproduction, paragraphs: dict[str, str]) -> str:
             f"{c['achieved']['stiffness_increase_pct']:.2f} % at "
             f"{c['achieved']['reference_hz']:.4g} Hz.", "",
             "## Defaults the seed leaves out", ""]
-    out += [f"* **{name}.** {text}" for name, text in DEFAULTS_TEXT]
+    out += [f"* **{name}.** {text}" for name, text in defaults_text(rep)]
     out += ["", "## The seed's own inconsistencies", ""]
     out += [f"* {text}" for text in INCONSISTENCIES]
     return "\n".join(out) + "\n"
@@ -111,20 +137,21 @@ def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes])
     rows = "".join(
         f"<tr><td><code>{e(c.id)}</code></td><td class=n>{e(_fmt(c.seed_value))}</td>"
         f"<td class=n>{e(_fmt(c.value, c.unit))}</td><td>{e(c.unit)}</td><td>{e(c.model)}</td>"
-        f"<td>{e(c.where)}</td><td>{e(c.note)}</td></tr>" for c in rep.claims)
+        f"<td>{e(c.stability_text())}</td><td>{e(c.where)}</td><td>{e(c.note)}</td></tr>"
+        for c in rep.claims)
     figures = "".join(
         f"<h3>{e(TITLES[name])}</h3><img alt='{e(TITLES[name])}' "
         f"src='data:image/png;base64,{base64.b64encode(pngs[name]).decode()}'>"
         f"<p>{e(paragraphs[name])}</p>" for name, _ in FIGURES)
-    defaults = "".join(f"<li><b>{e(n)}.</b> {e(t)}</li>" for n, t in DEFAULTS_TEXT)
+    defaults = "".join(f"<li><b>{e(n)}.</b> {e(t)}</li>" for n, t in defaults_text(rep))
     seed = "".join(f"<li>{e(t)}</li>" for t in INCONSISTENCIES)
     return (
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
         f"<title>mesg reproduction</title><style>{_STYLE}</style></head><body>"
         f"<h1>mesg reproduction of Sun et al., Sensors 2016, 16, 1747</h1>"
         f"<p>mesg {e(__version__)}; parameters: {e(rep.params.source)}.</p>"
-        "<h2>Claims</h2><table><tr><th>id</th><th>seed</th><th>mesg</th><th>unit</th>"
-        f"<th>model</th><th>where</th><th>note</th></tr>{rows}</table>"
+        f"<h2>Claims</h2><p>{e(_LOOP_COLUMN)}</p><table><tr><th>id</th><th>seed</th><th>mesg</th><th>unit</th>"
+        f"<th>model</th><th>loop</th><th>where</th><th>note</th></tr>{rows}</table>"
         f"<h2>Figures</h2>{figures}"
         f"<h2>Parameters and controller</h2><pre>{e(json.dumps(summary['parameters'], indent=1))}"
         f"</pre><pre>{e(json.dumps(summary['controller'], indent=1))}</pre>"

@@ -1,0 +1,206 @@
+"""The reproduction's DSP claims: decoupling floors, simulated range, largest excitation.
+
+The seed's loop runs in a 20 kHz DSP. :func:`digital_results` computes the decoupling
+floor of the inner and full loops for each implementation in :func:`digital_variants`
+(Tustin without prewarp, prewarped at the crossover — mesg's default — and at the
+nutation frequency; zero-order hold; matched pole-zero), each with the stability of its
+DSP loops, and the largest excitation of the inner loop. :func:`digital_claims` turns
+them into claims; a number from an unstable DSP loop is flagged, never quoted as
+evidence.
+
+"Tustin without prewarp" is the bilinear transform prewarped at
+:data:`PLAIN_PREWARP_HZ`, which differs from the unwarped one by (2 pi f T)^2 / 12
+relative (about 8e-15 at 1 mHz and 20 kHz).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from mesg.blocks.controller import ControllerDesign
+from mesg.claims import NOT_EVIDENCE, Claim, make_claim
+from mesg.digital.analyses import (
+    DecouplingFloor,
+    MaxExcitation,
+    decoupling_floor,
+    max_excitation,
+    measuring_range_dps,
+)
+from mesg.digital.discretize import Method
+from mesg.digital.model import DigitalOptions
+from mesg.errors import ConfigurationError
+from mesg.guard import DIGITAL, loop_stability
+from mesg.loop import Loop
+from mesg.params import GyroParams, derived
+
+DIGITAL_FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 240)
+PLAIN_PREWARP_HZ = 1e-3
+DEFAULT = "tustin"
+TUSTIN_VARIANTS = ("tustin", "tustin_plain", "tustin_nutation")  # claim order
+TUSTIN_ORDER = ("tustin_plain", "tustin", "tustin_nutation")  # order in the notes
+
+Build = Callable[..., Loop]
+
+
+def digital_variants(params: GyroParams, design: ControllerDesign
+                     ) -> dict[str, tuple[str, DigitalOptions]]:
+    """Name -> (label, DigitalOptions) of every DSP implementation compared."""
+    nyquist = params.electronics.sample_rate_hz / 2
+    nutation = derived(params).nutation_hz
+    variants = {
+        "tustin_plain": ("Tustin without prewarp",
+                         DigitalOptions(prewarp_hz=PLAIN_PREWARP_HZ)),
+        DEFAULT: (f"Tustin prewarped at the {design.crossover_hz:.4g} Hz crossover (mesg's "
+                  "default)", DigitalOptions()),
+    }
+    if nutation < nyquist:
+        variants["tustin_nutation"] = (f"Tustin prewarped at the {nutation:.4g} Hz nutation",
+                                       DigitalOptions(prewarp_hz=nutation))
+    variants["zoh"] = ("zero-order hold", DigitalOptions(method=Method.ZOH))
+    variants["matched"] = ("matched pole-zero",
+                           DigitalOptions(method=Method.MATCHED))
+    return variants
+
+
+def digital_results(params: GyroParams, design: ControllerDesign, build: Build
+                    ) -> tuple[DecouplingFloor, dict[str, str], MaxExcitation]:
+    """The decoupling floor per variant, the variants' labels, and the largest
+    excitation of the inner loop (default DSP) on :data:`DIGITAL_FREQUENCY_HZ`."""
+    variants = digital_variants(params, design)
+    floor = decoupling_floor(build("inner"), DIGITAL_FREQUENCY_HZ,
+                             variants={name: options for name, (_, options) in variants.items()})
+    labels = {name: label for name, (label, _) in variants.items()}
+    return floor, labels, max_excitation(build("inner"), DIGITAL_FREQUENCY_HZ)
+
+
+def _at(floor: DecouplingFloor, values: np.ndarray, f_hz: float) -> float:
+    return float(np.interp(math.log(f_hz), np.log(floor.frequency_hz), values))
+
+
+def _stable(floor: DecouplingFloor, name: str, keys: tuple[str, ...]) -> bool:
+    return all(floor.stability[name][key].stable for key in keys)
+
+
+def _others(floor, labels, table, keys, f_hz, this: str) -> str:
+    """The other variants' values at ``f_hz`` (stable ones) and the unstable ones."""
+    shown = [f"{labels[name]}: {_at(floor, table[name], f_hz):.1f} dB" for name in labels
+             if name != this and _stable(floor, name, keys)]
+    unstable = [labels[name] for name in labels if not _stable(floor, name, keys)]
+    text = "; ".join(shown)
+    if unstable:
+        text += ("; " if text else "") + f"{' and '.join(unstable)}: {NOT_EVIDENCE}"
+    return text
+
+
+def digital_claims(params: GyroParams, design: ControllerDesign, build: Build,
+                   floor: DecouplingFloor, labels: dict[str, str]) -> tuple[Claim, ...]:
+    """The DSP claims of the reproduction (see the module docstring)."""
+    fs = params.electronics.sample_rate_hz
+    position = ("stiffness", "inner")
+    status = floor.stability[DEFAULT]
+    att = floor.position_attenuation_db
+    att1, att10 = _at(floor, att[DEFAULT], 1.0), _at(floor, att[DEFAULT], 10.0)
+    where_1 = "§2.4, Fig. 6 (16.85 simulated); §3.2, Fig. 12 (14.36 measured)"
+    claims = [
+        make_claim(
+            "digital_position_attenuation_1hz_db", "inner-loop position-coupling "
+            f"attenuation at 1 Hz, {fs / 1e3:g} kHz DSP: {labels[DEFAULT]}", 16.85, att1,
+            "dB", where_1, "both",
+            f"digitisation alone leaves {att1:.0f} dB, "
+            f"{'more' if att1 > 16.85 else 'less'} than the seed's 16.85 / 14.36 dB; "
+            + _others(floor, labels, att, position, 1.0, DEFAULT),
+            [status[key] for key in position]),
+        make_claim(
+            "digital_position_attenuation_10hz_db", "inner-loop position-coupling "
+            f"attenuation at 10 Hz, {fs / 1e3:g} kHz DSP: {labels[DEFAULT]}", 8.58, att10,
+            "dB", "§3.2, Fig. 12 (measured)", "both",
+            f"{att1 - att10:.0f} dB below the 1 Hz figure; "
+            + ("the measured 8.58 dB needs more than digitisation" if att10 > 8.58 + 1.0
+               else f"{att10 - 8.58:+.1f} dB from the measured 8.58 dB"),
+            [status[key] for key in position]),
+    ]
+    claims += _floor_claims(floor, labels)
+    claims.append(_range_claim(params, build))
+    claims.append(_excitation_claim(params, build))
+    return tuple(claims)
+
+
+def _floor_claims(floor: DecouplingFloor, labels: dict[str, str]) -> list[Claim]:
+    rate = floor.rate_db
+    tustin = [name for name in TUSTIN_VARIANTS if name in rate]
+    values = {name: _at(floor, rate[name], 1.0) for name in tustin}
+    stable = [name for name in tustin if floor.stability[name]["full"].stable]
+    spread = (max(values[n] for n in stable) - min(values[n] for n in stable)
+              if stable else math.nan)
+    summary = "; ".join(f"{labels[n]}: {values[n]:.0f} dB"
+                        for n in sorted(stable, key=TUSTIN_ORDER.index))
+    unstable = [labels[n] for n in labels if not floor.stability[n]["full"].stable]
+    excluded = f"; {' and '.join(unstable)}: {NOT_EVIDENCE}" if unstable else ""
+    ids = {"tustin": "digital_coupling_1hz_db_full_paper",
+           "tustin_plain": "digital_coupling_1hz_db_full_paper_no_prewarp",
+           "tustin_nutation": "digital_coupling_1hz_db_full_paper_prewarp_nutation"}
+    claims = []
+    for name in tustin:
+        note = ("the exact continuous decoupling becomes a finite floor set by where Gc, D "
+                f"and O are prewarped ({summary}), a spread of {spread:.0f} dB from that "
+                "choice alone; the seed's -102 dB (Simulink) names no such choice"
+                + excluded) if name == DEFAULT else (
+                f"the same loop with another prewarp; mesg's default gives "
+                f"{values[DEFAULT]:.1f} dB (digital_coupling_1hz_db_full_paper)")
+        claims.append(make_claim(
+            ids[name], f"rate coupling at 1 Hz, full loop, paper formulation, DSP: "
+            f"{labels[name]}", -102.0, values[name], "dB", "abstract; conclusion -146",
+            "paper", note, [floor.stability[name]["full"]]))
+    return claims
+
+
+def _range_claim(params: GyroParams, build: Build) -> Claim:
+    e = params.electronics
+    loop = build("inner", "rigid-body")
+    status = loop_stability(loop, DigitalOptions(), DIGITAL)
+    description = ("measuring range from simulated constant rates (DSP, DAC "
+                   f"+-{e.dac_limit_v:g} V, {e.compute_delay_samples:g} sample delay)")
+    value, note = math.nan, ""
+    if status.stable:
+        try:
+            value = measuring_range_dps(loop)
+        except ConfigurationError as exc:
+            note = str(exc)
+        else:
+            off = value / 196.1 - 1.0
+            note = (f"the DAC limit of +-{e.dac_limit_v:g} V at the controller output gives "
+                    + ("the seed's range within 0.5 %" if abs(off) < 5e-3
+                       else f"{100 * off:+.2g} % from the seed's range"))
+    return make_claim("measuring_range_digital_dps", description, 196.1, value, "deg/s",
+                      "§2.1", "rigid-body", note, [status])
+
+
+def _excitation_claim(params: GyroParams, build: Build) -> Claim:
+    limit = max_excitation(build("inner"), np.array([10.0]))
+    e, r = params.electronics, params.rotor
+    kkc = build("inner").stiffness_gain[0]
+    amplitude = float(limit.dac_limited_v[0])
+    share = float(limit.stiffness_share[0])
+    tilt = float(limit.tilt_at_limit_rad[0])
+    path = limit.limiting_path[0]
+    note = (f"set by the {path} path: the stiffness-compensation term k Kc pos carries "
+            f"{100 * share:.0f} % of the DAC command (|k Kc pos| {limit.stiffness_path_v[0]:.3g},"
+            f" |Gc D e| {limit.controller_path_v[0]:.3g} V per volt of excitation)")
+    if kkc > 0:
+        note += f"; DAC limit / (k Kc) = {1e3 * e.dac_limit_v / kkc:.0f} mV"
+    note += f"; the rotor tilts {1e3 * tilt:.3g} mrad at that amplitude"
+    if r.max_tilt_rad is None:
+        note += " (no gap_m and radius_m given: contact not checked)"
+    else:
+        touches = tilt >= r.max_tilt_rad
+        note += (f", {'beyond' if touches else 'within'} the gap/radius = "
+                 f"{1e3 * r.max_tilt_rad:.3g} mrad: the rim "
+                 f"{'touches the electrodes first' if touches else 'clears the electrodes'}")
+    note += f"; the seed's 10 mV is {amplitude / 1e-2:.3g} times smaller"
+    return make_claim(
+        "max_excitation_10hz_mv", "largest excite_x amplitude at 10 Hz without DAC "
+        "saturation (steady state, inner loop, DSP)", 10.0, 1e3 * amplitude, "mV", "§3.2",
+        "both", note, [limit.stability])
