@@ -167,7 +167,8 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     outputs = np.array(outputs)
     ok = ~np.array(saturated) & ~np.array(contact)
     if ok.sum() < 3:
-        raise ConfigurationError("turntable: fewer than 3 rates within the measuring range")
+        raise ConfigurationError("turntable: fewer than 3 rates without DAC saturation or "
+                                 "rotor contact")
     slope, offset = np.polyfit(rates[ok], outputs[ok], 1)
     residual = outputs[ok] - (slope * rates[ok] + offset)
     full_scale = np.max(np.abs(outputs[ok]))

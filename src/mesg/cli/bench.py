@@ -187,6 +187,8 @@ def _sweep(args) -> None:
     summary = {"test": args.test, "description": PRESETS[args.test].description,
                "points": int(f.size), "frequency_hz": f.tolist(),
                "saturated_points": int(result.saturated.sum()),
+               "contact_points": int(np.sum(result.contact)),
+               "contact": np.asarray(result.contact, dtype=bool).tolist(),
                "rotor_lost": result.lost, "simulated_s": result.simulated_s,
                "error_vs_digital_model": errors, "stability": status.to_dict()}
     if args.test == "stiffness":
@@ -197,7 +199,8 @@ def _sweep(args) -> None:
             f"({f[np.argmin(measured_points)]:g} Hz): the loop could not hold it (saturation "
             "or an unstable loop); later points are not measured;") if result.lost else ""
     sys.stdout.write(f"{args.test}: {f.size} points, {summary['saturated_points']} with the DAC "
-                     f"saturated,{lost} {result.simulated_s:.3g} s simulated; wrote frf.csv, "
+                     f"saturated, {summary['contact_points']} with rotor contact,{lost} "
+                     f"{result.simulated_s:.3g} s simulated; wrote frf.csv, "
                      f"sweep.png, summary.json in {out}{flag}\n")
     for name, e in errors.items():
         if e["max_abs_db"] is not None:
@@ -213,6 +216,7 @@ def _turntable(args) -> None:
     status = result.stability or status
     document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": result.outputs_v.tolist(),
                 "saturated": result.saturated.tolist(),
+                "contact": np.asarray(result.contact, dtype=bool).tolist(),
                 "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
                 "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
                 "asymmetry_pct": result.asymmetry_pct, "range_dps": result.range_dps,
@@ -223,6 +227,10 @@ def _turntable(args) -> None:
                      f"nonlinearity {result.nonlinearity_pct_fs:.3g} % FS, asymmetry "
                      f"{result.asymmetry_pct:.3g} %, range +-{result.range_dps:.5g} deg/s"
                      f"{stability_flag(status)}\n")
+    touching = result.rates_dps[np.asarray(result.contact, dtype=bool)]
+    if touching.size:
+        sys.stdout.write("rates with rotor contact (left out of the fit): "
+                         + ", ".join(f"{r:g}" for r in touching) + " deg/s\n")
 
 
 def _vibration(args) -> None:
@@ -246,12 +254,16 @@ def _vibration(args) -> None:
                           "noise_db": result.noise_db.tolist(),
                           "visible": result.visible.tolist(),
                           "saturated": result.saturated.tolist(),
+                          "contact": np.asarray(result.contact, dtype=bool).tolist(),
                           "stability": (result.stability or status).to_dict()})
-        for f, c, own, noise, vis, sat in zip(result.frequency_hz, result.coupling_db,
-                                              result.loop_coupling_db, result.noise_db,
-                                              result.visible, result.saturated, strict=True):
+        for f, c, own, noise, vis, sat, touch in zip(
+                result.frequency_hz, result.coupling_db, result.loop_coupling_db,
+                result.noise_db, result.visible, result.saturated,
+                np.asarray(result.contact, dtype=bool), strict=True):
             if not math.isfinite(c) or sat:
                 verdict = "DAC saturated or rotor lost (amplitude beyond the range)"
+            elif touch:
+                verdict = "rotor touched the electrodes (tilt >= gap/radius)"
             elif vis:
                 verdict = "visible"
             elif noise > result.misalignment_db:
