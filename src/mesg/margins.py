@@ -150,9 +150,8 @@ def digital_return_ratio(loop: Loop, point: str, options=None
     if point == "controller":
         broken = digital_return_ratio_system(loop, options)
         n_w = broken.B.shape[1] - 2
-        A, B = broken.A, broken.B[:, n_w:]
-        C = -broken.C[-2:]
-        D = -broken.D[-2:, n_w:]
+        A, B = broken.A, broken.B[:, n_w:]  # u in, u_loop out; L = -(u -> u_loop) below
+        C, D = broken.C[-2:], broken.D[-2:, n_w:]
     elif point in ("dac", "pickoff"):
         lure = digital_loop(loop, options)
         if point == "dac":  # v in, c out; the ADC loop closed
