@@ -111,3 +111,26 @@ def test_continuous_dac_margin_matches_closed_loop_eigenvalues(table1, design):
     A = broken.A + B @ k @ broken.C
     growth = np.max(np.linalg.eigvals(A).real)
     assert abs(growth) < 1e-6 * np.max(np.abs(np.linalg.eigvals(A)))
+
+
+@pytest.mark.parametrize("point", BREAK_POINTS)
+@pytest.mark.parametrize("inner", ["seed", "damped"])
+def test_every_digital_break_point_closes_into_the_dsp_loop(table1, design, inner, point):
+    """Closing the broken DSP loop (w = y) gives the digital loop's own eigenvalues --
+    which fixes the sign of L -- and closing it through the x axis's reported gain
+    margins (the y axis closed) puts it on the unit circle."""
+    from mesg.margins import digital_broken_loop
+
+    loop = _loop(table1, design, inner)
+    A, B, C, D = digital_broken_loop(loop, point)
+    assert np.all(D == 0)
+    closed = np.sort_complex(np.linalg.eigvals(A + B @ C))
+    reference = np.sort_complex(np.linalg.eigvals(digital_loop(loop).linear().A))
+    assert np.max(np.abs(closed - reference)) < 1e-9
+    down, up = gain_margins(break_point_margins(loop, point, "digital").axes[0])
+    for db_change in (-down, up):
+        if not math.isfinite(db_change):
+            continue
+        k = np.diag([10 ** (db_change / 20), 1.0])
+        growth = np.max(np.abs(np.linalg.eigvals(A + B @ k @ C)))
+        assert growth == pytest.approx(1.0, abs=1e-7)

@@ -139,32 +139,36 @@ def continuous_return_ratio(loop: Loop, point: str) -> Callable[[np.ndarray], np
     return ratio
 
 
+def digital_broken_loop(loop: Loop, point: str, options=None
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The DSP loop broken at ``point`` as x[k+1] = A x + B w, y = C x + D w, where w is
+    the signal fed to the point's consumers and y the one its producer makes: the loop
+    closes with w = y, and its return ratio is L = -(w -> y)."""
+    from mesg.digital.model import DigitalOptions, digital_loop, digital_return_ratio_system
+
+    options = DigitalOptions() if options is None else options
+    if point == "controller":
+        broken = digital_return_ratio_system(loop, options)
+        n_w = broken.B.shape[1] - 2  # u in (fed to D), u_loop out (Gc's output)
+        return broken.A, broken.B[:, n_w:], broken.C[-2:], broken.D[-2:, n_w:]
+    if point not in ("dac", "pickoff"):
+        raise ConfigurationError(f"break point {point!r}: expected one of "
+                                 f"{', '.join(BREAK_POINTS)}")
+    lure = digital_loop(loop, options)
+    zero = np.zeros((2, 2))
+    if point == "dac":  # v in (what the DAC holds), c out (the command); the ADC closed
+        return lure.A + lure.Bq @ lure.Cq, lure.Bs, lure.Cs + lure.Fs @ lure.Cq, zero
+    # m in (the ADC reading), Cq x out (the pick-off); the DAC closed
+    return lure.A + lure.Bs @ lure.Cs, lure.Bq + lure.Bs @ lure.Fs, lure.Cq, zero
+
+
 def digital_return_ratio(loop: Loop, point: str, options=None
                          ) -> Callable[[np.ndarray], np.ndarray]:
     """L on the unit circle of the DSP loop broken at ``point``: a callable of
     frequency (Hz, below Nyquist) giving shape (n, 2, 2)."""
-    from mesg.digital.model import DigitalOptions, digital_loop, digital_return_ratio_system
-
-    options = DigitalOptions() if options is None else options
+    A, B, C, D = digital_broken_loop(loop, point, options)
     period = loop.plant.electronics.sample_period_s
-    if point == "controller":
-        broken = digital_return_ratio_system(loop, options)
-        n_w = broken.B.shape[1] - 2
-        A, B = broken.A, broken.B[:, n_w:]  # u in, u_loop out; L = -(u -> u_loop) below
-        C, D = broken.C[-2:], broken.D[-2:, n_w:]
-    elif point in ("dac", "pickoff"):
-        lure = digital_loop(loop, options)
-        if point == "dac":  # v in, c out; the ADC loop closed
-            A, B = lure.A + lure.Bq @ lure.Cq, lure.Bs
-            C, D = lure.Cs + lure.Fs @ lure.Cq, np.zeros((2, 2))
-        else:  # m in, Cq x out; the DAC loop closed
-            A, B = lure.A + lure.Bs @ lure.Cs, lure.Bq + lure.Bs @ lure.Fs
-            C, D = lure.Cq, np.zeros((2, 2))
-    else:
-        raise ConfigurationError(f"break point {point!r}: expected one of "
-                                 f"{', '.join(BREAK_POINTS)}")
-    n = A.shape[0]
-    eye = np.eye(n)
+    eye = np.eye(A.shape[0])
 
     def ratio(f_hz: np.ndarray) -> np.ndarray:
         z = np.exp(2j * np.pi * np.atleast_1d(f_hz) * period)
