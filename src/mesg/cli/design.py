@@ -71,7 +71,8 @@ def _box(args):
         if args.range:
             return ParameterBox(tuple(parse_range(text) for text in args.range))
     except ConfigurationError as exc:
-        raise UsageError(f"mesg robustness: {exc}") from None
+        option = "--box" if args.box else "--range"
+        raise UsageError(f"mesg robustness: {option}: {exc}") from None
     return DEFAULT_BOX
 
 
@@ -97,9 +98,15 @@ def _robustness(args) -> int:
     names = None
     if args.map:
         names = tuple(n if "." in n else f"true.{n}" for n in args.map.split(","))
-        if len(names) != 2:
+        if len(names) != 2 or any(n.endswith(".") for n in names):
             raise UsageError(f"mesg robustness: --map {args.map!r}: expected two dimensions "
                              "A,B")
+        if names[0] == names[1]:
+            raise UsageError(f"mesg robustness: --map {args.map!r}: the two dimensions must "
+                             "differ")
+        if args.map_points < 2:
+            raise UsageError(f"mesg robustness: --map-points {args.map_points}: a map needs "
+                             "at least 2 points per axis")
         unknown = [n for n in names if n not in box.names]
         if unknown:
             raise UsageError(f"mesg robustness: --map {unknown[0]!r}: not a dimension of the "
