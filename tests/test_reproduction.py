@@ -829,3 +829,35 @@ def test_max_excitation_note_checks_the_gap(rep, params, gap_mrad):
     assert ("touches the electrodes" in claim.note) == touches
     assert ("clears the electrodes" in claim.note) == (not touches)
     assert f"{gap_mrad:.3g} mrad" in claim.note
+
+
+def test_design_comparison_puts_the_seed_d_beside_the_damped_default(rep, params):
+    """The report's robust-design claims: the seed's D misses the DSP margin specs and
+    leaves box corners unstable, the damped default meets them and holds the box; the
+    GM values close the DSP loop onto the unit circle when applied at the DAC."""
+    from mesg.digital.model import digital_loop
+    from mesg.verification import verification_options
+
+    spec = params.controller
+
+    def value(quantity, inner):
+        return rep.claim(f"design_{quantity}_{inner}").value
+
+    assert value("dac_gain_margin_down_db", "seed") < spec.min_gain_margin_db
+    assert value("dac_phase_margin_deg", "seed") < spec.min_phase_margin_deg
+    assert value("box_unstable_corners", "seed") > 0
+    assert value("dac_gain_margin_down_db", "damped") >= spec.min_gain_margin_db
+    assert value("dac_phase_margin_deg", "damped") >= spec.min_phase_margin_deg
+    assert value("box_unstable_corners", "damped") == 0
+    for inner in ("seed", "damped"):
+        claim = rep.claim(f"design_dac_gain_margin_down_db_{inner}")
+        assert claim.evidence and claim.stability[0].domain == "digital"
+        loop = mesg.Loop.build(params, verification_options(inner), design=rep.design)
+        lure = digital_loop(loop)
+        k = 10 ** (-claim.value / 20)  # a common gain change of both axes (whirl mode)
+        A = lure.A + lure.Bq @ lure.Cq + k * lure.Bs @ (lure.Cs + lure.Fs @ lure.Cq)
+        assert np.max(np.abs(np.linalg.eigvals(A))) == pytest.approx(1.0, abs=1e-6)
+    curves = rep.design_comparison.return_difference
+    seed_min = float(np.min(curves["seed", "forward"]))
+    damped_min = float(np.min(curves["damped", "forward"]))
+    assert seed_min < 0.2 < damped_min  # the dip near the nutation, and its lift

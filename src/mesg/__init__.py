@@ -24,12 +24,13 @@ for _variable in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 __version__ = "0.1.0"
 
-from mesg.blocks import (
+from mesg.blocks import (  # noqa: E402
     Controller,
     ControllerDesign,
     Formulation,
+    InnerDecoupler,
     OuterDecoupler,
-    design_controller,  # noqa: E402
+    design_controller,
 )
 from mesg.loop import (  # noqa: E402
     INPUTS,
@@ -47,6 +48,7 @@ from mesg.stability import StabilityReport, stability  # noqa: E402
 
 __all__ = [
     "INPUTS", "OUTPUTS", "Configuration", "Controller", "ControllerDesign", "Formulation",
+    "InnerDecoupler",
     "FrequencyResponse", "GyroParams", "Loop", "LoopOptions", "OuterDecoupler",
     "StabilityReport", "__version__", "closed_loop_frf", "db", "derived",
     "design_controller", "load_params", "loop_return_ratio", "loop_statespace", "stability",

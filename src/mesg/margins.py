@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesg.blas import one_blas_thread
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 from mesg.lti import DiskMargin, SisoMargins, disk_margin, loop_at_a_time, siso_margins
@@ -221,6 +222,7 @@ def _margins(ratio_of_s: Callable[[np.ndarray], np.ndarray], band: tuple[float, 
     return BreakPointMargins(point, domain, axes, whirl, disk_margin(f[finite], L[finite]))
 
 
+@one_blas_thread
 def break_point_margins(loop: Loop, point: str, domain: str = DIGITAL, options=None,
                         points: int = 4000) -> BreakPointMargins:
     """Margins of ``loop`` broken at ``point`` in ``domain``.
@@ -252,6 +254,7 @@ def break_point_margins(loop: Loop, point: str, domain: str = DIGITAL, options=N
                     1.0 / fs)
 
 
+@one_blas_thread
 def all_margins(loop: Loop, options=None, domains: tuple[str, ...] = (DIGITAL, CONTINUOUS),
                 points: int = 4000) -> tuple[BreakPointMargins, ...]:
     """Margins at every break point in every domain, worst first (by the smallest ratio

@@ -301,6 +301,36 @@ def max_excitation(rep: Reproduction) -> Figure:
     return _finish(figure)
 
 
+def robust_design(rep: Reproduction) -> Figure:
+    """The seed's D beside the damped D: the return difference |1 + L| of each whirl mode
+    at the torquer command of the DSP loop, and where it is smallest."""
+    comparison = rep.design_comparison
+    figure, (ax,) = _figure("Seed Eq. 7 D(s) vs mesg's damped D — return difference at the "
+                            "torquer command (DSP)")
+    f = comparison.frequency_hz
+    styles = {"seed": "tab:red", "damped": "tab:green"}
+    for (inner, whirl), values in comparison.return_difference.items():
+        label = "seed's D (Eq. 7)" if inner == "seed" else "damped D (mesg's default)"
+        status = comparison.stability[inner]
+        worst = int(np.argmin(values))
+        ax.semilogx(f, db(values), color=styles[inner], ls="-" if whirl == "forward" else "--",
+                    label=_flagged(f"{label}, {whirl} whirl", status))
+        if whirl == "forward":
+            ax.plot(f[worst], db(values[worst]), "o", color=styles[inner], ms=5)
+            ax.annotate(f"{values[worst]:.2g} at {f[worst]:.0f} Hz", (f[worst], db(values[worst])),
+                        textcoords="offset points", xytext=(6, -12), fontsize=8,
+                        color=styles[inner])
+    if not comparison.return_difference:
+        ax.text(0.5, 0.5, "anisotropic set: no whirl modes", transform=ax.transAxes,
+                ha="center")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|1 + L| (dB)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _finish(figure)
+
+
 FIGURES: tuple[tuple[str, Callable[[Reproduction], Figure]], ...] = (
     ("fig4_rate_coupling", fig4_rate_coupling),
     ("fig6_position_coupling", fig6_position_coupling),
@@ -312,4 +342,5 @@ FIGURES: tuple[tuple[str, Callable[[Reproduction], Figure]], ...] = (
     ("mismatch", mismatch),
     ("digital_floor", digital_floor),
     ("max_excitation", max_excitation),
+    ("robust_design", robust_design),
 )

@@ -53,6 +53,7 @@ from mesg.mismatch import (
     mismatch_study,
 )
 from mesg.params import GyroParams, derived
+from mesg.reproduction_design import DesignComparison, design_comparison
 from mesg.reproduction_digital import digital_claims, digital_results
 from mesg.response import (
     FrequencyResponse,
@@ -68,6 +69,7 @@ __all__ = ["FREQUENCY_HZ", "MISMATCH_PARAMETERS", "MISMATCH_RANGE", "MODELS",
            "open_loop_poles", "rate_coupling_db", "reproduce", "suspension_stiffness"]
 
 FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 1200)
+DESIGN_POINTS = 800  # return-difference curves of the design comparison, 1 Hz to Nyquist
 STIFFNESS_RATIOS = {"C1": 0.0, "C2": 1.0, "C3": 2.0}
 MODELS = ("paper", "rigid-body")
 SEED_H = 1.80e-9  # Table 1's rounded H = Jz omega
@@ -82,7 +84,8 @@ class Reproduction:
     ``responses`` (same keys); ``digital_labels`` names each DSP variant of
     ``digital_floor``; ``excitation`` is the largest excitation of the inner loop in the
     DSP on ``digital_floor.frequency_hz``; ``open_loop`` the free rotor's poles at speed
-    with the torquer's negative spring (rad/s).
+    with the torquer's negative spring (rad/s); ``design_comparison`` the seed's D
+    beside mesg's damped default on the DSP loop.
     """
 
     params: GyroParams
@@ -96,6 +99,7 @@ class Reproduction:
     digital_labels: dict[str, str]
     excitation: MaxExcitation
     open_loop: np.ndarray
+    design_comparison: DesignComparison
 
     def claim(self, claim_id: str) -> Claim:
         """The claim with id ``claim_id``."""
@@ -183,8 +187,12 @@ def reproduce(params: GyroParams) -> Reproduction:
     floor, labels, excitation = digital_results(params, design, build)
     claims = _claims(params, design, build, responses, loops, mismatch)
     claims += digital_claims(params, design, build, floor, labels)
+    nyquist = params.electronics.sample_rate_hz / 2
+    comparison = design_comparison(params, design,
+                                   np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS))
+    claims += comparison.claims
     return Reproduction(params, design, tuple(claims), responses, reports, loops, mismatch,
-                        floor, labels, excitation, open_loop_poles(params))
+                        floor, labels, excitation, open_loop_poles(params), comparison)
 
 
 def _agree(value: float, seed: float, tolerance: float) -> str:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mesg.blas import one_blas_thread
 from mesg.blocks.controller import ControllerDesign
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop, LoopOptions
@@ -273,6 +274,7 @@ def _vertices(box: ParameterBox, scale: float = 1.0):
         yield bounds[np.arange(len(box.ranges)), list(corner)]
 
 
+@one_blas_thread
 def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                box: ParameterBox = DEFAULT_BOX, domain: str = "digital",
                digital_options=None, local_evaluations: int = 300) -> BoxResult:
@@ -336,6 +338,7 @@ def box_holds(nominal: GyroParams, design: ControllerDesign, options: LoopOption
     return True
 
 
+@one_blas_thread
 def largest_box(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                 box: ParameterBox = DEFAULT_BOX, domain: str = "digital",
                 digital_options=None, max_scale: float = 1.0, steps: int = 6) -> float:
@@ -374,6 +377,7 @@ class StabilityMap:
     domain: str
 
 
+@one_blas_thread
 def stability_map(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                   box: ParameterBox, names: tuple[str, str], points: int = 21,
                   domain: str = "digital", digital_options=None) -> StabilityMap:

@@ -30,6 +30,7 @@ import math
 import warnings
 from dataclasses import dataclass, replace
 
+from mesg.blas import one_blas_thread
 from mesg.blocks.controller import design_controller
 from mesg.errors import DesignError, MesgWarning
 from mesg.guard import loop_stability
@@ -82,6 +83,7 @@ def _with_knobs(params: GyroParams, lead: float, ratio: float, corner: float) ->
                           f"{ratio:g}, inner_damping_corner {corner:g})")
 
 
+@one_blas_thread
 def tune_design(nominal: GyroParams, digital_options=None, points: int = 1500,
                 box: ParameterBox = DEFAULT_BOX) -> TuningResult:
     """Search the knobs for the design whose DSP loop has the largest margins.

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mesg.blas import one_blas_thread
 from mesg.blocks.controller import ControllerDesign
 from mesg.blocks.decouplers import InnerDecoupler
 from mesg.guard import LoopStability, loop_stability
@@ -83,6 +84,7 @@ def verification_options(inner: InnerDecoupler | str = InnerDecoupler.DAMPED) ->
     return LoopOptions("inner", "rigid-body", inner=inner)
 
 
+@one_blas_thread
 def verify_design(nominal: GyroParams, design: ControllerDesign,
                   inner: InnerDecoupler | str = InnerDecoupler.DAMPED,
                   box: ParameterBox = DEFAULT_BOX, plant: GyroParams | None = None,

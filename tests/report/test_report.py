@@ -277,7 +277,7 @@ def figures(rep) -> dict[str, Figure]:
 
 
 def test_figure_list(figures):
-    assert len(NAMES) == len(set(NAMES)) == 10
+    assert len(NAMES) == len(set(NAMES)) == 11
     assert all(isinstance(f, Figure) for f in figures.values())
 
 

@@ -29,6 +29,7 @@ TITLES = {
     "mismatch": "Which imperfection gives the seed's 16.85 / 14.36 dB?",
     "digital_floor": "The decoupling floor of the DSP",
     "max_excitation": "How large may the verification excitation be?",
+    "robust_design": "Why mesg's default D is not the seed's",
 }
 
 # The claims each paragraph draws its conclusions from.
@@ -48,6 +49,10 @@ EVIDENCE = {
                       "digital_position_attenuation_10hz_db",
                       "digital_coupling_1hz_db_full_paper"],
     "max_excitation": ["max_excitation_10hz_mv"],
+    "robust_design": [f"design_{q}_{d}" for q in ("dac_gain_margin_down_db",
+                                                  "dac_phase_margin_deg",
+                                                  "box_unstable_corners")
+                      for d in ("seed", "damped")],
 }
 
 
@@ -220,6 +225,30 @@ def _max_excitation(rep: Reproduction) -> str:
             f"At 10 Hz: {claim.note}.")
 
 
+def _robust_design(rep: Reproduction) -> str:
+    def c(quantity: str, inner: str) -> float:
+        return rep.claim(f"design_{quantity}_{inner}").value
+
+    spec = rep.params.controller
+    total = rep.claim("design_box_unstable_corners_seed").unit.removeprefix("of ")
+    text = []
+    for inner, label in (("seed", "With the seed's D"), ("damped", "With the damped D")):
+        text.append(
+            f"{label} the DSP loop tolerates a gain decrease of "
+            f"{c('dac_gain_margin_down_db', inner):.2f} dB at the torquer command, has "
+            f"{c('dac_phase_margin_deg', inner):.1f} deg of phase margin there, and "
+            f"{c('box_unstable_corners', inner):.0f} of the {total} corners of the default "
+            "parameter box are unstable.")
+    cost = (rep.claim("design_position_coupling_100hz_db_damped").value
+            - rep.claim("design_position_coupling_100hz_db_seed").value)
+    return (" ".join(text) + f" The specifications are {spec.min_gain_margin_db:g} dB both "
+            f"ways and {spec.min_phase_margin_deg:g} deg at every break point. The seed's D "
+            "cancels the nutation, so the return difference |1 + L| dips there to a "
+            "fraction of 1; damping placed inside D lifts it, at a cost of "
+            f"{cost:+.1f} dB of position coupling at 100 Hz in the DSP. The reproduction's "
+            "other figures use the seed's D and O, as the seed does.")
+
+
 def readings(rep: Reproduction) -> dict[str, str]:
     """A paragraph per figure name of :data:`mesg.plots.FIGURES`."""
     d = derived(rep.params)
@@ -255,6 +284,7 @@ def readings(rep: Reproduction) -> dict[str, str]:
         "mismatch": _mismatch(rep),
         "digital_floor": _digital(rep),
         "max_excitation": _max_excitation(rep),
+        "robust_design": _robust_design(rep),
     }
     return {name: _guarded(rep, name, text) for name, text in paragraphs.items()}
 
