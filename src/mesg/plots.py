@@ -318,7 +318,7 @@ def robust_design(rep: Reproduction) -> Figure:
         if whirl == "forward":
             ax.plot(f[worst], db(values[worst]), "o", color=styles[inner], ms=5)
             ax.annotate(f"{values[worst]:.2g} at {f[worst]:.0f} Hz", (f[worst], db(values[worst])),
-                        textcoords="offset points", xytext=(6, -12), fontsize=8,
+                        textcoords="offset points", xytext=(8, 2), fontsize=8,
                         color=styles[inner])
     if not comparison.return_difference:
         ax.text(0.5, 0.5, "anisotropic set: no whirl modes", transform=ax.transAxes,
