@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 from scipy.linalg import matrix_balance
 from scipy.optimize import linear_sum_assignment
+from support.crossings import assert_crossings_on
 
 from mesg.digital import DigitalOptions, digital_frf, digital_loop
 from mesg.loop import Loop, LoopOptions
@@ -261,26 +262,8 @@ def test_dac_break_point_margins_agree_with_python_control(loops, inner):
         return np.atleast_1d(control.frequency_response(
             lx, 2 * np.pi * np.atleast_1d(f_hz)).complex).ravel()
 
-    for c in ours.gain_crossings:
-        value = theirs(c.frequency_hz)[0]
-        assert abs(value) == pytest.approx(1.0, abs=1e-6)
-        assert (np.degrees(np.angle(value)) + 360) % 360 - 180 == pytest.approx(c.margin,
-                                                                                abs=1e-4)
-    for c in ours.phase_crossings:
-        if c.frequency_hz == 0.0:
-            continue
-        value = theirs(c.frequency_hz)[0]
-        assert value.real < 0 and abs(value.imag) < 1e-6 * abs(value)
-        assert -20 * np.log10(abs(value)) == pytest.approx(c.margin, abs=1e-5)
     nyquist = 0.5 / broken.dt
-    f = np.geomspace(0.05, nyquist * (1 - 1e-6), 100_000)
-    value = theirs(f)
-    magnitude = np.log(np.abs(value))
-    gain_count = np.count_nonzero(np.sign(magnitude[:-1]) != np.sign(magnitude[1:]))
-    assert len(ours.gain_crossings) == gain_count
-    changes = np.flatnonzero(np.sign(value.imag[:-1]) != np.sign(value.imag[1:]))
-    negative = [i for i in changes if value.real[i] < 0 and value.real[i + 1] < 0]
-    assert len([c for c in ours.phase_crossings if c.frequency_hz > 0.05]) == len(negative)
+    assert_crossings_on(ours, theirs, np.geomspace(0.05, nyquist * (1 - 1e-6), 100_000))
     down, up = gain_margins(ours)
     if inner == "seed":  # the measurement: under 2 dB of gain decrease near 420 Hz
         assert down < 2.0

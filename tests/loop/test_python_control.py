@@ -12,6 +12,7 @@ import control
 import numpy as np
 import pytest
 from scipy.linalg import matrix_balance
+from support.crossings import assert_crossings_on
 
 import mesg
 from mesg.params import params_from_mapping
@@ -236,24 +237,6 @@ def test_dac_break_point_margins_agree_with_python_control(inner):
         return np.atleast_1d(control.frequency_response(
             lx, 2 * np.pi * np.atleast_1d(f_hz)).complex).ravel()
 
-    for c in ours.gain_crossings:
-        value = theirs(c.frequency_hz)[0]
-        assert abs(value) == pytest.approx(1.0, abs=1e-6)
-        assert (np.degrees(np.angle(value)) + 360) % 360 - 180 == pytest.approx(c.margin,
-                                                                                abs=1e-4)
-    for c in ours.phase_crossings:
-        if c.frequency_hz == 0.0:
-            continue
-        value = theirs(c.frequency_hz)[0]
-        assert value.real < 0 and abs(value.imag) < 1e-6 * abs(value)
-        assert -20 * np.log10(abs(value)) == pytest.approx(c.margin, abs=1e-5)
-    f = np.geomspace(0.05, 1e6, 100_000)
-    value = theirs(f)
-    magnitude = np.log(np.abs(value))
-    assert len(ours.gain_crossings) == np.count_nonzero(
-        np.sign(magnitude[:-1]) != np.sign(magnitude[1:]))
-    changes = np.flatnonzero(np.sign(value.imag[:-1]) != np.sign(value.imag[1:]))
-    negative = [i for i in changes if value.real[i] < 0 and value.real[i + 1] < 0]
-    assert len([c for c in ours.phase_crossings if c.frequency_hz > 0.05]) == len(negative)
+    assert_crossings_on(ours, theirs, np.geomspace(0.05, 1e6, 100_000))
     down, _ = gain_margins(ours)
     assert (down < 2.0) if inner == "seed" else (down > 6.0)
