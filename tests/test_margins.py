@@ -89,7 +89,7 @@ def test_every_break_point_in_both_domains_worst_first(table1, design):
 
 
 def test_anisotropic_loop_has_no_whirl_margins(design):
-    plant = params_from_mapping({"rotor": {"Je": [7.0e-13, 7.4e-13]}})
+    plant = params_from_mapping({"rotor": {"Je": [7.2e-13, 7.6e-13]}})
     loop = mesg.Loop.build(plant, mesg.LoopOptions("inner"))
     m = break_point_margins(loop, "dac", "continuous")
     assert m.whirl is None
