@@ -13,8 +13,10 @@ arguments returning the exit status, ``None`` for 0).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
+import signal
 import sys
 import time
 import warnings
@@ -55,11 +57,12 @@ from mesg.digital.stability import digital_stability
 from mesg.errors import ConfigurationError, MesgError
 from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError, loop_stability
 from mesg.io import frf_to_csv, frf_to_json, strict_json, write_atomic
+from mesg.io.atomic import OutputFolder
 from mesg.io.run import format_run_summary, write_run, write_run_plot
 from mesg.loop import INPUTS, Loop, closed_loop_frf
 from mesg.margins import all_margins
 from mesg.params import load_params
-from mesg.report import prepare_output_dir, write_report
+from mesg.report import write_report
 from mesg.reproduction import reproduce
 from mesg.stability import stability
 from mesg.summary import (
@@ -197,11 +200,13 @@ def _reproduce(args) -> None:
 
     start = time.perf_counter()
     params = load_params(args.params)
-    prepare_output_dir(args.out)
-    say(f"reproducing the seed's analysis on {params.source}")
-    rep = reproduce(params)
-    say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
-    write_report(rep, args.out, say)
+    # Locked from here: a concurrent run into the same folder fails now, not at the end;
+    # the report is built beside the folder and swapped in whole.
+    with OutputFolder(args.out) as folder:
+        say(f"reproducing the seed's analysis on {params.source}")
+        rep = reproduce(params)
+        say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
+        write_report(rep, folder, say)
     say(f"done in {time.perf_counter() - start:.1f} s")
 
 
@@ -209,6 +214,9 @@ def _simulate(args) -> None:
     out_lower = args.out.lower()
     if not out_lower.endswith((".csv", ".npz")):
         raise UsageError(f"mesg simulate: --out {args.out!r}: expected a .csv or .npz file")
+    if args.plot is not None and os.path.realpath(args.plot) == os.path.realpath(args.out):
+        raise UsageError(f"mesg simulate: --plot {args.plot!r}: is the --out file; the plot "
+                         "needs a file of its own (e.g. run.png)")
     is_rate = args.input.startswith("rate")
     if is_rate and args.amplitude_mv is not None:
         raise UsageError("mesg simulate: --amplitude-mv is for excite_x/excite_y; use "
@@ -355,17 +363,42 @@ def _one_line(message: str) -> str:
     return message.replace("\r", "\\r").replace("\n", "\\n")
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived: unwind like an interrupt, so that temporaries are removed."""
+
+
+@contextlib.contextmanager
+def _terminate_cleanly():
+    """Turn SIGTERM into :class:`Terminated` while ``main`` runs (main thread only): the
+    atomic writers remove their temporaries on the way out, as on SIGINT."""
+    def handler(signum, frame):
+        raise Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mesg`` console script; returns the exit status."""
     def show_warning(message, category, filename, lineno, file=None, line=None):
         sys.stderr.write(f"mesg: warning: {message}\n")
 
     parser = build_parser()
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _terminate_cleanly():
         warnings.showwarning = show_warning
         try:
             args = parser.parse_args(argv)
             return _run(args)
+        except Terminated:
+            sys.stderr.write("mesg: terminated\n")
+            return 143
         except UsageError as exc:
             sys.stderr.write(f"{exc}\n")
             return 2

@@ -43,6 +43,7 @@ from mesg.digital import DigitalOptions, digital_frf
 from mesg.errors import ConfigurationError
 from mesg.io import frf_to_csv, write_atomic
 from mesg.io.analyzer import read_measured
+from mesg.io.atomic import OutputFolder
 from mesg.io.sweep import overlay_png, sweep_csv, write_json
 from mesg.loop import INPUTS, OUTPUTS, closed_loop_frf
 from mesg.response import frf_errors
@@ -157,10 +158,12 @@ def _sweep(args) -> None:
     base = build_loop(args)
     status = check_stability(args, preset_loop(base, PRESETS[args.test], args.stiffness_comp),
                              options)
-    out = Path(args.out)
-    from mesg.report import prepare_output_dir
+    # Locked from here; frf.csv, sweep.png and summary.json are swapped in together.
+    with OutputFolder(args.out) as folder:
+        _sweep_into(args, folder.path, base, settings, options, rng, status)
 
-    prepare_output_dir(out)
+
+def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
     loop, result = run_preset(base, args.test, settings,
                               stiffness_comp=args.stiffness_comp, options=options, rng=rng,
                               progress=_Progress(args.quiet))
@@ -201,7 +204,7 @@ def _sweep(args) -> None:
     sys.stdout.write(f"{args.test}: {f.size} points, {summary['saturated_points']} with the DAC "
                      f"saturated, {summary['contact_points']} with rotor contact,{lost} "
                      f"{result.simulated_s:.3g} s simulated; wrote frf.csv, "
-                     f"sweep.png, summary.json in {out}{flag}\n")
+                     f"sweep.png, summary.json in {args.out}{flag}\n")
     for name, e in errors.items():
         if e["max_abs_db"] is not None:
             sys.stdout.write(f"  {source} -> {name}: max |error| vs digital model "

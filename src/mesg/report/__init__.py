@@ -7,9 +7,8 @@ base64 PNG, styles inline) that opens offline.
 
 from mesg.report.writer import (
     claims_markdown_table,
-    prepare_output_dir,
     summary_document,
     write_report,
 )
 
-__all__ = ["claims_markdown_table", "prepare_output_dir", "summary_document", "write_report"]
+__all__ = ["claims_markdown_table", "summary_document", "write_report"]

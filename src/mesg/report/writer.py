@@ -14,8 +14,8 @@ import matplotlib
 
 from mesg import __version__
 from mesg.claims import NOT_EVIDENCE
-from mesg.errors import OutputError
 from mesg.io import strict_json, write_atomic
+from mesg.io.atomic import OutputFolder
 from mesg.plots import FIGURES
 from mesg.report.readings import INCONSISTENCIES, TITLES, defaults_text, readings
 from mesg.reproduction import Reproduction
@@ -159,45 +159,29 @@ def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes])
         f"<h2>The seed's own inconsistencies</h2><ul>{seed}</ul></body></html>\n")
 
 
-def prepare_output_dir(out_dir: str | Path) -> Path:
-    """Create the report folder (its parent must exist); check it before long work.
-
-    Raises
-    ------
-    OutputError
-        The parent is missing, the folder cannot be created, or a file is in its way.
-    """
-    out = Path(out_dir)
-    if not out.parent.is_dir():
-        raise OutputError(f"{out}: cannot create the report folder, '{out.parent}' does not "
-                          "exist")
-    try:
-        out.mkdir(exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot create the report folder ({exc.strerror})") from None
-    if not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
-    return out
-
-
-def write_report(rep: Reproduction, out_dir: str | Path,
+def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
                  progress: Callable[[str], None] | None = None) -> list[Path]:
     """Write figures (PNG and SVG), ``summary.json``, ``report.md`` and ``report.html``.
 
     Parameters
     ----------
     rep : Reproduction
-    out_dir : path
-        Created if missing (its parent must exist).
+    out_dir : path or OutputFolder
+        Created if missing (its parent must exist), replaced whole when it exists (built
+        beside it and swapped in, :class:`mesg.io.atomic.OutputFolder`); an open
+        OutputFolder is written into and swapped in by its owner.
     progress : callable, optional
         Called with a short line as each file is written.
 
     Returns
     -------
     list of Path
-        Every file written.
+        Every file written, under its final name.
     """
-    out = prepare_output_dir(out_dir)
+    if not isinstance(out_dir, OutputFolder):
+        with OutputFolder(out_dir) as folder:
+            return write_report(rep, folder, progress)
+    out = out_dir.path
     say = progress or (lambda line: None)
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
@@ -216,8 +200,8 @@ def write_report(rep: Reproduction, out_dir: str | Path,
     written.append(write_atomic(out / "summary.json", strict_json.dumps(summary_document(rep))))
     written.append(write_atomic(out / "report.md", _markdown(rep, paragraphs)))
     written.append(write_atomic(out / "report.html", _html(rep, paragraphs, pngs)))
-    say(f"summary.json, report.md, report.html in {out}")
-    return written
+    say(f"summary.json, report.md, report.html in {out_dir.given}")
+    return [out_dir.given / path.name for path in written]
 
 
 def _metadata(fmt: str) -> dict:
