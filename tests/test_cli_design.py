@@ -201,6 +201,25 @@ def test_params_30000_rpm_seed_is_no_because_the_dsp_loop_is_unstable(cli, spin_
     assert v["break_points"] == [] and v["box"] is None
 
 
+def _achieved_lines(text: str) -> list[str]:
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if "achieved on the nominal" in line)
+    return [lines[start]] + [line for line in lines[start + 1:start + 5]
+                             if line.startswith("    ")]
+
+
+def test_params_flags_the_design_model_numbers_of_an_unstable_loop(cli, spin_30000):
+    """The decoupled-axis margins and stiffness increase are a design model's; when the
+    loop itself is unstable each such line says so (no number from an unstable loop
+    without saying so), and on a stable loop none does."""
+    _, out, _ = cli("params", "--params", spin_30000, "--inner", "seed")
+    achieved = _achieved_lines(out)
+    assert len(achieved) == 5
+    assert all(line.endswith("(UNSTABLE LOOP)") for line in achieved), achieved
+    _, out, _ = cli("params")
+    assert not any("LOOP)" in line for line in _achieved_lines(out))
+
+
 def test_params_30000_rpm_default_is_yes_only_if_every_dsp_margin_is_met(cli, spin_30000):
     code, out, err = cli("params", "--params", spin_30000, "--format", "json")
     v = json.loads(out)["verification"]
@@ -308,6 +327,24 @@ def test_robustness_map_seed_has_an_unstable_region(cli, tmp_path):
     fraction = json.loads(out)["map"]["unstable_fraction"]
     assert 0.0 < fraction < 1.0  # the centre (nominal) is stable
     assert math.isclose(fraction * 25, round(fraction * 25))  # a 5 x 5 grid
+
+
+def test_robustness_true_ranges_are_around_the_params_set_not_the_nominal(cli, tmp_path):
+    """--params is the true plant, --nominal the designer's belief: a true Kv 17.5 % low
+    with the seed's D is unstable in the DSP, so a box around it is not robust (it was
+    "yes": the true ranges were put around the nominal set and --params was dropped)."""
+    true = tmp_path / "low_kv.toml"
+    true.write_text("[electronics]\nKv = 1.6e-9\n", encoding="utf-8")
+    belief = tmp_path / "nominal_kv.toml"
+    belief.write_text("[electronics]\nKv = 1.94e-9\n", encoding="utf-8")
+    code, _, _ = cli("stability", "--params", true, "--nominal", belief, "--loop", "inner",
+                     "--inner", "seed", "--domain", "digital")
+    assert code == 3
+    code, out, err = cli(*FAST, "--params", true, "--nominal", belief, "--inner", "seed",
+                         "--range", "true.Kv=0.99:1.01")
+    assert code == 3, err
+    assert "robust over the box: no" in out
+    assert "no margins at the worst point: it is unstable" in out
 
 
 def test_robustness_continuous_domain(cli):

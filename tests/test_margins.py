@@ -15,16 +15,6 @@ from mesg.margins import BREAK_POINTS, all_margins, break_point_margins, gain_ma
 from mesg.params import params_from_mapping
 
 
-@pytest.fixture(scope="module")
-def table1():
-    return mesg.load_params()
-
-
-@pytest.fixture(scope="module")
-def design(table1):
-    return mesg.design_controller(table1)
-
-
 def _loop(table1, design, inner, plant=None):
     return mesg.Loop.build(table1 if plant is None else plant,
                            mesg.LoopOptions("inner", inner=inner), nominal=table1,
@@ -134,3 +124,26 @@ def test_every_digital_break_point_closes_into_the_dsp_loop(table1, design, inne
         k = np.diag([10 ** (db_change / 20), 1.0])
         growth = np.max(np.abs(np.linalg.eigvals(A + B @ k @ C)))
         assert growth == pytest.approx(1.0, abs=1e-7)
+
+
+@pytest.mark.parametrize("point", BREAK_POINTS)
+@pytest.mark.parametrize("inner", ["seed", "damped"])
+def test_every_continuous_break_point_closes_into_the_loop(table1, design, inner, point):
+    """Closing the broken state space (w = y) gives the closed loop's own eigenvalues at
+    every break point, and an isotropic loop's whirl loops L11 +- i L21 are the
+    eigenvalues of the 2x2 return ratio there."""
+    from mesg.loop.statespace import broken_statespace, loop_statespace
+    from mesg.margins import continuous_return_ratio
+
+    loop = _loop(table1, design, inner)
+    broken = broken_statespace(loop, point)
+    B, D = broken.B[:, :2], broken.D[:, :2]
+    closed = broken.A + B @ np.linalg.solve(np.eye(2) - D, broken.C)
+    ours = np.sort_complex(np.linalg.eigvals(closed))
+    reference = np.sort_complex(np.linalg.eigvals(loop_statespace(loop).A))
+    assert np.max(np.abs(ours - reference) / np.maximum(np.abs(reference), 1.0)) < 1e-9
+    L = continuous_return_ratio(loop, point)(2j * np.pi * np.array([10.0, 399.0, 1300.0]))
+    eigenvalues = np.linalg.eigvals(L)
+    for whirl in (L[:, 0, 0] + 1j * L[:, 1, 0], L[:, 0, 0] - 1j * L[:, 1, 0]):
+        distance = np.min(np.abs(eigenvalues - whirl[:, None]), axis=1)
+        assert np.all(distance <= 1e-9 * np.abs(whirl))

@@ -152,3 +152,59 @@ def test_yes_implies_a_stable_dsp_loop_with_the_reported_margins(mapping):
                              (reported.phase_margin_deg, dense.phase_margin_deg)):
             assert (math.isinf(ours) and math.isinf(theirs)) or ours == pytest.approx(
                 theirs, abs=1e-6)
+
+
+def test_the_box_is_around_the_true_plant_when_one_is_given(table1, verified):
+    """verify_design(plant=...) takes stability and margins on the plant, and its box's
+    true ranges are around the plant too (as mesg robustness --params/--nominal): the
+    box's centre is the verified loop."""
+    from mesg.robustness import worst_damping
+
+    design, _ = verified
+    plant = params_from_mapping({"electronics": {"Kv": 1.94e-9 * 0.9}})
+    box = ParameterBox((("true", "Kv", 0.95, 1.05),))
+    v = verify_design(table1, design, box=box, plant=plant)
+    loop = mesg.Loop.build(plant, verification_options(), nominal=table1, design=design)
+    assert v.box is not None
+    assert v.box.nominal_damping == pytest.approx(worst_damping(loop, DIGITAL))
+
+
+def test_a_failure_names_a_margin_that_misses_the_given_specs():
+    """With specs other than 6 dB / 30 deg, each DSP break-point failure names a margin
+    that really is below its spec (the worst relative to the specs checked, not to
+    6 dB / 30 deg): Table 1 has about 8.6 dB and 31 deg at the torquer command, so with
+    9 dB / 25 deg the gain margin fails and the phase margin does not."""
+    import re
+
+    params = params_from_mapping({"controller": {"min_gain_margin_db": 9.0,
+                                                 "min_phase_margin_deg": 25.0}})
+    design = mesg.design_controller(params)
+    v = verify_design(params, design, box=ParameterBox((("true", "Kv", 0.99, 1.01),)))
+    failures = [f for f in v.failures if f.startswith("DSP break point")]
+    assert failures, v.failures
+    for failure in failures:
+        value, unit, limit = re.search(r"margin ([0-9.e+-]+) (dB|deg) < ([0-9.]+) ", failure
+                                       ).groups()
+        assert float(value) < float(limit), failure
+        assert unit == "dB", failure
+
+
+def test_no_continuous_margins_from_an_unstable_continuous_model(table1, verified,
+                                                                 monkeypatch):
+    """Margins are taken about a stable loop only: when the DSP loop is stable but the
+    continuous model is not, the verification keeps the DSP's margins and drops the
+    continuous ones (they would be numbers from an unstable loop)."""
+    import mesg.verification as verification
+    from mesg.guard import LoopStability
+
+    design, _ = verified
+
+    def stability(loop, options=None, domain=None):
+        if domain == "continuous":
+            return LoopStability("continuous", "unstable", 1.0)
+        return loop_stability(loop, options, domain)
+
+    monkeypatch.setattr(verification, "loop_stability", stability)
+    v = verify_design(table1, design, box=ParameterBox((("true", "Kv", 0.99, 1.01),)))
+    assert not v.meets_specs and "continuous loop unstable" in v.failures[0]
+    assert v.margins and {m.domain for m in v.margins} == {DIGITAL}

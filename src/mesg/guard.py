@@ -23,8 +23,13 @@ Exit statuses of the command line that concern stability (documented in the READ
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mesg.errors import MesgError
+
+if TYPE_CHECKING:
+    from mesg.digital.model import DigitalOptions
+    from mesg.loop.config import Loop
 
 EXIT_UNSTABLE = 3
 EXIT_MARGINAL = 4
@@ -84,7 +89,8 @@ class LoopStability:
                 ("max_abs_z" if self.domain == DIGITAL else "max_real_rad_s"): self.growth}
 
 
-def loop_stability(loop, options=None, domain: str | None = None) -> LoopStability:
+def loop_stability(loop: Loop, options: DigitalOptions | None = None,
+                   domain: str | None = None) -> LoopStability:
     """The stability verdict of ``loop`` in one domain.
 
     Parameters

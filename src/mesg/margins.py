@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +38,9 @@ from mesg.blas import one_blas_thread
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 from mesg.lti import DiskMargin, SisoMargins, disk_margin, loop_at_a_time, siso_margins
+
+if TYPE_CHECKING:
+    from mesg.digital.model import DigitalOptions
 
 BREAK_POINTS = ("dac", "controller", "pickoff")
 CONTINUOUS, DIGITAL = "continuous", "digital"
@@ -92,16 +96,16 @@ class BreakPointMargins:
         return min((abs(c.margin) for _, m in self._loops() for c in m.gain_crossings),
                    default=math.inf)
 
-    def worst(self) -> tuple[str, str, float]:
-        """(loop, quantity, value) of the smallest margin relative to 6 dB / 30 deg:
-        e.g. ("x", "gain decrease", 1.16)."""
+    def worst(self, gain_db: float = 6.0, phase_deg: float = 30.0) -> tuple[str, str, float]:
+        """(loop, quantity, value) of the smallest margin relative to the specification
+        ``gain_db`` (both ways) / ``phase_deg``: e.g. ("x", "gain decrease", 1.16)."""
         candidates = []
         for name, m in self._loops():
             down, up = gain_margins(m)
-            candidates += [(down / 6.0, name, "gain decrease", down),
-                           (up / 6.0, name, "gain increase", up)]
+            candidates += [(_ratio(down, gain_db), name, "gain decrease", down),
+                           (_ratio(up, gain_db), name, "gain increase", up)]
             for c in m.gain_crossings:
-                candidates.append((abs(c.margin) / 30.0, name,
+                candidates.append((_ratio(abs(c.margin), phase_deg), name,
                                    f"phase at {c.frequency_hz:.4g} Hz", abs(c.margin)))
         _, name, what, value = min(candidates, key=lambda c: c[0])
         return name, what, value
@@ -109,10 +113,14 @@ class BreakPointMargins:
     def shortfall(self, gain_db: float, phase_deg: float) -> float:
         """min(GM down / gain_db, GM up / gain_db, PM / phase_deg): below 1 misses the
         specification."""
-        ratios = [self.gain_margin_down_db / gain_db if gain_db > 0 else math.inf,
-                  self.gain_margin_up_db / gain_db if gain_db > 0 else math.inf,
-                  self.phase_margin_deg / phase_deg if phase_deg > 0 else math.inf]
-        return min(ratios)
+        return min(_ratio(self.gain_margin_down_db, gain_db),
+                   _ratio(self.gain_margin_up_db, gain_db),
+                   _ratio(self.phase_margin_deg, phase_deg))
+
+
+def _ratio(margin: float, spec: float) -> float:
+    """margin / spec, inf for a spec of 0 (nothing required)."""
+    return margin / spec if spec > 0 else math.inf
 
 
 def gain_margins(margins: SisoMargins) -> tuple[float, float]:
@@ -140,7 +148,7 @@ def continuous_return_ratio(loop: Loop, point: str) -> Callable[[np.ndarray], np
     return ratio
 
 
-def digital_broken_loop(loop: Loop, point: str, options=None
+def digital_broken_loop(loop: Loop, point: str, options: DigitalOptions | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The DSP loop broken at ``point`` as x[k+1] = A x + B w, y = C x + D w, where w is
     the signal fed to the point's consumers and y the one its producer makes: the loop
@@ -163,7 +171,7 @@ def digital_broken_loop(loop: Loop, point: str, options=None
     return lure.A + lure.Bs @ lure.Cs, lure.Bq + lure.Bs @ lure.Fs, lure.Cq, zero
 
 
-def digital_return_ratio(loop: Loop, point: str, options=None
+def digital_return_ratio(loop: Loop, point: str, options: DigitalOptions | None = None
                          ) -> Callable[[np.ndarray], np.ndarray]:
     """L on the unit circle of the DSP loop broken at ``point``: a callable of
     frequency (Hz, below Nyquist) giving shape (n, 2, 2)."""
@@ -223,8 +231,9 @@ def _margins(ratio_of_s: Callable[[np.ndarray], np.ndarray], band: tuple[float, 
 
 
 @one_blas_thread
-def break_point_margins(loop: Loop, point: str, domain: str = DIGITAL, options=None,
-                        points: int = 4000) -> BreakPointMargins:
+def break_point_margins(loop: Loop, point: str, domain: str = DIGITAL,
+                        options: DigitalOptions | None = None, points: int = 4000
+                        ) -> BreakPointMargins:
     """Margins of ``loop`` broken at ``point`` in ``domain``.
 
     Parameters
@@ -255,10 +264,12 @@ def break_point_margins(loop: Loop, point: str, domain: str = DIGITAL, options=N
 
 
 @one_blas_thread
-def all_margins(loop: Loop, options=None, domains: tuple[str, ...] = (DIGITAL, CONTINUOUS),
-                points: int = 4000) -> tuple[BreakPointMargins, ...]:
+def all_margins(loop: Loop, options: DigitalOptions | None = None,
+                domains: tuple[str, ...] = (DIGITAL, CONTINUOUS),
+                points: int = 4000, gain_db: float = 6.0, phase_deg: float = 30.0
+                ) -> tuple[BreakPointMargins, ...]:
     """Margins at every break point in every domain, worst first (by the smallest ratio
-    of a margin to 6 dB / 30 deg)."""
+    of a margin to the specification ``gain_db`` both ways / ``phase_deg``)."""
     results = [break_point_margins(loop, point, domain, options, points)
                for domain in domains for point in BREAK_POINTS]
-    return tuple(sorted(results, key=lambda m: m.shortfall(6.0, 30.0)))
+    return tuple(sorted(results, key=lambda m: m.shortfall(gain_db, phase_deg)))

@@ -25,6 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from mesg.blocks.controller import ControllerDesign
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop, LoopOptions
 from mesg.params.model import GyroParams
+
+if TYPE_CHECKING:
+    from mesg.digital.model import DigitalOptions
 
 BOX_PARAMETERS = ("spin_rpm", "Kv", "Kn", "Je", "C", "Ks", "Ka")
 TARGETS = ("true", "estimate")
@@ -53,8 +57,17 @@ class ParameterBox:
     ranges: tuple[tuple[str, str, float, float], ...]
 
     def __post_init__(self) -> None:
+        if not isinstance(self.ranges, tuple) or not self.ranges:
+            raise ConfigurationError(f"box ranges = {self.ranges!r}: expected a non-empty "
+                                     "tuple of (target, parameter, low, high)")
         seen = set()
-        for target, parameter, low, high in self.ranges:
+        for entry in self.ranges:
+            if not (isinstance(entry, tuple) and len(entry) == 4
+                    and all(isinstance(v, int | float) and not isinstance(v, bool)
+                            for v in entry[2:])):
+                raise ConfigurationError(f"box range {entry!r}: expected (target, parameter, "
+                                         "low, high) with numeric factors")
+            target, parameter, low, high = entry
             name = f"{target}.{parameter}"
             if target not in TARGETS:
                 raise ConfigurationError(f"box {name}: target {target!r}: expected one of "
@@ -166,8 +179,33 @@ DEFAULT_BOX = ParameterBox.symmetric({"spin_rpm": (0.98, 1.02), "Kv": (0.8, 1.2)
 
 
 def scaled_params(params: GyroParams, factors: dict[str, float]) -> GyroParams:
-    """``params`` with parameters multiplied by ``factors`` ({parameter: factor});
-    spin scales H and lambda with it, C scales lambda."""
+    """``params`` with parameters multiplied by ``factors``.
+
+    Parameters
+    ----------
+    params : GyroParams
+    factors : dict
+        {parameter: factor}, each parameter one of :data:`BOX_PARAMETERS` and each
+        factor finite and positive. Spin scales H and lambda with it (H = Jz omega,
+        lambda = C omega), C scales lambda.
+
+    Returns
+    -------
+    GyroParams
+
+    Raises
+    ------
+    ConfigurationError
+        An unknown parameter or a factor that is not finite and positive.
+    """
+    for name, factor in factors.items():
+        if name not in BOX_PARAMETERS:
+            raise ConfigurationError(f"scaled parameter {name!r}: expected one of "
+                                     f"{', '.join(BOX_PARAMETERS)}")
+        if not (isinstance(factor, int | float) and not isinstance(factor, bool)
+                and math.isfinite(factor) and factor > 0):
+            raise ConfigurationError(f"scale factor of {name} = {factor!r}: expected a "
+                                     "finite factor > 0")
     r, e = params.rotor, params.electronics
     spin, c = factors.get("spin_rpm", 1.0), factors.get("C", 1.0)
     je = factors.get("Je", 1.0)
@@ -186,21 +224,47 @@ def scaled_params(params: GyroParams, factors: dict[str, float]) -> GyroParams:
 
 
 def box_loop(box: ParameterBox, log_factors: np.ndarray, nominal: GyroParams,
-             design: ControllerDesign, options: LoopOptions) -> Loop:
-    """The loop at one point of the box (log-factors per dimension)."""
+             design: ControllerDesign, options: LoopOptions,
+             plant: GyroParams | None = None) -> Loop:
+    """The loop at one point of the box (log-factors per dimension): the true plant is
+    ``plant`` (default ``nominal``) times the ``true`` factors, the estimates that build
+    Kc, D and O are ``nominal`` times the ``estimate`` factors."""
+    if np.shape(log_factors) != (len(box.ranges),):
+        raise ConfigurationError(f"box point of shape {np.shape(log_factors)}: expected one "
+                                 f"log-factor per dimension, ({len(box.ranges)},)")
     true, estimate = {}, {}
     for (target, parameter, _, _), value in zip(box.ranges, log_factors, strict=True):
         (true if target == "true" else estimate)[parameter] = math.exp(value)
-    return Loop(scaled_params(nominal, true), scaled_params(nominal, estimate), design,
+    return Loop(scaled_params(nominal if plant is None else plant, true),
+                scaled_params(nominal, estimate), design,
                 options)
 
 
-def worst_damping(loop: Loop, domain: str, digital_options=None) -> float:
+def worst_damping(loop: Loop, domain: str, digital_options: DigitalOptions | None = None) -> float:
     """The smallest damping ratio -Re(p)/|p| over the loop's poles (digital: of their
-    s-plane equivalents ln(z)/T); negative means unstable. Eigenvalues only, no labels.
+    s-plane equivalents ln(z)/T); negative means unstable.
 
     Scale-free, unlike the largest real part, which a slow well-damped mode (the lag's)
     dominates while the lightly damped nutation mode is what a parameter error moves.
+    The paper formulation's case angle (an exogenous integrator, s = 0 or z = 1) is not
+    a loop pole and is left out, as in :func:`mesg.guard.loop_stability`.
+
+    Parameters
+    ----------
+    loop : Loop
+    domain : {"continuous", "digital"}
+    digital_options : mesg.digital.DigitalOptions, optional
+        The DSP implementation (digital only; default Tustin).
+
+    Returns
+    -------
+    float
+        In [-1, 1]; 0 for a pole at the origin (an undamped integrator).
+
+    Raises
+    ------
+    ConfigurationError
+        An unknown domain.
     """
     if domain == "continuous":
         from mesg.loop.statespace import loop_statespace
@@ -214,15 +278,23 @@ def worst_damping(loop: Loop, domain: str, digital_options=None) -> float:
     elif domain == "digital":
         from mesg.digital.model import DigitalOptions, digital_loop
 
-        linear = digital_loop(loop, digital_options or DigitalOptions()).linear()
+        digital_options = digital_options or DigitalOptions()
+        linear = digital_loop(loop, digital_options).linear()
         z = np.linalg.eigvals(linear.A)
+        if any(name.startswith("rotor.psi") for name in linear.states):
+            from mesg.digital.stability import digital_poles  # the case angle, at z = 1
+
+            z = np.array([p.z for p in digital_poles(loop, digital_options)
+                          if not p.exogenous])
         z = z[np.abs(z) > 1e-300]  # pure delays (z = 0) are infinitely damped
         values = np.log(z) / linear.period_s
     else:
         raise ConfigurationError(f"domain = {domain!r}: expected continuous or digital")
     magnitude = np.abs(values)
-    # A pole at the origin (an undamped integrator) counts as damping 0: marginal.
-    damping = np.where(magnitude > 0, -values.real / np.maximum(magnitude, 1e-300), 0.0)
+    # A pole at the origin (an undamped integrator) counts as damping 0: marginal; so
+    # does one that only rounding moved off it (|p| below 1e-9 of the fastest pole).
+    origin = magnitude <= 1e-9 * np.max(magnitude, initial=0.0)
+    damping = np.where(origin, 0.0, -values.real / np.maximum(magnitude, 1e-300))
     return float(np.min(damping)) if damping.size else 1.0
 
 
@@ -277,7 +349,8 @@ def _vertices(box: ParameterBox, scale: float = 1.0):
 @one_blas_thread
 def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                box: ParameterBox = DEFAULT_BOX, domain: str = "digital",
-               digital_options=None, local_evaluations: int = 300) -> BoxResult:
+               digital_options: DigitalOptions | None = None, local_evaluations: int = 300,
+               plant: GyroParams | None = None) -> BoxResult:
     """The worst stability of a fixed design over ``box``.
 
     Parameters
@@ -291,6 +364,9 @@ def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptio
     digital_options : mesg.digital.DigitalOptions, optional
     local_evaluations : int
         Budget of the local search from the worst vertex (0: none).
+    plant : GyroParams, optional
+        The true plant when known to differ from ``nominal``: the ``true`` factors
+        apply to it (default: to ``nominal``).
 
     Returns
     -------
@@ -303,8 +379,8 @@ def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptio
                                  f"2^{len(box.ranges)} vertices; at most {MAX_DIMENSIONS}")
 
     def damping(log_factors: np.ndarray) -> float:
-        return worst_damping(box_loop(box, log_factors, nominal, design, options), domain,
-                             digital_options)
+        return worst_damping(box_loop(box, log_factors, nominal, design, options, plant),
+                             domain, digital_options)
 
     worst, worst_value, count, unstable = None, math.inf, 0, 0
     for vertex in _vertices(box):
@@ -327,12 +403,13 @@ def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptio
 
 
 def box_holds(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
-              box: ParameterBox = DEFAULT_BOX, domain: str = "digital", digital_options=None,
-              scale: float = 1.0) -> bool:
+              box: ParameterBox = DEFAULT_BOX, domain: str = "digital",
+              digital_options: DigitalOptions | None = None,
+              scale: float = 1.0, plant: GyroParams | None = None) -> bool:
     """True when every vertex of the box (log-ranges times ``scale``) is stable; stops at
-    the first unstable one."""
+    the first unstable one. ``plant`` as in :func:`box_search`."""
     for vertex in _vertices(box, scale):
-        loop = box_loop(box, vertex, nominal, design, options)
+        loop = box_loop(box, vertex, nominal, design, options, plant)
         if worst_damping(loop, domain, digital_options) <= 0:
             return False
     return True
@@ -341,11 +418,15 @@ def box_holds(nominal: GyroParams, design: ControllerDesign, options: LoopOption
 @one_blas_thread
 def largest_box(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                 box: ParameterBox = DEFAULT_BOX, domain: str = "digital",
-                digital_options=None, max_scale: float = 1.0, steps: int = 6) -> float:
+                digital_options: DigitalOptions | None = None, max_scale: float = 1.0,
+                steps: int = 6,
+                plant: GyroParams | None = None) -> float:
     """The largest s in [0, max_scale] (to 1/2^steps) such that every vertex of the box
-    whose log-ranges are multiplied by s is stable; 0 when the nominal loop is not."""
+    whose log-ranges are multiplied by s is stable; 0 when the nominal loop is not.
+    ``plant`` as in :func:`box_search`."""
     def holds(scale: float) -> bool:
-        return box_holds(nominal, design, options, box, domain, digital_options, scale)
+        return box_holds(nominal, design, options, box, domain, digital_options, scale,
+                         plant)
 
     if holds(max_scale):
         return max_scale
@@ -380,8 +461,16 @@ class StabilityMap:
 @one_blas_thread
 def stability_map(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                   box: ParameterBox, names: tuple[str, str], points: int = 21,
-                  domain: str = "digital", digital_options=None) -> StabilityMap:
-    """The smallest damping ratio over ``names`` (two of ``box.names``) on a log grid."""
+                  domain: str = "digital", digital_options: DigitalOptions | None = None,
+                  plant: GyroParams | None = None) -> StabilityMap:
+    """The smallest damping ratio over ``names`` (two of ``box.names``) on a log grid
+    of ``points`` (at least 2) per axis, the other dimensions at nominal; ``plant`` as
+    in :func:`box_search`."""
+    if isinstance(names, str) or len(names) != 2:
+        raise ConfigurationError(f"map dimensions {names!r}: expected two of "
+                                 f"{', '.join(box.names)}")
+    if points < 2:
+        raise ConfigurationError(f"map points = {points!r}: expected at least 2 per axis")
     index = []
     for name in names:
         if name not in box.names:
@@ -397,6 +486,6 @@ def stability_map(nominal: GyroParams, design: ControllerDesign, options: LoopOp
         for col, x in enumerate(axes[0]):
             point = np.zeros(len(box.ranges))
             point[index[0]], point[index[1]] = x, y
-            damping[row, col] = worst_damping(box_loop(box, point, nominal, design, options),
-                                              domain, digital_options)
+            loop = box_loop(box, point, nominal, design, options, plant)
+            damping[row, col] = worst_damping(loop, domain, digital_options)
     return StabilityMap(tuple(names), (np.exp(axes[0]), np.exp(axes[1])), damping, domain)

@@ -37,12 +37,14 @@ def _disk(d: DiskMargin) -> dict:
             "phase_margin_deg": d.phase_margin_deg}
 
 
-def break_point_summary(m: BreakPointMargins) -> dict:
-    """Margins at one break point, JSON-ready (inf as null: no crossing on that side)."""
+def break_point_summary(m: BreakPointMargins, gain_db: float = 6.0,
+                        phase_deg: float = 30.0) -> dict:
+    """Margins at one break point, JSON-ready (inf as null: no crossing on that side);
+    ``worst`` is relative to the specification ``gain_db`` both ways / ``phase_deg``."""
     loops = [("x", m.axes[0]), ("y", m.axes[1])]
     if m.whirl is not None:
         loops += [("forward whirl", m.whirl[0]), ("backward whirl", m.whirl[1])]
-    name, what, value = m.worst()
+    name, what, value = m.worst(gain_db, phase_deg)
     return {"point": m.point, "domain": m.domain,
             "gain_margin_down_db": _clean(m.gain_margin_down_db),
             "gain_margin_up_db": _clean(m.gain_margin_up_db),
@@ -88,7 +90,8 @@ def verification_summary(v: DesignVerification) -> dict:
         "stability": [s.to_dict() for s in v.stability],
         "specs": {"min_gain_margin_db": v.min_gain_margin_db,
                   "min_phase_margin_deg": v.min_phase_margin_deg},
-        "break_points": [break_point_summary(m) for m in v.margins],
+        "break_points": [break_point_summary(m, v.min_gain_margin_db,
+                                             v.min_phase_margin_deg) for m in v.margins],
         "box": None if box is None else {
             "ranges": box.box.describe(), "domain": box.domain, "vertices": box.vertices,
             "unstable_vertices": box.unstable_vertices,
@@ -178,20 +181,33 @@ def format_params_text(summary: dict) -> str:
         for key, value in c["specs"].items():
             unit = summary["units"]["controller"].get(key, "")
             lines.append(f"  spec {key:<24} {value:<12.6g} {unit}")
+    v = summary.get("verification")
+    flag = _loop_flag(v)
     lines += [
-        "  achieved on the nominal decoupled axis:",
-        f"    crossover                {_num(a['crossover_hz'])} Hz",
+        "  achieved on the nominal decoupled axis"
+        + (" (a design model; the loop itself is not stable, see the verification below)"
+           if flag else ":") + flag,
+        f"    crossover                {_num(a['crossover_hz'])} Hz{flag}",
         f"    phase margin             {_num(a['continuous']['phase_margin_deg'])} deg "
         f"continuous, {_num(a['with_delay']['phase_margin_deg'])} deg with "
-        f"{a['delay_s'] * 1e6:.2f} us sampling delay",
-        f"    gain margin with delay   {_gm(a['with_delay']['gain_margin_db'])} dB",
+        f"{a['delay_s'] * 1e6:.2f} us sampling delay{flag}",
+        f"    gain margin with delay   {_gm(a['with_delay']['gain_margin_db'])} dB{flag}",
         f"    stiffness increase       {_num(a['stiffness_increase_pct'])} % at "
-        f"{a['reference_hz']:.4g} Hz (loop stiffness {_num(a['stiffness_ratio_kn'])} Kn)",
+        f"{a['reference_hz']:.4g} Hz (loop stiffness {_num(a['stiffness_ratio_kn'])} Kn){flag}",
     ]
-    v = summary.get("verification")
     if v is not None:
         lines += _format_verification(v)
     return "\n".join(lines) + "\n"
+
+
+def _loop_flag(v: dict | None) -> str:
+    """`` (UNSTABLE LOOP)`` / `` (MARGINAL LOOP)`` when the verified loop is not stable in
+    a domain (unstable first), else empty (also without a verification)."""
+    verdicts = {s["verdict"] for s in v["stability"]} if v is not None else set()
+    for verdict in ("unstable", "marginal"):
+        if verdict in verdicts:
+            return f" ({verdict.upper()} LOOP)"
+    return ""
 
 
 def _format_verification(v: dict) -> list[str]:

@@ -29,6 +29,7 @@ import itertools
 import math
 import warnings
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 from mesg.blas import one_blas_thread
 from mesg.blocks.controller import design_controller
@@ -39,6 +40,9 @@ from mesg.margins import DIGITAL, break_point_margins
 from mesg.params.model import GyroParams
 from mesg.robustness import DEFAULT_BOX, ParameterBox, box_holds
 from mesg.verification import verification_options
+
+if TYPE_CHECKING:
+    from mesg.digital.model import DigitalOptions
 
 LEAD_RATIOS = (10.0, 15.0, 20.0, 30.0)
 DAMPING_RATIOS = (0.2, 0.35, 0.5)
@@ -72,6 +76,7 @@ class TuningResult:
 
     @property
     def best(self) -> TuningCandidate:
+        """The chosen candidate (first in ``candidates``)."""
         return self.candidates[0]
 
 
@@ -84,7 +89,8 @@ def _with_knobs(params: GyroParams, lead: float, ratio: float, corner: float) ->
 
 
 @one_blas_thread
-def tune_design(nominal: GyroParams, digital_options=None, points: int = 1500,
+def tune_design(nominal: GyroParams, digital_options: DigitalOptions | None = None,
+                points: int = 1500,
                 box: ParameterBox = DEFAULT_BOX) -> TuningResult:
     """Search the knobs for the design whose DSP loop has the largest margins.
 

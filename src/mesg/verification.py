@@ -26,15 +26,19 @@ formulation (the physics; the paper's block form is an approximation of it).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mesg.blas import one_blas_thread
 from mesg.blocks.controller import ControllerDesign
 from mesg.blocks.decouplers import InnerDecoupler
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import Loop, LoopOptions
-from mesg.margins import DIGITAL, BreakPointMargins, all_margins
+from mesg.margins import CONTINUOUS, DIGITAL, BreakPointMargins, all_margins
 from mesg.params.model import GyroParams
 from mesg.robustness import DEFAULT_BOX, BoxResult, ParameterBox, box_search, largest_box
+
+if TYPE_CHECKING:
+    from mesg.digital.model import DigitalOptions
 
 
 @dataclass(frozen=True)
@@ -48,7 +52,8 @@ class DesignVerification:
     stability : (LoopStability, LoopStability)
         The digital loop's and the continuous model's verdicts.
     margins : tuple of BreakPointMargins
-        Every break point, digital then continuous, worst first within each domain.
+        Every break point in the DSP and, when it is stable, the continuous model,
+        worst first; empty when the DSP loop is not stable.
     min_gain_margin_db, min_phase_margin_deg : float
         The specifications checked (in the DSP).
     box : BoxResult or None
@@ -76,6 +81,7 @@ class DesignVerification:
 
     @property
     def digital_margins(self) -> tuple[BreakPointMargins, ...]:
+        """The margins of the DSP loop (those the specs are checked on)."""
         return tuple(m for m in self.margins if m.domain == DIGITAL)
 
 
@@ -88,7 +94,8 @@ def verification_options(inner: InnerDecoupler | str = InnerDecoupler.DAMPED) ->
 def verify_design(nominal: GyroParams, design: ControllerDesign,
                   inner: InnerDecoupler | str = InnerDecoupler.DAMPED,
                   box: ParameterBox = DEFAULT_BOX, plant: GyroParams | None = None,
-                  digital_options=None, points: int = 4000) -> DesignVerification:
+                  digital_options: DigitalOptions | None = None, points: int = 4000
+                  ) -> DesignVerification:
     """Verify ``design`` (made on ``nominal``) on the DSP loop it will run.
 
     Parameters
@@ -101,8 +108,9 @@ def verify_design(nominal: GyroParams, design: ControllerDesign,
     box : ParameterBox
         Robust-stability box around ``nominal`` (true values and estimates).
     plant : GyroParams, optional
-        The true plant when known to differ from ``nominal`` (margins and stability are
-        then taken on it); the box is always around ``nominal``.
+        The true plant when known to differ from ``nominal``: margins and stability are
+        then taken on it, and the box's true ranges are around it (its estimate ranges
+        are always around ``nominal``), as in :func:`mesg.robustness.box_search`.
     digital_options : mesg.digital.DigitalOptions, optional
         The DSP implementation (default Tustin prewarped at the crossover).
     points : int
@@ -126,23 +134,27 @@ def verify_design(nominal: GyroParams, design: ControllerDesign,
     margins: tuple[BreakPointMargins, ...] = ()
     box_result, scale = None, 0.0
     if digital.stable:
-        margins = all_margins(loop, digital_options, points=points)
         gm, pm = spec.min_gain_margin_db, spec.min_phase_margin_deg
+        # Margins only of a stable loop: the continuous model's too only when it is.
+        domains = (DIGITAL, CONTINUOUS) if continuous.stable else (DIGITAL,)
+        margins = all_margins(loop, digital_options, domains, points, gm, pm)
         for m in margins:
             if m.domain != DIGITAL or m.shortfall(gm, pm) >= 1.0:
                 continue
-            name, what, value = m.worst()
+            name, what, value = m.worst(gm, pm)
             unit = "deg" if what.startswith("phase") else "dB"
             limit = pm if unit == "deg" else gm
             failures.append(f"DSP break point '{m.point}' ({name}): {what} margin "
                             f"{value:.3g} {unit} < {limit:g} {unit}")
-        box_result = box_search(nominal, design, options, box, "digital", digital_options)
+        box_result = box_search(nominal, design, options, box, "digital", digital_options,
+                                plant=plant)
         if box_result.stable:
             scale = 1.0
         else:
             corner = ", ".join(f"{k} x{v:.4g}" for k, v in box_result.worst_point.items()
                                if abs(v - 1.0) > 1e-12)
-            scale = largest_box(nominal, design, options, box, "digital", digital_options)
+            scale = largest_box(nominal, design, options, box, "digital", digital_options,
+                                plant=plant)
             failures.append(
                 f"box ({box.describe()}): {box_result.unstable_vertices} of "
                 f"{box_result.vertices} corners unstable in the DSP, worst at {corner} "

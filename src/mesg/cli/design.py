@@ -19,8 +19,9 @@ from mesg.io import strict_json
 from mesg.loop import Loop, LoopOptions
 
 ROBUSTNESS_EPILOG = """\
-The box gives each parameter a range of factors on the nominal value, for the true plant
-(true.NAME) and, independently, for the estimates that build Kc, D and O (estimate.NAME);
+The box gives each parameter a range of factors, for the true plant (true.NAME: factors
+on the --params set) and, independently, for the estimates that build Kc, D and O
+(estimate.NAME: factors on the --nominal set, which is the --params set without it);
 NAME is one of spin_rpm, Kv, Kn, Je, C, Ks, Ka. Default box: spin +-2 %, Kv +-20 %,
 Kn +-20 %, Je +-5 %, C x0.5..x2, on both. A box file is TOML:
 
@@ -117,11 +118,11 @@ def _robustness(args) -> int:
     options = LoopOptions("inner", "rigid-body", inner=args.inner)
     design = Loop.build(nominal, options).design
     result = box_search(nominal, design, options, box, args.domain, digital_options,
-                        args.local_evaluations)
+                        args.local_evaluations, plant=plant)
     import numpy as np
 
     worst_log = np.log([result.worst_point[n] for n in box.names])
-    worst_loop = box_loop(box, worst_log, nominal, design, options)
+    worst_loop = box_loop(box, worst_log, nominal, design, options, plant)
     margins = None
     if result.worst_damping > 0:
         margins = break_point_margins(worst_loop, "dac", args.domain, digital_options)
@@ -137,7 +138,7 @@ def _robustness(args) -> int:
         from mesg.robustness_figure import write_map_png
 
         grid = stability_map(nominal, design, options, box, names, args.map_points,
-                             args.domain, digital_options)
+                             args.domain, digital_options, plant)
         write_map_png(grid, args.out, f"{nominal.source}, inner decoupler {args.inner}")
         summary["map"] = {"dimensions": list(names), "file": args.out,
                           "unstable_fraction": float(np.mean(grid.damping <= 0))}
