@@ -77,6 +77,8 @@ class Pole:
         For a discrete-time loop, the eigenvalue itself; ``value`` is then its
         s-plane equivalent ln(z)/T (-inf for z = 0), so that frequency, damping and the
         verdict read the same in both domains.
+    period_s : float or None
+        The sampling period of a discrete-time loop.
     """
 
     value: complex
@@ -88,6 +90,7 @@ class Pole:
     exogenous: bool
     note: str = ""
     z: complex | None = None
+    period_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -190,7 +193,7 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
             hidden=bool(min(controllable, observable) < HIDDEN_TOLERANCE),
             excited_by=tuple(g for g, r in reach.items() if r >= HIDDEN_TOLERANCE),
             exogenous=exogenous, note=note,
-            z=None if period_s is None else complex(eigenvalues[i])))
+            z=None if period_s is None else complex(eigenvalues[i]), period_s=period_s))
     return tuple(sorted(poles, key=lambda p: (p.frequency_hz, p.value.imag)))
 
 
@@ -217,7 +220,10 @@ def verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
 def _tolerance(pole: Pole) -> float:
     if not np.isfinite(pole.value):
         return 0.0
-    return 1e-9 * abs(pole.value) + 1e-12
+    # A discrete pole's |z| is known to a few ulps, i.e. its real part ln|z|/T to
+    # ~eps/T (4e-12 rad/s at 20 kHz): a marginal DSP mode must not read as unstable.
+    resolution = 0.0 if pole.period_s is None else 64 * np.finfo(float).eps / pole.period_s
+    return 1e-9 * abs(pole.value) + 1e-12 + resolution
 
 
 def stability(loop: Loop, points: int = 4000) -> StabilityReport:

@@ -74,10 +74,13 @@ def format_break_points(rows: list[dict], title: str) -> list[str]:
     return lines
 
 
-def with_break_points(summary: dict, margins: tuple[BreakPointMargins, ...]) -> dict:
-    """A stability summary with the margins at every break point (worst first) added;
-    an empty ``margins`` (an unstable loop has none) is kept as an empty list."""
-    return {**summary, "break_points": [break_point_summary(m) for m in margins]}
+def with_break_points(summary: dict, margins: tuple[BreakPointMargins, ...],
+                      gain_db: float = 6.0, phase_deg: float = 30.0) -> dict:
+    """A stability summary with the margins at every break point (worst first relative
+    to the specification ``gain_db`` both ways / ``phase_deg``) added; an empty
+    ``margins`` (an unstable loop has none) is kept as an empty list."""
+    return {**summary, "break_points": [break_point_summary(m, gain_db, phase_deg)
+                                        for m in margins]}
 
 
 def verification_summary(v: DesignVerification) -> dict:

@@ -12,6 +12,7 @@ from mesg.blocks.decouplers import inner_statespace
 from mesg.digital import DigitalOptions, digital_loop
 from mesg.digital.discretize import Method, discretize_block, matched_siso, realize_siso
 from mesg.digital.stability import digital_stability
+from mesg.loop import Loop, LoopOptions
 from mesg.stability import stability
 
 CONFIGURATIONS = ("plain", "stiffness", "inner", "full")
@@ -175,3 +176,16 @@ def test_matched_zpk_and_realisation_agree_on_d():
     A, _, _, _ = realize_siso(d12)
     assert np.allclose(np.sort(np.linalg.eigvals(A).real),
                        np.sort([math.exp(-r.C[1] / r.Je[1] * T), 1.0]), rtol=0, atol=1e-12)
+
+
+def test_an_undamped_rotor_is_marginal_in_the_dsp_not_unstable():
+    """C = 0 (so lambda = 0): D cancels an undamped precession, whose DSP poles sit on
+    the unit circle to within rounding (|z| = 1 + 2e-16, ln|z|/T ~ 4e-12 rad/s): the
+    verdict is marginal, as in continuous time, not unstable."""
+    from mesg.params import params_from_mapping
+
+    params = params_from_mapping({"rotor": {"C": 0.0}})
+    loop = Loop.build(params, LoopOptions("inner", inner="seed"))
+    report = digital_stability(loop)
+    assert report.verdict == "marginal"
+    assert abs(report.max_abs_z - 1.0) < 1e-12

@@ -305,7 +305,8 @@ def _params(args) -> int:
                  f"  lead_ratio = {best.lead_ratio:g}\n"
                  f"  inner_damping_ratio = {best.inner_damping_ratio:g}\n"
                  f"  inner_damping_corner = {best.inner_damping_corner:g}\n")
-    elif not verification.meets_specs and args.inner == "damped":
+    elif not verification.meets_specs and args.inner == "damped" \
+            and not nominal.controller.explicit:
         text += "hint: mesg params --tune searches the lead and damping knobs for the specs\n"
     _emit(strict_json.dumps(summary) if args.format == "json" else text, None)
     return 0 if verification.meets_specs else EXIT_MARGINAL
@@ -342,9 +343,13 @@ def _stability(args) -> int:
         report = digital_stability(loop, options)
         summary = digital_stability_summary(report)
     # Margins are defined for a stable loop only (Nyquist about a stable closed loop).
-    margins = all_margins(loop, options, domains=(args.domain,)) \
+    spec = loop.nominal.controller
+    margins = all_margins(loop, options, domains=(args.domain,),
+                          gain_db=spec.min_gain_margin_db,
+                          phase_deg=spec.min_phase_margin_deg) \
         if report.verdict == "stable" else ()
-    summary = with_break_points(summary, margins)
+    summary = with_break_points(summary, margins, spec.min_gain_margin_db,
+                                spec.min_phase_margin_deg)
     _emit(strict_json.dumps(summary) if args.format == "json"
           else format_stability_text(summary), None)
     return STABILITY_EXIT[report.verdict]
