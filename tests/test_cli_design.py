@@ -112,7 +112,7 @@ def test_params_table1_text_says_yes_with_the_break_point_table(cli):
                                             for p in BREAK_POINTS}
     # "1024 corners, 0 unstable" of the default box, and the box held in full
     assert re.search(r": 1024 corners, 0 unstable;", out), out
-    assert "largest box held: 1 x" in out
+    assert "the design holds the whole box" in out
 
 
 def test_params_table1_json_meets_every_dsp_spec(cli):
@@ -177,8 +177,12 @@ def test_params_seed_decoupler_says_no_at_the_dac(cli):
     failures = failures_in_text(out)
     dac = [f for f in failures if "break point 'dac'" in f and "gain decrease" in f]
     assert dac, failures
-    value = float(re.search(r"gain decrease margin ([0-9.]+) dB < 6 dB", dac[0]).group(1))
+    value = float(re.search(r"gain decrease at [0-9.]+ Hz margin ([0-9.]+) dB < 6 dB",
+                            dac[0]).group(1))
     assert 0 < value < SPEC_GM_DB
+    # every missed spec is listed, not only the worst: the phase margin there too
+    assert any("break point 'dac'" in f and "phase at" in f and "< 30 deg" in f
+               for f in failures), failures
     # and the box: a corner is named and the largest box held is below 1
     assert any(f.startswith("box (") and "corners unstable" in f for f in failures), failures
     held = float(re.search(r"largest box held: ([0-9.]+) x", out).group(1))
@@ -290,7 +294,7 @@ def test_robustness_seed_is_destabilised_by_a_low_torquer_gain(cli):
     assert code == 3
     assert "worst point: true.Kv x0.8" in text
     assert "no margins at the worst point: it is unstable" in text
-    assert text.rstrip().endswith("robust over the box: no")
+    assert text.rstrip().endswith("robustly stable over the box: no")
 
 
 def test_robustness_worst_point_is_unstable_through_mesg_stability(cli, tmp_path):
@@ -343,7 +347,7 @@ def test_robustness_true_ranges_are_around_the_params_set_not_the_nominal(cli, t
     code, out, err = cli(*FAST, "--params", true, "--nominal", belief, "--inner", "seed",
                          "--range", "true.Kv=0.99:1.01")
     assert code == 3, err
-    assert "robust over the box: no" in out
+    assert "robustly stable over the box: no" in out
     assert "no margins at the worst point: it is unstable" in out
 
 

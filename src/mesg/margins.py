@@ -96,19 +96,42 @@ class BreakPointMargins:
         return min((abs(c.margin) for _, m in self._loops() for c in m.gain_crossings),
                    default=math.inf)
 
+    def _candidates(self, gain_db: float, phase_deg: float):
+        """(ratio to spec, kind, loop, quantity, value) of every margin of every loop."""
+        out = []
+        for name, m in self._loops():
+            for kind, sign in (("gain decrease", -1.0), ("gain increase", 1.0)):
+                side = [c for c in m.phase_crossings if sign * c.margin >= 0]
+                if not side:
+                    out.append((math.inf, kind, name, kind, math.inf))
+                    continue
+                c = min(side, key=lambda c: abs(c.margin))
+                out.append((_ratio(abs(c.margin), gain_db), kind, name,
+                            f"{kind} at {c.frequency_hz:.4g} Hz", abs(c.margin)))
+            for c in m.gain_crossings:
+                out.append((_ratio(abs(c.margin), phase_deg), "phase", name,
+                            f"phase at {c.frequency_hz:.4g} Hz", abs(c.margin)))
+        return out
+
     def worst(self, gain_db: float = 6.0, phase_deg: float = 30.0) -> tuple[str, str, float]:
         """(loop, quantity, value) of the smallest margin relative to the specification
-        ``gain_db`` (both ways) / ``phase_deg``: e.g. ("x", "gain decrease", 1.16)."""
-        candidates = []
-        for name, m in self._loops():
-            down, up = gain_margins(m)
-            candidates += [(_ratio(down, gain_db), name, "gain decrease", down),
-                           (_ratio(up, gain_db), name, "gain increase", up)]
-            for c in m.gain_crossings:
-                candidates.append((_ratio(abs(c.margin), phase_deg), name,
-                                   f"phase at {c.frequency_hz:.4g} Hz", abs(c.margin)))
-        _, name, what, value = min(candidates, key=lambda c: c[0])
+        ``gain_db`` (both ways) / ``phase_deg``: e.g. ("x", "gain decrease at 420 Hz",
+        1.16)."""
+        _, _, name, what, value = min(self._candidates(gain_db, phase_deg),
+                                      key=lambda c: c[0])
         return name, what, value
+
+    def misses(self, gain_db: float, phase_deg: float) -> tuple[tuple[str, str, float], ...]:
+        """Every specification missed: for each of gain decrease, gain increase and phase,
+        the (loop, quantity, value) furthest below its specification, if it is below."""
+        out = []
+        for kind in ("gain decrease", "gain increase", "phase"):
+            ratio, _, name, what, value = min(
+                (c for c in self._candidates(gain_db, phase_deg) if c[1] == kind),
+                key=lambda c: c[0], default=(math.inf, kind, "", "", math.inf))
+            if ratio < 1.0:
+                out.append((name, what, value))
+        return tuple(out)
 
     def shortfall(self, gain_db: float, phase_deg: float) -> float:
         """min(GM down / gain_db, GM up / gain_db, PM / phase_deg): below 1 misses the

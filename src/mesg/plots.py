@@ -317,7 +317,8 @@ def robust_design(rep: Reproduction) -> Figure:
                     label=_flagged(f"{label}, {whirl} whirl", status))
         if whirl == "forward":
             ax.plot(f[worst], db(values[worst]), "o", color=styles[inner], ms=5)
-            ax.annotate(f"{values[worst]:.2g} at {f[worst]:.0f} Hz", (f[worst], db(values[worst])),
+            ax.annotate(f"|1 + L| = {values[worst]:.2g} ({db(values[worst]):.0f} dB) at "
+                        f"{f[worst]:.0f} Hz", (f[worst], db(values[worst])),
                         textcoords="offset points", xytext=(8, 2), fontsize=8,
                         color=styles[inner])
     if not comparison.return_difference:

@@ -76,8 +76,8 @@ class ParameterBox:
                 raise ConfigurationError(f"box {name}: parameter {parameter!r}: expected one "
                                          f"of {', '.join(BOX_PARAMETERS)}")
             if not (math.isfinite(low) and math.isfinite(high) and 0 < low <= 1 <= high):
-                raise ConfigurationError(f"box {name} = [{low!r}, {high!r}]: expected factors "
-                                         "0 < low <= 1 <= high")
+                raise ConfigurationError(f"box {name} = [{low!r}, {high!r}]: expected finite "
+                                         "factors 0 < low <= 1 <= high")
             if name in seen:
                 raise ConfigurationError(f"box {name}: given twice")
             seen.add(name)

@@ -227,8 +227,9 @@ def _format_verification(v: dict) -> list[str]:
         lines.append(f"  box {box['ranges']}: {box['vertices']} corners, "
                      f"{box['unstable_vertices']} unstable; smallest pole damping "
                      f"{box['worst_damping']:.3g} (nominal {box['nominal_damping']:.3g})")
-        lines.append(f"  largest box held: {v['largest_box_scale']:.3g} x the box's "
-                     "log-ranges")
+        lines.append("  the design holds the whole box (mesg robustness searches beyond it)"
+                     if v["largest_box_scale"] >= 1.0 else
+                     f"  largest box held: {v['largest_box_scale']:.3g} x the box's log-ranges")
     lines.append(f"meets specs: {'yes' if v['meets_specs'] else 'no'}")
     lines += [f"  - {reason}" for reason in v["failures"]]
     return lines
@@ -253,7 +254,7 @@ def stability_summary(report: StabilityReport) -> dict:
                    "excited_by": list(p.excited_by), "exogenous": p.exogenous,
                    "note": p.note} for p in report.poles],
         "margins": {
-            "break_point": "controller output (DAC)",
+            "break_point": "Gc output, before D (see break_points for every point)",
             "delay_s": report.delay_s,
             "decoupled": report.decoupled,
             "axes": [{"axis": a.axis, "continuous": _margins(a.continuous),
@@ -283,7 +284,7 @@ def digital_stability_summary(report) -> dict:
                    "excited_by": list(p.excited_by), "exogenous": p.exogenous,
                    "note": p.note} for p in report.poles],
         "margins": {
-            "break_point": "controller output in the DSP",
+            "break_point": "Gc output in the DSP, before D (see break_points for every point)",
             "axes": [{"axis": axis, "digital": _margins(m)} for axis, m in report.axes],
             "disk": _disk(report.disk),
         },

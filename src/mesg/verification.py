@@ -141,11 +141,11 @@ def verify_design(nominal: GyroParams, design: ControllerDesign,
         for m in margins:
             if m.domain != DIGITAL or m.shortfall(gm, pm) >= 1.0:
                 continue
-            name, what, value = m.worst(gm, pm)
-            unit = "deg" if what.startswith("phase") else "dB"
-            limit = pm if unit == "deg" else gm
-            failures.append(f"DSP break point '{m.point}' ({name}): {what} margin "
-                            f"{value:.3g} {unit} < {limit:g} {unit}")
+            for name, what, value in m.misses(gm, pm):
+                unit = "deg" if what.startswith("phase") else "dB"
+                limit = pm if unit == "deg" else gm
+                failures.append(f"DSP break point '{m.point}' ({name}): {what} margin "
+                                f"{value:.3g} {unit} < {limit:g} {unit}")
         box_result = box_search(nominal, design, options, box, "digital", digital_options,
                                 plant=plant)
         if box_result.stable:

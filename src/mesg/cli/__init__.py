@@ -274,19 +274,24 @@ def _simulate(args) -> None:
 
 def _params(args) -> int:
     plant, nominal = load_sets(args)
-    tuning = None
-    if args.tune:
-        if args.inner != "damped":
-            raise UsageError("mesg params: --tune tunes the damped decoupler's knobs with the "
-                             "lead; drop --inner seed")
+    if args.tune and args.inner != "damped":
+        raise UsageError("mesg params: --tune tunes the damped decoupler's knobs with the "
+                         "lead; drop --inner seed")
+    loop = Loop.build(plant, nominal=nominal)
+    verification = verify_design(nominal, loop.design, args.inner, plant=plant)
+    tuning, tuning_note = None, ""
+    if args.tune and verification.meets_specs:
+        tuning_note = ("--tune: the design already meets its specs with the knobs given; "
+                       "nothing to tune\n")
+    elif args.tune:
         from mesg.tuning import tune_design
 
         same = plant is nominal
         tuning = tune_design(nominal)
         nominal = tuning.params
         plant = nominal if same else replace(plant, controller=nominal.controller)
-    loop = Loop.build(plant, nominal=nominal)
-    verification = verify_design(nominal, loop.design, args.inner, plant=plant)
+        loop = Loop.build(plant, nominal=nominal)
+        verification = verify_design(nominal, loop.design, args.inner, plant=plant)
     summary = params_summary(plant, nominal, loop.design, verification)
     if tuning is not None:
         best = tuning.best
@@ -298,11 +303,14 @@ def _params(args) -> int:
                             "inner_damping_corner": c.inner_damping_corner,
                             "score": c.score if math.isfinite(c.score) else None}
                            for c in tuning.candidates]}
-    text = format_params_text(summary)
+    text = format_params_text(summary) + tuning_note
     if tuning is not None:
         best = tuning.best
         text += ("tuned knobs (put them in the [controller] section of your file):\n"
-                 f"  lead_ratio = {best.lead_ratio:g}\n"
+                 if verification.meets_specs else
+                 "--tune: no knobs of its grid meet the specs and hold the box; the best it "
+                 "found (still 'no' above):\n")
+        text += (f"  lead_ratio = {best.lead_ratio:g}\n"
                  f"  inner_damping_ratio = {best.inner_damping_ratio:g}\n"
                  f"  inner_damping_corner = {best.inner_damping_corner:g}\n")
     elif not verification.meets_specs and args.inner == "damped" \

@@ -188,6 +188,10 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
         errors[o] = {"max_abs_db": float(np.max(np.abs(e_db))) if e_db.size else None,
                      "max_abs_deg": float(np.max(np.abs(e_deg))) if e_deg.size else None}
     summary = {"test": args.test, "description": PRESETS[args.test].description,
+               "loop": {**{k: v for k, v in result.frf.metadata.items()
+                           if k in ("configuration", "model", "stiffness_comp", "outer",
+                                    "inner", "parameters", "nominal")},
+                        "method": options.method.value},
                "points": int(f.size), "frequency_hz": f.tolist(),
                "saturated_points": int(result.saturated.sum()),
                "contact_points": int(np.sum(result.contact)),

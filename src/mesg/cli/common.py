@@ -167,10 +167,12 @@ def add_allow_unstable(parser: argparse.ArgumentParser) -> None:
 
 
 def loop_name(loop: Loop) -> str:
-    """The loop as the command line names it: configuration, formulation, k."""
+    """The loop as the command line names it: configuration, formulation, k, and the
+    inner decoupler when the loop has one."""
     options = loop.options
+    inner = f", inner {options.inner.value}" if options.configuration.has_inner else ""
     return (f"the {options.configuration.value} loop ({options.formulation.value}, "
-            f"stiffness-comp {options.k:g})")
+            f"stiffness-comp {options.k:g}{inner})")
 
 
 def stability_flag(status: LoopStability | None) -> str:

@@ -18,6 +18,8 @@ from mesg.guard import EXIT_UNSTABLE
 from mesg.io import strict_json
 from mesg.loop import Loop, LoopOptions
 
+MAX_MAP_POINTS = 201  # 40,401 loops, about two minutes
+
 ROBUSTNESS_EPILOG = """\
 The box gives each parameter a range of factors, for the true plant (true.NAME: factors
 on the --params set) and, independently, for the estimates that build Kc, D and O
@@ -105,9 +107,10 @@ def _robustness(args) -> int:
         if names[0] == names[1]:
             raise UsageError(f"mesg robustness: --map {args.map!r}: the two dimensions must "
                              "differ")
-        if args.map_points < 2:
-            raise UsageError(f"mesg robustness: --map-points {args.map_points}: a map needs "
-                             "at least 2 points per axis")
+        if not 2 <= args.map_points <= MAX_MAP_POINTS:
+            raise UsageError(f"mesg robustness: --map-points {args.map_points}: expected 2 to "
+                             f"{MAX_MAP_POINTS} points per axis (each point is one loop "
+                             "evaluation, a few ms)")
         unknown = [n for n in names if n not in box.names]
         if unknown:
             raise UsageError(f"mesg robustness: --map {unknown[0]!r}: not a dimension of the "
@@ -165,12 +168,13 @@ def _format(summary: dict, format_break_points) -> str:
     if margins is None:
         lines.append("no margins at the worst point: it is unstable")
     else:
-        lines += format_break_points([margins], "margins at the worst point:")
+        lines += format_break_points([margins], "margins at the torquer command at the worst "
+                                     "point (of stability; for reference, not a spec check):")
     if "map" in summary:
         m = summary["map"]
         lines.append(f"map {','.join(m['dimensions'])}: {100 * m['unstable_fraction']:.0f} % "
                      f"unstable; figure {m['file']}")
-    lines.append(f"robust over the box: {'yes' if summary['stable'] else 'no'}")
+    lines.append(f"robustly stable over the box: {'yes' if summary['stable'] else 'no'}")
     return "\n".join(lines) + "\n"
 
 

@@ -63,6 +63,7 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
         "configuration": opts.configuration.value, "model": opts.formulation.value,
         "stiffness_comp": opts.k,
         "outer": opts.outer.value if opts.configuration.has_outer else None,
+        "inner": opts.inner.value if opts.configuration.has_inner else None,
         "domain": "digital", "method": options.method.value, **signal_metadata(loop),
         "sample_rate_hz": loop.plant.electronics.sample_rate_hz,
         "compute_delay_samples": loop.plant.electronics.compute_delay_samples})

@@ -233,6 +233,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
         "configuration": opts.configuration.value, "model": opts.formulation.value,
         "stiffness_comp": opts.k, "outer": opts.outer.value if outer else None,
+        "inner": opts.inner.value if opts.configuration.has_inner else None,
         "domain": "continuous", **signal_metadata(loop)})
 
 
