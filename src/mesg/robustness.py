@@ -31,6 +31,7 @@ import numpy as np
 
 from mesg.blas import one_blas_thread
 from mesg.blocks.controller import ControllerDesign
+from mesg.blocks.rotor import Formulation
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop, LoopOptions
 from mesg.params.model import GyroParams
@@ -40,7 +41,6 @@ if TYPE_CHECKING:
 
 BOX_PARAMETERS = ("spin_rpm", "Kv", "Kn", "Je", "C", "Ks", "Ka")
 TARGETS = ("true", "estimate")
-MAX_DIMENSIONS = 14  # 16384 vertices
 
 
 @dataclass(frozen=True)
@@ -266,28 +266,32 @@ def worst_damping(loop: Loop, domain: str, digital_options: DigitalOptions | Non
     ConfigurationError
         An unknown domain.
     """
+    # The paper formulation's case angle needs the labelled poles to be left out; the
+    # rigid body has none, and its bare eigenvalues are what the box search can afford.
+    exogenous = loop.options.formulation is Formulation.PAPER
     if domain == "continuous":
         from mesg.loop.statespace import loop_statespace
 
         model = loop_statespace(loop)
-        values = np.linalg.eigvals(model.A)
-        if any(name.startswith("rotor.psi") for name in model.states):
-            from mesg.stability import classify_poles  # the case angle is exogenous
+        if exogenous:
+            from mesg.stability import classify_poles
 
             values = np.array([p.value for p in classify_poles(model) if not p.exogenous])
+        else:
+            values = np.linalg.eigvals(model.A)
     elif domain == "digital":
         from mesg.digital.model import DigitalOptions, digital_loop
 
         digital_options = digital_options or DigitalOptions()
-        linear = digital_loop(loop, digital_options).linear()
-        z = np.linalg.eigvals(linear.A)
-        if any(name.startswith("rotor.psi") for name in linear.states):
-            from mesg.digital.stability import digital_poles  # the case angle, at z = 1
+        if exogenous:
+            from mesg.digital.stability import digital_poles
 
             z = np.array([p.z for p in digital_poles(loop, digital_options)
                           if not p.exogenous])
+        else:
+            z = np.linalg.eigvals(digital_loop(loop, digital_options).linear().A)
         z = z[np.abs(z) > 1e-300]  # pure delays (z = 0) are infinitely damped
-        values = np.log(z) / linear.period_s
+        values = np.log(z) * loop.plant.electronics.sample_rate_hz
     else:
         raise ConfigurationError(f"domain = {domain!r}: expected continuous or digital")
     magnitude = np.abs(values)
@@ -374,10 +378,6 @@ def box_search(nominal: GyroParams, design: ControllerDesign, options: LoopOptio
     """
     from scipy.optimize import minimize
 
-    if len(box.ranges) > MAX_DIMENSIONS:
-        raise ConfigurationError(f"box: {len(box.ranges)} dimensions give "
-                                 f"2^{len(box.ranges)} vertices; at most {MAX_DIMENSIONS}")
-
     def damping(log_factors: np.ndarray) -> float:
         return worst_damping(box_loop(box, log_factors, nominal, design, options, plant),
                              domain, digital_options)
@@ -458,6 +458,26 @@ class StabilityMap:
     domain: str
 
 
+def map_indices(box: ParameterBox, names: tuple[str, str]) -> tuple[int, int]:
+    """The indices in ``box`` of two different map dimensions ``names``.
+
+    Raises
+    ------
+    ConfigurationError
+        Not two names, a name that is not a dimension of ``box``, or the same twice.
+    """
+    if isinstance(names, str) or len(names) != 2:
+        raise ConfigurationError(f"map dimensions {names!r}: expected two of "
+                                 f"{', '.join(box.names)}")
+    for name in names:
+        if name not in box.names:
+            raise ConfigurationError(f"map dimension {name!r}: not a dimension of the box; "
+                                     f"expected two of {', '.join(box.names)}")
+    if names[0] == names[1]:
+        raise ConfigurationError(f"map dimensions {names[0]!r} and {names[1]!r}: must differ")
+    return box.names.index(names[0]), box.names.index(names[1])
+
+
 @one_blas_thread
 def stability_map(nominal: GyroParams, design: ControllerDesign, options: LoopOptions,
                   box: ParameterBox, names: tuple[str, str], points: int = 21,
@@ -466,19 +486,9 @@ def stability_map(nominal: GyroParams, design: ControllerDesign, options: LoopOp
     """The smallest damping ratio over ``names`` (two of ``box.names``) on a log grid
     of ``points`` (at least 2) per axis, the other dimensions at nominal; ``plant`` as
     in :func:`box_search`."""
-    if isinstance(names, str) or len(names) != 2:
-        raise ConfigurationError(f"map dimensions {names!r}: expected two of "
-                                 f"{', '.join(box.names)}")
     if points < 2:
         raise ConfigurationError(f"map points = {points!r}: expected at least 2 per axis")
-    index = []
-    for name in names:
-        if name not in box.names:
-            raise ConfigurationError(f"map dimension {name!r}: expected one of "
-                                     f"{', '.join(box.names)}")
-        index.append(box.names.index(name))
-    if index[0] == index[1]:
-        raise ConfigurationError(f"map dimensions {names[0]!r} and {names[1]!r}: must differ")
+    index = map_indices(box, names)
     bounds = box.log_bounds()
     axes = [np.linspace(*bounds[i], points) for i in index]
     damping = np.empty((points, points))

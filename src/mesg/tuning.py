@@ -114,7 +114,7 @@ def tune_design(nominal: GyroParams, digital_options: DigitalOptions | None = No
     if spec.explicit:
         raise DesignError("[controller] num/den: an explicit Gc has no knobs to tune; "
                           "remove num and den to design the lag-lead")
-    candidates = []
+    candidates, designs = [], {}
     for lead, ratio, corner in itertools.product(LEAD_RATIOS, DAMPING_RATIOS,
                                                  DAMPING_CORNERS):
         params = _with_knobs(nominal, lead, ratio, corner)
@@ -122,7 +122,7 @@ def tune_design(nominal: GyroParams, digital_options: DigitalOptions | None = No
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", MesgWarning)
-                design = design_controller(params)
+                design = designs[lead, ratio, corner] = design_controller(params)
             loop = Loop.build(params, verification_options(), design=design)
             if loop_stability(loop, digital_options, domain=DIGITAL).stable:
                 score = break_point_margins(loop, "dac", DIGITAL, digital_options,
@@ -138,12 +138,10 @@ def tune_design(nominal: GyroParams, digital_options: DigitalOptions | None = No
     for candidate in ranked:
         if candidate.score < 1.0:
             break
-        params = _with_knobs(nominal, candidate.lead_ratio, candidate.inner_damping_ratio,
-                             candidate.inner_damping_corner)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", MesgWarning)
-            design = design_controller(params)
-        if box_holds(params, design, verification_options(), box, DIGITAL, digital_options):
+        knobs = (candidate.lead_ratio, candidate.inner_damping_ratio,
+                 candidate.inner_damping_corner)
+        if box_holds(_with_knobs(nominal, *knobs), designs[knobs], verification_options(),
+                     box, DIGITAL, digital_options):
             best = candidate
             break
     ranked.remove(best)

@@ -82,7 +82,7 @@ def _box(args):
 def _robustness(args) -> int:
     from mesg.digital import DigitalOptions
     from mesg.margins import break_point_margins
-    from mesg.robustness import box_loop, box_search, stability_map
+    from mesg.robustness import box_loop, box_search, map_indices, stability_map
     from mesg.summary import break_point_summary, format_break_points
 
     if args.domain == "continuous" and args.method is not None:
@@ -101,20 +101,14 @@ def _robustness(args) -> int:
     names = None
     if args.map:
         names = tuple(n if "." in n else f"true.{n}" for n in args.map.split(","))
-        if len(names) != 2 or any(n.endswith(".") for n in names):
-            raise UsageError(f"mesg robustness: --map {args.map!r}: expected two dimensions "
-                             "A,B")
-        if names[0] == names[1]:
-            raise UsageError(f"mesg robustness: --map {args.map!r}: the two dimensions must "
-                             "differ")
         if not 2 <= args.map_points <= MAX_MAP_POINTS:
             raise UsageError(f"mesg robustness: --map-points {args.map_points}: expected 2 to "
                              f"{MAX_MAP_POINTS} points per axis (each point is one loop "
                              "evaluation, a few ms)")
-        unknown = [n for n in names if n not in box.names]
-        if unknown:
-            raise UsageError(f"mesg robustness: --map {unknown[0]!r}: not a dimension of the "
-                             f"box; expected two of {', '.join(box.names)}")
+        try:  # checked here, before the box search, as stability_map will check it
+            map_indices(box, names)
+        except ConfigurationError as exc:
+            raise UsageError(f"mesg robustness: --map {args.map!r}: {exc}") from None
     digital_options = DigitalOptions(method=digital_method(args)) \
         if args.domain == "digital" else None
     plant, nominal = load_sets(args)
