@@ -18,9 +18,9 @@ import sys
 
 import numpy as np
 import pytest
+from support.cli import run
 
 import mesg
-from mesg.cli import main
 
 INPUTS = ["rate_x", "rate_y", "excite_x", "excite_y"]
 OUTPUTS = ["pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y"]
@@ -35,12 +35,6 @@ RANGE_DPS = KA * 1.25 / (H / KV) * 180.0 / math.pi
 
 HEADER = "# parameter file under test\n\n"
 KEY_LINE = 4
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def write(tmp_path, text: str, name: str = "params.toml") -> str:

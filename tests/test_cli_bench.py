@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.cli import run
 
 from mesg.cli import main
 from mesg.digital import digital_frf
@@ -43,12 +44,6 @@ def _reject(name: str):
 
 def strict_json(text: str):
     return json.loads(text, parse_constant=_reject)
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main([str(a) for a in args])
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def run_captured(*args: str) -> tuple[int, str, str]:

@@ -5,16 +5,10 @@ from __future__ import annotations
 
 import json
 
-from mesg.cli import main
+from support.cli import run
 
 TINY_SWEEP = ["--f-min", "5", "--f-max", "20", "--points", "3", "--settle-cycles", "2",
               "--integrate-cycles", "2"]
-
-
-def run(capsys, *argv):
-    code = main([str(a) for a in argv])
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def _gap(tmp_path, max_tilt_rad: float):

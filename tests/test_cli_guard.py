@@ -16,6 +16,7 @@ import re
 
 import numpy as np
 import pytest
+from support.cli import run
 
 import mesg.cli
 from mesg.bench.analyzer import SweepSettings
@@ -65,12 +66,6 @@ def slow_dsp(files):
 @pytest.fixture(scope="module")
 def unstable_digital(slow_dsp):
     return [*slow_dsp, "--method", "zoh"]
-
-
-def run(capsys, *args) -> tuple[int, str, str]:
-    code = main([str(a) for a in args])
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def assert_one_line(err: str, *fragments: str) -> None:

@@ -11,8 +11,8 @@ import re
 import numpy as np
 import pytest
 from digital_support import table1_loop
+from support.cli import run
 
-from mesg.cli import main
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.inputs import Sine
 from mesg.digital.simulate import simulate
@@ -20,12 +20,6 @@ from mesg.digital.simulate import simulate
 HEADER = ["time_s", "rate_x", "rate_y", "excite_x", "excite_y", "pos_x", "pos_y", "drive_x",
           "drive_y", "rate_out_x", "rate_out_y", "dac_x", "dac_y", "saturated"]
 FS = 20_000
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    code = main(list(args))
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def assert_one_line(err: str, *fragments: str) -> None:
