@@ -1,10 +1,11 @@
 """Whole outputs under kills and concurrent writers (mesg.io.atomic).
 
-Seeded random kill times. The mechanism is killed cheaply many times (a small script
-that rewrites a large file or a whole folder in a loop); the real commands a few times
-(``mesg simulate --out``, ``mesg reproduce --out``), since each costs a start-up and,
-for the report, seconds of analysis. After every kill the target is the old or the new
-one and whole; after the next write, no temporary is left.
+Seeded random kill times. The mechanism is killed cheaply many times (writers forked
+from one pre-imported process that rewrite a large file or a whole folder in a loop);
+the real commands a few times (``mesg simulate --out``, ``mesg reproduce --out``), at
+each of their stages, found by polling rather than by sleeping a guessed time. After
+every kill the target is the old or the new one and whole; after the next write, no
+temporary is left.
 """
 
 from __future__ import annotations
@@ -23,40 +24,71 @@ import pytest
 from mesg.errors import OutputError
 from mesg.io.atomic import OutputFolder, write_atomic
 
-FILE_WRITER = textwrap.dedent("""
-    import sys
-    from mesg.io.atomic import write_atomic
-    target, versions = sys.argv[1], ("A", "B")
-    print("ready", flush=True)
-    for i in range(10_000):
-        write_atomic(target, versions[i % 2] * 8_000_000)
-""")
-
-FOLDER_WRITER = textwrap.dedent("""
-    import sys
+# One process imports the writers once and forks a fresh writer for every kill: each
+# kill then costs its random delay, not a Python start-up and an import of mesg. The
+# forked child is the same writer a fresh process would be (the fork server installs
+# no signal handler: SIGTERM and SIGKILL end it where it stands).
+FORK_SERVER = textwrap.dedent("""
+    import os, sys
     from mesg.io.atomic import OutputFolder, write_atomic
-    target = sys.argv[1]
+
+    def file_writer(target):
+        versions = ("A", "B")
+        for i in range(100_000):
+            write_atomic(target, versions[i % 2] * 8_000_000)
+
+    def folder_writer(target):
+        for i in range(100_000):
+            with OutputFolder(target) as folder:
+                for k in range(12):
+                    write_atomic(folder.path / f"f{k}.txt", f"{os.getpid()}.{i}\\n" * 200_000)
+
+    WRITERS = {"file": file_writer, "folder": folder_writer}
     print("ready", flush=True)
-    for i in range(10_000):
-        with OutputFolder(target) as folder:
-            for k in range(12):
-                write_atomic(folder.path / f"f{k}.txt", f"{i}\\n" * 200_000)
+    for line in sys.stdin:
+        kind, target = line.split()
+        pid = os.fork()
+        if pid == 0:
+            try:
+                WRITERS[kind](target)
+            finally:
+                os._exit(3)  # the loop ran out: the parent sees a status, not a kill
+        print(pid, flush=True)
+        print(os.waitpid(pid, 0)[1], flush=True)
 """)
 
 
-def _spawn(script: str, *args: str, cwd: Path) -> subprocess.Popen:
-    process = subprocess.Popen([sys.executable, "-c", script, *args], cwd=cwd,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert process.stdout.readline().strip() == "ready"
-    return process
+class ForkServer:
+    """Writers started on request in a pre-imported process (see FORK_SERVER)."""
+
+    def __init__(self, cwd: Path) -> None:
+        self.process = subprocess.Popen([sys.executable, "-c", FORK_SERVER], cwd=cwd,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        text=True)
+        assert self.process.stdout.readline().strip() == "ready"
+
+    def kill_after(self, kind: str, target: Path, delay: float, signum: int) -> None:
+        """Start a ``kind`` writer of ``target``, send ``signum`` after ``delay`` s, and
+        check that the signal is what ended it (the writer never finishes on its own)."""
+        self.process.stdin.write(f"{kind} {target}\n")
+        self.process.stdin.flush()
+        pid = int(self.process.stdout.readline())
+        time.sleep(delay)
+        os.kill(pid, signum)
+        status = int(self.process.stdout.readline())
+        assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signum, status
+
+    def close(self) -> None:
+        self.process.stdin.close()
+        self.process.stdout.close()
+        self.process.wait(timeout=60)
 
 
-def _kill_after(process: subprocess.Popen, delay: float, signum: int) -> None:
-    time.sleep(delay)
-    process.send_signal(signum)
-    process.wait(timeout=60)
-    process.stdout.close()
-    process.stderr.close()
+@pytest.fixture(scope="module")
+def fork_server(tmp_path_factory):
+    server = ForkServer(tmp_path_factory.mktemp("fork-server"))
+    yield server
+    server.close()
 
 
 def _temporaries(folder: Path, name: str) -> list[Path]:
@@ -65,28 +97,33 @@ def _temporaries(folder: Path, name: str) -> list[Path]:
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
-def test_a_killed_file_writer_leaves_the_old_or_the_new_file_whole(tmp_path, signum):
+def test_a_killed_file_writer_leaves_the_old_or_the_new_file_whole(tmp_path, fork_server,
+                                                                   signum):
     rng = np.random.default_rng(1 if signum == signal.SIGKILL else 2)
     target = tmp_path / "run.csv"
-    for _ in range(20):
-        process = _spawn(FILE_WRITER, str(target), cwd=tmp_path)
-        _kill_after(process, float(rng.uniform(0.0, 0.4)), signum)
+    mid_write = 0
+    for _ in range(30):  # a write takes ~25 ms: the delays fall all over its cycle
+        fork_server.kill_after("file", target, float(rng.uniform(0.0, 0.15)), signum)
+        mid_write += bool(_temporaries(tmp_path, "run.csv"))
         if target.exists():
             content = target.read_bytes()
             assert len(content) == 8_000_000 and content in (b"A" * 8_000_000,
                                                              b"B" * 8_000_000)
+    assert mid_write > 0  # some kills fell inside a write, not only between two
     write_atomic(target, "next run")  # removes what the killed runs left behind
     assert _temporaries(tmp_path, "run.csv") == []
     assert target.read_text() == "next run"
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
-def test_a_killed_folder_writer_leaves_the_old_or_the_new_folder_whole(tmp_path, signum):
+def test_a_killed_folder_writer_leaves_the_old_or_the_new_folder_whole(tmp_path, fork_server,
+                                                                       signum):
     rng = np.random.default_rng(3 if signum == signal.SIGKILL else 4)
     target = tmp_path / "report"
-    for _ in range(20):
-        process = _spawn(FOLDER_WRITER, str(target), cwd=tmp_path)
-        _kill_after(process, float(rng.uniform(0.0, 0.6)), signum)
+    mid_write = 0
+    for _ in range(30):  # a folder takes ~15 ms: the delays fall all over its cycle
+        fork_server.kill_after("folder", target, float(rng.uniform(0.0, 0.2)), signum)
+        mid_write += bool(_temporaries(tmp_path, "report"))
         if target.exists():
             files = sorted(p.name for p in target.iterdir())
             assert files == sorted(f"f{k}.txt" for k in range(12))
@@ -95,6 +132,7 @@ def test_a_killed_folder_writer_leaves_the_old_or_the_new_folder_whole(tmp_path,
         else:  # killed before the first swap, or between its two renames
             aside = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
             assert len(aside) <= 1
+    assert mid_write > 0  # some kills fell while a new folder was being staged
     with OutputFolder(target) as folder:  # the next run restores or removes the rest
         write_atomic(folder.path / "only.txt", "next run")
     assert sorted(p.name for p in target.iterdir()) == ["only.txt"]
@@ -150,64 +188,109 @@ def _mesg(*args: str, cwd: Path) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _wait_for(condition, what: str, timeout: float = 300.0) -> None:
+    """Poll ``condition`` every 2 ms (instead of sleeping a guessed time)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.002)
+
+
+def _in_main(process: subprocess.Popen) -> bool:
+    """The command's ``main`` runs: its SIGTERM handler is installed (Linux: SigCgt)."""
+    try:
+        status = Path(f"/proc/{process.pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(line for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(int(caught.split()[1], 16) & (1 << (signal.SIGTERM - 1)))
+
+
+def _staging(folder: Path, name: str, pid: int) -> list[Path]:
+    return [p for p in folder.iterdir() if p.name.startswith(f".{name}.{pid}.")
+            and p.name.endswith(".tmp")]
+
+
 def test_simulate_killed_by_sigterm_removes_its_temporary(tmp_path):
-    """The real command: SIGTERM at seeded moments of `mesg simulate --out` (start-up,
-    simulation, writing); the CSV is absent or whole and no temporary is left."""
+    """The real command: SIGTERM in each stage of `mesg simulate --out` -- at a seeded
+    moment of the start-up, at seeded moments inside the command (build, simulation,
+    writing), and while the CSV's temporary is seen on disk; the CSV is the old one or
+    the new one, whole, and no temporary is left. The stages are timed on a whole run
+    first (polling, not guessed sleeps), so they hold on a fast or a loaded machine."""
     rng = np.random.default_rng(5)
     target = tmp_path / "run.csv"
     args = ("simulate", "--input", "rate_x", "--freq-hz", "10", "--duration-s", "2", "--out",
             str(target))
-    whole = None
-    for _ in range(6):
-        process = _mesg(*args, cwd=tmp_path)
-        time.sleep(float(rng.uniform(0.5, 4.0)))
+    begin = time.monotonic()
+    process = _mesg(*args, cwd=tmp_path)
+    _wait_for(lambda: _in_main(process) or process.poll() is not None, "start-up")
+    startup = time.monotonic() - begin
+    _, err = process.communicate(timeout=300)
+    command = time.monotonic() - begin - startup
+    assert process.returncode == 0, err
+    whole = target.read_bytes()
+    assert len(whole.splitlines()) == 40_001
+
+    def stop(process: subprocess.Popen) -> int:
         process.send_signal(signal.SIGTERM)
-        _, err = process.communicate(timeout=120)
+        _, err = process.communicate(timeout=300)
         assert "Traceback" not in err
         if process.returncode == 143:
             assert "mesg: terminated" in err
         assert _temporaries(tmp_path, "run.csv") == []
-        if target.exists():
-            lines = target.read_text().splitlines()
-            whole = whole or len(lines)
-            assert len(lines) == whole  # every completed write has every row
-    assert subprocess.run([sys.executable, "-m", "mesg.cli", *args], cwd=tmp_path,
-                          capture_output=True).returncode == 0
-    assert len(target.read_text().splitlines()) == 40_001
+        assert target.read_bytes() == whole  # the old run or the new one, every row
+        return process.returncode
+
+    process = _mesg(*args, cwd=tmp_path)  # start-up: before mesg's handler, or just in
+    time.sleep(float(rng.uniform(0.0, startup)))
+    assert stop(process) in (-signal.SIGTERM, 143, 0)
+    for _ in range(2):  # inside the command
+        process = _mesg(*args, cwd=tmp_path)
+        _wait_for(lambda p=process: _in_main(p) or p.poll() is not None, "start-up")
+        time.sleep(float(rng.uniform(0.0, command)))
+        assert stop(process) in (143, 0)
+    process = _mesg(*args, cwd=tmp_path)  # while the CSV is written
+    _wait_for(lambda: _temporaries(tmp_path, "run.csv") or process.poll() is not None,
+              "the CSV's temporary")
+    writing = process.poll() is None
+    assert stop(process) in ((143, 0) if writing else (0,))  # 0: the write was done
 
 
-def test_concurrent_reproduce_into_one_folder_one_wins_whole(tmp_path):
-    """Two `mesg reproduce --out same/` (one on another parameter file): the one that
-    takes the folder's lock writes it whole, the other fails at once with one line."""
+def test_reproduce_holds_its_folder_and_a_kill_while_replacing_keeps_the_old_report(
+        tmp_path):
+    """`mesg reproduce --out rep` over an existing report, with the real commands: while
+    it runs, a second `mesg reproduce --out rep` (on another parameter file) fails at once
+    with one line and leaves no trace; SIGKILL of the first while it writes the new
+    report's files leaves the old report whole, and the next run removes the staging
+    folder. (A reproduction that runs to its end writes its folder whole: the report
+    tests check every file of it.)"""
     other = tmp_path / "other.toml"
     other.write_text("[rotor]\nspin_rpm = 13000\n")
-    first = _mesg("reproduce", "--out", "same", "--quiet", cwd=tmp_path)
-    time.sleep(3.0)  # past start-up: it holds the lock during its analysis
-    second = subprocess.run([sys.executable, "-m", "mesg.cli", "reproduce", "--out", "same",
-                             "--params", str(other), "--quiet"], cwd=tmp_path,
-                            capture_output=True, text=True, timeout=300)
-    _, err = first.communicate(timeout=300)
-    assert first.returncode == 0, err
-    assert second.returncode == 1
-    assert second.stderr.count("\n") == 1 and "another mesg run is writing" in second.stderr
-    summary = (tmp_path / "same" / "summary.json").read_text()
-    assert "other.toml" not in summary
-    assert _temporaries(tmp_path, "same") == []
-
-
-def test_reproduce_killed_while_replacing_an_old_report_keeps_it_whole(tmp_path):
-    """SIGKILL during `mesg reproduce` over an existing report: the old report stays,
-    whole, and no staging folder survives the next run."""
     old = tmp_path / "rep"
     with OutputFolder(old) as folder:
         for k in range(15):
             write_atomic(folder.path / f"old{k}.txt", "old")
-    process = _mesg("reproduce", "--out", "rep", "--quiet", cwd=tmp_path)
-    time.sleep(6.0)  # inside the analysis or the figures
-    process.kill()
-    process.communicate(timeout=60)
+    first = _mesg("reproduce", "--out", "rep", "--quiet", cwd=tmp_path)
+    _wait_for(lambda: _staging(tmp_path, "rep", first.pid) or first.poll() is not None,
+              "the first run to take the folder")
+    second = subprocess.Popen([sys.executable, "-m", "mesg.cli", "reproduce", "--out", "rep",
+                               "--params", str(other), "--quiet"], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, err = second.communicate(timeout=300)
+    assert second.returncode == 1
+    assert err.count("\n") == 1 and "another mesg run is writing" in err
+    assert first.poll() is None  # it failed while the first held the folder
+    assert [p for p in tmp_path.iterdir() if f".{second.pid}." in p.name] == []
+    # The first run's staging folder fills with figures only after the analysis.
+    _wait_for(lambda: any(any(s.iterdir()) for s in _staging(tmp_path, "rep", first.pid))
+              or first.poll() is not None, "the first run to write its files")
+    first.kill()
+    first.communicate(timeout=60)
+    assert first.returncode == -signal.SIGKILL  # killed, not finished
     names = sorted(p.name for p in old.iterdir())
-    assert names == sorted(f"old{k}.txt" for k in range(15)) or "report.html" in names
+    assert names == sorted(f"old{k}.txt" for k in range(15))
+    assert all(p.read_text() == "old" for p in old.iterdir())
+    assert _staging(tmp_path, "rep", first.pid)  # what the kill left ...
     with OutputFolder(old) as folder:
         write_atomic(folder.path / "x.txt", "x")
-    assert _temporaries(tmp_path, "rep") == []
+    assert _temporaries(tmp_path, "rep") == []  # ... the next run removes
