@@ -175,20 +175,24 @@ def digital_broken_loop(loop: Loop, point: str, options: DigitalOptions | None =
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The DSP loop broken at ``point`` as x[k+1] = A x + B w, y = C x + D w, where w is
     the signal fed to the point's consumers and y the one its producer makes: the loop
-    closes with w = y, and its return ratio is L = -(w -> y)."""
-    from mesg.digital.model import DigitalOptions, digital_loop, digital_return_ratio_system
+    closes with w = y, and its return ratio is L = -(w -> y).
+
+    ``point`` is a key of :data:`BREAK_POINTS` or a signal pair inside the DSP
+    (``err``, ``ud``, ``stiff``...); the converters (``dac``, ``pickoff``) are broken at
+    the Lur'e form's DAC and ADC.
+    """
+    from mesg.digital.model import W_NAMES, DigitalOptions, digital_broken_system, digital_loop
+    from mesg.loop.statespace import break_signal
 
     options = DigitalOptions() if options is None else options
-    if point == "controller":
-        broken = digital_return_ratio_system(loop, options)
-        n_w = broken.B.shape[1] - 2  # u in (fed to D), u_loop out (Gc's output)
+    signal = break_signal(point)
+    if signal not in ("dac", "pos"):  # inside the DSP
+        broken = digital_broken_system(loop, signal, options)
+        n_w = len(W_NAMES)  # <signal> in after the loop's inputs, <signal>_loop out last
         return broken.A, broken.B[:, n_w:], broken.C[-2:], broken.D[-2:, n_w:]
-    if point not in ("dac", "pickoff"):
-        raise ConfigurationError(f"break point {point!r}: expected one of "
-                                 f"{', '.join(BREAK_POINTS)}")
     lure = digital_loop(loop, options)
     zero = np.zeros((2, 2))
-    if point == "dac":  # v in (what the DAC holds), c out (the command); the ADC closed
+    if signal == "dac":  # v in (what the DAC holds), c out (the command); the ADC closed
         return lure.A + lure.Bq @ lure.Cq, lure.Bs, lure.Cs + lure.Fs @ lure.Cq, zero
     # m in (the ADC reading), Cq x out (the pick-off); the DAC closed
     return lure.A + lure.Bs @ lure.Cs, lure.Bq + lure.Bs @ lure.Fs, lure.Cq, zero

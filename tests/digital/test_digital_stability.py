@@ -61,8 +61,8 @@ def _d_zeros(method: str) -> np.ndarray:
     if method == "matched":
         # D = [[1, d12], [d21, 1]]: det D = 1 - d12 d21; its zeros from the realised
         # elements (as mesg builds them)
-        from mesg.digital.model import _matched_blocks
-        _, block, _ = _matched_blocks(table1_loop("inner"), T, f0)
+        from mesg.digital.model import DigitalOptions, dsp_block
+        block = dsp_block(table1_loop("inner"), "inner", DigitalOptions("matched", f0))
     else:
         block = discretize_block(inner_statespace(p), T, Method(method), f0)
     zeros = np.linalg.eigvals(block.A - block.B @ np.linalg.solve(block.D, block.C))

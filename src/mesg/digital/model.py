@@ -33,17 +33,11 @@ excite_y[k], noise_x[k], noise_y[k]). With Q and sat the identity it is linear, 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from mesg.blocks.decouplers import (
-    inner_elements,
-    inner_statespace,
-    outer_elements,
-    outer_statespace,
-)
-from mesg.blocks.rotor import rotor_statespace
 from mesg.digital.discretize import (
     Method,
     SampledPlant,
@@ -55,6 +49,7 @@ from mesg.digital.discretize import (
 )
 from mesg.errors import ConfigurationError
 from mesg.loop.config import OUTPUTS, Loop
+from mesg.loop.description import Block, Domain, LoopDescription, Partition, describe
 from mesg.lti import StateSpaceBlock, connect
 
 W_NAMES = ("rate_x", "rate_y", "rate_next_x", "rate_next_y", "excite_x", "excite_y",
@@ -63,6 +58,7 @@ Y_NAMES = OUTPUTS + ("dac_x", "dac_y")
 # Where each loop input sits in w, at sample offsets 0, 1, ... (a rate enters at k and k + 1).
 W_COLUMNS = {"rate_x": (0, 2), "rate_y": (1, 3), "excite_x": (4,), "excite_y": (5,)}
 W_NOISE = (6, 7)
+W_NOISE_NAMES = ("noise_x", "noise_y")
 
 
 def _pair(name: str) -> tuple[str, str]:
@@ -170,43 +166,65 @@ class LureSystem:
         return LinearDiscrete(A, B, C, D, self.states, self.period_s)
 
 
-def _gain(matrix, inputs, outputs) -> StateSpaceBlock:
-    return StateSpaceBlock.gain(matrix, inputs, outputs)
-
-
-def _siso_matrix(elements: dict[tuple[int, int], Zpk], inputs: tuple[str, str],
-                 outputs: tuple[str, str], name: str) -> StateSpaceBlock:
-    """A 2x2 block of discrete SISO elements, each realised on its own and summed."""
-    blocks, sums = [], {0: [], 1: []}
+def _siso_matrix(elements: Mapping[tuple[int, int], Zpk], inputs: tuple[str, ...],
+                 outputs: tuple[str, ...], name: str) -> StateSpaceBlock:
+    """A block of discrete SISO elements, each realised on its own and summed."""
+    blocks, sums = [], {row: [] for row in range(len(outputs))}
     for (row, col), h in elements.items():
         A, B, C, D = realize_siso(h)
         tag = f"{name}.e{row}{col}"
         blocks.append(StateSpaceBlock(A, B, C, D, (inputs[col],), (tag,),
                                       tuple(f"{tag}.{i}" for i in range(A.shape[0]))))
         sums[row].append(tag)
-    for row in (0, 1):
-        blocks.append(_gain(np.ones((1, len(sums[row]))), tuple(sums[row]), (outputs[row],)))
+    for row, tags in sums.items():
+        blocks.append(StateSpaceBlock.gain(np.ones((1, len(tags))), tuple(tags),
+                                           (outputs[row],)))
     return connect(blocks, inputs, outputs)
 
 
-def _matched_blocks(loop: Loop, period_s: float, match_hz: float):
-    """Gc, D and O discretised element by element with the matched pole-zero map."""
-    nominal, opts = loop.nominal, loop.options
-    c = loop.design.controller
-    gc = matched_siso(Zpk(c.gain, c.zeros, c.poles), period_s, match_hz)
-    controller = _siso_matrix({(0, 0): gc, (1, 1): gc}, _pair("err"), _pair("u"), "controller")
-    inner = None
-    if opts.configuration.has_inner:
-        inner = _siso_matrix({key: matched_siso(h, period_s, match_hz)
-                              for key, h in inner_elements(nominal, opts.inner).items()},
-                             _pair("u"), _pair("ud"), "inner")
-    outer = None
-    if opts.configuration.has_outer:
-        elements = outer_elements(nominal, opts.outer, opts.outer_damping)
-        outer = _siso_matrix({key: matched_siso(h, period_s, match_hz)
-                              for key, h in elements.items()},
-                             _pair("drive"), _pair("rate_out"), "outer")
-    return controller, inner, outer
+def _elements(block: Block) -> Mapping[tuple[int, int], Zpk]:
+    """A DSP block's SISO elements: its own, or each element of its state space as a
+    zero-pole-gain form (a block added without ``elements``)."""
+    if block.elements is not None:
+        return block.elements
+    from scipy.signal import ss2zpk
+
+    m, out = block.model, {}
+    for row in range(len(m.outputs)):
+        for col in range(len(m.inputs)):
+            zeros, poles, gain = ss2zpk(m.A, m.B[:, col:col + 1], m.C[row:row + 1],
+                                        m.D[row:row + 1, col:col + 1])
+            if gain != 0.0:
+                out[(row, col)] = Zpk(float(gain), np.asarray(zeros, dtype=complex),
+                                      np.asarray(poles, dtype=complex))
+    return out
+
+
+def _discretised(block: Block, period_s: float, options: DigitalOptions, prewarp_hz: float
+                 ) -> StateSpaceBlock:
+    """One DSP block as a difference equation (static blocks unchanged)."""
+    model = block.model
+    if model.A.shape[0] == 0:
+        return model
+    if options.method is Method.MATCHED:
+        return _siso_matrix({key: matched_siso(h, period_s, prewarp_hz)
+                             for key, h in _elements(block).items()},
+                            model.inputs, model.outputs, block.name)
+    return discretize_block(model, period_s, options.method, prewarp_hz)
+
+
+def dsp_block(loop: Loop, name: str, options: DigitalOptions | None = None
+              ) -> StateSpaceBlock:
+    """One DSP block of the loop's description (``controller``, ``inner``, ``outer``...)
+    as the DSP runs it: discretised as ``options`` say, same signal names."""
+    options = options or DigitalOptions()
+    block = describe(loop).block(name)
+    if block.domain is not Domain.DSP:
+        raise ConfigurationError(f"block {name!r} is analog; the DSP blocks are "
+                                 + ", ".join(b.name for b in describe(loop).blocks
+                                             if b.domain is Domain.DSP))
+    return _discretised(block, loop.plant.electronics.sample_period_s, options,
+                        _prewarp_hz(loop, options))
 
 
 def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:
@@ -227,67 +245,75 @@ def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:
     return crossover
 
 
-def _dsp(loop: Loop, options: DigitalOptions, broken: bool) -> StateSpaceBlock:
-    """The DSP's difference equations: inputs adc_x/y, excite_x/y (and u_x/y when the
-    loop is broken at the controller output); outputs the DAC command cmd_x/y, drive,
-    rate_out (and u_loop_x/y)."""
-    opts = loop.options
-    T = loop.plant.electronics.sample_period_s
+def _sides(description: LoopDescription) -> Partition:
+    """The description split at its converters, checked against the Lur'e form: two ADC
+    channels, two DAC channels, the case rate entering the plant and the excitation
+    (and a break point's input) the DSP."""
+    sides = description.partition()
+    if len(sides.adc) != 2 or len(sides.dac) != 2:
+        raise ConfigurationError(f"the digital loop needs one ADC and one DAC pair; the "
+                                 f"description has ADC {sides.adc}, DAC {sides.dac}")
+    if set(sides.analog_inputs) != set(_pair("rate")):
+        raise ConfigurationError(f"the analog plant's inputs must be the case rate; got "
+                                 f"{sides.analog_inputs}")
+    return sides
+
+
+def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: DigitalOptions
+         ) -> StateSpaceBlock:
+    """The DSP's difference equations: inputs the ADC readings and the DSP's external
+    inputs; outputs the DAC commands and ``outputs``."""
+    period = loop.plant.electronics.sample_period_s
     prewarp = _prewarp_hz(loop, options)
-    u_out = "u_loop" if broken else "u"
-    if options.method is Method.MATCHED:
-        controller, inner, outer = _matched_blocks(loop, T, prewarp)
-        controller = StateSpaceBlock(controller.A, controller.B, controller.C, controller.D,
-                                     controller.inputs, _pair(u_out), controller.states)
-    else:
-        def disc(block):
-            return discretize_block(block, T, options.method, prewarp)
-        base = loop.design.controller.statespace()
-        controller = disc(StateSpaceBlock(base.A, base.B, base.C, base.D, base.inputs,
-                                          _pair(u_out), base.states))
-        inner = disc(inner_statespace(loop.nominal, opts.inner)) \
-            if opts.configuration.has_inner else None
-        outer = disc(outer_statespace(loop.nominal, opts.outer, opts.outer_damping)) \
-            if opts.configuration.has_outer else None
-    ka = np.diag(loop.plant.electronics.Ka)
-    blocks = [
-        _gain(np.hstack([np.eye(2), -np.eye(2)]), _pair("adc") + _pair("excite"), _pair("err")),
-        controller,
-        inner if inner is not None else _gain(np.eye(2), _pair("u"), _pair("ud")),
-        _gain(ka, _pair("ud"), _pair("drive")),
-        _gain(np.diag(loop.stiffness_gain), _pair("adc"), _pair("stiff")),
-        _gain(np.hstack([np.eye(2), np.eye(2)]), _pair("ud") + _pair("stiff"), _pair("cmd")),
-        outer if outer is not None else _gain(np.eye(2), _pair("drive"), _pair("rate_out")),
-    ]
-    inputs = _pair("adc") + _pair("excite") + (_pair("u") if broken else ())
-    outputs = _pair("cmd") + _pair("drive") + _pair("rate_out") + \
-        (_pair("u_loop") if broken else ())
-    return connect(blocks, inputs, outputs)
+    blocks = [_discretised(b, period, options, prewarp) for b in sides.dsp]
+    return connect(blocks, sides.adc + sides.dsp_inputs, sides.dac + outputs)
 
 
-def _sampled_plant(loop: Loop) -> SampledPlant:
-    """Rotor + torquer + amplifier, DAC voltage and case rate in, sampled exactly."""
-    plant, opts = loop.plant, loop.options
-    e = plant.electronics
-    rotor = rotor_statespace(plant, opts.formulation)
-    B_T, B_rate = rotor.B[:, :2], rotor.B[:, 2:]
-    A = rotor.A + B_T @ np.diag(e.Kn) @ rotor.C  # T = -Kv Ka v + Kn theta
-    B_drive = -B_T @ np.diag(np.array(e.Kv) * np.array(e.Ka))
-    T = e.sample_period_s
+def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
+    """The analog blocks (rotor, torquer, amplifier, pick-off, ...), the DAC voltage and
+    the case rate in, the ADC signals out, sampled exactly with the DAC's fractional
+    delay."""
+    e = loop.plant.electronics
+    analog = connect([b.model for b in sides.analog], sides.dac + sides.analog_inputs,
+                     sides.adc)
+    if np.any(analog.D != 0.0):
+        raise ConfigurationError("the analog plant has a direct path from the DAC or the "
+                                 "case rate to the ADC; the sampled model needs it strictly "
+                                 "proper")
+    order = [analog.inputs.index(name) for name in _pair("rate")]
     fraction = e.compute_delay_samples % 1.0
-    return sample_plant(A, B_drive, B_rate, rotor.C, rotor.states, T, fraction * T)
+    return sample_plant(analog.A, analog.B[:, :2], analog.B[:, order], analog.C,
+                        analog.states, e.sample_period_s, fraction * e.sample_period_s)
 
 
-def _assemble(loop: Loop, options: DigitalOptions, broken: bool) -> LureSystem:
-    plant, dsp = _sampled_plant(loop), _dsp(loop, options, broken)
+def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> LureSystem:
+    """The Lur'e system; with ``break_at`` (a signal pair inside the DSP) its consumers
+    read the extra inputs ``<s>_x/y`` (after W_NAMES) and its producer drives the extra
+    outputs ``<s>_loop_x/y`` (after Y_NAMES)."""
+    description = describe(loop)
+    extra_w: tuple[str, ...] = ()
+    extra_y: tuple[str, ...] = ()
+    if break_at is not None:
+        _check_dsp_signal(description, break_at)
+        description = description.broken(break_at)
+        extra_w, extra_y = _pair(break_at), _pair(f"{break_at}_loop")
+    sides = _sides(description)
+    dsp_outputs = tuple(o for o in OUTPUTS + extra_y
+                        if description.producer(o).domain is Domain.DSP)
+    plant, dsp = _sampled_plant(loop, sides), _dsp(loop, sides, dsp_outputs, options)
     e = loop.plant.electronics
     whole = int(math.floor(e.compute_delay_samples))
     n_p, n_d, n_c = plant.Phi.shape[0], dsp.A.shape[0], 2 * (whole + 1)
     n = n_p + n_d + n_c
     ip, id_ = slice(0, n_p), slice(n_p, n_p + n_d)
-    n_extra = 2 if broken else 0
+    w_names = W_NAMES + extra_w
+    col = {name: i for i, name in enumerate(w_names)}
+
+    def w_cols(names) -> list[int]:
+        return [col[name] for name in names]
+
     A = np.zeros((n, n))
-    E = np.zeros((n, len(W_NAMES) + n_extra))
+    E = np.zeros((n, len(w_names)))
     Bq, Bs = np.zeros((n, 2)), np.zeros((n, 2))
     # Delay line: chain[0] = v[k-1], chain[j] = v[k-1-j]. The period after t_k sees
     # v[k - whole - 1] until the fractional delay, then v[k - whole].
@@ -301,51 +327,64 @@ def _assemble(loop: Loop, options: DigitalOptions, broken: bool) -> LureSystem:
     Bs[chain[0]] = np.eye(2)
     for j in range(1, whole + 1):
         A[chain[j], chain[j - 1]] = np.eye(2)
-    E[ip, 0:2] = plant.G_rate0 - plant.G_rate1
-    E[ip, 2:4] = plant.G_rate1
-    # DSP: inputs adc (2), excite (2), [u (2)]
+    plant_rows = range(n_p)
+    E[np.ix_(plant_rows, w_cols(_pair("rate")))] = plant.G_rate0 - plant.G_rate1
+    E[np.ix_(plant_rows, w_cols(_pair("rate_next")))] = plant.G_rate1
+    # DSP: inputs the ADC readings, then its external inputs (excite, a break input).
+    adc_in = [dsp.inputs.index(name) for name in sides.adc]
+    ext_in = [dsp.inputs.index(name) for name in sides.dsp_inputs]
     A[id_, id_] = dsp.A
-    Bq[id_] = dsp.B[:, 0:2]
-    E[id_, 4:6] = dsp.B[:, 2:4]
-    if broken:
-        E[id_, 8:10] = dsp.B[:, 4:6]
-    ks = np.diag(loop.plant.electronics.Ks)
+    Bq[id_] = dsp.B[:, adc_in]
+    E[np.ix_(range(n_p, n_p + n_d), w_cols(sides.dsp_inputs))] = dsp.B[:, ext_in]
     Cq = np.zeros((2, n))
-    Cq[:, ip] = ks @ plant.C
-    Dq = np.zeros((2, len(W_NAMES) + n_extra))
-    Dq[:, 6:8] = np.eye(2)
+    Cq[:, ip] = plant.C
+    Dq = np.zeros((2, len(w_names)))
+    Dq[:, w_cols(W_NOISE_NAMES)] = np.eye(2)
     rows = {name: i for i, name in enumerate(dsp.outputs)}
 
-    def dsp_rows(name):
-        return [rows[f"{name}_x"], rows[f"{name}_y"]]
-
-    def dsp_map(name):
-        r = dsp_rows(name)
-        C = np.zeros((2, n))
+    def dsp_map(names: tuple[str, ...]):
+        r = [rows[name] for name in names]
+        C = np.zeros((len(r), n))
         C[:, id_] = dsp.C[r]
-        D = np.zeros((2, len(W_NAMES) + n_extra))
-        D[:, 4:6] = dsp.D[r][:, 2:4]
-        if broken:
-            D[:, 8:10] = dsp.D[r][:, 4:6]
-        return C, D, dsp.D[r][:, 0:2]
+        D = np.zeros((len(r), len(w_names)))
+        D[:, w_cols(sides.dsp_inputs)] = dsp.D[np.ix_(r, ext_in)]
+        return C, D, dsp.D[np.ix_(r, adc_in)]
 
-    Cs, Ds, Fs = dsp_map("cmd")
-    y_names = Y_NAMES + (_pair("u_loop") if broken else ())
+    Cs, Ds, Fs = dsp_map(sides.dac)
+    y_names = Y_NAMES + extra_y
     Cy = np.zeros((len(y_names), n))
-    Dy = np.zeros((len(y_names), len(W_NAMES) + n_extra))
+    Dy = np.zeros((len(y_names), len(w_names)))
     Fy = np.zeros((len(y_names), 2))
     Gy = np.zeros((len(y_names), 2))
-    Cy[0:2, ip] = ks @ plant.C
-    for index, name in ((2, "drive"), (4, "rate_out")) + (((8, "u_loop"),) if broken else ()):
-        C, D, F = dsp_map(name)
-        Cy[index:index + 2], Dy[index:index + 2], Fy[index:index + 2] = C, D, F
-    Gy[6:8] = np.eye(2)
+    for index, name in enumerate(y_names):
+        if name in _pair("dac"):
+            Gy[index, _pair("dac").index(name)] = 1.0
+        elif name in sides.adc:  # an analog output the ADC also reads (pos)
+            Cy[index, ip] = plant.C[sides.adc.index(name)]
+        else:
+            C, D, F = dsp_map((name,))
+            Cy[index], Dy[index], Fy[index] = C[0], D[0], F[0]
     states = plant.states + dsp.states + tuple(f"dac.delay{j}_{a}" for j in range(whole + 1)
                                                for a in "xy")
     noise_sigma = options.noise_v_per_rthz * math.sqrt(e.sample_rate_hz / 2.0)
     return LureSystem(A, E, Bq, Bs, Cq, Dq, Cs, Ds, Fs, Cy, Dy, Fy, Gy, states,
                       e.sample_period_s, e.dac_limit_v, options.adc_step_v,
                       options.adc_range_v, noise_sigma)
+
+
+def _check_dsp_signal(description: LoopDescription, signal: str) -> None:
+    """A break point inside the DSP: produced and consumed there only (the converters are
+    broken in the Lur'e form itself, :func:`mesg.margins.digital_broken_loop`)."""
+    if signal not in description.pairs:
+        raise ConfigurationError(f"break point {signal!r}: expected a signal of the loop: "
+                                 f"{', '.join(description.pairs)}")
+    name = _pair(signal)[0]
+    blocks = (description.producer(name),) + description.consumers(name)
+    if any(b.domain is not Domain.DSP for b in blocks):
+        raise ConfigurationError(
+            f"break point {signal!r}: the DSP loop can be broken inside the DSP or at its "
+            f"converters (dac, pickoff); {signal!r} runs through the analog "
+            f"{'/'.join(b.name for b in blocks if b.domain is not Domain.DSP)}")
 
 
 def digital_loop(loop: Loop, options: DigitalOptions | None = None) -> LureSystem:
@@ -361,11 +400,19 @@ def digital_loop(loop: Loop, options: DigitalOptions | None = None) -> LureSyste
     LureSystem
         Inputs :data:`W_NAMES`, recorded outputs :data:`Y_NAMES`.
     """
-    return _assemble(loop, options or DigitalOptions(), broken=False)
+    return _assemble(loop, options or DigitalOptions(), break_at=None)
+
+
+def digital_broken_system(loop: Loop, signal: str, options: DigitalOptions | None = None
+                          ) -> LinearDiscrete:
+    """The digital loop broken at a signal pair inside the DSP (``u``, ``ud``, ``err``,
+    ...): inputs W_NAMES + ``<signal>_x/y``, outputs Y_NAMES + ``<signal>_loop_x/y``
+    (linear: ideal ADC, unsaturated DAC); L = -(extra inputs -> extra outputs)."""
+    return _assemble(loop, options or DigitalOptions(), break_at=signal).linear()
 
 
 def digital_return_ratio_system(loop: Loop, options: DigitalOptions | None = None
                                 ) -> LinearDiscrete:
     """The digital loop broken at the controller output: inputs W_NAMES + u_x/u_y,
     outputs Y_NAMES + u_loop_x/y (linear: ideal ADC, unsaturated DAC)."""
-    return _assemble(loop, options or DigitalOptions(), broken=True).linear()
+    return digital_broken_system(loop, "u", options)

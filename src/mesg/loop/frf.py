@@ -29,6 +29,7 @@ from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_d
 from mesg.blocks.rotor import mass_matrix, rate_matrix
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
+from mesg.loop.description import describe, has_fast_path, pair
 from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
 from mesg.response import FrequencyResponse, check_frequency_axis
 
@@ -223,18 +224,29 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     f, s = frequency_axis(frequency_hz)
     opts = loop.options
     outer = opts.outer.code if opts.configuration.has_outer else 0
-    outer_c = damping_coefficient(loop.nominal, opts.outer_damping)
-    out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
-    _kernel(_CLOSED_LOOP, f.size)(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
-                        *_controller_arrays(loop), opts.formulation.code,
-                        opts.configuration.has_inner, np.array(loop.inner_damping), outer,
-                        outer_c,
-                        np.array(loop.net_stiffness), out)
+    if has_fast_path(loop):
+        out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
+        _kernel(_CLOSED_LOOP, f.size)(
+            s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+            *_controller_arrays(loop), opts.formulation.code, opts.configuration.has_inner,
+            np.array(loop.inner_damping), outer,
+            damping_coefficient(loop.nominal, opts.outer_damping),
+            np.array(loop.net_stiffness), out)
+    else:
+        out = general_frf(loop, f)
     return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
         "configuration": opts.configuration.value, "model": opts.formulation.value,
         "stiffness_comp": opts.k, "outer": opts.outer.value if outer else None,
         "inner": opts.inner.value if opts.configuration.has_inner else None,
         "domain": "continuous", **signal_metadata(loop)})
+
+
+def general_frf(loop: Loop, frequency_hz: np.ndarray) -> np.ndarray:
+    """Every input to every output from the loop's one description
+    (:meth:`~mesg.loop.description.LoopDescription.frequency_response`): the general
+    route, for any block list; shape (n, 6, 4). :func:`closed_loop_frf` uses it when
+    the loop has blocks the compiled closed form does not know."""
+    return describe(loop).frequency_response(frequency_hz, INPUTS, OUTPUTS)
 
 
 def signal_metadata(loop: Loop) -> dict:
@@ -250,9 +262,14 @@ def loop_return_ratio(loop: Loop, s: np.ndarray) -> np.ndarray:
     L(s) = Gc Ks (M + k P Kc Ks - Kn)^-1 P D: stiffness compensation and D stay
     inside, so with matched parameters and D each axis is the decoupled loop
     Kv Ka Ks Gc / (Je s^2 + C s) the controller was designed on. The closed loop is
-    (I + L)^-1. The rate input and the formulation do not enter.
+    (I + L)^-1. The rate input and the formulation do not enter. Loops with blocks the
+    compiled closed form does not know take the general route (the description broken
+    at ``u``).
     """
     s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.complex128)
+    if not has_fast_path(loop):
+        broken = describe(loop).broken("u")
+        return -broken.response_at(s, pair("u"), pair("u_loop"))
     out = np.empty((s.size, 2, 2), dtype=np.complex128)
     _kernel(_RETURN_RATIO, s.size)(s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                          *_controller_arrays(loop), loop.options.configuration.has_inner,

@@ -75,6 +75,9 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
         # Each whole sample is a delay-line state of the digital loop: a bound keeps
         # the model (and its memory) reasonable.
         "compute_delay_samples": _Rule(False, unit="samples", maximum=16.0, **_NONNEG),
+        # Optional pick-off anti-alias filter (the seed gives none); its corner must lie
+        # below the Nyquist frequency (checked with the sample rate).
+        "antialias_hz": _Rule(False, unit="Hz", **_POS),
     },
     "controller": {
         "stiffness_increase_pct": _Rule(False, unit="%", **_POS),
@@ -90,7 +93,7 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
 }
 _POLY_KEYS = ("num", "den")
 # Keys that may be absent from the merged set: derived (H, lambda) or optional geometry.
-_OPTIONAL = {"rotor": ("H", "lambda", "gap_m", "radius_m"), "electronics": ()}
+_OPTIONAL = {"rotor": ("H", "lambda", "gap_m", "radius_m"), "electronics": ("antialias_hz",)}
 
 
 def parameter_units() -> dict[str, dict[str, str]]:
@@ -296,7 +299,14 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
         Kv=get("electronics", "Kv"), Ka=get("electronics", "Ka"), Ks=get("electronics", "Ks"),
         Kn=get("electronics", "Kn"), dac_limit_v=get("electronics", "dac_limit_v"),
         sample_rate_hz=get("electronics", "sample_rate_hz"),
-        compute_delay_samples=get("electronics", "compute_delay_samples"))
+        compute_delay_samples=get("electronics", "compute_delay_samples"),
+        antialias_hz=get("electronics", "antialias_hz") if "antialias_hz" in elec_in else None)
+    if electronics.antialias_hz is not None \
+            and electronics.antialias_hz > 1e3 * electronics.sample_rate_hz:
+        raise ParameterError(f"{ctx.where('electronics', 'antialias_hz')}: "
+                             f"{electronics.antialias_hz:g} Hz; expected at most 1000 x "
+                             f"sample_rate_hz = {1e3 * electronics.sample_rate_hz:g} Hz (omit "
+                             "the key for no filter)")
     controller = _controller(merged.get("controller", {}), data.get("controller", {}), ctx)
     params = GyroParams(rotor=rotor, electronics=electronics, controller=controller,
                         source=source)
@@ -357,6 +367,10 @@ def _warn_if_odd(params: GyroParams, ctx: _Context) -> None:
                       f"physical geometry (contact tilt {r.gap_m / r.radius_m:.3g} rad is "
                       "beyond the small-angle model)", MesgWarning, stacklevel=3)
     e = params.electronics
+    if e.antialias_hz is not None and e.antialias_hz >= e.sample_rate_hz / 2:
+        warnings.warn(f"{ctx.name}: antialias_hz = {e.antialias_hz:g} Hz is not below the "
+                      f"Nyquist frequency {e.sample_rate_hz / 2:g} Hz: it does not stop "
+                      "aliasing", MesgWarning, stacklevel=3)
     if e.compute_delay_samples > 1.0:
         warnings.warn(f"{ctx.name}: compute_delay_samples = {e.compute_delay_samples:g} "
                       "exceeds one sample", MesgWarning, stacklevel=3)

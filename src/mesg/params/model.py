@@ -92,6 +92,9 @@ class Electronics:
         DSP sampling rate, Hz.
     compute_delay_samples : float
         Computation delay in samples, on top of the zero-order hold.
+    antialias_hz : float or None
+        Corner of the pick-off's anti-alias filter (second-order Butterworth between the
+        pick-off and the ADC), Hz; None: no filter (the seed gives none).
     """
 
     Kv: Pair
@@ -101,6 +104,7 @@ class Electronics:
     dac_limit_v: float
     sample_rate_hz: float
     compute_delay_samples: float
+    antialias_hz: float | None = None
 
     @property
     def sample_period_s(self) -> float:
@@ -202,6 +206,8 @@ class GyroParams:
             "rotor": rotor,
             "electronics": {"Kv": v(e.Kv), "Ka": v(e.Ka), "Ks": v(e.Ks), "Kn": v(e.Kn),
                             "dac_limit_v": e.dac_limit_v, "sample_rate_hz": e.sample_rate_hz,
-                            "compute_delay_samples": e.compute_delay_samples},
+                            "compute_delay_samples": e.compute_delay_samples,
+                            **({} if e.antialias_hz is None
+                               else {"antialias_hz": e.antialias_hz})},
             "controller": controller,
         }

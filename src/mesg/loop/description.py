@@ -1,0 +1,425 @@
+"""The one description of the rebalance loop: named blocks joined by named signals.
+
+:func:`describe` lists the loop's blocks — each a :class:`Block`: a name, the domain it
+runs in (the analog plant or the DSP) and its continuous-time state space with named
+signals. Every model of the loop is derived from that one list:
+
+* the **state-space interconnection** (poles, hidden modes, export):
+  :meth:`LoopDescription.statespace`, used by :func:`mesg.loop.loop_statespace`;
+* the **exact frequency response**, any input to any output:
+  :meth:`LoopDescription.frequency_response` — each block's response at each
+  frequency, then the signal equations solved per frequency. The compiled closed form
+  (:mod:`mesg.loop.frf`) stays as the fast path for the standard blocks and is tested
+  against this general route;
+* the **loop broken at any named signal**: :meth:`LoopDescription.broken` (margins);
+* the **DSP model** (:mod:`mesg.digital.model`): the ``dsp`` blocks discretised by the
+  chosen method, the ``analog`` blocks connected and sampled exactly with the DAC's
+  delay. Signals that run from an analog block to a DSP block are what the ADC samples;
+  signals from a DSP block to an analog one are what the DAC holds. Both are found from
+  the domains, not written down twice.
+
+Signals come in axis pairs ``<name>_x``, ``<name>_y``. The standard loop (DESIGN §1)::
+
+    rotor      analog  torque, rate      -> theta     M theta = T + N Omega
+    pickoff    analog  theta             -> pos       Ks theta
+    error      dsp     pos, excite       -> err       e = pos - phi_e
+    controller dsp     err               -> u         Gc
+    inner      dsp     u                 -> ud        D (identity without it)
+    drive      dsp     ud                -> drive     Vd = Ka ud, the rate output
+    stiffness  dsp     pos               -> stiff     k Kc pos
+    command    dsp     ud, stiff         -> dac       the torquer command (DAC)
+    amplifier  analog  dac               -> vc        Ka
+    torquer    analog  vc, theta         -> torque    -Kv Vc + Kn theta
+    outer      dsp     drive             -> rate_out  O (identity without it)
+
+with the optional pick-off anti-alias filter between ``pickoff`` (then producing
+``pickoff``) and ``pos`` when ``[electronics] antialias_hz`` is given.
+
+How to add a block
+------------------
+1. Write a function that returns its :class:`Block`: the continuous state space with
+   named input and output pairs (a :class:`~mesg.lti.StateSpaceBlock`), its domain,
+   and — for a DSP block with dynamics whose element-wise matched pole-zero form should
+   not be derived from the state space — its ``elements``. Take its parameters from the
+   true plant for analog hardware, from the nominal set for what the designer builds.
+2. Insert it in :func:`describe` where it sits in the signal chain, renaming the signal
+   it interrupts (as :func:`_antialias` does between ``pickoff`` and ``pos``). Nothing
+   else changes: the FRF, the state space, the DSP model, the break points and the
+   stability analysis all read the list. If the block is not one of the standard ones,
+   :func:`has_fast_path` is false for loops that contain it and
+   :func:`mesg.loop.closed_loop_frf` takes the general route.
+3. Test it: its own response against a closed form, the loop's poles or FRF with it
+   against an independent route (python-control's ``interconnect`` of the same blocks),
+   and what it does to the physics (e.g. the phase it costs at crossover).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mesg.blocks.decouplers import inner_elements, inner_statespace, outer_elements, \
+    outer_statespace
+from mesg.blocks.rotor import rotor_statespace
+from mesg.errors import ConfigurationError
+from mesg.loop.config import INPUTS, OUTPUTS, Loop
+from mesg.lti import StateSpaceBlock, Zpk, connect
+from mesg.response import FrequencyResponse
+
+
+class Domain(enum.StrEnum):
+    """Where a block runs: the analog plant (sampled exactly in the DSP model) or the DSP
+    (discretised)."""
+
+    ANALOG = "analog"
+    DSP = "dsp"
+
+
+def pair(name: str) -> tuple[str, str]:
+    """The two axes' signal names of ``name``."""
+    return f"{name}_x", f"{name}_y"
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    """One block of the loop.
+
+    Attributes
+    ----------
+    name : str
+        Unique within the loop; prefixes the block's state names.
+    domain : Domain
+    model : StateSpaceBlock
+        Continuous-time state space with named inputs and outputs.
+    elements : mapping of (row, column) to Zpk, optional
+        The block's SISO elements in rad/s, for the element-wise matched pole-zero map
+        of a DSP block (derived from ``model`` when omitted).
+    """
+
+    name: str
+    domain: Domain
+    model: StateSpaceBlock
+    elements: Mapping[tuple[int, int], Zpk] | None = field(default=None)
+
+    def renamed(self, old: str, new: str) -> Block:
+        """The block with its output pair ``old`` renamed ``new``."""
+        names = dict(zip(pair(old), pair(new), strict=True))
+        m = self.model
+        model = StateSpaceBlock(m.A, m.B, m.C, m.D, m.inputs,
+                                tuple(names.get(n, n) for n in m.outputs), m.states)
+        return Block(self.name, self.domain, model, self.elements)
+
+
+@dataclass(frozen=True, eq=False)
+class LoopDescription:
+    """Blocks joined by signal name, with the loop's external inputs and outputs.
+
+    Every block input is an external input or the output of exactly one block
+    (checked on construction).
+    """
+
+    blocks: tuple[Block, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        producers: dict[str, str] = {}
+        names = set()
+        for block in self.blocks:
+            if block.name in names:
+                raise ConfigurationError(f"block name {block.name!r} is used twice")
+            names.add(block.name)
+            for signal in block.model.outputs:
+                if signal in producers:
+                    raise ConfigurationError(f"signal {signal!r} is produced by blocks "
+                                             f"{producers[signal]!r} and {block.name!r}")
+                producers[signal] = block.name
+        for signal in self.inputs:
+            if signal in producers:
+                raise ConfigurationError(f"external input {signal!r} is also produced by "
+                                         f"block {producers[signal]!r}")
+        for block in self.blocks:
+            for signal in block.model.inputs:
+                if signal not in producers and signal not in self.inputs:
+                    raise ConfigurationError(f"input {signal!r} of block {block.name!r} is "
+                                             "connected to nothing")
+        for signal in self.outputs:
+            if signal not in producers:
+                raise ConfigurationError(f"output {signal!r} is produced by no block; "
+                                         f"signals: {', '.join(producers)}")
+
+    def producer(self, signal: str) -> Block:
+        """The block whose output is ``signal``."""
+        for block in self.blocks:
+            if signal in block.model.outputs:
+                return block
+        raise ConfigurationError(f"signal {signal!r}: produced by no block; signals: "
+                                 f"{', '.join(self.signals)}")
+
+    def consumers(self, signal: str) -> tuple[Block, ...]:
+        """The blocks that read ``signal``."""
+        return tuple(b for b in self.blocks if signal in b.model.inputs)
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """Every block output, in block order."""
+        return tuple(s for b in self.blocks for s in b.model.outputs)
+
+    @property
+    def pairs(self) -> tuple[str, ...]:
+        """The names of the signal pairs (``pos`` for pos_x, pos_y), in block order."""
+        out = []
+        for signal in self.signals:
+            base = signal[:-2]
+            if signal.endswith("_x") and base + "_y" in self.signals and base not in out:
+                out.append(base)
+        return tuple(out)
+
+    def block(self, name: str) -> Block:
+        """The block called ``name``."""
+        for block in self.blocks:
+            if block.name == name:
+                return block
+        raise ConfigurationError(f"block {name!r}: expected one of "
+                                 f"{', '.join(b.name for b in self.blocks)}")
+
+    @property
+    def has_optional_blocks(self) -> bool:
+        """Whether any block is outside the standard loop that the compiled fast path
+        knows."""
+        return any(b.name not in STANDARD_BLOCKS for b in self.blocks)
+
+    def statespace(self, inputs: Sequence[str] | None = None,
+                   outputs: Sequence[str] | None = None) -> StateSpaceBlock:
+        """The interconnection as one state space, states in block order.
+
+        Parameters
+        ----------
+        inputs, outputs : sequence of str, optional
+            Default: the description's own.
+        """
+        return connect([b.model for b in self.blocks],
+                       self.inputs if inputs is None else tuple(inputs),
+                       self.outputs if outputs is None else tuple(outputs))
+
+    def broken(self, signal: str) -> LoopDescription:
+        """The loop broken at the signal pair ``signal``: its producer drives
+        ``<signal>_loop_x/y`` (the first outputs) and its consumers are fed from
+        ``<signal>_x/y`` (the first inputs). The return ratio is
+        L = -(inputs -> outputs); the closed loop is (I + L)^-1."""
+        if signal not in self.pairs:
+            raise ConfigurationError(f"break point {signal!r}: expected a signal of the loop: "
+                                     f"{', '.join(self.pairs)}")
+        producer = self.producer(pair(signal)[0])
+        blocks = tuple(b.renamed(signal, f"{signal}_loop") if b is producer else b
+                       for b in self.blocks)
+        outputs = tuple(o for o in self.outputs if o not in pair(signal))
+        return LoopDescription(blocks, pair(signal) + self.inputs,
+                               pair(f"{signal}_loop") + outputs)
+
+    def frequency_response(self, frequency_hz: np.ndarray,
+                           inputs: Sequence[str] | None = None,
+                           outputs: Sequence[str] | None = None) -> np.ndarray:
+        """The exact response from ``inputs`` to ``outputs`` at each frequency, shape
+        (n_freq, n_out, n_in): each block's own response, then the signal equations
+        z = H(s) (F z + G w) solved per frequency (one small dense solve each).
+
+        A frequency at a pole of a block (D's integrator at 0 Hz) gives inf/nan.
+        """
+        s = 2j * np.pi * np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+        return self.response_at(s, inputs, outputs)
+
+    def response_at(self, s: np.ndarray, inputs: Sequence[str] | None = None,
+                    outputs: Sequence[str] | None = None) -> np.ndarray:
+        """As :meth:`frequency_response`, at complex ``s`` (rad/s). External inputs not
+        listed in ``inputs`` are held at zero."""
+        inputs = self.inputs if inputs is None else tuple(inputs)
+        outputs = self.outputs if outputs is None else tuple(outputs)
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        signals = self.signals
+        index = {name: i for i, name in enumerate(signals)}
+        external = {name: i for i, name in enumerate(inputs)}
+        n_z = len(signals)
+        # H: block outputs from block inputs (block-diagonal); F, G: block inputs from
+        # signals and from the external inputs.
+        lhs = np.tile(np.eye(n_z, dtype=complex), (s.size, 1, 1))
+        rhs = np.zeros((s.size, n_z, len(inputs)), dtype=complex)
+        for block in self.blocks:
+            m = block.model
+            h = _block_response(m, s)  # (n, p, m)
+            rows = [index[o] for o in m.outputs]
+            for col, name in enumerate(m.inputs):
+                if name in index:
+                    lhs[:, rows, index[name]] -= h[:, :, col]
+                elif name in external:
+                    rhs[:, rows, external[name]] += h[:, :, col]
+                elif name not in self.inputs:
+                    raise ConfigurationError(f"input {name!r} of block {block.name!r} is "
+                                             "neither a signal nor one of the inputs")
+        with np.errstate(all="ignore"):
+            z = _solve(lhs, rhs)
+        try:
+            picks = [index[o] for o in outputs]
+        except KeyError as exc:
+            raise ConfigurationError(f"output {exc} is produced by no block") from None
+        return z[:, picks, :]
+
+    def partition(self) -> Partition:
+        """The analog and DSP sides and the converters between them (see the module
+        docstring)."""
+        analog = tuple(b for b in self.blocks if b.domain is Domain.ANALOG)
+        dsp = tuple(b for b in self.blocks if b.domain is Domain.DSP)
+
+        def produced(blocks):
+            return [s for b in blocks for s in b.model.outputs]
+
+        def consumed(blocks):
+            return {s for b in blocks for s in b.model.inputs}
+
+        adc = tuple(s for s in produced(analog) if s in consumed(dsp))
+        dac = tuple(s for s in produced(dsp) if s in consumed(analog))
+        analog_inputs = tuple(s for s in self.inputs if s in consumed(analog))
+        dsp_inputs = tuple(s for s in self.inputs if s in consumed(dsp))
+        both = set(analog_inputs) & set(dsp_inputs)
+        if both:
+            raise ConfigurationError(f"input {sorted(both)[0]!r} feeds both the analog plant "
+                                     "and the DSP; split it into two signals")
+        return Partition(analog, dsp, adc, dac, analog_inputs, dsp_inputs)
+
+
+@dataclass(frozen=True, eq=False)
+class Partition:
+    """The loop split at its converters: ``adc`` signals run from the analog blocks to
+    the DSP, ``dac`` signals from the DSP to the analog blocks."""
+
+    analog: tuple[Block, ...]
+    dsp: tuple[Block, ...]
+    adc: tuple[str, ...]
+    dac: tuple[str, ...]
+    analog_inputs: tuple[str, ...]
+    dsp_inputs: tuple[str, ...]
+
+
+def _block_response(model: StateSpaceBlock, s: np.ndarray) -> np.ndarray:
+    """C (sI - A)^-1 B + D of one block at every s, shape (n, p, m)."""
+    n = model.A.shape[0]
+    if n == 0:
+        return np.broadcast_to(model.D, (s.size, *model.D.shape)).astype(complex)
+    from scipy.linalg import matrix_balance
+
+    A, (scale, _) = matrix_balance(model.A, permute=False, separate=True)
+    B, C = model.B / scale[:, None], model.C * scale[None, :]
+    with np.errstate(all="ignore"):
+        x = _solve(s[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (s.size, *B.shape)))
+    return np.einsum("pn,fnm->fpm", C, x) + model.D
+
+
+def _solve(M: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """M^-1 B per frequency; a singular point (a pole on the axis) gives nan."""
+    try:
+        return np.linalg.solve(M, B)
+    except np.linalg.LinAlgError:
+        out = np.empty(B.shape, dtype=complex)
+        for i, (matrix, rhs) in enumerate(zip(M, B, strict=True)):
+            try:
+                out[i] = np.linalg.solve(matrix, rhs)
+            except np.linalg.LinAlgError:
+                out[i] = np.nan
+        return out
+
+
+# ---------------------------------------------------------------------------------------
+# The blocks of the rebalance loop
+
+
+def _gain(name: str, domain: Domain, matrix: np.ndarray, inputs: Sequence[str],
+          outputs: Sequence[str]) -> Block:
+    return Block(name, domain, StateSpaceBlock.gain(matrix, inputs, outputs))
+
+
+def _antialias(hz: float) -> Block:
+    """The pick-off's anti-alias filter: a second-order Butterworth low-pass at ``hz``
+    on each axis, pickoff -> pos (unity DC gain). States are in volts (the filtered
+    output and its derivative over w), so they scale like the signal."""
+    w = 2.0 * math.pi * hz
+    section = np.array([[0.0, w], [-w, -math.sqrt(2.0) * w]])
+    A = np.kron(np.eye(2), section)
+    B = np.kron(np.eye(2), np.array([[0.0], [w]]))
+    C = np.kron(np.eye(2), np.array([[1.0, 0.0]]))
+    states = ("antialias.x", "antialias.dx", "antialias.y", "antialias.dy")
+    return Block("antialias", Domain.ANALOG,
+                 StateSpaceBlock(A, B, C, np.zeros((2, 2)), pair("pickoff"), pair("pos"), states))
+
+
+def _controller(loop: Loop) -> Block:
+    c = loop.design.controller
+    gc = Zpk(c.gain, c.zeros, c.poles)
+    return Block("controller", Domain.DSP, c.statespace(), {(0, 0): gc, (1, 1): gc})
+
+
+def _inner(loop: Loop) -> Block:
+    opts = loop.options
+    if not opts.configuration.has_inner:
+        return _gain("inner", Domain.DSP, np.eye(2), pair("u"), pair("ud"))
+    return Block("inner", Domain.DSP, inner_statespace(loop.nominal, opts.inner),
+                 inner_elements(loop.nominal, opts.inner))
+
+
+def _outer(loop: Loop) -> Block:
+    opts = loop.options
+    if not opts.configuration.has_outer:
+        return _gain("outer", Domain.DSP, np.eye(2), pair("drive"), pair("rate_out"))
+    return Block("outer", Domain.DSP,
+                 outer_statespace(loop.nominal, opts.outer, opts.outer_damping),
+                 outer_elements(loop.nominal, opts.outer, opts.outer_damping))
+
+
+STANDARD_BLOCKS = ("rotor", "pickoff", "error", "controller", "inner", "drive", "stiffness",
+                   "command", "amplifier", "torquer", "outer")
+
+
+def describe(loop: Loop) -> LoopDescription:
+    """The loop's blocks and signals (the table in the module docstring).
+
+    Parameters
+    ----------
+    loop : Loop
+
+    Returns
+    -------
+    LoopDescription
+        External inputs :data:`~mesg.loop.INPUTS`, outputs :data:`~mesg.loop.OUTPUTS`.
+    """
+    plant, opts = loop.plant, loop.options
+    e = plant.electronics
+    analog, dsp = Domain.ANALOG, Domain.DSP
+    antialias = e.antialias_hz
+    pickoff_out = "pickoff" if antialias is not None else "pos"
+    blocks = [
+        Block("rotor", analog, rotor_statespace(plant, opts.formulation)),
+        _gain("pickoff", analog, np.diag(e.Ks), pair("theta"), pair(pickoff_out)),
+        *([_antialias(antialias)] if antialias is not None else []),
+        _gain("error", dsp, np.hstack([np.eye(2), -np.eye(2)]), pair("pos") + pair("excite"),
+              pair("err")),
+        _controller(loop),
+        _inner(loop),
+        _gain("drive", dsp, np.diag(e.Ka), pair("ud"), pair("drive")),
+        _gain("stiffness", dsp, np.diag(loop.stiffness_gain), pair("pos"), pair("stiff")),
+        _gain("command", dsp, np.hstack([np.eye(2), np.eye(2)]), pair("ud") + pair("stiff"),
+              pair("dac")),
+        _gain("amplifier", analog, np.diag(e.Ka), pair("dac"), pair("vc")),
+        _gain("torquer", analog, np.hstack([-np.diag(e.Kv), np.diag(e.Kn)]),
+              pair("vc") + pair("theta"), pair("torque")),
+        _outer(loop),
+    ]
+    return LoopDescription(tuple(blocks), INPUTS, OUTPUTS)
+
+
+def has_fast_path(loop: Loop) -> bool:
+    """Whether the compiled closed form (:mod:`mesg.loop.frf`) covers ``loop``: true for
+    the standard blocks, false when an optional block is present."""
+    return loop.plant.electronics.antialias_hz is None

@@ -1,0 +1,287 @@
+"""The loop's one description (mesg.loop.description) and every model derived from it.
+
+Independent routes: the compiled closed form (the fast path) against the general
+block-by-block solve; python-control's ``interconnect`` of the same blocks; the
+return-difference identity det(I + AB) = det(I + BA) between break points that cut the
+same loops; the anti-alias filter against the Butterworth closed form.
+"""
+
+import math
+
+import control
+import numpy as np
+import pytest
+
+import mesg
+from mesg.digital import DigitalOptions, digital_frf
+from mesg.digital.model import (
+    W_NAMES,
+    Y_NAMES,
+    _elements,
+    digital_broken_system,
+    digital_loop,
+    dsp_block,
+)
+from mesg.errors import ConfigurationError, ParameterError
+from mesg.guard import loop_stability
+from mesg.loop.description import (
+    Block,
+    Domain,
+    LoopDescription,
+    describe,
+    has_fast_path,
+    pair,
+)
+from mesg.loop.frf import closed_loop_frf, general_frf, loop_return_ratio
+from mesg.loop.statespace import broken_statespace, loop_statespace
+from mesg.lti import StateSpaceBlock
+from mesg.margins import break_point_margins, digital_broken_loop
+from mesg.params import params_from_mapping
+
+F_HZ = np.geomspace(0.3, 2e4, 120)
+ANISOTROPIC = {"rotor": {"Je": [7.17e-13, 7.6e-13], "C": [4.21e-11, 3.7e-11]},
+               "electronics": {"Ks": [590.0, 610.0], "Kn": [3.36e-6, 3.1e-6],
+                               "Ka": [2.54, 2.6]}}
+ANTIALIAS_HZ = 3000.0
+
+
+def _with(table1, **electronics):
+    return params_from_mapping({"electronics": electronics})
+
+
+def _relative_error(a, b):
+    """Worst |a - b| relative to each column's largest entry at that frequency."""
+    scale = np.max(np.abs(a), axis=1, keepdims=True)
+    return float(np.max(np.abs(a - b) / scale))
+
+
+CASES = [(c, f, i, o) for c in ("plain", "stiffness", "inner", "full")
+         for f in ("rigid-body", "paper") for i in ("seed", "damped")
+         for o in ("paper", "rigid-body") if (c == "full" or o == "paper")
+         and (c in ("inner", "full") or i == "damped")]
+
+
+@pytest.mark.parametrize("configuration,formulation,inner,outer", CASES)
+def test_fast_path_equals_the_general_route(table1, design, configuration, formulation,
+                                            inner, outer):
+    """Every configuration, both formulations, both D and both O: the compiled closed form
+    and the block-by-block solve of the description agree to rounding."""
+    loop = mesg.Loop.build(table1, mesg.LoopOptions(configuration, formulation, inner=inner,
+                                                    outer=outer, outer_damping=0.05),
+                           design=design)
+    assert has_fast_path(loop)
+    assert _relative_error(closed_loop_frf(loop, F_HZ).data, general_frf(loop, F_HZ)) < 1e-11
+
+
+@pytest.mark.parametrize("k", [0.0, 0.7, 1.3])
+def test_fast_path_equals_the_general_route_anisotropic_and_mismatched(table1, k):
+    """Per-axis parameters, a nominal set off the true one, under/over compensation."""
+    plant = params_from_mapping(ANISOTROPIC)
+    nominal = params_from_mapping({"rotor": {"Je": [7.4e-13, 7.4e-13]},
+                                   "electronics": {"Kv": [1.9e-9, 1.95e-9]}})
+    loop = mesg.Loop.build(plant, mesg.LoopOptions("full", stiffness_comp=k), nominal=nominal)
+    assert _relative_error(closed_loop_frf(loop, F_HZ).data, general_frf(loop, F_HZ)) < 1e-11
+    s = 2j * np.pi * F_HZ
+    broken = describe(loop).broken("u")
+    general = -broken.response_at(s, pair("u"), pair("u_loop"))
+    assert _relative_error(loop_return_ratio(loop, s), general) < 1e-11
+
+
+def test_statespace_response_equals_the_general_route(table1, design):
+    """Two evaluations of one description: the connected state space (one solve of the
+    whole interconnection) and the block-wise signal solve."""
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    model = loop_statespace(loop)
+    f = np.geomspace(10.0, 1e4, 40)  # above the band where the state space loses digits
+    assert _relative_error(model.frequency_response(2j * np.pi * f), general_frf(loop, f)) < 1e-8
+
+
+# --- break points ------------------------------------------------------------------------
+
+
+def _det_return_difference(L):
+    return np.linalg.det(np.eye(2) + L)
+
+
+def test_any_signal_can_be_broken_and_cuts_that_agree_give_one_return_difference(table1,
+                                                                                  design):
+    """det(I + L) is the same at two break points that cut the same loops: the
+    controller's input and output (err, u: Gc X against X Gc), and the DAC against the
+    pick-off (both cut every loop)."""
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner"), design=design)
+    s = 2j * np.pi * np.geomspace(1.0, 5e3, 25)
+
+    def ratio(point):
+        broken = broken_statespace(loop, point)
+        return -broken.frequency_response(s)[:, :, :2]
+
+    for first, second in (("err", "controller"), ("dac", "pickoff"), ("ud", "err")):
+        a, b = _det_return_difference(ratio(first)), _det_return_difference(ratio(second))
+        assert np.max(np.abs(a - b) / np.abs(a)) < 1e-8, (first, second)
+    with pytest.raises(ConfigurationError, match="signal of the loop"):
+        broken_statespace(loop, "nowhere")
+
+
+def test_digital_break_inside_the_dsp_matches_sylvester_and_refuses_analog_signals(table1,
+                                                                                   design):
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("inner"), design=design)
+    T = table1.electronics.sample_period_s
+    z = np.exp(2j * np.pi * np.geomspace(1.0, 9e3, 25) * T)
+
+    def ratio(point):
+        A, B, C, D = digital_broken_loop(loop, point)
+        eye = np.eye(A.shape[0])
+        return -np.stack([C @ np.linalg.solve(zk * eye - A, B) + D for zk in z])
+
+    a, b = _det_return_difference(ratio("err")), _det_return_difference(ratio("controller"))
+    assert np.max(np.abs(a - b) / np.abs(a)) < 1e-8
+    a, b = _det_return_difference(ratio("dac")), _det_return_difference(ratio("pickoff"))
+    assert np.max(np.abs(a - b) / np.abs(a)) < 1e-8
+    broken = digital_broken_system(loop, "ud")
+    assert broken.B.shape[1] == len(W_NAMES) + 2 and broken.C.shape[0] == len(Y_NAMES) + 2
+    with pytest.raises(ConfigurationError, match="analog"):
+        digital_broken_loop(loop, "theta")
+
+
+# --- the description itself ---------------------------------------------------------------
+
+
+def test_description_lists_the_loop_and_its_converters(table1, design):
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    d = describe(loop)
+    assert [b.name for b in d.blocks] == ["rotor", "pickoff", "error", "controller", "inner",
+                                          "drive", "stiffness", "command", "amplifier",
+                                          "torquer", "outer"]
+    sides = d.partition()
+    assert sides.adc == pair("pos") and sides.dac == pair("dac")
+    assert sides.analog_inputs == pair("rate") and sides.dsp_inputs == pair("excite")
+    assert {"theta", "pos", "err", "u", "ud", "stiff", "dac", "vc", "torque", "drive",
+            "rate_out"} <= set(d.pairs)
+
+
+def test_description_refuses_a_miswired_block_list():
+    gain = StateSpaceBlock.gain
+    a = Block("a", Domain.DSP, gain(np.eye(2), pair("in"), pair("mid")))
+    with pytest.raises(ConfigurationError, match="produced by blocks 'a' and 'b'"):
+        LoopDescription((a, Block("b", Domain.DSP, gain(np.eye(2), pair("in"), pair("mid")))),
+                        pair("in"), pair("mid"))
+    with pytest.raises(ConfigurationError, match="connected to nothing"):
+        LoopDescription((Block("c", Domain.DSP, gain(np.eye(2), pair("nowhere"), pair("o"))),),
+                        pair("in"), pair("o"))
+    with pytest.raises(ConfigurationError, match="used twice"):
+        LoopDescription((a, Block("a", Domain.DSP, gain(np.eye(2), pair("mid"), pair("o")))),
+                        pair("in"), pair("o"))
+
+
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
+def test_matched_elements_derived_from_a_state_space_equal_the_explicit_ones(table1, design):
+    """A DSP block added without elements gets them from its state space (ss2zpk)."""
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    for name in ("controller", "inner", "outer"):
+        block = describe(loop).block(name)
+        derived = _elements(Block(block.name, block.domain, block.model))
+        s = 2j * np.pi * np.geomspace(1.0, 1e4, 17)
+        for key, h in block.elements.items():
+            assert np.max(np.abs(derived[key](s) / h(s) - 1.0)) < 1e-7, (name, key)
+    with pytest.raises(ConfigurationError, match="analog"):
+        dsp_block(loop, "rotor")
+
+
+# --- the optional block added through the recipe: the pick-off anti-alias filter ---------
+
+
+def test_antialias_block_is_a_unit_butterworth(table1, design):
+    loop = mesg.Loop.build(_with(table1, antialias_hz=ANTIALIAS_HZ), design=design)
+    block = describe(loop).block("antialias")
+    w = 2 * math.pi * ANTIALIAS_HZ
+    f = np.array([1.0, ANTIALIAS_HZ / 3, ANTIALIAS_HZ, 4 * ANTIALIAS_HZ])
+    s = 2j * np.pi * f
+    h = block.model.frequency_response(s)
+    expected = w**2 / (s**2 + math.sqrt(2) * w * s + w**2)
+    np.testing.assert_allclose(h[:, 0, 0], expected, rtol=1e-12)
+    np.testing.assert_allclose(h[:, 1, 1], expected, rtol=1e-12)
+    assert np.all(h[:, 0, 1] == 0)
+    assert abs(abs(h[2, 0, 0]) - 1 / math.sqrt(2)) < 1e-12
+
+
+def test_loop_with_antialias_takes_the_general_route_and_agrees_with_python_control(
+        table1, design):
+    """FRF of the loop with the filter: mesg's general route against python-control's
+    interconnect of the same named blocks; and the loop phase the filter costs at
+    crossover is exactly the filter's own: broken at the DAC both feedback paths (Gc D and
+    the stiffness term) run through it, so L_dac = H_aa L_dac without it."""
+    plant = _with(table1, antialias_hz=ANTIALIAS_HZ)
+    loop = mesg.Loop.build(plant, mesg.LoopOptions("full"), design=design)
+    assert not has_fast_path(loop) and describe(loop).has_optional_blocks
+    f = np.geomspace(10.0, 1e4, 30)
+    ours = closed_loop_frf(loop, f).data
+    systems = [control.ss(b.model.A, b.model.B, b.model.C, b.model.D, name=b.name,
+                          inputs=list(b.model.inputs), outputs=list(b.model.outputs))
+               for b in describe(loop).blocks]
+    theirs_model = control.interconnect(systems, inputs=list(mesg.INPUTS),
+                                        outputs=list(mesg.OUTPUTS), check_unused=False)
+    theirs = np.moveaxis(theirs_model.frequency_response(2 * np.pi * f).complex, 2, 0)
+    assert _relative_error(ours, theirs) < 1e-6
+    base = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    s = 2j * np.pi * np.array([design.crossover_hz, 400.0, 2000.0])
+    with_filter = -broken_statespace(loop, "dac").frequency_response(s)[:, :, :2]
+    without = -broken_statespace(base, "dac").frequency_response(s)[:, :, :2]
+    h = describe(loop).block("antialias").model.frequency_response(s)[:, 0, 0]
+    np.testing.assert_allclose(with_filter, h[:, None, None] * without, rtol=1e-9)
+
+
+def test_antialias_enters_the_sampled_plant_and_the_digital_loop(table1, design):
+    """The filter is analog: its poles are sampled exactly (exp(p T)); at low frequency
+    the DSP loop tracks the excitation as the continuous one does (9 kHz: a stable DSP
+    loop, below). (The drive differs there by physics, not rounding: the sampled
+    stiffness compensation acts late and adds negative damping that Gc must supply.)"""
+    plant = _with(table1, antialias_hz=9000.0)
+    loop = mesg.Loop.build(plant, mesg.LoopOptions("full"), design=design)
+    lure = digital_loop(loop)
+    assert sum(name.startswith("antialias.") for name in lure.states) == 4
+    T = plant.electronics.sample_period_s
+    w = 2 * math.pi * 9000.0
+    butterworth = w * np.exp(1j * np.array([3, 5]) * math.pi / 4)
+    n_plant = sum(name.startswith(("rotor.", "antialias.")) for name in lure.states)
+    phi = np.linalg.eigvals(lure.A[:n_plant, :n_plant])
+    for pole in np.exp(butterworth * T):
+        assert np.min(np.abs(phi - pole)) < 1e-9
+    f = np.array([1.0, 3.0])
+    digital = digital_frf(loop, f).path("excite_x", "pos_x")
+    continuous = closed_loop_frf(loop, f).path("excite_x", "pos_x")
+    np.testing.assert_allclose(digital, continuous, rtol=1e-5)
+
+
+def test_antialias_costs_its_phase_at_crossover_and_a_low_corner_breaks_the_dsp_loop(
+        table1, design):
+    """The physics the block shows: a 9 kHz filter takes exactly its own phase at the
+    gain crossover off the DSP loop's phase margin (|H| ~ 1 there, so the crossover does
+    not move); a 3 kHz one (about 2 x the crossover) leaves the continuous loop stable
+    but, with the sampling delay on top, makes the 20 kHz loop unstable."""
+    base = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    filtered = mesg.Loop.build(_with(table1, antialias_hz=9000.0), mesg.LoopOptions("full"),
+                               design=design)
+    before = break_point_margins(base, "dac", points=800).axes[0].gain_crossings[0]
+    after = break_point_margins(filtered, "dac", points=800).axes[0].gain_crossings[0]
+    s = 2j * np.pi * after.frequency_hz
+    w = 2 * math.pi * 9000.0
+    lag_deg = -math.degrees(np.angle(w**2 / (s**2 + math.sqrt(2) * w * s + w**2)))
+    assert abs(after.frequency_hz / before.frequency_hz - 1) < 1e-3
+    assert abs((before.margin - after.margin) - lag_deg) < 0.3
+    low = mesg.Loop.build(_with(table1, antialias_hz=ANTIALIAS_HZ), mesg.LoopOptions("full"),
+                          design=design)
+    assert loop_stability(low, domain="continuous").stable
+    assert loop_stability(low, DigitalOptions(), "digital").verdict == "unstable"
+
+
+def test_antialias_parameter_is_validated(table1, tmp_path):
+    assert table1.electronics.antialias_hz is None
+    p = _with(table1, antialias_hz=ANTIALIAS_HZ)
+    assert p.electronics.antialias_hz == ANTIALIAS_HZ
+    assert params_from_mapping(p.to_mapping()).electronics.antialias_hz == ANTIALIAS_HZ
+    with pytest.raises(ParameterError, match="antialias_hz"):
+        _with(table1, antialias_hz=-1.0)
+    with pytest.raises(ParameterError, match="at most 1000 x sample_rate_hz"):
+        _with(table1, antialias_hz=1e9)
+    with pytest.warns(mesg.errors.MesgWarning, match="Nyquist"):
+        _with(table1, antialias_hz=15000.0)
