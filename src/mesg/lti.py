@@ -103,8 +103,9 @@ class StateSpaceBlock:
         for name, matrix, shape in (("A", self.A, (n, n)), ("B", self.B, (n, m)),
                                     ("C", self.C, (p, n)), ("D", self.D, (p, m))):
             if np.shape(matrix) != shape:
-                raise ValueError(f"StateSpaceBlock.{name} has shape {np.shape(matrix)}, "
-                                 f"expected {shape} from the signal names")
+                raise ConfigurationError(f"StateSpaceBlock.{name} has shape "
+                                         f"{np.shape(matrix)}, expected {shape} from the "
+                                         "signal names")
 
     @classmethod
     def gain(cls, matrix: np.ndarray, inputs: Sequence[str], outputs: Sequence[str]
@@ -135,15 +136,24 @@ class StateSpaceBlock:
         return out
 
 
+def _block_diagonal(matrices: Sequence[np.ndarray]) -> np.ndarray:
+    rows = sum(m.shape[0] for m in matrices)
+    cols = sum(m.shape[1] for m in matrices)
+    out = np.zeros((rows, cols))
+    r = c = 0
+    for m in matrices:
+        out[r:r + m.shape[0], c:c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
+
+
 def append(blocks: Sequence[StateSpaceBlock]) -> StateSpaceBlock:
     """Stack blocks side by side (block-diagonal), keeping every name."""
-    from scipy.linalg import block_diag
-
     return StateSpaceBlock(
-        block_diag(*[b.A for b in blocks]) if blocks else np.zeros((0, 0)),
-        block_diag(*[b.B for b in blocks]),
-        block_diag(*[b.C for b in blocks]),
-        block_diag(*[b.D for b in blocks]),
+        _block_diagonal([b.A for b in blocks]),
+        _block_diagonal([b.B for b in blocks]),
+        _block_diagonal([b.C for b in blocks]),
+        _block_diagonal([b.D for b in blocks]),
         tuple(name for b in blocks for name in b.inputs),
         tuple(name for b in blocks for name in b.outputs),
         tuple(name for b in blocks for name in b.states),

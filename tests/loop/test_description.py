@@ -181,7 +181,7 @@ def test_matched_elements_derived_from_a_state_space_equal_the_explicit_ones(tab
         block = describe(loop).block(name)
         derived = _elements(Block(block.name, block.domain, block.model))
         s = 2j * np.pi * np.geomspace(1.0, 1e4, 17)
-        for key, h in block.elements.items():
+        for key, h in block.elements().items():
             assert np.max(np.abs(derived[key](s) / h(s) - 1.0)) < 1e-7, (name, key)
     with pytest.raises(ConfigurationError, match="analog"):
         dsp_block(loop, "rotor")

@@ -186,7 +186,7 @@ def _elements(block: Block) -> Mapping[tuple[int, int], Zpk]:
     """A DSP block's SISO elements: its own, or each element of its state space as a
     zero-pole-gain form (a block added without ``elements``)."""
     if block.elements is not None:
-        return block.elements
+        return block.elements()
     from scipy.signal import ss2zpk
 
     m, out = block.model, {}

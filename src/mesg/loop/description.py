@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,15 +95,16 @@ class Block:
     domain : Domain
     model : StateSpaceBlock
         Continuous-time state space with named inputs and outputs.
-    elements : mapping of (row, column) to Zpk, optional
+    elements : callable returning a mapping of (row, column) to Zpk, optional
         The block's SISO elements in rad/s, for the element-wise matched pole-zero map
-        of a DSP block (derived from ``model`` when omitted).
+        of a DSP block (derived from ``model`` when omitted). A callable, so that the
+        roots are found only when the matched map needs them.
     """
 
     name: str
     domain: Domain
     model: StateSpaceBlock
-    elements: Mapping[tuple[int, int], Zpk] | None = field(default=None)
+    elements: Callable[[], Mapping[tuple[int, int], Zpk]] | None = field(default=None)
 
     def renamed(self, old: str, new: str) -> Block:
         """The block with its output pair ``old`` renamed ``new``."""
@@ -358,7 +359,7 @@ def _antialias(hz: float) -> Block:
 def _controller(loop: Loop) -> Block:
     c = loop.design.controller
     gc = Zpk(c.gain, c.zeros, c.poles)
-    return Block("controller", Domain.DSP, c.statespace(), {(0, 0): gc, (1, 1): gc})
+    return Block("controller", Domain.DSP, c.statespace(), lambda: {(0, 0): gc, (1, 1): gc})
 
 
 def _inner(loop: Loop) -> Block:
@@ -366,7 +367,7 @@ def _inner(loop: Loop) -> Block:
     if not opts.configuration.has_inner:
         return _gain("inner", Domain.DSP, np.eye(2), pair("u"), pair("ud"))
     return Block("inner", Domain.DSP, inner_statespace(loop.nominal, opts.inner),
-                 inner_elements(loop.nominal, opts.inner))
+                 lambda: inner_elements(loop.nominal, opts.inner))
 
 
 def _outer(loop: Loop) -> Block:
@@ -375,7 +376,7 @@ def _outer(loop: Loop) -> Block:
         return _gain("outer", Domain.DSP, np.eye(2), pair("drive"), pair("rate_out"))
     return Block("outer", Domain.DSP,
                  outer_statespace(loop.nominal, opts.outer, opts.outer_damping),
-                 outer_elements(loop.nominal, opts.outer, opts.outer_damping))
+                 lambda: outer_elements(loop.nominal, opts.outer, opts.outer_damping))
 
 
 STANDARD_BLOCKS = ("rotor", "pickoff", "error", "controller", "inner", "drive", "stiffness",
