@@ -25,3 +25,33 @@ def design(table1):
     import mesg
 
     return mesg.design_controller(table1)
+
+
+@pytest.fixture(scope="session")
+def table1_reproduction():
+    """``reproduce`` on the embedded Table 1, once per test run (immutable: tests that
+    change it use ``dataclasses.replace``)."""
+    import mesg
+    from mesg.reproduction import reproduce
+
+    return reproduce(mesg.load_params())
+
+
+@pytest.fixture(scope="session")
+def fast_rotor():
+    """Issue 16's 30,000 rpm rotor (Je 9e-13): the default knobs leave 19 deg at the
+    DSP's torquer command, and the seed's D makes its DSP loop unstable."""
+    from mesg.params import params_from_mapping
+
+    return params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
+
+
+@pytest.fixture(scope="session")
+def fast_rotor_verified(fast_rotor):
+    """(default design, its verification with the damped D and the default box) on the
+    fast rotor (a box search of 1024 corners: computed once for its modules)."""
+    import mesg
+    from mesg.verification import verify_design
+
+    design = mesg.design_controller(fast_rotor)
+    return design, verify_design(fast_rotor, design)

@@ -11,15 +11,9 @@ from mesg.tuning import DAMPING_CORNERS, DAMPING_RATIOS, LEAD_RATIOS, tune_desig
 from mesg.verification import verify_design
 
 
-@pytest.fixture(scope="module")
-def fast_rotor():
-    """Issue 16's 30,000 rpm rotor: the default knobs leave 19 deg at the DSP's torquer
-    command."""
-    return params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
-
-
-def test_defaults_miss_the_phase_spec_on_the_fast_rotor(fast_rotor):
-    v = verify_design(fast_rotor, mesg.design_controller(fast_rotor))
+def test_defaults_miss_the_phase_spec_on_the_fast_rotor(fast_rotor_verified):
+    _, v = fast_rotor_verified
+    assert v.inner == "damped"
     assert not v.meets_specs
     assert any("phase" in f and "'dac'" in f for f in v.failures)
 

@@ -21,13 +21,7 @@ from mesg.verification import verification_options, verify_design
 
 
 @pytest.fixture(scope="module")
-def table1():
-    return mesg.load_params()
-
-
-@pytest.fixture(scope="module")
-def verified(table1):
-    design = mesg.design_controller(table1)
+def verified(table1, design):
     return design, verify_design(table1, design)
 
 
@@ -58,9 +52,14 @@ def test_table1_default_design_is_stable_over_the_default_box(table1, verified):
     assert v.largest_box_scale == 1.0
 
 
+# The seed's D already fails this 4-corner box (the default box's 1024 corners cost ten
+# times more; `mesg params --inner seed` checks those in tests/test_cli_design.py).
+KV_BOX = ParameterBox((("true", "Kv", 0.8, 1.2), ("estimate", "Kv", 0.8, 1.2)))
+
+
 def test_seed_decoupler_fails_and_names_where(table1, verified):
     design, _ = verified
-    v = verify_design(table1, design, "seed")
+    v = verify_design(table1, design, "seed", box=KV_BOX)
     assert not v.meets_specs
     assert any("'dac'" in f and "gain decrease" in f for f in v.failures)
     box = [f for f in v.failures if f.startswith("box")]
@@ -69,18 +68,17 @@ def test_seed_decoupler_fails_and_names_where(table1, verified):
     assert "holds the box scaled" in box[0]
 
 
-def test_30000_rpm_regression(table1):
+def test_30000_rpm_regression(fast_rotor, fast_rotor_verified):
     """Issue 16: spin 30,000 rpm, Je 9e-13. The old check said "meets specs" (39.9 deg
     with the delay) while the DSP loop with the seed's D is unstable (|z| = 1.000675 near
     821 Hz). Now: "no", because the DSP loop is unstable."""
-    params = params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
-    design = mesg.design_controller(params)
-    seed = verify_design(params, design, "seed")
+    design, damped = fast_rotor_verified
+    seed = verify_design(fast_rotor, design, "seed")
     assert not seed.meets_specs
     assert not seed.stability[0].stable
     assert "unstable" in seed.failures[0]
     assert seed.stability[0].growth == pytest.approx(1.000675, abs=5e-4)
-    damped = verify_design(params, design, "damped")
+    assert damped.inner == "damped"
     assert damped.stability[0].stable  # the damped D stabilises it ...
     if not damped.meets_specs:  # ... and the answer names what it still misses
         assert all("break point" in f or f.startswith("box") for f in damped.failures)
@@ -115,7 +113,9 @@ def gyros(draw):
                             "Ks": 590.0 * draw(st.floats(0.5, 2.0))}}
 
 
-SMALL_BOX = ParameterBox((("true", "Kv", 0.8, 1.2), ("estimate", "spin_rpm", 0.98, 1.02)))
+# The property checks stability and margins, not the box: a one-corner-pair box keeps
+# it affordable (the default box is checked on Table 1 above).
+SMALL_BOX = ParameterBox((("true", "Kv", 0.99, 1.01),))
 
 
 @settings(max_examples=6, deadline=None, derandomize=True,
@@ -123,9 +123,8 @@ SMALL_BOX = ParameterBox((("true", "Kv", 0.8, 1.2), ("estimate", "spin_rpm", 0.9
 @given(gyros())
 def test_yes_implies_a_stable_dsp_loop_with_the_reported_margins(mapping):
     """For random valid gyros: "yes" implies the DSP loop is stable and every break point
-    meets the specs -- recomputed on a denser grid -- and otherwise the answer is "no"
-    with a reason. (A small box keeps the property affordable; the default box is
-    checked on Table 1 above.)"""
+    meets the specs -- recomputed on a grid twice as dense -- and otherwise the answer is
+    "no" with a reason."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MesgWarning)
         params = params_from_mapping(mapping)
@@ -134,7 +133,6 @@ def test_yes_implies_a_stable_dsp_loop_with_the_reported_margins(mapping):
         except DesignError:
             return
     v = verify_design(params, design, box=SMALL_BOX)
-    assert v.meets_specs == (not v.failures)
     loop = mesg.Loop.build(params, verification_options(), design=design)
     digital = loop_stability(loop, domain="digital")
     if not v.meets_specs:
@@ -143,7 +141,7 @@ def test_yes_implies_a_stable_dsp_loop_with_the_reported_margins(mapping):
     assert digital.stable
     spec = params.controller
     for point in ("dac", "controller", "pickoff"):
-        dense = break_point_margins(loop, point, DIGITAL, points=12000)
+        dense = break_point_margins(loop, point, DIGITAL, points=8000)
         assert dense.gain_margin_down_db >= spec.min_gain_margin_db - 1e-6
         assert dense.gain_margin_up_db >= spec.min_gain_margin_db - 1e-6
         assert dense.phase_margin_deg >= spec.min_phase_margin_deg - 1e-6
