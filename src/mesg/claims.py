@@ -7,16 +7,38 @@ its discretisation method). Formulation-only claims (H, lambda, Kc, the nutation
 frequency, the open-loop poles) carry none. A claim from an unstable loop keeps its value
 but is never evidence: :func:`make_claim` replaces its note by :data:`NOT_EVIDENCE` and
 the verdict, so that no conclusion drawn from it is stated.
+
+The reproduction's claims are a :class:`ClaimRegistry`: an ordered list of small
+functions, each registered with :meth:`ClaimRegistry.register` and returning one
+:class:`Claim` (or a family of them) from the results; the registry's order is the
+table's order. Adding a claim is one decorated function in the module whose results it
+reads (:mod:`mesg.reproduction`, :mod:`mesg.reproduction_digital`,
+:mod:`mesg.reproduction_design`)::
+
+    @CLAIMS.register
+    def nutation(rep) -> Claim:
+        return make_claim("nutation_hz", ...)
+
+:data:`FLOOR_DB` is the one home of the floating-point floor: a figure in dB beyond it
+is rounding noise of an exact zero (an exact decoupling), :func:`at_floor`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from mesg.guard import LoopStability
 
 NOT_EVIDENCE = "unstable loop — not evidence"
+FLOOR_DB = 250.0  # |x| beyond this many dB: the floating-point floor of an exact zero
+
+
+def at_floor(value_db: float) -> bool:
+    """``value_db`` is the floating-point floor (|value| >= :data:`FLOOR_DB`): an exact
+    zero (coupling) or an exact decoupling (attenuation) up to rounding."""
+    return abs(value_db) >= FLOOR_DB
 
 
 @dataclass(frozen=True)
@@ -102,3 +124,54 @@ def make_claim(claim_id: str, description: str, seed_value: float | None, value:
                 + "; ".join(s.describe() for s in unstable))
     return Claim(claim_id, description, seed_value, float(value), unit, where, model,
                  note, stability)
+
+
+ClaimFunction = Callable[[Any], "Claim | Iterable[Claim]"]
+
+
+class ClaimRegistry:
+    """An ordered list of claim functions (and of other registries, included whole).
+
+    Each function takes the results (a :class:`~mesg.reproduction.Reproduction` whose
+    ``claims`` are not yet filled) and returns a :class:`Claim` or an iterable of them.
+    :meth:`evaluate` calls them in registration order, which is the claims table's
+    order, and refuses duplicate ids.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._entries: list[ClaimFunction | ClaimRegistry] = []
+
+    def register(self, function: ClaimFunction) -> ClaimFunction:
+        """Decorator: append ``function`` to the registry (returned unchanged)."""
+        self._entries.append(function)
+        return function
+
+    def include(self, other: ClaimRegistry) -> ClaimRegistry:
+        """Append every claim of ``other`` here, in its order (evaluated lazily, so
+        functions registered on ``other`` later are included too)."""
+        if other is self:
+            raise RuntimeError(f"claim registry {self.name!r} cannot include itself")
+        self._entries.append(other)
+        return other
+
+    def functions(self) -> tuple[ClaimFunction, ...]:
+        """Every claim function, included registries flattened, in table order."""
+        out: list[ClaimFunction] = []
+        for entry in self._entries:
+            out += entry.functions() if isinstance(entry, ClaimRegistry) else [entry]
+        return tuple(out)
+
+    def evaluate(self, results: Any) -> tuple[Claim, ...]:
+        """The claims of ``results``, in table order."""
+        claims: list[Claim] = []
+        for function in self.functions():
+            out = function(results)
+            claims += [out] if isinstance(out, Claim) else list(out)
+        seen: set[str] = set()
+        for claim in claims:
+            if claim.id in seen:  # a programming error, not a user's
+                raise RuntimeError(f"claim registry {self.name!r}: duplicate claim id "
+                                   f"{claim.id!r}")
+            seen.add(claim.id)
+        return tuple(claims)

@@ -31,13 +31,16 @@ from mesg.guard import DIGITAL, LoopStability, loop_stability
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
 from mesg.params import GyroParams, params_from_mapping
 from mesg.response import position_attenuation_db
+from mesg.seed import SEED
 
 MISMATCH_PARAMETERS = ("Je", "C", "H", "lambda", "Kn", "Ks")
 MISMATCH_RANGE = (-0.9, 10.0)  # relative error of the nominal searched: -90 % ... +1000 %
 SMALLEST_ERROR = 1e-4          # the grid's smallest |error| on either side of 0
 GRID_POINTS = 16               # per sign, log-spaced in |error|
-SEED_POSITION_ATTENUATION_DB = {"simulated": 16.85, "measured": 14.36}  # at 1 Hz
-SEED_ATTENUATION_10HZ_DB = 8.58  # measured (seed §3.2, Fig. 12)
+SEED_POSITION_ATTENUATION_DB = {  # at 1 Hz (mesg.seed)
+    "simulated": SEED["position_attenuation_1hz_simulated_db"].value,
+    "measured": SEED["position_attenuation_1hz_measured_db"].value}
+SEED_ATTENUATION_10HZ_DB = SEED["position_attenuation_10hz_measured_db"].value  # measured
 FIT_TOLERANCE_DB = 1.0  # a hypothesis fits the 10 Hz figure within this
 
 
