@@ -16,18 +16,25 @@ from collections.abc import Callable
 import numpy as np
 from matplotlib.figure import Figure
 
-from mesg.claims import NOT_EVIDENCE
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
 from mesg.guard import LoopStability
 from mesg.mismatch import SEED_ATTENUATION_10HZ_DB
 from mesg.reproduction import (
+    CONFIGURATIONS,
     SEED_POSITION_ATTENUATION_DB,
-    STIFFNESS_RATIOS,
+    STIFFNESS_CASES,
     Reproduction,
+    seed_loop,
+    stiffness_case,
     suspension_stiffness,
 )
 from mesg.response import db, rate_coupling_db
+from mesg.seed import SEED
 
-_FLOOR_DB = -400.0  # exact zeros are drawn here rather than at -inf
+_BOTTOM_DB = -FLOOR_DB - 20.0  # the axis' bottom: room below the floor line
+_ABSTRACT = (SEED["coupling_kc_only_abstract_db"].value, SEED["coupling_full_abstract_db"].value)
+_CONCLUSION = (SEED["coupling_kc_only_conclusion_db"].value,
+               SEED["coupling_full_conclusion_db"].value)
 
 
 def _figure(title: str, panels: int = 1, height: float = 4.2) -> tuple[Figure, list]:
@@ -43,7 +50,8 @@ def _finish(figure: Figure) -> Figure:
 
 
 def _clip(values: np.ndarray) -> np.ndarray:
-    return np.maximum(values, _FLOOR_DB)
+    """Couplings beyond the floating-point floor (exact zeros included) drawn on it."""
+    return np.maximum(values, -FLOOR_DB)
 
 
 def _flagged(label: str, status: LoopStability) -> str:
@@ -58,23 +66,26 @@ def fig4_rate_coupling(rep: Reproduction) -> Figure:
     figure, (left, right) = _figure("Seed Fig. 4 — cross-axis rate coupling "
                                     "|rate_x→rate_out_x| / |rate_x→rate_out_y|", 2)
     for ax, model in ((left, "paper"), (right, "rigid-body")):
-        f = rep.responses[f"stiffness/{model}"].frequency_hz
-        curves = [("plain: no compensation (k = 0)", f"plain/{model}", (0, (1, 3))),
-                  ("no decoupling, Kc on (the seed's curve)", f"stiffness/{model}", "-"),
-                  ("inner D(s)", f"inner/{model}", "--"),
-                  ("inner + seed O(s) (Eq. 9)", f"full/{model}/outer=paper", "-.")]
+        plain = stiffness_case(0.0, model)
+        curves = [(f"plain: no compensation (k = {plain.k:g})", plain, (0, (1, 3))),
+                  ("no decoupling, Kc on (the seed's curve)", seed_loop("stiffness", model),
+                   "-"),
+                  ("inner D(s)", seed_loop("inner", model), "--"),
+                  ("inner + seed O(s) (Eq. 9)", seed_loop("full", model), "-.")]
         if model == "rigid-body":
-            curves.append(("inner + rigid-body O(s)", "full/rigid-body/outer=rigid-body", ":"))
-        for label, key, style in curves:
-            ax.semilogx(f, _clip(rate_coupling_db(rep.responses[key])), linestyle=style,
-                        label=_flagged(label, rep.loops[key]))
+            curves.append(("inner + rigid-body O(s)",
+                           seed_loop("full", model, outer="rigid-body"), ":"))
+        for label, options, style in curves:
+            frf = rep.response(options)
+            ax.semilogx(frf.frequency_hz, _clip(rate_coupling_db(frf)), linestyle=style,
+                        label=_flagged(label, rep.loop_status(options)))
         # Abstract and conclusion both at 1 Hz: drawn a little apart so they stay legible.
-        ax.plot([0.9, 0.9], [-56.2, -102.0], "kv", ms=6, label="seed abstract (1 Hz)")
-        ax.plot([1.1, 1.1], [-90.24, -146.0], "r^", ms=6, label="seed conclusion (1 Hz)")
+        ax.plot([0.9, 0.9], _ABSTRACT, "kv", ms=6, label="seed abstract (1 Hz)")
+        ax.plot([1.1, 1.1], _CONCLUSION, "r^", ms=6, label="seed conclusion (1 Hz)")
         ax.set_title(f"{model} formulation", fontsize=10)
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("coupling (dB)")
-        ax.set_ylim(-400, 20)
+        ax.set_ylim(_BOTTOM_DB, 20)
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=7, loc="center right")
     return _finish(figure)
@@ -83,10 +94,11 @@ def fig4_rate_coupling(rep: Reproduction) -> Figure:
 def fig6_position_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 6: position coupling excite_x → pos_y without (I1) and with (I2) D."""
     figure, (ax,) = _figure("Seed Fig. 6 — position coupling excite_x → pos_y")
-    i1, i2 = rep.responses["stiffness/paper"], rep.responses["inner/paper"]
+    i1, i2 = rep.response(seed_loop("stiffness")), rep.response(seed_loop("inner"))
+    exact = at_floor(rep.claim("position_attenuation_1hz_db").value)
     ax.semilogx(i1.frequency_hz, db(i1.path("excite_x", "pos_y")), label="I1: without D(s)")
     ax.semilogx(i2.frequency_hz, _clip(db(i2.path("excite_x", "pos_y"))), "--",
-                label="I2: with D(s) (floating-point floor, Eq. 12)")
+                label="I2: with D(s)" + (" (floating-point floor, Eq. 12)" if exact else ""))
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|pos_y / excite_x| (dB, V/V)")
     ax.grid(True, which="major", alpha=0.3)
@@ -97,14 +109,16 @@ def fig6_position_coupling(rep: Reproduction) -> Figure:
 def fig8_outer_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 8: excitation to the drive (O1) and to the rate output (O2)."""
     figure, (ax,) = _figure("Seed Fig. 8 — outer decoupler on the excitation path")
-    inner, full = rep.responses["inner/paper"], rep.responses["full/paper/outer=paper"]
+    inner, full = rep.response(seed_loop("inner")), rep.response(seed_loop("full"))
     f = inner.frequency_hz
+    removed = db(full.path("excite_x", "rate_out_x"))
     ax.semilogx(f, db(inner.path("excite_x", "drive_y")), label="O1: excite_x → drive_y (no O)")
     ax.semilogx(f, db(full.path("excite_x", "rate_out_y")), "--",
                 label="O2: excite_x → rate_out_y (seed O)")
     ax.semilogx(f, db(inner.path("excite_x", "drive_x")), ":", label="excite_x → drive_x (no O)")
-    ax.semilogx(f, np.maximum(db(full.path("excite_x", "rate_out_x")), -119.0), "-.",
-                label="excite_x → rate_out_x (seed O): removed (below the axis)")
+    ax.semilogx(f, np.maximum(removed, -119.0), "-.",
+                label="excite_x → rate_out_x (seed O)"
+                + (": removed (below the axis)" if np.all(removed < -119.0) else ""))
     ax.set_ylim(-120, 60)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|output / excite_x| (dB, V/V)")
@@ -116,10 +130,10 @@ def fig8_outer_coupling(rep: Reproduction) -> Figure:
 def fig10_closed_loop(rep: Reproduction) -> Figure:
     """Seed Fig. 10: closed loop excite_x → pos_x for under/proper/over compensation."""
     figure, (ax,) = _figure("Seed Fig. 10 — closed loop excite_x → pos_x (Kc only)")
-    for name, k in STIFFNESS_RATIOS.items():
-        frf = rep.responses[name]
+    for case in STIFFNESS_CASES:
+        frf = rep.response(case.options)
         ax.semilogx(frf.frequency_hz, db(frf.path("excite_x", "pos_x")),
-                    label=f"{name}: k = {k:g}")
+                    label=f"{case.name}: k = {case.k:g}")
     ax.axvspan(10, 100, color="0.9", label="10–100 Hz")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|pos_x / excite_x| (dB, V/V)")
@@ -132,9 +146,10 @@ def fig10_closed_loop(rep: Reproduction) -> Figure:
 def fig11_stiffness(rep: Reproduction) -> Figure:
     """Seed Fig. 11: suspension stiffness with and without compensation."""
     figure, (ax,) = _figure("Seed Fig. 11 — suspension stiffness |Ks Ka Kv Gc − (1 − k) Kn|")
-    f = rep.responses["C1"].frequency_hz
-    for name, k in STIFFNESS_RATIOS.items():
-        ax.loglog(f, suspension_stiffness(rep.design, rep.params, k, f), label=f"{name}: k = {k:g}")
+    f = rep.response(STIFFNESS_CASES[0].options).frequency_hz
+    for case in STIFFNESS_CASES:
+        ax.loglog(f, suspension_stiffness(rep.design, rep.params, case.k, f),
+                  label=f"{case.name}: k = {case.k:g}")
     ref = rep.design.reference_hz
     ax.axvline(ref, color="k", lw=0.8, ls=":",
                label=f"+{rep.design.stiffness_increase_pct:.1f} % at {ref:.3g} Hz")
@@ -150,13 +165,14 @@ def scale_factor(rep: Reproduction) -> Figure:
     figure, (ax,) = _figure("Scale factor (seed §2.1): |rate_x → drive_y|, Kc only")
     to_dps = math.pi / 180 * 1e3
     for model, style in (("paper", "-"), ("rigid-body", "--")):
-        frf = rep.responses[f"stiffness/{model}"]
+        frf = rep.response(seed_loop("stiffness", model))
         ax.loglog(frf.frequency_hz, np.abs(frf.path("rate_x", "drive_y")) * to_dps, style,
                   label=f"{model} formulation")
     e = rep.params.electronics
     ax.axhline(rep.params.rotor.H / e.Kv[0] * to_dps, color="k", lw=1.2, ls=":",
                label=f"H/Kv = {rep.params.rotor.H / e.Kv[0] * to_dps:.2f}")
-    ax.axhline(16.05, color="r", lw=1.2, ls="--", label="seed 16.05")
+    seed = SEED["scale_factor_mv_per_dps"].value
+    ax.axhline(seed, color="r", lw=1.2, ls="--", label=f"seed {seed:g}")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("scale factor (mV/(°/s))")
     ax.grid(True, which="major", alpha=0.3)
@@ -171,10 +187,10 @@ def pole_map(rep: Reproduction) -> Figure:
                     "plain: none)", fontsize=11)
     axes = figure.subplots(2, 4)
     for row, model in enumerate(("rigid-body", "paper")):
-        for col, configuration in enumerate(("plain", "stiffness", "inner", "full")):
+        for col, configuration in enumerate(CONFIGURATIONS):
             ax = axes[row][col]
-            key = f"{configuration}/{model}" + ("/outer=paper" if configuration == "full" else "")
-            poles = rep.stability[key].poles
+            report = rep.stability_report(seed_loop(configuration, model))
+            poles = report.poles
             kinds = (("loop mode", lambda p: not (p.hidden or p.note or p.exogenous), "x", "k"),
                      ("hidden", lambda p: p.hidden, "o", "tab:blue"),
                      ("rotor mode kept by a cancellation", lambda p: bool(p.note) and not
@@ -188,7 +204,7 @@ def pole_map(rep: Reproduction) -> Figure:
                             color=color, mfc="none", ms=7, ls="none", label=label)
             ax.set_xscale("symlog", linthresh=10.0)
             ax.set_ylim(-1600, 2300)  # room above the poles for the legend
-            ax.set_title(f"{configuration}, {model}: {rep.stability[key].verdict}", fontsize=9)
+            ax.set_title(f"{configuration}, {model}: {report.verdict}", fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.set_xlabel("Re (rad/s)")
             ax.set_ylabel("Im / 2π (Hz)")
@@ -253,7 +269,7 @@ def digital_floor(rep: Reproduction) -> Figure:
     floor = rep.digital_floor
     for name, values in floor.position_attenuation_db.items():
         color, style = _DIGITAL_STYLES.get(name, (None, "-"))
-        left.semilogx(floor.frequency_hz, np.minimum(values, -_FLOOR_DB), color=color,
+        left.semilogx(floor.frequency_hz, np.minimum(values, FLOOR_DB), color=color,
                       linestyle=style, label=_variant_label(rep, name, ("stiffness", "inner")))
     for label, value in SEED_POSITION_ATTENUATION_DB.items():
         left.plot(0.9 if label == "simulated" else 1.1, value,
@@ -265,8 +281,8 @@ def digital_floor(rep: Reproduction) -> Figure:
         color, style = _DIGITAL_STYLES.get(name, (None, "-"))
         right.semilogx(floor.frequency_hz, _clip(values), color=color, linestyle=style,
                        label=_variant_label(rep, name, ("full",)))
-    right.plot(0.9, -102.0, "kv", label="seed abstract (1 Hz)")
-    right.plot(1.1, -146.0, "r^", label="seed conclusion (1 Hz)")
+    right.plot(0.9, _ABSTRACT[1], "kv", label="seed abstract (1 Hz)")
+    right.plot(1.1, _CONCLUSION[1], "r^", label="seed conclusion (1 Hz)")
     right.set_title("full loop, paper formulation, seed O(s): rate coupling", fontsize=10)
     right.set_ylabel("coupling (dB)")
     for ax in (left, right):
@@ -293,7 +309,8 @@ def max_excitation(rep: Reproduction) -> Figure:
                   label="controller path Gc D e alone")
     if limit.contact_limited_v is not None:
         ax.loglog(f, 1e3 * limit.contact_limited_v, "-.", label="rotor rim touches")
-    ax.axhline(10.0, color="r", lw=1.2, ls="--", label="seed: keep below 10 mV")
+    seed = SEED["max_excitation_mv"].value
+    ax.axhline(seed, color="r", lw=1.2, ls="--", label=f"seed: keep below {seed:g} mV")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("amplitude (mV peak)")
     ax.grid(True, which="major", alpha=0.3)

@@ -8,6 +8,21 @@ stability of every configuration, the mismatch study and the DSP's decoupling fl
 Rendering (figures, report files) lives in :mod:`mesg.plots` and :mod:`mesg.report`;
 this module only computes.
 
+Results are keyed by the :class:`~mesg.loop.LoopOptions` of the loop they came from
+(:func:`seed_loop` builds them, :meth:`Reproduction.response`,
+:meth:`Reproduction.loop_status` and :meth:`Reproduction.stability_report` read them);
+the seed's numbers come from :mod:`mesg.seed`. The claims are the registry
+:data:`CLAIMS` (:class:`mesg.claims.ClaimRegistry`): one decorated function per claim or
+family, in table order, each reading the results; the DSP's and the design
+comparison's claims are included from :mod:`mesg.reproduction_digital` and
+:mod:`mesg.reproduction_design`. To add a claim, write one function here (or there)::
+
+    @CLAIMS.register
+    def my_claim(rep: Reproduction) -> Claim:
+        value = ...  # from rep.response(seed_loop("inner")), rep.params, ...
+        return make_claim("my_claim", "what it is", SEED["..."].value, value, "dB",
+                          "§2.4", "both", "why it differs", [rep.loop_status(...)])
+
 Choices the seed leaves open, made here and stated in the claims' notes:
 
 * The seed's D (Eq. 7) and O (Eq. 9) are used throughout (``inner="seed"``,
@@ -17,18 +32,21 @@ Choices the seed leaves open, made here and stated in the claims' notes:
   The ``plain`` claims are the loop without any compensation (k = 0). The coupling is
   the cross-axis-to-sensing ratio of the rate output,
   |rate_x -> rate_out_x| / |rate_x -> rate_out_y|.
-* Fig. 10's C1/C2/C3 are k = 0, 1, 2: C1 is the uncompensated (``plain``) loop against
-  which the 30.3 % stiffness increase is defined, C3 is over-compensated by the same
+* Fig. 10's C1/C2/C3 are k = 0, 1, 2 (:data:`STIFFNESS_CASES`; :func:`stiffness_case`
+  is the one place where k = 0 means the ``plain`` loop): C1 is the uncompensated loop
+  against which the stiffness increase is defined, C3 is over-compensated by the same
   amount.
 * The mismatch study (:mod:`mesg.mismatch`) keeps Gc designed on the true set and
   mis-estimates one nominal parameter of Kc and D at a time, both signs.
 
-Every note is built from the numbers of the parameter set actually used; a claim from
-an unstable loop is flagged and carries no conclusion (:func:`mesg.claims.make_claim`).
+Every note is built from the numbers of the parameter set actually used; a comparison
+with the seed is stated as agreement only when the numbers agree, and a claim from an
+unstable loop is flagged and carries no conclusion (:func:`mesg.claims.make_claim`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,7 +56,7 @@ import numpy as np
 from mesg.blocks.controller import ControllerDesign, design_controller
 from mesg.blocks.controller import suspension_stiffness as stiffness_of
 from mesg.blocks.rotor import Formulation, rotor_statespace
-from mesg.claims import NOT_EVIDENCE, Claim, make_claim
+from mesg.claims import NOT_EVIDENCE, Claim, ClaimRegistry, at_floor, make_claim
 from mesg.digital.analyses import DecouplingFloor, MaxExcitation
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
@@ -53,47 +71,60 @@ from mesg.mismatch import (
     mismatch_study,
 )
 from mesg.params import GyroParams, derived
-from mesg.reproduction_design import DesignComparison, design_comparison
-from mesg.reproduction_digital import digital_claims, digital_results
+from mesg.reproduction_design import DESIGN_CLAIMS, DesignComparison, design_comparison
+from mesg.reproduction_digital import DIGITAL_CLAIMS, digital_results
+from mesg.reproduction_loops import (
+    CONFIGURATIONS,
+    FIGURE_LOOPS,
+    MODELS,
+    STIFFNESS_CASES,
+    STIFFNESS_RATIOS,
+    StiffnessCase,
+    loop_label,
+    normalized,
+    seed_loop,
+    stiffness_case,
+)
 from mesg.response import (
     FrequencyResponse,
     db,
     position_attenuation_db,
     rate_coupling_db,
 )
+from mesg.seed import SEED, agrees, is_table1
 from mesg.stability import StabilityReport, stability
 
-__all__ = ["FREQUENCY_HZ", "MISMATCH_PARAMETERS", "MISMATCH_RANGE", "MODELS",
-           "NOT_EVIDENCE", "SEED_POSITION_ATTENUATION_DB", "STIFFNESS_RATIOS", "Claim",
-           "Hypothesis", "MismatchResult", "Reproduction", "mismatch_attenuation",
-           "open_loop_poles", "rate_coupling_db", "reproduce", "suspension_stiffness"]
+__all__ = ["CLAIMS", "CONFIGURATIONS", "FIGURE_LOOPS", "FREQUENCY_HZ", "MISMATCH_PARAMETERS",
+           "MISMATCH_RANGE", "MODELS", "NOT_EVIDENCE", "SEED_POSITION_ATTENUATION_DB",
+           "STIFFNESS_CASES", "STIFFNESS_RATIOS", "Claim", "Hypothesis", "MismatchResult",
+           "Reproduction", "StiffnessCase", "loop_label", "mismatch_attenuation",
+           "open_loop_poles", "rate_coupling_db", "reproduce", "seed_loop",
+           "stiffness_case", "suspension_stiffness"]
 
 FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 1200)
 DESIGN_POINTS = 800  # return-difference curves of the design comparison, 1 Hz to Nyquist
-STIFFNESS_RATIOS = {"C1": 0.0, "C2": 1.0, "C3": 2.0}
-MODELS = ("paper", "rigid-body")
-SEED_H = 1.80e-9  # Table 1's rounded H = Jz omega
-SEED_RANGE_DPS = 196.1
-
-
 @dataclass(frozen=True)
 class Reproduction:
     """Everything :func:`reproduce` computed.
 
-    ``loops`` holds the :class:`~mesg.guard.LoopStability` of every response in
-    ``responses`` (same keys); ``digital_labels`` names each DSP variant of
-    ``digital_floor``; ``excitation`` is the largest excitation of the inner loop in the
-    DSP on ``digital_floor.frequency_hz``; ``open_loop`` the free rotor's poles at speed
-    with the torquer's negative spring (rad/s); ``design_comparison`` the seed's D
-    beside mesg's damped default on the DSP loop.
+    ``responses`` and ``loops`` are keyed by the (normalised, :func:`seed_loop`)
+    :class:`~mesg.loop.LoopOptions` of each loop: the frequency response on
+    :data:`FREQUENCY_HZ` and the :class:`~mesg.guard.LoopStability`; ``stability``
+    holds the :class:`~mesg.stability.StabilityReport` of each of :data:`FIGURE_LOOPS`.
+    Read them with :meth:`response`, :meth:`loop_status` and :meth:`stability_report`.
+    ``digital_labels`` names each DSP variant of ``digital_floor``; ``excitation`` is
+    the largest excitation of the inner loop in the DSP on
+    ``digital_floor.frequency_hz``; ``open_loop`` the free rotor's poles at speed with
+    the torquer's negative spring (rad/s); ``design_comparison`` the seed's D beside
+    mesg's damped default on the DSP loop.
     """
 
     params: GyroParams
     design: ControllerDesign
     claims: tuple[Claim, ...]
-    responses: dict[str, FrequencyResponse]
-    stability: dict[str, StabilityReport]
-    loops: dict[str, LoopStability]
+    responses: dict[LoopOptions, FrequencyResponse]
+    stability: dict[LoopOptions, StabilityReport]
+    loops: dict[LoopOptions, LoopStability]
     mismatch: tuple[MismatchResult, ...]
     digital_floor: DecouplingFloor
     digital_labels: dict[str, str]
@@ -108,12 +139,36 @@ class Reproduction:
                 return claim
         raise KeyError(claim_id)
 
+    def response(self, options: LoopOptions) -> FrequencyResponse:
+        """The closed-loop response of the loop ``options`` on :data:`FREQUENCY_HZ`."""
+        return self.responses[_known(self.responses, options)]
+
+    def loop_status(self, options: LoopOptions) -> LoopStability:
+        """The stability of the loop ``options`` (continuous)."""
+        return self.loops[_known(self.loops, options)]
+
+    def stability_report(self, options: LoopOptions) -> StabilityReport:
+        """The pole-by-pole stability report of one of :data:`FIGURE_LOOPS`."""
+        return self.stability[_known(self.stability, options)]
+
+    def loop(self, options: LoopOptions) -> Loop:
+        """The loop ``options`` on these parameters with this design."""
+        return Loop.build(self.params, options, design=self.design)
+
     @property
     def digital_verdicts(self) -> dict[str, str]:
         """The DSP inner loop's verdict per digital variant."""
         return {name: status["inner"].verdict
                 for name, status in self.digital_floor.stability.items()
                 if name != "continuous"}
+
+
+def _known(table: dict, options: LoopOptions) -> LoopOptions:
+    key = normalized(options)
+    if key not in table:
+        raise KeyError(f"{loop_label(options)}: not a loop of the reproduction (it has "
+                       + ", ".join(loop_label(o) for o in table) + ")")
+    return key
 
 
 def suspension_stiffness(design: ControllerDesign, params: GyroParams, k: float,
@@ -135,15 +190,6 @@ def open_loop_poles(params: GyroParams) -> np.ndarray:
     return poles[np.lexsort((-poles.imag, -poles.real))]
 
 
-def _key(configuration: str, model: str, outer: str = "paper", k: float | None = None) -> str:
-    key = f"{configuration}/{model}"
-    if configuration == "full":
-        key += f"/outer={outer}"
-    if k is not None:
-        key += f"/k={k:g}"
-    return key
-
-
 def reproduce(params: GyroParams) -> Reproduction:
     """Rebuild the seed's analysis on ``params``.
 
@@ -157,77 +203,93 @@ def reproduce(params: GyroParams) -> Reproduction:
     Reproduction
     """
     design = design_controller(params)
-    f = FREQUENCY_HZ
-
-    def build(configuration: str, model: str = "paper", outer: str = "paper",
-              k: float | None = None) -> Loop:
-        return Loop.build(params, LoopOptions(configuration, model, k, outer, inner="seed"),
-                          design=design)
-
-    responses: dict[str, FrequencyResponse] = {}
-    reports: dict[str, StabilityReport] = {}
-    loops: dict[str, LoopStability] = {}
-    for model in MODELS:
-        for configuration in ("plain", "stiffness", "inner", "full"):
-            loop = build(configuration, model)
-            key = _key(configuration, model)
-            responses[key] = closed_loop_frf(loop, f)
-            reports[key] = stability(loop)
-            loops[key] = loop_stability(loop)
-    rigid_outer = build("full", "rigid-body", "rigid-body")
-    key = _key("full", "rigid-body", "rigid-body")
-    responses[key] = closed_loop_frf(rigid_outer, f)
-    reports[key] = stability(rigid_outer)
-    loops[key] = loop_stability(rigid_outer)
-    for name, k in STIFFNESS_RATIOS.items():
-        loop = build("plain") if k == 0 else build("stiffness", k=k)
-        responses[name] = closed_loop_frf(loop, f)
-        loops[name] = loop_stability(loop)
+    responses: dict[LoopOptions, FrequencyResponse] = {}
+    reports: dict[LoopOptions, StabilityReport] = {}
+    loops: dict[LoopOptions, LoopStability] = {}
+    for options in FIGURE_LOOPS + tuple(case.options for case in STIFFNESS_CASES):
+        if options in responses:
+            continue  # C1, C2 are the plain and stiffness loops of the figures
+        loop = Loop.build(params, options, design=design)
+        responses[options] = closed_loop_frf(loop, FREQUENCY_HZ)
+        loops[options] = loop_stability(loop)
+        if options in FIGURE_LOOPS:
+            reports[options] = stability(loop)
     mismatch = mismatch_study(params, design)
-    floor, labels, excitation = digital_results(params, design, build)
-    claims = _claims(params, design, build, responses, loops, mismatch)
-    claims += digital_claims(params, design, build, floor, labels)
+    floor, labels, excitation = digital_results(
+        params, design, Loop.build(params, seed_loop("inner"), design=design))
     nyquist = params.electronics.sample_rate_hz / 2
     comparison = design_comparison(params, design,
                                    np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS))
-    claims += comparison.claims
-    return Reproduction(params, design, tuple(claims), responses, reports, loops, mismatch,
-                        floor, labels, excitation, open_loop_poles(params), comparison)
+    rep = Reproduction(params, design, (), responses, reports, loops, mismatch, floor,
+                       labels, excitation, open_loop_poles(params), comparison)
+    return dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))
+
+
+# ----------------------------------------------------------------------------------
+# The claims, in table order
+# ----------------------------------------------------------------------------------
+
+CLAIMS = ClaimRegistry("reproduction")
 
 
 def _agree(value: float, seed: float, tolerance: float) -> str:
     """'agrees' within ``tolerance`` relative, else the relative difference."""
-    difference = value / seed - 1.0
-    if abs(difference) <= tolerance:
+    if agrees(value, seed, tolerance):
         return "agrees to Table 1's rounding"
-    return f"differs by {100 * difference:+.2g} % (these parameters are not Table 1's)"
+    return (f"differs by {100 * (value / seed - 1.0):+.2g} % (these parameters are not "
+            "Table 1's)")
 
 
-def _formulation_claims(params: GyroParams) -> list[Claim]:
-    d = derived(params)
-    r, e = params.rotor, params.electronics
-    h_note = (f"Table 1 rounds Jz omega = {d.H:.4g} to 1.80e-9"
-              if abs(d.H / SEED_H - 1) < 5e-3 else _agree(d.H, SEED_H, 0.005))
-    poles = open_loop_poles(params)
+def _at_speed(poles: np.ndarray) -> str:
     growing = poles[0]
+    return (f"{growing.real:+.4g} ± j·2π·{abs(growing.imag) / (2 * math.pi):.4g} rad/s"
+            if growing.imag else f"{growing.real:+.4g} rad/s")
+
+
+@CLAIMS.register
+def _momentum(rep: Reproduction) -> Claim:
+    d, seed = derived(rep.params), SEED["H"]
+    note = (f"Table 1 rounds Jz omega = {d.H:.4g} to 1.80e-9" if is_table1(rep.params)
+            else _agree(d.H, seed.value, 0.005))
+    return make_claim("H", "spin angular momentum H = Jz omega", seed.value, d.H, "N m s",
+                      seed.where, "both", note)
+
+
+@CLAIMS.register
+def _lambda(rep: Reproduction) -> Claim:
+    d, seed = derived(rep.params), SEED["lambda"]
+    return make_claim("lambda", "orthogonal-damping elastic coefficient lambda = C omega "
+                      "(x axis)", seed.value, d.lam[0], "N m/rad", seed.where, "both",
+                      _agree(d.lam[0], seed.value, 0.005))
+
+
+@CLAIMS.register
+def _kc(rep: Reproduction) -> Claim:
+    d, seed = derived(rep.params), SEED["Kc"]
+    return make_claim("Kc", "stiffness-compensation coefficient Kn/(Ks Kv Ka)", seed.value,
+                      d.Kc[0], "V/V", seed.where, "both", _agree(d.Kc[0], seed.value, 0.005)
+                      + "; dimensionless (Table 1 writes V/rad)")
+
+
+@CLAIMS.register
+def _nutation(rep: Reproduction) -> Claim:
+    d, seed = derived(rep.params), SEED["nutation_hz"]
+    note = (f"the seed reads {seed.value:g} Hz off its figures"
+            if agrees(d.nutation_hz, seed.value, 0.01)
+            else _agree(d.nutation_hz, seed.value, 0.01))
+    return make_claim("nutation_hz", "nutation frequency H/Je", seed.value, d.nutation_hz,
+                      "Hz", seed.where, "both", note)
+
+
+@CLAIMS.register
+def _open_loop(rep: Reproduction) -> list[Claim]:
+    d, r, e = derived(rep.params), rep.params.rotor, rep.params.electronics
+    growing = rep.open_loop[0]
     h2, spring = r.H ** 2, 4.0 * r.Je[0] * e.Kn[0]
     spin = (f"spin does not stabilise it: H^2 = {h2:.3g} < 4 Je Kn = {spring:.3g}"
             if h2 < spring else f"H^2 = {h2:.3g} > 4 Je Kn = {spring:.3g}")
-    at_speed = (f"{growing.real:+.4g} ± j·2π·{abs(growing.imag) / (2 * math.pi):.4g} rad/s"
-                if growing.imag else f"{growing.real:+.4g} rad/s")
+    at_speed = _at_speed(rep.open_loop)
     return [
-        make_claim("H", "spin angular momentum H = Jz omega", SEED_H, d.H, "N m s",
-                   "Table 1", "both", h_note),
-        make_claim("lambda", "orthogonal-damping elastic coefficient lambda = C omega "
-                   "(x axis)", 5.29e-8, d.lam[0], "N m/rad", "Table 1", "both",
-                   _agree(d.lam[0], 5.29e-8, 0.005)),
-        make_claim("Kc", "stiffness-compensation coefficient Kn/(Ks Kv Ka)", 1.16, d.Kc[0],
-                   "V/V", "Table 1, Eq. 3", "both", _agree(d.Kc[0], 1.16, 0.005)
-                   + "; dimensionless (Table 1 writes V/rad)"),
-        make_claim("nutation_hz", "nutation frequency H/Je", 400.0, d.nutation_hz, "Hz",
-                   "§2.4, §3.2", "both", "the seed reads 400 Hz off its figures"
-                   if abs(d.nutation_hz / 400 - 1) < 0.01
-                   else _agree(d.nutation_hz, 400.0, 0.01)),
         make_claim("negative_stiffness_hz", "the negative spring's unstable pole without "
                    "spin, sqrt(Kn/Je)", None, d.negative_stiffness_hz[0], "Hz", "Eq. 2",
                    "both", f"not stated by the seed; at {r.spin_rpm:g} rpm the open-loop "
@@ -244,75 +306,100 @@ def _formulation_claims(params: GyroParams) -> list[Claim]:
     ]
 
 
-def _claims(params, design, build, responses, loops, mismatch) -> list[Claim]:
-    d = derived(params)
-    e = params.electronics
-    claims = _formulation_claims(params)
-    rigid = loops["stiffness/rigid-body"]
-    sf = abs(responses["stiffness/rigid-body"].path("rate_x", "drive_y")[0])
+@CLAIMS.register
+def _scale_factor(rep: Reproduction) -> Claim:
+    options, seed = seed_loop("stiffness", "rigid-body"), SEED["scale_factor_mv_per_dps"]
+    sf = abs(rep.response(options).path("rate_x", "drive_y")[0])
     sf_mv = 1e3 * sf * math.pi / 180
-    h_over_kv = d.scale_factor_mv_per_dps[0]
-    claims += [
-        make_claim(
-            "scale_factor_mv_per_dps", "scale factor at the drive voltage, rigid body, "
-            f"{FREQUENCY_HZ[0]:g} Hz", 16.05, sf_mv, "mV/(deg/s)", "§2.1", "rigid-body",
-            f"H/Kv = {h_over_kv:.2f} with H = Jz omega; the seed's 16.05 is "
-            f"{100 * abs(16.05 / h_over_kv - 1):.2g} % "
-            f"{'lower' if 16.05 < h_over_kv else 'higher'}", [rigid]),
-        make_claim(
-            "range_dps", f"measuring range: rate that drives the DAC to "
-            f"+-{e.dac_limit_v:g} V, Ka dac Kv/H", SEED_RANGE_DPS, d.range_dps[0], "deg/s",
-            "§2.1", "rigid-body", _range_note(params), [rigid]),
-    ]
-    ref = params.controller.stiffness_ref_hz
-    c1, c2 = loops["C1"], loops["C2"]
-    claims.append(make_claim(
-        "stiffness_increase_pct", "suspension-stiffness increase, proper vs no compensation",
-        30.3, design.stiffness_increase_pct, "%", "§3.1, Fig. 11", "both",
-        f"a specification of mesg's controller design, met at {ref:.4g} Hz; the seed's "
-        "controller is not given", [c1, c2]))
-    band = np.geomspace(10.0, 100.0, 401)
-    flat = float(np.max(np.abs(db(closed_loop_frf(build("stiffness"), band).path(
-        "excite_x", "pos_x")))))
-    claims.append(make_claim(
-        "closed_loop_flatness_db", "C2 (proper) closed loop excite_x -> pos_x: largest "
-        "deviation from 0 dB in 10-100 Hz", 0.0, flat, "dB", "§3.1, Fig. 10", "both",
-        f"within {flat:.2g} dB of 0 dB" + (", flat as the seed says" if flat < 0.5
-                                            else ": not flat, unlike the seed's C2"), [c2]))
-    claims += _peak_claims(responses, loops)
-    claims += _coupling_claims(params, build, loops)
-    claims += _position_claims(build, loops, mismatch)
-    return claims
+    h_over_kv = derived(rep.params).scale_factor_mv_per_dps[0]
+    return make_claim(
+        "scale_factor_mv_per_dps", "scale factor at the drive voltage, rigid body, "
+        f"{FREQUENCY_HZ[0]:g} Hz", seed.value, sf_mv, "mV/(deg/s)", seed.where, "rigid-body",
+        f"H/Kv = {h_over_kv:.2f} with H = Jz omega; the seed's {seed.value:g} is "
+        f"{100 * abs(seed.value / h_over_kv - 1):.2g} % "
+        f"{'lower' if seed.value < h_over_kv else 'higher'}", [rep.loop_status(options)])
 
 
-def _range_note(params: GyroParams) -> str:
-    d, r, e = derived(params), params.rotor, params.electronics
+@CLAIMS.register
+def _range(rep: Reproduction) -> Claim:
+    params, seed = rep.params, SEED["range_dps"]
+    d, e = derived(params), params.electronics
     note = (f"rigid body only: the paper formulation's scale factor rises as lambda/s "
             f"below C/(2 pi Jz) = {d.precession_corner_hz[0]:.3g} Hz, so no constant rate "
             "is rebalanced there")
-    if abs(r.H / SEED_H - 1) < 5e-3:
-        rounded = e.Ka[0] * e.dac_limit_v * e.Kv[0] / SEED_H / (math.pi / 180)
+    if is_table1(params):
+        rounded = e.Ka[0] * e.dac_limit_v * e.Kv[0] / SEED["H"].value / (math.pi / 180)
         note += (f"; Table 1's rounded H = 1.80e-9 gives {rounded:.2f}, Jz omega gives "
                  f"{d.range_dps[0]:.1f}")
-    return note
+    return make_claim(
+        "range_dps", f"measuring range: rate that drives the DAC to "
+        f"+-{e.dac_limit_v:g} V, Ka dac Kv/H", seed.value, d.range_dps[0], "deg/s",
+        seed.where, "rigid-body", note, [rep.loop_status(seed_loop("stiffness", "rigid-body"))])
 
 
-def _peak_claims(responses, loops) -> list[Claim]:
-    peaks = {name: float(np.max(db(responses[name].path("excite_x", "pos_x"))))
-             for name in STIFFNESS_RATIOS}
+def _case(name: str) -> StiffnessCase:
+    return next(case for case in STIFFNESS_CASES if case.name == name)
+
+
+@CLAIMS.register
+def _stiffness_increase(rep: Reproduction) -> Claim:
+    design, seed = rep.design, SEED["stiffness_increase_pct"]
+    ref = design.reference_hz
+    if not design.designed:
+        note = (f"from the parameter file's explicit Gc(s) at {ref:.4g} Hz, not designed for "
+                "it; the seed's controller is not given")
+    else:
+        spec = rep.params.controller.stiffness_increase_pct
+        met = math.isfinite(design.stiffness_increase_pct) and \
+            abs(design.stiffness_increase_pct - spec) <= 0.01 * max(abs(spec), 1.0)
+        note = ("a specification of mesg's controller design" if spec == seed.value else
+                f"mesg's controller is designed for {spec:g} % (the seed's figure is "
+                f"{seed.value:g} %)")
+        note += (f", met at {ref:.4g} Hz" if met else f", missed at {ref:.4g} Hz")
+        note += "; the seed's controller is not given"
+    return make_claim(
+        "stiffness_increase_pct", "suspension-stiffness increase, proper vs no compensation",
+        seed.value, design.stiffness_increase_pct, "%", seed.where, "both", note,
+        [rep.loop_status(_case("C1").options), rep.loop_status(_case("C2").options)])
+
+
+@CLAIMS.register
+def _flatness(rep: Reproduction) -> Claim:
+    band = np.geomspace(10.0, 100.0, 401)
+    options, seed = _case("C2").options, SEED["flatness_db"]
+    flat = float(np.max(np.abs(db(closed_loop_frf(rep.loop(options), band).path(
+        "excite_x", "pos_x")))))
+    return make_claim(
+        "closed_loop_flatness_db", "C2 (proper) closed loop excite_x -> pos_x: largest "
+        "deviation from 0 dB in 10-100 Hz", seed.value, flat, "dB", seed.where, "both",
+        f"within {flat:.2g} dB of 0 dB" + (", flat as the seed says" if flat < 0.5
+                                            else ": not flat, unlike the seed's C2"),
+        [rep.loop_status(options)])
+
+
+def resonance_peaks_db(rep: Reproduction) -> dict[str, float]:
+    """The largest excite_x -> pos_x of each stiffness case on :data:`FREQUENCY_HZ`."""
+    return {case.name: float(np.max(db(rep.response(case.options).path("excite_x",
+                                                                      "pos_x"))))
+            for case in STIFFNESS_CASES}
+
+
+@CLAIMS.register
+def _peaks(rep: Reproduction) -> list[Claim]:
+    peaks = resonance_peaks_db(rep)
     smallest = min(peaks, key=peaks.get)
     claims = []
-    for name, k in STIFFNESS_RATIOS.items():
+    for case in STIFFNESS_CASES:
         note = "the seed gives no number"
-        if name == "C2":
+        if case.name == "C2":
             note = ("seed: proper compensation has the smallest peak; reproduced"
                     if smallest == "C2" else
-                    f"not reproduced: {smallest} (k = {STIFFNESS_RATIOS[smallest]:g}) peaks "
+                    f"not reproduced: {smallest} (k = {_case(smallest).k:g}) peaks "
                     "lower with our lag-lead; extra positive spring adds loop stiffness")
         claims.append(make_claim(
-            f"resonance_peak_db_{name.lower()}", f"{name} (k = {k:g}) closed-loop resonance "
-            "peak, excite_x -> pos_x", None, peaks[name], "dB", "§3.1, Fig. 10", "both",
-            note, [loops[name]]))
+            f"resonance_peak_db_{case.name.lower()}", f"{case.name} (k = {case.k:g}) "
+            "closed-loop resonance peak, excite_x -> pos_x", None, peaks[case.name], "dB",
+            "§3.1, Fig. 10", "both", note, [rep.loop_status(case.options)]))
     return claims
 
 
@@ -321,30 +408,39 @@ def _value_at(loop: Loop, f_hz: float, metric: Callable[[FrequencyResponse], np.
     return float(metric(closed_loop_frf(loop, np.array([f_hz])))[0])
 
 
-def _coupling_claims(params, build, loops) -> list[Claim]:
-    d = derived(params)
-    je_s_over_h = 20 * math.log10(params.rotor.Je[0] * 2 * math.pi / d.H)
-    rows = (("plain", "plain", None), ("stiffness", "kc_only", -56.2),
-            ("inner", "inner", None), ("full", "full", -102.0))
-    values = {(label, model): _value_at(build(configuration, model), 1.0, rate_coupling_db)
-              for configuration, label, _ in rows for model in MODELS}
+# The coupling claims' rows: (configuration, claim label, seed value at 1 Hz).
+_COUPLING_ROWS = (("plain", "plain", None),
+                  ("stiffness", "kc_only", SEED["coupling_kc_only_abstract_db"].value),
+                  ("inner", "inner", None),
+                  ("full", "full", SEED["coupling_full_abstract_db"].value))
+_PLAIN_K = LoopOptions("plain").k
+_COUPLING_DESCRIBED = {
+    "plain": f"no compensation at all (plain, k = {_PLAIN_K:g})",
+    "kc_only": "no decoupling, stiffness compensation on (Kc only, the seed's Fig. 4 curve)",
+    "inner": "inner decoupler D(s)",
+    "full": "inner D(s) and the seed's O(s)"}
+
+
+@CLAIMS.register
+def _coupling(rep: Reproduction) -> list[Claim]:
+    d = derived(rep.params)
+    je_s_over_h = 20 * math.log10(rep.params.rotor.Je[0] * 2 * math.pi / d.H)
+    values = {(label, model): _value_at(rep.loop(seed_loop(configuration, model)), 1.0,
+                                        rate_coupling_db)
+              for configuration, label, _ in _COUPLING_ROWS for model in MODELS}
     claims = []
-    for configuration, label, seed in rows:
+    for configuration, label, seed in _COUPLING_ROWS:
         for model in MODELS:
             value = values[label, model]
-            described = {"plain": "no compensation at all (plain, k = 0)",
-                         "kc_only": "no decoupling, stiffness compensation on (Kc only, "
-                                    "the seed's Fig. 4 curve)",
-                         "inner": "inner decoupler D(s)",
-                         "full": "inner D(s) and the seed's O(s)"}[label]
             claims.append(make_claim(
                 f"coupling_1hz_db_{label}_{model.replace('-', '_')}",
-                f"rate coupling at 1 Hz, {described}", seed, value, "dB",
+                f"rate coupling at 1 Hz, {_COUPLING_DESCRIBED[label]}", seed, value, "dB",
                 "abstract, Fig. 4, Eq. 6, 10", model,
                 _coupling_note(label, model, value, values, je_s_over_h),
-                [loops[_key(configuration, model)]]))
-    value = _value_at(build("full", "rigid-body", "rigid-body"), 1.0, rate_coupling_db)
-    status = loops[_key("full", "rigid-body", "rigid-body")]
+                [rep.loop_status(seed_loop(configuration, model))]))
+    rigid = seed_loop("full", "rigid-body", outer="rigid-body")
+    value = _value_at(rep.loop(rigid), 1.0, rate_coupling_db)
+    status = rep.loop_status(rigid)
     claims.append(make_claim(
         "coupling_1hz_db_full_rigid_body_rigid_outer", "rate coupling at 1 Hz, full loop with "
         "the rigid-body outer decoupler", None, value, "dB", "Fig. 4", "rigid-body",
@@ -354,29 +450,42 @@ def _coupling_claims(params, build, loops) -> list[Claim]:
 
 
 def _floor_note(value: float, exact: str) -> str:
-    if value < -250.0:
+    if at_floor(value):
         return f"{exact}: the floating-point floor"
     return f"{exact} for an isotropic rotor; {value:.0f} dB here (anisotropic or mismatched set)"
 
 
 def _coupling_note(label: str, model: str, value: float,
                    values: dict[tuple[str, str], float], je_s_over_h: float) -> str:
+    abstract, conclusion = (SEED["coupling_kc_only_abstract_db"].value,
+                            SEED["coupling_kc_only_conclusion_db"].value)
     if label == "plain":
         return ("without Kc the torquer's negative spring stays in the loop; the seed's "
                 f"Fig. 4 has Kc on (Eq. 4 has no Kn): {values['kc_only', model]:.1f} dB, "
                 "the kc_only claim")
     if label == "kc_only":
-        return ("the seed's abstract says -56.2 dB, its conclusion -90.24 dB for the same "
-                "curve; " + ("ours is Eq. 6's exact (1 + c G11)/(c G12)" if model == "paper"
-                             else "the rigid body's N(s) feeds the rate without the C, "
-                                  "lambda terms of the paper form"))
+        return (f"the seed's abstract says {abstract:g} dB, its conclusion {conclusion:g} dB "
+                "for the same curve; " + ("ours is Eq. 6's exact (1 + c G11)/(c G12)"
+                                          if model == "paper" else
+                                          "the rigid body's N(s) feeds the rate without the "
+                                          "C, lambda terms of the paper form"))
     if label == "inner":
-        return ("D alone does not decouple the rate outputs (seed §2.3)" +
-                (f"; ~ Je s/H = {je_s_over_h:.1f} dB at 1 Hz, +20 dB/decade"
-                 if model == "rigid-body" else ""))
+        text = "D alone does not decouple the rate outputs (seed §2.3)"
+        if model == "rigid-body":
+            text += (f"; ~ Je s/H = {je_s_over_h:.1f} dB at 1 Hz, +20 dB/decade"
+                     if abs(value - je_s_over_h) < 1.0 else
+                     f"; Je s/H would give {je_s_over_h:.1f} dB at 1 Hz, "
+                     f"{value - je_s_over_h:+.1f} dB from it here")
+        return text
+    full_abstract, full_conclusion = (SEED["coupling_full_abstract_db"].value,
+                                      SEED["coupling_full_conclusion_db"].value)
     if model == "paper":
-        return (_floor_note(value, "exact in the paper formulation (Eq. 10)") + ", not the "
-                "seed's -102 dB (abstract) or -146 dB (conclusion) from Simulink")
+        text = _floor_note(value, "exact in the paper formulation (Eq. 10)")
+        if any(abs(value - s) < 1.0 for s in (full_abstract, full_conclusion)):
+            return text + (f", at the seed's {full_abstract:g} dB (abstract) / "
+                           f"{full_conclusion:g} dB (conclusion) from Simulink")
+        return text + (f", not the seed's {full_abstract:g} dB (abstract) or "
+                       f"{full_conclusion:g} dB (conclusion) from Simulink")
     removed = values["inner", model] - value
     return (f"the seed's O is exact only for the paper formulation; on the rigid body it "
             f"removes {removed:.2g} dB of the inner loop's coupling"
@@ -384,12 +493,22 @@ def _coupling_note(label: str, model: str, value: float,
                else ""))
 
 
-def _mismatch_note(results: tuple[MismatchResult, ...]) -> str:
+def _exact_positions(attenuation_db: float) -> str:
+    """The continuous model's position decoupling, as the notes state it."""
+    if at_floor(attenuation_db):
+        return ("ideal continuous model decouples positions to the floating-point floor "
+                "(Eq. 12)")
+    return (f"the continuous model with D from the true set leaves {attenuation_db:.1f} dB "
+            "(not the floating-point floor of Eq. 12: anisotropic set)")
+
+
+def _mismatch_note(results: tuple[MismatchResult, ...], attenuation_db: float = math.inf
+                   ) -> str:
     low, high = MISMATCH_RANGE
     hypotheses = [h for r in results for h in r.hypotheses]
-    parts = [f"ideal continuous model decouples positions to the floating-point floor "
-             f"(Eq. 12); one nominal error at a time, {100 * low:+.0f} % to "
-             f"{100 * high:+.0f} %, stable loops only (continuous and DSP):"]
+    parts = [f"{_exact_positions(attenuation_db)}; one nominal error at a time, "
+             f"{100 * low:+.0f} % to {100 * high:+.0f} %, stable loops only (continuous and "
+             "DSP):"]
     for label, target in SEED_POSITION_ATTENUATION_DB.items():
         stable = [h for h in hypotheses if h.target == label and h.stable]
         excluded = [h for h in hypotheses if h.target == label and not h.stable]
@@ -410,9 +529,37 @@ def _mismatch_note(results: tuple[MismatchResult, ...]) -> str:
     return parts[0] + " " + "; ".join(parts[1:])
 
 
-def _hypothesis_claims(mismatch: tuple[MismatchResult, ...]) -> list[Claim]:
+@CLAIMS.register
+def _position(rep: Reproduction) -> list[Claim]:
+    without_d, with_d = seed_loop("stiffness"), seed_loop("inner")
+    status = [rep.loop_status(without_d), rep.loop_status(with_d)]
+    stable_10 = [h for r in rep.mismatch for h in r.hypotheses if h.stable]
+    rows = ((1.0, SEED["position_attenuation_1hz_simulated_db"].value,
+             "§2.4, Fig. 6 (simulated); "
+             f"{SEED['position_attenuation_1hz_measured_db'].value:g} measured, Fig. 12"),
+            (10.0, SEED["position_attenuation_10hz_measured_db"].value,
+             "§3.2, Fig. 12 (measured)"))
     claims = []
-    for h in (h for r in mismatch for h in r.hypotheses):
+    for f_hz, seed, where in rows:
+        f = np.array([f_hz])
+        att = float(position_attenuation_db(closed_loop_frf(rep.loop(without_d), f),
+                                            closed_loop_frf(rep.loop(with_d), f))[0])
+        note = (_mismatch_note(rep.mismatch, att) if f_hz == 1.0 else
+                f"{_exact_positions(att)}; the measured {SEED_ATTENUATION_10HZ_DB} dB "
+                "reflects imperfections: the stable single-parameter hypotheses give "
+                + (", ".join(f"{h.attenuation_10hz_db:.1f} dB ({h.label})"
+                             for h in stable_10) or "nothing to compare"))
+        claims.append(make_claim(
+            f"position_attenuation_{f_hz:g}hz_db", f"inner-loop position-coupling attenuation "
+            f"at {f_hz:g} Hz, excite_x -> pos_y without vs with D", seed, att, "dB", where,
+            "both", note, status))
+    return claims
+
+
+@CLAIMS.register
+def _hypotheses(rep: Reproduction) -> list[Claim]:
+    claims = []
+    for h in (h for r in rep.mismatch for h in r.hypotheses):
         off = h.attenuation_10hz_db - SEED_ATTENUATION_10HZ_DB
         sign = "under" if h.relative_error < 0 else "over"
         claims.append(make_claim(
@@ -427,37 +574,22 @@ def _hypothesis_claims(mismatch: tuple[MismatchResult, ...]) -> list[Claim]:
     return claims
 
 
-def _position_claims(build, loops, mismatch) -> list[Claim]:
-    without_d, with_d = build("stiffness"), build("inner")
-    status = [loops["stiffness/paper"], loops["inner/paper"]]
-    stable_10 = [h for r in mismatch for h in r.hypotheses if h.stable]
-    notes = {1.0: _mismatch_note(mismatch),
-             10.0: "ideal continuous model decouples positions to the floating-point floor "
-                   f"(Eq. 12); the measured {SEED_ATTENUATION_10HZ_DB} dB reflects "
-                   "imperfections: the stable single-parameter hypotheses give "
-                   + (", ".join(f"{h.attenuation_10hz_db:.1f} dB ({h.label})"
-                                for h in stable_10) or "nothing to compare")}
-    claims = []
-    for f_hz, seed, where in ((1.0, 16.85, "§2.4, Fig. 6 (simulated); 14.36 measured, Fig. 12"),
-                              (10.0, 8.58, "§3.2, Fig. 12 (measured)")):
-        f = np.array([f_hz])
-        att = float(position_attenuation_db(closed_loop_frf(without_d, f),
-                                            closed_loop_frf(with_d, f))[0])
-        claims.append(make_claim(
-            f"position_attenuation_{f_hz:g}hz_db", f"inner-loop position-coupling attenuation "
-            f"at {f_hz:g} Hz, excite_x -> pos_y without vs with D", seed, att, "dB", where,
-            "both", notes[f_hz], status))
-    claims += _hypothesis_claims(mismatch)
-    inner, full = build("inner"), build("full")
+@CLAIMS.register
+def _outer_attenuation(rep: Reproduction) -> Claim:
+    inner, full, seed = seed_loop("inner"), seed_loop("full"), SEED["outer_attenuation_10hz_db"]
     f10 = np.array([10.0])
-    o1 = closed_loop_frf(inner, f10).path("excite_x", "drive_y")[0]
-    o2 = closed_loop_frf(full, f10).path("excite_x", "rate_out_y")[0]
+    o1 = closed_loop_frf(rep.loop(inner), f10).path("excite_x", "drive_y")[0]
+    o2 = closed_loop_frf(rep.loop(full), f10).path("excite_x", "rate_out_y")[0]
     outer = float(db(o1 / o2))
-    claims.append(make_claim(
+    return make_claim(
         "outer_attenuation_10hz_db", "outer-loop attenuation at 10 Hz, excite_x -> drive_y "
-        "(O1) vs rate_out_y (O2)", 6.3, outer, "dB", "§2.4, Fig. 8", "both",
+        "(O1) vs rate_out_y (O2)", seed.value, outer, "dB", seed.where, "both",
         ("O maps D's column (1, -b/a) to (0, -b/a): the y output of an x excitation is "
-         "unchanged, the x output vanishes; the seed's 6.3 dB is not reproducible")
-        if abs(outer) < 0.01 else f"{outer:.2f} dB against the seed's 6.3 dB",
-        [loops["inner/paper"], loops["full/paper/outer=paper"]]))
-    return claims
+         f"unchanged, the x output vanishes; the seed's {seed.value:g} dB is not "
+         "reproducible") if abs(outer) < 0.01 else
+        f"{outer:.2f} dB against the seed's {seed.value:g} dB",
+        [rep.loop_status(inner), rep.loop_status(full)])
+
+
+CLAIMS.include(DIGITAL_CLAIMS)
+CLAIMS.include(DESIGN_CLAIMS)

@@ -4,9 +4,9 @@ The seed's loop runs in a 20 kHz DSP. :func:`digital_results` computes the decou
 floor of the inner and full loops for each implementation in :func:`digital_variants`
 (Tustin without prewarp, prewarped at the crossover — mesg's default — and at the
 nutation frequency; zero-order hold; matched pole-zero), each with the stability of its
-DSP loops, and the largest excitation of the inner loop. :func:`digital_claims` turns
-them into claims; a number from an unstable DSP loop is flagged, never quoted as
-evidence.
+DSP loops, and the largest excitation of the inner loop. The claims registry
+:data:`DIGITAL_CLAIMS` (included in :data:`mesg.reproduction.CLAIMS`) turns them into
+claims; a number from an unstable DSP loop is flagged, never quoted as evidence.
 
 "Tustin without prewarp" is the bilinear transform prewarped at
 :data:`PLAIN_PREWARP_HZ`, which differs from the unwarped one by (2 pi f T)^2 / 12
@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mesg.blocks.controller import ControllerDesign
-from mesg.claims import NOT_EVIDENCE, Claim, make_claim
+from mesg.claims import NOT_EVIDENCE, Claim, ClaimRegistry, at_floor, make_claim
 from mesg.digital.analyses import (
     DecouplingFloor,
     MaxExcitation,
@@ -35,6 +36,11 @@ from mesg.errors import ConfigurationError
 from mesg.guard import DIGITAL, loop_stability
 from mesg.loop import Loop
 from mesg.params import GyroParams, derived
+from mesg.reproduction_loops import seed_loop
+from mesg.seed import SEED
+
+if TYPE_CHECKING:
+    from mesg.reproduction import Reproduction
 
 DIGITAL_FREQUENCY_HZ = np.geomspace(0.1, 2000.0, 240)
 PLAIN_PREWARP_HZ = 1e-3
@@ -43,6 +49,7 @@ TUSTIN_VARIANTS = ("tustin", "tustin_plain", "tustin_nutation")  # claim order
 TUSTIN_ORDER = ("tustin_plain", "tustin", "tustin_nutation")  # order in the notes
 
 Build = Callable[..., Loop]
+DIGITAL_CLAIMS = ClaimRegistry("digital")
 
 
 def digital_variants(params: GyroParams, design: ControllerDesign
@@ -65,15 +72,15 @@ def digital_variants(params: GyroParams, design: ControllerDesign
     return variants
 
 
-def digital_results(params: GyroParams, design: ControllerDesign, build: Build
+def digital_results(params: GyroParams, design: ControllerDesign, inner: Loop
                     ) -> tuple[DecouplingFloor, dict[str, str], MaxExcitation]:
     """The decoupling floor per variant, the variants' labels, and the largest
-    excitation of the inner loop (default DSP) on :data:`DIGITAL_FREQUENCY_HZ`."""
+    excitation of the ``inner`` loop (default DSP) on :data:`DIGITAL_FREQUENCY_HZ`."""
     variants = digital_variants(params, design)
-    floor = decoupling_floor(build("inner"), DIGITAL_FREQUENCY_HZ,
+    floor = decoupling_floor(inner, DIGITAL_FREQUENCY_HZ,
                              variants={name: options for name, (_, options) in variants.items()})
     labels = {name: label for name, (label, _) in variants.items()}
-    return floor, labels, max_excitation(build("inner"), DIGITAL_FREQUENCY_HZ)
+    return floor, labels, max_excitation(inner, DIGITAL_FREQUENCY_HZ)
 
 
 def _at(floor: DecouplingFloor, values: np.ndarray, f_hz: float) -> float:
@@ -95,40 +102,57 @@ def _others(floor, labels, table, keys, f_hz, this: str) -> str:
     return text
 
 
-def digital_claims(params: GyroParams, design: ControllerDesign, build: Build,
-                   floor: DecouplingFloor, labels: dict[str, str]) -> tuple[Claim, ...]:
-    """The DSP claims of the reproduction (see the module docstring)."""
-    fs = params.electronics.sample_rate_hz
+def _versus(value: float, low: float, high: float) -> str:
+    """'more than', 'less than' or 'between' the seed's two figures."""
+    if value > high:
+        return "more than"
+    if value < low:
+        return "less than"
+    return "between"
+
+
+@DIGITAL_CLAIMS.register
+def _position_claims(rep: Reproduction) -> list[Claim]:
+    floor, labels = rep.digital_floor, rep.digital_labels
+    fs = rep.params.electronics.sample_rate_hz
+    simulated = SEED["position_attenuation_1hz_simulated_db"].value
+    measured = SEED["position_attenuation_1hz_measured_db"].value
+    measured_10 = SEED["position_attenuation_10hz_measured_db"].value
     position = ("stiffness", "inner")
     status = floor.stability[DEFAULT]
     att = floor.position_attenuation_db
     att1, att10 = _at(floor, att[DEFAULT], 1.0), _at(floor, att[DEFAULT], 10.0)
-    where_1 = "§2.4, Fig. 6 (16.85 simulated); §3.2, Fig. 12 (14.36 measured)"
-    claims = [
+    where_1 = (f"§2.4, Fig. 6 ({simulated:g} simulated); §3.2, Fig. 12 ({measured:g} "
+               "measured)")
+    return [
         make_claim(
             "digital_position_attenuation_1hz_db", "inner-loop position-coupling "
-            f"attenuation at 1 Hz, {fs / 1e3:g} kHz DSP: {labels[DEFAULT]}", 16.85, att1,
+            f"attenuation at 1 Hz, {fs / 1e3:g} kHz DSP: {labels[DEFAULT]}", simulated, att1,
             "dB", where_1, "both",
             f"digitisation alone leaves {att1:.0f} dB, "
-            f"{'more' if att1 > 16.85 else 'less'} than the seed's 16.85 / 14.36 dB; "
+            f"{_versus(att1, measured, simulated)} the seed's {simulated:g} / {measured:g} dB; "
             + _others(floor, labels, att, position, 1.0, DEFAULT),
             [status[key] for key in position]),
         make_claim(
             "digital_position_attenuation_10hz_db", "inner-loop position-coupling "
-            f"attenuation at 10 Hz, {fs / 1e3:g} kHz DSP: {labels[DEFAULT]}", 8.58, att10,
-            "dB", "§3.2, Fig. 12 (measured)", "both",
-            f"{att1 - att10:.0f} dB below the 1 Hz figure; "
-            + ("the measured 8.58 dB needs more than digitisation" if att10 > 8.58 + 1.0
-               else f"{att10 - 8.58:+.1f} dB from the measured 8.58 dB"),
+            f"attenuation at 10 Hz, {fs / 1e3:g} kHz DSP: {labels[DEFAULT]}", measured_10,
+            att10, "dB", SEED["position_attenuation_10hz_measured_db"].where + " (measured)",
+            "both", f"{att1 - att10:.0f} dB below the 1 Hz figure; "
+            + (f"the measured {measured_10:g} dB needs more than digitisation"
+               if att10 > measured_10 + 1.0
+               else f"{att10 - measured_10:+.1f} dB from the measured {measured_10:g} dB"),
             [status[key] for key in position]),
     ]
-    claims += _floor_claims(floor, labels)
-    claims.append(_range_claim(params, build))
-    claims.append(_excitation_claim(params, build))
-    return tuple(claims)
 
 
-def _floor_claims(floor: DecouplingFloor, labels: dict[str, str]) -> list[Claim]:
+@DIGITAL_CLAIMS.register
+def _floor_claims(rep: Reproduction) -> list[Claim]:
+    floor, labels = rep.digital_floor, rep.digital_labels
+    seed = SEED["coupling_full_abstract_db"].value
+    nearest_1hz = int(np.argmin(np.abs(np.log(floor.frequency_hz))))
+    continuous = float(floor.rate_db["continuous"][nearest_1hz])  # may be -inf: exact
+    exact = ("the exact continuous decoupling becomes a finite floor" if at_floor(continuous)
+             else f"the continuous loop's {continuous:.0f} dB becomes a floor")
     rate = floor.rate_db
     tustin = [name for name in TUSTIN_VARIANTS if name in rate]
     values = {name: _at(floor, rate[name], 1.0) for name in tustin}
@@ -144,22 +168,24 @@ def _floor_claims(floor: DecouplingFloor, labels: dict[str, str]) -> list[Claim]
            "tustin_nutation": "digital_coupling_1hz_db_full_paper_prewarp_nutation"}
     claims = []
     for name in tustin:
-        note = ("the exact continuous decoupling becomes a finite floor set by where Gc, D "
+        note = (f"{exact} set by where Gc, D "
                 f"and O are prewarped ({summary}), a spread of {spread:.0f} dB from that "
-                "choice alone; the seed's -102 dB (Simulink) names no such choice"
+                f"choice alone; the seed's {seed:g} dB (Simulink) names no such choice"
                 + excluded) if name == DEFAULT else (
                 f"the same loop with another prewarp; mesg's default gives "
                 f"{values[DEFAULT]:.1f} dB (digital_coupling_1hz_db_full_paper)")
         claims.append(make_claim(
             ids[name], f"rate coupling at 1 Hz, full loop, paper formulation, DSP: "
-            f"{labels[name]}", -102.0, values[name], "dB", "abstract; conclusion -146",
+            f"{labels[name]}", seed, values[name], "dB", "abstract; conclusion "
+            f"{SEED['coupling_full_conclusion_db'].value:g}",
             "paper", note, [floor.stability[name]["full"]]))
     return claims
 
 
-def _range_claim(params: GyroParams, build: Build) -> Claim:
-    e = params.electronics
-    loop = build("inner", "rigid-body")
+@DIGITAL_CLAIMS.register
+def _range_claim(rep: Reproduction) -> Claim:
+    e, seed = rep.params.electronics, SEED["range_dps"]
+    loop = rep.loop(seed_loop("inner", "rigid-body"))
     status = loop_stability(loop, DigitalOptions(), DIGITAL)
     description = ("measuring range from simulated constant rates (DSP, DAC "
                    f"+-{e.dac_limit_v:g} V, {e.compute_delay_samples:g} sample delay)")
@@ -170,12 +196,17 @@ def _range_claim(params: GyroParams, build: Build) -> Claim:
         except ConfigurationError as exc:
             note = str(exc)
         else:
-            off = value / 196.1 - 1.0
+            off = value / seed.value - 1.0
             note = (f"the DAC limit of +-{e.dac_limit_v:g} V at the controller output gives "
                     + ("the seed's range within 0.5 %" if abs(off) < 5e-3
                        else f"{100 * off:+.2g} % from the seed's range"))
-    return make_claim("measuring_range_digital_dps", description, 196.1, value, "deg/s",
-                      "§2.1", "rigid-body", note, [status])
+    return make_claim("measuring_range_digital_dps", description, seed.value, value,
+                      "deg/s", seed.where, "rigid-body", note, [status])
+
+
+@DIGITAL_CLAIMS.register
+def _excitation(rep: Reproduction) -> Claim:
+    return _excitation_claim(rep.params, lambda *options: rep.loop(seed_loop(*options)))
 
 
 def _excitation_claim(params: GyroParams, build: Build) -> Claim:
@@ -199,8 +230,11 @@ def _excitation_claim(params: GyroParams, build: Build) -> Claim:
         note += (f", {'beyond' if touches else 'within'} the gap/radius = "
                  f"{1e3 * r.max_tilt_rad:.3g} mrad: the rim "
                  f"{'touches the electrodes first' if touches else 'clears the electrodes'}")
-    note += f"; the seed's 10 mV is {amplitude / 1e-2:.3g} times smaller"
+    seed = SEED["max_excitation_mv"]
+    ratio = 1e3 * amplitude / seed.value
+    note += (f"; the seed's {seed.value:g} mV is {ratio:.3g} times smaller" if ratio > 1.0
+             else f"; below the seed's {seed.value:g} mV ({ratio:.3g} of it)")
     return make_claim(
         "max_excitation_10hz_mv", "largest excite_x amplitude at 10 Hz without DAC "
-        "saturation (steady state, inner loop, DSP)", 10.0, 1e3 * amplitude, "mV", "§3.2",
-        "both", note, [limit.stability])
+        "saturation (steady state, inner loop, DSP)", seed.value, 1e3 * amplitude, "mV",
+        seed.where, "both", note, [limit.stability])

@@ -12,11 +12,23 @@ import math
 
 import numpy as np
 
-from mesg.claims import NOT_EVIDENCE
+from mesg.claims import NOT_EVIDENCE, at_floor
+from mesg.loop import LoopOptions
 from mesg.mismatch import MISMATCH_RANGE, SEED_ATTENUATION_10HZ_DB
 from mesg.params import derived
-from mesg.reproduction import Reproduction
+from mesg.reproduction import (
+    STIFFNESS_CASES,
+    Reproduction,
+    loop_label,
+    seed_loop,
+    stiffness_case,
+)
 from mesg.response import rate_coupling_db
+from mesg.seed import SEED, TABLE1, agrees
+
+_SIMULATED = SEED["position_attenuation_1hz_simulated_db"].value
+_MEASURED = SEED["position_attenuation_1hz_measured_db"].value
+_PLAIN_K = stiffness_case(0.0).k
 
 TITLES = {
     "fig4_rate_coupling": "Seed Fig. 4: cross-axis rate coupling",
@@ -26,7 +38,7 @@ TITLES = {
     "fig11_stiffness": "Seed Fig. 11: suspension stiffness",
     "scale_factor": "Scale factor in both formulations (seed §2.1)",
     "pole_map": "Closed-loop poles of every configuration",
-    "mismatch": "Which imperfection gives the seed's 16.85 / 14.36 dB?",
+    "mismatch": f"Which imperfection gives the seed's {_SIMULATED:g} / {_MEASURED:g} dB?",
     "digital_floor": "The decoupling floor of the DSP",
     "max_excitation": "How large may the verification excitation be?",
     "robust_design": "Why mesg's default D is not the seed's",
@@ -60,8 +72,8 @@ def _v(rep: Reproduction, claim_id: str, digits: str = ".1f") -> str:
     return format(rep.claim(claim_id).value, digits)
 
 
-def _at(rep: Reproduction, key: str, f_hz: float) -> float:
-    frf = rep.responses[key]
+def _at(rep: Reproduction, options: LoopOptions, f_hz: float) -> float:
+    frf = rep.response(options)
     return float(np.interp(math.log(f_hz), np.log(frf.frequency_hz), rate_coupling_db(frf)))
 
 
@@ -78,7 +90,7 @@ def _guarded(rep: Reproduction, name: str, text: str) -> str:
 
 
 def _fig4(rep: Reproduction) -> str:
-    slope = _at(rep, "stiffness/paper", 10.0) - _at(rep, "stiffness/paper", 1.0)
+    slope = _at(rep, seed_loop("stiffness"), 10.0) - _at(rep, seed_loop("stiffness"), 1.0)
     full_paper = rep.claim("coupling_1hz_db_full_paper").value
     inner_rb = rep.claim("coupling_1hz_db_inner_rigid_body").value
     full_rb = rep.claim("coupling_1hz_db_full_rigid_body").value
@@ -88,13 +100,15 @@ def _fig4(rep: Reproduction) -> str:
             f"coupling at 1 Hz is {_v(rep, 'coupling_1hz_db_kc_only_paper')} dB (paper "
             f"formulation) and {_v(rep, 'coupling_1hz_db_kc_only_rigid_body')} dB (rigid "
             f"body), changing by {slope:+.1f} dB from 1 to 10 Hz (paper); without any "
-            f"compensation (plain, k = 0) it is {_v(rep, 'coupling_1hz_db_plain_paper')} and "
+            f"compensation (plain, k = {_PLAIN_K:g}) it is "
+            f"{_v(rep, 'coupling_1hz_db_plain_paper')} and "
             f"{_v(rep, 'coupling_1hz_db_plain_rigid_body')} dB. D(s) alone moves it by "
             f"{d_alone:+.1f} dB (paper). ")
-    if full_paper < -250.0:
+    if at_floor(full_paper):
         text += ("With the seed's O(s) the paper formulation is decoupled exactly (Eq. 10): "
                  f"the curve is the floating-point floor ({full_paper:.0f} dB), not the "
-                 "seed's Simulink -102 dB (abstract) or -146 dB (conclusion). ")
+                 f"seed's Simulink {SEED['coupling_full_abstract_db'].value:g} dB (abstract) "
+                 f"or {SEED['coupling_full_conclusion_db'].value:g} dB (conclusion). ")
     else:
         text += f"With the seed's O(s) the paper formulation reaches {full_paper:.0f} dB. "
     text += (f"On the rigid body the seed's O(s) leaves {full_rb:.1f} dB against "
@@ -105,6 +119,41 @@ def _fig4(rep: Reproduction) -> str:
     rigid = rep.claim("coupling_1hz_db_full_rigid_body_rigid_outer")
     return text + (f"; the rigid-body O(s) gives {_v(rep, rigid.id, '.0f')} dB, and its loop "
                    f"is {rigid.verdict} (undamped poles at the nutation frequency).")
+
+
+def _fig6(rep: Reproduction) -> str:
+    i1 = rep.response(seed_loop("stiffness"))
+    curve = np.abs(i1.path("excite_x", "pos_y"))
+    peak_hz = float(i1.frequency_hz[int(np.argmax(curve))])
+    nutation = derived(rep.params).nutation_hz
+    text = ("Without D(s) an x excitation moves the y position through the gyroscopic "
+            "coupling, " + ("with a peak near the nutation frequency" if abs(
+                peak_hz / nutation - 1.0) < 0.2 else f"with a peak at {peak_hz:.0f} Hz "
+                f"(nutation {nutation:.0f} Hz)") + "; with D(s) built from the true parameters ")
+    attenuation = rep.claim("position_attenuation_1hz_db").value
+    if at_floor(attenuation):
+        return text + ("the y position does not move at all (Eq. 12): the I2 curve is rounding "
+                       f"noise, an attenuation of {attenuation:.0f} dB at 1 Hz. The seed's "
+                       f"{_SIMULATED:g} dB (simulated) and {_MEASURED:g} dB (measured) "
+                       "therefore measure imperfections, studied in the mismatch figure.")
+    return text + (f"the attenuation is {attenuation:.0f} dB at 1 Hz (the seed's "
+                   f"{_SIMULATED:g} dB simulated, {_MEASURED:g} dB measured); the mismatch "
+                   "figure studies imperfections on top of it.")
+
+
+def _fig11(rep: Reproduction) -> str:
+    design, seed = rep.design, SEED["stiffness_increase_pct"].value
+    text = ("The suspension stiffness |Ks Ka Kv Gc - (1 - k) Kn| rises by "
+            f"{_v(rep, 'stiffness_increase_pct')} % from no to proper compensation at "
+            f"{design.reference_hz:.3g} Hz")
+    if not design.designed:
+        return text + (f" with the parameter file's explicit Gc(s) (the seed's figure is "
+                       f"{seed:g} %).")
+    spec = rep.params.controller.stiffness_increase_pct
+    target = f"the seed's {seed:g} %" if spec == seed else \
+        f"{spec:g} % (the seed's figure is {seed:g} %)"
+    return text + (f": the controller was designed to meet {target}, which needs a loop "
+                   f"stiffness of {design.stiffness_ratio:.2f} Kn.")
 
 
 def _fig8(rep: Reproduction) -> str:
@@ -118,7 +167,8 @@ def _fig8(rep: Reproduction) -> str:
     else:
         text += "O1 and O2 differ "
     return text + (f"({abs(value) if exact else value:.2f} dB at 10 Hz against the seed's "
-                   "6.3 dB). The seed's figure calls the y output the coupling axis; in its "
+                   f"{SEED['outer_attenuation_10hz_db'].value:g} dB). The seed's figure calls "
+                   "the y output the coupling axis; in its "
                    "own §2.3 convention the direct (x) axis is the coupling loop, and that one "
                    "O(s) removes.")
 
@@ -138,11 +188,12 @@ def _fig10(rep: Reproduction) -> str:
 
 def _pole_map(rep: Reproduction) -> str:
     by_verdict: dict[str, list[str]] = {}
-    for key, report in rep.stability.items():
-        by_verdict.setdefault(report.verdict, []).append(key)
+    for options, report in rep.stability.items():
+        by_verdict.setdefault(report.verdict, []).append(loop_label(options))
     text = "Verdicts from every pole of the interconnection: " + "; ".join(
         f"{verdict}: {', '.join(keys)}" for verdict, keys in sorted(by_verdict.items())) + ". "
-    nutation = [p for p in rep.stability["inner/paper"].poles if p.note == "rotor nutation"]
+    nutation = [p for p in rep.stability_report(seed_loop("inner")).poles
+                if p.note == "rotor nutation"]
     if nutation:
         text += ("D(s) cancels the rotor's nutation and precession modes; they stay in the "
                  f"loop (nutation at {nutation[0].frequency_hz:.1f} Hz, damping ratio "
@@ -187,8 +238,10 @@ def _digital(rep: Reproduction) -> str:
     att10 = rep.claim("digital_position_attenuation_10hz_db").value
     text = (f"In the DSP, with {labels['tustin']}, D(s) attenuates the position coupling by "
             f"{att1:.1f} dB at 1 Hz and {att10:.1f} dB at 10 Hz"
-            + (", above the seed's 16.85 / 14.36 / 8.58 dB, so digitisation alone does not "
-               "explain them" if att1 > 16.85 + 1 and att10 > 8.58 + 1 else "") + ". ")
+            + (f", above the seed's {_SIMULATED:g} / {_MEASURED:g} / "
+               f"{SEED_ATTENUATION_10HZ_DB:g} dB, so digitisation alone does not explain them"
+               if att1 > _SIMULATED + 1 and att10 > SEED_ATTENUATION_10HZ_DB + 1 else "")
+            + ". ")
     rates = [f"{labels[n]}: "
              f"{float(np.interp(0.0, np.log(floor.frequency_hz), floor.rate_db[n])):.0f} dB"
              for n in ("tustin_plain", "tustin", "tustin_nutation")
@@ -241,12 +294,36 @@ def _robust_design(rep: Reproduction) -> str:
             "parameter box are unstable.")
     cost = (rep.claim("design_position_coupling_100hz_db_damped").value
             - rep.claim("design_position_coupling_100hz_db_seed").value)
-    return (" ".join(text) + f" The specifications are {spec.min_gain_margin_db:g} dB both "
-            f"ways and {spec.min_phase_margin_deg:g} deg at every break point. The seed's D "
-            "cancels the nutation, so the return difference |1 + L| dips there to a "
-            "fraction of 1; damping placed inside D lifts it, at a cost of "
-            f"{cost:+.1f} dB of position coupling at 100 Hz in the DSP. The reproduction's "
-            "other figures use the seed's D and O, as the seed does.")
+    text.append(f"The specifications are {spec.min_gain_margin_db:g} dB both ways and "
+                f"{spec.min_phase_margin_deg:g} deg at every break point.")
+    text.append(_return_difference(rep) + f"at a cost of {cost:+.1f} dB of position "
+                "coupling at 100 Hz in the DSP.")
+    return " ".join(text) + (" The reproduction's other figures use the seed's D and O, as "
+                             "the seed does.")
+
+
+def _return_difference(rep: Reproduction) -> str:
+    """What the return-difference curves show, from their minima."""
+    comparison = rep.design_comparison
+    curves = comparison.return_difference
+    if not curves:
+        return "The return difference per whirl mode is not defined for an anisotropic set; "
+    f = comparison.frequency_hz
+
+    def smallest(inner: str) -> tuple[float, float]:
+        values = np.minimum(curves[inner, "forward"], curves[inner, "backward"])
+        i = int(np.argmin(values))
+        return float(values[i]), float(f[i])
+
+    (seed_min, seed_f), (damped_min, _) = smallest("seed"), smallest("damped")
+    nutation = derived(rep.params).nutation_hz
+    near = abs(seed_f / nutation - 1.0) < 0.2
+    text = ("The seed's D cancels the nutation, so the return difference |1 + L| dips "
+            + ("there" if near else f"at {seed_f:.0f} Hz (nutation {nutation:.0f} Hz)")
+            + f" to {seed_min:.2g}" + (", a fraction of 1" if seed_min < 1.0 else "") + "; ")
+    if damped_min > seed_min:
+        return text + f"damping placed inside D lifts it to {damped_min:.2g}, "
+    return text + f"damping placed inside D does not lift it ({damped_min:.2g}), "
 
 
 def readings(rep: Reproduction) -> dict[str, str]:
@@ -255,27 +332,14 @@ def readings(rep: Reproduction) -> dict[str, str]:
     sf = rep.claim("scale_factor_mv_per_dps")
     paragraphs = {
         "fig4_rate_coupling": _fig4(rep),
-        "fig6_position_coupling": (
-            "Without D(s) an x excitation moves the y position through the gyroscopic "
-            "coupling, with a peak near the nutation frequency; with D(s) built from the true "
-            "parameters "
-            + ("the y position does not move at all (Eq. 12): the I2 curve is rounding noise,"
-               " an attenuation of " if rep.claim("position_attenuation_1hz_db").value > 250
-               else "the attenuation is ")
-            + f"{_v(rep, 'position_attenuation_1hz_db', '.0f')} dB at 1 Hz. The seed's "
-            "16.85 dB (simulated) and 14.36 dB (measured) therefore measure imperfections, "
-            "studied in the mismatch figure."),
+        "fig6_position_coupling": _fig6(rep),
         "fig8_outer_coupling": _fig8(rep),
         "fig10_closed_loop": _fig10(rep),
-        "fig11_stiffness": (
-            "The suspension stiffness |Ks Ka Kv Gc - (1 - k) Kn| rises by "
-            f"{_v(rep, 'stiffness_increase_pct')} % from no to proper compensation at "
-            f"{rep.design.reference_hz:.3g} Hz: the controller was designed to meet the "
-            "seed's 30.3 %, which needs a loop stiffness of "
-            f"{rep.design.stiffness_ratio:.2f} Kn."),
+        "fig11_stiffness": _fig11(rep),
         "scale_factor": (
             f"The rigid body's scale factor is {sf.value:.2f} mV/(°/s) at "
-            f"{rep.responses['stiffness/rigid-body'].frequency_hz[0]:g} Hz against H/Kv = "
+            f"{rep.response(seed_loop('stiffness', 'rigid-body')).frequency_hz[0]:g} Hz against "
+            "H/Kv = "
             f"{d.scale_factor_mv_per_dps[0]:.2f}. The paper formulation's -Omega/s feeds the "
             "case rate through the lambda term too, so its scale factor rises as lambda/s "
             f"below C/(2 pi Jz) = {d.precession_corner_hz[0]:.2f} Hz: an artefact of the "
@@ -314,7 +378,16 @@ def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
         controller = "An explicit Gc(s) from the parameter file (no design)."
     verdicts = rep.digital_verdicts
     rng = rep.claim("measuring_range_digital_dps")
-    reproduces = math.isfinite(rng.value) and abs(rng.value / 196.1 - 1) < 5e-3
+    seed_range, seed_lag = SEED["range_dps"].value, SEED["lag_at_crossover_deg"].value
+    if not rng.evidence:
+        dac = f"; the simulated range comes from an unstable DSP loop ({NOT_EVIDENCE})."
+    elif not math.isfinite(rng.value):
+        dac = f"; no simulated range ({rng.note})."
+    elif agrees(rng.value, seed_range, 5e-3):
+        dac = f": the value that reproduces the seed's ±{seed_range:g} °/s range."
+    else:
+        dac = f"; the simulated range is {rng.value:.1f} °/s against the seed's ±{seed_range:g}."
+    cases = ", ".join(f"{case.k:g}" for case in STIFFNESS_CASES)
     return [
         ("Controller Gc(s)", controller),
         ("Decouplers", "The seed's D(s) (Eq. 7) and O(s) (Eq. 9) throughout, whatever "
@@ -326,12 +399,10 @@ def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
         ("Sampling delay", f"Half a sample of zero-order hold plus {e.compute_delay_samples:g}"
          f" sample of computation ({1e6 * e.loop_delay_s:.1f} µs at {fs / 1e3:g} kHz): "
          f"{lag_deg:.0f}° of lag at the crossover, "
-         + ("above" if lag_deg >= 15 else "below") + " the at least 15° the seed group "
-         "reported."),
-        ("DAC limit", f"±{e.dac_limit_v:g} V at the controller output"
-         + (": the value that reproduces the seed's ±196.1 °/s range." if reproduces else
-            f"; the simulated range is {rng.value:.1f} °/s against the seed's ±196.1.")),
-        ("C1/C2/C3", "k = 0, 1, 2: none, proper and double stiffness compensation."),
+         + ("above" if lag_deg >= seed_lag else "below") + f" the at least {seed_lag:g}° the "
+         "seed group reported."),
+        ("DAC limit", f"±{e.dac_limit_v:g} V at the controller output" + dac),
+        ("C1/C2/C3", f"k = {cases}: none, proper and double stiffness compensation."),
         ("Coupling", "The cross-axis-to-sensing ratio of the rate output for a rate about x."),
         ("Mismatch study", "One nominal parameter mis-estimated at a time in Kc and D, "
          f"{100 * MISMATCH_RANGE[0]:+.0f} % to {100 * MISMATCH_RANGE[1]:+.0f} %, with Gc "
@@ -340,15 +411,34 @@ def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
     ]
 
 
+def _sci(x: float, digits: int) -> str:
+    """1.797e-9 rather than 1.797e-09."""
+    mantissa, exponent = f"{x:.{digits}e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def _seed_range(h: float) -> float:
+    """The seed's measuring range from Table 1 with angular momentum ``h``, deg/s."""
+    return (TABLE1["Ka"].value * 1.25 * TABLE1["Kv"].value / h) / (math.pi / 180)
+
+
+_TABLE1_H = TABLE1["Jz"].value * TABLE1["spin_rpm"].value * 2 * math.pi / 60
+_RANGE_FROM = ("the rounded value" if abs(_seed_range(SEED["H"].value) - SEED["range_dps"].value)
+               < abs(_seed_range(_TABLE1_H) - SEED["range_dps"].value) else "Jz omega")
+# Facts about the seed itself (true whatever parameters are used), from mesg.seed; the
+# 1.25 V DAC limit is the one inferred from the seed's range (DESIGN §1).
 INCONSISTENCIES = [
     "Eq. 2's second line reads V_x for V_y.",
     "Eq. 4 and Eq. 10 lack the amplifier gain Ka that Eq. 8 carries (mesg's drive is after "
     "the amplifier everywhere).",
     "'I_e' in §2.2 stands for J_e.",
-    "Table 1 rounds H = Jz omega = 1.797e-9 to 1.80e-9; the ±196.1 °/s range follows from "
-    "the rounded value.",
-    "The abstract (-56.2 → -102 dB) and the conclusion (-90.24 → -146 dB) give different "
-    "coupling figures at 1 Hz for the same claim.",
+    f"Table 1 rounds H = Jz omega = {_sci(_TABLE1_H, 3)} to {_sci(SEED['H'].value, 2)}; the "
+    f"±{SEED['range_dps'].value:g} °/s range follows from {_RANGE_FROM}.",
+    f"The abstract ({SEED['coupling_kc_only_abstract_db'].value:g} → "
+    f"{SEED['coupling_full_abstract_db'].value:g} dB) and the conclusion "
+    f"({SEED['coupling_kc_only_conclusion_db'].value:g} → "
+    f"{SEED['coupling_full_conclusion_db'].value:g} dB) give different coupling figures at "
+    "1 Hz for the same claim.",
     "Fig. 8 names the y output the coupling axis of an x excitation, while §2.3 calls the "
     "direct axis the coupling loop.",
 ]

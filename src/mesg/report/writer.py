@@ -13,7 +13,7 @@ from pathlib import Path
 import matplotlib
 
 from mesg import __version__
-from mesg.claims import NOT_EVIDENCE
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
 from mesg.io import strict_json, write_atomic
 from mesg.io.atomic import OutputFolder
 from mesg.plots import FIGURES
@@ -67,13 +67,11 @@ _LOOP_COLUMN = ("The loop column gives the stability of the loops each claim com
                 f"'{NOT_EVIDENCE}': its value is kept, no conclusion is drawn from it. "
                 "'—' marks a claim of the formulation alone.")
 
-FLOOR_DB = 250.0  # beyond this a dB figure is rounding noise of an exact zero
-
 
 def _fmt(value: float | None, unit: str = "") -> str:
     if value is None or math.isnan(value):
         return "—"
-    if unit == "dB" and abs(value) >= FLOOR_DB:
+    if unit == "dB" and at_floor(value):
         return f"{'≤ −' if value < 0 else '≥ '}{FLOOR_DB:.0f} (floor)"
     if unit == "dB" and abs(value) < 1e-9:  # an exact 0 dB up to rounding
         return "0"
