@@ -4,18 +4,15 @@ import re
 import sys
 from pathlib import Path
 
-import mesg
-from mesg.reproduction import reproduce
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "docs"))
 
 import update_readme  # noqa: E402
 
 
-def test_claims_table_is_up_to_date():
+def test_claims_table_is_up_to_date(table1_reproduction):
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    block = update_readme.claims_block(reproduce(mesg.load_params()))
+    block = update_readme.claims_block(table1_reproduction)
     assert block in readme, "README claims table is stale: run python docs/update_readme.py"
 
 

@@ -3,8 +3,9 @@
 Every claim is checked by a route of its own, never against a number copied from the
 output: Table 1 arithmetic, the seed's closed forms (Eq. 5, 6, 7, 9) evaluated here with
 numpy, a small numpy solve of the loop equations of DESIGN §1 written out in this file,
-and fresh ``closed_loop_frf`` calls on grids of our own. The reproduction is computed
-once per module.
+and fresh ``closed_loop_frf`` calls on grids of our own. The reproduction is the
+session's (``table1_reproduction`` in conftest.py); another gyro's is in
+``tests/report/test_other_gyro.py``.
 """
 
 from __future__ import annotations
@@ -18,17 +19,19 @@ import numpy as np
 import pytest
 
 import mesg
-from mesg.claims import NOT_EVIDENCE
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.errors import MesgWarning
 from mesg.guard import LoopStability
 from mesg.loop.statespace import loop_statespace
 from mesg.params import params_from_mapping
 from mesg.reproduction import (
+    FIGURE_LOOPS,
     FREQUENCY_HZ,
     MISMATCH_RANGE,
     SEED_POSITION_ATTENUATION_DB,
+    STIFFNESS_CASES,
     rate_coupling_db,
-    reproduce,
+    seed_loop,
 )
 
 # Seed Table 1 (inputs, not results) and the inferred DAC limit (DESIGN §1).
@@ -64,8 +67,8 @@ def params():
 
 
 @pytest.fixture(scope="module")
-def rep(params):
-    return reproduce(params)
+def rep(table1_reproduction):
+    return table1_reproduction
 
 
 @pytest.fixture(scope="module")
@@ -326,8 +329,9 @@ def test_inner_coupling_rigid_body_is_je_s_over_h(rep):
     assert value == pytest.approx(-52.0, abs=0.5)
     assert f"Je s/H = {expected:.1f} dB" in claim.note
     # ... and +20 dB/decade (the seed's "proportional to frequency") across 0.1-10 Hz.
-    curve = rate_coupling_db(rep.responses["inner/rigid-body"])
-    log_f = np.log10(rep.responses["inner/rigid-body"].frequency_hz)
+    frf = rep.response(seed_loop("inner", "rigid-body"))
+    curve = rate_coupling_db(frf)
+    log_f = np.log10(frf.frequency_hz)
     at = [float(np.interp(x, log_f, curve)) for x in (-1.0, 0.0, 1.0)]
     assert np.diff(at) == pytest.approx([20.0, 20.0], abs=0.1)
 
@@ -342,7 +346,7 @@ def test_inner_coupling_paper_is_a_over_b(rep):
 @pytest.mark.parametrize("claim_id", ["coupling_1hz_db_full_paper",
                                       "coupling_1hz_db_full_rigid_body_rigid_outer"])
 def test_exact_outer_decouplers_reach_the_floating_point_floor(rep, claim_id):
-    assert rep.claim(claim_id).value < -250.0
+    assert rep.claim(claim_id).value < -FLOOR_DB
 
 
 def test_seed_outer_decoupler_removes_almost_nothing_on_the_rigid_body(rep):
@@ -358,7 +362,7 @@ def test_seed_outer_decoupler_removes_almost_nothing_on_the_rigid_body(rep):
 
 @pytest.mark.parametrize("f_hz", [1.0, 10.0])
 def test_position_attenuation_is_the_floating_point_floor(rep, gc, f_hz):
-    assert rep.claim(f"position_attenuation_{f_hz:g}hz_db").value > 250.0
+    assert rep.claim(f"position_attenuation_{f_hz:g}hz_db").value > FLOOR_DB
     # The coupling D removes is real: the loop without D, solved here, agrees with the
     # reproduction's I1 curve.
     mine = _numpy_loop(f_hz, gc).theta(excite=(1.0, 0.0))[1] * TABLE1.Ks
@@ -408,26 +412,46 @@ def test_resonance_peaks(rep):
 # --- responses and stability ----------------------------------------------------------
 
 
-def test_response_keys(rep):
-    expected = {f"{c}/{m}" for c in ("plain", "stiffness", "inner") for m in ("paper",
-                                                                             "rigid-body")}
-    expected |= {"full/paper/outer=paper", "full/rigid-body/outer=paper",
-                 "full/rigid-body/outer=rigid-body", "C1", "C2", "C3"}
-    assert set(rep.responses) == expected
-    for frf in rep.responses.values():
+def test_responses_are_keyed_by_their_loop_options(rep):
+    """One key per loop: the figures' nine configurations and C3 (C1 and C2 are the plain
+    and stiffness loops); each response is that loop's FRF, rebuilt here from its key."""
+    expected = {mesg.LoopOptions(c, m, None, o, inner="seed")
+                for c, m, o in [(c, m, "paper") for c in ("plain", "stiffness", "inner", "full")
+                                for m in ("paper", "rigid-body")]
+                + [("full", "rigid-body", "rigid-body")]}
+    expected.add(mesg.LoopOptions("stiffness", "paper", 2.0, inner="seed"))
+    assert set(rep.responses) == expected == set(rep.loops)
+    assert set(rep.stability) == set(FIGURE_LOOPS) == expected - {
+        mesg.LoopOptions("stiffness", "paper", 2.0, inner="seed")}
+    f = FREQUENCY_HZ[::300]
+    for options, frf in rep.responses.items():
         np.testing.assert_array_equal(frf.frequency_hz, FREQUENCY_HZ)
+        fresh = mesg.closed_loop_frf(mesg.Loop.build(rep.params, options, design=rep.design), f)
+        np.testing.assert_allclose(frf.data[::300], fresh.data, rtol=1e-9, atol=1e-300)
+    # The accessors normalise: an explicit default k, an outer of a loop without O.
+    c2 = mesg.LoopOptions("stiffness", "paper", 1.0, inner="seed")
+    assert rep.response(c2) is rep.responses[mesg.LoopOptions("stiffness", "paper",
+                                                              inner="seed")]
+    assert rep.loop_status(mesg.LoopOptions("inner", "paper", outer="rigid-body",
+                                            inner="seed")) is rep.loops[seed_loop("inner")]
+    assert [(c.name, c.k, c.options.configuration.value) for c in STIFFNESS_CASES] == [
+        ("C1", 0.0, "plain"), ("C2", 1.0, "stiffness"), ("C3", 2.0, "stiffness")]
+    with pytest.raises(KeyError, match="inner/paper/inner=damped"):
+        rep.response(mesg.LoopOptions("inner", "paper"))  # mesg's damped D: not computed
 
 
 def test_stability_verdicts_and_hidden_nutation(rep):
-    for key, report in rep.stability.items():
-        expected = "marginal" if key == "full/rigid-body/outer=rigid-body" else "stable"
-        assert report.verdict == expected, key
+    rigid_outer = seed_loop("full", "rigid-body", outer="rigid-body")
+    for options, report in rep.stability.items():
+        expected = "marginal" if options == rigid_outer else "stable"
+        assert report.verdict == expected, options
     # D keeps the true rotor's modes in the loop: the roots of det M(s) = 0, i.e.
     # (Je s^2 + C s)^2 + (H s + lambda)^2 (seed Eq. 5's Delta).
     je, c = TABLE1.Je, TABLE1.C
     roots = np.roots([je * je, 2 * je * c, c * c + H * H, 2 * H * LAM, LAM * LAM])
     nutation_roots = roots[np.abs(roots) > 2 * math.pi * 100]
-    kept = [p.value for p in rep.stability["inner/paper"].poles if p.note == "rotor nutation"]
+    kept = [p.value for p in rep.stability_report(seed_loop("inner")).poles
+            if p.note == "rotor nutation"]
     assert len(kept) == 2
     for pole in kept:
         assert np.min(np.abs(nutation_roots - pole)) < 1e-6 * abs(pole)
@@ -480,15 +504,13 @@ def _digital_max_abs_z(loop, options=None) -> float:
 
 def test_mismatch_study_searches_both_signs(rep):
     assert {r.parameter for r in rep.mismatch} == {"Je", "C", "H", "lambda", "Kn", "Ks"}
-    assert MISMATCH_RANGE == (-0.9, 10.0)
     for result in rep.mismatch:
         e = result.relative_error
         assert e[0] == pytest.approx(MISMATCH_RANGE[0])
         assert e[-1] == pytest.approx(MISMATCH_RANGE[1])
         assert np.all(np.diff(e) > 0) and (e < 0).sum() == (e > 0).sum()
         assert result.stable.shape == e.shape
-        assert set(result.at_seed) == set(SEED_POSITION_ATTENUATION_DB)
-    assert SEED_POSITION_ATTENUATION_DB == {"simulated": 16.85, "measured": 14.36}
+        assert set(result.at_seed) == {"simulated", "measured"}
 
 
 @pytest.mark.parametrize("parameter", ["Je", "C", "H", "lambda", "Kn", "Ks"])
@@ -727,86 +749,6 @@ def test_max_excitation_is_set_by_the_stiffness_path(rep, params):
     tilt_mrad = claim.value / TABLE1.Ks  # theta ~ phi_e / Ks inside the bandwidth
     quoted = float(re.search(r"tilts ([\d.]+) mrad", claim.note).group(1))
     assert quoted == pytest.approx(tilt_mrad, rel=0.02)
-
-
-# ----------------------------------------------------------------------------------
-# Every sentence is computed from the parameters used: a gyro that is not Table 1's
-# ----------------------------------------------------------------------------------
-
-OTHER = {"spin_rpm": 30000.0, "Je": 9.0e-13, "Kv": 2.2e-9}
-
-
-@pytest.fixture(scope="module")
-def other(params):
-    mapping = params.to_mapping()
-    for key in ("H", "lambda"):  # derived from spin and C again
-        mapping["rotor"].pop(key)
-    mapping["rotor"].update(spin_rpm=OTHER["spin_rpm"], Je=OTHER["Je"])
-    mapping["electronics"]["Kv"] = OTHER["Kv"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MesgWarning)
-        return reproduce(params_from_mapping({}, base=mapping, source="other gyro"))
-
-
-def _table1_numbers(jz, je, rpm, c, kv, ka, ks, kn, dac):
-    """Numbers that hold for one parameter set, formatted as the notes format them."""
-    h = jz * rpm * 2 * math.pi / 60
-    roots = np.concatenate([np.roots([je, c + sign * 1j * h, sign * 1j * c * rpm * 2 * math.pi
-                                      / 60 - kn]) for sign in (-1, 1)])
-    growing = roots[np.argmax(roots.real)]
-    return {
-        "H/Kv": f"{h / kv * 1e3 * DEG:.2f}",
-        "range": f"{ka * dac * kv / h / DEG:.1f}",
-        "rounded range": f"{ka * dac * kv / 1.80e-9 / DEG:.2f}",
-        "Je s/H": f"{_db(je * 2 * math.pi / h):.1f} dB",
-        "Je s/H, 0 digits": f"{_db(je * 2 * math.pi / h):.0f} dB",
-        "sqrt(Kn/Je)": f"{math.sqrt(kn / je) / (2 * math.pi):.1f}",
-        "nutation": f"{h / je / (2 * math.pi):.1f} Hz",
-        "growth": f"{growing.real:+.4g}",
-        "whirl": f"{abs(growing.imag) / (2 * math.pi):.4g}",
-        "Kc limit": f"{1e3 * dac * ks * kv * ka / kn:.0f} mV",
-    }
-
-
-def _all_text(rep) -> str:
-    from mesg.report.readings import defaults_text, readings
-
-    return "\n".join([f"{c.description} | {c.note}" for c in rep.claims]
-                     + list(readings(rep).values()) + [t for _, t in defaults_text(rep)])
-
-
-def test_no_table1_number_in_another_gyros_text(other):
-    table1 = _table1_numbers(TABLE1.Jz, TABLE1.Je, TABLE1.rpm, TABLE1.C, TABLE1.Kv,
-                             TABLE1.Ka, TABLE1.Ks, TABLE1.Kn, TABLE1.dac)
-    own = _table1_numbers(TABLE1.Jz, OTHER["Je"], OTHER["spin_rpm"], TABLE1.C, OTHER["Kv"],
-                          TABLE1.Ka, TABLE1.Ks, TABLE1.Kn, TABLE1.dac)
-    text = _all_text(other)
-    for name, token in table1.items():
-        if token == own[name] or (name == "rounded range"):
-            continue  # that set's own value (the rounded-H range only quoted for Table 1)
-        assert token not in text, (name, token)
-    assert table1["rounded range"] not in text  # H is not Table 1's: not quoted
-    for name in ("H/Kv", "Je s/H", "growth", "whirl"):
-        assert own[name] in text, (name, own[name])
-    # And the brief's examples, literally.
-    for token in ("16.17", "196.4", "-52 dB", "344.5"):
-        assert token not in text, token
-
-
-def test_another_gyros_claims_carry_their_own_stability(other):
-    """Whatever its verdicts, every loop claim carries one, and a flagged claim states no
-    conclusion (its note is the flag alone)."""
-    for c in other.claims:
-        assert bool(c.stability) == (c.id not in FORMULATION_ONLY), c.id
-        if not c.evidence:
-            assert c.note.startswith(NOT_EVIDENCE), c.id
-            assert "; " not in c.note.split(": ", 1)[0], c.id
-    from mesg.report.readings import EVIDENCE, readings
-
-    paragraphs = readings(other)
-    for name, ids in EVIDENCE.items():
-        if any(not other.claim(i).evidence for i in ids):
-            assert paragraphs[name].startswith(NOT_EVIDENCE), name
 
 
 @pytest.mark.parametrize("gap_mrad", [1.0, 3.0])

@@ -3,7 +3,9 @@
 
 The command runs twice per module into the same folder, first with ``--quiet`` and then
 without, which gives the progress lines, the quiet run's silence and the rerun's
-byte-identity at the cost of two runs.
+byte-identity. Both runs render the session's Table 1 reproduction
+(``table1_reproduction``, conftest.py) instead of computing it again: the command's
+own analysis on another parameter file runs in ``test_other_gyro.py``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ import mesg
 from mesg.claims import NOT_EVIDENCE
 from mesg.cli import main
 from mesg.plots import FIGURES
-from mesg.reproduction import reproduce
 
 NAMES = [name for name, _ in FIGURES]
 REQUIRED_IDS = [
@@ -58,13 +59,25 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, table1_reproduction):
+    import mesg.reproduction
+
+    table1 = mesg.load_params().to_mapping()
+    calls = []
+
+    def session_reproduction(params):  # the command's analysis, computed once per session
+        assert params.to_mapping() == table1
+        calls.append(params)
+        return table1_reproduction
+
     folder = tmp_path_factory.mktemp("reproduce") / "rep"
-    quiet = _cli("reproduce", "--out", str(folder), "--quiet")
-    first = _snapshot(folder)
-    loud = _cli("reproduce", "--out", str(folder))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(mesg.reproduction, "reproduce", session_reproduction)
+        quiet = _cli("reproduce", "--out", str(folder), "--quiet")
+        first = _snapshot(folder)
+        loud = _cli("reproduce", "--out", str(folder))
     return {"folder": folder, "quiet": quiet, "loud": loud, "first": first,
-            "second": _snapshot(folder)}
+            "second": _snapshot(folder), "calls": calls}
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +91,8 @@ def summary(folder) -> dict:
 
 
 @pytest.fixture(scope="module")
-def rep():
-    return reproduce(mesg.load_params())
+def rep(table1_reproduction):
+    return table1_reproduction
 
 
 # --- the command ----------------------------------------------------------------------
@@ -88,6 +101,7 @@ def rep():
 def test_quiet_run_succeeds_silently(runs):
     status, out, err = runs["quiet"]
     assert (status, out, err) == (0, "", "")
+    assert len(runs["calls"]) == 2  # the command ran the (session's) analysis each time
 
 
 def test_progress_lines_without_quiet(runs):
