@@ -9,6 +9,7 @@ functions on arrays; the object only names them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -17,18 +18,53 @@ import numpy as np
 from mesg.errors import ConfigurationError
 
 
-def check_frequency_axis(f: np.ndarray, name: str = "frequency_hz") -> None:
-    """Raise :class:`ConfigurationError` naming the first index where ``f`` is not
-    finite, not > 0 Hz, or not above its predecessor."""
+def first_bad_frequency(f: np.ndarray) -> int | None:
+    """Index of the first point of the 1-D float array ``f`` that is not finite, not
+    > 0 Hz or not above its predecessor; None when there is none."""
     bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
-    if bad.size:
-        raise ConfigurationError(f"{name}[{bad[0]}] = {f[bad[0]]!r}: frequencies must be "
-                                 "finite and > 0 Hz")
-    steps = np.flatnonzero(np.diff(f) <= 0)
-    if steps.size:
-        i = steps[0] + 1
-        raise ConfigurationError(f"{name}[{i}] = {f[i]!r} does not exceed {name}[{i - 1}] = "
-                                 f"{f[i - 1]!r}: frequencies must strictly increase")
+    steps = np.flatnonzero(np.diff(f) <= 0) + 1
+    found = [int(i[0]) for i in (bad, steps) if i.size]
+    return min(found) if found else None
+
+
+def frequency_axis_problem(f, name: str = "frequency_hz") -> str | None:
+    """What keeps ``f`` from being a frequency axis, in one line naming ``name``, the
+    index and the value; None when it is one.
+
+    A frequency axis is a non-empty 1-D sequence of finite frequencies > 0 Hz, strictly
+    increasing. This is the one statement of that rule: the model responses
+    (:func:`mesg.loop.frf.frequency_axis`), the measured-file readers (:mod:`mesg.io`)
+    and the command line's ``--freq-hz`` all ask it.
+    """
+    try:
+        f = np.asarray(f, dtype=float)
+    except (TypeError, ValueError):
+        return f"{name}: expected a list of numbers (frequencies, Hz)"
+    if f.ndim != 1 or f.size == 0:
+        return f"{name}: got shape {f.shape}; expected a non-empty 1-D list of values > 0 Hz"
+    i = first_bad_frequency(f)
+    if i is None:
+        return None
+    if not (math.isfinite(f[i]) and f[i] > 0):
+        return f"{name}[{i}] = {float(f[i])!r}: frequencies must be finite and > 0 Hz"
+    return (f"{name}[{i}] = {float(f[i])!r} does not exceed {name}[{i - 1}] = "
+            f"{float(f[i - 1])!r}: frequencies must strictly increase")
+
+
+def check_frequency_axis(f, name: str = "frequency_hz",
+                         error: type[Exception] = ConfigurationError) -> np.ndarray:
+    """``f`` as a validated frequency axis (float64, contiguous, 1-D).
+
+    Raises
+    ------
+    error
+        :class:`ConfigurationError` unless given (e.g. ``MeasuredDataError`` for a
+        file), with the message of :func:`frequency_axis_problem`.
+    """
+    problem = frequency_axis_problem(f, name)
+    if problem is not None:
+        raise error(problem)
+    return np.ascontiguousarray(f, dtype=np.float64)
 
 
 def db(values: np.ndarray) -> np.ndarray:
@@ -61,9 +97,10 @@ class FrequencyResponse:
         f = np.asarray(self.frequency_hz, dtype=float)
         d = np.asarray(self.data, dtype=complex)
         if f.ndim != 1 or d.shape != (f.size, len(self.outputs), len(self.inputs)):
-            raise ValueError(f"FrequencyResponse data has shape {d.shape}, expected "
-                             f"{(f.size, len(self.outputs), len(self.inputs))}")
-        check_frequency_axis(f)
+            raise ConfigurationError(f"FrequencyResponse data has shape {d.shape}, expected "
+                                     f"{(f.size, len(self.outputs), len(self.inputs))}")
+        if f.size:  # an empty response (no measured point) is legal
+            check_frequency_axis(f)
         object.__setattr__(self, "frequency_hz", f)
         object.__setattr__(self, "data", d)
 

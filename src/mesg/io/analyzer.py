@@ -29,21 +29,25 @@ from pathlib import Path
 import numpy as np
 
 from mesg.errors import MeasuredDataError
-from mesg.response import FrequencyResponse
+from mesg.response import FrequencyResponse, first_bad_frequency, frequency_axis_problem
 
 SDF_IDENTIFIER = b"B\x00"
 _FRF_TYPES = {"Frequency response", "FREQ_RESP_DATA", "FRF_DATA", "Transfer function"}
 
 
 def _check_axis(f: np.ndarray, where: str) -> None:
-    """Frequencies must be finite, > 0 and strictly increasing for an FRF."""
-    for i, value in enumerate(f):
-        if not math.isfinite(value) or value <= 0:
-            raise MeasuredDataError(f"{where} (point {i}): frequency {value:g} Hz; an FRF needs "
-                                    "finite frequencies > 0 (drop a 0 Hz point first)")
-        if i and value <= f[i - 1]:
-            raise MeasuredDataError(f"{where} (point {i}): frequency {value:g} Hz does not "
-                                    f"exceed the previous {f[i - 1]:g} Hz")
+    """The frequency axis of an FRF file (:func:`mesg.response.frequency_axis_problem`,
+    the one statement of the rule), as a MeasuredDataError naming ``where``."""
+    problem = frequency_axis_problem(f, f"{where}: frequency")
+    if problem is not None:
+        hint = " (an FRF has no 0 Hz point: drop it first)" if np.any(f == 0) else ""
+        raise MeasuredDataError(problem + hint)
+
+
+def _metadata(source: str | Path, file_format: str, **fields) -> dict:
+    """The metadata of a measured FRF: where it came from and in which format, then what
+    the format's header tells (one layout for SDF, DSA ASCII and CSV)."""
+    return {"source": str(source), "format": file_format, **fields}
 
 
 def _frequency_axis(first: float, delta: float, count: int, resolution: str, where: str
@@ -105,10 +109,10 @@ def read_sdf(path: str | Path) -> FrequencyResponse:
     _check_axis(f, str(path))
     if not np.all(np.isfinite(y)):
         raise MeasuredDataError(f"{path}: non-finite values in the trace")
-    metadata = {"source": str(path), "format": "SDF", "data_type": kind,
-                "x_resolution": resolution, "abscissa_first_x": first,
-                "abscissa_delta_x": delta, "y_unit": data_hdr.get("yunit", {}).get("label", ""),
-                "application": header.get("file_hdr", {}).get("application", "")}
+    metadata = _metadata(path, "SDF", data_type=kind, x_resolution=resolution,
+                         abscissa_first_x=first, abscissa_delta_x=delta,
+                         y_unit=data_hdr.get("yunit", {}).get("label", ""),
+                         application=header.get("file_hdr", {}).get("application", ""))
     return FrequencyResponse(f, y.astype(complex)[:, None, None], ("ch1",), ("ch2",), metadata)
 
 
@@ -157,8 +161,8 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
     _check_axis(f, str(files[".X"]))
     if not np.all(np.isfinite(y)):
         raise MeasuredDataError(f"{files['.TXT']}: non-finite values in the trace")
-    metadata = {"source": str(base), "format": "DSA ASCII", "data_type": kind,
-                "x_resolution": header.get("xResolution_type", "")}
+    metadata = _metadata(base, "DSA ASCII", data_type=kind,
+                         x_resolution=header.get("xResolution_type", ""))
     return FrequencyResponse(f, (y[:, 0] + 1j * y[:, 1])[:, None, None], ("ch1",), ("ch2",),
                              metadata)
 
@@ -199,12 +203,12 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
     col = {name: table[:, i] for i, name in enumerate(header)}
     f = col["frequency_hz"]
     numbers = [number for number, _ in lines[1:]]
-    for i, value in enumerate(f):
-        if value <= 0 or (i and value <= f[i - 1]):
-            raise MeasuredDataError(
-                f"{path} (line {numbers[i]}): frequency_hz = {value:g} must be positive and "
-                "exceed the previous row's" + (f" ({f[i - 1]:g})" if i else ""))
-    meta = {"source": str(path), "format": "CSV"}
+    i = first_bad_frequency(f)
+    if i is not None:
+        raise MeasuredDataError(
+            f"{path} (line {numbers[i]}): frequency_hz = {f[i]:g} must be positive and "
+            "exceed the previous row's" + (f" ({f[i - 1]:g})" if i else ""))
+    meta = _metadata(path, "CSV")
     header_where = f"{path} (line {header_line})"
     if "re" in col and "im" in col:
         h = col["re"] + 1j * col["im"]

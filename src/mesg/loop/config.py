@@ -20,6 +20,7 @@ from mesg.blocks.controller import ControllerDesign, design_controller
 from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler, added_damping
 from mesg.blocks.rotor import Formulation
 from mesg.errors import ConfigurationError
+from mesg.params.derived import derived
 from mesg.params.model import GyroParams
 
 INPUTS = ("rate_x", "rate_y", "excite_x", "excite_y")
@@ -174,6 +175,4 @@ class Loop:
     @property
     def stiffness_gain(self) -> tuple[float, float]:
         """k Kc per axis, Kc from the nominal set (V/V from pos to the amplifier input)."""
-        e = self.nominal.electronics
-        return tuple(self.options.k * kn / (ks * kv * ka)
-                     for kn, ks, kv, ka in zip(e.Kn, e.Ks, e.Kv, e.Ka, strict=True))
+        return tuple(self.options.k * kc for kc in derived(self.nominal).Kc)
