@@ -18,7 +18,12 @@ procedure from the specifications in :class:`~mesg.params.ControllerSpec`, on th
    ``stiffness_ref_hz`` (seed Fig. 11: 30.3 %, which needs a loop stiffness near
    4.3 Kn).
 4. Steps 2 and 3 are solved together: w_c is the root of |g(j w_c)| = 1 with K
-   re-solved at each trial w_c (Brent's method, nested).
+   re-solved at each trial w_c (Brent's method, nested). With a phase phi of Gc at
+   the reference the increase peaks at 1/|sin phi| - 1 (at |loop stiffness| =
+   Kn / cos phi); K is the root above that peak. When the specification cannot be met
+   for some trial w_c (the lead near the reference adds phase there), the crossover is
+   the highest root among the trial crossovers where it can be met; when there is none,
+   a DesignError names the most the lag-lead's shape reaches.
 5. The result is checked against ``min_phase_margin_deg`` with the sampled loop's
    delay approximated as a pure delay of half a sample (zero-order hold) plus
    ``compute_delay_samples``; a shortfall is a warning, not an error, so that a user
@@ -32,13 +37,14 @@ crossover is matched by the 0.75 sample of total delay (17 deg at 1.27 kHz).
 
 from __future__ import annotations
 
+import cmath
 import math
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize_scalar
 
 from mesg.errors import DesignError, MesgWarning
 from mesg.lti import SisoMargins, StateSpaceBlock, Zpk, siso_margins
@@ -203,6 +209,60 @@ def _lag_lead(k_mid: float, wc: float, alpha: float, w_lz: float, beta: float) -
                       np.array([-w_lz / beta, -wp], dtype=complex))
 
 
+class _Unreachable(DesignError):
+    """The stiffness specification cannot be met with the lead at one trial crossover."""
+
+    def __init__(self, best_pct: float):
+        super().__init__(f"at most {best_pct:.3g} %")
+        self.best_pct = best_pct
+
+
+def _largest_increase_pct(shape: complex) -> float:
+    """The largest stiffness increase, %, of a loop stiffness of phase arg(shape) at the
+    reference over every gain: max |kS| / |kS - Kn| - 1 = 1/|sin phi| - 1 when
+    cos phi > 0 (at k|S| = Kn / cos phi); 0 (reached at infinite gain) otherwise."""
+    phi = cmath.phase(shape)
+    if math.cos(phi) <= 0:
+        return 0.0
+    sine = abs(math.sin(phi))
+    return math.inf if sine == 0 else 100.0 * (1.0 / sine - 1.0)
+
+
+def _reachable_crossover(crossover_error, designable_pct, lo: float, hi: float, pct: str,
+                         shape_text: str, no_crossover: str) -> float:
+    """The highest crossover (rad/s) between exp(lo) and exp(hi) among the trial
+    crossovers where the stiffness specification can be met. DesignError when there is
+    none, naming the largest increase any crossover in the band reaches."""
+    grid = np.linspace(lo, hi, 241)
+    errors: list[float | None] = []
+    for log_wc in grid:
+        try:
+            errors.append(crossover_error(log_wc))
+        except _Unreachable:
+            errors.append(None)
+    for i in range(grid.size - 1, 0, -1):
+        a, b = errors[i - 1], errors[i]
+        if a is not None and b is not None and np.sign(a) != np.sign(b):
+            try:
+                return math.exp(brentq(crossover_error, grid[i - 1], grid[i], xtol=1e-14))
+            except _Unreachable:
+                continue
+    reached = [designable_pct(x) for x in grid]
+    i = int(np.argmax(reached))
+    if not reached[i] > 0:
+        raise DesignError(no_crossover)
+    best = minimize_scalar(lambda x: -designable_pct(x), method="bounded",
+                           bounds=(grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]),
+                           options={"xatol": 1e-9})
+    most, log_wc = max((reached[i], grid[i]), (-best.fun, best.x))
+    digits = 2 - math.floor(math.log10(most))
+    most = math.ceil(most * 10**digits) / 10**digits  # rounded up: an upper bound
+    f_hz = math.exp(log_wc) / (2 * math.pi)
+    raise DesignError(f"{pct}: the lag-lead cannot reach it; at most {most:.3g} % with "
+                      f"{shape_text} Hz (with the crossover at {f_hz:.4g} Hz; the loop's "
+                      "phase phi at the reference limits the increase to 1/|sin phi| - 1)")
+
+
 def design_controller(params: GyroParams) -> ControllerDesign:
     """Design Gc(s) from ``params.controller`` on the nominal set ``params``.
 
@@ -219,8 +279,9 @@ def design_controller(params: GyroParams) -> ControllerDesign:
     Raises
     ------
     DesignError
-        The stiffness specification cannot be met by any gain, or no crossover exists
-        below the Nyquist frequency.
+        The stiffness specification cannot be met by any gain (the message gives the
+        most this lag-lead reaches), no crossover exists between 1 Hz and the Nyquist
+        frequency, or the loop gain leaves the float range.
 
     Warns
     -----
@@ -242,35 +303,86 @@ def design_controller(params: GyroParams) -> ControllerDesign:
                           "give an explicit Gc as [controller] num and den")
     target = spec.stiffness_increase_pct / 100.0
     w_lz, beta, alpha = 2 * math.pi * spec.lag_zero_hz, spec.lag_ratio, spec.lead_ratio
+    pct = f"[controller] stiffness_increase_pct = {spec.stiffness_increase_pct:g}"
+    shape_text = (f"lead_ratio = {alpha:g}, lag_zero_hz = {spec.lag_zero_hz:g}, "
+                  f"lag_ratio = {beta:g} at stiffness_ref_hz = {spec.stiffness_ref_hz:g}")
+
+    def loop_shape(wc: float) -> complex:
+        """Kv Ka Ks Gc(j w_ref) per unit mid-band gain, lead centred on ``wc``."""
+        shape = k_loop * complex(_lag_lead(1.0, wc, alpha, w_lz, beta)(
+            np.array([1j * w_ref]))[0])
+        if not (cmath.isfinite(shape) and shape != 0):
+            raise DesignError(f"{pct}: the loop stiffness Kv Ka Ks Gc at {shape_text} Hz is "
+                              f"{shape!r} per unit gain (out of the float range)")
+        return shape
 
     def gain_for(wc: float) -> float:
-        shape = complex(_lag_lead(1.0, wc, alpha, w_lz, beta)(np.array([1j * w_ref]))[0])
-        shape *= k_loop
+        """The mid-band gain meeting the stiffness specification with the lead centred on
+        ``wc``."""
+        shape = loop_shape(wc)
 
         def excess(log_k: float) -> float:
             value = math.exp(log_k) * shape
             return abs(value) / abs(value - kn) - 1.0 - target
 
-        # The increase falls from +inf (loop stiffness = Kn) to 0 (infinite gain).
+        # The increase falls from +inf (loop stiffness = Kn) to 0 (infinite gain) when Gc
+        # is real at the reference; with a phase phi there it peaks at 1/|sin phi| - 1
+        # (at |loop stiffness| = Kn / cos phi), and the design takes the root above it.
         low = math.log(kn / abs(shape)) + 1e-12
         high = low + 60.0
         if excess(high) > 0:
-            raise DesignError(f"[controller] stiffness_increase_pct = "
-                              f"{spec.stiffness_increase_pct:g}: unreachable")
-        return math.exp(brentq(excess, low + 1e-9, high, xtol=1e-15))
+            raise DesignError(f"{pct}: too small to reach; it needs a loop stiffness above "
+                              f"e^60 Kn at {shape_text} Hz")
+        start = low + 1e-9
+        if excess(start) <= 0:
+            best = _largest_increase_pct(shape)
+            if best <= spec.stiffness_increase_pct:
+                raise _Unreachable(best)
+            start = math.log(kn / (abs(shape) * math.cos(cmath.phase(shape))))
+            if excess(start) <= 0:
+                raise _Unreachable(best)
+        return math.exp(brentq(excess, start, high, xtol=1e-15))
+
+    def designable_pct(log_wc: float) -> float:
+        """The increase of the design whose crossover is exp(log_wc) (the gain that puts
+        |g| = 1 there), or -inf when that gain lies below the peak of the increase."""
+        wc = math.exp(log_wc)
+        shape = loop_shape(wc)
+        unit = abs(decoupled_axis_loop(np.array([1j * wc]), _lag_lead(1.0, wc, alpha, w_lz,
+                                                                       beta), params)[0])
+        value = shape / unit
+        cos = math.cos(cmath.phase(shape))
+        if cos > 0 and abs(value) < kn / cos:
+            return -math.inf
+        return 100.0 * (abs(value) / abs(value - kn) - 1.0)
 
     def crossover_error(log_wc: float) -> float:
         wc = math.exp(log_wc)
         controller = _lag_lead(gain_for(wc), wc, alpha, w_lz, beta)
-        return math.log(abs(decoupled_axis_loop(np.array([1j * wc]), controller, params)[0]))
+        value = abs(decoupled_axis_loop(np.array([1j * wc]), controller, params)[0])
+        if not (math.isfinite(value) and value > 0):
+            raise DesignError(f"{pct}: the decoupled axis's loop gain at a trial crossover of "
+                              f"{wc / (2 * math.pi):g} Hz is {value!r} (out of the float range)")
+        return math.log(value)
 
     lo, hi = math.log(2 * math.pi * 1.0), math.log(2 * math.pi * fs / 2)
-    if np.sign(crossover_error(lo)) == np.sign(crossover_error(hi)):
-        raise DesignError(
-            f"[controller]: no crossover of the decoupled axis between 1 Hz and the Nyquist "
-            f"frequency {fs / 2:g} Hz for stiffness_increase_pct = "
-            f"{spec.stiffness_increase_pct:g}, lead_ratio = {alpha:g}")
-    wc = math.exp(brentq(crossover_error, lo, hi, xtol=1e-14))
+    if hi <= lo:
+        raise DesignError(f"[electronics] sample_rate_hz = {fs:g}: the design searches the "
+                          "crossover from 1 Hz to the Nyquist frequency; a designed lag-lead "
+                          "needs sample_rate_hz > 2 Hz (or give an explicit Gc as "
+                          "[controller] num and den)")
+    no_crossover = (f"[controller]: no crossover of the decoupled axis between 1 Hz and the "
+                    f"Nyquist frequency {fs / 2:g} Hz for stiffness_increase_pct = "
+                    f"{spec.stiffness_increase_pct:g}, lead_ratio = {alpha:g}")
+    try:
+        if np.sign(crossover_error(lo)) == np.sign(crossover_error(hi)):
+            raise DesignError(no_crossover)
+        wc = math.exp(brentq(crossover_error, lo, hi, xtol=1e-14))
+    except _Unreachable:
+        # The stiffness specification cannot be met for some trial crossovers (the lead
+        # near the reference adds too much phase there): search where it can.
+        wc = _reachable_crossover(crossover_error, designable_pct, lo, hi, pct, shape_text,
+                                  no_crossover)
     controller = _lag_lead(gain_for(wc), wc, alpha, w_lz, beta)
     design = _summarise(controller, params, True, wc / (2 * math.pi), delay)
     if not design.meets_specs:
