@@ -705,7 +705,8 @@ def test_geometry_units():
 
 
 @pytest.mark.parametrize(("key", "toml_value", "fragments"), [
-    pytest.param("gap_m", "0", ["gap_m = 0", "out of range", "a number > 0 (m)"], id="gap-0"),
+    pytest.param("gap_m", "0", ["gap_m = 0", "out of range",
+                                "a number > 0, from 1e-30 to 1e+30 (m)"], id="gap-0"),
     pytest.param("gap_m", "-2e-6", ["gap_m = -2e-06", "a number > 0"], id="gap-neg"),
     pytest.param("radius_m", "nan", ["radius_m = nan", "finite"], id="radius-nan"),
     pytest.param("radius_m", "inf", ["radius_m = inf", "finite"], id="radius-inf"),

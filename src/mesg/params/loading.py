@@ -31,20 +31,31 @@ from mesg.params.model import ControllerSpec, Electronics, GyroParams, Pair, Rot
 DEFAULT_PARAMS_FILE = "params/default.toml"
 
 
+# Magnitudes outside [TINY, HUGE] describe no gyroscope in SI units, and products of a
+# few of them (loop gains, Kn/(Ks Kv Ka), state-space entries) would leave the float range
+# or its precision: every dimensional key is refused outside that window.
+TINY, HUGE = 1e-30, 1e30
+
+
 @dataclass(frozen=True)
 class _Rule:
-    """What one key accepts: a positive/non-negative number, optionally per axis."""
+    """What one key accepts: a positive/non-negative number, optionally per axis, whose
+    magnitude lies in [tiny, maximum] unless it is 0 (tiny = 0: no lower window)."""
 
     per_axis: bool
     minimum: float  # exclusive when ``strict``
     strict: bool
     unit: str
-    maximum: float = math.inf  # inclusive
+    maximum: float = HUGE  # inclusive
+    tiny: float = TINY  # smallest non-zero magnitude
 
     def describe(self) -> str:
-        bound = f"{'>' if self.strict else '>='} {self.minimum:g}"
-        if math.isfinite(self.maximum):
-            bound += f" and <= {self.maximum:g}"
+        op = ">" if self.strict else ">="
+        if self.tiny > 0 and self.minimum == 0.0:
+            span = f"from {self.tiny:g} to {self.maximum:g}"
+            bound = f"> 0, {span}" if self.strict else f">= 0: 0 or {span}"
+        else:
+            bound = f"{op} {self.minimum:g} and <= {self.maximum:g}"
         shape = "a number or [x, y] of numbers" if self.per_axis else "a number"
         return f"{shape} {bound} ({self.unit})"
 
@@ -74,7 +85,10 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
         "sample_rate_hz": _Rule(False, unit="Hz", **_POS),
         # Each whole sample is a delay-line state of the digital loop: a bound keeps
         # the model (and its memory) reasonable.
-        "compute_delay_samples": _Rule(False, unit="samples", maximum=16.0, **_NONNEG),
+        # A delay below 1e-6 sample (50 ps at 20 kHz) is 0; denormal fractions of a sample
+        # would only spoil the DSP model's matrices.
+        "compute_delay_samples": _Rule(False, unit="samples", maximum=16.0, tiny=1e-6,
+                                       **_NONNEG),
         # Optional pick-off anti-alias filter (the seed gives none); its corner must lie
         # below the Nyquist frequency (checked with the sample rate).
         "antialias_hz": _Rule(False, unit="Hz", **_POS),
@@ -82,13 +96,19 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
     "controller": {
         "stiffness_increase_pct": _Rule(False, unit="%", **_POS),
         "stiffness_ref_hz": _Rule(False, unit="Hz", **_POS),
-        "lead_ratio": _Rule(False, minimum=1.0, strict=True, unit="pole/zero ratio"),
+        # Beyond 1e4 the lead's pole and zero are 100 x the crossover away from it: no
+        # more phase to gain (90 deg is the limit), only ill-scaled roots.
+        "lead_ratio": _Rule(False, minimum=1.0, strict=True, unit="pole/zero ratio",
+                            maximum=1e4, tiny=0.0),
         "lag_zero_hz": _Rule(False, unit="Hz", **_POS),
-        "lag_ratio": _Rule(False, minimum=1.0, strict=False, unit="DC boost"),
-        "min_phase_margin_deg": _Rule(False, unit="deg", **_NONNEG),
-        "min_gain_margin_db": _Rule(False, unit="dB", **_NONNEG),
-        "inner_damping_ratio": _Rule(False, unit="c_d / H", maximum=10.0, **_POS),
-        "inner_damping_corner": _Rule(False, unit="w_h / nutation", maximum=100.0, **_POS),
+        "lag_ratio": _Rule(False, minimum=1.0, strict=False, unit="DC boost", maximum=1e6,
+                           tiny=0.0),
+        # A phase margin is at most 180 deg; a gain margin of 100 dB is a factor 1e5.
+        "min_phase_margin_deg": _Rule(False, unit="deg", maximum=180.0, tiny=0.0, **_NONNEG),
+        "min_gain_margin_db": _Rule(False, unit="dB", maximum=100.0, tiny=0.0, **_NONNEG),
+        "inner_damping_ratio": _Rule(False, unit="c_d / H", maximum=10.0, tiny=1e-6, **_POS),
+        "inner_damping_corner": _Rule(False, unit="w_h / nutation", maximum=100.0, tiny=1e-6,
+                                      **_POS),
     },
 }
 _POLY_KEYS = ("num", "den")
@@ -162,6 +182,7 @@ def _number(value: Any, where: str, rule: _Rule) -> float:
     if not math.isfinite(number):
         raise ParameterError(f"{where} = {value!r}: must be finite; expected {rule.describe()}")
     too_small = number <= rule.minimum if rule.strict else number < rule.minimum
+    too_small = too_small or (number != 0.0 and abs(number) < rule.tiny)
     if too_small or number > rule.maximum:
         raise ParameterError(f"{where} = {value!r}: out of range; expected {rule.describe()}")
     return number
@@ -290,8 +311,15 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
     omega = spin_rpm * 2.0 * math.pi / 60.0
     C = get("rotor", "C")
     # H and lambda follow the spin rate and C unless the merged mapping states them.
-    H = get("rotor", "H") if "H" in rotor_in else get("rotor", "Jz") * omega
-    lam = get("rotor", "lambda") if "lambda" in rotor_in else (C[0] * omega, C[1] * omega)
+    if "H" in rotor_in:
+        H = get("rotor", "H")
+    else:
+        H = _derived_value(get("rotor", "Jz") * omega, "H", "Jz x spin_rpm x 2 pi / 60", ctx)
+    if "lambda" in rotor_in:
+        lam = get("rotor", "lambda")
+    else:
+        lam = tuple(_derived_value(c * omega, "lambda", "C x spin_rpm x 2 pi / 60", ctx)
+                    for c in C)
     gap, radius = _geometry(rotor_in, get, ctx)
     rotor = Rotor(Jz=get("rotor", "Jz"), Je=get("rotor", "Je"), spin_rpm=spin_rpm, C=C,
                   H=H, lam=lam, gap_m=gap, radius_m=radius)
@@ -308,10 +336,22 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
                              f"sample_rate_hz = {1e3 * electronics.sample_rate_hz:g} Hz (omit "
                              "the key for no filter)")
     controller = _controller(merged.get("controller", {}), data.get("controller", {}), ctx)
+    _below_nyquist(controller, electronics.sample_rate_hz, data, ctx)
+    _rotor_within_sampling(rotor, electronics, ctx)
     params = GyroParams(rotor=rotor, electronics=electronics, controller=controller,
                         source=source)
     _warn_if_odd(params, ctx)
     return params
+
+
+def _derived_value(value: float, key: str, formula: str, ctx: _Context) -> float:
+    """A derived H or lambda, held to the rule of its key."""
+    rule = _SCHEMA["rotor"][key]
+    try:
+        return _number(value, f"{ctx.name}: [rotor] {key} = {formula}", rule)
+    except ParameterError as exc:
+        raise ParameterError(f"{exc} (derived; give {key} or change the keys it comes "
+                             "from)") from None
 
 
 def _geometry(rotor_in: Mapping[str, Any], get: Callable[[str, str], Any], ctx: _Context
@@ -348,6 +388,46 @@ def _controller(merged: Mapping[str, Any], given: Mapping[str, Any], ctx: _Conte
                                  f"has degree {len(num) - 1} > den degree {len(den) - 1}")
         specs["num"], specs["den"] = num, den
     return ControllerSpec(**specs)
+
+
+def _below_nyquist(controller: ControllerSpec, fs: float, data: Mapping[str, Any],
+                   ctx: _Context) -> None:
+    """The controller's frequencies lie below the DSP's Nyquist frequency: the design
+    works on the sampled loop's band (its crossover search ends there)."""
+    for key in ("stiffness_ref_hz", "lag_zero_hz"):
+        value = getattr(controller, key)
+        if value < fs / 2:
+            continue
+        given = key in data.get("controller", {})
+        where = ctx.where("controller", key) if given else f"base [controller] {key}"
+        raise ParameterError(f"{where} = {value:g}: out of range; expected a number > 0 and "
+                             f"below the Nyquist frequency sample_rate_hz / 2 = {fs / 2:g} Hz")
+
+
+#: How far above the sample rate the rotor's fastest natural rate may lie: the DSP model
+#: samples the rotor exactly (a matrix exponential over one period), which loses every
+#: digit and then overflows when a mode turns through ~1e3 cycles a sample and more.
+RATE_PER_SAMPLE = 1e3
+
+
+def _rotor_within_sampling(rotor: Rotor, electronics: Electronics, ctx: _Context) -> None:
+    """The rotor's nutation, negative-stiffness and damping rates lie at most
+    RATE_PER_SAMPLE times the sample rate (ParameterError naming the keys)."""
+    two_pi, fs = 2.0 * math.pi, electronics.sample_rate_hz
+    je = math.sqrt(rotor.Je[0] * rotor.Je[1])
+    rates = [("nutation H / sqrt(Je_x Je_y) / 2 pi", "[rotor] H (Jz x spin) and Je",
+              rotor.H / je / two_pi)]
+    rates += [(f"negative-stiffness frequency sqrt(Kn / Je)_{axis} / 2 pi",
+               "[electronics] Kn and [rotor] Je", math.sqrt(kn / j) / two_pi)
+              for axis, kn, j in zip("xy", electronics.Kn, rotor.Je, strict=True)]
+    rates += [(f"damping rate (C / Je)_{axis} / 2 pi", "[rotor] C and Je", c / j / two_pi)
+              for axis, c, j in zip("xy", rotor.C, rotor.Je, strict=True)]
+    for what, keys, hz in rates:
+        if not hz <= RATE_PER_SAMPLE * fs:
+            raise ParameterError(
+                f"{ctx.name}: {keys}: the rotor's {what} = {hz:.4g} Hz; expected at most "
+                f"{RATE_PER_SAMPLE:g} x sample_rate_hz = {RATE_PER_SAMPLE * fs:.4g} Hz (the "
+                "DSP model samples the rotor exactly)")
 
 
 def _warn_if_odd(params: GyroParams, ctx: _Context) -> None:
