@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit, prange
 
 from mesg.digital.model import LureSystem
+from mesg.errors import ConfigurationError
 
 
 @dataclass(frozen=True)
@@ -66,8 +67,8 @@ def pack(systems: Sequence[LureSystem]) -> PackedSystem:
     mats = [_work_matrices(s) for s in systems]
     shapes = {tuple(m.shape for m in group) for group in mats}
     if len(shapes) != 1:
-        raise ValueError("a batch needs systems of identical dimensions (same configuration "
-                         "and formulation)")
+        raise ConfigurationError("a batch needs systems of identical dimensions (same "
+                                 "configuration and formulation)")
     values, columns, counts = [], [], []
     for which in range(4):
         width = max(int(np.max(np.count_nonzero(group[which], axis=1), initial=0))
@@ -206,8 +207,8 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
     """
     w = np.ascontiguousarray(w, dtype=np.float64)
     if w.ndim != 3 or w.shape[0] != packed.batch or w.shape[2] != packed.n_w:
-        raise ValueError(f"inputs have shape {w.shape}, expected ({packed.batch}, steps, "
-                         f"{packed.n_w})")
+        raise ConfigurationError(f"inputs have shape {w.shape}, expected ({packed.batch}, "
+                                 f"steps, {packed.n_w})")
     x0 = np.zeros((packed.batch, packed.n_x)) if x0 is None else \
         np.ascontiguousarray(x0, dtype=np.float64)
     y = np.empty((packed.batch, w.shape[1], packed.n_y))
@@ -215,8 +216,9 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
     lost = np.empty(packed.batch, dtype=np.int64)
     xf = np.empty((packed.batch, packed.n_x)) if final_state is None else final_state
     if xf.shape != (packed.batch, packed.n_x) or xf.dtype != np.float64:
-        raise ValueError(f"final_state must be a float64 array of shape "
-                         f"({packed.batch}, {packed.n_x})")
+        raise ConfigurationError(f"final_state must be a float64 array of shape "
+                                 f"({packed.batch}, {packed.n_x}); got {xf.dtype} "
+                                 f"{xf.shape}")
     kernel = _run_parallel if packed.batch > 1 else _run_serial
     vq, vs, vy, vx = packed.values
     cq, cs, cy, cx = packed.columns
