@@ -5,20 +5,13 @@ from dataclasses import replace
 import control
 import numpy as np
 import pytest
+from scipy.linalg import matrix_balance
+from scipy.optimize import linear_sum_assignment
+from support.python_control import python_control_loop
 
 import mesg
 from mesg.loop.statespace import return_ratio_statespace, to_control
 from mesg.stability import stability
-
-
-@pytest.fixture(scope="module")
-def table1():
-    return mesg.load_params()
-
-
-@pytest.fixture(scope="module")
-def design(table1):
-    return mesg.design_controller(table1)
 
 
 def _report(table1, design, *args, **kwargs):
@@ -119,13 +112,37 @@ def test_paper_formulation_case_angle_integrator_is_exogenous(table1, design):
     assert report.verdict == "stable"
 
 
+def _matched_distance(ours: np.ndarray, theirs: np.ndarray) -> float:
+    """Largest relative distance from each of ``ours`` to a root of ``theirs``: one to one
+    when both have as many, else to the nearest (a repeated pole counted once)."""
+    distance = np.abs(ours[:, None] - theirs[None, :]) / np.maximum(np.abs(ours), 1.0)[:, None]
+    if len(ours) == len(theirs):
+        rows, cols = linear_sum_assignment(distance)
+        return float(distance[rows, cols].max())
+    return float(distance.min(axis=1).max())
+
+
+@pytest.mark.filterwarnings("ignore:Unused (input|output):UserWarning")
 @pytest.mark.parametrize("inner", ["seed", "damped"])
-def test_poles_agree_with_python_control(table1, design, inner):
-    loop = mesg.Loop.build(table1, mesg.LoopOptions("full", "rigid-body", inner=inner),
-                           design=design)
-    ours = np.sort_complex(np.array([p.value for p in stability(loop).poles]))
-    theirs = np.sort_complex(control.poles(to_control(mesg.loop_statespace(loop))))
-    assert np.max(np.abs(ours - theirs) / np.abs(theirs)) < 1e-8
+def test_poles_agree_with_an_independent_python_control_interconnection(table1, design, inner):
+    """Every pole mesg reports (hidden modes included) is an eigenvalue of the loop
+    assembled independently from python-control blocks and ``interconnect``
+    (tests/support/python_control.py: the rotor in absolute coordinates, each block its
+    own realisation), and every eigenvalue of that model is one of mesg's poles. Without
+    O the two realisations have the same states, so the poles agree one to one; with O
+    (four SISO blocks there, one MIMO realisation in mesg) as sets."""
+    for configuration in ("plain", "stiffness", "inner", "full"):
+        for formulation in ("rigid-body", "paper"):
+            loop = mesg.Loop.build(table1, mesg.LoopOptions(configuration, formulation,
+                                                            inner=inner), design=design)
+            ours = np.array([p.value for p in stability(loop).poles])
+            A, _ = matrix_balance(python_control_loop(loop).A, permute=False, separate=True)
+            theirs = np.linalg.eigvals(A)
+            case = (configuration, formulation)
+            if configuration != "full":
+                assert len(ours) == len(theirs), case
+            assert _matched_distance(ours, theirs) < 1e-9, case
+            assert _matched_distance(theirs, ours) < 1e-9, case
 
 
 def test_decoupled_axis_margins_match_the_design(table1, design):
