@@ -10,7 +10,9 @@ as a :class:`LoopStability` that results carry beside their numbers.
 
 :func:`require_stable` is the single place where a caller turns an unstable verdict
 into :class:`UnstableLoopError` (the command line's exit status
-:data:`EXIT_UNSTABLE`), unless the caller asked for the numbers anyway.
+:data:`EXIT_UNSTABLE`), unless the caller asked for the numbers anyway;
+:func:`guard_loop` is the whole test a caller that reports steady-state numbers runs
+(verdict, then refusal), and :attr:`LoopStability.flag` the mark its numbers carry.
 
 Exit statuses of the command line that concern stability (documented in the README):
 
@@ -73,6 +75,12 @@ class LoopStability:
     def unstable(self) -> bool:
         """True for the verdict ``unstable``."""
         return self.verdict == "unstable"
+
+    @property
+    def flag(self) -> str:
+        """`` (UNSTABLE LOOP)`` or `` (MARGINAL LOOP)`` to append to a printed line; empty
+        when stable."""
+        return "" if self.stable else f" ({self.verdict.upper()} LOOP)"
 
     def describe(self) -> str:
         """One phrase: which loop, its verdict and, unless stable, how far from it."""
@@ -147,3 +155,47 @@ def require_stable(status: LoopStability, what: str, allow_unstable: bool = Fals
             f"{what}: the {status.describe()}, so it has no steady state and its numbers "
             "would not be what a measurement shows; use --allow-unstable to get them "
             "anyway (flagged)")
+
+
+def loop_label(loop: Loop) -> str:
+    """The loop as messages name it: configuration, formulation, stiffness-compensation
+    ratio, and the inner decoupler when the loop has one.
+
+    Examples: ``the full loop (rigid-body, stiffness-comp 1, inner damped)``,
+    ``the plain loop (paper, stiffness-comp 0)``.
+    """
+    options = loop.options
+    inner = f", inner {options.inner.value}" if options.configuration.has_inner else ""
+    return (f"the {options.configuration.value} loop ({options.formulation.value}, "
+            f"stiffness-comp {options.k:g}{inner})")
+
+
+def guard_loop(loop: Loop, options: DigitalOptions | None = None, *, what: str,
+               allow_unstable: bool = False) -> LoopStability:
+    """The stability test of a result taken from a steady state: the verdict of ``loop``
+    in the domain evaluated (the DSP when ``options`` is given, else the continuous
+    model), refused when unstable unless allowed.
+
+    Parameters
+    ----------
+    loop : mesg.loop.Loop
+    options : mesg.digital.DigitalOptions, optional
+        The DSP implementation the result comes from; None for the continuous model.
+    what : str
+        The result asked for, for the refusal's message.
+    allow_unstable : bool
+        Return an unstable verdict instead of raising (the caller flags its numbers with
+        :attr:`LoopStability.flag`).
+
+    Returns
+    -------
+    LoopStability
+
+    Raises
+    ------
+    UnstableLoopError
+        The loop is unstable and ``allow_unstable`` is false.
+    """
+    status = loop_stability(loop, options)
+    require_stable(status, what, allow_unstable)
+    return status
