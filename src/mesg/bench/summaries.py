@@ -1,0 +1,321 @@
+"""Statistics of bench results: a sweep against its model, the verdicts of a vibration
+table, a measured response against the model.
+
+These are the numbers the command line prints (``mesg sweep``, ``mesg vibration-table``,
+``mesg compare``); they live here so that a script gets the same numbers as the command
+line, as frozen dataclasses, without parsing its output.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mesg.errors import ConfigurationError
+from mesg.response import frf_errors
+
+if TYPE_CHECKING:
+    from mesg.bench.analyzer import SweepResult
+    from mesg.bench.procedures import VibrationTableResult
+    from mesg.response import FrequencyResponse
+
+__all__ = ["ErrorStatistics", "PathError", "SweepSummary", "Verdict", "VibrationVerdict",
+           "comparison_window", "error_statistics", "summarize_sweep", "vibration_verdicts"]
+
+
+# --------------------------------------------------------------------------------------
+# Sweep against the model
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PathError:
+    """The largest error of one measured path against the model.
+
+    Attributes
+    ----------
+    source, output : str
+        The path (the sweep's source signal and one measured output).
+    max_abs_db, max_abs_deg : float or None
+        Largest magnitude (dB) and phase (degrees) error over the measured points; None
+        when no point was measured (the rotor was lost at the first point).
+    """
+
+    source: str
+    output: str
+    max_abs_db: float | None
+    max_abs_deg: float | None
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (``summary.json``'s ``error_vs_digital_model`` entries)."""
+        return {"max_abs_db": self.max_abs_db, "max_abs_deg": self.max_abs_deg}
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What a swept-sine measurement found, against the model of the loop it measured.
+
+    Attributes
+    ----------
+    points : int
+        Frequency points of the sweep.
+    saturated_points, contact_points : int
+        Points with the DAC saturated, with rotor contact.
+    lost_index : int or None
+        The first point not measured because the rotor was lost (None when it was not).
+    lost_hz : float or None
+        Its frequency, Hz.
+    errors : tuple of PathError
+        One per measured output that is a loop output, in the sweep's order.
+    """
+
+    points: int
+    saturated_points: int
+    contact_points: int
+    lost_index: int | None
+    lost_hz: float | None
+    errors: tuple[PathError, ...]
+
+    def errors_dict(self) -> dict[str, dict]:
+        """Output name -> :meth:`PathError.to_dict`."""
+        return {e.output: e.to_dict() for e in self.errors}
+
+
+def summarize_sweep(result: SweepResult, model: FrequencyResponse,
+                    outputs: tuple[str, ...] | None = None) -> SweepSummary:
+    """Counts and the largest error of each path of a sweep against a model.
+
+    Parameters
+    ----------
+    result : mesg.bench.analyzer.SweepResult
+        The measurement (points after a lost rotor are NaN).
+    model : FrequencyResponse
+        The model on the sweep's frequencies, with the sweep's source among its inputs
+        and each compared output among its outputs.
+    outputs : tuple of str, optional
+        The outputs to compare; default every output of the sweep that the model has.
+
+    Returns
+    -------
+    SweepSummary
+    """
+    f = np.asarray(result.frf.frequency_hz)
+    if model.frequency_hz.shape != f.shape or not np.allclose(model.frequency_hz, f,
+                                                              rtol=1e-12, atol=0.0):
+        raise ConfigurationError("summarize_sweep: the model must be evaluated on the "
+                                 f"sweep's {f.size} frequencies")
+    source = result.frf.inputs[0]
+    if outputs is None:
+        outputs = tuple(o for o in result.frf.outputs if o in model.outputs)
+    measured = ~np.isnan(result.frf.data[:, 0, 0])
+    errors = []
+    for name in outputs:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e_db, e_deg = frf_errors(result.frf.path(source, name)[measured],
+                                     model.path(source, name)[measured])
+        errors.append(PathError(source, name,
+                                float(np.max(np.abs(e_db))) if e_db.size else None,
+                                float(np.max(np.abs(e_deg))) if e_deg.size else None))
+    lost_index = int(np.argmin(measured)) if result.lost else None
+    return SweepSummary(points=int(f.size), saturated_points=int(np.sum(result.saturated)),
+                        contact_points=int(np.sum(result.contact)), lost_index=lost_index,
+                        lost_hz=None if lost_index is None else float(f[lost_index]),
+                        errors=tuple(errors))
+
+
+# --------------------------------------------------------------------------------------
+# Vibration table
+# --------------------------------------------------------------------------------------
+
+class Verdict(enum.StrEnum):
+    """Why the loop's own cross-coupling is, or is not, visible at one point."""
+
+    SATURATED = "saturated"
+    CONTACT = "contact"
+    VISIBLE = "visible"
+    HIDDEN_BY_NOISE = "hidden-by-noise"
+    HIDDEN_BY_MISALIGNMENT = "hidden-by-misalignment"
+
+    @property
+    def text(self) -> str:
+        """The phrase ``mesg vibration-table`` prints."""
+        return _VERDICT_TEXT[self]
+
+
+_VERDICT_TEXT = {
+    Verdict.SATURATED: "DAC saturated or rotor lost (amplitude beyond the range)",
+    Verdict.CONTACT: "rotor touched the electrodes (tilt >= gap/radius)",
+    Verdict.VISIBLE: "visible",
+    Verdict.HIDDEN_BY_NOISE: "hidden by the pick-off noise",
+    Verdict.HIDDEN_BY_MISALIGNMENT: "hidden by the misalignment",
+}
+
+
+@dataclass(frozen=True)
+class VibrationVerdict:
+    """One point of a vibration table and its verdict.
+
+    Attributes
+    ----------
+    frequency_hz : float
+    amplitude_dps : float
+        Table rate amplitude, deg/s.
+    coupling_db : float
+        The measured cross-coupling (NaN when not measured).
+    loop_coupling_db : float
+        The loop's own cross-coupling (the model's, no misalignment).
+    noise_db : float
+        The pick-off noise floor in the same units (-inf or NaN without noise).
+    misalignment_db : float
+        The installation misalignment.
+    verdict : Verdict
+    """
+
+    frequency_hz: float
+    amplitude_dps: float
+    coupling_db: float
+    loop_coupling_db: float
+    noise_db: float
+    misalignment_db: float
+    verdict: Verdict
+
+
+def vibration_verdicts(result: VibrationTableResult) -> tuple[VibrationVerdict, ...]:
+    """The verdict at each point of a vibration table.
+
+    In order of precedence: the DAC saturated or the rotor was lost (no finite
+    coupling); the rotor touched the electrodes; the loop's coupling is visible (as the
+    table decided, ``result.visible``); else it is hidden by the pick-off noise when the
+    noise floor exceeds the misalignment, otherwise by the misalignment.
+
+    Parameters
+    ----------
+    result : mesg.bench.procedures.VibrationTableResult
+
+    Returns
+    -------
+    tuple of VibrationVerdict
+        One per frequency, in the table's order.
+    """
+    contact = np.broadcast_to(np.asarray(result.contact, dtype=bool),
+                              np.shape(result.frequency_hz))
+    verdicts = []
+    for f, c, own, noise, visible, saturated, touched in zip(
+            result.frequency_hz, result.coupling_db, result.loop_coupling_db,
+            result.noise_db, result.visible, result.saturated, contact, strict=True):
+        if not math.isfinite(c) or saturated:
+            verdict = Verdict.SATURATED
+        elif touched:
+            verdict = Verdict.CONTACT
+        elif visible:
+            verdict = Verdict.VISIBLE
+        elif noise > result.misalignment_db:
+            verdict = Verdict.HIDDEN_BY_NOISE
+        else:
+            verdict = Verdict.HIDDEN_BY_MISALIGNMENT
+        verdicts.append(VibrationVerdict(float(f), float(result.amplitude_dps), float(c),
+                                         float(own), float(noise),
+                                         float(result.misalignment_db), verdict))
+    return tuple(verdicts)
+
+
+# --------------------------------------------------------------------------------------
+# A measurement against the model
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ErrorStatistics:
+    """Magnitude and phase error of a measured response against a model.
+
+    Attributes
+    ----------
+    points : int
+    f_min_hz, f_max_hz : float
+        The frequency span compared.
+    max_abs_db, rms_db : float
+        Largest and root-mean-square magnitude error, dB.
+    max_abs_deg, rms_deg : float
+        Largest and root-mean-square phase error, degrees (each wrapped to (-180, 180]).
+    """
+
+    points: int
+    f_min_hz: float
+    f_max_hz: float
+    max_abs_db: float
+    rms_db: float
+    max_abs_deg: float
+    rms_deg: float
+
+
+def error_statistics(frequency_hz: np.ndarray, measured: np.ndarray,
+                     model: np.ndarray) -> ErrorStatistics:
+    """Error statistics of ``measured`` against ``model`` at the same frequencies.
+
+    Parameters
+    ----------
+    frequency_hz : ndarray, shape (n,)
+    measured, model : ndarray of complex, shape (n,)
+
+    Returns
+    -------
+    ErrorStatistics
+
+    Raises
+    ------
+    ConfigurationError
+        No point, mismatched shapes, or a model exactly 0 somewhere (a decoupled path:
+        the error is not defined).
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    measured = np.asarray(measured)
+    model = np.asarray(model)
+    if f.ndim != 1 or measured.shape != f.shape or model.shape != f.shape:
+        raise ConfigurationError(f"error_statistics: frequency {f.shape}, measured "
+                                 f"{measured.shape} and model {model.shape} must be one "
+                                 "array each of the same length")
+    if f.size == 0:
+        raise ConfigurationError("error_statistics: no point to compare")
+    if np.any(model == 0):
+        raise ConfigurationError("the model is exactly 0 here (decoupled): compare against "
+                                 "a path the model drives")
+    e_db, e_deg = frf_errors(measured, model)
+    return ErrorStatistics(points=int(f.size), f_min_hz=float(f[0]), f_max_hz=float(f[-1]),
+                           max_abs_db=float(np.max(np.abs(e_db))),
+                           rms_db=float(np.sqrt(np.mean(e_db**2))),
+                           max_abs_deg=float(np.max(np.abs(e_deg))),
+                           rms_deg=float(np.sqrt(np.mean(e_deg**2))))
+
+
+def comparison_window(frequency_hz: np.ndarray, f_min_hz: float | None = None,
+                      f_max_hz: float | None = None,
+                      nyquist_hz: float | None = None) -> tuple[np.ndarray, bool]:
+    """Which measured points to compare with a model.
+
+    Parameters
+    ----------
+    frequency_hz : ndarray, shape (n,)
+    f_min_hz, f_max_hz : float, optional
+        Keep ``f_min_hz <= f <= f_max_hz``.
+    nyquist_hz : float, optional
+        A DSP model: keep ``f < nyquist_hz`` too (the z-domain response is periodic).
+
+    Returns
+    -------
+    keep : ndarray of bool, shape (n,)
+    cut : bool
+        Whether points inside the ``f_min``/``f_max`` window were left out at Nyquist.
+    """
+    f = np.asarray(frequency_hz, dtype=float)
+    keep = np.ones(f.size, dtype=bool)
+    if f_min_hz is not None:
+        keep &= f >= f_min_hz
+    if f_max_hz is not None:
+        keep &= f <= f_max_hz
+    cut = False
+    if nyquist_hz is not None:
+        cut = bool(np.any(keep & (f >= nyquist_hz)))
+        keep &= f < nyquist_hz
+    return keep, cut
