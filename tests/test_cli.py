@@ -257,8 +257,8 @@ ARGUMENT_COMBINATIONS = [
                  id="f-max-with-freq-hz"),
     pytest.param(["frf", "--loop", "plain", "--stiffness-comp", "1", "--freq-hz", "1"],
                  ["plain", "stiffness_comp = 1"], id="plain-with-stiffness-comp"),
-    pytest.param(["stability", "--outer-damping", "1"], ["outer_damping = 1", "zeta < 1"],
-                 id="outer-damping-1"),
+    pytest.param(["stability", "--outer", "rigid-body", "--outer-damping", "1"],
+                 ["outer_damping = 1", "zeta < 1"], id="outer-damping-1"),
 ]
 
 

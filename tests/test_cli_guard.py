@@ -19,6 +19,8 @@ import pytest
 from support.cli import run
 
 import mesg.cli
+import mesg.digital.simulate
+import mesg.loop
 from mesg.bench.analyzer import SweepSettings
 from mesg.bench.procedures import run_preset, turntable, vibration_table
 from mesg.cli import main
@@ -40,6 +42,12 @@ SLOW_DSP_TOML = ("[electronics]\nsample_rate_hz = 10000.0\n[controller]\n"
                  "num = [49.44305350357546, 125111.88551037278, 1564394.5875292227]\n"
                  "den = [1.0, 25179.832180891626, 31640.33118254102]\n")
 MARGINAL = ["--loop", "full", "--outer", "rigid-body"]
+def no_loop(options: list) -> list:
+    """``options`` without ``--loop X``: a sweep's --test sets the loop (--loop refused)."""
+    i = options.index("--loop")
+    return options[:i] + options[i + 2:]
+
+
 TINY_SWEEP = ["--f-min", "10", "--f-max", "20", "--points", "2", "--settle-cycles", "1",
               "--integrate-cycles", "2", "--quiet"]
 
@@ -262,23 +270,30 @@ def test_exit_statuses_are_3_and_4():
 
 def test_sweep_refuses_an_unstable_dsp_loop(capsys, tmp_path, unstable_digital):
     out_dir = tmp_path / "zoh"
-    code, out, err = run(capsys, "sweep", "--test", "inner-verify", *unstable_digital,
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", *no_loop(unstable_digital),
                          *TINY_SWEEP, "--out", out_dir)
     assert_refused(code, out, err, "mesg sweep", "inner loop", "digital (zoh)", "|z|")
     assert not out_dir.exists()                   # refused before anything is written
 
 
 def test_sweep_checks_the_preset_loop_not_the_command_line_loop(capsys, tmp_path):
-    # --loop full --outer rigid-body is marginal through O alone: inner-verify sweeps the
-    # inner loop (no O) and is not flagged; outer-verify sweeps the full loop and is.
-    code, out, err = run(capsys, "sweep", "--test", "inner-verify", *MARGINAL,
+    # --outer rigid-body is marginal through O alone: inner-verify sweeps the inner loop
+    # (no O), so --loop and --outer are refused there (they would change nothing), and it
+    # is not flagged; outer-verify sweeps the full loop and is.
+    for given in (["--loop", "full"], ["--outer", "rigid-body"]):
+        code, out, err = run(capsys, "sweep", "--test", "inner-verify", *given,
+                             *TINY_SWEEP, "--out", tmp_path / "refused")
+        assert code == 2 and out == "", err
+        assert_one_line(err, f"mesg sweep: {given[0]}: ", "inner")
+    assert not (tmp_path / "refused").exists()
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify",
                          *TINY_SWEEP, "--out", tmp_path / "inner")
     assert code == 0 and err == "", err
     assert "LOOP)" not in out
     summary = json.loads((tmp_path / "inner" / "summary.json").read_text())
     assert summary["stability"]["verdict"] == "stable"
     assert (tmp_path / "inner" / "frf.csv").read_text().startswith("frequency_hz,")
-    code, out, err = run(capsys, "sweep", "--test", "outer-verify", *MARGINAL,
+    code, out, err = run(capsys, "sweep", "--test", "outer-verify", *no_loop(MARGINAL),
                          *TINY_SWEEP, "--out", tmp_path / "m")
     assert code == 0, err
     assert_warned(err, "marginal")
@@ -290,7 +305,7 @@ def test_sweep_checks_the_preset_loop_not_the_command_line_loop(capsys, tmp_path
 
 def test_sweep_allow_unstable_flags_summary_csv_and_lines(capsys, tmp_path, unstable_digital):
     out_dir = tmp_path / "zoh"
-    code, out, err = run(capsys, "sweep", "--test", "inner-verify", *unstable_digital,
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", *no_loop(unstable_digital),
                          *TINY_SWEEP, "--out", out_dir, "--allow-unstable")
     assert code == 0, err
     assert_warned(err)
@@ -369,13 +384,13 @@ def test_compare_refuses_an_unstable_model_and_flags_it_when_allowed(
 def test_simulate_warns_before_running_an_unstable_loop(capsys, tmp_path, monkeypatch,
                                                         unstable_digital):
     seen = {}
-    real = mesg.cli.simulate
+    real = mesg.digital.simulate.simulate
 
     def spy(*args, **kwargs):
         seen["err_before_run"] = capsys.readouterr().err
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(mesg.cli, "simulate", spy)
+    monkeypatch.setattr(mesg.digital.simulate, "simulate", spy)
     target = tmp_path / "run.npz"
     code, out, err = run(capsys, "simulate", *unstable_digital, "--input", "excite_x",
                          "--freq-hz", "100", "--amplitude-mv", "1", "--duration-s", "0.05",
@@ -450,11 +465,11 @@ def test_help_documents_exit_statuses_and_mesg_debug(capsys):
         assert "3 the loop is unstable" in text, command
 
 
-def test_internal_error_is_one_line_unless_mesg_debug(capsys, monkeypatch):
+def test_internal_error_is_one_line_unless_mesg_debug_or_traceback(capsys, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(mesg.cli, "closed_loop_frf", broken)
+    monkeypatch.setattr(mesg.loop, "closed_loop_frf", broken)  # the handler imports it
     monkeypatch.delenv("MESG_DEBUG", raising=False)
     code, out, err = run(capsys, "frf", "--freq-hz", "1")
     assert code == 70
@@ -464,3 +479,10 @@ def test_internal_error_is_one_line_unless_mesg_debug(capsys, monkeypatch):
         main(["frf", "--freq-hz", "1"])
     monkeypatch.setenv("MESG_DEBUG", "0")
     assert main(["frf", "--freq-hz", "1"]) == 70
+    # --traceback does the same, before or after the subcommand
+    for argv in (["--traceback", "frf", "--freq-hz", "1"],
+                 ["frf", "--freq-hz", "1", "--traceback"]):
+        with pytest.raises(RuntimeError, match="boom"):
+            main(argv)
+    capsys.readouterr()
+    assert "--traceback" in _help(capsys) and "MESG_DEBUG=1" in _help(capsys)

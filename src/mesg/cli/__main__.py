@@ -1,7 +1,5 @@
 """``python -m mesg.cli``."""
 
-import sys
+from mesg.cli import entry
 
-from mesg.cli import main
-
-sys.exit(main())
+entry()

@@ -1,24 +1,39 @@
-"""Argument parsing helpers shared by the ``mesg`` subcommands, and the stability guard
-every command that reports steady-state numbers passes (no command logic)."""
+"""What every ``mesg`` subcommand shares: the parser and its help layout, the one-line
+usage error, the names the options offer, and the stability guard's messages.
+
+Nothing here imports numpy, scipy, matplotlib or numba: ``mesg --help`` and argument
+errors are answered from this module and :mod:`mesg.cli.options` alone (the handlers
+import the library when they run).
+"""
 
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
+from typing import TYPE_CHECKING
 
-import numpy as np
+from mesg.guard import EXIT_UNSTABLE, LoopStability, guard_loop, loop_label
 
-from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler
-from mesg.blocks.rotor import Formulation
-from mesg.digital import Method
-from mesg.errors import ConfigurationError
-from mesg.guard import EXIT_UNSTABLE, LoopStability, loop_stability, require_stable
-from mesg.loop import Configuration, Loop, LoopOptions
-from mesg.params import load_params
+if TYPE_CHECKING:
+    from mesg.digital import DigitalOptions
+    from mesg.loop import Loop
 
-MAX_POINTS = 10_000_000
+# The names the options offer. They are the library's (mesg.loop.Configuration,
+# mesg.blocks.Formulation, ...), written out here so that parsing arguments does not
+# import the numerical core; tests/test_startup.py checks they are the library's.
+CONFIGURATIONS = ("plain", "stiffness", "inner", "full")
+FORMULATIONS = ("rigid-body", "paper")
+INNER_DECOUPLERS = ("seed", "damped")
+OUTER_DECOUPLERS = ("paper", "rigid-body")
+METHODS = ("tustin", "zoh", "matched")
+PREWARPED_METHODS = ("tustin", "matched")  # the methods DigitalOptions.prewarp_hz affects
+INPUTS = ("rate_x", "rate_y", "excite_x", "excite_y")
+OUTPUTS = ("pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y")
+WAVEFORMS = ("constant", "step", "ramp", "sine", "chirp", "multisine", "csv")
+#: --test preset -> the loop configuration it measures (mesg.bench.procedures.PRESETS).
+PRESET_CONFIGURATIONS = {"inner-verify": "inner", "outer-verify": "full",
+                         "closed-loop": "stiffness", "stiffness": "stiffness"}
 
 GUARD_EPILOG = f"""\
 stability guard:
@@ -40,11 +55,26 @@ class UsageError(Exception):
     """A bad argument or argument combination: one line, exit status 2."""
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; each option's default appended to its help
+    ("(default: ...)") unless the help already states it or there is none to state (a
+    flag, a required option, an option whose absence the help explains)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("default" in text or not action.option_strings or action.required
+                or action.default in (None, False, argparse.SUPPRESS)):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse that reports an error as one line instead of usage + message, and reads
-    a value such as ``-60,20,60`` or ``-inf`` as a value, not as an option."""
+    """argparse that reports an error as one line instead of usage + message, shows each
+    option's default (:class:`HelpFormatter`), and reads a value such as ``-60,20,60`` or
+    ``-inf`` as a value, not as an option."""
 
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = re.compile(r"^-(\d|\.\d|inf)[\w.,+\-]*$")
 
@@ -52,157 +82,34 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message} (see '{self.prog} --help')")
 
 
-def positive_float_arg(option: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a number") from None
-        if not math.isfinite(value) or value <= 0:
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a finite number > 0")
-        return value
-    return parse
+def refuse(command: str, option: str, reason: str) -> UsageError:
+    """The usage error of an option that has no effect where it was given."""
+    return UsageError(f"mesg {command}: {option}: {reason}")
 
 
-def ratio_arg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--stiffness-comp {text!r}: expected a number "
-                                         "(0 none, 1 proper)") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"--stiffness-comp {text!r}: expected a finite "
-                                         "ratio >= 0 (0 none, 1 proper)")
-    return value
-
-
-def points_arg(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--points {text!r}: expected an integer") from None
-    if not 1 <= value <= MAX_POINTS:
-        raise argparse.ArgumentTypeError(f"--points {text!r}: expected 1 to {MAX_POINTS}")
-    return value
-
-
-def freq_list_arg(text: str) -> np.ndarray:
-    values = []
-    for item in text.split(","):
-        try:
-            value = float(item)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"--freq-hz item {item!r}: expected a number") \
-                from None
-        if not math.isfinite(value) or value <= 0:
-            raise argparse.ArgumentTypeError(f"--freq-hz item {item!r}: expected a finite "
-                                             "frequency > 0 Hz")
-        values.append(value)
-    return np.array(values)
-
-
-def add_params(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--params", metavar="FILE",
-                        help="TOML parameter file applied over the embedded seed Table 1")
-    parser.add_argument("--nominal", metavar="FILE",
-                        help="TOML file applied over the --params set: what the designer "
-                             "believes (designs Gc, builds Kc, D, O)")
-
-
-def add_loop(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--loop", choices=[c.value for c in Configuration], default="full")
-    parser.add_argument("--model", choices=[f.value for f in Formulation],
-                        default="rigid-body", help="rotor formulation of the true plant")
-    parser.add_argument("--stiffness-comp", type=ratio_arg, metavar="K",
-                        help="stiffness-compensation ratio: 0 none, 1 proper (default: 0 for "
-                             "plain, 1 otherwise)")
-    parser.add_argument("--outer", choices=[o.value for o in OuterDecoupler], default="paper",
-                        help="outer decoupler of the full loop: the seed's Eq. 9 (exact for "
-                             "the paper model) or the one exact for the rigid body")
-    parser.add_argument("--outer-damping", type=float, default=0.0, metavar="ZETA",
-                        help="damping ratio of the rigid-body outer decoupler (default 0)")
-    add_inner(parser)
-    add_params(parser)
-
-
-def add_inner(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--inner", choices=[d.value for d in InnerDecoupler],
-                        default=InnerDecoupler.DAMPED.value,
-                        help="inner decoupler D(s) of the inner and full loops: 'damped' "
-                             "(default: the seed's D with band-limited added damping of the "
-                             "hidden nutation mode, the robust design) or 'seed' (Eq. 7)")
-
-
-def add_digital(parser: argparse.ArgumentParser, with_domain: bool = True) -> None:
-    if with_domain:
-        parser.add_argument("--domain", choices=["continuous", "digital"],
-                            default="continuous",
-                            help="the ideal continuous loop or its 20 kHz DSP implementation")
-    parser.add_argument("--method", choices=[m.value for m in Method], default=None,
-                        help="discretisation of Gc, D, O in the DSP (default tustin, "
-                             "prewarped at the crossover); digital only")
-
-
-def load_sets(args) -> tuple:
-    plant = load_params(args.params)
-    nominal = load_params(args.nominal, base=plant) if args.nominal else plant
-    return plant, nominal
-
-
-def digital_method(args) -> str:
-    """The discretisation method; refused with the continuous domain, where it would be
-    silently meaningless."""
-    if getattr(args, "domain", "digital") == "continuous" and args.method is not None:
-        raise UsageError(f"mesg {args.command}: --method {args.method} applies to the digital "
-                          "loop; add --domain digital")
-    return args.method or "tustin"
-
-
-def add_allow_unstable(parser: argparse.ArgumentParser) -> None:
-    """``--allow-unstable``, on every command that refuses the results of an unstable loop."""
-    parser.add_argument("--allow-unstable", action="store_true",
-                        help="give the results even when the loop is unstable in the domain "
-                             "evaluated, every output flagged (UNSTABLE LOOP), instead of "
-                             f"exiting with status {EXIT_UNSTABLE}")
-
-
-def loop_name(loop: Loop) -> str:
-    """The loop as the command line names it: configuration, formulation, k, and the
-    inner decoupler when the loop has one."""
-    options = loop.options
-    inner = f", inner {options.inner.value}" if options.configuration.has_inner else ""
-    return (f"the {options.configuration.value} loop ({options.formulation.value}, "
-            f"stiffness-comp {options.k:g}{inner})")
-
+# --------------------------------------------------------------------------------------
+# The stability guard, as the command line words it (the test is mesg.guard.guard_loop)
+# --------------------------------------------------------------------------------------
 
 def stability_flag(status: LoopStability | None) -> str:
     """`` (UNSTABLE LOOP)`` or `` (MARGINAL LOOP)`` for a printed line; empty when stable."""
-    if status is None or status.stable:
-        return ""
-    return f" ({status.verdict.upper()} LOOP)"
+    return "" if status is None else status.flag
 
 
 def warn_stability(command: str, loop: Loop, status: LoopStability, consequence: str) -> None:
     """One warning line on stderr for a loop that is not stable (nothing when it is)."""
     if not status.stable:
-        sys.stderr.write(f"mesg: warning: mesg {command}, {loop_name(loop)}: the "
+        sys.stderr.write(f"mesg: warning: mesg {command}, {loop_label(loop)}: the "
                          f"{status.describe()}; {consequence}\n")
 
 
-def check_stability(args, loop: Loop, options=None) -> LoopStability:
-    """The guard of a command that prints or writes numbers from a steady state: the
-    stability of ``loop`` in the domain evaluated (continuous, or the DSP when ``options``
-    is given), checked before anything is computed.
-
-    Unstable: :class:`~mesg.guard.UnstableLoopError` (exit status 3) unless
-    ``--allow-unstable``; unstable (allowed) or marginal: one warning line, and the caller
-    flags every output with the returned status.
-    """
-    status = loop_stability(loop, options)
-    require_stable(status, f"mesg {args.command}, {loop_name(loop)}",
-                   getattr(args, "allow_unstable", False))
-    warn_stability(args.command, loop, status,
-                   "its results are flagged" + stability_flag(status))
+def check_stability(args, loop: Loop, options: DigitalOptions | None = None) -> LoopStability:
+    """:func:`mesg.guard.guard_loop` for a command that prints or writes steady-state
+    numbers: refused (exit status 3) unless ``--allow-unstable``; an unstable (allowed) or
+    marginal loop gets one warning line, and the caller flags every output."""
+    status = guard_loop(loop, options, what=f"mesg {args.command}, {loop_label(loop)}",
+                        allow_unstable=getattr(args, "allow_unstable", False))
+    warn_stability(args.command, loop, status, "its results are flagged" + status.flag)
     return status
 
 
@@ -211,41 +118,14 @@ def flag_csv(text: str, status: LoopStability | None) -> str:
     (mesg's CSV readers skip ``#`` lines); unchanged when stable."""
     if status is None or status.stable:
         return text
-    return f"# stability: {status.describe()}{stability_flag(status)}\n{text}"
+    return f"# stability: {status.describe()}{status.flag}\n{text}"
 
 
-def build_loop(args) -> Loop:
-    try:
-        options = LoopOptions(args.loop, args.model, args.stiffness_comp, args.outer,
-                              args.outer_damping, args.inner)
-    except ConfigurationError as exc:
-        raise UsageError(f"mesg {args.command}: {exc}") from None
-    plant, nominal = load_sets(args)
-    return Loop.build(plant, options, nominal=nominal)
+def emit(text: str, out: str | None = None) -> None:
+    """Print ``text``, or write it atomically to ``out``."""
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        from mesg.io.atomic import write_atomic
 
-
-def parse_frequencies(args) -> np.ndarray:
-    if args.freq_hz is not None:
-        if args.f_max is not None:
-            raise UsageError("mesg frf: --f-max: not allowed with --freq-hz")
-        if np.any(np.diff(args.freq_hz) <= 0):
-            raise UsageError(f"mesg frf: --freq-hz {','.join(f'{f:g}' for f in args.freq_hz)}"
-                              ": frequencies must be strictly increasing")
-        return args.freq_hz
-    if args.f_max is None:
-        raise UsageError("mesg frf: --f-min needs --f-max")
-    if args.f_max <= args.f_min:
-        raise UsageError(f"mesg frf: --f-max {args.f_max:g}: must exceed --f-min "
-                          f"{args.f_min:g}")
-    return np.geomspace(args.f_min, args.f_max, args.points)
-
-
-def signed_list_arg(text: str) -> np.ndarray:
-    try:
-        values = np.array([float(v) for v in text.split(",")])
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas") \
-            from None
-    if not np.all(np.isfinite(values)):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected finite numbers")
-    return values
+        write_atomic(out, text)

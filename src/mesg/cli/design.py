@@ -1,24 +1,27 @@
-"""Design commands: ``robustness`` (worst case over a parameter box, and 2-D maps)."""
+"""Design commands: ``robustness`` (worst case over a parameter box, and 2-D maps).
+
+The handler imports the library when it runs (see :data:`mesg.cli.COMMANDS`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from mesg.cli.common import (
-    UsageError,
+from mesg.cli.common import UsageError, refuse
+from mesg.cli.options import (
+    add_digital,
     add_inner,
     add_params,
-    digital_method,
+    digital_options,
     load_sets,
     points_arg,
+    refuse_unused,
 )
-from mesg.errors import ConfigurationError
 from mesg.guard import EXIT_UNSTABLE
-from mesg.io import strict_json
-from mesg.loop import Loop, LoopOptions
 
 MAX_MAP_POINTS = 201  # 40,401 loops, about two minutes
+DEFAULT_MAP_POINTS = 21
 
 ROBUSTNESS_EPILOG = """\
 The box gives each parameter a range of factors, for the true plant (true.NAME: factors
@@ -36,36 +39,32 @@ exit status: 0 every vertex and the worst point found are stable, 3 some are not
 """
 
 
-def add_design_parsers(sub) -> None:
-    """Register the design subcommands on ``sub``."""
-    p = sub.add_parser(
-        "robustness", help="worst-case stability and margins of the design over a parameter "
-        "box (vertices, then a local search), and 2-D stability maps",
-        epilog=ROBUSTNESS_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_robustness(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg robustness``."""
     add_params(p)
-    add_inner(p)
-    p.add_argument("--domain", choices=["digital", "continuous"], default="digital",
-                   help="the DSP loop that runs (default) or its continuous model")
-    p.add_argument("--method", choices=["tustin", "zoh", "matched"], default=None,
-                   help="discretisation of the DSP (digital only; default tustin)")
+    add_inner(p, always=True)
+    add_digital(p, domain="digital")
     box = p.add_mutually_exclusive_group()
-    box.add_argument("--box", metavar="FILE", help="TOML box file (see below)")
+    box.add_argument("--box", metavar="FILE",
+                     help="TOML box file (see below; default: the default box)")
     box.add_argument("--range", action="append", metavar="TARGET.NAME=LOW:HIGH",
                      help="a box range, e.g. true.Kv=0.8:1.2 (repeat; replaces the default "
                           "box)")
     p.add_argument("--local-evaluations", type=int, default=300, metavar="N",
-                   help="budget of the local search from the worst vertex (default 300; "
-                        "0 for vertices only)")
+                   help="budget of the local search from the worst vertex (0 for vertices "
+                        "only)")
     p.add_argument("--map", metavar="A,B", help="also map the smallest pole damping over two "
                    "box dimensions (e.g. true.spin_rpm,true.Kv; a bare NAME means true.NAME), "
-                   "the others nominal; needs --out")
-    p.add_argument("--map-points", type=points_arg, default=21, metavar="N",
-                   help="grid points per map axis (default 21)")
-    p.add_argument("--out", metavar="PNG", help="where the map figure goes (with --map)")
-    p.add_argument("--format", choices=["text", "json"], default="text")
+                   "the others nominal; needs --out (default: no map)")
+    p.add_argument("--map-points", type=points_arg, default=None, metavar="N",
+                   help=f"grid points per map axis, with --map (default: {DEFAULT_MAP_POINTS})")
+    p.add_argument("--out", metavar="PNG",
+                   help="where the map figure goes, with --map (default: none)")
+    p.add_argument("--format", choices=["text", "json"], default="text", help="output format")
 
 
 def _box(args):
+    from mesg.errors import ConfigurationError
     from mesg.robustness import DEFAULT_BOX, ParameterBox, load_box, parse_range
 
     try:
@@ -79,15 +78,9 @@ def _box(args):
     return DEFAULT_BOX
 
 
-def _robustness(args) -> int:
-    from mesg.digital import DigitalOptions
-    from mesg.margins import break_point_margins
-    from mesg.robustness import box_loop, box_search, map_indices, stability_map
-    from mesg.summary import break_point_summary, format_break_points
-
-    if args.domain == "continuous" and args.method is not None:
-        raise UsageError(f"mesg robustness: --method {args.method} applies to the digital "
-                         "loop; drop --domain continuous")
+def robustness(args) -> int:
+    """``mesg robustness``: the design's worst case over a parameter box, and maps."""
+    refuse_unused(args)
     if args.map and not args.out:
         raise UsageError("mesg robustness: --map needs --out FILE.png")
     if args.out and not args.map:
@@ -97,24 +90,34 @@ def _robustness(args) -> int:
     if args.local_evaluations < 0:
         raise UsageError(f"mesg robustness: --local-evaluations {args.local_evaluations}: "
                          "expected >= 0")
+    if args.map_points is not None and not args.map:
+        raise refuse("robustness", "--map-points", "sets the grid of the map; give --map A,B")
+    map_points = DEFAULT_MAP_POINTS if args.map_points is None else args.map_points
+    digital = digital_options(args)
+
+    from mesg.errors import ConfigurationError
+    from mesg.io import strict_json
+    from mesg.loop import Loop, LoopOptions
+    from mesg.margins import break_point_margins
+    from mesg.robustness import box_loop, box_search, map_indices, stability_map
+    from mesg.summary import break_point_summary, format_break_points
+
     box = _box(args)
     names = None
     if args.map:
         names = tuple(n if "." in n else f"true.{n}" for n in args.map.split(","))
-        if not 2 <= args.map_points <= MAX_MAP_POINTS:
-            raise UsageError(f"mesg robustness: --map-points {args.map_points}: expected 2 to "
+        if not 2 <= map_points <= MAX_MAP_POINTS:
+            raise UsageError(f"mesg robustness: --map-points {map_points}: expected 2 to "
                              f"{MAX_MAP_POINTS} points per axis (each point is one loop "
                              "evaluation, a few ms)")
         try:  # checked here, before the box search, as stability_map will check it
             map_indices(box, names)
         except ConfigurationError as exc:
             raise UsageError(f"mesg robustness: --map {args.map!r}: {exc}") from None
-    digital_options = DigitalOptions(method=digital_method(args)) \
-        if args.domain == "digital" else None
     plant, nominal = load_sets(args)
     options = LoopOptions("inner", "rigid-body", inner=args.inner)
     design = Loop.build(nominal, options).design
-    result = box_search(nominal, design, options, box, args.domain, digital_options,
+    result = box_search(nominal, design, options, box, args.domain, digital,
                         args.local_evaluations, plant=plant)
     import numpy as np
 
@@ -122,7 +125,7 @@ def _robustness(args) -> int:
     worst_loop = box_loop(box, worst_log, nominal, design, options, plant)
     margins = None
     if result.worst_damping > 0:
-        margins = break_point_margins(worst_loop, "dac", args.domain, digital_options)
+        margins = break_point_margins(worst_loop, "dac", args.domain, digital)
     summary = {
         "box": box.describe(), "domain": args.domain, "inner_decoupler": args.inner,
         "vertices": result.vertices, "unstable_vertices": result.unstable_vertices,
@@ -134,8 +137,8 @@ def _robustness(args) -> int:
     if names is not None:
         from mesg.robustness_figure import write_map_png
 
-        grid = stability_map(nominal, design, options, box, names, args.map_points,
-                             args.domain, digital_options, plant)
+        grid = stability_map(nominal, design, options, box, names, map_points,
+                             args.domain, digital, plant)
         write_map_png(grid, args.out, f"{nominal.source}, inner decoupler {args.inner}")
         summary["map"] = {"dimensions": list(names), "file": args.out,
                           "unstable_fraction": float(np.mean(grid.damping <= 0))}
@@ -171,5 +174,3 @@ def _format(summary: dict, format_break_points) -> str:
     lines.append(f"robustly stable over the box: {'yes' if summary['stable'] else 'no'}")
     return "\n".join(lines) + "\n"
 
-
-DESIGN_COMMANDS = {"robustness": _robustness}

@@ -1,0 +1,409 @@
+"""Loop commands: ``reproduce``, ``params``, ``frf``, ``stability``, ``simulate``.
+
+Each command is an ``add_*`` function declaring its options and a handler (parsed
+arguments -> exit status, None for 0) registered in :data:`mesg.cli.COMMANDS`. The
+handlers import the library when they run, so that parsing imports none of it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+from mesg.cli.common import (
+    INPUTS,
+    WAVEFORMS,
+    UsageError,
+    check_stability,
+    emit,
+    flag_csv,
+    refuse,
+    stability_flag,
+    warn_stability,
+)
+from mesg.cli.options import (
+    add_allow_unstable,
+    add_digital,
+    add_dsp_noise,
+    add_inner,
+    add_loop,
+    add_params,
+    build_loop,
+    digital_options,
+    freq_list_arg,
+    load_sets,
+    noise_rng,
+    points_arg,
+    positive_float_arg,
+    refuse_unused,
+    signed_list_arg,
+)
+from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE
+
+DEFAULT_POINTS = 200
+
+STABILITY_EPILOG = f"""\
+exit status: 0 stable, {EXIT_UNSTABLE} unstable, {EXIT_MARGINAL} marginal (the text or JSON
+report is printed in full in every case), 1 bad input file or value, 2 bad arguments
+"""
+
+SIMULATE_EPILOG = """\
+An unstable loop (in the DSP, with its --method) is run all the same — a time run of an
+unstable loop shows how the rotor is lost — after one warning line on stderr, and the
+summary printed says "(UNSTABLE LOOP)" on each line (a marginal one "(MARGINAL LOOP)").
+exit status: 0 done, 1 bad input file or value, 2 bad arguments
+"""
+
+#: Waveforms that take --freq-hz, and those that take --start-s.
+_TONES = ("sine", "chirp", "multisine")
+_TIMED = ("step", "ramp")
+
+
+# --------------------------------------------------------------------------------------
+# reproduce
+# --------------------------------------------------------------------------------------
+
+def add_reproduce(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg reproduce``."""
+    p.add_argument("--params", metavar="FILE",
+                   help="TOML parameter file applied over the embedded seed Table 1 "
+                        "(default: Table 1 alone)")
+    p.add_argument("--out", metavar="DIR", default="mesg-report", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def reproduce(args) -> None:
+    """``mesg reproduce``: the seed's analysis into a report folder."""
+    from mesg.io.atomic import OutputFolder
+    from mesg.params import load_params
+    from mesg.report import write_report
+    from mesg.reproduction import reproduce as run_reproduction
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(f"mesg: {line}\n")
+
+    start = time.perf_counter()
+    params = load_params(args.params)
+    # Locked from here: a concurrent run into the same folder fails now, not at the end;
+    # the report is built beside the folder and swapped in whole.
+    with OutputFolder(args.out) as folder:
+        say(f"reproducing the seed's analysis on {params.source}")
+        rep = run_reproduction(params)
+        say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
+        write_report(rep, folder, say)
+    say(f"done in {time.perf_counter() - start:.1f} s")
+
+
+# --------------------------------------------------------------------------------------
+# params
+# --------------------------------------------------------------------------------------
+
+def add_params_command(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg params``."""
+    add_params(p)
+    add_inner(p, always=True)
+    p.add_argument("--tune", action="store_true",
+                   help="search the lead ratio and the damped decoupler's knobs for the "
+                        "largest DSP margins (mesg.tuning), then verify that design")
+    p.add_argument("--format", choices=["text", "json"], default="text", help="output format")
+
+
+def params(args) -> int:
+    """``mesg params``: parameters, derived values, the design and its verification."""
+    from dataclasses import replace
+
+    from mesg.io import strict_json
+    from mesg.loop import Loop
+    from mesg.summary import format_params_text, params_summary
+    from mesg.verification import verify_design
+
+    if args.tune and args.inner != "damped":
+        raise UsageError("mesg params: --tune tunes the damped decoupler's knobs with the "
+                         "lead; drop --inner seed")
+    plant, nominal = load_sets(args)
+    loop = Loop.build(plant, nominal=nominal)
+    verification = verify_design(nominal, loop.design, args.inner, plant=plant)
+    tuning, tuning_note = None, ""
+    if args.tune and verification.meets_specs:
+        tuning_note = ("--tune: the design already meets its specs with the knobs given; "
+                       "nothing to tune\n")
+    elif args.tune:
+        from mesg.tuning import tune_design
+
+        same = plant is nominal
+        tuning = tune_design(nominal)
+        nominal = tuning.params
+        plant = nominal if same else replace(plant, controller=nominal.controller)
+        loop = Loop.build(plant, nominal=nominal)
+        verification = verify_design(nominal, loop.design, args.inner, plant=plant)
+    summary = params_summary(plant, nominal, loop.design, verification)
+    if tuning is not None:
+        best = tuning.best
+        summary["tuning"] = {
+            "lead_ratio": best.lead_ratio, "inner_damping_ratio": best.inner_damping_ratio,
+            "inner_damping_corner": best.inner_damping_corner,
+            "candidates": [{"lead_ratio": c.lead_ratio,
+                            "inner_damping_ratio": c.inner_damping_ratio,
+                            "inner_damping_corner": c.inner_damping_corner,
+                            "score": c.score if math.isfinite(c.score) else None}
+                           for c in tuning.candidates]}
+    text = format_params_text(summary) + tuning_note
+    if tuning is not None:
+        best = tuning.best
+        text += ("tuned knobs (put them in the [controller] section of your file):\n"
+                 if verification.meets_specs else
+                 "--tune: no knobs of its grid meet the specs and hold the box; the best it "
+                 "found (still 'no' above):\n")
+        text += (f"  lead_ratio = {best.lead_ratio:g}\n"
+                 f"  inner_damping_ratio = {best.inner_damping_ratio:g}\n"
+                 f"  inner_damping_corner = {best.inner_damping_corner:g}\n")
+    elif not verification.meets_specs and args.inner == "damped" \
+            and not nominal.controller.explicit:
+        text += "hint: mesg params --tune searches the lead and damping knobs for the specs\n"
+    emit(strict_json.dumps(summary) if args.format == "json" else text)
+    return 0 if verification.meets_specs else EXIT_MARGINAL
+
+
+# --------------------------------------------------------------------------------------
+# frf
+# --------------------------------------------------------------------------------------
+
+def add_frf(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg frf``."""
+    add_loop(p)
+    grid = p.add_mutually_exclusive_group(required=True)
+    grid.add_argument("--freq-hz", type=freq_list_arg, metavar="F1,F2,...",
+                      help="the frequencies, Hz, strictly increasing (no default: give this or "
+                           "--f-min)")
+    grid.add_argument("--f-min", type=positive_float_arg("--f-min"), metavar="HZ",
+                      help="lowest frequency of a log-spaced grid, with --f-max (no default)")
+    p.add_argument("--f-max", type=positive_float_arg("--f-max"), metavar="HZ",
+                   help="highest frequency of the grid, with --f-min (no default)")
+    p.add_argument("--points", type=points_arg, default=None, metavar="N",
+                   help=f"log-spaced points from --f-min to --f-max (default: {DEFAULT_POINTS})")
+    add_digital(p)
+    p.add_argument("--format", choices=["csv", "json"],
+                   help="output format (default: from --out's suffix, else csv)")
+    p.add_argument("--out", metavar="FILE",
+                   help="write here (atomically) instead of stdout (default: stdout)")
+    add_allow_unstable(p)
+
+
+def _frequencies(args):
+    import numpy as np
+
+    if args.freq_hz is not None:
+        for option, value in (("--f-max", args.f_max), ("--points", args.points)):
+            if value is not None:
+                raise refuse("frf", option, "not allowed with --freq-hz")
+        if any(b <= a for a, b in zip(args.freq_hz, args.freq_hz[1:], strict=False)):
+            raise UsageError(f"mesg frf: --freq-hz {','.join(f'{f:g}' for f in args.freq_hz)}"
+                             ": frequencies must be strictly increasing")
+        return np.asarray(args.freq_hz)
+    if args.f_max is None:
+        raise UsageError("mesg frf: --f-min needs --f-max")
+    if args.f_max <= args.f_min:
+        raise UsageError(f"mesg frf: --f-max {args.f_max:g}: must exceed --f-min "
+                         f"{args.f_min:g}")
+    return np.geomspace(args.f_min, args.f_max, args.points or DEFAULT_POINTS)
+
+
+def frf(args) -> None:
+    """``mesg frf``: the exact frequency response of a loop."""
+    from dataclasses import replace
+
+    from mesg.io import frf_to_csv, frf_to_json
+
+    refuse_unused(args)
+    frequencies = _frequencies(args)
+    options = digital_options(args)
+    loop = build_loop(args)
+    status = check_stability(args, loop, options)
+    if options is None:
+        from mesg.loop import closed_loop_frf
+
+        response = closed_loop_frf(loop, frequencies)
+    else:
+        from mesg.digital import digital_frf
+
+        response = digital_frf(loop, frequencies, options)
+    response = replace(response, metadata={**response.metadata,
+                                           "stability": status.to_dict()})
+    fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
+                          else "csv")
+    emit(frf_to_json(response) if fmt == "json" else flag_csv(frf_to_csv(response), status),
+         args.out)
+
+
+# --------------------------------------------------------------------------------------
+# stability
+# --------------------------------------------------------------------------------------
+
+STABILITY_EXIT = {"stable": 0, "unstable": EXIT_UNSTABLE, "marginal": EXIT_MARGINAL}
+
+
+def add_stability(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg stability``."""
+    add_loop(p)
+    add_digital(p)
+    p.add_argument("--format", choices=["text", "json"], default="text", help="output format")
+
+
+def stability(args) -> int:
+    """``mesg stability``: every pole, the verdict, the margins at each break point."""
+    from mesg.io import strict_json
+    from mesg.margins import all_margins
+    from mesg.summary import format_stability_text, with_break_points
+
+    refuse_unused(args)
+    options = digital_options(args)
+    loop = build_loop(args)
+    if options is None:
+        from mesg.stability import stability as continuous_stability
+        from mesg.summary import stability_summary
+
+        report = continuous_stability(loop)
+        summary = stability_summary(report)
+    else:
+        from mesg.digital.stability import digital_stability
+        from mesg.summary import digital_stability_summary
+
+        report = digital_stability(loop, options)
+        summary = digital_stability_summary(report)
+    # Margins are defined for a stable loop only (Nyquist about a stable closed loop).
+    spec = loop.nominal.controller
+    margins = all_margins(loop, options, domains=(args.domain,),
+                          gain_db=spec.min_gain_margin_db,
+                          phase_deg=spec.min_phase_margin_deg) \
+        if report.verdict == "stable" else ()
+    summary = with_break_points(summary, margins, spec.min_gain_margin_db,
+                                spec.min_phase_margin_deg)
+    emit(strict_json.dumps(summary) if args.format == "json"
+         else format_stability_text(summary))
+    return STABILITY_EXIT[report.verdict]
+
+
+# --------------------------------------------------------------------------------------
+# simulate
+# --------------------------------------------------------------------------------------
+
+def add_simulate(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg simulate``."""
+    add_loop(p)
+    add_digital(p, domain=None)
+    p.add_argument("--input", choices=INPUTS, required=True, help="the input driven")
+    p.add_argument("--waveform", choices=WAVEFORMS, default="sine", help="its waveform")
+    p.add_argument("--freq-hz", type=freq_list_arg, default=None, metavar="F[,F...]",
+                   help="sine: F; chirp: F0,F1; multisine: F1,F2,... (no default; sine, "
+                        "chirp and multisine only)")
+    amplitude = p.add_mutually_exclusive_group()
+    amplitude.add_argument("--amplitude-dps", type=float, metavar="DPS",
+                           help="rate amplitude, deg/s (ramp: deg/s per s) (default: 1)")
+    amplitude.add_argument("--amplitude-mv", type=float, metavar="MV",
+                           help="excitation amplitude, mV (default: 5)")
+    p.add_argument("--duration-s", type=positive_float_arg("--duration-s"), default=1.0,
+                   help="simulated time, s")
+    p.add_argument("--start-s", type=float, default=None,
+                   help="step/ramp start time, s (default: 0)")
+    p.add_argument("--profile", metavar="CSV", help="--waveform csv: columns time_s and "
+                   "the input name (rad/s or V) (no default)")
+    add_dsp_noise(p)
+    p.add_argument("--initial-tilt-urad", type=signed_list_arg, default=None, metavar="X,Y",
+                   help="rotor tilt relative to the case at t = 0, microradians (default: "
+                        "0,0)")
+    p.add_argument("--out", metavar="FILE", required=True, help="run.csv or run.npz")
+    p.add_argument("--plot", metavar="PNG", help="also plot the outputs (default: no plot)")
+
+
+def _refuse_unused_waveform_options(args) -> None:
+    kind = args.waveform
+    if args.freq_hz is not None and kind not in _TONES:
+        raise refuse("simulate", "--freq-hz", f"--waveform {kind} has no frequency "
+                     f"({', '.join(_TONES)} do)")
+    if args.start_s is not None and kind not in _TIMED:
+        raise refuse("simulate", "--start-s", f"--waveform {kind} has no start time "
+                     f"({', '.join(_TIMED)} do)")
+    if args.profile is not None and kind != "csv":
+        raise refuse("simulate", "--profile", f"is read by --waveform csv, not {kind}")
+    if kind == "csv":
+        for option, value in (("--amplitude-dps", args.amplitude_dps),
+                              ("--amplitude-mv", args.amplitude_mv)):
+            if value is not None:
+                raise refuse("simulate", option, "--waveform csv takes its values from "
+                             "--profile")
+
+
+def simulate(args) -> None:
+    """``mesg simulate``: a time run of the DSP loop."""
+    out_lower = args.out.lower()
+    if not out_lower.endswith((".csv", ".npz")):
+        raise UsageError(f"mesg simulate: --out {args.out!r}: expected a .csv or .npz file")
+    if args.plot is not None and os.path.realpath(args.plot) == os.path.realpath(args.out):
+        raise UsageError(f"mesg simulate: --plot {args.plot!r}: is the --out file; the plot "
+                         "needs a file of its own (e.g. run.png)")
+    is_rate = args.input.startswith("rate")
+    if is_rate and args.amplitude_mv is not None:
+        raise UsageError("mesg simulate: --amplitude-mv is for excite_x/excite_y; use "
+                         "--amplitude-dps for a rate input")
+    if not is_rate and args.amplitude_dps is not None:
+        raise UsageError("mesg simulate: --amplitude-dps is for rate_x/rate_y; use "
+                         "--amplitude-mv for an excitation")
+    for name in ("amplitude_dps", "amplitude_mv", "start_s", "noise", "adc_range_v"):
+        value = getattr(args, name)
+        if value is not None and not math.isfinite(value):
+            raise UsageError(f"mesg simulate: --{name.replace('_', '-')} {value!r}: expected "
+                             "a finite number")
+    _refuse_unused_waveform_options(args)
+    refuse_unused(args)
+    amplitude = (math.radians(args.amplitude_dps if args.amplitude_dps is not None else 1.0)
+                 if is_rate else 1e-3 * (args.amplitude_mv if args.amplitude_mv is not None
+                                         else 5.0))
+    options = digital_options(args)
+
+    import mesg.digital.simulate as simulation
+    from mesg.digital.inputs import make_waveform, read_profile_csv
+    from mesg.errors import ConfigurationError
+    from mesg.io.run import format_run_summary, write_run, write_run_plot
+
+    profile = read_profile_csv(args.profile, args.input) if args.profile else None
+    try:
+        waveform = make_waveform(args.waveform, amplitude=amplitude,
+                                 frequency_hz=() if args.freq_hz is None else tuple(args.freq_hz),
+                                 duration_s=args.duration_s,
+                                 start_s=0.0 if args.start_s is None else args.start_s,
+                                 profile=profile)
+    except ConfigurationError as exc:
+        raise UsageError(f"mesg simulate: {exc}") from None
+    loop = build_loop(args)
+    nyquist = loop.plant.electronics.sample_rate_hz / 2
+    if args.freq_hz is not None and max(args.freq_hz) >= nyquist:
+        raise UsageError(f"mesg simulate: --freq-hz {max(args.freq_hz):g}: must lie below "
+                         f"the Nyquist frequency {nyquist:g} Hz of the DSP")
+    tilt = (0.0, 0.0)
+    if args.initial_tilt_urad is not None:
+        if len(args.initial_tilt_urad) != 2:
+            raise UsageError(f"mesg simulate: --initial-tilt-urad needs X,Y; got "
+                             f"{len(args.initial_tilt_urad)} values")
+        tilt = tuple(1e-6 * float(v) for v in args.initial_tilt_urad)
+    # A time run of an unstable loop is legitimate (to watch the rotor get lost): warn
+    # before it, and flag its summary, but run it.
+    from mesg.guard import loop_stability
+
+    status = loop_stability(loop, options)
+    warn_stability(args.command, loop, status, "running it anyway (no steady state; the rotor "
+                   f"may be lost); its summary is flagged{stability_flag(status)}")
+    result = simulation.simulate(loop, args.duration_s, {args.input: waveform},
+                                 options=options, initial_tilt_rad=tilt, rng=noise_rng(args))
+    write_run(result, args.out)
+    if args.plot:
+        write_run_plot(result, args.plot, f"{args.input} {args.waveform}, "
+                       f"{loop.options.configuration.value} loop, {args.model}")
+    summary = format_run_summary(result, args.input, waveform, amplitude)
+    if not status.stable:
+        summary = "".join(f"{line}{status.flag}\n" for line in
+                          [f"loop: the {status.describe()}", *summary.splitlines()])
+    sys.stdout.write(summary)
