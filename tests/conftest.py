@@ -13,18 +13,18 @@ import pytest  # noqa: E402  (after the environment above)
 
 @pytest.fixture(scope="session")
 def table1():
-    """The embedded Table 1 set (immutable; modules may override it)."""
-    import mesg
+    """The embedded Table 1 set (immutable; the object of support.table1.table1())."""
+    from support.table1 import table1
 
-    return mesg.load_params()
+    return table1()
 
 
 @pytest.fixture(scope="session")
 def design(table1):
-    """The default controller design on Table 1 (immutable)."""
-    import mesg
+    """The default controller design on Table 1 (immutable; support.table1's too)."""
+    from support.table1 import table1_design
 
-    return mesg.design_controller(table1)
+    return table1_design()
 
 
 @pytest.fixture(scope="session")

@@ -20,7 +20,6 @@ from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.analyses import max_excitation_v
 from mesg.errors import ConfigurationError
 from mesg.loop import Loop, LoopOptions
-from mesg.params import load_params
 from mesg.response import frf_errors
 
 FS_HZ = 20_000.0          # Table 1 DSP sample rate
@@ -29,8 +28,8 @@ NOISE_V_PER_RTHZ = 1e-5   # per-sample sigma 1 mV at the ADC against a 5 mV sour
 
 
 @pytest.fixture(scope="module")
-def params():
-    return load_params()
+def params(table1):
+    return table1
 
 
 @pytest.fixture(scope="module")

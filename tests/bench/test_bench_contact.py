@@ -26,16 +26,6 @@ JZ, RPM, KV = 1.43e-12, 1.2e4, 1.94e-9
 SCALE_MV_PER_DPS = JZ * RPM * 2 * math.pi / 60 / KV * 1e3 * math.pi / 180
 
 
-@pytest.fixture(scope="module")
-def table1():
-    return load_params()
-
-
-@pytest.fixture(scope="module")
-def design(table1):
-    return Loop.build(table1).design
-
-
 def geometry(max_tilt_rad: float | None):
     if max_tilt_rad is None:
         return load_params()

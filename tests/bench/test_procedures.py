@@ -23,7 +23,6 @@ from mesg.bench.procedures import (
 from mesg.digital import digital_frf
 from mesg.errors import ConfigurationError
 from mesg.loop import Loop, LoopOptions
-from mesg.params import load_params
 from mesg.reproduction import suspension_stiffness
 from mesg.response import frf_errors
 
@@ -35,8 +34,8 @@ RANGE_DPS = math.degrees(KA * DAC_LIMIT_V * KV / H)
 
 
 @pytest.fixture(scope="module")
-def params():
-    return load_params()
+def params(table1):
+    return table1
 
 
 @pytest.fixture(scope="module")

@@ -13,16 +13,6 @@ from mesg.errors import DesignError, MesgWarning
 from mesg.params import params_from_mapping
 
 
-@pytest.fixture(scope="module")
-def table1():
-    return mesg.load_params()
-
-
-@pytest.fixture(scope="module")
-def design(table1):
-    return mesg.design_controller(table1)
-
-
 def _axis(params):
     r, e = params.rotor, params.electronics
     return e.Kv[0] * e.Ka[0] * e.Ks[0], r.Je[0], r.C[0], e.Kn[0]

@@ -4,6 +4,7 @@ kernel."""
 
 import numpy as np
 import pytest
+from support.table1 import table1_loop
 
 import mesg
 from mesg.response import db
@@ -14,9 +15,7 @@ S = 2j * np.pi * F_HZ
 
 def _loop(configuration, formulation, **options):
     """The seed's loop: these are the seed's closed forms, which its D makes exact."""
-    options.setdefault("inner", "seed")
-    return mesg.Loop.build(mesg.load_params(), mesg.LoopOptions(configuration, formulation,
-                                                                **options))
+    return table1_loop(configuration, formulation, **options)
 
 
 def _table1():
