@@ -147,6 +147,18 @@ def _block_diagonal(matrices: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
+def _scaled_condition(matrix: np.ndarray) -> float:
+    """The condition number after scaling rows, then columns, to unit largest entry: a
+    loop of feedthroughs whose gains span many decades (a controller's high-frequency
+    gain times a small Kv) is not singular, only badly scaled."""
+    if matrix.size == 0:
+        return 1.0
+    rows = np.max(np.abs(matrix), axis=1, keepdims=True)
+    scaled = matrix / np.where(rows > 0, rows, 1.0)
+    cols = np.max(np.abs(scaled), axis=0, keepdims=True)
+    return float(np.linalg.cond(scaled / np.where(cols > 0, cols, 1.0)))
+
+
 def append(blocks: Sequence[StateSpaceBlock]) -> StateSpaceBlock:
     """Stack blocks side by side (block-diagonal), keeping every name."""
     return StateSpaceBlock(
@@ -211,8 +223,9 @@ def connect(blocks: Sequence[StateSpaceBlock], external_inputs: Sequence[str],
             raise ConfigurationError(f"block input '{name}' is connected to nothing")
     # u = F y + G w,  y = C x + D u  =>  (I - F D) u = F C x + G w
     loop = np.eye(m_internal) - F @ sys.D
-    if np.linalg.cond(loop) > 1e12:
-        raise ConfigurationError("the interconnection has a singular algebraic loop")
+    if _scaled_condition(loop) > 1e12:
+        raise ConfigurationError("the interconnection has a singular algebraic loop (the "
+                                 "direct feedthroughs around a loop of blocks cancel)")
     to_u_x = np.linalg.solve(loop, F @ sys.C)
     to_u_w = np.linalg.solve(loop, G)
     A = sys.A + sys.B @ to_u_x

@@ -285,3 +285,26 @@ def test_antialias_parameter_is_validated(table1, tmp_path):
         _with(table1, antialias_hz=1e9)
     with pytest.warns(mesg.errors.MesgWarning, match="Nyquist"):
         _with(table1, antialias_hz=15000.0)
+
+
+def test_badly_scaled_feedthroughs_are_not_a_singular_loop(table1):
+    """Kv 2000 x below Table 1: the designed Gc's feedthrough grows by the same factor, so
+    the feedthrough loop's entries span many decades; scaled, it is regular (an unscaled
+    condition test called it singular)."""
+    plant = _with(table1, Kv=1e-12)
+    loop = mesg.Loop.build(plant, mesg.LoopOptions("full"))
+    assert mesg.stability(loop).verdict == "stable"
+    assert _relative_error(closed_loop_frf(loop, F_HZ).data, general_frf(loop, F_HZ)) < 1e-10
+    singular = StateSpaceBlock.gain(np.array([[1.0]]), ("a",), ("b",))
+    back = StateSpaceBlock.gain(np.array([[1.0]]), ("b",), ("a2",))
+    with pytest.raises(ConfigurationError, match="singular algebraic loop"):
+        mesg.lti.connect([singular, StateSpaceBlock.gain(np.array([[1.0, 1.0]]), ("b", "w"),
+                                                         ("a",)), back], ("w",), ("b",))
+
+
+def test_explicit_gc_without_a_crossover_names_prewarp_hz(table1):
+    plant = params_from_mapping({"controller": {"num": [1e-3], "den": [1.0, 1e4]}})
+    loop = mesg.Loop.build(plant, mesg.LoopOptions("plain"))
+    with pytest.raises(ConfigurationError, match="no gain crossover.*give prewarp_hz"):
+        digital_loop(loop)
+    assert digital_loop(loop, DigitalOptions(prewarp_hz=100.0)).A.shape[0] > 0

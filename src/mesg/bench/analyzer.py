@@ -31,6 +31,7 @@ from mesg.digital.simulate import first_contact, initial_state, input_array
 from mesg.errors import ConfigurationError
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import INPUTS, Loop
+from mesg.loop.frf import loop_metadata
 from mesg.response import FrequencyResponse
 
 MAX_SOURCE_V = 5.0  # the 35670A's source, V peak
@@ -280,14 +281,8 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         clock = t[-1] + T
         if progress is not None:
             progress(index + 1, frequencies.size)
-    opts = loop.options
     metadata = {"instrument": "virtual swept-sine analyzer (35670A model)",
-                "source": source, "configuration": opts.configuration.value,
-                "model": opts.formulation.value, "stiffness_comp": opts.k,
-                "outer": opts.outer.value if opts.configuration.has_outer else None,
-                "inner": opts.inner.value if opts.configuration.has_inner else None,
-                "parameters": loop.plant.source, "nominal": loop.nominal.source,
-                "method": options.method.value, "settle_cycles": settings.settle_cycles,
+                "source": source, **loop_metadata(loop), "method": options.method.value, "settle_cycles": settings.settle_cycles,
                 "integrate_cycles": settings.integrate_cycles,
                 "confidence": settings.confidence, "stability": status.to_dict()}
     frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)

@@ -13,7 +13,7 @@ import numpy as np
 from mesg.digital.model import W_COLUMNS, DigitalOptions, LinearDiscrete, digital_loop
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
-from mesg.loop.frf import frequency_axis, signal_metadata
+from mesg.loop.frf import frequency_axis, loop_metadata
 from mesg.response import FrequencyResponse
 
 _CHUNK = 512
@@ -58,12 +58,7 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
     options = options or DigitalOptions()
     system = digital_loop(loop, options).linear()
     data = frequency_response_z(system, f, list(range(len(OUTPUTS))), W_COLUMNS)
-    opts = loop.options
     return FrequencyResponse(f, data, INPUTS, OUTPUTS, {
-        "configuration": opts.configuration.value, "model": opts.formulation.value,
-        "stiffness_comp": opts.k,
-        "outer": opts.outer.value if opts.configuration.has_outer else None,
-        "inner": opts.inner.value if opts.configuration.has_inner else None,
-        "domain": "digital", "method": options.method.value, **signal_metadata(loop),
+        **loop_metadata(loop), "domain": "digital", "method": options.method.value,
         "sample_rate_hz": loop.plant.electronics.sample_rate_hz,
         "compute_delay_samples": loop.plant.electronics.compute_delay_samples})

@@ -237,7 +237,11 @@ def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:
                                      f"Nyquist frequency {nyquist:g} Hz")
         return options.prewarp_hz
     crossover = loop.design.crossover_hz
-    if not (math.isfinite(crossover) and 0 < crossover < nyquist):
+    if not math.isfinite(crossover):
+        raise ConfigurationError(
+            "prewarp_hz: the controller (an explicit Gc) has no gain crossover to serve as "
+            "the prewarp frequency; give prewarp_hz explicitly (--prewarp-hz)")
+    if not 0 < crossover < nyquist:
         raise ConfigurationError(
             f"prewarp_hz: the design's crossover ({crossover:g} Hz) is not below the Nyquist "
             f"frequency {nyquist:g} Hz, so it cannot serve as the prewarp frequency; give "

@@ -180,8 +180,8 @@ _CLOSED_LOOP = (_closed_loop_serial, _closed_loop_parallel)
 _RETURN_RATIO = (_return_ratio_serial, _return_ratio_parallel)
 
 
-def _kernel(pair, n: int):
-    return pair[n >= PARALLEL_MIN_POINTS]
+def _kernel(kernels, n: int):
+    return kernels[n >= PARALLEL_MIN_POINTS]
 
 
 def frequency_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -192,11 +192,7 @@ def frequency_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ConfigurationError
         Empty, non-finite, non-positive or not strictly increasing, naming the index.
     """
-    f = np.ascontiguousarray(np.atleast_1d(frequency_hz), dtype=np.float64)
-    if f.ndim != 1 or f.size == 0:
-        raise ConfigurationError(f"frequencies: got shape {f.shape}; expected a non-empty 1-D "
-                                 "list of values > 0 Hz")
-    check_frequency_axis(f, "frequency")
+    f = check_frequency_axis(np.atleast_1d(frequency_hz), "frequency")
     return f, 2j * np.pi * f
 
 
@@ -234,11 +230,8 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
             np.array(loop.net_stiffness), out)
     else:
         out = general_frf(loop, f)
-    return FrequencyResponse(f, out, INPUTS, OUTPUTS, {
-        "configuration": opts.configuration.value, "model": opts.formulation.value,
-        "stiffness_comp": opts.k, "outer": opts.outer.value if outer else None,
-        "inner": opts.inner.value if opts.configuration.has_inner else None,
-        "domain": "continuous", **signal_metadata(loop)})
+    return FrequencyResponse(f, out, INPUTS, OUTPUTS,
+                             {**loop_metadata(loop), "domain": "continuous"})
 
 
 def general_frf(loop: Loop, frequency_hz: np.ndarray) -> np.ndarray:
@@ -249,9 +242,19 @@ def general_frf(loop: Loop, frequency_hz: np.ndarray) -> np.ndarray:
     return describe(loop).frequency_response(frequency_hz, INPUTS, OUTPUTS)
 
 
-def signal_metadata(loop: Loop) -> dict:
-    """Units of the signals and where the parameters came from, for FRF metadata."""
-    return {"units": {"rate_x": "rad/s", "rate_y": "rad/s", "excite_x": "V",
+def loop_metadata(loop: Loop) -> dict:
+    """What an FRF of ``loop`` carries as metadata: the loop's options (configuration,
+    model, stiffness_comp, outer and inner when present, the anti-alias corner when the
+    plant has one), the signals' units and where the parameters came from. Every model FRF (continuous, digital, the virtual bench)
+    starts from this one dict."""
+    opts = loop.options
+    return {"configuration": opts.configuration.value, "model": opts.formulation.value,
+            "stiffness_comp": opts.k,
+            "outer": opts.outer.value if opts.configuration.has_outer else None,
+            "inner": opts.inner.value if opts.configuration.has_inner else None,
+            **({} if loop.plant.electronics.antialias_hz is None
+               else {"antialias_hz": loop.plant.electronics.antialias_hz}),
+            "units": {"rate_x": "rad/s", "rate_y": "rad/s", "excite_x": "V",
                       "excite_y": "V", **dict.fromkeys(OUTPUTS, "V")},
             "parameters": loop.plant.source, "nominal": loop.nominal.source}
 
