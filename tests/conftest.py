@@ -5,6 +5,8 @@ import sys
 # As mesg/__init__.py: one BLAS thread for mesg's small matrices (set before numpy loads).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
+if os.environ.get("PYTEST_XDIST_WORKER"):  # two workers on two cores: no numba thread pool
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
@@ -55,3 +57,17 @@ def fast_rotor_verified(fast_rotor):
 
     design = mesg.design_controller(fast_rotor)
     return design, verify_design(fast_rotor, design)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``--dist loadgroup``): each module whole on one worker, so that
+    its module fixtures are built once, and every module that uses the session's
+    reproduction on the same worker, so that it runs once."""
+    modules: dict[str, list] = {}
+    for item in items:
+        modules.setdefault(item.nodeid.split("::", 1)[0], []).append(item)
+    for module, members in modules.items():
+        group = ("reproduction" if any("table1_reproduction" in item.fixturenames
+                                       for item in members) else module)
+        for item in members:
+            item.add_marker(pytest.mark.xdist_group(group))

@@ -187,6 +187,7 @@ def _resonances(excess: float, count: int = 25, seed: int = 20240611):
                wn / (2 * np.pi) * np.sqrt(x))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("excess", [0.01, 0.002])
 def test_narrow_crossing_pairs_of_a_resonance_just_above_0_db(excess):
     # The pair is 0.28 % / 0.13 % apart, under the 0.46 % step of the 4000-point grid

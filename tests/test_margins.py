@@ -70,6 +70,7 @@ def test_seed_decoupler_margins_at_the_dac_are_the_issue_measurement(table1, des
     assert crossing.frequency_hz == pytest.approx(399.7, abs=0.5)
 
 
+@pytest.mark.slow
 def test_every_break_point_in_both_domains_worst_first(table1, design):
     margins = all_margins(_loop(table1, design, "damped"))
     assert {(m.point, m.domain) for m in margins} == {

@@ -11,6 +11,7 @@ from mesg.tuning import DAMPING_CORNERS, DAMPING_RATIOS, LEAD_RATIOS, tune_desig
 from mesg.verification import verify_design
 
 
+@pytest.mark.slow
 def test_defaults_miss_the_phase_spec_on_the_fast_rotor(fast_rotor_verified):
     _, v = fast_rotor_verified
     assert v.inner == "damped"
@@ -18,6 +19,7 @@ def test_defaults_miss_the_phase_spec_on_the_fast_rotor(fast_rotor_verified):
     assert any("phase" in f and "'dac'" in f for f in v.failures)
 
 
+@pytest.mark.slow
 def test_tuning_finds_knobs_that_meet_the_specs_and_hold_the_box(fast_rotor):
     result = tune_design(fast_rotor)
     assert len(result.candidates) == len(LEAD_RATIOS) * len(DAMPING_RATIOS) * len(

@@ -19,6 +19,8 @@ from mesg.params import params_from_mapping
 from mesg.robustness import DEFAULT_BOX, ParameterBox, box_loop, box_search
 from mesg.verification import verification_options, verify_design
 
+pytestmark = pytest.mark.slow  # box searches and margin grids: seconds per test
+
 
 @pytest.fixture(scope="module")
 def verified(table1, design):

@@ -99,6 +99,7 @@ def test_first_contact_of_nan_samples_is_none():
     assert first_contact(loop_with(None), pos) is None
 
 
+@pytest.mark.slow
 def test_batch_flags_each_loop_like_single_runs(steady_tilt_rad):
     loops = [loop_with(RADIUS_M * steady_tilt_rad * (1 - 1e-3)), loop_with(None),
              loop_with(RADIUS_M * steady_tilt_rad * (1 + 2e-3))]

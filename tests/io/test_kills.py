@@ -96,6 +96,7 @@ def _temporaries(folder: Path, name: str) -> list[Path]:
             and not p.name.endswith(".lock")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_file_writer_leaves_the_old_or_the_new_file_whole(tmp_path, fork_server,
                                                                    signum):
@@ -115,6 +116,7 @@ def test_a_killed_file_writer_leaves_the_old_or_the_new_file_whole(tmp_path, for
     assert target.read_text() == "next run"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
 def test_a_killed_folder_writer_leaves_the_old_or_the_new_folder_whole(tmp_path, fork_server,
                                                                        signum):
@@ -211,6 +213,7 @@ def _staging(folder: Path, name: str, pid: int) -> list[Path]:
             and p.name.endswith(".tmp")]
 
 
+@pytest.mark.slow
 def test_simulate_killed_by_sigterm_removes_its_temporary(tmp_path):
     """The real command: SIGTERM in each stage of `mesg simulate --out` -- at a seeded
     moment of the start-up, at seeded moments inside the command (build, simulation,
@@ -231,31 +234,34 @@ def test_simulate_killed_by_sigterm_removes_its_temporary(tmp_path):
     whole = target.read_bytes()
     assert len(whole.splitlines()) == 40_001
 
-    def stop(process: subprocess.Popen) -> int:
+    def stop(process: subprocess.Popen) -> None:
+        """SIGTERM: before mesg's handler (start-up) or after main restored it (exit) the
+        default action ends the process (-15); in between mesg unwinds (143, with its
+        message); or the run was already done (0)."""
         process.send_signal(signal.SIGTERM)
         _, err = process.communicate(timeout=300)
-        assert "Traceback" not in err
+        assert process.returncode in (-signal.SIGTERM, 143, 0), (process.returncode, err)
+        assert "Traceback" not in err, err
         if process.returncode == 143:
-            assert "mesg: terminated" in err
+            assert "mesg: terminated" in err, err
         assert _temporaries(tmp_path, "run.csv") == []
         assert target.read_bytes() == whole  # the old run or the new one, every row
-        return process.returncode
 
     process = _mesg(*args, cwd=tmp_path)  # start-up: before mesg's handler, or just in
     time.sleep(float(rng.uniform(0.0, startup)))
-    assert stop(process) in (-signal.SIGTERM, 143, 0)
+    stop(process)
     for _ in range(2):  # inside the command
         process = _mesg(*args, cwd=tmp_path)
         _wait_for(lambda p=process: _in_main(p) or p.poll() is not None, "start-up")
         time.sleep(float(rng.uniform(0.0, command)))
-        assert stop(process) in (143, 0)
+        stop(process)
     process = _mesg(*args, cwd=tmp_path)  # while the CSV is written
     _wait_for(lambda: _temporaries(tmp_path, "run.csv") or process.poll() is not None,
               "the CSV's temporary")
-    writing = process.poll() is None
-    assert stop(process) in ((143, 0) if writing else (0,))  # 0: the write was done
+    stop(process)
 
 
+@pytest.mark.slow
 def test_reproduce_holds_its_folder_and_a_kill_while_replacing_keeps_the_old_report(
         tmp_path):
     """`mesg reproduce --out rep` over an existing report, with the real commands: while

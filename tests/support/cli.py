@@ -10,3 +10,13 @@ def run(capsys, *args) -> tuple[int, str, str]:
     code = main([str(a) for a in args])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
+
+
+def assert_one_line(err: str, *fragments: str) -> None:
+    """``err`` is one line, without a traceback or "internal error", and holds every
+    fragment (the check re-declared in test_cli, test_cli_bench, test_cli_design and
+    test_cli_guard: one home for them to import)."""
+    assert err.endswith("\n") and err.count("\n") == 1, repr(err)
+    assert "Traceback" not in err and "internal error" not in err, err
+    for fragment in fragments:
+        assert fragment in err, (fragment, err)
