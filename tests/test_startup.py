@@ -95,27 +95,28 @@ def test_mesg_stability_is_the_function_after_the_submodule_is_imported():
 
 
 def test_the_command_line_offers_the_library_names():
+    """The CLI's choices come from mesg.choices, and the library's enums are those
+    objects (one home), so the two cannot drift apart."""
+    import mesg.blocks
+    import mesg.digital
+    import mesg.digital.inputs
+    import mesg.loop
+    from mesg import choices
     from mesg.bench.procedures import PRESETS
-    from mesg.blocks import Formulation, InnerDecoupler, OuterDecoupler
-    from mesg.digital import Method
-    from mesg.digital.inputs import WAVEFORMS
-    from mesg.loop import INPUTS, OUTPUTS, Configuration
 
-    def values(kind):
-        return tuple(member.value for member in kind)
-
-    assert cli_common.CONFIGURATIONS == values(Configuration)
-    assert cli_common.FORMULATIONS == values(Formulation)
-    assert cli_common.INNER_DECOUPLERS == values(InnerDecoupler)
-    assert cli_common.OUTER_DECOUPLERS == values(OuterDecoupler)
-    assert cli_common.METHODS == values(Method)
-    assert cli_common.INPUTS == tuple(INPUTS)
-    assert cli_common.OUTPUTS == tuple(OUTPUTS)
-    assert cli_common.WAVEFORMS == tuple(WAVEFORMS)
-    assert cli_common.PRESET_CONFIGURATIONS == {name: preset.configuration
-                                                for name, preset in PRESETS.items()}
-    assert [c.value for c in Configuration if c.has_inner] == ["inner", "full"]
-    assert [c.value for c in Configuration if c.has_outer] == ["full"]
+    assert mesg.loop.Configuration is choices.Configuration
+    assert mesg.blocks.Formulation is choices.Formulation
+    assert mesg.blocks.InnerDecoupler is choices.InnerDecoupler
+    assert mesg.blocks.OuterDecoupler is choices.OuterDecoupler
+    assert mesg.digital.Method is choices.Method
+    assert mesg.loop.INPUTS is choices.INPUTS and mesg.loop.OUTPUTS is choices.OUTPUTS
+    assert mesg.digital.inputs.WAVEFORMS is choices.WAVEFORMS
+    assert cli_common.METHODS == ("tustin", "zoh", "matched")
+    assert cli_common.CONFIGURATIONS == ("plain", "stiffness", "inner", "full")
+    assert {name: p.configuration for name, p in PRESETS.items()} \
+        == choices.PRESET_CONFIGURATIONS
+    assert [c.value for c in choices.Configuration if c.has_inner] == ["inner", "full"]
+    assert [c.value for c in choices.Configuration if c.has_outer] == ["full"]
 
 
 def test_prewarp_has_no_effect_exactly_with_the_methods_the_cli_refuses_it_for():

@@ -282,7 +282,8 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         if progress is not None:
             progress(index + 1, frequencies.size)
     metadata = {"instrument": "virtual swept-sine analyzer (35670A model)",
-                "source": source, **loop_metadata(loop), "method": options.method.value, "settle_cycles": settings.settle_cycles,
+                "source": source, **loop_metadata(loop), "method": options.method.value,
+                "settle_cycles": settings.settle_cycles,
                 "integrate_cycles": settings.integrate_cycles,
                 "confidence": settings.confidence, "stability": status.to_dict()}
     frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)

@@ -31,6 +31,7 @@ import numpy as np
 
 from mesg.bench.analyzer import SweepResult, SweepSettings, swept_sine
 from mesg.blocks.controller import suspension_stiffness
+from mesg.choices import PRESET_CONFIGURATIONS
 from mesg.digital.inputs import Sine, SmoothStep, tone
 from mesg.digital.model import DigitalOptions
 from mesg.digital.simulate import simulate
@@ -53,14 +54,17 @@ class Preset:
 
 
 PRESETS = {
-    "inner-verify": Preset("inner-verify", "inner", "excite_x", ("pos_y", "pos_x"),
+    "inner-verify": Preset("inner-verify", PRESET_CONFIGURATIONS["inner-verify"], "excite_x",
+                           ("pos_y", "pos_x"),
                            "seed Figs. 5, 12: position coupling with D(s)"),
-    "outer-verify": Preset("outer-verify", "full", "excite_x",
+    "outer-verify": Preset("outer-verify", PRESET_CONFIGURATIONS["outer-verify"], "excite_x",
                            ("drive_y", "rate_out_y", "drive_x", "rate_out_x"),
                            "seed Figs. 7, 8: drive and rate output with O(s)"),
-    "closed-loop": Preset("closed-loop", "stiffness", "excite_x", ("pos_x",),
+    "closed-loop": Preset("closed-loop", PRESET_CONFIGURATIONS["closed-loop"], "excite_x",
+                          ("pos_x",),
                           "seed Fig. 10: closed loop for a stiffness-compensation ratio"),
-    "stiffness": Preset("stiffness", "stiffness", "excite_x", ("drive_x", "pos_x"),
+    "stiffness": Preset("stiffness", PRESET_CONFIGURATIONS["stiffness"], "excite_x",
+                        ("drive_x", "pos_x"),
                         "seed Fig. 11: suspension stiffness"),
 }
 

@@ -50,13 +50,13 @@ Outer-loop decouplers act on the drive voltage Vd (post-processing, outside the 
 
 from __future__ import annotations
 
-import enum
 import math
 
 import numpy as np
 from numba import njit
 
 from mesg.blocks.rotor import mass_matrix
+from mesg.choices import InnerDecoupler, OuterDecoupler
 from mesg.errors import ConfigurationError
 from mesg.lti import StateSpaceBlock, Zpk
 from mesg.params.model import (
@@ -71,25 +71,6 @@ from mesg.params.model import (
     KV_Y,
     GyroParams,
 )
-
-
-class InnerDecoupler(enum.StrEnum):
-    """Which inner-loop decoupler D(s) the inner and full loops use."""
-
-    SEED = "seed"      # seed Eq. 7, D = M/a: exact, leaves the nutation mode undamped
-    DAMPED = "damped"  # D with band-limited added damping (robust design)
-
-
-class OuterDecoupler(enum.StrEnum):
-    """Which outer-loop decoupler O(s) the full loop uses."""
-
-    PAPER = "paper"
-    RIGID_BODY = "rigid-body"
-
-    @property
-    def code(self) -> int:
-        """Integer passed to the compiled kernels (0 means no outer decoupler)."""
-        return 1 if self is OuterDecoupler.PAPER else 2
 
 
 def damping_coefficient(params: GyroParams, outer_damping: float) -> float:

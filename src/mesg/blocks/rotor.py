@@ -21,11 +21,10 @@ J dq/dt = T - (C + Hm) q + C Omega - Lambda theta, dtheta/dt = q - Omega.
 
 from __future__ import annotations
 
-import enum
-
 import numpy as np
 from numba import njit
 
+from mesg.choices import Formulation
 from mesg.lti import StateSpaceBlock
 from mesg.params.model import (
     C_X,
@@ -37,18 +36,6 @@ from mesg.params.model import (
     LAM_Y,
     GyroParams,
 )
-
-
-class Formulation(enum.StrEnum):
-    """Which rotor model: the physics of Eq. 1 or the paper's block diagram."""
-
-    RIGID_BODY = "rigid-body"
-    PAPER = "paper"
-
-    @property
-    def code(self) -> int:
-        """Integer passed to the compiled kernels."""
-        return 0 if self is Formulation.RIGID_BODY else 1
 
 
 @njit(cache=True)

@@ -13,27 +13,32 @@ import re
 import sys
 from typing import TYPE_CHECKING
 
+from mesg.choices import (  # noqa: F401 - INPUTS ... re-exported for the option groups
+    INPUTS,
+    OUTPUTS,
+    PRESET_CONFIGURATIONS,
+    PREWARPED_METHODS,
+    WAVEFORMS,
+    Configuration,
+    Formulation,
+    InnerDecoupler,
+    Method,
+    OuterDecoupler,
+    values,
+)
 from mesg.guard import EXIT_UNSTABLE, LoopStability, guard_loop, loop_label
 
 if TYPE_CHECKING:
     from mesg.digital import DigitalOptions
     from mesg.loop import Loop
 
-# The names the options offer. They are the library's (mesg.loop.Configuration,
-# mesg.blocks.Formulation, ...), written out here so that parsing arguments does not
-# import the numerical core; tests/test_startup.py checks they are the library's.
-CONFIGURATIONS = ("plain", "stiffness", "inner", "full")
-FORMULATIONS = ("rigid-body", "paper")
-INNER_DECOUPLERS = ("seed", "damped")
-OUTER_DECOUPLERS = ("paper", "rigid-body")
-METHODS = ("tustin", "zoh", "matched")
-PREWARPED_METHODS = ("tustin", "matched")  # the methods DigitalOptions.prewarp_hz affects
-INPUTS = ("rate_x", "rate_y", "excite_x", "excite_y")
-OUTPUTS = ("pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y")
-WAVEFORMS = ("constant", "step", "ramp", "sine", "chirp", "multisine", "csv")
-#: --test preset -> the loop configuration it measures (mesg.bench.procedures.PRESETS).
-PRESET_CONFIGURATIONS = {"inner-verify": "inner", "outer-verify": "full",
-                         "closed-loop": "stiffness", "stiffness": "stiffness"}
+# The names the options offer: the library's own, from the module that imports nothing
+# heavy (parsing arguments must not load the numerical core).
+CONFIGURATIONS = values(Configuration)
+FORMULATIONS = values(Formulation)
+INNER_DECOUPLERS = values(InnerDecoupler)
+OUTER_DECOUPLERS = values(OuterDecoupler)
+METHODS = values(Method)
 
 GUARD_EPILOG = f"""\
 stability guard:

@@ -200,9 +200,11 @@ def _frequencies(args):
         for option, value in (("--f-max", args.f_max), ("--points", args.points)):
             if value is not None:
                 raise refuse("frf", option, "not allowed with --freq-hz")
-        if any(b <= a for a, b in zip(args.freq_hz, args.freq_hz[1:], strict=False)):
-            raise UsageError(f"mesg frf: --freq-hz {','.join(f'{f:g}' for f in args.freq_hz)}"
-                             ": frequencies must be strictly increasing")
+        from mesg.response import frequency_axis_problem
+
+        problem = frequency_axis_problem(args.freq_hz, "--freq-hz")
+        if problem is not None:
+            raise UsageError(f"mesg frf: {problem}")
         return np.asarray(args.freq_hz)
     if args.f_max is None:
         raise UsageError("mesg frf: --f-min needs --f-max")

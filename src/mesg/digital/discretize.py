@@ -31,7 +31,6 @@ acceleration piecewise constant, consistent with the rate profile.
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 
@@ -39,16 +38,9 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import cont2discrete
 
+from mesg.choices import Method
 from mesg.errors import ConfigurationError
 from mesg.lti import StateSpaceBlock, Zpk
-
-
-class Method(enum.StrEnum):
-    """Discretisation method of the DSP blocks."""
-
-    TUSTIN = "tustin"
-    ZOH = "zoh"
-    MATCHED = "matched"
 
 
 def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mesg.choices import WAVEFORMS
 from mesg.errors import ConfigurationError, ParameterFileError
 
 
@@ -205,7 +206,6 @@ def tone(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
     return fit_sine(t[keep], np.asarray(signal)[keep], frequency_hz)
 
 
-WAVEFORMS = ("constant", "step", "ramp", "sine", "chirp", "multisine", "csv")
 
 
 def make_waveform(kind: str, *, amplitude: float, frequency_hz: Sequence[float] = (),

@@ -125,12 +125,12 @@ def write_atomic(path: str | Path, content: str | bytes) -> Path:
         with contextlib.suppress(OSError):
             entry.unlink()
     data = content.encode("utf-8") if isinstance(content, str) else content
+    # The temporary is named inside the try, so that an interruption (SIGTERM raises
+    # through the handler in mesg.cli) right after mkstemp returns still removes it.
+    temporary: str | None = None
     try:
         handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.",
                                              suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise OutputError(f"{path}: cannot write ({exc.strerror})") from None
-    try:
         with os.fdopen(handle, "wb") as stream:
             # mkstemp creates the file 0600; give it the mode a plain open() would.
             os.fchmod(stream.fileno(), 0o666 & ~_UMASK)
@@ -139,12 +139,17 @@ def write_atomic(path: str | Path, content: str | bytes) -> Path:
             os.fsync(stream.fileno())
         os.replace(temporary, target)
     except OSError as exc:
-        Path(temporary).unlink(missing_ok=True)
+        _remove(temporary)
         raise OutputError(f"{path}: cannot write ({exc.strerror})") from None
     except BaseException:
-        Path(temporary).unlink(missing_ok=True)
+        _remove(temporary)
         raise
     return Path(path)
+
+
+def _remove(temporary: str | None) -> None:
+    if temporary is not None:
+        Path(temporary).unlink(missing_ok=True)
 
 
 class OutputFolder:

@@ -17,31 +17,18 @@ import math
 from dataclasses import dataclass, replace
 
 from mesg.blocks.controller import ControllerDesign, design_controller
-from mesg.blocks.decouplers import InnerDecoupler, OuterDecoupler, added_damping
-from mesg.blocks.rotor import Formulation
+from mesg.blocks.decouplers import added_damping
+from mesg.choices import (  # noqa: F401 - INPUTS, OUTPUTS re-exported (mesg.loop's names)
+    INPUTS,
+    OUTPUTS,
+    Configuration,
+    Formulation,
+    InnerDecoupler,
+    OuterDecoupler,
+)
 from mesg.errors import ConfigurationError
 from mesg.params.derived import derived
 from mesg.params.model import GyroParams
-
-INPUTS = ("rate_x", "rate_y", "excite_x", "excite_y")
-OUTPUTS = ("pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y")
-
-
-class Configuration(enum.StrEnum):
-    """Which compensators the loop contains."""
-
-    PLAIN = "plain"          # no Kc, no D, no O
-    STIFFNESS = "stiffness"  # Kc only
-    INNER = "inner"          # Kc + D
-    FULL = "full"            # Kc + D + O
-
-    @property
-    def has_inner(self) -> bool:
-        return self in (Configuration.INNER, Configuration.FULL)
-
-    @property
-    def has_outer(self) -> bool:
-        return self is Configuration.FULL
 
 
 @dataclass(frozen=True)

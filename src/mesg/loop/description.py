@@ -62,13 +62,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mesg.blocks.decouplers import inner_elements, inner_statespace, outer_elements, \
-    outer_statespace
+from mesg.blocks.decouplers import (
+    inner_elements,
+    inner_statespace,
+    outer_elements,
+    outer_statespace,
+)
 from mesg.blocks.rotor import rotor_statespace
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.lti import StateSpaceBlock, Zpk, connect
-from mesg.response import FrequencyResponse
 
 
 class Domain(enum.StrEnum):

@@ -27,7 +27,6 @@ from numba import njit, prange
 from mesg.blocks.controller import zpk_value
 from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_decoupler
 from mesg.blocks.rotor import mass_matrix, rate_matrix
-from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.loop.description import describe, has_fast_path, pair
 from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
@@ -245,8 +244,8 @@ def general_frf(loop: Loop, frequency_hz: np.ndarray) -> np.ndarray:
 def loop_metadata(loop: Loop) -> dict:
     """What an FRF of ``loop`` carries as metadata: the loop's options (configuration,
     model, stiffness_comp, outer and inner when present, the anti-alias corner when the
-    plant has one), the signals' units and where the parameters came from. Every model FRF (continuous, digital, the virtual bench)
-    starts from this one dict."""
+    plant has one), the signals' units and where the parameters came from. Every model
+    FRF (continuous, digital, the virtual bench) starts from this one dict."""
     opts = loop.options
     return {"configuration": opts.configuration.value, "model": opts.formulation.value,
             "stiffness_comp": opts.k,
