@@ -118,7 +118,13 @@ class StateSpaceBlock:
     def frequency_response(self, s: np.ndarray) -> np.ndarray:
         """C (sI - A)^-1 B + D at each complex ``s``, shape (len(s), p, m).
 
-        A dense solve per point after balancing; meant for checks, not speed.
+        A dense solve per point after balancing, batched over the points (in blocks, to
+        bound memory).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            A point is a pole (sI - A singular).
         """
         from scipy.linalg import matrix_balance
 
@@ -131,8 +137,12 @@ class StateSpaceBlock:
         C_bal = self.C * scale[None, :]
         out = np.empty((s.size, *self.D.shape), dtype=complex)
         eye = np.eye(n)
-        for index, point in enumerate(s):
-            out[index] = C_bal @ np.linalg.solve(point * eye - A_bal, B_bal) + self.D
+        block = max(1, 2**20 // (n * n))
+        for start in range(0, s.size, block):
+            points = s[start:start + block]
+            x = np.linalg.solve(points[:, None, None] * eye - A_bal,
+                                np.broadcast_to(B_bal, (points.size, *B_bal.shape)))
+            out[start:start + points.size] = np.einsum("pn,fnm->fpm", C_bal, x) + self.D
         return out
 
 
