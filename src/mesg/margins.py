@@ -182,17 +182,19 @@ def digital_broken_loop(loop: Loop, point: str, options: DigitalOptions | None =
     the Lur'e form's DAC and ADC.
     """
     from mesg.digital.model import W_NAMES, DigitalOptions, digital_broken_system, digital_loop
+    from mesg.loop.description import describe, pair
     from mesg.loop.statespace import break_signal
 
     options = DigitalOptions() if options is None else options
     signal = break_signal(point)
-    if signal not in ("dac", "pos"):  # inside the DSP
+    converters = describe(loop).partition()
+    if pair(signal) not in (converters.dac, converters.adc):  # inside the DSP
         broken = digital_broken_system(loop, signal, options)
         n_w = len(W_NAMES)  # <signal> in after the loop's inputs, <signal>_loop out last
         return broken.A, broken.B[:, n_w:], broken.C[-2:], broken.D[-2:, n_w:]
     lure = digital_loop(loop, options)
     zero = np.zeros((2, 2))
-    if signal == "dac":  # v in (what the DAC holds), c out (the command); the ADC closed
+    if pair(signal) == converters.dac:  # v in (what the DAC holds), c out; the ADC closed
         return lure.A + lure.Bq @ lure.Cq, lure.Bs, lure.Cs + lure.Fs @ lure.Cq, zero
     # m in (the ADC reading), Cq x out (the pick-off); the DAC closed
     return lure.A + lure.Bs @ lure.Cs, lure.Bq + lure.Bs @ lure.Fs, lure.Cq, zero

@@ -45,7 +45,8 @@ ANISOTROPIC = {"rotor": {"Je": [7.17e-13, 7.6e-13], "C": [4.21e-11, 3.7e-11]},
 ANTIALIAS_HZ = 3000.0
 
 
-def _with(table1, **electronics):
+def _with(**electronics):
+    """Table 1 with some [electronics] keys changed."""
     return params_from_mapping({"electronics": electronics})
 
 
@@ -120,6 +121,9 @@ def test_any_signal_can_be_broken_and_cuts_that_agree_give_one_return_difference
         assert np.max(np.abs(a - b) / np.abs(a)) < 1e-8, (first, second)
     with pytest.raises(ConfigurationError, match="signal of the loop"):
         broken_statespace(loop, "nowhere")
+    for signal in ("drive", "rate_out"):  # outputs, not on a feedback loop
+        with pytest.raises(ConfigurationError, match="not on a feedback loop"):
+            broken_statespace(loop, signal)
 
 
 def test_digital_break_inside_the_dsp_matches_sylvester_and_refuses_analog_signals(table1,
@@ -141,6 +145,8 @@ def test_digital_break_inside_the_dsp_matches_sylvester_and_refuses_analog_signa
     assert broken.B.shape[1] == len(W_NAMES) + 2 and broken.C.shape[0] == len(Y_NAMES) + 2
     with pytest.raises(ConfigurationError, match="analog"):
         digital_broken_loop(loop, "theta")
+    with pytest.raises(ConfigurationError, match="not on a feedback loop"):
+        digital_broken_loop(loop, "drive")
 
 
 # --- the description itself ---------------------------------------------------------------
@@ -191,7 +197,7 @@ def test_matched_elements_derived_from_a_state_space_equal_the_explicit_ones(tab
 
 
 def test_antialias_block_is_a_unit_butterworth(table1, design):
-    loop = mesg.Loop.build(_with(table1, antialias_hz=ANTIALIAS_HZ), design=design)
+    loop = mesg.Loop.build(_with(antialias_hz=ANTIALIAS_HZ), design=design)
     block = describe(loop).block("antialias")
     w = 2 * math.pi * ANTIALIAS_HZ
     f = np.array([1.0, ANTIALIAS_HZ / 3, ANTIALIAS_HZ, 4 * ANTIALIAS_HZ])
@@ -210,9 +216,12 @@ def test_loop_with_antialias_takes_the_general_route_and_agrees_with_python_cont
     interconnect of the same named blocks; and the loop phase the filter costs at
     crossover is exactly the filter's own: broken at the DAC both feedback paths (Gc D and
     the stiffness term) run through it, so L_dac = H_aa L_dac without it."""
-    plant = _with(table1, antialias_hz=ANTIALIAS_HZ)
+    plant = _with(antialias_hz=ANTIALIAS_HZ)
     loop = mesg.Loop.build(plant, mesg.LoopOptions("full"), design=design)
-    assert not has_fast_path(loop) and describe(loop).has_optional_blocks
+    assert not has_fast_path(loop)
+    names = [b.name for b in describe(loop).blocks]
+    assert names[names.index("pickoff") + 1] == "antialias"
+    assert "pickoff_raw" in describe(loop).pairs
     f = np.geomspace(10.0, 1e4, 30)
     ours = closed_loop_frf(loop, f).data
     systems = [control.ss(b.model.A, b.model.B, b.model.C, b.model.D, name=b.name,
@@ -235,7 +244,7 @@ def test_antialias_enters_the_sampled_plant_and_the_digital_loop(table1, design)
     the DSP loop tracks the excitation as the continuous one does (9 kHz: a stable DSP
     loop, below). (The drive differs there by physics, not rounding: the sampled
     stiffness compensation acts late and adds negative damping that Gc must supply.)"""
-    plant = _with(table1, antialias_hz=9000.0)
+    plant = _with(antialias_hz=9000.0)
     loop = mesg.Loop.build(plant, mesg.LoopOptions("full"), design=design)
     lure = digital_loop(loop)
     assert sum(name.startswith("antialias.") for name in lure.states) == 4
@@ -259,7 +268,7 @@ def test_antialias_costs_its_phase_at_crossover_and_a_low_corner_breaks_the_dsp_
     not move); a 3 kHz one (about 2 x the crossover) leaves the continuous loop stable
     but, with the sampling delay on top, makes the 20 kHz loop unstable."""
     base = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
-    filtered = mesg.Loop.build(_with(table1, antialias_hz=9000.0), mesg.LoopOptions("full"),
+    filtered = mesg.Loop.build(_with(antialias_hz=9000.0), mesg.LoopOptions("full"),
                                design=design)
     before = break_point_margins(base, "dac", points=800).axes[0].gain_crossings[0]
     after = break_point_margins(filtered, "dac", points=800).axes[0].gain_crossings[0]
@@ -268,7 +277,7 @@ def test_antialias_costs_its_phase_at_crossover_and_a_low_corner_breaks_the_dsp_
     lag_deg = -math.degrees(np.angle(w**2 / (s**2 + math.sqrt(2) * w * s + w**2)))
     assert abs(after.frequency_hz / before.frequency_hz - 1) < 1e-3
     assert abs((before.margin - after.margin) - lag_deg) < 0.3
-    low = mesg.Loop.build(_with(table1, antialias_hz=ANTIALIAS_HZ), mesg.LoopOptions("full"),
+    low = mesg.Loop.build(_with(antialias_hz=ANTIALIAS_HZ), mesg.LoopOptions("full"),
                           design=design)
     assert loop_stability(low, domain="continuous").stable
     assert loop_stability(low, DigitalOptions(), "digital").verdict == "unstable"
@@ -276,22 +285,22 @@ def test_antialias_costs_its_phase_at_crossover_and_a_low_corner_breaks_the_dsp_
 
 def test_antialias_parameter_is_validated(table1, tmp_path):
     assert table1.electronics.antialias_hz is None
-    p = _with(table1, antialias_hz=ANTIALIAS_HZ)
+    p = _with(antialias_hz=ANTIALIAS_HZ)
     assert p.electronics.antialias_hz == ANTIALIAS_HZ
     assert params_from_mapping(p.to_mapping()).electronics.antialias_hz == ANTIALIAS_HZ
     with pytest.raises(ParameterError, match="antialias_hz"):
-        _with(table1, antialias_hz=-1.0)
+        _with(antialias_hz=-1.0)
     with pytest.raises(ParameterError, match="at most 1000 x sample_rate_hz"):
-        _with(table1, antialias_hz=1e9)
+        _with(antialias_hz=1e9)
     with pytest.warns(mesg.errors.MesgWarning, match="Nyquist"):
-        _with(table1, antialias_hz=15000.0)
+        _with(antialias_hz=15000.0)
 
 
 def test_badly_scaled_feedthroughs_are_not_a_singular_loop(table1):
     """Kv 2000 x below Table 1: the designed Gc's feedthrough grows by the same factor, so
     the feedthrough loop's entries span many decades; scaled, it is regular (an unscaled
     condition test called it singular)."""
-    plant = _with(table1, Kv=1e-12)
+    plant = _with(Kv=1e-12)
     loop = mesg.Loop.build(plant, mesg.LoopOptions("full"))
     assert mesg.stability(loop).verdict == "stable"
     assert _relative_error(closed_loop_frf(loop, F_HZ).data, general_frf(loop, F_HZ)) < 1e-10
@@ -308,3 +317,43 @@ def test_explicit_gc_without_a_crossover_names_prewarp_hz(table1):
     with pytest.raises(ConfigurationError, match="no gain crossover.*give prewarp_hz"):
         digital_loop(loop)
     assert digital_loop(loop, DigitalOptions(prewarp_hz=100.0)).A.shape[0] > 0
+
+
+def test_an_optional_block_is_one_definition(table1, design, monkeypatch):
+    """The recipe, followed with a block the library does not have (a first-order
+    amplifier pole on the torquer command): one Insertion function. The loop then leaves
+    the fast path, its FRF and poles include the block, and the DSP model samples it as
+    analog hardware."""
+    from mesg.loop import description
+
+    pole_hz = 5000.0
+    w = 2 * math.pi * pole_hz
+
+    def amplifier_pole(loop):
+        model = StateSpaceBlock(-w * np.eye(2), w * np.eye(2), np.eye(2), np.zeros((2, 2)),
+                                pair("vc_raw"), pair("vc"), ("pole.x", "pole.y"))
+        return description.Insertion("vc", "vc_raw", Block("pole", Domain.ANALOG, model))
+
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    before = closed_loop_frf(loop, F_HZ).data
+    monkeypatch.setattr(description, "OPTIONAL_BLOCKS",
+                        description.OPTIONAL_BLOCKS + (amplifier_pole,))
+    assert not has_fast_path(loop)
+    after = closed_loop_frf(loop, F_HZ).data
+    assert _relative_error(after, before) > 1e-3  # the pole is felt
+    s = 2j * np.pi * np.array([300.0, 1500.0])
+    broken = -broken_statespace(loop, "dac").frequency_response(s)[:, :, :2]
+    monkeypatch.setattr(description, "OPTIONAL_BLOCKS", ())
+    plain = -broken_statespace(loop, "dac").frequency_response(s)[:, :, :2]
+    np.testing.assert_allclose(broken, (w / (s + w))[:, None, None] * plain, rtol=1e-9)
+    monkeypatch.setattr(description, "OPTIONAL_BLOCKS", (amplifier_pole,))
+    lure = digital_loop(loop)
+    assert {"pole.x", "pole.y"} <= set(lure.states)
+
+
+def test_general_route_refuses_unknown_inputs_and_outputs(table1, design):
+    d = describe(mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design))
+    with pytest.raises(ConfigurationError, match="input 'typo_x'"):
+        d.frequency_response(F_HZ, ("typo_x",), ("pos_x",))
+    with pytest.raises(ConfigurationError, match="output 'typo_y'"):
+        d.frequency_response(F_HZ, ("excite_x",), ("typo_y",))

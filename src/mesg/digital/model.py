@@ -2,8 +2,8 @@
 
 At each sample instant t_k the DSP
 
-1. reads the ADC: m = Q(Ks theta(t_k) + n_k) (optional quantiser Q, white pick-off
-   noise n),
+1. reads the ADC: m = Q(pos(t_k) + n_k), pos = Ks theta or the anti-alias filter's
+   output (optional quantiser Q, white pick-off noise n),
 2. runs the difference equations of Gc, D and O (discretised, :mod:`.discretize`):
    e = m - phi_e, u = Gc e, ud = D u, drive = Ka ud, rate_out = O drive,
 3. adds the stiffness compensation computed from the measured position,
@@ -49,7 +49,14 @@ from mesg.digital.discretize import (
 )
 from mesg.errors import ConfigurationError
 from mesg.loop.config import OUTPUTS, Loop
-from mesg.loop.description import Block, Domain, LoopDescription, Partition, describe
+from mesg.loop.description import (
+    Block,
+    Domain,
+    LoopDescription,
+    Partition,
+    describe,
+    pair,
+)
 from mesg.lti import StateSpaceBlock, connect
 
 W_NAMES = ("rate_x", "rate_y", "rate_next_x", "rate_next_y", "excite_x", "excite_y",
@@ -59,10 +66,6 @@ Y_NAMES = OUTPUTS + ("dac_x", "dac_y")
 W_COLUMNS = {"rate_x": (0, 2), "rate_y": (1, 3), "excite_x": (4,), "excite_y": (5,)}
 W_NOISE = (6, 7)
 W_NOISE_NAMES = ("noise_x", "noise_y")
-
-
-def _pair(name: str) -> tuple[str, str]:
-    return f"{name}_x", f"{name}_y"
 
 
 @dataclass(frozen=True)
@@ -257,7 +260,7 @@ def _sides(description: LoopDescription) -> Partition:
     if len(sides.adc) != 2 or len(sides.dac) != 2:
         raise ConfigurationError(f"the digital loop needs one ADC and one DAC pair; the "
                                  f"description has ADC {sides.adc}, DAC {sides.dac}")
-    if set(sides.analog_inputs) != set(_pair("rate")):
+    if set(sides.analog_inputs) != set(pair("rate")):
         raise ConfigurationError(f"the analog plant's inputs must be the case rate; got "
                                  f"{sides.analog_inputs}")
     return sides
@@ -284,7 +287,7 @@ def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
         raise ConfigurationError("the analog plant has a direct path from the DAC or the "
                                  "case rate to the ADC; the sampled model needs it strictly "
                                  "proper")
-    order = [analog.inputs.index(name) for name in _pair("rate")]
+    order = [analog.inputs.index(name) for name in pair("rate")]
     fraction = e.compute_delay_samples % 1.0
     return sample_plant(analog.A, analog.B[:, :2], analog.B[:, order], analog.C,
                         analog.states, e.sample_period_s, fraction * e.sample_period_s)
@@ -300,9 +303,9 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     if break_at is not None:
         _check_dsp_signal(description, break_at)
         description = description.broken(break_at)
-        extra_w, extra_y = _pair(break_at), _pair(f"{break_at}_loop")
+        extra_w, extra_y = pair(break_at), pair(f"{break_at}_loop")
     sides = _sides(description)
-    dsp_outputs = tuple(o for o in OUTPUTS + extra_y
+    dsp_outputs = tuple(o for o in description.outputs
                         if description.producer(o).domain is Domain.DSP)
     plant, dsp = _sampled_plant(loop, sides), _dsp(loop, sides, dsp_outputs, options)
     e = loop.plant.electronics
@@ -332,8 +335,8 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     for j in range(1, whole + 1):
         A[chain[j], chain[j - 1]] = np.eye(2)
     plant_rows = range(n_p)
-    E[np.ix_(plant_rows, w_cols(_pair("rate")))] = plant.G_rate0 - plant.G_rate1
-    E[np.ix_(plant_rows, w_cols(_pair("rate_next")))] = plant.G_rate1
+    E[np.ix_(plant_rows, w_cols(pair("rate")))] = plant.G_rate0 - plant.G_rate1
+    E[np.ix_(plant_rows, w_cols(pair("rate_next")))] = plant.G_rate1
     # DSP: inputs the ADC readings, then its external inputs (excite, a break input).
     adc_in = [dsp.inputs.index(name) for name in sides.adc]
     ext_in = [dsp.inputs.index(name) for name in sides.dsp_inputs]
@@ -361,8 +364,8 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     Fy = np.zeros((len(y_names), 2))
     Gy = np.zeros((len(y_names), 2))
     for index, name in enumerate(y_names):
-        if name in _pair("dac"):
-            Gy[index, _pair("dac").index(name)] = 1.0
+        if name in Y_NAMES[len(OUTPUTS):]:  # what the DAC holds, v
+            Gy[index, Y_NAMES[len(OUTPUTS):].index(name)] = 1.0
         elif name in sides.adc:  # an analog output the ADC also reads (pos)
             Cy[index, ip] = plant.C[sides.adc.index(name)]
         else:
@@ -382,7 +385,7 @@ def _check_dsp_signal(description: LoopDescription, signal: str) -> None:
     if signal not in description.pairs:
         raise ConfigurationError(f"break point {signal!r}: expected a signal of the loop: "
                                  f"{', '.join(description.pairs)}")
-    name = _pair(signal)[0]
+    name = pair(signal)[0]
     blocks = (description.producer(name),) + description.consumers(name)
     if any(b.domain is not Domain.DSP for b in blocks):
         raise ConfigurationError(

@@ -32,8 +32,8 @@ Signals come in axis pairs ``<name>_x``, ``<name>_y``. The standard loop (DESIGN
     torquer    analog  vc, theta         -> torque    -Kv Vc + Kn theta
     outer      dsp     drive             -> rate_out  O (identity without it)
 
-with the optional pick-off anti-alias filter between ``pickoff`` (then producing
-``pickoff``) and ``pos`` when ``[electronics] antialias_hz`` is given.
+with the optional pick-off anti-alias filter (``antialias``, analog, pickoff_raw -> pos)
+inserted after ``pickoff`` when ``[electronics] antialias_hz`` is given.
 
 How to add a block
 ------------------
@@ -42,15 +42,22 @@ How to add a block
    and — for a DSP block with dynamics whose element-wise matched pole-zero form should
    not be derived from the state space — its ``elements``. Take its parameters from the
    true plant for analog hardware, from the nominal set for what the designer builds.
-2. Insert it in :func:`describe` where it sits in the signal chain, renaming the signal
-   it interrupts (as :func:`_antialias` does between ``pickoff`` and ``pos``). Nothing
-   else changes: the FRF, the state space, the DSP model, the break points and the
-   stability analysis all read the list. If the block is not one of the standard ones,
-   :func:`has_fast_path` is false for loops that contain it and
-   :func:`mesg.loop.closed_loop_frf` takes the general route.
-3. Test it: its own response against a closed form, the loop's poles or FRF with it
-   against an independent route (python-control's ``interconnect`` of the same blocks),
-   and what it does to the physics (e.g. the phase it costs at crossover).
+2. An optional block (present when its parameter is given) is one function of the loop
+   returning an :class:`Insertion` — the signal it sits on, the name its input takes —
+   or None, added to :data:`OPTIONAL_BLOCKS` (as :func:`_antialias_insertion`). A block
+   every loop has goes into the list in :func:`describe` where it sits in the chain.
+   Nothing else changes: the FRF, the state space, the DSP model, the break points and
+   the stability analysis all read the list, and a loop with an optional block takes
+   the general route instead of the compiled closed form (:func:`has_fast_path`).
+3. Test it: its own response against a closed form, the loop with it against an
+   independent route (python-control's ``interconnect`` of the same blocks), and what it
+   does to the physics (e.g. the phase it costs at crossover).
+
+What is not yet one definition: a new *external input* (a disturbance torque, a noise
+source at the torquer). The continuous description and its general FRF take any inputs,
+but the DSP model's input vector (:data:`mesg.digital.model.W_NAMES`: the case rate at
+two instants, the excitation, the ADC noise) is fixed, and so are the inputs the
+simulation and the bench drive.
 """
 
 from __future__ import annotations
@@ -191,12 +198,6 @@ class LoopDescription:
         raise ConfigurationError(f"block {name!r}: expected one of "
                                  f"{', '.join(b.name for b in self.blocks)}")
 
-    @property
-    def has_optional_blocks(self) -> bool:
-        """Whether any block is outside the standard loop that the compiled fast path
-        knows."""
-        return any(b.name not in STANDARD_BLOCKS for b in self.blocks)
-
     def statespace(self, inputs: Sequence[str] | None = None,
                    outputs: Sequence[str] | None = None) -> StateSpaceBlock:
         """The interconnection as one state space, states in block order.
@@ -219,11 +220,29 @@ class LoopDescription:
             raise ConfigurationError(f"break point {signal!r}: expected a signal of the loop: "
                                      f"{', '.join(self.pairs)}")
         producer = self.producer(pair(signal)[0])
+        if not self._feeds_back(signal, producer):
+            raise ConfigurationError(f"break point {signal!r}: not on a feedback loop (it "
+                                     "only leads to the outputs); break a signal inside the "
+                                     "loop, e.g. dac, u, pos")
         blocks = tuple(b.renamed(signal, f"{signal}_loop") if b is producer else b
                        for b in self.blocks)
         outputs = tuple(o for o in self.outputs if o not in pair(signal))
         return LoopDescription(blocks, pair(signal) + self.inputs,
                                pair(f"{signal}_loop") + outputs)
+
+    def _feeds_back(self, signal: str, producer: Block) -> bool:
+        """Whether ``signal`` reaches its own producer again through the blocks."""
+        seen: set[str] = set()
+        frontier = list(pair(signal))
+        while frontier:
+            name = frontier.pop()
+            for block in self.consumers(name):
+                if block is producer:
+                    return True
+                if block.name not in seen:
+                    seen.add(block.name)
+                    frontier.extend(block.model.outputs)
+        return False
 
     def frequency_response(self, frequency_hz: np.ndarray,
                            inputs: Sequence[str] | None = None,
@@ -243,8 +262,16 @@ class LoopDescription:
         listed in ``inputs`` are held at zero."""
         inputs = self.inputs if inputs is None else tuple(inputs)
         outputs = self.outputs if outputs is None else tuple(outputs)
-        s = np.atleast_1d(np.asarray(s, dtype=complex))
         signals = self.signals
+        for name in inputs:
+            if name not in self.inputs:
+                raise ConfigurationError(f"input {name!r}: expected one of the loop's inputs "
+                                         f"{', '.join(self.inputs)}")
+        for name in outputs:
+            if name not in signals:
+                raise ConfigurationError(f"output {name!r}: expected a signal of the loop: "
+                                         f"{', '.join(signals)}")
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
         index = {name: i for i, name in enumerate(signals)}
         external = {name: i for i, name in enumerate(inputs)}
         n_z = len(signals)
@@ -261,16 +288,9 @@ class LoopDescription:
                     lhs[:, rows, index[name]] -= h[:, :, col]
                 elif name in external:
                     rhs[:, rows, external[name]] += h[:, :, col]
-                elif name not in self.inputs:
-                    raise ConfigurationError(f"input {name!r} of block {block.name!r} is "
-                                             "neither a signal nor one of the inputs")
         with np.errstate(all="ignore"):
             z = _solve(lhs, rhs)
-        try:
-            picks = [index[o] for o in outputs]
-        except KeyError as exc:
-            raise ConfigurationError(f"output {exc} is produced by no block") from None
-        return z[:, picks, :]
+        return z[:, [index[o] for o in outputs], :]
 
     def partition(self) -> Partition:
         """The analog and DSP sides and the converters between them (see the module
@@ -347,7 +367,7 @@ def _gain(name: str, domain: Domain, matrix: np.ndarray, inputs: Sequence[str],
 
 def _antialias(hz: float) -> Block:
     """The pick-off's anti-alias filter: a second-order Butterworth low-pass at ``hz``
-    on each axis, pickoff -> pos (unity DC gain). States are in volts (the filtered
+    on each axis, pickoff_raw -> pos (unity DC gain). States are in volts (the filtered
     output and its derivative over w), so they scale like the signal."""
     w = 2.0 * math.pi * hz
     section = np.array([[0.0, w], [-w, -math.sqrt(2.0) * w]])
@@ -356,7 +376,8 @@ def _antialias(hz: float) -> Block:
     C = np.kron(np.eye(2), np.array([[1.0, 0.0]]))
     states = ("antialias.x", "antialias.dx", "antialias.y", "antialias.dy")
     return Block("antialias", Domain.ANALOG,
-                 StateSpaceBlock(A, B, C, np.zeros((2, 2)), pair("pickoff"), pair("pos"), states))
+                 StateSpaceBlock(A, B, C, np.zeros((2, 2)), pair("pickoff_raw"), pair("pos"),
+                                 states))
 
 
 def _controller(loop: Loop) -> Block:
@@ -382,12 +403,37 @@ def _outer(loop: Loop) -> Block:
                  lambda: outer_elements(loop.nominal, opts.outer, opts.outer_damping))
 
 
-STANDARD_BLOCKS = ("rotor", "pickoff", "error", "controller", "inner", "drive", "stiffness",
-                   "command", "amplifier", "torquer", "outer")
+@dataclass(frozen=True, eq=False)
+class Insertion:
+    """An optional block placed on a signal pair of the standard loop: the block that
+    produced ``signal`` now drives ``upstream``, and ``block`` maps ``upstream`` to
+    ``signal`` (so every consumer of ``signal`` sees the block's output)."""
+
+    signal: str
+    upstream: str
+    block: Block
+
+
+def _antialias_insertion(loop: Loop) -> Insertion | None:
+    """The pick-off anti-alias filter between the pick-off and the ADC, when
+    ``[electronics] antialias_hz`` is given."""
+    hz = loop.plant.electronics.antialias_hz
+    return None if hz is None else Insertion("pos", "pickoff_raw", _antialias(hz))
+
+
+#: The optional blocks: each a function of the loop returning its :class:`Insertion`,
+#: or None when the loop has no such block. A loop with any of them takes the general
+#: route (:func:`has_fast_path`).
+OPTIONAL_BLOCKS: tuple[Callable[[Loop], Insertion | None], ...] = (_antialias_insertion,)
+
+
+def _insertions(loop: Loop) -> list[Insertion]:
+    return [i for make in OPTIONAL_BLOCKS if (i := make(loop)) is not None]
 
 
 def describe(loop: Loop) -> LoopDescription:
-    """The loop's blocks and signals (the table in the module docstring).
+    """The loop's blocks and signals (the table in the module docstring), with the
+    optional blocks of :data:`OPTIONAL_BLOCKS` that the loop has.
 
     Parameters
     ----------
@@ -401,16 +447,15 @@ def describe(loop: Loop) -> LoopDescription:
     plant, opts = loop.plant, loop.options
     e = plant.electronics
     analog, dsp = Domain.ANALOG, Domain.DSP
-    antialias = e.antialias_hz
-    pickoff_out = "pickoff" if antialias is not None else "pos"
     blocks = [
         Block("rotor", analog, rotor_statespace(plant, opts.formulation)),
-        _gain("pickoff", analog, np.diag(e.Ks), pair("theta"), pair(pickoff_out)),
-        *([_antialias(antialias)] if antialias is not None else []),
+        _gain("pickoff", analog, np.diag(e.Ks), pair("theta"), pair("pos")),
         _gain("error", dsp, np.hstack([np.eye(2), -np.eye(2)]), pair("pos") + pair("excite"),
               pair("err")),
         _controller(loop),
         _inner(loop),
+        # The rate output Vd = Ka ud is scaled by the true Ka (the amplifier's real gain,
+        # as the seed's drive voltage is measured after it), not by a nominal value.
         _gain("drive", dsp, np.diag(e.Ka), pair("ud"), pair("drive")),
         _gain("stiffness", dsp, np.diag(loop.stiffness_gain), pair("pos"), pair("stiff")),
         _gain("command", dsp, np.hstack([np.eye(2), np.eye(2)]), pair("ud") + pair("stiff"),
@@ -420,10 +465,24 @@ def describe(loop: Loop) -> LoopDescription:
               pair("vc") + pair("theta"), pair("torque")),
         _outer(loop),
     ]
+    for insertion in _insertions(loop):
+        at = next(i for i, b in enumerate(blocks) if pair(insertion.signal)[0]
+                  in b.model.outputs)
+        blocks[at] = blocks[at].renamed(insertion.signal, insertion.upstream)
+        blocks.insert(at + 1, insertion.block)
     return LoopDescription(tuple(blocks), INPUTS, OUTPUTS)
 
 
 def has_fast_path(loop: Loop) -> bool:
     """Whether the compiled closed form (:mod:`mesg.loop.frf`) covers ``loop``: true for
-    the standard blocks, false when an optional block is present."""
-    return loop.plant.electronics.antialias_hz is None
+    the standard blocks, false when the loop has any of :data:`OPTIONAL_BLOCKS`.
+
+    Parameters
+    ----------
+    loop : Loop
+
+    Returns
+    -------
+    bool
+    """
+    return not _insertions(loop)
