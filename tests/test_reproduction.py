@@ -613,7 +613,7 @@ def test_an_injected_unstable_hypothesis_is_excluded(rep, monkeypatch):
     assert over and all(not h.stable and not h.fits_both for h in over)
     assert not result.stable[result.relative_error > 0.011].any()
     assert all(v is None or v < 0 for v in result.at_seed.values())
-    parts = _mismatch_note((result,)).split("; ")
+    parts = _mismatch_note((result,), math.inf, "").split("; ")
     excluded = [part for part in parts if NOT_EVIDENCE in part]
     candidates = [part for part in parts if " dB (" in part and " from " in part]
     assert excluded and candidates
@@ -803,3 +803,18 @@ def test_design_comparison_puts_the_seed_d_beside_the_damped_default(rep, params
     seed_min = float(np.min(curves["seed", "forward"]))
     damped_min = float(np.min(curves["damped", "forward"]))
     assert seed_min < 0.2 < damped_min  # the dip near the nutation, and its lift
+
+
+def test_why_not_exact_names_what_in_the_parameters_breaks_the_exact_decouplings(table1):
+    """The notes' reason is computed from the set in use (was 'anisotropic or mismatched
+    set' whatever the cause)."""
+    from mesg.params import params_from_mapping
+    from mesg.reproduction import why_not_exact
+
+    assert why_not_exact(table1) == "rounding of this parameter set"
+    filtered = params_from_mapping({"electronics": {"antialias_hz": 9000.0}})
+    assert "9000 Hz pick-off filter" in why_not_exact(filtered)
+    assert "anisotropic" not in why_not_exact(filtered)
+    skewed = params_from_mapping({"rotor": {"Je": [7.17e-13, 7.6e-13]},
+                                  "electronics": {"antialias_hz": 9000.0}})
+    assert why_not_exact(skewed).startswith("an anisotropic set and the 9000 Hz")

@@ -11,6 +11,7 @@ import pytest
 
 import mesg
 from mesg.claims import FLOOR_DB, Claim, ClaimRegistry, at_floor, make_claim
+from mesg.errors import ConfigurationError
 from mesg.params import params_from_mapping
 from mesg.seed import SEED, TABLE1, agrees, is_table1
 
@@ -95,9 +96,9 @@ def test_registry_refuses_duplicate_ids():
     registry = ClaimRegistry("dup")
     registry.register(lambda results: _claim("x"))
     registry.register(lambda results: [_claim("x")])
-    with pytest.raises(RuntimeError, match="duplicate claim id 'x'"):
+    with pytest.raises(ConfigurationError, match="duplicate claim id 'x'"):
         registry.evaluate(None)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(ConfigurationError):
         registry.include(registry)
 
 

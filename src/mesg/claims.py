@@ -29,6 +29,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from mesg.errors import ConfigurationError
 from mesg.guard import LoopStability
 
 NOT_EVIDENCE = "unstable loop — not evidence"
@@ -151,7 +152,7 @@ class ClaimRegistry:
         """Append every claim of ``other`` here, in its order (evaluated lazily, so
         functions registered on ``other`` later are included too)."""
         if other is self:
-            raise RuntimeError(f"claim registry {self.name!r} cannot include itself")
+            raise ConfigurationError(f"claim registry {self.name!r} cannot include itself")
         self._entries.append(other)
         return other
 
@@ -171,7 +172,7 @@ class ClaimRegistry:
         seen: set[str] = set()
         for claim in claims:
             if claim.id in seen:  # a programming error, not a user's
-                raise RuntimeError(f"claim registry {self.name!r}: duplicate claim id "
+                raise ConfigurationError(f"claim registry {self.name!r}: duplicate claim id "
                                    f"{claim.id!r}")
             seen.add(claim.id)
         return tuple(claims)

@@ -39,3 +39,11 @@ class OutputError(MesgError, OSError):
 
 class MeasuredDataError(MesgError, ValueError):
     """An analyzer or measurement file is missing, truncated, corrupt or not an FRF."""
+
+
+class NotFoundError(MesgError, KeyError):
+    """A name asked for is not there (a claim id, a loop of the reproduction); the
+    message lists what is."""
+
+    def __str__(self) -> str:  # KeyError's str() would quote the message
+        return str(self.args[0]) if self.args else ""

@@ -58,6 +58,7 @@ from mesg.blocks.controller import suspension_stiffness as stiffness_of
 from mesg.blocks.rotor import Formulation, rotor_statespace
 from mesg.claims import NOT_EVIDENCE, Claim, ClaimRegistry, at_floor, make_claim
 from mesg.digital.analyses import DecouplingFloor, MaxExcitation
+from mesg.errors import NotFoundError
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
 from mesg.mismatch import (
@@ -137,7 +138,8 @@ class Reproduction:
         for claim in self.claims:
             if claim.id == claim_id:
                 return claim
-        raise KeyError(claim_id)
+        raise NotFoundError(f"claim {claim_id!r}: not a claim of the reproduction; ids: "
+                            + ", ".join(c.id for c in self.claims))
 
     def response(self, options: LoopOptions) -> FrequencyResponse:
         """The closed-loop response of the loop ``options`` on :data:`FREQUENCY_HZ`."""
@@ -166,8 +168,8 @@ class Reproduction:
 def _known(table: dict, options: LoopOptions) -> LoopOptions:
     key = normalized(options)
     if key not in table:
-        raise KeyError(f"{loop_label(options)}: not a loop of the reproduction (it has "
-                       + ", ".join(loop_label(o) for o in table) + ")")
+        raise NotFoundError(f"{loop_label(options)}: not a loop of the reproduction (it has "
+                            + ", ".join(loop_label(o) for o in table) + ")")
     return key
 
 
@@ -436,7 +438,8 @@ def _coupling(rep: Reproduction) -> list[Claim]:
                 f"coupling_1hz_db_{label}_{model.replace('-', '_')}",
                 f"rate coupling at 1 Hz, {_COUPLING_DESCRIBED[label]}", seed, value, "dB",
                 "abstract, Fig. 4, Eq. 6, 10", model,
-                _coupling_note(label, model, value, values, je_s_over_h),
+                _coupling_note(label, model, value, values, je_s_over_h,
+                               why_not_exact(rep.params)),
                 [rep.loop_status(seed_loop(configuration, model))]))
     rigid = seed_loop("full", "rigid-body", outer="rigid-body")
     value = _value_at(rep.loop(rigid), 1.0, rate_coupling_db)
@@ -444,19 +447,44 @@ def _coupling(rep: Reproduction) -> list[Claim]:
     claims.append(make_claim(
         "coupling_1hz_db_full_rigid_body_rigid_outer", "rate coupling at 1 Hz, full loop with "
         "the rigid-body outer decoupler", None, value, "dB", "Fig. 4", "rigid-body",
-        _floor_note(value, "exact decoupling") + f"; its O has undamped poles at the "
+        _floor_note(value, "exact decoupling", why_not_exact(rep.params))
+        + f"; its O has undamped poles at the "
         f"nutation frequency: the loop is {status.verdict}", [status]))
     return claims
 
 
-def _floor_note(value: float, exact: str) -> str:
+def why_not_exact(params: GyroParams) -> str:
+    """What in ``params`` keeps the seed's exact decouplings (Eq. 10, 12) from holding to
+    the floating-point floor: per-axis differences, the pick-off anti-alias filter (it
+    lags the stiffness path, so Kc no longer cancels the negative spring), or neither
+    (then rounding of the parameters themselves).
+
+    Parameters
+    ----------
+    params : GyroParams
+
+    Returns
+    -------
+    str
+        A short phrase for the claims' notes.
+    """
+    reasons = []
+    if not params.isotropic:
+        reasons.append("an anisotropic set")
+    if params.electronics.antialias_hz is not None:
+        reasons.append(f"the {params.electronics.antialias_hz:g} Hz pick-off filter, which "
+                       "lags the stiffness path so that Kc no longer cancels Kn")
+    return " and ".join(reasons) if reasons else "rounding of this parameter set"
+
+
+def _floor_note(value: float, exact: str, why: str) -> str:
     if at_floor(value):
         return f"{exact}: the floating-point floor"
-    return f"{exact} for an isotropic rotor; {value:.0f} dB here (anisotropic or mismatched set)"
+    return f"{exact} for an isotropic rotor; {value:.0f} dB here ({why})"
 
 
 def _coupling_note(label: str, model: str, value: float,
-                   values: dict[tuple[str, str], float], je_s_over_h: float) -> str:
+                   values: dict[tuple[str, str], float], je_s_over_h: float, why: str) -> str:
     abstract, conclusion = (SEED["coupling_kc_only_abstract_db"].value,
                             SEED["coupling_kc_only_conclusion_db"].value)
     if label == "plain":
@@ -480,7 +508,7 @@ def _coupling_note(label: str, model: str, value: float,
     full_abstract, full_conclusion = (SEED["coupling_full_abstract_db"].value,
                                       SEED["coupling_full_conclusion_db"].value)
     if model == "paper":
-        text = _floor_note(value, "exact in the paper formulation (Eq. 10)")
+        text = _floor_note(value, "exact in the paper formulation (Eq. 10)", why)
         if any(abs(value - s) < 1.0 for s in (full_abstract, full_conclusion)):
             return text + (f", at the seed's {full_abstract:g} dB (abstract) / "
                            f"{full_conclusion:g} dB (conclusion) from Simulink")
@@ -493,20 +521,20 @@ def _coupling_note(label: str, model: str, value: float,
                else ""))
 
 
-def _exact_positions(attenuation_db: float) -> str:
+def _exact_positions(attenuation_db: float, why: str) -> str:
     """The continuous model's position decoupling, as the notes state it."""
     if at_floor(attenuation_db):
         return ("ideal continuous model decouples positions to the floating-point floor "
                 "(Eq. 12)")
     return (f"the continuous model with D from the true set leaves {attenuation_db:.1f} dB "
-            "(not the floating-point floor of Eq. 12: anisotropic set)")
+            f"(not the floating-point floor of Eq. 12: {why})")
 
 
-def _mismatch_note(results: tuple[MismatchResult, ...], attenuation_db: float = math.inf
+def _mismatch_note(results: tuple[MismatchResult, ...], attenuation_db: float, why: str
                    ) -> str:
     low, high = MISMATCH_RANGE
     hypotheses = [h for r in results for h in r.hypotheses]
-    parts = [f"{_exact_positions(attenuation_db)}; one nominal error at a time, "
+    parts = [f"{_exact_positions(attenuation_db, why)}; one nominal error at a time, "
              f"{100 * low:+.0f} % to {100 * high:+.0f} %, stable loops only (continuous and "
              "DSP):"]
     for label, target in SEED_POSITION_ATTENUATION_DB.items():
@@ -544,8 +572,9 @@ def _position(rep: Reproduction) -> list[Claim]:
         f = np.array([f_hz])
         att = float(position_attenuation_db(closed_loop_frf(rep.loop(without_d), f),
                                             closed_loop_frf(rep.loop(with_d), f))[0])
-        note = (_mismatch_note(rep.mismatch, att) if f_hz == 1.0 else
-                f"{_exact_positions(att)}; the measured {SEED_ATTENUATION_10HZ_DB} dB "
+        why = why_not_exact(rep.params)
+        note = (_mismatch_note(rep.mismatch, att, why) if f_hz == 1.0 else
+                f"{_exact_positions(att, why)}; the measured {SEED_ATTENUATION_10HZ_DB} dB "
                 "reflects imperfections: the stable single-parameter hypotheses give "
                 + (", ".join(f"{h.attenuation_10hz_db:.1f} dB ({h.label})"
                              for h in stable_10) or "nothing to compare"))

@@ -13,7 +13,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from mesg.loop import LoopOptions
+from mesg.loop import Configuration, LoopOptions
+from mesg.loop.config import compensated_configuration
 
 __all__ = ["CONFIGURATIONS", "FIGURE_LOOPS", "MODELS", "STIFFNESS_CASES", "STIFFNESS_RATIOS",
            "StiffnessCase", "loop_label", "normalized", "seed_loop", "stiffness_case"]
@@ -33,22 +34,25 @@ def seed_loop(configuration: str, formulation: str = "paper", k: float | None = 
 
 
 def normalized(options: LoopOptions) -> LoopOptions:
-    """``options`` with a default ``stiffness_comp`` dropped and ``outer`` reset where the
-    configuration has no outer decoupler: the key of that loop in a Reproduction."""
+    """``options`` with a default ``stiffness_comp`` dropped, and ``outer`` and ``inner``
+    reset where the configuration has no such decoupler: the key of that loop in a
+    Reproduction."""
     if options.stiffness_comp is not None and \
             options.stiffness_comp == dataclasses.replace(options, stiffness_comp=None).k:
         options = dataclasses.replace(options, stiffness_comp=None)
     if not options.configuration.has_outer:
         options = dataclasses.replace(options, outer="paper", outer_damping=0.0)
+    if not options.configuration.has_inner:
+        options = dataclasses.replace(options, inner="seed")
     return options
 
 
 def stiffness_case(k: float, formulation: str = "paper") -> LoopOptions:
     """The loop of stiffness-compensation ratio ``k`` with no decoupler: ``plain`` for
     k = 0 (no compensation at all), else ``stiffness`` with ratio k."""
-    if k == 0:
-        return seed_loop("plain", formulation)
-    return seed_loop("stiffness", formulation, k=k)
+    configuration = compensated_configuration("stiffness", k)
+    return seed_loop(configuration, formulation,
+                     k=None if configuration is Configuration.PLAIN else k)
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,29 @@ class LoopOptions:
         return 0.0 if self.configuration is Configuration.PLAIN else 1.0
 
 
+def compensated_configuration(configuration: Configuration | str, k: float | None
+                              ) -> Configuration:
+    """The configuration that a stiffness-compensation ratio ``k`` gives a loop without
+    decouplers: ``plain`` for ``stiffness`` with k = 0 (no compensation at all is the
+    plain loop, which by definition has none), else ``configuration`` itself. The one
+    home of "k = 0 means plain".
+
+    Parameters
+    ----------
+    configuration : Configuration or str
+    k : float or None
+        The ratio asked for (None: the configuration's default).
+
+    Returns
+    -------
+    Configuration
+    """
+    configuration = _enum(Configuration, configuration, "loop")
+    if configuration is Configuration.STIFFNESS and k == 0:
+        return Configuration.PLAIN
+    return configuration
+
+
 def _enum(kind: type[enum.StrEnum], value: object, option: str):
     try:
         return kind(value)
