@@ -219,7 +219,25 @@ def _discretised(block: Block, period_s: float, options: DigitalOptions, prewarp
 def dsp_block(loop: Loop, name: str, options: DigitalOptions | None = None
               ) -> StateSpaceBlock:
     """One DSP block of the loop's description (``controller``, ``inner``, ``outer``...)
-    as the DSP runs it: discretised as ``options`` say, same signal names."""
+    as the DSP runs it: discretised as ``options`` say, same signal names.
+
+    Parameters
+    ----------
+    loop : Loop
+    name : str
+        A block of :func:`~mesg.loop.description.describe` in the DSP domain.
+    options : DigitalOptions, optional
+
+    Returns
+    -------
+    StateSpaceBlock
+        The difference equations x[k+1] = A x + B u, y = C x + D u.
+
+    Raises
+    ------
+    ConfigurationError
+        ``name`` is an analog block or no block of the loop.
+    """
     options = options or DigitalOptions()
     block = describe(loop).block(name)
     if block.domain is not Domain.DSP:
@@ -414,7 +432,25 @@ def digital_broken_system(loop: Loop, signal: str, options: DigitalOptions | Non
                           ) -> LinearDiscrete:
     """The digital loop broken at a signal pair inside the DSP (``u``, ``ud``, ``err``,
     ...): inputs W_NAMES + ``<signal>_x/y``, outputs Y_NAMES + ``<signal>_loop_x/y``
-    (linear: ideal ADC, unsaturated DAC); L = -(extra inputs -> extra outputs)."""
+    (linear: ideal ADC, unsaturated DAC); L = -(extra inputs -> extra outputs).
+
+    Parameters
+    ----------
+    loop : Loop
+    signal : str
+        A signal pair produced and consumed inside the DSP, on a feedback loop.
+    options : DigitalOptions, optional
+
+    Returns
+    -------
+    LinearDiscrete
+
+    Raises
+    ------
+    ConfigurationError
+        ``signal`` runs through the analog plant (break the converters with
+        :func:`mesg.margins.digital_broken_loop`) or lies on no feedback loop.
+    """
     return _assemble(loop, options or DigitalOptions(), break_at=signal).linear()
 
 

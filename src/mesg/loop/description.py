@@ -90,7 +90,18 @@ class Domain(enum.StrEnum):
 
 
 def pair(name: str) -> tuple[str, str]:
-    """The two axes' signal names of ``name``."""
+    """The two axes' signal names of ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A signal pair's name, e.g. ``pos``.
+
+    Returns
+    -------
+    (str, str)
+        ``(name_x, name_y)``.
+    """
     return f"{name}_x", f"{name}_y"
 
 
@@ -215,7 +226,24 @@ class LoopDescription:
         """The loop broken at the signal pair ``signal``: its producer drives
         ``<signal>_loop_x/y`` (the first outputs) and its consumers are fed from
         ``<signal>_x/y`` (the first inputs). The return ratio is
-        L = -(inputs -> outputs); the closed loop is (I + L)^-1."""
+        L = -(inputs -> outputs); the closed loop is (I + L)^-1.
+
+        Parameters
+        ----------
+        signal : str
+            A signal pair of the loop (:attr:`pairs`) on a feedback loop.
+
+        Returns
+        -------
+        LoopDescription
+            Inputs ``<signal>_x/y`` then the loop's own; outputs ``<signal>_loop_x/y``
+            then the loop's own other than ``signal``.
+
+        Raises
+        ------
+        ConfigurationError
+            ``signal`` is not a signal pair of the loop, or lies on no feedback loop.
+        """
         if signal not in self.pairs:
             raise ConfigurationError(f"break point {signal!r}: expected a signal of the loop: "
                                      f"{', '.join(self.pairs)}")
@@ -252,6 +280,24 @@ class LoopDescription:
         z = H(s) (F z + G w) solved per frequency (one small dense solve each).
 
         A frequency at a pole of a block (D's integrator at 0 Hz) gives inf/nan.
+
+        Parameters
+        ----------
+        frequency_hz : array_like
+            Frequencies, Hz.
+        inputs : sequence of str, optional
+            A subset of the loop's inputs (the others held at zero); default all.
+        outputs : sequence of str, optional
+            Any signals of the loop; default the loop's outputs.
+
+        Returns
+        -------
+        ndarray of complex, shape (n_freq, n_out, n_in)
+
+        Raises
+        ------
+        ConfigurationError
+            An unknown input or output.
         """
         s = 2j * np.pi * np.atleast_1d(np.asarray(frequency_hz, dtype=float))
         return self.response_at(s, inputs, outputs)
@@ -294,7 +340,17 @@ class LoopDescription:
 
     def partition(self) -> Partition:
         """The analog and DSP sides and the converters between them (see the module
-        docstring)."""
+        docstring).
+
+        Returns
+        -------
+        Partition
+
+        Raises
+        ------
+        ConfigurationError
+            An external input feeds both sides.
+        """
         analog = tuple(b for b in self.blocks if b.domain is Domain.ANALOG)
         dsp = tuple(b for b in self.blocks if b.domain is Domain.DSP)
 
