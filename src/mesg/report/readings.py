@@ -279,18 +279,15 @@ def _max_excitation(rep: Reproduction) -> str:
 
 
 def _robust_design(rep: Reproduction) -> str:
-    def c(quantity: str, inner: str) -> float:
-        return rep.claim(f"design_{quantity}_{inner}").value
-
+    rows = rep.design_comparison.rows
     spec = rep.params.controller
-    total = rep.claim("design_box_unstable_corners_seed").unit.removeprefix("of ")
     text = []
     for inner, label in (("seed", "With the seed's D"), ("damped", "With the damped D")):
+        row = rows[inner]
         text.append(
-            f"{label} the DSP loop tolerates a gain decrease of "
-            f"{c('dac_gain_margin_down_db', inner):.2f} dB at the torquer command, has "
-            f"{c('dac_phase_margin_deg', inner):.1f} deg of phase margin there, and "
-            f"{c('box_unstable_corners', inner):.0f} of the {total} corners of the default "
+            f"{label} the DSP loop tolerates a gain decrease of {row.down:.2f} dB at the "
+            f"torquer command, has {row.pm:.1f} deg of phase margin there, and "
+            f"{row.unstable_corners} of the {row.corners} corners of the default "
             "parameter box are unstable.")
     cost = (rep.claim("design_position_coupling_100hz_db_damped").value
             - rep.claim("design_position_coupling_100hz_db_seed").value)
