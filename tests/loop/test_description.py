@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import mesg
+from mesg.blocks.pickoff import antialias_response
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.model import (
     W_NAMES,
@@ -205,6 +206,8 @@ def test_antialias_block_is_a_unit_butterworth(table1, design):
     h = block.model.frequency_response(s)
     expected = w**2 / (s**2 + math.sqrt(2) * w * s + w**2)
     np.testing.assert_allclose(h[:, 0, 0], expected, rtol=1e-12)
+    np.testing.assert_allclose(antialias_response(s, ANTIALIAS_HZ), expected, rtol=1e-14)
+    assert np.all(antialias_response(s, None) == 1.0)
     np.testing.assert_allclose(h[:, 1, 1], expected, rtol=1e-12)
     assert np.all(h[:, 0, 1] == 0)
     assert abs(abs(h[2, 0, 0]) - 1 / math.sqrt(2)) < 1e-12
@@ -357,3 +360,17 @@ def test_general_route_refuses_unknown_inputs_and_outputs(table1, design):
         d.frequency_response(F_HZ, ("typo_x",), ("pos_x",))
     with pytest.raises(ConfigurationError, match="output 'typo_y'"):
         d.frequency_response(F_HZ, ("excite_x",), ("typo_y",))
+
+
+def test_the_design_sees_the_antialias_filter(table1):
+    """The filter is hardware the designer builds: the design's decoupled axis includes
+    it, so the phase margin it reports with the sampling delay drops by the filter's
+    phase at the design's own crossover."""
+    from mesg.blocks.controller import decoupled_axis_loop
+
+    filtered = _with(antialias_hz=9000.0)
+    design = mesg.design_controller(filtered)
+    s = 2j * np.pi * np.geomspace(10.0, 1e4, 9)
+    ratio = (decoupled_axis_loop(s, design.controller, filtered)
+             / decoupled_axis_loop(s, design.controller, table1))
+    np.testing.assert_allclose(ratio, antialias_response(s, 9000.0), rtol=1e-12)

@@ -46,6 +46,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq, minimize_scalar
 
+from mesg.blocks.pickoff import antialias_response
 from mesg.errors import DesignError, MesgWarning
 from mesg.lti import SisoMargins, StateSpaceBlock, Zpk, siso_margins
 from mesg.params.model import GyroParams
@@ -131,11 +132,13 @@ def design_plant(params: GyroParams) -> tuple[float, float, float, float]:
 
 def decoupled_axis_loop(s: np.ndarray, controller: Controller, params: GyroParams,
                         delay_s: float = 0.0) -> np.ndarray:
-    """g(s) = Kv Ka Ks Gc(s) / (Je s^2 + C s) e^(-s delay), the return ratio of one
-    axis with proper stiffness compensation and the inner decoupler."""
+    """g(s) = Kv Ka Ks Gc(s) H(s) / (Je s^2 + C s) e^(-s delay), the return ratio of one
+    axis with proper stiffness compensation and the inner decoupler; H is the pick-off's
+    anti-alias filter when the set has one (:mod:`mesg.blocks.pickoff`), else 1."""
     k_loop, je, c, _ = design_plant(params)
     s = np.asarray(s, dtype=complex)
-    return k_loop * controller(s) / ((je * s + c) * s) * np.exp(-s * delay_s)
+    return (k_loop * controller(s) / ((je * s + c) * s) * np.exp(-s * delay_s)
+            * antialias_response(s, params.electronics.antialias_hz))
 
 
 def suspension_stiffness(loop_stiffness: np.ndarray, kn: float, k: float) -> np.ndarray:

@@ -63,7 +63,6 @@ simulation and the bench drive.
 from __future__ import annotations
 
 import enum
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -75,6 +74,7 @@ from mesg.blocks.decouplers import (
     outer_elements,
     outer_statespace,
 )
+from mesg.blocks.pickoff import antialias_statespace
 from mesg.blocks.rotor import rotor_statespace
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
@@ -422,18 +422,9 @@ def _gain(name: str, domain: Domain, matrix: np.ndarray, inputs: Sequence[str],
 
 
 def _antialias(hz: float) -> Block:
-    """The pick-off's anti-alias filter: a second-order Butterworth low-pass at ``hz``
-    on each axis, pickoff_raw -> pos (unity DC gain). States are in volts (the filtered
-    output and its derivative over w), so they scale like the signal."""
-    w = 2.0 * math.pi * hz
-    section = np.array([[0.0, w], [-w, -math.sqrt(2.0) * w]])
-    A = np.kron(np.eye(2), section)
-    B = np.kron(np.eye(2), np.array([[0.0], [w]]))
-    C = np.kron(np.eye(2), np.array([[1.0, 0.0]]))
-    states = ("antialias.x", "antialias.dx", "antialias.y", "antialias.dy")
+    """The pick-off's anti-alias filter (:mod:`mesg.blocks.pickoff`), pickoff_raw -> pos."""
     return Block("antialias", Domain.ANALOG,
-                 StateSpaceBlock(A, B, C, np.zeros((2, 2)), pair("pickoff_raw"), pair("pos"),
-                                 states))
+                 antialias_statespace(hz, pair("pickoff_raw"), pair("pos")))
 
 
 def _controller(loop: Loop) -> Block:
