@@ -41,6 +41,34 @@ class MeasuredDataError(MesgError, ValueError):
     """An analyzer or measurement file is missing, truncated, corrupt or not an FRF."""
 
 
+class ResourceError(MesgError, MemoryError):
+    """A job would need more memory than the limit allows, estimated before it runs
+    (:func:`mesg.resources.require_within`); nothing was computed or written.
+
+    Attributes
+    ----------
+    estimate : mesg.resources.MemoryEstimate or None
+    limit : int or None
+        The limit it exceeds, bytes.
+    """
+
+    def __init__(self, message: str, *, estimate=None, limit: int | None = None) -> None:
+        super().__init__(message)
+        self.estimate = estimate
+        self.limit = limit
+
+
+class NonFiniteResultError(MesgError, ArithmeticError):
+    """A computed result holds NaN or infinity (an overflow, an underflow to 0 that was
+    divided by, a singular solve): it is refused, never printed or written
+    (:func:`mesg.finite.require_finite`)."""
+
+
+class ArgumentTypeError(MesgError, TypeError):
+    """An argument of a public function has the wrong type (None for a loop, a number
+    for a waveform, complex frequencies)."""
+
+
 class NotFoundError(MesgError, KeyError):
     """A name asked for is not there (a claim id, a loop of the reproduction); the
     message lists what is."""

@@ -27,14 +27,16 @@ from scipy.stats import t as student_t
 from mesg.digital.engine import pack, run
 from mesg.digital.inputs import fit_sine
 from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
-from mesg.digital.simulate import first_contact, initial_state, input_array
-from mesg.errors import ConfigurationError
+from mesg.digital.simulate import MAX_STEPS, first_contact, initial_state, input_array
+from mesg.errors import ArgumentTypeError, ConfigurationError
+from mesg.finite import require_instance
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import INPUTS, Loop
 from mesg.loop.frf import loop_metadata
 from mesg.response import FrequencyResponse
 
 MAX_SOURCE_V = 5.0  # the 35670A's source, V peak
+MIN_SOURCE_V = 1e-12  # below it the measured ratio of two fits underflows
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,11 @@ class SweepSettings:
                                      "100000")
         if self.points_per_decade is not None:
             positive("points_per_decade")
+        if self.level_v < MIN_SOURCE_V or self.auto_level_target_v < MIN_SOURCE_V:
+            raise ConfigurationError(f"level_v = {self.level_v!r}, auto_level_target_v = "
+                                     f"{self.auto_level_target_v!r}: expected at least "
+                                     f"{MIN_SOURCE_V:g} V (smaller levels underflow the "
+                                     "measured ratio)")
         if self.level_v > MAX_SOURCE_V:
             raise ConfigurationError(f"level_v = {self.level_v!r}: the source gives at most "
                                      f"{MAX_SOURCE_V} V peak")
@@ -208,8 +215,17 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
     -------
     SweepResult
     """
+    require_instance("swept_sine", "loop", loop, Loop,
+                     "a mesg.Loop (mesg.Loop.build(params, options))")
     settings = settings or SweepSettings()
+    require_instance("swept_sine", "settings", settings, SweepSettings,
+                     "a mesg.bench.SweepSettings or None")
     options = options or DigitalOptions()
+    require_instance("swept_sine", "options", options, DigitalOptions,
+                     "a mesg.digital.DigitalOptions or None")
+    if isinstance(outputs, str):
+        raise ArgumentTypeError(f"swept_sine: outputs = {outputs!r}: expected a sequence "
+                                "of output names, e.g. ('pos_y',)")
     if source not in INPUTS:
         raise ConfigurationError(f"source {source!r}: expected one of {', '.join(INPUTS)}")
     for name in outputs:
@@ -227,6 +243,14 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
     if frequencies[-1] >= fs / 2:
         raise ConfigurationError(f"f_stop_hz = {frequencies[-1]:g}: must lie below the Nyquist "
                                  f"frequency {fs / 2:g} Hz")
+    longest = (settings.settle_cycles + settings.integrate_cycles) / float(frequencies[0])
+    allowed = MAX_STEPS * T - settings.settle_min_s - settings.integrate_min_s
+    if not longest <= allowed:  # also inf: settle or integrate cycles at 1e308
+        raise ConfigurationError(
+            f"swept_sine: the point at {frequencies[0]:g} Hz takes "
+            f"{settings.settle_cycles:g} + {settings.integrate_cycles:g} cycles = "
+            f"{longest:g} s, over the {allowed:g} s one run allows; raise f_start_hz or "
+            "lower the cycles")
     rows = [Y_NAMES.index(name) for name in outputs]
     x = initial_state(system, (0.0, 0.0))[None]
     clock = 0.0

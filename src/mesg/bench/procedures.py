@@ -34,12 +34,47 @@ from mesg.blocks.controller import suspension_stiffness
 from mesg.choices import PRESET_CONFIGURATIONS
 from mesg.digital.inputs import Sine, SmoothStep, tone
 from mesg.digital.model import DigitalOptions
-from mesg.digital.simulate import simulate
-from mesg.errors import ConfigurationError
+from mesg.digital.simulate import MAX_STEPS, simulate
+from mesg.errors import ConfigurationError, NonFiniteResultError
+from mesg.finite import real_array, real_number, require_finite, require_instance
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop import Loop, LoopOptions
+from mesg.response import check_frequency_axis
 
 PRESET_SETTLE_MIN_S = 0.2
+
+#: Largest table rate and vibration amplitude, deg/s: 1e6 deg/s (about 2800 rev/s) is
+#: beyond any rate table and far past the loop's range (a few hundred deg/s); larger
+#: values only overflow the simulation.
+MAX_TABLE_RATE_DPS = 1e6
+#: Smallest vibration amplitude, deg/s: below it the outputs underflow toward the
+#: denormal range and their ratio is no longer a coupling.
+MIN_TABLE_AMPLITUDE_DPS = 1e-12
+#: Smallest misalignment, dB (-300 dB: practically none; 10^(-300/20) = 1e-15 of the
+#: table rate); the largest is 0 dB (the whole rate about the other axis).
+MIN_MISALIGNMENT_DB = -300.0
+
+
+def _check_bench(function: str, loop, options) -> None:
+    """The argument types every bench procedure checks first."""
+    require_instance(function, "loop", loop, Loop,
+                     "a mesg.Loop (mesg.Loop.build(params, options))")
+    if options is not None:
+        require_instance(function, "options", options, DigitalOptions,
+                         "a mesg.digital.DigitalOptions or None")
+
+
+def _coupling_db(cross: complex, sensing: complex | float, f_hz: float, amplitude_dps: float,
+                 what: str = "the coupling") -> float:
+    """20 log10 |cross / sensing|, refused when the sensing output is 0 or a value is
+    not finite (an underflow or overflow), rather than divided into inf or NaN."""
+    num, den = abs(cross), abs(sensing)
+    if not (math.isfinite(num) and math.isfinite(den) and den > 0 and num > 0):
+        raise NonFiniteResultError(
+            f"vibration_table at {f_hz:g} Hz, {amplitude_dps:g} deg/s: {what} is "
+            f"|{num:g}| / |{den:g}|: not a finite ratio (the outputs overflowed or "
+            "underflowed); bring the amplitude into a physical range")
+    return 20 * math.log10(num / den)
 
 
 @dataclass(frozen=True)
@@ -156,10 +191,20 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     mean over the last half of the hold."""
     from mesg.digital.analyses import measuring_range_dps
 
+    _check_bench("turntable", loop, options)
+    rates = real_array("turntable", "rates_dps", rates_dps)
+    if rates.ndim != 1 or rates.size < 3:
+        raise ConfigurationError(f"turntable: rates_dps: {rates.size} rates: give at least "
+                                 "3 (a 1-D list)")
+    if np.unique(rates).size < 2 or not np.any(rates):
+        raise ConfigurationError(f"turntable: rates_dps = {rates.tolist()}: a scale factor "
+                                 "needs at least 2 different rates, not all 0 deg/s")
+    if np.max(np.abs(rates)) > MAX_TABLE_RATE_DPS:
+        raise ConfigurationError(f"turntable: rates_dps: {np.max(np.abs(rates)):g} deg/s: "
+                                 f"expected |rate| <= {MAX_TABLE_RATE_DPS:g} deg/s")
+    rise_s = real_number("turntable", "rise_s", rise_s, positive=True, unit="s")
+    hold_s = real_number("turntable", "hold_s", hold_s, positive=True, unit="s")
     status = loop_stability(loop, options or DigitalOptions())
-    rates = np.asarray(rates_dps, dtype=float)
-    if rates.size < 3 or not np.all(np.isfinite(rates)):
-        raise ConfigurationError("turntable: give at least 3 finite rates")
     outputs, saturated, contact = [], [], []
     for rate in rates:
         run = simulate(loop, rise_s + hold_s, {"rate_x": SmoothStep(math.radians(rate), rise_s)},
@@ -170,9 +215,11 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
         contact.append(run.contact)
     outputs = np.array(outputs)
     ok = ~np.array(saturated) & ~np.array(contact)
-    if ok.sum() < 3:
-        raise ConfigurationError("turntable: fewer than 3 rates without DAC saturation or "
-                                 "rotor contact")
+    if ok.sum() < 3 or np.unique(rates[ok]).size < 2:
+        raise ConfigurationError("turntable: fewer than 3 rates (2 different) without DAC "
+                                 "saturation or rotor contact")
+    require_finite("turntable: the steady drive_y", outputs[ok], where=rates[ok],
+                   unit="deg/s")
     slope, offset = np.polyfit(rates[ok], outputs[ok], 1)
     residual = outputs[ok] - (slope * rates[ok] + offset)
     full_scale = np.max(np.abs(outputs[ok]))
@@ -182,10 +229,16 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
         s_pos = np.mean(outputs[pos] / rates[pos])
         s_neg = np.mean(outputs[neg] / rates[neg])
         asymmetry = 100.0 * (s_pos - s_neg) / (0.5 * (s_pos + s_neg))
-    return TurntableResult(rates, outputs, 1e3 * slope,
-                           100.0 * float(np.max(np.abs(residual))) / full_scale,
-                           float(asymmetry), measuring_range_dps(loop, options, rng=rng),
-                           np.array(saturated), contact=np.array(contact), stability=status)
+    if not full_scale > 0:
+        raise NonFiniteResultError("turntable: the steady drive_y is 0 V at every rate: no "
+                                   "scale factor to measure (the output underflowed)")
+    result = TurntableResult(rates, outputs, 1e3 * slope,
+                             100.0 * float(np.max(np.abs(residual))) / full_scale,
+                             float(asymmetry), measuring_range_dps(loop, options, rng=rng),
+                             np.array(saturated), contact=np.array(contact), stability=status)
+    for name in ("scale_factor_mv_per_dps", "nonlinearity_pct_fs", "range_dps"):
+        require_finite(f"turntable: {name}", getattr(result, name))
+    return result
 
 
 @dataclass(frozen=True)
@@ -242,17 +295,30 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
     The misaligned table's cross rate enters the same loop input a real cross rate
     would; the coupling read on the outputs is then the loop's own plus the table's.
     """
-    if not (math.isfinite(amplitude_dps) and amplitude_dps > 0):
-        raise ConfigurationError(f"amplitude {amplitude_dps!r} deg/s: expected > 0")
-    if not (math.isfinite(cycles) and cycles >= 1):
-        raise ConfigurationError(f"cycles = {cycles!r}: expected at least 1 integration cycle")
-    if not math.isfinite(misalignment_db):
-        raise ConfigurationError(f"misalignment {misalignment_db!r} dB: expected a finite "
-                                 "value (e.g. -80; -300 for practically none)")
+    _check_bench("vibration_table", loop, options)
+    amplitude_dps = real_number("vibration_table", "amplitude_dps", amplitude_dps,
+                                positive=True, maximum=MAX_TABLE_RATE_DPS, unit="deg/s")
+    if amplitude_dps < MIN_TABLE_AMPLITUDE_DPS:
+        raise ConfigurationError(f"vibration_table: amplitude_dps = {amplitude_dps!r} deg/s: "
+                                 f"expected >= {MIN_TABLE_AMPLITUDE_DPS:g} deg/s")
+    cycles = real_number("vibration_table", "cycles", cycles, minimum=1)
+    settle_s = real_number("vibration_table", "settle_s", settle_s, minimum=0, unit="s")
+    misalignment_db = real_number("vibration_table", "misalignment_db", misalignment_db,
+                                  minimum=MIN_MISALIGNMENT_DB, maximum=0.0, unit="dB")
+    f = check_frequency_axis(real_array("vibration_table", "frequency_hz",
+                                        np.atleast_1d(frequency_hz)), "frequency_hz")
+    nyquist = loop.plant.electronics.sample_rate_hz / 2
+    longest = MAX_STEPS * loop.plant.electronics.sample_period_s - settle_s
+    if f[-1] >= nyquist:
+        raise ConfigurationError(f"vibration_table: frequency {f[-1]:g} Hz: must lie below "
+                                 f"the Nyquist frequency {nyquist:g} Hz of the DSP")
+    if f[0] * longest < cycles:  # cycles / f would exceed one run's length
+        raise ConfigurationError(f"vibration_table: frequency {f[0]:g} Hz: {cycles:g} cycles "
+                                 f"take longer than the {longest:g} s a run allows; expected "
+                                 f">= {cycles / longest:g} Hz")
     status = loop_stability(loop, options or DigitalOptions())
     epsilon = 10 ** (misalignment_db / 20)
     amplitude = math.radians(amplitude_dps)
-    f = np.asarray(frequency_hz, dtype=float)
     noisy = options is not None and options.noise_v_per_rthz > 0
     measured, own, saturated, noise, contact = [], [], [], [], []
     for f_hz in f:
@@ -271,7 +337,9 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
             t = run.time_s[tail]
             x = tone(t, run.signals["rate_out_x"][tail], f_hz, periods=int(cycles))
             y = tone(t, run.signals["rate_out_y"][tail], f_hz, periods=int(cycles))
-            values.append(20 * math.log10(abs(x) / abs(y)))
+            # a lost rotor (outputs NaN from there) has no coupling: NaN, flagged saturated
+            values.append(math.nan if run.lost_at_s is not None else
+                          _coupling_db(x, y, f_hz, amplitude_dps))
             sensing = abs(y)
             if index == 0:
                 saturated.append(run.any_saturated or run.lost_at_s is not None)
@@ -281,13 +349,20 @@ def vibration_table(loop: Loop, frequency_hz: np.ndarray, amplitude_dps: float, 
             tail = quiet.time_s >= settle_s
             x = tone(quiet.time_s[tail], quiet.signals["rate_out_x"][tail], f_hz,
                      periods=int(cycles))
-            noise.append(20 * math.log10(abs(x) / sensing))
+            noise.append(math.nan if quiet.lost_at_s is not None or not math.isfinite(sensing)
+                         else _coupling_db(x, sensing, f_hz, amplitude_dps,
+                                           "the noise floor"))
         else:
             noise.append(-math.inf)
         measured.append(values[0])
         own.append(values[1])
-    own, noise, saturated = np.array(own), np.array(noise), np.array(saturated)
+    own, noise, saturated = np.array(own), np.array(noise), np.array(saturated, dtype=bool)
     contact = np.array(contact, dtype=bool)
+    held = ~saturated  # saturated includes a lost rotor, whose couplings are NaN
+    for name, values in (("the measured coupling", measured), ("the loop's own coupling",
+                                                               own)):
+        require_finite(f"vibration_table at {amplitude_dps:g} deg/s: {name}, dB",
+                       np.asarray(values)[held], where=f[held], unit="Hz")
     visible = (own >= np.maximum(misalignment_db, noise) + 6.0) & ~saturated & ~contact
     return VibrationTableResult(f, amplitude_dps, np.array(measured), own, misalignment_db,
                                 noise, visible, saturated, contact=contact, stability=status)

@@ -12,8 +12,9 @@ import numpy as np
 
 from mesg.digital.model import W_COLUMNS, DigitalOptions, LinearDiscrete, digital_loop
 from mesg.errors import ConfigurationError
+from mesg.finite import require_finite_frf, require_instance
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
-from mesg.loop.frf import frequency_axis, loop_metadata
+from mesg.loop.frf import check_loop, frequency_axis, loop_metadata
 from mesg.response import FrequencyResponse
 
 _CHUNK = 512
@@ -49,7 +50,23 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
     Returns a :class:`~mesg.response.FrequencyResponse` with the same inputs and
     outputs as :func:`mesg.loop.closed_loop_frf`; frequencies must lie below the
     Nyquist frequency.
+
+    Raises
+    ------
+    ArgumentTypeError
+        ``loop`` is not a :class:`~mesg.loop.Loop`, ``options`` not a
+        :class:`~mesg.digital.DigitalOptions` (or None), ``frequency_hz`` not real.
+    ConfigurationError
+        A bad frequency axis, or a frequency at or above the Nyquist frequency.
+    NonFiniteResultError
+        A response value is NaN or infinite (a frequency so low that z rounds to 1 where
+        the loop has an integrator, an overflow with extreme parameters): refused,
+        naming the path and the frequency, as in :func:`mesg.loop.closed_loop_frf`.
     """
+    check_loop("digital_frf", loop)
+    if options is not None:
+        require_instance("digital_frf", "options", options, DigitalOptions,
+                         "a mesg.digital.DigitalOptions or None")
     f, _ = frequency_axis(frequency_hz)
     nyquist = loop.plant.electronics.sample_rate_hz / 2
     if f[-1] >= nyquist:
@@ -57,8 +74,13 @@ def digital_frf(loop: Loop, frequency_hz: np.ndarray, options: DigitalOptions | 
                                  f"defined below the Nyquist frequency {nyquist:g} Hz")
     options = options or DigitalOptions()
     system = digital_loop(loop, options).linear()
-    data = frequency_response_z(system, f, list(range(len(OUTPUTS))), W_COLUMNS)
-    return FrequencyResponse(f, data, INPUTS, OUTPUTS, {
+    try:
+        with np.errstate(all="ignore"):  # non-finite values are refused just below
+            data = frequency_response_z(system, f, list(range(len(OUTPUTS))), W_COLUMNS)
+    except np.linalg.LinAlgError:  # zI - A exactly singular: z rounded onto a pole
+        data = np.full((f.size, len(OUTPUTS), len(INPUTS)), np.nan + 0j)
+    return require_finite_frf(FrequencyResponse(f, data, INPUTS, OUTPUTS, {
         **loop_metadata(loop), "domain": "digital", "method": options.method.value,
         "sample_rate_hz": loop.plant.electronics.sample_rate_hz,
-        "compute_delay_samples": loop.plant.electronics.compute_delay_samples})
+        "compute_delay_samples": loop.plant.electronics.compute_delay_samples}),
+        "digital_frf")

@@ -18,12 +18,33 @@ from pathlib import Path
 import numpy as np
 
 from mesg.choices import WAVEFORMS
-from mesg.errors import ConfigurationError, ParameterFileError
+from mesg.errors import ArgumentTypeError, ConfigurationError, ParameterFileError
+from mesg.finite import real_array, real_number
+
+
+def _number(waveform, name: str, **bounds) -> None:
+    """Check field ``name`` of a frozen waveform (a finite real number within
+    ``bounds``) and store it as a float; errors name the class and the field."""
+    value = real_number(type(waveform).__name__, name, getattr(waveform, name), **bounds)
+    object.__setattr__(waveform, name, value)
 
 
 @dataclass(frozen=True)
 class Waveform:
-    """Base class: ``values(t)`` for an array of times in s."""
+    """Base class: ``values(t)`` for an array of times in s.
+
+    Every waveform checks its fields when built: finite real numbers (an
+    :class:`~mesg.errors.ArgumentTypeError` for a wrong type, a
+    :class:`~mesg.errors.ConfigurationError` for NaN, infinity or a value out of range,
+    e.g. a frequency <= 0 or a chirp from a frequency to itself).
+    :attr:`max_frequency_hz` is the highest frequency it holds (None for a waveform
+    without one), which :func:`check_stimuli` compares with the Nyquist frequency.
+    """
+
+    @property
+    def max_frequency_hz(self) -> float | None:
+        """The highest frequency of the waveform, Hz (None: not a tone)."""
+        return None
 
     def values(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -38,6 +59,9 @@ class Waveform:
 class Constant(Waveform):
     amplitude: float
 
+    def __post_init__(self) -> None:
+        _number(self, "amplitude")
+
     def values(self, t):
         return np.full(np.shape(t), float(self.amplitude))
 
@@ -47,6 +71,10 @@ class Step(Waveform):
     amplitude: float
     start_s: float = 0.0
 
+    def __post_init__(self) -> None:
+        _number(self, "amplitude")
+        _number(self, "start_s", unit="s")
+
     def values(self, t):
         return np.where(np.asarray(t) >= self.start_s, float(self.amplitude), 0.0)
 
@@ -55,6 +83,10 @@ class Step(Waveform):
 class Ramp(Waveform):
     slope: float  # units per second
     start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _number(self, "slope")
+        _number(self, "start_s", unit="s")
 
     def values(self, t):
         return self.slope * np.maximum(np.asarray(t) - self.start_s, 0.0)
@@ -68,6 +100,10 @@ class SmoothStep(Waveform):
     level: float
     rise_s: float
 
+    def __post_init__(self) -> None:
+        _number(self, "level")
+        _number(self, "rise_s", positive=True, unit="s")
+
     def values(self, t):
         x = np.clip(np.asarray(t, dtype=float) / self.rise_s, 0.0, 1.0)
         return self.level * 0.5 * (1.0 - np.cos(math.pi * x))
@@ -78,6 +114,15 @@ class Sine(Waveform):
     amplitude: float
     frequency_hz: float
     phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        _number(self, "amplitude")
+        _number(self, "frequency_hz", positive=True, unit="Hz")
+        _number(self, "phase_rad")
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return self.frequency_hz
 
     def values(self, t):
         return self.amplitude * np.sin(2 * math.pi * self.frequency_hz * np.asarray(t)
@@ -93,6 +138,23 @@ class Chirp(Waveform):
     f1_hz: float
     duration_s: float
 
+    def __post_init__(self) -> None:
+        _number(self, "amplitude")
+        _number(self, "f0_hz", positive=True, unit="Hz")
+        _number(self, "f1_hz", positive=True, unit="Hz")
+        _number(self, "duration_s", positive=True, unit="s")
+        if self.f1_hz == self.f0_hz:
+            raise ConfigurationError(f"Chirp: f0_hz = f1_hz = {self.f0_hz!r} Hz: a chirp "
+                                     "sweeps between two different frequencies (use a Sine "
+                                     "for one)")
+        if not math.isfinite(math.log(self.f1_hz / self.f0_hz) / self.duration_s):
+            raise ConfigurationError(f"Chirp: from {self.f0_hz:g} to {self.f1_hz:g} Hz in "
+                                     f"{self.duration_s:g} s: the sweep rate overflows")
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return max(self.f0_hz, self.f1_hz)
+
     def values(self, t):
         t = np.minimum(np.asarray(t, dtype=float), self.duration_s)
         k = math.log(self.f1_hz / self.f0_hz) / self.duration_s
@@ -105,6 +167,35 @@ class MultiSine(Waveform):
     amplitudes: tuple[float, ...]
     frequencies_hz: tuple[float, ...]
     phases_rad: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        fields = {"amplitudes": self.amplitudes, "frequencies_hz": self.frequencies_hz,
+                  "phases_rad": self.phases_rad}
+        for name, values in fields.items():
+            if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray):
+                raise ArgumentTypeError(f"MultiSine: {name} = {values!r}: expected a "
+                                        "sequence of real numbers")
+            array = real_array("MultiSine", name, values)
+            if array.ndim != 1:
+                raise ConfigurationError(f"MultiSine: {name}: expected a 1-D sequence")
+            object.__setattr__(self, name, tuple(float(v) for v in array))
+        if not self.frequencies_hz:
+            raise ConfigurationError("MultiSine: frequencies_hz is empty: give at least one "
+                                     "frequency")
+        if len(self.amplitudes) != len(self.frequencies_hz) or (
+                self.phases_rad and len(self.phases_rad) != len(self.frequencies_hz)):
+            raise ConfigurationError(
+                f"MultiSine: {len(self.amplitudes)} amplitudes, {len(self.frequencies_hz)} "
+                f"frequencies, {len(self.phases_rad)} phases: expected one amplitude (and "
+                "one phase, if any) per frequency")
+        for index, f in enumerate(self.frequencies_hz):
+            if not f > 0:
+                raise ConfigurationError(f"MultiSine: frequencies_hz[{index}] = {f!r}: "
+                                         "expected a frequency > 0 Hz")
+
+    @property
+    def max_frequency_hz(self) -> float:
+        return max(self.frequencies_hz)
 
     def values(self, t):
         t = np.asarray(t, dtype=float)
@@ -124,6 +215,22 @@ class Sampled(Waveform):
     samples: np.ndarray
     source: str = "<array>"
 
+    def __post_init__(self) -> None:
+        time_s = real_array("Sampled", "time_s", self.time_s)
+        samples = real_array("Sampled", "samples", self.samples)
+        if time_s.ndim != 1 or samples.shape != time_s.shape or time_s.size < 2:
+            raise ConfigurationError(f"Sampled ({self.source}): time_s {time_s.shape} and "
+                                     f"samples {samples.shape}: expected two 1-D arrays of "
+                                     "the same length, at least 2")
+        steps = np.flatnonzero(np.diff(time_s) <= 0)
+        if steps.size:
+            i = int(steps[0]) + 1
+            raise ConfigurationError(f"Sampled ({self.source}): time_s[{i}] = "
+                                     f"{float(time_s[i])!r} does not exceed time_s[{i - 1}] = "
+                                     f"{float(time_s[i - 1])!r}: times must strictly increase")
+        object.__setattr__(self, "time_s", time_s)
+        object.__setattr__(self, "samples", samples)
+
     def values(self, t):
         t = np.asarray(t, dtype=float)
         if t.size and (t.min() < self.time_s[0] - 1e-12 or t.max() > self.time_s[-1] + 1e-12):
@@ -137,47 +244,48 @@ def read_profile_csv(path: str | Path, column: str) -> Sampled:
     """A rate profile from CSV: a header row, a ``time_s`` column and ``column``
     (rad/s).
 
+    The file is read as :func:`mesg.io.inputs.read_csv_table` reads tables: a regular
+    file (never a FIFO or a device) of at most :data:`mesg.io.inputs.CSV_LIMIT` bytes, a
+    UTF-8 byte-order mark dropped, blank and ``#`` comment lines skipped, each column
+    name at most once.
+
     Raises
     ------
     ParameterFileError
-        Missing file or columns, non-numeric or non-finite values (with the line),
-        times not strictly increasing.
+        Missing, unreadable or oversized file, missing or repeated columns,
+        non-numeric or non-finite values (with the line and column), times not strictly
+        increasing.
     """
-    path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise ParameterFileError(f"{path}: no such profile file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterFileError(f"{path}: cannot read profile ({exc})") from None
-    if not lines:
-        raise ParameterFileError(f"{path}: empty profile file")
-    header = [h.strip() for h in lines[0].split(",")]
+    from mesg.io.inputs import read_csv_table
+
+    table = read_csv_table(path, noun="profile file", error=ParameterFileError)
+    if not table.header:
+        raise ParameterFileError(f"{table.source}: empty profile file")
+    header = table.header
     for needed in ("time_s", column):
         if needed not in header:
-            raise ParameterFileError(f"{path} (line 1): no column '{needed}'; the header has "
-                                     f"{', '.join(header)}")
+            raise ParameterFileError(f"{table.where()}: no column '{needed}'; the header "
+                                     f"has {', '.join(header)}")
     it, iv = header.index("time_s"), header.index(column)
     times, values = [], []
-    for number, line in enumerate(lines[1:], start=2):
-        if not line.strip():
-            continue
-        cells = line.split(",")
+    for number, cells in table.rows:
         try:
             t, v = float(cells[it]), float(cells[iv])
         except (ValueError, IndexError):
-            raise ParameterFileError(f"{path} (line {number}): {line.strip()!r}: expected "
-                                     "numbers in time_s and " + column) from None
-        if not (math.isfinite(t) and math.isfinite(v)):
-            raise ParameterFileError(f"{path} (line {number}): non-finite value")
+            raise ParameterFileError(f"{table.where(number)}: {','.join(cells).strip()!r}: "
+                                     f"expected numbers in time_s and {column}") from None
+        for name, value in (("time_s", t), (column, v)):
+            if not math.isfinite(value):
+                raise ParameterFileError(f"{table.where(number)}: {name} = {value!r}: "
+                                         "non-finite value; expected a finite number")
         if times and t <= times[-1]:
-            raise ParameterFileError(f"{path} (line {number}): time_s = {t:g} does not "
+            raise ParameterFileError(f"{table.where(number)}: time_s = {t:g} does not "
                                      f"increase (previous {times[-1]:g})")
         times.append(t)
         values.append(v)
     if len(times) < 2:
-        raise ParameterFileError(f"{path}: a profile needs at least 2 rows")
-    return Sampled(np.array(times), np.array(values), str(path))
+        raise ParameterFileError(f"{table.source}: a profile needs at least 2 rows")
+    return Sampled(np.array(times), np.array(values), table.source)
 
 
 def fit_sine(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float) -> complex:
@@ -208,10 +316,52 @@ def tone(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
 
 
 
+def check_stimuli(stimuli, sample_rate_hz: float, function: str = "simulate") -> None:
+    """The checks of a ``stimuli`` argument (:func:`mesg.digital.simulate.simulate`): a
+    mapping of loop input names to :class:`Waveform` objects, every tone below the
+    Nyquist frequency ``sample_rate_hz / 2``.
+
+    Raises
+    ------
+    ArgumentTypeError
+        Not a mapping, or a value that is not a Waveform (e.g. a number).
+    ConfigurationError
+        An unknown input name, or a frequency at or above Nyquist.
+    """
+    from collections.abc import Mapping
+
+    from mesg.choices import INPUTS
+
+    if not isinstance(stimuli, Mapping):
+        raise ArgumentTypeError(f"{function}: stimuli = {stimuli!r}: expected a mapping of "
+                                f"input names ({', '.join(INPUTS)}) to waveforms")
+    nyquist = sample_rate_hz / 2
+    for name, waveform in stimuli.items():
+        if name not in INPUTS:
+            raise ConfigurationError(f"{function}: input {name!r}: expected one of "
+                                     f"{', '.join(INPUTS)}")
+        if not isinstance(waveform, Waveform):
+            raise ArgumentTypeError(
+                f"{function}: stimuli[{name!r}] = {waveform!r}: expected a waveform "
+                "(mesg.digital.inputs.Constant, Step, Ramp, SmoothStep, Sine, Chirp, "
+                "MultiSine, Sampled)")
+        top = waveform.max_frequency_hz
+        if top is not None and top >= nyquist:
+            raise ConfigurationError(f"{function}: stimuli[{name!r}]: {top:g} Hz: must lie "
+                                     f"below the Nyquist frequency {nyquist:g} Hz of the DSP")
+
+
 def make_waveform(kind: str, *, amplitude: float, frequency_hz: Sequence[float] = (),
                   duration_s: float = 1.0, start_s: float = 0.0,
                   profile: Sampled | None = None) -> Waveform:
-    """A waveform by name (the CLI's ``--waveform``)."""
+    """A waveform by name (the CLI's ``--waveform``).
+
+    Raises
+    ------
+    ConfigurationError
+        An unknown kind, a missing or wrong number of frequencies, a bad value (the
+        waveform's own checks).
+    """
     if kind == "constant":
         return Constant(amplitude)
     if kind == "step":

@@ -21,12 +21,16 @@ state-space interconnection, python-control and mpmath.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
 from mesg.blocks.controller import zpk_value
 from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_decoupler
 from mesg.blocks.rotor import mass_matrix, rate_matrix
+from mesg.errors import ConfigurationError
+from mesg.finite import require_finite_frf
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.loop.description import describe, has_fast_path, pair
 from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
@@ -191,8 +195,24 @@ def frequency_axis(frequency_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ConfigurationError
         Empty, non-finite, non-positive or not strictly increasing, naming the index.
     """
-    f = check_frequency_axis(np.atleast_1d(frequency_hz), "frequency")
+    from mesg.finite import real_array
+
+    f = check_frequency_axis(np.atleast_1d(real_array("frequency axis", "frequency_hz",
+                                                      frequency_hz, finite=False)),
+                             "frequency")
+    if not math.isfinite(2 * math.pi * float(f[-1])):  # Python floats: no warning
+        raise ConfigurationError(f"frequency {f[-1]:g} Hz: s = j 2 pi f overflows float64; "
+                                 "expected frequencies below 2.8e307 Hz")
     return f, 2j * np.pi * f
+
+
+def check_loop(function: str, loop) -> Loop:
+    """``loop`` when it is a :class:`~mesg.loop.Loop`, else
+    :class:`~mesg.errors.ArgumentTypeError` naming ``function``."""
+    from mesg.finite import require_instance
+
+    return require_instance(function, "loop", loop, Loop,
+                            "a mesg.Loop (mesg.Loop.build(params, options))")
 
 
 def _controller_arrays(loop: Loop):
@@ -214,23 +234,48 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     -------
     FrequencyResponse
         Inputs :data:`~mesg.loop.INPUTS` (rate in rad/s, excitation in V), outputs
-        :data:`~mesg.loop.OUTPUTS` (V); ``data`` shaped (n, 6, 4).
+        :data:`~mesg.loop.OUTPUTS` (V); ``data`` shaped (n, 6, 4), every value finite.
+
+    Raises
+    ------
+    ArgumentTypeError
+        ``loop`` is not a :class:`Loop`; ``frequency_hz`` is not real numbers (complex).
+    ConfigurationError
+        ``frequency_hz`` is empty, not finite, not > 0 or not strictly increasing.
+    NonFiniteResultError
+        A response value is NaN or infinite (the loop's equations overflow or underflow
+        float64 at that frequency, e.g. 1e300 Hz or 1e-308 Hz, or with extreme
+        parameters): refused, naming the path and the frequency, rather than returned.
+        (0 Hz, where D's integrator makes the response infinite, is not a frequency
+        this accepts.)
     """
+    check_loop("closed_loop_frf", loop)
     f, s = frequency_axis(frequency_hz)
     opts = loop.options
     outer = opts.outer.code if opts.configuration.has_outer else 0
     if has_fast_path(loop):
         out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
-        _kernel(_CLOSED_LOOP, f.size)(
-            s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
-            *_controller_arrays(loop), opts.formulation.code, opts.configuration.has_inner,
-            np.array(loop.inner_damping), outer,
-            damping_coefficient(loop.nominal, opts.outer_damping),
-            np.array(loop.net_stiffness), out)
+        try:
+            _kernel(_CLOSED_LOOP, f.size)(
+                s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+                *_controller_arrays(loop), opts.formulation.code,
+                opts.configuration.has_inner, np.array(loop.inner_damping), outer,
+                damping_coefficient(loop.nominal, opts.outer_damping),
+                np.array(loop.net_stiffness), out)
+        except ZeroDivisionError:  # the 2x2 loop matrix underflowed to exactly singular
+            out[:] = _singular_points(s, out)
     else:
         out = general_frf(loop, f)
-    return FrequencyResponse(f, out, INPUTS, OUTPUTS,
-                             {**loop_metadata(loop), "domain": "continuous"})
+    response = FrequencyResponse(f, out, INPUTS, OUTPUTS,
+                                 {**loop_metadata(loop), "domain": "continuous"})
+    return require_finite_frf(response, "closed_loop_frf")
+
+
+def _singular_points(s: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """NaN at the points the compiled kernel could not solve: it stops at the first
+    division by an exactly zero determinant (numba raises instead of returning inf), so
+    every point is marked and :func:`require_finite_frf` names the first frequency."""
+    return np.full_like(out, np.nan)
 
 
 def general_frf(loop: Loop, frequency_hz: np.ndarray) -> np.ndarray:
