@@ -336,7 +336,7 @@ def test_bad_csv_files_are_explained(tmp_path, text, fragment):
 
 def test_missing_and_undecodable_csv(tmp_path):
     missing = tmp_path / "none.csv"
-    assert_measured_error(error_of(read_measured, missing), str(missing), "no such file")
+    assert_measured_error(error_of(read_measured, missing), str(missing), "no such CSV file")
     binary = tmp_path / "binary.csv"
     binary.write_bytes(b"\xff\xfe\x00\x01")
     assert_measured_error(error_of(read_csv_frf, binary), str(binary), "cannot read")

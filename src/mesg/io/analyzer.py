@@ -3,9 +3,11 @@
 Formats read into the one :class:`~mesg.response.FrequencyResponse` container (a
 measured trace is the analyzer's channel 2 / channel 1, input ``ch1``, output ``ch2``):
 
-* **SDF binary** (HP/Agilent 3566x/3567x ``.DAT``/``.SDF``), through ``sdfascii``. The
-  frequency axis is rebuilt from the data header: linear f_k = first + k delta, or
-  logarithmic f_k = first delta^k.
+* **SDF binary** (HP/Agilent 3566x/3567x ``.DAT``/``.SDF``), read record by record in
+  :mod:`mesg.io.sdf` (not through ``sdfascii``, which rescales 35670A data as a power
+  spectrum): the raw y data with the format's trace correction; the frequency axis
+  rebuilt from the data header (linear f_k = first + k delta, or logarithmic
+  f_k = first delta^k) or read from the X-axis Data record (arbitrary axes).
 * **DSA ASCII** (``BASE.HDR`` header, ``BASE.X`` abscissa, ``BASE.TXT`` data; the
   ``.Z`` file is ignored): the header is parsed here for the trace type and units; the
   ``.TXT`` of a frequency response holds two columns (real, imaginary). The data are
@@ -16,22 +18,36 @@ measured trace is the analyzer's channel 2 / channel 1, input ``ch1``, output ``
   FRF export (``re(IN->OUT)``/``im(IN->OUT)`` pairs) reads back whole.
 
 A trace that is not a frequency response (an auto-power spectrum, a time record) is
-refused with a message naming what it is. Header metadata is kept in
-``FrequencyResponse.metadata``.
+refused with a message naming what it is, as is an empty trace. Header metadata is kept in
+``FrequencyResponse.metadata``. Every file is read through :mod:`mesg.io.inputs`: regular
+files only (never a FIFO or a device), each kind under its size limit; text files may
+start with a UTF-8 byte-order mark; a CSV column name given twice is refused.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import os
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from mesg.errors import MeasuredDataError
+from mesg.io.inputs import (
+    ANALYZER_LIMIT,
+    HEADER_LIMIT,
+    CsvTable,
+    input_name,
+    is_regular_file,
+    read_csv_table,
+    read_input_bytes,
+    read_input_text,
+)
 from mesg.response import FrequencyResponse, first_bad_frequency, frequency_axis_problem
 
-SDF_IDENTIFIER = b"B\x00"
 _FRF_TYPES = {"Frequency response", "FREQ_RESP_DATA", "FRF_DATA", "Transfer function"}
 
 
@@ -57,68 +73,62 @@ def _frequency_axis(first: float, delta: float, count: int, resolution: str, whe
         if not (first > 0 and delta > 1):
             raise MeasuredDataError(f"{where}: logarithmic axis with first x {first!r} and "
                                     f"ratio {delta!r}; expected first > 0 and ratio > 1")
-        return first * delta ** k
+        with np.errstate(over="ignore"):  # an overflow is a non-finite axis, named later
+            return first * delta ** k
     if not delta > 0:
         raise MeasuredDataError(f"{where}: linear axis step {delta!r}; expected > 0")
-    return first + delta * k
+    with np.errstate(over="ignore"):
+        return first + delta * k
 
 
 def read_sdf(path: str | Path) -> FrequencyResponse:
-    """A frequency response from an SDF binary file.
+    """A frequency response from an SDF binary file (:mod:`mesg.io.sdf`: the raw y data
+    with the format's trace correction, never a power-spectrum scaling; linear,
+    logarithmic or arbitrary x axes).
 
     Raises
     ------
     MeasuredDataError
-        Missing, truncated or corrupt file, or a trace that is not a frequency response.
+        Missing, not a regular file, over :data:`~mesg.io.inputs.ANALYZER_LIMIT`,
+        truncated or corrupt, several traces or none, or a trace that is not a frequency
+        response.
     """
-    import sdfascii
+    from mesg.io.sdf import read_sdf_trace
 
-    path = Path(path)
-    if not path.is_file():
-        raise MeasuredDataError(f"{path}: no such analyzer file")
-    with path.open("rb") as stream:
-        identifier = stream.read(2)
-    if identifier != SDF_IDENTIFIER:
-        # sdfascii would call sys.exit() here; say what the file is not instead.
-        raise MeasuredDataError(f"{path}: not an SDF file (starts with {identifier!r}, SDF "
-                                f"files start with {SDF_IDENTIFIER!r})")
-    try:
-        header, y = sdfascii.read_sdf_file(str(path))
-    except (Exception, SystemExit) as exc:  # noqa: BLE001 - struct/Index/Key errors
-        raise MeasuredDataError(f"{path}: not a readable SDF file ({type(exc).__name__}: "
-                                f"{exc})") from None
-    try:
-        data_hdr = header["data_hdr"][0] if isinstance(header["data_hdr"], list) \
-            else header["data_hdr"]
-        kind = str(data_hdr["data_type"])
-        count = int(data_hdr["num_points"])
-        first, delta = float(data_hdr["abscissa_first_x"]), float(data_hdr["abscissa_delta_x"])
-        resolution = str(data_hdr["x_resolution_type"])
-    except (KeyError, IndexError, TypeError, ValueError) as exc:
-        raise MeasuredDataError(f"{path}: SDF data header incomplete ({exc})") from None
+    name = input_name(path, "analyzer file", MeasuredDataError)
+    data = read_input_bytes(path, noun="analyzer file", max_bytes=ANALYZER_LIMIT,
+                            error=MeasuredDataError)
+    trace = read_sdf_trace(data, name)
+    kind = trace.data_type
     if kind not in _FRF_TYPES:
-        raise MeasuredDataError(f"{path}: the trace is a {kind.lower()} ({kind!r}), not a "
-                                "frequency response")
-    y = np.asarray(y)
-    if y.ndim != 1 or y.size != count:
-        raise MeasuredDataError(f"{path}: header announces {count} points, the file holds "
-                                f"{y.size} (truncated?)")
-    if not np.iscomplexobj(y):
-        raise MeasuredDataError(f"{path}: frequency response without phase (real data)")
-    f = _frequency_axis(first, delta, count, resolution, str(path))
-    _check_axis(f, str(path))
-    if not np.all(np.isfinite(y)):
-        raise MeasuredDataError(f"{path}: non-finite values in the trace")
-    metadata = _metadata(path, "SDF", data_type=kind, x_resolution=resolution,
-                         abscissa_first_x=first, abscissa_delta_x=delta,
-                         y_unit=data_hdr.get("yunit", {}).get("label", ""),
-                         application=header.get("file_hdr", {}).get("application", ""))
-    return FrequencyResponse(f, y.astype(complex)[:, None, None], ("ch1",), ("ch2",), metadata)
+        article = "an" if kind[:1].lower() in "aeiou" else "a"
+        raise MeasuredDataError(f"{name}: the trace is {article} {kind.lower()} ({kind!r}), "
+                                "not a frequency response")
+    if trace.x is None:
+        start, stop = trace.fields["start_index"], trace.fields["stop_index"]
+        f = _frequency_axis(trace.abscissa_first_x, trace.abscissa_delta_x,
+                            trace.fields["num_points"], trace.x_resolution, name)
+        f = f[start:stop + 1]
+    else:
+        f = trace.x
+    _check_axis(f, name)
+    if not np.all(np.isfinite(trace.y)):
+        raise MeasuredDataError(f"{name}: non-finite values in the trace (point "
+                                f"{int(np.argmin(np.isfinite(trace.y)))})")
+    metadata = _metadata(path, "SDF", data_type=kind, x_resolution=trace.x_resolution,
+                         abscissa_first_x=trace.abscissa_first_x,
+                         abscissa_delta_x=trace.abscissa_delta_x, y_unit=trace.y_unit,
+                         application=trace.application, sdf_revision=trace.revision,
+                         trace_correction=trace.fields["trace_correction"])
+    return FrequencyResponse(f, trace.y.astype(complex)[:, None, None], ("ch1",), ("ch2",),
+                             metadata)
 
 
 def _read_dsa_header(path: Path) -> dict[str, str]:
     fields: dict[str, str] = {}
-    for line in path.read_text(encoding="latin-1").splitlines():
+    text = read_input_text(path, noun="DSA ASCII header", max_bytes=HEADER_LIMIT,
+                           error=MeasuredDataError, encoding="latin-1")
+    for line in text.splitlines():
         match = re.match(r"\s*([A-Za-z_][\w.]*)\s+(.*?)\s*$", line)
         if match and match.group(1) not in fields:
             fields[match.group(1)] = match.group(2).strip('"')
@@ -130,17 +140,35 @@ _DSA_NAMES = {"AUTO_PWR_DATA": "an auto-power spectrum", "CROSS_PWR_DATA": "a cr
               "spectrum", "PSD_DATA": "a power spectral density"}
 
 
+def _dsa_numbers(path: Path, ndmin: int) -> np.ndarray:
+    """The numbers of a DSA ASCII ``.X``/``.TXT`` file (whitespace-separated)."""
+    text = read_input_text(path, noun="DSA ASCII data file", max_bytes=ANALYZER_LIMIT,
+                           error=MeasuredDataError, encoding="latin-1")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data": said below
+            return np.loadtxt(io.StringIO(text), dtype=float, ndmin=ndmin)
+    except ValueError as exc:
+        raise MeasuredDataError(f"{path}: unreadable DSA ASCII data ({exc})") from None
+
+
 def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
     """A frequency response from a DSA ASCII set ``base.HDR``/``.X``/``.TXT``.
 
-    ``base`` may be given with or without one of those suffixes.
+    ``base`` may be given with or without one of those suffixes. Each file is read as
+    :func:`mesg.io.inputs.read_input_text` reads inputs (a regular file; the header at
+    most :data:`~mesg.io.inputs.HEADER_LIMIT`, the data at most
+    :data:`~mesg.io.inputs.ANALYZER_LIMIT` bytes).
     """
-    base = Path(base)
+    base = Path(input_name(base, "DSA ASCII set", MeasuredDataError))
     if base.suffix.upper() in (".HDR", ".X", ".TXT", ".Z"):
         base = base.with_suffix("")
+    if not base.name:
+        raise MeasuredDataError(f"{base}: not a DSA ASCII set (expected BASE.HDR, BASE.X, "
+                                "BASE.TXT)")
     files = {s: base.with_name(base.name + s) for s in (".HDR", ".X", ".TXT")}
     for suffix, file in files.items():
-        if not file.is_file():
+        if not os.path.lexists(file):
             raise MeasuredDataError(f"{base}: DSA ASCII set lacks {file.name} ({suffix} file)")
     header = _read_dsa_header(files[".HDR"])
     kind = header.get("dataType", "")
@@ -148,15 +176,16 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
         name = _DSA_NAMES.get(kind, f"a {kind or 'untyped'} trace")
         raise MeasuredDataError(f"{files['.HDR']}: the trace is {name} (dataType {kind}), not "
                                 "a frequency response")
-    try:
-        f = np.loadtxt(files[".X"], dtype=float, ndmin=1)
-        y = np.loadtxt(files[".TXT"], dtype=float, ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise MeasuredDataError(f"{base}: unreadable DSA ASCII data ({exc})") from None
+    f = _dsa_numbers(files[".X"], 1)
+    y = _dsa_numbers(files[".TXT"], 2)
+    if f.ndim != 1:
+        raise MeasuredDataError(f"{files['.X']}: expected one abscissa value per line")
+    if f.size == 0:
+        raise MeasuredDataError(f"{files['.X']}: empty trace (no abscissa values)")
     if y.ndim != 2 or y.shape[1] != 2:
         raise MeasuredDataError(f"{files['.TXT']}: a frequency response needs two columns "
                                 "(real, imaginary)")
-    if f.size != y.shape[0] or f.size == 0:
+    if f.size != y.shape[0]:
         raise MeasuredDataError(f"{base}: {f.size} abscissa values for {y.shape[0]} data rows")
     _check_axis(f, str(files[".X"]))
     if not np.all(np.isfinite(y)):
@@ -167,60 +196,92 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
                              metadata)
 
 
-def read_csv_frf(path: str | Path) -> FrequencyResponse:
-    """A frequency response from CSV (see the module docstring for the columns)."""
-    path = Path(path)
-    try:
-        lines = [(number, line) for number, line in
-                 enumerate(path.read_text(encoding="utf-8").splitlines(), start=1)
-                 if line.strip() and not line.lstrip().startswith("#")]
-    except FileNotFoundError:
-        raise MeasuredDataError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MeasuredDataError(f"{path}: cannot read ({exc})") from None
-    if len(lines) < 2:
-        raise MeasuredDataError(f"{path}: needs a header row and at least one data row")
-    header_line, header_text = lines[0]
-    header = [h.strip() for h in header_text.split(",")]
-    if "frequency_hz" not in header:
-        raise MeasuredDataError(f"{path} (line {header_line}): no 'frequency_hz' column; "
-                                f"header has {', '.join(header)}")
-    rows = []
-    for number, line in lines[1:]:
-        cells = line.split(",")
-        if len(cells) != len(header):
-            raise MeasuredDataError(f"{path} (line {number}): {len(cells)} values for "
-                                    f"{len(header)} columns")
+def _cell_numbers(table: CsvTable) -> tuple[np.ndarray, list[int]]:
+    """The data rows of ``table`` as a float array (one row per line) and their line
+    numbers; every cell a finite number."""
+    rows, numbers = [], []
+    for number, cells in table.rows:
+        if len(cells) != len(table.header):
+            raise MeasuredDataError(f"{table.where(number)}: {len(cells)} values for "
+                                    f"{len(table.header)} columns")
         try:
             values = [float(c) for c in cells]
         except ValueError:
-            raise MeasuredDataError(f"{path} (line {number}): {line.strip()!r}: expected "
-                                    "numbers") from None
-        if not all(math.isfinite(v) for v in values):
-            raise MeasuredDataError(f"{path} (line {number}): non-finite value")
+            raise MeasuredDataError(f"{table.where(number)}: {','.join(cells).strip()!r}: "
+                                    "expected numbers") from None
+        for column, value in zip(table.header, values, strict=True):
+            if not math.isfinite(value):
+                raise MeasuredDataError(f"{table.where(number)}: {column} = {value!r}: "
+                                        "non-finite value; expected a finite number")
         rows.append(values)
-    table = np.array(rows)
-    col = {name: table[:, i] for i, name in enumerate(header)}
+        numbers.append(number)
+    return np.array(rows), numbers
+
+
+def _finite_response(h: np.ndarray, col: dict[str, np.ndarray], numbers: list[int],
+                     table: CsvTable) -> np.ndarray:
+    """``h`` (n, ...) when every value is finite, else a MeasuredDataError naming the
+    line and the column whose value overflowed in the conversion."""
+    bad = ~np.isfinite(h.reshape(h.shape[0], -1)).all(axis=1)
+    if not bad.any():
+        return h
+    i = int(np.argmax(bad))
+    if "magnitude_db" in col:
+        column = "magnitude_db"
+        why = ("|H| = 10^(magnitude_db / 20) overflows; at most "
+               f"{20 * math.log10(np.finfo(float).max):.6g} dB")
+    else:
+        column = next((name for name in ("magnitude", "re", "im") if name in col), "value")
+        why = "the response is not a finite number"
+    raise MeasuredDataError(f"{table.where(numbers[i])}: {column} = {col[column][i]:g}: "
+                            f"{why}")
+
+
+def read_csv_frf(path: str | Path) -> FrequencyResponse:
+    """A frequency response from CSV (see the module docstring for the columns).
+
+    Read as :func:`mesg.io.inputs.read_csv_table` reads tables: a regular file of at
+    most :data:`~mesg.io.inputs.CSV_LIMIT` bytes, a UTF-8 byte-order mark dropped, each
+    column name at most once. Every value, and every response value after the
+    conversion from dB or magnitude and phase, must be finite.
+    """
+    table = read_csv_table(path, noun="CSV file", error=MeasuredDataError)
+    source, header = table.source, table.header
+    if not table.rows:
+        raise MeasuredDataError(f"{source}: needs a header row and at least one data row")
+    if "frequency_hz" not in header:
+        raise MeasuredDataError(f"{table.where()}: no 'frequency_hz' column; header has "
+                                f"{', '.join(header)}")
+    values, numbers = _cell_numbers(table)
+    col = {name: values[:, i] for i, name in enumerate(header)}
     f = col["frequency_hz"]
-    numbers = [number for number, _ in lines[1:]]
     i = first_bad_frequency(f)
     if i is not None:
         raise MeasuredDataError(
-            f"{path} (line {numbers[i]}): frequency_hz = {f[i]:g} must be positive and "
+            f"{table.where(numbers[i])}: frequency_hz = {f[i]:g} must be positive and "
             "exceed the previous row's" + (f" ({f[i - 1]:g})" if i else ""))
-    meta = _metadata(path, "CSV")
-    header_where = f"{path} (line {header_line})"
+    meta = _metadata(source, "CSV")
     if "re" in col and "im" in col:
         h = col["re"] + 1j * col["im"]
     elif "phase_deg" in col and ("magnitude_db" in col or "magnitude" in col):
-        mag = 10 ** (col["magnitude_db"] / 20) if "magnitude_db" in col else col["magnitude"]
-        h = mag * np.exp(1j * np.radians(col["phase_deg"]))
+        if "magnitude_db" in col:
+            with np.errstate(over="ignore"):
+                mag = 10.0 ** (col["magnitude_db"] / 20)
+        else:
+            mag = col["magnitude"]
+            if np.any(mag < 0):
+                k = int(np.argmax(mag < 0))
+                raise MeasuredDataError(f"{table.where(numbers[k])}: magnitude = "
+                                        f"{mag[k]:g}: expected a value >= 0 (the phase "
+                                        "carries the sign)")
+        with np.errstate(invalid="ignore", over="ignore"):
+            h = mag * np.exp(1j * np.radians(col["phase_deg"]))
     else:
         pairs = [re.fullmatch(r"re\((\w+)->(\w+)\)", name) for name in header]
         pairs = [m.groups() for m in pairs if m]
         if not pairs:
             raise MeasuredDataError(
-                f"{header_where}: expected columns re,im or magnitude_db,phase_deg or "
+                f"{table.where()}: expected columns re,im or magnitude_db,phase_deg or "
                 f"magnitude,phase_deg (or mesg's re(IN->OUT)/im(IN->OUT) pairs); header has "
                 f"{', '.join(header)}")
         inputs = tuple(dict.fromkeys(i for i, _ in pairs))
@@ -229,19 +290,21 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
         for i, o in pairs:
             imag = col.get(f"im({i}->{o})")
             if imag is None:
-                raise MeasuredDataError(f"{header_where}: re({i}->{o}) without im({i}->{o})")
+                raise MeasuredDataError(f"{table.where()}: re({i}->{o}) without im({i}->{o})")
             data[:, outputs.index(o), inputs.index(i)] = col[f"re({i}->{o})"] + 1j * imag
-        return FrequencyResponse(f, data, inputs, outputs, meta)
+        return FrequencyResponse(f, _finite_response(data, col, numbers, table), inputs,
+                                 outputs, meta)
+    h = _finite_response(h, col, numbers, table)
     return FrequencyResponse(f, h[:, None, None], ("ch1",), ("ch2",), meta)
 
 
 def read_measured(path: str | Path) -> FrequencyResponse:
     """Read an FRF file by its kind: ``.csv``, a DSA ASCII set (``.HDR``/``.X``/``.TXT``
     or a base name with a ``.HDR`` beside it), else SDF binary."""
-    path = Path(path)
+    path = Path(input_name(path, "analyzer file", MeasuredDataError))
     if path.suffix.lower() == ".csv":
         return read_csv_frf(path)
     if path.suffix.upper() in (".HDR", ".X", ".TXT", ".Z") or \
-            path.with_name(path.name + ".HDR").is_file():
+            (path.name and is_regular_file(path.with_name(path.name + ".HDR"))):
         return read_dsa_ascii(path)
     return read_sdf(path)

@@ -248,17 +248,88 @@ def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, An
     return merged
 
 
-def _read_toml(path: Path) -> tuple[dict[str, Any], str]:
+#: The deepest nesting of arrays and tables a parameter file may use (the schema needs
+#: two: a section and a per-axis list). Deeper input is refused before TOML parsing,
+#: whose recursion would otherwise fail (a 5,000-deep array) or leave structures that
+#: no message can show.
+MAX_TOML_DEPTH = 32
+
+
+def _toml_depth_problem(text: str) -> tuple[int, int] | None:
+    """(depth, line) where the brackets ``[``/``{`` of ``text`` first nest deeper than
+    MAX_TOML_DEPTH, outside strings and comments, or None."""
+    depth, line, i, n = 0, 1, 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "\n":
+            line += 1
+        elif c == "#":
+            end = text.find("\n", i)
+            i = n if end < 0 else end
+            continue
+        elif c in "\"'":
+            quote = c * 3 if text.startswith(c * 3, i) else c
+            i += len(quote)
+            while i < n and not text.startswith(quote, i):
+                if text[i] == "\\" and c == '"':  # an escape: skip the next character
+                    i += 1
+                if i < n and text[i] == "\n":
+                    if len(quote) == 1:
+                        break  # an unterminated string: tomllib names it
+                    line += 1
+                i += 1
+            else:
+                i += len(quote)
+            while len(quote) == 3 and i < n and text[i] == c:  # """a"""" ends in a quote
+                i += 1
+            continue
+        elif c in "[{":
+            depth += 1
+            if depth > MAX_TOML_DEPTH:
+                return depth, line
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+        i += 1
+    return None
+
+
+def _mapping_depth(data: Any) -> int:
+    """The nesting depth of parsed TOML (tables and arrays), without recursion."""
+    deepest, stack = 0, [(data, 0)]  # the document itself is level 0
+    while stack:
+        value, level = stack.pop()
+        deepest = max(deepest, level)
+        if deepest > MAX_TOML_DEPTH:
+            break
+        children = value.values() if isinstance(value, dict) else value
+        stack.extend((child, level + 1) for child in children
+                     if isinstance(child, dict | list))
+    return deepest
+
+
+def _read_toml(path: str | Path) -> tuple[dict[str, Any], str]:
+    """The parsed TOML of ``path`` and its text (read through
+    :func:`mesg.io.inputs.read_input_text`: a regular file of at most
+    :data:`~mesg.io.inputs.TOML_LIMIT` bytes; a UTF-8 byte-order mark is dropped)."""
+    from mesg.io.inputs import TOML_LIMIT, input_name, read_input_text
+
+    name = input_name(path, "parameter file", ParameterFileError)
+    text = read_input_text(path, noun="parameter file", max_bytes=TOML_LIMIT,
+                           error=ParameterFileError)
+    too_deep = _toml_depth_problem(text)
+    limit = (f"nested deeper than {MAX_TOML_DEPTH} levels of arrays and tables; at most "
+             f"{MAX_TOML_DEPTH} are allowed")
+    if too_deep is not None:
+        raise ParameterFileError(f"{name} (line {too_deep[1]}): {limit}")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ParameterFileError(f"{path}: no such parameter file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterFileError(f"{path}: cannot read parameter file ({exc})") from None
-    try:
-        return tomllib.loads(text), text
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterFileError(f"{path}: TOML syntax error: {exc}") from None
+        raise ParameterFileError(f"{name}: TOML syntax error: {exc}") from None
+    except RecursionError:
+        raise ParameterFileError(f"{name}: {limit}") from None
+    if _mapping_depth(data) > MAX_TOML_DEPTH:  # dotted keys (a.b.c... = 1), [a.b.c...]
+        raise ParameterFileError(f"{name}: {limit}")
+    return data, text
 
 
 def _default_mapping() -> dict[str, Any]:
@@ -476,7 +547,9 @@ def load_params(path: str | Path | None = None, *, base: GyroParams | None = Non
     Raises
     ------
     ParameterFileError
-        The file is missing, unreadable or not valid TOML (the message gives the line).
+        The file is missing, unreadable, not a regular file, larger than
+        :data:`mesg.io.inputs.TOML_LIMIT`, nested deeper than :data:`MAX_TOML_DEPTH` or
+        not valid TOML (the message gives the line).
     ParameterError
         A value is invalid (see :func:`params_from_mapping`).
     """
@@ -485,8 +558,8 @@ def load_params(path: str | Path | None = None, *, base: GyroParams | None = Non
         if base is not None:
             return base
         return params_from_mapping({}, source="default (seed Table 1)")
-    path = Path(path)
     data, text = _read_toml(path)
+    path = Path(path)
     source = str(path) if base is None else f"{base.source} + {path}"
     return params_from_mapping(data, base=base_mapping, source=source, text=text)
 
