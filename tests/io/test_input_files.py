@@ -24,8 +24,8 @@ from support.cli import assert_one_line, run
 
 from mesg.digital.inputs import read_profile_csv
 from mesg.errors import MeasuredDataError, ParameterFileError
+from mesg.files import CSV_LIMIT, TOML_LIMIT, read_input_bytes
 from mesg.io.analyzer import read_csv_frf, read_dsa_ascii, read_measured, read_sdf
-from mesg.io.inputs import CSV_LIMIT, TOML_LIMIT, read_input_bytes
 from mesg.params import load_params
 from mesg.params.loading import MAX_TOML_DEPTH
 

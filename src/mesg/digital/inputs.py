@@ -244,8 +244,8 @@ def read_profile_csv(path: str | Path, column: str) -> Sampled:
     """A rate profile from CSV: a header row, a ``time_s`` column and ``column``
     (rad/s).
 
-    The file is read as :func:`mesg.io.inputs.read_csv_table` reads tables: a regular
-    file (never a FIFO or a device) of at most :data:`mesg.io.inputs.CSV_LIMIT` bytes, a
+    The file is read as :func:`mesg.files.read_csv_table` reads tables: a regular
+    file (never a FIFO or a device) of at most :data:`mesg.files.CSV_LIMIT` bytes, a
     UTF-8 byte-order mark dropped, blank and ``#`` comment lines skipped, each column
     name at most once.
 
@@ -256,7 +256,7 @@ def read_profile_csv(path: str | Path, column: str) -> Sampled:
         non-numeric or non-finite values (with the line and column), times not strictly
         increasing.
     """
-    from mesg.io.inputs import read_csv_table
+    from mesg.files import read_csv_table
 
     table = read_csv_table(path, noun="profile file", error=ParameterFileError)
     if not table.header:

@@ -3,9 +3,9 @@
 * :mod:`~mesg.io.atomic` — write to a temporary file in the target folder, then
   rename, so an interrupted run never leaves a half-written output.
 * :mod:`~mesg.io.frf_json` / :mod:`~mesg.io.frf_csv` — frequency responses.
-* :mod:`~mesg.io.inputs` — reading every input file safely (regular files only, size
-  limits, UTF-8 byte-order marks, CSV tables); used by the parameter, profile and
-  analyzer readers.
+* reading every input file safely (regular files only, size limits, UTF-8 byte-order
+  marks, CSV tables) is :mod:`mesg.files`, a leaf module, since the parameter files
+  (the top layer) are read with it too.
 * :mod:`~mesg.io.analyzer` / :mod:`~mesg.io.sdf` — measured FRFs (SDF binary read
   record by record, DSA ASCII, CSV).
 """

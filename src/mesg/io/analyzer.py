@@ -19,7 +19,7 @@ measured trace is the analyzer's channel 2 / channel 1, input ``ch1``, output ``
 
 A trace that is not a frequency response (an auto-power spectrum, a time record) is
 refused with a message naming what it is, as is an empty trace. Header metadata is kept in
-``FrequencyResponse.metadata``. Every file is read through :mod:`mesg.io.inputs`: regular
+``FrequencyResponse.metadata``. Every file is read through :mod:`mesg.files`: regular
 files only (never a FIFO or a device), each kind under its size limit; text files may
 start with a UTF-8 byte-order mark; a CSV column name given twice is refused.
 """
@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from mesg.errors import MeasuredDataError
-from mesg.io.inputs import (
+from mesg.files import (
     ANALYZER_LIMIT,
     HEADER_LIMIT,
     CsvTable,
@@ -89,7 +89,7 @@ def read_sdf(path: str | Path) -> FrequencyResponse:
     Raises
     ------
     MeasuredDataError
-        Missing, not a regular file, over :data:`~mesg.io.inputs.ANALYZER_LIMIT`,
+        Missing, not a regular file, over :data:`~mesg.files.ANALYZER_LIMIT`,
         truncated or corrupt, several traces or none, or a trace that is not a frequency
         response.
     """
@@ -156,9 +156,9 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
     """A frequency response from a DSA ASCII set ``base.HDR``/``.X``/``.TXT``.
 
     ``base`` may be given with or without one of those suffixes. Each file is read as
-    :func:`mesg.io.inputs.read_input_text` reads inputs (a regular file; the header at
-    most :data:`~mesg.io.inputs.HEADER_LIMIT`, the data at most
-    :data:`~mesg.io.inputs.ANALYZER_LIMIT` bytes).
+    :func:`mesg.files.read_input_text` reads inputs (a regular file; the header at
+    most :data:`~mesg.files.HEADER_LIMIT`, the data at most
+    :data:`~mesg.files.ANALYZER_LIMIT` bytes).
     """
     base = Path(input_name(base, "DSA ASCII set", MeasuredDataError))
     if base.suffix.upper() in (".HDR", ".X", ".TXT", ".Z"):
@@ -240,8 +240,8 @@ def _finite_response(h: np.ndarray, col: dict[str, np.ndarray], numbers: list[in
 def read_csv_frf(path: str | Path) -> FrequencyResponse:
     """A frequency response from CSV (see the module docstring for the columns).
 
-    Read as :func:`mesg.io.inputs.read_csv_table` reads tables: a regular file of at
-    most :data:`~mesg.io.inputs.CSV_LIMIT` bytes, a UTF-8 byte-order mark dropped, each
+    Read as :func:`mesg.files.read_csv_table` reads tables: a regular file of at
+    most :data:`~mesg.files.CSV_LIMIT` bytes, a UTF-8 byte-order mark dropped, each
     column name at most once. Every value, and every response value after the
     conversion from dB or magnitude and phase, must be finite.
     """

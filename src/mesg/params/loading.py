@@ -309,9 +309,9 @@ def _mapping_depth(data: Any) -> int:
 
 def _read_toml(path: str | Path) -> tuple[dict[str, Any], str]:
     """The parsed TOML of ``path`` and its text (read through
-    :func:`mesg.io.inputs.read_input_text`: a regular file of at most
-    :data:`~mesg.io.inputs.TOML_LIMIT` bytes; a UTF-8 byte-order mark is dropped)."""
-    from mesg.io.inputs import TOML_LIMIT, input_name, read_input_text
+    :func:`mesg.files.read_input_text`: a regular file of at most
+    :data:`~mesg.files.TOML_LIMIT` bytes; a UTF-8 byte-order mark is dropped)."""
+    from mesg.files import TOML_LIMIT, input_name, read_input_text
 
     name = input_name(path, "parameter file", ParameterFileError)
     text = read_input_text(path, noun="parameter file", max_bytes=TOML_LIMIT,
@@ -548,7 +548,7 @@ def load_params(path: str | Path | None = None, *, base: GyroParams | None = Non
     ------
     ParameterFileError
         The file is missing, unreadable, not a regular file, larger than
-        :data:`mesg.io.inputs.TOML_LIMIT`, nested deeper than :data:`MAX_TOML_DEPTH` or
+        :data:`mesg.files.TOML_LIMIT`, nested deeper than :data:`MAX_TOML_DEPTH` or
         not valid TOML (the message gives the line).
     ParameterError
         A value is invalid (see :func:`params_from_mapping`).
