@@ -60,19 +60,15 @@ def test_frf_grid_up_to_1e300_hz_is_an_error(capsys, tmp_path):
 
 
 def test_frf_of_an_overflowing_controller_is_refused(capsys, tmp_path):
-    """A controller num = [1e300, 1] (not refused by the schema today) gave NaN with
-    exit 0; now the FRF is refused. (The stability verdict before it still leaks numpy
-    warnings from scipy's matrix_balance: see the next test.)"""
+    """A controller num = [1e300, 1] gave NaN with exit 0; the schema now refuses its
+    coefficient (magnitudes 1e-30 to 1e30), naming it."""
     params = tmp_path / "c.toml"
     params.write_text("[controller]\nnum = [1e300, 1]\nden = [1, 100, 0]\n")
     code, out, err = run(capsys, "frf", "--freq-hz", "1,10", "--params", params)
     assert code == 1 and out == "", (code, out, err)
-    assert err.splitlines()[-1].startswith("mesg: error: closed_loop_frf"), err
+    assert "num[0] = 1e+300" in err.splitlines()[-1], err
 
 
-@pytest.mark.xfail(strict=True, reason="numpy warnings from mesg.stability (scipy "
-                   "matrix_balance) on a 1e300 controller: the parameter schema (params/*, "
-                   "not this change) should refuse such a controller")
 def test_overflowing_controller_leaks_no_warning(capsys, tmp_path):
     params = tmp_path / "c.toml"
     params.write_text("[controller]\nnum = [1e300, 1]\nden = [1, 100, 0]\n")
@@ -109,15 +105,11 @@ def test_simulate_amplitude_1e308_is_a_usage_error(capsys, tmp_path, option):
 
 
 def test_frf_stiffness_comp_1e308_is_a_clean_error(capsys, tmp_path):
-    refused(capsys, tmp_path, 1, "frf", "--freq-hz", "10", "--stiffness-comp", "1e308")
+    refused(capsys, tmp_path, 2, "frf", "--freq-hz", "10", "--stiffness-comp", "1e308")
 
 
-@pytest.mark.xfail(strict=True, reason="the digital loop of --stiffness-comp 1e308 fails "
-                   "inside digital/model.py (scipy: 'array must not contain infs or NaNs', "
-                   "exit 70): --stiffness-comp / LoopOptions need an upper bound (options.py "
-                   "or loop/config.py, not this change)")
 def test_simulate_stiffness_comp_1e308_is_a_clean_error(capsys, tmp_path):
-    refused(capsys, tmp_path, 1, "simulate", "--input", "rate_x", "--freq-hz", "10",
+    refused(capsys, tmp_path, 2, "simulate", "--input", "rate_x", "--freq-hz", "10",
             "--duration-s", "0.01", "--stiffness-comp", "1e308", "--out", tmp_path / "r.csv")
 
 

@@ -31,6 +31,11 @@ from mesg.params.derived import derived
 from mesg.params.model import GyroParams
 
 
+#: The largest stiffness-compensation ratio accepted: 1000 times the proper compensation
+#: is far past any physical over-compensation, and larger ratios overflow the loop model.
+MAX_STIFFNESS_COMP = 1e3
+
+
 @dataclass(frozen=True)
 class LoopOptions:
     """How the loop is configured.
@@ -70,9 +75,9 @@ class LoopOptions:
         k = self.stiffness_comp
         if k is not None:
             if isinstance(k, bool) or not isinstance(k, int | float) or not math.isfinite(k) \
-                    or k < 0:
-                raise ConfigurationError(f"stiffness_comp = {k!r}: expected a finite ratio "
-                                         ">= 0 (0 none, 1 proper)")
+                    or not 0 <= k <= MAX_STIFFNESS_COMP:
+                raise ConfigurationError(f"stiffness_comp = {k!r}: expected a ratio from 0 to "
+                                         f"{MAX_STIFFNESS_COMP:g} (0 none, 1 proper)")
             if self.configuration is Configuration.PLAIN and k != 0:
                 raise ConfigurationError(
                     f"stiffness_comp = {k!r} with loop 'plain': the plain loop has no "

@@ -216,6 +216,10 @@ def _polynomial(value: Any, where: str) -> tuple[float, ...]:
             shown = _huge(item) if isinstance(item, int) and not isinstance(item, bool) \
                 else repr(item)
             raise ParameterError(f"{where}[{index}] = {shown}: expected a finite number")
+        if item != 0 and not TINY <= abs(float(item)) <= HUGE:
+            raise ParameterError(f"{where}[{index}] = {float(item)!r}: expected 0 or a "
+                                 f"magnitude from {TINY:g} to {HUGE:g} (the loop's "
+                                 "products of coefficients would leave the float range)")
         coefficients.append(float(item))
     if coefficients[0] == 0.0:
         raise ParameterError(f"{where} = {value!r}: the leading coefficient must be non-zero")
