@@ -3,7 +3,9 @@ library option object is built from parsed arguments.
 
 Option groups: :func:`add_params`, :func:`add_inner`, :func:`add_loop`,
 :func:`add_digital` (``--domain``, ``--method``, ``--prewarp-hz``), :func:`add_dsp_noise`
-(``--noise``, ``--adc-bits``, ``--adc-range-v``, ``--seed``), :func:`add_allow_unstable`.
+(``--noise``, ``--adc-bits``, ``--adc-range-v``, ``--seed``), :func:`add_allow_unstable`,
+:func:`add_max_memory` (``--max-memory``; :func:`within_memory` refuses a job whose
+estimate exceeds it, :mod:`mesg.resources`).
 
 Builders: :func:`loop_options` (-> :class:`mesg.loop.LoopOptions`), :func:`build_loop`,
 :func:`digital_options` (-> :class:`mesg.digital.DigitalOptions`), :func:`noise_rng`.
@@ -85,6 +87,17 @@ def points_arg(text: str) -> int:
     if not 1 <= value <= MAX_POINTS:
         raise argparse.ArgumentTypeError(f"--points {text!r}: expected 1 to {MAX_POINTS}")
     return value
+
+
+def size_arg(text: str) -> int:
+    """``--max-memory``: a size such as 4G or 512M (:func:`mesg.resources.parse_size`)."""
+    from mesg.errors import ConfigurationError
+    from mesg.resources import parse_size
+
+    try:
+        return parse_size(text)
+    except ConfigurationError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def freq_list_arg(text: str) -> tuple[float, ...]:
@@ -205,9 +218,36 @@ def add_allow_unstable(parser: argparse.ArgumentParser) -> None:
                              f"exiting with status {EXIT_UNSTABLE}")
 
 
+def add_max_memory(parser: argparse.ArgumentParser) -> None:
+    """``--max-memory``, on every command that estimates its job before running it."""
+    parser.add_argument("--max-memory", type=size_arg, default=None, metavar="SIZE",
+                        help="refuse (exit 1, or 2 when the arguments alone make the job "
+                             "that large) a job whose estimated peak memory exceeds SIZE, "
+                             "e.g. 8G, 512M (default: 4G, or half the physical memory if "
+                             "less)")
+
+
 # --------------------------------------------------------------------------------------
 # Builders
 # --------------------------------------------------------------------------------------
+
+def within_memory(args, estimate):
+    """``estimate`` (a :class:`mesg.resources.MemoryEstimate`) when it is within
+    ``--max-memory``; otherwise the refusal: a :class:`~mesg.errors.ResourceError`
+    (exit 1) when a parameter file is involved, a usage error (exit 2) when the
+    arguments alone make the job that large."""
+    from mesg.errors import ResourceError
+    from mesg.resources import require_within
+
+    try:
+        return require_within(estimate, getattr(args, "max_memory", None))
+    except ResourceError as exc:
+        message = f"mesg {args.command}: {exc}"
+        if getattr(args, "params", None) or getattr(args, "nominal", None):
+            raise ResourceError(message, estimate=exc.estimate, limit=exc.limit) from None
+        raise UsageError(message) from None
+
+
 
 def load_sets(args) -> tuple:
     """The true plant (``--params``) and the designer's set (``--nominal`` over it)."""

@@ -6,7 +6,10 @@ DESIGN §1 plus the DAC output and a saturation flag per sample, and when the ro
 rim first touched the electrodes (with ``[rotor] gap_m`` and ``radius_m``; found from
 the recorded signals after the run). :func:`simulate_batch` does the same for many
 loops (e.g. a Monte-Carlo population of parameter sets) in one call, parallel over the
-cores, with results equal to one-at-a-time runs.
+cores, with results equal to one-at-a-time runs. :func:`simulate_chunks` runs one loop
+in consecutive chunks of samples, continuing each from the previous one's final state,
+so that a run of any length is produced (and written, :func:`mesg.io.run.stream_run_csv`)
+in bounded memory; its chunks put together equal :func:`simulate`'s result bit for bit.
 
 Pick-off noise is white, drawn from an explicit ``numpy.random.Generator``.
 """
@@ -14,7 +17,7 @@ Pick-off noise is white, drawn from an explicit ``numpy.random.Generator``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +37,8 @@ from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, Loop
 
 MAX_STEPS = 50_000_000
+#: Samples per chunk of :func:`simulate_chunks` (a few MB of arrays).
+CHUNK_STEPS = 1 << 15
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,17 @@ class SimulationResult:
         return self.contact_at_s is not None
 
 
+def simulation_steps(loop: Loop, duration_s: float) -> tuple[int, float]:
+    """The number of samples of a run of ``duration_s`` and the sample period, s.
+
+    Raises
+    ------
+    ConfigurationError
+        A duration that is not finite and > 0, or of more than :data:`MAX_STEPS` samples.
+    """
+    return _steps(loop, duration_s)
+
+
 def _steps(loop: Loop, duration_s: float) -> tuple[int, float]:
     T = loop.plant.electronics.sample_period_s
     if not (math.isfinite(duration_s) and duration_s > 0):
@@ -91,13 +107,14 @@ def _steps(loop: Loop, duration_s: float) -> tuple[int, float]:
 
 
 def input_array(stimuli: Mapping[str, Waveform], steps: int, period_s: float,
-                noise_sigma: float = 0.0, rng: np.random.Generator | None = None
-                ) -> np.ndarray:
-    """The (steps, len(W_NAMES)) input array for the Lur'e system."""
+                noise_sigma: float = 0.0, rng: np.random.Generator | None = None,
+                start: int = 0) -> np.ndarray:
+    """The (steps, len(W_NAMES)) input array for the Lur'e system, from sample ``start``
+    on (the samples of a whole run, taken ``steps`` at a time, give the same array)."""
     for name in stimuli:
         if name not in INPUTS:
             raise ConfigurationError(f"input {name!r}: expected one of {', '.join(INPUTS)}")
-    t = np.arange(steps + 1) * period_s
+    t = np.arange(start, start + steps + 1) * period_s
     w = np.zeros((steps, len(W_NAMES)))
     for name, waveform in stimuli.items():
         values = waveform.values(t)
@@ -211,3 +228,99 @@ def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[st
                              np.zeros((len(systems), systems[0].A.shape[0])))
     return [_result(loops[i], y[i], saturated[i], int(lost[i]), ws[i], T)
             for i in range(len(systems))]
+
+
+@dataclass(frozen=True)
+class SimulationChunk:
+    """Consecutive samples of a run (:func:`simulate_chunks`).
+
+    Attributes
+    ----------
+    start : int
+        Index of its first sample in the run.
+    time_s : ndarray, shape (n,)
+    signals : dict of str to ndarray
+        As :attr:`SimulationResult.signals`, for these samples.
+    saturated : ndarray of bool, shape (n,)
+    held : int
+        Its first ``held`` samples have outputs; from there the rotor is lost (outputs
+        NaN), ``held == n`` when it is not.
+    lost_index : int or None
+        The run's first sample without outputs, once the rotor is lost (in this chunk
+        or an earlier one); None while it is held.
+    contact : (int, float) or None
+        The run's first contact (sample index, tilt, :func:`first_contact`), once it
+        happened (in this chunk or an earlier one).
+    """
+
+    start: int
+    time_s: np.ndarray
+    signals: dict[str, np.ndarray]
+    saturated: np.ndarray
+    held: int
+    lost_index: int | None = None
+    contact: tuple[int, float] | None = None
+
+
+def simulate_chunks(loop: Loop, duration_s: float, stimuli: Mapping[str, Waveform], *,
+                    options: DigitalOptions | None = None,
+                    initial_tilt_rad: tuple[float, float] = (0.0, 0.0),
+                    rng: np.random.Generator | None = None,
+                    chunk_steps: int = CHUNK_STEPS) -> Iterator[SimulationChunk]:
+    """:func:`simulate`, as consecutive chunks of at most ``chunk_steps`` samples.
+
+    Each chunk continues from the state the previous one ended in (the engine's
+    ``final_state``), its inputs are the whole run's (the same waveform values, the
+    same noise draws in the same order), so the chunks put together equal
+    :func:`simulate`'s result bit for bit while only one chunk is held at a time.
+    Once the rotor is lost, the remaining chunks carry NaN outputs without running
+    the engine, as :func:`simulate` does.
+
+    Parameters
+    ----------
+    loop, duration_s, stimuli, options, initial_tilt_rad, rng
+        As :func:`simulate`.
+    chunk_steps : int
+        Samples per chunk, >= 1.
+
+    Yields
+    ------
+    SimulationChunk
+    """
+    if not (isinstance(chunk_steps, int) and chunk_steps >= 1):
+        raise ConfigurationError(f"chunk_steps = {chunk_steps!r}: expected an integer >= 1")
+    system = digital_loop(loop, options or DigitalOptions())
+    steps, T = _steps(loop, duration_s)
+    packed = pack([system])
+    input_array(stimuli, 0, T)  # the input names
+    # A profile that does not cover the run fails now, naming the whole run's span.
+    for waveform in stimuli.values():
+        waveform.values(np.array([0.0, steps * T]))
+    if system.noise_sigma > 0 and rng is None:
+        raise ConfigurationError("pick-off noise needs a numpy.random.Generator (rng=)")
+    x = initial_state(system, initial_tilt_rad)[None]
+    lost: int | None = None
+    contact: tuple[int, float] | None = None
+    for start in range(0, steps, chunk_steps):
+        count = min(chunk_steps, steps - start)
+        w = input_array(stimuli, count, T, system.noise_sigma, rng, start=start)
+        if lost is None:
+            final = np.empty_like(x)
+            y, saturated, gone = run(packed, w[None], x, final)
+            y, saturated, x = y[0], saturated[0], final
+            if gone[0] >= 0:
+                lost = start + int(gone[0])
+        else:
+            y = np.full((count, len(Y_NAMES)), np.nan)
+            saturated = np.zeros(count, dtype=bool)
+        signals = {name: y[:, i] for i, name in enumerate(Y_NAMES)}
+        for name in INPUTS:
+            signals[name] = w[:, W_COLUMNS[name][0]]
+        if contact is None:
+            touched = first_contact(loop, np.column_stack([signals["pos_x"],
+                                                           signals["pos_y"]]))
+            if touched is not None:
+                contact = (start + touched[0], touched[1])
+        held = count if lost is None else max(0, min(count, lost - start))
+        yield SimulationChunk(start, np.arange(start, start + count) * T, signals, saturated,
+                              held, lost, contact)

@@ -1,6 +1,7 @@
 """Atomic output: whole files and whole folders, or nothing.
 
-Files (:func:`write_atomic`): the content goes to a temporary file beside the target,
+Files (:func:`write_atomic`, or :func:`atomic_stream` for a file written in pieces, in
+bounded memory): the content goes to a temporary file beside the target,
 is synced, then renamed over the target, so a reader sees the old file or the new one,
 never a part. A symlink is written *through* (its target is replaced, the link kept);
 an existing target that is not a regular file (a device node, a FIFO, a socket, a
@@ -23,9 +24,11 @@ import os
 import shutil
 import stat
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
 
-from mesg.errors import OutputError
+from mesg.errors import MesgError, OutputError
 
 
 def _read_umask() -> int:
@@ -119,12 +122,35 @@ def write_atomic(path: str | Path, content: str | bytes) -> Path:
         The folder does not exist or cannot be written, or the target is not a regular
         file; the target is left untouched.
     """
+    data = content.encode("utf-8") if isinstance(content, str) else content
+    with atomic_stream(path) as stream:
+        stream.write(data)
+    return Path(path)
+
+
+@contextlib.contextmanager
+def atomic_stream(path: str | Path) -> Iterator[BinaryIO]:
+    """A binary file to write ``path`` in pieces, atomically: the pieces go to the
+    temporary beside the target (see the module docstring), which replaces the target
+    when the ``with`` block ends normally and is removed when it raises (an error,
+    SIGINT, SIGTERM through mesg's handler), leaving the target as it was.
+
+    Use it for outputs too large to hold whole (a long time run as CSV)::
+
+        with atomic_stream("run.csv") as stream:
+            for chunk in chunks:
+                stream.write(chunk)
+
+    Raises
+    ------
+    OutputError
+        As :func:`write_atomic`; also when a write fails (a full disk), on the way out.
+    """
     target = output_target(path)
     folder = target.parent if str(target.parent) else Path(".")
     for entry in _stale(folder, target.name, ".tmp"):
         with contextlib.suppress(OSError):
             entry.unlink()
-    data = content.encode("utf-8") if isinstance(content, str) else content
     # The temporary is named inside the try, so that an interruption (SIGTERM raises
     # through the handler in mesg.cli) right after mkstemp returns still removes it.
     temporary: str | None = None
@@ -134,17 +160,19 @@ def write_atomic(path: str | Path, content: str | bytes) -> Path:
         with os.fdopen(handle, "wb") as stream:
             # mkstemp creates the file 0600; give it the mode a plain open() would.
             os.fchmod(stream.fileno(), 0o666 & ~_UMASK)
-            stream.write(data)
+            yield stream
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, target)
+    except MesgError:  # raised by the caller's block: its own message
+        _remove(temporary)
+        raise
     except OSError as exc:
         _remove(temporary)
-        raise OutputError(f"{path}: cannot write ({exc.strerror})") from None
+        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
     except BaseException:
         _remove(temporary)
         raise
-    return Path(path)
 
 
 def _remove(temporary: str | None) -> None:
