@@ -480,3 +480,20 @@ def test_subprocess_bad_argument_and_success(tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
     _frf_from_json((tmp_path / "frf.json").read_text())
+
+
+def test_a_sigterm_wrapped_by_an_import_is_still_a_termination(capsys, monkeypatch):
+    """SIGTERM during numpy's or numba's import arrives wrapped (RuntimeError from a
+    class's __set_name__, ImportError from numpy): exit 143 and 'terminated', not an
+    internal error (seen under load in the kill tests)."""
+    import mesg.cli as cli
+
+    def wrapped(args):
+        try:
+            raise cli.Terminated
+        except cli.Terminated as exc:
+            raise RuntimeError("Error calling __set_name__ on 'cached_property'") from exc
+
+    monkeypatch.setattr(cli, "_run", wrapped)
+    assert cli.main(["params"]) == 143
+    assert capsys.readouterr().err == "mesg: terminated\n"

@@ -158,6 +158,17 @@ def _terminate_cleanly(process_entry: bool = False):
         signal.signal(signal.SIGTERM, finished if process_entry else previous)
 
 
+def _caused_by(exc: BaseException, kind: type[BaseException]) -> bool:
+    """Whether ``kind`` is in the chain of causes and contexts of ``exc``."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mesg ARGV`` (default ``sys.argv[1:]``) and return its exit status; signal
     handlers are restored afterwards (callable from Python, as the tests do)."""
@@ -217,6 +228,11 @@ def _main(argv: Sequence[str] | None) -> int:
         except BrokenPipeError:
             return 0
         except Exception as exc:  # noqa: BLE001 - the CLI shows no traceback...
+            if _caused_by(exc, Terminated):
+                # SIGTERM inside an import or a class body: Python wraps the Terminated
+                # (RuntimeError from __set_name__, numpy's ImportError); it is still one.
+                sys.stderr.write("mesg: terminated\n")
+                return 143
             if _show_tracebacks(args):
                 raise  # ... unless asked to (--traceback, MESG_DEBUG=1)
             sys.stderr.write(f"mesg: internal error: {type(exc).__name__}: {exc}\n")
