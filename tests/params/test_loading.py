@@ -747,3 +747,18 @@ def test_gap_below_the_radius_does_not_warn():
     # the module's filter turns any MesgWarning into an error
     params = params_from_mapping({"rotor": {"gap_m": 0.999e-3, "radius_m": 1e-3}})
     assert params.rotor.max_tilt_rad == pytest.approx(0.999, rel=1e-15)
+
+
+def test_design_keys_beside_an_explicit_gc_are_refused(tmp_path):
+    """They would be silently ignored: the lag-lead design does not run for an explicit
+    Gc. The margin specifications and the damped D's knobs still apply, so they pass."""
+    path = tmp_path / "explicit.toml"
+    path.write_text("[controller]\nnum = [1.0, 10.0]\nden = [1.0, 1e4]\nlead_ratio = 15\n"
+                    "stiffness_increase_pct = 50\n")
+    with pytest.raises(ParameterError, match=r"stiffness_increase_pct, lead_ratio have no "
+                                             r"effect with an explicit Gc"):
+        load_params(path)
+    path.write_text("[controller]\nnum = [1.0, 10.0]\nden = [1.0, 1e4]\n"
+                    "min_phase_margin_deg = 40\ninner_damping_ratio = 0.3\n")
+    p = load_params(path)
+    assert p.controller.min_phase_margin_deg == 40 and p.controller.num == (1.0, 10.0)

@@ -462,7 +462,19 @@ def _controller(merged: Mapping[str, Any], given: Mapping[str, Any], ctx: _Conte
             raise ParameterError(f"{ctx.where('controller', 'num')}: Gc must be proper; num "
                                  f"has degree {len(num) - 1} > den degree {len(den) - 1}")
         specs["num"], specs["den"] = num, den
+        unused = [key for key in _DESIGN_ONLY_KEYS if key in given]
+        if unused:
+            raise ParameterError(
+                f"{ctx.where('controller', unused[0])}: {', '.join(unused)} "
+                f"{'has' if len(unused) == 1 else 'have'} no effect with an explicit Gc "
+                "(num, den): they specify the lag-lead design; give one or the other")
     return ControllerSpec(**specs)
+
+
+# The [controller] keys that only the lag-lead design reads; the margin specifications
+# and the damped D's knobs apply to an explicit Gc too.
+_DESIGN_ONLY_KEYS = ("stiffness_increase_pct", "stiffness_ref_hz", "lead_ratio", "lag_zero_hz",
+                     "lag_ratio")
 
 
 def _below_nyquist(controller: ControllerSpec, fs: float, data: Mapping[str, Any],
