@@ -75,20 +75,3 @@ class NotFoundError(MesgError, KeyError):
 
     def __str__(self) -> str:  # KeyError's str() would quote the message
         return str(self.args[0]) if self.args else ""
-
-
-class ResourceError(MesgError, MemoryError):
-    """A job would need more memory than the limit allows, estimated before it runs
-    (:func:`mesg.resources.require_within`); nothing was computed or written.
-
-    Attributes
-    ----------
-    estimate : mesg.resources.MemoryEstimate or None
-    limit : int or None
-        The limit it exceeds, bytes.
-    """
-
-    def __init__(self, message: str, *, estimate=None, limit: int | None = None) -> None:
-        super().__init__(message)
-        self.estimate = estimate
-        self.limit = limit
