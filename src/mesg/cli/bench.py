@@ -22,11 +22,13 @@ from mesg.cli.common import (
     flag_csv,
     refuse,
 )
+from mesg.cli.core import check_seed
 from mesg.cli.options import (
     add_allow_unstable,
     add_digital,
     add_dsp_noise,
     add_loop,
+    add_max_memory,
     build_loop,
     digital_options,
     freq_list_arg,
@@ -35,6 +37,7 @@ from mesg.cli.options import (
     positive_float_arg,
     refuse_unused,
     signed_list_arg,
+    within_memory,
 )
 
 DEFAULT_RATES_DPS = (-180.0, -120.0, -60.0, -20.0, 20.0, 60.0, 120.0, 180.0)
@@ -73,6 +76,7 @@ def add_sweep(p: argparse.ArgumentParser) -> None:
                    help="folder for frf.csv, sweep.png, summary.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_allow_unstable(p)
+    add_max_memory(p)
 
 
 class _Progress:
@@ -103,7 +107,7 @@ def sweep(args) -> None:
         configuration = "plain"
     refuse_unused(args, configuration)
     from mesg.bench.analyzer import SweepSettings
-    from mesg.bench.procedures import PRESETS, preset_loop
+    from mesg.bench.procedures import PRESET_SETTLE_MIN_S, PRESETS, preset_loop
     from mesg.errors import ConfigurationError
     from mesg.io.atomic import OutputFolder
 
@@ -114,8 +118,17 @@ def sweep(args) -> None:
                                  level_v=1e-3 * args.level_mv)
     except ConfigurationError as exc:
         raise UsageError(f"mesg sweep: {exc}") from None
+    check_seed(args)
     options = digital_options(args)
     base = build_loop(args)
+    from mesg.resources import estimate_sweep
+
+    within_memory(args, estimate_sweep(
+        settings.frequencies(), base.plant.electronics.sample_rate_hz,
+        settle_cycles=settings.settle_cycles, integrate_cycles=settings.integrate_cycles,
+        settle_min_s=max(settings.settle_min_s, PRESET_SETTLE_MIN_S),
+        integrate_min_s=settings.integrate_min_s, blocks=settings.blocks,
+        outputs=len(PRESETS[args.test].outputs)))
     status = check_stability(args, preset_loop(base, PRESETS[args.test], args.stiffness_comp),
                              options)
     # Locked from here; frf.csv, sweep.png and summary.json are swapped in together.
@@ -124,11 +137,14 @@ def sweep(args) -> None:
 
 
 def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
+    from dataclasses import replace
+
     import numpy as np
 
     from mesg.bench.procedures import PRESETS, run_preset, suspension_stiffness_from_sweep
     from mesg.bench.summaries import summarize_sweep
     from mesg.digital import digital_frf
+    from mesg.finite import require_finite, require_finite_document, require_finite_frf
     from mesg.io.sweep import overlay_png, sweep_csv, write_json
 
     loop, result = run_preset(base, args.test, settings,
@@ -141,6 +157,11 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
     source = result.frf.inputs[0]
     outputs = tuple(o for o in result.frf.outputs if o in OUTPUTS)
     paths = [((source, o), (source, o)) for o in outputs]
+    measured = ~np.isnan(result.frf.data[:, 0, 0])  # the points after a lost rotor: NaN
+    require_finite_frf(replace(result.frf, frequency_hz=f[measured],
+                               data=result.frf.data[measured]), "mesg sweep: the measured FRF")
+    require_finite("mesg sweep: the measured FRF's uncertainty", result.uncertainty[measured],
+                   where=f[measured], unit="Hz")
     emit(flag_csv(sweep_csv(result), status), out / "frf.csv")
     dense = digital_frf(loop, np.geomspace(f[0], f[-1], 600), options)  # the model's curve
     emit(overlay_png(result.frf, dense, paths, f"mesg sweep --test {args.test} (virtual "
@@ -159,8 +180,10 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
                "error_vs_digital_model": found.errors_dict(), "stability": status.to_dict()}
     if args.test == "stiffness":
         stiffness = suspension_stiffness_from_sweep(loop, result)
-        summary["suspension_stiffness_n_m_per_rad"] = stiffness.tolist()
-    write_json(out / "summary.json", summary)
+        summary["suspension_stiffness_n_m_per_rad"] = [
+            float(v) if m else None for v, m in zip(stiffness, measured, strict=True)]
+    write_json(out / "summary.json", require_finite_document("mesg sweep: summary.json",
+                                                             summary))
     lost = (f" ROTOR LOST at point {found.lost_index} ({found.lost_hz:g} Hz): the loop could "
             "not hold it (saturation or an unstable loop); later points are not measured;"
             ) if found.lost_index is not None else ""
@@ -192,9 +215,12 @@ def add_turntable(p: argparse.ArgumentParser) -> None:
 def turntable(args) -> None:
     """``mesg turntable``: scale factor, linearity, asymmetry and range."""
     refuse_unused(args)
+    import math
+
     import numpy as np
 
     from mesg.bench.procedures import turntable as run_turntable
+    from mesg.finite import require_finite_document
     from mesg.io.sweep import write_json
 
     options = digital_options(args)
@@ -202,19 +228,25 @@ def turntable(args) -> None:
     status = check_stability(args, loop, options)
     result = run_turntable(loop, np.asarray(args.rates_dps), options=options)
     status = result.stability or status
-    document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": result.outputs_v.tolist(),
+    # a rate that lost the rotor has no steady output (NaN): null, left out of the fit
+    drive = [float(v) if math.isfinite(v) else None for v in result.outputs_v]
+    document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": drive,
                 "saturated": result.saturated.tolist(),
                 "contact": np.asarray(result.contact, dtype=bool).tolist(),
                 "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
                 "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
-                "asymmetry_pct": result.asymmetry_pct, "range_dps": result.range_dps,
-                "stability": status.to_dict()}
+                # asymmetry needs rates of both signs: null (and "n/a") without
+                "asymmetry_pct": (result.asymmetry_pct if math.isfinite(result.asymmetry_pct)
+                                  else None),
+                "range_dps": result.range_dps, "stability": status.to_dict()}
+    require_finite_document("mesg turntable", document)
     if args.out:
         write_json(args.out, document)
+    asymmetry = (f"{result.asymmetry_pct:.3g} %" if document["asymmetry_pct"] is not None
+                 else "n/a (needs positive and negative rates)")
     sys.stdout.write(f"scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
                      f"nonlinearity {result.nonlinearity_pct_fs:.3g} % FS, asymmetry "
-                     f"{result.asymmetry_pct:.3g} %, range +-{result.range_dps:.5g} deg/s"
-                     f"{status.flag}\n")
+                     f"{asymmetry}, range +-{result.range_dps:.5g} deg/s{status.flag}\n")
     touching = result.rates_dps[np.asarray(result.contact, dtype=bool)]
     if touching.size:
         sys.stdout.write("rates with rotor contact (left out of the fit): "
@@ -242,6 +274,19 @@ def add_vibration(p: argparse.ArgumentParser) -> None:
     add_allow_unstable(p)
 
 
+def _or_none(values) -> list:
+    """Floats of ``values``, None where one is not finite (does not apply)."""
+    import math
+
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def _db(value: float) -> str:
+    import math
+
+    return f"{value:7.2f} dB" if math.isfinite(value) else "    n/a   "
+
+
 def vibration(args) -> None:
     """``mesg vibration-table``: where is the loop's own cross-coupling visible?"""
     refuse_unused(args)
@@ -251,8 +296,10 @@ def vibration(args) -> None:
 
     from mesg.bench.procedures import vibration_table
     from mesg.bench.summaries import vibration_verdicts
+    from mesg.finite import require_finite_document
     from mesg.io.sweep import write_json
 
+    check_seed(args)
     options = digital_options(args)
     rng = noise_rng(args)
     loop = build_loop(args)
@@ -261,7 +308,7 @@ def vibration(args) -> None:
         raise UsageError(f"mesg vibration-table: --freq-hz {max(args.freq_hz):g}: must lie "
                          f"below the Nyquist frequency {nyquist:g} Hz of the DSP")
     status = check_stability(args, loop, options)
-    documents = []
+    documents, lines = [], []
     for amplitude in args.amplitude_dps:
         result = vibration_table(loop, np.asarray(args.freq_hz), float(amplitude),
                                  misalignment_db=args.misalignment_db, options=options,
@@ -270,22 +317,27 @@ def vibration(args) -> None:
         documents.append({"frequency_hz": result.frequency_hz.tolist(),
                           "amplitude_dps": result.amplitude_dps,
                           "misalignment_db": result.misalignment_db,
-                          "coupling_db": result.coupling_db.tolist(),
-                          "loop_coupling_db": result.loop_coupling_db.tolist(),
-                          "noise_db": result.noise_db.tolist(),
+                          # NaN where the rotor was lost (flagged saturated),
+                          # -inf noise without noise: null (does not apply)
+                          "coupling_db": _or_none(result.coupling_db),
+                          "loop_coupling_db": _or_none(result.loop_coupling_db),
+                          "noise_db": _or_none(result.noise_db),
                           "visible": result.visible.tolist(),
                           "saturated": result.saturated.tolist(),
                           "contact": np.asarray(result.contact, dtype=bool).tolist(),
                           "stability": point_status.to_dict()})
         for v in vibration_verdicts(result):
             noise_text = f", noise {v.noise_db:7.2f} dB" if math.isfinite(v.noise_db) else ""
-            sys.stdout.write(f"{amplitude:>7.4g} deg/s {v.frequency_hz:>8.4g} Hz: measured "
-                             f"{v.coupling_db:7.2f} dB, loop alone {v.loop_coupling_db:7.2f} "
-                             f"dB{noise_text}, misalignment {v.misalignment_db:g} dB: "
-                             f"{v.verdict.text}{point_status.flag}\n")
+            lines.append(f"{amplitude:>7.4g} deg/s {v.frequency_hz:>8.4g} Hz: measured "
+                         f"{_db(v.coupling_db)}, loop alone {_db(v.loop_coupling_db)}"
+                         f"{noise_text}, misalignment {v.misalignment_db:g} dB: "
+                         f"{v.verdict.text}{point_status.flag}\n")
+    document = documents[0] if len(documents) == 1 else \
+        {"stability": status.to_dict(), "amplitudes": documents}
+    require_finite_document("mesg vibration-table", document)
     if args.out:
-        write_json(args.out, documents[0] if len(documents) == 1 else
-                   {"stability": status.to_dict(), "amplitudes": documents})
+        write_json(args.out, document)
+    sys.stdout.write("".join(lines))
 
 
 # --------------------------------------------------------------------------------------
@@ -300,10 +352,11 @@ def add_import(p: argparse.ArgumentParser) -> None:
 
 def import_file(args) -> None:
     """``mesg import``: an analyzer file as mesg's FRF CSV."""
+    from mesg.finite import require_finite_frf
     from mesg.io import frf_to_csv
     from mesg.io.analyzer import read_measured
 
-    frf = read_measured(args.file)
+    frf = require_finite_frf(read_measured(args.file), f"mesg import: {args.file}")
     text = frf_to_csv(frf)
     if args.out:
         emit(text, args.out)
@@ -348,6 +401,7 @@ def compare(args) -> None:
 
     from mesg.bench.summaries import comparison_window, error_statistics
     from mesg.errors import ConfigurationError
+    from mesg.finite import require_finite
     from mesg.io.analyzer import read_measured
 
     measured = read_measured(args.measured)
@@ -382,6 +436,9 @@ def compare(args) -> None:
     except ConfigurationError:
         raise UsageError(f"mesg compare: the model's {model_in} -> {model_out} is exactly 0 "
                          "here (decoupled): compare against a path the model drives") from None
+    for name in ("max_abs_db", "rms_db", "max_abs_deg", "rms_deg"):
+        require_finite(f"mesg compare: {args.measured} vs the model: {name}",
+                       getattr(stats, name))
     sys.stdout.write(f"{args.measured} vs model {model_in}->{model_out} ({args.domain}), "
                      f"{stats.points} points {stats.f_min_hz:g}-{stats.f_max_hz:g} Hz: "
                      f"magnitude error max {stats.max_abs_db:.3g} dB, rms {stats.rms_db:.3g} "

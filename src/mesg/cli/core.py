@@ -30,6 +30,7 @@ from mesg.cli.options import (
     add_dsp_noise,
     add_inner,
     add_loop,
+    add_max_memory,
     add_params,
     build_loop,
     digital_options,
@@ -40,6 +41,7 @@ from mesg.cli.options import (
     positive_float_arg,
     refuse_unused,
     signed_list_arg,
+    within_memory,
 )
 from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE
 
@@ -57,9 +59,50 @@ summary printed says "(UNSTABLE LOOP)" on each line (a marginal one "(MARGINAL L
 exit status: 0 done, 1 bad input file or value, 2 bad arguments
 """
 
+#: Largest --amplitude-dps (deg/s) and --amplitude-mv (mV) of a time run: beyond any
+#: table or source, and far past the loop's range; larger values only overflow.
+MAX_AMPLITUDE_DPS = 1e6
+MAX_AMPLITUDE_MV = 1e6
+
 #: Waveforms that take --freq-hz, and those that take --start-s.
 _TONES = ("sine", "chirp", "multisine")
 _TIMED = ("step", "ramp")
+
+
+def check_seed(args) -> None:
+    """``--seed``: numpy's generators take seeds >= 0 (a usage error, not numpy's)."""
+    seed = getattr(args, "seed", None)
+    if seed is not None and seed < 0:
+        raise UsageError(f"mesg {args.command}: --seed {seed}: expected an integer >= 0")
+
+
+def check_run(result) -> None:
+    """A time run is finite before it is written or summarised: the time axis and the
+    inputs everywhere, the outputs up to the sample where the rotor was lost (from there
+    they are NaN by definition: the reading left the ADC range; the summary says so).
+    NaN anywhere else is an overflow, refused (:class:`~mesg.errors.NonFiniteResultError`)."""
+    from mesg.finite import require_finite
+
+    require_finite("mesg simulate: the run's time_s", result.time_s)
+    period = result.time_s[1] - result.time_s[0] if result.time_s.size > 1 else 1.0
+    held = result.time_s.size if result.lost_at_s is None else \
+        int(round(result.lost_at_s / period))
+    for name, values in result.signals.items():
+        part = values if name in INPUTS else values[:held]
+        require_finite(f"mesg simulate: the run's {name}", part, where=result.time_s,
+                       unit="s")
+
+
+def check_chunk(chunk) -> None:
+    """:func:`check_run` for one chunk of a streamed run
+    (:class:`~mesg.digital.simulate.SimulationChunk`: outputs up to ``held``)."""
+    from mesg.finite import require_finite
+
+    require_finite("mesg simulate: the run's time_s", chunk.time_s)
+    for name, values in chunk.signals.items():
+        part = values if name in INPUTS else values[:chunk.held]
+        require_finite(f"mesg simulate: the run's {name}", part, where=chunk.time_s,
+                       unit="s")
 
 
 # --------------------------------------------------------------------------------------
@@ -191,6 +234,7 @@ def add_frf(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="FILE",
                    help="write here (atomically) instead of stdout (default: stdout)")
     add_allow_unstable(p)
+    add_max_memory(p)
 
 
 def _frequencies(args):
@@ -218,12 +262,19 @@ def frf(args) -> None:
     """``mesg frf``: the exact frequency response of a loop."""
     from dataclasses import replace
 
+    from mesg.finite import require_finite_frf
     from mesg.io import frf_to_csv, frf_to_json
 
     refuse_unused(args)
     frequencies = _frequencies(args)
     options = digital_options(args)
     loop = build_loop(args)
+    fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
+                          else "csv")
+    from mesg.resources import digital_states, estimate_frf
+
+    within_memory(args, estimate_frf(frequencies.size, fmt=fmt, digital=options is not None,
+                                     n_states=digital_states(loop, options)))
     status = check_stability(args, loop, options)
     if options is None:
         from mesg.loop import closed_loop_frf
@@ -233,10 +284,8 @@ def frf(args) -> None:
         from mesg.digital import digital_frf
 
         response = digital_frf(loop, frequencies, options)
-    response = replace(response, metadata={**response.metadata,
-                                           "stability": status.to_dict()})
-    fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
-                          else "csv")
+    response = replace(require_finite_frf(response, "mesg frf"),
+                       metadata={**response.metadata, "stability": status.to_dict()})
     emit(frf_to_json(response) if fmt == "json" else flag_csv(frf_to_csv(response), status),
          args.out)
 
@@ -253,6 +302,7 @@ def add_stability(p: argparse.ArgumentParser) -> None:
     add_loop(p)
     add_digital(p)
     p.add_argument("--format", choices=["text", "json"], default="text", help="output format")
+    add_max_memory(p)
 
 
 def stability(args) -> int:
@@ -272,8 +322,10 @@ def stability(args) -> int:
         summary = stability_summary(report)
     else:
         from mesg.digital.stability import digital_stability
+        from mesg.resources import digital_states, estimate_digital_stability
         from mesg.summary import digital_stability_summary
 
+        within_memory(args, estimate_digital_stability(digital_states(loop, options)))
         report = digital_stability(loop, options)
         summary = digital_stability_summary(report)
     # Margins are defined for a stable loop only (Nyquist about a stable closed loop).
@@ -318,7 +370,9 @@ def add_simulate(p: argparse.ArgumentParser) -> None:
                    help="rotor tilt relative to the case at t = 0, microradians (default: "
                         "0,0)")
     p.add_argument("--out", metavar="FILE", required=True, help="run.csv or run.npz")
-    p.add_argument("--plot", metavar="PNG", help="also plot the outputs (default: no plot)")
+    p.add_argument("--plot", metavar="PNG", help="also plot the outputs (default: no plot; "
+                   "a plot holds the whole run in memory, a CSV without one is streamed)")
+    add_max_memory(p)
 
 
 def _refuse_unused_waveform_options(args) -> None:
@@ -359,6 +413,13 @@ def simulate(args) -> None:
         if value is not None and not math.isfinite(value):
             raise UsageError(f"mesg simulate: --{name.replace('_', '-')} {value!r}: expected "
                              "a finite number")
+    for name, largest in (("amplitude_dps", MAX_AMPLITUDE_DPS),
+                          ("amplitude_mv", MAX_AMPLITUDE_MV)):
+        value = getattr(args, name)
+        if value is not None and abs(value) > largest:
+            raise UsageError(f"mesg simulate: --{name.replace('_', '-')} {value:g}: expected "
+                             f"|value| <= {largest:g}")
+    check_seed(args)
     _refuse_unused_waveform_options(args)
     refuse_unused(args)
     amplitude = (math.radians(args.amplitude_dps if args.amplitude_dps is not None else 1.0)
@@ -381,6 +442,10 @@ def simulate(args) -> None:
     except ConfigurationError as exc:
         raise UsageError(f"mesg simulate: {exc}") from None
     loop = build_loop(args)
+    longest = simulation.MAX_STEPS * loop.plant.electronics.sample_period_s
+    if args.duration_s > longest:  # before the library turns 1e308 s into a sample count
+        raise UsageError(f"mesg simulate: --duration-s {args.duration_s:g}: expected at most "
+                         f"{longest:g} s ({simulation.MAX_STEPS} samples)")
     nyquist = loop.plant.electronics.sample_rate_hz / 2
     if args.freq_hz is not None and max(args.freq_hz) >= nyquist:
         raise UsageError(f"mesg simulate: --freq-hz {max(args.freq_hz):g}: must lie below "
@@ -391,6 +456,14 @@ def simulate(args) -> None:
             raise UsageError(f"mesg simulate: --initial-tilt-urad needs X,Y; got "
                              f"{len(args.initial_tilt_urad)} values")
         tilt = tuple(1e-6 * float(v) for v in args.initial_tilt_urad)
+    # A CSV without a plot is simulated and written in chunks, in bounded memory; an NPZ
+    # or a plot needs the whole run in memory, which is estimated and refused if too large.
+    from mesg.resources import estimate_simulation
+
+    steps, period = simulation.simulation_steps(loop, args.duration_s)
+    streamed = out_lower.endswith(".csv") and not args.plot
+    within_memory(args, estimate_simulation(steps, output=out_lower[-3:], streamed=streamed,
+                                            plot=bool(args.plot)))
     # A time run of an unstable loop is legitimate (to watch the rotor get lost): warn
     # before it, and flag its summary, but run it.
     from mesg.guard import loop_stability
@@ -398,9 +471,21 @@ def simulate(args) -> None:
     status = loop_stability(loop, options)
     warn_stability(args.command, loop, status, "running it anyway (no steady state; the rotor "
                    f"may be lost); its summary is flagged{stability_flag(status)}")
-    result = simulation.simulate(loop, args.duration_s, {args.input: waveform},
-                                 options=options, initial_tilt_rad=tilt, rng=noise_rng(args))
-    write_run(result, args.out)
+    if streamed:
+        from mesg.io.run import stream_run_csv
+
+        result = stream_run_csv(
+            simulation.simulate_chunks(loop, args.duration_s, {args.input: waveform},
+                                       options=options, initial_tilt_rad=tilt,
+                                       rng=noise_rng(args)),
+            args.out, steps=steps, period_s=period, waveform=waveform,
+            max_tilt_rad=loop.plant.rotor.max_tilt_rad, check=check_chunk)
+    else:
+        result = simulation.simulate(loop, args.duration_s, {args.input: waveform},
+                                     options=options, initial_tilt_rad=tilt,
+                                     rng=noise_rng(args))
+        check_run(result)
+        write_run(result, args.out)
     if args.plot:
         write_run_plot(result, args.plot, f"{args.input} {args.waveform}, "
                        f"{loop.options.configuration.value} loop, {args.model}")
