@@ -141,8 +141,6 @@ def test_check_stimuli():
     check_stimuli({"rate_x": Sine(1.0, 10.0)}, 20_000.0)
 
 
-@pytest.mark.xfail(strict=True, reason="simulate() (digital/simulate.py, another owner) "
-                   "does not call mesg.digital.inputs.check_stimuli yet: AttributeError")
 def test_simulate_with_a_number_for_a_waveform(loop):
     from mesg.digital.simulate import simulate
 
@@ -150,8 +148,6 @@ def test_simulate_with_a_number_for_a_waveform(loop):
         simulate(loop, 0.01, {"rate_x": 5})
 
 
-@pytest.mark.xfail(strict=True, reason="simulate() does not check the Nyquist frequency nor "
-                   "the initial tilt yet (check_stimuli; digital/simulate.py, another owner)")
 def test_simulate_sine_above_nyquist_and_nan_tilt(loop):
     from mesg.digital.simulate import simulate
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import io
 import math
-import resource
 import subprocess
 import sys
 import textwrap

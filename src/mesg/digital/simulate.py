@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.digital.engine import pack, run
-from mesg.digital.inputs import Waveform
+from mesg.digital.inputs import Waveform, check_stimuli
 from mesg.digital.model import (
     W_COLUMNS,
     W_NAMES,
@@ -33,7 +33,7 @@ from mesg.digital.model import (
     LureSystem,
     digital_loop,
 )
-from mesg.errors import ConfigurationError
+from mesg.errors import ArgumentTypeError, ConfigurationError
 from mesg.loop.config import INPUTS, Loop
 
 MAX_STEPS = 50_000_000
@@ -95,10 +95,31 @@ def simulation_steps(loop: Loop, duration_s: float) -> tuple[int, float]:
     return _steps(loop, duration_s)
 
 
+def _check_call(function: str, loop: Loop, stimuli: Mapping[str, Waveform],
+                initial_tilt_rad: tuple[float, float] = (0.0, 0.0)) -> None:
+    """The argument checks every simulation entry point makes before it builds anything:
+    a Loop, stimuli of waveforms below the Nyquist frequency, a finite initial tilt."""
+    if not isinstance(loop, Loop):
+        raise ArgumentTypeError(f"{function}: loop = {loop!r}: expected a mesg.Loop")
+    check_stimuli(stimuli, loop.plant.electronics.sample_rate_hz, function)
+    try:
+        tilt = tuple(float(v) for v in initial_tilt_rad)
+    except (TypeError, ValueError):
+        raise ArgumentTypeError(f"{function}: initial_tilt_rad = {initial_tilt_rad!r}: "
+                                "expected two numbers (x, y), rad") from None
+    if len(tilt) != 2 or not all(math.isfinite(v) for v in tilt):
+        raise ConfigurationError(f"{function}: initial_tilt_rad = {initial_tilt_rad!r}: "
+                                 "expected two finite numbers (x, y), rad")
+
+
 def _steps(loop: Loop, duration_s: float) -> tuple[int, float]:
     T = loop.plant.electronics.sample_period_s
-    if not (math.isfinite(duration_s) and duration_s > 0):
+    if not (isinstance(duration_s, int | float) and math.isfinite(duration_s)
+            and duration_s > 0):
         raise ConfigurationError(f"duration {duration_s!r} s: expected a finite value > 0")
+    if duration_s / T > MAX_STEPS + 0.5:  # before int(): 1e308 / T is not an int
+        raise ConfigurationError(f"duration {duration_s:g} s is more than {MAX_STEPS} "
+                                 "samples; allowed 1 to that")
     steps = int(round(duration_s / T))
     if steps < 1 or steps > MAX_STEPS:
         raise ConfigurationError(f"duration {duration_s:g} s is {steps} samples; allowed 1 to "
@@ -200,6 +221,7 @@ def simulate(loop: Loop, duration_s: float, stimuli: Mapping[str, Waveform], *,
     -------
     SimulationResult
     """
+    _check_call("simulate", loop, stimuli, initial_tilt_rad)
     system = digital_loop(loop, options or DigitalOptions())
     steps, T = _steps(loop, duration_s)
     w = input_array(stimuli, steps, T, system.noise_sigma, rng)
@@ -218,6 +240,8 @@ def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[st
     """
     if not loops:
         return []
+    for loop in loops:
+        _check_call("simulate_batch", loop, stimuli)
     systems = [digital_loop(loop, options or DigitalOptions()) for loop in loops]
     steps, T = _steps(loops[0], duration_s)
     periods = {loop.plant.electronics.sample_period_s for loop in loops}
@@ -289,6 +313,7 @@ def simulate_chunks(loop: Loop, duration_s: float, stimuli: Mapping[str, Wavefor
     """
     if not (isinstance(chunk_steps, int) and chunk_steps >= 1):
         raise ConfigurationError(f"chunk_steps = {chunk_steps!r}: expected an integer >= 1")
+    _check_call("simulate_chunks", loop, stimuli, initial_tilt_rad)
     system = digital_loop(loop, options or DigitalOptions())
     steps, T = _steps(loop, duration_s)
     packed = pack([system])

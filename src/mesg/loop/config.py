@@ -30,7 +30,6 @@ from mesg.errors import ConfigurationError
 from mesg.params.derived import derived
 from mesg.params.model import GyroParams
 
-
 #: The largest stiffness-compensation ratio accepted: 1000 times the proper compensation
 #: is far past any physical over-compensation, and larger ratios overflow the loop model.
 MAX_STIFFNESS_COMP = 1e3
