@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mesg.blocks.controller import ControllerDesign
-from mesg.claims import Claim, ClaimRegistry, make_claim
+from mesg.claims import NOT_EVIDENCE, Claim, ClaimRegistry, make_claim
 from mesg.digital.frf import digital_frf
 from mesg.guard import DIGITAL, LoopStability, loop_stability
 from mesg.loop import Loop
@@ -125,9 +125,7 @@ def _design_claims(rep: Reproduction) -> list[Claim]:
             make_claim(f"design_dac_phase_margin_deg_{inner}",
                        f"DSP loop with {label}: smallest phase margin at the torquer command",
                        None, row.pm, "deg", WHERE, "rigid-body",
-                       f"gain increase {row.up:.3g} dB; specification "
-                       f"{spec.min_phase_margin_deg:g} deg, {spec.min_gain_margin_db:g} dB both "
-                       "ways", stability),
+                       _spec_note(row, spec), stability),
             make_claim(f"design_box_unstable_corners_{inner}",
                        f"DSP loop with {label}: unstable corners of the default box "
                        f"({DEFAULT_BOX.describe()})", None, float(row.unstable_corners),
@@ -144,11 +142,30 @@ def _design_claims(rep: Reproduction) -> list[Claim]:
     return claims
 
 
+def _spec_note(row: DesignRow, spec) -> str:
+    """The margins against the specification, saying whether they meet it."""
+    if not row.status.stable:
+        return f"no margins: {row.status.describe()}"
+    misses = []
+    if min(row.down, row.up) < spec.min_gain_margin_db:
+        misses.append(f"gain margin {min(row.down, row.up):.3g} dB < "
+                      f"{spec.min_gain_margin_db:g} dB")
+    if row.pm < spec.min_phase_margin_deg:
+        misses.append(f"phase margin {row.pm:.3g} deg < {spec.min_phase_margin_deg:g} deg")
+    verdict = ("meets the specification" if not misses
+               else "misses the specification: " + ", ".join(misses))
+    return (f"gain increase {row.up:.3g} dB; {verdict} ({spec.min_phase_margin_deg:g} deg, "
+            f"{spec.min_gain_margin_db:g} dB both ways)")
+
+
 def _margin_note(row: DesignRow, other: DesignRow, inner: str) -> str:
     if inner == "seed":
         return (f"the hidden nutation mode keeps the free rotor's damping (smallest pole "
                 f"damping {row.damping:.3g}); {row.unstable_corners} of "
                 f"{row.corners} box corners unstable")
+    if not (row.status.stable and other.status.stable):
+        return (f"{row.unstable_corners} of {row.corners} box corners unstable; not compared "
+                f"with the seed's D: one of the two DSP loops is unstable ({NOT_EVIDENCE})")
     effect = ("damping inside D makes the nutation controllable" if row.damping > other.damping
               else "damping inside D does not raise the smallest pole damping here")
     return (f"{effect} (smallest pole damping {row.damping:.3g} against {other.damping:.3g}); "
@@ -160,6 +177,8 @@ def _coupling_note(row: DesignRow, other: DesignRow, inner: str, f_hz: float) ->
     difference = row.coupling[f_hz] - other.coupling[f_hz]
     if inner == "seed":
         return "exact in the continuous model (Eq. 12); the DSP's digitisation floor"
+    if not (row.status.stable and other.status.stable):
+        return "not compared with the seed's D: one of the two DSP loops is unstable"
     lowest = COUPLING_HZ[0]
     small = abs(row.coupling[lowest] - other.coupling[lowest]) < 1.0
     return (f"{difference:+.1f} dB against the seed's D: the price of the added damping"

@@ -61,10 +61,8 @@ EVIDENCE = {
                       "digital_position_attenuation_10hz_db",
                       "digital_coupling_1hz_db_full_paper"],
     "max_excitation": ["max_excitation_10hz_mv"],
-    "robust_design": [f"design_{q}_{d}" for q in ("dac_gain_margin_down_db",
-                                                  "dac_phase_margin_deg",
-                                                  "box_unstable_corners")
-                      for d in ("seed", "damped")],
+    # The design comparison names each loop's verdict itself (_robust_design).
+    "robust_design": [],
 }
 
 
@@ -279,22 +277,37 @@ def _max_excitation(rep: Reproduction) -> str:
 
 
 def _robust_design(rep: Reproduction) -> str:
+    """The seed's D beside the damped D. Each loop's own verdict is the finding here, so
+    an unstable one is named as such (not the whole paragraph withheld), margins are
+    quoted only for a stable loop, and whether they meet the specifications is said."""
     rows = rep.design_comparison.rows
     spec = rep.params.controller
     text = []
     for inner, label in (("seed", "With the seed's D"), ("damped", "With the damped D")):
         row = rows[inner]
+        if not row.status.stable:
+            text.append(f"{label} the DSP loop is {row.status.verdict} "
+                        f"({row.status.describe()}): it has no margins; "
+                        f"{row.unstable_corners} of the {row.corners} corners of the default "
+                        "parameter box are unstable.")
+            continue
+        meets = (min(row.down, row.up) >= spec.min_gain_margin_db
+                 and row.pm >= spec.min_phase_margin_deg)
         text.append(
-            f"{label} the DSP loop tolerates a gain decrease of {row.down:.2f} dB at the "
-            f"torquer command, has {row.pm:.1f} deg of phase margin there, and "
-            f"{row.unstable_corners} of the {row.corners} corners of the default "
+            f"{label} the DSP loop tolerates a gain decrease of {row.down:.2f} dB and an "
+            f"increase of {row.up:.2f} dB at the torquer command, has {row.pm:.1f} deg of "
+            f"phase margin there ({'meeting' if meets else 'missing'} the specifications), "
+            f"and {row.unstable_corners} of the {row.corners} corners of the default "
             "parameter box are unstable.")
-    cost = (rep.claim("design_position_coupling_100hz_db_damped").value
-            - rep.claim("design_position_coupling_100hz_db_seed").value)
     text.append(f"The specifications are {spec.min_gain_margin_db:g} dB both ways and "
                 f"{spec.min_phase_margin_deg:g} deg at every break point.")
-    text.append(_return_difference(rep) + f"at a cost of {cost:+.1f} dB of position "
-                "coupling at 100 Hz in the DSP.")
+    if all(row.status.stable for row in rows.values()):
+        cost = (rep.claim("design_position_coupling_100hz_db_damped").value
+                - rep.claim("design_position_coupling_100hz_db_seed").value)
+        text.append(_return_difference(rep) + f"at a cost of {cost:+.1f} dB of position "
+                    "coupling at 100 Hz in the DSP.")
+    else:
+        text.append(f"The two are not compared further: one of them is unstable ({NOT_EVIDENCE}).")
     return " ".join(text) + (" The reproduction's other figures use the seed's D and O, as "
                              "the seed does.")
 
