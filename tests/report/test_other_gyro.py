@@ -208,3 +208,18 @@ def test_open_loop_poles_are_this_gyros(run, own):
     assert claim["value"] == pytest.approx(growing.real, rel=1e-9)
     assert f"{growing.real:+.4g}" in claim["note"]
     assert ("spin does not stabilise it" in claim["note"]) == (h * h < 4 * v["Je"] * v["Kn"])
+
+
+def test_the_design_comparison_names_each_loops_own_verdict(run):
+    """The seed's D beside the damped D is reported even when one of the two is unstable
+    on this gyro: that verdict is the finding. Margins are said to meet or miss the
+    specifications; a stable loop is never compared with an unstable one."""
+    text = run["markdown"].split("### Why mesg's default D is not the seed's", 1)[1]
+    paragraph = text.split("###", 1)[0]
+    assert "no conclusion is drawn" not in paragraph
+    for label in ("With the seed's D", "With the damped D"):
+        sentence = paragraph.split(label, 1)[1].split(". ", 1)[0]
+        assert ("meeting the specifications" in sentence or "missing the specifications"
+                in sentence or "loop is unstable (" in sentence), sentence
+    if "loop is unstable (" in paragraph:
+        assert "not compared further" in paragraph and "at a cost of" not in paragraph
