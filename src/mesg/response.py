@@ -22,7 +22,8 @@ def first_bad_frequency(f: np.ndarray) -> int | None:
     """Index of the first point of the 1-D float array ``f`` that is not finite, not
     > 0 Hz or not above its predecessor; None when there is none."""
     bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
-    steps = np.flatnonzero(np.diff(f) <= 0) + 1
+    with np.errstate(invalid="ignore"):  # inf - inf: that point is already in ``bad``
+        steps = np.flatnonzero(np.diff(f) <= 0) + 1
     found = [int(i[0]) for i in (bad, steps) if i.size]
     return min(found) if found else None
 

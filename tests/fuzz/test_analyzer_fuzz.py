@@ -311,24 +311,9 @@ def _write_dsa(folder: Path, files: dict[str, str]) -> Path:
     return folder / "FRF"
 
 
-# Known bugs (src/, open; the strict xfails at the end pin them): a numpy RuntimeWarning
-# escapes while a bad SDF file is read, so the command line prints an extra line ("mesg:
-# warning: invalid value encountered in ...") before its error or result. Each entry is
-# the warning's message and the innermost mesg function it comes out of. The fuzz
-# tolerates exactly these (the file must still be read whole or refused cleanly once the
-# warning is ignored) so that it keeps looking for other bugs; when the xfails pass,
-# delete the entry.
-KNOWN_WARNINGS = {
-    # A non-finite y value: (re + 1j im) * factor computes inf * 0 (mesg/io/sdf.py,
-    # read_sdf_trace) before read_sdf's finiteness check.
-    ("invalid value encountered in multiply", "read_sdf_trace"),
-    # An infinite frequency in the axis (abscissa first x or delta x +inf):
-    # np.diff(f) subtracts inf from inf in mesg.response.first_bad_frequency.
-    ("invalid value encountered in subtract", "first_bad_frequency"),
-    # A signalling NaN among float y values: casting it to float64 raises the invalid
-    # flag (mesg/io/sdf.py, _File.numbers, the .astype after np.frombuffer).
-    ("invalid value encountered in cast", "numbers"),
-}
+# Warnings the library once let escape (found by this fuzz, fixed at their source; the
+# tests at the end pin them): none is tolerated now.
+KNOWN_WARNINGS: set[tuple[str, str]] = set()
 
 
 def _innermost_mesg_function(exc: BaseException) -> str | None:
@@ -454,48 +439,24 @@ def test_mutated_file_through_mesg_import(capsys, tmp_path, kind, base, ops, cod
 
 
 # --------------------------------------------------------------------------------------
-# The bugs the fuzz found (KNOWN_WARNINGS): strict xfails, one per bug
+# The bugs the fuzz found, fixed: one regression test each
 # --------------------------------------------------------------------------------------
 
-BUG_Y_INF = ("src/mesg/io/sdf.py read_sdf_trace: a y value of +inf (float32 at the first "
-             "y datum) makes y = (re + 1j im) * factor compute inf * 0 (a complex times the "
-             "float factor; 1j * im does the same for an inf imaginary part): numpy's "
-             "RuntimeWarning "
-             "'invalid value encountered in multiply' escapes before read_sdf refuses the "
-             "trace, and `mesg import` prints 'mesg: warning: invalid value encountered in "
-             "multiply' on a second stderr line")
-BUG_X_INF = ("src/mesg/response.py first_bad_frequency: an SDF abscissa first x of +inf "
-             "(data header + 114, double) gives an axis of inf; np.diff(f) warns 'invalid "
-             "value encountered in subtract' (inf - inf) before the axis is refused, and "
-             "`mesg import` prints 'mesg: warning: invalid value encountered in subtract' "
-             "on a second stderr line")
-
-
-BUG_Y_SNAN = ("src/mesg/io/sdf.py _File.numbers: a signalling NaN among the float32 y "
-              "values (bits 0x7F800001 at the first y datum; the fuzz found 0xFF9Dxxxx, a "
-              "short -99 written there) is cast to float64 with numpy's RuntimeWarning "
-              "'invalid value encountered in cast' escaping; `mesg import` prints 'mesg: "
-              "warning: invalid value encountered in cast' before its error")
-BUG_Y_INF_DROPPED = (BUG_Y_INF.split(":")[0] + ": the same multiply warns when the inf y "
-                     "value (point 393) lies past stopFreqIndex = 0 (measurement header + "
-                     "26), so the point is dropped and the file reads: `mesg import` exits "
-                     "0 with 'mesg: warning: invalid value encountered in multiply' on "
-                     "stderr for a good 1-point FRF")
-
-
-def _xfail(reason: str):
-    return pytest.mark.xfail(strict=True, raises=RuntimeWarning, reason=reason)
+# Each was a numpy RuntimeWarning escaping as a second stderr line of `mesg import`:
+# an inf y value (inf * 0 in (re + 1j im) * factor, mesg/io/sdf.py), also past the stop
+# index where the point is dropped; an inf first frequency (inf - inf in np.diff,
+# mesg.response.first_bad_frequency); a signalling NaN cast to float64 (mesg/io/sdf.py).
 
 
 @pytest.mark.parametrize(("ops", "status"), [
     pytest.param([("put", 1310, ">f", float("inf"))], 1, id="sdf-y-inf",
-                 marks=_xfail(BUG_Y_INF)),
+                 ),
     pytest.param([("put", DATA_HDR + 114, ">d", float("inf"))], 1, id="sdf-first-x-inf",
-                 marks=_xfail(BUG_X_INF)),
+                 ),
     pytest.param([("put", 1310, ">I", 0x7F800001)], 1, id="sdf-y-signalling-nan",
-                 marks=_xfail(BUG_Y_SNAN)),
+                 ),
     pytest.param([("put", 1310 + 8 * 393, ">f", float("inf")), ("put", MEAS_HDR + 26, ">h", 0)],
-                 0, id="sdf-y-inf-outside-the-stop-index", marks=_xfail(BUG_Y_INF_DROPPED)),
+                 0, id="sdf-y-inf-outside-the-stop-index", ),
 ])
 def test_non_finite_sdf_values_are_read_without_a_warning(capsys, tmp_path, ops, status):
     """Found by the SDF fuzz: each file is refused (or, the bad point dropped, read)

@@ -125,8 +125,9 @@ class _File:
         if available < count:
             raise self.fail(f"truncated SDF file: header announces {count} {what} values, "
                             f"the file holds {available}")
-        return np.frombuffer(self.data, dtype=dtype, count=count, offset=offset
-                             ).astype(float)
+        raw = np.frombuffer(self.data, dtype=dtype, count=count, offset=offset)
+        with np.errstate(invalid="ignore"):  # a signalling NaN: refused as non-finite later
+            return raw.astype(float)
 
 
 def _code(value: int, table: dict[int, str], what: str, sdf: _File) -> str:
@@ -232,7 +233,8 @@ def read_sdf_trace(data: bytes, name: str) -> SdfTrace:
     y_rec = sdf.record(off_y, YDATA, "Y-axis data", _RECORD.size)
     values = sdf.numbers(off_y + _RECORD.size, y_type, 2 * count, "y",
                          off_y + len(y_rec)).reshape(count, 2)
-    y = (values[:, 0] + 1j * values[:, 1]) * factor
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite values are refused next
+        y = (values[:, 0] + 1j * values[:, 1]) * factor
 
     if x_res_code >= 2:
         if n_x < 1 or off_x < 0:
