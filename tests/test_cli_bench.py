@@ -375,3 +375,19 @@ def test_vibration_table_bad_frequency_exits_2(capsys):
     code, _, err = run(capsys, "vibration-table", "--freq-hz", "1,-3")
     assert code == 2
     assert_one_line(err, "--freq-hz")
+
+
+def test_import_writes_json_for_a_json_out(capsys, tmp_path):
+    """--out x.json wrote CSV into the .json file; now JSON, read back equal."""
+    import json
+    from pathlib import Path
+
+    from support.cli import run as run_cli
+
+    source = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "analyzer" \
+        / "HP35665A_swept_sine_frf.DAT"
+    out = tmp_path / "x.json"
+    code, _, err = run_cli(capsys, "import", source, "--out", out)
+    assert code == 0 and "(SDF, " in err and ", )" not in err, err
+    document = json.loads(out.read_text())
+    assert document["frequency_hz"][0] > 0 and len(document["frequency_hz"]) == 401

@@ -347,21 +347,25 @@ def vibration(args) -> None:
 def add_import(p: argparse.ArgumentParser) -> None:
     """Options of ``mesg import``."""
     p.add_argument("file", help="the analyzer file (SDF, DSA ASCII, CSV)")
-    p.add_argument("--out", metavar="FILE", help="write the FRF as CSV (default: stdout)")
+    p.add_argument("--out", metavar="FILE",
+                   help="write the FRF here: .json as JSON, anything else as CSV "
+                        "(default: CSV on stdout)")
 
 
 def import_file(args) -> None:
-    """``mesg import``: an analyzer file as mesg's FRF CSV."""
+    """``mesg import``: an analyzer file as mesg's FRF CSV (or JSON for a .json --out)."""
     from mesg.finite import require_finite_frf
-    from mesg.io import frf_to_csv
+    from mesg.io import frf_to_csv, frf_to_json
     from mesg.io.analyzer import read_measured
 
     frf = require_finite_frf(read_measured(args.file), f"mesg import: {args.file}")
-    text = frf_to_csv(frf)
+    as_json = bool(args.out) and args.out.lower().endswith(".json")
+    text = frf_to_json(frf) if as_json else frf_to_csv(frf)
     if args.out:
         emit(text, args.out)
-        sys.stderr.write(f"mesg: {frf.frequency_hz.size} points "
-                         f"({frf.metadata.get('format', '')}, {frf.metadata.get('data_type', '')}) "
+        kind = ", ".join(v for v in (frf.metadata.get("format"), frf.metadata.get("data_type"))
+                         if v)
+        sys.stderr.write(f"mesg: {frf.frequency_hz.size} points ({kind}) "
                          f"{frf.frequency_hz[0]:g} to {frf.frequency_hz[-1]:g} Hz -> {args.out}\n")
     else:
         sys.stdout.write(text)
