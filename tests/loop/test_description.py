@@ -369,7 +369,9 @@ def test_the_design_sees_the_antialias_filter(table1):
     from mesg.blocks.controller import decoupled_axis_loop
 
     filtered = _with(antialias_hz=9000.0)
-    design = mesg.design_controller(filtered)
+    # 42.4 deg of delayed phase margin without the filter, less its 12.7 deg at 1.4 kHz
+    with pytest.warns(mesg.errors.MesgWarning, match=r"sampling delay is 29\.7 deg"):
+        design = mesg.design_controller(filtered)
     s = 2j * np.pi * np.geomspace(10.0, 1e4, 9)
     ratio = (decoupled_axis_loop(s, design.controller, filtered)
              / decoupled_axis_loop(s, design.controller, table1))
