@@ -161,3 +161,13 @@ def test_comparison_window():
     assert keep.tolist() == [False, True, True, True, False, False] and cut
     keep, cut = comparison_window(f, f_max_hz=100.0, nyquist_hz=10_000.0)
     assert keep.tolist() == [True, True, True, False, False, False] and not cut
+
+
+def test_a_measured_zero_is_refused_naming_its_frequency():
+    """log|0| would make the dB error infinite (compare then blamed an overflow)."""
+    from mesg.errors import MeasuredDataError
+
+    f = np.array([1.0, 10.0, 100.0])
+    model = np.array([1.0, 0.5, 0.1], dtype=complex)
+    with pytest.raises(MeasuredDataError, match="exactly 0 at 10 Hz"):
+        error_statistics(f, np.array([1.0, 0.0, 0.1], dtype=complex), model)

@@ -141,7 +141,8 @@ def suspension_stiffness_from_sweep(loop: Loop, result: SweepResult) -> np.ndarr
     e = loop.plant.electronics
     drive = result.frf.path("excite_x", "drive_x")
     pos = result.frf.path("excite_x", "pos_x")
-    ka_gc = drive / (pos - 1.0)
+    with np.errstate(invalid="ignore"):  # the points after a lost rotor are NaN: stay NaN
+        ka_gc = drive / (pos - 1.0)
     return suspension_stiffness(e.Ks[0] * e.Kv[0] * ka_gc, e.Kn[0], loop.options.k)
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mesg.errors import ConfigurationError
+from mesg.errors import ConfigurationError, MeasuredDataError
 from mesg.response import frf_errors
 
 if TYPE_CHECKING:
@@ -268,6 +268,8 @@ def error_statistics(frequency_hz: np.ndarray, measured: np.ndarray,
     ConfigurationError
         No point, mismatched shapes, or a model exactly 0 somewhere (a decoupled path:
         the error is not defined).
+    MeasuredDataError
+        A measured value exactly 0 (its error in dB is not defined).
     """
     f = np.asarray(frequency_hz, dtype=float)
     measured = np.asarray(measured)
@@ -281,6 +283,11 @@ def error_statistics(frequency_hz: np.ndarray, measured: np.ndarray,
     if np.any(model == 0):
         raise ConfigurationError("the model is exactly 0 here (decoupled): compare against "
                                  "a path the model drives")
+    if np.any(measured == 0):
+        at = float(f[np.flatnonzero(measured == 0)[0]])
+        raise MeasuredDataError(f"the measurement is exactly 0 at {at:g} Hz: its error in dB "
+                                "is not defined there (the analyzer recorded no response; "
+                                "narrow the band with --f-min/--f-max)")
     e_db, e_deg = frf_errors(measured, model)
     return ErrorStatistics(points=int(f.size), f_min_hz=float(f[0]), f_max_hz=float(f[-1]),
                            max_abs_db=float(np.max(np.abs(e_db))),
