@@ -376,3 +376,75 @@ def test_the_design_sees_the_antialias_filter(table1):
     ratio = (decoupled_axis_loop(s, design.controller, filtered)
              / decoupled_axis_loop(s, design.controller, table1))
     np.testing.assert_allclose(ratio, antialias_response(s, 9000.0), rtol=1e-12)
+
+
+def _torque_disturbance(loop):
+    """A disturbance torque added to the torquer's (the recipe's external-input case):
+    torque = torque_cmd + disturbance, N m."""
+    from mesg.loop import description
+
+    model = StateSpaceBlock.gain(np.hstack([np.eye(2), np.eye(2)]),
+                                 pair("torque_cmd") + pair("disturbance"), pair("torque"))
+    return description.Insertion("torque", "torque_cmd",
+                                 Block("disturbance", Domain.ANALOG, model), ("disturbance",))
+
+
+def test_an_external_input_is_one_definition(table1, design, monkeypatch):
+    """A block that brings a new input (a disturbance torque) is one Insertion too: the
+    continuous general FRF takes it (against python-control's interconnect of the same
+    blocks), the DSP model appends it to its input vector held first-order like the case
+    rate (its z-domain response approaches the continuous one at low frequency), and
+    simulate drives it by name (the steady tone equals the z-domain response)."""
+    from mesg.digital.frf import frequency_response_z
+    from mesg.digital.inputs import Sine, tone
+    from mesg.digital.model import W_NAMES
+    from mesg.digital.simulate import simulate
+    from mesg.loop import description
+
+    monkeypatch.setattr(description, "OPTIONAL_BLOCKS", (_torque_disturbance,))
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    d = describe(loop)
+    assert d.inputs[-2:] == pair("disturbance") and not has_fast_path(loop)
+    f = np.array([20.0, 200.0, 2000.0])  # python-control loses digits lower (DESIGN 6)
+    ours = d.frequency_response(f, pair("disturbance"), ("pos_x", "pos_y"))
+    systems = [control.ss(b.model.A, b.model.B, b.model.C, b.model.D, name=b.name,
+                          inputs=list(b.model.inputs), outputs=list(b.model.outputs))
+               for b in d.blocks]
+    theirs = control.interconnect(systems, inputs=list(pair("disturbance")),
+                                  outputs=["pos_x", "pos_y"], check_unused=False)
+    theirs = np.moveaxis(theirs.frequency_response(2 * np.pi * f).complex, 2, 0)
+    assert _relative_error(ours, theirs) < 1e-6
+    # unchanged where the disturbance is 0: the standard inputs' FRF is the fast path's
+    monkeypatch.setattr(description, "OPTIONAL_BLOCKS", ())
+    standard = closed_loop_frf(loop, F_HZ).data
+    monkeypatch.setattr(description, "OPTIONAL_BLOCKS", (_torque_disturbance,))
+    assert _relative_error(standard, closed_loop_frf(loop, F_HZ).data) < 1e-11
+
+    lure = digital_loop(loop)
+    assert lure.inputs[:len(W_NAMES)] == W_NAMES
+    assert lure.inputs[len(W_NAMES):] == ("disturbance_x", "disturbance_y",
+                                          "disturbance_next_x", "disturbance_next_y")
+    # A torque about x tilts the rotor mostly about y (gyroscopic precession). The 20 kHz
+    # loop differs from the continuous one there by a few per cent (as its case-rate
+    # response does: the sampled stiffness path); sampled 10 x faster it converges.
+    columns = {"disturbance_x": lure.input_columns("disturbance_x")}
+    rows = [Y_NAMES.index("pos_y")]
+
+    def gap(sample_rate_hz):
+        fast = mesg.Loop.build(_with(sample_rate_hz=sample_rate_hz), mesg.LoopOptions("full"),
+                               design=design)
+        system = digital_loop(fast, DigitalOptions(prewarp_hz=design.crossover_hz))
+        z = frequency_response_z(system.linear(), np.array([2.0]), rows,
+                                 {"disturbance_x": system.input_columns("disturbance_x")})
+        s = describe(fast).frequency_response(np.array([2.0]), ("disturbance_x",), ("pos_y",))
+        return abs(z[0, 0, 0] / s[0, 0, 0] - 1)
+
+    assert 1e-3 < gap(20000.0) < 0.1 and gap(200000.0) < gap(20000.0) / 5
+    hz, amplitude = 50.0, 1e-11  # N m: a few urad of tilt, far from the DAC limit
+    run = simulate(loop, 1.0, {"disturbance_x": Sine(amplitude, hz)})
+    settled = run.time_s >= 0.5
+    measured = tone(run.time_s[settled], run.signals["pos_y"][settled], hz) / amplitude
+    expected = frequency_response_z(lure.linear(), np.array([hz]), rows, columns)[0, 0, 0]
+    np.testing.assert_allclose(measured, expected, rtol=1e-6)
+    with pytest.raises(ConfigurationError, match="input 'nowhere_x'"):
+        lure.input_columns("nowhere_x")

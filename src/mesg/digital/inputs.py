@@ -316,9 +316,11 @@ def tone(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
 
 
 
-def check_stimuli(stimuli, sample_rate_hz: float, function: str = "simulate") -> None:
+def check_stimuli(stimuli, sample_rate_hz: float, function: str = "simulate",
+                  inputs: tuple[str, ...] | None = None) -> None:
     """The checks of a ``stimuli`` argument (:func:`mesg.digital.simulate.simulate`): a
-    mapping of loop input names to :class:`Waveform` objects, every tone below the
+    mapping of loop input names (``inputs``, default the standard
+    :data:`mesg.choices.INPUTS`) to :class:`Waveform` objects, every tone below the
     Nyquist frequency ``sample_rate_hz / 2``.
 
     Raises
@@ -332,14 +334,15 @@ def check_stimuli(stimuli, sample_rate_hz: float, function: str = "simulate") ->
 
     from mesg.choices import INPUTS
 
+    allowed = INPUTS if inputs is None else inputs
     if not isinstance(stimuli, Mapping):
         raise ArgumentTypeError(f"{function}: stimuli = {stimuli!r}: expected a mapping of "
-                                f"input names ({', '.join(INPUTS)}) to waveforms")
+                                f"input names ({', '.join(allowed)}) to waveforms")
     nyquist = sample_rate_hz / 2
     for name, waveform in stimuli.items():
-        if name not in INPUTS:
+        if name not in allowed:
             raise ConfigurationError(f"{function}: input {name!r}: expected one of "
-                                     f"{', '.join(INPUTS)}")
+                                     f"{', '.join(allowed)}")
         if not isinstance(waveform, Waveform):
             raise ArgumentTypeError(
                 f"{function}: stimuli[{name!r}] = {waveform!r}: expected a waveform "

@@ -66,6 +66,12 @@ Y_NAMES = OUTPUTS + ("dac_x", "dac_y")
 W_COLUMNS = {"rate_x": (0, 2), "rate_y": (1, 3), "excite_x": (4,), "excite_y": (5,)}
 W_NOISE = (6, 7)
 W_NOISE_NAMES = ("noise_x", "noise_y")
+_NEXT = "_next"
+
+
+def next_name(name: str) -> str:
+    """The name of an analog input's value at the next sample: rate_x -> rate_next_x."""
+    return f"{name[:-2]}{_NEXT}{name[-2:]}"
 
 
 @dataclass(frozen=True)
@@ -157,6 +163,20 @@ class LureSystem:
     adc_step: float
     adc_limit: float
     noise_sigma: float
+    inputs: tuple[str, ...] = W_NAMES
+
+    def input_columns(self, name: str) -> tuple[int, ...]:
+        """The columns of w that carry the loop input ``name``, at sample offsets 0, 1
+        (an analog input, held first-order like the case rate, enters at k and k + 1;
+        a DSP input at k only)."""
+        if name not in self.inputs or name.startswith("noise_"):
+            loop_inputs = [n for n in self.inputs if not (n.startswith("noise_")
+                                                          or _NEXT in n)]
+            raise ConfigurationError(f"input {name!r}: expected one of "
+                                     f"{', '.join(loop_inputs)}")
+        later = next_name(name)
+        return (self.inputs.index(name),) + ((self.inputs.index(later),)
+                                             if later in self.inputs else ())
 
     def linear(self) -> LinearDiscrete:
         """The loop with an ideal ADC and an unsaturated DAC."""
@@ -278,9 +298,9 @@ def _sides(description: LoopDescription) -> Partition:
     if len(sides.adc) != 2 or len(sides.dac) != 2:
         raise ConfigurationError(f"the digital loop needs one ADC and one DAC pair; the "
                                  f"description has ADC {sides.adc}, DAC {sides.dac}")
-    if set(sides.analog_inputs) != set(pair("rate")):
-        raise ConfigurationError(f"the analog plant's inputs must be the case rate; got "
-                                 f"{sides.analog_inputs}")
+    if not set(pair("rate")) <= set(sides.analog_inputs):
+        raise ConfigurationError(f"the analog plant's inputs must include the case rate; "
+                                 f"got {sides.analog_inputs}")
     return sides
 
 
@@ -296,8 +316,8 @@ def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: Digita
 
 def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
     """The analog blocks (rotor, torquer, amplifier, pick-off, ...), the DAC voltage and
-    the case rate in, the ADC signals out, sampled exactly with the DAC's fractional
-    delay."""
+    its external inputs (the case rate first) in, the ADC signals out, sampled exactly
+    with the DAC's fractional delay; the external inputs are held first-order."""
     e = loop.plant.electronics
     analog = connect([b.model for b in sides.analog], sides.dac + sides.analog_inputs,
                      sides.adc)
@@ -305,7 +325,7 @@ def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
         raise ConfigurationError("the analog plant has a direct path from the DAC or the "
                                  "case rate to the ADC; the sampled model needs it strictly "
                                  "proper")
-    order = [analog.inputs.index(name) for name in pair("rate")]
+    order = [analog.inputs.index(name) for name in sides.analog_inputs]
     fraction = e.compute_delay_samples % 1.0
     return sample_plant(analog.A, analog.B[:, :2], analog.B[:, order], analog.C,
                         analog.states, e.sample_period_s, fraction * e.sample_period_s)
@@ -331,7 +351,10 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     n_p, n_d, n_c = plant.Phi.shape[0], dsp.A.shape[0], 2 * (whole + 1)
     n = n_p + n_d + n_c
     ip, id_ = slice(0, n_p), slice(n_p, n_p + n_d)
-    w_names = W_NAMES + extra_w
+    analog_extra = tuple(n for n in sides.analog_inputs if n not in pair("rate"))
+    dsp_extra = tuple(n for n in sides.dsp_inputs if n not in pair("excite") + extra_w)
+    w_names = (W_NAMES + analog_extra + tuple(next_name(n) for n in analog_extra) + dsp_extra
+               + extra_w)
     col = {name: i for i, name in enumerate(w_names)}
 
     def w_cols(names) -> list[int]:
@@ -353,8 +376,8 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     for j in range(1, whole + 1):
         A[chain[j], chain[j - 1]] = np.eye(2)
     plant_rows = range(n_p)
-    E[np.ix_(plant_rows, w_cols(pair("rate")))] = plant.G_rate0 - plant.G_rate1
-    E[np.ix_(plant_rows, w_cols(pair("rate_next")))] = plant.G_rate1
+    E[np.ix_(plant_rows, w_cols(sides.analog_inputs))] = plant.G_rate0 - plant.G_rate1
+    E[np.ix_(plant_rows, w_cols(next_name(n) for n in sides.analog_inputs))] = plant.G_rate1
     # DSP: inputs the ADC readings, then its external inputs (excite, a break input).
     adc_in = [dsp.inputs.index(name) for name in sides.adc]
     ext_in = [dsp.inputs.index(name) for name in sides.dsp_inputs]
@@ -394,7 +417,7 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     noise_sigma = options.noise_v_per_rthz * math.sqrt(e.sample_rate_hz / 2.0)
     return LureSystem(A, E, Bq, Bs, Cq, Dq, Cs, Ds, Fs, Cy, Dy, Fy, Gy, states,
                       e.sample_period_s, e.dac_limit_v, options.adc_step_v,
-                      options.adc_range_v, noise_sigma)
+                      options.adc_range_v, noise_sigma, w_names)
 
 
 def _check_dsp_signal(description: LoopDescription, signal: str) -> None:

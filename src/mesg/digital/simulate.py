@@ -101,7 +101,10 @@ def _check_call(function: str, loop: Loop, stimuli: Mapping[str, Waveform],
     a Loop, stimuli of waveforms below the Nyquist frequency, a finite initial tilt."""
     if not isinstance(loop, Loop):
         raise ArgumentTypeError(f"{function}: loop = {loop!r}: expected a mesg.Loop")
-    check_stimuli(stimuli, loop.plant.electronics.sample_rate_hz, function)
+    from mesg.loop.description import describe
+
+    check_stimuli(stimuli, loop.plant.electronics.sample_rate_hz, function,
+                  describe(loop).inputs)
     try:
         tilt = tuple(float(v) for v in initial_tilt_rad)
     except (TypeError, ValueError):
@@ -129,17 +132,28 @@ def _steps(loop: Loop, duration_s: float) -> tuple[int, float]:
 
 def input_array(stimuli: Mapping[str, Waveform], steps: int, period_s: float,
                 noise_sigma: float = 0.0, rng: np.random.Generator | None = None,
-                start: int = 0) -> np.ndarray:
-    """The (steps, len(W_NAMES)) input array for the Lur'e system, from sample ``start``
-    on (the samples of a whole run, taken ``steps`` at a time, give the same array)."""
+                start: int = 0, system: LureSystem | None = None) -> np.ndarray:
+    """The (steps, len(w)) input array for the Lur'e system, from sample ``start`` on
+    (the samples of a whole run, taken ``steps`` at a time, give the same array).
+
+    ``system`` gives the input layout (:attr:`LureSystem.inputs`, with the inputs an
+    optional block adds); without it, the standard :data:`W_NAMES`.
+    """
+    layout = W_NAMES if system is None else system.inputs
+    columns = {}
     for name in stimuli:
-        if name not in INPUTS:
-            raise ConfigurationError(f"input {name!r}: expected one of {', '.join(INPUTS)}")
+        if system is None:
+            if name not in INPUTS:
+                raise ConfigurationError(f"input {name!r}: expected one of "
+                                         f"{', '.join(INPUTS)}")
+            columns[name] = W_COLUMNS[name]
+        else:
+            columns[name] = system.input_columns(name)
     t = np.arange(start, start + steps + 1) * period_s
-    w = np.zeros((steps, len(W_NAMES)))
+    w = np.zeros((steps, len(layout)))
     for name, waveform in stimuli.items():
         values = waveform.values(t)
-        for offset, column in enumerate(W_COLUMNS[name]):
+        for offset, column in enumerate(columns[name]):
             w[:, column] = values[offset:offset + steps]
     if noise_sigma > 0:
         if rng is None:
@@ -224,7 +238,7 @@ def simulate(loop: Loop, duration_s: float, stimuli: Mapping[str, Waveform], *,
     _check_call("simulate", loop, stimuli, initial_tilt_rad)
     system = digital_loop(loop, options or DigitalOptions())
     steps, T = _steps(loop, duration_s)
-    w = input_array(stimuli, steps, T, system.noise_sigma, rng)
+    w = input_array(stimuli, steps, T, system.noise_sigma, rng, system=system)
     y, saturated, lost = run(pack([system]), w[None],
                              initial_state(system, initial_tilt_rad)[None])
     return _result(loop, y[0], saturated[0], int(lost[0]), w, T)
@@ -247,7 +261,8 @@ def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[st
     periods = {loop.plant.electronics.sample_period_s for loop in loops}
     if len(periods) != 1:
         raise ConfigurationError("a batch needs one sample rate for all loops")
-    ws = np.stack([input_array(stimuli, steps, T, s.noise_sigma, rng) for s in systems])
+    ws = np.stack([input_array(stimuli, steps, T, s.noise_sigma, rng, system=s)
+                   for s in systems])
     y, saturated, lost = run(pack(systems), ws,
                              np.zeros((len(systems), systems[0].A.shape[0])))
     return [_result(loops[i], y[i], saturated[i], int(lost[i]), ws[i], T)
@@ -317,7 +332,7 @@ def simulate_chunks(loop: Loop, duration_s: float, stimuli: Mapping[str, Wavefor
     system = digital_loop(loop, options or DigitalOptions())
     steps, T = _steps(loop, duration_s)
     packed = pack([system])
-    input_array(stimuli, 0, T)  # the input names
+    input_array(stimuli, 0, T, system=system)  # the input names
     # A profile that does not cover the run fails now, naming the whole run's span.
     for waveform in stimuli.values():
         waveform.values(np.array([0.0, steps * T]))
@@ -328,7 +343,7 @@ def simulate_chunks(loop: Loop, duration_s: float, stimuli: Mapping[str, Wavefor
     contact: tuple[int, float] | None = None
     for start in range(0, steps, chunk_steps):
         count = min(chunk_steps, steps - start)
-        w = input_array(stimuli, count, T, system.noise_sigma, rng, start=start)
+        w = input_array(stimuli, count, T, system.noise_sigma, rng, start=start, system=system)
         if lost is None:
             final = np.empty_like(x)
             y, saturated, gone = run(packed, w[None], x, final)

@@ -53,11 +53,11 @@ How to add a block
    independent route (python-control's ``interconnect`` of the same blocks), and what it
    does to the physics (e.g. the phase it costs at crossover).
 
-What is not yet one definition: a new *external input* (a disturbance torque, a noise
-source at the torquer). The continuous description and its general FRF take any inputs,
-but the DSP model's input vector (:data:`mesg.digital.model.W_NAMES`: the case rate at
-two instants, the excitation, the ADC noise) is fixed, and so are the inputs the
-simulation and the bench drive.
+A block may also bring new *external inputs* (a disturbance torque, a noise source):
+its :class:`Insertion` names them, the description's inputs grow by them, the general
+FRF takes them like any input, and the DSP model appends them to its input vector
+(after :data:`mesg.digital.model.W_NAMES`, an analog one at two instants like the case
+rate), so :func:`mesg.digital.simulate.simulate` drives them by name.
 """
 
 from __future__ import annotations
@@ -453,12 +453,14 @@ def _outer(loop: Loop) -> Block:
 @dataclass(frozen=True, eq=False)
 class Insertion:
     """An optional block placed on a signal pair of the standard loop: the block that
-    produced ``signal`` now drives ``upstream``, and ``block`` maps ``upstream`` to
-    ``signal`` (so every consumer of ``signal`` sees the block's output)."""
+    produced ``signal`` now drives ``upstream``, and ``block`` maps ``upstream`` (and
+    the new external input pairs ``inputs`` it reads, e.g. a disturbance torque or a
+    noise source) to ``signal``, so every consumer of ``signal`` sees its output."""
 
     signal: str
     upstream: str
     block: Block
+    inputs: tuple[str, ...] = ()
 
 
 def _antialias_insertion(loop: Loop) -> Insertion | None:
@@ -512,12 +514,14 @@ def describe(loop: Loop) -> LoopDescription:
               pair("vc") + pair("theta"), pair("torque")),
         _outer(loop),
     ]
+    inputs = INPUTS
     for insertion in _insertions(loop):
         at = next(i for i, b in enumerate(blocks) if pair(insertion.signal)[0]
                   in b.model.outputs)
         blocks[at] = blocks[at].renamed(insertion.signal, insertion.upstream)
         blocks.insert(at + 1, insertion.block)
-    return LoopDescription(tuple(blocks), INPUTS, OUTPUTS)
+        inputs += tuple(name for base in insertion.inputs for name in pair(base))
+    return LoopDescription(tuple(blocks), inputs, OUTPUTS)
 
 
 def has_fast_path(loop: Loop) -> bool:
