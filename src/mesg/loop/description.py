@@ -44,11 +44,13 @@ How to add a block
    true plant for analog hardware, from the nominal set for what the designer builds.
 2. An optional block (present when its parameter is given) is one function of the loop
    returning an :class:`Insertion` — the signal it sits on, the name its input takes —
-   or None, added to :data:`OPTIONAL_BLOCKS` (as :func:`_antialias_insertion`). A block
-   every loop has goes into the list in :func:`describe` where it sits in the chain.
+   or None, added to :data:`OPTIONAL_BLOCKS` (as :func:`_antialias_insertion`).
    Nothing else changes: the FRF, the state space, the DSP model, the break points and
    the stability analysis all read the list, and a loop with an optional block takes
-   the general route instead of the compiled closed form (:func:`has_fast_path`).
+   the general route instead of the compiled closed form (:func:`has_fast_path`). (A
+   block every loop has goes into the list in :func:`describe` and, since the compiled
+   closed form must then know it too, into :mod:`mesg.loop.frf`, whose agreement with
+   the general route ``tests/loop/test_description.py`` checks.)
 3. Test it: its own response against a closed form, the loop with it against an
    independent route (python-control's ``interconnect`` of the same blocks), and what it
    does to the physics (e.g. the phase it costs at crossover).
