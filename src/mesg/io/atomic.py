@@ -227,6 +227,8 @@ class OutputFolder:
         import fcntl
 
         parent, name = self.target.parent, self.target.name
+        # The lock file stays after the run: removing it would let a third run lock a
+        # new file while a second still holds the old one (flock locks the inode).
         lock_path = parent / f".{name}.lock"
         try:
             handle = open(lock_path, "a")  # noqa: SIM115 - held until __exit__
