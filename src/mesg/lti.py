@@ -115,16 +115,23 @@ class StateSpaceBlock:
         return cls(np.zeros((0, 0)), np.zeros((0, len(inputs))), np.zeros((len(outputs), 0)),
                    matrix, tuple(inputs), tuple(outputs), ())
 
-    def frequency_response(self, s: np.ndarray) -> np.ndarray:
+    def frequency_response(self, s: np.ndarray, singular: complex | None = None
+                           ) -> np.ndarray:
         """C (sI - A)^-1 B + D at each complex ``s``, shape (len(s), p, m).
 
         A dense solve per point after balancing, batched over the points (in blocks, to
         bound memory).
 
+        Parameters
+        ----------
+        s : array_like of complex
+        singular : complex, optional
+            The value given at a point that is a pole (sI - A singular); None raises.
+
         Raises
         ------
         numpy.linalg.LinAlgError
-            A point is a pole (sI - A singular).
+            A point is a pole and ``singular`` is None.
         """
         from scipy.linalg import matrix_balance
 
@@ -140,9 +147,39 @@ class StateSpaceBlock:
         block = max(1, 2**20 // (n * n))
         for start in range(0, s.size, block):
             points = s[start:start + block]
-            x = np.linalg.solve(points[:, None, None] * eye - A_bal,
-                                np.broadcast_to(B_bal, (points.size, *B_bal.shape)))
+            M = points[:, None, None] * eye - A_bal
+            x = (np.linalg.solve(M, np.broadcast_to(B_bal, (points.size, *B_bal.shape)))
+                 if singular is None else solve_each(M, B_bal, singular))
             out[start:start + points.size] = np.einsum("pn,fnm->fpm", C_bal, x) + self.D
+        return out
+
+
+def solve_each(M: np.ndarray, B: np.ndarray, singular: complex) -> np.ndarray:
+    """M[i]^-1 B[i] for a stack of matrices M (k, n, n) and right-hand sides B (k, n, m),
+    or one B (n, m) for all; where M[i] is singular (a pole on the axis, e.g. D's
+    integrator at s = 0) the result is ``singular`` instead of an error.
+
+    Parameters
+    ----------
+    M : ndarray, shape (k, n, n)
+    B : ndarray, shape (k, n, m) or (n, m)
+    singular : complex
+        The value of every entry at a singular point (inf or nan).
+
+    Returns
+    -------
+    ndarray of complex, shape (k, n, m)
+    """
+    B = np.broadcast_to(B, (M.shape[0], *B.shape[-2:])) if B.ndim == 2 else B
+    try:
+        return np.linalg.solve(M, B)
+    except np.linalg.LinAlgError:
+        out = np.empty(B.shape, dtype=complex)
+        for i, (matrix, rhs) in enumerate(zip(M, B, strict=True)):
+            try:
+                out[i] = np.linalg.solve(matrix, rhs)
+            except np.linalg.LinAlgError:
+                out[i] = singular
         return out
 
 
@@ -259,4 +296,4 @@ from mesg.lti_margins import (  # noqa: E402 - re-exported; they need nothing ab
 )
 
 __all__ = ["Crossing", "DiskMargin", "SisoMargins", "StateSpaceBlock", "Zpk", "append",
-           "connect", "disk_margin", "loop_at_a_time", "siso_margins"]
+           "connect", "disk_margin", "loop_at_a_time", "siso_margins", "solve_each"]

@@ -37,7 +37,14 @@ import numpy as np
 from mesg.blas import one_blas_thread
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
-from mesg.lti import DiskMargin, SisoMargins, disk_margin, loop_at_a_time, siso_margins
+from mesg.lti import (
+    DiskMargin,
+    SisoMargins,
+    disk_margin,
+    loop_at_a_time,
+    siso_margins,
+    solve_each,
+)
 
 if TYPE_CHECKING:
     from mesg.digital.model import DigitalOptions
@@ -213,26 +220,11 @@ def digital_return_ratio(loop: Loop, point: str, options: DigitalOptions | None 
         out = np.empty((z.size, 2, 2), dtype=complex)
         for start in range(0, z.size, 512):
             part = slice(start, start + 512)
-            out[part] = -(np.einsum("on,fni->foi", C, _solve(z[part, None, None] * eye - A, B))
-                          + D)
+            x = solve_each(z[part, None, None] * eye - A, B, np.inf)
+            out[part] = -(np.einsum("on,fni->foi", C, x) + D)
         return out
 
     return ratio
-
-
-def _solve(M: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """M^-1 B per frequency; a frequency where M is singular (a pole of the loop on the
-    axis, e.g. D's integrator at z = 1 evaluated at 0 Hz) gives inf, not an error."""
-    try:
-        return np.linalg.solve(M, B)
-    except np.linalg.LinAlgError:
-        out = np.empty((M.shape[0], *B.shape), dtype=complex)
-        for i, matrix in enumerate(M):
-            try:
-                out[i] = np.linalg.solve(matrix, B)
-            except np.linalg.LinAlgError:
-                out[i] = np.inf
-        return out
 
 
 def _isotropic(L: np.ndarray) -> bool:

@@ -80,7 +80,7 @@ from mesg.blocks.pickoff import antialias_statespace
 from mesg.blocks.rotor import rotor_statespace
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
-from mesg.lti import StateSpaceBlock, Zpk, connect
+from mesg.lti import StateSpaceBlock, Zpk, connect, solve_each
 
 
 class Domain(enum.StrEnum):
@@ -337,7 +337,7 @@ class LoopDescription:
                 elif name in external:
                     rhs[:, rows, external[name]] += h[:, :, col]
         with np.errstate(all="ignore"):
-            z = _solve(lhs, rhs)
+            z = solve_each(lhs, rhs, np.nan)
         return z[:, [index[o] for o in outputs], :]
 
     def partition(self) -> Partition:
@@ -387,31 +387,9 @@ class Partition:
 
 
 def _block_response(model: StateSpaceBlock, s: np.ndarray) -> np.ndarray:
-    """C (sI - A)^-1 B + D of one block at every s, shape (n, p, m)."""
-    n = model.A.shape[0]
-    if n == 0:
-        return np.broadcast_to(model.D, (s.size, *model.D.shape)).astype(complex)
-    from scipy.linalg import matrix_balance
-
-    A, (scale, _) = matrix_balance(model.A, permute=False, separate=True)
-    B, C = model.B / scale[:, None], model.C * scale[None, :]
+    """C (sI - A)^-1 B + D of one block at every s, shape (n, p, m); nan at a pole."""
     with np.errstate(all="ignore"):
-        x = _solve(s[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (s.size, *B.shape)))
-    return np.einsum("pn,fnm->fpm", C, x) + model.D
-
-
-def _solve(M: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """M^-1 B per frequency; a singular point (a pole on the axis) gives nan."""
-    try:
-        return np.linalg.solve(M, B)
-    except np.linalg.LinAlgError:
-        out = np.empty(B.shape, dtype=complex)
-        for i, (matrix, rhs) in enumerate(zip(M, B, strict=True)):
-            try:
-                out[i] = np.linalg.solve(matrix, rhs)
-            except np.linalg.LinAlgError:
-                out[i] = np.nan
-        return out
+        return model.frequency_response(s, singular=np.nan)
 
 
 # ---------------------------------------------------------------------------------------
