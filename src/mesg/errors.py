@@ -41,6 +41,11 @@ class MeasuredDataError(MesgError, ValueError):
     """An analyzer or measurement file is missing, truncated, corrupt or not an FRF."""
 
 
+class ExportError(MesgError, ValueError):
+    """Exported DSP code cannot be read, built or used (a folder that is not the output
+    of ``mesg export``, a compiler error, a DSP for another sample rate)."""
+
+
 class ResourceError(MesgError, MemoryError):
     """A job would need more memory than the limit allows, estimated before it runs
     (:func:`mesg.resources.require_within`); nothing was computed or written.

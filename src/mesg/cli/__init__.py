@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import NoReturn
 
 from mesg import __version__
-from mesg.cli import bench, core, design
+from mesg.cli import bench, core, design, dsp
 from mesg.cli.common import GUARD_EPILOG, HelpFormatter, Parser, UsageError
 from mesg.errors import MesgError
 from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError
@@ -86,6 +86,11 @@ COMMANDS: dict[str, Command] = {
                       bench.add_import, bench.import_file),
     "compare": Command("a measured FRF against the model: overlay and errors",
                        bench.add_compare, bench.compare, GUARD_EPILOG),
+    "export": Command("the DSP side of the loop as C99 (float64, float32, Q31, Q15)",
+                      dsp.add_export, dsp.export, dsp.EXPORT_EPILOG),
+    "quantize": Command("what each word length does to the loop: hidden mode, decoupling, "
+                        "roundoff noise; the shortest that meets the specs",
+                        dsp.add_quantize, dsp.quantize, dsp.QUANTIZE_EPILOG),
     "robustness": Command("worst-case stability and margins of the design over a parameter "
                           "box (vertices, then a local search), and 2-D stability maps",
                           design.add_robustness, design.robustness, design.ROBUSTNESS_EPILOG),

@@ -164,6 +164,12 @@ class LureSystem:
     adc_limit: float
     noise_sigma: float
     inputs: tuple[str, ...] = W_NAMES
+    #: The DSP's states are ``states[dsp_span[0]:dsp_span[1]]``; the rest (the sampled
+    #: plant and the DAC delay line) is the analog side.
+    dsp_span: tuple[int, int] = (0, 0)
+    #: The recorded outputs, the rows of Cy (Y_NAMES, then a break point's or the
+    #: extra outputs of :func:`lure_with_dsp`).
+    outputs: tuple[str, ...] = Y_NAMES
 
     def input_columns(self, name: str) -> tuple[int, ...]:
         """The columns of w that carry the loop input ``name``, at sample offsets 0, 1
@@ -331,10 +337,16 @@ def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
                         analog.states, e.sample_period_s, fraction * e.sample_period_s)
 
 
-def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> LureSystem:
+def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None,
+              dsp: StateSpaceBlock | None = None, extra_outputs: tuple[str, ...] = ()
+              ) -> LureSystem:
     """The Lur'e system; with ``break_at`` (a signal pair inside the DSP) its consumers
     read the extra inputs ``<s>_x/y`` (after W_NAMES) and its producer drives the extra
-    outputs ``<s>_loop_x/y`` (after Y_NAMES)."""
+    outputs ``<s>_loop_x/y`` (after Y_NAMES).
+
+    ``dsp`` replaces the DSP's difference equations (another realisation of the same
+    blocks, :func:`lure_with_dsp`): its inputs beyond the ADC and DSP inputs are
+    appended to w, and ``extra_outputs`` (any of its outputs) to y."""
     description = describe(loop)
     extra_w: tuple[str, ...] = ()
     extra_y: tuple[str, ...] = ()
@@ -345,7 +357,13 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     sides = _sides(description)
     dsp_outputs = tuple(o for o in description.outputs
                         if description.producer(o).domain is Domain.DSP)
-    plant, dsp = _sampled_plant(loop, sides), _dsp(loop, sides, dsp_outputs, options)
+    plant = _sampled_plant(loop, sides)
+    if dsp is None:
+        dsp = _dsp(loop, sides, dsp_outputs, options)
+    own_inputs = tuple(n for n in dsp.inputs if n not in sides.adc + sides.dsp_inputs)
+    if own_inputs:
+        sides = Partition(sides.analog, sides.dsp, sides.adc, sides.dac, sides.analog_inputs,
+                          sides.dsp_inputs + own_inputs)
     e = loop.plant.electronics
     whole = int(math.floor(e.compute_delay_samples))
     n_p, n_d, n_c = plant.Phi.shape[0], dsp.A.shape[0], 2 * (whole + 1)
@@ -399,7 +417,7 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
         return C, D, dsp.D[np.ix_(r, adc_in)]
 
     Cs, Ds, Fs = dsp_map(sides.dac)
-    y_names = Y_NAMES + extra_y
+    y_names = Y_NAMES + extra_y + extra_outputs
     Cy = np.zeros((len(y_names), n))
     Dy = np.zeros((len(y_names), len(w_names)))
     Fy = np.zeros((len(y_names), 2))
@@ -417,7 +435,7 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None) -> Lure
     noise_sigma = options.noise_v_per_rthz * math.sqrt(e.sample_rate_hz / 2.0)
     return LureSystem(A, E, Bq, Bs, Cq, Dq, Cs, Ds, Fs, Cy, Dy, Fy, Gy, states,
                       e.sample_period_s, e.dac_limit_v, options.adc_step_v,
-                      options.adc_range_v, noise_sigma, w_names)
+                      options.adc_range_v, noise_sigma, w_names, (n_p, n_p + n_d), y_names)
 
 
 def _check_dsp_signal(description: LoopDescription, signal: str) -> None:
@@ -433,6 +451,29 @@ def _check_dsp_signal(description: LoopDescription, signal: str) -> None:
             f"break point {signal!r}: the DSP loop can be broken inside the DSP or at its "
             f"converters (dac, pickoff); {signal!r} runs through the analog "
             f"{'/'.join(b.name for b in blocks if b.domain is not Domain.DSP)}")
+
+
+def lure_with_dsp(loop: Loop, dsp: StateSpaceBlock, extra_outputs: tuple[str, ...] = (),
+                  options: DigitalOptions | None = None) -> LureSystem:
+    """The digital loop with ``dsp`` as the DSP's difference equations.
+
+    Parameters
+    ----------
+    loop : Loop
+    dsp : StateSpaceBlock
+        Discrete; inputs the ADC signals, the DSP's inputs (``excite_x``...) and any
+        inputs of its own (appended to w after W_NAMES, in its order); outputs at least
+        the DAC pair and the DSP's recorded outputs (``drive``, ``rate_out``).
+    extra_outputs : tuple of str
+        Outputs of ``dsp`` to record after Y_NAMES.
+    options : DigitalOptions, optional
+        The ADC, noise and quantiser options (the method is ``dsp``'s own).
+
+    Returns
+    -------
+    LureSystem
+    """
+    return _assemble(loop, options or DigitalOptions(), None, dsp, tuple(extra_outputs))
 
 
 def digital_loop(loop: Loop, options: DigitalOptions | None = None) -> LureSystem:

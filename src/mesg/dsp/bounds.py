@@ -1,0 +1,183 @@
+"""How far an implementation of the DSP can be from the model, through the closed loop.
+
+An implementation (float32, Q31, Q15...) differs from the exact DSP in two ways:
+
+* **coefficient quantisation**: it runs the network with the coefficients it can store
+  (:func:`mesg.dsp.arithmetic.quantized_network`). That is a linear system of its own;
+  its closed loop driven by the same inputs gives the difference exactly
+  (:func:`coefficient_error`), and its poles say whether quantisation destabilised a mode;
+* **roundoff**: every row rounds its result, and the inputs are converted. Each is a
+  bounded error e_r injected where the row's value is (|e_r| <= eps_r); through the
+  closed loop it reaches an output as h_r * e_r, so
+
+      |roundoff at output i| <= sum_r ||h_ir||_1 eps_r          (worst case, guaranteed)
+      sigma_i^2 ~= sum_r ||h_ir||_2^2 var(e_r)                   (white-noise model)
+
+  with h_ir the closed loop's impulse response from injection r to output i
+  (:func:`roundoff_bound`). Fixed point: eps_r = half an LSB of the row plus 2^L per term
+  truncated into the accumulator, var = LSB^2 / 12; floating point: eps_r = gamma_n
+  sum_j |c_j| max|v_j| (n terms, gamma_n = n u / (1 - n u), the dot-product bound, with
+  the largest |v_j| of the run the bound is for), var = eps_r^2 / 3.
+
+The two add: |y_impl - y_exact| <= |coefficient error| + roundoff bound, sample by
+sample, as long as no row saturates and the loop stays linear. A loop whose closed loop
+is unstable has no bound; :func:`roundoff_bound` refuses it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesg.digital.engine import pack, run
+from mesg.digital.model import Y_NAMES, DigitalOptions
+from mesg.dsp.arithmetic import Arithmetic, FixedDesign
+from mesg.dsp.network import DspNetwork
+from mesg.dsp.norms import impulse_norms
+from mesg.dsp.scaling import closed_loop_system
+from mesg.errors import ConfigurationError
+from mesg.loop.config import Loop
+
+
+@dataclass(frozen=True)
+class RoundoffBound:
+    """Roundoff at each recorded output (:data:`Y_NAMES`).
+
+    Attributes
+    ----------
+    worst_case : ndarray, shape (len(Y_NAMES),)
+        Guaranteed bound on |roundoff error|, V.
+    sigma : ndarray
+        Its standard deviation under the white-noise model, V (at the end of a run of
+        ``steps`` samples when given).
+    sources : dict of str to float
+        eps_r of every injection (rows and inputs).
+    """
+
+    worst_case: np.ndarray
+    sigma: np.ndarray
+    sources: Mapping[str, float]
+
+
+def row_errors(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
+               peaks: Mapping[str, float] | None = None) -> tuple[dict[str, float],
+                                                                   dict[str, float]]:
+    """(eps_r, var_r) of every injection point: each input, then each row.
+
+    Parameters
+    ----------
+    network : DspNetwork
+        With the coefficients the implementation applies.
+    arith : Arithmetic
+    design : FixedDesign, optional
+        Required for fixed point.
+    peaks : mapping of str to float, optional
+        The largest |value| of every input, node and state in the run the bound is for
+        (required for floating point).
+    """
+    eps, var = {}, {}
+    if not arith.floating:
+        if design is None:
+            raise ConfigurationError("row_errors: fixed point needs its FixedDesign")
+        for name in network.inputs:
+            eps[name] = design.input_lsb / 2.0
+            var[name] = design.input_lsb**2 / 12.0
+        for row in design.rows:
+            eps[row.target] = row.error_bound()
+            q = 2.0**row.exponent if row.output_shift > 0 else 0.0
+            var[row.target] = (q**2 + row.truncated_terms * 4.0**row.accumulator_exponent) / 12.0
+        return eps, var
+    if peaks is None:
+        raise ConfigurationError("row_errors: floating point needs the run's peak values")
+    u = arith.unit_roundoff
+    for name in network.inputs:  # double -> float conversion (exact for float64)
+        eps[name] = 0.0 if arith.bits == 53 else u * peaks[name]
+        var[name] = eps[name] ** 2 / 3.0
+    for row in network.rows:
+        n = len(row.sources)
+        gamma = n * u / (1.0 - n * u)
+        eps[row.target] = gamma * sum(abs(c) * peaks[s] for s, c in
+                                      zip(row.sources, row.coefficients, strict=True))
+        var[row.target] = eps[row.target] ** 2 / 3.0
+    return eps, var
+
+
+def roundoff_bound(loop: Loop, network: DspNetwork, eps: Mapping[str, float],
+                   var: Mapping[str, float], steps: int | None = None,
+                   options: DigitalOptions | None = None) -> RoundoffBound:
+    """Roundoff through the closed loop to every recorded output (module docstring).
+
+    Parameters
+    ----------
+    steps : int, optional
+        The bound for a run of this many samples from rest (the error at sample k only
+        holds what h[0..k] carried; a slow closed-loop mode has not built up in a short
+        run). Without it, for a run of any length (the stationary noise).
+
+    Raises
+    ------
+    ConfigurationError
+        The closed digital loop with ``network`` is unstable: its roundoff grows without
+        bound.
+    """
+    lure = closed_loop_system(loop, network, injections=True, options=options)
+    lin = lure.linear()
+    radius = float(np.max(np.abs(np.linalg.eigvals(lin.A))))
+    if radius >= 1.0:
+        raise ConfigurationError(f"the closed digital loop is unstable (largest |z| = "
+                                 f"{radius:.6f}); its roundoff has no bound")
+    names = [n for n in eps]
+    cols = [lure.inputs.index(f"inject:{n}") for n in names]
+    rows = [lure.outputs.index(n) for n in Y_NAMES]
+    norms = impulse_norms(lin.A, lin.B[:, cols], lin.C[rows], lin.D[np.ix_(rows, cols)],
+                          horizon=steps)
+    e = np.array([eps[n] for n in names])
+    v = np.array([var[n] for n in names])
+    worst = norms.l1_horizon @ e
+    sigma = np.sqrt((norms.l2_horizon**2) @ v)
+    return RoundoffBound(worst, sigma, dict(eps))
+
+
+def coefficient_error(loop: Loop, exact: DspNetwork, quantized: DspNetwork, w: np.ndarray,
+                      options: DigitalOptions | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """The closed loop run with the exact and with the quantised network.
+
+    Parameters
+    ----------
+    w : ndarray, shape (steps, n_w)
+        The loop's inputs (:data:`~mesg.digital.model.W_NAMES` layout).
+
+    Returns
+    -------
+    (y_exact, y_quantized, peaks)
+        Outputs :data:`Y_NAMES` per sample of both, and the largest |value| of every
+        input, node and state of the quantised network's run (for :func:`row_errors`).
+    """
+    results = []
+    for net in (exact, quantized):
+        lure = closed_loop_system(loop, net, options=options)
+        y, _, lost = run(pack([lure]), np.ascontiguousarray(w)[None])
+        if lost[0] >= 0:
+            raise ConfigurationError("the rotor was lost during the run; the error bounds "
+                                     "hold for a loop that stays in range")
+        results.append((y[0], lure))
+    (y_exact, _), (y_quant, lure) = results
+    peaks = {}
+    for name in quantized.node_names:
+        peaks[name] = float(np.max(np.abs(y_quant[:, lure.outputs.index(name)])))
+    for name in quantized.states:
+        peaks[name] = float(np.max(np.abs(y_quant[:, lure.outputs.index(f"state:{name}")])))
+    for name in quantized.inputs:
+        peaks[name] = float(np.max(np.abs(y_quant[:, lure.outputs.index(name)]))) \
+            if name in lure.outputs else float(np.max(np.abs(w[:, lure.inputs.index(name)])))
+    n = len(Y_NAMES)
+    return y_exact[:, :n], y_quant[:, :n], peaks
+
+
+def looseness(bound: float, observed: float) -> float:
+    """bound / observed (inf when nothing was observed)."""
+    return bound / observed if observed > 0 else math.inf

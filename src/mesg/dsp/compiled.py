@@ -1,0 +1,320 @@
+"""The exported C compiled with the system compiler and run in the loop.
+
+:func:`compile_export` builds an export folder (``mesg export``) into a shared library
+with ``cc`` and loads it with ctypes; :class:`CompiledDsp` is the loaded library with the
+export's manifest. :meth:`CompiledDsp.runner` puts it in closed loop with a loop's sampled
+plant: a compiled kernel (numba, calling the C ``mesg_host_step`` through its function
+pointer once per sample) runs the analog side of the loop's Lur'e system — the sampled
+plant, the DAC delay line, the ADC with its range and quantiser — and the C code is the
+whole DSP, so what the bench measures is what the DSP would do.
+
+A :class:`CompiledRunner` has the engine's contract (:func:`mesg.digital.engine.run`):
+``run(w, x0, final_state) -> (y, saturated, lost)`` for a batch of one, outputs
+:data:`~mesg.digital.model.Y_NAMES`. Its state vector is the analog side's states
+followed by the C ``mesg_state`` (raw bytes in float64 words), so a run continued from
+a final state continues the C code's memory too, and a run repeated from the same state
+(the analyzer's auto-level) repeats it exactly.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from mesg.digital.model import Y_NAMES, LureSystem
+from mesg.dsp.codegen import FILES, HOST, MANIFEST, SOURCE
+from mesg.errors import ConfigurationError, ExportError
+
+#: Flags of the library the runner loads (the tests also build with the strict and
+#: sanitizer flags of the issue).
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared")
+WARNINGS = ("-Wall", "-Wextra", "-Werror", "-pedantic")
+
+
+def compiler() -> str:
+    """The system C compiler: ``$CC``, else ``cc``, else ``gcc``."""
+    for name in (os.environ.get("CC"), "cc", "gcc"):
+        if name and shutil.which(name):
+            return name
+    raise ExportError("no C compiler found (set CC, or install cc/gcc) to build the "
+                             "exported code")
+
+
+def read_manifest(folder: str | Path) -> dict:
+    """The manifest of an export folder, checked."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ExportError(f"{folder}: not a folder (expected the output of mesg export)")
+    missing = [name for name in FILES if not (folder / name).is_file()]
+    if missing:
+        raise ExportError(f"{folder}: missing {', '.join(missing)} (expected the output of "
+                             "mesg export --format c)")
+    try:
+        data = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ExportError(f"{folder / MANIFEST}: not valid JSON ({error})") from None
+    if not isinstance(data, dict) or data.get("format") != "mesg-dsp-export":
+        raise ExportError(f"{folder / MANIFEST}: format is not mesg-dsp-export")
+    for key in ("precision", "sample_rate_hz", "inputs", "adc", "outputs", "dac",
+                "dac_limit_v"):
+        if key not in data:
+            raise ExportError(f"{folder / MANIFEST}: key {key!r} missing")
+    return data
+
+
+def build(folder: str | Path, output: str | Path, flags: tuple[str, ...] = CFLAGS + WARNINGS,
+          extra: tuple[str, ...] = ()) -> Path:
+    """Compile an export folder's C into the shared library ``output``.
+
+    Raises
+    ------
+    ConfigurationError
+        The compiler failed (its first error line is in the message).
+    """
+    folder = Path(folder)
+    command = [compiler(), *flags, *extra, "-o", str(output), str(folder / SOURCE),
+               str(folder / HOST), "-lm"]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        first = next((line for line in done.stderr.splitlines() if "error" in line),
+                     done.stderr.strip()[:300])
+        raise ExportError(f"compiling {folder}: {first}")
+    return Path(output)
+
+
+@dataclass(frozen=True)
+class CompiledDsp:
+    """A loaded export: the library's host functions and the manifest."""
+
+    folder: Path
+    manifest: dict
+    library: ctypes.CDLL
+    state_bytes: int
+
+    @property
+    def step(self):
+        return self.library.mesg_host_step
+
+    def runner(self, system: LureSystem) -> CompiledRunner:
+        """This DSP in closed loop with the analog side of ``system`` (a Lur'e system of
+        the loop the DSP was exported for, or of another plant at the same sample rate).
+
+        Raises
+        ------
+        ConfigurationError
+            Another sample rate, DAC limit or DSP signal set.
+        """
+        fs = 1.0 / system.period_s
+        if not math.isclose(fs, float(self.manifest["sample_rate_hz"]), rel_tol=1e-12):
+            raise ExportError(f"the compiled DSP runs at {self.manifest['sample_rate_hz']:g} "
+                                     f"Hz, the loop samples at {fs:g} Hz")
+        if not math.isclose(system.dac_limit, float(self.manifest["dac_limit_v"]),
+                            rel_tol=1e-12):
+            raise ExportError(f"the compiled DSP clamps the DAC at "
+                                     f"{self.manifest['dac_limit_v']:g} V, the loop's DAC "
+                                     f"limit is {system.dac_limit:g} V")
+        return CompiledRunner(self, system)
+
+
+def compile_export(folder: str | Path, cache: str | Path | None = None) -> CompiledDsp:
+    """Build and load an export folder.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The output of ``mesg export --format c``.
+    cache : str or Path, optional
+        Where the library goes (a fresh temporary folder by default); the file name
+        carries the sources' hash, so the same export is built once per cache.
+
+    Returns
+    -------
+    CompiledDsp
+    """
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    digest = hashlib.sha256(b"".join((folder / n).read_bytes() for n in (SOURCE, HOST))
+                            + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    where = Path(cache) if cache is not None else Path(tempfile.mkdtemp(prefix="mesg-dsp-"))
+    where.mkdir(parents=True, exist_ok=True)
+    library_path = where / f"libmesg_dsp_{digest}.so"
+    if not library_path.exists():
+        partial = where / f".{library_path.name}.{os.getpid()}"
+        build(folder, partial)
+        os.replace(partial, library_path)
+    library = ctypes.CDLL(str(library_path))
+    library.mesg_host_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    library.mesg_host_step.restype = None
+    library.mesg_host_state_size.restype = ctypes.c_size_t
+    library.mesg_host_reset.argtypes = [ctypes.c_void_p]
+    return CompiledDsp(folder, manifest, library, int(library.mesg_host_state_size()))
+
+
+def _kernel(step):
+    """The closed-loop kernel for one library's ``mesg_host_step``."""
+
+    @njit
+    def simulate(A, E, Bs, Cq, Dq, Cy, Dy, from_dsp, excite_cols, dac_out, adc_step,
+                 adc_limit, x0, cstate0, w, y, saturated, xf, cstate_f):  # pragma: no cover
+        n_a = A.shape[0]
+        x = x0.copy()
+        nxt = np.zeros(n_a)
+        cstate = cstate0.copy()
+        n_in = 2 + excite_cols.size
+        inp = np.zeros(n_in)
+        out = np.zeros(from_dsp.size + 1)
+        m = np.zeros(2)
+        v = np.zeros(2)
+        for k in range(w.shape[0]):
+            for i in range(2):
+                acc = 0.0
+                for j in range(n_a):
+                    acc += Cq[i, j] * x[j]
+                for j in range(w.shape[1]):
+                    acc += Dq[i, j] * w[k, j]
+                m[i] = acc
+            if abs(m[0]) > adc_limit or abs(m[1]) > adc_limit:
+                for kk in range(k, w.shape[0]):
+                    saturated[kk] = False
+                    for r in range(y.shape[1]):
+                        y[kk, r] = np.nan
+                for j in range(n_a):
+                    xf[j] = np.nan
+                cstate_f[:] = cstate
+                return k
+            for i in range(2):
+                if adc_step > 0.0:
+                    q = np.round(m[i] / adc_step) * adc_step
+                    m[i] = min(max(q, -adc_limit), adc_limit)
+                inp[i] = m[i]
+            for i in range(excite_cols.size):
+                inp[2 + i] = w[k, excite_cols[i]]
+            step(cstate.ctypes, inp.ctypes, out.ctypes)
+            v[0] = out[dac_out[0]]
+            v[1] = out[dac_out[1]]
+            saturated[k] = out[from_dsp.size] != 0.0
+            for r in range(y.shape[1]):
+                if from_dsp[r] >= 0:
+                    y[k, r] = out[from_dsp[r]]
+                else:
+                    acc = 0.0
+                    for j in range(n_a):
+                        acc += Cy[r, j] * x[j]
+                    for j in range(w.shape[1]):
+                        acc += Dy[r, j] * w[k, j]
+                    y[k, r] = acc
+            for i in range(n_a):
+                acc = 0.0
+                for j in range(n_a):
+                    acc += A[i, j] * x[j]
+                for j in range(w.shape[1]):
+                    acc += E[i, j] * w[k, j]
+                acc += Bs[i, 0] * v[0] + Bs[i, 1] * v[1]
+                nxt[i] = acc
+            for i in range(n_a):
+                x[i] = nxt[i]
+        xf[:] = x
+        cstate_f[:] = cstate
+        return -1
+
+    return simulate
+
+
+class CompiledRunner:
+    """The compiled DSP in closed loop with a Lur'e system's analog side (see the
+    module docstring)."""
+
+    def __init__(self, dsp: CompiledDsp, system: LureSystem):
+        first, last = system.dsp_span
+        keep = np.r_[0:first, last:system.A.shape[0]]
+        if np.any(system.Bq[keep] != 0.0) or np.any(system.A[np.ix_(keep, range(first, last))]):
+            raise ConfigurationError("the analog side reads the DSP's states; the compiled DSP "
+                                     "cannot replace it")
+        manifest = dsp.manifest
+        outputs = list(manifest["outputs"])
+        inputs = list(manifest["inputs"])
+        extra = inputs[len(manifest["adc"]):]
+        missing = [n for n in extra if n not in system.inputs]
+        if missing:
+            raise ExportError(f"the compiled DSP reads {', '.join(missing)}, which the "
+                                     "loop does not provide")
+        self.dsp = dsp
+        self.system = system
+        self._keep = keep
+        self.n_analog = keep.size
+        self.state_words = -(-dsp.state_bytes // 8)
+        self.n_x = self.n_analog + self.state_words
+        self.n_w = system.E.shape[1]
+        self.n_y = len(Y_NAMES)
+        self._A = np.ascontiguousarray(system.A[np.ix_(keep, keep)])
+        self._E = np.ascontiguousarray(system.E[keep])
+        self._Bs = np.ascontiguousarray(system.Bs[keep])
+        self._Cq = np.ascontiguousarray(system.Cq[:, keep])
+        self._Dq = np.ascontiguousarray(system.Dq)
+        rows = [system.outputs.index(n) for n in Y_NAMES]
+        self._Cy = np.ascontiguousarray(system.Cy[np.ix_(rows, keep)])
+        self._Dy = np.ascontiguousarray(system.Dy[rows])
+        from_dsp = np.full(len(Y_NAMES), -1, dtype=np.int64)
+        for r, name in enumerate(Y_NAMES):
+            if name in outputs:
+                from_dsp[r] = outputs.index(name)
+            elif np.any(system.Fy[rows[r]]) or np.any(system.Gy[rows[r]]) or \
+                    np.any(system.Cy[rows[r], first:last]):
+                raise ConfigurationError(f"output {name!r} comes from the DSP but the compiled "
+                                         "DSP does not deliver it")
+        self._from_dsp = from_dsp
+        self._excite = np.array([system.inputs.index(n) for n in extra], dtype=np.int64)
+        self._dac = np.array([outputs.index(n) for n in manifest["dac"]], dtype=np.int64)
+        self._kernel = _kernel(dsp.step)
+
+    def initial_state(self, lure_state: np.ndarray) -> np.ndarray:
+        """This runner's state from a Lur'e state of ``system`` (its DSP part zero: the
+        C code starts from ``mesg_reset``)."""
+        lure_state = np.asarray(lure_state, dtype=np.float64)
+        first, last = self.system.dsp_span
+        if np.any(lure_state[first:last] != 0.0):
+            raise ConfigurationError("the compiled DSP starts from reset; the initial state "
+                                     "has non-zero DSP states")
+        cstate = np.zeros(self.state_words)
+        self.dsp.library.mesg_host_reset(cstate.ctypes.data)
+        return np.concatenate([lure_state[self._keep], cstate])
+
+    def run(self, w: np.ndarray, x0: np.ndarray | None = None,
+            final_state: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Like :func:`mesg.digital.engine.run` for a batch of one (shapes (1, ...))."""
+        w = np.ascontiguousarray(w, dtype=np.float64)
+        if w.ndim != 3 or w.shape[0] != 1 or w.shape[2] != self.n_w:
+            raise ConfigurationError(f"inputs have shape {w.shape}, expected (1, steps, "
+                                     f"{self.n_w})")
+        if x0 is None:
+            x0 = self.initial_state(np.zeros(self.system.A.shape[0]))[None]
+        x0 = np.ascontiguousarray(x0, dtype=np.float64)
+        if x0.shape != (1, self.n_x):
+            raise ConfigurationError(f"x0 has shape {x0.shape}, expected (1, {self.n_x})")
+        steps = w.shape[1]
+        y = np.empty((1, steps, self.n_y))
+        saturated = np.empty((1, steps), dtype=np.bool_)
+        xf = np.empty((1, self.n_x)) if final_state is None else final_state
+        if xf.shape != (1, self.n_x) or xf.dtype != np.float64:
+            raise ConfigurationError(f"final_state must be float64 of shape (1, {self.n_x})")
+        na = self.n_analog
+        s = self.system
+        xa_f, cs_f = np.empty(na), np.empty(self.state_words)
+        lost = self._kernel(self._A, self._E, self._Bs, self._Cq, self._Dq, self._Cy, self._Dy,
+                            self._from_dsp, self._excite, self._dac, s.adc_step, s.adc_limit,
+                            x0[0, :na].copy(), x0[0, na:].copy(), w[0], y[0], saturated[0],
+                            xa_f, cs_f)
+        xf[0, :na], xf[0, na:] = xa_f, cs_f
+        return y, saturated, np.array([lost], dtype=np.int64)

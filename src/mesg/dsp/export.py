@@ -1,0 +1,125 @@
+"""``mesg export``: the DSP side of a loop as C for one precision, written as a folder.
+
+:func:`export_dsp` builds the network (:mod:`.network`), its bounds and, for fixed
+point, its formats (:mod:`.scaling`, :mod:`.arithmetic`), and the files
+(:mod:`.codegen`); :func:`write_export` writes them as one folder, atomically (a folder
+half written is never left behind).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from mesg.digital.model import DigitalOptions
+from mesg.dsp.arithmetic import (
+    CoefficientScaling,
+    FixedDesign,
+    Precision,
+    arithmetic,
+    fixed_design,
+)
+from mesg.dsp.codegen import ExportContext, generate
+from mesg.dsp.network import DspNetwork, Structure, dsp_network
+from mesg.dsp.scaling import Envelope, Norm, Scaling, row_bounds
+from mesg.io.atomic import OutputFolder
+from mesg.loop.config import Loop
+from mesg.loop.frf import loop_metadata
+
+
+@dataclass(frozen=True)
+class Export:
+    """An exported DSP: the files and what they were made from."""
+
+    files: dict[str, str]
+    network: DspNetwork
+    precision: Precision
+    scaling: Scaling | None
+    design: FixedDesign | None
+
+
+def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions | None = None,
+               norm: Norm | str = Norm.L1, envelope: Envelope | str = Envelope.ADC,
+               rate_range: float | None = None, excite_range_v: float | None = None, *,
+               structure: Structure | str = Structure.COUPLED,
+               coefficients: CoefficientScaling | str = CoefficientScaling.TERM,
+               flag: str = "") -> Export:
+    """The C export of ``loop``'s DSP side.
+
+    Parameters
+    ----------
+    loop : Loop
+    precision : Precision or str
+        ``float64``, ``float32``, ``q31`` or ``q15``.
+    options : DigitalOptions, optional
+        Discretisation method, prewarp, and the ADC range (the fixed-point inputs' full
+        scale).
+    norm, envelope, rate_range, excite_range_v
+        Fixed-point scaling (:func:`mesg.dsp.scaling.row_bounds`); not used for floating
+        point.
+    structure : Structure or str
+        The sections (:func:`mesg.dsp.network.dsp_network`).
+    coefficients : CoefficientScaling or str
+        Fixed point: per-term or per-row coefficient exponents.
+    flag : str
+        The loop's stability flag (`` (UNSTABLE LOOP)``), written into the header.
+
+    Returns
+    -------
+    Export
+
+    Raises
+    ------
+    ConfigurationError
+        A bad option, or fixed point for a loop whose bounds do not exist (unstable).
+    """
+    options = options or DigitalOptions()
+    arith = arithmetic(precision)
+    network = dsp_network(loop, options, structure)
+    scaling = design = None
+    scaling_facts: dict[str, object] = {"kind": "none (floating point)"}
+    if not arith.floating:
+        scaling = row_bounds(loop, network, norm, envelope, options.adc_range_v, rate_range,
+                             excite_range_v, options)
+        design = fixed_design(network, scaling.bounds, arith.bits, options.adc_range_v,
+                              coefficients)
+        scaling_facts = {"norm": scaling.norm.value, "envelope": scaling.envelope.value,
+                         "adc_range_v": scaling.input_range_v,
+                         "rate_range_rad_s": _finite(scaling.rate_range),
+                         "excite_range_v": _finite(scaling.excite_range_v),
+                         "closed_loop_rows": sorted(scaling.closed_loop),
+                         "coefficients": design.coefficients.value}
+    from mesg import __version__
+
+    nominal = loop.nominal.to_mapping()
+    loop_facts = {**_plain(loop_metadata(loop)), "method": options.method.value,
+                  "structure": network.structure.value}
+    if flag:
+        loop_facts["stability"] = flag.strip(" ()")
+    context = ExportContext(loop=loop_facts,
+                            parameters=nominal, version=__version__, scaling=scaling_facts)
+    files = generate(network, arith.name, context, design)
+    return Export(files, network, Precision(arith.name), scaling, design)
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _plain(metadata: dict) -> dict:
+    return {k: v for k, v in metadata.items() if k != "units"}
+
+
+def write_export(export: Export, folder: str | Path) -> Path:
+    """Write an export's files as the folder ``folder`` (replaced whole, atomically).
+
+    Raises
+    ------
+    OutputError
+        The folder cannot be written; nothing is changed then.
+    """
+    with OutputFolder(folder) as out:
+        for name, text in export.files.items():
+            (out.path / name).write_text(text, encoding="utf-8")
+    return Path(folder)

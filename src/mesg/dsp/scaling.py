@@ -1,0 +1,230 @@
+"""Bounds on every row of the DSP program: the basis of its fixed-point formats.
+
+For each row target (node or state) of a :class:`~mesg.dsp.network.DspNetwork`:
+
+* **open loop** (the default source): the DSP alone, driven by any inputs within the
+  ADC range (both ADC channels and the excitation, each |u_j| <= range):
+  B = sum_j ||h_j||_1 range with ``l1`` scaling — no overflow for *any* input sequence
+  within the range, which the L1 norm proves — or sum_j max|H_j| range with ``linf``
+  scaling (no overflow for sinusoidal inputs of that amplitude; less conservative,
+  saturation guards the rest);
+* **closed loop**, for a row whose open-loop norm is infinite because it integrates
+  (D's integrator at z = 1, an undamped outer-decoupler pole): no input-range argument
+  can bound an integrator, but the loop around it does. The bound is the same norm of
+  the closed digital loop from the case rate and the excitation, for inputs within the
+  loop's **linear range**: the largest sinusoidal rate (and excitation) amplitude at
+  which no DAC channel reaches its limit, at the worst frequency (``rate_range`` and
+  ``excite_range`` override them). Beyond it the DAC saturates first and the row
+  saturates (never wraps) like an anti-windup clamp.
+
+:func:`row_bounds` returns both kinds in one :class:`Scaling`, which also says for each
+row which one set it.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesg.digital.model import DigitalOptions, LinearDiscrete, lure_with_dsp, next_name
+from mesg.dsp.network import DspNetwork
+from mesg.dsp.norms import impulse_norms, peak_gain
+from mesg.errors import ConfigurationError
+from mesg.loop.config import Loop
+
+
+class Envelope(enum.StrEnum):
+    """Which inputs the bounds hold for."""
+
+    ADC = "adc"     # any DSP input within the ADC range (closed loop only where it must)
+    LOOP = "loop"   # the closed loop within its linear range, every row
+
+
+class Norm(enum.StrEnum):
+    """How a row's bound is taken from its impulse response."""
+
+    L1 = "l1"
+    LINF = "linf"
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Row bounds and where each came from.
+
+    Attributes
+    ----------
+    bounds : dict of str to float
+        Per row target, real units (V for signals, the state's own units).
+    closed_loop : frozenset of str
+        Rows bounded by the closed loop (they integrate in the open-loop DSP, or the
+        envelope is ``loop``).
+    norm : Norm
+    envelope : Envelope
+    input_range_v : float
+        The ADC range, the bound of every DSP input.
+    rate_range : float
+        Case-rate amplitude of the closed-loop bounds, rad/s.
+    excite_range_v : float
+        Excitation amplitude of the closed-loop bounds, V.
+    spectral_radius : float
+        The closed digital loop's largest |z| (the bounds need it < 1).
+    """
+
+    bounds: Mapping[str, float]
+    closed_loop: frozenset[str]
+    norm: Norm
+    envelope: Envelope
+    input_range_v: float
+    rate_range: float
+    excite_range_v: float
+    spectral_radius: float
+
+
+def _rate_input(lin: LinearDiscrete, name: str, inputs: tuple[str, ...]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(B, D) columns of one input sequence: a DSP input's own column, or a case rate
+    held first-order (it enters at k and, as ``<name>_next``, at k + 1: the response to
+    the sequence r is (H0 + z H1) r = C (zI - A)^-1 (B0 + A B1) + D0 + C B1 when D1 = 0)."""
+    j = inputs.index(name)
+    later = next_name(name)
+    if later not in inputs:
+        return lin.B[:, j], lin.D[:, j]
+    k = inputs.index(later)
+    if np.any(lin.D[:, k] != 0.0):
+        raise ConfigurationError(f"{later}: a direct path from the next sample's rate to an "
+                                 "output; the closed-loop bound needs it strictly proper")
+    return lin.B[:, j] + lin.A @ lin.B[:, k], lin.D[:, j] + lin.C @ lin.B[:, k]
+
+
+def closed_loop_system(loop: Loop, network: DspNetwork, injections: bool = False,
+                       options: DigitalOptions | None = None):
+    """The closed digital loop with ``network`` as the DSP (all its nodes and states
+    recorded after Y_NAMES): a :class:`~mesg.digital.model.LureSystem`."""
+    ss = network.statespace(injections)
+    extra = tuple(o for o in ss.outputs if o not in network.outputs)
+    return lure_with_dsp(loop, ss, extra, options)
+
+
+def linear_range(loop: Loop, network: DspNetwork, options: DigitalOptions | None = None
+                 ) -> tuple[float, float]:
+    """(rate amplitude rad/s, excitation amplitude V) at which a sinusoid at the worst
+    frequency brings a DAC channel to its limit, in the closed loop with ``network``."""
+    lure = closed_loop_system(loop, network, options=options)
+    lin = lure.linear()
+    dac_rows = [lure.outputs.index(name) for name in network.dac]
+    ranges = []
+    for names in (("rate_x", "rate_y"), ("excite_x", "excite_y")):
+        worst = 0.0
+        for name in names:
+            if name not in lure.inputs:
+                continue
+            b, d = _rate_input(lin, name, lure.inputs)
+            peak = peak_gain(lin.A, b[:, None], lin.C[dac_rows], d[dac_rows, None])
+            worst = max(worst, float(np.max(peak)))
+        ranges.append(network.dac_limit / worst if worst > 0 else math.inf)
+    return ranges[0], ranges[1]
+
+
+def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
+               envelope: Envelope | str = Envelope.ADC,
+               input_range_v: float = 10.0, rate_range: float | None = None,
+               excite_range_v: float | None = None,
+               options: DigitalOptions | None = None) -> Scaling:
+    """The bound of every row of ``network`` (see the module docstring).
+
+    Parameters
+    ----------
+    loop : Loop
+    network : DspNetwork
+    norm : Norm or str
+        ``l1`` (any input within range) or ``linf`` (sinusoids within range).
+    envelope : Envelope or str
+        ``adc``: open-loop bounds from the ADC range, closed-loop ones only for rows that
+        integrate; ``loop``: every row from the closed loop within its linear range
+        (tighter: the ADC range is far larger than the position a working loop leaves;
+        a row that exceeds it saturates).
+    input_range_v : float
+        The ADC range, V (the DSP inputs' bound).
+    rate_range, excite_range_v : float, optional
+        The closed-loop envelope; default the loop's linear range (:func:`linear_range`).
+    options : DigitalOptions, optional
+
+    Returns
+    -------
+    Scaling
+
+    Raises
+    ------
+    ConfigurationError
+        A row that integrates while the closed digital loop is unstable (no bound
+        exists), or a bad argument.
+    """
+    try:
+        norm = Norm(norm)
+    except ValueError:
+        raise ConfigurationError(f"scaling {norm!r}: expected one of "
+                                 f"{', '.join(n.value for n in Norm)}") from None
+    try:
+        envelope = Envelope(envelope)
+    except ValueError:
+        raise ConfigurationError(f"envelope {envelope!r}: expected one of "
+                                 f"{', '.join(e.value for e in Envelope)}") from None
+    if not (math.isfinite(input_range_v) and input_range_v > 0):
+        raise ConfigurationError(f"input range {input_range_v!r} V: expected a finite value > 0")
+    ss = network.statespace()
+    targets = [r.target for r in network.rows]
+    out_index = {name: i for i, name in enumerate(ss.outputs)}
+    rows = [out_index[t] if t in out_index else out_index[f"state:{t}"] for t in targets]
+    C, D = ss.C[rows], ss.D[rows]
+    norms = impulse_norms(ss.A, ss.B, C, D)
+    gains = norms.l1 if norm is Norm.L1 else peak_gain(ss.A, ss.B, C, D)
+    open_bound = np.where(norms.converged.all(axis=1),
+                          gains.sum(axis=1) * input_range_v, np.inf)
+    bounds = dict(zip(targets, (float(b) for b in open_bound), strict=True))
+    integrating = [t for t, b in bounds.items()
+                   if envelope is Envelope.LOOP or not math.isfinite(b)]
+    lure = closed_loop_system(loop, network, options=options)
+    lin = lure.linear()
+    radius = float(np.max(np.abs(np.linalg.eigvals(lin.A))))
+    if rate_range is None or excite_range_v is None:
+        default_rate, default_excite = linear_range(loop, network, options)
+        rate_range = default_rate if rate_range is None else rate_range
+        excite_range_v = default_excite if excite_range_v is None else excite_range_v
+    for name, value in (("rate range", rate_range), ("excitation range", excite_range_v)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigurationError(f"{name} {value!r}: expected a finite value >= 0")
+    if integrating:
+        if radius >= 1.0:
+            raise ConfigurationError(
+                f"rows {', '.join(integrating[:3])} integrate, and the closed digital loop "
+                f"is unstable (largest |z| = {radius:.6f}), so no bound exists for them; "
+                "a fixed-point format needs a stable loop")
+        y_rows = [lure.outputs.index(t if t in out_index else f"state:{t}")
+                  for t in integrating]
+        cols, feeds = [], []
+        for name, amplitude in (("rate_x", rate_range), ("rate_y", rate_range),
+                                ("excite_x", excite_range_v), ("excite_y", excite_range_v)):
+            if name in lure.inputs:
+                cols.append(_rate_input(lin, name, lure.inputs))
+                feeds.append(amplitude)
+        Bc = np.column_stack([b for b, _ in cols])
+        Dc = np.column_stack([d for _, d in cols])[y_rows]
+        closed = impulse_norms(lin.A, Bc, lin.C[y_rows], Dc)
+        gains = closed.l1 if norm is Norm.L1 else peak_gain(lin.A, Bc, lin.C[y_rows], Dc)
+        feeds = np.asarray(feeds)
+        totals = np.where(np.isinf(gains) & (feeds > 0), np.inf,
+                          np.where(feeds > 0, gains, 0.0)) @ np.where(feeds > 0, feeds, 0.0)
+        for target, total in zip(integrating, totals, strict=True):
+            if not math.isfinite(total):
+                raise ConfigurationError(
+                    f"row {target!r}: its response to the case rate in the closed loop "
+                    "does not decay within the norms' horizon (a mode on or too near the "
+                    "unit circle), so it has no bound; no fixed-point format exists")
+            bounds[target] = float(total)
+    return Scaling(bounds, frozenset(integrating), norm, envelope, input_range_v, float(rate_range),
+                   float(excite_range_v), radius)
+
