@@ -88,14 +88,36 @@ class WordLengthStudy:
     coefficients: CoefficientScaling = CoefficientScaling.TERM
 
 
-def _hidden_mode(eigenvalues: np.ndarray, nutation_hz: float, period_s: float
-                 ) -> tuple[float, float, float]:
-    """(|z|, frequency Hz, damping ratio) of the closed-loop mode nearest the nutation."""
+def _nutation_eigenvalue(eigenvalues: np.ndarray, nutation_hz: float, period_s: float
+                         ) -> complex:
+    """The exact loop's hidden mode: of its lightly damped modes (|z| > 0.5, upper half
+    plane), the one whose frequency is nearest the nutation frequency."""
     target = 2 * math.pi * nutation_hz * period_s
-    upper = eigenvalues[eigenvalues.imag >= 0]
-    z = upper[np.argmin(np.abs(np.angle(upper) - target))]
+    upper = eigenvalues[(eigenvalues.imag > 0) & (np.abs(eigenvalues) > 0.5)]
+    if upper.size == 0:
+        raise ConfigurationError("the loop has no oscillatory mode to follow as the hidden "
+                                 "nutation mode")
+    return complex(upper[np.argmin(np.abs(np.angle(upper) - target))])
+
+
+def _hidden_mode(eigenvalues: np.ndarray, reference: complex, period_s: float
+                 ) -> tuple[float, float, float]:
+    """(|z|, frequency Hz, damping ratio) of the mode nearest ``reference`` in the z-plane
+    (the exact loop's hidden mode, followed as the coefficients change)."""
+    z = eigenvalues[np.argmin(np.abs(eigenvalues - reference))]
     s = np.log(z) / period_s
     return float(abs(z)), float(abs(s.imag) / (2 * math.pi)), float(-s.real / abs(s))
+
+
+def _loop_eigenvalues(loop: Loop, network: DspNetwork, quantized: DspNetwork,
+                      options: DigitalOptions | None):
+    """(linear closed loop, eigenvalues of the whole loop, of the feedback part only:
+    without the modes of DSP blocks outside the loop, e.g. the outer decoupler's)."""
+    lure = closed_loop_system(loop, quantized, options=options)
+    lin = lure.linear()
+    outside = set(network.states) - set(network.feedback_states())
+    keep = [i for i, name in enumerate(lure.states) if name not in outside]
+    return lin, np.linalg.eigvals(lin.A), np.linalg.eigvals(lin.A[np.ix_(keep, keep)])
 
 
 def _db_ratio(numerator: complex, denominator: complex) -> float:
@@ -160,21 +182,19 @@ def _variances(network: DspNetwork, arith: Arithmetic, scaling: Scaling | None,
 
 def evaluate_format(loop: Loop, network: DspNetwork, arith: Arithmetic, scaling: Scaling,
                     frequency_hz: float, gains: dict[str, float], scale_factor: float,
-                    options: DigitalOptions | None = None, input_range_v: float = 10.0,
+                    hidden_reference: complex, options: DigitalOptions | None = None,
+                    input_range_v: float = 10.0,
                     coefficients: CoefficientScaling | str = CoefficientScaling.TERM
                     ) -> FormatResult:
-    """One arithmetic's :class:`FormatResult`."""
+    """One arithmetic's :class:`FormatResult` (``hidden_reference``: the exact loop's
+    hidden-mode eigenvalue, followed to the nearest of this format's)."""
     design = None if arith.floating else fixed_design(network, scaling.bounds, arith.bits,
                                                       input_range_v, coefficients)
     quantized = quantized_network(network, arith, design)
-    lure = closed_loop_system(loop, quantized, options=options)
-    lin = lure.linear()
-    radius = float(np.max(np.abs(np.linalg.eigvals(lin.A))))
-    outside = set(network.states) - set(network.feedback_states())
-    keep = [i for i, name in enumerate(lure.states) if name not in outside]
+    lin, whole, feedback = _loop_eigenvalues(loop, network, quantized, options)
+    radius = float(np.max(np.abs(whole)))
     e = loop.plant.electronics
-    hidden = _hidden_mode(np.linalg.eigvals(lin.A[np.ix_(keep, keep)]),
-                          derived(loop.plant).nutation_hz, e.sample_period_s)
+    hidden = _hidden_mode(feedback, hidden_reference, e.sample_period_s)
     if radius >= 1.0:
         return FormatResult(arith, radius, *hidden, None, None, None, None)
     position, rate = _couplings(lin, frequency_hz)
@@ -219,16 +239,18 @@ def word_length_study(loop: Loop, formats: Sequence[Arithmetic], frequency_hz: f
         raise ConfigurationError(f"frequency {frequency_hz!r} Hz: expected between 0 and the "
                                  f"Nyquist frequency {nyquist:g} Hz")
     network = dsp_network(loop, options, structure)
-    reference_lin = closed_loop_system(loop, network, options=options).linear()
-    radius = float(np.max(np.abs(np.linalg.eigvals(reference_lin.A))))
+    _, whole, feedback = _loop_eigenvalues(loop, network, network, options)
+    radius = float(np.max(np.abs(whole)))
     if radius >= 1.0:
         raise ConfigurationError(f"the exact digital loop is unstable (largest |z| = "
                                  f"{radius:.6f}); a word-length study needs a stable design")
     scaling = row_bounds(loop, network, norm, envelope, options.adc_range_v, options=options)
     gains = _noise_gains(loop, network, options)
     scale_factor = _scale_factor(loop, network, options)
-    args = (scaling, frequency_hz, gains, scale_factor, options, options.adc_range_v,
-            coefficients)
+    hidden = _nutation_eigenvalue(feedback, derived(loop.plant).nutation_hz,
+                                  loop.plant.electronics.sample_period_s)
+    args = (scaling, frequency_hz, gains, scale_factor, hidden, options,
+            options.adc_range_v, coefficients)
     reference = evaluate_format(loop, network, Arithmetic(True, 53), *args)
     results = tuple(evaluate_format(loop, network, a, *args) for a in formats)
     return WordLengthStudy(reference, results, frequency_hz, scaling, scale_factor,
