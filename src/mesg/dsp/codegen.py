@@ -179,6 +179,15 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     lines += [" * Parameter set the DSP was designed from (the nominal set):"]
     for section, values in context.parameters.items():
         lines.append(f" *   [{section}] " + ", ".join(f"{k} = {v}" for k, v in values.items()))
+    lines += [" * Coefficients, row by row in evaluation order (x[i] the state of mesg_state;",
+              " * decimal to 10 digits; the exact values, and the fixed-point mantissas and",
+              " * shifts, are in mesg_dsp.c):"]
+    index = {name: f"x[{i}]" for i, name in enumerate(network.states)}
+    for row in network.rows:
+        target = f"{index[row.target]}'" if row.target in index else row.target
+        terms = " + ".join(f"{c:.10g} {index.get(src, src)}"
+                           for src, c in zip(row.sources, row.coefficients, strict=True))
+        lines.append(f" *   {target} = {terms or '0'}")
     lines += [" */", "#ifndef MESG_DSP_H", "#define MESG_DSP_H", "", "#include <stdint.h>", "",
               f"#define MESG_PRECISION \"{arith.name}\"",
               f"#define MESG_SAMPLE_RATE_HZ {_c_double(1.0 / network.period_s)}",

@@ -161,6 +161,21 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     return CompiledDsp(folder, manifest, library, int(library.mesg_host_state_size()))
 
 
+#: Function address -> (kernel, library). The library is held so that it is never
+#: unloaded: another one loaded at the same address would meet a kernel compiled for
+#: this one.
+_KERNELS: dict[int, tuple[object, ctypes.CDLL]] = {}
+
+
+def _kernel_for(dsp: CompiledDsp):
+    """The compiled kernel for one loaded library (compiled once per process: numba
+    compiles a kernel per function pointer it calls)."""
+    address = ctypes.cast(dsp.step, ctypes.c_void_p).value
+    if address not in _KERNELS:
+        _KERNELS[address] = (_kernel(dsp.step), dsp.library)
+    return _KERNELS[address][0]
+
+
 def _kernel(step):
     """The closed-loop kernel for one library's ``mesg_host_step``."""
 
@@ -276,7 +291,7 @@ class CompiledRunner:
         self._from_dsp = from_dsp
         self._excite = np.array([system.inputs.index(n) for n in extra], dtype=np.int64)
         self._dac = np.array([outputs.index(n) for n in manifest["dac"]], dtype=np.int64)
-        self._kernel = _kernel(dsp.step)
+        self._kernel = _kernel_for(dsp)
 
     def initial_state(self, lure_state: np.ndarray) -> np.ndarray:
         """This runner's state from a Lur'e state of ``system`` (its DSP part zero: the
