@@ -13,13 +13,21 @@ integration window, which is exact for any window length (a plain correlation le
 when the window is not a whole number of cycles). The uncertainty comes from splitting
 the window into ``blocks`` equal parts: the standard error of the block estimates,
 times Student's t for the stated confidence, bounds the error of the ratio.
+
+With ``controller`` (a :class:`mesg.dsp.compiled.CompiledDsp`, the output of ``mesg
+export`` compiled), the bench runs against the compiled C code instead of the Python
+model of the DSP: the analog side of the loop (sampled plant, DAC, ADC, noise) is the
+same, the DSP is the C code (:meth:`~mesg.dsp.compiled.CompiledDsp.runner`), so the
+bench measures what the DSP would do. :func:`controller_options` checks that the
+compiled DSP fits the loop swept.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.stats import t as student_t
@@ -28,12 +36,15 @@ from mesg.digital.engine import pack, run
 from mesg.digital.inputs import fit_sine
 from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import MAX_STEPS, first_contact, initial_state, input_array
-from mesg.errors import ArgumentTypeError, ConfigurationError
+from mesg.errors import ArgumentTypeError, ConfigurationError, ExportError
 from mesg.finite import require_instance
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import INPUTS, Loop
 from mesg.loop.frf import loop_metadata
 from mesg.response import FrequencyResponse
+
+if TYPE_CHECKING:
+    from mesg.dsp.compiled import CompiledDsp
 
 MAX_SOURCE_V = 5.0  # the 35670A's source, V peak
 MIN_SOURCE_V = 1e-12  # below it the measured ratio of two fits underflows
@@ -186,11 +197,110 @@ def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
     return ratio, factor * spread
 
 
+#: The loop facts of an export's manifest that fix the DSP's blocks: they must be the
+#: swept loop's (the plant, the parameters and the formulation may differ).
+_CONTROLLER_FACTS = (("configuration", "loop configuration"), ("inner", "inner decoupler"),
+                     ("outer", "outer decoupler"),
+                     ("stiffness_comp", "stiffness-compensation ratio"))
+
+
+def controller_options(loop: Loop, manifest: dict, options: DigitalOptions | None = None,
+                       *, where: str = "the compiled DSP") -> DigitalOptions:
+    """The DSP options of the model of a compiled DSP (an export's manifest) in ``loop``:
+    ``options`` with the export's discretisation (the compiled code fixes it).
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop swept.
+    manifest : dict
+        The export's manifest (:func:`mesg.dsp.compiled.read_manifest`).
+    options : DigitalOptions, optional
+        The analog side's options (ADC, noise); their method must be the export's, and
+        their prewarp frequency, when given, too. None: the export's, ideal ADC.
+    where : str
+        How messages name the compiled DSP.
+
+    Returns
+    -------
+    DigitalOptions
+        ``options`` with the export's method and prewarp frequency.
+
+    Raises
+    ------
+    ExportError
+        The export was made for another loop configuration (or inner or outer decoupler,
+        or stiffness-compensation ratio), another discretisation, or its DSP reads or
+        writes other signals than the swept loop's DSP. (Another sample rate or DAC
+        limit is refused by :meth:`~mesg.dsp.compiled.CompiledDsp.runner`.)
+    """
+    from mesg.digital.model import Method
+    from mesg.dsp.network import dsp_network
+
+    facts = manifest.get("loop")
+    if not isinstance(facts, dict) or "configuration" not in facts:
+        raise ExportError(f"{where}: its manifest does not say which loop it was exported "
+                          "for (no loop configuration); export it again with mesg export")
+    swept = loop_metadata(loop)
+    for key, what in _CONTROLLER_FACTS:
+        theirs, ours = facts.get(key), swept.get(key)
+        numbers = all(isinstance(v, int | float) and not isinstance(v, bool)
+                      for v in (theirs, ours))
+        same = math.isclose(theirs, ours, rel_tol=1e-12) if numbers else theirs == ours
+        if same:
+            continue
+        if key == "configuration":
+            raise ExportError(f"{where} is the DSP of the {theirs} loop (its manifest's loop "
+                              f"configuration), the loop swept is the {ours} loop: export "
+                              f"the DSP of the {ours} loop (mesg export --loop {ours})")
+        raise ExportError(f"{where} was exported with {what} {theirs}, the "
+                          f"{loop.options.configuration.value} loop swept has {ours}: "
+                          "export the DSP of the loop swept, or sweep the loop it was "
+                          "exported for")
+    try:
+        method = Method(manifest.get("method"))
+        prewarp = float(manifest["prewarp_hz"])
+    except (KeyError, TypeError, ValueError):
+        raise ExportError(f"{where}: its manifest has no valid method and prewarp_hz; "
+                          "export it again with mesg export") from None
+    if options is None:
+        options = DigitalOptions(method=method)
+    elif options.method is not method:
+        raise ExportError(f"{where} fixes its discretisation: method {method.value}, "
+                          f"options ask for {options.method.value}")
+    elif options.prewarp_hz is not None and not math.isclose(options.prewarp_hz, prewarp,
+                                                             rel_tol=1e-12):
+        raise ExportError(f"{where} fixes its discretisation: prewarp {prewarp:g} Hz, "
+                          f"options ask for {options.prewarp_hz:g} Hz")
+    model = replace(options, prewarp_hz=prewarp)
+    network = dsp_network(loop, model)
+    for key, ours in (("inputs", network.inputs), ("adc", network.adc),
+                      ("outputs", network.outputs), ("dac", network.dac)):
+        theirs = tuple(manifest.get(key, ()))
+        if theirs != tuple(ours):
+            raise ExportError(f"{where}'s {key} are {', '.join(theirs) or 'none'}; the DSP "
+                              f"of the loop swept has {', '.join(ours) or 'none'}")
+    return model
+
+
+def _controller_facts(controller: CompiledDsp) -> dict:
+    """What the FRF metadata says of a compiled controller."""
+    manifest = controller.manifest
+    facts = manifest.get("loop", {})
+    return {"kind": "compiled C", "precision": manifest["precision"],
+            "folder": str(controller.folder), "structure": facts.get("structure"),
+            "method": facts.get("method", manifest.get("method")),
+            "prewarp_hz": manifest.get("prewarp_hz"),
+            "configuration": facts.get("configuration"),
+            "generator": manifest.get("generator")}
+
+
 def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                settings: SweepSettings | None = None, *,
                options: DigitalOptions | None = None, reference: str | None = None,
                rng: np.random.Generator | None = None,
-               progress: Callable[[int, int], None] | None = None) -> SweepResult:
+               progress: Callable[[int, int], None] | None = None,
+               controller: CompiledDsp | None = None) -> SweepResult:
     """Measure ``outputs`` / ``source`` with the virtual analyzer.
 
     Parameters
@@ -210,19 +320,40 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
         Required with noise.
     progress : callable, optional
         ``progress(done, total)`` after each point.
+    controller : mesg.dsp.compiled.CompiledDsp, optional
+        Run the compiled C code of an export as the DSP instead of the Python model
+        (:mod:`mesg.dsp.compiled`). It must be the DSP of ``loop``
+        (:func:`controller_options`: same configuration, decouplers, signals and
+        discretisation; the runner: same sample rate and DAC limit); ``options`` keep
+        the analog side (ADC, noise), their method must be the export's (None: the
+        export's). The stability guard still analyses the model loop with the export's
+        discretisation; the metadata's ``controller`` records the compiled code.
 
     Returns
     -------
     SweepResult
+
+    Raises
+    ------
+    ExportError
+        ``controller`` does not fit ``loop``.
     """
     require_instance("swept_sine", "loop", loop, Loop,
                      "a mesg.Loop (mesg.Loop.build(params, options))")
     settings = settings or SweepSettings()
     require_instance("swept_sine", "settings", settings, SweepSettings,
                      "a mesg.bench.SweepSettings or None")
+    if options is not None:
+        require_instance("swept_sine", "options", options, DigitalOptions,
+                         "a mesg.digital.DigitalOptions or None")
+    if controller is not None:
+        from mesg.dsp.compiled import CompiledDsp
+
+        require_instance("swept_sine", "controller", controller, CompiledDsp,
+                         "a mesg.dsp.compiled.CompiledDsp (compile_export(folder)) or None")
+        options = controller_options(loop, controller.manifest, options,
+                                     where=f"the compiled DSP {controller.folder}")
     options = options or DigitalOptions()
-    require_instance("swept_sine", "options", options, DigitalOptions,
-                     "a mesg.digital.DigitalOptions or None")
     if isinstance(outputs, str):
         raise ArgumentTypeError(f"swept_sine: outputs = {outputs!r}: expected a sequence "
                                 "of output names, e.g. ('pos_y',)")
@@ -236,7 +367,17 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                                  f"{', '.join(Y_NAMES)}, got {reference!r}")
     status = loop_stability(loop, options)
     system = digital_loop(loop, options)
-    packed = pack([system])
+    if controller is None:
+        packed = pack([system])
+
+        def step(w, x, final):
+            return run(packed, w, x, final)
+
+        x = initial_state(system, (0.0, 0.0))[None]
+    else:
+        runner = controller.runner(system)  # ExportError: another sample rate or DAC limit
+        step = runner.run
+        x = runner.initial_state(initial_state(system, (0.0, 0.0)))[None]
     fs = loop.plant.electronics.sample_rate_hz
     T = 1.0 / fs
     frequencies = settings.frequencies()
@@ -252,7 +393,6 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
             f"{longest:g} s, over the {allowed:g} s one run allows; raise f_start_hz or "
             "lower the cycles")
     rows = [Y_NAMES.index(name) for name in outputs]
-    x = initial_state(system, (0.0, 0.0))[None]
     clock = 0.0
     data = np.full((frequencies.size, len(outputs), 1), np.nan + 0j)
     uncertainty = np.full(data.shape, np.nan)
@@ -273,7 +413,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
             stimulus = _Continuous(used, f_hz, phase)
             w = input_array({source: stimulus}, n_settle + n_int, T, system.noise_sigma, rng)
             final = np.empty_like(x)
-            y, sat, gone = run(packed, w[None], x, final)
+            y, sat, gone = step(w[None], x, final)
             t = clock + np.arange(n_settle + n_int) * T
             if gone[0] >= 0:
                 lost = True
@@ -310,6 +450,8 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                 "settle_cycles": settings.settle_cycles,
                 "integrate_cycles": settings.integrate_cycles,
                 "confidence": settings.confidence, "stability": status.to_dict()}
+    if controller is not None:
+        metadata["controller"] = _controller_facts(controller)
     frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)
     return SweepResult(frf, uncertainty, saturated, lost, levels, clock, contact=contact,
                        stability=status)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +41,9 @@ from mesg.finite import real_array, real_number, require_finite, require_instanc
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop import Loop, LoopOptions
 from mesg.response import check_frequency_axis
+
+if TYPE_CHECKING:
+    from mesg.dsp.compiled import CompiledDsp
 
 PRESET_SETTLE_MIN_S = 0.2
 
@@ -118,10 +122,15 @@ def preset_loop(loop: Loop, preset: Preset, stiffness_comp: float | None = None)
 def run_preset(loop: Loop, name: str, settings: SweepSettings | None = None, *,
                stiffness_comp: float | None = None, options: DigitalOptions | None = None,
                rng: np.random.Generator | None = None,
-               progress: Callable[[int, int], None] | None = None
+               progress: Callable[[int, int], None] | None = None,
+               controller: CompiledDsp | None = None
                ) -> tuple[Loop, SweepResult]:
     """Run a preset; returns the loop it measured and the sweep (whose ``stability`` is
-    that of the measured loop's DSP, unstable or not: the caller decides what to refuse)."""
+    that of the measured loop's DSP, unstable or not: the caller decides what to refuse).
+
+    ``controller``: the compiled C code of an export as the DSP (see
+    :func:`mesg.bench.analyzer.swept_sine`); it must be the DSP of the preset's loop (an
+    export of the inner loop for inner-verify, of the full loop for outer-verify)."""
     try:
         preset = PRESETS[name]
     except KeyError:
@@ -132,7 +141,7 @@ def run_preset(loop: Loop, name: str, settings: SweepSettings | None = None, *,
     if settings.settle_min_s < PRESET_SETTLE_MIN_S:
         settings = replace(settings, settle_min_s=PRESET_SETTLE_MIN_S)
     result = swept_sine(measured, preset.source, preset.outputs, settings, options=options,
-                        rng=rng, progress=progress)
+                        rng=rng, progress=progress, controller=controller)
     return measured, result
 
 

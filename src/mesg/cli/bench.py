@@ -9,7 +9,9 @@ library's (:mod:`mesg.bench.summaries`); the handlers import the library when th
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from mesg.cli.common import (
@@ -72,6 +74,12 @@ def add_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("--level-mv", type=positive_float_arg("--level-mv"), default=5.0,
                    help="source level, mV peak (seed: below 10 mV)")
     add_dsp_noise(p)
+    p.add_argument("--controller", metavar="SPEC", default=None,
+                   help="run the bench against compiled code instead of the Python model of "
+                        "the DSP: c:DIR, the folder of mesg export --format c (of the "
+                        "loop --test sweeps), compiled with the system C compiler; the "
+                        "analog side (--noise, --adc-bits) stays the bench's, the "
+                        "discretisation is the export's (default: the Python model)")
     p.add_argument("--out", metavar="DIR", required=True,
                    help="folder for frf.csv, sweep.png, summary.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -95,11 +103,34 @@ class _Progress:
         sys.stderr.flush()
 
 
+#: The forms of ``--controller``.
+CONTROLLER_FORM = "c:DIR (the folder of mesg export --format c)"
+
+
+def controller_folder(args) -> str | None:
+    """The export folder of ``--controller c:DIR`` (None without it); refuses another
+    form, and the DSP options the compiled code fixes (``--method``, ``--prewarp-hz``),
+    before anything is imported."""
+    spec = getattr(args, "controller", None)
+    if spec is None:
+        return None
+    kind, colon, folder = spec.partition(":")
+    if kind != "c" or not colon or not folder:
+        raise UsageError(f"mesg {args.command}: --controller {spec!r}: expected "
+                         f"{CONTROLLER_FORM}")
+    for option, value in (("--method", args.method), ("--prewarp-hz", args.prewarp_hz)):
+        if value is not None:
+            raise refuse(args.command, option, "the compiled DSP fixes its discretisation "
+                         f"(chosen at mesg export); drop {option} with --controller")
+    return folder
+
+
 def sweep(args) -> None:
     """``mesg sweep``: a seed procedure on the virtual analyzer."""
     if args.loop is not None:
         raise refuse("sweep", "--loop", f"--test {args.test} sets the loop (the "
                      f"{PRESET_CONFIGURATIONS[args.test]} loop)")
+    folder_c = controller_folder(args)
     # --inner, --outer, --outer-damping are refused where the preset's loop has no such
     # block (the stiffness presets with --stiffness-comp 0 measure the plain loop)
     configuration = PRESET_CONFIGURATIONS[args.test]
@@ -121,6 +152,17 @@ def sweep(args) -> None:
     check_seed(args)
     options = digital_options(args)
     base = build_loop(args)
+    measured = preset_loop(base, PRESETS[args.test], args.stiffness_comp)
+    if folder_c is not None:
+        from mesg.bench.analyzer import controller_options
+        from mesg.dsp.compiled import read_manifest
+
+        manifest = read_manifest(folder_c)  # ExportError (exit 1): not an export folder
+        # the model (stability guard, the error vs the digital model) is discretised as
+        # the compiled code is; refused here, before compiling, when it is another loop's
+        options = controller_options(measured, manifest, replace(
+            options, method=manifest.get("method", options.method)),
+            where=f"--controller {args.controller}")
     from mesg.resources import estimate_sweep
 
     within_memory(args, estimate_sweep(
@@ -129,16 +171,25 @@ def sweep(args) -> None:
         settle_min_s=max(settings.settle_min_s, PRESET_SETTLE_MIN_S),
         integrate_min_s=settings.integrate_min_s, blocks=settings.blocks,
         outputs=len(PRESETS[args.test].outputs)))
-    status = check_stability(args, preset_loop(base, PRESETS[args.test], args.stiffness_comp),
-                             options)
-    # Locked from here; frf.csv, sweep.png and summary.json are swapped in together.
-    with OutputFolder(args.out) as folder:
-        _sweep_into(args, folder.path, base, settings, options, noise_rng(args), status)
+    status = check_stability(args, measured, options)
+    with contextlib.ExitStack() as stack:
+        controller = None
+        if folder_c is not None:
+            import tempfile
+
+            from mesg.dsp.compiled import compile_export
+
+            # the library stays loaded once compiled; its file goes with the folder
+            cache = stack.enter_context(tempfile.TemporaryDirectory(prefix="mesg-sweep-"))
+            controller = compile_export(folder_c, cache)
+        # Locked from here; frf.csv, sweep.png and summary.json are swapped in together.
+        with OutputFolder(args.out) as folder:
+            _sweep_into(args, folder.path, base, settings, options, noise_rng(args), status,
+                        controller)
 
 
-def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
-    from dataclasses import replace
-
+def _sweep_into(args, out: Path, base, settings, options, rng, status,
+                controller=None) -> None:
     import numpy as np
 
     from mesg.bench.procedures import PRESETS, run_preset, suspension_stiffness_from_sweep
@@ -149,7 +200,10 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
 
     loop, result = run_preset(base, args.test, settings,
                               stiffness_comp=args.stiffness_comp, options=options, rng=rng,
-                              progress=_Progress(args.quiet))
+                              progress=_Progress(args.quiet), controller=controller)
+    compiled = result.frf.metadata.get("controller")
+    what = (f"compiled C {compiled['precision']} controller from {compiled['folder']}"
+            if compiled else "")
     status = result.stability or status
     flag = status.flag
     f = result.frf.frequency_hz
@@ -164,8 +218,10 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
                    where=f[measured], unit="Hz")
     emit(flag_csv(sweep_csv(result), status), out / "frf.csv")
     dense = digital_frf(loop, np.geomspace(f[0], f[-1], 600), options)  # the model's curve
-    emit(overlay_png(result.frf, dense, paths, f"mesg sweep --test {args.test} (virtual "
-                     f"35670A) vs digital model{flag}", result.saturated), out / "sweep.png")
+    bench = f"virtual 35670A, compiled C {compiled['precision']}" if compiled else \
+        "virtual 35670A"
+    emit(overlay_png(result.frf, dense, paths, f"mesg sweep --test {args.test} ({bench}) "
+                     f"vs digital model{flag}", result.saturated), out / "sweep.png")
     found = summarize_sweep(result, model, outputs)
     summary = {"test": args.test, "description": PRESETS[args.test].description,
                "loop": {**{k: v for k, v in result.frf.metadata.items()
@@ -178,6 +234,8 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
                "contact": np.asarray(result.contact, dtype=bool).tolist(),
                "rotor_lost": result.lost, "simulated_s": result.simulated_s,
                "error_vs_digital_model": found.errors_dict(), "stability": status.to_dict()}
+    if compiled:
+        summary["controller"] = compiled
     if args.test == "stiffness":
         stiffness = suspension_stiffness_from_sweep(loop, result)
         summary["suspension_stiffness_n_m_per_rad"] = [
@@ -191,6 +249,10 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status) -> None:
                      f"DAC saturated, {found.contact_points} with rotor contact,{lost} "
                      f"{result.simulated_s:.3g} s simulated; wrote frf.csv, "
                      f"sweep.png, summary.json in {args.out}{flag}\n")
+    if compiled:
+        sys.stdout.write(f"  controller: the {what} ({compiled['method']}, "
+                         f"{compiled['structure']} sections) in place of the Python model "
+                         "of the DSP; the plant, DAC, ADC and noise are the bench's\n")
     for e in found.errors:
         if e.max_abs_db is not None:
             sys.stdout.write(f"  {source} -> {e.output}: max |error| vs digital model "

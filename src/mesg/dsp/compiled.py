@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from mesg.digital.model import Y_NAMES, LureSystem
-from mesg.dsp.codegen import FILES, HOST, MANIFEST, SOURCE
+from mesg.dsp.codegen import FILES, HEADER, HOST, MANIFEST, SOURCE
 from mesg.errors import ConfigurationError, ExportError
 
 #: Flags of the library the runner loads (the tests also build with the strict and
@@ -79,8 +79,8 @@ def build(folder: str | Path, output: str | Path, flags: tuple[str, ...] = CFLAG
 
     Raises
     ------
-    ConfigurationError
-        The compiler failed (its first error line is in the message).
+    ExportError
+        No compiler, or it failed (its first error line is in the message).
     """
     folder = Path(folder)
     command = [compiler(), *flags, *extra, "-o", str(output), str(folder / SOURCE),
@@ -112,7 +112,7 @@ class CompiledDsp:
 
         Raises
         ------
-        ConfigurationError
+        ExportError
             Another sample rate, DAC limit or DSP signal set.
         """
         fs = 1.0 / system.period_s
@@ -144,8 +144,8 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     """
     folder = Path(folder)
     manifest = read_manifest(folder)
-    digest = hashlib.sha256(b"".join((folder / n).read_bytes() for n in (SOURCE, HOST))
-                            + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(b"".join((folder / n).read_bytes() for n in (HEADER, SOURCE, HOST))
+                            + " ".join((compiler(),) + CFLAGS).encode()).hexdigest()[:16]
     where = Path(cache) if cache is not None else Path(tempfile.mkdtemp(prefix="mesg-dsp-"))
     where.mkdir(parents=True, exist_ok=True)
     library_path = where / f"libmesg_dsp_{digest}.so"
@@ -254,8 +254,8 @@ class CompiledRunner:
         first, last = system.dsp_span
         keep = np.r_[0:first, last:system.A.shape[0]]
         if np.any(system.Bq[keep] != 0.0) or np.any(system.A[np.ix_(keep, range(first, last))]):
-            raise ConfigurationError("the analog side reads the DSP's states; the compiled DSP "
-                                     "cannot replace it")
+            raise ExportError("the analog side reads the DSP's states; the compiled DSP "
+                              "cannot replace it")
         manifest = dsp.manifest
         outputs = list(manifest["outputs"])
         inputs = list(manifest["inputs"])
@@ -286,8 +286,8 @@ class CompiledRunner:
                 from_dsp[r] = outputs.index(name)
             elif np.any(system.Fy[rows[r]]) or np.any(system.Gy[rows[r]]) or \
                     np.any(system.Cy[rows[r], first:last]):
-                raise ConfigurationError(f"output {name!r} comes from the DSP but the compiled "
-                                         "DSP does not deliver it")
+                raise ExportError(f"output {name!r} comes from the DSP but the compiled DSP "
+                                  "does not deliver it")
         self._from_dsp = from_dsp
         self._excite = np.array([system.inputs.index(n) for n in extra], dtype=np.int64)
         self._dac = np.array([outputs.index(n) for n in manifest["dac"]], dtype=np.int64)
