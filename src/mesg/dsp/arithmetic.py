@@ -14,9 +14,11 @@ row of the network:
   W-bit mantissa C with its own exponent g (best precision: 2^(W-2) <= |C| < 2^(W-1));
 * a row sums the exact products C_j V_j (at most 2W - 2 bits) in a 64-bit accumulator
   whose LSB 2^L is the finest product's when the sum's bound allows, else as fine as
-  keeps every partial sum below 2^62 (then the finer products are shifted right,
+  keeps every partial sum below 2^61 (then the finer products are shifted right,
   truncating — counted in the error bound); the proof is the bound itself:
-  sum_j |c_j| B_j < 2^(62 + L);
+  sum_j |c_j| B_j <= 2^(61 + L). A saturated code is at most twice its signal's
+  bound (e = ceil(...)), so even past the bounds a partial sum stays below 2^62: no
+  signed overflow for any input;
 * the sum is rounded to the row's format to nearest, ties toward +infinity (add half an
   LSB, arithmetic shift right), and **saturated** to +-(2^(W-1) - 1), never wrapped;
 * the DAC output is the command clamped to the largest code within +-dac_limit.
@@ -39,8 +41,9 @@ import numpy as np
 from mesg.dsp.network import DspNetwork
 from mesg.errors import ConfigurationError
 
-#: Partial sums stay below 2^ACCUMULATOR_BITS in the 64-bit accumulator (one guard bit
-#: for the rounding offset and sign).
+#: Partial sums stay below 2^(ACCUMULATOR_BITS - 1) in the 64-bit accumulator for
+#: values within their bounds, below 2^ACCUMULATOR_BITS for any codes (saturated ones
+#: are at most twice a bound), with a guard bit for the rounding offset and the sign.
 ACCUMULATOR_BITS = 62
 
 
@@ -230,7 +233,10 @@ def fixed_design(network: DspNetwork, bounds: Mapping[str, float], word: int,
                                  f"{', '.join(c.value for c in CoefficientScaling)}") from None
     max_code = (1 << (word - 1)) - 1
     input_lsb = input_range_v / 2.0 ** (word - 1)
-    exponent = {r.target: signal_exponent(bounds[r.target], word) for r in network.rows}
+    # A row without terms (k = 0's stiffness compensation) is identically zero: any
+    # format holds it.
+    exponent = {r.target: signal_exponent(bounds[r.target], word) if r.sources else 0
+                for r in network.rows}
 
     def lsb(name: str) -> float:
         return 2.0 ** exponent[name] if name in exponent else input_lsb

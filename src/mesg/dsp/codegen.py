@@ -168,7 +168,7 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     if design is not None:
         lines += [" * Fixed point: every signal a two's-complement code, value = code * LSB; "
                   "products exact,",
-                  " *   summed in a 64-bit accumulator (every partial sum below 2^62 by the "
+                  " *   summed in a 64-bit accumulator (every partial sum below 2^61 by the "
                   "norm bound);",
                   " *   rounding to nearest, ties toward +infinity; saturation, never wrap.",
                   f" *   DSP inputs: LSB = {design.input_lsb:.17g} V (full scale = the ADC "

@@ -26,7 +26,8 @@ the nutation frequency (a few per cent of the Nyquist band). A direct form store
 a1 = -2 r cos(theta) and a2 = r^2, whose quantisation moves a pole at small theta by
 about delta/(2 sin theta) in angle; the coupled form stores r cos(theta) and r sin(theta)
 directly, so a pole moves by the coefficient's own quantum in any direction (a uniform
-grid of realisable poles), and the integrator's 1 is exact in every precision. Each
+grid of realisable poles), and the integrator's 1 is exact in every precision (with each
+coefficient its own exponent; one exponent per row can round it away at short words). Each
 state is a row of two to four terms, so every state gets its own scale (the per-node
 norm scaling of :mod:`mesg.dsp.scaling`).
 

@@ -122,7 +122,7 @@ def impulse_norms(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         ``l1`` is inf where the response did not decay within ``max_steps``.
     """
     A, B, C, D = (np.ascontiguousarray(M, dtype=np.float64) for M in (A, B, C, D))
-    limit = max_steps + 1 if horizon is None else min(int(horizon), max_steps + 1)
+    limit = 0 if horizon is None else min(int(horizon), max_steps + 1)
     if C.shape[0] < B.shape[1]:  # the dual: h^T of (A^T, C^T, B^T, D^T)
         l1, l2, ok, steps, l1_h, l2_h = _norms(A.T.copy(), C.T.copy(), B.T.copy(),
                                                D.T.copy(), max_steps, window, rtol, limit)
@@ -138,8 +138,10 @@ def impulse_norms(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
 def peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, points: int = 4096
               ) -> np.ndarray:
     """max over the unit circle of |H_ij(e^jw)| (outputs x inputs), on a grid of
-    ``points`` log-spaced frequencies plus every pole's angle (where a light damping
-    puts the peak); inf at a pole on the circle."""
+    ``points`` log-spaced frequencies from 1e-7 rad/sample plus, just beside, every
+    pole's angle (where a light damping puts the peak). A pole on the circle gives a
+    large finite value there (about 1e7 for an integrator), not inf: tell such
+    elements by :func:`impulse_norms`' convergence flags."""
     poles = np.linalg.eigvals(A) if A.size else np.zeros(0)
     angles = np.abs(np.angle(poles))
     # Beside each pole's angle, not on it: a pole on the circle (D's integrator) makes
