@@ -179,12 +179,15 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     lines += [" * Parameter set the DSP was designed from (the nominal set):"]
     for section, values in context.parameters.items():
         lines.append(f" *   [{section}] " + ", ".join(f"{k} = {v}" for k, v in values.items()))
-    lines += [" * Coefficients, row by row in evaluation order (x[i] the state of mesg_state;",
-              " * decimal to 10 digits; the exact values, and the fixed-point mantissas and",
-              " * shifts, are in mesg_dsp.c):"]
+    lines += [" * Coefficients, row by row in evaluation order (x[i] the state of mesg_state,",
+              " * x[i]' its next value; decimal to 10 digits; the exact values, and the",
+              " * fixed-point mantissas and shifts, are in mesg_dsp.c"
+              + ("; each row's Q format in brackets" if design is not None else "") + "):"]
     index = {name: f"x[{i}]" for i, name in enumerate(network.states)}
     for row in network.rows:
         target = f"{index[row.target]}'" if row.target in index else row.target
+        if design is not None:
+            target += f" ({_q_format(arith.bits, rows[row.target].exponent)})"
         terms = " + ".join(f"{c:.10g} {index.get(src, src)}"
                            for src, c in zip(row.sources, row.coefficients, strict=True))
         lines.append(f" *   {target} = {terms or '0'}")
