@@ -252,7 +252,6 @@ def fixed_design(network: DspNetwork, bounds: Mapping[str, float], word: int,
             parts = [(int(round(v / 2.0**g)), g) for v in values]
         else:
             parts = [_mantissa(v, word) for v in values]
-        mantissas = tuple(m for m, _ in parts)
         exps = tuple(g for _, g in parts)
         total = sum(abs(m) * 2.0**g / lsb(s) * bound(s)
                     for (m, g), s in zip(parts, row.sources, strict=True))
@@ -260,6 +259,11 @@ def fixed_design(network: DspNetwork, bounds: Mapping[str, float], word: int,
         needed = math.ceil(math.log2(total)) - ACCUMULATOR_BITS + 1 if total > 0 else finest
         L = max(finest, needed)
         truncated = sum(1 for m, g in parts if m != 0 and g < L)
+        # A product (below 2^62) shifted right by 62 bits or more is below one
+        # accumulator LSB: dropped (0, still counted as truncated, whose bound is that
+        # LSB), not shifted by its word's width or more (undefined in C).
+        parts = [(0, g) if g - L <= -ACCUMULATOR_BITS else (m, g) for m, g in parts]
+        mantissas = tuple(m for m, _ in parts)
         rows.append(FixedRow(row.target, row.sources, mantissas, exps, L, exponent[row.target],
                              bounds[row.target], truncated))
     dac_limit = {name: min(max_code, math.floor(network.dac_limit / 2.0 ** exponent[name]))

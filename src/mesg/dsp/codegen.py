@@ -298,6 +298,8 @@ def _host(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None) ->
         top = (1 << (arith.bits - 1)) - 1
         lines += ["static mesg_sample mesg_host_code(double volts)", "{",
                   "    double code = floor(volts / MESG_LSB_INPUT_V + 0.5);",
+                  "    if (code != code) return 0;  /* NaN: no reading (the cast would be "
+                  "undefined) */",
                   f"    if (code > {top}.0) return {top};",
                   f"    if (code < -{top}.0) return -{top};",
                   "    return (mesg_sample)code;", "}", ""]

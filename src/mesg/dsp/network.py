@@ -370,6 +370,14 @@ def discrete_zpk(h: Zpk, period_s: float, method: Method, prewarp_hz: float) -> 
     return Zpk(float(k), np.asarray(z, complex), np.asarray(p, complex))
 
 
+def _clean(coefficients: np.ndarray) -> np.ndarray:
+    """Polynomial coefficients with the roundoff of np.poly set to 0 (the zeros +-1 give
+    [1, 1e-16, -1]: a term 2^-53 of the others, which fixed point would shift right by
+    more than its word)."""
+    return np.where(np.abs(coefficients) <= 1e-14 * np.max(np.abs(coefficients)), 0.0,
+                    coefficients)
+
+
 def _direct_rows(tag: str, source: str, h: Zpk) -> tuple[list[str], list[Row], list[Row], str]:
     """An element as direct-form I biquads: y = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2 per
     section, the delayed values as states (a section's input taps are the previous
@@ -378,9 +386,9 @@ def _direct_rows(tag: str, source: str, h: Zpk) -> tuple[list[str], list[Row], l
     x = source
     taps: list[str] = []
     for i, section in enumerate(sections(h, discrete=True)):
-        num = np.real(np.poly(section.zeros)) * section.gain if section.zeros.size else \
-            np.array([section.gain])
-        den = np.real(np.poly(section.poles))
+        num = _clean(np.real(np.poly(section.zeros))) * section.gain if section.zeros.size \
+            else np.array([section.gain])
+        den = _clean(np.real(np.poly(section.poles)))
         order = den.size - 1
         num = np.concatenate([np.zeros(order + 1 - num.size), num])
         if not taps:  # the element's input taps

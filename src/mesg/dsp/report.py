@@ -51,7 +51,9 @@ def quantize_json(study: WordLengthStudy, best: FormatResult | None,
 
 
 def _cell(value: float | None, fmt: str) -> str:
-    return "-" if value is None else format(value, fmt)
+    """``value`` formatted, or "-" right-aligned in the same width."""
+    width = int(fmt.split(".")[0].rstrip("fg") or 0)
+    return "-".rjust(width) if value is None else format(value, fmt)
 
 
 def quantize_table(study: WordLengthStudy, best: FormatResult | None,
