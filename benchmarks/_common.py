@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import time
+from pathlib import Path
 
 import control
 import numba
@@ -36,3 +38,12 @@ def environment() -> dict:
             "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
             "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
             "control": control.__version__, "mesg": mesg.__version__}
+
+
+def write_json(path: str | Path, payload: dict) -> None:
+    """Write a benchmark's results as JSON, atomically (a temporary beside the target,
+    then renamed over it); numpy scalars become floats."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, default=float) + "\n")
+    tmp.replace(path)

@@ -29,7 +29,6 @@ rotor is lost); 0 otherwise. See benchmarks/README.md.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -40,7 +39,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _common import environment, prime_memory
+from _common import environment, prime_memory, write_json
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -339,10 +338,7 @@ def main(argv: list[str] | None = None) -> int:
                                    for k, per in scaling.items()},
                    "c_driver": drivers, "failures": failures, "problems": problems,
                    "ok": not failures and not problems}
-        path = Path(args.json)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(payload, indent=2) + "\n")
-        tmp.replace(path)
+        write_json(args.json, payload)
     if failures:
         return 1
     return 2 if problems else 0

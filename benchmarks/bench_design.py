@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import json
 import os
 import sys
 import tempfile
@@ -47,7 +46,7 @@ for _variable in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import control  # noqa: E402
 import numpy as np  # noqa: E402
-from _common import environment  # noqa: E402
+from _common import environment, write_json  # noqa: E402
 
 import mesg  # noqa: E402
 import mesg.robustness as robustness  # noqa: E402
@@ -59,7 +58,8 @@ from mesg.params import params_from_mapping  # noqa: E402
 from mesg.robustness import DEFAULT_BOX, box_loop, box_search, worst_damping  # noqa: E402
 from mesg.verification import verification_options, verify_design  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "digital"))
+_TESTS = Path(__file__).resolve().parent.parent / "tests"
+sys.path[:0] = [str(_TESTS), str(_TESTS / "digital")]  # the test helpers import support.*
 from test_digital_python_control import python_control_loop  # noqa: E402
 
 GYROS = {"Table 1": {}, "20000 rpm, Je 8e-13": {"rotor": {"spin_rpm": 20000, "Je": 8.0e-13}}}
@@ -278,10 +278,7 @@ def main(argv: list[str] | None = None) -> int:
                    "environment": environment(), "params": gyros, "tune": tune,
                    "box_search": box, "per_vertex": vertex, "failures": failures,
                    "ok": not failures}
-        path = Path(args.json)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(payload, indent=2, default=float) + "\n")
-        tmp.replace(path)
+        write_json(args.json, payload)
     return 1 if failures else 0
 
 

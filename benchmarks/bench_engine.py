@@ -30,17 +30,15 @@ saturates, the large one does not, or the rotor is lost). See benchmarks/README.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import control
 import numba
 import numpy as np
-from _common import environment, prime_memory
+from _common import environment, prime_memory, write_json
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -341,10 +339,7 @@ def main(argv: list[str] | None = None) -> int:
                    "targets_met": {name: ratio >= target for name, ratio, target in targets},
                    "failures": failures, "problems": problems,
                    "ok": not failures and not problems}
-        path = Path(args.json)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(payload, indent=2) + "\n")
-        tmp.replace(path)
+        write_json(args.json, payload)
     if failures:
         return 1
     return 2 if problems else 0

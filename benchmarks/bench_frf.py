@@ -19,7 +19,6 @@ for floor entries) or when the speed ratio is below 50; see benchmarks/README.md
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -31,7 +30,7 @@ import numba
 import numpy as np
 import scipy
 import scipy.linalg
-from _common import environment, prime_memory
+from _common import environment, prime_memory, write_json
 
 import mesg
 from mesg.loop.statespace import loop_statespace, to_control
@@ -176,10 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                    "warmup_calls": args.warmup, "prime_mb": args.prime_mb,
                    "environment": environment(), "results": results,
                    "failures": failures, "ok": not failures}
-        path = Path(args.json)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(payload, indent=2) + "\n")
-        tmp.replace(path)
+        write_json(args.json, payload)
     return 1 if failures else 0
 
 
