@@ -158,18 +158,22 @@ def test_quantize_text_has_the_exact_row_and_the_formats(cli, capsys):
     assert code == 0 and err == "", err
     lines = out.splitlines()
     assert lines[0].startswith("mesg quantize: coupled sections, coefficients per term; "
-                               "scaling l1 over the adc envelope; couplings at 1 Hz")
+                               "scaling l1 over the adc envelope; couplings, attenuation "
+                               "by D and the noise density at 1 Hz")
     assert lines[1].split()[:3] == ["format", "max|z|", "hidden"]
     rows = _rows(out)
     assert list(rows) == ["exact", "float32", "fixed14", "fixed15", "q15"]
     for name, fields in rows.items():
-        assert len(fields) == 7 and "UNSTABLE" not in fields, (name, fields)
-        radius, hidden, hz, zeta, pos_db, rate_db, noise = map(float, fields)
+        assert len(fields) == 8 and "UNSTABLE" not in fields, (name, fields)
+        radius, hidden, hz, zeta, pos_db, atten_db, rate_db, noise = map(float, fields)
         assert 0 < hidden <= radius < 1 and 0 < zeta < 1 and hz > 0, name
         assert pos_db < -100 and rate_db < -40 and noise > 0, name
-    noise = [float(rows[n][6]) for n in ("exact", "float32", "fixed14", "fixed15", "q15")]
+        assert atten_db > 60, name  # D lowers the position coupling by tens of dB
+    noise = [float(rows[n][7]) for n in ("exact", "float32", "fixed14", "fixed15", "q15")]
     assert noise[0] < noise[1] < noise[4] < noise[3] < noise[2]  # longer words, less noise
-    assert "meets the specs" in lines[-1] or "shortest" in lines[-1], lines[-1]
+    # 14 to 16 bits add far more than 0.1 deg/h/sqrt(Hz): none meets the default specs
+    assert lines[-1].startswith("no fixed-point word length studied meets the specs"), \
+        lines[-1]
 
 
 def test_quantize_text_flags_the_unstable_hidden_mode(cli, capsys):

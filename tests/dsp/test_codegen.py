@@ -379,3 +379,13 @@ def test_no_shift_reaches_the_word_width(configuration, structure, precision):
             assert mantissa == 0 or shift > -62, (row.target, mantissa, shift)
     text = _export(configuration, structure, precision).files[SOURCE]
     assert not re.search(r">> (6[2-9]|[7-9]\d)\b", text)
+
+
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_header_names_the_structure(structure):
+    """The header says which sections the code runs (it once said coupled for both)."""
+    header = _export("full", structure, "q15").files[HEADER]
+    words = {"coupled": "coupled (modal) state-space form",
+             "direct": "direct form I (b0..b2, a1, a2)"}
+    assert words[structure] in header
+    assert all(w not in header for s, w in words.items() if s != structure)

@@ -263,3 +263,26 @@ def test_sigma_model(analysis, implementation, stimulus):
     floor = 0.1 if implementation == "float32" else 1.0
     assert np.all(_peak(a["y_c"] - a["y_q"]) >= floor * sigma), \
         dict(zip(Y_NAMES, _peak(a["y_c"] - a["y_q"]) / sigma, strict=True))
+
+
+@pytest.mark.parametrize("precision", ["float64", "q15"])
+def test_saturation_flags_are_the_engines(compiled, precision):
+    """An excitation at 2 kHz large enough to clamp the DAC on most samples (the rotor,
+    slow at that frequency, stays in range): the compiled code reports the clamp
+    on the samples the engine does (float64: the same samples; Q15 with the loop
+    envelope: within 5 % as many, its command being rounded), and its DAC output sits at the limit
+    there. (The flag was once read past the C's outputs and never set.)"""
+    system = _system("full")
+    w = input_array({"excite_x": Sine(0.05, 2000.0)}, STEPS, system.period_s, system=system)
+    y_ref, sat_ref, lost_ref = engine_run(pack([system]), w[None])
+    assert lost_ref[0] == -1 and 1000 < sat_ref.sum() < STEPS
+    _, runner = compiled("full", precision, "adc" if precision == "float64" else "loop")
+    y, saturated, lost = runner.run(w[None])
+    assert lost[0] == -1
+    if precision == "float64":
+        assert np.array_equal(saturated, sat_ref)
+    else:
+        assert abs(int(saturated.sum()) - int(sat_ref.sum())) <= 0.05 * sat_ref.sum()
+    dac = y[0, :, DAC[0]:DAC[1] + 1]
+    assert np.all(np.max(np.abs(dac[saturated[0]]), axis=1) >= 1.25 * (1 - 2e-3))
+    assert np.all(np.abs(dac) <= 1.25)

@@ -31,7 +31,7 @@ from support.table1 import table1, table1_design
 
 import mesg
 from mesg.choices import Method
-from mesg.digital.model import DigitalOptions, _dsp, _elements, _sides, dsp_block
+from mesg.digital.model import DigitalOptions, _dsp, block_elements, converter_sides, dsp_block
 from mesg.dsp.network import Row, discrete_element, dsp_network, sections
 from mesg.errors import ConfigurationError
 from mesg.loop.description import describe
@@ -81,7 +81,7 @@ def anisotropic(tmp_path_factory):
 def _model(loop, options):
     """The Python DSP model's difference equations, inputs pos, excite; outputs dac,
     drive, rate_out (whatever the configuration records)."""
-    sides = _sides(describe(loop))
+    sides = converter_sides(describe(loop))
     network = dsp_network(loop, options)
     recorded = tuple(o for o in network.outputs if o not in sides.dac)
     return _dsp(loop, sides, recorded, options)
@@ -367,7 +367,7 @@ def test_with_coefficients():
 def outer_xx():
     """O_xx of Table 1 (the paper outer decoupler on the seed set), continuous."""
     loop = _loop("full")
-    return _elements(describe(loop).block("outer"))[(0, 0)]
+    return block_elements(describe(loop).block("outer"))[(0, 0)]
 
 
 def test_outer_element_has_the_near_cancelling_slow_pair(outer_xx):
@@ -403,7 +403,7 @@ def test_sections_of_every_element_multiply_back(outer_xx):
     s = 2j * np.pi * np.geomspace(0.1, 9000.0, 17)
     count = 0
     for name in ("controller", "inner", "outer"):
-        for h in _elements(describe(loop).block(name)).values():
+        for h in block_elements(describe(loop).block(name)).values():
             parts = sections(h, discrete=False)
             # Each section is first or second order and proper.
             for part in parts:

@@ -18,7 +18,7 @@ from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.model import (
     W_NAMES,
     Y_NAMES,
-    _elements,
+    block_elements,
     digital_broken_system,
     digital_loop,
     dsp_block,
@@ -186,7 +186,7 @@ def test_matched_elements_derived_from_a_state_space_equal_the_explicit_ones(tab
     loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
     for name in ("controller", "inner", "outer"):
         block = describe(loop).block(name)
-        derived = _elements(Block(block.name, block.domain, block.model))
+        derived = block_elements(Block(block.name, block.domain, block.model))
         s = 2j * np.pi * np.geomspace(1.0, 1e4, 17)
         for key, h in block.elements().items():
             assert np.max(np.abs(derived[key](s) / h(s) - 1.0)) < 1e-7, (name, key)

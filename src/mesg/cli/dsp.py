@@ -167,8 +167,9 @@ def export(args) -> None:
 
 
 def _q(row, precision: str) -> str:
-    word = 32 if precision == "q31" else 16
-    return f"Q{word - 1 + row.exponent}.{-row.exponent}"
+    from mesg.dsp.codegen import q_format
+
+    return q_format(32 if precision == "q31" else 16, row.exponent)
 
 
 def quantize(args) -> None:

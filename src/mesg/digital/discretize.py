@@ -109,7 +109,8 @@ def _split_roots(roots: np.ndarray) -> tuple[list[float], list[complex]]:
     return real, pairs
 
 
-def _series(first, second):
+def series(first, second):
+    """The cascade first -> second of two (A, B, C, D) SISO realisations."""
     A1, B1, C1, D1 = first
     A2, B2, C2, D2 = second
     n1, n2 = A1.shape[0], A2.shape[0]
@@ -169,7 +170,7 @@ def realize_siso(h: Zpk) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
             sections.append((A, B, np.array([[1.0]]), np.array([[0.0]])))
     system = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[float(h.gain)]]))
     for section in sections:
-        system = _series(system, section)
+        system = series(system, section)
     return system
 
 

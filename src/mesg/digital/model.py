@@ -211,7 +211,7 @@ def _siso_matrix(elements: Mapping[tuple[int, int], Zpk], inputs: tuple[str, ...
     return connect(blocks, inputs, outputs)
 
 
-def _elements(block: Block) -> Mapping[tuple[int, int], Zpk]:
+def block_elements(block: Block) -> Mapping[tuple[int, int], Zpk]:
     """A DSP block's SISO elements: its own, or each element of its state space as a
     zero-pole-gain form (a block added without ``elements``)."""
     if block.elements is not None:
@@ -237,7 +237,7 @@ def _discretised(block: Block, period_s: float, options: DigitalOptions, prewarp
         return model
     if options.method is Method.MATCHED:
         return _siso_matrix({key: matched_siso(h, period_s, prewarp_hz)
-                             for key, h in _elements(block).items()},
+                             for key, h in block_elements(block).items()},
                             model.inputs, model.outputs, block.name)
     return discretize_block(model, period_s, options.method, prewarp_hz)
 
@@ -271,10 +271,10 @@ def dsp_block(loop: Loop, name: str, options: DigitalOptions | None = None
                                  + ", ".join(b.name for b in describe(loop).blocks
                                              if b.domain is Domain.DSP))
     return _discretised(block, loop.plant.electronics.sample_period_s, options,
-                        _prewarp_hz(loop, options))
+                        prewarp_frequency(loop, options))
 
 
-def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:
+def prewarp_frequency(loop: Loop, options: DigitalOptions) -> float:
     """The Tustin prewarp / matched gain frequency: the option, else the design's
     crossover; either must lie below the Nyquist frequency."""
     nyquist = loop.plant.electronics.sample_rate_hz / 2
@@ -296,7 +296,7 @@ def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float:
     return crossover
 
 
-def _sides(description: LoopDescription) -> Partition:
+def converter_sides(description: LoopDescription) -> Partition:
     """The description split at its converters, checked against the Lur'e form: two ADC
     channels, two DAC channels, the case rate entering the plant and the excitation
     (and a break point's input) the DSP."""
@@ -315,7 +315,7 @@ def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: Digita
     """The DSP's difference equations: inputs the ADC readings and the DSP's external
     inputs; outputs the DAC commands and ``outputs``."""
     period = loop.plant.electronics.sample_period_s
-    prewarp = _prewarp_hz(loop, options)
+    prewarp = prewarp_frequency(loop, options)
     blocks = [_discretised(b, period, options, prewarp) for b in sides.dsp]
     return connect(blocks, sides.adc + sides.dsp_inputs, sides.dac + outputs)
 
@@ -354,7 +354,7 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None,
         _check_dsp_signal(description, break_at)
         description = description.broken(break_at)
         extra_w, extra_y = pair(break_at), pair(f"{break_at}_loop")
-    sides = _sides(description)
+    sides = converter_sides(description)
     dsp_outputs = tuple(o for o in description.outputs
                         if description.producer(o).domain is Domain.DSP)
     plant = _sampled_plant(loop, sides)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.dsp.arithmetic import Arithmetic, FixedDesign, Precision, arithmetic
-from mesg.dsp.network import DspNetwork, Row
+from mesg.dsp.network import DspNetwork, Row, Structure
 from mesg.errors import ConfigurationError
 
 HEADER, SOURCE, HOST, MANIFEST = "mesg_dsp.h", "mesg_dsp.c", "mesg_host.c", "mesg_dsp.json"
@@ -73,7 +73,12 @@ def _c_double(value: float) -> str:
     return repr(float(value))
 
 
-def _q_format(word: int, exponent: int) -> str:
+#: How the header names each structure.
+_STRUCTURE_WORDS = {Structure.COUPLED: "coupled (modal) state-space form",
+                    Structure.DIRECT: "direct form I (b0..b2, a1, a2)"}
+
+
+def q_format(word: int, exponent: int) -> str:
     """Qm.n of a ``word``-bit code with LSB 2^exponent (m may be negative)."""
     fraction = -exponent
     return f"Q{word - 1 - fraction}.{fraction}"
@@ -119,7 +124,7 @@ def _float_row(row: Row, names: _Names, single: bool) -> list[str]:
 
 def _fixed_row(row, names: _Names, word: int) -> list[str]:
     target = names.write(row)
-    lines = [f"    /* {row.target}: {_q_format(word, row.exponent)}, bound {row.bound:.6g} */"]
+    lines = [f"    /* {row.target}: {q_format(word, row.exponent)}, bound {row.bound:.6g} */"]
     if not any(row.mantissas):
         return lines + [f"    {target} = 0;"]
     first = True
@@ -138,8 +143,10 @@ def _fixed_row(row, names: _Names, word: int) -> list[str]:
     s = row.output_shift
     if s > 0:
         value = f"(acc + INT64_C({1 << (s - 1)})) >> {s}"
-    elif s < 0:
-        value = f"acc * INT64_C({1 << -s})"
+    elif s < 0:  # clamp first: a left shift of a sum past the word would overflow
+        limit = ((1 << (word - 1)) - 1 >> -s) + 1
+        value = (f"(acc > INT64_C({limit}) ? INT64_C({limit}) : acc < -INT64_C({limit}) ? "
+                 f"-INT64_C({limit}) : acc) * INT64_C({1 << -s})")
     else:
         value = "acc"
     lines.append(f"    {target} = mesg_saturate({value});")
@@ -159,10 +166,10 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
              f"(call mesg_step once per sample).",
              f" * Discretisation: {network.method.value}, prewarp / match frequency "
              f"{network.prewarp_hz:.10g} Hz.",
-             " * Structure: every SISO element of Gc, D and O as a cascade of first-order "
-             "and coupled-form",
-             " *   second-order sections; one accumulation per node and state; "
-             f"{network.multiply_adds} multiply-adds per sample.",
+             " * Structure: every SISO element of Gc, D and O as a cascade of first- and "
+             "second-order",
+             f" *   sections in {_STRUCTURE_WORDS[network.structure]}; one accumulation per "
+             f"node and state; {network.multiply_adds} multiply-adds per sample.",
              " * Loop: " + json.dumps(dict(context.loop), sort_keys=True),
              " * Scaling: " + json.dumps(dict(context.scaling), sort_keys=True)]
     if design is not None:
@@ -187,7 +194,7 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     for row in network.rows:
         target = f"{index[row.target]}'" if row.target in index else row.target
         if design is not None:
-            target += f" ({_q_format(arith.bits, rows[row.target].exponent)})"
+            target += f" ({q_format(arith.bits, rows[row.target].exponent)})"
         terms = " + ".join(f"{c:.10g} {index.get(src, src)}"
                            for src, c in zip(row.sources, row.coefficients, strict=True))
         lines.append(f" *   {target} = {terms or '0'}")
@@ -203,7 +210,7 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     for name in network.outputs:
         what = "DAC output, clamped to +-MESG_DAC_LIMIT_V" if name in network.dac else \
             "recorded output"
-        fmt = f", {_q_format(arith.bits, rows[name].exponent)}" if design else ""
+        fmt = f", {q_format(arith.bits, rows[name].exponent)}" if design else ""
         lines.append(f"    mesg_sample {identifier(name)};  /* {what}{fmt} */")
     lines += ["    unsigned saturated;  /* bit i set: DAC channel i clamped this sample */",
               "} mesg_output;", ""]
@@ -326,7 +333,7 @@ def _manifest(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None
     signals = {}
     for name in network.outputs:
         signals[name] = ({"lsb_v": 2.0 ** rows[name].exponent,
-                          "q_format": _q_format(arith.bits, rows[name].exponent)}
+                          "q_format": q_format(arith.bits, rows[name].exponent)}
                          if design else {})
     data = {"format": "mesg-dsp-export", "version": 1, "generator": f"mesg {context.version}",
             "precision": arith.name, "sample_rate_hz": 1.0 / network.period_s,

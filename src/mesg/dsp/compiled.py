@@ -11,9 +11,12 @@ whole DSP, so what the bench measures is what the DSP would do.
 A :class:`CompiledRunner` has the engine's contract (:func:`mesg.digital.engine.run`):
 ``run(w, x0, final_state) -> (y, saturated, lost)`` for a batch of one, outputs
 :data:`~mesg.digital.model.Y_NAMES`. Its state vector is the analog side's states
-followed by the C ``mesg_state`` (raw bytes in float64 words), so a run continued from
-a final state continues the C code's memory too, and a run repeated from the same state
-(the analyzer's auto-level) repeats it exactly.
+followed by the C ``mesg_state`` (its raw bytes carried in float64 words: not numbers,
+never to be computed with or tested for NaN; after a lost rotor the analog part is NaN,
+the C part what the code held), so a run continued from a final state continues the C
+code's memory too, and a run repeated from the same state (the analyzer's auto-level)
+repeats it exactly. The kernel is compiled once per loaded library and process
+(``_KERNELS``, a cache that also keeps each library loaded).
 """
 
 from __future__ import annotations
@@ -135,8 +138,9 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     folder : str or Path
         The output of ``mesg export --format c``.
     cache : str or Path, optional
-        Where the library goes (a fresh temporary folder by default); the file name
-        carries the sources' hash, so the same export is built once per cache.
+        Where the library goes (default: ``mesg-dsp-<uid>`` in the system's temporary
+        folder); the file name carries the hash of the sources and the compiler, so the
+        same export is built once per cache.
 
     Returns
     -------
@@ -146,7 +150,8 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     manifest = read_manifest(folder)
     digest = hashlib.sha256(b"".join((folder / n).read_bytes() for n in (HEADER, SOURCE, HOST))
                             + " ".join((compiler(),) + CFLAGS).encode()).hexdigest()[:16]
-    where = Path(cache) if cache is not None else Path(tempfile.mkdtemp(prefix="mesg-dsp-"))
+    where = Path(cache) if cache is not None else \
+        Path(tempfile.gettempdir()) / f"mesg-dsp-{os.getuid()}"
     where.mkdir(parents=True, exist_ok=True)
     library_path = where / f"libmesg_dsp_{digest}.so"
     if not library_path.exists():
@@ -180,7 +185,7 @@ def _kernel(step):
     """The closed-loop kernel for one library's ``mesg_host_step``."""
 
     @njit
-    def simulate(A, E, Bs, Cq, Dq, Cy, Dy, from_dsp, excite_cols, dac_out, adc_step,
+    def simulate(A, E, Bs, Cq, Dq, Cy, Dy, from_dsp, n_out, excite_cols, dac_out, adc_step,
                  adc_limit, x0, cstate0, w, y, saturated, xf, cstate_f):  # pragma: no cover
         n_a = A.shape[0]
         x = x0.copy()
@@ -188,7 +193,7 @@ def _kernel(step):
         cstate = cstate0.copy()
         n_in = 2 + excite_cols.size
         inp = np.zeros(n_in)
-        out = np.zeros(from_dsp.size + 1)
+        out = np.zeros(n_out + 1)  # the DSP's outputs, then its saturation bits
         m = np.zeros(2)
         v = np.zeros(2)
         for k in range(w.shape[0]):
@@ -218,7 +223,7 @@ def _kernel(step):
             step(cstate.ctypes, inp.ctypes, out.ctypes)
             v[0] = out[dac_out[0]]
             v[1] = out[dac_out[1]]
-            saturated[k] = out[from_dsp.size] != 0.0
+            saturated[k] = out[n_out] != 0.0
             for r in range(y.shape[1]):
                 if from_dsp[r] >= 0:
                     y[k, r] = out[from_dsp[r]]
@@ -289,6 +294,7 @@ class CompiledRunner:
                 raise ExportError(f"output {name!r} comes from the DSP but the compiled DSP "
                                   "does not deliver it")
         self._from_dsp = from_dsp
+        self._n_out = len(outputs)
         self._excite = np.array([system.inputs.index(n) for n in extra], dtype=np.int64)
         self._dac = np.array([outputs.index(n) for n in manifest["dac"]], dtype=np.int64)
         self._kernel = _kernel_for(dsp)
@@ -328,7 +334,8 @@ class CompiledRunner:
         s = self.system
         xa_f, cs_f = np.empty(na), np.empty(self.state_words)
         lost = self._kernel(self._A, self._E, self._Bs, self._Cq, self._Dq, self._Cy, self._Dy,
-                            self._from_dsp, self._excite, self._dac, s.adc_step, s.adc_limit,
+                            self._from_dsp, self._n_out, self._excite, self._dac, s.adc_step,
+                            s.adc_limit,
                             x0[0, :na].copy(), x0[0, na:].copy(), w[0], y[0], saturated[0],
                             xa_f, cs_f)
         xf[0, :na], xf[0, na:] = xa_f, cs_f

@@ -49,15 +49,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from mesg.choices import Method
-from mesg.digital.discretize import _series, discretize_block, matched_siso, realize_siso
-from mesg.digital.model import DigitalOptions, _elements, _prewarp_hz, _sides
+from mesg.digital.discretize import discretize_block, matched_siso, realize_siso, series
+from mesg.digital.model import DigitalOptions, block_elements, converter_sides, prewarp_frequency
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 from mesg.loop.description import Block, describe
 from mesg.lti import StateSpaceBlock, Zpk
 
-#: Coefficients below this (relative to the row's largest) are structural zeros of a
-#: realisation (e.g. a modal section's B = [0, 1]) and are not stored.
+#: Coefficients equal to this are structural zeros of a realisation (a modal section's
+#: B = [0, 1], a gain matrix's off-diagonal) and are not stored; only exact zeros are
+#: dropped (np.poly's roundoff is cleaned where it arises, :func:`_clean`).
 _ZERO = 0.0
 
 
@@ -236,6 +237,12 @@ def _margin(root: complex, discrete: bool) -> float:
     return abs(root.real) / max(abs(root), 1e-300)
 
 
+def _take_complex(zeros: list[complex], near: complex, is_real) -> complex:
+    best = min((z for z in zeros if not is_real(z)), key=lambda z: abs(z - near))
+    zeros.remove(best)
+    return best
+
+
 def sections(h: Zpk, discrete: bool) -> list[Zpk]:
     """``h`` as a cascade of first- and second-order sections (their product is ``h``;
     the gain sits in the first).
@@ -243,9 +250,12 @@ def sections(h: Zpk, discrete: bool) -> list[Zpk]:
     Each complex pole pair takes the zeros nearest to it (a complex pair, else two real
     zeros, else one), each real pole the nearest real zero left, so that a pole and a
     zero that nearly cancel share a section (O's slow pair and its double zero: paired
-    elsewhere, the other section amplifies by 10^5 what this one attenuates again). The
-    sections run from the best damped to the most lightly damped, whose resonance then
-    filters the rounding of the others instead of amplifying theirs.
+    elsewhere, the other section amplifies by 10^5 what this one attenuates again);
+    complex zeros go to complex poles first, so that none is left without a pair. The
+    second-order sections come first, from the best damped to the most lightly damped
+    (whose resonance then filters the rounding of the others instead of amplifying
+    theirs), then the first-order ones, likewise: a section never has more input taps
+    than the one before it has outputs (the direct form shares them).
     """
     poles = [complex(p) for p in h.poles if p.imag >= 0 or abs(p.imag) <= 1e-12 * abs(p)]
     zeros = [complex(z) for z in h.zeros if z.imag >= 0 or abs(z.imag) <= 1e-12 * abs(z)]
@@ -265,10 +275,13 @@ def sections(h: Zpk, discrete: bool) -> list[Zpk]:
         return best
 
     groups = []
-    for p in sorted(poles, key=lambda r: -_margin(r, discrete)):
-        if is_real(p):
-            continue
-        z1 = take(p, real_only=False)
+    pairs = sorted((p for p in poles if not is_real(p)), key=lambda r: -_margin(r, discrete))
+    for index, p in enumerate(pairs):
+        # Complex zeros must go to complex poles: when as many complex zero pairs are
+        # left as complex pole pairs, this pair takes the nearest complex one.
+        complex_left = sum(1 for z in zeros if not is_real(z))
+        z1 = take(p, real_only=False) if complex_left < len(pairs) - index else \
+            _take_complex(zeros, p, is_real)
         if z1 is None:
             chosen = []
         elif not is_real(z1):
@@ -299,7 +312,7 @@ def sections(h: Zpk, discrete: bool) -> list[Zpk]:
 def _realize(parts: list[Zpk]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     system = realize_siso(parts[0])
     for part in parts[1:]:
-        system = _series(system, realize_siso(part))
+        system = series(system, realize_siso(part))
     return system
 
 
@@ -418,7 +431,7 @@ def _dynamic_rows(block: Block, period_s: float, method: Method, prewarp_hz: flo
     states, updates = [], []
     outputs: dict[int, tuple[list[str], list[float]]] = {
         i: ([], []) for i in range(len(model.outputs))}
-    for (row, col), h in sorted(_elements(block).items()):
+    for (row, col), h in sorted(block_elements(block).items()):
         A, B, C, D = discrete_element(h, period_s, method, prewarp_hz)
         names = [f"{block.name}.{model.outputs[row]}.{model.inputs[col]}.{i}"
                  for i in range(A.shape[0])]
@@ -445,7 +458,7 @@ def _direct_block(block: Block, period_s: float, method: Method, prewarp_hz: flo
     model = block.model
     states, nodes, updates = [], [], []
     sums: dict[int, list[tuple[str, float]]] = {i: [] for i in range(len(model.outputs))}
-    for (row, col), h in sorted(_elements(block).items()):
+    for (row, col), h in sorted(block_elements(block).items()):
         hd = discrete_zpk(h, period_s, method, prewarp_hz)
         u = model.inputs[col]
         if hd.poles.size == 0:
@@ -493,9 +506,9 @@ def dsp_network(loop: Loop, options: DigitalOptions | None = None,
         raise ConfigurationError(f"structure {structure!r}: expected one of "
                                  f"{', '.join(s.value for s in Structure)}") from None
     description = describe(loop)
-    sides = _sides(description)
+    sides = converter_sides(description)
     e = loop.plant.electronics
-    prewarp = _prewarp_hz(loop, options)
+    prewarp = prewarp_frequency(loop, options)
     inputs = sides.adc + sides.dsp_inputs
     states: list[str] = []
     nodes: list[Row] = []

@@ -26,6 +26,7 @@ def _row(r: FormatResult) -> dict:
             "hidden_mode_damping": r.hidden_mode_damping,
             "position_coupling_db": r.position_coupling_db,
             "rate_coupling_db": r.rate_coupling_db,
+            "position_attenuation_db": r.position_attenuation_db,
             "noise_v_per_rthz": r.noise_v_rthz, "noise_dph_per_rthz": r.noise_dph_rthz}
 
 
@@ -62,24 +63,29 @@ def quantize_table(study: WordLengthStudy, best: FormatResult | None,
     sc = study.scaling
     lines = [f"mesg quantize: {study.structure.value} sections, coefficients per "
              f"{study.coefficients.value}; scaling {sc.norm.value} over the "
-             f"{sc.envelope.value} envelope; couplings at {study.frequency_hz:g} Hz",
+             f"{sc.envelope.value} envelope; couplings, attenuation by D and the noise "
+             f"density at {study.frequency_hz:g} Hz",
              f"{'format':>10s} {'max|z|':>10s} {'hidden |z|':>10s} {'at Hz':>7s} "
-             f"{'zeta':>8s} {'pos dB':>8s} {'rate dB':>8s} {'noise deg/h/rtHz':>17s}"]
+             f"{'zeta':>8s} {'pos dB':>8s} {'atten dB':>8s} {'rate dB':>8s} "
+             f"{'noise deg/h/rtHz':>17s}"]
     for r in (study.reference,) + study.results:
         name = "exact" if r is study.reference else r.arithmetic.name
         verdict = "" if r.stable else "  UNSTABLE"
         lines.append(f"{name:>10s} {r.spectral_radius:10.7f} {r.hidden_mode_radius:10.7f} "
                      f"{r.hidden_mode_hz:7.1f} {r.hidden_mode_damping:8.2e} "
                      f"{_cell(r.position_coupling_db, '8.2f')} "
+                     f"{_cell(r.position_attenuation_db, '8.2f')} "
                      f"{_cell(r.rate_coupling_db, '8.2f')} "
                      f"{_cell(r.noise_dph_rthz, '17.3g')}{verdict}")
     spec = (f"stable, each floor within {specs['max_coupling_loss_db']:g} dB of the exact "
             f"DSP's, noise <= {specs['max_noise_dph']:g} deg/h/sqrt(Hz)")
     if best is None:
-        lines.append(f"no fixed-point word length studied meets the specs ({spec})")
+        lines.append(f"no fixed-point word length studied meets the specs from it up to "
+                     f"the longest ({spec})")
     else:
-        lines.append(f"shortest fixed-point word meeting the specs ({spec}): "
-                     f"{best.arithmetic.bits} bits ({best.arithmetic.name})")
+        lines.append(f"shortest fixed-point word from which every longer one studied meets "
+                     f"the specs ({spec}): {best.arithmetic.bits} bits "
+                     f"({best.arithmetic.name})")
     return "\n".join(lines) + "\n"
 
 
@@ -131,7 +137,8 @@ def quantize_figure(study: WordLengthStudy, best: FormatResult | None,
     noise = np.array([np.nan if r.noise_dph_rthz is None else r.noise_dph_rthz for r in fixed])
     ax[2].semilogy(bits, noise, "o-", label="roundoff at the rate output")
     ax[2].axhline(specs["max_noise_dph"], color="k", ls="--", lw=1, label="spec")
-    ax[2].set_title("roundoff noise, deg/h/sqrt(Hz)", fontsize=9)
+    ax[2].set_title(f"roundoff noise at {study.frequency_hz:g} Hz, deg/h/sqrt(Hz)",
+                    fontsize=9)
     ax[2].set_xlabel("word length, bits")
     ax[2].legend(fontsize=7)
     if best is not None:

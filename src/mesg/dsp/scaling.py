@@ -9,13 +9,18 @@ For each row target (node or state) of a :class:`~mesg.dsp.network.DspNetwork`:
   scaling (no overflow for sinusoidal inputs of that amplitude; less conservative,
   saturation guards the rest);
 * **closed loop**, for a row whose open-loop norm is infinite because it integrates
-  (D's integrator at z = 1, an undamped outer-decoupler pole): no input-range argument
-  can bound an integrator, but the loop around it does. The bound is the same norm of
+  (D's integrator at z = 1, and every row downstream of it): no input-range argument
+  can bound an integrator, but the loop around it does — when the feedback part of the
+  closed loop is stable. A row that sees a mode on the unit circle the loop does not
+  close around (the rigid-body outer decoupler without damping has one) has no bound
+  at all and is refused by name. The bound is the same norm of
   the closed digital loop from the case rate and the excitation, for inputs within the
   loop's **linear range**: the largest sinusoidal rate (and excitation) amplitude at
   which no DAC channel reaches its limit, at the worst frequency (``rate_range`` and
-  ``excite_range`` override them). Beyond it the DAC saturates first and the row
-  saturates (never wraps) like an anti-windup clamp.
+  ``excite_range`` override them). That bound is conditional: it holds while the loop
+  is linear (an arbitrary waveform of that amplitude can clip the DAC, whose clamp then
+  limits the drive) and leaves out the pick-off noise; past it the row saturates (never
+  wraps) like an anti-windup clamp.
 
 :func:`row_bounds` returns both kinds in one :class:`Scaling`, which also says for each
 row which one set it.
@@ -71,7 +76,8 @@ class Scaling:
     excite_range_v : float
         Excitation amplitude of the closed-loop bounds, V.
     spectral_radius : float
-        The closed digital loop's largest |z| (the bounds need it < 1).
+        The closed digital loop's largest |z|, the DSP's modes outside the feedback (the
+        outer decoupler's) included.
     """
 
     bounds: Mapping[str, float]
@@ -98,6 +104,11 @@ def _rate_input(lin: LinearDiscrete, name: str, inputs: tuple[str, ...]
         raise ConfigurationError(f"{later}: a direct path from the next sample's rate to an "
                                  "output; the closed-loop bound needs it strictly proper")
     return lin.B[:, j] + lin.A @ lin.B[:, k], lin.D[:, j] + lin.C @ lin.B[:, k]
+
+
+def _outer_rows(network: DspNetwork, outside: set[str]) -> set[str]:
+    """Node rows that read the states outside the feedback (the rate output's)."""
+    return {r.target for r in network.nodes if set(r.sources) & outside}
 
 
 def closed_loop_system(loop: Loop, network: DspNetwork, injections: bool = False,
@@ -190,6 +201,9 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
     lure = closed_loop_system(loop, network, options=options)
     lin = lure.linear()
     radius = float(np.max(np.abs(np.linalg.eigvals(lin.A))))
+    outside = set(network.states) - set(network.feedback_states())
+    keep = [i for i, name in enumerate(lure.states) if name not in outside]
+    feedback_radius = float(np.max(np.abs(np.linalg.eigvals(lin.A[np.ix_(keep, keep)]))))
     if rate_range is None or excite_range_v is None:
         default_rate, default_excite = linear_range(loop, network, options)
         rate_range = default_rate if rate_range is None else rate_range
@@ -198,11 +212,11 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
         if not (math.isfinite(value) and value >= 0):
             raise ConfigurationError(f"{name} {value!r}: expected a finite value >= 0")
     if integrating:
-        if radius >= 1.0:
+        if feedback_radius >= 1.0:
             raise ConfigurationError(
                 f"rows {', '.join(integrating[:3])} integrate, and the closed digital loop "
-                f"is unstable (largest |z| = {radius:.6f}), so no bound exists for them; "
-                "a fixed-point format needs a stable loop")
+                f"is unstable (largest |z| = {feedback_radius:.6f}), so no bound exists for "
+                "them; a fixed-point format needs a stable loop")
         y_rows = [lure.outputs.index(t if t in out_index else f"state:{t}")
                   for t in integrating]
         cols, feeds = [], []
@@ -220,10 +234,14 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
                           np.where(feeds > 0, gains, 0.0)) @ np.where(feeds > 0, feeds, 0.0)
         for target, total in zip(integrating, totals, strict=True):
             if not math.isfinite(total):
+                hint = (" (the outer decoupler's poles: give it damping, --outer-damping)"
+                        if target in outside or target in _outer_rows(network, outside)
+                        else "")
                 raise ConfigurationError(
                     f"row {target!r}: its response to the case rate in the closed loop "
-                    "does not decay within the norms' horizon (a mode on or too near the "
-                    "unit circle), so it has no bound; no fixed-point format exists")
+                    "does not decay within the norms' horizon: it sees a mode on or too "
+                    f"near the unit circle{hint}, so it has no bound and no fixed-point "
+                    "format exists")
             bounds[target] = float(total)
     return Scaling(bounds, frozenset(integrating), norm, envelope, input_range_v, float(rate_range),
                    float(excite_range_v), radius)

@@ -5,23 +5,31 @@ words, scaled as :mod:`mesg.dsp.scaling` and :mod:`mesg.dsp.arithmetic` say) the
 digital loop is rebuilt with the coefficients that format stores
 (:func:`~mesg.dsp.arithmetic.quantized_network`) and judged:
 
-* **poles**: the largest |z| of the closed loop, and the mode nearest the nutation
-  frequency — the hidden mode the inner decoupler cancels, which the loop cannot damp
-  when the cancellation is exact (seed D): its |z| and damping ratio. A coefficient
-  error that unbalances the cancellation moves it, possibly outside the unit circle;
-* **decoupling**: the position coupling |pos_y / pos_x| under an x excitation and the
-  rate coupling |rate_out_y / rate_out_x| under an x rate, at ``frequency_hz``, in dB —
-  the floors the decouplers reach — and the loss against the exact DSP;
-* **roundoff noise** at the rate output: the white-noise model of every row's rounding
-  (LSB^2 / 12 fixed, (gamma_n sum |c| B)^2 / 3 floating, with the row bounds B of the
-  scaling) through the closed loop (its L2 norms), as a density over the Nyquist band,
-  V/sqrt(Hz) and, through the DC scale factor, deg/h/sqrt(Hz).
+* **poles**: the largest |z| of the closed loop, and the **hidden mode**: the exact
+  loop's mode nearest the nutation frequency (of its lightly damped modes), followed to
+  the nearest eigenvalue of each format. With the seed's D it is the nutation mode the
+  decoupler cancels and the loop cannot damp; with the damped D it is the same mode,
+  now damped by the loop. A coefficient error that unbalances the cancellation moves
+  it, possibly outside the unit circle;
+* **decoupling** at ``frequency_hz``: the position coupling |pos_y / pos_x| under an
+  x excitation and the rate coupling |rate_out_x / rate_out_y| under an x rate (a rate
+  about x is measured on y), dB, as :mod:`mesg.response` defines them; the **position
+  attenuation**, how far D lowers the position coupling against the exact DSP without
+  D (the stiffness-compensated loop; seed Figs. 6, 12); an exact zero reads -400 dB;
+* **roundoff noise** at the rate output: every row's rounding as white noise (LSB^2/12
+  in fixed point; floating point (gamma_n sum |c| B)^2 / 3 with the row bounds B of the
+  scaling, i.e. at the envelope's edge, :func:`mesg.dsp.bounds.row_errors`), through
+  the closed loop to ``rate_out_y``: its one-sided density at ``frequency_hz``,
+  sqrt(sum_r |H_r|^2 var_r 2 T), V/sqrt(Hz), and through the DC scale factor
+  deg/h/sqrt(Hz) — the floor a rate measurement near that frequency sees (a band
+  average would count what O's resonance does near the nutation frequency).
 
 :func:`word_length_study` runs a list of formats; :func:`shortest_meeting` picks the
-shortest word that is stable, loses at most ``max_coupling_loss_db`` of each decoupling
-floor and adds at most ``max_noise_dph`` of noise. Nothing is reported from an unstable
-closed loop without saying so: its coupling and noise are None and its verdict says
-unstable.
+shortest word from which on every longer word studied is stable, loses at most
+``max_coupling_loss_db`` of each decoupling floor and adds at most ``max_noise_dph`` of
+noise (a word that passes between failing ones is not a design margin). Nothing is
+reported from an unstable closed loop without saying so: its couplings and noise are
+None and its verdict says unstable.
 """
 
 from __future__ import annotations
@@ -37,27 +45,37 @@ from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions
 from mesg.dsp.arithmetic import (
     Arithmetic,
     CoefficientScaling,
+    FixedDesign,
     fixed_design,
     quantized_network,
 )
+from mesg.dsp.bounds import row_errors
 from mesg.dsp.network import DspNetwork, Structure, dsp_network
-from mesg.dsp.norms import impulse_norms
 from mesg.dsp.scaling import Envelope, Norm, Scaling, closed_loop_system, row_bounds
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 from mesg.params import derived
+from mesg.response import (
+    FrequencyResponse,
+    position_attenuation_db,
+    position_coupling_db,
+    rate_coupling_db,
+)
 
 DEG_PER_H = 180.0 / math.pi * 3600.0
 #: The output that measures a rate about x (rebalanced on the y axis).
 RATE_OUTPUT = "rate_out_y"
+#: What an exact zero of a coupling reads, dB.
+EXACT_DB = -400.0
+_PATHS = ("pos_x", "pos_y", "rate_out_x", "rate_out_y")
 
 
 @dataclass(frozen=True)
 class FormatResult:
     """One arithmetic's effect on the loop (see the module docstring).
 
-    ``position_coupling_db``, ``rate_coupling_db`` and the noise are None when the
-    closed loop is unstable (no such number exists).
+    The couplings, the attenuation and the noise are None when the closed loop is
+    unstable (no such number exists).
     """
 
     arithmetic: Arithmetic
@@ -67,6 +85,7 @@ class FormatResult:
     hidden_mode_damping: float
     position_coupling_db: float | None
     rate_coupling_db: float | None
+    position_attenuation_db: float | None
     noise_v_rthz: float | None
     noise_dph_rthz: float | None
 
@@ -82,10 +101,26 @@ class WordLengthStudy:
     reference: FormatResult
     results: tuple[FormatResult, ...]
     frequency_hz: float
-    scaling: Scaling | None
+    scaling: Scaling
     scale_factor_v_per_rad_s: float
     structure: Structure = Structure.COUPLED
     coefficients: CoefficientScaling = CoefficientScaling.TERM
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every format is judged against (computed once, from the exact network)."""
+
+    loop: Loop
+    network: DspNetwork
+    scaling: Scaling
+    frequency_hz: float
+    hidden_reference: complex
+    noise_gains: dict[str, float]      # |H(f)| from each injection to the rate output
+    without_d: FrequencyResponse | None
+    scale_factor: float
+    options: DigitalOptions
+    coefficients: CoefficientScaling
 
 
 def _nutation_eigenvalue(eigenvalues: np.ndarray, nutation_hz: float, period_s: float
@@ -110,7 +145,7 @@ def _hidden_mode(eigenvalues: np.ndarray, reference: complex, period_s: float
 
 
 def _loop_eigenvalues(loop: Loop, network: DspNetwork, quantized: DspNetwork,
-                      options: DigitalOptions | None):
+                      options: DigitalOptions):
     """(linear closed loop, eigenvalues of the whole loop, of the feedback part only:
     without the modes of DSP blocks outside the loop, e.g. the outer decoupler's)."""
     lure = closed_loop_system(loop, quantized, options=options)
@@ -120,89 +155,62 @@ def _loop_eigenvalues(loop: Loop, network: DspNetwork, quantized: DspNetwork,
     return lin, np.linalg.eigvals(lin.A), np.linalg.eigvals(lin.A[np.ix_(keep, keep)])
 
 
-def _db_ratio(numerator: complex, denominator: complex) -> float:
-    """20 log10 |numerator / denominator|, floored at -400 dB (an exact zero)."""
-    if denominator == 0:
-        return math.inf
-    ratio = abs(numerator) / abs(denominator)
-    return 20 * math.log10(ratio) if ratio > 1e-20 else -400.0
-
-
-def _couplings(lin, frequency_hz: float) -> tuple[float, float]:
-    """Position coupling |pos_y / pos_x| under excite_x, and rate coupling
-    |rate_out_x / rate_out_y| under rate_x (a rate about x is rebalanced on y, so
-    rate_out_y is its measurement), dB."""
-    rows = [Y_NAMES.index(n) for n in ("pos_x", "pos_y", "rate_out_x", "rate_out_y")]
+def _response(lin, loop: Loop, frequency_hz: float) -> FrequencyResponse:
+    """The closed loop's excite_x and rate_x columns at one frequency."""
     cols = {"excite_x": W_COLUMNS["excite_x"], "rate_x": W_COLUMNS["rate_x"]}
-    H = frequency_response_z(lin, np.array([frequency_hz]), rows, cols)[0]
-    return _db_ratio(H[1, 0], H[0, 0]), _db_ratio(H[2, 1], H[3, 1])
+    rows = [Y_NAMES.index(name) for name in _PATHS]
+    data = frequency_response_z(lin, np.array([frequency_hz]), rows, cols)
+    return FrequencyResponse(np.array([frequency_hz]), data, tuple(cols), _PATHS, {})
 
 
-def _scale_factor(loop: Loop, network: DspNetwork, options: DigitalOptions | None) -> float:
-    lin = closed_loop_system(loop, network, options=options).linear()
-    rows = [Y_NAMES.index(RATE_OUTPUT)]
-    H = frequency_response_z(lin, np.array([1e-3]), rows, {"rate_x": W_COLUMNS["rate_x"]})
-    return float(abs(H[0, 0, 0]))
+def _finite_db(values: np.ndarray) -> float:
+    value = float(values[0])
+    return max(value, EXACT_DB) if not math.isnan(value) else EXACT_DB
 
 
-def _noise_gains(loop: Loop, network: DspNetwork, options: DigitalOptions | None
-                 ) -> dict[str, float]:
-    """||h||_2 from each injection point to the rate output (the exact network's; the formats'
-    coefficients differ from it by their quantum, a second-order change of the noise)."""
+def _noise_gains(loop: Loop, network: DspNetwork, frequency_hz: float,
+                 options: DigitalOptions) -> dict[str, float]:
+    """|H(f)| from each injection point to the rate output (the exact network's; a
+    format's coefficients differ from it by their quantum, a second-order change of the
+    noise)."""
     lure = closed_loop_system(loop, network, injections=True, options=options)
     lin = lure.linear()
     names = list(network.inputs) + [r.target for r in network.rows]
-    cols = [lure.inputs.index(f"inject:{n}") for n in names]
-    row = [lure.outputs.index(RATE_OUTPUT)]
-    norms = impulse_norms(lin.A, lin.B[:, cols], lin.C[row], lin.D[np.ix_(row, cols)])
-    return dict(zip(names, norms.l2[0], strict=True))
+    cols = {n: (lure.inputs.index(f"inject:{n}"),) for n in names}
+    H = frequency_response_z(lin, np.array([frequency_hz]),
+                             [lure.outputs.index(RATE_OUTPUT)], cols)[0, 0]
+    return dict(zip(names, np.abs(H), strict=True))
 
 
-def _variances(network: DspNetwork, arith: Arithmetic, scaling: Scaling | None,
-               design) -> dict[str, float]:
+def _design(context: _Context, arith: Arithmetic) -> FixedDesign | None:
     if arith.floating:
-        u = arith.unit_roundoff
-        bound = scaling.bounds if scaling is not None else {}
-        out = {}
-        for name in network.inputs:
-            out[name] = 0.0 if arith.bits == 53 else (u * scaling.input_range_v) ** 2 / 3.0
-        for row in network.rows:
-            n = len(row.sources)
-            eps = n * u / (1 - n * u) * sum(
-                abs(c) * (bound.get(s, scaling.input_range_v))
-                for s, c in zip(row.sources, row.coefficients, strict=True))
-            out[row.target] = eps**2 / 3.0
-        return out
-    out = {name: design.input_lsb**2 / 12.0 for name in network.inputs}
-    for row in design.rows:
-        q = 2.0**row.exponent if row.output_shift > 0 else 0.0
-        out[row.target] = (q**2 + row.truncated_terms * 4.0**row.accumulator_exponent) / 12.0
-    return out
+        return None
+    return fixed_design(context.network, context.scaling.bounds, arith.bits,
+                        context.scaling.input_range_v, context.coefficients)
 
 
-def evaluate_format(loop: Loop, network: DspNetwork, arith: Arithmetic, scaling: Scaling,
-                    frequency_hz: float, gains: dict[str, float], scale_factor: float,
-                    hidden_reference: complex, options: DigitalOptions | None = None,
-                    input_range_v: float = 10.0,
-                    coefficients: CoefficientScaling | str = CoefficientScaling.TERM
-                    ) -> FormatResult:
-    """One arithmetic's :class:`FormatResult` (``hidden_reference``: the exact loop's
-    hidden-mode eigenvalue, followed to the nearest of this format's)."""
-    design = None if arith.floating else fixed_design(network, scaling.bounds, arith.bits,
-                                                      input_range_v, coefficients)
+def _evaluate(context: _Context, arith: Arithmetic) -> FormatResult:
+    """One arithmetic's :class:`FormatResult`."""
+    loop, network = context.loop, context.network
+    design = _design(context, arith)
     quantized = quantized_network(network, arith, design)
-    lin, whole, feedback = _loop_eigenvalues(loop, network, quantized, options)
+    lin, whole, feedback = _loop_eigenvalues(loop, network, quantized, context.options)
     radius = float(np.max(np.abs(whole)))
-    e = loop.plant.electronics
-    hidden = _hidden_mode(feedback, hidden_reference, e.sample_period_s)
+    period = loop.plant.electronics.sample_period_s
+    hidden = _hidden_mode(feedback, context.hidden_reference, period)
     if radius >= 1.0:
-        return FormatResult(arith, radius, *hidden, None, None, None, None)
-    position, rate = _couplings(lin, frequency_hz)
-    variance = _variances(network, arith, scaling, design)
-    sigma = math.sqrt(sum(gains[n] ** 2 * v for n, v in variance.items()))
-    density = sigma / math.sqrt(e.sample_rate_hz / 2.0)
-    return FormatResult(arith, radius, *hidden, position, rate, density,
-                        density / scale_factor * DEG_PER_H)
+        return FormatResult(arith, radius, *hidden, None, None, None, None, None)
+    frf = _response(lin, loop, context.frequency_hz)
+    attenuation = None if context.without_d is None else \
+        _finite_db(position_attenuation_db(context.without_d, frf))
+    peaks = {**context.scaling.bounds,
+             **dict.fromkeys(network.inputs, context.scaling.input_range_v)}
+    _, variance = row_errors(quantized, arith, design, peaks)
+    density = math.sqrt(sum(context.noise_gains[n] ** 2 * v for n, v in variance.items())
+                        * 2.0 * period)
+    return FormatResult(arith, radius, *hidden, _finite_db(position_coupling_db(frf)),
+                        _finite_db(rate_coupling_db(frf)), attenuation, density,
+                        density / context.scale_factor * DEG_PER_H)
 
 
 def word_length_study(loop: Loop, formats: Sequence[Arithmetic], frequency_hz: float = 1.0,
@@ -218,7 +226,7 @@ def word_length_study(loop: Loop, formats: Sequence[Arithmetic], frequency_hz: f
     loop : Loop
     formats : sequence of Arithmetic
     frequency_hz : float
-        Where the decoupling floors are read.
+        Where the decoupling floors and the noise density are read.
     options : DigitalOptions, optional
         Discretisation, and the ADC range (the fixed-point inputs' full scale).
     norm, envelope
@@ -239,39 +247,52 @@ def word_length_study(loop: Loop, formats: Sequence[Arithmetic], frequency_hz: f
         raise ConfigurationError(f"frequency {frequency_hz!r} Hz: expected between 0 and the "
                                  f"Nyquist frequency {nyquist:g} Hz")
     network = dsp_network(loop, options, structure)
-    _, whole, feedback = _loop_eigenvalues(loop, network, network, options)
+    lin, whole, feedback = _loop_eigenvalues(loop, network, network, options)
     radius = float(np.max(np.abs(whole)))
     if radius >= 1.0:
         raise ConfigurationError(f"the exact digital loop is unstable (largest |z| = "
                                  f"{radius:.6f}); a word-length study needs a stable design")
     scaling = row_bounds(loop, network, norm, envelope, options.adc_range_v, options=options)
-    gains = _noise_gains(loop, network, options)
-    scale_factor = _scale_factor(loop, network, options)
-    hidden = _nutation_eigenvalue(feedback, derived(loop.plant).nutation_hz,
-                                  loop.plant.electronics.sample_period_s)
-    args = (scaling, frequency_hz, gains, scale_factor, hidden, options,
-            options.adc_range_v, coefficients)
-    reference = evaluate_format(loop, network, Arithmetic(True, 53), *args)
-    results = tuple(evaluate_format(loop, network, a, *args) for a in formats)
-    return WordLengthStudy(reference, results, frequency_hz, scaling, scale_factor,
-                           network.structure, CoefficientScaling(coefficients))
+    without_d = None
+    if loop.options.configuration.has_inner:
+        plain = loop.with_options(configuration="stiffness")
+        plain_network = dsp_network(plain, options, structure)
+        plain_lin = closed_loop_system(plain, plain_network, options=options).linear()
+        without_d = _response(plain_lin, plain, frequency_hz)
+    sf = frequency_response_z(lin, np.array([1e-3]), [Y_NAMES.index(RATE_OUTPUT)],
+                              {"rate_x": W_COLUMNS["rate_x"]})
+    context = _Context(loop, network, scaling, frequency_hz,
+                       _nutation_eigenvalue(feedback, derived(loop.plant).nutation_hz,
+                                            loop.plant.electronics.sample_period_s),
+                       _noise_gains(loop, network, frequency_hz, options), without_d,
+                       float(abs(sf[0, 0, 0])), options, CoefficientScaling(coefficients))
+    reference = _evaluate(context, Arithmetic(True, 53))
+    results = tuple(_evaluate(context, a) for a in formats)
+    return WordLengthStudy(reference, results, frequency_hz, scaling,
+                           context.scale_factor, network.structure, context.coefficients)
+
+
+def _meets(result: FormatResult, reference: FormatResult, max_coupling_loss_db: float,
+           max_noise_dph: float) -> bool:
+    if not result.stable:
+        return False
+    for key in ("position_coupling_db", "rate_coupling_db"):
+        if getattr(result, key) - getattr(reference, key) > max_coupling_loss_db:
+            return False
+    return result.noise_dph_rthz <= max_noise_dph
 
 
 def shortest_meeting(study: WordLengthStudy, max_coupling_loss_db: float = 1.0,
                      max_noise_dph: float = 0.1, floating: bool = False) -> FormatResult | None:
-    """The shortest format of ``study`` (fixed point, or floating with ``floating``) that
-    is stable, within ``max_coupling_loss_db`` of each of the exact DSP's decoupling
-    floors and adds at most ``max_noise_dph`` deg/h/sqrt(Hz); None if none does."""
-    ref = study.reference
-    meeting = []
-    for r in study.results:
-        if r.arithmetic.floating != floating or not r.stable:
-            continue
-        if r.position_coupling_db - ref.position_coupling_db > max_coupling_loss_db:
-            continue
-        if r.rate_coupling_db - ref.rate_coupling_db > max_coupling_loss_db:
-            continue
-        if r.noise_dph_rthz > max_noise_dph:
-            continue
-        meeting.append(r)
-    return min(meeting, key=lambda r: r.arithmetic.bits, default=None)
+    """The shortest format of ``study`` (fixed point, or floating with ``floating``)
+    from which on every longer one studied is stable, within ``max_coupling_loss_db``
+    of each of the exact DSP's decoupling floors and adds at most ``max_noise_dph``
+    deg/h/sqrt(Hz); None if the longest fails."""
+    candidates = sorted((r for r in study.results if r.arithmetic.floating == floating),
+                        key=lambda r: r.arithmetic.bits)
+    best = None
+    for result in reversed(candidates):
+        if not _meets(result, study.reference, max_coupling_loss_db, max_noise_dph):
+            break
+        best = result
+    return best
