@@ -184,6 +184,9 @@ def test_the_export_fixes_the_discretisation(inner, folders):
     (lambda m: m.update(outputs=m["outputs"][:-1]), "outputs are dac_x"),
     (lambda m: m.update(inputs=m["inputs"][:2]), "inputs are pos_x, pos_y; the DSP"),
     (lambda m: m.pop("loop"), "does not say which loop"),
+    (lambda m: m["loop"].update(outer_damping=0.1), "outer damping 0.1"),
+    (lambda m: m["parameters"]["rotor"].update(spin_rpm=12100.0),
+     r"another nominal parameter set \(rotor.spin_rpm: 12100.0 against 12000.0\)"),
 ])
 def test_a_dsp_that_does_not_fit_is_refused(inner, folders, change, message):
     manifest = json.loads(json.dumps(read_manifest(folders["inner64"])))

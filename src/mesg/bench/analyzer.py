@@ -18,15 +18,15 @@ With ``controller`` (a :class:`mesg.dsp.compiled.CompiledDsp`, the output of ``m
 export`` compiled), the bench runs against the compiled C code instead of the Python
 model of the DSP: the analog side of the loop (sampled plant, DAC, ADC, noise) is the
 same, the DSP is the C code (:meth:`~mesg.dsp.compiled.CompiledDsp.runner`), so the
-bench measures what the DSP would do. :func:`controller_options` checks that the
-compiled DSP fits the loop swept.
+bench measures what the DSP would do. :func:`mesg.dsp.compiled.controller_options`
+checks that the compiled DSP fits the loop swept.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -36,7 +36,8 @@ from mesg.digital.engine import pack, run
 from mesg.digital.inputs import fit_sine
 from mesg.digital.model import W_COLUMNS, Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import MAX_STEPS, first_contact, initial_state, input_array
-from mesg.errors import ArgumentTypeError, ConfigurationError, ExportError
+from mesg.dsp.compiled import controller_facts, controller_options
+from mesg.errors import ArgumentTypeError, ConfigurationError
 from mesg.finite import require_instance
 from mesg.guard import LoopStability, loop_stability
 from mesg.loop.config import INPUTS, Loop
@@ -197,104 +198,6 @@ def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
     return ratio, factor * spread
 
 
-#: The loop facts of an export's manifest that fix the DSP's blocks: they must be the
-#: swept loop's (the plant, the parameters and the formulation may differ).
-_CONTROLLER_FACTS = (("configuration", "loop configuration"), ("inner", "inner decoupler"),
-                     ("outer", "outer decoupler"),
-                     ("stiffness_comp", "stiffness-compensation ratio"))
-
-
-def controller_options(loop: Loop, manifest: dict, options: DigitalOptions | None = None,
-                       *, where: str = "the compiled DSP") -> DigitalOptions:
-    """The DSP options of the model of a compiled DSP (an export's manifest) in ``loop``:
-    ``options`` with the export's discretisation (the compiled code fixes it).
-
-    Parameters
-    ----------
-    loop : Loop
-        The loop swept.
-    manifest : dict
-        The export's manifest (:func:`mesg.dsp.compiled.read_manifest`).
-    options : DigitalOptions, optional
-        The analog side's options (ADC, noise); their method must be the export's, and
-        their prewarp frequency, when given, too. None: the export's, ideal ADC.
-    where : str
-        How messages name the compiled DSP.
-
-    Returns
-    -------
-    DigitalOptions
-        ``options`` with the export's method and prewarp frequency.
-
-    Raises
-    ------
-    ExportError
-        The export was made for another loop configuration (or inner or outer decoupler,
-        or stiffness-compensation ratio), another discretisation, or its DSP reads or
-        writes other signals than the swept loop's DSP. (Another sample rate or DAC
-        limit is refused by :meth:`~mesg.dsp.compiled.CompiledDsp.runner`.)
-    """
-    from mesg.digital.model import Method
-    from mesg.dsp.network import dsp_network
-
-    facts = manifest.get("loop")
-    if not isinstance(facts, dict) or "configuration" not in facts:
-        raise ExportError(f"{where}: its manifest does not say which loop it was exported "
-                          "for (no loop configuration); export it again with mesg export")
-    swept = loop_metadata(loop)
-    for key, what in _CONTROLLER_FACTS:
-        theirs, ours = facts.get(key), swept.get(key)
-        numbers = all(isinstance(v, int | float) and not isinstance(v, bool)
-                      for v in (theirs, ours))
-        same = math.isclose(theirs, ours, rel_tol=1e-12) if numbers else theirs == ours
-        if same:
-            continue
-        if key == "configuration":
-            raise ExportError(f"{where} is the DSP of the {theirs} loop (its manifest's loop "
-                              f"configuration), the loop swept is the {ours} loop: export "
-                              f"the DSP of the {ours} loop (mesg export --loop {ours})")
-        raise ExportError(f"{where} was exported with {what} {theirs}, the "
-                          f"{loop.options.configuration.value} loop swept has {ours}: "
-                          "export the DSP of the loop swept, or sweep the loop it was "
-                          "exported for")
-    try:
-        method = Method(manifest.get("method"))
-        prewarp = float(manifest["prewarp_hz"])
-    except (KeyError, TypeError, ValueError):
-        raise ExportError(f"{where}: its manifest has no valid method and prewarp_hz; "
-                          "export it again with mesg export") from None
-    if options is None:
-        options = DigitalOptions(method=method)
-    elif options.method is not method:
-        raise ExportError(f"{where} fixes its discretisation: method {method.value}, "
-                          f"options ask for {options.method.value}")
-    elif options.prewarp_hz is not None and not math.isclose(options.prewarp_hz, prewarp,
-                                                             rel_tol=1e-12):
-        raise ExportError(f"{where} fixes its discretisation: prewarp {prewarp:g} Hz, "
-                          f"options ask for {options.prewarp_hz:g} Hz")
-    model = replace(options, prewarp_hz=prewarp)
-    network = dsp_network(loop, model)
-    for key, ours in (("inputs", network.inputs), ("adc", network.adc),
-                      ("outputs", network.outputs), ("dac", network.dac)):
-        theirs = tuple(manifest.get(key, ()))
-        if theirs != tuple(ours):
-            raise ExportError(f"{where}'s {key} are {', '.join(theirs) or 'none'}; the DSP "
-                              f"of the loop swept has {', '.join(ours) or 'none'}")
-    return model
-
-
-def _controller_facts(controller: CompiledDsp) -> dict:
-    """What the FRF metadata says of a compiled controller."""
-    manifest = controller.manifest
-    facts = manifest.get("loop", {})
-    return {"kind": "compiled C", "precision": manifest["precision"],
-            "folder": str(controller.folder), "structure": facts.get("structure"),
-            "method": facts.get("method", manifest.get("method")),
-            "prewarp_hz": manifest.get("prewarp_hz"),
-            "configuration": facts.get("configuration"),
-            "generator": manifest.get("generator")}
-
-
 def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                settings: SweepSettings | None = None, *,
                options: DigitalOptions | None = None, reference: str | None = None,
@@ -323,7 +226,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
     controller : mesg.dsp.compiled.CompiledDsp, optional
         Run the compiled C code of an export as the DSP instead of the Python model
         (:mod:`mesg.dsp.compiled`). It must be the DSP of ``loop``
-        (:func:`controller_options`: same configuration, decouplers, signals and
+        (:func:`mesg.dsp.compiled.controller_options`: same configuration, decouplers, signals and
         discretisation; the runner: same sample rate and DAC limit); ``options`` keep
         the analog side (ADC, noise), their method must be the export's (None: the
         export's). The stability guard still analyses the model loop with the export's
@@ -451,7 +354,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
                 "integrate_cycles": settings.integrate_cycles,
                 "confidence": settings.confidence, "stability": status.to_dict()}
     if controller is not None:
-        metadata["controller"] = _controller_facts(controller)
+        metadata["controller"] = controller_facts(controller)
     frf = FrequencyResponse(frequencies, data, (source,), tuple(outputs), metadata)
     return SweepResult(frf, uncertainty, saturated, lost, levels, clock, contact=contact,
                        stability=status)

@@ -29,15 +29,16 @@ import os
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
-from mesg.digital.model import Y_NAMES, LureSystem
+from mesg.digital.model import Y_NAMES, DigitalOptions, LureSystem
 from mesg.dsp.codegen import FILES, HEADER, HOST, MANIFEST, SOURCE
 from mesg.errors import ConfigurationError, ExportError
+from mesg.loop.config import Loop
 
 #: Flags of the library the runner loads (the tests also build with the strict and
 #: sanitizer flags of the issue).
@@ -340,3 +341,139 @@ class CompiledRunner:
                             xa_f, cs_f)
         xf[0, :na], xf[0, na:] = xa_f, cs_f
         return y, saturated, np.array([lost], dtype=np.int64)
+
+
+#: The loop facts of an export's manifest that fix the DSP's blocks: they must be the
+#: swept loop's (the plant, the parameters and the formulation may differ).
+_CONTROLLER_FACTS = (("configuration", "loop configuration"), ("inner", "inner decoupler"),
+                     ("outer", "outer decoupler"), ("outer_damping", "outer damping"),
+                     ("stiffness_comp", "stiffness-compensation ratio"))
+
+
+def controller_options(loop: Loop, manifest: dict, options: DigitalOptions | None = None,
+                       *, where: str = "the compiled DSP") -> DigitalOptions:
+    """The DSP options of the model of a compiled DSP (an export's manifest) in ``loop``:
+    ``options`` with the export's discretisation (the compiled code fixes it).
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop swept.
+    manifest : dict
+        The export's manifest (:func:`mesg.dsp.compiled.read_manifest`).
+    options : DigitalOptions, optional
+        The analog side's options (ADC, noise); their method must be the export's, and
+        their prewarp frequency, when given, too. None: the export's, ideal ADC.
+    where : str
+        How messages name the compiled DSP.
+
+    Returns
+    -------
+    DigitalOptions
+        ``options`` with the export's method and prewarp frequency.
+
+    Raises
+    ------
+    ExportError
+        The export was made for another loop configuration (or inner or outer decoupler,
+        outer damping, or stiffness-compensation ratio), from another nominal parameter
+        set (the model beside it would then be another DSP), with another
+        discretisation, or its DSP reads or writes other signals than the swept loop's.
+        (Another sample rate or DAC limit is refused by :meth:`CompiledDsp.runner`.)
+    """
+    from mesg.digital.model import Method
+    from mesg.dsp.network import dsp_network
+    from mesg.loop.frf import loop_metadata
+
+    facts = manifest.get("loop")
+    if not isinstance(facts, dict) or "configuration" not in facts:
+        raise ExportError(f"{where}: its manifest does not say which loop it was exported "
+                          "for (no loop configuration); export it again with mesg export")
+    swept = {**loop_metadata(loop), **outer_facts(loop)}
+    for key, what in _CONTROLLER_FACTS:
+        theirs, ours = facts.get(key), swept.get(key)
+        numbers = all(isinstance(v, int | float) and not isinstance(v, bool)
+                      for v in (theirs, ours))
+        same = math.isclose(theirs, ours, rel_tol=1e-12) if numbers else theirs == ours
+        if same:
+            continue
+        if key == "configuration":
+            raise ExportError(f"{where} is the DSP of the {theirs} loop (its manifest's loop "
+                              f"configuration), the loop swept is the {ours} loop: export "
+                              f"the DSP of the {ours} loop (mesg export --loop {ours})")
+        raise ExportError(f"{where} was exported with {what} {theirs}, the "
+                          f"{loop.options.configuration.value} loop swept has {ours}: "
+                          "export the DSP of the loop swept, or sweep the loop it was "
+                          "exported for")
+    fs = loop.plant.electronics.sample_rate_hz
+    theirs_fs = float(manifest.get("sample_rate_hz", math.nan))
+    if not math.isclose(fs, theirs_fs, rel_tol=1e-12):
+        raise ExportError(f"{where} runs at {theirs_fs:g} Hz, the loop samples at {fs:g} Hz")
+    difference = _first_difference(manifest.get("parameters"), loop.nominal.to_mapping())
+    if difference is not None:
+        raise ExportError(f"{where} was built from another nominal parameter set "
+                          f"({difference}); give the set it was exported from as --nominal "
+                          "(an empty TOML file is Table 1)")
+    try:
+        method = Method(manifest.get("method"))
+        prewarp = float(manifest["prewarp_hz"])
+    except (KeyError, TypeError, ValueError):
+        raise ExportError(f"{where}: its manifest has no valid method and prewarp_hz; "
+                          "export it again with mesg export") from None
+    if options is None:
+        options = DigitalOptions(method=method)
+    elif options.method is not method:
+        raise ExportError(f"{where} fixes its discretisation: method {method.value}, "
+                          f"options ask for {options.method.value}")
+    elif options.prewarp_hz is not None and not math.isclose(options.prewarp_hz, prewarp,
+                                                             rel_tol=1e-12):
+        raise ExportError(f"{where} fixes its discretisation: prewarp {prewarp:g} Hz, "
+                          f"options ask for {options.prewarp_hz:g} Hz")
+    model = replace(options, prewarp_hz=prewarp)
+    network = dsp_network(loop, model)
+    for key, ours in (("inputs", network.inputs), ("adc", network.adc),
+                      ("outputs", network.outputs), ("dac", network.dac)):
+        theirs = tuple(manifest.get(key, ()))
+        if theirs != tuple(ours):
+            raise ExportError(f"{where}'s {key} are {', '.join(theirs) or 'none'}; the DSP "
+                              f"of the loop swept has {', '.join(ours) or 'none'}")
+    return model
+
+
+def controller_facts(controller: CompiledDsp) -> dict:
+    """What the FRF metadata says of a compiled controller."""
+    manifest = controller.manifest
+    facts = manifest.get("loop", {})
+    return {"kind": "compiled C", "precision": manifest["precision"],
+            "folder": str(controller.folder), "structure": facts.get("structure"),
+            "method": facts.get("method", manifest.get("method")),
+            "prewarp_hz": manifest.get("prewarp_hz"),
+            "configuration": facts.get("configuration"),
+            "generator": manifest.get("generator")}
+
+
+def outer_facts(loop: Loop) -> dict:
+    """The outer decoupler's damping, for a loop that has one (what the manifest records
+    beside :func:`mesg.loop.frf.loop_metadata`)."""
+    return ({"outer_damping": loop.options.outer_damping}
+            if loop.options.configuration.has_outer else {})
+
+
+def _first_difference(theirs, ours, where: str = "") -> str | None:
+    """The first key where two parameter mappings differ (numbers to 1e-12), or None."""
+    if isinstance(theirs, dict) and isinstance(ours, dict):
+        for key in sorted(set(theirs) | set(ours)):
+            found = _first_difference(theirs.get(key), ours.get(key), f"{where}.{key}".lstrip("."))
+            if found is not None:
+                return found
+        return None
+    if isinstance(theirs, list | tuple) and isinstance(ours, list | tuple) \
+            and len(theirs) == len(ours):
+        for a, b in zip(theirs, ours, strict=True):
+            if _first_difference(a, b, where) is not None:
+                return f"{where}: {theirs} against {ours}"
+        return None
+    numbers = all(isinstance(v, int | float) and not isinstance(v, bool) for v in (theirs, ours))
+    if numbers and math.isclose(theirs, ours, rel_tol=1e-12, abs_tol=0.0):
+        return None
+    return None if theirs == ours else f"{where}: {theirs} against {ours}"

@@ -21,6 +21,7 @@ from mesg.dsp.arithmetic import (
     fixed_design,
 )
 from mesg.dsp.codegen import ExportContext, generate
+from mesg.dsp.compiled import outer_facts
 from mesg.dsp.network import DspNetwork, Structure, dsp_network
 from mesg.dsp.scaling import Envelope, Norm, Scaling, row_bounds
 from mesg.io.atomic import OutputFolder
@@ -93,8 +94,8 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
     from mesg import __version__
 
     nominal = loop.nominal.to_mapping()
-    loop_facts = {**_plain(loop_metadata(loop)), "method": options.method.value,
-                  "structure": network.structure.value}
+    loop_facts = {**_plain(loop_metadata(loop)), **outer_facts(loop),
+                  "method": options.method.value, "structure": network.structure.value}
     if flag:
         loop_facts["stability"] = flag.strip(" ()")
     context = ExportContext(loop=loop_facts,
