@@ -286,3 +286,25 @@ def test_saturation_flags_are_the_engines(compiled, precision):
     dac = y[0, :, DAC[0]:DAC[1] + 1]
     assert np.all(np.max(np.abs(dac[saturated[0]]), axis=1) >= 1.25 * (1 - 2e-3))
     assert np.all(np.abs(dac) <= 1.25)
+
+
+@pytest.mark.parametrize("stimulus", STIMULI)
+@pytest.mark.parametrize("implementation", IMPLEMENTATIONS)
+def test_reported_bound_holds(compiled, analysis, implementation, stimulus):
+    """What mesg export reports (mesg.dsp.bounds.implementation_bound: the coefficient
+    part a priori, for any rate and excitation within the loop's linear range, plus the
+    guaranteed roundoff) bounds the compiled code's distance from the engine on every
+    stimulus, which all lie within that range; and the a-priori coefficient part bounds
+    what the quantised closed loop actually does."""
+    precision, envelope = IMPLEMENTATIONS[implementation]
+    export, _ = compiled("full", precision, envelope)
+    bound = export.bound
+    run = analysis(implementation, stimulus)
+    observed = _peak(run["y_c"] - run["y_ref"])
+    assert np.all(observed <= bound.total * (1 + 1e-9) + 1e-12 * _peak(run["y_ref"])), \
+        dict(zip(Y_NAMES, observed / bound.total, strict=True))
+    coefficient = _peak(run["y_q"] - run["y_exact"])
+    assert np.all(coefficient <= bound.coefficient * (1 + 1e-9) + 1e-15)
+    rate = np.max(np.abs(_inputs("full", stimulus)[:, :2]))
+    excite = np.max(np.abs(_inputs("full", stimulus)[:, 4:6]))
+    assert rate <= bound.rate_range and excite <= bound.excite_range_v

@@ -163,6 +163,17 @@ def export(args) -> None:
                 origin = "closed loop" if row.target in sc.closed_loop else "ADC range"
                 lines.append(f"  {row.target:34s} {_q(row, args.precision):>8s} "
                              f"{row.bound:11.4g}  {origin}")
+    if result.bound is not None:
+        from mesg.dsp.codegen import bound_rows
+
+        b = result.bound
+        lines.append(f"  error against the exact DSP in closed loop, case rates within "
+                     f"{math.degrees(b.rate_range):.4g} deg/s and excitations within "
+                     f"{b.excite_range_v * 1e3:.4g} mV:")
+        lines.append(f"  {'output':12s} {'coefficients':>13s} {'roundoff <=':>12s} "
+                     f"{'roundoff sigma':>15s}  (V)")
+        for name, c, r, sigma in bound_rows(b):
+            lines.append(f"  {name:12s} {c:13.3e} {r:12.3e} {sigma:15.3e}")
     emit("\n".join(lines) + "\n")
 
 

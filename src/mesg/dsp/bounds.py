@@ -22,6 +22,14 @@ An implementation (float32, Q31, Q15...) differs from the exact DSP in two ways:
 The two add: |y_impl - y_exact| <= |coefficient error| + roundoff bound, sample by
 sample, as long as no row saturates and the loop stays linear. A loop whose closed loop
 is unstable has no bound; :func:`roundoff_bound` refuses it.
+
+What ``mesg export`` reports (:func:`implementation_bound`) is the a-priori form, for
+any case rate and excitation within the loop's linear range (the envelope of
+:mod:`mesg.dsp.scaling`): the coefficient part as the L1 norm of the difference between
+the exact and the quantised closed loops, from those inputs to each output, times their
+amplitudes; the roundoff part as above, for a run of any length, with floating point's
+eps taken at the row bounds (the envelope's edge). The analog side is ideal there (no
+pick-off noise, no ADC quantiser of its own).
 """
 
 from __future__ import annotations
@@ -34,10 +42,10 @@ import numpy as np
 
 from mesg.digital.engine import pack, run
 from mesg.digital.model import Y_NAMES, DigitalOptions
-from mesg.dsp.arithmetic import Arithmetic, FixedDesign
+from mesg.dsp.arithmetic import Arithmetic, FixedDesign, quantized_network
 from mesg.dsp.network import DspNetwork
 from mesg.dsp.norms import impulse_norms
-from mesg.dsp.scaling import closed_loop_system
+from mesg.dsp.scaling import closed_loop_system, rate_input
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 
@@ -139,6 +147,85 @@ def roundoff_bound(loop: Loop, network: DspNetwork, eps: Mapping[str, float],
     worst = norms.l1_horizon @ e
     sigma = np.sqrt((norms.l2_horizon**2) @ v)
     return RoundoffBound(worst, sigma, dict(eps))
+
+
+@dataclass(frozen=True)
+class ImplementationBound:
+    """The reported bound of an implementation against the exact DSP, per recorded
+    output (:data:`Y_NAMES`), V, for inputs within the envelope (module docstring).
+
+    Attributes
+    ----------
+    coefficient : ndarray
+        Largest |coefficient-quantisation error| for any case rate within
+        ``rate_range`` and excitation within ``excite_range_v``.
+    roundoff : RoundoffBound
+    rate_range : float
+        rad/s.
+    excite_range_v : float
+    """
+
+    coefficient: np.ndarray
+    roundoff: RoundoffBound
+    rate_range: float
+    excite_range_v: float
+
+    @property
+    def total(self) -> np.ndarray:
+        """coefficient + guaranteed roundoff."""
+        return self.coefficient + self.roundoff.worst_case
+
+
+def _difference_norms(loop: Loop, exact: DspNetwork, quantized: DspNetwork,
+                      options: DigitalOptions | None) -> np.ndarray:
+    """L1 norms (outputs x [rate_x, rate_y, excite_x, excite_y]) of the closed loop with
+    ``exact`` minus the closed loop with ``quantized``."""
+    parts = []
+    for net in (exact, quantized):
+        lure = closed_loop_system(loop, net, options=options)
+        lin = lure.linear()
+        rows = [lure.outputs.index(n) for n in Y_NAMES]
+        names = [n for n in ("rate_x", "rate_y", "excite_x", "excite_y") if n in lure.inputs]
+        columns = [rate_input(lin, n, lure.inputs) for n in names]
+        parts.append((lin.A, np.column_stack([b for b, _ in columns]), lin.C[rows],
+                      np.column_stack([d for _, d in columns])[rows]))
+    (A1, B1, C1, D1), (A2, B2, C2, D2) = parts
+    n1, n2 = A1.shape[0], A2.shape[0]
+    A = np.zeros((n1 + n2, n1 + n2))
+    A[:n1, :n1], A[n1:, n1:] = A1, A2
+    return impulse_norms(A, np.vstack([B1, B2]), np.hstack([C1, -C2]), D1 - D2).l1
+
+
+def implementation_bound(loop: Loop, network: DspNetwork, arith: Arithmetic,
+                         design: FixedDesign | None, bounds: Mapping[str, float],
+                         rate_range: float, excite_range_v: float, input_range_v: float,
+                         options: DigitalOptions | None = None) -> ImplementationBound:
+    """The a-priori bound ``mesg export`` reports (module docstring).
+
+    Parameters
+    ----------
+    loop : Loop
+    network : DspNetwork
+        The exact network.
+    arith : Arithmetic
+    design : FixedDesign, optional
+        Required for fixed point.
+    bounds : mapping of str to float
+        Every row's bound (:func:`mesg.dsp.scaling.row_bounds`): floating point's eps
+        are taken there.
+    rate_range, excite_range_v : float
+        The envelope of the inputs.
+    input_range_v : float
+        The DSP inputs' bound.
+    """
+    quantized = quantized_network(network, arith, design)
+    norms = _difference_norms(loop, network, quantized, options)
+    feeds = np.array([rate_range, rate_range, excite_range_v, excite_range_v])[:norms.shape[1]]
+    peaks = {**bounds, **dict.fromkeys(network.inputs, input_range_v)}
+    eps, var = row_errors(quantized, arith, design, peaks)
+    return ImplementationBound(norms @ feeds, roundoff_bound(loop, quantized, eps, var,
+                                                             options=options),
+                               rate_range, excite_range_v)
 
 
 def coefficient_error(loop: Loop, exact: DspNetwork, quantized: DspNetwork, w: np.ndarray,

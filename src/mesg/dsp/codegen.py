@@ -153,8 +153,16 @@ def _fixed_row(row, names: _Names, word: int) -> list[str]:
     return lines
 
 
+def bound_rows(bound) -> list[tuple[str, float, float, float]]:
+    """(output, coefficient part, roundoff worst case, roundoff sigma) of a bound, V."""
+    from mesg.digital.model import Y_NAMES
+
+    return [(name, float(bound.coefficient[i]), float(bound.roundoff.worst_case[i]),
+             float(bound.roundoff.sigma[i])) for i, name in enumerate(Y_NAMES)]
+
+
 def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
-            context: ExportContext) -> str:
+            context: ExportContext, bound=None) -> str:
     sample, _ = _signal_types(arith)
     rows = {r.target: r for r in design.rows} if design else {}
     extra = [n for n in network.inputs if n not in network.adc]
@@ -183,6 +191,15 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     else:
         lines += [" * Floating point: every product and sum rounded on its own "
                   "(compile with -ffp-contract=off)."]
+    if bound is not None:
+        lines += [f" * Error against the exact DSP in closed loop, for case rates within "
+                  f"+-{bound.rate_range:.4g} rad/s and",
+                  f" *   excitations within +-{bound.excite_range_v:.4g} V (the loop's "
+                  "linear range), per output, V:",
+                  " *   coefficient quantisation <= C, roundoff <= R (guaranteed), "
+                  "roundoff sigma S (white-noise model):"]
+        for name, c, r, sigma in bound_rows(bound):
+            lines.append(f" *   {name:12s} C {c:.3e}  R {r:.3e}  S {sigma:.3e}")
     lines += [" * Parameter set the DSP was designed from (the nominal set):"]
     for section, values in context.parameters.items():
         lines.append(f" *   [{section}] " + ", ".join(f"{k} = {v}" for k, v in values.items()))
@@ -328,7 +345,7 @@ def _host(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None) ->
 
 
 def _manifest(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
-              context: ExportContext) -> str:
+              context: ExportContext, bound=None) -> str:
     rows = {r.target: r for r in design.rows} if design else {}
     signals = {}
     for name in network.outputs:
@@ -344,12 +361,16 @@ def _manifest(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None
             "multiply_adds": network.multiply_adds, "signals": signals,
             "input_lsb_v": design.input_lsb if design else None,
             "loop": dict(context.loop), "scaling": dict(context.scaling),
-            "parameters": dict(context.parameters)}
+            "parameters": dict(context.parameters),
+            "error_bound_v": None if bound is None else {
+                "rate_range_rad_s": bound.rate_range, "excite_range_v": bound.excite_range_v,
+                "outputs": {name: {"coefficient": c, "roundoff": r, "roundoff_sigma": sd}
+                            for name, c, r, sd in bound_rows(bound)}}}
     return json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
 def generate(network: DspNetwork, precision: Precision | str, context: ExportContext,
-             design: FixedDesign | None = None) -> dict[str, str]:
+             design: FixedDesign | None = None, bound=None) -> dict[str, str]:
     """The exported files for one precision.
 
     Parameters
@@ -359,6 +380,8 @@ def generate(network: DspNetwork, precision: Precision | str, context: ExportCon
     context : ExportContext
     design : FixedDesign, optional
         Required for ``q31`` and ``q15`` (the formats and integer coefficients).
+    bound : mesg.dsp.bounds.ImplementationBound, optional
+        The error bound against the exact DSP, written into the header and manifest.
 
     Returns
     -------
@@ -375,7 +398,7 @@ def generate(network: DspNetwork, precision: Precision | str, context: ExportCon
             raise ConfigurationError(f"codegen: a non-finite loop constant {value!r}")
     if not all(math.isfinite(c) for r in network.rows for c in r.coefficients):
         raise ConfigurationError("codegen: a non-finite coefficient; the design is broken")
-    return {HEADER: _header(network, arith, design, context),
+    return {HEADER: _header(network, arith, design, context, bound),
             SOURCE: _source(network, arith, design),
             HOST: _host(network, arith, design),
-            MANIFEST: _manifest(network, arith, design, context)}
+            MANIFEST: _manifest(network, arith, design, context, bound)}

@@ -20,6 +20,7 @@ from mesg.dsp.arithmetic import (
     arithmetic,
     fixed_design,
 )
+from mesg.dsp.bounds import ImplementationBound, implementation_bound
 from mesg.dsp.codegen import ExportContext, generate
 from mesg.dsp.compiled import outer_facts
 from mesg.dsp.network import DspNetwork, Structure, dsp_network
@@ -38,6 +39,7 @@ class Export:
     precision: Precision
     scaling: Scaling | None
     design: FixedDesign | None
+    bound: ImplementationBound | None = None
 
 
 def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions | None = None,
@@ -45,7 +47,7 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
                rate_range: float | None = None, excite_range_v: float | None = None, *,
                structure: Structure | str = Structure.COUPLED,
                coefficients: CoefficientScaling | str = CoefficientScaling.TERM,
-               flag: str = "") -> Export:
+               flag: str = "", with_bound: bool = True) -> Export:
     """The C export of ``loop``'s DSP side.
 
     Parameters
@@ -64,7 +66,12 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
     coefficients : CoefficientScaling or str
         Fixed point: per-term or per-row coefficient exponents.
     flag : str
-        The loop's stability flag (`` (UNSTABLE LOOP)``), written into the header.
+        The loop's stability flag (`` (UNSTABLE LOOP)``), written into the header; an
+        unstable loop gets no error bound (there is none).
+    with_bound : bool
+        Compute the error bound against the exact DSP
+        (:func:`mesg.dsp.bounds.implementation_bound`, a few seconds) and write it into
+        the header and the manifest.
 
     Returns
     -------
@@ -78,7 +85,7 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
     options = options or DigitalOptions()
     arith = arithmetic(precision)
     network = dsp_network(loop, options, structure)
-    scaling = design = None
+    scaling = design = bound = None
     scaling_facts: dict[str, object] = {"kind": "none (floating point)"}
     if not arith.floating:
         scaling = row_bounds(loop, network, norm, envelope, options.adc_range_v, rate_range,
@@ -91,6 +98,15 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
                          "excite_range_v": _finite(scaling.excite_range_v),
                          "closed_loop_rows": sorted(scaling.closed_loop),
                          "coefficients": design.coefficients.value}
+    if with_bound and not flag:
+        # floating point: its rounding at the loop's own range (the ADC's is far wider)
+        envelope_bounds = scaling or row_bounds(loop, network, Norm.L1, Envelope.LOOP,
+                                                options.adc_range_v, rate_range,
+                                                excite_range_v, options)
+        bound = implementation_bound(loop, network, arith, design, envelope_bounds.bounds,
+                                     envelope_bounds.rate_range,
+                                     envelope_bounds.excite_range_v, options.adc_range_v,
+                                     options)
     from mesg import __version__
 
     nominal = loop.nominal.to_mapping()
@@ -100,8 +116,8 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
         loop_facts["stability"] = flag.strip(" ()")
     context = ExportContext(loop=loop_facts,
                             parameters=nominal, version=__version__, scaling=scaling_facts)
-    files = generate(network, arith.name, context, design)
-    return Export(files, network, Precision(arith.name), scaling, design)
+    files = generate(network, arith.name, context, design, bound)
+    return Export(files, network, Precision(arith.name), scaling, design, bound)
 
 
 def _finite(value: float) -> float | None:

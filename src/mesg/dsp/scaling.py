@@ -90,7 +90,7 @@ class Scaling:
     spectral_radius: float
 
 
-def _rate_input(lin: LinearDiscrete, name: str, inputs: tuple[str, ...]
+def rate_input(lin: LinearDiscrete, name: str, inputs: tuple[str, ...]
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(B, D) columns of one input sequence: a DSP input's own column, or a case rate
     held first-order (it enters at k and, as ``<name>_next``, at k + 1: the response to
@@ -133,7 +133,7 @@ def linear_range(loop: Loop, network: DspNetwork, options: DigitalOptions | None
         for name in names:
             if name not in lure.inputs:
                 continue
-            b, d = _rate_input(lin, name, lure.inputs)
+            b, d = rate_input(lin, name, lure.inputs)
             peak = peak_gain(lin.A, b[:, None], lin.C[dac_rows], d[dac_rows, None])
             worst = max(worst, float(np.max(peak)))
         ranges.append(network.dac_limit / worst if worst > 0 else math.inf)
@@ -223,7 +223,7 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
         for name, amplitude in (("rate_x", rate_range), ("rate_y", rate_range),
                                 ("excite_x", excite_range_v), ("excite_y", excite_range_v)):
             if name in lure.inputs:
-                cols.append(_rate_input(lin, name, lure.inputs))
+                cols.append(rate_input(lin, name, lure.inputs))
                 feeds.append(amplitude)
         Bc = np.column_stack([b for b, _ in cols])
         Dc = np.column_stack([d for _, d in cols])[y_rows]
