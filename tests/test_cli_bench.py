@@ -20,6 +20,7 @@ from support.cli import run
 from mesg.cli import main
 from mesg.digital import digital_frf
 from mesg.io.analyzer import read_sdf
+from mesg.io.atomic import MARKER
 from mesg.loop import Loop, LoopOptions
 from mesg.params import load_params
 from mesg.response import frf_errors
@@ -88,7 +89,8 @@ def test_sweep_runs_and_reports(sweep_dir):
     assert "frf.csv, sweep.png, summary.json" in lines[0]
     assert len(lines) == 3
     assert any("excite_x -> pos_x: max |error| vs digital model" in line for line in lines)
-    assert sorted(p.name for p in out.iterdir()) == ["frf.csv", "summary.json", "sweep.png"]
+    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "frf.csv", "summary.json",
+                                                            "sweep.png"])
 
 
 def test_sweep_csv_has_the_documented_columns(sweep_dir, inner_loop):

@@ -21,6 +21,7 @@ import pytest
 from support.cli import assert_one_line, run
 
 from mesg.dsp.compiled import build
+from mesg.io.atomic import MARKER
 
 FILES = {"mesg_dsp.h", "mesg_dsp.c", "mesg_host.c", "mesg_dsp.json"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -63,7 +64,7 @@ def test_export_q15_writes_the_folder_and_the_format_table(cli, capsys, q15_fold
     code, out, err = cli(capsys, "export", "--format", "c", "--precision", "q15", "--out",
                          q15_folder)
     assert code == 0 and err == "", err
-    assert {p.name for p in q15_folder.iterdir()} == FILES
+    assert {p.name for p in q15_folder.iterdir()} == FILES | {MARKER}
     manifest = _strict_json((q15_folder / "mesg_dsp.json").read_text(encoding="utf-8"))
     assert manifest["precision"] == "q15"
     lines = out.splitlines()
@@ -75,11 +76,21 @@ def test_export_q15_writes_the_folder_and_the_format_table(cli, capsys, q15_fold
     assert lines[2].startswith("  scaling l1 over the adc envelope (ADC +-10 V;")
     assert lines[3].split() == ["signal", "format", "bound", "bound", "from"]
     table = {}
-    for line in lines[4:]:
+    end = next(i for i, line in enumerate(lines) if line.startswith("  error against"))
+    for line in lines[4:end]:
         m = re.fullmatch(rf"  (\S+) +(Q-?\d+\.-?\d+) +({NUMBER})  (ADC range|closed loop)",
                          line)
         assert m, line
         table[m.group(1)] = m.group(2)
+    # then the error bound, per recorded output, as the manifest has it
+    assert lines[end + 1].split()[:4] == ["output", "coefficients", "roundoff", "<="]
+    bound = manifest["error_bound_v"]["outputs"]
+    for line in lines[end + 2:]:
+        name, c, r, sigma = line.split()
+        assert float(c) == pytest.approx(bound[name]["coefficient"], rel=2e-3)
+        assert float(r) == pytest.approx(bound[name]["roundoff"], rel=2e-3)
+        assert float(sigma) == pytest.approx(bound[name]["roundoff_sigma"], rel=2e-3)
+    assert len(lines) - end - 2 == len(bound) == 8
     assert {"err_x", "u_x", "ud_x", "drive_x", "dac_x", "rate_out_y"} <= set(table)
     for name, signal in manifest["signals"].items():
         assert table[name] == signal["q_format"], name
@@ -100,7 +111,7 @@ def test_export_replaces_the_folder(capsys, tmp_path):
     code, out, err = run(capsys, "export", "--format", "c", "--precision", "float32",
                          "--loop", "stiffness", "--out", folder)
     assert code == 0 and err == "", err
-    assert {p.name for p in folder.iterdir()} == FILES
+    assert {p.name for p in folder.iterdir()} == FILES | {MARKER}
     manifest = _strict_json((folder / "mesg_dsp.json").read_text(encoding="utf-8"))
     assert manifest["precision"] == "float32"
     assert manifest["loop"]["configuration"] == "stiffness"
@@ -214,7 +225,7 @@ def test_quantize_json_and_out_folder(cli, capsys, tmp_path_factory):
         else:
             assert all(f[k] is None for k in keys), name
     assert formats["q15"]["stable"] is False and formats["fixed14"]["stable"] is True
-    assert {p.name for p in folder.iterdir()} == {"quantize.csv", "quantize.json",
+    assert {p.name for p in folder.iterdir()} - {MARKER} == {"quantize.csv", "quantize.json",
                                                  "quantize.png"}
     assert _strict_json((folder / "quantize.json").read_text(encoding="utf-8")) == data
     with open(folder / "quantize.csv", newline="", encoding="utf-8") as handle:
@@ -223,3 +234,19 @@ def test_quantize_json_and_out_folder(cli, capsys, tmp_path_factory):
     assert rows[-1]["stable"] == "False" and rows[-1]["position_coupling_db"] == ""
     assert float(rows[0]["hidden_mode_hz"]) == pytest.approx(455.5, abs=0.1)
     assert (folder / "quantize.png").read_bytes()[:8] == PNG_SIGNATURE
+
+
+def test_export_warns_when_its_coefficients_destabilise_the_loop(cli, capsys, tmp_path):
+    """Direct-form Q15 rounds the outer decoupler's slow pole pair onto z = 1 (its a1 + a2
+    becomes 1 to the last bit): the code is written, one warning line says the loop is
+    unstable with these coefficients and has no error bound, and the header says so."""
+    out = tmp_path / "d15"
+    code, stdout, err = cli(capsys, "export", "--format", "c", "--precision", "q15",
+                            "--structure", "direct", "--out", out)
+    assert code == 0 and "error against the exact DSP" not in stdout
+    assert err.startswith("mesg: warning: mesg export: with q15 coefficients the closed "
+                          "loop is UNSTABLE (largest |z| = 1 (a pole on the unit circle))")
+    assert err.count("\n") == 1
+    header = (out / "mesg_dsp.h").read_text()
+    assert "UNSTABLE with these coefficients" in header
+    assert json.loads((out / "mesg_dsp.json").read_text())["error_bound_v"] is None

@@ -16,6 +16,7 @@ import pytest
 from support.cli import assert_one_line, run
 
 from mesg.cli import main
+from mesg.io.atomic import MARKER
 
 pytestmark = pytest.mark.skipif(not any(shutil.which(c) for c in ("cc", "gcc")),
                                 reason="no C compiler")
@@ -54,7 +55,8 @@ def test_the_compiled_controller_is_swept(swept, exports):
     out, code, stdout, stderr = swept
     assert code == 0, stderr
     assert stderr == ""
-    assert sorted(p.name for p in out.iterdir()) == ["frf.csv", "summary.json", "sweep.png"]
+    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "frf.csv", "summary.json",
+                                                            "sweep.png"])
     lines = stdout.splitlines()
     assert lines[0].startswith("inner-verify: 5 points, 0 with the DAC saturated")
     assert lines[1].startswith("  controller: the compiled C q15 controller from "

@@ -30,6 +30,7 @@ from mesg.dsp.arithmetic import arithmetic
 from mesg.dsp.codegen import FILES, HEADER, HOST, MANIFEST, SOURCE, identifier
 from mesg.dsp.compiled import compiler
 from mesg.dsp.export import export_dsp, write_export
+from mesg.io.atomic import MARKER
 from mesg.loop import Loop, LoopOptions
 from mesg.params import load_params
 
@@ -89,7 +90,7 @@ def test_compiles_under_strict_warnings(folders, tmp_path, configuration, struct
     """Both C files compile with -std=c99 -Wall -Wextra -Werror -pedantic, without any
     diagnostic, unoptimised and at -O2 (some warnings need the optimiser's analysis)."""
     folder = folders(configuration, structure, precision)
-    assert sorted(p.name for p in folder.iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in folder.iterdir()) == sorted((*FILES, MARKER))
     for name in (SOURCE, HOST):
         for level in ("-O0", "-O2"):
             done = _cc(*STRICT, level, "-c", folder / name, "-o", tmp_path / f"{name}.o")
@@ -145,15 +146,27 @@ def test_sanitizers_catch_undefined_behaviour(tmp_path):
     assert done.returncode != 0 and "overflow" in done.stderr, done
 
 
+@pytest.mark.parametrize("structure", STRUCTURES)
 @pytest.mark.parametrize("precision", PRECISIONS)
-def test_driver_runs_clean_under_sanitizers(folders, tmp_path, precision):
+def test_driver_runs_clean_under_sanitizers(folders, tmp_path, precision, structure):
     """c/drive.c with the generated code, built with -fsanitize=address,undefined
     -fno-sanitize-recover=all: 1e5 steps over the whole input range (ramps from the most
     negative to the most positive code, full scale held and alternating, random over
     the range on every input, the extreme codes, volts far outside the ADC range through
     the host adapter) exit 0 with nothing on stderr, every DAC output within its clamp
     and the clamp reached (the sweep does saturate)."""
-    folder = folders("full", "coupled", precision)
+    _run_driver(folders("full", structure, precision), tmp_path)
+
+
+@pytest.mark.parametrize("precision", ["q31", "q15"])
+def test_driver_runs_clean_with_the_loop_envelope(tmp_path, precision):
+    """The same with the loop envelope's finer formats, where full-scale inputs drive
+    every row far past its bound (saturation on every row, no overflow)."""
+    export = export_dsp(_loop("full"), precision, envelope="loop", with_bound=False)
+    _run_driver(write_export(export, tmp_path / "export"), tmp_path)
+
+
+def _run_driver(folder: Path, tmp_path: Path) -> None:
     program = tmp_path / "drive"
     built = _cc(*STRICT, *SANITIZE, "-O1", "-ffp-contract=off", "-I", folder, "-o", program,
                 DRIVER, folder / SOURCE, folder / HOST, "-lm")

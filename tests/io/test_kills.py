@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from mesg.errors import OutputError
-from mesg.io.atomic import OutputFolder, write_atomic
+from mesg.io.atomic import MARKER, OutputFolder, write_atomic
 
 # One process imports the writers once and forks a fresh writer for every kill: each
 # kill then costs its random delay, not a Python start-up and an import of mesg. The
@@ -127,9 +127,10 @@ def test_a_killed_folder_writer_leaves_the_old_or_the_new_folder_whole(tmp_path,
         fork_server.kill_after("folder", target, float(rng.uniform(0.0, 0.2)), signum)
         mid_write += bool(_temporaries(tmp_path, "report"))
         if target.exists():
-            files = sorted(p.name for p in target.iterdir())
+            files = sorted(p.name for p in target.iterdir() if p.name != MARKER)
             assert files == sorted(f"f{k}.txt" for k in range(12))
-            generations = {p.read_text().split("\n", 1)[0] for p in target.iterdir()}
+            generations = {p.read_text().split("\n", 1)[0] for p in target.iterdir()
+                           if p.name != MARKER}
             assert len(generations) == 1  # never files of two runs mixed
         else:  # killed before the first swap, or between its two renames
             aside = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
@@ -137,7 +138,7 @@ def test_a_killed_folder_writer_leaves_the_old_or_the_new_folder_whole(tmp_path,
     assert mid_write > 0  # some kills fell while a new folder was being staged
     with OutputFolder(target) as folder:  # the next run restores or removes the rest
         write_atomic(folder.path / "only.txt", "next run")
-    assert sorted(p.name for p in target.iterdir()) == ["only.txt"]
+    assert sorted(p.name for p in target.iterdir()) == sorted([MARKER, "only.txt"])
     assert _temporaries(tmp_path, "report") == []
 
 
@@ -157,7 +158,7 @@ def test_an_exception_leaves_the_old_folder_untouched(tmp_path):
     with pytest.raises(RuntimeError), OutputFolder(target) as folder:
         write_atomic(folder.path / "new.txt", "new")
         raise RuntimeError("analysis failed")
-    assert sorted(p.name for p in target.iterdir()) == ["old.txt"]
+    assert sorted(p.name for p in target.iterdir()) == sorted([MARKER, "old.txt"])
     assert _temporaries(tmp_path, "report") == []
 
 
@@ -293,9 +294,9 @@ def test_reproduce_holds_its_folder_and_a_kill_while_replacing_keeps_the_old_rep
     first.kill()
     first.communicate(timeout=60)
     assert first.returncode == -signal.SIGKILL  # killed, not finished
-    names = sorted(p.name for p in old.iterdir())
+    names = sorted(p.name for p in old.iterdir() if p.name != MARKER)
     assert names == sorted(f"old{k}.txt" for k in range(15))
-    assert all(p.read_text() == "old" for p in old.iterdir())
+    assert all(p.read_text() == "old" for p in old.iterdir() if p.name != MARKER)
     assert _staging(tmp_path, "rep", first.pid)  # what the kill left ...
     with OutputFolder(old) as folder:
         write_atomic(folder.path / "x.txt", "x")

@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 import mesg
 from mesg.claims import NOT_EVIDENCE
 from mesg.cli import main
+from mesg.io.atomic import MARKER
 from mesg.plots import FIGURES
 
 NAMES = [name for name, _ in FIGURES]
@@ -55,7 +56,7 @@ def _cli(*args: str) -> tuple[int, str, str]:
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != MARKER}
 
 
 @pytest.fixture(scope="module")

@@ -76,7 +76,7 @@ def add_export(p: argparse.ArgumentParser) -> None:
     """Options of ``mesg export``."""
     add_loop(p)
     add_digital(p, domain=None)
-    p.add_argument("--format", choices=["c"], required=True, help="the language (C99)")
+    p.add_argument("--format", choices=["c"], default="c", help="the language (C99)")
     p.add_argument("--precision", choices=PRECISIONS, required=True,
                    help="arithmetic of the generated code")
     _add_scaling(p)
@@ -136,7 +136,9 @@ def export(args) -> None:
     from dataclasses import replace
 
     from mesg.dsp.export import export_dsp, write_export
+    from mesg.io.atomic import OutputFolder
 
+    OutputFolder(args.out)  # its refusals (a missing parent, a foreign folder) come first
     loop = build_loop(args)
     options = replace(digital_options(args), adc_range_v=scaling["adc_range_v"])
     status = check_stability(args, loop, options)
@@ -144,6 +146,16 @@ def export(args) -> None:
                         structure=args.structure, coefficients=scaling["coefficients"],
                         flag=status.flag)
     write_export(result, args.out)
+    if result.quantized_radius is not None and result.quantized_radius >= 1.0:
+        import sys
+
+        from mesg.dsp.export import radius_text
+
+        sys.stderr.write(f"mesg: warning: mesg export: with {args.precision} coefficients "
+                         f"the closed loop is UNSTABLE (largest |z| "
+                         f"{radius_text(result.quantized_radius)}); the code is written, "
+                         "without an error bound: see mesg quantize for the word lengths "
+                         "that hold\n")
     net = result.network
     lines = [f"mesg export: {args.precision} C for the {loop.options.configuration.value} "
              f"loop's DSP ({net.method.value}, {1 / net.period_s:g} Hz){status.flag} -> "
@@ -163,6 +175,16 @@ def export(args) -> None:
                 origin = "closed loop" if row.target in sc.closed_loop else "ADC range"
                 lines.append(f"  {row.target:34s} {_q(row, args.precision):>8s} "
                              f"{row.bound:11.4g}  {origin}")
+    if result.bound is not None and result.design is not None:
+        worst = float(max(result.bound.total[-2:]))  # the DAC pair
+        if worst > net.dac_limit:
+            import sys
+
+            sys.stderr.write(f"mesg: warning: mesg export: {args.precision} with the "
+                             f"{result.scaling.envelope.value} envelope: the error bound at "
+                             f"the DAC ({worst:.3g} V) exceeds its {net.dac_limit:g} V "
+                             "limit, the formats are too coarse for this loop (small "
+                             "signals round to nothing); try --envelope loop or q31\n")
     if result.bound is not None:
         from mesg.dsp.codegen import bound_rows
 
@@ -194,8 +216,13 @@ def quantize(args) -> None:
     from mesg.dsp.report import quantize_json, quantize_table, write_quantize
     from mesg.dsp.wordlength import shortest_meeting, word_length_study
 
+    if args.out:
+        from mesg.io.atomic import OutputFolder
+
+        OutputFolder(args.out)  # its refusals come before the study
     loop = build_loop(args)
     options = replace(digital_options(args), adc_range_v=scaling["adc_range_v"])
+    check_stability(args, loop, options)
     formats = [Arithmetic(True, 24)] + [Arithmetic(False, w) for w in words]
     study = word_length_study(loop, formats, args.frequency_hz, options, scaling["norm"],
                               scaling["envelope"], structure=args.structure,

@@ -78,6 +78,13 @@ _STRUCTURE_WORDS = {Structure.COUPLED: "coupled (modal) state-space form",
                     Structure.DIRECT: "direct form I (b0..b2, a1, a2)"}
 
 
+#: What the standard loop's DSP outputs are (DESIGN section 1), for the header.
+_MEANING = {"dac": "torquer command to the DAC (ud + k Kc pos), clamped to "
+                   "+-MESG_DAC_LIMIT_V",
+            "drive": "drive voltage Vd = Ka ud, the rate output before O",
+            "rate_out": "rate output O Vd, the decoupled rate measurement"}
+
+
 def q_format(word: int, exponent: int) -> str:
     """Qm.n of a ``word``-bit code with LSB 2^exponent (m may be negative)."""
     fraction = -exponent
@@ -186,11 +193,16 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
                   " *   summed in a 64-bit accumulator (every partial sum below 2^61 by the "
                   "norm bound);",
                   " *   rounding to nearest, ties toward +infinity; saturation, never wrap.",
+                  f" *   Qm.n: a {arith.bits}-bit code with n fraction bits, LSB = 2^-n of "
+                  "the signal's unit",
+                  f" *   (V; m + n = {arith.bits - 1}; a negative n is an LSB above 1, "
+                  "a negative m a signal below 1/2).",
                   f" *   DSP inputs: LSB = {design.input_lsb:.17g} V (full scale = the ADC "
                   f"range +-{design.input_range:g} V)."]
     else:
-        lines += [" * Floating point: every product and sum rounded on its own "
-                  "(compile with -ffp-contract=off)."]
+        lines += [" * Floating point: every sample in volts (the MESG_LSB_* macros are 1); "
+                  "every product and",
+                  " *   sum rounded on its own (compile with -ffp-contract=off)."]
     if bound is not None:
         lines += [f" * Error against the exact DSP in closed loop, for case rates within "
                   f"+-{bound.rate_range:.4g} rad/s and",
@@ -225,18 +237,23 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
               "typedef struct {", "    mesg_sample x[MESG_N_STATES];", "} mesg_state;", "",
               "typedef struct {"]
     for name in network.outputs:
-        what = "DAC output, clamped to +-MESG_DAC_LIMIT_V" if name in network.dac else \
-            "recorded output"
-        fmt = f", {q_format(arith.bits, rows[name].exponent)}" if design else ""
+        what = _MEANING.get(name[:-2], "recorded output") if name not in network.dac else \
+            _MEANING["dac"]
+        fmt = f", {q_format(arith.bits, rows[name].exponent)}" if design else ", V"
         lines.append(f"    mesg_sample {identifier(name)};  /* {what}{fmt} */")
     lines += ["    unsigned saturated;  /* bit i set: DAC channel i clamped this sample */",
               "} mesg_output;", ""]
-    if design is not None:
-        lines.append(f"#define MESG_LSB_INPUT_V {_c_double(design.input_lsb)}")
-        for name in network.outputs:
-            lines.append(f"#define MESG_LSB_{identifier(name).upper()}_V "
-                         f"{_c_double(2.0 ** rows[name].exponent)}")
-        lines.append("")
+    lines.append("/* Volts per code (floating point: 1, the samples are volts). */")
+    lines.append(f"#define MESG_LSB_INPUT_V "
+                 f"{_c_double(design.input_lsb if design else 1.0)}")
+    for name in network.outputs:
+        lines.append(f"#define MESG_LSB_{identifier(name).upper()}_V "
+                     f"{_c_double(2.0 ** rows[name].exponent if design else 1.0)}")
+    lines.append("/* The DAC clamp, in each DAC output's codes (volts in floating point). */")
+    for name in network.dac:
+        limit = design.dac_code_limit[name] if design else _c_double(network.dac_limit)
+        lines.append(f"#define MESG_DAC_LIMIT_{identifier(name).upper()} {limit}")
+    lines.append("")
     adc = ", ".join(f"mesg_sample {a}" for a in ("adc_x", "adc_y"))
     others = "".join(f", mesg_sample {identifier(n)}" for n in extra)
     lines += ["/* Zero the loop's memory (at power-up and before a new run). */",
@@ -348,10 +365,13 @@ def _manifest(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None
               context: ExportContext, bound=None) -> str:
     rows = {r.target: r for r in design.rows} if design else {}
     signals = {}
-    for name in network.outputs:
-        signals[name] = ({"lsb_v": 2.0 ** rows[name].exponent,
-                          "q_format": q_format(arith.bits, rows[name].exponent)}
-                         if design else {})
+    for row in network.rows:
+        signals[row.target] = ({"lsb_v": 2.0 ** rows[row.target].exponent,
+                                "q_format": q_format(arith.bits, rows[row.target].exponent),
+                                "bound": rows[row.target].bound}
+                               if design else {"lsb_v": 1.0})
+        if row.target in network.states:
+            signals[row.target]["state_index"] = network.states.index(row.target)
     data = {"format": "mesg-dsp-export", "version": 1, "generator": f"mesg {context.version}",
             "precision": arith.name, "sample_rate_hz": 1.0 / network.period_s,
             "method": network.method.value, "prewarp_hz": network.prewarp_hz,

@@ -15,8 +15,9 @@ followed by the C ``mesg_state`` (its raw bytes carried in float64 words: not nu
 never to be computed with or tested for NaN; after a lost rotor the analog part is NaN,
 the C part what the code held), so a run continued from a final state continues the C
 code's memory too, and a run repeated from the same state (the analyzer's auto-level)
-repeats it exactly. The kernel is compiled once per loaded library and process
-(``_KERNELS``, a cache that also keeps each library loaded).
+repeats it exactly. The kernel calls the C step through its address
+(:func:`_call_step`), so it is one kernel for every library, cached on disk like the
+engine's.
 """
 
 from __future__ import annotations
@@ -33,7 +34,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from mesg.digital.model import Y_NAMES, DigitalOptions, LureSystem
 from mesg.dsp.codegen import FILES, HEADER, HOST, MANIFEST, SOURCE
@@ -167,89 +170,91 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     return CompiledDsp(folder, manifest, library, int(library.mesg_host_state_size()))
 
 
-#: Function address -> (kernel, library). The library is held so that it is never
-#: unloaded: another one loaded at the same address would meet a kernel compiled for
-#: this one.
-_KERNELS: dict[int, tuple[object, ctypes.CDLL]] = {}
+@intrinsic
+def _call_step(typingctx, address, state, inputs, outputs):  # pragma: no cover - compiled
+    """Call ``void mesg_host_step(void *state, const double *in, double *out)`` at the
+    integer ``address`` with three arrays' data pointers. Numba calls a ctypes function
+    only as a global it compiles in, which makes a kernel per library and rules out the
+    on-disk cache; through the address the one kernel is cached and serves every
+    library."""
+    signature = types.void(address, state, inputs, outputs)
+
+    def codegen(context, builder, sig, args):
+        bytes_pointer = ir.IntType(8).as_pointer()
+        pointers = [builder.bitcast(context.make_array(kind)(context, builder, value).data,
+                                    bytes_pointer)
+                    for kind, value in zip(sig.args[1:], args[1:], strict=True)]
+        function = ir.FunctionType(ir.VoidType(), [bytes_pointer] * 3)
+        builder.call(builder.inttoptr(args[0], function.as_pointer()), pointers)
+        return context.get_dummy_value()
+
+    return signature, codegen
 
 
-def _kernel_for(dsp: CompiledDsp):
-    """The compiled kernel for one loaded library (compiled once per process: numba
-    compiles a kernel per function pointer it calls)."""
-    address = ctypes.cast(dsp.step, ctypes.c_void_p).value
-    if address not in _KERNELS:
-        _KERNELS[address] = (_kernel(dsp.step), dsp.library)
-    return _KERNELS[address][0]
-
-
-def _kernel(step):
-    """The closed-loop kernel for one library's ``mesg_host_step``."""
-
-    @njit
-    def simulate(A, E, Bs, Cq, Dq, Cy, Dy, from_dsp, n_out, excite_cols, dac_out, adc_step,
-                 adc_limit, x0, cstate0, w, y, saturated, xf, cstate_f):  # pragma: no cover
-        n_a = A.shape[0]
-        x = x0.copy()
-        nxt = np.zeros(n_a)
-        cstate = cstate0.copy()
-        n_in = 2 + excite_cols.size
-        inp = np.zeros(n_in)
-        out = np.zeros(n_out + 1)  # the DSP's outputs, then its saturation bits
-        m = np.zeros(2)
-        v = np.zeros(2)
-        for k in range(w.shape[0]):
-            for i in range(2):
+@njit(cache=True)
+def _simulate(address, A, E, Bs, Cq, Dq, Cy, Dy, from_dsp, n_out, excite_cols, dac_out, adc_step,
+             adc_limit, x0, cstate0, w, y, saturated, xf, cstate_f):  # pragma: no cover
+    n_a = A.shape[0]
+    x = x0.copy()
+    nxt = np.zeros(n_a)
+    cstate = cstate0.copy()
+    n_in = 2 + excite_cols.size
+    inp = np.zeros(n_in)
+    out = np.zeros(n_out + 1)  # the DSP's outputs, then its saturation bits
+    m = np.zeros(2)
+    v = np.zeros(2)
+    for k in range(w.shape[0]):
+        for i in range(2):
+            acc = 0.0
+            for j in range(n_a):
+                acc += Cq[i, j] * x[j]
+            for j in range(w.shape[1]):
+                acc += Dq[i, j] * w[k, j]
+            m[i] = acc
+        if abs(m[0]) > adc_limit or abs(m[1]) > adc_limit:
+            for kk in range(k, w.shape[0]):
+                saturated[kk] = False
+                for r in range(y.shape[1]):
+                    y[kk, r] = np.nan
+            for j in range(n_a):
+                xf[j] = np.nan
+            cstate_f[:] = cstate
+            return k
+        for i in range(2):
+            if adc_step > 0.0:
+                q = np.round(m[i] / adc_step) * adc_step
+                m[i] = min(max(q, -adc_limit), adc_limit)
+            inp[i] = m[i]
+        for i in range(excite_cols.size):
+            inp[2 + i] = w[k, excite_cols[i]]
+        _call_step(address, cstate, inp, out)
+        v[0] = out[dac_out[0]]
+        v[1] = out[dac_out[1]]
+        saturated[k] = out[n_out] != 0.0
+        for r in range(y.shape[1]):
+            if from_dsp[r] >= 0:
+                y[k, r] = out[from_dsp[r]]
+            else:
                 acc = 0.0
                 for j in range(n_a):
-                    acc += Cq[i, j] * x[j]
+                    acc += Cy[r, j] * x[j]
                 for j in range(w.shape[1]):
-                    acc += Dq[i, j] * w[k, j]
-                m[i] = acc
-            if abs(m[0]) > adc_limit or abs(m[1]) > adc_limit:
-                for kk in range(k, w.shape[0]):
-                    saturated[kk] = False
-                    for r in range(y.shape[1]):
-                        y[kk, r] = np.nan
-                for j in range(n_a):
-                    xf[j] = np.nan
-                cstate_f[:] = cstate
-                return k
-            for i in range(2):
-                if adc_step > 0.0:
-                    q = np.round(m[i] / adc_step) * adc_step
-                    m[i] = min(max(q, -adc_limit), adc_limit)
-                inp[i] = m[i]
-            for i in range(excite_cols.size):
-                inp[2 + i] = w[k, excite_cols[i]]
-            step(cstate.ctypes, inp.ctypes, out.ctypes)
-            v[0] = out[dac_out[0]]
-            v[1] = out[dac_out[1]]
-            saturated[k] = out[n_out] != 0.0
-            for r in range(y.shape[1]):
-                if from_dsp[r] >= 0:
-                    y[k, r] = out[from_dsp[r]]
-                else:
-                    acc = 0.0
-                    for j in range(n_a):
-                        acc += Cy[r, j] * x[j]
-                    for j in range(w.shape[1]):
-                        acc += Dy[r, j] * w[k, j]
-                    y[k, r] = acc
-            for i in range(n_a):
-                acc = 0.0
-                for j in range(n_a):
-                    acc += A[i, j] * x[j]
-                for j in range(w.shape[1]):
-                    acc += E[i, j] * w[k, j]
-                acc += Bs[i, 0] * v[0] + Bs[i, 1] * v[1]
-                nxt[i] = acc
-            for i in range(n_a):
-                x[i] = nxt[i]
-        xf[:] = x
-        cstate_f[:] = cstate
-        return -1
+                    acc += Dy[r, j] * w[k, j]
+                y[k, r] = acc
+        for i in range(n_a):
+            acc = 0.0
+            for j in range(n_a):
+                acc += A[i, j] * x[j]
+            for j in range(w.shape[1]):
+                acc += E[i, j] * w[k, j]
+            acc += Bs[i, 0] * v[0] + Bs[i, 1] * v[1]
+            nxt[i] = acc
+        for i in range(n_a):
+            x[i] = nxt[i]
+    xf[:] = x
+    cstate_f[:] = cstate
+    return -1
 
-    return simulate
 
 
 class CompiledRunner:
@@ -298,7 +303,7 @@ class CompiledRunner:
         self._n_out = len(outputs)
         self._excite = np.array([system.inputs.index(n) for n in extra], dtype=np.int64)
         self._dac = np.array([outputs.index(n) for n in manifest["dac"]], dtype=np.int64)
-        self._kernel = _kernel_for(dsp)
+        self._address = ctypes.cast(dsp.step, ctypes.c_void_p).value
 
     def initial_state(self, lure_state: np.ndarray) -> np.ndarray:
         """This runner's state from a Lur'e state of ``system`` (its DSP part zero: the
@@ -334,11 +339,10 @@ class CompiledRunner:
         na = self.n_analog
         s = self.system
         xa_f, cs_f = np.empty(na), np.empty(self.state_words)
-        lost = self._kernel(self._A, self._E, self._Bs, self._Cq, self._Dq, self._Cy, self._Dy,
-                            self._from_dsp, self._n_out, self._excite, self._dac, s.adc_step,
-                            s.adc_limit,
-                            x0[0, :na].copy(), x0[0, na:].copy(), w[0], y[0], saturated[0],
-                            xa_f, cs_f)
+        lost = _simulate(self._address, self._A, self._E, self._Bs, self._Cq, self._Dq,
+                         self._Cy, self._Dy, self._from_dsp, self._n_out, self._excite,
+                         self._dac, s.adc_step, s.adc_limit, x0[0, :na].copy(),
+                         x0[0, na:].copy(), w[0], y[0], saturated[0], xa_f, cs_f)
         xf[0, :na], xf[0, na:] = xa_f, cs_f
         return y, saturated, np.array([lost], dtype=np.int64)
 

@@ -19,12 +19,13 @@ from mesg.dsp.arithmetic import (
     Precision,
     arithmetic,
     fixed_design,
+    quantized_network,
 )
 from mesg.dsp.bounds import ImplementationBound, implementation_bound
 from mesg.dsp.codegen import ExportContext, generate
 from mesg.dsp.compiled import outer_facts
 from mesg.dsp.network import DspNetwork, Structure, dsp_network
-from mesg.dsp.scaling import Envelope, Norm, Scaling, row_bounds
+from mesg.dsp.scaling import Envelope, Norm, Scaling, closed_loop_system, row_bounds
 from mesg.io.atomic import OutputFolder
 from mesg.loop.config import Loop
 from mesg.loop.frf import loop_metadata
@@ -40,6 +41,9 @@ class Export:
     scaling: Scaling | None
     design: FixedDesign | None
     bound: ImplementationBound | None = None
+    #: The closed loop's largest |z| with the coefficients this precision stores (None
+    #: when not computed); at 1 or more the export has no bound and says so.
+    quantized_radius: float | None = None
 
 
 def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions | None = None,
@@ -98,7 +102,10 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
                          "excite_range_v": _finite(scaling.excite_range_v),
                          "closed_loop_rows": sorted(scaling.closed_loop),
                          "coefficients": design.coefficients.value}
+    quantized_radius = None
     if with_bound and not flag:
+        quantized_radius = _quantized_radius(loop, network, arith, design, options)
+    if quantized_radius is not None and quantized_radius < 1.0:
         # floating point: its rounding at the loop's own range (the ADC's is far wider)
         envelope_bounds = scaling or row_bounds(loop, network, Norm.L1, Envelope.LOOP,
                                                 options.adc_range_v, rate_range,
@@ -112,12 +119,34 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
     nominal = loop.nominal.to_mapping()
     loop_facts = {**_plain(loop_metadata(loop)), **outer_facts(loop),
                   "method": options.method.value, "structure": network.structure.value}
+    if quantized_radius is not None and quantized_radius >= 1.0:
+        loop_facts["quantized_loop"] = (f"UNSTABLE with these coefficients (largest |z| "
+                                        f"{radius_text(quantized_radius)}): no error bound; "
+                                        "see mesg quantize")
     if flag:
         loop_facts["stability"] = flag.strip(" ()")
     context = ExportContext(loop=loop_facts,
                             parameters=nominal, version=__version__, scaling=scaling_facts)
     files = generate(network, arith.name, context, design, bound)
-    return Export(files, network, Precision(arith.name), scaling, design, bound)
+    return Export(files, network, Precision(arith.name), scaling, design, bound,
+                  quantized_radius)
+
+
+def radius_text(radius: float) -> str:
+    """"= 1.0000175", or "= 1 (a pole on the unit circle)" within 1e-9 of it."""
+    if abs(radius - 1.0) <= 1e-9:
+        return "= 1 (a pole on the unit circle)"
+    return f"= {radius:.9f}"
+
+
+def _quantized_radius(loop: Loop, network: DspNetwork, arith, design,
+                      options: DigitalOptions) -> float:
+    """The closed loop's largest |z| with the coefficients ``arith`` stores."""
+    import numpy as np
+
+    quantized = quantized_network(network, arith, design)
+    lin = closed_loop_system(loop, quantized, options=options).linear()
+    return float(np.max(np.abs(np.linalg.eigvals(lin.A))))
 
 
 def _finite(value: float) -> float | None:

@@ -65,6 +65,9 @@ def quantize_table(study: WordLengthStudy, best: FormatResult | None,
              f"{study.coefficients.value}; scaling {sc.norm.value} over the "
              f"{sc.envelope.value} envelope; couplings, attenuation by D and the noise "
              f"density at {study.frequency_hz:g} Hz",
+             "(couplings and attenuation with the format's coefficients, without its "
+             "roundoff, which the noise column gives; float32's noise at the envelope's "
+             "edge)",
              f"{'format':>10s} {'max|z|':>10s} {'hidden |z|':>10s} {'at Hz':>7s} "
              f"{'zeta':>8s} {'pos dB':>8s} {'atten dB':>8s} {'rate dB':>8s} "
              f"{'noise deg/h/rtHz':>17s}"]
@@ -76,7 +79,7 @@ def quantize_table(study: WordLengthStudy, best: FormatResult | None,
                      f"{_cell(r.position_coupling_db, '8.2f')} "
                      f"{_cell(r.position_attenuation_db, '8.2f')} "
                      f"{_cell(r.rate_coupling_db, '8.2f')} "
-                     f"{_cell(r.noise_dph_rthz, '17.3g')}{verdict}")
+                     f"{_cell(r.noise_dph_rthz, '17.4g')}{verdict}")
     spec = (f"stable, each floor within {specs['max_coupling_loss_db']:g} dB of the exact "
             f"DSP's, noise <= {specs['max_noise_dph']:g} deg/h/sqrt(Hz)")
     if best is None:
@@ -147,7 +150,7 @@ def quantize_figure(study: WordLengthStudy, best: FormatResult | None,
     for a in ax:
         a.grid(True, alpha=0.3)
     figure.suptitle(f"mesg quantize: {study.structure.value} sections, coefficients per "
-                    f"{study.coefficients.value}"
+                    f"{study.coefficients.value}, {study.scaling.envelope.value} envelope"
                     + ("" if best is None else f"; green: shortest meeting the specs "
                        f"({best.arithmetic.bits} bits)"), fontsize=10)
     figure.tight_layout()

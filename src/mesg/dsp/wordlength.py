@@ -250,8 +250,15 @@ def word_length_study(loop: Loop, formats: Sequence[Arithmetic], frequency_hz: f
     lin, whole, feedback = _loop_eigenvalues(loop, network, network, options)
     radius = float(np.max(np.abs(whole)))
     if radius >= 1.0:
-        raise ConfigurationError(f"the exact digital loop is unstable (largest |z| = "
-                                 f"{radius:.6f}); a word-length study needs a stable design")
+        from mesg.dsp.export import radius_text
+
+        where = ("" if float(np.max(np.abs(feedback))) < 1.0 else
+                 " in its feedback")
+        raise ConfigurationError(
+            f"the exact digital loop has a mode on or outside the unit circle{where} "
+            f"(largest |z| {radius_text(radius)}); a word-length study needs a stable "
+            "design" + ("" if where else " (the outer decoupler's poles: give it damping, "
+                        "--outer-damping)"))
     scaling = row_bounds(loop, network, norm, envelope, options.adc_range_v, options=options)
     without_d = None
     if loop.options.configuration.has_inner:

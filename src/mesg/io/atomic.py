@@ -15,6 +15,11 @@ start of the run, so a concurrent writer of the same folder fails at once with o
 clear error instead of mixing its files in. The swap is two renames (old aside, new
 in); a run killed between them leaves the old folder aside, which the next run of the
 same target restores or removes.
+
+A folder is only ever replaced if mesg wrote it: every output folder holds a marker
+file, :data:`MARKER`, and an existing folder that is not empty and has no marker (a
+home folder, a project, anything else given to ``--out`` by mistake) is refused and left
+untouched — replacing it whole would delete what is in it.
 """
 
 from __future__ import annotations
@@ -29,6 +34,11 @@ from pathlib import Path
 from typing import BinaryIO
 
 from mesg.errors import MesgError, OutputError
+
+#: The file that marks a folder as written by mesg (so that it may be replaced whole).
+MARKER = ".mesg-output"
+_MARKER_TEXT = ("This folder was written by mesg; mesg replaces it whole when it writes "
+                "it again.\n")
 
 
 def _read_umask() -> int:
@@ -175,6 +185,15 @@ def atomic_stream(path: str | Path) -> Iterator[BinaryIO]:
         raise
 
 
+def _not_empty(folder: Path) -> bool:
+    """Whether ``folder`` holds anything (an unreadable folder counts as not empty)."""
+    try:
+        with os.scandir(folder) as entries:
+            return any(True for _ in entries)
+    except OSError:
+        return True
+
+
 def _remove(temporary: str | None) -> None:
     if temporary is not None:
         Path(temporary).unlink(missing_ok=True)
@@ -212,6 +231,10 @@ class OutputFolder:
                               "exist")
         if resolved.exists() and not resolved.is_dir():
             raise OutputError(f"{target}: exists and is not a folder")
+        if resolved.is_dir() and not (resolved / MARKER).is_file() and _not_empty(resolved):
+            raise OutputError(f"{target}: exists, is not empty and was not written by mesg "
+                              f"(no {MARKER} in it); mesg replaces only folders it wrote, "
+                              "whole: give a new or empty folder")
         self.given, self.target = given, resolved
         self._lock_handle = None
         self._staging: Path | None = None
@@ -247,6 +270,7 @@ class OutputFolder:
             self._staging = Path(tempfile.mkdtemp(prefix=f".{name}.{os.getpid()}.",
                                                   suffix=".tmp", dir=parent))
             os.chmod(self._staging, 0o777 & ~_UMASK)
+            (self._staging / MARKER).write_text(_MARKER_TEXT, encoding="utf-8")
         except OSError as exc:
             self._unlock()
             raise OutputError(f"{self.given}: cannot write in '{parent}' ({exc.strerror})") \
