@@ -63,7 +63,10 @@ def test_export_q15_writes_the_folder_and_the_format_table(cli, capsys, q15_fold
     format is the header's and the manifest's; the folder builds as it is."""
     code, out, err = cli(capsys, "export", "--format", "c", "--precision", "q15", "--out",
                          q15_folder)
-    assert code == 0 and err == "", err
+    # Q15 with the default ADC envelope is too coarse for this loop, and says so
+    assert code == 0 and err.startswith("mesg: warning: mesg export: q15 with the adc "
+                                        "envelope: the error bound at the DAC"), err
+    assert err.count("\n") == 1
     assert {p.name for p in q15_folder.iterdir()} == FILES | {MARKER}
     manifest = _strict_json((q15_folder / "mesg_dsp.json").read_text(encoding="utf-8"))
     assert manifest["precision"] == "q15"
@@ -92,8 +95,9 @@ def test_export_q15_writes_the_folder_and_the_format_table(cli, capsys, q15_fold
         assert float(sigma) == pytest.approx(bound[name]["roundoff_sigma"], rel=2e-3)
     assert len(lines) - end - 2 == len(bound) == 8
     assert {"err_x", "u_x", "ud_x", "drive_x", "dac_x", "rate_out_y"} <= set(table)
-    for name, signal in manifest["signals"].items():
-        assert table[name] == signal["q_format"], name
+    assert set(table) <= set(manifest["signals"])  # the printed nodes, of every row's
+    for name, fmt in table.items():
+        assert manifest["signals"][name]["q_format"] == fmt, name
     header = (q15_folder / "mesg_dsp.h").read_text(encoding="utf-8")
     assert "typedef int16_t mesg_sample;" in header
     assert build(q15_folder, tmp_path / "lib.so").is_file()
@@ -171,7 +175,9 @@ def test_quantize_text_has_the_exact_row_and_the_formats(cli, capsys):
     assert lines[0].startswith("mesg quantize: coupled sections, coefficients per term; "
                                "scaling l1 over the adc envelope; couplings, attenuation "
                                "by D and the noise density at 1 Hz")
-    assert lines[1].split()[:3] == ["format", "max|z|", "hidden"]
+    assert lines[1].startswith("(couplings and attenuation with the format's coefficients, "
+                               "without its roundoff")
+    assert lines[2].split()[:3] == ["format", "max|z|", "hidden"]
     rows = _rows(out)
     assert list(rows) == ["exact", "float32", "fixed14", "fixed15", "q15"]
     for name, fields in rows.items():

@@ -111,11 +111,10 @@ void (*const mesg_check_step_inputs)(mesg_state *, mesg_sample, mesg_sample, mes
 const char *const mesg_check_precision = MESG_PRECISION;
 const double mesg_check_rate = MESG_SAMPLE_RATE_HZ;
 const double mesg_check_dac = MESG_DAC_LIMIT_V;
-#ifdef MESG_LSB_INPUT_V
 const double mesg_check_lsb[] = {MESG_LSB_INPUT_V, MESG_LSB_DAC_X_V, MESG_LSB_DAC_Y_V,
                                  MESG_LSB_DRIVE_X_V, MESG_LSB_DRIVE_Y_V,
-                                 MESG_LSB_RATE_OUT_X_V, MESG_LSB_RATE_OUT_Y_V};
-#endif
+                                 MESG_LSB_RATE_OUT_X_V, MESG_LSB_RATE_OUT_Y_V,
+                                 MESG_DAC_LIMIT_DAC_X, MESG_DAC_LIMIT_DAC_Y, MESG_FIXED_POINT};
 """
 
 
@@ -209,10 +208,13 @@ def test_header_comments_say_where_the_code_came_from(precision):
     if export.design is None:
         assert "every product and sum rounded on its own" in comment
         assert "-ffp-contract=off" in comment
-        assert "MESG_LSB_" not in header
+        # the samples are volts: every volts-per-code macro is 1, the fixed flag 0
+        assert set(re.findall(r"#define MESG_LSB_\w+_V (\S+)", header)) == {"1.0"}
+        assert "#define MESG_FIXED_POINT 0" in header
         sample = "double" if precision == "float64" else "float"
         assert f"typedef {sample} mesg_sample;" in header
     else:
+        assert "#define MESG_FIXED_POINT 1" in header
         assert "rounding to nearest, ties toward +infinity" in comment
         assert "saturation, never wrap" in comment
         word = arithmetic(precision).bits
@@ -270,14 +272,21 @@ def test_manifest_lists_the_interface(precision):
                           r"\*out\)", export.files[SOURCE])
     assert signature and [a.split()[-1] for a in signature.group(1).split(", ")] == \
         [f"in_{n}" for n in data["inputs"]]
+    assert set(data["signals"]) == {r.target for r in net.rows}  # every node and state
+    for name, signal in data["signals"].items():
+        assert ("state_index" in signal) == (name in net.states)
+        if name in net.states:
+            assert net.states[signal["state_index"]] == name
     if export.design is None:
         assert data["input_lsb_v"] is None
-        assert all(v == {} for v in data["signals"].values())
+        assert all(v["lsb_v"] == 1.0 for v in data["signals"].values())
     else:
         assert data["input_lsb_v"] == export.design.input_lsb
         for name, signal in data["signals"].items():
-            e = export.design.row(name).exponent
-            assert signal["lsb_v"] == 2.0**e
+            row = export.design.row(name)
+            assert signal["lsb_v"] == 2.0**row.exponent and signal["bound"] == row.bound
+        for name in data["outputs"]:
+            signal = data["signals"][name]
             assert f"mesg_sample {name};" in header and f", {signal['q_format']} */" in \
                 next(x for x in header.splitlines() if f"mesg_sample {name};" in x)
 

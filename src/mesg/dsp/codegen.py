@@ -200,9 +200,9 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
                   f" *   DSP inputs: LSB = {design.input_lsb:.17g} V (full scale = the ADC "
                   f"range +-{design.input_range:g} V)."]
     else:
-        lines += [" * Floating point: every sample in volts (the MESG_LSB_* macros are 1); "
-                  "every product and",
-                  " *   sum rounded on its own (compile with -ffp-contract=off)."]
+        lines += [" * Floating point: every product and sum rounded on its own "
+                  "(compile with -ffp-contract=off);",
+                  " *   every sample in volts (the MESG_LSB_* macros are 1)."]
     if bound is not None:
         lines += [f" * Error against the exact DSP in closed loop, for case rates within "
                   f"+-{bound.rate_range:.4g} rad/s and",
@@ -229,6 +229,7 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
         lines.append(f" *   {target} = {terms or '0'}")
     lines += [" */", "#ifndef MESG_DSP_H", "#define MESG_DSP_H", "", "#include <stdint.h>", "",
               f"#define MESG_PRECISION \"{arith.name}\"",
+              f"#define MESG_FIXED_POINT {0 if arith.floating else 1}",
               f"#define MESG_SAMPLE_RATE_HZ {_c_double(1.0 / network.period_s)}",
               f"#define MESG_N_STATES {max(1, len(network.states))}",
               f"#define MESG_DAC_LIMIT_V {_c_double(network.dac_limit)}", "",

@@ -39,7 +39,7 @@ static double uniform(void)
     return (double)(next_random() >> 11) / 4503599627370496.0 - 1.0;
 }
 
-#ifdef MESG_LSB_INPUT_V
+#if MESG_FIXED_POINT
 /* Fixed point: the inputs are codes. */
 #define FIXED 1
 #define CODE_MAX ((double)(sizeof(mesg_sample) == 2 ? 32767 : 2147483647))
