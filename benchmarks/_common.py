@@ -47,3 +47,15 @@ def write_json(path: str | Path, payload: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(payload, indent=2, default=float) + "\n")
     tmp.replace(path)
+
+
+def best_of(fn, repeats: int = 3, warmup: int = 1):
+    """(best wall time, all times, result of the last call) after ``warmup`` calls."""
+    for _ in range(warmup):
+        fn()
+    times, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), times, result

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _common import environment, prime_memory, write_json
+from _common import best_of, environment, prime_memory, write_json
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -56,18 +56,6 @@ SMALL = Sine(5e-3, 100.0)              # V on excite_x: the CLI's default 5 mV, 
 PRECISIONS = ("float64", "float32", "q31", "q15")
 BITS = {"q31": 32, "q15": 16}
 RECORD = 20_000                        # driver input: 1 s = 100 whole periods of SMALL
-
-
-def best_of(fn, repeats: int = REPEATS, warmup: int = 1):
-    """(best wall time, all times, result of the last call) after ``warmup`` calls."""
-    for _ in range(warmup):
-        fn()
-    times, result = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), times, result
 
 
 def difference(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, str]:

@@ -32,13 +32,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 import warnings
 
 import control
 import numba
 import numpy as np
-from _common import environment, prime_memory, write_json
+from _common import best_of, environment, prime_memory, write_json
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -54,18 +53,6 @@ SMALL = Sine(5e-3, 100.0)              # V on excite_x: the CLI's default 5 mV, 
 LARGE = Sine(0.76, 200.0)              # V on excite_x: clips the DAC near each peak
 SPREAD = 0.03                          # +- relative spread of Je and C in the batch
 SEED = 20260101
-
-
-def best_of(fn, repeats: int = REPEATS, warmup: int = 1):
-    """(best wall time, all times, result of the last call) after ``warmup`` calls."""
-    for _ in range(warmup):
-        fn()
-    times, result = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), times, result
 
 
 def engine_once(packed, w: np.ndarray):
