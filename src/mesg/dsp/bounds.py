@@ -34,7 +34,6 @@ pick-off noise, no ADC quantiser of its own).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -264,7 +263,3 @@ def coefficient_error(loop: Loop, exact: DspNetwork, quantized: DspNetwork, w: n
     n = len(Y_NAMES)
     return y_exact[:, :n], y_quant[:, :n], peaks
 
-
-def looseness(bound: float, observed: float) -> float:
-    """bound / observed (inf when nothing was observed)."""
-    return bound / observed if observed > 0 else math.inf
