@@ -326,7 +326,7 @@ def test_precisions_and_arithmetic():
 
 
 @pytest.mark.parametrize(("floating", "bits"), [(False, 7), (False, 33), (False, 0),
-                                                (True, 7), (True, 65), (False, 16.0),
+                                                (True, 7), (True, 54), (False, 16.0),
                                                 (True, "24")])
 def test_bad_word_lengths_raise(floating, bits):
     with pytest.raises(ConfigurationError, match="expected an integer"):

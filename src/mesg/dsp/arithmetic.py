@@ -73,7 +73,7 @@ class Arithmetic:
     bits: int
 
     def __post_init__(self) -> None:
-        low, high = (8, 64) if self.floating else (8, 32)
+        low, high = (8, 53) if self.floating else (8, 32)  # a float64 model: p <= 53
         if not (isinstance(self.bits, int) and low <= self.bits <= high):
             kind = "significand" if self.floating else "word"
             raise ConfigurationError(f"{kind} length {self.bits!r}: expected an integer "
