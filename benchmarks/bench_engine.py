@@ -98,6 +98,13 @@ def part_a(system: LureSystem, steps: int) -> dict:
     w = input_array({"excite_x": SMALL}, steps, T)
     packed = pack([system])
     t_eng, times_eng, (y, saturated, lost) = best_of(lambda: engine_once(packed, w))
+    # the ELLPACK kernel the straight-line one replaces for single runs (it must agree
+    # bitwise)
+    os.environ["MESG_ENGINE"] = "ellpack"
+    try:
+        t_ell, _, (y_ell, _, _) = best_of(lambda: engine_once(packed, w))
+    finally:
+        del os.environ["MESG_ENGINE"]
 
     lin = system.linear()
     sys_ct = control.ss(lin.A, lin.B, lin.C, lin.D, lin.period_s)
@@ -110,7 +117,10 @@ def part_a(system: LureSystem, steps: int) -> dict:
     return {"steps": steps, "excitation": f"excite_x {SMALL.amplitude * 1e3:g} mV "
             f"{SMALL.frequency_hz:g} Hz", "saturated_samples": int(saturated.sum()),
             "lost_at": lost, "engine_s": t_eng, "engine_times_s": times_eng,
-            "engine_steps_per_s": steps / t_eng, "control_s": t_ct, "control_times_s": times_ct,
+            "engine_steps_per_s": steps / t_eng, "ellpack_s": t_ell,
+            "ellpack_steps_per_s": steps / t_ell, "straight_over_ellpack": t_ell / t_eng,
+            "straight_bitwise": bool(np.array_equal(y, y_ell)),
+            "control_s": t_ct, "control_times_s": times_ct,
             "control_steps_per_s": steps / t_ct, "ratio": t_ct / t_eng,
             "max_rel_diff": rel, "worst_output": worst}
 
@@ -246,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         (f"(a) mesg engine, {a['excitation']}", f"{a['steps']}", a["engine_s"],
          a["engine_steps_per_s"]),
+        ("(a) mesg engine, ELLPACK kernel (MESG_ENGINE=ellpack)", f"{a['steps']}",
+         a["ellpack_s"], a["ellpack_steps_per_s"]),
         ("(a) control.forced_response, same linear loop", f"{a['steps']}", a["control_s"],
          a["control_steps_per_s"]),
         (f"(b) mesg engine, {b['excitation']}", f"{b['long_steps']}", b["engine_long_s"],
@@ -272,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     for name, ratio, target in targets:
         verdict = "met" if ratio >= target else "NOT MET"
         print(f"{name:<28} {ratio:>8.1f}x   target >= {target:g}x: {verdict}")
+    print(f"{'straight-line / ELLPACK':<28} {a['straight_over_ellpack']:>8.2f}x   single run, "
+          f"bitwise identical: {'yes' if a['straight_bitwise'] else 'NO'} (issue 11 target "
+          ">= 3x)")
     print(f"{'batch / sequential':<28} {c['speedup']:>8.2f}x   on {c['threads']} threads "
           f"(parallel efficiency {c['speedup'] / c['threads']:.0%}; no target)")
     print(f"(engine / interconnection on the same {b['steps']}-step record, call overhead "
@@ -279,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     print()
 
     failures, problems = [], []
+    if not a["straight_bitwise"]:
+        failures.append("(a) the straight-line kernel differs from the ELLPACK kernel")
     if system.adc_step != 0.0:
         problems.append("the interconnection assumes an ideal ADC (no quantisation)")
     if a["saturated_samples"] or a["lost_at"] >= 0:

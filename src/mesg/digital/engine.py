@@ -17,7 +17,10 @@ dense update.
 
 Every configuration and both formulations go through this one kernel; nothing is
 written per configuration. Results of a batch equal one-at-a-time runs exactly (the
-same arithmetic in the same order).
+same arithmetic in the same order). Every run, single or batch, takes the straight-line
+kernels of :mod:`mesg.digital.straight` when a C compiler is there: the same arithmetic,
+unrolled for each loop's pattern, bitwise identical and about 2.6x faster per thread (a
+batch on a pool of threads); the ELLPACK kernels remain the route without one.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -180,6 +184,39 @@ def _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
                                 y[b], saturated[b], xf[b])
 
 
+def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf) -> bool:
+    """Run every member through its pattern's straight-line kernel
+    (:mod:`mesg.digital.straight`: the same arithmetic without the index loads), a batch
+    on a pool of threads; False, nothing run, when there is no such kernel."""
+    from mesg.digital.straight import kernel_for
+
+    kernels = []
+    for b in range(packed.batch):
+        kernel = kernel_for(packed, b)
+        if kernel is None:
+            return False
+        kernels.append(kernel)
+    vq, vs, vy, vx = packed.values
+
+    def one(b: int) -> None:
+        lost[b] = kernels[b](vq[b], vs[b], vy[b], vx[b], packed.adc_step[b],
+                             packed.adc_limit[b], packed.dac_limit[b], x0[b], w[b], y[b],
+                             saturated[b], xf[b])
+
+    # threads pay for themselves from a few thousand steps per member (measured: 16 x 5000
+    # steps gained nothing, 64 x 20000 ran 1.94x faster on 2 threads)
+    threads = min(packed.batch, numba.get_num_threads()) if w.shape[1] >= 8192 else 1
+    if threads <= 1:
+        for b in range(packed.batch):
+            one(b)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(one, range(packed.batch)))
+    return True
+
+
 def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
         final_state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run a packed batch.
@@ -219,8 +256,10 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
         raise ConfigurationError(f"final_state must be a float64 array of shape "
                                  f"({packed.batch}, {packed.n_x}); got {xf.dtype} "
                                  f"{xf.shape}")
-    kernel = _run_parallel if packed.batch > 1 else _run_serial
     vq, vs, vy, vx = packed.values
+    if _run_straight(packed, x0, w, y, saturated, lost, xf):
+        return y, saturated, lost
+    kernel = _run_parallel if packed.batch > 1 else _run_serial
     cq, cs, cy, cx = packed.columns
     nq, ns, ny, nx = packed.counts
     kernel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,

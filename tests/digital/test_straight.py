@@ -1,0 +1,131 @@
+"""The straight-line kernel (``mesg.digital.straight``) against the ELLPACK kernel it
+replaces for single runs: bitwise identical outputs, saturation flags, lost sample and
+final state, on every configuration and formulation, with the ADC quantiser and pick-off
+noise, through DAC saturation and a lost rotor, and with an optional block; one library
+per loop structure; the ELLPACK kernel when switched off."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from support.table1 import table1_loop
+
+from mesg.digital import straight
+from mesg.digital.engine import _run_serial, pack
+from mesg.digital.engine import run as engine_run
+from mesg.digital.inputs import Sine
+from mesg.digital.model import DigitalOptions, digital_loop
+from mesg.digital.simulate import input_array
+from mesg.loop import Loop, LoopOptions
+from mesg.params import params_from_mapping
+
+STEPS = 6000
+
+
+def _ellpack(packed, w, x0):
+    """The ELLPACK kernel's single run, called directly."""
+    y = np.empty((1, w.shape[0], packed.n_y))
+    saturated = np.empty((1, w.shape[0]), dtype=np.bool_)
+    lost = np.empty(1, dtype=np.int64)
+    xf = np.empty((1, packed.n_x))
+    vq, vs, vy, vx = packed.values
+    cq, cs, cy, cx = packed.columns
+    nq, ns, ny, nx = packed.counts
+    _run_serial(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,
+                packed.adc_step, packed.adc_limit, packed.dac_limit, x0[None], w[None], y,
+                saturated, lost, xf)
+    return y, saturated, lost, xf
+
+
+def _compare(system, stimuli, tilt=(0.0, 0.0), rng=None):
+    packed = pack([system])
+    w = input_array(stimuli, STEPS, system.period_s, system.noise_sigma, rng, system=system)
+    x0 = np.zeros(packed.n_x)
+    x0[system.states.index("rotor.theta_x")] = tilt[0]
+    assert straight.kernel_for(packed) is not None  # the machine has a C compiler
+    final = np.empty((1, packed.n_x))
+    y, saturated, lost = engine_run(packed, w[None], x0[None], final)
+    y_ref, sat_ref, lost_ref, xf_ref = _ellpack(packed, w, x0)
+    assert np.array_equal(y, y_ref, equal_nan=True)
+    assert np.array_equal(saturated, sat_ref) and np.array_equal(lost, lost_ref)
+    assert np.array_equal(final, xf_ref, equal_nan=True)
+    return saturated, lost
+
+
+@pytest.mark.parametrize("formulation", ["rigid-body", "paper"])
+@pytest.mark.parametrize("configuration", ["plain", "stiffness", "inner", "full"])
+def test_bitwise_on_every_configuration(configuration, formulation):
+    loop = table1_loop(configuration, formulation)
+    _compare(digital_loop(loop), {"rate_x": Sine(0.01, 37.0), "excite_y": Sine(0.002, 413.0)})
+
+
+@pytest.mark.parametrize("method", ["zoh", "matched"])
+def test_bitwise_with_quantiser_noise_and_other_methods(method):
+    loop = table1_loop("full", inner="damped")
+    options = DigitalOptions(method=method if method == "matched" else "tustin",
+                             adc_bits=14, noise_v_per_rthz=2e-6)
+    _compare(digital_loop(loop, options), {"excite_x": Sine(0.005, 100.0)},
+             rng=np.random.default_rng(3))
+
+
+def test_bitwise_through_saturation_and_a_lost_rotor():
+    system = digital_loop(table1_loop("full", inner="damped"))
+    saturated, lost = _compare(system, {"excite_x": Sine(0.05, 2000.0)})
+    assert saturated.sum() > 1000 and lost[0] == -1
+    saturated, lost = _compare(system, {"rate_x": Sine(4.0, 5.0)}, tilt=(1e-4, 0.0))
+    assert 0 < lost[0] < STEPS  # the rotor at its stops: NaN from there, in both
+
+
+@pytest.mark.filterwarnings("ignore::mesg.errors.MesgWarning")  # the filter's phase cost
+def test_bitwise_with_an_optional_block():
+    plant = params_from_mapping({"electronics": {"antialias_hz": 8000.0}})
+    loop = Loop.build(plant, LoopOptions("full"))
+    _compare(digital_loop(loop), {"rate_y": Sine(0.02, 11.0)})
+
+
+def test_one_library_per_structure(tmp_path, monkeypatch):
+    """Loops of one structure with other parameter values share the kernel (the values
+    stay in the packed arrays); another structure gets its own; the library is built
+    once into the cache folder."""
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(straight, "_LOADED", {})
+    first = pack([digital_loop(table1_loop("full", inner="damped"))])
+    other = pack([digital_loop(Loop.build(params_from_mapping({"electronics": {"Ks": 600.0}}),
+                                          LoopOptions("full", inner="damped")))])
+    kernel = straight.kernel_for(first)
+    assert straight.kernel_for(other) is kernel
+    assert straight.kernel_for(pack([digital_loop(table1_loop("inner"))])) is not kernel
+    assert len(list((tmp_path / "kernels").glob("mesg_run_*.so"))) == 2
+
+
+def test_switched_off_keeps_the_ellpack_kernel(monkeypatch):
+    monkeypatch.setenv("MESG_ENGINE", "ellpack")
+    assert straight.kernel_for(pack([digital_loop(table1_loop("full"))])) is None
+
+
+@pytest.mark.filterwarnings("ignore::mesg.errors.MesgWarning")  # margins of the Je spread
+def test_batch_bitwise_against_the_parallel_ellpack_kernel():
+    """A batch of three parameter sets, long enough to run on the thread pool, equals the
+    parallel ELLPACK kernel bitwise, member by member."""
+    from mesg.digital.engine import _run_parallel
+
+    loops = [Loop.build(params_from_mapping({"rotor": {"Je": je}}), LoopOptions("full"))
+             for je in (7.0e-13, 7.17e-13, 7.3e-13)]
+    systems = [digital_loop(loop) for loop in loops]
+    packed = pack(systems)
+    steps = 9000
+    w = np.stack([input_array({"rate_x": Sine(0.01 * (b + 1), 23.0)}, steps, s.period_s,
+                              system=s) for b, s in enumerate(systems)])
+    y, saturated, lost = engine_run(packed, w)
+    y_ref = np.empty_like(y)
+    sat_ref = np.empty_like(saturated)
+    lost_ref = np.empty_like(lost)
+    xf = np.empty((3, packed.n_x))
+    vq, vs, vy, vx = packed.values
+    cq, cs, cy, cx = packed.columns
+    nq, ns, ny, nx = packed.counts
+    _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,
+                  packed.adc_step, packed.adc_limit, packed.dac_limit, np.zeros((3, packed.n_x)),
+                  w, y_ref, sat_ref, lost_ref, xf)
+    assert np.array_equal(y, y_ref) and np.array_equal(saturated, sat_ref)
+    assert np.array_equal(lost, lost_ref)
