@@ -105,6 +105,8 @@ def part_a(system: LureSystem, steps: int) -> dict:
         t_ell, _, (y_ell, _, _) = best_of(lambda: engine_once(packed, w))
     finally:
         del os.environ["MESG_ENGINE"]
+    t_fast, _, fast = best_of(lambda: run(packed, w[None], fastmath=True))
+    fast_rel, _ = difference(fast[0][0], y)
 
     lin = system.linear()
     sys_ct = control.ss(lin.A, lin.B, lin.C, lin.D, lin.period_s)
@@ -120,6 +122,8 @@ def part_a(system: LureSystem, steps: int) -> dict:
             "engine_steps_per_s": steps / t_eng, "ellpack_s": t_ell,
             "ellpack_steps_per_s": steps / t_ell, "straight_over_ellpack": t_ell / t_eng,
             "straight_bitwise": bool(np.array_equal(y, y_ell)),
+            "fastmath_s": t_fast, "fastmath_steps_per_s": steps / t_fast,
+            "fastmath_max_rel_diff": fast_rel,
             "control_s": t_ct, "control_times_s": times_ct,
             "control_steps_per_s": steps / t_ct, "ratio": t_ct / t_eng,
             "max_rel_diff": rel, "worst_output": worst}
@@ -258,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
          a["engine_steps_per_s"]),
         ("(a) mesg engine, ELLPACK kernel (MESG_ENGINE=ellpack)", f"{a['steps']}",
          a["ellpack_s"], a["ellpack_steps_per_s"]),
+        ("(a) mesg engine, fastmath=True", f"{a['steps']}", a["fastmath_s"],
+         a["fastmath_steps_per_s"]),
         ("(a) control.forced_response, same linear loop", f"{a['steps']}", a["control_s"],
          a["control_steps_per_s"]),
         (f"(b) mesg engine, {b['excitation']}", f"{b['long_steps']}", b["engine_long_s"],
@@ -287,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'straight-line / ELLPACK':<28} {a['straight_over_ellpack']:>8.2f}x   single run, "
           f"bitwise identical: {'yes' if a['straight_bitwise'] else 'NO'} (issue 11 target "
           ">= 3x)")
+    print(f"{'fastmath / forced_response':<28} "
+          f"{a['control_s'] / a['fastmath_s']:>8.1f}x   (issue 11 target >= 100x; "
+          f"{a['fastmath_max_rel_diff']:.1e} of the outputs' scale from the bitwise run)")
     print(f"{'batch / sequential':<28} {c['speedup']:>8.2f}x   on {c['threads']} threads "
           f"(parallel efficiency {c['speedup'] / c['threads']:.0%}; no target)")
     print(f"(engine / interconnection on the same {b['steps']}-step record, call overhead "

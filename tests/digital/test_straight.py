@@ -129,3 +129,17 @@ def test_batch_bitwise_against_the_parallel_ellpack_kernel():
                   w, y_ref, sat_ref, lost_ref, xf)
     assert np.array_equal(y, y_ref) and np.array_equal(saturated, sat_ref)
     assert np.array_equal(lost, lost_ref)
+
+
+def test_fastmath_is_close_but_its_own_kernel():
+    """fastmath=True builds the variant the compiler may reassociate: within 1e-11 of
+    each output's scale of the bitwise run, and its own library."""
+    system = digital_loop(table1_loop("full", inner="damped"))
+    packed = pack([system])
+    w = input_array({"rate_x": Sine(0.01, 37.0), "excite_y": Sine(0.002, 413.0)}, STEPS,
+                    system.period_s, system=system)[None]
+    exact = engine_run(packed, w)[0]
+    fast = engine_run(packed, w, fastmath=True)[0]
+    scale = np.max(np.abs(exact), axis=1)
+    assert np.all(np.max(np.abs(fast - exact), axis=1) <= 1e-11 * scale)
+    assert straight.kernel_for(packed, fastmath=True) is not straight.kernel_for(packed)

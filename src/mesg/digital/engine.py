@@ -184,7 +184,8 @@ def _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
                                 y[b], saturated[b], xf[b])
 
 
-def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf) -> bool:
+def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
+                  fastmath: bool = False) -> bool:
     """Run every member through its pattern's straight-line kernel
     (:mod:`mesg.digital.straight`: the same arithmetic without the index loads), a batch
     on a pool of threads; False, nothing run, when there is no such kernel."""
@@ -192,7 +193,7 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf) -> bool:
 
     kernels = []
     for b in range(packed.batch):
-        kernel = kernel_for(packed, b)
+        kernel = kernel_for(packed, b, fastmath)
         if kernel is None:
             return False
         kernels.append(kernel)
@@ -218,7 +219,8 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf) -> bool:
 
 
 def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
-        final_state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        final_state: np.ndarray | None = None, *, fastmath: bool = False
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run a packed batch.
 
     Parameters
@@ -231,6 +233,10 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
     final_state : ndarray, shape (batch, n_x), optional
         Filled with the state after the last step (NaN for a lost rotor), to continue
         a run in segments (the swept-sine analyzer does).
+    fastmath : bool
+        Let the compiler reassociate the sums and fuse products into them (the
+        straight-line kernels only): faster, no longer bitwise identical to the ELLPACK
+        kernels (about 1e-13 of an output's scale on Table 1).
 
     Returns
     -------
@@ -257,7 +263,7 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
                                  f"({packed.batch}, {packed.n_x}); got {xf.dtype} "
                                  f"{xf.shape}")
     vq, vs, vy, vx = packed.values
-    if _run_straight(packed, x0, w, y, saturated, lost, xf):
+    if _run_straight(packed, x0, w, y, saturated, lost, xf, fastmath):
         return y, saturated, lost
     kernel = _run_parallel if packed.batch > 1 else _run_serial
     cq, cs, cy, cx = packed.columns

@@ -18,7 +18,9 @@ coefficients exactly zero — shares one library, whatever its parameter values.
 built once into ``$MESG_CACHE_DIR/kernels`` (default ``~/.cache/mesg/kernels``, else the
 system's temporary folder), named by the source's hash, and loaded from there afterwards
 (about 0.1-0.3 s to build). A batch runs each member through its pattern's kernel on a
-pool of threads (ctypes releases the GIL), one per numba thread. Without a C compiler,
+pool of threads (ctypes releases the GIL), one per numba thread. ``fastmath=True``
+(:func:`mesg.digital.engine.run`) builds a variant the compiler may reassociate and fuse:
+not bitwise, within about 1e-12 of an output's scale. Without a C compiler,
 or with ``MESG_ENGINE=ellpack``, the engine keeps its ELLPACK kernels. Numba was tried
 first for the same source: as fast, but 12 s to compile each structure.
 """
@@ -38,6 +40,10 @@ import numpy as np
 #: Bumped when the generated source changes (the hash covers it anyway).
 GENERATOR_VERSION = 1
 FLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
+#: ``fastmath=True``: the compiler may reassociate the sums and fuse products into them
+#: (not bitwise; NaN and infinities keep their meaning, so a lost rotor still reads NaN).
+FAST_FLAGS = ("-std=c99", "-O3", "-ffp-contract=fast", "-fassociative-math",
+              "-fno-signed-zeros", "-fno-trapping-math", "-fPIC", "-shared")
 _LOADED: dict[str, object] = {}
 _UNAVAILABLE: list[str] = []
 
@@ -129,7 +135,7 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
     return "\n".join(lines)
 
 
-def kernel_for(packed, member: int = 0):
+def kernel_for(packed, member: int = 0, fastmath: bool = False):
     """The straight-line run of ``packed``'s pattern (of batch member ``member``), built
     on first use and loaded from the cache afterwards; None without a C compiler (or
     with ``MESG_ENGINE=ellpack``, or when the build fails: the engine then keeps its
@@ -143,16 +149,17 @@ def kernel_for(packed, member: int = 0):
     """
     if os.environ.get("MESG_ENGINE", "").lower() == "ellpack" or _UNAVAILABLE:
         return None
+    flags = FAST_FLAGS if fastmath else FLAGS
     columns = tuple(c[member] for c in packed.columns)
     counts = tuple(n[member] for n in packed.counts)
     widths = tuple(v.shape[2] for v in packed.values)
-    key = hashlib.sha256(repr((GENERATOR_VERSION, FLAGS, widths, packed.n_x,
+    key = hashlib.sha256(repr((GENERATOR_VERSION, flags, widths, packed.n_x,
                                packed.n_w)).encode()
                          + b"".join(a.tobytes() for a in columns + counts)).hexdigest()[:20]
     if key in _LOADED:  # a batch's members mostly share one pattern: no source to write
         return _LOADED[key]
     text = source(columns, counts, widths, packed.n_x, packed.n_w)
-    digest = hashlib.sha256(f"{GENERATOR_VERSION}\n{' '.join(FLAGS)}\n{text}".encode()
+    digest = hashlib.sha256(f"{GENERATOR_VERSION}\n{' '.join(flags)}\n{text}".encode()
                             ).hexdigest()[:20]
     if digest in _LOADED:
         _LOADED[key] = _LOADED[digest]
@@ -168,7 +175,7 @@ def kernel_for(packed, member: int = 0):
             stem = folder / f".mesg_run_{digest}.{os.getpid()}"
             c_file = stem.with_suffix(".c")
             c_file.write_text(text, encoding="utf-8")
-            built = subprocess.run([compiler, *FLAGS, "-o", f"{stem}.so", str(c_file), "-lm"],
+            built = subprocess.run([compiler, *flags, "-o", f"{stem}.so", str(c_file), "-lm"],
                                    capture_output=True, text=True, check=False)
             c_file.unlink(missing_ok=True)
             if built.returncode != 0:
