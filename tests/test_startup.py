@@ -133,3 +133,22 @@ def test_prewarp_has_no_effect_exactly_with_the_methods_the_cli_refuses_it_for()
         warped = digital_frf(loop, f, DigitalOptions(method, prewarp_hz=50.0)).data
         same = np.allclose(plain, warped, rtol=1e-12, atol=0)
         assert same == (method not in cli_common.PREWARPED_METHODS), method
+
+
+def test_the_dsp_model_and_the_bench_need_neither_scipy_signal_nor_stats():
+    """Discretising a loop and running the analyzer's statistics import neither
+    scipy.signal (0.6 s, once for one cont2discrete) nor scipy.stats (0.6 s, once for
+    one Student-t quantile) (issue 11, item 4): their two uses are mesg's own, with the
+    same operations."""
+    code = ("import sys, mesg\n"
+            "from mesg.digital.model import digital_loop\n"
+            "from mesg.bench.analyzer import _ratio_and_uncertainty\n"
+            "digital_loop(mesg.Loop.build(mesg.load_params()))\n"
+            "import numpy as np\n"
+            "t = np.arange(4000) / 20000.0\n"
+            "s = np.sin(2 * np.pi * 50 * t)\n"
+            "_ratio_and_uncertainty(t, s, [0.5 * s], 50.0, 4, 0.95)\n"
+            "print(sorted(m for m in ('scipy.signal', 'scipy.stats') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, timeout=120)
+    assert done.stdout.strip() == "[]", done.stdout

@@ -267,3 +267,21 @@ def test_sample_plant_rejects_a_delay_of_a_whole_period():
     with pytest.raises(ValueError, match="DAC update delay"):
         sample_plant(-np.eye(1), np.ones((1, 1)), np.ones((1, 1)), np.ones((1, 1)), ("s",),
                      1.0, 1.0)
+
+
+@pytest.mark.parametrize("method", ["zoh", "bilinear"])
+def test_own_discretisation_is_scipys_to_the_bit(method):
+    """mesg's ZOH and bilinear transform (which spare the import of scipy.signal) give
+    scipy.signal.cont2discrete's matrices bit for bit, on random blocks."""
+    from scipy.signal import cont2discrete
+
+    from mesg.digital.discretize import _bilinear, _zoh
+
+    rng = np.random.default_rng(7)
+    ours = {"zoh": _zoh, "bilinear": _bilinear}[method]
+    for n in (1, 3, 8):
+        A, B = rng.normal(size=(n, n)), rng.normal(size=(n, 2))
+        C, D = rng.normal(size=(3, n)), rng.normal(size=(3, 2))
+        theirs = cont2discrete((A, B, C, D), 5e-5, method)[:4]
+        assert all(np.array_equal(x, y) for x, y in zip(ours(A, B, C, D, 5e-5), theirs,
+                                                        strict=True))

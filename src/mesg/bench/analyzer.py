@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.stats import t as student_t
 
 from mesg.digital.engine import pack, run
 from mesg.digital.inputs import fit_sine
@@ -194,7 +193,10 @@ def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
     per_block = np.array(per_block)
     spread = np.sqrt(np.var(per_block.real, axis=0, ddof=1)
                      + np.var(per_block.imag, axis=0, ddof=1))
-    factor = student_t.ppf(0.5 + confidence / 2, blocks - 1) / math.sqrt(blocks)
+    from scipy.special import stdtrit  # Student's t quantile (what scipy.stats.t.ppf
+    # calls), without importing scipy.stats (0.6 s)
+
+    factor = stdtrit(blocks - 1, 0.5 + confidence / 2) / math.sqrt(blocks)
     return ratio, factor * spread
 
 

@@ -35,12 +35,31 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.signal import cont2discrete
+from scipy.linalg import expm, solve
 
 from mesg.choices import Method
 from mesg.errors import ConfigurationError
 from mesg.lti import StateSpaceBlock, Zpk
+
+
+def _zoh(A, B, C, D, dt):
+    """Step invariance, as scipy.signal.cont2discrete(..., "zoh") computes it (the same
+    operations, so the same bits) without importing scipy.signal (0.6 s)."""
+    n, m = A.shape[0], B.shape[1]
+    em = np.vstack((np.hstack((A, B)), np.zeros((m, n + m))))
+    ms = expm(dt * em)[:n, :]
+    return ms[:, :n], ms[:, n:], C, D
+
+
+def _bilinear(A, B, C, D, dt):
+    """The bilinear transform, as scipy.signal.cont2discrete(..., "bilinear") computes it
+    (its generalised bilinear transform with alpha = 1/2, the same operations)."""
+    alpha = 0.5
+    ima = np.eye(A.shape[0]) - alpha * dt * A
+    ad = solve(ima, np.eye(A.shape[0]) + (1.0 - alpha) * dt * A)
+    bd = solve(ima, dt * B)
+    cd = solve(ima.transpose(), C.transpose()).transpose()
+    return ad, bd, cd, D + alpha * np.dot(C, bd)
 
 
 def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,
@@ -61,15 +80,14 @@ def discretize_block(block: StateSpaceBlock, period_s: float, method: Method,
     if block.A.shape[0] == 0:
         return block
     if method is Method.ZOH:
-        A, B, C, D, _ = cont2discrete((block.A, block.B, block.C, block.D), period_s, "zoh")
+        A, B, C, D = _zoh(block.A, block.B, block.C, block.D, period_s)
     elif method is Method.TUSTIN:
         w0 = 2 * math.pi * prewarp_hz
         if not 0 < w0 * period_s < math.pi:
             raise ConfigurationError(f"prewarp frequency {prewarp_hz:g} Hz must lie between 0 and "
                              f"the Nyquist frequency {0.5 / period_s:g} Hz")
         warped = 2.0 * math.tan(w0 * period_s / 2.0) / w0
-        A, B, C, D, _ = cont2discrete((block.A, block.B, block.C, block.D), warped,
-                                      "bilinear")
+        A, B, C, D = _bilinear(block.A, block.B, block.C, block.D, warped)
     else:
         raise ConfigurationError(f"discretize_block: method {method.value!r} needs transfer "
                          "functions; use matched_siso")
