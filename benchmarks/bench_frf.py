@@ -112,8 +112,43 @@ def run_one(formulation: str, points: int, samples: int, warmup: int = 3) -> dic
 
 
 
+def threshold_table() -> list[dict]:
+    """The serial and the parallel driver of the compiled FRF against the points, warm
+    (best of 5 x 20 calls each), and a reused ``out=`` buffer against a fresh one: what
+    ``mesg.loop.frf.PARALLEL_MIN_POINTS`` is set from."""
+    import timeit
+
+    import mesg.loop.frf as frf
+
+    loop = mesg.Loop.build(mesg.load_params())
+    rows, keep = [], frf.PARALLEL_MIN_POINTS
+    try:
+        for n in (16, 32, 64, 128, 256, 1024, 4096, 16384):
+            f = np.geomspace(F_MIN_HZ, F_MAX_HZ, n)
+            times = []
+            for threshold in (10**12, 1):  # serial, then parallel
+                frf.PARALLEL_MIN_POINTS = threshold
+                mesg.closed_loop_frf(loop, f)
+                times.append(min(timeit.repeat(lambda f=f: mesg.closed_loop_frf(loop, f),
+                                               number=20, repeat=5)) / 20)
+            rows.append({"points": n, "serial_s": times[0], "parallel_s": times[1],
+                         "parallel_speedup": times[0] / times[1]})
+    finally:
+        frf.PARALLEL_MIN_POINTS = keep
+    f = np.geomspace(F_MIN_HZ, F_MAX_HZ, 100_000)
+    buffer = np.empty((f.size, 6, 4), complex)
+    fresh = min(timeit.repeat(lambda: mesg.closed_loop_frf(loop, f), number=5, repeat=3)) / 5
+    reused = min(timeit.repeat(lambda: mesg.closed_loop_frf(loop, f, out=buffer), number=5,
+                               repeat=3)) / 5
+    rows.append({"points": f.size, "fresh_s": fresh, "out_buffer_s": reused})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--threshold", action="store_true",
+                        help="only measure the serial/parallel crossing and the out= "
+                             "buffer (what PARALLEL_MIN_POINTS is set from)")
     parser.add_argument("--points", type=int, default=100_000,
                         help="number of log-spaced frequencies (default 100000)")
     parser.add_argument("--samples", type=int, default=40,
@@ -124,6 +159,23 @@ def main(argv: list[str] | None = None) -> int:
                         help="memory to touch once before timing, MB (default 512; 0 = off)")
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = parser.parse_args(argv)
+    if args.threshold:
+        import mesg.loop.frf as frf
+
+        warnings.simplefilter("ignore", mesg.errors.MesgWarning)
+        rows = threshold_table()
+        print(f"compiled FRF, full loop, Table 1, warm; {numba.get_num_threads()} numba "
+              f"threads; PARALLEL_MIN_POINTS = {frf.PARALLEL_MIN_POINTS}")
+        print(f"{'points':>7} {'serial ms':>10} {'parallel ms':>12} {'speedup':>8}")
+        for row in rows[:-1]:
+            print(f"{row['points']:>7} {1e3 * row['serial_s']:>10.3f} "
+                  f"{1e3 * row['parallel_s']:>12.3f} {row['parallel_speedup']:>8.2f}")
+        last = rows[-1]
+        print(f"{last['points']} points: a fresh result {1e3 * last['fresh_s']:.2f} ms, "
+              f"a reused out= buffer {1e3 * last['out_buffer_s']:.2f} ms")
+        if args.json:
+            write_json(args.json, {"threshold": rows, "environment": environment()})
+        return 0
     if args.points < 2 or args.samples < 1 or args.warmup < 1:
         parser.error("--points must be >= 2, --samples and --warmup >= 1")
 

@@ -174,11 +174,14 @@ def _return_ratio_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, d
                             net, out)
 
 
-# Each kernel has a serial and a parallel driver around one per-point function: a
-# parallel launch costs milliseconds, which would dominate the many short calls of
-# margin searches and mismatch studies. (Two drivers, not one function jitted twice:
-# numba's disk cache keys on the function, so the two variants would share a file.)
-PARALLEL_MIN_POINTS = 4096
+# Each kernel has a serial and a parallel driver around one per-point function: for the
+# many short calls of margin searches and mismatch studies the parallel launch costs
+# more than it saves. Measured (benchmarks/bench_frf.py --threshold, 2 cores, warm
+# threads): serial and parallel are even at 32 points, parallel 1.36x faster at 256 and
+# 2.3x at 4096; 256 keeps the gain when the other core is busy. (Two drivers, not one
+# function jitted twice: numba's disk cache keys on the function, so the two variants
+# would share a file.)
+PARALLEL_MIN_POINTS = 256
 _CLOSED_LOOP = (_closed_loop_serial, _closed_loop_parallel)
 _RETURN_RATIO = (_return_ratio_serial, _return_ratio_parallel)
 
@@ -221,7 +224,8 @@ def _controller_arrays(loop: Loop):
             np.ascontiguousarray(c.poles, dtype=np.complex128))
 
 
-def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
+def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
+                    out: np.ndarray | None = None) -> FrequencyResponse:
     """Every input to every output of the closed loop at ``frequency_hz``.
 
     Parameters
@@ -229,6 +233,10 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     loop : Loop
     frequency_hz : array_like, shape (n,)
         Positive, strictly increasing frequencies, Hz.
+    out : ndarray, shape (n, 6, 4), complex128, C-contiguous, optional
+        Where to write the response (a buffer reused across calls saves allocating and
+        first touching a fresh one: about 4 ms at 1e5 points); the result's ``data`` is
+        this array.
 
     Returns
     -------
@@ -251,10 +259,18 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
     """
     check_loop("closed_loop_frf", loop)
     f, s = frequency_axis(frequency_hz)
+    shape = (f.size, len(OUTPUTS), len(INPUTS))
+    if out is not None and not (isinstance(out, np.ndarray) and out.shape == shape
+                                and out.dtype == np.complex128 and out.flags.c_contiguous
+                                and out.flags.writeable):
+        got = (f"{out.dtype} {out.shape}" if isinstance(out, np.ndarray)
+               else type(out).__name__)
+        raise ConfigurationError(f"closed_loop_frf: out must be a writeable C-contiguous "
+                                 f"complex128 array of shape {shape}; got {got}")
     opts = loop.options
     outer = opts.outer.code if opts.configuration.has_outer else 0
     if has_fast_path(loop):
-        out = np.empty((f.size, len(OUTPUTS), len(INPUTS)), dtype=np.complex128)
+        out = np.empty(shape, dtype=np.complex128) if out is None else out
         try:
             _kernel(_CLOSED_LOOP, f.size)(
                 s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
@@ -264,8 +280,10 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray) -> FrequencyResponse:
                 np.array(loop.net_stiffness), out)
         except ZeroDivisionError:  # the 2x2 loop matrix underflowed to exactly singular
             out[:] = _singular_points(s, out)
-    else:
+    elif out is None:
         out = general_frf(loop, f)
+    else:
+        out[...] = general_frf(loop, f)
     response = FrequencyResponse(f, out, INPUTS, OUTPUTS,
                                  {**loop_metadata(loop), "domain": "continuous"})
     return require_finite_frf(response, "closed_loop_frf")
