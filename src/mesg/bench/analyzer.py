@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from mesg.digital.engine import pack, run
 from mesg.digital.inputs import fit_sine
@@ -183,14 +184,47 @@ class SweepResult:
     stability: LoopStability | None = None
 
 
+@njit(cache=True)
+def _block_sums(t, signals, omega, edges):  # pragma: no cover - compiled
+    """One pass over the record: per block, the normal-equation sums of the model
+    y ~ a sin(w t) + b cos(w t) + offset for every signal (sin and cos computed once per
+    sample, not once per fit). Returns (blocks, 3, 3) and (blocks, signals, 3)."""
+    n_blocks = edges.size - 1
+    gram = np.zeros((n_blocks, 3, 3))
+    rhs = np.zeros((n_blocks, signals.shape[0], 3))
+    for b in range(n_blocks):
+        for i in range(edges[b], edges[b + 1]):
+            s = math.sin(omega * t[i])
+            c = math.cos(omega * t[i])
+            basis = (s, c, 1.0)
+            for p in range(3):
+                for q in range(3):
+                    gram[b, p, q] += basis[p] * basis[q]
+                for k in range(signals.shape[0]):
+                    rhs[b, k, p] += basis[p] * signals[k, i]
+    return gram, rhs
+
+
+def _fits(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Complex amplitudes a + i b from the normal equations, (..., signals)."""
+    solution = np.linalg.solve(gram[:, None, :, :], rhs[..., None])[..., 0]
+    return solution[..., 0] + 1j * solution[..., 1]
+
+
 def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
-    ratio = np.array([fit_sine(t, r, f_hz) for r in responses]) / fit_sine(t, reference, f_hz)
-    edges = np.linspace(0, t.size, blocks + 1).astype(int)
-    per_block = []
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        ref = fit_sine(t[lo:hi], reference[lo:hi], f_hz)
-        per_block.append([fit_sine(t[lo:hi], r[lo:hi], f_hz) / ref for r in responses])
-    per_block = np.array(per_block)
+    """Each response's ratio to the reference over the whole window and its confidence
+    half-width from the spread of ``blocks`` sub-window estimates: every fit from one
+    compiled pass of normal-equation sums (the whole window's sums are the blocks'), a
+    3x3 solve each (the windows hold whole cycles or more, so the normal equations are
+    well conditioned; the ratios equal the per-fit least squares to about 1e-14)."""
+    signals = np.ascontiguousarray(np.vstack([reference, *responses]), dtype=np.float64)
+    edges = np.linspace(0, t.size, blocks + 1).astype(np.int64)
+    gram, rhs = _block_sums(np.ascontiguousarray(t, dtype=np.float64), signals,
+                            2 * math.pi * f_hz, edges)
+    whole = _fits(gram.sum(axis=0)[None], rhs.sum(axis=0)[None])[0]
+    ratio = whole[1:] / whole[0]
+    fits = _fits(gram, rhs)
+    per_block = fits[:, 1:] / fits[:, :1]
     spread = np.sqrt(np.var(per_block.real, axis=0, ddof=1)
                      + np.var(per_block.imag, axis=0, ddof=1))
     from scipy.special import stdtrit  # Student's t quantile (what scipy.stats.t.ppf
