@@ -100,11 +100,18 @@ def part_a(system: LureSystem, steps: int) -> dict:
     t_eng, times_eng, (y, saturated, lost) = best_of(lambda: engine_once(packed, w))
     # the ELLPACK kernel the straight-line one replaces for single runs (it must agree
     # bitwise)
+    from mesg.digital.straight import kernel_for
+
+    straight_ran = kernel_for(packed) is not None  # else both rows are the ELLPACK kernel
+    previous = os.environ.get("MESG_ENGINE")
     os.environ["MESG_ENGINE"] = "ellpack"
     try:
         t_ell, _, (y_ell, _, _) = best_of(lambda: engine_once(packed, w))
     finally:
-        del os.environ["MESG_ENGINE"]
+        if previous is None:
+            del os.environ["MESG_ENGINE"]
+        else:
+            os.environ["MESG_ENGINE"] = previous
     t_fast, _, fast = best_of(lambda: run(packed, w[None], fastmath=True))
     fast_rel, _ = difference(fast[0][0], y)
 
@@ -121,7 +128,7 @@ def part_a(system: LureSystem, steps: int) -> dict:
             "lost_at": lost, "engine_s": t_eng, "engine_times_s": times_eng,
             "engine_steps_per_s": steps / t_eng, "ellpack_s": t_ell,
             "ellpack_steps_per_s": steps / t_ell, "straight_over_ellpack": t_ell / t_eng,
-            "straight_bitwise": bool(np.array_equal(y, y_ell)),
+            "straight_bitwise": bool(np.array_equal(y, y_ell)), "straight_ran": straight_ran,
             "fastmath_s": t_fast, "fastmath_steps_per_s": steps / t_fast,
             "fastmath_max_rel_diff": fast_rel,
             "control_s": t_ct, "control_times_s": times_ct,
@@ -305,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
     failures, problems = [], []
     if not a["straight_bitwise"]:
         failures.append("(a) the straight-line kernel differs from the ELLPACK kernel")
+    if not a["straight_ran"]:
+        problems.append("(a) no straight-line kernel (no C compiler, or MESG_ENGINE=ellpack): "
+                        "the engine rows are the ELLPACK kernel's")
     if system.adc_step != 0.0:
         problems.append("the interconnection assumes an ideal ADC (no quantisation)")
     if a["saturated_samples"] or a["lost_at"] >= 0:

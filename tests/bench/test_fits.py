@@ -39,3 +39,17 @@ def test_one_pass_equals_per_fit_least_squares(f_hz, samples, blocks):
     assert np.allclose(ratio, ratio_ref, rtol=1e-11, atol=0)
     assert np.allclose(half_width, half_ref, rtol=1e-8, atol=0)
     assert np.all(half_width > 0)
+
+
+def test_blocks_shorter_than_a_cycle_keep_least_squares_accuracy():
+    """integrate_cycles = 1 with 64 blocks: 1/64 cycle per block, normal equations of
+    condition 3e7; those blocks are fitted by least squares, so the half-widths still
+    equal the per-fit ones to 1e-8."""
+    rng = np.random.default_rng(5)
+    t = np.arange(20000) / 20000.0
+    reference = np.sin(2 * np.pi * 1.0 * t) + 1e-4 * rng.normal(size=t.size)
+    responses = [0.5 * np.sin(2 * np.pi * 1.0 * t + 0.3) + 1e-4 * rng.normal(size=t.size)]
+    ratio, half_width = _ratio_and_uncertainty(t, reference, responses, 1.0, 64, 0.95)
+    ratio_ref, half_ref = _by_lstsq(t, reference, responses, 1.0, 64, 0.95)
+    assert np.allclose(ratio, ratio_ref, rtol=1e-11, atol=0)
+    assert np.allclose(half_width, half_ref, rtol=1e-8, atol=0)

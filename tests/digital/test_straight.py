@@ -143,3 +143,91 @@ def test_fastmath_is_close_but_its_own_kernel():
     scale = np.max(np.abs(exact), axis=1)
     assert np.all(np.max(np.abs(fast - exact), axis=1) <= 1e-11 * scale)
     assert straight.kernel_for(packed, fastmath=True) is not straight.kernel_for(packed)
+
+
+def test_a_nan_reading_stays_nan_through_the_quantiser():
+    """A NaN in the state with the ADC quantiser on: the ELLPACK kernel's
+    min(max(q, -L), L) keeps it NaN, and so must the C clamp (a ternary written the
+    other way round turns it into -L, a believable full-scale reading)."""
+    loop = table1_loop("full", inner="damped")
+    system = digital_loop(loop, DigitalOptions(adc_bits=14))
+    packed = pack([system])
+    w = input_array({}, 200, system.period_s, system=system)
+    x0 = np.zeros(packed.n_x)
+    x0[system.states.index("rotor.theta_x")] = np.nan
+    y, saturated, lost = engine_run(packed, w[None], x0[None])
+    y_ref, sat_ref, lost_ref, _ = _ellpack(packed, w, x0)
+    assert np.array_equal(y, y_ref, equal_nan=True) and np.array_equal(saturated, sat_ref)
+    assert np.array_equal(lost, lost_ref)
+
+
+def test_a_wrong_initial_state_is_refused():
+    from mesg.errors import ConfigurationError
+
+    packed = pack([digital_loop(table1_loop("full"))])
+    w = np.zeros((1, 10, packed.n_w))
+    with pytest.raises(ConfigurationError, match=r"x0 has shape \(1, 3\), expected"):
+        engine_run(packed, w, np.zeros((1, 3)))
+
+
+def test_a_batch_with_enough_work_runs_on_the_thread_pool(monkeypatch):
+    """Under xdist numba has one thread; with two, a batch of 2^19 steps in all goes to
+    the pool, and equals its members run one by one."""
+    import concurrent.futures
+
+    import mesg.digital.engine as engine
+
+    used = []
+    real = concurrent.futures.ThreadPoolExecutor
+
+    def spy(*args, **kwargs):
+        used.append(kwargs.get("max_workers"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(engine.numba, "get_num_threads", lambda: 2)
+    monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", spy)
+    systems = [digital_loop(table1_loop("full", inner="damped"))] * 2
+    packed = pack(systems)
+    steps = 1 << 18
+    w = np.stack([input_array({"excite_x": Sine(0.001 * (b + 1), 50.0)}, steps,
+                              s.period_s, system=s) for b, s in enumerate(systems)])
+    y, _, _ = engine_run(packed, w)
+    assert used == [2]
+    single = pack(systems[:1])
+    for b in range(2):
+        assert np.array_equal(y[b], engine_run(single, w[b:b + 1])[0][0])
+
+
+def test_a_broken_cached_library_is_rebuilt(tmp_path, monkeypatch):
+    """A truncated library under the expected name (a crash mid-write, another machine's
+    file) fails to load, is removed and built again, and the kernel works."""
+    packed = pack([digital_loop(table1_loop("inner"))])
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path / "first"))
+    monkeypatch.setattr(straight, "_LOADED", {})
+    assert straight.kernel_for(packed) is not None
+    built = next((tmp_path / "first" / "kernels").glob("mesg_run_*.so"))
+    # the same name in another cache, truncated (not the file this process has mapped)
+    (tmp_path / "second" / "kernels").mkdir(parents=True, mode=0o700)
+    (tmp_path / "second").chmod(0o700)
+    broken = tmp_path / "second" / "kernels" / built.name
+    broken.write_bytes(built.read_bytes()[:100])
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path / "second"))
+    monkeypatch.setattr(straight, "_LOADED", {})
+    assert straight.kernel_for(packed) is not None
+    assert broken.stat().st_size == built.stat().st_size  # rebuilt whole
+    w = np.zeros((1, 50, packed.n_w))
+    assert engine_run(packed, w)[2][0] == -1
+
+
+def test_a_failing_compiler_warns_and_keeps_the_ellpack_kernel(tmp_path, monkeypatch):
+    from mesg.errors import MesgWarning
+
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", "false")
+    monkeypatch.setattr(straight, "_LOADED", {})
+    monkeypatch.setattr(straight, "_IDENTITY", {})
+    packed = pack([digital_loop(table1_loop("stiffness"))])
+    with pytest.warns(MesgWarning, match="could not be built"):
+        assert straight.kernel_for(packed) is None
+    w = np.zeros((1, 30, packed.n_w))
+    assert engine_run(packed, w)[2][0] == -1  # the ELLPACK kernel ran

@@ -184,6 +184,12 @@ class SweepResult:
     stability: LoopStability | None = None
 
 
+#: Above it a block's fit is least squares on the data, not the normal equations
+#: (measured: condition 4e2 at a quarter cycle per block costs 7e-13, 3e7 at 1/64 costs
+#: 2.5e-8 against lstsq).
+_MAX_NORMAL_CONDITION = 1e5
+
+
 @njit(cache=True)
 def _block_sums(t, signals, omega, edges):  # pragma: no cover - compiled
     """One pass over the record: per block, the normal-equation sums of the model
@@ -215,8 +221,9 @@ def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
     """Each response's ratio to the reference over the whole window and its confidence
     half-width from the spread of ``blocks`` sub-window estimates: every fit from one
     compiled pass of normal-equation sums (the whole window's sums are the blocks'), a
-    3x3 solve each (the windows hold whole cycles or more, so the normal equations are
-    well conditioned; the ratios equal the per-fit least squares to about 1e-14)."""
+    3x3 solve each (the ratios equal the per-fit least squares to about 1e-14), except a
+    block so short against a cycle that its normal equations are ill conditioned, which
+    is fitted by least squares."""
     signals = np.ascontiguousarray(np.vstack([reference, *responses]), dtype=np.float64)
     edges = np.linspace(0, t.size, blocks + 1).astype(np.int64)
     gram, rhs = _block_sums(np.ascontiguousarray(t, dtype=np.float64), signals,
@@ -224,6 +231,11 @@ def _ratio_and_uncertainty(t, reference, responses, f_hz, blocks, confidence):
     whole = _fits(gram.sum(axis=0)[None], rhs.sum(axis=0)[None])[0]
     ratio = whole[1:] / whole[0]
     fits = _fits(gram, rhs)
+    # A block much shorter than a cycle makes the normal equations ill conditioned (their
+    # condition is the square of the data's): that block is fitted by least squares.
+    for b in np.flatnonzero(np.linalg.cond(gram) > _MAX_NORMAL_CONDITION):
+        lo, hi = edges[b], edges[b + 1]
+        fits[b] = [fit_sine(t[lo:hi], x[lo:hi], f_hz) for x in signals]
     per_block = fits[:, 1:] / fits[:, :1]
     spread = np.sqrt(np.var(per_block.real, axis=0, ddof=1)
                      + np.var(per_block.imag, axis=0, ddof=1))

@@ -16,7 +16,7 @@ are separate blocks — so a step costs a few hundred multiply-adds, not the n^2
 dense update.
 
 Every configuration and both formulations go through this one kernel; nothing is
-written per configuration. Results of a batch equal one-at-a-time runs exactly (the
+written by hand per configuration. Results of a batch equal one-at-a-time runs exactly (the
 same arithmetic in the same order). Every run, single or batch, takes the straight-line
 kernels of :mod:`mesg.digital.straight` when a C compiler is there: the same arithmetic,
 unrolled for each loop's pattern, bitwise identical and about 2.6x faster per thread (a
@@ -204,9 +204,10 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
                              packed.adc_limit[b], packed.dac_limit[b], x0[b], w[b], y[b],
                              saturated[b], xf[b])
 
-    # threads pay for themselves from a few thousand steps per member (measured: 16 x 5000
-    # steps gained nothing, 64 x 20000 ran 1.94x faster on 2 threads)
-    threads = min(packed.batch, numba.get_num_threads()) if w.shape[1] >= 8192 else 1
+    # threads pay for themselves from about 2^19 steps of work in all (measured on 2
+    # cores: 16 x 5000 steps gained nothing, 64 x 20000 ran 1.94x faster)
+    work = packed.batch * w.shape[1]
+    threads = min(packed.batch, numba.get_num_threads()) if work >= 1 << 19 else 1
     if threads <= 1:
         for b in range(packed.batch):
             one(b)
@@ -235,8 +236,9 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
         a run in segments (the swept-sine analyzer does).
     fastmath : bool
         Let the compiler reassociate the sums and fuse products into them (the
-        straight-line kernels only): faster, no longer bitwise identical to the ELLPACK
-        kernels (about 1e-13 of an output's scale on Table 1).
+        straight-line kernels only): no longer bitwise identical to the ELLPACK kernels
+        (about 3e-13 of an output's scale on Table 1), and no faster on x86-64 without
+        FMA.
 
     Returns
     -------
@@ -254,6 +256,9 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
                                  f"steps, {packed.n_w})")
     x0 = np.zeros((packed.batch, packed.n_x)) if x0 is None else \
         np.ascontiguousarray(x0, dtype=np.float64)
+    if x0.shape != (packed.batch, packed.n_x):
+        raise ConfigurationError(f"x0 has shape {x0.shape}, expected ({packed.batch}, "
+                                 f"{packed.n_x})")
     y = np.empty((packed.batch, w.shape[1], packed.n_y))
     saturated = np.empty((packed.batch, w.shape[1]), dtype=np.bool_)
     lost = np.empty(packed.batch, dtype=np.int64)

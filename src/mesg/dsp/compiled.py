@@ -27,7 +27,6 @@ import hashlib
 import json
 import math
 import os
-import shutil
 import subprocess
 import tempfile
 from dataclasses import dataclass, replace
@@ -50,12 +49,14 @@ WARNINGS = ("-Wall", "-Wextra", "-Werror", "-pedantic")
 
 
 def compiler() -> str:
-    """The system C compiler: ``$CC``, else ``cc``, else ``gcc``."""
-    for name in (os.environ.get("CC"), "cc", "gcc"):
-        if name and shutil.which(name):
-            return name
-    raise ExportError("no C compiler found (set CC, or install cc/gcc) to build the "
-                             "exported code")
+    """The system C compiler (:func:`mesg.native.compiler`), or an ExportError."""
+    from mesg.native import compiler as find
+
+    name = find()
+    if name is None:
+        raise ExportError("no C compiler found (set CC, or install cc/gcc) to build the "
+                          "exported code")
+    return name
 
 
 def read_manifest(folder: str | Path) -> dict:
@@ -142,9 +143,9 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     folder : str or Path
         The output of ``mesg export --format c``.
     cache : str or Path, optional
-        Where the library goes (default: ``mesg-dsp-<uid>`` in the system's temporary
-        folder); the file name carries the hash of the sources and the compiler, so the
-        same export is built once per cache.
+        Where the library goes (default: the private per-user cache of
+        :func:`mesg.native.cache_folder`); the file name carries the hash of the sources
+        and the compiler, so the same export is built once per cache.
 
     Returns
     -------
@@ -154,8 +155,12 @@ def compile_export(folder: str | Path, cache: str | Path | None = None) -> Compi
     manifest = read_manifest(folder)
     digest = hashlib.sha256(b"".join((folder / n).read_bytes() for n in (HEADER, SOURCE, HOST))
                             + " ".join((compiler(),) + CFLAGS).encode()).hexdigest()[:16]
-    where = Path(cache) if cache is not None else \
-        Path(tempfile.gettempdir()) / f"mesg-dsp-{os.getuid()}"
+    if cache is None:
+        from mesg.native import cache_folder
+
+        where = cache_folder("dsp") or Path(tempfile.mkdtemp(prefix="mesg-dsp-"))
+    else:
+        where = Path(cache)
     where.mkdir(parents=True, exist_ok=True)
     library_path = where / f"libmesg_dsp_{digest}.so"
     if not library_path.exists():

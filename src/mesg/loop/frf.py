@@ -234,9 +234,10 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
     frequency_hz : array_like, shape (n,)
         Positive, strictly increasing frequencies, Hz.
     out : ndarray, shape (n, 6, 4), complex128, C-contiguous, optional
-        Where to write the response (a buffer reused across calls saves allocating and
-        first touching a fresh one: about 4 ms at 1e5 points); the result's ``data`` is
-        this array.
+        Where to write the response (on the compiled path a buffer reused across calls
+        saves allocating and first touching a fresh one, about 2 ms of 21 at 1e5
+        points); the result's ``data`` is this array, so an earlier result written into
+        the same buffer changes with it.
 
     Returns
     -------
