@@ -59,3 +59,18 @@ def best_of(fn, repeats: int = 3, warmup: int = 1):
         result = fn()
         times.append(time.perf_counter() - t0)
     return min(times), times, result
+
+
+def difference(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, str]:
+    """max over outputs of max_k |theirs - ours| / max_k |ours| (absolute where an
+    output is identically zero), and the worst output's name (of the engine's recorded
+    outputs, mesg.digital.model.Y_NAMES)."""
+    from mesg.digital.model import Y_NAMES
+
+    scale = np.abs(ours).max(axis=0)
+    diff = np.abs(theirs - ours).max(axis=0)
+    rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
+    if not np.all(np.isfinite(rel)):
+        return float("inf"), "non-finite"
+    worst = int(np.argmax(rel))
+    return float(rel[worst]), Y_NAMES[worst]

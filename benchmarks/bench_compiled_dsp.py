@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _common import best_of, environment, prime_memory, write_json
+from _common import best_of, difference, environment, prime_memory, write_json
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -56,18 +56,6 @@ SMALL = Sine(5e-3, 100.0)              # V on excite_x: the CLI's default 5 mV, 
 PRECISIONS = ("float64", "float32", "q31", "q15")
 BITS = {"q31": 32, "q15": 16}
 RECORD = 20_000                        # driver input: 1 s = 100 whole periods of SMALL
-
-
-def difference(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, str]:
-    """max over outputs of max_k |theirs - ours| / max_k |ours| (absolute where an
-    output is identically zero), and the worst output's name."""
-    scale = np.abs(ours).max(axis=0)
-    diff = np.abs(theirs - ours).max(axis=0)
-    rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
-    if not np.all(np.isfinite(rel)):
-        return float("inf"), "non-finite"
-    worst = int(np.argmax(rel))
-    return float(rel[worst]), Y_NAMES[worst]
 
 
 DRIVER = r"""

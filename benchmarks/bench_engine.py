@@ -37,7 +37,7 @@ import warnings
 import control
 import numba
 import numpy as np
-from _common import best_of, environment, prime_memory, write_json
+from _common import best_of, difference, environment, prime_memory, write_json
 
 import mesg
 from mesg.digital.engine import pack, run
@@ -59,18 +59,6 @@ def engine_once(packed, w: np.ndarray):
     """One run through the engine: (y, saturated, lost) of the single system."""
     y, saturated, lost = run(packed, w[None])
     return y[0], saturated[0], int(lost[0])
-
-
-def difference(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, str]:
-    """max over outputs of max_k |theirs - ours| / max_k |ours| (absolute where an
-    output is identically zero), and the worst output's name."""
-    scale = np.abs(ours).max(axis=0)
-    diff = np.abs(theirs - ours).max(axis=0)
-    rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
-    if not np.all(np.isfinite(rel)):
-        return float("inf"), "non-finite"
-    worst = int(np.argmax(rel))
-    return float(rel[worst]), Y_NAMES[worst]
 
 
 def interconnection(system: LureSystem):
