@@ -220,10 +220,29 @@ def verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
 def _tolerance(pole: Pole) -> float:
     if not np.isfinite(pole.value):
         return 0.0
-    # A discrete pole's |z| is known to a few ulps, i.e. its real part ln|z|/T to
-    # ~eps/T (4e-12 rad/s at 20 kHz): a marginal DSP mode must not read as unstable.
-    resolution = 0.0 if pole.period_s is None else 64 * np.finfo(float).eps / pole.period_s
-    return 1e-9 * abs(pole.value) + 1e-12 + resolution
+    return float(pole_tolerance(np.array([pole.value]), pole.period_s)[0])
+
+
+def pole_tolerance(values: np.ndarray, period_s: float | None) -> np.ndarray:
+    """How close to the stability boundary a pole's real part (rad/s) counts as on it
+    (marginal): 1e-9 |p| + 1e-12, plus for a DSP pole (``period_s`` given) the
+    resolution of ln|z|/T, since |z| is known to a few ulps (4e-12 rad/s at 20 kHz) and
+    a marginal DSP mode must not read as unstable. 0 where a value is not finite.
+
+    Parameters
+    ----------
+    values : ndarray of complex
+        Continuous poles, or the s-plane equivalents ln(z)/T of DSP poles.
+    period_s : float or None
+
+    Returns
+    -------
+    ndarray of float, shaped like ``values``
+    """
+    resolution = 0.0 if period_s is None else 64 * np.finfo(float).eps / period_s
+    with np.errstate(invalid="ignore"):
+        tol = 1e-9 * np.abs(values) + 1e-12 + resolution
+    return np.where(np.isfinite(values), tol, 0.0)
 
 
 def stability(loop: Loop, points: int = 4000) -> StabilityReport:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import NoReturn
 
 from mesg import __version__
-from mesg.cli import bench, core, design, dsp
+from mesg.cli import bench, core, design, dsp, tolerance
 from mesg.cli.common import GUARD_EPILOG, HelpFormatter, Parser, UsageError
 from mesg.errors import MesgError
 from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError
@@ -94,6 +94,10 @@ COMMANDS: dict[str, Command] = {
     "robustness": Command("worst-case stability and margins of the design over a parameter "
                           "box (vertices, then a local search), and 2-D stability maps",
                           design.add_robustness, design.robustness, design.ROBUSTNESS_EPILOG),
+    "tolerance": Command("Monte Carlo of one fixed design over a population of rotors: "
+                         "yield, what drives it, worst cases (in-process, processes, dask)",
+                         tolerance.add_tolerance, tolerance.tolerance,
+                         tolerance.TOLERANCE_EPILOG),
 }
 
 _TRACEBACK_HELP = "show the traceback of an internal error instead of one line (as MESG_DEBUG=1)"

@@ -320,6 +320,33 @@ def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: Digita
     return connect(blocks, sides.adc + sides.dsp_inputs, sides.dac + outputs)
 
 
+def dsp_statespace(loop: Loop, options: DigitalOptions | None = None,
+                   blocks: tuple[str, ...] | None = None) -> StateSpaceBlock:
+    """The DSP's difference equations as built: the DSP blocks of ``loop``'s description
+    (or only those named in ``blocks``) discretised by ``options``' method and connected;
+    inputs the ADC readings and the DSP's external inputs, outputs the DAC commands.
+
+    Parameters
+    ----------
+    loop : Loop
+    options : DigitalOptions, optional
+    blocks : tuple of str, optional
+        Names of the DSP blocks to keep (e.g. all but ``outer``, which lies outside the
+        feedback); default all.
+
+    Returns
+    -------
+    StateSpaceBlock
+        Discrete (x[k+1] = A x + B u).
+    """
+    options = options or DigitalOptions()
+    sides = converter_sides(describe(loop))
+    if blocks is not None:
+        sides = Partition(sides.analog, tuple(b for b in sides.dsp if b.name in blocks),
+                          sides.adc, sides.dac, sides.analog_inputs, sides.dsp_inputs)
+    return _dsp(loop, sides, (), options)
+
+
 def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
     """The analog blocks (rotor, torquer, amplifier, pick-off, ...), the DAC voltage and
     its external inputs (the case rate first) in, the ADC signals out, sampled exactly

@@ -1,0 +1,415 @@
+"""The report of a tolerance run, written into its run folder.
+
+``tolerance.json`` (everything below, machine-readable), ``report.md`` and a
+self-contained ``report.html`` (the style of ``mesg reproduce``'s), the figures
+``histograms.png/.svg`` (each requirement's metric over the samples whose loop is
+stable, the limit drawn, how many samples were left out said in the panel) and
+``sensitivity.png/.svg`` (the first-order index of each dimension on each
+requirement), ``nominal.toml`` (the set the design is built from) and
+``worst/worst-NN.toml`` (the worst samples' true sets, parameter files the rest of
+mesg reads: ``mesg stability --params worst/worst-01.toml --nominal nominal.toml``
+with the spec's loop options gives that sample's loop).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mesg import __version__
+from mesg.io import strict_json, write_atomic
+from mesg.params.model import GyroParams
+from mesg.tolerance.analysis import (
+    Sensitivity,
+    YieldRow,
+    sensitivity_ranking,
+    worst_samples,
+    yield_table,
+)
+from mesg.tolerance.evaluate import STATES
+from mesg.tolerance.metrics import design_for
+from mesg.tolerance.sampling import sample_params
+from mesg.tolerance.sensitivity import (
+    CouplingSensitivity,
+    coupling_sensitivities,
+    dimension_spread,
+)
+from mesg.tolerance.spec import METRICS, ToleranceSpec
+
+WORST = 5
+_STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
+          "line-height:1.45}table{border-collapse:collapse;font-size:.85em}"
+          "td,th{border:1px solid #ccc;padding:.25em .5em;vertical-align:top}"
+          "td.n{text-align:right;white-space:nowrap}img{max-width:100%}"
+          "code,pre{background:#f4f4f4}")
+
+
+@dataclass(frozen=True)
+class Findings:
+    """What the report says, computed once."""
+
+    yields: list[YieldRow]
+    ranking: list[str]
+    sensitivities: list[Sensitivity]
+    coupling: CouplingSensitivity
+    worst: np.ndarray
+    stability_counts: dict[str, dict[str, int]]
+
+
+def findings(spec: ToleranceSpec, nominal: GyroParams, data: dict[str, np.ndarray]
+             ) -> Findings:
+    """Yield, sensitivities (sampled and closed-form), worst samples and the stability
+    counts of a complete run's ``data`` (:func:`mesg.tolerance.run.read_columns`)."""
+    ranking, rows = sensitivity_ranking(spec, data)
+    coupling = coupling_sensitivities(spec, design_for(spec, nominal), nominal)
+    counts = {}
+    for domain in ("continuous", "digital"):
+        codes = data[f"stability_{domain}"]
+        if np.all(codes < 0):
+            continue
+        counts[domain] = {state: int(np.count_nonzero(codes == i))
+                          for i, state in enumerate(STATES)}
+    return Findings(yield_table(spec, data), ranking, rows, coupling,
+                    worst_samples(data, WORST), counts)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def params_toml(params: GyroParams, header: str) -> str:
+    """A parameter file of ``params`` (every value written exactly, H and lambda
+    resolved, the pick-off skew always stated) that :func:`mesg.load_params` reads back
+    to the same set."""
+    mapping = params.to_mapping()
+    mapping["electronics"]["pickoff_skew_rad"] = params.electronics.pickoff_skew_rad
+    lines = ["# " + line if line else "#" for line in header.splitlines()]
+    for section in ("rotor", "electronics", "controller"):
+        lines += ["", f"[{section}]"]
+        lines += [f"{key} = {_toml_value(value)}" for key, value in mapping[section].items()]
+    return "\n".join(lines) + "\n"
+
+
+def _stable_values(spec: ToleranceSpec, data: dict, column: str) -> np.ndarray:
+    values = data[column][data["stability_continuous"] == 0]
+    return values[np.isfinite(values)]
+
+
+def histogram_figure(spec: ToleranceSpec, data: dict):
+    """One panel per requirement: the metric's histogram (stable loops only), the
+    limit, the passing side shaded; stability requirements as counts."""
+    from matplotlib.figure import Figure
+
+    reqs = spec.requirements
+    cols = min(3, len(reqs))
+    rows = -(-len(reqs) // cols)
+    fig = Figure(figsize=(4.2 * cols, 3.2 * rows), layout="constrained")
+    n = data["sample"].size
+    for i, r in enumerate(reqs):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        if r.metric == "stable":
+            codes = data[f"stability_{r.domain}"]
+            counts = [int(np.count_nonzero(codes == k)) for k in range(3)]
+            ax.bar(STATES, counts, color=["tab:green", "tab:orange", "tab:red"])
+            ax.set_ylabel("samples")
+            ax.set_title(f"{r.domain} loop ({n} samples)", fontsize=9)
+            continue
+        values = _stable_values(spec, data, r.column)
+        left_out = n - values.size
+        unit = METRICS[r.metric][1]
+        if values.size:
+            ax.hist(values, bins=min(60, max(10, int(math.sqrt(values.size)))),
+                    color="tab:blue", alpha=0.8)
+        kind = METRICS[r.metric][0]
+        limits = [r.limit] if kind != "within" else [-r.limit, r.limit]
+        for limit in limits:
+            ax.axvline(limit, color="tab:red", lw=1.5)
+        lo, hi = ax.get_xlim()
+        if kind == "max":
+            ax.axvspan(lo, r.limit, color="tab:green", alpha=0.08)
+        elif kind == "min":
+            ax.axvspan(r.limit, hi, color="tab:green", alpha=0.08)
+        else:
+            ax.axvspan(-r.limit, r.limit, color="tab:green", alpha=0.08)
+        ax.set_xlim(lo, hi)
+        ax.set_xlabel(f"{r.metric} at {r.frequency_hz:g} Hz ({unit})")
+        ax.set_ylabel("samples")
+        note = f"; {left_out} unstable left out" if left_out else ""
+        ax.set_title(f"{r.label}{note}", fontsize=8)
+    return fig
+
+
+def sensitivity_figure(spec: ToleranceSpec, result: Findings):
+    """The first-order variance index of each dimension on each requirement."""
+    from matplotlib.figure import Figure
+
+    reqs = [r.label for r in spec.requirements]
+    names = result.ranking
+    fig = Figure(figsize=(max(6.0, 1.1 * len(names) + 2), 3.6), layout="constrained")
+    ax = fig.add_subplot()
+    width = 0.8 / max(1, len(reqs))
+    for k, label in enumerate(reqs):
+        values = []
+        for name in names:
+            s = next(x for x in result.sensitivities
+                     if x.dimension == name and x.requirement == label)
+            values.append(0.0 if math.isnan(s.first_order) else s.first_order)
+        ax.bar(np.arange(len(names)) + (k - (len(reqs) - 1) / 2) * width, values, width,
+               label=label)
+    ax.set_xticks(np.arange(len(names)), names)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("first-order index of the margin")
+    ax.set_title("what drives each requirement (most influential spread first)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    return fig
+
+
+def _figure_bytes(fig, fmt: str) -> bytes:
+    import matplotlib
+
+    buffer = io.BytesIO()
+    with matplotlib.rc_context({"svg.hashsalt": "mesg"}):
+        fig.savefig(buffer, format=fmt, dpi=110,
+                    metadata={"Software": None} if fmt == "png" else
+                    {"Date": None, "Creator": None})
+    return buffer.getvalue()
+
+
+def _coupling_rows(spec: ToleranceSpec, result: Findings) -> list[dict]:
+    """Per dimension and frequency: the closed-form slope of each coupling ratio and the
+    coupling (dB) that one spread of that dimension alone gives, |r0 + sigma S|."""
+    c = result.coupling
+    spread = dimension_spread(spec)
+    rows = []
+    for d, name in enumerate(c.dimensions):
+        for j, f in enumerate(c.frequencies_hz):
+            row = {"dimension": name, "frequency_hz": float(f), "spread": float(spread[d])}
+            for k, path in enumerate(c.paths):
+                slope = c.slopes[d, j, k]
+                value = abs(c.nominal[j, k] + spread[d] * slope)
+                row[path] = {"slope_abs": float(abs(slope)),
+                             "db_at_one_spread": (20 * math.log10(value) if value > 0
+                                                  else None)}
+            rows.append(row)
+    return rows
+
+
+def _metric_value(data: dict, requirement, index: int):
+    """A sample's value of a requirement's metric (a stability requirement: the state)."""
+    if requirement.metric == "stable":
+        code = int(data[f"stability_{requirement.domain}"][index])
+        return STATES[code] if code >= 0 else None
+    return float(data[requirement.column][index])
+
+
+def _worst_rows(spec: ToleranceSpec, data: dict, result: Findings) -> list[dict]:
+    out = []
+    for rank, index in enumerate(result.worst, start=1):
+        row = {"rank": rank, "sample": int(data["sample"][index]),
+               "file": f"worst/worst-{rank:02d}.toml",
+               "worst_margin": float(data["worst_margin"][index]),
+               "deviations": {n: float(data[f"x:{n}"][index]) for n in spec.names},
+               "passes": {r.column: bool(data[f"pass:{r.column}"][index])
+                          for r in spec.requirements},
+               "metrics": {r.column: _metric_value(data, r, index)
+                           for r in spec.requirements}}
+        out.append(row)
+    return out
+
+
+def document(spec: ToleranceSpec, nominal: GyroParams, data: dict, result: Findings,
+             executor: str, seconds: float) -> dict:
+    """``tolerance.json``."""
+    quantiles = {}
+    for r in spec.requirements:
+        if r.metric == "stable":
+            continue
+        values = _stable_values(spec, data, r.column)
+        if values.size:
+            q = np.quantile(values, [0.0, 0.01, 0.5, 0.99, 1.0])
+            quantiles[r.column] = dict(zip(("min", "p1", "median", "p99", "max"),
+                                           map(float, q), strict=True))
+    return {
+        "mesg": __version__, "spec": spec.source, "digest": spec.digest(),
+        "nominal": nominal.source, "samples": int(data["sample"].size),
+        "seed": spec.seed, "block": spec.block, "executor": executor,
+        "seconds": seconds,
+        "design": dict(spec.design.__dict__),
+        "dimensions": [{"name": d.name, "parameter": d.parameter, "relative": d.relative,
+                        "distribution": d.distribution.describe()} for d in spec.dimensions],
+        "yield": [row.to_dict() for row in result.yields],
+        "stability": result.stability_counts,
+        "quantiles_of_stable_samples": quantiles,
+        "ranking": result.ranking,
+        "sensitivities": [s.to_dict() for s in result.sensitivities],
+        "coupling_sensitivities": _coupling_rows(spec, result),
+        "worst": _worst_rows(spec, data, result),
+    }
+
+
+def _percent(row: YieldRow) -> tuple[str, str, str]:
+    lo, hi = row.wilson
+    c_lo, c_hi = row.clopper_pearson
+    return (f"{100 * row.fraction:.2f} %", f"{100 * lo:.2f} – {100 * hi:.2f} %",
+            f"{100 * c_lo:.2f} – {100 * c_hi:.2f} %")
+
+
+def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str, list, list]]:
+    """(title, header, rows) of the report's tables, shared by Markdown and HTML."""
+    yields = [[row.requirement, f"{row.passes}/{row.samples}", *_percent(row)]
+              for row in result.yields]
+    sens = []
+    for name in result.ranking:
+        cells = [name]
+        for r in spec.requirements:
+            s = next(x for x in result.sensitivities
+                     if x.dimension == name and x.requirement == r.label)
+            cells.append("—" if math.isnan(s.first_order) else
+                         f"{s.first_order:.3f} ({s.spearman:+.2f})")
+        sens.append(cells)
+    coupling = []
+    for row in doc["coupling_sensitivities"]:
+        cells = [row["dimension"], f"{row['frequency_hz']:g}", f"{row['spread']:.3g}"]
+        for path in result.coupling.paths:
+            v = row[path]["db_at_one_spread"]
+            cells.append(f"{row[path]['slope_abs']:.3g} / "
+                         + ("exact" if v is None else f"{v:.1f} dB"))
+        coupling.append(cells)
+    worst = [[str(w["rank"]), str(w["sample"]), f"{w['worst_margin']:.3g}",
+              ", ".join(f"{k}={v:.3g}" for k, v in w["deviations"].items()), w["file"]]
+             for w in doc["worst"]]
+    return [
+        ("Yield (95 % intervals)", ["requirement", "passes", "yield", "Wilson",
+                                    "Clopper-Pearson"], yields),
+        ("What to tighten first: first-order index (Spearman) of each spread on each "
+         "requirement's margin", ["dimension", *[r.label for r in spec.requirements]], sens),
+        ("Closed-form coupling sensitivities at the nominal set: |dr/dx| / coupling at one "
+         "spread of that parameter alone", ["dimension", "f (Hz)", "spread",
+                                            *result.coupling.paths], coupling),
+        ("Worst samples (margin in the requirement's unit; -inf: a stability requirement "
+         "failed)", ["rank", "sample", "worst margin", "deviations", "file"], worst),
+    ]
+
+
+def _intro(spec: ToleranceSpec, nominal: GyroParams, doc: dict) -> list[str]:
+    counts = "; ".join(f"{domain}: " + ", ".join(f"{v} {k}" for k, v in c.items())
+                       for domain, c in doc["stability"].items())
+    return [f"mesg {__version__}; spec {spec.source} (digest {doc['digest']}); nominal set "
+            f"{nominal.source}; {doc['samples']} samples, seed {spec.seed}, "
+            f"{doc['executor']}, {doc['seconds']:.1f} s.",
+            f"Design: loop {spec.design.loop}, model {spec.design.model}, inner "
+            f"{spec.design.inner}, outer {spec.design.outer}, DSP {spec.design.method}. "
+            "Frequency metrics are the continuous loop's; a sample whose continuous loop "
+            "is not stable fails every requirement and is left out of the histograms and "
+            f"sensitivities. Loops: {counts}.",
+            "Parameters: " + "; ".join(f"{d['name']} {d['distribution']}"
+                                       + ("" if d["relative"] else " (absolute)")
+                                       for d in doc["dimensions"]) + "."]
+
+
+def markdown(spec: ToleranceSpec, nominal: GyroParams, doc: dict, result: Findings) -> str:
+    """``report.md``."""
+    lines = ["# mesg tolerance analysis", ""]
+    for p in _intro(spec, nominal, doc):
+        lines += [p, ""]
+    for title, header, rows in _tables(spec, doc, result):
+        lines += [f"## {title}", "", "| " + " | ".join(header) + " |",
+                  "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+        lines.append("")
+    lines += ["![histograms](histograms.png)", "", "![sensitivity](sensitivity.png)", ""]
+    return "\n".join(lines)
+
+
+def html_report(spec: ToleranceSpec, nominal: GyroParams, doc: dict, result: Findings,
+                pngs: dict[str, bytes]) -> str:
+    """``report.html``: self-contained (figures embedded)."""
+    e = html.escape
+    body = "".join(f"<p>{e(p)}</p>" for p in _intro(spec, nominal, doc))
+    for title, header, rows in _tables(spec, doc, result):
+        head = "".join(f"<th>{e(h)}</th>" for h in header)
+        cells = "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>"
+                        for row in rows)
+        body += f"<h2>{e(title)}</h2><table><tr>{head}</tr>{cells}</table>"
+    for name, data in pngs.items():
+        body += (f"<h2>{e(name)}</h2><img alt='{e(name)}' "
+                 f"src='data:image/png;base64,{base64.b64encode(data).decode()}'>")
+    return ("<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
+            f"<title>mesg tolerance analysis</title><style>{_STYLE}</style></head><body>"
+            f"<h1>mesg tolerance analysis</h1>{body}</body></html>\n")
+
+
+def loop_command(spec: ToleranceSpec, path: str) -> str:
+    """The ``mesg stability`` command line of a sample's loop (its true set ``path``,
+    the design's options)."""
+    d = spec.design
+    words = ["mesg stability", f"--params {path}", "--nominal nominal.toml",
+             f"--loop {d.loop}", f"--model {d.model}"]
+    if d.loop in ("inner", "full"):
+        words.append(f"--inner {d.inner}")
+    if d.loop == "full":
+        words.append(f"--outer {d.outer}")
+        if d.outer_damping:
+            words.append(f"--outer-damping {d.outer_damping:g}")
+    if d.stiffness_comp is not None:
+        words.append(f"--stiffness-comp {d.stiffness_comp:g}")
+    return " ".join(words)
+
+
+def write_tolerance_report(spec: ToleranceSpec, nominal: GyroParams, data: dict,
+                           folder: str | Path, executor: str, seconds: float) -> list[Path]:
+    """Write the report files into the run folder ``folder`` (each atomically).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    folder = Path(folder)
+    result = findings(spec, nominal, data)
+    doc = document(spec, nominal, data, result, executor, seconds)
+    written = []
+    pngs = {}
+    for name, fig in (("histograms", histogram_figure(spec, data)),
+                      ("sensitivity", sensitivity_figure(spec, result))):
+        for fmt in ("png", "svg"):
+            content = _figure_bytes(fig, fmt)
+            written.append(write_atomic(folder / f"{name}.{fmt}", content))
+            if fmt == "png":
+                pngs[name] = content
+    written.append(write_atomic(folder / "tolerance.json", strict_json.dumps(doc)))
+    written.append(write_atomic(folder / "report.md", markdown(spec, nominal, doc, result)))
+    written.append(write_atomic(folder / "report.html",
+                                html_report(spec, nominal, doc, result, pngs)))
+    written.append(write_atomic(folder / "nominal.toml", params_toml(
+        nominal, f"The nominal set of the tolerance run ({nominal.source}): the design's.")))
+    worst = folder / "worst"
+    worst.mkdir(exist_ok=True)
+    for old in worst.glob("worst-*.toml"):
+        old.unlink()
+    for row in doc["worst"]:
+        index = int(np.flatnonzero(data["sample"] == row["sample"])[0])
+        x = np.array([data[f"x:{n}"][index] for n in spec.names])
+        params = sample_params(spec, nominal, x, f"sample {row['sample']}")
+        misalignment = row["deviations"].get("misalignment", 0.0)
+        header = (f"Sample {row['sample']} of the tolerance run {spec.source} (rank "
+                  f"{row['rank']}, worst margin {row['worst_margin']:.6g}).\n"
+                  f"Deviations: {row['deviations']}\n"
+                  + (f"Mount misalignment {misalignment:.6g} rad: not a loop parameter (it "
+                     "rotates the rate input); the rate metrics include it.\n"
+                     if "misalignment" in row["deviations"] else "")
+                  + f"Its loop: {loop_command(spec, row['file'])}")
+        written.append(write_atomic(folder / row["file"], params_toml(params, header)))
+    return written
