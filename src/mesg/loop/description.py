@@ -478,7 +478,7 @@ def describe(loop: Loop) -> LoopDescription:
     analog, dsp = Domain.ANALOG, Domain.DSP
     blocks = [
         Block("rotor", analog, rotor_statespace(plant, opts.formulation)),
-        _gain("pickoff", analog, np.diag(e.Ks), pair("theta"), pair("pos")),
+        _gain("pickoff", analog, e.pickoff_matrix(), pair("theta"), pair("pos")),
         _gain("error", dsp, np.hstack([np.eye(2), -np.eye(2)]), pair("pos") + pair("excite"),
               pair("err")),
         _controller(loop),
@@ -506,7 +506,8 @@ def describe(loop: Loop) -> LoopDescription:
 
 def has_fast_path(loop: Loop) -> bool:
     """Whether the compiled closed form (:mod:`mesg.loop.frf`) covers ``loop``: true for
-    the standard blocks, false when the loop has any of :data:`OPTIONAL_BLOCKS`.
+    the standard blocks, false when the loop has any of :data:`OPTIONAL_BLOCKS` or a
+    non-orthogonal pick-off (the closed form takes Ks diagonal).
 
     Parameters
     ----------
@@ -516,4 +517,4 @@ def has_fast_path(loop: Loop) -> bool:
     -------
     bool
     """
-    return not _insertions(loop)
+    return not _insertions(loop) and loop.plant.electronics.pickoff_skew_rad == 0.0

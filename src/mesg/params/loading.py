@@ -92,6 +92,10 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
         # Optional pick-off anti-alias filter (the seed gives none); its corner must lie
         # below the Nyquist frequency (checked with the sample rate).
         "antialias_hz": _Rule(False, unit="Hz", **_POS),
+        # Optional non-orthogonality of the pick-off axes (0: orthogonal); beyond 0.5 rad
+        # (29 deg) the y pick-off would read mostly theta_x.
+        "pickoff_skew_rad": _Rule(False, minimum=-0.5, strict=False, unit="rad", maximum=0.5,
+                                  tiny=0.0),
     },
     "controller": {
         "stiffness_increase_pct": _Rule(False, unit="%", **_POS),
@@ -113,7 +117,8 @@ _SCHEMA: dict[str, dict[str, _Rule]] = {
 }
 _POLY_KEYS = ("num", "den")
 # Keys that may be absent from the merged set: derived (H, lambda) or optional geometry.
-_OPTIONAL = {"rotor": ("H", "lambda", "gap_m", "radius_m"), "electronics": ("antialias_hz",)}
+_OPTIONAL = {"rotor": ("H", "lambda", "gap_m", "radius_m"),
+             "electronics": ("antialias_hz", "pickoff_skew_rad")}
 
 
 def parameter_units() -> dict[str, dict[str, str]]:
@@ -403,7 +408,9 @@ def params_from_mapping(data: Mapping[str, Any], *, base: Mapping[str, Any] | No
         Kn=get("electronics", "Kn"), dac_limit_v=get("electronics", "dac_limit_v"),
         sample_rate_hz=get("electronics", "sample_rate_hz"),
         compute_delay_samples=get("electronics", "compute_delay_samples"),
-        antialias_hz=get("electronics", "antialias_hz") if "antialias_hz" in elec_in else None)
+        antialias_hz=get("electronics", "antialias_hz") if "antialias_hz" in elec_in else None,
+        pickoff_skew_rad=(get("electronics", "pickoff_skew_rad")
+                          if "pickoff_skew_rad" in elec_in else 0.0))
     if electronics.antialias_hz is not None \
             and electronics.antialias_hz > 1e3 * electronics.sample_rate_hz:
         raise ParameterError(f"{ctx.where('electronics', 'antialias_hz')}: "

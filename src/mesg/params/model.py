@@ -95,6 +95,10 @@ class Electronics:
     antialias_hz : float or None
         Corner of the pick-off's anti-alias filter (second-order Butterworth between the
         pick-off and the ADC), Hz; None: no filter (the seed gives none).
+    pickoff_skew_rad : float
+        Non-orthogonality of the pick-off's axes, rad: the y pick-off reads
+        Ks_y (cos g theta_y + sin g theta_x), the x pick-off Ks_x theta_x (0: orthogonal,
+        the seed's and the designer's assumption; Kc and D never see it).
     """
 
     Kv: Pair
@@ -105,6 +109,16 @@ class Electronics:
     sample_rate_hz: float
     compute_delay_samples: float
     antialias_hz: float | None = None
+    pickoff_skew_rad: float = 0.0
+
+    def pickoff_matrix(self) -> np.ndarray:
+        """pos = S theta: the pick-off's 2x2 sensitivity with its non-orthogonality, V/rad
+        (diag(Ks) when the axes are orthogonal)."""
+        g = self.pickoff_skew_rad
+        if g == 0.0:
+            return np.diag(self.Ks)
+        return np.array([[self.Ks[0], 0.0],
+                         [self.Ks[1] * math.sin(g), self.Ks[1] * math.cos(g)]])
 
     @property
     def sample_period_s(self) -> float:
@@ -208,6 +222,8 @@ class GyroParams:
                             "dac_limit_v": e.dac_limit_v, "sample_rate_hz": e.sample_rate_hz,
                             "compute_delay_samples": e.compute_delay_samples,
                             **({} if e.antialias_hz is None
-                               else {"antialias_hz": e.antialias_hz})},
+                               else {"antialias_hz": e.antialias_hz}),
+                            **({} if e.pickoff_skew_rad == 0.0
+                               else {"pickoff_skew_rad": e.pickoff_skew_rad})},
             "controller": controller,
         }
