@@ -23,9 +23,15 @@ here in closed form, tested against the description's own interconnection), the 
 fixed matrices (continuous: the description's DSP blocks; digital: discretised by the
 design's method, :func:`mesg.digital.model.dsp_statespace`), and per sample the plant
 sampled exactly with the DAC's fractional delay (a batched matrix exponential). The
-case-rate integrals of the paper formulation (exogenous) and O (outside the feedback,
-the same for every sample, checked once by :meth:`Design.outer_stability`) are left
-out. The verdict uses the tolerance of :func:`mesg.stability.verdict`.
+case-rate integrals of the paper formulation (exogenous) are left out; so is O, which
+lies outside the feedback and is the same for every sample: its own poles are found
+once (:func:`_outer_stability`) and their verdict joins every sample's (a rigid-body O
+without damping makes every sample marginal, as :func:`mesg.guard.loop_stability`
+says). The verdict uses the tolerance of :func:`mesg.stability.verdict`.
+
+With the pick-off's anti-alias filter h(s) (``[electronics] antialias_hz``), the ADC —
+the error, the stiffness term and the recorded position — reads h S theta: the
+closed form above with S replaced by h S.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from mesg.blocks.pickoff import antialias_response
 from mesg.blocks.rotor import mass_matrix, rate_matrix
 from mesg.digital.model import DigitalOptions
 from mesg.loop.config import Loop
@@ -64,6 +71,9 @@ class Design:
     continuous_dsp: tuple  # (A, B_pos, C_dac, D_dac_pos) of the DSP's feedback part
     digital_dsp: tuple
     antialias_hz: float | None
+    antialias: np.ndarray  # (nf,) the anti-alias filter's response (ones without)
+    outer_continuous: tuple[int, float]  # O's own verdict and largest real part
+    outer_digital: tuple[int, float]  # O's own verdict (discretised) and largest |z|
 
 
 def _block_matrix(block, s: np.ndarray) -> np.ndarray:
@@ -92,6 +102,31 @@ def _feedback_dsp(description, loop: Loop, digital: DigitalOptions | None):
     adc = [dsp.inputs.index(n) for n in sides.adc]
     dac = [dsp.outputs.index(n) for n in sides.dac]
     return (dsp.A, dsp.B[:, adc], dsp.C[dac], dsp.D[np.ix_(dac, adc)])
+
+
+def _outer_stability(loop: Loop, digital: DigitalOptions
+                     ) -> tuple[tuple[int, float], tuple[int, float]]:
+    """O's own poles, continuous and as the DSP runs it: O lies outside the feedback and
+    is the same for every sample, so its verdict is found once and joins each sample's
+    (a rigid-body O without damping is marginal in every sample)."""
+    from mesg.digital.model import dsp_block
+    from mesg.loop.description import describe
+
+    period = loop.plant.electronics.sample_period_s
+    out = []
+    for model, T in ((describe(loop).block("outer").model, None),
+                     (dsp_block(loop, "outer", digital), period)):
+        if model.A.shape[0] == 0:
+            out.append((STABLE, -math.inf if T is None else 0.0))
+            continue
+        poles = np.linalg.eigvals(model.A)
+        if T is None:
+            out.append((int(_verdicts(poles[None], None)[0]), float(poles.real.max())))
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.log(poles.astype(complex)) / T
+            out.append((int(_verdicts(s[None], T)[0]), float(np.abs(poles).max())))
+    return out[0], out[1]
 
 
 def prepare(loop: Loop, digital: DigitalOptions, frequencies_hz: np.ndarray) -> Design:
@@ -127,7 +162,9 @@ def prepare(loop: Loop, digital: DigitalOptions, frequencies_hz: np.ndarray) -> 
                   opts.configuration.has_inner,
                   _feedback_dsp(description, loop, None),
                   _feedback_dsp(description, loop, digital),
-                  loop.plant.electronics.antialias_hz)
+                  loop.plant.electronics.antialias_hz,
+                  antialias_response(s, loop.plant.electronics.antialias_hz),
+                  *_outer_stability(loop, digital))
 
 
 @njit(cache=True, inline="always")
@@ -138,8 +175,8 @@ def _solve2(l11, l12, l21, l22, b1, b2):  # pragma: no cover - compiled
 
 @njit(cache=True, parallel=True)
 def _frf_kernel(s_values, vectors, skew, misalignment, gc_values, inner_values, outer_values,
-                k, stiffness, q, formulation, with_inner, rate_out, pos_out, pos_plain
-                ):  # pragma: no cover - compiled
+                antialias, filtered, k, stiffness, q, formulation, with_inner, rate_out,
+                pos_out, pos_plain, dac_out):  # pragma: no cover - compiled
     n, nf = vectors.shape[0], s_values.size
     gain_nom_x = q[KV_X] * q[KA_X] * q[KS_X]
     gain_nom_y = q[KV_Y] * q[KA_Y] * q[KS_Y]
@@ -153,14 +190,22 @@ def _frf_kernel(s_values, vectors, skew, misalignment, gc_values, inner_values, 
         # S = diag(Ks) + dS; cos g - 1 = -2 sin^2(g/2) keeps digits for small g.
         ds21 = ksy * math.sin(g)
         ds22 = -2.0 * ksy * math.sin(0.5 * g) ** 2
-        s11, s21, s22 = ksx, ds21, ksy + ds22
         # The net spring as Loop.net_stiffness writes it, so that a matched sample
         # cancels to exactly 0.
-        net_x = k * kn_nom_x * (px * ksx / gain_nom_x) - p[KN_X]
-        net_y = k * kn_nom_y * (py * ksy / gain_nom_y) - p[KN_Y]
+        comp_x = k * kn_nom_x * (px * ksx / gain_nom_x)
+        comp_y = k * kn_nom_y * (py * ksy / gain_nom_y)
         ca, sa = math.cos(misalignment[i]), math.sin(misalignment[i])
         for j in range(nf):
             s = s_values[j]
+            if filtered:  # the ADC reads the pick-off through the anti-alias filter h
+                h = antialias[j]
+                s11, s21, s22 = ksx * h, ds21 * h, (ksy + ds22) * h
+                d21h, d22h = ds21 * h, ds22 * h
+                net_x, net_y = comp_x * h - p[KN_X], comp_y * h - p[KN_Y]
+            else:
+                s11, s21, s22 = ksx + 0j, ds21 + 0j, ksy + ds22 + 0j
+                d21h, d22h = ds21 + 0j, ds22 + 0j
+                net_x, net_y = comp_x - p[KN_X] + 0j, comp_y - p[KN_Y] + 0j
             m11, m12, m21, m22 = mass_matrix(s, p)
             n11, n12, n21, n22 = rate_matrix(s, p, formulation)
             gc = gc_values[j]
@@ -175,8 +220,8 @@ def _frf_kernel(s_values, vectors, skew, misalignment, gc_values, inner_values, 
                 a21, a22 = py * d21 * gc, py * d22 * gc
                 l11 = m11 + net_x + a11 * s11 + a12 * s21
                 l12 = m12 + a12 * s22
-                l21 = m21 + py * stiffness[1] * ds21 + a21 * s11 + a22 * s21
-                l22 = m22 + net_y + py * stiffness[1] * ds22 + a22 * s22
+                l21 = m21 + py * stiffness[1] * d21h + a21 * s11 + a22 * s21
+                l22 = m22 + net_y + py * stiffness[1] * d22h + a22 * s22
                 for col in range(2):
                     b1 = a11 if col == 0 else a12
                     b2 = a21 if col == 0 else a22
@@ -191,18 +236,25 @@ def _frf_kernel(s_values, vectors, skew, misalignment, gc_values, inner_values, 
                     continue
                 # Rate columns, case axes; then the platform's: G R(a).
                 r = np.empty((2, 2), dtype=np.complex128)
+                c = np.empty((2, 2), dtype=np.complex128)
                 for col in range(2):
                     b1 = n11 if col == 0 else n12
                     b2 = n21 if col == 0 else n22
                     t1, t2 = _solve2(l11, l12, l21, l22, b1, b2)
                     e1, e2 = s11 * t1, s21 * t1 + s22 * t2
-                    v1 = kax * gc * (d11 * e1 + d12 * e2)
-                    v2 = kay * gc * (d21 * e1 + d22 * e2)
+                    u1 = gc * (d11 * e1 + d12 * e2)
+                    u2 = gc * (d21 * e1 + d22 * e2)
+                    v1, v2 = kax * u1, kay * u2
                     r[0, col] = outer_values[j, 0, 0] * v1 + outer_values[j, 0, 1] * v2
                     r[1, col] = outer_values[j, 1, 0] * v1 + outer_values[j, 1, 1] * v2
+                    # The DAC command: D Gc e plus the stiffness term k Kc pos.
+                    c[0, col] = u1 + stiffness[0] * e1
+                    c[1, col] = u2 + stiffness[1] * e2
                 for row in range(2):
                     rate_out[i, j, row, 0] = r[row, 0] * ca + r[row, 1] * sa
                     rate_out[i, j, row, 1] = -r[row, 0] * sa + r[row, 1] * ca
+                    dac_out[i, j, row, 0] = c[row, 0] * ca + c[row, 1] * sa
+                    dac_out[i, j, row, 1] = -c[row, 0] * sa + c[row, 1] * ca
 
 
 @dataclass(frozen=True)
@@ -217,11 +269,14 @@ class BatchFrf:
         pos_[x, y] from excite_[x, y] (V/V).
     pos_plain : ndarray, shape (n, nf, 2, 2)
         The same without D (zeros when the loop has no D).
+    dac : ndarray, shape (n, nf, 2, 2)
+        The DAC command dac_[x, y] from the platform's rate_[x, y] (V per rad/s).
     """
 
     rate_out: np.ndarray
     pos: np.ndarray
     pos_plain: np.ndarray
+    dac: np.ndarray
 
 
 def frf_batch(design: Design, plants: Plants) -> BatchFrf:
@@ -239,6 +294,7 @@ def frf_batch(design: Design, plants: Plants) -> BatchFrf:
     n, nf = plants.vectors.shape[0], design.s.size
     shape = (n, nf, 2, 2)
     rate_out = np.empty(shape, dtype=complex)
+    dac = np.empty(shape, dtype=complex)
     pos = np.empty(shape, dtype=complex)
     pos_plain = np.zeros(shape, dtype=complex)
     if n and nf:
@@ -246,9 +302,10 @@ def frf_batch(design: Design, plants: Plants) -> BatchFrf:
                     np.ascontiguousarray(plants.skew_rad, dtype=float),
                     np.ascontiguousarray(plants.misalignment_rad, dtype=float), design.gc,
                     np.ascontiguousarray(design.inner), np.ascontiguousarray(design.outer),
-                    design.loop.options.k, design.stiffness, design.nominal_vector,
-                    design.formulation, design.has_inner, rate_out, pos, pos_plain)
-    return BatchFrf(rate_out, pos, pos_plain)
+                    design.antialias, design.antialias_hz is not None, design.loop.options.k,
+                    design.stiffness, design.nominal_vector, design.formulation,
+                    design.has_inner, rate_out, pos, pos_plain, dac)
+    return BatchFrf(rate_out, pos, pos_plain, dac)
 
 
 def _db(x: np.ndarray) -> np.ndarray:
@@ -280,6 +337,16 @@ def sensing_gain(response: np.ndarray) -> np.ndarray:
     (..., 2, 2): the scale factor of a rate about x and about y, shape (..., 2)."""
     a = np.abs(response)
     return np.stack([a[..., 1, 0], a[..., 0, 1]], -1)
+
+
+def range_dps(dac: np.ndarray, dac_limit_v: float) -> np.ndarray:
+    """The steady range of DAC-from-rate responses (..., 2, 2): the rate amplitude (deg/s)
+    at which the larger DAC command of the worse input axis reaches ``dac_limit_v``
+    (the linear bound: no overshoot, no saturation; ``mesg turntable`` and
+    :func:`mesg.digital.analyses.measuring_range_dps` simulate the approach)."""
+    a = np.abs(dac).max(axis=-2).max(axis=-1)
+    with np.errstate(divide="ignore"):
+        return np.degrees(dac_limit_v / a)
 
 
 def position_attenuation_db(without_d: np.ndarray, with_d: np.ndarray) -> np.ndarray:
@@ -415,6 +482,25 @@ def digital_closed(design: Design, A, B, C) -> np.ndarray:
     return out
 
 
+#: Samples per eigenvalue task: above this the batch is split over a small thread pool
+#: (LAPACK releases the GIL; each matrix's eigenvalues do not depend on the split).
+_EIG_SPLIT = 512
+
+
+def _eigenvalues(matrices: np.ndarray) -> np.ndarray:
+    """The eigenvalues of each matrix of the stack, on the process's cores."""
+    import os
+
+    workers = min(len(os.sched_getaffinity(0)), max(1, matrices.shape[0] // _EIG_SPLIT))
+    if workers < 2:
+        return np.linalg.eigvals(matrices)
+    from concurrent.futures import ThreadPoolExecutor
+
+    parts = np.array_split(matrices, workers)
+    with ThreadPoolExecutor(workers) as pool:
+        return np.concatenate(list(pool.map(np.linalg.eigvals, parts)))
+
+
 def _verdicts(poles_s: np.ndarray, period_s: float | None) -> np.ndarray:
     """Stable / marginal / unstable per row of continuous-equivalent poles, with the
     tolerance of :func:`mesg.stability.verdict`."""
@@ -457,14 +543,16 @@ def stability_batch(design: Design, plants: Plants, domains: tuple[str, ...] = (
     max_real = np.full(n, np.nan)
     max_abs_z = np.full(n, np.nan)
     if n and "continuous" in domains:
-        poles = np.linalg.eigvals(_closed(A, B, C, design.continuous_dsp))
-        continuous = _verdicts(poles, None)
-        max_real = poles.real.max(axis=-1)
+        poles = _eigenvalues(_closed(A, B, C, design.continuous_dsp))
+        verdict, growth = design.outer_continuous
+        continuous = np.maximum(_verdicts(poles, None), verdict).astype(np.int8)
+        max_real = np.maximum(poles.real.max(axis=-1), growth)
     if n and "digital" in domains:
-        z = np.linalg.eigvals(digital_closed(design, A, B, C))
+        z = _eigenvalues(digital_closed(design, A, B, C))
         T = design.loop.plant.electronics.sample_period_s
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # z = 0: a whole-sample delay
             s = np.log(z) / T
-        digital = _verdicts(s, T)
-        max_abs_z = np.abs(z).max(axis=-1)
+        verdict, growth = design.outer_digital
+        digital = np.maximum(_verdicts(s, T), verdict).astype(np.int8)
+        max_abs_z = np.maximum(np.abs(z).max(axis=-1), growth)
     return BatchStability(continuous, digital, max_real, max_abs_z)

@@ -12,6 +12,10 @@ sample) whatever evaluated it:
   deviation from the nominal design's own scale factor, %) and ``scale_factor_pct@f``
   (the axis farther from it); see :mod:`mesg.tolerance.evaluate` for the conventions,
   which are those of :mod:`mesg.response`;
+* ``range_dps@f`` — the steady linear range at f (deg/s);
+* with a margin requirement in a domain d: ``gain_margin_down_db_d``,
+  ``gain_margin_up_db_d``, ``gain_margin_db_d`` (the smaller) and
+  ``phase_margin_deg_d`` at the DAC (:mod:`mesg.tolerance.margins`);
 * ``stability_continuous`` / ``stability_digital`` — 0 stable, 1 marginal, 2 unstable
   (-1: not computed, no requirement asks for it) with ``max_real`` (rad/s) and
   ``max_abs_z``;
@@ -38,12 +42,19 @@ from mesg.tolerance.evaluate import (
     position_attenuation_db,
     position_coupling_db,
     prepare,
+    range_dps,
     rate_coupling_db,
     sensing_gain,
     stability_batch,
 )
+from mesg.tolerance.margins import margins_batch
 from mesg.tolerance.sampling import Plants, deviations, true_plants
-from mesg.tolerance.spec import ToleranceSpec, design_options
+from mesg.tolerance.spec import (
+    MARGIN_METRICS,
+    ToleranceSpec,
+    design_options,
+    frequency_label,
+)
 
 NOT_COMPUTED = -1
 
@@ -95,7 +106,7 @@ def metric_columns(spec: ToleranceSpec, design: Design, nominal: GyroParams,
     sf_pct = 100.0 * sf
     farther = np.take_along_axis(sf_pct, np.argmax(np.abs(sf_pct), -1)[..., None], -1)[..., 0]
     for j, f in enumerate(design.frequencies_hz):
-        at = f"@{f:g}Hz"
+        at = f"@{frequency_label(f)}"
         columns[f"rate_coupling_db{at}"] = rate_cpl[:, j]
         columns[f"position_coupling_db{at}"] = pos_cpl[:, j]
         if attenuation is not None:
@@ -103,7 +114,20 @@ def metric_columns(spec: ToleranceSpec, design: Design, nominal: GyroParams,
         columns[f"scale_factor_x_pct{at}"] = sf_pct[:, j, 0]
         columns[f"scale_factor_y_pct{at}"] = sf_pct[:, j, 1]
         columns[f"scale_factor_pct{at}"] = farther[:, j]
-    wanted = {r.domain for r in spec.requirements if r.metric == "stable"} | {"continuous"}
+    dac_limit = design.loop.plant.electronics.dac_limit_v
+    ranges = range_dps(frf.dac, dac_limit)
+    for j, f in enumerate(design.frequencies_hz):
+        columns[f"range_dps@{frequency_label(f)}"] = ranges[:, j]
+    margin_domains = sorted({r.domain for r in spec.requirements
+                             if r.metric in MARGIN_METRICS})
+    for domain in margin_domains:
+        m = margins_batch(design, plants, domain)
+        columns[f"gain_margin_down_db_{domain}"] = m.gain_down_db
+        columns[f"gain_margin_up_db_{domain}"] = m.gain_up_db
+        columns[f"gain_margin_db_{domain}"] = m.gain_db
+        columns[f"phase_margin_deg_{domain}"] = m.phase_deg
+    wanted = ({r.domain for r in spec.requirements if r.metric == "stable"}
+              | set(margin_domains) | {"continuous"})
     stability = stability_batch(design, plants, tuple(sorted(wanted)))
     n = plants.vectors.shape[0]
     columns["stability_continuous"] = stability.continuous
@@ -121,6 +145,9 @@ def metric_columns(spec: ToleranceSpec, design: Design, nominal: GyroParams,
         else:
             margin = requirement.margin(columns[requirement.column])
             margin = np.where(steady, margin, -np.inf)
+            if requirement.metric in MARGIN_METRICS:  # margins of a stable loop only
+                stable_here = columns[f"stability_{requirement.domain}"] == STABLE
+                margin = np.where(stable_here, margin, -np.inf)
             ok = margin >= 0
         columns[f"pass:{requirement.column}"] = ok
         passes &= ok

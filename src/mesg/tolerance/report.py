@@ -115,7 +115,10 @@ def histogram_figure(spec: ToleranceSpec, data: dict):
     reqs = spec.requirements
     cols = min(3, len(reqs))
     rows = -(-len(reqs) // cols)
-    fig = Figure(figsize=(4.2 * cols, 3.2 * rows), layout="constrained")
+    # Fixed margins, not a layout engine: constrained layout costs seconds per figure.
+    fig = Figure(figsize=(4.4 * cols, 3.4 * rows))
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.14 / rows, top=1 - 0.09 / rows,
+                        wspace=0.3, hspace=0.55)
     n = data["sample"].size
     for i, r in enumerate(reqs):
         ax = fig.add_subplot(rows, cols, i + 1)
@@ -144,7 +147,9 @@ def histogram_figure(spec: ToleranceSpec, data: dict):
         else:
             ax.axvspan(-r.limit, r.limit, color="tab:green", alpha=0.08)
         ax.set_xlim(lo, hi)
-        ax.set_xlabel(f"{r.metric} at {r.frequency_hz:g} Hz ({unit})")
+        where = (f"at {r.frequency_hz:g} Hz" if r.frequency_hz is not None
+                 else f"at the DAC, {r.domain}")
+        ax.set_xlabel(f"{r.metric} {where} ({unit})")
         ax.set_ylabel("samples")
         note = f"; {left_out} unstable left out" if left_out else ""
         ax.set_title(f"{r.label}{note}", fontsize=8)
@@ -157,7 +162,8 @@ def sensitivity_figure(spec: ToleranceSpec, result: Findings):
 
     reqs = [r.label for r in spec.requirements]
     names = result.ranking
-    fig = Figure(figsize=(max(6.0, 1.1 * len(names) + 2), 3.6), layout="constrained")
+    fig = Figure(figsize=(max(6.0, 1.1 * len(names) + 2), 3.6))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.14, top=0.9)
     ax = fig.add_subplot()
     width = 0.8 / max(1, len(reqs))
     for k, label in enumerate(reqs):

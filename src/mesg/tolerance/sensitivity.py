@@ -8,7 +8,8 @@ P k Kc dS + P D Gc S) has the exact first-order change
     d theta = L^-1 (db - dL theta),   d pos = dS theta + S d theta,
     d rate_out = O (dKa D Gc pos + Ka D Gc d pos) R(a) + O Ka D Gc pos dR(a)
 
-with dL, db the derivatives of M, N, the net spring, P and S with respect to each
+with dL, db the derivatives of M, N, the net spring, P and S (h S with the pick-off's
+anti-alias filter h) with respect to each
 entry of the plant vector, the pick-off skew and the misalignment, written out below
 (M and N are affine in Je, C, H, lambda; P, S and the net spring in Kv, Ka, Ks, Kn). A
 coupling ratio r = a / b (cross over direct path) changes by dr = (da b - a db) / b^2,
@@ -61,13 +62,16 @@ def _matrices(design: Design, p: np.ndarray, skew: float, j: int):
         N = -M / s
     P = np.diag([p[KV_X] * p[KA_X], p[KV_X + 1] * p[KA_X + 1]]).astype(complex)
     Ka = np.diag([p[KA_X], p[KA_X + 1]]).astype(complex)
-    S = np.array([[p[KS_X], 0.0], [p[KS_X + 1] * math.sin(skew),
-                                   p[KS_X + 1] * math.cos(skew)]], dtype=complex)
-    dS = S - np.diag([p[KS_X], p[KS_X + 1]])
+    # The ADC reads h S theta (h: the anti-alias filter, 1 without).
+    h = design.antialias[j]
+    S0 = np.array([[p[KS_X], 0.0], [p[KS_X + 1] * math.sin(skew),
+                                    p[KS_X + 1] * math.cos(skew)]], dtype=complex)
+    S = h * S0
+    dS = h * (S0 - np.diag([p[KS_X], p[KS_X + 1]]))
     q = design.nominal_vector
     k = design.loop.options.k
     net = np.diag([k * q[KN_X + a] * (p[KV_X + a] * p[KA_X + a] * p[KS_X + a])
-                   / (q[KV_X + a] * q[KA_X + a] * q[KS_X + a]) - p[KN_X + a]
+                   / (q[KV_X + a] * q[KA_X + a] * q[KS_X + a]) * h - p[KN_X + a]
                    for a in range(2)]).astype(complex)
     DGc = design.inner[j] * design.gc[j]
     return M, N, P, Ka, S, dS, net, DGc, design.outer[j]
@@ -80,6 +84,7 @@ def _partials(design: Design, p: np.ndarray, skew: float, j: int, var: int):
     dM, dN, dP, dKa, dSm, ddS, dnet = (z.copy() for _ in range(7))
     q = design.nominal_vector
     k = design.loop.options.k
+    h = design.antialias[j]
     rigid = design.formulation == 0
     if var in (JE_X, JE_X + 1):
         a = var - JE_X
@@ -107,7 +112,7 @@ def _partials(design: Design, p: np.ndarray, skew: float, j: int, var: int):
         a = var - base
         gain_nom = q[KV_X + a] * q[KA_X + a] * q[KS_X + a]
         others = p[KV_X + a] * p[KA_X + a] * p[KS_X + a] / p[var]
-        dnet[a, a] = k * q[KN_X + a] * others / gain_nom
+        dnet[a, a] = k * q[KN_X + a] * others / gain_nom * h
         if base == KV_X:
             dP[a, a] = p[KA_X + a]
         elif base == KA_X:
@@ -125,7 +130,7 @@ def _partials(design: Design, p: np.ndarray, skew: float, j: int, var: int):
         ks_y = p[KS_X + 1]
         dSm[1, 0], dSm[1, 1] = ks_y * math.cos(skew), -ks_y * math.sin(skew)
         ddS[:] = dSm
-    return dM, dN, dP, dKa, dSm, ddS, dnet
+    return dM, dN, dP, dKa, h * dSm, h * ddS, dnet
 
 
 @dataclass(frozen=True)

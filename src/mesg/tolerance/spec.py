@@ -51,9 +51,14 @@ Requirements (:data:`METRICS`), each at the rate output (O Vd in the full loop, 
 without O) or the position: ``rate_coupling`` (dB, ``max``), ``position_coupling``
 (dB, ``max``), ``position_attenuation`` (dB, ``min``; the loop needs the inner
 decoupler), ``scale_factor`` (%, ``within``: |SF/SF_nominal - 1| on both axes),
+``range`` (deg/s, ``min``: the rate amplitude at ``frequency_hz`` whose DAC command
+reaches the DAC limit, the steady linear range), ``gain_margin`` (dB, ``min``: the
+smaller of the decrease and increase margins) and ``phase_margin`` (deg, ``min``) at the
+DAC break point in ``domain`` (default digital, :mod:`mesg.tolerance.margins`), and
 ``stable`` (``domain`` = continuous or digital). The frequency metrics are those of the
 continuous loop; a sample whose continuous loop is not stable fails every requirement
-(its numbers are kept, flagged).
+(its numbers are kept, flagged); a margin requirement also needs the loop of its own
+domain stable.
 """
 
 from __future__ import annotations
@@ -92,8 +97,13 @@ METRICS: dict[str, tuple[str, str]] = {
     "position_coupling": ("max", "dB"),
     "position_attenuation": ("min", "dB"),
     "scale_factor": ("within", "%"),
+    "range": ("min", "deg/s"),
+    "gain_margin": ("min", "dB"),
+    "phase_margin": ("min", "deg"),
     "stable": ("domain", ""),
 }
+#: Metrics of a whole loop in one domain (no frequency): the margins at the DAC.
+MARGIN_METRICS = ("gain_margin", "phase_margin")
 DOMAINS = ("continuous", "digital")
 _DESIGN_KEYS = ("params", "loop", "model", "inner", "outer", "outer_damping",
                 "stiffness_comp", "method", "prewarp_hz")
@@ -103,6 +113,12 @@ _SAMPLING_KEYS = ("seed", "block")
 DEFAULT_BLOCK = 1024
 MAX_BLOCK = 1 << 16
 _SIGMA_LIMIT = 8.0  # a relative normal must keep mean - 8 sigma above -1
+
+
+def frequency_label(f_hz: float) -> str:
+    """How a frequency names a result column: ``1Hz``, ``100.00001Hz`` (12 significant
+    digits, so that two requirement frequencies never share a column)."""
+    return f"{f_hz:.12g}Hz"
 
 
 @dataclass(frozen=True)
@@ -175,8 +191,12 @@ class Requirement:
         """The metric's column in the results: ``rate_coupling_db@1Hz``, ``stable_digital``."""
         if self.metric == "stable":
             return f"stable_{self.domain}"
-        unit = METRICS[self.metric][1].replace("%", "pct")
-        return f"{self.metric}_{unit.lower()}@{self.frequency_hz:g}Hz"
+        unit = METRICS[self.metric][1].replace("%", "pct").replace("/", "p").lower()
+        if self.metric in MARGIN_METRICS:
+            return f"{self.metric}_{unit}_{self.domain}"
+        if self.metric == "range":
+            return f"range_dps@{frequency_label(self.frequency_hz)}"
+        return f"{self.metric}_{unit}@{frequency_label(self.frequency_hz)}"
 
     @property
     def label(self) -> str:
@@ -185,6 +205,8 @@ class Requirement:
             return f"{self.domain} loop stable"
         kind, unit = METRICS[self.metric]
         op = {"max": "<=", "min": ">=", "within": "within +-"}[kind]
+        if self.metric in MARGIN_METRICS:
+            return f"{self.metric} at the DAC ({self.domain}) {op} {self.limit:g} {unit}"
         return f"{self.metric} {op} {self.limit:g} {unit} at {self.frequency_hz:g} Hz"
 
     def margin(self, value: np.ndarray) -> np.ndarray:
@@ -417,7 +439,10 @@ def _dimensions(name: str, body, where: _Where) -> list[Dimension]:
     key = f"[parameters.{name}]"
     _only(body, ("distribution", "sigma", "mean", "low", "high", "relative", "axes"), where,
           key)
-    kind = body.get("distribution")
+    if "distribution" not in body:
+        raise ConfigurationError(f"{where}: {key} distribution: missing; expected one of "
+                                 f"{', '.join(DISTRIBUTIONS)}")
+    kind = body["distribution"]
     if kind not in DISTRIBUTIONS:
         raise ConfigurationError(f"{where}: {key} distribution = {kind!r}: expected one of "
                                  f"{', '.join(DISTRIBUTIONS)}")
@@ -489,6 +514,7 @@ def _check_physical(d: Distribution, where: _Where, key: str) -> None:
 
 def _correlation(body: dict, names: tuple[str, ...], where: _Where) -> np.ndarray:
     matrix = np.eye(len(names))
+    given: set[frozenset[str]] = set()
     for key, value in body.items():
         parts = key.split(":")
         if len(parts) != 2 or any(p not in names for p in parts) or parts[0] == parts[1]:
@@ -500,9 +526,10 @@ def _correlation(body: dict, names: tuple[str, ...], where: _Where) -> np.ndarra
             raise ConfigurationError(f"{where}: [correlations] {key!r} = {rho!r}: expected "
                                      "-1 < rho < 1")
         i, j = names.index(parts[0]), names.index(parts[1])
-        if matrix[i, j] != 0.0:
+        if frozenset(parts) in given:
             raise ConfigurationError(f"{where}: [correlations] {key!r}: the pair is given "
                                      "twice")
+        given.add(frozenset(parts))
         matrix[i, j] = matrix[j, i] = rho
     try:
         np.linalg.cholesky(matrix)
@@ -529,6 +556,19 @@ def _requirement(index: int, body, design: DesignSpec, where: _Where) -> Require
             raise ConfigurationError(f"{where}: {key} domain = {domain!r}: expected "
                                      f"{' or '.join(DOMAINS)}")
         return Requirement(metric, None, None, domain)
+    if metric in MARGIN_METRICS:
+        _only(body, ("metric", "domain", "min"), where, key)
+        domain = body.get("domain", "digital")
+        if domain not in DOMAINS:
+            raise ConfigurationError(f"{where}: {key} domain = {domain!r}: expected "
+                                     f"{' or '.join(DOMAINS)}")
+        if "min" not in body:
+            raise ConfigurationError(f"{where}: {key} min: missing; {metric} needs min")
+        limit = _number(body["min"], where, f"{key} min")
+        if not limit >= 0:
+            raise ConfigurationError(f"{where}: {key} min = {limit!r}: expected a margin "
+                                     ">= 0")
+        return Requirement(metric, None, limit, domain)
     _only(body, ("metric", "frequency_hz", kind), where, key)
     for needed in ("frequency_hz", kind):
         if needed not in body:
@@ -538,6 +578,9 @@ def _requirement(index: int, body, design: DesignSpec, where: _Where) -> Require
     if not f > 0:
         raise ConfigurationError(f"{where}: {key} frequency_hz = {f!r}: expected > 0 Hz")
     limit = _number(body[kind], where, f"{key} {kind}")
+    if metric == "range" and not limit > 0:
+        raise ConfigurationError(f"{where}: {key} min = {limit!r}: expected a range > 0 "
+                                 "deg/s")
     if kind == "within" and not limit > 0:
         raise ConfigurationError(f"{where}: {key} within = {limit!r}: expected > 0 %")
     if metric == "position_attenuation" and design.loop not in ("inner", "full"):
