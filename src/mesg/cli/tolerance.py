@@ -61,7 +61,7 @@ def add_tolerance(p: argparse.ArgumentParser) -> None:
 def tolerance(args) -> None:
     """``mesg tolerance``."""
     if args.executor == "processes" and args.workers is None:
-        raise UsageError("--executor processes needs --workers N")
+        raise UsageError("mesg tolerance: --executor processes needs --workers N")
     from mesg.params import load_params
     from mesg.tolerance.executors import DaskExecutor, InProcess, LocalProcesses
     from mesg.tolerance.report import write_tolerance_report

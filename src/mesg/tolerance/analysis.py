@@ -13,7 +13,8 @@
   the requirement with the lowest yield: the spread to tighten first.
 * :func:`worst_samples` — the samples with the smallest margin to any requirement.
 
-Margins of frequency requirements come from samples whose continuous loop is stable;
+Margins of frequency requirements come from samples whose continuous loop is stable
+(and, for a gain or phase margin, whose loop in the margin's own domain is too);
 the others are counted as failures (as in the run) and left out of the sensitivity
 estimates, which say how many they left out.
 """
@@ -28,7 +29,7 @@ from scipy.special import betaincinv, ndtri
 
 from mesg.errors import ConfigurationError
 from mesg.tolerance.evaluate import STABLE
-from mesg.tolerance.spec import ToleranceSpec
+from mesg.tolerance.spec import MARGIN_METRICS, ToleranceSpec
 
 INTERVAL_METHODS = ("wilson", "clopper-pearson")
 #: Equal-count bins of the correlation ratio (at least 50 samples per bin are used).
@@ -57,6 +58,7 @@ def binomial_interval(passes: int, n: int, confidence: float = 0.95,
         Counts or confidence out of range, an unknown method.
     """
     if not (isinstance(n, int | np.integer) and isinstance(passes, int | np.integer)
+            and not isinstance(n, bool) and not isinstance(passes, bool)
             and n >= 1 and 0 <= passes <= n):
         raise ConfigurationError(f"passes = {passes!r}, n = {n!r}: expected 0 <= passes <= n,"
                                  " n >= 1")
@@ -179,6 +181,8 @@ def requirement_margin(spec: ToleranceSpec, data: dict[str, np.ndarray], index: 
         return margin, np.isfinite(margin)
     margin = r.margin(data[r.column])
     usable = (data["stability_continuous"] == STABLE) & np.isfinite(margin)
+    if r.metric in MARGIN_METRICS:  # a margin needs its own domain's loop stable too
+        usable &= data[f"stability_{r.domain}"] == STABLE
     return margin, usable
 
 

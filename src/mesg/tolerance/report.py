@@ -28,6 +28,7 @@ from mesg.params.model import GyroParams
 from mesg.tolerance.analysis import (
     Sensitivity,
     YieldRow,
+    requirement_margin,
     sensitivity_ranking,
     worst_samples,
     yield_table,
@@ -89,22 +90,30 @@ def _toml_value(value) -> str:
     return repr(float(value))
 
 
+def _printable(text: str) -> str:
+    """``text`` with the characters a TOML comment may not hold escaped (\\xNN)."""
+    return "".join(c if c == "\t" or (c.isprintable() and c != "\x7f")
+                   else f"\\x{ord(c):02x}" for c in text)
+
+
 def params_toml(params: GyroParams, header: str) -> str:
     """A parameter file of ``params`` (every value written exactly, H and lambda
     resolved, the pick-off skew always stated) that :func:`mesg.load_params` reads back
     to the same set."""
     mapping = params.to_mapping()
     mapping["electronics"]["pickoff_skew_rad"] = params.electronics.pickoff_skew_rad
-    lines = ["# " + line if line else "#" for line in header.splitlines()]
+    lines = ["# " + _printable(line) if line else "#" for line in header.splitlines()]
     for section in ("rotor", "electronics", "controller"):
         lines += ["", f"[{section}]"]
         lines += [f"{key} = {_toml_value(value)}" for key, value in mapping[section].items()]
     return "\n".join(lines) + "\n"
 
 
-def _stable_values(spec: ToleranceSpec, data: dict, column: str) -> np.ndarray:
-    values = data[column][data["stability_continuous"] == 0]
-    return values[np.isfinite(values)]
+def _stable_values(spec: ToleranceSpec, data: dict, index: int) -> np.ndarray:
+    """Requirement ``index``'s metric over the samples whose margin means something
+    (:func:`mesg.tolerance.analysis.requirement_margin`)."""
+    _, usable = requirement_margin(spec, data, index)
+    return data[spec.requirements[index].column][usable]
 
 
 def histogram_figure(spec: ToleranceSpec, data: dict):
@@ -129,7 +138,7 @@ def histogram_figure(spec: ToleranceSpec, data: dict):
             ax.set_ylabel("samples")
             ax.set_title(f"{r.domain} loop ({n} samples)", fontsize=9)
             continue
-        values = _stable_values(spec, data, r.column)
+        values = _stable_values(spec, data, i)
         left_out = n - values.size
         unit = METRICS[r.metric][1]
         if values.size:
@@ -151,7 +160,7 @@ def histogram_figure(spec: ToleranceSpec, data: dict):
                  else f"at the DAC, {r.domain}")
         ax.set_xlabel(f"{r.metric} {where} ({unit})")
         ax.set_ylabel("samples")
-        note = f"; {left_out} unstable left out" if left_out else ""
+        note = f"; {left_out} unstable loops left out" if left_out else ""
         ax.set_title(f"{r.label}{note}", fontsize=8)
     return fig
 
@@ -239,10 +248,10 @@ def document(spec: ToleranceSpec, nominal: GyroParams, data: dict, result: Findi
              executor: str, seconds: float) -> dict:
     """``tolerance.json``."""
     quantiles = {}
-    for r in spec.requirements:
+    for index, r in enumerate(spec.requirements):
         if r.metric == "stable":
             continue
-        values = _stable_values(spec, data, r.column)
+        values = _stable_values(spec, data, index)
         if values.size:
             q = np.quantile(values, [0.0, 0.01, 0.5, 0.99, 1.0])
             quantiles[r.column] = dict(zip(("min", "p1", "median", "p99", "max"),
@@ -296,7 +305,7 @@ def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str,
     worst = [[str(w["rank"]), str(w["sample"]), f"{w['worst_margin']:.3g}",
               ", ".join(f"{k}={v:.3g}" for k, v in w["deviations"].items()), w["file"]]
              for w in doc["worst"]]
-    return [
+    tables = [
         ("Yield (95 % intervals)", ["requirement", "passes", "yield", "Wilson",
                                     "Clopper-Pearson"], yields),
         ("What to tighten first: first-order index (Spearman) of each spread on each "
@@ -305,8 +314,10 @@ def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str,
          "spread of that parameter alone", ["dimension", "f (Hz)", "spread",
                                             *result.coupling.paths], coupling),
         ("Worst samples (margin in the requirement's unit; -inf: a stability requirement "
-         "failed)", ["rank", "sample", "worst margin", "deviations", "file"], worst),
+         "failed, or a requirement's loop is unstable)",
+         ["rank", "sample", "worst margin", "deviations", "file"], worst),
     ]
+    return [t for t in tables if t[2]]  # a table with no rows (no frequency) is left out
 
 
 def _intro(spec: ToleranceSpec, nominal: GyroParams, doc: dict) -> list[str]:
