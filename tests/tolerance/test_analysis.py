@@ -179,11 +179,15 @@ def test_spearman_is_scipys():
 
 
 def test_correlation_ratio_of_a_deterministic_function():
-    """Uniform x, y = x: 20 equal-count bins leave the within-bin variance 1/20^2 of the
-    whole, eta^2 = 1 - 1/400; a bounded monotone function of a normal deviation ~ 1."""
+    """Uniform x, y = x: B equal-count bins leave the within-bin variance 1/B^2 of the
+    whole, eta^2 = 1 - 1/B^2 (B = 20 given, 200 by default at 20,000 samples); a bounded
+    monotone function of a normal deviation ~ 1, and a skewed one close to it."""
     rng = np.random.default_rng(5)
     u = rng.uniform(size=20000)
-    assert correlation_ratio(u, u) == pytest.approx(1 - 1 / 400, abs=1e-3)
+    assert correlation_ratio(u, u, bins=20) == pytest.approx(1 - 1 / 400, abs=1e-3)
+    assert correlation_ratio(u, u) == pytest.approx(1 - 1 / 200**2, abs=1e-4)
+    skewed = rng.standard_normal(20000)
+    assert correlation_ratio(skewed, np.exp(skewed)) > 0.93
     x = rng.standard_normal(20000)
     assert correlation_ratio(x, np.tanh(x)) > 0.99
     # non-monotone: Spearman sees nothing, the variance index everything
@@ -199,7 +203,8 @@ def test_correlation_ratio_of_independent_noise_is_zero():
     x, y = rng.standard_normal((2, 20000))
     assert 0.0 <= correlation_ratio(x, y) < 0.02
     # the bias correction: the raw ratio of independent noise is ~ (bins - 1) / (n - 1)
-    # = 0.019 at n = 1000 (20 bins); corrected (and clipped at 0) ~0.0025 on average
+    # = 0.019 at n = 1000 (20 bins, at most n / 50); corrected (and clipped at 0) ~0.0025
+    # on average
     values = [correlation_ratio(*rng.standard_normal((2, 1000))) for _ in range(200)]
     assert np.mean(values) < 0.008
 

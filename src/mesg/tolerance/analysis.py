@@ -32,8 +32,11 @@ from mesg.tolerance.evaluate import STABLE
 from mesg.tolerance.spec import MARGIN_METRICS, ToleranceSpec
 
 INTERVAL_METHODS = ("wilson", "clopper-pearson")
-#: Equal-count bins of the correlation ratio (at least 50 samples per bin are used).
-RATIO_BINS = 20
+#: At most this many equal-count bins for the correlation ratio, with at least 50
+#: samples each: fine bins keep a skewed margin's index close to its value (y = exp(x)
+#: of a normal x: 0.95 at 20,000 samples with 200 bins, 0.77 with 20), and the bias
+#: correction keeps an uninformative x at 0.
+RATIO_BINS = 200
 
 
 def binomial_interval(passes: int, n: int, confidence: float = 0.95,
