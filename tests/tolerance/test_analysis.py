@@ -181,13 +181,15 @@ def test_spearman_is_scipys():
 def test_correlation_ratio_of_a_deterministic_function():
     """Uniform x, y = x: B equal-count bins leave the within-bin variance 1/B^2 of the
     whole, eta^2 = 1 - 1/B^2 (B = 20 given, 200 by default at 20,000 samples); a bounded
-    monotone function of a normal deviation ~ 1, and a skewed one close to it."""
+    monotone function of a normal deviation ~ 1, and a skewed one (exp) closer to it with
+    fine bins (0.91 - 0.95 at 20,000 samples, by the draw of the tail) than coarse."""
     rng = np.random.default_rng(5)
     u = rng.uniform(size=20000)
     assert correlation_ratio(u, u, bins=20) == pytest.approx(1 - 1 / 400, abs=1e-3)
     assert correlation_ratio(u, u) == pytest.approx(1 - 1 / 200**2, abs=1e-4)
     skewed = rng.standard_normal(20000)
-    assert correlation_ratio(skewed, np.exp(skewed)) > 0.93
+    fine, coarse = (correlation_ratio(skewed, np.exp(skewed), bins=b) for b in (200, 20))
+    assert fine > 0.88 and fine > coarse + 0.08  # the tail bin holds 1 / bins of x
     x = rng.standard_normal(20000)
     assert correlation_ratio(x, np.tanh(x)) > 0.99
     # non-monotone: Spearman sees nothing, the variance index everything
