@@ -44,14 +44,15 @@ def add_tolerance(p: argparse.ArgumentParser) -> None:
                    help="how many rotors to draw")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=_positive("--workers"), metavar="N",
-                       help="worker processes on this machine (a dask LocalCluster)")
+                       help="worker processes on this machine, a dask LocalCluster (default: "
+                            "none, the run stays in this process)")
     where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="an existing dask.distributed scheduler")
+                       help="an existing dask.distributed scheduler (default: none)")
     p.add_argument("--executor", choices=["dask", "processes"], default="dask",
                    help="with --workers: dask (default) or a plain local process pool")
     p.add_argument("--chunk-blocks", type=_positive("--chunk-blocks"), metavar="K",
-                   help="blocks of samples per chunk (default: about 8 chunks per worker); "
-                        "changes no number")
+                   help="blocks of samples per chunk (default: about 8 chunks per worker, "
+                        "at most 64 blocks); changes no number")
     p.add_argument("--resume", action="store_true",
                    help="keep the complete chunks of an earlier run of the same spec in DIR")
     p.add_argument("--out", metavar="DIR", required=True, help="the run folder")
