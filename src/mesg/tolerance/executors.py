@@ -144,6 +144,9 @@ class DaskExecutor:
             except OSError as exc:
                 raise ConfigurationError(f"--scheduler {scheduler}: cannot reach a dask "
                                          f"scheduler there ({exc})") from None
+            except ValueError as exc:  # a malformed address: no port, an unknown scheme
+                raise ConfigurationError(f"--scheduler {scheduler}: not a scheduler address "
+                                         f"({exc}); expected e.g. tcp://host:8786") from None
             self._owned.append(client)
         elif client is None:
             if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -162,7 +165,9 @@ class DaskExecutor:
         tasks = list(tasks)
         futures = {self.client.submit(function, task, pure=False): i
                    for i, task in enumerate(tasks)}
-        for future in as_completed(futures):
+        # The client's own loop: without it as_completed waits on the process's default
+        # client, which need not be this one (or alive).
+        for future in as_completed(futures, loop=self.client.loop):
             yield tasks[futures[future]], future.result()
 
     def close(self) -> None:

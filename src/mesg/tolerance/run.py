@@ -218,8 +218,8 @@ def run_tolerance(spec: ToleranceSpec, nominal: GyroParams, samples: int, out: s
         Default :class:`InProcess`.
     chunk_blocks : int, optional
         Blocks per chunk; default such that each worker gets about 8 chunks (at least 1
-        block, at most 64). It does not change any number, only the granularity of the
-        work, the progress and a resume.
+        block, at most 64), or with ``resume`` the earlier run's. It does not change any
+        number, only the granularity of the work, the progress and a resume.
     resume : bool
         Keep the complete chunks of an earlier run of the same spec, nominal set,
         samples and chunking; without it an earlier run in ``out`` is replaced.
@@ -244,6 +244,10 @@ def run_tolerance(spec: ToleranceSpec, nominal: GyroParams, samples: int, out: s
                                  f"{MAX_SAMPLES}")
     executor = InProcess() if executor is None else executor
     blocks = -(-samples // spec.block)
+    if chunk_blocks is None and resume:  # a resumed run keeps its chunks, whatever runs it
+        old = RunFolder(out).manifest()
+        if old is not None and isinstance(old.get("chunk_blocks"), int):
+            chunk_blocks = old["chunk_blocks"]
     if chunk_blocks is None:
         chunk_blocks = max(1, min(64, -(-blocks // (8 * max(1, executor.workers)))))
     if isinstance(chunk_blocks, bool) or not isinstance(chunk_blocks, int) \
@@ -308,12 +312,19 @@ def read_columns(folder: str | Path, columns: list[str] | None = None
     except (OSError, ValueError):
         raise OutputError(f"{folder}: no tolerance run here (no readable {MANIFEST})") \
             from None
+    import pyarrow as pa
+
     paths = sorted((folder / SAMPLES).glob("part-*.parquet"))
     if not paths:
         raise OutputError(f"{folder}: the run has no samples yet")
     wanted = None if columns is None else list(dict.fromkeys(["sample", *columns]))
-    tables = [pq.read_table(p, columns=wanted) for p in paths]
-    import pyarrow as pa
+    tables = []
+    for path in paths:
+        try:
+            tables.append(pq.read_table(path, columns=wanted))
+        except (pa.ArrowException, OSError) as exc:
+            raise OutputError(f"{path}: not a complete part of the run ({exc}); finish "
+                              "the run with --resume") from None
 
     table = pa.concat_tables(tables)
     data = {name: table.column(name).to_numpy() for name in table.column_names}
