@@ -113,7 +113,9 @@ def _json(folder: Path) -> dict:
 
 
 def _percent(x: float) -> str:
-    return f"{100 * x:.2f}"
+    from mesg.tolerance.report import percent
+
+    return percent(x)[:-2]
 
 
 def test_a_run_prints_the_yield_line(cli, capsys, files, baseline_dir):
@@ -140,9 +142,11 @@ def test_a_run_prints_the_yield_line(cli, capsys, files, baseline_dir):
     assert 0 < overall["passes"] < SAMPLES
     # progress: one line per chunk on stderr (not a terminal), the last one complete
     progress = err.splitlines()
-    assert len(progress) == 4
-    assert all(re.match(rf"tolerance: {i + 1}/4 chunks, ", p) for i, p in enumerate(progress))
-    assert f"{SAMPLES}/{SAMPLES} samples" in progress[-1]
+    assert len(progress) == 5
+    assert all(re.match(rf"tolerance: {i + 1}/4 chunks, ", p)
+               for i, p in enumerate(progress[:4]))
+    assert f"{SAMPLES}/{SAMPLES} samples" in progress[3]
+    assert progress[4].startswith("tolerance: writing the report")
     assert {p.name for p in baseline_dir.iterdir()} == REPORT_FILES
     assert len(list((baseline_dir / "worst").glob("worst-*.toml"))) == 5
     assert read_columns(baseline_dir)["sample"].size == SAMPLES

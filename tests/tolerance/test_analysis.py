@@ -26,6 +26,7 @@ from scipy import stats
 from mesg.errors import ConfigurationError
 from mesg.tolerance.analysis import (
     INTERVAL_METHODS,
+    YIELD,
     binomial_interval,
     correlation_ratio,
     requirement_margin,
@@ -342,8 +343,15 @@ def test_kv_drives_the_scale_factor(kv_je_data):
     spec, data = kv_je_data
     ranking, rows = sensitivity_ranking(spec, data)
     assert ranking[0] == "Kv" and set(ranking) == {"Kv", "Je.x", "Je.y"}
-    by_name = {r.dimension: r for r in rows}
-    assert len(rows) == 3 and all(r.samples == 4096 for r in rows)
+    assert len(rows) == 6 and all(r.samples == 4096 for r in rows)
+    assert [r.requirement for r in rows[3:]] == [YIELD] * 3
+    # three on the overall verdict (YIELD), three on the requirement's margin
+    on_yield = {r.dimension: r for r in rows if r.requirement == YIELD}
+    by_name = {r.dimension: r for r in rows if r.requirement != YIELD}
+    assert set(on_yield) == set(by_name) == {"Kv", "Je.x", "Je.y"}
+    assert on_yield["Kv"].first_order > 0.5 > on_yield["Je.x"].first_order
+    passed = data["pass"].astype(float)
+    assert on_yield["Kv"].first_order == correlation_ratio(data["x:Kv"], passed)
     assert by_name["Kv"].first_order > 0.9
     assert by_name["Je.x"].first_order < 0.05 and by_name["Je.y"].first_order < 0.05
     assert abs(by_name["Kv"].spearman) < 0.1

@@ -132,7 +132,9 @@ def test_stability_counts_ranking_and_quantiles(report, table1):
             "unstable": int(np.sum(codes == 2))}
     ranking, rows = sensitivity_ranking(spec, data)
     assert doc["ranking"] == ranking
-    assert len(doc["sensitivities"]) == len(rows) == len(spec.names) * len(spec.requirements)
+    # one per (dimension, requirement), then one per dimension on the overall verdict
+    assert len(doc["sensitivities"]) == len(rows) == len(spec.names) * (len(spec.requirements)
+                                                                       + 1)
     q = doc["quantiles_of_stable_samples"]["rate_coupling_db@1Hz"]
     values = data["rate_coupling_db@1Hz"][data["stability_continuous"] == 0]
     assert q["min"] == values.min() and q["max"] == values.max()
@@ -260,7 +262,11 @@ def test_the_header_command_rebuilds_the_loop(report, capsys, monkeypatch):
     summary = json.loads(out)
     i = int(np.flatnonzero(data["sample"] == w["sample"])[0])
     assert summary["verdict"] == "stable"
-    assert summary["max_real_rad_s"] == pytest.approx(data["max_real"][i], rel=1e-9)
+    if "--domain" in words:  # a digital requirement: the DSP loop's own measure
+        assert words[words.index("--domain") + 1] == "digital"
+        assert summary["max_abs_z"] == pytest.approx(data["max_abs_z"][i], rel=1e-12)
+    else:
+        assert summary["max_real_rad_s"] == pytest.approx(data["max_real"][i], rel=1e-9)
 
 
 # -- params_toml ------------------------------------------------------------------------
@@ -397,7 +403,9 @@ def test_a_tiny_run_with_unstable_samples(tmp_path, table1):
     # the frequency requirement's sensitivities use the 2 stable samples only
     assert [s["samples"] for s in doc["sensitivities"][:2]] == [2, 2]
     text = (folder / "report.md").read_text(encoding="utf-8")
-    assert "| 1 | " + str(first["sample"]) + " | -inf |" in text
+    row = next(line for line in text.splitlines()
+               if line.startswith("| 1 | " + str(first["sample"]) + " | "))
+    assert " | -inf | " in row  # its margin: the limiting requirement's loop is unstable
     assert "| Kn | — | — |" in text
     assert "1 unstable" in text
     # the unstable sample's file is still a parameter set mesg reads
@@ -446,3 +454,14 @@ def test_margin_quantiles_are_of_loops_stable_in_their_domain(margin_report):
     stable = data["stability_digital"] == 0
     q = doc["quantiles_of_stable_samples"]["gain_margin_db_digital"]
     assert q["min"] == data["gain_margin_db_digital"][stable].min()
+
+
+@pytest.mark.parametrize(("fraction", "text"), [
+    (0.758, "75.80 %"), (1.0, "100.00 %"), (0.0, "0.00 %"),
+    (29999 / 30000, "99.997 %"), (1 / 30000, "0.003 %"), (0.99999999, "99.999999 %"),
+    (1 - 1e-12, "99.9999999999 %"),
+])
+def test_percent_keeps_a_near_certain_yield_apart_from_100(fraction, text):
+    from mesg.tolerance.report import percent
+
+    assert percent(fraction) == text

@@ -10,7 +10,9 @@ TOLERANCE_EPILOG = """\
 the spec (TOML): [design] (params = nominal set, loop, model, inner, outer, method),
 [sampling] seed, [parameters.NAME] distributions (Je, C, spin, H, lambda, Kv, Ka, Ks, Kn,
 pickoff_skew, misalignment), [correlations], [[requirements]] (rate_coupling,
-position_coupling, position_attenuation, scale_factor, stable); see docs/tolerance.md.
+position_coupling, position_attenuation, scale_factor, range at frequency_hz;
+gain_margin, phase_margin at the DAC and stable in domain = digital (default) or
+continuous); examples/tolerance.toml, docs/tolerance.md.
 
 where the samples are evaluated:
   (default)            in this process
@@ -87,19 +89,27 @@ def tolerance(args) -> None:
     finally:
         executor.close()
     data = read_columns(result.folder)
-    write_tolerance_report(spec, nominal, data, result.folder, result.executor,
+    if not args.quiet:
+        stderr_progress("tolerance: writing the report (figures, sensitivities, worst "
+                        "cases)", True)
+    executor_text = result.executor + (f"; {result.reused} of {result.chunks} chunks kept "
+                                       "from an earlier run" if result.reused else "")
+    write_tolerance_report(spec, nominal, data, result.folder, executor_text,
                            result.seconds)
     from mesg.tolerance.analysis import yield_table
+    from mesg.tolerance.report import percent
+
+    def number(fraction: float) -> str:
+        return percent(fraction)[:-2]
 
     rows = yield_table(spec, data)
     overall = rows[0]
     lo, hi = overall.wilson
     print(f"tolerance: {overall.passes}/{overall.samples} samples meet every requirement: "
-          f"yield {100 * overall.fraction:.2f} % (95 % Wilson {100 * lo:.2f}–{100 * hi:.2f} "
+          f"yield {number(overall.fraction)} % (95 % Wilson {number(lo)}–{number(hi)} "
           f"%); {result.chunks - result.reused} chunks evaluated, {result.reused} kept, "
           f"{result.seconds:.1f} s, {result.executor}")
     for row in rows[1:]:
         lo, hi = row.wilson
-        print(f"  {row.requirement}: {100 * row.fraction:.2f} % "
-              f"({100 * lo:.2f}–{100 * hi:.2f} %)")
+        print(f"  {row.requirement}: {number(row.fraction)} % ({number(lo)}–{number(hi)} %)")
     print(f"report: {args.out}/report.html, tolerance.json, worst/*.toml")

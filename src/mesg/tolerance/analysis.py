@@ -28,7 +28,7 @@ import numpy as np
 from scipy.special import betaincinv, ndtri
 
 from mesg.errors import ConfigurationError
-from mesg.tolerance.evaluate import STABLE
+from mesg.tolerance.evaluate import UNSTABLE
 from mesg.tolerance.spec import MARGIN_METRICS, ToleranceSpec
 
 INTERVAL_METHODS = ("wilson", "clopper-pearson")
@@ -174,7 +174,8 @@ def requirement_margin(spec: ToleranceSpec, data: dict[str, np.ndarray], index: 
                        ) -> tuple[np.ndarray, np.ndarray]:
     """(margin, usable) of requirement ``index``: its margin in its unit and which
     samples give a meaningful one (frequency requirements: a stable continuous loop;
-    stability: the measure max_real or 1 - max|z|, negated so larger is better)."""
+    stability: the measure max_real or 1 - max|z|, negated so larger is better); a
+    margin of +inf (no crossing at all) is usable."""
     r = spec.requirements[index]
     if r.metric == "stable":
         if r.domain == "continuous":
@@ -183,50 +184,105 @@ def requirement_margin(spec: ToleranceSpec, data: dict[str, np.ndarray], index: 
             margin = 1.0 - data["max_abs_z"]
         return margin, np.isfinite(margin)
     margin = r.margin(data[r.column])
-    usable = (data["stability_continuous"] == STABLE) & np.isfinite(margin)
+    # +inf is a margin too (a gain margin with no phase crossing: the best there is).
+    usable = (data["stability_continuous"] != UNSTABLE) & ~np.isnan(margin) \
+        & (margin != -np.inf)
     if r.metric in MARGIN_METRICS:  # a margin needs its own domain's loop stable too
-        usable &= data[f"stability_{r.domain}"] == STABLE
+        usable &= data[f"stability_{r.domain}"] != UNSTABLE
     return margin, usable
+
+
+#: The label of the sensitivities on the overall verdict (pass every requirement).
+YIELD = "all requirements"
+#: First-order indices below this are taken as noise when ranking (the estimator's
+#: spread for an uninformative deviation is ~0.002 at 10^4 samples).
+NOISE_INDEX = 0.01
 
 
 def sensitivity_ranking(spec: ToleranceSpec, data: dict[str, np.ndarray]
                         ) -> tuple[list[str], list[Sensitivity]]:
-    """Each dimension's Spearman correlation and first-order index on each requirement's
-    margin, and the dimensions ranked (the spread to tighten first is first).
+    """Each dimension's Spearman correlation and first-order index on the overall verdict
+    (:data:`YIELD`: the 0/1 pass of every requirement, whose index says how much of the
+    yield's variance a spread explains) and on each requirement's margin; the dimensions
+    ranked (the spread to tighten first is first).
+
+    A margin of +inf (no crossing) enters the ranks as the largest and the index as the
+    largest finite margin.
 
     Returns
     -------
     ranking : list of str
-        Dimension names, most influential on the least-met requirement first.
+        Dimension names by their index on the yield, then on the least-met requirement,
+        the next, ... (indices below :data:`NOISE_INDEX` count as 0), then by |Spearman|.
     sensitivities : list of Sensitivity
-        One per (dimension, requirement).
+        One per (dimension, requirement), requirement by requirement, then one per
+        dimension on the overall verdict (:data:`YIELD`).
     """
     rows: list[Sensitivity] = []
+    passed = data["pass"].astype(float)
+    targets = []
     for index, r in enumerate(spec.requirements):
         margin, usable = requirement_margin(spec, data, index)
+        y = margin[usable]
+        finite = y[np.isfinite(y)]
+        if finite.size:
+            y = np.where(np.isposinf(y), finite.max(), y)
+        targets.append((r.label, y, usable))
+    targets.append((YIELD, passed, np.ones(passed.size, dtype=bool)))
+    for label, y, usable in targets:
         for name in spec.names:
             x = data[f"x:{name}"][usable]
-            y = margin[usable]
-            rows.append(Sensitivity(name, r.label, spearman(x, y) if x.size > 2 else math.nan,
+            rows.append(Sensitivity(name, label, spearman(x, y) if x.size > 2 else math.nan,
                                     correlation_ratio(x, y), int(x.size)))
     yields = {r.label: float(np.mean(data[f"pass:{r.column}"])) for r in spec.requirements}
-    order = sorted(spec.requirements, key=lambda r: yields[r.label])
+    order = [YIELD] + [r.label for r in sorted(spec.requirements,
+                                               key=lambda r: yields[r.label])]
+    table = {(row.dimension, row.requirement): row for row in rows}
 
     def key(name: str) -> tuple:
+        # An index below NOISE_INDEX is sampling noise: it does not order the dimensions,
+        # the next requirement does.
         out = []
-        for r in order:
-            s = next(row for row in rows if row.dimension == name and row.requirement == r.label)
-            index = 0.0 if math.isnan(s.first_order) else s.first_order
-            rank = 0.0 if math.isnan(s.spearman) else abs(s.spearman)
-            out += [-index, -rank]
-        return tuple(out)
+        for label in order:
+            value = table[name, label].first_order
+            out.append(-(value if value >= NOISE_INDEX else 0.0))
+        return (*out, *(-abs(table[name, label].spearman)
+                        if not math.isnan(table[name, label].spearman) else 0.0
+                        for label in order))
 
     return sorted(spec.names, key=key), rows
 
 
+def tighten_first(spec: ToleranceSpec, ranking: list[str], rows: list[Sensitivity]
+                  ) -> str:
+    """One sentence: the spread to tighten first and what each requirement is driven by."""
+    table = {(row.dimension, row.requirement): row for row in rows}
+
+    def index(name: str, label: str) -> float:
+        value = table[name, label].first_order
+        return 0.0 if math.isnan(value) else value
+
+    first = ranking[0]
+    head = (f"Tighten {first} first: it explains {index(first, YIELD):.0%} of the yield's "
+            "variance." if index(first, YIELD) > 0 else
+            "No single spread explains the yield (it is 0 or 1, or the verdict is noise).")
+    drivers = []
+    for r in spec.requirements:
+        top = max(spec.names, key=lambda n: index(n, r.label))
+        if index(top, r.label) > 0.05:
+            drivers.append(f"{r.label}: {top} ({index(top, r.label):.2f})")
+    return head + (" Each requirement's main driver: " + "; ".join(drivers) + "."
+                   if drivers else "")
+
+
 def worst_samples(data: dict[str, np.ndarray], count: int = 5) -> np.ndarray:
     """The indices (into the run's rows) of the ``count`` samples with the smallest
-    ``worst_margin``, smallest first (ties by sample index)."""
+    ``worst_margin``, smallest first (ties by how unstable, then by sample index)."""
     margin = data["worst_margin"]
-    order = np.lexsort((data["sample"], margin))
+    # Among equal margins (-inf: unstable), the more unstable first: the larger
+    # continuous growth, then the larger |z|.
+    n = margin.size
+    growth = np.nan_to_num(data.get("max_real", np.zeros(n)), nan=-np.inf)
+    radius = np.nan_to_num(data.get("max_abs_z", np.zeros(n)), nan=-np.inf)
+    order = np.lexsort((data["sample"], -radius, -growth, margin))
     return order[:count]

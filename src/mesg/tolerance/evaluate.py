@@ -438,11 +438,11 @@ def _integrals(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.n
     return E[:, :m, :m], E[:, :m, m:]
 
 
-def digital_closed(design: Design, A, B, C) -> np.ndarray:
-    """The DSP loop's state matrix of each sample: the plant sampled exactly (zero-order
-    hold, DAC update ``compute_delay_samples`` after the sample, whole samples as a delay
-    line), the discretised DSP, the linear converters (as
-    :func:`mesg.digital.model.digital_loop`)."""
+def sampled_plants(design: Design, A: np.ndarray, B: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The analog plants sampled exactly, as :func:`mesg.digital.discretize.sample_plant`
+    samples one: (Phi, G_new, G_old, whole) with x[k+1] = Phi x + G_new v[k - whole] +
+    G_old v[k - whole - 1], the DAC update the fractional delay after the sample."""
     e = design.loop.plant.electronics
     T = e.sample_period_s
     whole = int(math.floor(e.compute_delay_samples))
@@ -450,10 +450,16 @@ def digital_closed(design: Design, A, B, C) -> np.ndarray:
     Phi_late, G_late = _integrals(A, B, T - tau)
     if tau > 0:
         Phi_early, G_early = _integrals(A, B, tau)
-        Phi, G_old = Phi_late @ Phi_early, Phi_late @ G_early
-    else:
-        Phi, G_old = Phi_late, np.zeros_like(G_late)
-    G_new = G_late
+        return Phi_late @ Phi_early, G_late, Phi_late @ G_early, whole
+    return Phi_late, G_late, np.zeros_like(G_late), whole
+
+
+def digital_closed(design: Design, A, B, C) -> np.ndarray:
+    """The DSP loop's state matrix of each sample: the plant sampled exactly (zero-order
+    hold, DAC update ``compute_delay_samples`` after the sample, whole samples as a delay
+    line), the discretised DSP, the linear converters (as
+    :func:`mesg.digital.model.digital_loop`)."""
+    Phi, G_new, G_old, whole = sampled_plants(design, A, B)
     Ak, Bk, Ck, Dk = design.digital_dsp
     n, m, k = A.shape[0], A.shape[1], Ak.shape[0]
     chain = 2 * (whole + 1)
@@ -491,7 +497,9 @@ def _eigenvalues(matrices: np.ndarray) -> np.ndarray:
     """The eigenvalues of each matrix of the stack, on the process's cores."""
     import os
 
-    workers = min(len(os.sched_getaffinity(0)), max(1, matrices.shape[0] // _EIG_SPLIT))
+    cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+             else os.cpu_count() or 1)
+    workers = min(cores, max(1, matrices.shape[0] // _EIG_SPLIT))
     if workers < 2:
         return np.linalg.eigvals(matrices)
     from concurrent.futures import ThreadPoolExecutor
@@ -507,8 +515,13 @@ def _verdicts(poles_s: np.ndarray, period_s: float | None) -> np.ndarray:
     from mesg.stability import pole_tolerance
 
     tol = pole_tolerance(poles_s, period_s)
-    unstable = np.any(poles_s.real > tol, axis=-1)
-    marginal = ~unstable & np.any(poles_s.real >= -tol, axis=-1)
+    # verdict's own rule: the pole with the largest real part less its tolerance decides.
+    real = np.where(np.isnan(poles_s.real), -np.inf, poles_s.real)
+    worst = np.argmax(real - tol, axis=-1)[..., None]
+    w_real = np.take_along_axis(real, worst, -1)[..., 0]
+    w_tol = np.take_along_axis(tol, worst, -1)[..., 0]
+    unstable = w_real > w_tol
+    marginal = ~unstable & (w_real >= -w_tol)
     return np.where(unstable, UNSTABLE, np.where(marginal, MARGINAL, STABLE)).astype(np.int8)
 
 

@@ -76,7 +76,8 @@ class LocalProcesses:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_ignore_interrupts)
 
     def map_unordered(self, function, tasks):
         from concurrent.futures import FIRST_COMPLETED, wait
@@ -107,6 +108,11 @@ class LocalProcesses:
                     if restarts > self.restarts:
                         raise RuntimeError(f"the worker pool broke {restarts} times; "
                                            f"{len(pending)} chunks not evaluated")
+            except BaseException:
+                # Interrupted (Ctrl-C, SIGTERM) or failed: stop the workers now rather than
+                # wait for their chunks (shutdown alone leaves them running).
+                _terminate(pool)
+                raise
             finally:
                 pool.shutdown(wait=False, cancel_futures=True)
 
@@ -115,6 +121,21 @@ class LocalProcesses:
 
     def __repr__(self) -> str:
         return f"{self.workers} local processes"
+
+
+def _ignore_interrupts() -> None:
+    """A pool worker ignores SIGINT: a Ctrl-C reaches the whole process group, and the
+    parent, not each worker, decides what stops (and prints one line)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _terminate(pool) -> None:
+    """Terminate a process pool's workers (concurrent.futures has no public way)."""
+    for process in list(getattr(pool, "_processes", {}).values()):
+        with contextlib.suppress(Exception):
+            process.terminate()
 
 
 class DaskExecutor:
@@ -152,8 +173,12 @@ class DaskExecutor:
             if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
                 raise ConfigurationError(f"workers = {workers!r}: expected a whole number "
                                          ">= 1")
+            import logging
+
+            # silence_logs: the cluster's own warnings (a port in use, a worker killed at
+            # shutdown) are not the run's; errors still show.
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+                                   dashboard_address=None, silence_logs=logging.ERROR)
             client = Client(cluster)
             self._owned += [client, cluster]
         self.client = client

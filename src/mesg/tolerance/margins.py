@@ -7,25 +7,30 @@ ADC to the DAC command (Gc D plus the stiffness term; fixed: the design's) and P
 analog plant from the DAC to the ADC (per sample): continuous P(s) = C (sI - A)^-1 B;
 digital P(z) = C (zI - Phi)^-1 (G_new + G_old z^-1) z^-w (zero-order hold, the DAC
 update a fraction of a sample late, w whole samples of delay), as
-:func:`mesg.tolerance.evaluate.digital_closed` builds the loop. Each of P and K is
-evaluated through its eigen-decomposition, per sample for P (batched), once for K, so a
-point costs a few complex divisions.
+:func:`mesg.tolerance.evaluate.digital_closed` builds the loop. P is solved per point
+(a small LU with partial pivoting); K through the DSP's Hessenberg form (an orthogonal
+similarity, computed once: no eigenvectors, which two identical axes' controllers make
+ill-conditioned), and on the scan grid once by dense solves.
 
-Per axis, the loop-at-a-time ratio with the other axis closed,
-l_x = L_xx - L_xy L_yx / (1 + L_yy), is scanned on a log grid (:data:`GRID_POINTS`,
-an interval subdivided where the phase or the magnitude turns fast, as around the
-lightly damped nutation), and every crossing found is refined by regula falsi (Illinois) on
-the exact function:
+Four SISO loops are scanned per sample: each axis's loop-at-a-time ratio with the other
+axis closed, l_x = L_xx - L_xy L_yx / (1 + L_yy) (and l_y), and the two characteristic
+loci, the eigenvalues of L (followed by continuity along the grid): a gain or phase
+change common to both axes (a torquer or amplifier drift on both) reaches instability
+where a locus does. For an isotropic loop the loci are the forward and backward whirl
+loops p +- i q of :class:`mesg.margins.BreakPointMargins`; for an anisotropic one they
+add what loop-at-a-time misses. Each loop is scanned on a log grid
+(:data:`GRID_POINTS`, an interval subdivided where the loop turns fast, as around the
+lightly damped nutation), and every crossing found is refined by regula falsi
+(Illinois) on the exact function:
 
-* a phase crossing (Im l = 0, Re l < 0; and the Nyquist frequency of the DSP loop,
-  where l is real) gives the critical gain k = -1/l: an increase margin 20 log10 k when
-  k > 1, a decrease margin -20 log10 k when k < 1;
+* a phase crossing (Im l = 0, Re l < 0; and 0 Hz and the DSP's Nyquist frequency, where
+  l is real, when finite) gives the critical gain k = -1/l: an increase margin
+  20 log10 k when k > 1, a decrease margin -20 log10 k when k < 1;
 * a gain crossing (|l| = 1) gives the phase margin 180 deg + arg l, wrapped to
   [-180, 180).
 
-The sample's margins are the smallest over both axes and all crossings (inf where there
-is none), the definitions of :class:`mesg.margins.BreakPointMargins` for the axes (the
-whirl-mode loops that it adds for an isotropic loop are not separate here). The tests
+The sample's margins are the smallest over the four loops and all crossings (inf where
+there is none; NaN when the loop is not finite somewhere on the grid). The tests
 compare them with :func:`mesg.margins.break_point_margins`.
 """
 
@@ -37,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from mesg.tolerance.evaluate import Design, _integrals, analog_plants
+from mesg.tolerance.evaluate import Design, analog_plants, sampled_plants
 from mesg.tolerance.sampling import Plants
 
 #: Log-spaced points per scan, from :data:`F_MIN_HZ` to Nyquist (digital) or 50 x the
@@ -79,79 +84,132 @@ class BatchMargins:
         return np.minimum(self.gain_down_db, self.gain_up_db)
 
 
-def _modal(A: np.ndarray, left: np.ndarray, right: tuple[np.ndarray, ...]):
-    """Eigenvalues lam and (left V, V^-1 right...) of each matrix of the batch ``A``
-    (n, m, m), so that left (xI - A)^-1 right = (left V) diag(1/(x - lam)) (V^-1 right)."""
-    lam, V = np.linalg.eig(A)
-    Vinv = np.linalg.inv(V)
-    return lam, left @ V, tuple(Vinv @ r for r in right)
-
-
-@njit(cache=True, inline="always")
-def _inv(z):  # pragma: no cover - compiled
-    """1/z without the overflow guard of complex division (the values here are far from
-    the float64 range), a quarter of its cost."""
-    d = 1.0 / (z.real * z.real + z.imag * z.imag)
-    return complex(z.real * d, -z.imag * d)
-
-
 @njit(cache=True, inline="always")
 def _abs2(z):  # pragma: no cover - compiled
     return z.real * z.real + z.imag * z.imag
 
 
 @njit(cache=True)
-def _loops(x, inv_x, scale, lam, cv, vb_new, vb_old, mu, ckv, vbk, dk):  # pragma: no cover
-    """(l_x, l_y) at the point x (s or z): L = -K P, P scaled by ``scale`` (z^-w)."""
+def _plant(x, inv_x, scale, M, G_new, G_old, C, work):  # pragma: no cover - compiled
+    """P = C (xI - M)^-1 (G_new + G_old / x) scale, by Gaussian elimination with partial
+    pivoting in ``work`` (m, m + 2)."""
+    m = M.shape[0]
+    for r in range(m):
+        for c in range(m):
+            work[r, c] = -M[r, c] + (x if r == c else 0j)
+        work[r, m] = (G_new[r, 0] + G_old[r, 0] * inv_x) * scale
+        work[r, m + 1] = (G_new[r, 1] + G_old[r, 1] * inv_x) * scale
+    for k in range(m):
+        pivot = k
+        for r in range(k + 1, m):
+            if _abs2(work[r, k]) > _abs2(work[pivot, k]):
+                pivot = r
+        if pivot != k:
+            for c in range(k, m + 2):
+                work[k, c], work[pivot, c] = work[pivot, c], work[k, c]
+        d = work[k, k]
+        if d == 0:
+            return np.nan + 0j, np.nan + 0j, np.nan + 0j, np.nan + 0j
+        for r in range(k + 1, m):
+            f = work[r, k] / d
+            if f != 0:
+                for c in range(k, m + 2):
+                    work[r, c] -= f * work[k, c]
+    for k in range(m - 1, -1, -1):
+        for col in range(m, m + 2):
+            acc = work[k, col]
+            for c in range(k + 1, m):
+                acc -= work[k, c] * work[c, col]
+            work[k, col] = acc / work[k, k]
     p00 = p01 = p10 = p11 = 0j
-    for j in range(lam.size):
-        r = 1.0 / (x - lam[j])
-        b0 = (vb_new[j, 0] + vb_old[j, 0] * inv_x) * scale
-        b1 = (vb_new[j, 1] + vb_old[j, 1] * inv_x) * scale
-        p00 += cv[0, j] * r * b0
-        p01 += cv[0, j] * r * b1
-        p10 += cv[1, j] * r * b0
-        p11 += cv[1, j] * r * b1
-    k00, k01, k10, k11 = dk[0, 0] + 0j, dk[0, 1] + 0j, dk[1, 0] + 0j, dk[1, 1] + 0j
-    for q in range(mu.size):
-        r = 1.0 / (x - mu[q])
-        k00 += ckv[0, q] * r * vbk[q, 0]
-        k01 += ckv[0, q] * r * vbk[q, 1]
-        k10 += ckv[1, q] * r * vbk[q, 0]
-        k11 += ckv[1, q] * r * vbk[q, 1]
+    for j in range(m):
+        p00 += C[0, j] * work[j, m]
+        p01 += C[0, j] * work[j, m + 1]
+        p10 += C[1, j] * work[j, m]
+        p11 += C[1, j] * work[j, m + 1]
+    return p00, p01, p10, p11
+
+
+@njit(cache=True)
+def _controller(x, H, Bq, Cq, Dk, work):  # pragma: no cover - compiled
+    """K = Cq (xI - H)^-1 Bq + Dk with H upper Hessenberg (the DSP's form), by
+    elimination with pivoting between neighbouring rows in ``work`` (n, n + 2)."""
+    n = H.shape[0]
+    if n == 0:
+        return Dk[0, 0] + 0j, Dk[0, 1] + 0j, Dk[1, 0] + 0j, Dk[1, 1] + 0j
+    for r in range(n):
+        for c in range(n):
+            work[r, c] = -H[r, c] + (x if r == c else 0j)
+        work[r, n] = Bq[r, 0]
+        work[r, n + 1] = Bq[r, 1]
+    for k in range(n - 1):
+        if _abs2(work[k + 1, k]) > _abs2(work[k, k]):
+            for c in range(k, n + 2):
+                work[k, c], work[k + 1, c] = work[k + 1, c], work[k, c]
+        d = work[k, k]
+        if d == 0:
+            return np.nan + 0j, np.nan + 0j, np.nan + 0j, np.nan + 0j
+        f = work[k + 1, k] / d
+        if f != 0:
+            for c in range(k, n + 2):
+                work[k + 1, c] -= f * work[k, c]
+    for k in range(n - 1, -1, -1):
+        for col in range(n, n + 2):
+            acc = work[k, col]
+            for c in range(k + 1, n):
+                acc -= work[k, c] * work[c, col]
+            work[k, col] = acc / work[k, k]
+    k00, k01, k10, k11 = Dk[0, 0] + 0j, Dk[0, 1] + 0j, Dk[1, 0] + 0j, Dk[1, 1] + 0j
+    for j in range(n):
+        k00 += Cq[0, j] * work[j, n]
+        k01 += Cq[0, j] * work[j, n + 1]
+        k10 += Cq[1, j] * work[j, n]
+        k11 += Cq[1, j] * work[j, n + 1]
+    return k00, k01, k10, k11
+
+
+@njit(cache=True, inline="always")
+def _point(f, digital, period, whole):  # pragma: no cover - compiled
+    """(x, 1/x, x^-whole) at frequency f: z on the unit circle, or s = j w."""
+    if not digital:
+        return complex(0.0, 2.0 * math.pi * f), 0j, 1.0 + 0j
+    if f == 0.0:
+        return 1.0 + 0j, 1.0 + 0j, 1.0 + 0j
+    w = 2.0 * math.pi * f * period
+    x = complex(math.cos(w), math.sin(w))
+    inv = x.conjugate()
+    return x, inv, inv ** whole
+
+
+@njit(cache=True)
+def _loops(k, p):  # pragma: no cover - compiled
+    """The four SISO loops of L = -K P: l_x, l_y (loop-at-a-time) and the eigenvalues
+    of L (unordered)."""
+    k00, k01, k10, k11 = k
+    p00, p01, p10, p11 = p
     l00 = -(k00 * p00 + k01 * p10)
     l01 = -(k00 * p01 + k01 * p11)
     l10 = -(k10 * p00 + k11 * p10)
     l11 = -(k10 * p01 + k11 * p11)
-    return l00 - l01 * l10 / (1.0 + l11), l11 - l10 * l01 / (1.0 + l00)
+    half = 0.5 * (l00 + l11)
+    root = (0.25 * (l00 - l11) ** 2 + l01 * l10) ** 0.5
+    return (l00 - l01 * l10 / (1.0 + l11), l11 - l10 * l01 / (1.0 + l00),
+            half + root, half - root)
 
 
 @njit(cache=True)
-def _at(f, axis, digital, period, whole, lam, cv, vb_new, vb_old, mu, ckv, vbk, dk
-        ):  # pragma: no cover - compiled
-    w = 2.0 * math.pi * f
-    if digital:
-        x = complex(math.cos(w * period), math.sin(w * period))
-        inv = 1.0 / x
-        scale = inv ** whole
-    else:
-        x = complex(0.0, w)
-        inv = 0j
-        scale = 1.0 + 0j
-    lx, ly = _loops(x, inv, scale, lam, cv, vb_new, vb_old, mu, ckv, vbk, dk)
-    return lx if axis == 0 else ly
-
-
-@njit(cache=True)
-def _record(value, gain_down, gain_up):  # pragma: no cover - compiled
-    """A phase crossing where l = ``value`` (real negative): the critical gain -1/l."""
-    r = abs(value.real)
-    db = 20.0 * math.log10(r) if r > 0 else -math.inf
-    if db > 0.0:  # k = 1/r < 1: a decrease destabilises
-        gain_down = min(gain_down, db)
-    else:
-        gain_up = min(gain_up, -db)
-    return gain_down, gain_up
+def _at(f, which, reference, digital, period, whole, M, G_new, G_old, C, H, Bq, Cq, Dk,
+        pwork, kwork):  # pragma: no cover - compiled
+    """Loop ``which`` (0, 1: axes; 2, 3: loci) at f; a locus is the eigenvalue nearer
+    ``reference``."""
+    x, inv, scale = _point(f, digital, period, whole)
+    lx, ly, e1, e2 = _loops(_controller(x, H, Bq, Cq, Dk, kwork),
+                            _plant(x, inv, scale, M, G_new, G_old, C, pwork))
+    if which == 0:
+        return lx
+    if which == 1:
+        return ly
+    return e1 if _abs2(e1 - reference) <= _abs2(e2 - reference) else e2
 
 
 @njit(cache=True)
@@ -160,8 +218,8 @@ def _value(kind, value):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _refine(kind, fa, fb, la, lb, axis, digital, period, whole, lam, cv, vb_new, vb_old, mu,
-            ckv, vbk, dk):  # pragma: no cover - compiled
+def _refine(kind, fa, fb, la, lb, which, digital, period, whole, M, G_new, G_old, C, H, Bq,
+            Cq, Dk, pwork, kwork):  # pragma: no cover - compiled
     """The zero of Im l (kind 0) or ln|l| (kind 1) between fa and fb, by the Illinois
     variant of regula falsi in log f on the exact function; l there."""
     xa, xb = math.log(fa), math.log(fb)
@@ -176,8 +234,9 @@ def _refine(kind, fa, fb, la, lb, axis, digital, period, whole, lam, cv, vb_new,
         if abs(xm - last) <= 1e-14 * max(abs(xm), 1.0) or xb - xa <= 1e-15 * max(abs(xa), 1.0):
             break
         last = xm
-        lm = _at(math.exp(xm), axis, digital, period, whole, lam, cv, vb_new, vb_old, mu, ckv,
-                 vbk, dk)
+        t = (xm - math.log(fa)) / (math.log(fb) - math.log(fa))
+        lm = _at(math.exp(xm), which, la + t * (lb - la), digital, period, whole, M, G_new,
+                 G_old, C, H, Bq, Cq, Dk, pwork, kwork)
         gm = _value(kind, lm)
         if gm == 0.0:
             break
@@ -194,65 +253,91 @@ def _refine(kind, fa, fb, la, lb, axis, digital, period, whole, lam, cv, vb_new,
     return lm
 
 
+@njit(cache=True, inline="always")
+def _record(value, gain_down, gain_up):  # pragma: no cover - compiled
+    """A phase crossing where l = ``value`` (real negative): the critical gain -1/l."""
+    r = abs(value.real)
+    db = 20.0 * math.log10(r) if r > 0 else -math.inf
+    if db > 0.0:  # k = 1/r < 1: a decrease destabilises
+        gain_down = min(gain_down, db)
+    else:
+        gain_up = min(gain_up, -db)
+    return gain_down, gain_up
+
+
 @njit(cache=True, parallel=True)
-def _margin_kernel(grid, x_grid, inv_grid, scale_grid, k_grid, digital, period, whole, lam, cv,
-                   vb_new, vb_old, mu, ckv, vbk, dk, down, up, phase
-                   ):  # pragma: no cover - compiled
-    n, points = lam.shape[0], grid.size
+def _margin_kernel(grid, k_grid, digital, period, whole, M, G_new, G_old, C, H, Bq, Cq, Dk,
+                   down, up, phase):  # pragma: no cover - compiled
+    n, points = M.shape[0], grid.size
+    m, nk = M.shape[1], H.shape[0]
     for i in prange(n):
-        li, ci, bn, bo = lam[i], cv[i], vb_new[i], vb_old[i]
-        values = np.empty((2, points), dtype=np.complex128)
+        Mi, Gn, Go, Ci = M[i], G_new[i], G_old[i], C[i]
+        pwork = np.empty((m, m + 2), dtype=np.complex128)
+        kwork = np.empty((max(nk, 1), nk + 2), dtype=np.complex128)
+        values = np.empty((4, points), dtype=np.complex128)
+        finite = True
         for g in range(points):
-            x, inv, scale = x_grid[g], inv_grid[g], scale_grid[g]
-            p00 = p01 = p10 = p11 = 0j
-            for j in range(li.size):
-                r = scale * _inv(x - li[j])
-                b0 = bn[j, 0] + bo[j, 0] * inv
-                b1 = bn[j, 1] + bo[j, 1] * inv
-                p00 += ci[0, j] * r * b0
-                p01 += ci[0, j] * r * b1
-                p10 += ci[1, j] * r * b0
-                p11 += ci[1, j] * r * b1
-            k = k_grid[g]
-            l00 = -(k[0, 0] * p00 + k[0, 1] * p10)
-            l01 = -(k[0, 0] * p01 + k[0, 1] * p11)
-            l10 = -(k[1, 0] * p00 + k[1, 1] * p10)
-            l11 = -(k[1, 0] * p01 + k[1, 1] * p11)
-            values[0, g] = l00 - l01 * l10 * _inv(1.0 + l11)
-            values[1, g] = l11 - l10 * l01 * _inv(1.0 + l00)
+            x, inv, scale = _point(grid[g], digital, period, whole)
+            kg = k_grid[g]
+            lx, ly, e1, e2 = _loops((kg[0, 0], kg[0, 1], kg[1, 0], kg[1, 1]),
+                                    _plant(x, inv, scale, Mi, Gn, Go, Ci, pwork))
+            if g > 0 and (_abs2(e1 - values[3, g - 1]) + _abs2(e2 - values[2, g - 1])
+                          < _abs2(e1 - values[2, g - 1]) + _abs2(e2 - values[3, g - 1])):
+                e1, e2 = e2, e1  # follow each locus by continuity
+            values[0, g], values[1, g], values[2, g], values[3, g] = lx, ly, e1, e2
+            if not (math.isfinite(lx.real) and math.isfinite(lx.imag)
+                    and math.isfinite(ly.real) and math.isfinite(ly.imag)
+                    and math.isfinite(e1.real) and math.isfinite(e2.real)):
+                finite = False
+        if not finite:
+            down[i], up[i], phase[i] = np.nan, np.nan, np.nan
+            continue
         g_down, g_up, pm = math.inf, math.inf, math.inf
-        for axis in range(2):
+        # 0 Hz: a real, finite l there is a phase crossing (no integrator in K P).
+        x0, inv0, scale0 = _point(0.0, digital, period, whole)
+        at0 = _loops(_controller(x0, H, Bq, Cq, Dk, kwork),
+                     _plant(x0, inv0, scale0, Mi, Gn, Go, Ci, pwork))
+        for which in range(4):
+            v0 = at0[which]
+            if math.isfinite(v0.real) and math.isfinite(v0.imag) and v0.real < 0 \
+                    and abs(v0.imag) <= 1e-9 * abs(v0.real):
+                g_down, g_up = _record(v0, g_down, g_up)
+        for which in range(4):
             for g in range(1, points):
                 prev_f, f_end = grid[g - 1], grid[g]
-                prev, end = values[axis, g - 1], values[axis, g]
+                prev, end = values[which, g - 1], values[which, g]
                 # The turn of l over the interval and its growth, without atan2 or log:
                 # c = end conj(prev) turns by more than _TURN_RAD when its real part is
                 # below cos(_TURN_RAD) |c|; |end|^2/|prev|^2 outside e^(+-2 _TURN_LOG).
                 c = end * prev.conjugate()
-                e2, p2 = _abs2(end), _abs2(prev)
+                e2_, p2_ = _abs2(end), _abs2(prev)
                 fast = (c.real < _COS_TURN * math.sqrt(_abs2(c))
-                        or e2 > _GROW2 * p2 or p2 > _GROW2 * e2)
+                        or e2_ > _GROW2 * p2_ or p2_ > _GROW2 * e2_)
                 steps = _SUBDIVIDE if fast else 1
                 ratio = (f_end / prev_f) ** (1.0 / steps)
                 fa, la = prev_f, prev
                 for k in range(1, steps + 1):
                     fb = f_end if k == steps else fa * ratio
-                    lb = end if k == steps else _at(fb, axis, digital, period, whole, li, ci,
-                                                    bn, bo, mu, ckv, vbk, dk)
+                    if k == steps:
+                        lb = end
+                    else:
+                        t = k / steps
+                        lb = _at(fb, which, prev + t * (end - prev), digital, period, whole,
+                                 Mi, Gn, Go, Ci, H, Bq, Cq, Dk, pwork, kwork)
                     if (la.imag > 0) != (lb.imag > 0) and (la.real < 0 or lb.real < 0):
-                        lc = _refine(0, fa, fb, la, lb, axis, digital, period, whole, li, ci,
-                                     bn, bo, mu, ckv, vbk, dk)
+                        lc = _refine(0, fa, fb, la, lb, which, digital, period, whole, Mi,
+                                     Gn, Go, Ci, H, Bq, Cq, Dk, pwork, kwork)
                         if lc.real < 0:
                             g_down, g_up = _record(lc, g_down, g_up)
                     a2, b2 = _abs2(la), _abs2(lb)
                     if a2 > 0 and b2 > 0 and (a2 > 1.0) != (b2 > 1.0):
-                        lc = _refine(1, fa, fb, la, lb, axis, digital, period, whole, li, ci,
-                                     bn, bo, mu, ckv, vbk, dk)
+                        lc = _refine(1, fa, fb, la, lb, which, digital, period, whole, Mi,
+                                     Gn, Go, Ci, H, Bq, Cq, Dk, pwork, kwork)
                         angle = math.degrees(math.atan2(lc.imag, lc.real))
                         margin = (180.0 + angle + 180.0) % 360.0 - 180.0
                         pm = min(pm, abs(margin))
                     fa, la = fb, lb
-            last = values[axis, points - 1]
+            last = values[which, points - 1]
             if digital and last.real < 0:  # the Nyquist frequency: l is real there
                 g_down, g_up = _record(last, g_down, g_up)
         down[i], up[i], phase[i] = g_down, g_up, pm
@@ -271,51 +356,37 @@ def margins_batch(design: Design, plants: Plants, domain: str = "digital") -> Ba
     -------
     BatchMargins
     """
+    from scipy.linalg import hessenberg
+
     A, B, C = analog_plants(design, plants)
     n = A.shape[0]
-    e = design.loop.plant.electronics
-    T = e.sample_period_s
+    T = design.loop.plant.electronics.sample_period_s
     digital = domain == "digital"
     if digital:
-        whole = int(math.floor(e.compute_delay_samples))
-        tau = (e.compute_delay_samples % 1.0) * T
-        Phi_late, G_late = _integrals(A, B, T - tau)
-        if tau > 0:
-            Phi_early, G_early = _integrals(A, B, tau)
-            Phi, G_old = Phi_late @ Phi_early, Phi_late @ G_early
-        else:
-            Phi, G_old = Phi_late, np.zeros_like(G_late)
-        lam, cv, (vb_new, vb_old) = _modal(Phi, C, (G_late, G_old))
+        M, G_new, G_old, whole = sampled_plants(design, A, B)
         Ak, Bk, Ck, Dk = design.digital_dsp
         grid = np.geomspace(F_MIN_HZ, 0.5 / T, GRID_POINTS)
+        x = np.exp(2j * np.pi * grid * T)
+        x[-1] = -1.0  # the Nyquist frequency exactly: l is real there
     else:
-        whole = 0
-        lam, cv, (vb_new,) = _modal(A, C, (B,))
-        vb_old = np.zeros_like(vb_new)
+        M, G_new, G_old, whole = A, B, np.zeros_like(B), 0
         Ak, Bk, Ck, Dk = design.continuous_dsp
         grid = np.geomspace(F_MIN_HZ, 50.0 / T, GRID_POINTS)
-    mu, ckv, (vbk,) = _modal(Ak[None], Ck[None], (Bk[None],))
-    mu, ckv, vbk = (np.ascontiguousarray(a[0], dtype=complex) for a in (mu, ckv, vbk))
-    w = 2.0 * np.pi * grid
-    if digital:
-        x_grid = np.exp(1j * w * T)
-        inv_grid = 1.0 / x_grid
-        scale_grid = inv_grid ** whole
-        x_grid[-1] = -1.0 + 0j  # the Nyquist frequency exactly: l real there
-        inv_grid[-1] = -1.0 + 0j
-        scale_grid[-1] = (-1.0) ** whole + 0j
+        x = 2j * np.pi * grid
+    # K on the grid by dense solves (once), elsewhere through the Hessenberg form.
+    eye = np.eye(Ak.shape[0])
+    k_grid = (Ck @ np.linalg.solve(x[:, None, None] * eye - Ak, np.broadcast_to(
+        Bk.astype(complex), (x.size, *Bk.shape))) + Dk) if Ak.size else \
+        np.broadcast_to(Dk.astype(complex), (x.size, 2, 2))
+    if Ak.size:
+        H, Q = hessenberg(Ak, calc_q=True)
+        Bq, Cq = Q.T @ Bk, Ck @ Q
     else:
-        x_grid = 1j * w
-        inv_grid = np.zeros_like(x_grid)
-        scale_grid = np.ones_like(x_grid)
-    # K on the grid once: Ck V diag(1/(x - mu)) V^-1 Bk + Dk.
-    k_grid = np.einsum("aq,gq,qb->gab", ckv, 1.0 / (x_grid[:, None] - mu[None, :]), vbk) + Dk
+        H, Bq, Cq = np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0))
     down, up, phase = np.empty(n), np.empty(n), np.empty(n)
     if n:
-        _margin_kernel(grid, x_grid, inv_grid, scale_grid, np.ascontiguousarray(k_grid),
-                       digital, T, whole, np.ascontiguousarray(lam, dtype=complex),
-                       np.ascontiguousarray(cv, dtype=complex),
-                       np.ascontiguousarray(vb_new, dtype=complex),
-                       np.ascontiguousarray(vb_old, dtype=complex), mu, ckv, vbk,
-                       np.ascontiguousarray(Dk, dtype=float), down, up, phase)
+        _margin_kernel(grid, np.ascontiguousarray(k_grid, dtype=complex), digital, T, whole,
+                       *(np.ascontiguousarray(a, dtype=float) for a in (M, G_new, G_old, C, H,
+                                                                        Bq, Cq, Dk)),
+                       down, up, phase)
     return BatchMargins(domain, down, up, phase)

@@ -20,9 +20,11 @@ sample) whatever evaluated it:
   (-1: not computed, no requirement asks for it) with ``max_real`` (rad/s) and
   ``max_abs_z``;
 * ``pass:<requirement column>`` per requirement and ``pass`` for all. A sample whose
-  continuous loop is not stable fails every frequency requirement: its frequency
-  metrics are numbers of a loop that has no steady state, kept but never counted
-  as met;
+  continuous loop is unstable fails every frequency requirement (its frequency metrics
+  are numbers of a loop that has no steady state, kept but never counted as met), and
+  a margin requirement also fails when its own domain's loop is unstable; a marginal
+  loop (e.g. the undamped rigid-body O) counts, flagged by its stability column, as
+  the guard has it; only ``stable`` requirements ask for a strictly stable loop;
 * ``worst_margin`` — the smallest margin to a requirement, in the requirement's unit
   (dB or %), -inf for a failed stability requirement: the key that ranks the worst
   samples.
@@ -37,6 +39,7 @@ import numpy as np
 from mesg.params.model import GyroParams
 from mesg.tolerance.evaluate import (
     STABLE,
+    UNSTABLE,
     Design,
     frf_batch,
     position_attenuation_db,
@@ -135,7 +138,9 @@ def metric_columns(spec: ToleranceSpec, design: Design, nominal: GyroParams,
     columns["stability_digital"] = (stability.digital if "digital" in wanted
                                     else np.full(n, NOT_COMPUTED, dtype=np.int8))
     columns["max_abs_z"] = stability.max_abs_z
-    steady = stability.continuous == STABLE
+    # A marginal loop's numbers count, flagged by its stability column (the guard's
+    # policy: only an unstable loop's steady state is refused).
+    steady = stability.continuous != UNSTABLE
     passes = np.ones(n, dtype=bool)
     worst = np.full(n, np.inf)
     for requirement in spec.requirements:
@@ -146,7 +151,7 @@ def metric_columns(spec: ToleranceSpec, design: Design, nominal: GyroParams,
             margin = requirement.margin(columns[requirement.column])
             margin = np.where(steady, margin, -np.inf)
             if requirement.metric in MARGIN_METRICS:  # margins of a stable loop only
-                stable_here = columns[f"stability_{requirement.domain}"] == STABLE
+                stable_here = columns[f"stability_{requirement.domain}"] != UNSTABLE
                 margin = np.where(stable_here, margin, -np.inf)
             ok = margin >= 0
         columns[f"pass:{requirement.column}"] = ok

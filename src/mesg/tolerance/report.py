@@ -26,10 +26,12 @@ from mesg import __version__
 from mesg.io import strict_json, write_atomic
 from mesg.params.model import GyroParams
 from mesg.tolerance.analysis import (
+    YIELD,
     Sensitivity,
     YieldRow,
     requirement_margin,
     sensitivity_ranking,
+    tighten_first,
     worst_samples,
     yield_table,
 )
@@ -140,10 +142,19 @@ def histogram_figure(spec: ToleranceSpec, data: dict):
             continue
         values = _stable_values(spec, data, i)
         left_out = n - values.size
+        infinite = int(np.count_nonzero(np.isinf(values)))
+        values = values[np.isfinite(values)]
         unit = METRICS[r.metric][1]
-        if values.size:
-            ax.hist(values, bins=min(60, max(10, int(math.sqrt(values.size)))),
-                    color="tab:blue", alpha=0.8)
+        bins = min(60, max(10, int(math.sqrt(max(values.size, 1)))))
+        if r.metric == "scale_factor":  # each axis, not the farther one (bimodal)
+            _, usable = requirement_margin(spec, data, i)
+            at = r.column.split("@")[1]
+            for axis, colour in (("x", "tab:blue"), ("y", "tab:purple")):
+                ax.hist(data[f"scale_factor_{axis}_pct@{at}"][usable], bins=bins,
+                        color=colour, alpha=0.55, label=f"rate about {axis}")
+            ax.legend(fontsize=7)
+        elif values.size:
+            ax.hist(values, bins=bins, color="tab:blue", alpha=0.8)
         kind = METRICS[r.metric][0]
         limits = [r.limit] if kind != "within" else [-r.limit, r.limit]
         for limit in limits:
@@ -161,33 +172,41 @@ def histogram_figure(spec: ToleranceSpec, data: dict):
         ax.set_xlabel(f"{r.metric} {where} ({unit})")
         ax.set_ylabel("samples")
         note = f"; {left_out} unstable loops left out" if left_out else ""
+        note += f"; {infinite} with no crossing (inf)" if infinite else ""
         ax.set_title(f"{r.label}{note}", fontsize=8)
     return fig
 
 
 def sensitivity_figure(spec: ToleranceSpec, result: Findings):
-    """The first-order variance index of each dimension on each requirement."""
+    """The first-order variance index of each dimension on the verdict (all
+    requirements, black) and on each requirement's margin, most influential first."""
+    from matplotlib import colormaps
     from matplotlib.figure import Figure
 
-    reqs = [r.label for r in spec.requirements]
+    labels = [YIELD, *[r.label for r in spec.requirements]]
     names = result.ranking
-    fig = Figure(figsize=(max(6.0, 1.1 * len(names) + 2), 3.6))
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.14, top=0.9)
+    table = {(s.dimension, s.requirement): s for s in result.sensitivities}
+    rows_of_legend = -(-len(labels) // 2)
+    height = 3.2 + 0.22 * rows_of_legend
+    fig = Figure(figsize=(min(14.0, max(7.0, 1.0 * len(names) + 2)), height))
+    fig.subplots_adjust(left=0.07, right=0.99, top=0.92,
+                        bottom=(0.9 + 0.22 * rows_of_legend) / height)
     ax = fig.add_subplot()
-    width = 0.8 / max(1, len(reqs))
-    for k, label in enumerate(reqs):
-        values = []
-        for name in names:
-            s = next(x for x in result.sensitivities
-                     if x.dimension == name and x.requirement == label)
-            values.append(0.0 if math.isnan(s.first_order) else s.first_order)
-        ax.bar(np.arange(len(names)) + (k - (len(reqs) - 1) / 2) * width, values, width,
-               label=label)
-    ax.set_xticks(np.arange(len(names)), names)
+    width = 0.8 / len(labels)
+    colours = colormaps["tab20"]
+    for k, label in enumerate(labels):
+        values = [0.0 if math.isnan(table[n, label].first_order) else
+                  table[n, label].first_order for n in names]
+        colour = "black" if label == YIELD else colours((k - 1) % 20)
+        ax.bar(np.arange(len(names)) + (k - (len(labels) - 1) / 2) * width, values, width,
+               label=label, color=colour)
+    ax.set_xticks(np.arange(len(names)), names, fontsize=8)
     ax.set_ylim(0, 1)
-    ax.set_ylabel("first-order index of the margin")
-    ax.set_title("what drives each requirement (most influential spread first)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.set_ylabel("first-order index")
+    ax.set_title("what drives the yield and each requirement (most influential first)",
+                 fontsize=9)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7,
+               frameon=False)
     return fig
 
 
@@ -229,11 +248,39 @@ def _metric_value(data: dict, requirement, index: int):
     return float(data[requirement.column][index])
 
 
+def _limiting(spec: ToleranceSpec, data: dict, index: int) -> str:
+    """The requirement with the smallest margin for sample ``index`` (its label)."""
+    margins = []
+    for k, r in enumerate(spec.requirements):
+        margin, usable = requirement_margin(spec, data, k)
+        value = margin[index] if usable[index] else -np.inf
+        if r.metric == "stable":
+            value = np.inf if data[f"pass:{r.column}"][index] else -np.inf
+        margins.append(value)
+    return spec.requirements[int(np.argmin(margins))].label
+
+
+def _deviation_text(spec: ToleranceSpec, name: str, value: float) -> str:
+    """A deviation as a reader takes it: relative in %, lognormal as a factor, angles in
+    mrad, other absolute values in their unit."""
+    from mesg.tolerance.spec import PARAMETERS
+
+    dim = next(d for d in spec.dimensions if d.name == name)
+    if dim.distribution.kind == "lognormal":
+        return f"{name} x{math.exp(value):.4g}"
+    if dim.relative:
+        return f"{name} {100 * value:+.3g} %"
+    if dim.parameter in ("pickoff_skew", "misalignment"):
+        return f"{name} {1e3 * value:+.3g} mrad"
+    return f"{name} {value:+.3g} {PARAMETERS[dim.parameter][2]}"
+
+
 def _worst_rows(spec: ToleranceSpec, data: dict, result: Findings) -> list[dict]:
     out = []
     for rank, index in enumerate(result.worst, start=1):
         row = {"rank": rank, "sample": int(data["sample"][index]),
                "file": f"worst/worst-{rank:02d}.toml",
+               "limited_by": _limiting(spec, data, index),
                "worst_margin": float(data["worst_margin"][index]),
                "deviations": {n: float(data[f"x:{n}"][index]) for n in spec.names},
                "passes": {r.column: bool(data[f"pass:{r.column}"][index])
@@ -252,10 +299,12 @@ def document(spec: ToleranceSpec, nominal: GyroParams, data: dict, result: Findi
         if r.metric == "stable":
             continue
         values = _stable_values(spec, data, index)
-        if values.size:
-            q = np.quantile(values, [0.0, 0.01, 0.5, 0.99, 1.0])
+        finite = values[np.isfinite(values)]
+        if finite.size:
+            q = np.quantile(finite, [0.0, 0.01, 0.5, 0.99, 1.0])
             quantiles[r.column] = dict(zip(("min", "p1", "median", "p99", "max"),
                                            map(float, q), strict=True))
+            quantiles[r.column]["infinite"] = int(values.size - finite.size)
     return {
         "mesg": __version__, "spec": spec.source, "digest": spec.digest(),
         "nominal": nominal.source, "samples": int(data["sample"].size),
@@ -268,17 +317,29 @@ def document(spec: ToleranceSpec, nominal: GyroParams, data: dict, result: Findi
         "stability": result.stability_counts,
         "quantiles_of_stable_samples": quantiles,
         "ranking": result.ranking,
+        "tighten_first": tighten_first(spec, result.ranking, result.sensitivities),
         "sensitivities": [s.to_dict() for s in result.sensitivities],
         "coupling_sensitivities": _coupling_rows(spec, result),
         "worst": _worst_rows(spec, data, result),
     }
 
 
+def percent(fraction: float) -> str:
+    """A fraction as a percentage with the digits that keep it apart from 0 % and 100 %
+    (99.997 %, not 100.00 %, for 29,999 of 30,000)."""
+    for digits in range(2, 15):
+        text = f"{100 * fraction:.{digits}f}"
+        if not ((float(text) == 100.0 and fraction < 1.0)
+                or (float(text) == 0.0 and fraction > 0.0)):
+            return text + " %"
+    return f"{100 * fraction:.17g} %"
+
+
 def _percent(row: YieldRow) -> tuple[str, str, str]:
     lo, hi = row.wilson
     c_lo, c_hi = row.clopper_pearson
-    return (f"{100 * row.fraction:.2f} %", f"{100 * lo:.2f} – {100 * hi:.2f} %",
-            f"{100 * c_lo:.2f} – {100 * c_hi:.2f} %")
+    return (percent(row.fraction), f"{percent(lo)[:-2]} – {percent(hi)}",
+            f"{percent(c_lo)[:-2]} – {percent(c_hi)}")
 
 
 def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str, list, list]]:
@@ -286,11 +347,12 @@ def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str,
     yields = [[row.requirement, f"{row.passes}/{row.samples}", *_percent(row)]
               for row in result.yields]
     sens = []
+    table = {(s.dimension, s.requirement): s for s in result.sensitivities}
+    labels = [YIELD, *[r.label for r in spec.requirements]]
     for name in result.ranking:
         cells = [name]
-        for r in spec.requirements:
-            s = next(x for x in result.sensitivities
-                     if x.dimension == name and x.requirement == r.label)
+        for label in labels:
+            s = table[name, label]
             cells.append("—" if math.isnan(s.first_order) else
                          f"{s.first_order:.3f} ({s.spearman:+.2f})")
         sens.append(cells)
@@ -299,23 +361,26 @@ def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str,
         cells = [row["dimension"], f"{row['frequency_hz']:g}", f"{row['spread']:.3g}"]
         for path in result.coupling.paths:
             v = row[path]["db_at_one_spread"]
-            cells.append(f"{row[path]['slope_abs']:.3g} / "
+            cells.append(f"slope {row[path]['slope_abs']:.3g}; "
                          + ("exact" if v is None else f"{v:.1f} dB"))
         coupling.append(cells)
-    worst = [[str(w["rank"]), str(w["sample"]), f"{w['worst_margin']:.3g}",
-              ", ".join(f"{k}={v:.3g}" for k, v in w["deviations"].items()), w["file"]]
+    worst = [[str(w["rank"]), str(w["sample"]), w["limited_by"], f"{w['worst_margin']:.3g}",
+              ", ".join(_deviation_text(spec, k, v) for k, v in w["deviations"].items()),
+              w["file"]]
              for w in doc["worst"]]
     tables = [
         ("Yield (95 % intervals)", ["requirement", "passes", "yield", "Wilson",
                                     "Clopper-Pearson"], yields),
-        ("What to tighten first: first-order index (Spearman) of each spread on each "
-         "requirement's margin", ["dimension", *[r.label for r in spec.requirements]], sens),
-        ("Closed-form coupling sensitivities at the nominal set: |dr/dx| / coupling at one "
-         "spread of that parameter alone", ["dimension", "f (Hz)", "spread",
-                                            *result.coupling.paths], coupling),
-        ("Worst samples (margin in the requirement's unit; -inf: a stability requirement "
-         "failed, or a requirement's loop is unstable)",
-         ["rank", "sample", "worst margin", "deviations", "file"], worst),
+        ("What to tighten first: first-order index (Spearman) of each spread on the "
+         "verdict (all requirements) and on each requirement's margin; most influential "
+         "first", ["dimension", *labels], sens),
+        ("Closed-form coupling sensitivities at the nominal set: the slope |dr/dx| of each "
+         "coupling ratio and the coupling one spread of that parameter alone gives",
+         ["dimension", "f (Hz)", "spread", *result.coupling.paths], coupling),
+        ("Worst samples: the requirement that limits each and its margin in its unit "
+         "(-inf: a stability requirement failed, or the loop a requirement needs is "
+         "unstable; those ranked by how unstable)",
+         ["rank", "sample", "limited by", "margin", "deviations", "file"], worst),
     ]
     return [t for t in tables if t[2]]  # a table with no rows (no frequency) is left out
 
@@ -329,8 +394,10 @@ def _intro(spec: ToleranceSpec, nominal: GyroParams, doc: dict) -> list[str]:
             f"Design: loop {spec.design.loop}, model {spec.design.model}, inner "
             f"{spec.design.inner}, outer {spec.design.outer}, DSP {spec.design.method}. "
             "Frequency metrics are the continuous loop's; a sample whose continuous loop "
-            "is not stable fails every requirement and is left out of the histograms and "
-            f"sensitivities. Loops: {counts}.",
+            "is unstable fails every frequency requirement (a margin also needs its "
+            "domain's loop stable) and is left out of those histograms and sensitivities. "
+            f"Loops: {counts}.",
+            doc["tighten_first"],
             "Parameters: " + "; ".join(f"{d['name']} {d['distribution']}"
                                        + ("" if d["relative"] else " (absolute)")
                                        for d in doc["dimensions"]) + "."]
@@ -382,6 +449,11 @@ def loop_command(spec: ToleranceSpec, path: str) -> str:
             words.append(f"--outer-damping {d.outer_damping:g}")
     if d.stiffness_comp is not None:
         words.append(f"--stiffness-comp {d.stiffness_comp:g}")
+    if any(r.domain == "digital" for r in spec.requirements
+           if r.metric in ("stable", "gain_margin", "phase_margin")):
+        words.append(f"--domain digital --method {d.method}")
+        if d.prewarp_hz is not None:
+            words.append(f"--prewarp-hz {d.prewarp_hz:g}")
     return " ".join(words)
 
 

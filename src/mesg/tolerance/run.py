@@ -134,6 +134,11 @@ class RunFolder:
         if resolved.is_dir() and not (resolved / MARKER).is_file() and any(resolved.iterdir()):
             raise OutputError(f"{path}: exists, is not empty and was not written by mesg "
                               f"(no {MARKER} in it); give a new or empty folder")
+        if resolved.is_dir() and (resolved / MARKER).is_file() \
+                and not (resolved / MANIFEST).is_file() \
+                and any(e.name not in (MARKER, ".lock", SAMPLES) for e in resolved.iterdir()):
+            raise OutputError(f"{path}: holds another mesg output (no {MANIFEST}: not a "
+                              "tolerance run); give a new or empty folder")
         self.given, self.path = given, resolved
         self._lock = None
 
@@ -254,13 +259,20 @@ def run_tolerance(spec: ToleranceSpec, nominal: GyroParams, samples: int, out: s
             or chunk_blocks < 1:
         raise ConfigurationError(f"chunk_blocks = {chunk_blocks!r}: expected a whole number "
                                  ">= 1")
+    # What can be refused is refused before the folder is touched: an absolute spread
+    # that leaves the physical range, a design that cannot be built.
+    from mesg.tolerance.metrics import design_for
+    from mesg.tolerance.sampling import check_physical
+
+    check_physical(spec, nominal)
+    design_for(spec, nominal)
     started = time.perf_counter()
     with RunFolder(out) as folder:
         manifest = _manifest(spec, nominal, samples, chunk_blocks)
         old = folder.manifest()
         parts = folder.path / SAMPLES
         if resume and old is not None:
-            for key in ("digest", "nominal_set", "samples", "block", "chunk_blocks"):
+            for key in ("digest", "nominal_set", "samples", "block", "chunk_blocks", "mesg"):
                 if old.get(key) != manifest[key]:
                     raise ConfigurationError(
                         f"--resume {folder.given}: the folder holds a run with another "

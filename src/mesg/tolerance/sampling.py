@@ -169,6 +169,56 @@ def _applied(values: np.ndarray, x: np.ndarray, relative: bool, kind: str, scale
     return values * (1.0 + x)
 
 
+#: Parameters that must stay > 0 (Kn may be 0), and the pick-off skew's range
+#: (:mod:`mesg.params.loading`).
+_POSITIVE = ("Je", "C", "spin", "H", "lambda", "Kv", "Ka", "Ks")
+_SKEW_LIMIT = 0.5
+
+
+def _reach(d) -> tuple[float, float]:
+    """The lowest and highest deviation a distribution draws (8 sigma for a normal)."""
+    if d.kind in ("uniform", "truncnormal"):
+        return d.low, d.high
+    return d.mean - 8.0 * d.sigma, d.mean + 8.0 * d.sigma
+
+
+def check_physical(spec: ToleranceSpec, nominal: GyroParams) -> None:
+    """Refuse a spec whose absolute deviations could leave the physical range around
+    ``nominal`` (relative ones are checked with the spec): a value of Je, C, spin, H,
+    lambda, Kv, Ka, Ks at or below 0, Kn below 0, a pick-off skew beyond +-0.5 rad.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming the parameter, the reach of its distribution and the limit.
+    """
+    from mesg.errors import ConfigurationError
+
+    p = nominal.plant_vector()
+    for dim in spec.dimensions:
+        low, high = _reach(dim.distribution)
+        key = f"{spec.source}: [parameters.{dim.parameter}]"
+        if dim.parameter == "pickoff_skew":
+            skew = nominal.electronics.pickoff_skew_rad
+            if max(abs(skew + low), abs(skew + high)) > _SKEW_LIMIT:
+                raise ConfigurationError(f"{key}: the skew reaches "
+                                         f"{skew + low:g} .. {skew + high:g} rad; expected "
+                                         f"within +-{_SKEW_LIMIT:g} rad")
+            continue
+        if dim.relative or dim.parameter == "misalignment":
+            continue
+        for axis in dim.axes:
+            for index in _indices(dim.parameter, axis):
+                lowest = p[index] + _scale(dim.parameter, index, nominal) * low
+                floor_ok = lowest >= 0 if dim.parameter == "Kn" else lowest > 0
+                if not floor_ok:
+                    raise ConfigurationError(
+                        f"{key}: an absolute deviation down to {low:g} takes the nominal "
+                        f"{p[index]:g} to {lowest:g}; expected a value "
+                        f"{'>= 0' if dim.parameter == 'Kn' else '> 0'} (a smaller spread, "
+                        "or a relative or lognormal one)")
+
+
 def sample_params(spec: ToleranceSpec, nominal: GyroParams, x_row: np.ndarray,
                   source: str) -> GyroParams:
     """The true parameter set of one sample (deviations ``x_row``), as a

@@ -264,7 +264,10 @@ class ToleranceSpec:
     def digest(self) -> str:
         """A hash of everything that decides the samples and their numbers (a resumed run
         must match it)."""
-        body = {"design": self.design.__dict__, "seed": self.seed, "block": self.block,
+        # The nominal set's file is not in it: its content is compared on its own (a
+        # resumed run may name it by another path).
+        design = {k: v for k, v in self.design.__dict__.items() if k != "params"}
+        body = {"design": design, "seed": self.seed, "block": self.block,
                 "dimensions": [(d.name, d.parameter, d.axes, d.relative,
                                 d.distribution.__dict__) for d in self.dimensions],
                 "correlation": self.correlation.tolist(),
