@@ -56,7 +56,6 @@ _TURN_LOG = 0.5
 _BISECTIONS = 80
 _COS_TURN = math.cos(_TURN_RAD)
 _GROW2 = math.exp(2.0 * _TURN_LOG)
-DOMAINS = ("continuous", "digital")
 
 
 @dataclass(frozen=True)

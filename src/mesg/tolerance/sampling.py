@@ -130,14 +130,16 @@ def true_plants(spec: ToleranceSpec, nominal: GyroParams, x: np.ndarray) -> Plan
             misalignment = misalignment + value
             continue
         for axis in dim.axes:
-            for index in _indices(dim.parameter, axis):
+            for index in vector_entries(dim.parameter, axis):
                 vectors[:, index] = _applied(vectors[:, index], value, dim.relative,
                                              dim.distribution.kind,
-                                             _scale(dim.parameter, index, nominal))
+                                             entry_scale(dim.parameter, index, nominal))
     return Plants(vectors, skew, misalignment)
 
 
-def _indices(parameter: str, axis: int) -> tuple[int, ...]:
+def vector_entries(parameter: str, axis: int) -> tuple[int, ...]:
+    """The plant-vector entries a deviation of ``parameter`` on ``axis`` moves (C moves
+    lambda with it, spin moves H and both lambdas)."""
     if parameter == "spin":
         return (H_SPIN, LAM_X, LAM_X + 1)
     if parameter == "H":
@@ -147,7 +149,7 @@ def _indices(parameter: str, axis: int) -> tuple[int, ...]:
     return (_VECTOR_X[parameter] + axis,)
 
 
-def _scale(parameter: str, index: int, nominal: GyroParams) -> float:
+def entry_scale(parameter: str, index: int, nominal: GyroParams) -> float:
     """What an absolute deviation of ``parameter`` adds to vector entry ``index`` per unit:
     1 for the parameter's own entry; for the entries it scales with it (lambda with C,
     H and lambda with spin) the entry's sensitivity, so that both move together."""
@@ -208,8 +210,8 @@ def check_physical(spec: ToleranceSpec, nominal: GyroParams) -> None:
         if dim.relative or dim.parameter == "misalignment":
             continue
         for axis in dim.axes:
-            for index in _indices(dim.parameter, axis):
-                lowest = p[index] + _scale(dim.parameter, index, nominal) * low
+            for index in vector_entries(dim.parameter, axis):
+                lowest = p[index] + entry_scale(dim.parameter, index, nominal) * low
                 floor_ok = lowest >= 0 if dim.parameter == "Kn" else lowest > 0
                 if not floor_ok:
                     raise ConfigurationError(

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesg.blocks.rotor import mass_matrix, rate_matrix
 from mesg.params.model import (
     C_X,
     H_SPIN,
@@ -42,7 +43,7 @@ from mesg.params.model import (
     GyroParams,
 )
 from mesg.tolerance.evaluate import Design
-from mesg.tolerance.sampling import _indices, _scale
+from mesg.tolerance.sampling import entry_scale, vector_entries
 from mesg.tolerance.spec import ToleranceSpec
 
 #: The variables of the first-order model: the 15 plant-vector entries, then the skew
@@ -53,13 +54,9 @@ N_VARIABLES = 17
 
 def _matrices(design: Design, p: np.ndarray, skew: float, j: int):
     """M, N, P, Ka, S, dS, net, D Gc, O at frequency index j."""
-    s = design.s[j]
-    M = np.array([[(p[JE_X] * s + p[C_X]) * s, p[H_SPIN] * s + p[LAM_X]],
-                  [-(p[H_SPIN] * s + p[LAM_X + 1]), (p[JE_X + 1] * s + p[C_X + 1]) * s]])
-    if design.formulation == 0:
-        N = np.array([[-p[JE_X] * s, -p[H_SPIN]], [p[H_SPIN], -p[JE_X + 1] * s]], dtype=complex)
-    else:
-        N = -M / s
+    s = complex(design.s[j])
+    M = np.array(mass_matrix(s, p), dtype=complex).reshape(2, 2)
+    N = np.array(rate_matrix(s, p, design.formulation), dtype=complex).reshape(2, 2)
     P = np.diag([p[KV_X] * p[KA_X], p[KV_X + 1] * p[KA_X + 1]]).astype(complex)
     Ka = np.diag([p[KA_X], p[KA_X + 1]]).astype(complex)
     # The ADC reads h S theta (h: the anti-alias filter, 1 without).
@@ -217,8 +214,8 @@ def dimension_weights(spec: ToleranceSpec, nominal: GyroParams) -> np.ndarray:
             out[i, MISALIGNMENT] = 1.0
             continue
         for axis in dim.axes:
-            for index in _indices(dim.parameter, axis):
-                out[i, index] = p[index] if dim.relative else _scale(dim.parameter, index,
+            for index in vector_entries(dim.parameter, axis):
+                out[i, index] = p[index] if dim.relative else entry_scale(dim.parameter, index,
                                                                      nominal)
     return out
 
