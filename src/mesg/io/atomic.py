@@ -199,6 +199,33 @@ def _remove(temporary: str | None) -> None:
         Path(temporary).unlink(missing_ok=True)
 
 
+def exclusive_lock(lock_path: Path, given: str | Path) -> BinaryIO:
+    """An exclusive, non-blocking lock on ``lock_path`` (created if missing), held until
+    the returned handle is closed; the lock file stays after the run: removing it would
+    let a third run lock a new file while a second still holds the old one (flock locks
+    the inode).
+
+    Raises
+    ------
+    OutputError
+        The file cannot be written, or another run holds the lock (naming ``given``).
+    """
+    import fcntl
+
+    try:
+        handle = open(lock_path, "ab")  # noqa: SIM115 - held until the caller closes it
+    except OSError as exc:
+        raise OutputError(f"{given}: cannot write in '{lock_path.parent}' ({exc.strerror})") \
+            from None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise OutputError(f"{given}: another mesg run is writing this folder; wait for it "
+                          "or choose another --out") from None
+    return handle
+
+
 class OutputFolder:
     """A folder written whole (see the module docstring).
 
@@ -247,24 +274,8 @@ class OutputFolder:
         return self._staging
 
     def __enter__(self) -> OutputFolder:
-        import fcntl
-
         parent, name = self.target.parent, self.target.name
-        # The lock file stays after the run: removing it would let a third run lock a
-        # new file while a second still holds the old one (flock locks the inode).
-        lock_path = parent / f".{name}.lock"
-        try:
-            handle = open(lock_path, "a")  # noqa: SIM115 - held until __exit__
-        except OSError as exc:
-            raise OutputError(f"{self.given}: cannot write in '{parent}' ({exc.strerror})") \
-                from None
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            raise OutputError(f"{self.given}: another mesg run is writing this folder; wait "
-                              "for it or choose another --out") from None
-        self._lock_handle = handle
+        self._lock_handle = exclusive_lock(parent / f".{name}.lock", self.given)
         self._recover(parent, name)
         try:
             self._staging = Path(tempfile.mkdtemp(prefix=f".{name}.{os.getpid()}.",

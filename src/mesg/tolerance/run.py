@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from mesg.errors import ConfigurationError, OutputError
-from mesg.io.atomic import MARKER, write_atomic
+from mesg.io.atomic import MARKER, exclusive_lock, write_atomic
 from mesg.params.model import GyroParams
 from mesg.tolerance.executors import Executor, InProcess
 from mesg.tolerance.metrics import evaluate_block
@@ -143,22 +143,13 @@ class RunFolder:
         self._lock = None
 
     def __enter__(self) -> RunFolder:
-        import fcntl
-
         try:
             (self.path / SAMPLES).mkdir(parents=True, exist_ok=True)
             (self.path / MARKER).write_text(_MARKER_TEXT, encoding="utf-8")
-            handle = open(self.path / ".lock", "a")  # noqa: SIM115 - held until __exit__
         except OSError as exc:
             raise OutputError(f"{self.given}: cannot write the run folder ({exc.strerror})") \
                 from None
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            raise OutputError(f"{self.given}: another mesg run is writing this folder; wait "
-                              "for it or choose another --out") from None
-        self._lock = handle
+        self._lock = exclusive_lock(self.path / ".lock", self.given)
         return self
 
     def __exit__(self, *exc) -> None:
