@@ -366,9 +366,10 @@ def analog_plants(design: Design, plants: Plants) -> tuple[np.ndarray, np.ndarra
     without the paper formulation's case-rate integrals (exogenous: nothing feeds them
     back), which leaves the same loop poles.
 
-    M theta'' = -C theta' - (H J + lambda-spring) ... : both formulations give
-    Je theta'' + (C + H J) theta' + (Lam - Kn) theta = -Kv Ka v for the loop's own
-    dynamics, J = [[0, 1], [-1, 0]], Lam = [[0, lam_x], [-lam_y, 0]].
+    Both formulations give the same loop dynamics once the case rate is set to zero,
+    Je theta'' + (C + H J) theta' + (Lam - Kn) theta = -Kv Ka v, with
+    J = [[0, 1], [-1, 0]] and Lam = [[0, lam_x], [-lam_y, 0]] (per axis rows: Je, C, Kv,
+    Ka, Kn of that axis), and pos = S theta (S with the pick-off's skew).
     """
     v = plants.vectors
     n = v.shape[0]
