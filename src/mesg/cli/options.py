@@ -65,6 +65,21 @@ def positive_float_arg(option: str):
     return parse
 
 
+def positive_int_arg(option: str):
+    """An argparse type for ``option``: a whole number >= 1."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a whole number "
+                                             ">= 1") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a whole number "
+                                             ">= 1")
+        return value
+    return parse
+
+
 def ratio_arg(text: str) -> float:
     """``--stiffness-comp``: a finite ratio >= 0."""
     try:

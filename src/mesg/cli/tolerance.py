@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mesg.cli.common import UsageError
+from mesg.cli.options import positive_int_arg
 
 TOLERANCE_EPILOG = """\
 the spec (TOML): [design] (params = nominal set, loop, model, inner, outer, method),
@@ -25,34 +26,20 @@ DIR/samples/*.parquet; an interrupted run continues with --resume. The report
 """
 
 
-def _positive(name: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} {text!r}: expected a whole number "
-                                             ">= 1") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name} {text!r}: expected a whole number >= 1")
-        return value
-
-    return parse
-
-
 def add_tolerance(p: argparse.ArgumentParser) -> None:
     """Options of ``mesg tolerance``."""
     p.add_argument("--spec", metavar="FILE", required=True, help="the tolerance spec (TOML)")
-    p.add_argument("--samples", type=_positive("--samples"), required=True, metavar="N",
+    p.add_argument("--samples", type=positive_int_arg("--samples"), required=True, metavar="N",
                    help="how many rotors to draw")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive("--workers"), metavar="N",
+    where.add_argument("--workers", type=positive_int_arg("--workers"), metavar="N",
                        help="worker processes on this machine, a dask LocalCluster (default: "
                             "none, the run stays in this process)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="an existing dask.distributed scheduler (default: none)")
     p.add_argument("--executor", choices=["dask", "processes"], default="dask",
                    help="with --workers: dask (default) or a plain local process pool")
-    p.add_argument("--chunk-blocks", type=_positive("--chunk-blocks"), metavar="K",
+    p.add_argument("--chunk-blocks", type=positive_int_arg("--chunk-blocks"), metavar="K",
                    help="blocks of samples per chunk (default: about 8 chunks per worker, "
                         "at most 64 blocks); changes no number")
     p.add_argument("--resume", action="store_true",

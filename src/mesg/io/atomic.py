@@ -226,6 +226,35 @@ def exclusive_lock(lock_path: Path, given: str | Path) -> BinaryIO:
     return handle
 
 
+def checked_output_folder(target: str | Path) -> tuple[Path, Path]:
+    """``target`` as given and resolved, if mesg may write it as an output folder: a name,
+    not the current folder or one of its parents, an existing parent, not a file, and
+    new, empty or holding the :data:`MARKER` of a folder mesg wrote.
+
+    Raises
+    ------
+    OutputError
+        Naming the folder and what is wrong with it.
+    """
+    if not str(target).strip():
+        raise OutputError("output folder '': expected a folder name")
+    given = Path(target)
+    resolved = Path(os.path.realpath(given))
+    if resolved == Path.cwd().resolve() or resolved in Path.cwd().resolve().parents:
+        raise OutputError(f"{target}: is the current folder or one of its parents; "
+                          "give a folder of its own")
+    if not resolved.parent.is_dir():
+        raise OutputError(f"{target}: cannot create the folder, '{given.parent}' does not "
+                          "exist")
+    if resolved.exists() and not resolved.is_dir():
+        raise OutputError(f"{target}: exists and is not a folder")
+    if resolved.is_dir() and not (resolved / MARKER).is_file() and _not_empty(resolved):
+        raise OutputError(f"{target}: exists, is not empty and was not written by mesg "
+                          f"(no {MARKER} in it); mesg replaces only folders it wrote, "
+                          "whole: give a new or empty folder")
+    return given, resolved
+
+
 class OutputFolder:
     """A folder written whole (see the module docstring).
 
@@ -246,23 +275,7 @@ class OutputFolder:
     """
 
     def __init__(self, target: str | Path) -> None:
-        if not str(target).strip():
-            raise OutputError("output folder '': expected a folder name")
-        given = Path(target)
-        resolved = Path(os.path.realpath(given))
-        if resolved == Path.cwd().resolve() or resolved in Path.cwd().resolve().parents:
-            raise OutputError(f"{target}: is the current folder or one of its parents; "
-                              "give a folder of its own")
-        if not resolved.parent.is_dir():
-            raise OutputError(f"{target}: cannot create the folder, '{given.parent}' does not "
-                              "exist")
-        if resolved.exists() and not resolved.is_dir():
-            raise OutputError(f"{target}: exists and is not a folder")
-        if resolved.is_dir() and not (resolved / MARKER).is_file() and _not_empty(resolved):
-            raise OutputError(f"{target}: exists, is not empty and was not written by mesg "
-                              f"(no {MARKER} in it); mesg replaces only folders it wrote, "
-                              "whole: give a new or empty folder")
-        self.given, self.target = given, resolved
+        self.given, self.target = checked_output_folder(target)
         self._lock_handle = None
         self._staging: Path | None = None
 

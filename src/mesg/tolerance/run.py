@@ -18,7 +18,6 @@ folder is locked for the run (a second run of the same folder fails at once).
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mesg.errors import ConfigurationError, OutputError
-from mesg.io.atomic import MARKER, exclusive_lock, write_atomic
+from mesg.io.atomic import MARKER, checked_output_folder, exclusive_lock, write_atomic
 from mesg.params.model import GyroParams
 from mesg.tolerance.executors import Executor, InProcess
 from mesg.tolerance.metrics import evaluate_block
@@ -118,22 +117,7 @@ class RunFolder:
     """The run folder, checked and locked (a context manager)."""
 
     def __init__(self, path: str | Path) -> None:
-        given = Path(path)
-        if not str(path).strip():
-            raise OutputError("output folder '': expected a folder name")
-        resolved = Path(os.path.realpath(given))
-        cwd = Path.cwd().resolve()
-        if resolved == cwd or resolved in cwd.parents:
-            raise OutputError(f"{path}: is the current folder or one of its parents; give a "
-                              "folder of its own")
-        if not resolved.parent.is_dir():
-            raise OutputError(f"{path}: cannot create the folder, '{given.parent}' does not "
-                              "exist")
-        if resolved.exists() and not resolved.is_dir():
-            raise OutputError(f"{path}: exists and is not a folder")
-        if resolved.is_dir() and not (resolved / MARKER).is_file() and any(resolved.iterdir()):
-            raise OutputError(f"{path}: exists, is not empty and was not written by mesg "
-                              f"(no {MARKER} in it); give a new or empty folder")
+        given, resolved = checked_output_folder(path)
         if resolved.is_dir() and (resolved / MARKER).is_file() \
                 and not (resolved / MANIFEST).is_file() \
                 and any(e.name not in (MARKER, ".lock", SAMPLES) for e in resolved.iterdir()):
