@@ -1,7 +1,7 @@
 """The straight-line kernel (``mesg.digital.straight``) against the ELLPACK kernel it
 replaces for single runs: bitwise identical outputs, saturation flags, lost sample and
-final state, on every configuration and formulation, with the ADC quantiser and pick-off
-noise, through DAC saturation and a lost rotor, and with an optional block; one library
+final state, on every configuration and formulation, with the ADC and DAC quantisers
+and pick-off noise, through DAC saturation and a lost rotor, and with an optional block; one library
 per loop structure; the ELLPACK kernel when switched off."""
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ def _ellpack(packed, w, x0):
     cq, cs, cy, cx = packed.columns
     nq, ns, ny, nx = packed.counts
     _run_serial(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,
-                packed.adc_step, packed.adc_limit, packed.dac_limit, x0[None], w[None], y,
-                saturated, lost, xf)
+                packed.adc_step, packed.adc_limit, packed.dac_limit, packed.dac_step, x0[None],
+                w[None], y, saturated, lost, xf)
     return y, saturated, lost, xf
 
 
@@ -98,6 +98,21 @@ def test_one_library_per_structure(tmp_path, monkeypatch):
     assert len(list((tmp_path / "kernels").glob("mesg_run_*.so"))) == 2
 
 
+def test_bitwise_with_the_dac_quantiser():
+    loop = table1_loop("full")
+    options = DigitalOptions(dac_bits=12, adc_bits=16, noise_v_per_rthz=2e-6)
+    system = digital_loop(loop, options)
+    assert system.dac_step == pytest.approx(2 * 1.25 / 4096)
+    _compare(system, {"rate_x": Sine(0.01, 37.0)}, rng=np.random.default_rng(5))
+    y, _, _ = engine_run(pack([system]), input_array(
+        {"rate_x": Sine(0.01, 37.0)}, STEPS, system.period_s, system.noise_sigma,
+        np.random.default_rng(5), system=system)[None])
+    dac = y[0, :, system.outputs.index("dac_x")]
+    # every DAC value written is a whole number of steps
+    np.testing.assert_array_equal(dac, np.round(dac / system.dac_step) * system.dac_step)
+    assert np.unique(dac).size > 10
+
+
 def test_switched_off_keeps_the_ellpack_kernel(monkeypatch):
     monkeypatch.setenv("MESG_ENGINE", "ellpack")
     assert straight.kernel_for(pack([digital_loop(table1_loop("full"))])) is None
@@ -125,8 +140,8 @@ def test_batch_bitwise_against_the_parallel_ellpack_kernel():
     cq, cs, cy, cx = packed.columns
     nq, ns, ny, nx = packed.counts
     _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,
-                  packed.adc_step, packed.adc_limit, packed.dac_limit, np.zeros((3, packed.n_x)),
-                  w, y_ref, sat_ref, lost_ref, xf)
+                  packed.adc_step, packed.adc_limit, packed.dac_limit, packed.dac_step,
+                  np.zeros((3, packed.n_x)), w, y_ref, sat_ref, lost_ref, xf)
     assert np.array_equal(y, y_ref) and np.array_equal(saturated, sat_ref)
     assert np.array_equal(lost, lost_ref)
 

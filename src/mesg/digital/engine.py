@@ -4,7 +4,7 @@
 the work vector u = [x; w; m; v] (state, inputs, ADC reading, DAC output)::
 
     m = Q(Mq u)        Mq = [Cq Dq 0 0]
-    c = Ms u           Ms = [Cs Ds Fs 0]        v = sat(c)
+    c = Ms u           Ms = [Cs Ds Fs 0]        v = Qd(sat(c))      optional DAC quantiser (its resolution)
     y = My u           My = [Cy Dy Fy Gy]
     x[k+1] = Mx u      Mx = [A E Bq Bs]
 
@@ -49,6 +49,7 @@ class PackedSystem:
     adc_step: np.ndarray
     adc_limit: np.ndarray
     dac_limit: np.ndarray
+    dac_step: np.ndarray
 
     @property
     def batch(self) -> int:
@@ -96,7 +97,8 @@ def pack(systems: Sequence[LureSystem]) -> PackedSystem:
                         first.E.shape[1], first.Cy.shape[0],
                         np.array([s.adc_step for s in systems]),
                         np.array([s.adc_limit for s in systems]),
-                        np.array([s.dac_limit for s in systems]))
+                        np.array([s.dac_limit for s in systems]),
+                        np.array([s.dac_step for s in systems]))
 
 
 @njit(cache=True, inline="always")
@@ -110,7 +112,8 @@ def _matvec(values, columns, counts, u, out, offset):  # pragma: no cover - comp
 
 @njit(cache=True, inline="always")
 def _simulate_one(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
-                  adc_limit, dac_limit, x0, w, y, saturated, xf):  # pragma: no cover - compiled
+                  adc_limit, dac_limit, dac_step, x0, w, y, saturated,
+                  xf):  # pragma: no cover - compiled
     """Returns the first sample at which the pick-off left its range (-1: never); from
     there on outputs are NaN and the run stops."""
     n_u = n_x + n_w + 4
@@ -148,6 +151,10 @@ def _simulate_one(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
                 flag = True
             else:
                 u[iv + j] = c[j]
+        if dac_step > 0.0:
+            for j in range(2):
+                q = np.round(u[iv + j] / dac_step) * dac_step
+                u[iv + j] = min(max(q, -dac_limit), dac_limit)
         saturated[k] = flag
         # Record, then advance.
         for r in range(vy.shape[0]):
@@ -165,23 +172,23 @@ def _simulate_one(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
 
 @njit(cache=True)
 def _run_serial(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
-                adc_limit, dac_limit, x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
+                adc_limit, dac_limit, dac_step, x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
     for b in range(w.shape[0]):
         lost[b] = _simulate_one(vq[b], cq[b], nq[b], vs[b], cs[b], ns[b], vy[b], cy[b], ny[b],
                                 vx[b], cx[b], nx[b], n_x,
-                                n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
-                                y[b], saturated[b], xf[b])
+                                n_w, adc_step[b], adc_limit[b], dac_limit[b], dac_step[b],
+                                x0[b], w[b], y[b], saturated[b], xf[b])
 
 
 @njit(cache=True, parallel=True)
 def _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
-                  adc_limit, dac_limit, x0, w, y, saturated, lost,
+                  adc_limit, dac_limit, dac_step, x0, w, y, saturated, lost,
                   xf):  # pragma: no cover - compiled
     for b in prange(w.shape[0]):
         lost[b] = _simulate_one(vq[b], cq[b], nq[b], vs[b], cs[b], ns[b], vy[b], cy[b], ny[b],
                                 vx[b], cx[b], nx[b], n_x,
-                                n_w, adc_step[b], adc_limit[b], dac_limit[b], x0[b], w[b],
-                                y[b], saturated[b], xf[b])
+                                n_w, adc_step[b], adc_limit[b], dac_limit[b], dac_step[b],
+                                x0[b], w[b], y[b], saturated[b], xf[b])
 
 
 def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
@@ -201,7 +208,8 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
 
     def one(b: int) -> None:
         lost[b] = kernels[b](vq[b], vs[b], vy[b], vx[b], packed.adc_step[b],
-                             packed.adc_limit[b], packed.dac_limit[b], x0[b], w[b], y[b],
+                             packed.adc_limit[b], packed.dac_limit[b], packed.dac_step[b],
+                             x0[b], w[b], y[b],
                              saturated[b], xf[b])
 
     # threads pay for themselves from about 2^19 steps of work in all (measured on 2
@@ -274,5 +282,6 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
     cq, cs, cy, cx = packed.columns
     nq, ns, ny, nx = packed.counts
     kernel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, packed.n_x, packed.n_w,
-           packed.adc_step, packed.adc_limit, packed.dac_limit, x0, w, y, saturated, lost, xf)
+           packed.adc_step, packed.adc_limit, packed.dac_limit, packed.dac_step, x0, w, y,
+           saturated, lost, xf)
     return y, saturated, lost

@@ -91,6 +91,9 @@ class DigitalOptions:
     noise_v_per_rthz : float
         White pick-off noise density at the ADC input, V/sqrt(Hz) (one-sided, over the
         Nyquist band: per-sample sigma = density sqrt(fs/2)).
+    dac_bits : int or None
+        DAC resolution over its +-dac_limit_v range (the value written is rounded to a
+        step of 2 dac_limit_v / 2**dac_bits after the clamp); None = no quantisation.
     """
 
     method: Method = Method.TUSTIN
@@ -98,6 +101,7 @@ class DigitalOptions:
     adc_bits: int | None = None
     adc_range_v: float = 10.0
     noise_v_per_rthz: float = 0.0
+    dac_bits: int | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -108,6 +112,11 @@ class DigitalOptions:
         if self.adc_bits is not None and not (isinstance(self.adc_bits, int)
                                               and 2 <= self.adc_bits <= 32):
             raise ConfigurationError(f"adc_bits = {self.adc_bits!r}: expected an integer "
+                                     "2 to 32, or none")
+        if self.dac_bits is not None and not (isinstance(self.dac_bits, int)
+                                              and not isinstance(self.dac_bits, bool)
+                                              and 2 <= self.dac_bits <= 32):
+            raise ConfigurationError(f"dac_bits = {self.dac_bits!r}: expected an integer "
                                      "2 to 32, or none")
         for name in ("adc_range_v",):
             value = getattr(self, name)
@@ -170,6 +179,8 @@ class LureSystem:
     #: The recorded outputs, the rows of Cy (Y_NAMES, then a break point's or the
     #: extra outputs of :func:`lure_with_dsp`).
     outputs: tuple[str, ...] = Y_NAMES
+    #: The DAC's quantisation step, V (0: none; :attr:`DigitalOptions.dac_bits`).
+    dac_step: float = 0.0
 
     def input_columns(self, name: str) -> tuple[int, ...]:
         """The columns of w that carry the loop input ``name``, at sample offsets 0, 1
@@ -365,16 +376,23 @@ def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
 
 
 def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None,
-              dsp: StateSpaceBlock | None = None, extra_outputs: tuple[str, ...] = ()
-              ) -> LureSystem:
+              dsp: StateSpaceBlock | None = None, extra_outputs: tuple[str, ...] = (),
+              description: LoopDescription | None = None) -> LureSystem:
     """The Lur'e system; with ``break_at`` (a signal pair inside the DSP) its consumers
     read the extra inputs ``<s>_x/y`` (after W_NAMES) and its producer drives the extra
     outputs ``<s>_loop_x/y`` (after Y_NAMES).
 
     ``dsp`` replaces the DSP's difference equations (another realisation of the same
     blocks, :func:`lure_with_dsp`): its inputs beyond the ADC and DSP inputs are
-    appended to w, and ``extra_outputs`` (any of its outputs) to y."""
-    description = describe(loop)
+    appended to w, and ``extra_outputs`` (any of its outputs) to y.
+
+    ``description`` replaces ``describe(loop)``: the same loop with blocks inserted
+    (e.g. the noise inputs of :mod:`mesg.noise.inputs`)."""
+    if description is None:
+        description = describe(loop)
+    elif not isinstance(description, LoopDescription):
+        raise ConfigurationError(f"description = {description!r}: expected a "
+                                 "mesg.loop.description.LoopDescription")
     extra_w: tuple[str, ...] = ()
     extra_y: tuple[str, ...] = ()
     if break_at is not None:
@@ -460,9 +478,11 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None,
     states = plant.states + dsp.states + tuple(f"dac.delay{j}_{a}" for j in range(whole + 1)
                                                for a in "xy")
     noise_sigma = options.noise_v_per_rthz * math.sqrt(e.sample_rate_hz / 2.0)
+    dac_step = 0.0 if options.dac_bits is None else 2.0 * e.dac_limit_v / 2**options.dac_bits
     return LureSystem(A, E, Bq, Bs, Cq, Dq, Cs, Ds, Fs, Cy, Dy, Fy, Gy, states,
                       e.sample_period_s, e.dac_limit_v, options.adc_step_v,
-                      options.adc_range_v, noise_sigma, w_names, (n_p, n_p + n_d), y_names)
+                      options.adc_range_v, noise_sigma, w_names, (n_p, n_p + n_d), y_names,
+                      dac_step)
 
 
 def _check_dsp_signal(description: LoopDescription, signal: str) -> None:
@@ -503,20 +523,26 @@ def lure_with_dsp(loop: Loop, dsp: StateSpaceBlock, extra_outputs: tuple[str, ..
     return _assemble(loop, options or DigitalOptions(), None, dsp, tuple(extra_outputs))
 
 
-def digital_loop(loop: Loop, options: DigitalOptions | None = None) -> LureSystem:
+def digital_loop(loop: Loop, options: DigitalOptions | None = None, *,
+                 description: LoopDescription | None = None) -> LureSystem:
     """The digital implementation of ``loop`` in Lur'e form.
 
     Parameters
     ----------
     loop : Loop
     options : DigitalOptions, optional
+    description : LoopDescription, optional
+        The loop's blocks with others inserted (:func:`mesg.loop.description.insert`);
+        default :func:`~mesg.loop.description.describe` of ``loop``. The inputs such
+        blocks add are appended to w (an analog one at k and k + 1).
 
     Returns
     -------
     LureSystem
-        Inputs :data:`W_NAMES`, recorded outputs :data:`Y_NAMES`.
+        Inputs :data:`W_NAMES` (then any added), recorded outputs :data:`Y_NAMES`.
     """
-    return _assemble(loop, options or DigitalOptions(), break_at=None)
+    return _assemble(loop, options or DigitalOptions(), break_at=None,
+                     description=description)
 
 
 def digital_broken_system(loop: Loop, signal: str, options: DigitalOptions | None = None

@@ -8,7 +8,7 @@ arrays at a literal offset — builds it with the system compiler and calls it t
 ctypes. The arithmetic is the ELLPACK kernel's own, in the same order: each row summed
 from 0.0 in its non-zeros' order, every product and sum rounded on its own
 (``-ffp-contract=off``, no fast-math), the same ADC range check, quantiser (``rint``,
-round half to even, as ``np.round``), DAC clamp and lost-rotor rule. So the results are
+round half to even, as ``np.round``), DAC clamp, DAC quantiser and lost-rotor rule. So the results are
 **bitwise identical** (``tests/digital/test_straight.py``); only the index loads are
 gone.
 
@@ -46,7 +46,7 @@ from mesg.errors import MesgWarning
 from mesg.native import cache_folder, compiler, compiler_identity
 
 #: Bumped when the generated source changes (the hash covers it anyway).
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 FLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 #: ``fastmath=True``: the compiler may reassociate the sums (and contract products into
 #: them where the target has FMA); NaN and infinities keep their meaning, so a lost rotor
@@ -82,7 +82,8 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
              "#include <stdint.h>", "",
              "int64_t mesg_run(const double *vq, const double *vs, const double *vy,",
              "                 const double *vx, double adc_step, double adc_limit,",
-             "                 double dac_limit, const double *x0, const double *w,",
+             "                 double dac_limit, double dac_step, const double *x0,",
+             "                 const double *w,",
              "                 int64_t steps, double *y, unsigned char *saturated, double *xf)",
              "{",
              f"    double u[{n_u}] = {{0}};", f"    double nxt[{max(n_x, 1)}];",
@@ -114,7 +115,13 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
                   f"        else if (c{r} < -dac_limit) {{ u[{iv + r}] = -dac_limit; "
                   "flag = 1; }",
                   f"        else u[{iv + r}] = c{r};"]
-    lines += ["        saturated[k] = (unsigned char)flag;"]
+    lines += ["        if (dac_step > 0.0) {",
+              "            for (j = 0; j < 2; ++j) {",
+              f"                q = rint(u[{iv} + j] / dac_step) * dac_step;",
+              "                q = (-dac_limit > q) ? -dac_limit : q;",
+              f"                u[{iv} + j] = (dac_limit < q) ? dac_limit : q;",
+              "            }", "        }",
+              "        saturated[k] = (unsigned char)flag;"]
     for r in range(n_y):
         lines += _row(f"y[k * {n_y} + {r}]", "vy", wy, r, cy[r], int(ny[r]))
     for r in range(len(nx)):
@@ -133,8 +140,8 @@ def kernel_for(packed, member: int = 0, fastmath: bool = False):
     Returns
     -------
     callable or None
-        ``kernel(vq, vs, vy, vx, adc_step, adc_limit, dac_limit, x0, w, y, saturated,
-        xf) -> lost`` on one member's arrays, as the ELLPACK kernel's single run.
+        ``kernel(vq, vs, vy, vx, adc_step, adc_limit, dac_limit, dac_step, x0, w, y,
+        saturated, xf) -> lost`` on one member's arrays, as the ELLPACK kernel's single run.
     """
     if os.environ.get("MESG_ENGINE", "").lower() == "ellpack":
         return None
@@ -208,10 +215,12 @@ def _wrap(function):
     double_p = ctypes.POINTER(ctypes.c_double)
     function.restype = ctypes.c_int64
     function.argtypes = [double_p, double_p, double_p, double_p, ctypes.c_double,
-                         ctypes.c_double, ctypes.c_double, double_p, double_p, ctypes.c_int64,
+                         ctypes.c_double, ctypes.c_double, ctypes.c_double, double_p,
+                         double_p, ctypes.c_int64,
                          double_p, ctypes.POINTER(ctypes.c_ubyte), double_p]
 
-    def kernel(vq, vs, vy, vx, adc_step, adc_limit, dac_limit, x0, w, y, saturated, xf):
+    def kernel(vq, vs, vy, vx, adc_step, adc_limit, dac_limit, dac_step, x0, w, y,
+               saturated, xf):
         arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (vq, vs, vy, vx, x0, w)]
         if arrays[4].shape != xf.shape or y.shape != (w.shape[0], y.shape[1]) or \
                 saturated.shape != (w.shape[0],):
@@ -226,7 +235,7 @@ def _wrap(function):
 
         lost = int(function(p(arrays[0]), p(arrays[1]), p(arrays[2]), p(arrays[3]),
                             float(adc_step), float(adc_limit), float(dac_limit),
-                            p(arrays[4]), p(arrays[5]), int(w.shape[0]), p(outs[0]),
+                            float(dac_step), p(arrays[4]), p(arrays[5]), int(w.shape[0]), p(outs[0]),
                             outs[1].ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)),
                             p(outs[2])))
         for given, written in zip((y, saturated, xf), outs, strict=True):
