@@ -194,6 +194,51 @@ class TurntableResult:
     stability: LoopStability | None = None
 
 
+def scale_factor_fit(rates_dps: np.ndarray, outputs_v: np.ndarray
+                     ) -> tuple[float, float, float]:
+    """Scale factor, nonlinearity and asymmetry of steady outputs at constant rates
+    (IEEE Std 528/1431 definitions).
+
+    Parameters
+    ----------
+    rates_dps : ndarray
+        The rates, deg/s (at least 2 different).
+    outputs_v : ndarray
+        The steady outputs there, V.
+
+    Returns
+    -------
+    slope_v_per_dps : float
+        The least-squares line's slope.
+    nonlinearity_pct_fs : float
+        The largest deviation from that line, % of the largest |output| (full scale).
+    asymmetry_pct : float
+        (SF+ - SF-) / mean(SF+, SF-) in %, SF+ and SF- the mean output/rate of the
+        positive and of the negative rates; NaN without both signs.
+
+    Raises
+    ------
+    NonFiniteResultError
+        Every output is 0 V (no scale factor to measure).
+    """
+    rates = np.asarray(rates_dps, dtype=float)
+    outputs = np.asarray(outputs_v, dtype=float)
+    slope, offset = np.polyfit(rates, outputs, 1)
+    residual = outputs - (slope * rates + offset)
+    full_scale = np.max(np.abs(outputs))
+    if not full_scale > 0:
+        raise NonFiniteResultError("turntable: the steady drive_y is 0 V at every rate: no "
+                                   "scale factor to measure (the output underflowed)")
+    pos, neg = rates > 0, rates < 0
+    asymmetry = math.nan
+    if pos.any() and neg.any():
+        s_pos = np.mean(outputs[pos] / rates[pos])
+        s_neg = np.mean(outputs[neg] / rates[neg])
+        asymmetry = 100.0 * (s_pos - s_neg) / (0.5 * (s_pos + s_neg))
+    return (float(slope), 100.0 * float(np.max(np.abs(residual))) / full_scale,
+            float(asymmetry))
+
+
 def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | None = None,
               rise_s: float = 0.5, hold_s: float = 0.3,
               rng: np.random.Generator | None = None) -> TurntableResult:
@@ -230,21 +275,9 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
                                  "saturation or rotor contact")
     require_finite("turntable: the steady drive_y", outputs[ok], where=rates[ok],
                    unit="deg/s")
-    slope, offset = np.polyfit(rates[ok], outputs[ok], 1)
-    residual = outputs[ok] - (slope * rates[ok] + offset)
-    full_scale = np.max(np.abs(outputs[ok]))
-    pos, neg = ok & (rates > 0), ok & (rates < 0)
-    asymmetry = math.nan
-    if pos.sum() >= 1 and neg.sum() >= 1:
-        s_pos = np.mean(outputs[pos] / rates[pos])
-        s_neg = np.mean(outputs[neg] / rates[neg])
-        asymmetry = 100.0 * (s_pos - s_neg) / (0.5 * (s_pos + s_neg))
-    if not full_scale > 0:
-        raise NonFiniteResultError("turntable: the steady drive_y is 0 V at every rate: no "
-                                   "scale factor to measure (the output underflowed)")
-    result = TurntableResult(rates, outputs, 1e3 * slope,
-                             100.0 * float(np.max(np.abs(residual))) / full_scale,
-                             float(asymmetry), measuring_range_dps(loop, options, rng=rng),
+    slope, nonlinearity, asymmetry = scale_factor_fit(rates[ok], outputs[ok])
+    result = TurntableResult(rates, outputs, 1e3 * slope, nonlinearity, asymmetry,
+                             measuring_range_dps(loop, options, rng=rng),
                              np.array(saturated), contact=np.array(contact), stability=status)
     for name in ("scale_factor_mv_per_dps", "nonlinearity_pct_fs", "range_dps"):
         require_finite(f"turntable: {name}", getattr(result, name))

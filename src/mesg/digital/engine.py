@@ -4,7 +4,7 @@
 the work vector u = [x; w; m; v] (state, inputs, ADC reading, DAC output)::
 
     m = Q(Mq u)        Mq = [Cq Dq 0 0]
-    c = Ms u           Ms = [Cs Ds Fs 0]        v = Qd(sat(c))      optional DAC quantiser (its resolution)
+    c = Ms u           Ms = [Cs Ds Fs 0]        v = Qd(sat(c))      Qd: the optional DAC quantiser
     y = My u           My = [Cy Dy Fy Gy]
     x[k+1] = Mx u      Mx = [A E Bq Bs]
 
@@ -172,7 +172,8 @@ def _simulate_one(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
 
 @njit(cache=True)
 def _run_serial(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_step,
-                adc_limit, dac_limit, dac_step, x0, w, y, saturated, lost, xf):  # pragma: no cover - compiled
+                adc_limit, dac_limit, dac_step, x0, w, y, saturated, lost,
+                xf):  # pragma: no cover - compiled
     for b in range(w.shape[0]):
         lost[b] = _simulate_one(vq[b], cq[b], nq[b], vs[b], cs[b], ns[b], vy[b], cy[b], ny[b],
                                 vx[b], cx[b], nx[b], n_x,

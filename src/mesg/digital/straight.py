@@ -8,8 +8,8 @@ arrays at a literal offset — builds it with the system compiler and calls it t
 ctypes. The arithmetic is the ELLPACK kernel's own, in the same order: each row summed
 from 0.0 in its non-zeros' order, every product and sum rounded on its own
 (``-ffp-contract=off``, no fast-math), the same ADC range check, quantiser (``rint``,
-round half to even, as ``np.round``), DAC clamp, DAC quantiser and lost-rotor rule. So the results are
-**bitwise identical** (``tests/digital/test_straight.py``); only the index loads are
+round half to even, as ``np.round``), DAC clamp, DAC quantiser and lost-rotor rule. So
+the results are **bitwise identical** (``tests/digital/test_straight.py``); only the index loads are
 gone.
 
 The source depends on the pattern only (the coefficients stay in the value arrays), so
@@ -235,7 +235,8 @@ def _wrap(function):
 
         lost = int(function(p(arrays[0]), p(arrays[1]), p(arrays[2]), p(arrays[3]),
                             float(adc_step), float(adc_limit), float(dac_limit),
-                            float(dac_step), p(arrays[4]), p(arrays[5]), int(w.shape[0]), p(outs[0]),
+                            float(dac_step), p(arrays[4]), p(arrays[5]), int(w.shape[0]),
+                            p(outs[0]),
                             outs[1].ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)),
                             p(outs[2])))
         for given, written in zip((y, saturated, xf), outs, strict=True):

@@ -494,14 +494,40 @@ def describe(loop: Loop) -> LoopDescription:
               pair("vc") + pair("theta"), pair("torque")),
         _outer(loop),
     ]
-    inputs = INPUTS
-    for insertion in _insertions(loop):
-        at = next(i for i, b in enumerate(blocks) if pair(insertion.signal)[0]
-                  in b.model.outputs)
+    return insert(LoopDescription(tuple(blocks), INPUTS, OUTPUTS), _insertions(loop))
+
+
+def insert(description: LoopDescription, insertions: Sequence[Insertion]) -> LoopDescription:
+    """``description`` with each insertion's block placed on its signal pair, in order:
+    the signal's producer now drives ``upstream``, the block maps it (and its new
+    external inputs, appended to the description's) to the signal.
+
+    Parameters
+    ----------
+    description : LoopDescription
+    insertions : sequence of Insertion
+
+    Returns
+    -------
+    LoopDescription
+        Same outputs; inputs extended by the insertions' input pairs.
+
+    Raises
+    ------
+    ConfigurationError
+        An insertion on a signal that no block produces.
+    """
+    blocks, inputs = list(description.blocks), description.inputs
+    for insertion in insertions:
+        at = next((i for i, b in enumerate(blocks) if pair(insertion.signal)[0]
+                   in b.model.outputs), None)
+        if at is None:
+            raise ConfigurationError(f"insertion of block {insertion.block.name!r} on "
+                                     f"{insertion.signal!r}: no block produces that signal")
         blocks[at] = blocks[at].renamed(insertion.signal, insertion.upstream)
         blocks.insert(at + 1, insertion.block)
         inputs += tuple(name for base in insertion.inputs for name in pair(base))
-    return LoopDescription(tuple(blocks), inputs, OUTPUTS)
+    return LoopDescription(tuple(blocks), inputs, description.outputs)
 
 
 def has_fast_path(loop: Loop) -> bool:
