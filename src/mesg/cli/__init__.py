@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import NoReturn
 
 from mesg import __version__
-from mesg.cli import bench, core, design, dsp, tolerance
+from mesg.cli import bench, core, design, dsp, noise, tolerance
 from mesg.cli.common import GUARD_EPILOG, HelpFormatter, Parser, UsageError
 from mesg.errors import MesgError
 from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError
@@ -98,6 +98,13 @@ COMMANDS: dict[str, Command] = {
                          "yield, what drives it, worst cases (in-process, processes, dask)",
                          tolerance.add_tolerance, tolerance.tolerance,
                          tolerance.TOLERANCE_EPILOG),
+    "noise": Command("every noise source through the exact loop and a simulated record: "
+                     "spectra, Allan deviation, IEEE 952 coefficients, disturbance tones",
+                     noise.add_noise, noise.noise, noise.NOISE_EPILOG),
+    "datasheet": Command("the figures of merit in one table: ARW, bias instability, RRW, "
+                         "resolution, bandwidth, phase, scale factor, nonlinearity, "
+                         "asymmetry, coupling, range", noise.add_noise, noise.datasheet,
+                         noise.NOISE_EPILOG),
 }
 
 _TRACEBACK_HELP = "show the traceback of an internal error instead of one line (as MESG_DEBUG=1)"

@@ -1,0 +1,149 @@
+"""``mesg noise`` and ``mesg datasheet``: the loop's noise, Allan deviation and figures of
+merit."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mesg.cli.common import UsageError
+from mesg.cli.options import (
+    add_allow_unstable,
+    add_digital,
+    add_loop,
+    build_loop,
+    digital_options,
+    positive_float_arg,
+    positive_int_arg,
+    refuse_unused,
+)
+
+DEFAULT_DURATION_S = 200.0
+DEFAULT_SEED = 20261216
+NOISE_EPILOG = """\
+the noise model (TOML, --noise-model; default: the embedded one, every key documented in
+mesg/noise/default.toml): [noise] pick-off density and 1/f corner, ADC and DAC bits, DAC
+and torquer-voltage noise, gas temperature (Brownian torque 4kTC), spin-rate jitter with
+the applied rate, flicker and random-walk torques; [disturbances] imbalance at 1x and 2x
+spin, motor ripple, angular vibration. docs/noise.md explains each.
+
+writes into DIR: rate_psd, allan, tilt_psd (PNG and SVG), noise.json, noise.md,
+spectra.csv (datasheet: also datasheet.json and datasheet.md). The record runs the
+compiled 20 kHz loop with every source at once, in bounded memory; --duration 3600 is an
+hour (about a minute on 2 cores).
+"""
+
+
+def add_noise(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg noise`` (and ``mesg datasheet``)."""
+    add_loop(p)
+    add_digital(p, domain=None)
+    p.add_argument("--noise-model", metavar="FILE",
+                   help="the noise and disturbance model (TOML; default: the embedded one)")
+    p.add_argument("--duration", type=positive_float_arg("--duration"), metavar="S",
+                   default=None, help=f"simulated record, s (default: {DEFAULT_DURATION_S:g}; "
+                   "the Allan deviation reaches a quarter of it)")
+    p.add_argument("--analytic-only", action="store_true",
+                   help="the exact spectra and Allan deviation only, no simulated record")
+    p.add_argument("--seed", type=int, default=None,
+                   help=f"the record's and the bootstrap's seed (default: {DEFAULT_SEED})")
+    p.add_argument("--bootstrap", type=positive_int_arg("--bootstrap"), default=40,
+                   metavar="N", help="bootstrap series per IEEE 952 fit, >= 10 (default: 40)")
+    add_allow_unstable(p)
+    p.add_argument("--out", metavar="DIR", required=True, help="the output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+    last = {"stage": None, "tenth": -1}
+
+    def report(stage: str, fraction: float) -> None:
+        tenth = int(fraction * 10)
+        if stage != last["stage"] or tenth != last["tenth"]:
+            last.update(stage=stage, tenth=tenth)
+            sys.stderr.write(f"noise: {stage} {100 * fraction:.0f} %\n" if fraction else
+                             f"noise: {stage}\n")
+            sys.stderr.flush()
+    return report
+
+
+def _analysis(args):
+    refuse_unused(args)
+    if args.analytic_only and args.duration is not None:
+        raise UsageError(f"mesg {args.command}: --duration sets the simulated record, and "
+                         "--analytic-only runs none; drop one")
+    if args.bootstrap < 10:
+        raise UsageError(f"mesg {args.command}: --bootstrap {args.bootstrap}: expected at "
+                         "least 10 series")
+    import numpy as np
+
+    from mesg.guard import loop_label
+    from mesg.io.atomic import OutputFolder
+    from mesg.noise.analysis import analyse_noise
+    from mesg.noise.sources import load_noise
+
+    OutputFolder(args.out)   # its refusals come before the work
+    spec = load_noise(args.noise_model)
+    options = digital_options(args)
+    loop = build_loop(args)
+    duration = None if args.analytic_only else (args.duration or DEFAULT_DURATION_S)
+    rng = np.random.default_rng(DEFAULT_SEED if args.seed is None else args.seed)
+    analysis = analyse_noise(loop, spec, duration_s=duration, rng=rng, options=options,
+                             n_bootstrap=args.bootstrap, allow_unstable=args.allow_unstable,
+                             progress=_progress(args.quiet))
+    return loop, options, analysis, loop_label(loop)
+
+
+def _write(args, analysis, label, sheet=None) -> None:
+    from mesg.io.atomic import OutputFolder
+    from mesg.noise.report import write_noise_outputs
+
+    with OutputFolder(args.out) as folder:
+        write_noise_outputs(folder.path, analysis, label, sheet)
+
+
+def noise(args) -> None:
+    """``mesg noise``."""
+    loop, _, analysis, label = _analysis(args)
+    _write(args, analysis, label)
+    d = analysis.digital
+    total = d.rate_asd_dph(d.total)
+    at = int(abs(__import__("numpy").log(d.frequency_hz)).argmin())
+    print(f"noise: {label}: {total[at, 0]:.4g} deg/h/sqrt(Hz) at 1 Hz (x; y "
+          f"{total[at, 1]:.4g}), digital, analytic{d.stability.flag}")
+    if analysis.run is not None:
+        fit = analysis.run_fit[0]
+        parts = []
+        for term, scale, unit in (("N", 1 / 60, "deg/sqrt(h)"), ("B", 1.0, "deg/h"),
+                                  ("K", 60.0, "deg/h/sqrt(h)")):
+            value, lo, hi, determined = fit.value(term)
+            parts.append(f"{term} {value * scale:.3g} ({lo * scale:.3g}-{hi * scale:.3g}) {unit}"
+                         if determined else f"{term} not determined (< {hi * scale:.3g} {unit})")
+        print(f"record {analysis.run.duration_s:g} s: " + "; ".join(parts) + " (x, 95 %)")
+    for name, steps in analysis.dither.items():
+        if steps < 1:
+            print(f"warning: the {name.upper()} is not dithered ({steps:.2g} steps of noise): "
+                  "the additive quantisation model does not hold", file=sys.stderr)
+    print(f"written: {args.out}/noise.md, noise.json, rate_psd.png, allan.png, tilt_psd.png")
+
+
+def datasheet(args) -> None:
+    """``mesg datasheet``."""
+    loop, options, analysis, label = _analysis(args)
+    from mesg.noise.datasheet import datasheet as build
+
+    if not args.quiet:
+        sys.stderr.write("noise: turntable (nonlinearity, asymmetry, range)\n")
+    sheet = build(loop, analysis, options)
+    _write(args, analysis, label, sheet)
+    for row in sheet.rows:
+        value = "not determined" if row.value is None else f"{row.value:.4g}"
+        bound = "" if row.upper is None else (
+            f" (< {row.upper:.3g})" if row.value is None else
+            f" ({row.lower:.3g}-{row.upper:.3g})")
+        print(f"{row.label}: {value}{bound} {row.unit}")
+    for note in sheet.notes:
+        print(f"note: {note}")
+    print(f"written: {args.out}/datasheet.md, datasheet.json and the noise outputs")

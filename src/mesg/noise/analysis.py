@@ -1,0 +1,246 @@
+"""The noise analysis of one loop: analytic spectra and Allan deviations, a simulated
+run beside them, and the IEEE 952 coefficients of both.
+
+:func:`analyse_noise` is what ``mesg noise`` renders:
+
+1. the **analytic** one-sided PSD of every source at the rate outputs, continuous and
+   digital (:func:`mesg.noise.propagate.propagate`), in deg/h/sqrt(Hz) over the scale
+   factor, and the digital total's exact Allan deviation
+   (:func:`mesg.noise.allan.allan_variance_from_psd`, from a log-log interpolant of the
+   PSD on a dense grid, which the tests check against the direct integral);
+2. a **run** of the digital loop with every source (:func:`mesg.noise.run.noise_run`):
+   its Welch PSD and the overlapping Allan deviation of its rate output with confidence
+   intervals (:func:`mesg.noise.allan.allan_deviation`);
+3. the **IEEE 952 fit** of the run's Allan deviation, with bootstrap intervals
+   (:func:`mesg.noise.allan.fit_ieee952`), and of the analytic one (exact: the analytic
+   curve has no scatter, so its coefficients carry no interval);
+4. the quantisers' dither check and the disturbance tones.
+
+Units: rates in deg/h. IEEE 952's N (deg/h sqrt(s)) is quoted as the angle random walk
+N / 60 in deg/sqrt(h), K (deg/h/sqrt(s)) as the rate random walk 60 K in deg/h/sqrt(h),
+B in deg/h. N relates to the one-sided density of white rate noise as N = ASD / sqrt(2)
+(IEEE 952's PSDs are two-sided).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesg.digital.model import DigitalOptions
+from mesg.errors import ConfigurationError
+from mesg.guard import CONTINUOUS, DIGITAL
+from mesg.loop.config import Loop
+from mesg.noise.allan import (
+    AllanDeviation,
+    IEEE952Fit,
+    allan_deviation,
+    allan_variance_from_psd,
+    fit_ieee952,
+    model_adev,
+)
+from mesg.noise.disturbances import DisturbanceReport, disturbance_responses
+from mesg.noise.propagate import RAD_S_TO_DPH, NoisePropagation, dither_steps, propagate
+from mesg.noise.run import NoiseRun, noise_run
+from mesg.noise.sources import NoiseSpec
+
+#: Points per decade of the dense analytic grid the Allan deviation integrates.
+GRID_PER_DECADE = 400
+#: The IEEE 952 model describes the sensor's noise, not the loop's dynamics: it is fitted
+#: from tau = FIT_FROM_BANDWIDTHS / (the rate output's -3 dB bandwidth) up, where the
+#: loop's resonances (the ripples of the Allan deviation at a few ms) have averaged out.
+FIT_FROM_BANDWIDTHS = 10.0
+#: Terms fitted: the record's taus start at the block average (1 ms by default), where
+#: angle quantisation (Q) and rate ramp (R) are out of reach; they are fitted too, and
+#: reported as not determined when the data do not show them.
+FIT_TERMS = ("Q", "N", "B", "K", "R")
+
+
+@dataclass(frozen=True)
+class NoiseAnalysis:
+    """Everything ``mesg noise`` reports.
+
+    Attributes
+    ----------
+    continuous, digital : NoisePropagation
+        The analytic spectra on the plotting grid.
+    analytic_adev : ndarray, shape (n_tau, 2)
+        The digital total's exact Allan deviation at the run's taus, deg/h.
+    fit_from_tau_s : float
+        The shortest tau the IEEE 952 fits use (:data:`FIT_FROM_BANDWIDTHS`).
+    analytic_fit : tuple of dict
+        Per axis, the IEEE 952 coefficients of ``analytic_adev``
+        (:func:`fit_curve`: no intervals, the curve is exact).
+    run : NoiseRun or None
+        None when the analysis ran without a simulation.
+    run_adev : tuple of AllanDeviation
+        Per axis, of the run's rate output in deg/h.
+    run_fit : tuple of IEEE952Fit
+        Per axis, with bootstrap intervals.
+    run_rate_psd : ndarray, shape (n_f, 2)
+        The run's Welch PSD of the rate outputs as a rate, (deg/h)^2/Hz.
+    dither : dict
+        :func:`mesg.noise.propagate.dither_steps`.
+    disturbances : DisturbanceReport
+    """
+
+    spec: NoiseSpec
+    continuous: NoisePropagation
+    digital: NoisePropagation
+    tau_s: np.ndarray
+    analytic_adev: np.ndarray
+    fit_from_tau_s: float
+    analytic_fit: tuple[dict[str, float], ...]
+    run: NoiseRun | None
+    run_adev: tuple[AllanDeviation, ...]
+    run_fit: tuple[IEEE952Fit, ...]
+    run_rate_psd: np.ndarray | None
+    dither: dict[str, float]
+    disturbances: DisturbanceReport
+
+
+def psd_function(loop: Loop, spec: NoiseSpec, options: DigitalOptions | None,
+                 f_low_hz: float) -> tuple[Callable[[np.ndarray], np.ndarray], NoisePropagation]:
+    """The digital total rate-equivalent PSD per axis, (deg/h)^2/Hz, as a vectorised
+    function of f (log-log interpolation on a grid of :data:`GRID_PER_DECADE` points per
+    decade from f_low_hz / 10 to Nyquist; the power law continued below)."""
+    fs = loop.plant.electronics.sample_rate_hz
+    top = fs / 2 * (1 - 1e-9)
+    low = f_low_hz / 10.0
+    n = int(GRID_PER_DECADE * math.log10(top / low)) + 2
+    grid = np.geomspace(low, top, n)
+    prop = propagate(loop, spec.noise, grid, domain=DIGITAL, options=options,
+                     f_low_hz=f_low_hz)
+    rate = (prop.rate_asd_dph(prop.total)) ** 2           # (n, 2)
+    log_f, log_s = np.log(grid), np.log(np.maximum(rate, 1e-300))
+    slope = (log_s[1] - log_s[0]) / (log_f[1] - log_f[0])
+
+    def psd(f: np.ndarray) -> np.ndarray:
+        f = np.asarray(f, dtype=float)
+        x = np.log(np.clip(f, 1e-300, top))
+        out = np.empty(f.shape + (2,))
+        for axis in range(2):
+            inside = np.exp(np.interp(x, log_f, log_s[:, axis]))
+            below = np.exp(log_s[0, axis] + slope[axis] * (x - log_f[0]))
+            out[..., axis] = np.where(x < log_f[0], below, inside)
+        return out
+
+    return psd, prop
+
+
+def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
+                  rng: np.random.Generator, options: DigitalOptions | None = None,
+                  frequency_hz: np.ndarray | None = None, decimation: int = 20,
+                  n_bootstrap: int = 40, allow_unstable: bool = False,
+                  progress: Callable[[str, float], None] | None = None) -> NoiseAnalysis:
+    """The noise analysis (module docstring).
+
+    Parameters
+    ----------
+    loop : Loop
+    spec : NoiseSpec
+    duration_s : float or None
+        Length of the simulated record, s; None for the analytic part only.
+    rng : numpy.random.Generator
+        The run's and the bootstrap's generator.
+    options : DigitalOptions, optional
+        The DSP's method and prewarp.
+    frequency_hz : ndarray, optional
+        Plotting grid; default 400 log-spaced points from 1e-3 Hz to 0.99 Nyquist.
+    decimation : int
+        Samples per block average of the Allan series.
+    n_bootstrap : int
+        Bootstrap series per axis fit.
+    allow_unstable : bool
+    progress : callable, optional
+        ``progress(stage, fraction)``.
+
+    Returns
+    -------
+    NoiseAnalysis
+    """
+    fs = loop.plant.electronics.sample_rate_hz
+    say = progress or (lambda stage, fraction: None)
+    f = np.geomspace(1e-3, 0.99 * fs / 2, 400) if frequency_hz is None else frequency_hz
+    record = 200.0 if duration_s is None else duration_s
+    f_low = 0.1 / (record + 2.0)
+    say("analytic spectra", 0.0)
+    continuous = propagate(loop, spec.noise, f, domain=CONTINUOUS, options=options,
+                           f_low_hz=f_low)
+    digital = propagate(loop, spec.noise, f, domain=DIGITAL, options=options, f_low_hz=f_low)
+    psd, _ = psd_function(loop, spec, options, f_low)
+    n_blocks = int(record * fs) // decimation
+    m = 2 ** np.arange(int(math.floor(math.log2(max(n_blocks // 4, 1)))) + 1)
+    tau = m * decimation / fs
+    say("analytic Allan deviation", 0.0)
+    analytic = np.column_stack([np.sqrt(allan_variance_from_psd(
+        lambda x, a=axis: psd(x)[..., a], tau, fs)) for axis in range(2)])
+    from mesg.noise.merit import rate_response
+
+    bandwidth = float(np.min(rate_response(loop, DIGITAL, options).bandwidth_hz))
+    fit_from = FIT_FROM_BANDWIDTHS / bandwidth
+    fitted = tau >= fit_from * (1 - 1e-9)
+    if np.count_nonzero(fitted) < len(FIT_TERMS):
+        raise ConfigurationError(
+            f"duration_s = {record:g}: the Allan deviation reaches {tau[-1]:.3g} s, which "
+            f"leaves {np.count_nonzero(fitted)} taus above {fit_from:.3g} s (ten times the "
+            f"loop's response time) for the {len(FIT_TERMS)} IEEE 952 terms; record longer")
+    analytic_fit = tuple(fit_curve(tau[fitted], analytic[fitted, a], FIT_TERMS)
+                         for a in range(2))
+    dither = dither_steps(loop, spec.noise, options)
+    disturbances = disturbance_responses(loop, spec.disturbances)
+    if duration_s is None:
+        return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, analytic_fit,
+                             None, (), (), None, dither, disturbances)
+    run = noise_run(loop, spec.noise, duration_s, rng, options=options,
+                    decimation=decimation, f_low_hz=f_low, allow_unstable=allow_unstable,
+                    progress=lambda x: say("simulated run", x))
+    to_rate = RAD_S_TO_DPH / digital.scale_factor
+    rates = run.averages * to_rate
+    say("Allan deviation and IEEE 952 fit", 0.0)
+    run_adev = tuple(allan_deviation(rates[:, a], run.average_rate_hz, tau_s=tau)
+                     for a in range(2))
+    run_fit = tuple(fit_ieee952(_from(adev, fitted), FIT_TERMS, rng=rng,
+                                n_bootstrap=n_bootstrap) for adev in run_adev)
+    return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, analytic_fit, run,
+                         run_adev, run_fit, run.psd[:, :2] * to_rate ** 2, dither,
+                         disturbances)
+
+
+
+def _from(adev: AllanDeviation, keep: np.ndarray) -> AllanDeviation:
+    """``adev`` at the taus ``keep`` selects (the same record)."""
+    from dataclasses import replace
+
+    return replace(adev, tau_s=adev.tau_s[keep], adev=adev.adev[keep],
+                   lower=adev.lower[keep], upper=adev.upper[keep], edf=adev.edf[keep],
+                   alpha=adev.alpha[keep])
+
+
+def fit_curve(tau_s: np.ndarray, adev: np.ndarray, terms=FIT_TERMS) -> dict[str, float]:
+    """The IEEE 952 coefficients of an exact Allan-deviation curve: non-negative least
+    squares on the variance with equal relative weights (no scatter to weight by).
+
+    Parameters
+    ----------
+    tau_s, adev : ndarray
+        The curve (same unit as the coefficients' rate).
+    terms : sequence of {"Q", "N", "B", "K", "R"}
+
+    Returns
+    -------
+    dict
+        Term -> coefficient (0 where the curve shows none of it).
+    """
+    from scipy.optimize import nnls
+
+    tau = np.asarray(tau_s, dtype=float)
+    var = np.asarray(adev, dtype=float) ** 2
+    unit = {t: model_adev({t: 1.0}, tau) ** 2 for t in terms}
+    a = np.column_stack([unit[t] / var for t in terms])
+    scale = np.linalg.norm(a, axis=0)
+    c, _ = nnls(a / scale, np.ones_like(var))
+    return {t: float(math.sqrt(v)) for t, v in zip(terms, c / scale, strict=True)}

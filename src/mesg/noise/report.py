@@ -1,0 +1,320 @@
+"""What ``mesg noise`` and ``mesg datasheet`` write: figures, JSON, Markdown, CSV.
+
+Figures are built without pyplot, PNG and SVG with fixed metadata (identical bytes for
+identical numbers):
+
+* ``rate_psd``: each source's rate-equivalent density through the digital loop, the
+  digital and continuous totals and the simulated record's Welch estimate;
+* ``allan``: the record's overlapping Allan deviation with its confidence intervals, the
+  exact analytic curve and the fitted IEEE 952 model with its N, B, K asymptotes;
+* ``tilt_psd``: the rotor's tilt density per source and in the record.
+
+``noise.json`` holds every number (strict JSON, NaN as null), ``noise.md`` the summary,
+``spectra.csv`` the analytic spectra; the datasheet adds ``datasheet.json`` and
+``datasheet.md``. Every figure title and table names the loop and its stability.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from mesg.guard import LoopStability
+from mesg.io.strict_json import dumps
+from mesg.noise.allan import TERMS, model_adev
+from mesg.noise.analysis import NoiseAnalysis
+from mesg.noise.datasheet import Datasheet
+
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+            "tab:pink", "tab:olive", "tab:cyan")
+
+
+def _flag(status: LoopStability) -> str:
+    return "" if status.stable else f" — {status.describe().upper()}"
+
+
+def rate_psd_figure(analysis: NoiseAnalysis, label: str) -> Figure:
+    """Rate-equivalent densities, axis x (the y axis is drawn when anisotropic)."""
+    d, c = analysis.digital, analysis.continuous
+    figure = Figure(figsize=(7.6, 4.8))
+    ax = figure.subplots()
+    per_source = d.rate_asd_dph()
+    floor = np.max(d.rate_asd_dph(d.total)[:, 0]) * 1e-4
+    for k, name in enumerate(d.sources):
+        curve = per_source[k, :, 0]
+        if np.max(curve) > floor:
+            ax.loglog(d.frequency_hz, curve, lw=1.0, color=_COLOURS[k % len(_COLOURS)],
+                      label=name)
+    if analysis.run_rate_psd is not None:
+        ax.loglog(analysis.run.frequency_hz, np.sqrt(analysis.run_rate_psd[:, 0]),
+                  color="0.6", lw=0.5, alpha=0.8,
+                  label=f"simulated record (Welch, {analysis.run.segments} segments)")
+    ax.loglog(d.frequency_hz, d.rate_asd_dph(d.total)[:, 0], color="black", lw=1.8,
+              label="total, digital loop (exact)")
+    ax.loglog(c.frequency_hz, c.rate_asd_dph(c.total)[:, 0], color="black", lw=1.0, ls="--",
+              label="total, continuous loop")
+    ax.set_ylim(bottom=floor)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("rate noise, one-sided (deg/h/√Hz)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    ax.set_title(f"rate-output noise, x axis: {label}{_flag(d.stability)}", fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
+    """Allan deviation of the record (axis x) with intervals, analytic and fitted."""
+    figure = Figure(figsize=(7.0, 4.8))
+    ax = figure.subplots()
+    tau = analysis.tau_s
+    ax.loglog(tau, analysis.analytic_adev[:, 0], color="black", lw=1.6,
+              label="exact, from the digital loop's PSD")
+    if analysis.run is not None:
+        adev = analysis.run_adev[0]
+        ax.errorbar(adev.tau_s, adev.adev, yerr=[adev.adev - adev.lower,
+                                                  adev.upper - adev.adev],
+                    fmt="o", ms=3, color="tab:blue", capsize=2,
+                    label=f"simulated record ({adev.confidence:.0%} intervals)")
+        fit = analysis.run_fit[0]
+        fine = np.geomspace(analysis.fit_from_tau_s, tau[-1], 200)
+        ax.loglog(fine, model_adev(dict(zip(fit.terms, fit.fitted, strict=True)), fine),
+                  color="tab:red", ls="--", lw=1.0,
+                  label=f"IEEE 952 fit (tau >= {analysis.fit_from_tau_s:.2g} s)")
+        for term, style in (("N", ":"), ("B", "-."), ("K", ":")):
+            value, _, _, determined = fit.value(term)
+            if determined:
+                ax.loglog(fine, model_adev({term: value}, fine), color="0.5", ls=style,
+                          lw=0.8, label=f"{term} = {value:.3g}")
+    ax.set_xlabel("averaging time τ (s)")
+    ax.set_ylabel("Allan deviation (deg/h)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"Allan deviation of the rate output, x axis: {label}"
+                 f"{_flag(analysis.digital.stability)}", fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+def tilt_figure(analysis: NoiseAnalysis, label: str) -> Figure:
+    """The rotor's tilt density per source (axis x)."""
+    d = analysis.digital
+    figure = Figure(figsize=(7.6, 4.6))
+    ax = figure.subplots()
+    tilt = d.tilt_asd()
+    total = d.tilt_asd(d.total)[:, 0]
+    floor = np.max(total) * 1e-4
+    for k, name in enumerate(d.sources):
+        if np.max(tilt[k, :, 0]) > floor:
+            ax.loglog(d.frequency_hz, tilt[k, :, 0], lw=1.0,
+                      color=_COLOURS[k % len(_COLOURS)], label=name)
+    if analysis.run is not None:
+        ax.loglog(analysis.run.frequency_hz,
+                  np.sqrt(analysis.run.psd[:, 2]) / d.ks[0], color="0.6", lw=0.5,
+                  label="simulated record")
+    ax.loglog(d.frequency_hz, total, color="black", lw=1.6, label="total, digital loop")
+    ax.set_ylim(bottom=floor)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("rotor tilt, one-sided (rad/√Hz)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(f"rotor tilt noise, x axis: {label}{_flag(d.stability)}", fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+def figure_bytes(figure: Figure, fmt: str) -> bytes:
+    """PNG or SVG bytes with fixed metadata."""
+    import matplotlib
+
+    buffer = io.BytesIO()
+    with matplotlib.rc_context({"svg.hashsalt": "mesg"}):
+        figure.savefig(buffer, format=fmt, dpi=110,
+                       metadata={"Software": None} if fmt == "png" else
+                       {"Date": None, "Creator": None})
+    return buffer.getvalue()
+
+
+def _at(prop, f_hz: float) -> int:
+    return int(np.argmin(np.abs(np.log(prop.frequency_hz / f_hz))))
+
+
+def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
+    """Every number of the analysis, JSON-ready."""
+    d, c = analysis.digital, analysis.continuous
+    sources = {}
+    for k, name in enumerate(d.sources):
+        sources[name] = {
+            f"rate_asd_dph_at_{f:g}hz": {"digital": d.rate_asd_dph()[k, _at(d, f)].tolist(),
+                                         "continuous": c.rate_asd_dph()[k, _at(c, f)].tolist()}
+            for f in (0.01, 1.0, 100.0)}
+    document = {
+        "loop": label,
+        "stability": {"continuous": c.stability.to_dict(), "digital": d.stability.to_dict()},
+        "noise_model": {"source": analysis.spec.source, **asdict(analysis.spec.noise)},
+        "scale_factor_v_per_rad_s": d.scale_factor.tolist(),
+        "sources": sources,
+        "total_rate_asd_dph_at_1hz": {"digital": d.rate_asd_dph(d.total)[_at(d, 1.0)].tolist(),
+                                      "continuous": c.rate_asd_dph(c.total)[_at(c, 1.0)]
+                                      .tolist()},
+        "quantiser_dither_steps": analysis.dither,
+        "analytic_allan": {"tau_s": analysis.tau_s.tolist(),
+                           "adev_dph": analysis.analytic_adev.T.tolist(),
+                           "ieee952": [dict(f) for f in analysis.analytic_fit]},
+        "disturbances": _disturbances(analysis),
+    }
+    if analysis.run is not None:
+        run = analysis.run
+        document["run"] = {
+            "duration_s": run.duration_s, "sample_rate_hz": run.sample_rate_hz,
+            "welch_segments": run.segments, "decimation": run.decimation,
+            "saturated_samples": run.saturated_samples, "lost_at_s": run.lost_at_s,
+            "allan": [{"tau_s": a.tau_s.tolist(), "adev_dph": a.adev.tolist(),
+                       "lower": a.lower.tolist(), "upper": a.upper.tolist(),
+                       "edf": a.edf.tolist(), "confidence": a.confidence}
+                      for a in analysis.run_adev],
+            "ieee952": [_fit_dict(f) for f in analysis.run_fit]}
+    return document
+
+
+def _fit_dict(fit) -> dict:
+    """An IEEE 952 fit as JSON: per term its value (null when not determined), interval
+    and unit."""
+    from mesg.noise.allan import UNITS
+
+    out = {}
+    for term in fit.terms:
+        value, lower, upper, determined = fit.value(term)
+        out[term] = {"value": value if determined else None, "lower": lower, "upper": upper,
+                     "determined": determined, "unit": UNITS[term].replace("unit", "deg/h")}
+    out["confidence"] = fit.confidence
+    out["n_bootstrap"] = fit.n_bootstrap
+    out["fitted_from_tau_s"] = float(fit.tau_s[0])
+    return out
+
+
+def _disturbances(analysis: NoiseAnalysis) -> dict:
+    r = analysis.disturbances
+    return {"nutation_hz": r.nutation_hz, "nutation_damping": r.nutation_damping,
+            "stability": r.stability.to_dict(),
+            "tones": [{"name": t.name, "frequency_hz": t.frequency_hz,
+                       "amplitude": t.amplitude, "unit": t.unit,
+                       "rate_out_v": t.rate_out_v.tolist(),
+                       "rate_equivalent_dph": t.rate_equivalent_dph.tolist(),
+                       "tilt_rad": t.tilt_rad.tolist(),
+                       "nutation_mode_tilt_rad": t.nutation_tilt_rad,
+                       "nutation_mode_rate_out_v": t.nutation_rate_out_v}
+                      for t in r.tones]}
+
+
+def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
+    """The summary: sources at 1 Hz, the IEEE 952 coefficients, the tones."""
+    d, c = analysis.digital, analysis.continuous
+    i, j = _at(d, 1.0), _at(c, 1.0)
+    lines = [f"# Noise of {label}", "",
+             f"- digital loop: {d.stability.describe()}; continuous: {c.stability.describe()}",
+             f"- noise model: {analysis.spec.source}", "",
+             "## Rate-equivalent noise at 1 Hz (deg/h/√Hz, one-sided, axis x)", "",
+             "| source | digital | continuous |", "| --- | ---: | ---: |"]
+    for k, name in enumerate(d.sources):
+        lines.append(f"| {name} | {d.rate_asd_dph()[k, i, 0]:.4g} | "
+                     f"{c.rate_asd_dph()[k, j, 0]:.4g} |")
+    lines.append(f"| **total** | **{d.rate_asd_dph(d.total)[i, 0]:.4g}** | "
+                 f"**{c.rate_asd_dph(c.total)[j, 0]:.4g}** |")
+    lines += ["", "## Quantisers", ""]
+    for name, steps in analysis.dither.items():
+        verdict = "dithered: the additive model holds" if steps >= 1 else \
+            "NOT dithered: a dead band, the additive model does not hold"
+        lines.append(f"- {name.upper()}: the noise above 1 Hz spans {steps:.3g} steps "
+                     f"({verdict})")
+    lines += ["", f"## IEEE 952 coefficients (axis x; rate in deg/h; fitted from tau = "
+              f"{analysis.fit_from_tau_s:.3g} s, ten times the loop's response time)", "",
+              "| term | record | 95 % interval | exact analytic |", "| --- | ---: | --- | ---: |"]
+    for t in TERMS:
+        analytic = analysis.analytic_fit[0].get(t, math.nan)
+        if analysis.run is None:
+            lines.append(f"| {t} | — | — | {analytic:.4g} |")
+            continue
+        value, lo, hi, determined = analysis.run_fit[0].value(t)
+        shown = f"{value:.4g}" if determined else "not determined"
+        interval = f"{lo:.3g} – {hi:.3g}" if determined else f"< {hi:.3g}"
+        lines.append(f"| {t} | {shown} | {interval} | {analytic:.4g} |")
+    r = analysis.disturbances
+    lines += ["", f"## Disturbance tones (the nutation mode: {r.nutation_hz:.1f} Hz, damping "
+              f"{r.nutation_damping:.3g})", "",
+              "| tone | Hz | amplitude | rate output (deg/h) | tilt (rad) | nutation-mode "
+              "tilt (rad) |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for t in r.tones:
+        lines.append(f"| {t.name} | {t.frequency_hz:.4g} | {t.amplitude:.3g} {t.unit} | "
+                     f"{np.max(t.rate_equivalent_dph):.4g} | {np.max(t.tilt_rad):.3g} | "
+                     f"{t.nutation_tilt_rad:.3g} |")
+    return "\n".join(lines) + "\n"
+
+
+def datasheet_document(sheet: Datasheet, label: str) -> dict:
+    """The datasheet as JSON."""
+    return {"loop": label, "notes": list(sheet.notes),
+            "rows": [asdict(row) for row in sheet.rows]}
+
+
+def datasheet_markdown(sheet: Datasheet, label: str) -> str:
+    """The datasheet as one Markdown table."""
+    lines = [f"# Datasheet of {label}", "", "| figure of merit | value | 95 % interval | "
+             "exact analytic | unit | from | note |", "| --- | ---: | --- | ---: | --- | --- | "
+             "--- |"]
+    for row in sheet.rows:
+        value = "not determined" if row.value is None else f"{row.value:.4g}"
+        interval = "" if row.upper is None else (
+            f"< {row.upper:.3g}" if row.value is None else f"{row.lower:.3g} – {row.upper:.3g}")
+        analytic = "" if row.analytic is None else f"{row.analytic:.4g}"
+        lines.append(f"| {row.label} | {value} | {interval} | {analytic} | {row.unit} | "
+                     f"{row.source} | {row.note} |")
+    if sheet.notes:
+        lines += [""] + [f"- **{note}**" for note in sheet.notes]
+    lines += ["", "ARW = N/60 and RRW = 60 K of IEEE Std 952 (rate in deg/h); B is IEEE 952's "
+              "bias-instability coefficient (the Allan deviation's flat floor is 0.664 B)."]
+    return "\n".join(lines) + "\n"
+
+
+def write_noise_outputs(folder: Path, analysis: NoiseAnalysis, label: str,
+                        sheet: Datasheet | None = None) -> list[str]:
+    """Write the figures, JSON, Markdown and CSV into ``folder`` (an open
+    :class:`mesg.io.atomic.OutputFolder`'s path); returns the file names."""
+    names = []
+    for stem, build in (("rate_psd", rate_psd_figure), ("allan", allan_figure),
+                        ("tilt_psd", tilt_figure)):
+        figure = build(analysis, label)
+        for fmt in ("png", "svg"):
+            (folder / f"{stem}.{fmt}").write_bytes(figure_bytes(figure, fmt))
+            names.append(f"{stem}.{fmt}")
+    (folder / "noise.json").write_text(dumps(noise_document(analysis, label)), encoding="utf-8")
+    (folder / "noise.md").write_text(noise_markdown(analysis, label), encoding="utf-8")
+    (folder / "spectra.csv").write_text(_spectra_csv(analysis), encoding="utf-8")
+    names += ["noise.json", "noise.md", "spectra.csv"]
+    if sheet is not None:
+        (folder / "datasheet.json").write_text(dumps(datasheet_document(sheet, label)),
+                                               encoding="utf-8")
+        (folder / "datasheet.md").write_text(datasheet_markdown(sheet, label),
+                                             encoding="utf-8")
+        names += ["datasheet.json", "datasheet.md"]
+    return names
+
+
+def _spectra_csv(analysis: NoiseAnalysis) -> str:
+    d, c = analysis.digital, analysis.continuous
+    head = ["frequency_hz"] + [f"{n}_digital_dph_rthz_x" for n in d.sources] + \
+        ["total_digital_dph_rthz_x", "total_digital_dph_rthz_y", "total_continuous_dph_rthz_x",
+         "total_continuous_dph_rthz_y"]
+    columns = [d.frequency_hz] + [d.rate_asd_dph()[k, :, 0] for k in range(len(d.sources))] \
+        + [d.rate_asd_dph(d.total)[:, 0], d.rate_asd_dph(d.total)[:, 1],
+           c.rate_asd_dph(c.total)[:, 0], c.rate_asd_dph(c.total)[:, 1]]
+    rows = [",".join(head)]
+    for values in zip(*columns, strict=True):
+        rows.append(",".join(f"{v:.10g}" for v in values))
+    return "\n".join(rows) + "\n"
+
