@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mesg.cli.common import UsageError
+from mesg.cli.common import UsageError, check_stability
 from mesg.cli.options import (
     add_allow_unstable,
     add_digital,
@@ -88,6 +88,9 @@ def _analysis(args):
     spec = load_noise(args.noise_model)
     options = digital_options(args)
     loop = build_loop(args)
+    from mesg.digital import DigitalOptions
+
+    check_stability(args, loop, options or DigitalOptions())   # the DSP loop: exit 3
     duration = None if args.analytic_only else (args.duration or DEFAULT_DURATION_S)
     rng = np.random.default_rng(DEFAULT_SEED if args.seed is None else args.seed)
     analysis = analyse_noise(loop, spec, duration_s=duration, rng=rng, options=options,
