@@ -109,11 +109,13 @@ def _write(args, analysis, label, sheet=None) -> None:
 
 def noise(args) -> None:
     """``mesg noise``."""
+    import numpy as np
+
     loop, _, analysis, label = _analysis(args)
     _write(args, analysis, label)
     d = analysis.digital
     total = d.rate_asd_dph(d.total)
-    at = int(abs(__import__("numpy").log(d.frequency_hz)).argmin())
+    at = int(np.argmin(np.abs(np.log(d.frequency_hz))))
     print(f"noise: {label}: {total[at, 0]:.4g} deg/h/sqrt(Hz) at 1 Hz (x; y "
           f"{total[at, 1]:.4g}), digital, analytic{d.stability.flag}")
     if analysis.run is not None:
@@ -125,6 +127,9 @@ def noise(args) -> None:
             parts.append(f"{term} {value * scale:.3g} ({lo * scale:.3g}-{hi * scale:.3g}) {unit}"
                          if determined else f"{term} not determined (< {hi * scale:.3g} {unit})")
         print(f"record {analysis.run.duration_s:g} s: " + "; ".join(parts) + " (x, 95 %)")
+    if analysis.run is not None and analysis.run.saturated_samples:
+        print(f"warning: the DAC clipped at {analysis.run.saturated_samples} samples of the "
+              "record: the linear analysis does not hold there", file=sys.stderr)
     for name, steps in analysis.dither.items():
         if steps < 1:
             print(f"warning: the {name.upper()} is not dithered ({steps:.2g} steps of noise): "

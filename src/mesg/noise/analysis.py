@@ -11,9 +11,11 @@ run beside them, and the IEEE 952 coefficients of both.
 2. a **run** of the digital loop with every source (:func:`mesg.noise.run.noise_run`):
    its Welch PSD and the overlapping Allan deviation of its rate output with confidence
    intervals (:func:`mesg.noise.allan.allan_deviation`);
-3. the **IEEE 952 fit** of the run's Allan deviation, with bootstrap intervals
-   (:func:`mesg.noise.allan.fit_ieee952`), and of the analytic one (exact: the analytic
-   curve has no scatter, so its coefficients carry no interval);
+3. the **IEEE 952 fit** of the run's Allan deviation from tau =
+   :data:`FIT_FROM_BANDWIDTHS` / bandwidth on, with bootstrap intervals
+   (:func:`mesg.noise.allan.fit_ieee952`, on the block averages averaged again to that
+   tau's octave, so that the bootstrap regenerates a short series), and of the analytic
+   one (exact: the analytic curve has no scatter, so its coefficients carry no interval);
 4. the quantisers' dither check and the disturbance tones.
 
 Units: rates in deg/h. IEEE 952's N (deg/h sqrt(s)) is quoted as the angle random walk
@@ -198,26 +200,30 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     run = noise_run(loop, spec.noise, duration_s, rng, options=options,
                     decimation=decimation, f_low_hz=f_low, allow_unstable=allow_unstable,
                     progress=lambda x: say("simulated run", x))
+    if run.lost_at_s is not None:
+        raise ConfigurationError(
+            f"the noise run lost the rotor at {run.lost_at_s:.4g} s (its position left the "
+            "ADC range): the noise drives the loop out of its linear range, so there is no "
+            "steady noise record; lower the sources or check the loop")
     to_rate = RAD_S_TO_DPH / digital.scale_factor
     rates = run.averages * to_rate
     say("Allan deviation and IEEE 952 fit", 0.0)
     run_adev = tuple(allan_deviation(rates[:, a], run.average_rate_hz, tau_s=tau)
                      for a in range(2))
-    run_fit = tuple(fit_ieee952(_from(adev, fitted), FIT_TERMS, rng=rng,
-                                n_bootstrap=n_bootstrap) for adev in run_adev)
+    # The fit (and its bootstrap, which regenerates the series) needs the taus from
+    # fit_from on only: the block averages averaged again to the largest octave of the
+    # block at or below fit_from give the same taus at a fraction of the cost.
+    coarse = 2 ** int(math.floor(math.log2(max(fit_from * run.average_rate_hz, 1.0))))
+    n_coarse = rates.shape[0] // coarse
+    slow = rates[:n_coarse * coarse].reshape(n_coarse, coarse, 2).mean(axis=1)
+    run_fit = tuple(fit_ieee952(allan_deviation(slow[:, a], run.average_rate_hz / coarse,
+                                                tau_s=tau[fitted]),
+                                FIT_TERMS, rng=rng, n_bootstrap=n_bootstrap)
+                    for a in range(2))
     return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, analytic_fit, run,
                          run_adev, run_fit, run.psd[:, :2] * to_rate ** 2, dither,
                          disturbances)
 
-
-
-def _from(adev: AllanDeviation, keep: np.ndarray) -> AllanDeviation:
-    """``adev`` at the taus ``keep`` selects (the same record)."""
-    from dataclasses import replace
-
-    return replace(adev, tau_s=adev.tau_s[keep], adev=adev.adev[keep],
-                   lower=adev.lower[keep], upper=adev.upper[keep], edf=adev.edf[keep],
-                   alpha=adev.alpha[keep])
 
 
 def fit_curve(tau_s: np.ndarray, adev: np.ndarray, terms=FIT_TERMS) -> dict[str, float]:

@@ -226,6 +226,9 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
                      f"{c.rate_asd_dph()[k, j, 0]:.4g} |")
     lines.append(f"| **total** | **{d.rate_asd_dph(d.total)[i, 0]:.4g}** | "
                  f"**{c.rate_asd_dph(c.total)[j, 0]:.4g}** |")
+    if analysis.run is not None and analysis.run.saturated_samples:
+        lines += ["", f"**The DAC clipped at {analysis.run.saturated_samples} samples of the "
+                  "record: the linear analysis does not hold there.**"]
     lines += ["", "## Quantisers", ""]
     for name, steps in analysis.dither.items():
         verdict = "dithered: the additive model holds" if steps >= 1 else \
