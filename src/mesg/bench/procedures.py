@@ -213,8 +213,10 @@ def scale_factor_fit(rates_dps: np.ndarray, outputs_v: np.ndarray
     nonlinearity_pct_fs : float
         The largest deviation from that line, % of the largest |output| (full scale).
     asymmetry_pct : float
-        (SF+ - SF-) / mean(SF+, SF-) in %, SF+ and SF- the mean output/rate of the
-        positive and of the negative rates; NaN without both signs.
+        (SF+ - SF-) / mean(SF+, SF-) in %, SF+ and SF- the slopes of the least-squares
+        fit y = SF+ max(r, 0) + SF- min(r, 0) + bias (IEEE 528: the scale factor is the
+        ratio of an output change to an input change, so a bias is no asymmetry); NaN
+        without both signs.
 
     Raises
     ------
@@ -229,11 +231,11 @@ def scale_factor_fit(rates_dps: np.ndarray, outputs_v: np.ndarray
     if not full_scale > 0:
         raise NonFiniteResultError("turntable: the steady drive_y is 0 V at every rate: no "
                                    "scale factor to measure (the output underflowed)")
-    pos, neg = rates > 0, rates < 0
     asymmetry = math.nan
-    if pos.any() and neg.any():
-        s_pos = np.mean(outputs[pos] / rates[pos])
-        s_neg = np.mean(outputs[neg] / rates[neg])
+    if np.any(rates > 0) and np.any(rates < 0):
+        basis = np.column_stack([np.maximum(rates, 0.0), np.minimum(rates, 0.0),
+                                 np.ones_like(rates)])
+        (s_pos, s_neg, _), *_ = np.linalg.lstsq(basis, outputs, rcond=None)
         asymmetry = 100.0 * (s_pos - s_neg) / (0.5 * (s_pos + s_neg))
     return (float(slope), 100.0 * float(np.max(np.abs(residual))) / full_scale,
             float(asymmetry))

@@ -20,6 +20,7 @@ from mesg.cli.options import (
 
 DEFAULT_DURATION_S = 200.0
 DEFAULT_SEED = 20261216
+DEFAULT_BOOTSTRAP = 40
 NOISE_EPILOG = """\
 the noise model (TOML, --noise-model; default: the embedded one, every key documented in
 mesg/noise/default.toml): [noise] pick-off density and 1/f corner, ADC and DAC bits, DAC
@@ -47,8 +48,9 @@ def add_noise(p: argparse.ArgumentParser) -> None:
                    help="the exact spectra and Allan deviation only, no simulated record")
     p.add_argument("--seed", type=int, default=None,
                    help=f"the record's and the bootstrap's seed (default: {DEFAULT_SEED})")
-    p.add_argument("--bootstrap", type=positive_int_arg("--bootstrap"), default=40,
-                   metavar="N", help="bootstrap series per IEEE 952 fit, >= 10 (default: 40)")
+    p.add_argument("--bootstrap", type=positive_int_arg("--bootstrap"), default=None,
+                   metavar="N", help=f"bootstrap series per IEEE 952 fit, >= 10 (default: "
+                   f"{DEFAULT_BOOTSTRAP})")
     add_allow_unstable(p)
     p.add_argument("--out", metavar="DIR", required=True, help="the output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -71,9 +73,14 @@ def _progress(quiet: bool):
 
 def _analysis(args):
     refuse_unused(args)
-    if args.analytic_only and args.duration is not None:
-        raise UsageError(f"mesg {args.command}: --duration sets the simulated record, and "
-                         "--analytic-only runs none; drop one")
+    if args.analytic_only:
+        for option, value in (("--duration", args.duration), ("--seed", args.seed),
+                              ("--bootstrap", args.bootstrap)):
+            if value is not None:
+                raise UsageError(f"mesg {args.command}: {option} applies to the simulated "
+                                 "record, and --analytic-only runs none; drop one")
+    if args.bootstrap is None:
+        args.bootstrap = DEFAULT_BOOTSTRAP
     if args.bootstrap < 10:
         raise UsageError(f"mesg {args.command}: --bootstrap {args.bootstrap}: expected at "
                          "least 10 series")

@@ -217,6 +217,22 @@ def allan_deviation(rate, sample_rate_hz: float, tau_s=None,
                           conf)
 
 
+#: No quadrature panel is wider than fs / PANEL_DIVISIONS: a loop's narrow resonance (the
+#: rate output's 10 Hz wide peak at the nutation, 405 Hz on Table 1) is resolved whatever
+#: the half period of the kernel (500 Hz at m = 20).
+PANEL_DIVISIONS = 8192
+
+
+def _split(edges: np.ndarray, width: float) -> np.ndarray:
+    """``edges`` with every panel wider than ``width`` cut into equal pieces."""
+    pieces = np.maximum(np.ceil(np.diff(edges) / width).astype(np.int64), 1)
+    if np.all(pieces == 1):
+        return edges
+    parts = [np.linspace(a, b, k, endpoint=False) for a, b, k in
+             zip(edges[:-1], edges[1:], pieces, strict=True)]
+    return np.concatenate(parts + [edges[-1:]])
+
+
 def _panels(edges: np.ndarray, rule) -> tuple[np.ndarray, np.ndarray]:
     x, w = rule
     half, mid = np.diff(edges) / 2.0, (edges[1:] + edges[:-1]) / 2.0
@@ -245,7 +261,8 @@ def allan_variance_from_psd(psd: Callable[[np.ndarray], np.ndarray], tau_s,
     Notes
     -----
     The kernel oscillates with period 1/tau. Up to 100/tau (all of (0, fs/2] when
-    m <= 200) it is integrated by 16-point Gauss-Legendre on every half period, the first
+    m <= 200) it is integrated by 16-point Gauss-Legendre on every half period (cut into
+    pieces no wider than fs / :data:`PANEL_DIVISIONS`), the first
     split geometrically down to 2^-40/tau for PSDs with structure near 0 (flicker-bank
     corners). Beyond, sin^4 is replaced by its mean 3/8 (exact over each half period) and
     the smooth rest integrated on 20 log panels per decade; for S ~ f^-q the neglected
@@ -261,14 +278,14 @@ def allan_variance_from_psd(psd: Callable[[np.ndarray], np.ndarray], tau_s,
         half = 1.0 / (2.0 * m * period)                 # half a period of sin^4
         fine = half * np.arange(1, min(int(m), _FINE_HALF_PERIODS) + 1)
         edges = np.concatenate([[0.0], half * 2.0 ** -np.arange(40.0, 0.0, -1.0), fine])
-        f, w = _panels(edges, _GL16)
+        f, w = _panels(_split(edges, fs / PANEL_DIVISIONS), _GL16)
         kernel = 2.0 * np.sin(np.pi * f * m * period) ** 4 \
             / (m * m * np.sin(np.pi * f * period) ** 2)
         parts = [f, w * kernel]
         if m > _FINE_HALF_PERIODS:
             lo, hi = fine[-1], fs / 2.0
             tail = np.geomspace(lo, hi, int(math.ceil(20 * math.log10(hi / lo))) + 2)
-            ft, wt = _panels(tail, _GL8)
+            ft, wt = _panels(_split(tail, fs / PANEL_DIVISIONS), _GL8)
             parts = [np.concatenate([f, ft]), np.concatenate(
                 [w * kernel, wt * 0.75 / (m * m * np.sin(np.pi * ft * period) ** 2)])]
         s = np.asarray(psd(parts[0]), dtype=float)
@@ -342,8 +359,9 @@ class IEEE952Fit:
     """The IEEE 952 coefficients of an Allan deviation (:func:`fit_ieee952`).
 
     Arrays follow ``terms``. ``values`` is NaN for a term not ``determined`` (its share
-    of the model below :data:`VISIBLE_SHARE` at every tau, or its bootstrap's lower
-    percentile at 0): quote ``upper`` as its bound (``lower`` is 0). ``fitted`` are the
+    of the model below :data:`VISIBLE_SHARE` at every tau, its bootstrap's lower
+    percentile at 0, or the fitted value outside its own bias-corrected interval): quote
+    ``upper`` as its bound (``lower`` is 0). ``fitted`` are the
     least-squares values of every term (the curve ``model_adev``). ``residuals`` =
     adev / model - 1; ``chi2`` the weighted sum of squares with ``dof`` = taus - non-zero
     terms (overlapping ADEVs are correlated, so chi2 / dof is only indicative). Units:
@@ -446,8 +464,17 @@ def fit_ieee952(adev: AllanDeviation, terms: Sequence[str] = TERMS, *,
     with np.errstate(divide="ignore", invalid="ignore"):
         centre = fitted**2 / med                          # the bootstrap's bias removed
         half = student_t.ppf((1 + conf) / 2, n_bootstrap - 1) * np.log(q84 / q16) / 2
-        lower = np.where(determined, centre * np.exp(-half), 0.0)
-        upper = np.where(determined, centre * np.exp(half), np.maximum(bound, fitted))
+        lower, upper = centre * np.exp(-half), centre * np.exp(half)
+    # A fit outside its own bias-corrected interval: the bootstrap and the record disagree
+    # on the term (it trades off against a neighbour, e.g. N against Q and B over few
+    # taus), so it is not determined either.
+    disagree = determined & ~((lower <= fitted) & (fitted <= upper))
+    determined &= ~disagree
+    undetermined_upper = np.maximum(bound, fitted)
+    undetermined_upper = np.where(disagree, np.maximum(undetermined_upper, upper),
+                                  undetermined_upper)
+    lower = np.where(determined, lower, 0.0)
+    upper = np.where(determined, upper, undetermined_upper)
     w = adev.edf / (2.0 * model**2)
     return IEEE952Fit(terms, np.where(determined, fitted, np.nan), lower, upper, determined,
                       fitted, tau, np.sqrt(model), adev.adev / np.sqrt(model) - 1.0,

@@ -11,8 +11,8 @@ run beside them, and the IEEE 952 coefficients of both.
 2. a **run** of the digital loop with every source (:func:`mesg.noise.run.noise_run`):
    its Welch PSD and the overlapping Allan deviation of its rate output with confidence
    intervals (:func:`mesg.noise.allan.allan_deviation`);
-3. the **IEEE 952 fit** of the run's Allan deviation from tau =
-   :data:`FIT_FROM_BANDWIDTHS` / bandwidth on, with bootstrap intervals
+3. the **IEEE 952 fit** of the run's Allan deviation from the tau where the model
+   describes the exact curve (:func:`fit_start`) on, with bootstrap intervals
    (:func:`mesg.noise.allan.fit_ieee952`, on the block averages averaged again to that
    tau's octave, so that the bootstrap regenerates a short series), and of the analytic
    one (exact: the analytic curve has no scatter, so its coefficients carry no interval);
@@ -51,10 +51,13 @@ from mesg.noise.sources import NoiseSpec
 
 #: Points per decade of the dense analytic grid the Allan deviation integrates.
 GRID_PER_DECADE = 400
-#: The IEEE 952 model describes the sensor's noise, not the loop's dynamics: it is fitted
-#: from tau = FIT_FROM_BANDWIDTHS / (the rate output's -3 dB bandwidth) up, where the
-#: loop's resonances (the ripples of the Allan deviation at a few ms) have averaged out.
+#: The IEEE 952 model describes the sensor's noise, not the loop's dynamics (the ripples
+#: of the Allan deviation at a few ms, a lightly damped mode's ringing): it is fitted from
+#: the shortest tau (an octave of the record's) from which it describes the exact
+#: analytic Allan deviation within FIT_RESIDUAL at every tau, and never below
+#: FIT_FROM_BANDWIDTHS / (the rate output's -3 dB bandwidth).
 FIT_FROM_BANDWIDTHS = 10.0
+FIT_RESIDUAL = 0.001
 #: Terms fitted: the record's taus start at the block average (1 ms by default), where
 #: angle quantisation (Q) and rate ramp (R) are out of reach; they are fitted too, and
 #: reported as not determined when the data do not show them.
@@ -72,7 +75,10 @@ class NoiseAnalysis:
     analytic_adev : ndarray, shape (n_tau, 2)
         The digital total's exact Allan deviation at the run's taus, deg/h.
     fit_from_tau_s : float
-        The shortest tau the IEEE 952 fits use (:data:`FIT_FROM_BANDWIDTHS`).
+        The shortest tau the IEEE 952 fits use (:func:`fit_start`).
+    fit_residual : float
+        The analytic fit's largest relative residual from there on (at most
+        :data:`FIT_RESIDUAL` unless no start reached it).
     analytic_fit : tuple of dict
         Per axis, the IEEE 952 coefficients of ``analytic_adev``
         (:func:`fit_curve`: no intervals, the curve is exact).
@@ -95,6 +101,7 @@ class NoiseAnalysis:
     tau_s: np.ndarray
     analytic_adev: np.ndarray
     fit_from_tau_s: float
+    fit_residual: float
     analytic_fit: tuple[dict[str, float], ...]
     run: NoiseRun | None
     run_adev: tuple[AllanDeviation, ...]
@@ -183,20 +190,22 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     from mesg.noise.merit import rate_response
 
     bandwidth = float(np.min(rate_response(loop, DIGITAL, options).bandwidth_hz))
-    fit_from = FIT_FROM_BANDWIDTHS / bandwidth
-    fitted = tau >= fit_from * (1 - 1e-9)
-    if np.count_nonzero(fitted) < len(FIT_TERMS):
+    start, residual = fit_start(tau, analytic, FIT_FROM_BANDWIDTHS / bandwidth)
+    if start is None:
         raise ConfigurationError(
             f"duration_s = {record:g}: the Allan deviation reaches {tau[-1]:.3g} s, which "
-            f"leaves {np.count_nonzero(fitted)} taus above {fit_from:.3g} s (ten times the "
-            f"loop's response time) for the {len(FIT_TERMS)} IEEE 952 terms; record longer")
+            f"leaves fewer than {len(FIT_TERMS) + 1} taus above ten times the loop's "
+            f"response time ({FIT_FROM_BANDWIDTHS / bandwidth:.3g} s) for the IEEE 952 "
+            "terms; record longer")
+    fit_from = float(tau[start])
+    fitted = np.arange(tau.size) >= start
     analytic_fit = tuple(fit_curve(tau[fitted], analytic[fitted, a], FIT_TERMS)
                          for a in range(2))
     dither = dither_steps(loop, spec.noise, options)
     disturbances = disturbance_responses(loop, spec.disturbances)
     if duration_s is None:
-        return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, analytic_fit,
-                             None, (), (), None, dither, disturbances)
+        return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, residual,
+                             analytic_fit, None, (), (), None, dither, disturbances)
     run = noise_run(loop, spec.noise, duration_s, rng, options=options,
                     decimation=decimation, f_low_hz=f_low, allow_unstable=allow_unstable,
                     progress=lambda x: say("simulated run", x))
@@ -220,10 +229,40 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
                                                 tau_s=tau[fitted]),
                                 FIT_TERMS, rng=rng, n_bootstrap=n_bootstrap)
                     for a in range(2))
-    return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, analytic_fit, run,
+    return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, residual,
+                         analytic_fit, run,
                          run_adev, run_fit, run.psd[:, :2] * to_rate ** 2, dither,
                          disturbances)
 
+
+
+def fit_start(tau_s: np.ndarray, analytic: np.ndarray, shortest_s: float
+              ) -> tuple[int | None, float]:
+    """Where the IEEE 952 fits start: the first tau at or above ``shortest_s`` from which
+    the model fitted to the exact curve (:func:`fit_curve`, both axes) is within
+    :data:`FIT_RESIDUAL` of it at every tau, keeping at least one tau more than there are
+    terms; if no start reaches that, the one with the smallest residual.
+
+    Returns
+    -------
+    (int or None, float)
+        The start's index (None: too few taus above ``shortest_s``) and the fit's
+        largest relative residual from there.
+    """
+    best: tuple[int | None, float] = (None, math.inf)
+    for i in range(tau_s.size - len(FIT_TERMS)):
+        if tau_s[i] < shortest_s * (1 - 1e-9):
+            continue
+        residual = 0.0
+        for a in range(analytic.shape[1]):
+            values = fit_curve(tau_s[i:], analytic[i:, a], FIT_TERMS)
+            model = model_adev(values, tau_s[i:])
+            residual = max(residual, float(np.max(np.abs(model / analytic[i:, a] - 1))))
+        if residual <= FIT_RESIDUAL:
+            return i, residual
+        if residual < best[1]:
+            best = (i, residual)
+    return best
 
 
 def fit_curve(tau_s: np.ndarray, adev: np.ndarray, terms=FIT_TERMS) -> dict[str, float]:

@@ -200,4 +200,8 @@ def datasheet(loop: Loop, analysis: NoiseAnalysis, options: DigitalOptions | Non
                          "quantisation model does not hold and the loop sees a dead band")
     if not response.stability.stable:
         notes.append(f"the {response.stability.describe()}: its numbers are no steady state")
+    if loop.options.formulation.value == "paper":
+        notes.append("the paper formulation's rate response rises as lambda/s below "
+                     "C/(2 pi Jz) (an artefact of the block form, DESIGN 1): its scale "
+                     "factor at 1 Hz and its bandwidth are not the rigid rotor's")
     return Datasheet(tuple(rows), response, tuple(notes))

@@ -1,16 +1,16 @@
 """The rate output's frequency-domain figures of merit: bandwidth, phase, coupling.
 
-The rate response of axis x is the loop's rate_x -> rate_out_y (the gyroscopic torque
-of a rate about x is rebalanced on y) and of axis y rate_y -> rate_out_x; each is
+The rate response of axis x is the loop's rate_x -> rate_out_y (the gyroscopic torque of
+a rate about x is rebalanced on y) and of axis y rate_y -> rate_out_x; each is
 normalised by its value at :data:`~mesg.noise.propagate.SCALE_REF_HZ` (the scale
 factor), so that the response is 0 dB and 0 deg there. The **-3 dB bandwidth** is the
 first frequency above the reference where the normalised magnitude falls to 1/sqrt(2)
-(bracketed on a log grid, then solved to 1e-9 relative by Brent's method on the exact
-response); a response that does not fall that far below the grid's top (the Nyquist
-frequency of the DSP, 100 kHz for the continuous model) has its bandwidth reported as
-that bound, flagged. The **cross-axis coupling** is 20 log10 |rate_x -> rate_out_x| /
-|rate_x -> rate_out_y| at the reference (the rate of one axis read on the other's
-output), the worse axis.
+(bracketed on a log grid refined across every lightly damped pole, :func:`search_grid`,
+then solved to 1e-9 relative by Brent's method on the exact response); a response that
+does not fall that far below the grid's top (the Nyquist frequency of the DSP, 100 kHz
+for the continuous model) has its bandwidth reported as that bound, flagged. The
+**cross-axis coupling** is 20 log10 |rate_x -> rate_out_x| / |rate_x -> rate_out_y| at
+the reference (the rate of one axis read on the other's output), the worse axis.
 """
 
 from __future__ import annotations
@@ -68,14 +68,16 @@ class RateResponse:
 
 def _responder(loop: Loop, domain: str, options: DigitalOptions | None):
     """A function f (array, Hz) -> the 2x2 rate -> rate_out response, shape (n, 2, 2),
-    and the domain's top frequency."""
+    the domain's top frequency, its stability and the loop's poles (rad/s; a digital
+    pole z as ln(z) / T)."""
     if domain == CONTINUOUS:
         description = describe(loop)
 
         def respond(f):
             return description.frequency_response(np.atleast_1d(f), inputs=list(pair("rate")),
                                                   outputs=list(pair("rate_out")))
-        return respond, CONTINUOUS_TOP_HZ, loop_stability(loop, None, CONTINUOUS)
+        poles = np.linalg.eigvals(description.statespace().A)
+        return respond, CONTINUOUS_TOP_HZ, loop_stability(loop, None, CONTINUOUS), poles
     options = analysis_options(options)
     system = digital_loop(loop, options)
     linear = system.linear()
@@ -86,7 +88,27 @@ def _responder(loop: Loop, domain: str, options: DigitalOptions | None):
         return frequency_response_z(linear, np.atleast_1d(np.asarray(f, dtype=float)), rows,
                                     cols)
     top = 0.999 * loop.plant.electronics.sample_rate_hz / 2
-    return respond, top, loop_stability(loop, options, DIGITAL)
+    z = np.linalg.eigvals(linear.A)
+    with np.errstate(divide="ignore"):
+        poles = np.log(z[z != 0]) / linear.period_s
+    return respond, top, loop_stability(loop, options, DIGITAL), poles
+
+
+def search_grid(poles: np.ndarray, top_hz: float) -> np.ndarray:
+    """The bandwidth search's frequencies: 1200 log-spaced from the reference to the top,
+    and 65 more across each lightly damped pole (damping < 0.2: +-8 half-power widths),
+    so that a narrow notch or peak (the nutation's, 2.5 Hz wide on a 30,000 rpm rotor)
+    is not stepped over."""
+    grid = [np.geomspace(SCALE_REF_HZ, top_hz, 1200)]
+    for p in poles:
+        magnitude = abs(p)
+        if not (np.isfinite(magnitude) and magnitude > 0):
+            continue
+        zeta, f_n = -p.real / magnitude, magnitude / (2 * math.pi)
+        if 0 <= zeta < 0.2 and SCALE_REF_HZ < f_n < top_hz:
+            grid.append(f_n * (1 + max(zeta, 1e-6) * np.linspace(-8, 8, 65)))
+    f = np.unique(np.concatenate(grid))
+    return f[(f >= SCALE_REF_HZ) & (f <= top_hz)]
 
 
 def rate_response(loop: Loop, domain: str = DIGITAL, options: DigitalOptions | None = None
@@ -108,11 +130,11 @@ def rate_response(loop: Loop, domain: str = DIGITAL, options: DigitalOptions | N
 
     if domain not in (CONTINUOUS, DIGITAL):
         raise ConfigurationError(f"domain = {domain!r}: expected continuous or digital")
-    respond, top, status = _responder(loop, domain, options)
+    respond, top, status, poles = _responder(loop, domain, options)
     ref = respond([SCALE_REF_HZ])[0]
     # (row, column) of each axis's sensing path: x is rate_x -> rate_out_y
     sensing = ((1, 0), (0, 1))
-    grid = np.geomspace(SCALE_REF_HZ, top, 1200)
+    grid = search_grid(poles, top)
     with np.errstate(all="ignore"):
         h = respond(grid)
     bandwidth, bounded, peak = np.empty(2), np.zeros(2, dtype=bool), np.zeros(2)

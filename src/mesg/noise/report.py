@@ -236,7 +236,8 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
         lines.append(f"- {name.upper()}: the noise above 1 Hz spans {steps:.3g} steps "
                      f"({verdict})")
     lines += ["", f"## IEEE 952 coefficients (axis x; rate in deg/h; fitted from tau = "
-              f"{analysis.fit_from_tau_s:.3g} s, ten times the loop's response time)", "",
+              f"{analysis.fit_from_tau_s:.3g} s, where the model describes the exact Allan "
+              f"deviation within {100 * analysis.fit_residual:.2g} %)", "",
               "| term | record | 95 % interval | exact analytic |", "| --- | ---: | --- | ---: |"]
     for t in TERMS:
         analytic = analysis.analytic_fit[0].get(t, math.nan)

@@ -14,8 +14,11 @@ quantising for real. It keeps only what the analyses need, so a one-hour record 
   the averages is the full-rate series' at those taus (the average of averages over
   aligned blocks), so nothing is lost at the taus it reports.
 
-The first ``settle_s`` are run and discarded so that the loop's own start from rest
-(and the case rate's onset) do not enter the statistics.
+The loop starts in the steady state of the constant applied case rate (no onset
+transient) and the first ``settle_s`` are run and discarded, so that the noise's own
+start (the loop's states at rest) does not enter the statistics. A record whose rotor
+is lost (its position leaves the ADC range) keeps the statistics of the samples before,
+and says when.
 
 Generators: each active source channel is its own stream of
 :mod:`mesg.noise.generate`, seeded by a child of the run's generator
@@ -178,7 +181,8 @@ def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.G
         raise ConfigurationError(f"rng = {rng!r}: expected a numpy.random.Generator")
     fs = loop.plant.electronics.sample_rate_hz
     for name, value in (("duration_s", duration_s), ("settle_s", settle_s)):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+        if isinstance(value, bool) or not (isinstance(value, int | float)
+                                           and math.isfinite(value) and value >= 0):
             raise ConfigurationError(f"{name} = {value!r}: expected a finite time >= 0 s")
     settle = int(round(settle_s * fs))
     steps = int(round(duration_s * fs))
@@ -204,14 +208,18 @@ def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.G
     omega = np.radians(noise.applied_rate_dps)
     w_rate = np.zeros(len(system.inputs))
     for axis, value in zip(("rate_x", "rate_y"), omega, strict=True):
-        for column in W_COLUMNS[axis]:
-            w_rate[column] = value
+        w_rate[list(W_COLUMNS[axis])] = value   # at k and k + 1
+    x = np.zeros((1, packed.n_x))
+    if np.any(w_rate):
+        # start in the steady state of the constant rate: no onset transient (a step of
+        # 170 deg/s from rest would throw Table 1's rotor against its stops)
+        linear = system.linear()
+        x[0] = np.linalg.solve(np.eye(packed.n_x) - linear.A, linear.B @ w_rate)
     rows = [system.outputs.index(name) for name in RUN_OUTPUTS]
     welch = _Welch(nperseg, len(RUN_OUTPUTS), fs)
     averages: list[np.ndarray] = []
     pending = np.empty((0, 2))
-    x = np.zeros((1, packed.n_x))
-    saturated, lost_at = 0, None
+    saturated, lost_at, recorded = 0, None, 0
     total, done = settle + steps, 0
     while done < total:
         n = min(chunk_steps, total - done)
@@ -221,15 +229,17 @@ def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.G
         final = np.empty_like(x)
         y, sat, lost = run(packed, w[None], x, final)
         x = final
-        keep = slice(max(settle - done, 0), n)
-        if keep.start < n:
-            out = y[0, keep][:, rows]
+        stop = n if lost[0] < 0 else int(lost[0])   # after a lost rotor the outputs are NaN
+        keep = slice(max(settle - done, 0), stop)
+        if keep.start < stop:
+            out = np.ascontiguousarray(y[0, keep][:, rows])
             saturated += int(sat[0, keep].sum())
+            recorded += stop - keep.start
             welch.add(out)
             pending = np.concatenate([pending, out[:, :2]])
             whole = (pending.shape[0] // decimation) * decimation
             if whole:
-                averages.append(pending[:whole].reshape(-1, decimation, 2).mean(axis=1))
+                averages.append(_block_means(pending[:whole], decimation))
                 pending = pending[whole:]
         if lost[0] >= 0:
             lost_at = (done + int(lost[0])) / fs
@@ -239,11 +249,21 @@ def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.G
             progress(done / total)
     psd = welch.result()
     f = np.fft.rfftfreq(nperseg, 1.0 / fs)
-    return NoiseRun(duration_s=steps / fs, sample_rate_hz=fs, frequency_hz=f[1:],
+    return NoiseRun(duration_s=recorded / fs, sample_rate_hz=fs, frequency_hz=f[1:],
                     psd=psd[1:], segments=welch.count,
                     averages=np.concatenate(averages) if averages else np.empty((0, 2)),
                     decimation=decimation, saturated_samples=saturated, lost_at_s=lost_at,
                     stability=status)
+
+
+def _block_means(x: np.ndarray, size: int) -> np.ndarray:
+    """Means of consecutive blocks of ``size`` rows, summed in row order (the same bits
+    however the rows arrived in chunks)."""
+    blocks = x.reshape(-1, size, x.shape[1])
+    total = blocks[:, 0].copy()
+    for j in range(1, size):
+        total += blocks[:, j]
+    return total / size
 
 
 class _Feed:

@@ -85,7 +85,7 @@ class NoiseModel:
     amplifier_v_per_rthz: float = 1.0e-6
     temperature_k: float = 300.0
     spin_jitter_per_rthz: float = 1.0e-5
-    bias_flicker_nm_per_rthz: float = 5.0e-15
+    bias_flicker_nm_per_rthz: float = 1.0e-15
     rrw_nm_per_rthz: float = 2.0e-16
     applied_rate_dps: tuple[float, float] = (0.0, 0.0)
 

@@ -1,0 +1,277 @@
+"""What ``mesg noise`` and ``mesg datasheet`` write (mesg.noise.report).
+
+* ``write_noise_outputs`` writes the three figures (PNG and SVG), noise.json, noise.md,
+  spectra.csv, and with a datasheet datasheet.json and datasheet.md; it returns their
+  names;
+* the JSON files are strict JSON (no NaN or Infinity tokens, also with an ideal
+  converter whose dither ratio is infinite) and hold the analysis' numbers (spot checks
+  against the NoiseAnalysis and the Datasheet objects);
+* two identical runs (same seed) write identical PNG and SVG bytes;
+* the Markdown tables have one row per noise source, per IEEE 952 term and per
+  datasheet row; the CSV's columns are the analysis' spectra.
+
+The record is a 10 s one of the anisotropic set (Je and Kv per axis), so that the
+per-axis numbers differ and a swap of the axes would show.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import mesg
+from mesg.io.strict_json import dumps
+from mesg.loop import Loop, LoopOptions
+from mesg.noise.allan import TERMS
+from mesg.noise.analysis import analyse_noise
+from mesg.noise.datasheet import datasheet
+from mesg.noise.report import (
+    allan_figure,
+    datasheet_document,
+    figure_bytes,
+    noise_document,
+    noise_markdown,
+    write_noise_outputs,
+)
+from mesg.noise.sources import SOURCES, load_noise, noise_from_mapping
+from mesg.params import params_from_mapping
+
+ANISOTROPIC = {"rotor": {"Je": [7.0e-13, 7.4e-13]}, "electronics": {"Kv": [1.9e-9, 2.0e-9]}}
+FIGURES = [f"{stem}.{fmt}" for stem in ("rate_psd", "allan", "tilt_psd")
+           for fmt in ("png", "svg")]
+NOISE_FILES = set(FIGURES) | {"noise.json", "noise.md", "spectra.csv"}
+LABEL = "the anisotropic test loop"
+SEED = 11
+
+
+def strict_loads(text: str):
+    """json.loads that refuses NaN, Infinity and -Infinity."""
+    def refuse(token):
+        raise ValueError(f"non-strict JSON token {token}")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture(scope="module")
+def loop() -> Loop:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return Loop.build(params_from_mapping(ANISOTROPIC), LoopOptions("full"))
+
+
+def _record(loop):
+    return analyse_noise(loop, load_noise(), duration_s=10.0, rng=np.random.default_rng(SEED),
+                         n_bootstrap=10)
+
+
+@pytest.fixture(scope="module")
+def analysis(loop):
+    return _record(loop)
+
+
+@pytest.fixture(scope="module")
+def sheet(loop, analysis):
+    return datasheet(loop, analysis, turntable=False)
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory, analysis, sheet):
+    folder = tmp_path_factory.mktemp("noise-report")
+    names = write_noise_outputs(folder, analysis, LABEL, sheet)
+    return folder, names
+
+
+def test_files_written(written):
+    folder, names = written
+    assert len(names) == len(set(names))
+    assert set(names) == NOISE_FILES | {"datasheet.json", "datasheet.md"}
+    assert {p.name for p in folder.iterdir()} == set(names)
+    for name in names:
+        assert (folder / name).stat().st_size > 100, name
+    assert (folder / "rate_psd.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (folder / "allan.svg").read_text(encoding="utf-8").lstrip().startswith("<?xml")
+
+
+def test_analytic_only_document(loop):
+    """No record, an ideal ADC (adc_bits = 0: its dither ratio is inf, written as null;
+    the figures and files of a run without a record: tests/test_cli_noise.py)."""
+    spec = noise_from_mapping({"noise": {"adc_bits": 0}})
+    analytic = analyse_noise(loop, spec, duration_s=None, rng=np.random.default_rng(0))
+    assert math.isinf(analytic.dither["adc"])
+    doc = strict_loads(dumps(noise_document(analytic, LABEL)))
+    assert "run" not in doc
+    assert doc["quantiser_dither_steps"]["adc"] is None
+    assert doc["quantiser_dither_steps"]["dac"] == pytest.approx(analytic.dither["dac"])
+    terms = _table(noise_markdown(analytic, LABEL), "| term |")
+    assert [row[1] for row in terms] == ["—"] * len(TERMS)     # no record column
+    assert [float(row[3]) for row in terms] == pytest.approx(
+        [analytic.analytic_fit[0][t] for t in TERMS], rel=1e-3, abs=1e-12)
+
+
+def test_noise_json_is_strict_and_holds_the_analysis(written, analysis):
+    folder, _ = written
+    text = (folder / "noise.json").read_text(encoding="utf-8")
+    assert "NaN" not in text and "Infinity" not in text
+    doc = strict_loads(text)
+    d, c = analysis.digital, analysis.continuous
+    assert doc["loop"] == LABEL
+    assert doc["stability"]["digital"]["verdict"] == "stable"
+    assert doc["scale_factor_v_per_rad_s"] == pytest.approx(d.scale_factor.tolist(), rel=1e-15)
+    assert doc["scale_factor_v_per_rad_s"][0] != pytest.approx(doc["scale_factor_v_per_rad_s"][1])
+    i = int(np.argmin(np.abs(np.log(d.frequency_hz))))
+    j = int(np.argmin(np.abs(np.log(c.frequency_hz))))
+    total = doc["total_rate_asd_dph_at_1hz"]
+    assert total["digital"] == pytest.approx(d.rate_asd_dph(d.total)[i].tolist(), rel=1e-15)
+    assert total["continuous"] == pytest.approx(c.rate_asd_dph(c.total)[j].tolist(),
+                                                rel=1e-15)
+    assert set(doc["sources"]) == set(SOURCES)
+    k = d.sources.index("pickoff")
+    assert doc["sources"]["pickoff"]["rate_asd_dph_at_1hz"]["digital"] == pytest.approx(
+        d.rate_asd_dph()[k, i].tolist(), rel=1e-15)
+    allan = doc["analytic_allan"]
+    assert allan["tau_s"] == pytest.approx(analysis.tau_s.tolist(), rel=1e-15)
+    assert np.allclose(allan["adev_dph"], analysis.analytic_adev.T, rtol=1e-15)
+    for axis in range(2):
+        assert allan["ieee952"][axis] == pytest.approx(analysis.analytic_fit[axis], rel=1e-15)
+    assert doc["quantiser_dither_steps"] == pytest.approx(analysis.dither, rel=1e-15)
+    assert doc["noise_model"]["pickoff_v_per_rthz"] == analysis.spec.noise.pickoff_v_per_rthz
+    assert doc["noise_model"]["adc_bits"] == analysis.spec.noise.adc_bits
+
+
+def test_noise_json_holds_the_record(written, analysis):
+    folder, _ = written
+    run = strict_loads((folder / "noise.json").read_text(encoding="utf-8"))["run"]
+    assert run["duration_s"] == pytest.approx(10.0)
+    assert run["sample_rate_hz"] == pytest.approx(analysis.run.sample_rate_hz)
+    assert run["lost_at_s"] is None
+    for axis in range(2):
+        adev = analysis.run_adev[axis]
+        assert np.allclose(run["allan"][axis]["adev_dph"], adev.adev, rtol=1e-15)
+        assert np.allclose(run["allan"][axis]["lower"], adev.lower, rtol=1e-15)
+        fit = analysis.run_fit[axis]
+        for term in fit.terms:
+            value, lower, upper, determined = fit.value(term)
+            entry = run["ieee952"][axis][term]
+            assert entry["determined"] is determined
+            assert entry["upper"] == pytest.approx(upper, rel=1e-15)
+            if determined:
+                assert entry["value"] == pytest.approx(value, rel=1e-15)
+                assert entry["lower"] == pytest.approx(lower, rel=1e-15)
+            else:
+                assert entry["value"] is None       # NaN in the object, null in the file
+    assert any(not d for d in analysis.run_fit[0].determined)   # a null was written
+
+
+def test_datasheet_json_holds_the_rows(written, sheet):
+    folder, _ = written
+    doc = strict_loads((folder / "datasheet.json").read_text(encoding="utf-8"))
+    assert doc["loop"] == LABEL
+    assert doc["notes"] == list(sheet.notes)
+    assert [row["key"] for row in doc["rows"]] == [row.key for row in sheet.rows]
+    for entry, row in zip(doc["rows"], sheet.rows, strict=True):
+        assert entry["unit"] == row.unit and entry["source"] == row.source
+        if row.value is None:
+            assert entry["value"] is None
+        else:
+            assert entry["value"] == pytest.approx(float(row.value), rel=1e-15)
+    assert datasheet_document(sheet, LABEL)["rows"][0]["key"] == doc["rows"][0]["key"]
+
+
+def test_figures_are_byte_identical_for_identical_runs(tmp_path, loop, written):
+    """A second record with the same seed, written elsewhere: same bytes."""
+    folder, _ = written
+    again = _record(loop)
+    write_noise_outputs(tmp_path, again, LABEL)
+    for name in FIGURES + ["noise.json", "noise.md", "spectra.csv"]:
+        assert (tmp_path / name).read_bytes() == (folder / name).read_bytes(), name
+
+
+def test_figures_differ_for_another_label(analysis, written):
+    """The bytes depend on what is drawn (so the check above can fail)."""
+    folder, _ = written
+    figure = allan_figure(analysis, LABEL + " (another)")
+    assert figure_bytes(figure, "svg") != (folder / "allan.svg").read_bytes()
+    same = allan_figure(analysis, LABEL)
+    assert figure_bytes(same, "svg") == (folder / "allan.svg").read_bytes()
+
+
+def _table(markdown: str, header_start: str) -> list[list[str]]:
+    """The rows (cells stripped) of the Markdown table whose header starts so."""
+    lines = markdown.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header_start))
+    assert set(lines[start + 1].replace("|", "").replace(" ", "")) <= set("-:")
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip("|").split("|")])
+    return rows
+
+
+def test_noise_markdown_tables(written, analysis):
+    folder, _ = written
+    text = (folder / "noise.md").read_text(encoding="utf-8")
+    assert text.splitlines()[0] == f"# Noise of {LABEL}"
+    sources = _table(text, "| source |")
+    assert [row[0] for row in sources] == list(analysis.digital.sources) + ["**total**"]
+    d = analysis.digital
+    i = int(np.argmin(np.abs(np.log(d.frequency_hz))))
+    assert float(sources[-1][1].strip("*")) == pytest.approx(d.rate_asd_dph(d.total)[i, 0],
+                                                             rel=1e-3)
+    terms = _table(text, "| term |")
+    assert [row[0] for row in terms] == list(TERMS)
+    n = dict(zip(TERMS, terms, strict=True))["N"]
+    value, lower, upper, determined = analysis.run_fit[0].value("N")
+    assert determined and float(n[1]) == pytest.approx(value, rel=1e-3)
+    assert float(n[3]) == pytest.approx(analysis.analytic_fit[0]["N"], rel=1e-3)
+    tones = _table(text, "| tone |")
+    assert [row[0] for row in tones] == [t.name for t in analysis.disturbances.tones]
+
+
+def test_datasheet_markdown_has_a_row_per_figure(written, sheet):
+    folder, _ = written
+    text = (folder / "datasheet.md").read_text(encoding="utf-8")
+    rows = _table(text, "| figure of merit |")
+    assert [row[0] for row in rows] == [row.label for row in sheet.rows]
+    by_label = {row[0]: row for row in rows}
+    sf = sheet.row("scale_factor_y")
+    assert float(by_label[sf.label][1]) == pytest.approx(sf.value, rel=1e-3)
+    assert by_label[sf.label][4] == "mV/(deg/s)"
+    rrw = sheet.row("rrw_x")
+    if rrw.value is None:
+        assert by_label[rrw.label][1] == "not determined"
+        assert by_label[rrw.label][2].startswith("< ")
+    assert "ARW = N/60" in text
+
+
+def test_spectra_csv_columns(written, analysis):
+    folder, _ = written
+    rows = list(csv.reader(io.StringIO((folder / "spectra.csv").read_text(encoding="utf-8"))))
+    head, body = rows[0], np.array(rows[1:], dtype=float)
+    d, c = analysis.digital, analysis.continuous
+    assert head[0] == "frequency_hz"
+    assert head[1:1 + len(d.sources)] == [f"{n}_digital_dph_rthz_x" for n in d.sources]
+    assert body.shape == (d.frequency_hz.size, len(head))
+    assert np.allclose(body[:, 0], d.frequency_hz, rtol=1e-9)
+    column = {name: body[:, k] for k, name in enumerate(head)}
+    assert np.allclose(column["total_digital_dph_rthz_y"], d.rate_asd_dph(d.total)[:, 1],
+                       rtol=1e-9)
+    assert np.allclose(column["total_continuous_dph_rthz_x"], c.rate_asd_dph(c.total)[:, 0],
+                       rtol=1e-9)
+
+
+def test_noise_outputs_of_an_unstable_loop_say_so():
+    loop = Loop.build(mesg.load_params(), LoopOptions("inner", stiffness_comp=0.0,
+                                                      inner="seed"))
+    analytic = analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0))
+    doc = noise_document(analytic, "unstable")
+    assert doc["stability"]["digital"]["verdict"] == "unstable"
+    strict_loads(dumps(doc))
+    line = noise_markdown(analytic, "unstable").splitlines()[2]
+    assert line.startswith("- digital loop:") and "unstable" in line
+    assert "UNSTABLE" in allan_figure(analytic, "unstable").axes[0].get_title()
