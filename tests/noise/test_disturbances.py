@@ -5,45 +5,21 @@ a rate, and the tones that are off."""
 
 import functools
 import math
-import warnings
 
 import control
 import numpy as np
 import pytest
 from scipy.linalg import matrix_balance
+from support.noise_gyros import loop
 
-import mesg
-from mesg.errors import MesgWarning
-from mesg.loop import Loop, LoopOptions, closed_loop_frf
+from mesg.loop import Loop, closed_loop_frf
 from mesg.loop.description import pair
 from mesg.noise.disturbances import disturbance_responses, tones_of
 from mesg.noise.inputs import noise_description
 from mesg.noise.propagate import RAD_S_TO_DPH
 from mesg.noise.sources import Disturbances
-from mesg.params import params_from_mapping
 
 NAMES = ("imbalance_1x", "imbalance_2x", "motor_ripple", "vibration")
-
-
-@functools.cache
-def gyro(name: str):
-    if name == "table1":
-        return mesg.load_params()
-    with warnings.catch_warnings():   # Jz/Je_x = 2.04: beyond a rigid body, still a test
-        warnings.simplefilter("ignore", MesgWarning)
-        if name == "anisotropic":
-            return params_from_mapping({"rotor": {"Je": [7.0e-13, 7.4e-13]},
-                                        "electronics": {"Kv": [1.9e-9, 2.0e-9]}})
-        if name == "fast":
-            return params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
-    raise KeyError(name)
-
-
-@functools.cache
-def loop(name: str = "table1", configuration: str = "full", formulation: str = "rigid-body",
-         inner: str = "damped", k: float | None = None) -> Loop:
-    return Loop.build(gyro(name), LoopOptions(configuration, formulation, stiffness_comp=k,
-                                              inner=inner))
 
 
 LOOPS = {

@@ -5,16 +5,14 @@ the digital (z-domain) loop against the continuous one at low frequency."""
 
 import functools
 import math
-import warnings
 
 import numpy as np
 import pytest
+from support.noise_gyros import loop
 
-import mesg
 from mesg.digital.frf import frequency_response_z
 from mesg.digital.model import W_COLUMNS, W_NOISE, DigitalOptions
-from mesg.errors import MesgWarning
-from mesg.loop import Loop, LoopOptions, closed_loop_frf
+from mesg.loop import Loop, closed_loop_frf
 from mesg.loop.description import describe, pair
 from mesg.noise.inputs import (
     POINT_NAMES,
@@ -23,34 +21,12 @@ from mesg.noise.inputs import (
     noise_system,
     point,
 )
-from mesg.params import params_from_mapping
 
 #: Outputs checked: the loop's own and the internal signals the points sit near.
 SIGNALS = (pair("rate_out") + pair("drive") + pair("pos") + pair("pos_clean") + pair("torque")
            + pair("torque_clean") + pair("vc") + pair("vc_clean") + pair("dac")
            + pair("dac_clean"))
 F = np.geomspace(0.05, 9000.0, 23)
-
-
-@functools.cache
-def gyro(name: str):
-    if name == "table1":
-        return mesg.load_params()
-    with warnings.catch_warnings():   # Jz/Je_x = 2.04: beyond a rigid body, still a test
-        warnings.simplefilter("ignore", MesgWarning)
-        if name == "anisotropic":
-            return params_from_mapping({"rotor": {"Je": [7.0e-13, 7.4e-13]},
-                                        "electronics": {"Kv": [1.9e-9, 2.0e-9]}})
-        if name == "fast":
-            return params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
-    raise KeyError(name)
-
-
-@functools.cache
-def loop(name: str = "table1", configuration: str = "full", formulation: str = "rigid-body",
-         inner: str = "damped", k: float | None = None) -> Loop:
-    return Loop.build(gyro(name), LoopOptions(configuration, formulation, stiffness_comp=k,
-                                              inner=inner))
 
 
 LOOPS = {

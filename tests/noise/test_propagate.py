@@ -6,19 +6,18 @@ and the validation."""
 
 import functools
 import math
-import warnings
 from dataclasses import replace
 
 import control
 import numpy as np
 import pytest
 from scipy.linalg import matrix_balance
+from support.noise_gyros import loop
 from support.python_control import balanced_frequency_response, python_control_loop
 
-import mesg
 from mesg.digital.model import DigitalOptions
-from mesg.errors import ConfigurationError, MesgWarning
-from mesg.loop import Loop, LoopOptions, closed_loop_frf
+from mesg.errors import ConfigurationError
+from mesg.loop import Loop, closed_loop_frf
 from mesg.loop.description import pair
 from mesg.noise.inputs import noise_description
 from mesg.noise.propagate import (
@@ -31,33 +30,11 @@ from mesg.noise.propagate import (
     resolve_sources,
 )
 from mesg.noise.sources import BOLTZMANN, SOURCES, NoiseModel
-from mesg.params import params_from_mapping
 
 LOW = np.geomspace(0.05, 10.0, 25)
 F = np.geomspace(0.01, 9000.0, 60)
 F_LOW = 1e-4
 RATE = (10.0, -6.0)     # deg/s: the spin jitter's operating point where it is wanted
-
-
-@functools.cache
-def gyro(name: str):
-    if name == "table1":
-        return mesg.load_params()
-    with warnings.catch_warnings():   # Jz/Je_x = 2.04: beyond a rigid body, still a test
-        warnings.simplefilter("ignore", MesgWarning)
-        if name == "anisotropic":
-            return params_from_mapping({"rotor": {"Je": [7.0e-13, 7.4e-13]},
-                                        "electronics": {"Kv": [1.9e-9, 2.0e-9]}})
-        if name == "fast":
-            return params_from_mapping({"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}})
-    raise KeyError(name)
-
-
-@functools.cache
-def loop(name: str = "table1", configuration: str = "full", formulation: str = "rigid-body",
-         inner: str = "damped", k: float | None = None) -> Loop:
-    return Loop.build(gyro(name), LoopOptions(configuration, formulation, stiffness_comp=k,
-                                              inner=inner))
 
 
 LOOPS = {

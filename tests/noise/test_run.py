@@ -21,25 +21,23 @@ the bands are wide: bins [2, 8), [8, 32), ..., [2048, 4096) (4.9 Hz to 10 kHz).
 
 import functools
 import math
-import warnings
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from scipy.signal import welch
+from support.noise_gyros import loop as shared_loop
 
-import mesg
 from mesg.digital.frf import digital_frf
 from mesg.digital.model import DigitalOptions
-from mesg.errors import ConfigurationError, MesgWarning
+from mesg.errors import ConfigurationError
 from mesg.guard import UnstableLoopError
-from mesg.loop import Loop, LoopOptions
+from mesg.loop import Loop
 from mesg.noise.allan import allan_deviation, allan_variance_from_psd
 from mesg.noise.analysis import psd_function
 from mesg.noise.propagate import RAD_S_TO_DPH, dither_steps, propagate
 from mesg.noise.run import RUN_OUTPUTS, NoiseRun, _Welch, noise_run
 from mesg.noise.sources import SOURCES, Disturbances, NoiseModel, NoiseSpec
-from mesg.params import params_from_mapping
 
 FS = 20000.0
 DURATION, SETTLE, NPERSEG = 10.0, 1.0, 8192
@@ -52,20 +50,9 @@ ALL = NoiseModel(applied_rate_dps=(30.0, -20.0))
 NOT_QUANTISERS = tuple(s for s in SOURCES if "quantisation" not in s)
 
 
-@functools.cache
-def gyro(name: str):
-    if name == "table1":
-        return mesg.load_params()
-    with warnings.catch_warnings():   # Jz/Je_x = 2.04: beyond a rigid body, still a test
-        warnings.simplefilter("ignore", MesgWarning)
-        return params_from_mapping({"rotor": {"Je": [7.0e-13, 7.4e-13]},
-                                    "electronics": {"Kv": [1.9e-9, 2.0e-9]}})
-
-
-@functools.cache
 def loop(name: str = "table1", configuration: str = "full", inner: str = "damped",
          k: float | None = None) -> Loop:
-    return Loop.build(gyro(name), LoopOptions(configuration, stiffness_comp=k, inner=inner))
+    return shared_loop(name, configuration, "rigid-body", inner, k)
 
 
 # ---------------------------------------------------------------------------------------
