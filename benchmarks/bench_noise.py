@@ -93,18 +93,18 @@ def main() -> int:
           f"{t_scipy * 1e9 / n:.0f} ns/sample: {t_scipy / t_mesg:.1f}x; largest difference "
           f"{error:.2e} of the output's scale")
 
-    # (c) the analysis of the record
+    # (c) the analysis of the record, its fit from where the command line's starts
     from mesg.noise.allan import allan_deviation, fit_ieee952
-    from mesg.noise.analysis import FIT_FROM_BANDWIDTHS
-    from mesg.noise.merit import rate_response
+    from mesg.noise.analysis import analyse_noise
     from mesg.noise.propagate import RAD_S_TO_DPH, propagate
 
+    fit_from = analyse_noise(loop, spec, duration_s=None, rng=np.random.default_rng(0),
+                             frequency_hz=np.array([1.0])).fit_from_tau_s
     t0 = time.perf_counter()
     sf = propagate(loop, spec.noise, np.array([1.0])).scale_factor
     rates = record.averages * (RAD_S_TO_DPH / sf)
     adev = allan_deviation(rates[:, 0], record.average_rate_hz)
     t_adev = time.perf_counter() - t0
-    fit_from = FIT_FROM_BANDWIDTHS / float(np.min(rate_response(loop).bandwidth_hz))
     coarse = 2 ** int(np.floor(np.log2(fit_from * record.average_rate_hz)))
     slow = rates[:rates.shape[0] // coarse * coarse, 0].reshape(-1, coarse).mean(axis=1)
     t0 = time.perf_counter()

@@ -81,13 +81,14 @@ def test_noise_analytic_only(results):
     assert doc["stability"]["digital"]["verdict"] == "stable"
     lines = out.splitlines()
     assert len(lines) == 2, out
-    m = re.fullmatch(r"noise: (.+): (\S+) deg/h/sqrt\(Hz\) at 1 Hz \(x; y (\S+)\), digital, "
-                     r"analytic", lines[0])
+    m = re.fullmatch(r"noise: (.+): (\S+) deg/h/sqrt\(Hz\) at 1 Hz \(about x; about y "
+                     r"(\S+)\), digital, analytic", lines[0])
     assert m, lines[0]
     assert m.group(1) == doc["loop"] and "full loop" in m.group(1)
     density = doc["total_rate_asd_dph_at_1hz"]["digital"]
-    assert float(m.group(2)) == pytest.approx(density[0], rel=1e-3)
-    assert float(m.group(3)) == pytest.approx(density[1], rel=1e-3)
+    # about x is read on rate_out_y (density[1]), about y on rate_out_x
+    assert float(m.group(2)) == pytest.approx(density[1], rel=1e-3)
+    assert float(m.group(3)) == pytest.approx(density[0], rel=1e-3)
     assert lines[1].startswith(f"written: {folder}/noise.md")
     # progress goes to stderr, one "noise: stage" line each, no record stage
     progress = err.splitlines()
@@ -107,7 +108,7 @@ def test_noise_with_a_record(results):
     assert doc["run"]["duration_s"] == pytest.approx(10.0)
     assert doc["run"]["ieee952"][0]["n_bootstrap"] == 10
     record = next(line for line in out.splitlines() if line.startswith("record 10 s: "))
-    fit = doc["run"]["ieee952"][0]
+    fit = doc["run"]["ieee952"][1]       # the rate about x: rate_out_y
     for term, scale, unit in (("N", 1 / 60, "deg/sqrt(h)"), ("B", 1.0, "deg/h"),
                               ("K", 60.0, "deg/h/sqrt(h)")):
         entry = fit[term]

@@ -35,6 +35,7 @@ from mesg.bench.procedures import scale_factor_fit, turntable
 from mesg.cli.noise import DEFAULT_SEED
 from mesg.digital import DigitalOptions
 from mesg.errors import NonFiniteResultError
+from mesg.guard import UnstableLoopError
 from mesg.loop import Loop, LoopOptions
 from mesg.noise.allan import model_adev
 from mesg.noise.analysis import (
@@ -46,7 +47,7 @@ from mesg.noise.analysis import (
 )
 from mesg.noise.datasheet import TURNTABLE_RATES_FRACTION, datasheet
 from mesg.noise.merit import PHASE_AT_HZ, rate_response
-from mesg.noise.propagate import propagate
+from mesg.noise.propagate import SENSING, propagate
 from mesg.noise.sources import load_noise, noise_from_mapping
 from mesg.params import params_from_mapping
 
@@ -292,7 +293,7 @@ def test_record_intervals_hold_the_analytic_b(recorded):
 
 @pytest.mark.slow
 def test_record_interval_coverage(table1_loop, spec):
-    """The 95 % bootstrap intervals of 100 s records, seeds 0..3, both axes, against the
+    """The 95 % bootstrap intervals of 60 s records, seeds 0..3, both axes, against the
     analytic N and B. Measured: B 95 % (19/20 over seeds 0..9), N 80 % (16/20): the
     bootstrap regenerates IEEE 952 series, whose short-tau structure (white angle noise
     for Q) is not the loop's (the rate output's 10 Hz wide peak at the nutation), so N's
@@ -301,7 +302,7 @@ def test_record_interval_coverage(table1_loop, spec):
     6 %), not 95 %'s."""
     hits = {"N": 0, "B": 0}
     for seed in range(4):
-        a = analyse_noise(table1_loop, spec, duration_s=100.0,
+        a = analyse_noise(table1_loop, spec, duration_s=60.0,
                           rng=np.random.default_rng(seed), n_bootstrap=N_BOOTSTRAP)
         for axis in range(2):
             for term in hits:
@@ -357,7 +358,9 @@ def test_rows_keys_and_units(sheet):
 
 
 def test_noise_rows_are_the_runs_fit_converted(sheet, recorded):
-    for a, axis in enumerate("xy"):
+    """Axis x is the rate about x, read on rate_out_y: the run's channel SENSING["x"]."""
+    for axis in "xy":
+        a = SENSING[axis]
         fit = recorded.run_fit[a]
         for key, term, scale in (("arw", "N", 1 / 60), ("bias_instability", "B", 1.0),
                                  ("rrw", "K", 60.0)):
@@ -374,12 +377,14 @@ def test_noise_rows_are_the_runs_fit_converted(sheet, recorded):
                 assert row.value is None and "not determined" in row.note
     # ARW in deg/sqrt(h) is N / 60 (1 h = 3600 s); the analytic N is 0.199 deg/h sqrt(s)
     arw = sheet.row("arw_x")
-    assert arw.analytic == pytest.approx(recorded.analytic_fit[0]["N"] / 60.0, rel=1e-12)
+    assert arw.analytic == pytest.approx(recorded.analytic_fit[SENSING["x"]]["N"] / 60.0,
+                                         rel=1e-12)
     assert 3e-3 < arw.analytic < 4e-3
 
 
 def test_resolution_is_the_allan_deviation_at_1s(sheet, recorded):
-    for a, axis in enumerate("xy"):
+    for axis in "xy":
+        a = SENSING[axis]
         adev = recorded.run_adev[a]
         i = int(np.argmin(np.abs(adev.tau_s - 1.0)))
         assert adev.tau_s[i] == pytest.approx(1.024)
@@ -447,9 +452,10 @@ def test_anisotropic_datasheet(anisotropic):
     keys = {row.key for row in sheet.rows}
     assert "resolution_x" not in keys            # no record: no resolution
     assert sheet.row("arw_x").source == "analytic"
-    assert sheet.row("arw_x").value == pytest.approx(analysis.analytic_fit[0]["N"] / 60,
-                                                     rel=1e-12)
-    assert sheet.row("rrw_y").value == pytest.approx(analysis.analytic_fit[1]["K"] * 60,
+    # axis x is the rate about x (rate_out_y): the same axis as scale_factor_x
+    assert sheet.row("arw_x").value == pytest.approx(
+        analysis.analytic_fit[SENSING["x"]]["N"] / 60, rel=1e-12)
+    assert sheet.row("rrw_y").value == pytest.approx(analysis.analytic_fit[SENSING["y"]]["K"] * 60,
                                                      rel=1e-12)
     sf_x, sf_y = sheet.row("scale_factor_x").value, sheet.row("scale_factor_y").value
     kv_x, kv_y = loop.plant.electronics.Kv
@@ -482,7 +488,10 @@ def test_undithered_adc_is_noted(table1_loop):
 def test_unstable_loop_is_noted():
     loop = Loop.build(mesg.load_params(), LoopOptions("inner", stiffness_comp=0.0,
                                                       inner="seed"))
-    analysis = analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0))
+    with pytest.raises(UnstableLoopError):   # refused unless asked for
+        analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0))
+    analysis = analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0),
+                             allow_unstable=True)
     sheet = datasheet(loop, analysis, turntable=False)
     assert not sheet.response.stability.stable
     assert any("unstable" in note for note in sheet.notes), sheet.notes

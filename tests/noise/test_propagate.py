@@ -253,11 +253,9 @@ def test_dither_steps():
     white = NoiseModel().pickoff_v_per_rthz * math.sqrt(fs / 2 - 1.0)
     adc_step, _ = quantiser_steps(lp, NoiseModel())
     assert white / adc_step < default["adc"] < 2 * white / adc_step
-    # 8 bits fewer: the steps are 256 times larger; the noise the same, nearly (the
-    # additive quantisation noise counts itself)
-    assert default["adc"] / coarse["adc"] == pytest.approx(256 * (
-        math.sqrt(1 + 1 / 12 * (adc_step * 256 / white) ** 2) /
-        math.sqrt(1 + 1 / 12 * (adc_step / white) ** 2)) ** -1, rel=0.1)
+    # 8 bits fewer: the steps are 256 times larger and the signal quantised the same (the
+    # converter's own quantisation error is not counted as its dither)
+    assert default["adc"] / coarse["adc"] == pytest.approx(256, rel=1e-6)
 
 
 def test_quantisers_are_white_at_step_squared_over_12():

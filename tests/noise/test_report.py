@@ -26,11 +26,13 @@ import numpy as np
 import pytest
 
 import mesg
+from mesg.guard import UnstableLoopError
 from mesg.io.strict_json import dumps
 from mesg.loop import Loop, LoopOptions
 from mesg.noise.allan import TERMS
 from mesg.noise.analysis import analyse_noise
 from mesg.noise.datasheet import datasheet
+from mesg.noise.propagate import SENSING
 from mesg.noise.report import (
     allan_figure,
     datasheet_document,
@@ -46,6 +48,7 @@ ANISOTROPIC = {"rotor": {"Je": [7.0e-13, 7.4e-13]}, "electronics": {"Kv": [1.9e-
 FIGURES = [f"{stem}.{fmt}" for stem in ("rate_psd", "allan", "tilt_psd")
            for fmt in ("png", "svg")]
 NOISE_FILES = set(FIGURES) | {"noise.json", "noise.md", "spectra.csv"}
+X = SENSING["x"]   # the channel of the rate about x
 LABEL = "the anisotropic test loop"
 SEED = 11
 
@@ -110,7 +113,7 @@ def test_analytic_only_document(loop):
     terms = _table(noise_markdown(analytic, LABEL), "| term |")
     assert [row[1] for row in terms] == ["—"] * len(TERMS)     # no record column
     assert [float(row[3]) for row in terms] == pytest.approx(
-        [analytic.analytic_fit[0][t] for t in TERMS], rel=1e-3, abs=1e-12)
+        [analytic.analytic_fit[X][t] for t in TERMS], rel=1e-3, abs=1e-12)
 
 
 def test_noise_json_is_strict_and_holds_the_analysis(written, analysis):
@@ -164,7 +167,7 @@ def test_noise_json_holds_the_record(written, analysis):
                 assert entry["lower"] == pytest.approx(lower, rel=1e-15)
             else:
                 assert entry["value"] is None       # NaN in the object, null in the file
-    assert any(not d for d in analysis.run_fit[0].determined)   # a null was written
+    assert any(not d for d in analysis.run_fit[X].determined)   # a null was written
 
 
 def test_datasheet_json_holds_the_rows(written, sheet):
@@ -221,14 +224,14 @@ def test_noise_markdown_tables(written, analysis):
     assert [row[0] for row in sources] == list(analysis.digital.sources) + ["**total**"]
     d = analysis.digital
     i = int(np.argmin(np.abs(np.log(d.frequency_hz))))
-    assert float(sources[-1][1].strip("*")) == pytest.approx(d.rate_asd_dph(d.total)[i, 0],
+    assert float(sources[-1][1].strip("*")) == pytest.approx(d.rate_asd_dph(d.total)[i, X],
                                                              rel=1e-3)
     terms = _table(text, "| term |")
     assert [row[0] for row in terms] == list(TERMS)
     n = dict(zip(TERMS, terms, strict=True))["N"]
-    value, lower, upper, determined = analysis.run_fit[0].value("N")
+    value, lower, upper, determined = analysis.run_fit[X].value("N")
     assert determined and float(n[1]) == pytest.approx(value, rel=1e-3)
-    assert float(n[3]) == pytest.approx(analysis.analytic_fit[0]["N"], rel=1e-3)
+    assert float(n[3]) == pytest.approx(analysis.analytic_fit[X]["N"], rel=1e-3)
     tones = _table(text, "| tone |")
     assert [row[0] for row in tones] == [t.name for t in analysis.disturbances.tones]
 
@@ -255,20 +258,24 @@ def test_spectra_csv_columns(written, analysis):
     head, body = rows[0], np.array(rows[1:], dtype=float)
     d, c = analysis.digital, analysis.continuous
     assert head[0] == "frequency_hz"
-    assert head[1:1 + len(d.sources)] == [f"{n}_digital_dph_rthz_x" for n in d.sources]
+    assert head[1:1 + len(d.sources)] == [f"{n}_digital_dph_rthz_about_x" for n in d.sources]
     assert body.shape == (d.frequency_hz.size, len(head))
     assert np.allclose(body[:, 0], d.frequency_hz, rtol=1e-9)
     column = {name: body[:, k] for k, name in enumerate(head)}
-    assert np.allclose(column["total_digital_dph_rthz_y"], d.rate_asd_dph(d.total)[:, 1],
-                       rtol=1e-9)
-    assert np.allclose(column["total_continuous_dph_rthz_x"], c.rate_asd_dph(c.total)[:, 0],
-                       rtol=1e-9)
+    # "about x" is the rate about x, read on rate_out_y (SENSING)
+    assert np.allclose(column["total_digital_dph_rthz_about_y"],
+                       d.rate_asd_dph(d.total)[:, SENSING["y"]], rtol=1e-9)
+    assert np.allclose(column["total_continuous_dph_rthz_about_x"],
+                       c.rate_asd_dph(c.total)[:, X], rtol=1e-9)
 
 
 def test_noise_outputs_of_an_unstable_loop_say_so():
     loop = Loop.build(mesg.load_params(), LoopOptions("inner", stiffness_comp=0.0,
                                                       inner="seed"))
-    analytic = analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0))
+    with pytest.raises(UnstableLoopError):   # refused unless asked for
+        analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0))
+    analytic = analyse_noise(loop, load_noise(), duration_s=None, rng=np.random.default_rng(0),
+                             allow_unstable=True)
     doc = noise_document(analytic, "unstable")
     assert doc["stability"]["digital"]["verdict"] == "unstable"
     strict_loads(dumps(doc))

@@ -501,19 +501,20 @@ def test_an_unstable_loop_is_refused_unless_allowed():
     stable_inner = loop("table1", "inner", "damped", 0.0)
     assert noise_run(stable_inner, ALL, 0.5, np.random.default_rng(0), nperseg=4096,
                      settle_s=0.1).stability.stable
-    flagged = noise_run(bad, ALL, 0.5, np.random.default_rng(0), nperseg=4096,
-                        settle_s=0.0, allow_unstable=True)
-    assert flagged.stability.unstable and flagged.lost_at_s is not None
-    assert flagged.lost_at_s < 0.5
+    # lost before one Welch segment: no statistics, refused even when allowed
+    with pytest.raises(ConfigurationError, match="lost the rotor at .* before one Welch"):
+        noise_run(bad, ALL, 0.5, np.random.default_rng(0), nperseg=4096, settle_s=0.0,
+                  allow_unstable=True)
 
 
 def test_a_lost_rotor_leaves_finite_statistics_of_the_samples_before():
     bad = loop("table1", "inner", "seed", 0.0)
     flagged = noise_run(bad, ALL, 0.5, np.random.default_rng(0), nperseg=256,
                         settle_s=0.0, decimation=5, allow_unstable=True)
-    assert flagged.lost_at_s is not None
+    assert flagged.stability.unstable and flagged.lost_at_s is not None
+    assert flagged.segments > 0 and flagged.averages.shape[0] > 0
     assert np.all(np.isfinite(flagged.psd)) and np.all(np.isfinite(flagged.averages))
-    assert flagged.duration_s <= flagged.lost_at_s
+    assert flagged.duration_s == pytest.approx(flagged.lost_at_s, abs=1 / FS)
 
 
 def test_a_rate_inside_the_measuring_range_keeps_the_rotor():

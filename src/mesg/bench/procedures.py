@@ -216,15 +216,20 @@ def scale_factor_fit(rates_dps: np.ndarray, outputs_v: np.ndarray
         (SF+ - SF-) / mean(SF+, SF-) in %, SF+ and SF- the slopes of the least-squares
         fit y = SF+ max(r, 0) + SF- min(r, 0) + bias (IEEE 528: the scale factor is the
         ratio of an output change to an input change, so a bias is no asymmetry); NaN
-        without both signs.
+        without both signs or with fewer than 3 different rates (too few for the fit).
 
     Raises
     ------
+    ConfigurationError
+        Fewer than 2 different rates.
     NonFiniteResultError
         Every output is 0 V (no scale factor to measure).
     """
     rates = np.asarray(rates_dps, dtype=float)
     outputs = np.asarray(outputs_v, dtype=float)
+    if np.unique(rates).size < 2:
+        raise ConfigurationError(f"scale_factor_fit: rates_dps = {rates.tolist()}: a scale "
+                                 "factor needs at least 2 different rates")
     slope, offset = np.polyfit(rates, outputs, 1)
     residual = outputs - (slope * rates + offset)
     full_scale = np.max(np.abs(outputs))
@@ -232,7 +237,8 @@ def scale_factor_fit(rates_dps: np.ndarray, outputs_v: np.ndarray
         raise NonFiniteResultError("turntable: the steady drive_y is 0 V at every rate: no "
                                    "scale factor to measure (the output underflowed)")
     asymmetry = math.nan
-    if np.any(rates > 0) and np.any(rates < 0):
+    # SF+, SF- and the bias need 3 different rates, of both signs
+    if np.any(rates > 0) and np.any(rates < 0) and np.unique(rates).size >= 3:
         basis = np.column_stack([np.maximum(rates, 0.0), np.minimum(rates, 0.0),
                                  np.ones_like(rates)])
         (s_pos, s_neg, _), *_ = np.linalg.lstsq(basis, outputs, rcond=None)

@@ -13,6 +13,7 @@ from mesg.cli.options import (
     add_loop,
     build_loop,
     digital_options,
+    nonnegative_int_arg,
     positive_float_arg,
     positive_int_arg,
     refuse_unused,
@@ -31,7 +32,7 @@ spin, motor ripple, angular vibration. docs/noise.md explains each.
 writes into DIR: rate_psd, allan, tilt_psd (PNG and SVG), noise.json, noise.md,
 spectra.csv (datasheet: also datasheet.json and datasheet.md). The record runs the
 compiled 20 kHz loop with every source at once, in bounded memory; --duration 3600 is an
-hour (about a minute on 2 cores).
+hour (about 2 minutes on 2 cores; at most about 4 hours).
 """
 
 
@@ -46,7 +47,7 @@ def add_noise(p: argparse.ArgumentParser) -> None:
                    "the Allan deviation reaches a quarter of it)")
     p.add_argument("--analytic-only", action="store_true",
                    help="the exact spectra and Allan deviation only, no simulated record")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--seed", type=nonnegative_int_arg("--seed"), default=None,
                    help=f"the record's and the bootstrap's seed (default: {DEFAULT_SEED})")
     p.add_argument("--bootstrap", type=positive_int_arg("--bootstrap"), default=None,
                    metavar="N", help=f"bootstrap series per IEEE 952 fit, >= 10 (default: "
@@ -95,9 +96,7 @@ def _analysis(args):
     spec = load_noise(args.noise_model)
     options = digital_options(args)
     loop = build_loop(args)
-    from mesg.digital import DigitalOptions
-
-    check_stability(args, loop, options or DigitalOptions())   # the DSP loop: exit 3
+    check_stability(args, loop, options)   # the DSP loop: exit 3
     duration = None if args.analytic_only else (args.duration or DEFAULT_DURATION_S)
     rng = np.random.default_rng(DEFAULT_SEED if args.seed is None else args.seed)
     analysis = analyse_noise(loop, spec, duration_s=duration, rng=rng, options=options,
@@ -118,22 +117,26 @@ def noise(args) -> None:
     """``mesg noise``."""
     import numpy as np
 
+    from mesg.noise.propagate import SENSING
+
     loop, _, analysis, label = _analysis(args)
     _write(args, analysis, label)
     d = analysis.digital
     total = d.rate_asd_dph(d.total)
     at = int(np.argmin(np.abs(np.log(d.frequency_hz))))
-    print(f"noise: {label}: {total[at, 0]:.4g} deg/h/sqrt(Hz) at 1 Hz (x; y "
-          f"{total[at, 1]:.4g}), digital, analytic{d.stability.flag}")
+    x, y = SENSING["x"], SENSING["y"]
+    print(f"noise: {label}: {total[at, x]:.4g} deg/h/sqrt(Hz) at 1 Hz (about x; about y "
+          f"{total[at, y]:.4g}), digital, analytic{d.stability.flag}")
     if analysis.run is not None:
-        fit = analysis.run_fit[0]
+        fit = analysis.run_fit[x]
         parts = []
         for term, scale, unit in (("N", 1 / 60, "deg/sqrt(h)"), ("B", 1.0, "deg/h"),
                                   ("K", 60.0, "deg/h/sqrt(h)")):
             value, lo, hi, determined = fit.value(term)
             parts.append(f"{term} {value * scale:.3g} ({lo * scale:.3g}-{hi * scale:.3g}) {unit}"
                          if determined else f"{term} not determined (< {hi * scale:.3g} {unit})")
-        print(f"record {analysis.run.duration_s:g} s: " + "; ".join(parts) + " (x, 95 %)")
+        print(f"record {analysis.run.duration_s:g} s: " + "; ".join(parts)
+              + " (about x, 95 %)")
     if analysis.run is not None and analysis.run.saturated_samples:
         print(f"warning: the DAC clipped at {analysis.run.saturated_samples} samples of the "
               "record: the linear analysis does not hold there", file=sys.stderr)
@@ -141,7 +144,8 @@ def noise(args) -> None:
         if steps < 1:
             print(f"warning: the {name.upper()} is not dithered ({steps:.2g} steps of noise): "
                   "the additive quantisation model does not hold", file=sys.stderr)
-    print(f"written: {args.out}/noise.md, noise.json, rate_psd.png, allan.png, tilt_psd.png")
+    print(f"written: {args.out}/noise.md, noise.json, spectra.csv, rate_psd, allan, tilt_psd "
+          "(PNG and SVG)")
 
 
 def datasheet(args) -> None:

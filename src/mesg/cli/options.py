@@ -65,19 +65,28 @@ def positive_float_arg(option: str):
     return parse
 
 
-def positive_int_arg(option: str):
-    """An argparse type for ``option``: a whole number >= 1."""
+def _whole_number_arg(option: str, low: int):
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a whole number "
-                                             ">= 1") from None
-        if value < 1:
+                                             f">= {low}") from None
+        if value < low:
             raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a whole number "
-                                             ">= 1")
+                                             f">= {low}")
         return value
     return parse
+
+
+def positive_int_arg(option: str):
+    """An argparse type for ``option``: a whole number >= 1."""
+    return _whole_number_arg(option, 1)
+
+
+def nonnegative_int_arg(option: str):
+    """An argparse type for ``option``: a whole number >= 0 (a seed)."""
+    return _whole_number_arg(option, 0)
 
 
 def ratio_arg(text: str) -> float:

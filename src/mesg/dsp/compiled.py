@@ -341,6 +341,10 @@ class CompiledRunner:
         xf = np.empty((1, self.n_x)) if final_state is None else final_state
         if xf.shape != (1, self.n_x) or xf.dtype != np.float64:
             raise ConfigurationError(f"final_state must be float64 of shape (1, {self.n_x})")
+        if self.system.dac_step > 0:
+            raise ConfigurationError("the compiled DSP runs its own DAC word; a loop built "
+                                     "with DigitalOptions.dac_bits has a second quantiser "
+                                     "it does not model: build it without dac_bits")
         na = self.n_analog
         s = self.system
         xa_f, cs_f = np.empty(na), np.empty(self.state_words)

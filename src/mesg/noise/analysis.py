@@ -176,6 +176,12 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     f = np.geomspace(1e-3, 0.99 * fs / 2, 400) if frequency_hz is None else frequency_hz
     record = 200.0 if duration_s is None else duration_s
     f_low = 0.1 / (record + 2.0)
+    from mesg.guard import guard_loop
+    from mesg.noise.run import run_options
+
+    # the DSP loop's spectra are no steady state if it is unstable: refused unless allowed
+    guard_loop(loop, run_options(spec.noise, options), what="the noise analysis",
+               allow_unstable=allow_unstable)
     say("analytic spectra", 0.0)
     continuous = propagate(loop, spec.noise, f, domain=CONTINUOUS, options=options,
                            f_low_hz=f_low)

@@ -30,6 +30,7 @@ from mesg.guard import DIGITAL
 from mesg.loop.config import Loop
 from mesg.noise.analysis import NoiseAnalysis
 from mesg.noise.merit import PHASE_AT_HZ, RateResponse, rate_response
+from mesg.noise.propagate import SENSING
 
 #: IEEE 952 coefficient (rate in deg/h) -> datasheet unit.
 CONVERSIONS = {"N": (1 / 60.0, "deg/sqrt(h)", "angle random walk"),
@@ -90,7 +91,8 @@ def noise_rows(analysis: NoiseAnalysis) -> list[Row]:
     digital = analysis.digital
     at_1hz = np.argmin(np.abs(np.log(digital.frequency_hz)))
     density = digital.rate_asd_dph(digital.total)[at_1hz]
-    for a, axis in enumerate("xy"):
+    for axis in "xy":
+        a = SENSING[axis]   # the rate channel that reads the rate about this axis
         for term, (scale, unit, label) in CONVERSIONS.items():
             analytic = analysis.analytic_fit[a].get(term)
             analytic = None if analytic is None or not math.isfinite(analytic) \

@@ -10,13 +10,16 @@ point         signal      domain   what adds there
 ``pickoff``   ``pos``     analog   pick-off and ADC quantisation noise (the ADC input)
 ``torque``    ``torque``  analog   Brownian, flicker, random-walk and spin-jitter torques
 ``amplifier`` ``vc``      analog   the torquer voltage at the electrodes
-``dac``       ``dac``     dsp      the DAC's output noise and quantisation
+``dac``       ``dac``     dsp      the DAC's noise and quantisation (on its command)
 ============  ==========  =======  =====================================================
 
 The continuous loop (:func:`noise_description`) has all four. The digital loop
 (:func:`noise_system`) has the last three as inputs of its Lur'e form — the analog ones
 held first-order between samples like the case rate (entering at k and k + 1), the DAC's
-at k, added to the command before the clamp — and takes the pick-off point as the ADC's
+at k, added to the command before the clamp and the DAC's quantiser (so it is held
+and delayed like the DAC's value; unlike noise after the DAC it also dithers the DAC's
+quantiser and counts toward clipping, which at its size, microvolts against the 1.25 V
+range, only the former matters for) — and takes the pick-off point as the ADC's
 own noise input ``noise_x/y`` (:data:`mesg.digital.model.W_NOISE`), which is added to the
 position inside the ADC's quantiser at each sample instant: the sampled model has no
 direct path from an analog input to the ADC, and the ADC reads the position there anyway.
@@ -29,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.digital.model import W_NOISE_NAMES, DigitalOptions, LureSystem, digital_loop
+from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 from mesg.loop.description import (
     Block,
@@ -70,7 +74,8 @@ def point(name: str) -> NoisePoint:
     for p in POINTS:
         if p.name == name:
             return p
-    raise ValueError(f"noise point {name!r}: expected one of {', '.join(POINT_NAMES)}")
+    raise ConfigurationError(f"noise point {name!r}: expected one of "
+                             f"{', '.join(POINT_NAMES)}")
 
 
 def _insertion(p: NoisePoint) -> Insertion:
@@ -105,8 +110,8 @@ def noise_system(loop: Loop, options: DigitalOptions) -> LureSystem:
     fills ``noise_x/y`` itself.
     """
     if options.noise_v_per_rthz != 0.0:
-        raise ValueError("noise_system: options.noise_v_per_rthz must be 0; the noise model "
-                         "gives the pick-off noise")
+        raise ConfigurationError("noise_system: options.noise_v_per_rthz must be 0; the "
+                                 "noise model gives the pick-off noise")
     return digital_loop(loop, options,
                         description=noise_description(loop, ("torque", "amplifier", "dac")))
 

@@ -51,6 +51,10 @@ OUTPUTS = pair("rate_out") + pair("pos") + pair("adc") + pair("dac")
 #: Fluctuations faster than this count for the dither check of the quantisers, Hz.
 DITHER_BAND_HZ = 1.0
 RAD_S_TO_DPH = math.degrees(1.0) * 3600.0
+#: The rate-output channel (index into the rate columns, 0 = rate_out_x) that reads the
+#: case rate about each axis: the gyroscopic torque of a rate about x is rebalanced on y,
+#: so "axis x" of a report or datasheet is rate_out_y.
+SENSING = {"x": 1, "y": 0}
 
 
 @dataclass(frozen=True)
@@ -153,8 +157,9 @@ def quantiser_steps(loop: Loop, noise: NoiseModel) -> tuple[float, float]:
 def dither_steps(loop: Loop, noise: NoiseModel, options: DigitalOptions | None = None
                  ) -> dict[str, float]:
     """How many quantisation steps the noise spans at each converter: the rms of the
-    fluctuations above :data:`DITHER_BAND_HZ` at the ADC's input and the DAC's, over the
-    step (smaller axis; inf for an ideal converter). Below about 1 the quantisation is
+    fluctuations above :data:`DITHER_BAND_HZ` at the ADC's input and the DAC's, without the
+    converter's own quantisation error, over the step (smaller axis; inf for an ideal
+    converter). Below about 1 the quantisation is
     not noise-like: the additive model of the analysis does not hold (a dead band at
     rest; a run shows it).
 
@@ -165,11 +170,14 @@ def dither_steps(loop: Loop, noise: NoiseModel, options: DigitalOptions | None =
     """
     fs = loop.plant.electronics.sample_rate_hz
     f = np.geomspace(DITHER_BAND_HZ, 0.999 * fs / 2, 2000)
-    total = propagate(loop, noise, f, domain=DIGITAL, options=options).total
+    prop = propagate(loop, noise, f, domain=DIGITAL, options=options)
     steps = quantiser_steps(loop, noise)
     out = {}
     for name, columns, step in (("adc", slice(4, 6), steps[0]), ("dac", slice(6, 8), steps[1])):
-        rms = np.sqrt(np.trapezoid(total[:, columns], f, axis=0))
+        # the signal the converter quantises, without its own quantisation error
+        own = prop.sources.index(f"{name}_quantisation")
+        signal = prop.total - prop.psd[own]
+        rms = np.sqrt(np.trapezoid(signal[:, columns], f, axis=0))
         out[name] = math.inf if step == 0.0 else float(np.min(rms) / step)
     return out
 
@@ -295,6 +303,7 @@ def _continuous(loop: Loop, f: np.ndarray):
     # the rotor's own position is the pick-off before its noise; the ADC reads pos
     signals = pair("rate_out") + pair("pos_clean") + pair("pos") + pair("dac")
     h = description.frequency_response(f, inputs=names, outputs=list(signals))
+    _require_finite(h, f, "continuous")
     response = {p: h[:, :, 2 * k:2 * k + 2]
                 for k, p in enumerate(("pickoff", "torque", "amplifier", "dac"))}
     ref = description.frequency_response([SCALE_REF_HZ], inputs=list(pair("rate")),
@@ -314,6 +323,7 @@ def _digital(loop: Loop, f: np.ndarray, options: DigitalOptions):
             cols[f"{p}_{axis}"] = columns
     with np.errstate(all="ignore"):
         h = frequency_response_z(linear, f, rows, cols)
+    _require_finite(h, f, "digital")
     h[:, 4:6, 0:2] += np.eye(2)   # the ADC reads the position plus the pick-off noise
     response = {p: h[:, :, 2 * k:2 * k + 2]
                 for k, p in enumerate(("pickoff", "torque", "amplifier", "dac"))}
@@ -323,3 +333,14 @@ def _digital(loop: Loop, f: np.ndarray, options: DigitalOptions):
                                rate_cols)[0]
     sf = np.abs(np.array([ref[0, 1], ref[1, 0]]))
     return response, sf, loop_stability(loop, options, DIGITAL)
+
+
+def _require_finite(h: np.ndarray, f: np.ndarray, domain: str) -> None:
+    """Refuse a response with a NaN or infinity (a frequency on a pole, an overflow)."""
+    from mesg.errors import NonFiniteResultError
+
+    bad = ~np.all(np.isfinite(h), axis=(1, 2))
+    if np.any(bad):
+        raise NonFiniteResultError(f"the {domain} noise propagation: the loop's response "
+                                   f"is not finite at {f[np.argmax(bad)]:g} Hz (a pole "
+                                   "there, or an overflow)")

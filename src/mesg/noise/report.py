@@ -29,6 +29,11 @@ from mesg.io.strict_json import dumps
 from mesg.noise.allan import TERMS, model_adev
 from mesg.noise.analysis import NoiseAnalysis
 from mesg.noise.datasheet import Datasheet
+from mesg.noise.propagate import SENSING
+
+#: The rate channel the figures and tables show: the rate about x (read on rate_out_y).
+X = SENSING["x"]
+_X_AXIS = "rate about x (rate_out_y)"
 
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
             "tab:pink", "tab:olive", "tab:cyan")
@@ -39,49 +44,50 @@ def _flag(status: LoopStability) -> str:
 
 
 def rate_psd_figure(analysis: NoiseAnalysis, label: str) -> Figure:
-    """Rate-equivalent densities, axis x (the y axis is drawn when anisotropic)."""
+    """Rate-equivalent densities of the rate about x (the y axis is in noise.json and
+    spectra.csv)."""
     d, c = analysis.digital, analysis.continuous
     figure = Figure(figsize=(7.6, 4.8))
     ax = figure.subplots()
     per_source = d.rate_asd_dph()
-    floor = np.max(d.rate_asd_dph(d.total)[:, 0]) * 1e-4
+    floor = np.max(d.rate_asd_dph(d.total)[:, X]) * 1e-4
     for k, name in enumerate(d.sources):
-        curve = per_source[k, :, 0]
+        curve = per_source[k, :, X]
         if np.max(curve) > floor:
             ax.loglog(d.frequency_hz, curve, lw=1.0, color=_COLOURS[k % len(_COLOURS)],
                       label=name)
     if analysis.run_rate_psd is not None:
-        ax.loglog(analysis.run.frequency_hz, np.sqrt(analysis.run_rate_psd[:, 0]),
+        ax.loglog(analysis.run.frequency_hz, np.sqrt(analysis.run_rate_psd[:, X]),
                   color="0.6", lw=0.5, alpha=0.8,
                   label=f"simulated record (Welch, {analysis.run.segments} segments)")
-    ax.loglog(d.frequency_hz, d.rate_asd_dph(d.total)[:, 0], color="black", lw=1.8,
+    ax.loglog(d.frequency_hz, d.rate_asd_dph(d.total)[:, X], color="black", lw=1.8,
               label="total, digital loop (exact)")
-    ax.loglog(c.frequency_hz, c.rate_asd_dph(c.total)[:, 0], color="black", lw=1.0, ls="--",
+    ax.loglog(c.frequency_hz, c.rate_asd_dph(c.total)[:, X], color="black", lw=1.0, ls="--",
               label="total, continuous loop")
     ax.set_ylim(bottom=floor)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("rate noise, one-sided (deg/h/√Hz)")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper right")
-    ax.set_title(f"rate-output noise, x axis: {label}{_flag(d.stability)}", fontsize=9)
+    ax.set_title(f"rate-output noise, {_X_AXIS}: {label}{_flag(d.stability)}", fontsize=9)
     figure.tight_layout()
     return figure
 
 
 def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
-    """Allan deviation of the record (axis x) with intervals, analytic and fitted."""
+    """Allan deviation of the record (rate about x) with intervals, analytic and fitted."""
     figure = Figure(figsize=(7.0, 4.8))
     ax = figure.subplots()
     tau = analysis.tau_s
-    ax.loglog(tau, analysis.analytic_adev[:, 0], color="black", lw=1.6,
+    ax.loglog(tau, analysis.analytic_adev[:, X], color="black", lw=1.6,
               label="exact, from the digital loop's PSD")
     if analysis.run is not None:
-        adev = analysis.run_adev[0]
+        adev = analysis.run_adev[X]
         ax.errorbar(adev.tau_s, adev.adev, yerr=[adev.adev - adev.lower,
                                                   adev.upper - adev.adev],
                     fmt="o", ms=3, color="tab:blue", capsize=2,
                     label=f"simulated record ({adev.confidence:.0%} intervals)")
-        fit = analysis.run_fit[0]
+        fit = analysis.run_fit[X]
         fine = np.geomspace(analysis.fit_from_tau_s, tau[-1], 200)
         ax.loglog(fine, model_adev(dict(zip(fit.terms, fit.fitted, strict=True)), fine),
                   color="tab:red", ls="--", lw=1.0,
@@ -95,7 +101,7 @@ def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     ax.set_ylabel("Allan deviation (deg/h)")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title(f"Allan deviation of the rate output, x axis: {label}"
+    ax.set_title(f"Allan deviation, {_X_AXIS}: {label}"
                  f"{_flag(analysis.digital.stability)}", fontsize=9)
     figure.tight_layout()
     return figure
@@ -219,13 +225,13 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
     lines = [f"# Noise of {label}", "",
              f"- digital loop: {d.stability.describe()}; continuous: {c.stability.describe()}",
              f"- noise model: {analysis.spec.source}", "",
-             "## Rate-equivalent noise at 1 Hz (deg/h/√Hz, one-sided, axis x)", "",
+             f"## Rate-equivalent noise at 1 Hz (deg/h/√Hz, one-sided, {_X_AXIS})", "",
              "| source | digital | continuous |", "| --- | ---: | ---: |"]
     for k, name in enumerate(d.sources):
-        lines.append(f"| {name} | {d.rate_asd_dph()[k, i, 0]:.4g} | "
-                     f"{c.rate_asd_dph()[k, j, 0]:.4g} |")
-    lines.append(f"| **total** | **{d.rate_asd_dph(d.total)[i, 0]:.4g}** | "
-                 f"**{c.rate_asd_dph(c.total)[j, 0]:.4g}** |")
+        lines.append(f"| {name} | {d.rate_asd_dph()[k, i, X]:.4g} | "
+                     f"{c.rate_asd_dph()[k, j, X]:.4g} |")
+    lines.append(f"| **total** | **{d.rate_asd_dph(d.total)[i, X]:.4g}** | "
+                 f"**{c.rate_asd_dph(c.total)[j, X]:.4g}** |")
     if analysis.run is not None and analysis.run.saturated_samples:
         lines += ["", f"**The DAC clipped at {analysis.run.saturated_samples} samples of the "
                   "record: the linear analysis does not hold there.**"]
@@ -235,16 +241,16 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
             "NOT dithered: a dead band, the additive model does not hold"
         lines.append(f"- {name.upper()}: the noise above 1 Hz spans {steps:.3g} steps "
                      f"({verdict})")
-    lines += ["", f"## IEEE 952 coefficients (axis x; rate in deg/h; fitted from tau = "
+    lines += ["", f"## IEEE 952 coefficients ({_X_AXIS}; rate in deg/h; fitted from tau = "
               f"{analysis.fit_from_tau_s:.3g} s, where the model describes the exact Allan "
               f"deviation within {100 * analysis.fit_residual:.2g} %)", "",
               "| term | record | 95 % interval | exact analytic |", "| --- | ---: | --- | ---: |"]
     for t in TERMS:
-        analytic = analysis.analytic_fit[0].get(t, math.nan)
+        analytic = analysis.analytic_fit[X].get(t, math.nan)
         if analysis.run is None:
             lines.append(f"| {t} | — | — | {analytic:.4g} |")
             continue
-        value, lo, hi, determined = analysis.run_fit[0].value(t)
+        value, lo, hi, determined = analysis.run_fit[X].value(t)
         shown = f"{value:.4g}" if determined else "not determined"
         interval = f"{lo:.3g} – {hi:.3g}" if determined else f"< {hi:.3g}"
         lines.append(f"| {t} | {shown} | {interval} | {analytic:.4g} |")
@@ -311,12 +317,13 @@ def write_noise_outputs(folder: Path, analysis: NoiseAnalysis, label: str,
 
 def _spectra_csv(analysis: NoiseAnalysis) -> str:
     d, c = analysis.digital, analysis.continuous
-    head = ["frequency_hz"] + [f"{n}_digital_dph_rthz_x" for n in d.sources] + \
-        ["total_digital_dph_rthz_x", "total_digital_dph_rthz_y", "total_continuous_dph_rthz_x",
-         "total_continuous_dph_rthz_y"]
-    columns = [d.frequency_hz] + [d.rate_asd_dph()[k, :, 0] for k in range(len(d.sources))] \
-        + [d.rate_asd_dph(d.total)[:, 0], d.rate_asd_dph(d.total)[:, 1],
-           c.rate_asd_dph(c.total)[:, 0], c.rate_asd_dph(c.total)[:, 1]]
+    y = SENSING["y"]
+    head = ["frequency_hz"] + [f"{n}_digital_dph_rthz_about_x" for n in d.sources] + \
+        ["total_digital_dph_rthz_about_x", "total_digital_dph_rthz_about_y",
+         "total_continuous_dph_rthz_about_x", "total_continuous_dph_rthz_about_y"]
+    columns = [d.frequency_hz] + [d.rate_asd_dph()[k, :, X] for k in range(len(d.sources))] \
+        + [d.rate_asd_dph(d.total)[:, X], d.rate_asd_dph(d.total)[:, y],
+           c.rate_asd_dph(c.total)[:, X], c.rate_asd_dph(c.total)[:, y]]
     rows = [",".join(head)]
     for values in zip(*columns, strict=True):
         rows.append(",".join(f"{v:.10g}" for v in values))

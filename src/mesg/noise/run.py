@@ -48,7 +48,9 @@ from mesg.noise.sources import NoiseModel
 CHUNK_STEPS = 1 << 16
 #: What a run records (the first four outputs of :data:`mesg.noise.propagate.OUTPUTS`).
 RUN_OUTPUTS = pair("rate_out") + pair("pos")
-MAX_RUN_STEPS = 2_000_000_000
+#: About 4 h at 20 kHz: the block averages (and the Allan deviation's copies of them)
+#: stay within a few GB.
+MAX_RUN_STEPS = 300_000_000
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,7 @@ class _Welch:
         self.buffer = data[start:].copy()
 
     def result(self) -> np.ndarray:
-        psd = self.sum * (self.scale / max(self.count, 1))
+        psd = self.sum * (self.scale / self.count)
         psd[1:-1] *= 2.0       # one-sided: every bin but 0 Hz and Nyquist (n is even)
         return psd
 
@@ -214,6 +216,12 @@ def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.G
         # start in the steady state of the constant rate: no onset transient (a step of
         # 170 deg/s from rest would throw Table 1's rotor against its stops)
         linear = system.linear()
+        if np.min(np.abs(np.linalg.eigvals(linear.A) - 1.0)) < 1e-9:
+            raise ConfigurationError(
+                f"applied_rate_dps = {list(noise.applied_rate_dps)}: this loop has no steady "
+                "state under a constant case rate (a pole at z = 1: the paper formulation's "
+                "case angle Omega/s, whose lambda Omega/s torque ramps); use the rigid-body "
+                "model or applied_rate_dps = [0, 0]")
         x[0] = np.linalg.solve(np.eye(packed.n_x) - linear.A, linear.B @ w_rate)
     rows = [system.outputs.index(name) for name in RUN_OUTPUTS]
     welch = _Welch(nperseg, len(RUN_OUTPUTS), fs)
@@ -247,6 +255,10 @@ def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.G
         done += n
         if progress is not None:
             progress(done / total)
+    if welch.count == 0:
+        raise ConfigurationError(
+            f"the noise run lost the rotor at {lost_at:.4g} s, before one Welch segment of "
+            f"the record ({nperseg} samples after {settle_s:g} s of settling): no statistics")
     psd = welch.result()
     f = np.fft.rfftfreq(nperseg, 1.0 / fs)
     return NoiseRun(duration_s=recorded / fs, sample_rate_hz=fs, frequency_hz=f[1:],

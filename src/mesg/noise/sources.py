@@ -1,6 +1,6 @@
 """The noise and disturbance model: physical parameters read from a TOML file.
 
-The file (``mesg noise --noise FILE``; the embedded ``default.toml`` documents every key
+The file (``mesg noise --noise-model FILE``; the embedded ``default.toml`` documents every key
 and its default) has two sections, ``[noise]`` (random sources) and ``[disturbances]``
 (tones). Any key left out takes its default; an unknown key, a wrong type or a value out
 of range is refused with one line naming the file, section and key.
@@ -89,6 +89,9 @@ class NoiseModel:
     rrw_nm_per_rthz: float = 2.0e-16
     applied_rate_dps: tuple[float, float] = (0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        _validate(self)
+
     def brownian_nm2_per_hz(self, damping: tuple[float, float]) -> tuple[float, float]:
         """The one-sided Brownian torque PSD 4 k T C of each axis, (N m)^2/Hz."""
         return tuple(4.0 * BOLTZMANN * self.temperature_k * c for c in damping)
@@ -130,6 +133,9 @@ class Disturbances:
     ripple_harmonic: int = 6
     vibration_dps: float = 1.0
     vibration_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        _validate(self)
 
 
 #: The random sources, in report order, and the keys of :class:`NoiseModel` each uses.
@@ -226,6 +232,17 @@ def noise_from_mapping(data: dict, *, source: str = "noise file") -> NoiseSpec:
             values[key] = _checked(value, f"{source}: [{name}] {key}", key)
         built[name] = kind(**values)
     return NoiseSpec(built["noise"], built["disturbances"], source)
+
+
+def _validate(model) -> None:
+    """Every field of a NoiseModel or Disturbances checked as a file's value would be
+    (the API refuses what the file refuses), stored in its canonical type."""
+    for f in fields(model):
+        value = getattr(model, f.name)
+        if f.name == "applied_rate_dps" and isinstance(value, tuple):
+            value = list(value)
+        object.__setattr__(model, f.name,
+                           _checked(value, f"{type(model).__name__}.{f.name}", f.name))
 
 
 def _checked(value, where: str, key: str):
