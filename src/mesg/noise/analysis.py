@@ -70,8 +70,12 @@ class NoiseAnalysis:
 
     Attributes
     ----------
+    spec : NoiseSpec
+        The noise model analysed.
     continuous, digital : NoisePropagation
         The analytic spectra on the plotting grid.
+    tau_s : ndarray
+        The Allan deviations' averaging times (octaves of the block average), s.
     analytic_adev : ndarray, shape (n_tau, 2)
         The digital total's exact Allan deviation at the run's taus, deg/h.
     fit_from_tau_s : float
