@@ -115,23 +115,21 @@ def _write(args, analysis, label, sheet=None) -> None:
 
 def noise(args) -> None:
     """``mesg noise``."""
-    import numpy as np
-
+    from mesg.noise.datasheet import CONVERSIONS
     from mesg.noise.propagate import SENSING
 
     loop, _, analysis, label = _analysis(args)
     _write(args, analysis, label)
     d = analysis.digital
     total = d.rate_asd_dph(d.total)
-    at = int(np.argmin(np.abs(np.log(d.frequency_hz))))
+    at = d.index_at(1.0)
     x, y = SENSING["x"], SENSING["y"]
     print(f"noise: {label}: {total[at, x]:.4g} deg/h/sqrt(Hz) at 1 Hz (about x; about y "
           f"{total[at, y]:.4g}), digital, analytic{d.stability.flag}")
     if analysis.run is not None:
         fit = analysis.run_fit[x]
         parts = []
-        for term, scale, unit in (("N", 1 / 60, "deg/sqrt(h)"), ("B", 1.0, "deg/h"),
-                                  ("K", 60.0, "deg/h/sqrt(h)")):
+        for term, (scale, unit, _) in CONVERSIONS.items():
             value, lo, hi, determined = fit.value(term)
             parts.append(f"{term} {value * scale:.3g} ({lo * scale:.3g}-{hi * scale:.3g}) {unit}"
                          if determined else f"{term} not determined (< {hi * scale:.3g} {unit})")

@@ -34,7 +34,7 @@ import numpy as np
 
 from mesg.digital.model import DigitalOptions
 from mesg.errors import ConfigurationError
-from mesg.guard import CONTINUOUS, DIGITAL
+from mesg.guard import CONTINUOUS, DIGITAL, guard_loop
 from mesg.loop.config import Loop
 from mesg.noise.allan import (
     AllanDeviation,
@@ -45,8 +45,9 @@ from mesg.noise.allan import (
     model_adev,
 )
 from mesg.noise.disturbances import DisturbanceReport, disturbance_responses
+from mesg.noise.merit import RateResponse, rate_response
 from mesg.noise.propagate import RAD_S_TO_DPH, NoisePropagation, dither_steps, propagate
-from mesg.noise.run import NoiseRun, noise_run
+from mesg.noise.run import DEFAULT_SETTLE_S, NoiseRun, noise_run, run_options
 from mesg.noise.sources import NoiseSpec
 
 #: Points per decade of the dense analytic grid the Allan deviation integrates.
@@ -97,6 +98,9 @@ class NoiseAnalysis:
     dither : dict
         :func:`mesg.noise.propagate.dither_steps`.
     disturbances : DisturbanceReport
+    response : RateResponse
+        The digital rate response (bandwidth, phase, scale factor, coupling) the fit's
+        start is measured from and the datasheet reports.
     """
 
     spec: NoiseSpec
@@ -113,6 +117,7 @@ class NoiseAnalysis:
     run_rate_psd: np.ndarray | None
     dither: dict[str, float]
     disturbances: DisturbanceReport
+    response: RateResponse
 
 
 def psd_function(loop: Loop, spec: NoiseSpec, options: DigitalOptions | None,
@@ -179,10 +184,7 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     say = progress or (lambda stage, fraction: None)
     f = np.geomspace(1e-3, 0.99 * fs / 2, 400) if frequency_hz is None else frequency_hz
     record = 200.0 if duration_s is None else duration_s
-    f_low = 0.1 / (record + 2.0)
-    from mesg.guard import guard_loop
-    from mesg.noise.run import run_options
-
+    f_low = 0.1 / (record + DEFAULT_SETTLE_S)
     # the DSP loop's spectra are no steady state if it is unstable: refused unless allowed
     guard_loop(loop, run_options(spec.noise, options), what="the noise analysis",
                allow_unstable=allow_unstable)
@@ -197,9 +199,8 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     say("analytic Allan deviation", 0.0)
     analytic = np.column_stack([np.sqrt(allan_variance_from_psd(
         lambda x, a=axis: psd(x)[..., a], tau, fs)) for axis in range(2)])
-    from mesg.noise.merit import rate_response
-
-    bandwidth = float(np.min(rate_response(loop, DIGITAL, options).bandwidth_hz))
+    response = rate_response(loop, DIGITAL, options)
+    bandwidth = float(np.min(response.bandwidth_hz))
     start, residual = fit_start(tau, analytic, FIT_FROM_BANDWIDTHS / bandwidth)
     if start is None:
         raise ConfigurationError(
@@ -215,7 +216,8 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     disturbances = disturbance_responses(loop, spec.disturbances)
     if duration_s is None:
         return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, residual,
-                             analytic_fit, None, (), (), None, dither, disturbances)
+                             analytic_fit, None, (), (), None, dither, disturbances,
+                             response)
     run = noise_run(loop, spec.noise, duration_s, rng, options=options,
                     decimation=decimation, f_low_hz=f_low, allow_unstable=allow_unstable,
                     progress=lambda x: say("simulated run", x))
@@ -242,7 +244,7 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     return NoiseAnalysis(spec, continuous, digital, tau, analytic, fit_from, residual,
                          analytic_fit, run,
                          run_adev, run_fit, run.psd[:, :2] * to_rate ** 2, dither,
-                         disturbances)
+                         disturbances, response)
 
 
 

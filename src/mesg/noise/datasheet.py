@@ -29,7 +29,7 @@ from mesg.digital.model import DigitalOptions
 from mesg.guard import DIGITAL
 from mesg.loop.config import Loop
 from mesg.noise.analysis import NoiseAnalysis
-from mesg.noise.merit import PHASE_AT_HZ, RateResponse, rate_response
+from mesg.noise.merit import PHASE_AT_HZ, RateResponse
 from mesg.noise.propagate import SENSING
 
 #: IEEE 952 coefficient (rate in deg/h) -> datasheet unit.
@@ -89,7 +89,7 @@ def noise_rows(analysis: NoiseAnalysis) -> list[Row]:
     analytic density at 1 Hz and the resolution."""
     rows = []
     digital = analysis.digital
-    at_1hz = np.argmin(np.abs(np.log(digital.frequency_hz)))
+    at_1hz = digital.index_at(1.0)
     density = digital.rate_asd_dph(digital.total)[at_1hz]
     for axis in "xy":
         a = SENSING[axis]   # the rate channel that reads the rate about this axis
@@ -190,7 +190,7 @@ def datasheet(loop: Loop, analysis: NoiseAnalysis, options: DigitalOptions | Non
     """
     from mesg.noise.run import run_options
 
-    response = rate_response(loop, DIGITAL, options)
+    response = analysis.response
     rows = noise_rows(analysis) + response_rows(response)
     if turntable:
         rows += turntable_rows(loop, run_options(analysis.spec.noise, options))

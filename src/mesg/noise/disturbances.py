@@ -31,7 +31,7 @@ from scipy.linalg import eig
 from mesg.guard import CONTINUOUS, LoopStability, loop_stability
 from mesg.loop.config import Loop
 from mesg.loop.description import pair
-from mesg.noise.propagate import RAD_S_TO_DPH, SCALE_REF_HZ
+from mesg.noise.propagate import RAD_S_TO_DPH, continuous_scale_factor
 from mesg.noise.sources import Disturbances
 from mesg.stability import rotor_modes
 
@@ -134,7 +134,7 @@ def disturbance_responses(loop: Loop, disturbances: Disturbances) -> Disturbance
                   if values[i].imag > 0 and share[i] >= ROTOR_SHARE]
     nut = min(candidates, key=lambda i: abs(values[i] - target)) if candidates else None
     ks = np.asarray(loop.plant.electronics.Ks, dtype=float)
-    sf = _scale_factor(description)
+    sf = continuous_scale_factor(description)
     tones = []
     for name, hz, amplitude, unit, where, phasor in tones_of(loop, disturbances):
         u = np.zeros(len(inputs), dtype=complex)
@@ -165,8 +165,3 @@ def disturbance_responses(loop: Loop, disturbances: Disturbances) -> Disturbance
     return DisturbanceReport(tuple(tones), nut_hz, nut_zeta, sf,
                              loop_stability(loop, None, CONTINUOUS))
 
-
-def _scale_factor(description) -> np.ndarray:
-    ref = description.frequency_response([SCALE_REF_HZ], inputs=list(pair("rate")),
-                                         outputs=list(pair("rate_out")))[0]
-    return np.abs(np.array([ref[0, 1], ref[1, 0]]))

@@ -214,6 +214,10 @@ class NoisePropagation:
     ks: np.ndarray
     stability: LoopStability
 
+    def index_at(self, f_hz: float) -> int:
+        """The grid frequency nearest ``f_hz`` (in log frequency)."""
+        return int(np.argmin(np.abs(np.log(self.frequency_hz / f_hz))))
+
     @property
     def total(self) -> np.ndarray:
         """The sum over the sources, shape (n_f, 8), V^2/Hz."""
@@ -306,10 +310,8 @@ def _continuous(loop: Loop, f: np.ndarray):
     _require_finite(h, f, "continuous")
     response = {p: h[:, :, 2 * k:2 * k + 2]
                 for k, p in enumerate(("pickoff", "torque", "amplifier", "dac"))}
-    ref = description.frequency_response([SCALE_REF_HZ], inputs=list(pair("rate")),
-                                         outputs=list(pair("rate_out")))[0]
-    sf = np.abs(np.array([ref[0, 1], ref[1, 0]]))
-    return response, sf, loop_stability(loop, None, CONTINUOUS)
+    return response, continuous_scale_factor(description), loop_stability(loop, None,
+                                                                           CONTINUOUS)
 
 
 def _digital(loop: Loop, f: np.ndarray, options: DigitalOptions):
@@ -331,8 +333,20 @@ def _digital(loop: Loop, f: np.ndarray, options: DigitalOptions):
     ref = frequency_response_z(linear, np.array([SCALE_REF_HZ]),
                                [system.outputs.index(n) for n in pair("rate_out")],
                                rate_cols)[0]
-    sf = np.abs(np.array([ref[0, 1], ref[1, 0]]))
-    return response, sf, loop_stability(loop, options, DIGITAL)
+    return response, channel_scale_factor(ref), loop_stability(loop, options, DIGITAL)
+
+
+def channel_scale_factor(ref: np.ndarray) -> np.ndarray:
+    """Each rate-output channel's scale factor from the 2x2 rate -> rate_out response at
+    :data:`SCALE_REF_HZ`: |rate_y -> rate_out_x| and |rate_x -> rate_out_y|, V/(rad/s)."""
+    return np.abs(np.array([ref[0, 1], ref[1, 0]]))
+
+
+def continuous_scale_factor(description) -> np.ndarray:
+    """:func:`channel_scale_factor` of a continuous loop description."""
+    ref = description.frequency_response([SCALE_REF_HZ], inputs=list(pair("rate")),
+                                         outputs=list(pair("rate_out")))[0]
+    return channel_scale_factor(ref)
 
 
 def _require_finite(h: np.ndarray, f: np.ndarray, domain: str) -> None:

@@ -146,18 +146,15 @@ def figure_bytes(figure: Figure, fmt: str) -> bytes:
     return buffer.getvalue()
 
 
-def _at(prop, f_hz: float) -> int:
-    return int(np.argmin(np.abs(np.log(prop.frequency_hz / f_hz))))
-
-
 def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
     """Every number of the analysis, JSON-ready."""
     d, c = analysis.digital, analysis.continuous
+    per_source_d, per_source_c = d.rate_asd_dph(), c.rate_asd_dph()
     sources = {}
     for k, name in enumerate(d.sources):
         sources[name] = {
-            f"rate_asd_dph_at_{f:g}hz": {"digital": d.rate_asd_dph()[k, _at(d, f)].tolist(),
-                                         "continuous": c.rate_asd_dph()[k, _at(c, f)].tolist()}
+            f"rate_asd_dph_at_{f:g}hz": {"digital": per_source_d[k, d.index_at(f)].tolist(),
+                                         "continuous": per_source_c[k, c.index_at(f)].tolist()}
             for f in (0.01, 1.0, 100.0)}
     document = {
         "loop": label,
@@ -165,9 +162,9 @@ def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
         "noise_model": {"source": analysis.spec.source, **asdict(analysis.spec.noise)},
         "scale_factor_v_per_rad_s": d.scale_factor.tolist(),
         "sources": sources,
-        "total_rate_asd_dph_at_1hz": {"digital": d.rate_asd_dph(d.total)[_at(d, 1.0)].tolist(),
-                                      "continuous": c.rate_asd_dph(c.total)[_at(c, 1.0)]
-                                      .tolist()},
+        "total_rate_asd_dph_at_1hz": {
+            "digital": d.rate_asd_dph(d.total)[d.index_at(1.0)].tolist(),
+            "continuous": c.rate_asd_dph(c.total)[c.index_at(1.0)].tolist()},
         "quantiser_dither_steps": analysis.dither,
         "analytic_allan": {"tau_s": analysis.tau_s.tolist(),
                            "adev_dph": analysis.analytic_adev.T.tolist(),
@@ -221,7 +218,7 @@ def _disturbances(analysis: NoiseAnalysis) -> dict:
 def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
     """The summary: sources at 1 Hz, the IEEE 952 coefficients, the tones."""
     d, c = analysis.digital, analysis.continuous
-    i, j = _at(d, 1.0), _at(c, 1.0)
+    i, j = d.index_at(1.0), c.index_at(1.0)
     lines = [f"# Noise of {label}", "",
              f"- digital loop: {d.stability.describe()}; continuous: {c.stability.describe()}",
              f"- noise model: {analysis.spec.source}", "",

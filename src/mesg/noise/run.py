@@ -46,6 +46,8 @@ from mesg.noise.propagate import analysis_options, resolve_sources
 from mesg.noise.sources import NoiseModel
 
 CHUNK_STEPS = 1 << 16
+#: Run and discarded before a record, s: the loop's states reach the noise's steady state.
+DEFAULT_SETTLE_S = 2.0
 #: What a run records (the first four outputs of :data:`mesg.noise.propagate.OUTPUTS`).
 RUN_OUTPUTS = pair("rate_out") + pair("pos")
 #: About 4 h at 20 kHz: the block averages (and the Allan deviation's copies of them)
@@ -136,7 +138,7 @@ def run_options(noise: NoiseModel, options: DigitalOptions | None) -> DigitalOpt
 
 
 def noise_run(loop: Loop, noise: NoiseModel, duration_s: float, rng: np.random.Generator, *,
-              options: DigitalOptions | None = None, settle_s: float = 2.0,
+              options: DigitalOptions | None = None, settle_s: float = DEFAULT_SETTLE_S,
               decimation: int = 20, nperseg: int = 1 << 15,
               f_low_hz: float | None = None, chunk_steps: int = CHUNK_STEPS,
               allow_unstable: bool = False,
