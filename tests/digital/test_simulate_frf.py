@@ -25,7 +25,7 @@ from digital_support import (
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.analyses import measuring_range_dps
 from mesg.digital.inputs import Constant, Ramp, Sine, tone
-from mesg.digital.simulate import simulate, simulate_batch
+from mesg.digital.simulate import simulate, simulate_batch, simulate_runs
 from mesg.loop import Loop, LoopOptions
 from mesg.params import derived, params_from_mapping
 
@@ -213,6 +213,33 @@ def test_batch_in_the_paper_formulation(population):
     batch = simulate_batch(loops, 0.2, _STIMULI)
     for loop, a in zip(loops, batch, strict=True):
         _assert_same(a, simulate(loop, 0.2, _STIMULI))
+
+
+def test_runs_of_one_loop_equal_successive_simulate_calls(population):
+    """Six stimuli (a lane block of six and noise drawn run after run, one losing the
+    rotor) equal six simulate calls with one generator, bit for bit."""
+    options = DigitalOptions(noise_v_per_rthz=2e-6)
+    loop = population[0]
+    stimuli = [{"excite_x": Sine(0.01 * (1 + i), 40.0 + 30 * i)} for i in range(5)]
+    stimuli.append({"excite_x": Sine(3.0, 20.0)})  # drives the rotor to its stops
+    runs = simulate_runs(loop, 0.2, stimuli, options=options,
+                         rng=np.random.default_rng(7))
+    rng = np.random.default_rng(7)
+    single = [simulate(loop, 0.2, each, options=options, rng=rng) for each in stimuli]
+    assert len(runs) == 6
+    for a, b in zip(runs, single, strict=True):
+        _assert_same(a, b)
+        assert a.lost_at_s == b.lost_at_s and a.contact_at_s == b.contact_at_s
+    assert runs[-1].lost_at_s is not None and runs[0].lost_at_s is None
+    assert not np.array_equal(runs[0].signals["pos_x"], runs[1].signals["pos_x"])
+
+
+def test_runs_refuse_one_mapping_and_take_none(population):
+    from mesg.errors import ArgumentTypeError
+
+    with pytest.raises(ArgumentTypeError, match="expected a sequence of mappings"):
+        simulate_runs(population[0], 0.1, {"excite_x": Sine(0.01, 40.0)})
+    assert simulate_runs(population[0], 0.1, []) == []
 
 
 def test_initial_tilt_is_the_first_sample_and_the_loop_recenters_it(loops):

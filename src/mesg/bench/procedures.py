@@ -35,7 +35,7 @@ from mesg.blocks.controller import suspension_stiffness
 from mesg.choices import PRESET_CONFIGURATIONS
 from mesg.digital.inputs import Sine, SmoothStep, tone
 from mesg.digital.model import DigitalOptions
-from mesg.digital.simulate import MAX_STEPS, simulate
+from mesg.digital.simulate import MAX_STEPS, simulate, simulate_runs
 from mesg.errors import ConfigurationError, NonFiniteResultError
 from mesg.finite import real_array, real_number, require_finite, require_instance
 from mesg.guard import LoopStability, loop_stability
@@ -269,9 +269,10 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     hold_s = real_number("turntable", "hold_s", hold_s, positive=True, unit="s")
     status = loop_stability(loop, options or DigitalOptions())
     outputs, saturated, contact = [], [], []
-    for rate in rates:
-        run = simulate(loop, rise_s + hold_s, {"rate_x": SmoothStep(math.radians(rate), rise_s)},
-                       options=options, rng=rng)
+    runs = simulate_runs(loop, rise_s + hold_s,
+                         [{"rate_x": SmoothStep(math.radians(rate), rise_s)} for rate in rates],
+                         options=options, rng=rng)
+    for run in runs:
         tail = run.time_s >= rise_s + hold_s / 2
         outputs.append(float(np.mean(run.signals["drive_y"][tail])))
         saturated.append(run.any_saturated or run.lost_at_s is not None)

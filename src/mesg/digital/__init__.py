@@ -6,7 +6,9 @@
   ADC quantiser and the DAC saturation) and its linear closed loop.
 * :mod:`~mesg.digital.frf` — the z-domain frequency response.
 * :mod:`~mesg.digital.stability` — discrete poles, verdict, exact sampled-data margins.
-* :mod:`~mesg.digital.engine` — the compiled time-domain kernel, single and batched.
+* :mod:`~mesg.digital.engine` — the compiled time-domain kernel, single and batched;
+  :mod:`~mesg.digital.straight` its C for one loop's non-zero pattern,
+  :mod:`~mesg.digital.lanes` the same for a batch, eight members at a time.
 * :mod:`~mesg.digital.inputs` — waveforms, CSV rate profiles, the sine fit.
 * :mod:`~mesg.digital.simulate` — runs of the loop in time, one or a batch.
 * :mod:`~mesg.digital.analyses` — decoupling floor, measuring range, largest

@@ -195,8 +195,11 @@ def _run_parallel(vq, cq, nq, vs, cs, ns, vy, cy, ny, vx, cx, nx, n_x, n_w, adc_
 def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
                   fastmath: bool = False) -> bool:
     """Run every member through its pattern's straight-line kernel
-    (:mod:`mesg.digital.straight`: the same arithmetic without the index loads), a batch
-    on a pool of threads; False, nothing run, when there is no such kernel."""
+    (:mod:`mesg.digital.straight`: the same arithmetic without the index loads), members
+    that share a pattern in lane blocks (:mod:`mesg.digital.lanes`) where there are
+    enough of them, on a pool of threads when the work is large; False, nothing run,
+    when there is no such kernel."""
+    from mesg.digital import lanes
     from mesg.digital.straight import kernel_for
 
     kernels = []
@@ -206,26 +209,70 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
             return False
         kernels.append(kernel)
     vq, vs, vy, vx = packed.values
+    # members of one pattern share a single kernel: group them by it
+    patterns: dict[int, list[int]] = {}
+    for b, kernel in enumerate(kernels):
+        patterns.setdefault(id(kernel), []).append(b)
+    jobs = []
+    for members in patterns.values():
+        whole = len(members) - len(members) % lanes.LANES
+        tail = members[whole:]
+        blocked = members[:whole] + (tail if len(tail) >= lanes.MIN_MEMBERS else [])
+        block_kernel = lanes.kernel_for(packed, members[0], fastmath) \
+            if len(blocked) >= lanes.MIN_MEMBERS else None
+        if block_kernel is None:
+            blocked = []
+        for first in range(0, len(blocked), lanes.LANES):
+            jobs.append((block_kernel, blocked[first:first + lanes.LANES]))
+        jobs += [(None, [b]) for b in members[len(blocked):]]
 
-    def one(b: int) -> None:
-        lost[b] = kernels[b](vq[b], vs[b], vy[b], vx[b], packed.adc_step[b],
-                             packed.adc_limit[b], packed.dac_limit[b], packed.dac_step[b],
-                             x0[b], w[b], y[b],
-                             saturated[b], xf[b])
+    def one(job) -> None:
+        block_kernel, members = job
+        if block_kernel is None:
+            b = members[0]
+            lost[b] = kernels[b](vq[b], vs[b], vy[b], vx[b], packed.adc_step[b],
+                                 packed.adc_limit[b], packed.dac_limit[b],
+                                 packed.dac_step[b], x0[b], w[b], y[b], saturated[b], xf[b])
+        else:
+            _run_block(block_kernel, packed, members, x0, w, y, saturated, lost, xf)
 
     # threads pay for themselves from about 2^19 steps of work in all (measured on 2
     # cores: 16 x 5000 steps gained nothing, 64 x 20000 ran 1.94x faster)
     work = packed.batch * w.shape[1]
-    threads = min(packed.batch, numba.get_num_threads()) if work >= 1 << 19 else 1
+    threads = min(len(jobs), numba.get_num_threads()) if work >= 1 << 19 else 1
     if threads <= 1:
-        for b in range(packed.batch):
-            one(b)
+        for job in jobs:
+            one(job)
     else:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=threads) as pool:
-            list(pool.map(one, range(packed.batch)))
+            list(pool.map(one, jobs))
     return True
+
+
+def _run_block(kernel, packed: PackedSystem, members: list[int], x0, w, y, saturated,
+               lost, xf) -> None:
+    """One lane block: ``members`` (at most LANES of them; the missing lanes repeat the
+    last member's inputs and write to one scratch record)."""
+    from mesg.digital.lanes import LANES, block_values
+
+    padding = LANES - len(members)
+    lanes = np.array(members + [members[-1]] * padding)
+    limits = [np.ascontiguousarray(a[lanes]) for a in
+              (packed.adc_step, packed.adc_limit, packed.dac_limit, packed.dac_step)]
+    steps = w.shape[1]
+    outputs = [y[b] for b in members] + [np.empty((steps, packed.n_y))] * padding
+    flags = [saturated[b] for b in members] + [np.empty(steps, dtype=np.bool_)] * padding
+    # the final states through copies: a caller's final_state need not be contiguous
+    finals = [np.empty(packed.n_x) for _ in range(LANES)]
+    block_lost = np.empty(LANES, dtype=np.int64)
+    kernel(block_values(packed, lanes), limits, steps,
+           [np.ascontiguousarray(x0[b]) for b in lanes], [w[b] for b in lanes], outputs,
+           flags, finals, block_lost)
+    for lane, b in enumerate(members):
+        lost[b] = block_lost[lane]
+        xf[b] = finals[lane]
 
 
 def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,

@@ -6,8 +6,10 @@ DESIGN §1 plus the DAC output and a saturation flag per sample, and when the ro
 rim first touched the electrodes (with ``[rotor] gap_m`` and ``radius_m``; found from
 the recorded signals after the run). :func:`simulate_batch` does the same for many
 loops (e.g. a Monte-Carlo population of parameter sets) in one call, parallel over the
-cores, with results equal to one-at-a-time runs. :func:`simulate_chunks` runs one loop
-in consecutive chunks of samples, continuing each from the previous one's final state,
+cores, with results equal to one-at-a-time runs. :func:`simulate_runs` runs one loop
+under several sets of stimuli in one batch (a turntable's rates), bitwise as
+successive :func:`simulate` calls. :func:`simulate_chunks` runs one loop in
+consecutive chunks of samples, continuing each from the previous one's final state,
 so that a run of any length is produced (and written, :func:`mesg.io.run.stream_run_csv`)
 in bounded memory; its chunks put together equal :func:`simulate`'s result bit for bit.
 
@@ -267,6 +269,48 @@ def simulate_batch(loops: Sequence[Loop], duration_s: float, stimuli: Mapping[st
                              np.zeros((len(systems), systems[0].A.shape[0])))
     return [_result(loops[i], y[i], saturated[i], int(lost[i]), ws[i], T)
             for i in range(len(systems))]
+
+
+def simulate_runs(loop: Loop, duration_s: float,
+                  stimuli: Sequence[Mapping[str, Waveform]], *,
+                  options: DigitalOptions | None = None,
+                  rng: np.random.Generator | None = None) -> list[SimulationResult]:
+    """:func:`simulate` of one loop under several sets of stimuli at once — a
+    turntable's rates, a family of test signals — as one batch (lane blocks of
+    :mod:`mesg.digital.lanes`, on the cores).
+
+    Each result equals ``simulate(loop, duration_s, stimuli[i], options=options,
+    rng=rng)`` bit for bit, called in order: noise (if any) is drawn run after run from
+    ``rng``. All runs are held in memory at once (inputs and outputs, 16 doubles a
+    sample and run).
+
+    Parameters
+    ----------
+    loop, duration_s, options, rng
+        As :func:`simulate` (the runs start at rest).
+    stimuli : sequence of mappings of input name to Waveform
+        One mapping per run.
+
+    Returns
+    -------
+    list of SimulationResult
+        One per run, in order.
+    """
+    if isinstance(stimuli, Mapping) or not isinstance(stimuli, Sequence):
+        raise ArgumentTypeError(f"simulate_runs: stimuli = {type(stimuli).__name__}: "
+                                "expected a sequence of mappings, one per run")
+    for each in stimuli or [{}]:
+        _check_call("simulate_runs", loop, each)
+    if not stimuli:
+        return []
+    system = digital_loop(loop, options or DigitalOptions())
+    steps, T = _steps(loop, duration_s)
+    ws = np.stack([input_array(each, steps, T, system.noise_sigma, rng, system=system)
+                   for each in stimuli])
+    x0 = np.repeat(initial_state(system, (0.0, 0.0))[None], len(stimuli), axis=0)
+    y, saturated, lost = run(pack([system] * len(stimuli)), ws, x0)
+    return [_result(loop, y[i], saturated[i], int(lost[i]), ws[i], T)
+            for i in range(len(stimuli))]
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,10 @@ from mesg.errors import MesgWarning
 from mesg.native import cache_folder, compiler, compiler_identity
 
 #: Bumped when the generated source changes (the hash covers it anyway).
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
+#: Rows summed side by side, their statements interleaved (measured best of 1, 2, 4,
+#: 8, 12 and 18 on Table 1's full loop; see :func:`rows`).
+GROUP = 8
 FLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 #: ``fastmath=True``: the compiler may reassociate the sums (and contract products into
 #: them where the target has FMA); NaN and infinities keep their meaning, so a lost rotor
@@ -59,13 +62,27 @@ _BUILD_LOCK = threading.Lock()
 _IDENTITY: dict[str, str] = {}
 
 
-def _row(target: str, values: str, width: int, row: int, columns: np.ndarray,
-         count: int) -> list[str]:
-    lines = ["        acc = 0.0;"]
-    for j in range(count):
-        lines.append(f"        acc += {values}[{row * width + j}] * u[{int(columns[j])}];")
-    lines.append(f"        {target} = acc;")
-    return lines
+def rows(targets: list[str], values: str, width: int, numbers, columns, counts,
+         zero: str = "0.0") -> list[str]:
+    """The statements of rows ``numbers`` of one packed matrix (``columns``, ``counts``:
+    its index arrays), written to ``targets``. The rows' statements are interleaved —
+    each row's sum is a chain of dependent additions, and chains side by side keep the
+    pipeline full — while each row is still summed from ``zero`` in its own order, so
+    the arithmetic is that of a row at a time (the ELLPACK kernel's)."""
+    names = [f"a{i}" for i in range(len(numbers))]
+    lines = [f"        {name} = {zero};" for name in names]
+    for j in range(max((int(counts[r]) for r in numbers), default=0)):
+        for name, r in zip(names, numbers, strict=True):
+            if j < int(counts[r]):
+                lines.append(f"        {name} += {values}[{r * width + j}] * "
+                             f"u[{int(columns[r][j])}];")
+    return lines + [f"        {target} = {name};"
+                    for target, name in zip(targets, names, strict=True)]
+
+
+def grouped(count: int) -> list[list[int]]:
+    """Rows 0..count-1 in groups of :data:`GROUP` (summed side by side)."""
+    return [list(range(first, min(first + GROUP, count))) for first in range(0, count, GROUP)]
 
 
 def source(columns, counts, widths, n_x: int, n_w: int) -> str:
@@ -87,12 +104,12 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
              "                 int64_t steps, double *y, unsigned char *saturated, double *xf)",
              "{",
              f"    double u[{n_u}] = {{0}};", f"    double nxt[{max(n_x, 1)}];",
-             "    double acc, c0, c1, q;", "    int64_t k, kk;", "    int j, r, flag;",
+             "    double c0, c1, q, " + ", ".join(f"a{i}" for i in range(GROUP)) + ";",
+             "    int64_t k, kk;", "    int j, r, flag;",
              f"    for (j = 0; j < {n_x}; ++j) u[j] = x0[j];",
              "    for (k = 0; k < steps; ++k) {",
              f"        for (j = 0; j < {n_w}; ++j) u[{iw} + j] = w[k * {n_w} + j];"]
-    for r in range(2):
-        lines += _row(f"u[{im + r}]", "vq", wq, r, cq[r], int(nq[r]))
+    lines += rows([f"u[{im}]", f"u[{im + 1}]"], "vq", wq, [0, 1], cq, nq)
     lines += [f"        if (fabs(u[{im}]) > adc_limit || fabs(u[{im + 1}]) > adc_limit) {{",
               "            for (kk = k; kk < steps; ++kk) {",
               "                saturated[kk] = 0;",
@@ -107,8 +124,7 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
               "                q = (-adc_limit > q) ? -adc_limit : q;",
               f"                u[{im} + j] = (adc_limit < q) ? adc_limit : q;",
               "            }", "        }"]
-    for r in range(2):
-        lines += _row(f"c{r}", "vs", ws, r, cs[r], int(ns[r]))
+    lines += rows(["c0", "c1"], "vs", ws, [0, 1], cs, ns)
     lines += ["        flag = 0;"]
     for r in range(2):
         lines += [f"        if (c{r} > dac_limit) {{ u[{iv + r}] = dac_limit; flag = 1; }}",
@@ -122,10 +138,10 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
               f"                u[{iv} + j] = (dac_limit < q) ? dac_limit : q;",
               "            }", "        }",
               "        saturated[k] = (unsigned char)flag;"]
-    for r in range(n_y):
-        lines += _row(f"y[k * {n_y} + {r}]", "vy", wy, r, cy[r], int(ny[r]))
-    for r in range(len(nx)):
-        lines += _row(f"nxt[{r}]", "vx", wx, r, cx[r], int(nx[r]))
+    for group in grouped(n_y):
+        lines += rows([f"y[k * {n_y} + {r}]" for r in group], "vy", wy, group, cy, ny)
+    for group in grouped(len(nx)):
+        lines += rows([f"nxt[{r}]" for r in group], "vx", wx, group, cx, nx)
     lines += [f"        for (j = 0; j < {n_x}; ++j) u[j] = nxt[j];", "    }",
               f"    for (j = 0; j < {n_x}; ++j) xf[j] = u[j];", "    return -1;", "}", ""]
     return "\n".join(lines)
@@ -156,39 +172,43 @@ def kernel_for(packed, member: int = 0, fastmath: bool = False):
         return _LOADED[key]
     with _BUILD_LOCK:
         if key not in _LOADED:
-            _LOADED[key] = _build(source(columns, counts, widths, packed.n_x, packed.n_w),
-                                  flags)
+            _LOADED[key] = build(source(columns, counts, widths, packed.n_x, packed.n_w),
+                                 flags, "mesg_run", _wrap)
     return _LOADED[key]
 
 
-def _build(text: str, flags: tuple[str, ...]):
-    """The kernel of one source: loaded from the cache, or built into it (once more if
-    the cached library does not load); None, with one warning, when that fails."""
+def build(text: str, flags: tuple[str, ...], symbol: str, wrap, target: str = "",
+          fallback: str = "the ELLPACK kernel, 2.6x slower"):
+    """The kernel ``wrap(function)`` of the C function ``symbol`` of one source: loaded
+    from the cache, or built into it (once more if the cached library does not load);
+    None, with one warning, when that fails. ``target``: what else the build depends
+    on (what ``-march=native`` resolves to), part of the library's digest; ``fallback``:
+    what runs instead, for the warning."""
     name = compiler()
     folder = cache_folder("kernels") if name is not None else None
     if name is None or folder is None:
         return None
     if name not in _IDENTITY:
         _IDENTITY[name] = compiler_identity(name)
-    digest = hashlib.sha256(f"{GENERATOR_VERSION}\n{_IDENTITY[name]}\n{' '.join(flags)}\n"
-                            f"{text}".encode()).hexdigest()[:20]
-    library = folder / f"mesg_run_{digest}.so"
+    digest = hashlib.sha256(f"{GENERATOR_VERSION}\n{_IDENTITY[name]}\n{target}\n"
+                            f"{' '.join(flags)}\n{text}".encode()).hexdigest()[:20]
+    library = folder / f"{symbol}_{digest}.so"
     problem = None
     for attempt in range(2):
         try:
             if attempt or not library.exists():
                 _compile(name, flags, text, folder, library)
-            function = ctypes.CDLL(str(library)).mesg_run
+            function = getattr(ctypes.CDLL(str(library)), symbol)
             break
         except (OSError, subprocess.SubprocessError) as error:
             problem = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
             library.unlink(missing_ok=True)  # a partial or foreign file: build it again
     else:
-        warnings.warn(f"the straight-line engine kernel could not be built ({problem}); "
-                      "this loop structure runs on the ELLPACK kernel, 2.6x slower",
+        warnings.warn(f"the engine kernel {symbol} could not be built ({problem}); "
+                      f"this loop structure runs on {fallback}",
                       MesgWarning, stacklevel=4)
         return None
-    return _wrap(function)
+    return wrap(function)
 
 
 def _compile(name: str, flags, text: str, folder, library) -> None:
