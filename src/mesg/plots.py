@@ -44,7 +44,27 @@ def _figure(title: str, panels: int = 1, height: float = 4.2) -> tuple[Figure, l
     return figure, axes
 
 
+def _decade(value: float, _position=None) -> str:
+    """A decade tick as plain text (0.1, 1, 10, 100, 1000, 1e+04): matplotlib's default
+    mathtext labels cost a third of a report's rendering time."""
+    size = abs(value)
+    if size == 0.0:
+        return "0"
+    text = f"{size:g}" if 1e-3 <= size < 1e4 else f"{size:.0e}"
+    return f"−{text}" if value < 0 else text
+
+
 def _finish(figure: Figure) -> Figure:
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    for ax in figure.axes:
+        for axis, limits in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+            low, high = sorted(limits)
+            # an axis spanning less than a decade keeps its labelled minor ticks
+            if axis.get_scale() == "symlog" or (axis.get_scale() == "log" and low > 0
+                                                and high / low >= 10.0):
+                axis.set_major_formatter(FuncFormatter(_decade))
+                axis.set_minor_formatter(NullFormatter())
     figure.tight_layout()
     return figure
 

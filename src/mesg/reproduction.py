@@ -49,6 +49,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -192,19 +193,27 @@ def open_loop_poles(params: GyroParams) -> np.ndarray:
     return poles[np.lexsort((-poles.imag, -poles.real))]
 
 
-def reproduce(params: GyroParams) -> Reproduction:
+def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproduction:
     """Rebuild the seed's analysis on ``params``.
 
     Parameters
     ----------
     params : GyroParams
         Usually the embedded Table 1.
+    pool : concurrent.futures.Executor, optional
+        Worker processes (:func:`mesg.report.workers.figure_pool`): the design
+        comparison (its box searches, the longest part) runs in one of them while
+        this process computes the rest; the result is the same.
 
     Returns
     -------
     Reproduction
     """
     design = design_controller(params)
+    nyquist = params.electronics.sample_rate_hz / 2
+    comparison_grid = np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS)
+    pending = None if pool is None else \
+        pool.submit(design_comparison, params, design, comparison_grid)
     responses: dict[LoopOptions, FrequencyResponse] = {}
     reports: dict[LoopOptions, StabilityReport] = {}
     loops: dict[LoopOptions, LoopStability] = {}
@@ -219,9 +228,8 @@ def reproduce(params: GyroParams) -> Reproduction:
     mismatch = mismatch_study(params, design)
     floor, labels, excitation = digital_results(
         params, design, Loop.build(params, seed_loop("inner"), design=design))
-    nyquist = params.electronics.sample_rate_hz / 2
-    comparison = design_comparison(params, design,
-                                   np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS))
+    comparison = design_comparison(params, design, comparison_grid) if pending is None \
+        else pending.result()
     rep = Reproduction(params, design, (), responses, reports, loops, mismatch, floor,
                        labels, excitation, open_loop_poles(params), comparison)
     return dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))

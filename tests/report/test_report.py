@@ -66,7 +66,7 @@ def runs(tmp_path_factory, table1_reproduction):
     table1 = mesg.load_params().to_mapping()
     calls = []
 
-    def session_reproduction(params):  # the command's analysis, computed once per session
+    def session_reproduction(params, pool=None):  # the analysis, computed once per session
         assert params.to_mapping() == table1
         calls.append(params)
         return table1_reproduction
@@ -76,7 +76,9 @@ def runs(tmp_path_factory, table1_reproduction):
         patch.setattr(mesg.reproduction, "reproduce", session_reproduction)
         quiet = _cli("reproduce", "--out", str(folder), "--quiet")
         first = _snapshot(folder)
-        loud = _cli("reproduce", "--out", str(folder))
+        # the figures rendered in this process, the first time by the worker processes:
+        # the same bytes (test_rerun_gives_identical_bytes)
+        loud = _cli("reproduce", "--out", str(folder), "--jobs", "1")
     return {"folder": folder, "quiet": quiet, "loud": loud, "first": first,
             "second": _snapshot(folder), "calls": calls}
 

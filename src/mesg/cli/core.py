@@ -39,6 +39,7 @@ from mesg.cli.options import (
     noise_rng,
     points_arg,
     positive_float_arg,
+    positive_int_arg,
     refuse_unused,
     signed_list_arg,
     within_memory,
@@ -116,6 +117,10 @@ def add_reproduce(p: argparse.ArgumentParser) -> None:
                         "(default: Table 1 alone)")
     p.add_argument("--out", metavar="DIR", default="mesg-report", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--jobs", type=positive_int_arg("--jobs"), metavar="N", default=None,
+                   help="worker processes for the design comparison and the figures "
+                        "(default: the cores available; 1: all in this process; the "
+                        "files are the same bytes either way)")
 
 
 def reproduce(args) -> None:
@@ -123,6 +128,7 @@ def reproduce(args) -> None:
     from mesg.io.atomic import OutputFolder
     from mesg.params import load_params
     from mesg.report import write_report
+    from mesg.report.workers import figure_pool
     from mesg.reproduction import reproduce as run_reproduction
 
     def say(line: str) -> None:
@@ -135,9 +141,14 @@ def reproduce(args) -> None:
     # the report is built beside the folder and swapped in whole.
     with OutputFolder(args.out) as folder:
         say(f"reproducing the seed's analysis on {params.source}")
-        rep = run_reproduction(params)
-        say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
-        write_report(rep, folder, say)
+        pool = figure_pool(args.jobs)
+        try:
+            rep = run_reproduction(params, pool=pool)
+            say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
+            write_report(rep, folder, say, pool=pool)
+        finally:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
     say(f"done in {time.perf_counter() - start:.1f} s")
 
 

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 import math
 from collections.abc import Callable
+from concurrent.futures import Executor
 from pathlib import Path
-
-import matplotlib
 
 from mesg import __version__
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
@@ -18,6 +16,7 @@ from mesg.io import strict_json, write_atomic
 from mesg.io.atomic import OutputFolder
 from mesg.plots import FIGURES
 from mesg.report.readings import INCONSISTENCIES, TITLES, defaults_text, readings
+from mesg.report.workers import FORMATS, render_figures
 from mesg.reproduction import Reproduction
 from mesg.summary import params_summary
 
@@ -158,7 +157,8 @@ def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes])
 
 
 def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
-                 progress: Callable[[str], None] | None = None) -> list[Path]:
+                 progress: Callable[[str], None] | None = None, *,
+                 pool: Executor | None = None) -> list[Path]:
     """Write figures (PNG and SVG), ``summary.json``, ``report.md`` and ``report.html``.
 
     Parameters
@@ -170,6 +170,10 @@ def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
         OutputFolder is written into and swapped in by its owner.
     progress : callable, optional
         Called with a short line as each file is written.
+    pool : concurrent.futures.Executor, optional
+        Worker processes that render the figures side by side
+        (:func:`mesg.report.workers.figure_pool`); the files are the same bytes as
+        without one (default: rendered in this process).
 
     Returns
     -------
@@ -178,21 +182,15 @@ def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
     """
     if not isinstance(out_dir, OutputFolder):
         with OutputFolder(out_dir) as folder:
-            return write_report(rep, folder, progress)
+            return write_report(rep, folder, progress, pool=pool)
     out = out_dir.path
     say = progress or (lambda line: None)
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
-    for name, draw in FIGURES:
-        figure = draw(rep)
-        for fmt in ("png", "svg"):
-            buffer = io.BytesIO()
-            # A fixed salt makes the SVG's clip-path and marker ids reproducible.
-            with matplotlib.rc_context({"svg.hashsalt": "mesg"}):
-                figure.savefig(buffer, format=fmt, dpi=110, metadata=_metadata(fmt))
-            written.append(write_atomic(out / f"{name}.{fmt}", buffer.getvalue()))
-            if fmt == "png":
-                pngs[name] = buffer.getvalue()
+    for name, files in render_figures(rep, tuple(name for name, _ in FIGURES), pool):
+        for fmt in FORMATS:
+            written.append(write_atomic(out / f"{name}.{fmt}", files[fmt]))
+        pngs[name] = files["png"]
         say(f"figure {name}")
     paragraphs = readings(rep)
     written.append(write_atomic(out / "summary.json", strict_json.dumps(summary_document(rep))))
@@ -200,8 +198,3 @@ def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
     written.append(write_atomic(out / "report.html", _html(rep, paragraphs, pngs)))
     say(f"summary.json, report.md, report.html in {out_dir.given}")
     return [out_dir.given / path.name for path in written]
-
-
-def _metadata(fmt: str) -> dict:
-    # No dates or versions in the files, so reruns give identical bytes.
-    return {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
