@@ -156,8 +156,9 @@ def mismatch_loops(params: GyroParams, design: ControllerDesign, parameter: str,
 
 def _attenuation(loops: tuple[Loop, Loop], f_hz: np.ndarray) -> np.ndarray:
     without_d, with_d = loops
-    return position_attenuation_db(closed_loop_frf(without_d, f_hz),
-                                   closed_loop_frf(with_d, f_hz))
+    path = {"inputs": ("excite_x",), "outputs": ("pos_y",)}  # the one path it reads
+    return position_attenuation_db(closed_loop_frf(without_d, f_hz, **path),
+                                   closed_loop_frf(with_d, f_hz, **path))
 
 
 def mismatch_attenuation(params: GyroParams, design: ControllerDesign, parameter: str,

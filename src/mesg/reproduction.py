@@ -377,7 +377,8 @@ def _stiffness_increase(rep: Reproduction) -> Claim:
 def _flatness(rep: Reproduction) -> Claim:
     band = np.geomspace(10.0, 100.0, 401)
     options, seed = _case("C2").options, SEED["flatness_db"]
-    flat = float(np.max(np.abs(db(closed_loop_frf(rep.loop(options), band).path(
+    flat = float(np.max(np.abs(db(closed_loop_frf(
+        rep.loop(options), band, inputs=("excite_x",), outputs=("pos_x",)).path(
         "excite_x", "pos_x")))))
     return make_claim(
         "closed_loop_flatness_db", "C2 (proper) closed loop excite_x -> pos_x: largest "

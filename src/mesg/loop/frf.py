@@ -22,6 +22,7 @@ state-space interconnection, python-control and mpmath.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit, prange
@@ -29,7 +30,7 @@ from numba import njit, prange
 from mesg.blocks.controller import zpk_value
 from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_decoupler
 from mesg.blocks.rotor import mass_matrix, rate_matrix
-from mesg.errors import ConfigurationError
+from mesg.errors import ArgumentTypeError, ConfigurationError
 from mesg.finite import require_finite_frf
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.loop.description import describe, has_fast_path, pair
@@ -48,7 +49,10 @@ def _decoupler(s, q, inner, damping):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
-                       inner, damping, outer, outer_c, net, out):  # pragma: no cover - compiled
+                       inner, damping, outer, outer_c, net, columns, slots,
+                       out):  # pragma: no cover - compiled
+    """Point ``index``: input ``columns[j]`` into ``out[index, :, j]``, output r into row
+    ``slots[r]`` (-1: not asked for, not computed)."""
     px = p[KV_X] * p[KA_X]
     py = p[KV_Y] * p[KA_Y]
     ksx, ksy = p[KS_X], p[KS_Y]
@@ -81,8 +85,11 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
     # R is scalar: forming O and Vd apart cancels M^-1 against M numerically, which
     # near a lightly damped nutation costs digits.
     # (D = M diag(P/a) exactly: the seed's D, not the damped one.)
+    rate_rows = slots[4] >= 0 or slots[5] >= 0
     direct = outer == 1 and inner and damping[0] == 0.0
-    if direct:
+    if not rate_rows:
+        pass
+    elif direct:
         am_x, bm_x, mbm_y, am_y = mass_matrix(s, q)
         rx, ry = kax / q[KA_X], kay / q[KA_Y]
         if rx == ry:
@@ -96,43 +103,53 @@ def _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formu
         wgy = q[KV_Y] * q[KA_Y] * gc / am_y
     elif outer != 0:
         o11, o12, o21, o22 = outer_decoupler(s, q, outer, outer_c)
-    for col in range(4):
-        th_x = i11 * t1[col] + i12 * t2[col]
-        th_y = i21 * t1[col] + i22 * t2[col]
+    for j in range(columns.size):
+        col = columns[j]
+        if slots[0] >= 0:
+            out[index, slots[0], j] = ksx * (i11 * t1[col] + i12 * t2[col])
+        if slots[1] >= 0:
+            out[index, slots[1], j] = ksy * (i21 * t1[col] + i22 * t2[col])
         e_x = ksx * (i11 * e1[col] + i12 * e2[col])
         e_y = ksy * (i21 * e1[col] + i22 * e2[col])
         v_x = kax * gc * (d11 * e_x + d12 * e_y)
         v_y = kay * gc * (d21 * e_x + d22 * e_y)
-        out[index, 0, col] = ksx * th_x
-        out[index, 1, col] = ksy * th_y
-        out[index, 2, col] = v_x
-        out[index, 3, col] = v_y
+        if slots[2] >= 0:
+            out[index, slots[2], j] = v_x
+        if slots[3] >= 0:
+            out[index, slots[3], j] = v_y
+        if not rate_rows:
+            continue
         if direct:
             w_x, w_y = wgx * e_x, wgy * e_y
-            out[index, 4, col] = bm_x * (x21 * w_x + x22 * w_y) / q[KV_X]
-            out[index, 5, col] = mbm_y * (x11 * w_x + x12 * w_y) / q[KV_Y]
+            r_x = bm_x * (x21 * w_x + x22 * w_y) / q[KV_X]
+            r_y = mbm_y * (x11 * w_x + x12 * w_y) / q[KV_Y]
         elif outer != 0:
-            out[index, 4, col] = o11 * v_x + o12 * v_y
-            out[index, 5, col] = o21 * v_x + o22 * v_y
+            r_x = o11 * v_x + o12 * v_y
+            r_y = o21 * v_x + o22 * v_y
         else:
-            out[index, 4, col] = v_x
-            out[index, 5, col] = v_y
+            r_x, r_y = v_x, v_y
+        if slots[4] >= 0:
+            out[index, slots[4], j] = r_x
+        if slots[5] >= 0:
+            out[index, slots[5], j] = r_y
 
 
 @njit(cache=True)
 def _closed_loop_serial(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
-                        damping, outer, outer_c, net, out):  # pragma: no cover - compiled
+                        damping, outer, outer_c, net, columns, slots,
+                        out):  # pragma: no cover - compiled
     for index in range(s_values.size):
         _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
-                           inner, damping, outer, outer_c, net, out)
+                           inner, damping, outer, outer_c, net, columns, slots, out)
 
 
 @njit(cache=True, parallel=True)
 def _closed_loop_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation, inner,
-                          damping, outer, outer_c, net, out):  # pragma: no cover - compiled
+                          damping, outer, outer_c, net, columns, slots,
+                          out):  # pragma: no cover - compiled
     for index in prange(s_values.size):
         _closed_loop_point(index, s_values, p, q, gc_gain, gc_zeros, gc_poles, formulation,
-                           inner, damping, outer, outer_c, net, out)
+                           inner, damping, outer, outer_c, net, columns, slots, out)
 
 
 @njit(cache=True, inline="always")
@@ -225,15 +242,23 @@ def _controller_arrays(loop: Loop):
 
 
 def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
+                    inputs: Sequence[str] | None = None,
+                    outputs: Sequence[str] | None = None,
                     out: np.ndarray | None = None) -> FrequencyResponse:
-    """Every input to every output of the closed loop at ``frequency_hz``.
+    """Every input to every output of the closed loop at ``frequency_hz`` (or the
+    paths from ``inputs`` to ``outputs`` only).
 
     Parameters
     ----------
     loop : Loop
     frequency_hz : array_like, shape (n,)
         Positive, strictly increasing frequencies, Hz.
-    out : ndarray, shape (n, 6, 4), complex128, C-contiguous, optional
+    inputs, outputs : sequence of str, optional
+        The inputs (of :data:`~mesg.loop.INPUTS`) and outputs (of
+        :data:`~mesg.loop.OUTPUTS`) to compute, in that order, each once; default all.
+        Only those paths are computed (one path in about half the time of all 24); their
+        values are those of the whole response, bit for bit.
+    out : ndarray, shape (n, len(outputs), len(inputs)), complex128, C-contiguous, optional
         Where to write the response (on the compiled path a buffer reused across calls
         saves allocating and first touching a fresh one, about 2 ms of 21 at 1e5
         points); the result's ``data`` is this array, so an earlier result written into
@@ -242,15 +267,17 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
     Returns
     -------
     FrequencyResponse
-        Inputs :data:`~mesg.loop.INPUTS` (rate in rad/s, excitation in V), outputs
-        :data:`~mesg.loop.OUTPUTS` (V); ``data`` shaped (n, 6, 4), every value finite.
+        Inputs :data:`~mesg.loop.INPUTS` (rate in rad/s, excitation in V) or
+        ``inputs``, outputs :data:`~mesg.loop.OUTPUTS` (V) or ``outputs``; ``data``
+        shaped (n, outputs, inputs), every value finite.
 
     Raises
     ------
     ArgumentTypeError
         ``loop`` is not a :class:`Loop`; ``frequency_hz`` is not real numbers (complex).
     ConfigurationError
-        ``frequency_hz`` is empty, not finite, not > 0 or not strictly increasing.
+        ``frequency_hz`` is empty, not finite, not > 0 or not strictly increasing; an
+        unknown, repeated or empty list of inputs or outputs.
     NonFiniteResultError
         A response value is NaN or infinite (the loop's equations overflow or underflow
         float64 at that frequency, e.g. 1e300 Hz or 1e-308 Hz, or with extreme
@@ -260,7 +287,9 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
     """
     check_loop("closed_loop_frf", loop)
     f, s = frequency_axis(frequency_hz)
-    shape = (f.size, len(OUTPUTS), len(INPUTS))
+    inputs = _names("inputs", inputs, INPUTS)
+    outputs = _names("outputs", outputs, OUTPUTS)
+    shape = (f.size, len(outputs), len(inputs))
     if out is not None and not (isinstance(out, np.ndarray) and out.shape == shape
                                 and out.dtype == np.complex128 and out.flags.c_contiguous
                                 and out.flags.writeable):
@@ -272,22 +301,44 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
     outer = opts.outer.code if opts.configuration.has_outer else 0
     if has_fast_path(loop):
         out = np.empty(shape, dtype=np.complex128) if out is None else out
+        columns = np.array([INPUTS.index(name) for name in inputs], dtype=np.int64)
+        slots = np.full(len(OUTPUTS), -1, dtype=np.int64)
+        for slot, name in enumerate(outputs):
+            slots[OUTPUTS.index(name)] = slot
         try:
             _kernel(_CLOSED_LOOP, f.size)(
                 s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
                 *_controller_arrays(loop), opts.formulation.code,
                 opts.configuration.has_inner, np.array(loop.inner_damping), outer,
                 damping_coefficient(loop.nominal, opts.outer_damping),
-                np.array(loop.net_stiffness), out)
+                np.array(loop.net_stiffness), columns, slots, out)
         except ZeroDivisionError:  # the 2x2 loop matrix underflowed to exactly singular
             out[:] = _singular_points(s, out)
     elif out is None:
-        out = general_frf(loop, f)
+        out = general_frf(loop, f, inputs, outputs)
     else:
-        out[...] = general_frf(loop, f)
-    response = FrequencyResponse(f, out, INPUTS, OUTPUTS,
+        out[...] = general_frf(loop, f, inputs, outputs)
+    response = FrequencyResponse(f, out, inputs, outputs,
                                  {**loop_metadata(loop), "domain": "continuous"})
     return require_finite_frf(response, "closed_loop_frf")
+
+
+def _names(what: str, given: Sequence[str] | None, allowed: tuple[str, ...]
+           ) -> tuple[str, ...]:
+    """``given`` checked against ``allowed`` (all of them for None)."""
+    if given is None:
+        return allowed
+    if isinstance(given, str):
+        raise ArgumentTypeError(f"closed_loop_frf: {what} = {given!r}: expected a sequence "
+                                f"of names, e.g. ({allowed[0]!r},)")
+    names = tuple(given)
+    unknown = [n for n in names if n not in allowed]
+    if unknown or not names or len(set(names)) != len(names):
+        problem = (f"unknown {unknown[0]!r}" if unknown else
+                   "none given" if not names else "a name repeated")
+        raise ConfigurationError(f"closed_loop_frf: {what} = {list(names)}: {problem}; "
+                                 f"expected distinct names of {', '.join(allowed)}")
+    return names
 
 
 def _singular_points(s: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -297,12 +348,15 @@ def _singular_points(s: np.ndarray, out: np.ndarray) -> np.ndarray:
     return np.full_like(out, np.nan)
 
 
-def general_frf(loop: Loop, frequency_hz: np.ndarray) -> np.ndarray:
-    """Every input to every output from the loop's one description
-    (:meth:`~mesg.loop.description.LoopDescription.frequency_response`): the general
-    route, for any block list; shape (n, 6, 4). :func:`closed_loop_frf` uses it when
-    the loop has blocks the compiled closed form does not know."""
-    return describe(loop).frequency_response(frequency_hz, INPUTS, OUTPUTS)
+def general_frf(loop: Loop, frequency_hz: np.ndarray,
+                inputs: tuple[str, ...] = INPUTS, outputs: tuple[str, ...] = OUTPUTS
+                ) -> np.ndarray:
+    """``inputs`` (default every input) to ``outputs`` (every output) from the loop's
+    one description (:meth:`~mesg.loop.description.LoopDescription.frequency_response`):
+    the general route, for any block list; shape (n, outputs, inputs).
+    :func:`closed_loop_frf` uses it when the loop has blocks the compiled closed form
+    does not know."""
+    return describe(loop).frequency_response(frequency_hz, inputs, outputs)
 
 
 def loop_metadata(loop: Loop) -> dict:
