@@ -40,6 +40,7 @@ import numpy as np
 from _common import best_of, difference, environment, prime_memory, write_json
 
 import mesg
+from mesg.digital import lanes
 from mesg.digital.engine import pack, run
 from mesg.digital.inputs import Sine
 from mesg.digital.model import W_NAMES, Y_NAMES, DigitalOptions, LureSystem, digital_loop
@@ -193,6 +194,19 @@ def part_c(loop, batch: int, steps: int) -> dict:
     equal = bool(np.array_equal(y_b, y_s) and np.array_equal(sat_b, sat_s)
                  and np.array_equal(lost_b, lost_s))
 
+    # the same batch on the engines the lane blocks replace, and on one thread
+    t_single, _, single = best_of(lambda: with_engine("single", lambda: run(packed_all, ws)))
+    t_ellpack, _, ellpack = best_of(lambda: with_engine("ellpack", lambda: run(packed_all, ws)))
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        t_one, _, one = best_of(lambda: run(packed_all, ws))
+    finally:
+        numba.set_num_threads(threads)
+    engines_equal = all(np.array_equal(r[0], y_b) and np.array_equal(r[1], sat_b)
+                        and np.array_equal(r[2], lost_b) for r in (single, ellpack, one))
+    groups = lanes.plan(packed_all)
+
     stimuli = {"excite_x": SMALL}
     duration = steps * T
     t_sim, times_sim, results = best_of(lambda: simulate_batch(loops, duration, stimuli))
@@ -208,7 +222,43 @@ def part_c(loop, batch: int, steps: int) -> dict:
             "sequential_steps_per_s": total / t_seq, "speedup": t_seq / t_batch,
             "simulate_batch_s": t_sim, "simulate_batch_times_s": times_sim,
             "simulate_batch_steps_per_s": total / t_sim,
-            "batch_equals_sequential": equal, "simulate_batch_equals_batch": bool(sim_equal)}
+            "batch_equals_sequential": equal, "simulate_batch_equals_batch": bool(sim_equal),
+            "single_kernels_s": t_single, "single_kernels_steps_per_s": total / t_single,
+            "ellpack_s": t_ellpack, "ellpack_steps_per_s": total / t_ellpack,
+            "one_thread_s": t_one, "one_thread_steps_per_s": total / t_one,
+            "thread_speedup": t_one / t_batch, "engines_equal": bool(engines_equal),
+            "lane_groups": [{"members": len(m), "entries": g.entries, "masked": g.masked}
+                            for g, m in groups]}
+
+
+def with_engine(mode: str, call):
+    """``call()`` with ``MESG_ENGINE=mode`` (single: no lane blocks; ellpack: no C)."""
+    previous = os.environ.get("MESG_ENGINE")
+    os.environ["MESG_ENGINE"] = mode
+    try:
+        return call()
+    finally:
+        if previous is None:
+            del os.environ["MESG_ENGINE"]
+        else:
+            os.environ["MESG_ENGINE"] = previous
+
+
+def scaling(loop, members: tuple[int, ...], steps: tuple[int, ...]) -> list[dict]:
+    """How the batch's cost grows: ns per member-step over members (at the largest steps)
+    and over steps (at 16 members)."""
+    loops = population(loop, max(members))
+    systems = [digital_loop(lp, DigitalOptions()) for lp in loops]
+    T = systems[0].period_s
+    rows = []
+    for batch, n in [(b, max(steps)) for b in members] + [(16, n) for n in steps]:
+        w = input_array({"excite_x": SMALL}, n, T)
+        ws = np.broadcast_to(w, (batch,) + w.shape).copy()
+        packed = pack(systems[:batch])
+        t, _, _ = best_of(lambda: run(packed, ws))  # noqa: B023 - called at once
+        rows.append({"members": batch, "steps": n, "s": t,
+                     "ns_per_member_step": 1e9 * t / (batch * n)})
+    return rows
 
 
 
@@ -230,6 +280,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="samples per batch member (c), default 20000")
     parser.add_argument("--prime-mb", type=int, default=1024,
                         help="memory to touch once before timing, MB (default 1024; 0 = off)")
+    parser.add_argument("--scaling", action="store_true",
+                        help="also time the batch at 8-64 members and 5000-80000 steps")
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = parser.parse_args(argv)
     if min(args.steps, args.inter_steps, args.batch_steps) < 1000 or args.batch < 2:
@@ -244,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     a = part_a(system, args.steps)
     b = part_b(system, args.inter_steps, args.steps)
     c = part_c(loop, args.batch, args.batch_steps)
+    grow = scaling(loop, (8, 16, 32, 64), (5000, 20000, 80000)) if args.scaling else []
 
     print(f"digital full loop, Table 1, rigid-body, {system.A.shape[0]} states, "
           f"{1 / system.period_s:g} Hz; best of {REPEATS} after a warm-up; "
@@ -271,6 +324,12 @@ def main(argv: list[str] | None = None) -> int:
          f"{c['batch']}x{c['steps']}", c["batch_s"], c["batch_steps_per_s"]),
         (f"(c) mesg engine, {c['batch']} sequential single runs", f"{c['batch']}x{c['steps']}",
          c["sequential_s"], c["sequential_steps_per_s"]),
+        ("(c) same batch, single-run kernels (MESG_ENGINE=single)",
+         f"{c['batch']}x{c['steps']}", c["single_kernels_s"], c["single_kernels_steps_per_s"]),
+        ("(c) same batch, ELLPACK kernel (MESG_ENGINE=ellpack)", f"{c['batch']}x{c['steps']}",
+         c["ellpack_s"], c["ellpack_steps_per_s"]),
+        ("(c) same batch, lane blocks on 1 thread", f"{c['batch']}x{c['steps']}",
+         c["one_thread_s"], c["one_thread_steps_per_s"]),
         ("(c) simulate_batch (build, pack and run)", f"{c['batch']}x{c['steps']}",
          c["simulate_batch_s"], c["simulate_batch_steps_per_s"]),
     ]
@@ -293,6 +352,16 @@ def main(argv: list[str] | None = None) -> int:
           f"{a['fastmath_max_rel_diff']:.1e} of the outputs' scale from the bitwise run)")
     print(f"{'batch / sequential':<28} {c['speedup']:>8.2f}x   on {c['threads']} threads "
           f"(parallel efficiency {c['speedup'] / c['threads']:.0%}; no target)")
+    print(f"{'lane blocks / ELLPACK batch':<28} {c['ellpack_s'] / c['batch_s']:>8.2f}x   "
+          f"{c['batch_steps_per_s'] / 1e6:.1f} M aggregate steps/s (issue 11 target >= 60 M "
+          f"on 2 threads; groups {c['lane_groups']})")
+    print(f"{'lane blocks / single kernels':<28} {c['single_kernels_s'] / c['batch_s']:>8.2f}x"
+          f"   the same batch, both on {c['threads']} threads")
+    print(f"{'2 threads / 1 thread':<28} {c['thread_speedup']:>8.2f}x   lane blocks (issue 11 "
+          "target >= 1.8x on an idle machine)")
+    if grow:
+        print("batch cost against the work (ns per member-step): " + ", ".join(
+            f"{r['members']}x{r['steps']}: {r['ns_per_member_step']:.1f}" for r in grow))
     print(f"(engine / interconnection on the same {b['steps']}-step record, call overhead "
           f"included: {b['ratio_same_input']:.1f}x)")
     print()
@@ -324,7 +393,11 @@ def main(argv: list[str] | None = None) -> int:
           f"in {b['saturated_samples']} of {b['steps']} samples")
     print(f"(c) batch equals the {c['batch']} single runs bitwise: "
           f"{c['batch_equals_sequential']}; simulate_batch equals them: "
-          f"{c['simulate_batch_equals_batch']}")
+          f"{c['simulate_batch_equals_batch']}; the single-run, ELLPACK and one-thread "
+          f"batches equal it: {c['engines_equal']}")
+    if not c["engines_equal"]:
+        failures.append("FAIL (c): the lane-block batch differs from the single-run, "
+                        "ELLPACK or one-thread batch")
     for part, r in (("a", a), ("b", b)):
         if not r["max_rel_diff"] <= AGREE_TOL:
             failures.append(f"FAIL ({part}): outputs differ by {r['max_rel_diff']:.2e} of the "
@@ -346,7 +419,7 @@ def main(argv: list[str] | None = None) -> int:
                               "interconnection_ratio": INTERCONNECT_TARGET},
                    "repeats": REPEATS, "prime_mb": args.prime_mb, "load_average_start": load,
                    "environment": environment(),
-                   "forced_response": a, "interconnection": b, "batch": c,
+                   "forced_response": a, "interconnection": b, "batch": c, "scaling": grow,
                    "targets_met": {name: ratio >= target for name, ratio, target in targets},
                    "failures": failures, "problems": problems,
                    "ok": not failures and not problems}

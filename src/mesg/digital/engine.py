@@ -17,14 +17,20 @@ dense update.
 
 Every configuration and both formulations go through this one kernel; nothing is
 written by hand per configuration. Results of a batch equal one-at-a-time runs exactly (the
-same arithmetic in the same order). Every run, single or batch, takes the straight-line
-kernels of :mod:`mesg.digital.straight` when a C compiler is there: the same arithmetic,
-unrolled for each loop's pattern, bitwise identical and about 2.6x faster per thread (a
-batch on a pool of threads); the ELLPACK kernels remain the route without one.
+same arithmetic in the same order). Every run takes generated C when a C compiler is
+there: a single run the straight-line kernel of :mod:`mesg.digital.straight` (the same
+arithmetic unrolled for the loop's pattern, about 3x the ELLPACK kernel), a batch of at
+least four members lane blocks of :mod:`mesg.digital.lanes` (eight members at a time
+on vector instructions, about 2x more per thread), the blocks and the single runs on a
+pool of threads when the work is large; all bitwise identical. The ELLPACK kernels
+remain the route without a compiler (or with ``MESG_ENGINE=ellpack``;
+``MESG_ENGINE=single`` keeps batches off the lane blocks).
 """
 
 from __future__ import annotations
 
+import os
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -36,7 +42,7 @@ from mesg.digital.model import LureSystem
 from mesg.errors import ConfigurationError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compared and hashed by identity (the jobs' cache)
 class PackedSystem:
     """ELLPACK matrices of one or more Lur'e systems (leading axis = batch)."""
 
@@ -199,42 +205,24 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
     that share a pattern in lane blocks (:mod:`mesg.digital.lanes`) where there are
     enough of them, on a pool of threads when the work is large; False, nothing run,
     when there is no such kernel."""
-    from mesg.digital import lanes
     from mesg.digital.straight import kernel_for
 
-    kernels = []
-    for b in range(packed.batch):
-        kernel = kernel_for(packed, b, fastmath)
-        if kernel is None:
-            return False
-        kernels.append(kernel)
+    if kernel_for(packed, 0, fastmath) is None:  # no compiler, or switched off
+        return False
     vq, vs, vy, vx = packed.values
-    # members of one pattern share a single kernel: group them by it
-    patterns: dict[int, list[int]] = {}
-    for b, kernel in enumerate(kernels):
-        patterns.setdefault(id(kernel), []).append(b)
-    jobs = []
-    for members in patterns.values():
-        whole = len(members) - len(members) % lanes.LANES
-        tail = members[whole:]
-        blocked = members[:whole] + (tail if len(tail) >= lanes.MIN_MEMBERS else [])
-        block_kernel = lanes.kernel_for(packed, members[0], fastmath) \
-            if len(blocked) >= lanes.MIN_MEMBERS else None
-        if block_kernel is None:
-            blocked = []
-        for first in range(0, len(blocked), lanes.LANES):
-            jobs.append((block_kernel, blocked[first:first + lanes.LANES]))
-        jobs += [(None, [b]) for b in members[len(blocked):]]
+    jobs = _jobs(packed, fastmath)
+    if jobs is None:
+        return False
 
     def one(job) -> None:
-        block_kernel, members = job
-        if block_kernel is None:
+        kernel, members, arrays = job
+        if arrays is None:
             b = members[0]
-            lost[b] = kernels[b](vq[b], vs[b], vy[b], vx[b], packed.adc_step[b],
-                                 packed.adc_limit[b], packed.dac_limit[b],
-                                 packed.dac_step[b], x0[b], w[b], y[b], saturated[b], xf[b])
+            lost[b] = kernel(vq[b], vs[b], vy[b], vx[b], packed.adc_step[b],
+                             packed.adc_limit[b], packed.dac_limit[b], packed.dac_step[b],
+                             x0[b], w[b], y[b], saturated[b], xf[b])
         else:
-            _run_block(block_kernel, packed, members, x0, w, y, saturated, lost, xf)
+            _run_block(kernel, arrays, packed, members, x0, w, y, saturated, lost, xf)
 
     # threads pay for themselves from about 2^19 steps of work in all (measured on 2
     # cores: 16 x 5000 steps gained nothing, 64 x 20000 ran 1.94x faster)
@@ -251,25 +239,68 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
     return True
 
 
-def _run_block(kernel, packed: PackedSystem, members: list[int], x0, w, y, saturated,
-               lost, xf) -> None:
+#: Per packed system and (fastmath, MESG_ENGINE): its jobs, so that a system run again
+#: (in chunks, or point after point) plans its lane blocks once.
+_JOBS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _jobs(packed: PackedSystem, fastmath: bool):
+    """The batch's work: lane blocks ``(kernel, members, (values, masks, limits))`` and
+    single runs ``(kernel, [member], None)``; None when a single kernel is missing."""
+    from mesg.digital import lanes
+    from mesg.digital.straight import kernel_for
+
+    key = (fastmath, os.environ.get("MESG_ENGINE", "").lower())
+    known = _JOBS.setdefault(packed, {})
+    if key in known:
+        return known[key]
+    jobs: list = []
+    blocked: set[int] = set()
+    for layout, members in lanes.plan(packed):
+        block_kernel = lanes.kernel_for(layout, fastmath)
+        if block_kernel is None:
+            continue
+        whole = len(members) - len(members) % lanes.LANES
+        tail = members[whole:]
+        # a short tail pays a whole block: below MIN_MEMBERS its members run singly
+        chosen = members[:whole] + (tail if len(tail) >= lanes.MIN_MEMBERS else [])
+        for first in range(0, len(chosen), lanes.LANES):
+            block = chosen[first:first + lanes.LANES]
+            # the missing lanes of a short block repeat its last member
+            padded = np.array(block + [block[-1]] * (lanes.LANES - len(block)))
+            limits = tuple(np.ascontiguousarray(a[padded]) for a in
+                           (packed.adc_step, packed.adc_limit, packed.dac_limit,
+                            packed.dac_step))
+            jobs.append((block_kernel, block,
+                         (lanes.block_arrays(packed, layout, padded), limits)))
+        blocked.update(chosen)
+    for b in range(packed.batch):
+        if b not in blocked:  # single runs: the kernel of each one's own pattern
+            kernel = kernel_for(packed, b, fastmath)
+            if kernel is None:
+                return None
+            jobs.append((kernel, [b], None))
+    known[key] = jobs
+    return jobs
+
+
+def _run_block(kernel, arrays, packed: PackedSystem, members: list[int], x0, w, y,
+               saturated, lost, xf) -> None:
     """One lane block: ``members`` (at most LANES of them; the missing lanes repeat the
     last member's inputs and write to one scratch record)."""
-    from mesg.digital.lanes import LANES, block_values
+    from mesg.digital.lanes import LANES
 
+    values, limits = arrays
     padding = LANES - len(members)
-    lanes = np.array(members + [members[-1]] * padding)
-    limits = [np.ascontiguousarray(a[lanes]) for a in
-              (packed.adc_step, packed.adc_limit, packed.dac_limit, packed.dac_step)]
+    lanes = members + [members[-1]] * padding
     steps = w.shape[1]
     outputs = [y[b] for b in members] + [np.empty((steps, packed.n_y))] * padding
     flags = [saturated[b] for b in members] + [np.empty(steps, dtype=np.bool_)] * padding
     # the final states through copies: a caller's final_state need not be contiguous
     finals = [np.empty(packed.n_x) for _ in range(LANES)]
     block_lost = np.empty(LANES, dtype=np.int64)
-    kernel(block_values(packed, lanes), limits, steps,
-           [np.ascontiguousarray(x0[b]) for b in lanes], [w[b] for b in lanes], outputs,
-           flags, finals, block_lost)
+    kernel(values, limits, steps, [np.ascontiguousarray(x0[b]) for b in lanes],
+           [w[b] for b in lanes], outputs, flags, finals, block_lost)
     for lane, b in enumerate(members):
         lost[b] = block_lost[lane]
         xf[b] = finals[lane]
