@@ -73,7 +73,14 @@ from mesg.mismatch import (
     mismatch_study,
 )
 from mesg.params import GyroParams, derived
-from mesg.reproduction_design import DESIGN_CLAIMS, DesignComparison, design_comparison
+from mesg.reproduction_design import (
+    DECOUPLERS,
+    DESIGN_CLAIMS,
+    DesignComparison,
+    comparison_of,
+    design_comparison,
+    design_row,
+)
 from mesg.reproduction_digital import DIGITAL_CLAIMS, digital_results
 from mesg.reproduction_loops import (
     CONFIGURATIONS,
@@ -202,7 +209,7 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
         Usually the embedded Table 1.
     pool : concurrent.futures.Executor, optional
         Worker processes (:func:`mesg.report.workers.figure_pool`): the design
-        comparison (its box searches, the longest part) runs in one of them while
+        comparison's two rows (their box searches, the longest part) run in them while
         this process computes the rest; the result is the same.
 
     Returns
@@ -213,7 +220,7 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
     nyquist = params.electronics.sample_rate_hz / 2
     comparison_grid = np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS)
     pending = None if pool is None else \
-        pool.submit(design_comparison, params, design, comparison_grid)
+        [pool.submit(design_row, params, design, inner, comparison_grid) for inner in DECOUPLERS]
     responses: dict[LoopOptions, FrequencyResponse] = {}
     reports: dict[LoopOptions, StabilityReport] = {}
     loops: dict[LoopOptions, LoopStability] = {}
@@ -229,7 +236,7 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
     floor, labels, excitation = digital_results(
         params, design, Loop.build(params, seed_loop("inner"), design=design))
     comparison = design_comparison(params, design, comparison_grid) if pending is None \
-        else pending.result()
+        else comparison_of([future.result() for future in pending], comparison_grid)
     rep = Reproduction(params, design, (), responses, reports, loops, mismatch, floor,
                        labels, excitation, open_loop_poles(params), comparison)
     return dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))

@@ -85,27 +85,42 @@ def design_comparison(params: GyroParams, design: ControllerDesign,
                       frequency_hz: np.ndarray) -> DesignComparison:
     """The rows and return-difference curves comparing the seed's D with the damped D
     on the DSP loop of ``params`` (``frequency_hz`` below Nyquist)."""
-    rows = {}
-    curves = {}
-    for inner in DECOUPLERS:
-        options = verification_options(inner)
-        loop = Loop.build(params, options, design=design)
-        status = loop_stability(loop, domain=DIGITAL)
-        down = up = pm = math.nan
-        if status.stable:
-            dac = break_point_margins(loop, "dac", DIGITAL)
-            down, up, pm = dac.gain_margin_down_db, dac.gain_margin_up_db, dac.phase_margin_deg
-        box = box_search(params, design, options, DEFAULT_BOX, DIGITAL, local_evaluations=0)
-        coupling = position_coupling_db(digital_frf(loop, np.array(COUPLING_HZ)))
-        rows[inner] = DesignRow(status, worst_damping(loop, DIGITAL), down, up, pm,
-                                box.unstable_vertices, box.vertices,
-                                dict(zip(COUPLING_HZ, coupling, strict=True)))
-        if params.isotropic:
-            L = digital_return_ratio(loop, "dac")(frequency_hz)
-            for name, sign in (("forward", 1.0), ("backward", -1.0)):
-                curves[inner, name] = np.abs(1.0 + L[:, 0, 0] + sign * 1j * L[:, 1, 0])
+    return comparison_of([design_row(params, design, inner, frequency_hz)
+                          for inner in DECOUPLERS], frequency_hz)
+
+
+def comparison_of(parts, frequency_hz: np.ndarray) -> DesignComparison:
+    """The comparison from :func:`design_row`'s results, one per decoupler of
+    :data:`DECOUPLERS` in that order (computed anywhere, e.g. in worker processes)."""
+    rows = {inner: row for inner, (row, _) in zip(DECOUPLERS, parts, strict=True)}
+    curves = {key: value for _, part in parts for key, value in part.items()}
     return DesignComparison(rows, np.asarray(frequency_hz, dtype=float), curves,
                             {inner: row.status for inner, row in rows.items()})
+
+
+def design_row(params: GyroParams, design: ControllerDesign, inner: str,
+               frequency_hz: np.ndarray
+               ) -> tuple[DesignRow, dict[tuple[str, str], np.ndarray]]:
+    """One decoupler's row of :func:`design_comparison` (its box search is most of the
+    work) and its return-difference curves (isotropic sets; empty otherwise)."""
+    options = verification_options(inner)
+    loop = Loop.build(params, options, design=design)
+    status = loop_stability(loop, domain=DIGITAL)
+    down = up = pm = math.nan
+    if status.stable:
+        dac = break_point_margins(loop, "dac", DIGITAL)
+        down, up, pm = dac.gain_margin_down_db, dac.gain_margin_up_db, dac.phase_margin_deg
+    box = box_search(params, design, options, DEFAULT_BOX, DIGITAL, local_evaluations=0)
+    coupling = position_coupling_db(digital_frf(loop, np.array(COUPLING_HZ)))
+    row = DesignRow(status, worst_damping(loop, DIGITAL), down, up, pm,
+                    box.unstable_vertices, box.vertices,
+                    dict(zip(COUPLING_HZ, coupling, strict=True)))
+    curves = {}
+    if params.isotropic:
+        L = digital_return_ratio(loop, "dac")(frequency_hz)
+        for name, sign in (("forward", 1.0), ("backward", -1.0)):
+            curves[inner, name] = np.abs(1.0 + L[:, 0, 0] + sign * 1j * L[:, 1, 0])
+    return row, curves
 
 
 @DESIGN_CLAIMS.register

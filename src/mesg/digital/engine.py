@@ -44,7 +44,8 @@ from mesg.errors import ConfigurationError
 
 @dataclass(frozen=True, eq=False)  # compared and hashed by identity (the jobs' cache)
 class PackedSystem:
-    """ELLPACK matrices of one or more Lur'e systems (leading axis = batch)."""
+    """ELLPACK matrices of one or more Lur'e systems (leading axis = batch); read-only
+    (:func:`run` keeps the lane blocks it plans for it)."""
 
     values: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]   # Mq, Ms, My, Mx
     columns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -98,6 +99,9 @@ def pack(systems: Sequence[LureSystem]) -> PackedSystem:
         values.append(v)
         columns.append(c)
         counts.append(n)
+    # read-only: the engine keeps what it derives from them per packed system (_JOBS)
+    for array in values + columns + counts:
+        array.flags.writeable = False
     first = systems[0]
     return PackedSystem(tuple(values), tuple(columns), tuple(counts), first.A.shape[0],
                         first.E.shape[1], first.Cy.shape[0],
