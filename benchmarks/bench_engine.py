@@ -203,7 +203,8 @@ def part_c(loop, batch: int, steps: int) -> dict:
         t_one, _, one = best_of(lambda: run(packed_all, ws))
     finally:
         numba.set_num_threads(threads)
-    engines_equal = all(np.array_equal(r[0], y_b) and np.array_equal(r[1], sat_b)
+    engines_equal = all(np.array_equal(r[0], y_b, equal_nan=True)
+                        and np.array_equal(r[1], sat_b)
                         and np.array_equal(r[2], lost_b) for r in (single, ellpack, one))
     groups = lanes.plan(packed_all)
 

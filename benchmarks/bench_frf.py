@@ -140,15 +140,21 @@ def threshold_table() -> list[dict]:
     fresh = min(timeit.repeat(lambda: mesg.closed_loop_frf(loop, f), number=5, repeat=3)) / 5
     reused = min(timeit.repeat(lambda: mesg.closed_loop_frf(loop, f, out=buffer), number=5,
                                repeat=3)) / 5
-    rows.append({"points": f.size, "fresh_s": fresh, "out_buffer_s": reused})
+    one = min(timeit.repeat(lambda: mesg.closed_loop_frf(
+        loop, f, inputs=["excite_x"], outputs=["pos_y"]), number=5, repeat=3)) / 5
+    rate = min(timeit.repeat(lambda: mesg.closed_loop_frf(
+        loop, f, inputs=["rate_x"], outputs=["rate_out_y"]), number=5, repeat=3)) / 5
+    rows.append({"points": f.size, "fresh_s": fresh, "out_buffer_s": reused,
+                 "one_path_s": one, "one_rate_path_s": rate})
     return rows
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--threshold", action="store_true",
-                        help="only measure the serial/parallel crossing and the out= "
-                             "buffer (what PARALLEL_MIN_POINTS is set from)")
+                        help="only measure the serial/parallel crossing, the out= "
+                             "buffer (what PARALLEL_MIN_POINTS is set from) and one "
+                             "requested path against all 24")
     parser.add_argument("--points", type=int, default=100_000,
                         help="number of log-spaced frequencies (default 100000)")
     parser.add_argument("--samples", type=int, default=40,
@@ -172,7 +178,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{1e3 * row['parallel_s']:>12.3f} {row['parallel_speedup']:>8.2f}")
         last = rows[-1]
         print(f"{last['points']} points: a fresh result {1e3 * last['fresh_s']:.2f} ms, "
-              f"a reused out= buffer {1e3 * last['out_buffer_s']:.2f} ms")
+              f"a reused out= buffer {1e3 * last['out_buffer_s']:.2f} ms; one path "
+              f"(excite_x -> pos_y) {1e3 * last['one_path_s']:.2f} ms, one rate path "
+              f"(rate_x -> rate_out_y, through O) {1e3 * last['one_rate_path_s']:.2f} ms")
         if args.json:
             write_json(args.json, {"threshold": rows, "environment": environment()})
         return 0

@@ -6,14 +6,25 @@ the compiled engine. Prints the simulated time, the wall time (best of N after a
 warm-up) and their ratio, and the engine's samples per second. Not a test: no target
 is asserted; the ratio says how much faster than the bench the virtual bench is.
 
-    python benchmarks/bench_sweep.py [--repeats 3] [--json FILE]
+    python benchmarks/bench_sweep.py [--repeats 3] [--scaling] [--json FILE]
+
+``--scaling`` also times the same sweep at 26, 51, 101 and 201 points: how the cost grows
+with the points (each point's settle and integration are its own samples; the cost
+per simulated sample is what stays constant when the engine dominates).
+
+A real analyzer steps its source from one frequency to the next without stopping it,
+so the loop's state carries over from point to point (mesg keeps that: each point
+starts from the state the previous one ended in); the points of one sweep are
+therefore sequential, and it is independent sweeps (several loops, a population) that
+can run as one batch.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
+
+from _common import write_json
 
 import mesg
 from mesg.bench import SweepSettings
@@ -23,6 +34,8 @@ from mesg.bench.procedures import PRESET_SETTLE_MIN_S, run_preset
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scaling", action="store_true",
+                        help="also time the sweep at 26, 51, 101 and 201 points")
     parser.add_argument("--json", metavar="FILE")
     args = parser.parse_args()
     loop = mesg.Loop.build(mesg.load_params(), mesg.LoopOptions("inner", "rigid-body"))
@@ -45,9 +58,24 @@ def main() -> int:
     print(f"simulated {result.simulated_s:.2f} s in {wall:.3f} s wall (best of "
           f"{args.repeats}): {row['simulated_per_wall']:.1f}x faster than real time, "
           f"{row['samples_per_s'] / 1e6:.2f} M samples/s")
+    if args.scaling:
+        row["scaling"] = []
+        for points in (26, 51, 101, 201):
+            grid = SweepSettings(1.0, 1000.0, points=points, settle_cycles=5,
+                                 integrate_cycles=10)
+            best = float("inf")
+            for _ in range(args.repeats):
+                start = time.perf_counter()
+                _, swept = run_preset(loop, "inner-verify", grid)
+                best = min(best, time.perf_counter() - start)
+            row["scaling"].append({"points": points, "simulated_s": swept.simulated_s,
+                                   "wall_s": best,
+                                   "ns_per_sample": 1e9 * best / (swept.simulated_s * fs)})
+        print("cost against the points: " + ", ".join(
+            f"{r['points']} points {r['wall_s']:.2f} s ({r['simulated_s']:.0f} s simulated, "
+            f"{r['ns_per_sample']:.0f} ns/sample)" for r in row["scaling"]))
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as stream:
-            json.dump(row, stream, indent=1)
+        write_json(args.json, row)
     return 0
 
 

@@ -78,7 +78,6 @@ from mesg.reproduction_design import (
     DESIGN_CLAIMS,
     DesignComparison,
     comparison_of,
-    design_comparison,
     design_row,
 )
 from mesg.reproduction_digital import DIGITAL_CLAIMS, digital_results
@@ -208,7 +207,7 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
     params : GyroParams
         Usually the embedded Table 1.
     pool : concurrent.futures.Executor, optional
-        Worker processes (:func:`mesg.report.workers.figure_pool`): the design
+        Worker processes (:func:`mesg.report.workers.worker_pool`): the design
         comparison's two rows (their box searches, the longest part) run in them while
         this process computes the rest; the result is the same.
 
@@ -219,8 +218,10 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
     design = design_controller(params)
     nyquist = params.electronics.sample_rate_hz / 2
     comparison_grid = np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS)
-    pending = None if pool is None else \
-        [pool.submit(design_row, params, design, inner, comparison_grid) for inner in DECOUPLERS]
+    from mesg.report.workers import result_or_compute, submit_or_none
+
+    pending = [submit_or_none(pool, design_row, params, design, inner, comparison_grid)
+               for inner in DECOUPLERS]
     responses: dict[LoopOptions, FrequencyResponse] = {}
     reports: dict[LoopOptions, StabilityReport] = {}
     loops: dict[LoopOptions, LoopStability] = {}
@@ -235,8 +236,9 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
     mismatch = mismatch_study(params, design)
     floor, labels, excitation = digital_results(
         params, design, Loop.build(params, seed_loop("inner"), design=design))
-    comparison = design_comparison(params, design, comparison_grid) if pending is None \
-        else comparison_of([future.result() for future in pending], comparison_grid)
+    comparison = comparison_of(
+        [result_or_compute(future, design_row, params, design, inner, comparison_grid)
+         for inner, future in zip(DECOUPLERS, pending, strict=True)], comparison_grid)
     rep = Reproduction(params, design, (), responses, reports, loops, mismatch, floor,
                        labels, excitation, open_loop_poles(params), comparison)
     return dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))

@@ -848,3 +848,14 @@ def test_a_batch_on_the_thread_pool_equals_the_serial_run(monkeypatch, blocks):
     assert used == [2]  # no pool the second time
     _assert_bitwise(pooled, serial)
     _assert_bitwise(pooled, _batch(systems, w, monkeypatch=monkeypatch, mode="single"))
+
+
+def test_a_packed_system_is_read_only():
+    """The engine keeps each packed system's lane blocks (coefficients and converter
+    limits copied per block): changing the system in place is refused, not half-used."""
+    system = digital_loop(table1_loop("inner"))
+    packed = pack([system] * 9)
+    for array in (*packed.values, *packed.columns, *packed.counts, packed.adc_step,
+                  packed.adc_limit, packed.dac_limit, packed.dac_step):
+        with pytest.raises(ValueError, match="read-only"):
+            array[...] = 0

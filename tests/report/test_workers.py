@@ -1,28 +1,34 @@
 """The report's worker processes (mesg.report.workers): figures rendered by a real
-forkserver pool are the bytes of a rendering in this process; one job means no pool; a
-pool that breaks leaves the rest to this process. (Every figure through the command,
-pool against ``--jobs 1``: tests/report/test_report.py::test_rerun_gives_identical_bytes.)"""
+forkserver pool are the bytes of a rendering in this process, and a design-comparison
+row computed in a worker is the session reproduction's; one job means no pool; a pool
+that breaks or cannot take work leaves it to this process; bad job counts are refused.
+(Every figure through the command, pool against ``--jobs 1``:
+tests/report/test_report.py::test_rerun_gives_identical_bytes; a SIGKILLed command
+leaves no worker behind: tests/io/test_kills.py.)"""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from concurrent.futures import Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 
+import numpy as np
 import pytest
 
-from mesg.errors import MesgWarning
+from mesg.errors import ArgumentTypeError, ConfigurationError, MesgWarning
 from mesg.report import workers
 
 NAMES = ("fig10_closed_loop", "pole_map")
 
 
 def test_one_job_is_no_pool():
-    assert workers.figure_pool(1) is None
+    assert workers.worker_pool(1) is None
     assert workers.default_jobs() >= 1
 
 
 def test_a_real_pool_renders_the_bytes_of_this_process(table1_reproduction):
-    pool = workers.figure_pool(2)
+    pool = workers.worker_pool(2)
     assert pool is not None
     try:
         pooled = dict(workers.render_figures(table1_reproduction, NAMES, pool))
@@ -47,7 +53,71 @@ class _Broken(Executor):
 
 
 def test_a_broken_pool_leaves_the_figures_to_this_process(table1_reproduction):
-    with pytest.warns(MesgWarning, match="figure workers stopped"):
+    with pytest.warns(MesgWarning, match="a worker process stopped"):
         rendered = list(workers.render_figures(table1_reproduction, NAMES[:1], _Broken()))
     assert [name for name, _ in rendered] == [NAMES[0]]
     assert rendered[0][1]["png"] == workers.render(table1_reproduction, NAMES[0])["png"]
+
+
+class _Full(Executor):
+    """A pool that cannot start another process (the system's process limit)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        raise BlockingIOError("Resource temporarily unavailable")
+
+
+def test_a_pool_that_takes_no_work_leaves_it_to_this_process(table1_reproduction):
+    with pytest.warns(MesgWarning, match="cannot take work"):
+        rendered = dict(workers.render_figures(table1_reproduction, NAMES[:1], _Full()))
+    assert rendered[NAMES[0]]["svg"] == workers.render(table1_reproduction, NAMES[0])["svg"]
+
+
+@pytest.mark.parametrize("jobs, error, message", [
+    (0, ConfigurationError, "jobs = 0: expected 1 to 256"),
+    (257, ConfigurationError, "jobs = 257: expected 1 to 256"),
+    (2.5, ArgumentTypeError, "jobs = 2.5: expected a whole number"),
+    ("2", ArgumentTypeError, "jobs = '2': expected a whole number"),
+    (True, ArgumentTypeError, "jobs = True: expected a whole number")])
+def test_bad_job_counts_are_refused(jobs, error, message):
+    with pytest.raises(error, match=message):
+        workers.worker_pool(jobs)
+
+
+def test_the_command_refuses_too_many_jobs_in_one_line(tmp_path):
+    from mesg.cli.core import MAX_JOBS
+
+    assert MAX_JOBS == workers.MAX_JOBS
+    done = subprocess.run([sys.executable, "-m", "mesg.cli", "reproduce", "--jobs", "2147483648",
+                           "--out", str(tmp_path / "rep")], capture_output=True, text=True,
+                          check=False)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--jobs '2147483648': expected a whole number from 1 to 256" \
+        in lines[0]
+    assert "Traceback" not in done.stderr and not (tmp_path / "rep").exists()
+
+
+def test_a_design_row_from_a_worker_is_the_reproductions(table1_reproduction):
+    """The reproduction's pool route: the damped decoupler's row (its 1024-corner box
+    search) computed in a worker process equals the session's in-process one."""
+    from mesg.reproduction_design import comparison_of, design_row
+
+    rep = table1_reproduction
+    grid = rep.design_comparison.frequency_hz
+    pool = workers.worker_pool(2)
+    try:
+        future = workers.submit_or_none(pool, design_row, rep.params, rep.design, "damped",
+                                        grid)
+        row, curves = workers.result_or_compute(future, design_row, rep.params, rep.design,
+                                                "damped", grid)
+    finally:
+        workers.close_pool(pool)
+    expected = rep.design_comparison.rows["damped"]
+    assert row.unstable_corners == expected.unstable_corners and row.corners == 1024
+    assert row.damping == expected.damping and row.pm == expected.pm
+    assert row.coupling == expected.coupling
+    for key in curves:
+        assert np.array_equal(curves[key], rep.design_comparison.return_difference[key])
+    # rows computed anywhere make the comparison
+    again = comparison_of([(rep.design_comparison.rows["seed"], {}), (row, curves)], grid)
+    assert again.rows["damped"] is row and np.array_equal(again.frequency_hz, grid)

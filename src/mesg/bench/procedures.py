@@ -269,14 +269,16 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
     hold_s = real_number("turntable", "hold_s", hold_s, positive=True, unit="s")
     status = loop_stability(loop, options or DigitalOptions())
     outputs, saturated, contact = [], [], []
-    runs = simulate_runs(loop, rise_s + hold_s,
-                         [{"rate_x": SmoothStep(math.radians(rate), rise_s)} for rate in rates],
-                         options=options, rng=rng)
-    for run in runs:
-        tail = run.time_s >= rise_s + hold_s / 2
-        outputs.append(float(np.mean(run.signals["drive_y"][tail])))
-        saturated.append(run.any_saturated or run.lost_at_s is not None)
-        contact.append(run.contact)
+    stimuli = [{"rate_x": SmoothStep(math.radians(rate), rise_s)} for rate in rates]
+    # 64 rates at a time in one batch: memory bounded whatever the list, noise still
+    # drawn rate after rate
+    for first in range(0, len(stimuli), 64):
+        for run in simulate_runs(loop, rise_s + hold_s, stimuli[first:first + 64],
+                                 options=options, rng=rng):
+            tail = run.time_s >= rise_s + hold_s / 2
+            outputs.append(float(np.mean(run.signals["drive_y"][tail])))
+            saturated.append(run.any_saturated or run.lost_at_s is not None)
+            contact.append(run.contact)
     outputs = np.array(outputs)
     ok = ~np.array(saturated) & ~np.array(contact)
     if ok.sum() < 3 or np.unique(rates[ok]).size < 2:

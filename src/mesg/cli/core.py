@@ -32,6 +32,7 @@ from mesg.cli.options import (
     add_loop,
     add_max_memory,
     add_params,
+    bounded_int_arg,
     build_loop,
     digital_options,
     freq_list_arg,
@@ -39,7 +40,6 @@ from mesg.cli.options import (
     noise_rng,
     points_arg,
     positive_float_arg,
-    positive_int_arg,
     refuse_unused,
     signed_list_arg,
     within_memory,
@@ -110,6 +110,10 @@ def check_chunk(chunk) -> None:
 # reproduce
 # --------------------------------------------------------------------------------------
 
+#: mesg.report.workers.MAX_JOBS (not imported here: that package loads matplotlib)
+MAX_JOBS = 256
+
+
 def add_reproduce(p: argparse.ArgumentParser) -> None:
     """Options of ``mesg reproduce``."""
     p.add_argument("--params", metavar="FILE",
@@ -117,7 +121,8 @@ def add_reproduce(p: argparse.ArgumentParser) -> None:
                         "(default: Table 1 alone)")
     p.add_argument("--out", metavar="DIR", default="mesg-report", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.add_argument("--jobs", type=positive_int_arg("--jobs"), metavar="N", default=None,
+    p.add_argument("--jobs", type=bounded_int_arg("--jobs", 1, MAX_JOBS), metavar="N",
+                   default=None,
                    help="worker processes for the design comparison and the figures "
                         "(default: the cores available; 1: all in this process; the "
                         "files are the same bytes either way)")
@@ -128,7 +133,7 @@ def reproduce(args) -> None:
     from mesg.io.atomic import OutputFolder
     from mesg.params import load_params
     from mesg.report import write_report
-    from mesg.report.workers import figure_pool
+    from mesg.report.workers import close_pool, worker_pool
     from mesg.reproduction import reproduce as run_reproduction
 
     def say(line: str) -> None:
@@ -141,14 +146,15 @@ def reproduce(args) -> None:
     # the report is built beside the folder and swapped in whole.
     with OutputFolder(args.out) as folder:
         say(f"reproducing the seed's analysis on {params.source}")
-        pool = figure_pool(args.jobs)
+        pool = worker_pool(args.jobs)
         try:
             rep = run_reproduction(params, pool=pool)
             say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
             write_report(rep, folder, say, pool=pool)
-        finally:
-            if pool is not None:
-                pool.shutdown(cancel_futures=True)
+        except BaseException:  # an error, Ctrl-C, SIGTERM: end the workers at once
+            close_pool(pool, abort=True)
+            raise
+        close_pool(pool)
     say(f"done in {time.perf_counter() - start:.1f} s")
 
 

@@ -79,6 +79,17 @@ def _whole_number_arg(option: str, low: int):
     return parse
 
 
+def bounded_int_arg(option: str, low: int, high: int):
+    """An argparse type for ``option``: a whole number from ``low`` to ``high``."""
+    def parse(text: str) -> int:
+        value = _whole_number_arg(option, low)(text)
+        if value > high:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: expected a whole number "
+                                             f"from {low} to {high}")
+        return value
+    return parse
+
+
 def positive_int_arg(option: str):
     """An argparse type for ``option``: a whole number >= 1."""
     return _whole_number_arg(option, 1)

@@ -99,16 +99,14 @@ def pack(systems: Sequence[LureSystem]) -> PackedSystem:
         values.append(v)
         columns.append(c)
         counts.append(n)
+    limits = [np.array([getattr(s, name) for s in systems])
+              for name in ("adc_step", "adc_limit", "dac_limit", "dac_step")]
     # read-only: the engine keeps what it derives from them per packed system (_JOBS)
-    for array in values + columns + counts:
+    for array in values + columns + counts + limits:
         array.flags.writeable = False
     first = systems[0]
     return PackedSystem(tuple(values), tuple(columns), tuple(counts), first.A.shape[0],
-                        first.E.shape[1], first.Cy.shape[0],
-                        np.array([s.adc_step for s in systems]),
-                        np.array([s.adc_limit for s in systems]),
-                        np.array([s.dac_limit for s in systems]),
-                        np.array([s.dac_step for s in systems]))
+                        first.E.shape[1], first.Cy.shape[0], *limits)
 
 
 @njit(cache=True, inline="always")
@@ -209,9 +207,9 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
     that share a pattern in lane blocks (:mod:`mesg.digital.lanes`) where there are
     enough of them, on a pool of threads when the work is large; False, nothing run,
     when there is no such kernel."""
-    from mesg.digital.straight import kernel_for
+    from mesg.native import compiler
 
-    if kernel_for(packed, 0, fastmath) is None:  # no compiler, or switched off
+    if os.environ.get("MESG_ENGINE", "").lower() == "ellpack" or compiler() is None:
         return False
     vq, vs, vy, vx = packed.values
     jobs = _jobs(packed, fastmath)
@@ -249,8 +247,9 @@ _JOBS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _jobs(packed: PackedSystem, fastmath: bool):
-    """The batch's work: lane blocks ``(kernel, members, (values, masks, limits))`` and
-    single runs ``(kernel, [member], None)``; None when a single kernel is missing."""
+    """The batch's work: lane blocks ``(kernel, members, ((values, masks), limits))`` and
+    single runs ``(kernel, [member], None)``; None when a single kernel is missing (its
+    build failed: the batch runs on the ELLPACK kernels)."""
     from mesg.digital import lanes
     from mesg.digital.straight import kernel_for
 
@@ -260,7 +259,8 @@ def _jobs(packed: PackedSystem, fastmath: bool):
         return known[key]
     jobs: list = []
     blocked: set[int] = set()
-    for layout, members in lanes.plan(packed):
+    planned = [] if key[1] == "single" else lanes.plan(packed)
+    for layout, members in planned:
         block_kernel = lanes.kernel_for(layout, fastmath)
         if block_kernel is None:
             continue
@@ -326,8 +326,8 @@ def run(packed: PackedSystem, w: np.ndarray, x0: np.ndarray | None = None,
         Filled with the state after the last step (NaN for a lost rotor), to continue
         a run in segments (the swept-sine analyzer does).
     fastmath : bool
-        Let the compiler reassociate the sums and fuse products into them (the
-        straight-line kernels only): no longer bitwise identical to the ELLPACK kernels
+        Let the compiler reassociate the sums and fuse products into them (the generated
+        C kernels, single and lane blocks): no longer bitwise identical to the ELLPACK kernels
         (about 3e-13 of an output's scale on Table 1), and no faster on x86-64 without
         FMA.
 

@@ -77,7 +77,7 @@ _TARGET: dict[str, str] = {}
 _VALUES = ("vq", "vs", "vy", "vx")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: compared by identity, keyed by .key
 class Layout:
     """What one lane kernel computes: per matrix (Mq, Ms, My, Mx of
     :mod:`mesg.digital.engine`) and row, the columns any member of its group has a
@@ -309,16 +309,27 @@ def source(layout: Layout) -> str:
 
 
 def _target(name: str) -> str:
-    """What ``-march=native`` means on this machine (the library is built for it)."""
+    """What ``-march=native`` means on this machine (the library is built for it): the
+    compiler's whole target description (every ``-m`` feature it enables), else — a
+    compiler that does not print one — the processor's feature flags, so that a cache
+    shared between machines never hands one a library for another's instructions."""
     if name not in _TARGET:
+        text = ""
         try:
             done = subprocess.run([name, "-march=native", "-Q", "--help=target"],
                                   capture_output=True, text=True, timeout=30, check=False)
-            picked = [line.split() for line in done.stdout.splitlines()
-                      if line.strip().startswith(("-march=", "-mtune="))]
-            _TARGET[name] = " ".join(" ".join(p) for p in picked) or done.stdout
+            text = done.stdout if done.returncode == 0 else ""
         except (OSError, subprocess.SubprocessError):
-            _TARGET[name] = "unknown"
+            pass
+        if "-march=" not in text:
+            try:
+                with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as info:
+                    text = next((line for line in info if line.startswith(("flags",
+                                                                            "Features"))),
+                                "") or "unknown"
+            except OSError:
+                text = f"unknown {os.uname().machine} host {os.uname().nodename}"
+        _TARGET[name] = hashlib.sha256(text.encode()).hexdigest()
     return _TARGET[name]
 
 

@@ -33,7 +33,9 @@ excite_y[k], noise_x[k], noise_y[k]). With Q and sat the identity it is linear, 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -321,14 +323,57 @@ def converter_sides(description: LoopDescription) -> Partition:
     return sides
 
 
+#: Discretised DSPs and sampled plants by content (:func:`_remembered`): a box search or a
+#: population rebuilds the same controller and decouplers, or the same plant, many times.
+_REMEMBERED: OrderedDict = OrderedDict()
+_REMEMBERED_SIZE = 256
+_REMEMBERED_LOCK = threading.Lock()
+
+
+def _content(block: Block) -> tuple:
+    """What a block's model is, exactly: names, shapes and every bit of its matrices."""
+    m = block.model
+    return (block.name, m.inputs, m.outputs, m.states,
+            *((a.shape, a.dtype.str, a.tobytes()) for a in (m.A, m.B, m.C, m.D)))
+
+
+def _remembered(key: tuple, build: Callable[[], object]):
+    """``build()``, or what it returned for the same ``key`` before (LRU of
+    :data:`_REMEMBERED_SIZE`); the arrays of what is kept are made read-only, since
+    every later build with that key shares them."""
+    with _REMEMBERED_LOCK:
+        if key in _REMEMBERED:
+            _REMEMBERED.move_to_end(key)
+            return _REMEMBERED[key]
+    value = build()
+    for name in ("A", "B", "C", "D", "Phi", "G_new", "G_old", "G_rate0", "G_rate1"):
+        array = getattr(value, name, None)
+        if isinstance(array, np.ndarray):
+            array.flags.writeable = False
+    with _REMEMBERED_LOCK:
+        _REMEMBERED[key] = value
+        while len(_REMEMBERED) > _REMEMBERED_SIZE:
+            _REMEMBERED.popitem(last=False)
+    return value
+
+
 def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: DigitalOptions
          ) -> StateSpaceBlock:
     """The DSP's difference equations: inputs the ADC readings and the DSP's external
-    inputs; outputs the DAC commands and ``outputs``."""
+    inputs; outputs the DAC commands and ``outputs``. Remembered by the DSP blocks'
+    content (not for the matched map, whose elements come from a callable)."""
     period = loop.plant.electronics.sample_period_s
     prewarp = prewarp_frequency(loop, options)
-    blocks = [_discretised(b, period, options, prewarp) for b in sides.dsp]
-    return connect(blocks, sides.adc + sides.dsp_inputs, sides.dac + outputs)
+
+    def build() -> StateSpaceBlock:
+        blocks = [_discretised(b, period, options, prewarp) for b in sides.dsp]
+        return connect(blocks, sides.adc + sides.dsp_inputs, sides.dac + outputs)
+
+    if options.method is Method.MATCHED:
+        return build()
+    key = ("dsp", period, prewarp, options.method.value, sides.adc, sides.dsp_inputs,
+           sides.dac, outputs, tuple(_content(b) for b in sides.dsp))
+    return _remembered(key, build)
 
 
 def dsp_statespace(loop: Loop, options: DigitalOptions | None = None,
@@ -362,6 +407,14 @@ def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
     """The analog blocks (rotor, torquer, amplifier, pick-off, ...), the DAC voltage and
     its external inputs (the case rate first) in, the ADC signals out, sampled exactly
     with the DAC's fractional delay; the external inputs are held first-order."""
+    e = loop.plant.electronics
+    key = ("plant", e.sample_period_s, e.compute_delay_samples % 1.0, sides.dac,
+           sides.analog_inputs, sides.adc, tuple(_content(b) for b in sides.analog))
+    return _remembered(key, lambda: _sample_analog(loop, sides))
+
+
+def _sample_analog(loop: Loop, sides: Partition) -> SampledPlant:
+    """:func:`_sampled_plant`, computed."""
     e = loop.plant.electronics
     analog = connect([b.model for b in sides.analog], sides.dac + sides.analog_inputs,
                      sides.adc)

@@ -296,7 +296,7 @@ def simulate_runs(loop: Loop, duration_s: float,
     list of SimulationResult
         One per run, in order.
     """
-    if isinstance(stimuli, Mapping) or not isinstance(stimuli, Sequence):
+    if isinstance(stimuli, Mapping | str) or not isinstance(stimuli, Sequence):
         raise ArgumentTypeError(f"simulate_runs: stimuli = {type(stimuli).__name__}: "
                                 "expected a sequence of mappings, one per run")
     for each in stimuli or [{}]:

@@ -20,9 +20,12 @@ built once into the private per-user cache of :func:`mesg.native.cache_folder`
 the system's temporary folder), named by the source's hash, and loaded from there afterwards
 (about 0.1-0.3 s to build; the digest also covers the compiler's target and version,
 a library that fails to load is rebuilt once, and a build that fails warns once and
-leaves that structure to the ELLPACK kernel). A batch of enough work (2^19 steps in
-all) runs each member through its pattern's kernel on a pool of threads (ctypes
-releases the GIL), one per numba thread. ``fastmath=True``
+leaves that structure to the ELLPACK kernel). Statements of :data:`GROUP` rows are
+interleaved (each row's sum is a chain of dependent additions; chains side by side keep
+the pipeline full), each row still summed in its own order. A batch runs its members
+in the lane blocks of :mod:`mesg.digital.lanes` where four or more fit one, the others
+through this kernel, on a pool of threads (ctypes releases the GIL) when there are
+2^19 steps of work in all. ``fastmath=True``
 (:func:`mesg.digital.engine.run`) builds a variant the compiler may reassociate (and
 contract into FMAs where the target has them; x86-64 without ``-march`` does not): not
 bitwise, about 3e-13 of an output's scale on Table 1. Without a C compiler,
@@ -62,15 +65,15 @@ _BUILD_LOCK = threading.Lock()
 _IDENTITY: dict[str, str] = {}
 
 
-def rows(targets: list[str], values: str, width: int, numbers, columns, counts,
-         zero: str = "0.0") -> list[str]:
+def rows(targets: list[str], values: str, width: int, numbers, columns, counts
+         ) -> list[str]:
     """The statements of rows ``numbers`` of one packed matrix (``columns``, ``counts``:
     its index arrays), written to ``targets``. The rows' statements are interleaved —
     each row's sum is a chain of dependent additions, and chains side by side keep the
-    pipeline full — while each row is still summed from ``zero`` in its own order, so
+    pipeline full — while each row is still summed from 0.0 in its own order, so
     the arithmetic is that of a row at a time (the ELLPACK kernel's)."""
     names = [f"a{i}" for i in range(len(numbers))]
-    lines = [f"        {name} = {zero};" for name in names]
+    lines = [f"        {name} = 0.0;" for name in names]
     for j in range(max((int(counts[r]) for r in numbers), default=0)):
         for name, r in zip(names, numbers, strict=True):
             if j < int(counts[r]):
@@ -178,7 +181,7 @@ def kernel_for(packed, member: int = 0, fastmath: bool = False):
 
 
 def build(text: str, flags: tuple[str, ...], symbol: str, wrap, target: str = "",
-          fallback: str = "the ELLPACK kernel, 2.6x slower"):
+          fallback: str = "the ELLPACK kernel, about 3x slower"):
     """The kernel ``wrap(function)`` of the C function ``symbol`` of one source: loaded
     from the cache, or built into it (once more if the cached library does not load);
     None, with one warning, when that fails. ``target``: what else the build depends

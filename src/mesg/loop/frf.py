@@ -256,8 +256,8 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
     inputs, outputs : sequence of str, optional
         The inputs (of :data:`~mesg.loop.INPUTS`) and outputs (of
         :data:`~mesg.loop.OUTPUTS`) to compute, in that order, each once; default all.
-        Only those paths are computed (one path in about half the time of all 24); their
-        values are those of the whole response, bit for bit.
+        Only those paths are computed (one path in about 40 % of the time of all 24);
+        their values are those of the whole response, bit for bit.
     out : ndarray, shape (n, len(outputs), len(inputs)), complex128, C-contiguous, optional
         Where to write the response (on the compiled path a buffer reused across calls
         saves allocating and first touching a fresh one, about 2 ms of 21 at 1e5
@@ -331,7 +331,11 @@ def _names(what: str, given: Sequence[str] | None, allowed: tuple[str, ...]
     if isinstance(given, str):
         raise ArgumentTypeError(f"closed_loop_frf: {what} = {given!r}: expected a sequence "
                                 f"of names, e.g. ({allowed[0]!r},)")
-    names = tuple(given)
+    try:
+        names = tuple(given)
+    except TypeError:
+        raise ArgumentTypeError(f"closed_loop_frf: {what} = {given!r}: expected a sequence "
+                                f"of names, e.g. ({allowed[0]!r},)") from None
     unknown = [n for n in names if n not in allowed]
     if unknown or not names or len(set(names)) != len(names):
         problem = (f"unknown {unknown[0]!r}" if unknown else

@@ -8,14 +8,21 @@ share one interpreter lock). The pool is a ``forkserver`` one: its server import
 and matplotlib once, while the parent is still computing, and each worker is forked
 from that clean server, never from the parent, whose numba and BLAS threads a fork
 would copy in an unknown state. Each worker receives the pickled
-:class:`~mesg.reproduction.Reproduction` once per task as bytes and unpickles it once
-(kept by its digest), and returns the files' bytes; the figures are the same function
-of the same data with the same settings, so the bytes equal a serial rendering's
-(``tests/report/test_workers.py``).
+:class:`~mesg.reproduction.Reproduction` as bytes, unpickles it once (kept by its
+digest) and returns the files' bytes; the figures are the same function of the same
+data with the same settings, so the bytes equal a serial rendering's
+(``tests/report/test_workers.py``, ``tests/report/test_report.py``).
 
-:func:`figure_pool` opens the pool; ``jobs = 1`` (or a machine of one core) renders in
-the calling process instead, and a pool that cannot start falls back to that too,
-with a warning.
+Workers ignore Ctrl-C (the parent handles it and ends them: :func:`close_pool`) and
+leave within 0.2 s of the parent's death, even by SIGKILL (then the server, which
+waits for every holder of its pipe, leaves too), so a killed ``mesg reproduce`` leaves
+no process behind. A pool that cannot start, or
+that breaks, leaves the work to the calling process with a warning.
+
+From library code: :func:`worker_pool` starts ``multiprocessing``'s forkserver (its
+preload list is process-wide state); as with any process pool, a script that uses one
+needs its ``if __name__ == "__main__":`` guard (the server imports the main module),
+and the pool must be closed (:func:`close_pool`).
 """
 
 from __future__ import annotations
@@ -25,12 +32,14 @@ import io
 import multiprocessing
 import os
 import pickle
+import signal
+import threading
+import time
 import warnings
 from collections.abc import Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 
-from mesg.errors import MesgWarning
+from mesg.errors import ArgumentTypeError, ConfigurationError, MesgWarning
 
 #: Modules the pool's server imports once, before any worker is forked from it.
 PRELOAD = ("mesg.plots", "mesg.reproduction", "mesg.reproduction_design")
@@ -46,20 +55,111 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def figure_pool(jobs: int | None = None) -> Executor | None:
+#: More workers than this is a mistake, not a machine.
+MAX_JOBS = 256
+
+
+def worker_pool(jobs: int | None = None) -> Executor | None:
     """A pool of ``jobs`` worker processes (default :func:`default_jobs`), None for one
-    job or when no pool can start (then everything runs in this process)."""
+    job or when no pool can start (then everything runs in this process).
+
+    Raises
+    ------
+    ArgumentTypeError
+        ``jobs`` is not a whole number.
+    ConfigurationError
+        ``jobs`` is below 1 or above :data:`MAX_JOBS`.
+    """
+    if jobs is not None:
+        if isinstance(jobs, bool) or not isinstance(jobs, int):
+            raise ArgumentTypeError(f"worker_pool: jobs = {jobs!r}: expected a whole number "
+                                    f"from 1 to {MAX_JOBS}")
+        if not 1 <= jobs <= MAX_JOBS:
+            raise ConfigurationError(f"worker_pool: jobs = {jobs}: expected 1 to {MAX_JOBS}")
     jobs = default_jobs() if jobs is None else jobs
     if jobs <= 1:
         return None
     try:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(PRELOAD))
-        return ProcessPoolExecutor(max_workers=jobs, mp_context=context)
+        return ProcessPoolExecutor(max_workers=jobs, mp_context=context,
+                                   initializer=_worker_start, initargs=(os.getpid(),))
     except (OSError, ValueError) as error:
         warnings.warn(f"no worker processes ({error}); the report renders in one process",
                       MesgWarning, stacklevel=2)
         return None
+
+
+def close_pool(pool: Executor | None, *, abort: bool = False) -> None:
+    """Shut ``pool`` down: wait for its work, or with ``abort`` (an error, Ctrl-C or
+    SIGTERM in the parent) cancel what has not started and end the workers at once."""
+    if pool is None:
+        return
+    if not abort:
+        pool.shutdown()
+        return
+    pool.shutdown(wait=False, cancel_futures=True)
+    # concurrent.futures has no public way to end running workers before Python 3.14
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            process.terminate()
+        except (OSError, AttributeError):
+            pass
+
+
+def _worker_start(parent: int) -> None:
+    """In each worker: Ctrl-C is the parent's to handle; leave when the parent is gone
+    (polled: the forkserver hands every worker the fd that would tell it, so neither
+    would notice otherwise)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while _alive(parent):
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="mesg-parent-watch", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a killed one not yet reaped is a zombie: not
+    running, though it still has its pid)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):  # no /proc: the signal test is all there is
+        return True
+
+
+def submit_or_none(pool: Executor | None, function, *args) -> Future | None:
+    """``pool.submit(function, *args)``; None without a pool or when the pool cannot take
+    the work (the caller then computes it itself), with a warning."""
+    if pool is None:
+        return None
+    try:
+        return pool.submit(function, *args)
+    except (BrokenExecutor, OSError, RuntimeError) as error:
+        warnings.warn(f"the worker processes cannot take work ({error}); computing in this "
+                      "process", MesgWarning, stacklevel=2)
+        return None
+
+
+def result_or_compute(future: Future | None, function, *args):
+    """``future``'s result, or ``function(*args)`` computed here when there is no future
+    or its worker broke (with a warning); an error the function raised is raised."""
+    if future is not None:
+        try:
+            return future.result()
+        except (BrokenExecutor, OSError) as error:
+            warnings.warn(f"a worker process stopped ({error}); computing in this process",
+                          MesgWarning, stacklevel=2)
+    return function(*args)
 
 
 def render(rep, name: str) -> dict[str, bytes]:
@@ -96,20 +196,13 @@ def _render_pickled(data: bytes, digest: str, name: str) -> dict[str, bytes]:
 def render_figures(rep, names: tuple[str, ...], pool: Executor | None
                    ) -> Iterator[tuple[str, dict[str, bytes]]]:
     """Each figure's files, in the order of ``names``, rendered by ``pool``'s workers
-    (in this process without a pool, or if the pool breaks)."""
+    (in this process without a pool, or for what a broken pool could not do)."""
     if pool is None:
         for name in names:
             yield name, render(rep, name)
         return
     data = pickle.dumps(rep, protocol=pickle.HIGHEST_PROTOCOL)
     digest = hashlib.sha256(data).hexdigest()
-    futures = [pool.submit(_render_pickled, data, digest, name) for name in names]
-    for index, (name, future) in enumerate(zip(names, futures, strict=True)):
-        try:
-            yield name, future.result()
-        except BrokenProcessPool as error:
-            warnings.warn(f"the figure workers stopped ({error}); rendering the rest in "
-                          "this process", MesgWarning, stacklevel=2)
-            for rest in names[index:]:
-                yield rest, render(rep, rest)
-            return
+    futures = [submit_or_none(pool, _render_pickled, data, digest, name) for name in names]
+    for name, future in zip(names, futures, strict=True):
+        yield name, result_or_compute(future, render, rep, name)

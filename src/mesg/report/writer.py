@@ -172,7 +172,7 @@ def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
         Called with a short line as each file is written.
     pool : concurrent.futures.Executor, optional
         Worker processes that render the figures side by side
-        (:func:`mesg.report.workers.figure_pool`); the files are the same bytes as
+        (:func:`mesg.report.workers.worker_pool`); the files are the same bytes as
         without one (default: rendered in this process).
 
     Returns
