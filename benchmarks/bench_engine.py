@@ -92,15 +92,8 @@ def part_a(system: LureSystem, steps: int) -> dict:
     from mesg.digital.straight import kernel_for
 
     straight_ran = kernel_for(packed) is not None  # else both rows are the ELLPACK kernel
-    previous = os.environ.get("MESG_ENGINE")
-    os.environ["MESG_ENGINE"] = "ellpack"
-    try:
-        t_ell, _, (y_ell, _, _) = best_of(lambda: engine_once(packed, w))
-    finally:
-        if previous is None:
-            del os.environ["MESG_ENGINE"]
-        else:
-            os.environ["MESG_ENGINE"] = previous
+    t_ell, _, (y_ell, _, _) = with_engine("ellpack",
+                                          lambda: best_of(lambda: engine_once(packed, w)))
     t_fast, _, fast = best_of(lambda: run(packed, w[None], fastmath=True))
     fast_rel, _ = difference(fast[0][0], y)
 

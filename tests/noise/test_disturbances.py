@@ -10,7 +10,7 @@ import control
 import numpy as np
 import pytest
 from scipy.linalg import matrix_balance
-from support.noise_gyros import loop
+from support.noise_gyros import LOOPS, loop
 
 from mesg.loop import Loop, closed_loop_frf
 from mesg.loop.description import pair
@@ -22,14 +22,6 @@ from mesg.noise.sources import Disturbances
 NAMES = ("imbalance_1x", "imbalance_2x", "motor_ripple", "vibration")
 
 
-LOOPS = {
-    "table1 full": ("table1",),
-    "table1 full seed D": ("table1", "full", "rigid-body", "seed"),
-    "table1 full paper": ("table1", "full", "paper"),
-    "table1 plain": ("table1", "plain"),
-    "anisotropic full": ("anisotropic",),
-    "fast full": ("fast",),
-}
 TONES = Disturbances(imbalance_1x_nm=2e-13, imbalance_2x_nm=3e-14, ripple_nm=5e-14,
                      ripple_harmonic=5, vibration_dps=0.5, vibration_hz=80.0)
 

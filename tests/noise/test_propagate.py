@@ -12,6 +12,7 @@ import control
 import numpy as np
 import pytest
 from scipy.linalg import matrix_balance
+from support.noise_gyros import LOOPS as NOISE_LOOPS
 from support.noise_gyros import loop
 from support.python_control import balanced_frequency_response, python_control_loop
 
@@ -37,15 +38,7 @@ F_LOW = 1e-4
 RATE = (10.0, -6.0)     # deg/s: the spin jitter's operating point where it is wanted
 
 
-LOOPS = {
-    "table1 full": ("table1",),
-    "table1 full seed D": ("table1", "full", "rigid-body", "seed"),
-    "table1 full paper": ("table1", "full", "paper"),
-    "table1 plain": ("table1", "plain"),
-    "anisotropic full": ("anisotropic",),
-    "fast full": ("fast",),
-    "anisotropic inner": ("anisotropic", "inner"),
-}
+LOOPS = {**NOISE_LOOPS, "anisotropic inner": ("anisotropic", "inner")}
 ALL = NoiseModel(applied_rate_dps=RATE)
 
 

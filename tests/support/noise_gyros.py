@@ -28,6 +28,17 @@ def gyro(name: str):
     raise KeyError(name)
 
 
+#: Loops the propagation and disturbance tests run on: name -> arguments of :func:`loop`.
+LOOPS = {
+    "table1 full": ("table1",),
+    "table1 full seed D": ("table1", "full", "rigid-body", "seed"),
+    "table1 full paper": ("table1", "full", "paper"),
+    "table1 plain": ("table1", "plain"),
+    "anisotropic full": ("anisotropic",),
+    "fast full": ("fast",),
+}
+
+
 @functools.cache
 def loop(name: str = "table1", configuration: str = "full", formulation: str = "rigid-body",
          inner: str = "damped", k: float | None = None) -> Loop:

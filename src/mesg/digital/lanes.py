@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesg.digital.straight import GROUP, build, grouped
+from mesg.digital.straight import GROUP, build, grouped, interleaved
 from mesg.native import compiler
 
 #: Members per block: eight doubles are one AVX-512 register, two AVX2 ones.
@@ -115,27 +115,26 @@ class Layout:
         return int(sum(c.size for group in self.columns for c in group))
 
 
-def _dense_presence(packed, members) -> list[np.ndarray]:
-    """Per matrix, (members, rows, n_u) booleans: where each member has a non-zero."""
-    n_u = packed.n_x + packed.n_w + 4
-    present = []
-    for values, columns, counts in zip(packed.values, packed.columns, packed.counts,
-                                       strict=True):
-        width = values.shape[2]
-        used = np.arange(width)[None, None, :] < counts[members][:, :, None]
-        dense = np.zeros((len(members), values.shape[1], n_u), dtype=bool)
-        b, r, j = np.nonzero(used)
-        dense[b, r, columns[members][b, r, j]] = True
-        present.append(dense)
-    return present
+def _dense(packed, matrix: int, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Matrix ``matrix`` of each member as dense (members, rows, n_u) arrays: its values
+    and where it has a non-zero (from the ELLPACK form)."""
+    values, columns, counts = (packed.values[matrix], packed.columns[matrix],
+                               packed.counts[matrix])
+    shape = (len(members), values.shape[1], packed.n_x + packed.n_w + 4)
+    used = np.arange(values.shape[2])[None, None, :] < counts[members][:, :, None]
+    b, r, j = np.nonzero(used)
+    dense, present = np.zeros(shape), np.zeros(shape, dtype=bool)
+    dense[b, r, columns[members][b, r, j]] = values[members][b, r, j]
+    present[b, r, columns[members][b, r, j]] = True
+    return dense, present
 
 
 def layout(packed, members) -> Layout:
     """The layout of the group ``members`` of ``packed`` (their union pattern)."""
-    present = _dense_presence(packed, np.asarray(members))
     columns, partial = [], []
-    for dense in present:
-        union, common = dense.any(axis=0), dense.all(axis=0)
+    for matrix in range(4):
+        _, present = _dense(packed, matrix, np.asarray(members))
+        union, common = present.any(axis=0), present.all(axis=0)
         columns.append(tuple(np.flatnonzero(row) for row in union))
         partial.append(tuple(~common[r, np.flatnonzero(union[r])]
                              for r in range(union.shape[0])))
@@ -175,21 +174,15 @@ def _rows(layout: Layout, matrix: int, targets: list[str], numbers: list[int]) -
     for r, part in enumerate(layout.partial[matrix]):
         for j in np.flatnonzero(part):
             mask_of[(r, int(j))] = mask_base + len(mask_of)
-    names = [f"a{i}" for i in range(len(numbers))]
-    lines = [f"        {name} = zero;" for name in names]
-    longest = max((layout.columns[matrix][r].size for r in numbers), default=0)
-    for j in range(longest):
-        for name, r in zip(names, numbers, strict=True):
-            cols = layout.columns[matrix][r]
-            if j >= cols.size:
-                continue
-            v, x = f"{values}[{start[r] + j}]", f"u[{int(cols[j])}]"
-            if (r, j) in mask_of:
-                lines.append(f"        {name} = MASKED({name}, {v}, {x}, mk[{mask_of[(r, j)]}]);")
-            else:
-                lines.append(f"        {name} += {v} * {x};")
-    return lines + [f"        {target} = {name};"
-                    for target, name in zip(targets, names, strict=True)]
+
+    def statement(r: int, j: int) -> str:
+        v, x = f"{values}[{start[r] + j}]", f"u[{int(layout.columns[matrix][r][j])}]"
+        if (r, j) in mask_of:
+            return f"{{a}} = MASKED({{a}}, {v}, {x}, mk[{mask_of[(r, j)]}]);"
+        return f"{{a}} += {v} * {x};"
+
+    return interleaved(targets, "zero", [
+        [statement(r, j) for j in range(layout.columns[matrix][r].size)] for r in numbers])
 
 
 def source(layout: Layout) -> str:
@@ -367,24 +360,15 @@ def block_arrays(packed, layout: Layout, members: np.ndarray
     """The coefficients of ``members`` (:data:`LANES` of them) in ``layout``'s entries,
     each entry's lanes next to each other (zero where a member lacks it), and the masks
     of the entries only some members have (all bits set where the member has it)."""
-    members = np.asarray(members)
-    n_u = packed.n_x + packed.n_w + 4
     arrays, masks = [], []
-    for matrix, (values, columns, counts) in enumerate(
-            zip(packed.values, packed.columns, packed.counts, strict=True)):
-        rows = values.shape[1]
-        dense = np.zeros((LANES, rows, n_u))
-        used = np.arange(values.shape[2])[None, None, :] < counts[members][:, :, None]
-        b, r, j = np.nonzero(used)
-        dense[b, r, columns[members][b, r, j]] = values[members][b, r, j]
+    for matrix in range(4):
+        dense, has = _dense(packed, matrix, np.asarray(members))
         row_of = np.concatenate([np.full(c.size, i) for i, c in
                                  enumerate(layout.columns[matrix])]).astype(np.int64)
         col_of = np.concatenate(layout.columns[matrix]).astype(np.int64)
         entries = dense[:, row_of, col_of]                     # (LANES, entries)
         arrays.append(np.ascontiguousarray(entries.T).ravel())
         part = np.concatenate(layout.partial[matrix])
-        has = np.zeros((LANES, rows, n_u), dtype=bool)
-        has[b, r, columns[members][b, r, j]] = True
         masks.append(has[:, row_of[part], col_of[part]].T)    # (masked, LANES)
     mask = np.concatenate(masks, axis=0) if masks else np.zeros((0, LANES), bool)
     return tuple(arrays), np.ascontiguousarray(np.where(mask, -1, 0).astype(np.int64)).ravel()

@@ -72,13 +72,20 @@ def rows(targets: list[str], values: str, width: int, numbers, columns, counts
     each row's sum is a chain of dependent additions, and chains side by side keep the
     pipeline full — while each row is still summed from 0.0 in its own order, so
     the arithmetic is that of a row at a time (the ELLPACK kernel's)."""
-    names = [f"a{i}" for i in range(len(numbers))]
-    lines = [f"        {name} = 0.0;" for name in names]
-    for j in range(max((int(counts[r]) for r in numbers), default=0)):
-        for name, r in zip(names, numbers, strict=True):
-            if j < int(counts[r]):
-                lines.append(f"        {name} += {values}[{r * width + j}] * "
-                             f"u[{int(columns[r][j])}];")
+    return interleaved(targets, "0.0", [
+        [f"{{a}} += {values}[{r * width + j}] * u[{int(columns[r][j])}];"
+         for j in range(int(counts[r]))] for r in numbers])
+
+
+def interleaved(targets: list[str], zero: str, statements: list[list[str]]) -> list[str]:
+    """Row sums side by side: row i's accumulator ``a<i>`` starts at ``zero``, takes its
+    own ``statements[i]`` (each with ``{a}`` for the accumulator) in order, the rows'
+    j-th statements next to each other, and is written to ``targets[i]``."""
+    names = [f"a{i}" for i in range(len(statements))]
+    lines = [f"        {name} = {zero};" for name in names]
+    for j in range(max((len(row) for row in statements), default=0)):
+        lines += [f"        {row[j].format(a=name)}"
+                  for name, row in zip(names, statements, strict=True) if j < len(row)]
     return lines + [f"        {target} = {name};"
                     for target, name in zip(targets, names, strict=True)]
 
