@@ -365,7 +365,8 @@ def robust_design(rep: Reproduction) -> Figure:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|1 + L| (dB)")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8)
+    if comparison.return_difference:  # else there is nothing to name (and matplotlib warns)
+        ax.legend(fontsize=8)
     return _finish(figure)
 
 

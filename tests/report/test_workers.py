@@ -1,5 +1,6 @@
 """The report's worker processes (mesg.report.workers): figures rendered by a real
-forkserver pool are the bytes of a rendering in this process, and a design-comparison
+forkserver pool are the bytes of a rendering in this process, a worker's warnings are
+raised again in the parent, and a design-comparison
 row computed in a worker is the session reproduction's; one job means no pool; a pool
 that breaks or cannot take work leaves it to this process; bad job counts are refused.
 (Every figure through the command, pool against ``--jobs 1``:
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 from concurrent.futures import Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 
@@ -32,6 +34,10 @@ def test_a_real_pool_renders_the_bytes_of_this_process(table1_reproduction):
     assert pool is not None
     try:
         pooled = dict(workers.render_figures(table1_reproduction, NAMES, pool))
+        # a warning raised in a worker is raised again here, for the caller's filters
+        future = workers.submit_or_none(pool, warnings.warn, "from a worker", MesgWarning)
+        with pytest.warns(MesgWarning, match="from a worker"):
+            assert workers.result_or_compute(future, print, "not called") is None
     finally:
         pool.shutdown()
     here = dict(workers.render_figures(table1_reproduction, NAMES, None))

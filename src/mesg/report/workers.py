@@ -143,7 +143,7 @@ def submit_or_none(pool: Executor | None, function, *args) -> Future | None:
     if pool is None:
         return None
     try:
-        return pool.submit(function, *args)
+        return pool.submit(_recorded, function, *args)
     except (BrokenExecutor, OSError, RuntimeError) as error:
         warnings.warn(f"the worker processes cannot take work ({error}); computing in this "
                       "process", MesgWarning, stacklevel=2)
@@ -155,11 +155,24 @@ def result_or_compute(future: Future | None, function, *args):
     or its worker broke (with a warning); an error the function raised is raised."""
     if future is not None:
         try:
-            return future.result()
+            result, caught = future.result()
         except (BrokenExecutor, OSError) as error:
             warnings.warn(f"a worker process stopped ({error}); computing in this process",
                           MesgWarning, stacklevel=2)
+        else:
+            for message, category in caught:  # as if raised here (the CLI's one-line form)
+                warnings.warn(message, category, stacklevel=2)
+            return result
     return function(*args)
+
+
+def _recorded(function, *args):
+    """In a worker: ``function(*args)`` and the warnings it raised, (message, category),
+    for the parent to raise again."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = function(*args)
+    return result, [(str(w.message), w.category) for w in caught]
 
 
 def render(rep, name: str) -> dict[str, bytes]:
