@@ -25,6 +25,7 @@ is rounding noise of an exact zero (an exact decoupling), :func:`at_floor`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -104,10 +105,24 @@ class Claim:
             for s in self.stability))
         return f"{self.verdict} ({', '.join(domains)})"
 
+    @property
+    def floor_bound_db(self) -> float | None:
+        """For a figure in dB at the floating-point floor (:func:`at_floor`: an exact
+        zero or decoupling), the bound it is known by, ``-FLOOR_DB`` (the value is at or
+        below it) or ``+FLOOR_DB`` (at or above); None for any other claim: its value
+        is a measurement, not rounding noise."""
+        if self.unit != "dB" or not at_floor(self.value):
+            return None
+        return math.copysign(FLOOR_DB, self.value)
+
     def to_dict(self) -> dict:
-        """JSON-ready form (non-finite numbers are left to the writer)."""
+        """JSON-ready form (non-finite numbers are left to the writer). ``at_floor`` says
+        whether ``value`` is the rounding noise of an exact zero; then ``floor_bound_db``
+        is the bound to read instead (as the tables print it: ≤ −250 / ≥ 250)."""
+        bound = self.floor_bound_db
         return {"id": self.id, "description": self.description,
                 "seed_value": self.seed_value, "value": self.value, "unit": self.unit,
+                "at_floor": bound is not None, "floor_bound_db": bound,
                 "where": self.where, "model": self.model, "note": self.note,
                 "verdict": self.verdict, "evidence": self.evidence,
                 "stability": [s.to_dict() for s in self.stability]}

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.guard import LoopStability
 from mesg.mismatch import SEED_ATTENUATION_10HZ_DB
 from mesg.reproduction import (
@@ -31,7 +32,6 @@ from mesg.reproduction import (
 from mesg.response import db, rate_coupling_db
 from mesg.seed import SEED
 
-_BOTTOM_DB = -FLOOR_DB - 20.0  # the axis' bottom: room below the floor line
 _ABSTRACT = (SEED["coupling_kc_only_abstract_db"].value, SEED["coupling_full_abstract_db"].value)
 _CONCLUSION = (SEED["coupling_kc_only_conclusion_db"].value,
                SEED["coupling_full_conclusion_db"].value)
@@ -54,7 +54,7 @@ def _decade(value: float, _position=None) -> str:
     return f"−{text}" if value < 0 else text
 
 
-def _finish(figure: Figure) -> Figure:
+def _finish(figure: Figure, bottom: float = 0.0) -> Figure:
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
     for ax in figure.axes:
@@ -65,13 +65,77 @@ def _finish(figure: Figure) -> Figure:
                                                 and high / low >= 10.0):
                 axis.set_major_formatter(FuncFormatter(_decade))
                 axis.set_minor_formatter(NullFormatter())
-    figure.tight_layout()
+    figure.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
     return figure
 
 
-def _clip(values: np.ndarray) -> np.ndarray:
-    """Couplings beyond the floating-point floor (exact zeros included) drawn on it."""
-    return np.maximum(values, -FLOOR_DB)
+@dataclass(frozen=True)
+class _Curve:
+    """One curve in dB: its legend label and matplotlib line style."""
+
+    label: str
+    frequency_hz: np.ndarray
+    values_db: np.ndarray
+    style: dict = field(default_factory=dict)
+
+
+_CYCLE = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def _nice_limits(low: float, high: float) -> tuple[float, float]:
+    """``low``, ``high`` widened by a margin and rounded out to 10 dB (5 dB for a span
+    under 30 dB, 1 dB under 6 dB)."""
+    span = max(high - low, 1.0)
+    step = 10.0 if span >= 30.0 else 5.0 if span >= 6.0 else 1.0
+    margin = 0.04 * span
+    return step * math.floor((low - margin) / step), step * math.ceil((high + margin) / step)
+
+
+def _draw_db(ax, curves: list[_Curve], marks: tuple[float, ...] = (), *,
+             exact_side: str = "below") -> None:
+    """Draw dB curves on a log frequency axis scaled to what they show.
+
+    A value at the floating-point floor (|dB| >= :data:`FLOOR_DB`: an exact zero or an
+    exact decoupling) is no data point: it is left out of the curve, and a curve that has
+    any is also drawn, in its own style, inside a hatched band beyond the axis' range
+    (below it for couplings, ``exact_side="below"``; above it for attenuations), which
+    says "exact: below −250 dB". The axis spans the curves' other values and ``marks``
+    (e.g. the seed's figures); its ticks stop before the band.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    finite = [c.values_db[np.isfinite(c.values_db) & (np.abs(c.values_db) < FLOOR_DB)]
+              for c in curves]
+    data = np.concatenate(finite + [np.asarray(marks, dtype=float)])
+    low, high = _nice_limits(float(data.min()), float(data.max())) if data.size else (-1, 1)
+    exact = [c for c in curves if np.any(~(np.isfinite(c.values_db)
+                                           & (np.abs(c.values_db) < FLOOR_DB)))]
+    for c in curves:
+        shown = np.where(np.abs(c.values_db) < FLOOR_DB, c.values_db, np.nan)
+        if np.any(np.isfinite(shown)):
+            ax.semilogx(c.frequency_hz, shown, label=c.label, **c.style)
+    ticks = [t for t in MaxNLocator(nbins=8, steps=[1, 2, 2.5, 5, 10]).tick_values(low, high)
+             if low <= t <= high]
+    if exact:
+        band = 0.14 * (high - low) + 2.0 * len(exact)
+        edge, far = (low, low - band) if exact_side == "below" else (high, high + band)
+        ax.axhspan(min(edge, far), max(edge, far), facecolor="0.93", edgecolor="0.6",
+                   hatch="///", lw=0.0, zorder=0)
+        bound = f"below −{FLOOR_DB:.0f} dB" if exact_side == "below" else \
+            f"above {FLOOR_DB:.0f} dB"
+        ax.text(0.01, (edge + far) / 2, f"exact: {bound} (floating-point floor)",
+                transform=ax.get_yaxis_transform(), ha="left", va="center", fontsize=7,
+                color="0.25", bbox={"facecolor": "white", "edgecolor": "none", "pad": 1.0})
+        for index, c in enumerate(exact):
+            level = edge + (far - edge) * (index + 1) / (len(exact) + 1)
+            partly = np.any(np.abs(c.values_db[np.isfinite(c.values_db)]) < FLOOR_DB)
+            where = np.where(np.abs(c.values_db) < FLOOR_DB, np.nan, level)
+            ax.semilogx(c.frequency_hz, where,
+                        label=f"{c.label}: exact{' where in the band' if partly else ''}",
+                        **c.style)
+        low, high = (far, high) if exact_side == "below" else (low, far)
+    ax.set_ylim(low, high)
+    ax.set_yticks(ticks)
 
 
 def _flagged(label: str, status: LoopStability) -> str:
@@ -81,33 +145,44 @@ def _flagged(label: str, status: LoopStability) -> str:
     return label if status.stable else f"{label} ({status.verdict})"
 
 
+def _legend_below(ax, columns: int, title: str | None = None) -> None:
+    """The legend under the axes, where it hides no curve (``tight_layout`` makes room)."""
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=columns,
+              title=title, title_fontsize=7, frameon=False)
+
+
+def _seed_marks(ax, values: tuple[float, ...], marker: str, label: str) -> None:
+    """The seed's figures at 1 Hz, where the seed states them."""
+    ax.plot([1.0] * len(values), values, marker, ms=6, ls="none", label=label)
+
+
 def fig4_rate_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 4: cross-axis rate coupling without decoupling, inner, inner + outer."""
     figure, (left, right) = _figure("Seed Fig. 4 — cross-axis rate coupling "
-                                    "|rate_x→rate_out_x| / |rate_x→rate_out_y|", 2)
+                                    "|rate_x→rate_out_x| / |rate_x→rate_out_y|", 2, height=5.6)
     for ax, model in ((left, "paper"), (right, "rigid-body")):
         plain = stiffness_case(0.0, model)
-        curves = [(f"plain: no compensation (k = {plain.k:g})", plain, (0, (1, 3))),
-                  ("no decoupling, Kc on (the seed's curve)", seed_loop("stiffness", model),
-                   "-"),
-                  ("inner D(s)", seed_loop("inner", model), "--"),
-                  ("inner + seed O(s) (Eq. 9)", seed_loop("full", model), "-.")]
+        loops = [(f"plain: no compensation (k = {plain.k:g})", plain, (0, (1, 3))),
+                 ("no decoupling, Kc on (the seed's curve)", seed_loop("stiffness", model),
+                  "-"),
+                 ("inner D(s)", seed_loop("inner", model), "--"),
+                 ("inner + seed O(s) (Eq. 9)", seed_loop("full", model), "-.")]
         if model == "rigid-body":
-            curves.append(("inner + rigid-body O(s)",
-                           seed_loop("full", model, outer="rigid-body"), ":"))
-        for label, options, style in curves:
+            loops.append(("inner + rigid-body O(s)",
+                          seed_loop("full", model, outer="rigid-body"), ":"))
+        curves = []
+        for color, (label, options, style) in zip(_CYCLE, loops, strict=False):
             frf = rep.response(options)
-            ax.semilogx(frf.frequency_hz, _clip(rate_coupling_db(frf)), linestyle=style,
-                        label=_flagged(label, rep.loop_status(options)))
-        # Abstract and conclusion both at 1 Hz: drawn a little apart so they stay legible.
-        ax.plot([0.9, 0.9], _ABSTRACT, "kv", ms=6, label="seed abstract (1 Hz)")
-        ax.plot([1.1, 1.1], _CONCLUSION, "r^", ms=6, label="seed conclusion (1 Hz)")
+            curves.append(_Curve(_flagged(label, rep.loop_status(options)), frf.frequency_hz,
+                                 rate_coupling_db(frf), {"linestyle": style, "color": color}))
+        _draw_db(ax, curves, _ABSTRACT + _CONCLUSION)
+        _seed_marks(ax, _ABSTRACT, "kv", "seed abstract (1 Hz)")
+        _seed_marks(ax, _CONCLUSION, "r^", "seed conclusion (1 Hz)")
         ax.set_title(f"{model} formulation", fontsize=10)
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("coupling (dB)")
-        ax.set_ylim(_BOTTOM_DB, 20)
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=7, loc="center right")
+        _legend_below(ax, 2)
     return _finish(figure)
 
 
@@ -115,14 +190,15 @@ def fig6_position_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 6: position coupling excite_x → pos_y without (I1) and with (I2) D."""
     figure, (ax,) = _figure("Seed Fig. 6 — position coupling excite_x → pos_y")
     i1, i2 = rep.response(seed_loop("stiffness")), rep.response(seed_loop("inner"))
-    exact = at_floor(rep.claim("position_attenuation_1hz_db").value)
-    ax.semilogx(i1.frequency_hz, db(i1.path("excite_x", "pos_y")), label="I1: without D(s)")
-    ax.semilogx(i2.frequency_hz, _clip(db(i2.path("excite_x", "pos_y"))), "--",
-                label="I2: with D(s)" + (" (floating-point floor, Eq. 12)" if exact else ""))
+    _draw_db(ax, [_Curve("I1: without D(s)", i1.frequency_hz, db(i1.path("excite_x", "pos_y")),
+                         {"color": _CYCLE[0]}),
+                  _Curve("I2: with D(s) (Eq. 12)", i2.frequency_hz,
+                         db(i2.path("excite_x", "pos_y")),
+                         {"color": _CYCLE[1], "linestyle": "--"})])
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|pos_y / excite_x| (dB, V/V)")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left")
     return _finish(figure)
 
 
@@ -131,35 +207,43 @@ def fig8_outer_coupling(rep: Reproduction) -> Figure:
     figure, (ax,) = _figure("Seed Fig. 8 — outer decoupler on the excitation path")
     inner, full = rep.response(seed_loop("inner")), rep.response(seed_loop("full"))
     f = inner.frequency_hz
-    removed = db(full.path("excite_x", "rate_out_x"))
-    ax.semilogx(f, db(inner.path("excite_x", "drive_y")), label="O1: excite_x → drive_y (no O)")
-    ax.semilogx(f, db(full.path("excite_x", "rate_out_y")), "--",
-                label="O2: excite_x → rate_out_y (seed O)")
-    ax.semilogx(f, db(inner.path("excite_x", "drive_x")), ":", label="excite_x → drive_x (no O)")
-    ax.semilogx(f, np.maximum(removed, -119.0), "-.",
-                label="excite_x → rate_out_x (seed O)"
-                + (": removed (below the axis)" if np.all(removed < -119.0) else ""))
-    ax.set_ylim(-120, 60)
+    _draw_db(ax, [
+        _Curve("O1: excite_x → drive_y (no O)", f, db(inner.path("excite_x", "drive_y")),
+               {"color": _CYCLE[0], "lw": 2.4, "alpha": 0.6}),
+        _Curve("O2: excite_x → rate_out_y (seed O), on O1", f,
+               db(full.path("excite_x", "rate_out_y")), {"color": _CYCLE[1], "ls": "--"}),
+        _Curve("excite_x → drive_x (no O)", f, db(inner.path("excite_x", "drive_x")),
+               {"color": _CYCLE[2], "ls": ":"}),
+        _Curve("excite_x → rate_out_x (seed O): removed", f,
+               db(full.path("excite_x", "rate_out_x")), {"color": _CYCLE[3], "ls": "-."})])
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|output / excite_x| (dB, V/V)")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left")
     return _finish(figure)
+
+
+_CASE_NAMES = {0.0: "no compensation", 1.0: "proper", 2.0: "over-compensated"}
 
 
 def fig10_closed_loop(rep: Reproduction) -> Figure:
     """Seed Fig. 10: closed loop excite_x → pos_x for under/proper/over compensation."""
-    figure, (ax,) = _figure("Seed Fig. 10 — closed loop excite_x → pos_x (Kc only)")
+    figure, (ax,) = _figure("Seed Fig. 10 — closed loop excite_x → pos_x at k = 0, 1, 2 "
+                            "(no decoupler)")
+    curves = []
     for case in STIFFNESS_CASES:
         frf = rep.response(case.options)
-        ax.semilogx(frf.frequency_hz, db(frf.path("excite_x", "pos_x")),
-                    label=f"{case.name}: k = {case.k:g}")
-    ax.axvspan(10, 100, color="0.9", label="10–100 Hz")
+        name = _CASE_NAMES.get(case.k, "under-compensated" if case.k < 1 else
+                               "over-compensated")
+        curves.append(_Curve(f"{case.name}: k = {case.k:g} ({name})", frf.frequency_hz,
+                             db(frf.path("excite_x", "pos_x"))))
+    _draw_db(ax, curves)
+    ax.axvspan(10, 100, color="0.9", zorder=0, label="10–100 Hz")
+    ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|pos_x / excite_x| (dB, V/V)")
-    ax.set_ylim(-40, 6)
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="lower left")
     return _finish(figure)
 
 
@@ -181,55 +265,118 @@ def fig11_stiffness(rep: Reproduction) -> Figure:
 
 
 def scale_factor(rep: Reproduction) -> Figure:
-    """Scale factor |rate_x → drive_y| in both formulations (the paper form's λ/s)."""
-    figure, (ax,) = _figure("Scale factor (seed §2.1): |rate_x → drive_y|, Kc only")
+    """Scale factor |rate_x → drive_y| in both formulations (the paper form's λ/s), and
+    each one's deviation from H/Kv, where the formulations and the seed's figure part."""
+    figure, (ax, deviation) = _figure("Scale factor (seed §2.1): |rate_x → drive_y| with "
+                                      "stiffness compensation, no decoupler", 2)
     to_dps = math.pi / 180 * 1e3
-    for model, style in (("paper", "-"), ("rigid-body", "--")):
-        frf = rep.response(seed_loop("stiffness", model))
-        ax.loglog(frf.frequency_hz, np.abs(frf.path("rate_x", "drive_y")) * to_dps, style,
-                  label=f"{model} formulation")
     e = rep.params.electronics
-    ax.axhline(rep.params.rotor.H / e.Kv[0] * to_dps, color="k", lw=1.2, ls=":",
-               label=f"H/Kv = {rep.params.rotor.H / e.Kv[0] * to_dps:.2f}")
+    ideal = rep.params.rotor.H / e.Kv[0] * to_dps
     seed = SEED["scale_factor_mv_per_dps"].value
-    ax.axhline(seed, color="r", lw=1.2, ls="--", label=f"seed {seed:g}")
-    ax.set_xlabel("frequency (Hz)")
+    styles = {"paper": {"color": "tab:blue", "lw": 1.4},
+              "rigid-body": {"color": "tab:orange", "lw": 3.0, "alpha": 0.55, "zorder": 3}}
+    for panel in (ax, deviation):
+        panel.axhline(ideal if panel is ax else 0.0, color="k", lw=0.9, ls=":", zorder=1,
+                      label=f"H/Kv = {ideal:.2f}")
+        panel.axhline(seed if panel is ax else 100 * (seed / ideal - 1), color="r", lw=0.9,
+                      ls="--", zorder=1,
+                      label=f"seed {seed:g} ({100 * (seed / ideal - 1):+.2f} %)")
+    for model in ("rigid-body", "paper"):
+        frf = rep.response(seed_loop("stiffness", model))
+        values = np.abs(frf.path("rate_x", "drive_y")) * to_dps
+        ax.loglog(frf.frequency_hz, values, label=f"{model} formulation", **styles[model])
+        deviation.semilogx(frf.frequency_hz, 100 * (values / ideal - 1),
+                           label=f"{model} formulation", **styles[model])
+    deviation.set_ylim(-5.0, 5.0)
+    deviation.set_title("deviation from H/Kv (±5 %)", fontsize=10)
+    deviation.set_ylabel("deviation (%)")
+    ax.set_title("scale factor", fontsize=10)
     ax.set_ylabel("scale factor (mV/(°/s))")
-    ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8)
+    for panel in (ax, deviation):
+        panel.set_xlabel("frequency (Hz)")
+        panel.grid(True, which="major", alpha=0.3)
+        panel.legend(fontsize=8, loc="upper right")
     return _finish(figure)
 
 
+_POLE_KINDS = (("loop mode", "x", "k"), ("hidden", "o", "tab:blue"),
+               ("rotor mode kept by a cancellation", "D", "tab:orange"),
+               ("exogenous (case angle)", "s", "tab:green"))
+
+
+def _pole_kind(pole) -> str:
+    if pole.exogenous:
+        return "exogenous (case angle)"
+    if pole.hidden:
+        return "hidden"
+    return "rotor mode kept by a cancellation" if pole.note else "loop mode"
+
+
+def coincident(values: np.ndarray, rtol: float = 1e-6) -> list[tuple[complex, int]]:
+    """Groups of poles at the same place (within ``rtol`` of their size, or 1e-9 rad/s):
+    each group's first pole and how many there are, for the groups of two or more."""
+    values = np.asarray(values, dtype=complex)
+    taken = np.zeros(values.size, dtype=bool)
+    groups = []
+    for i, value in enumerate(values):
+        if taken[i]:
+            continue
+        same = ~taken & (np.abs(values - value) <= rtol * abs(value) + 1e-9)
+        taken |= same
+        if same.sum() > 1:
+            groups.append((complex(value), int(same.sum())))
+    return groups
+
+
+def _symlog_ticks(values: np.ndarray, linthresh: float) -> list[float]:
+    """Ticks at every second decade of |Re p| beyond ``linthresh``, and 0."""
+    top = max(float(np.max(np.abs(values))) if values.size else 0.0, 10 * linthresh)
+    decades = range(int(math.ceil(math.log10(top))), int(math.log10(linthresh)), -2)
+    ticks = [0.0]
+    if np.any(values < 0):
+        ticks = [-(10.0 ** k) for k in decades] + ticks
+    if np.any(values > 0):
+        ticks += [10.0 ** k for k in reversed(decades)]
+    return ticks
+
+
 def pole_map(rep: Reproduction) -> Figure:
-    """Closed-loop poles of each configuration, hidden and cancelled modes marked."""
-    figure = Figure(figsize=(12.0, 6.4))
+    """Closed-loop poles of each configuration, hidden and cancelled modes marked, and
+    the number of poles where several coincide."""
+    figure = Figure(figsize=(12.0, 6.8))
     figure.suptitle("Closed-loop poles of the whole interconnection (proper compensation; "
                     "plain: none)", fontsize=11)
     axes = figure.subplots(2, 4)
+    handles: dict[str, object] = {}
     for row, model in enumerate(("rigid-body", "paper")):
         for col, configuration in enumerate(CONFIGURATIONS):
             ax = axes[row][col]
             report = rep.stability_report(seed_loop(configuration, model))
             poles = report.poles
-            kinds = (("loop mode", lambda p: not (p.hidden or p.note or p.exogenous), "x", "k"),
-                     ("hidden", lambda p: p.hidden, "o", "tab:blue"),
-                     ("rotor mode kept by a cancellation", lambda p: bool(p.note) and not
-                      p.hidden, "D", "tab:orange"),
-                     ("exogenous (case angle)", lambda p: p.exogenous, "s", "tab:green"))
-            for label, keep, marker, color in kinds:
-                chosen = [p for p in poles if keep(p)]
+            for label, marker, color in _POLE_KINDS:
+                chosen = [p.value for p in poles if _pole_kind(p) == label]
                 if chosen:
-                    ax.plot([p.value.real for p in chosen],
-                            [p.value.imag / (2 * np.pi) for p in chosen], marker,
-                            color=color, mfc="none", ms=7, ls="none", label=label)
+                    handles[label] = ax.plot(np.real(chosen), np.imag(chosen) / (2 * np.pi),
+                                             marker, color=color, mfc="none", ms=7, ls="none",
+                                             label=label)[0]
+            values = np.array([p.value for p in poles])
+            for value, count in coincident(values):
+                ax.annotate(f"×{count}", (value.real, value.imag / (2 * np.pi)),
+                            textcoords="offset points", xytext=(0, 6), ha="center",
+                            fontsize=6)
             ax.set_xscale("symlog", linthresh=10.0)
-            ax.set_ylim(-1600, 2300)  # room above the poles for the legend
+            ax.set_xticks(_symlog_ticks(values.real, 10.0))
+            top = max(float(np.max(np.abs(values.imag))) / (2 * np.pi), 100.0)
+            ax.set_ylim(-1.25 * top, 1.25 * top)
             ax.set_title(f"{configuration}, {model}: {report.verdict}", fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.set_xlabel("Re (rad/s)")
             ax.set_ylabel("Im / 2π (Hz)")
-            ax.legend(fontsize=7, loc="upper left")
-    return _finish(figure)
+    # one legend for the eight panels, under them, where it hides no pole
+    figure.legend(list(handles.values()), list(handles), loc="lower center",
+                  ncol=len(handles), fontsize=8, frameon=False,
+                  title="×n: n poles at one place (within 1e-6 relative)", title_fontsize=8)
+    return _finish(figure, bottom=0.08)
 
 
 def mismatch(rep: Reproduction) -> Figure:
@@ -280,35 +427,47 @@ def _variant_label(rep: Reproduction, name: str, loops: tuple[str, ...]) -> str:
     return label
 
 
+def _digital_curve(rep: Reproduction, name: str, values: np.ndarray,
+                   loops: tuple[str, ...]) -> _Curve:
+    """A DSP variant's curve; one whose loop is unstable is drawn faint and thin, so that
+    it does not read as data (its legend says why)."""
+    color, style = _DIGITAL_STYLES.get(name, (None, "-"))
+    line = {"color": color, "linestyle": style}
+    if name != "continuous" and any(rep.digital_floor.stability[name][key].unstable
+                                    for key in loops):
+        line.update(lw=0.8, alpha=0.45)
+    return _Curve(_variant_label(rep, name, loops), rep.digital_floor.frequency_hz, values,
+                  line)
+
+
 def digital_floor(rep: Reproduction) -> Figure:
     """Decoupling floor of the DSP against the continuous loop, per implementation:
     Tustin without prewarp, at the crossover and at the nutation; ZOH; matched."""
     fs = rep.params.electronics.sample_rate_hz
     figure, (left, right) = _figure(f"Seed Figs. 4, 6 in the {fs / 1e3:g} kHz DSP — "
-                                    "decoupling floor per implementation", 2, height=5.0)
+                                    "decoupling floor per implementation", 2, height=6.4)
     floor = rep.digital_floor
-    for name, values in floor.position_attenuation_db.items():
-        color, style = _DIGITAL_STYLES.get(name, (None, "-"))
-        left.semilogx(floor.frequency_hz, np.minimum(values, FLOOR_DB), color=color,
-                      linestyle=style, label=_variant_label(rep, name, ("stiffness", "inner")))
+    seed_positions = tuple(SEED_POSITION_ATTENUATION_DB.values()) + (SEED_ATTENUATION_10HZ_DB,)
+    _draw_db(left, [_digital_curve(rep, name, values, ("stiffness", "inner"))
+                    for name, values in floor.position_attenuation_db.items()],
+             seed_positions, exact_side="above")
     for label, value in SEED_POSITION_ATTENUATION_DB.items():
-        left.plot(0.9 if label == "simulated" else 1.1, value,
-                  "kv" if label == "simulated" else "r^", label=f"seed {label} (1 Hz)")
+        left.plot(1.0, value, "kv" if label == "simulated" else "r^", ls="none",
+                  label=f"seed {label} (1 Hz)")
     left.plot(10.0, SEED_ATTENUATION_10HZ_DB, "ks", label="seed measured, 10 Hz")
     left.set_title("inner loop: position-coupling attenuation by D(s)", fontsize=10)
     left.set_ylabel("attenuation (dB)")
-    for name, values in floor.rate_db.items():
-        color, style = _DIGITAL_STYLES.get(name, (None, "-"))
-        right.semilogx(floor.frequency_hz, _clip(values), color=color, linestyle=style,
-                       label=_variant_label(rep, name, ("full",)))
-    right.plot(0.9, _ABSTRACT[1], "kv", label="seed abstract (1 Hz)")
-    right.plot(1.1, _CONCLUSION[1], "r^", label="seed conclusion (1 Hz)")
+    _draw_db(right, [_digital_curve(rep, name, values, ("full",))
+                     for name, values in floor.rate_db.items()],
+             (_ABSTRACT[1], _CONCLUSION[1]))
+    right.plot(1.0, _ABSTRACT[1], "kv", ls="none", label="seed abstract (1 Hz)")
+    right.plot(1.0, _CONCLUSION[1], "r^", ls="none", label="seed conclusion (1 Hz)")
     right.set_title("full loop, paper formulation, seed O(s): rate coupling", fontsize=10)
     right.set_ylabel("coupling (dB)")
-    for ax in (left, right):
+    for ax, loops in ((left, "the stiffness and inner loops"), (right, "the full loop")):
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=6)
+        _legend_below(ax, 2, title=f"stability: {loops} in each DSP")
     return _finish(figure)
 
 

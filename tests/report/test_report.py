@@ -25,7 +25,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import mesg
-from mesg.claims import NOT_EVIDENCE
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.cli import main
 from mesg.io.atomic import MARKER
 from mesg.plots import FIGURES
@@ -41,7 +41,8 @@ REQUIRED_IDS = [
     "position_attenuation_10hz_db", "outer_attenuation_10hz_db",
 ]
 CLAIM_FIELDS = {"id": str, "description": str, "seed_value": (float, type(None)),
-                "value": (float, type(None)), "unit": str, "where": str, "model": str,
+                "value": (float, type(None)), "unit": str, "at_floor": bool,
+                "floor_bound_db": (float, type(None)), "where": str, "model": str,
                 "note": str, "verdict": str, "evidence": bool, "stability": list}
 FORMULATION_ONLY = {"H", "lambda", "Kc", "nutation_hz", "negative_stiffness_hz",
                     "open_loop_growth_per_s", "open_loop_whirl_hz"}
@@ -180,7 +181,8 @@ def test_summary_schema(summary):
         assert set(claim) == set(CLAIM_FIELDS), claim
         for key, kind in CLAIM_FIELDS.items():
             assert isinstance(claim[key], kind), (claim["id"], key, claim[key])
-            assert isinstance(claim[key], bool) == (key == "evidence"), (claim["id"], key)
+            assert isinstance(claim[key], bool) == (key in ("evidence", "at_floor")), \
+                (claim["id"], key)
         assert claim["value"] is not None or not claim["evidence"], claim["id"]
         assert claim["model"] in ("paper", "rigid-body", "both"), claim["id"]
         assert claim["verdict"] in ("none", "stable", "marginal", "unstable"), claim["id"]
@@ -194,6 +196,24 @@ def test_summary_schema(summary):
     ids = [c["id"] for c in summary["claims"]]
     assert len(ids) == len(set(ids))
     assert set(REQUIRED_IDS) <= set(ids)
+
+
+def test_summary_flags_floor_values_with_their_bound(summary):
+    by_id = {c["id"]: c for c in summary["claims"]}
+    # exact decouplings of the continuous model: a coupling below, an attenuation above
+    coupling, attenuation = (by_id["coupling_1hz_db_full_paper"],
+                             by_id["position_attenuation_1hz_db"])
+    assert coupling["at_floor"] and coupling["floor_bound_db"] == -FLOOR_DB
+    assert coupling["value"] <= -FLOOR_DB
+    assert attenuation["at_floor"] and attenuation["floor_bound_db"] == FLOOR_DB
+    # a finite figure is no floor, whatever its size
+    for name in ("coupling_1hz_db_inner_paper", "digital_coupling_1hz_db_full_paper_no_prewarp",
+                 "nutation_hz"):
+        assert by_id[name]["at_floor"] is False and by_id[name]["floor_bound_db"] is None
+    flagged = {c["id"] for c in summary["claims"] if c["at_floor"]}
+    assert flagged == {c["id"] for c in summary["claims"] if c["unit"] == "dB"
+                       and c["value"] is not None and abs(c["value"]) >= FLOOR_DB}
+    assert len(flagged) >= 4
 
 
 def test_summary_matches_the_analysis(summary, rep):
@@ -305,6 +325,9 @@ def test_figure_title_and_legends(figures, name):
     assert title.strip()
     assert any(word in title for word in ("Seed", "Scale factor", "poles")), title
     assert figure.axes
+    if name == "pole_map":  # one legend under its eight panels (tests/report/test_figures.py)
+        assert len(figure.legends) == 1
+        return
     for ax in figure.axes:
         assert ax.get_legend() is not None, (name, ax.get_title())
 

@@ -252,7 +252,7 @@ def _digital(rep: Reproduction) -> str:
         worst = "; ".join(floor.stability[n]["inner"].describe()
                           for n, verdict in rep.digital_verdicts.items() if verdict != "stable")
         text += ("With " + " and ".join(unstable) + f" the DSP inner loop is unstable ({worst})"
-                 f": its curves are drawn but are {NOT_EVIDENCE}. ")
+                 f": their curves are drawn faint and labelled {NOT_EVIDENCE}. ")
     return text + f"Tustin is mesg's default; its inner loop is {rep.digital_verdicts['tustin']}."
 
 

@@ -1,0 +1,171 @@
+"""The reproduction's figures show the physics (issue 10): exact decouplings as a labelled
+floor band instead of −400 dB noise, axes scaled to the curves, the seed's figures at
+their frequency, unstable loops faint and named, coincident poles counted."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE
+from mesg.plots import (
+    _Curve,
+    _draw_db,
+    coincident,
+    digital_floor,
+    fig4_rate_coupling,
+    fig6_position_coupling,
+    fig8_outer_coupling,
+    fig10_closed_loop,
+    pole_map,
+    scale_factor,
+)
+
+F = np.logspace(-1, 3, 50)
+
+
+def _axes() -> object:
+    return Figure().subplots()
+
+
+def _data_lines(ax) -> list:
+    return [line for line in ax.get_lines() if not line.get_label().startswith("_")]
+
+
+# --- the floor band, on synthetic curves ----------------------------------------------
+
+
+def test_an_exact_coupling_goes_to_a_band_below_the_data_not_to_minus_400_db():
+    ax = _axes()
+    noise = -330.0 - 70.0 * np.random.default_rng(1).random(F.size)  # an exact zero's dB
+    _draw_db(ax, [_Curve("physics", F, -40.0 + 10 * np.log10(F)), _Curve("exact", F, noise)])
+    low, high = ax.get_ylim()
+    # the data span −50…−10 dB: axis −60…0 dB rounded out, then the band below −60 dB
+    assert -90.0 <= low < -60.0 and high == 0.0
+    assert all(-60.0 <= t <= high for t in ax.get_yticks())  # no tick inside the band
+    lines = {line.get_label(): line for line in _data_lines(ax)}
+    assert set(lines) == {"physics", "exact: exact"}
+    band_line = lines["exact: exact"].get_ydata()
+    assert np.all(band_line < -60.0) and np.all(band_line > low)  # inside the band
+    assert np.ptp(band_line) == 0.0  # drawn flat: no noise
+    texts = [t.get_text() for t in ax.texts]
+    assert any(f"below −{FLOOR_DB:.0f} dB" in t for t in texts), texts
+
+
+def test_an_exact_attenuation_goes_to_a_band_above():
+    ax = _axes()
+    _draw_db(ax, [_Curve("finite", F, 80.0 - 20 * np.log10(F)),
+                  _Curve("continuous", F, np.full(F.size, np.inf))], exact_side="above")
+    low, high = ax.get_ylim()
+    assert high > 120.0 and high < FLOOR_DB and low >= 10.0 - 20
+    assert any(f"above {FLOOR_DB:.0f} dB" in t.get_text() for t in ax.texts)
+
+
+def test_a_curve_partly_at_the_floor_keeps_its_finite_part():
+    values = np.where(F < 10, -60.0, -300.0)
+    ax = _axes()
+    _draw_db(ax, [_Curve("partly", F, values)])
+    lines = {line.get_label(): line for line in _data_lines(ax)}
+    data = np.asarray(lines["partly"].get_ydata(), dtype=float)
+    assert np.all(data[F < 10] == -60.0) and np.all(np.isnan(data[F >= 10]))
+    assert "partly: exact where in the band" in lines
+
+
+def test_marks_widen_the_axis_and_no_band_without_an_exact_curve():
+    ax = _axes()
+    _draw_db(ax, [_Curve("a", F, np.full(F.size, -20.0))], marks=(-146.0,))
+    low, high = ax.get_ylim()
+    assert low <= -146.0 and high >= -20.0 and low > -FLOOR_DB
+    assert not ax.texts and not ax.patches
+
+
+def test_coincident_counts_groups_of_two_or_more():
+    poles = np.array([-1.0 + 2j, -1.0 + 2j, -1.0 + 2j + 1e-12, -5.0, -5.0 * (1 + 1e-3), 0.0, 0.0])
+    assert coincident(poles) == [(-1 + 2j, 3), (0j, 2)]
+
+
+# --- the reproduction's figures -------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rep(table1_reproduction):
+    return table1_reproduction
+
+
+def _legend_texts(ax) -> list[str]:
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_fig4_is_scaled_to_the_physics_and_names_the_exact_curves(rep):
+    figure = fig4_rate_coupling(rep)
+    for ax in figure.axes:
+        low, high = ax.get_ylim()
+        assert -200.0 < low < -146.0 and 10.0 < high < 40.0, ax.get_title()
+        assert any(t.endswith(": exact") for t in _legend_texts(ax)), ax.get_title()
+        # the seed's abstract and conclusion figures are at 1 Hz, where the seed states them
+        for line in ax.get_lines():
+            if line.get_label().startswith("seed"):
+                assert np.all(np.asarray(line.get_xdata()) == 1.0)
+    assert all(np.all(np.asarray(line.get_ydata(), float)[np.isfinite(
+        np.asarray(line.get_ydata(), float))] > -FLOOR_DB) for ax in figure.axes
+        for line in ax.get_lines())
+
+
+def test_fig6_and_fig8_draw_the_removed_paths_in_the_band(rep):
+    for figure in (fig6_position_coupling(rep), fig8_outer_coupling(rep)):
+        (ax,) = figure.axes
+        assert ax.get_ylim()[0] > -200.0
+        exact = [t for t in _legend_texts(ax) if t.endswith(": exact")]
+        assert len(exact) == 1, _legend_texts(ax)
+
+
+def test_fig10_fills_its_axis_with_the_three_cases(rep):
+    (ax,) = fig10_closed_loop(rep).axes
+    low, high = ax.get_ylim()
+    values = np.concatenate([np.asarray(line.get_ydata(), float) for line in ax.get_lines()
+                             if line.get_label().startswith("C")])
+    assert high - low <= (values.max() - values.min()) * 1.6 + 2.0
+    assert low <= values.min() and high >= values.max()
+    title = fig10_closed_loop(rep).get_suptitle()
+    assert "Kc only" not in title and "k = 0, 1, 2" in title
+
+
+def test_scale_factor_shows_both_formulations_apart_from_the_reference_lines(rep):
+    figure = scale_factor(rep)
+    absolute, deviation = figure.axes
+    assert deviation.get_ylabel() == "deviation (%)"
+    lines = {line.get_label(): line for line in deviation.get_lines()}
+    rigid = np.asarray(lines["rigid-body formulation"].get_ydata())
+    f = np.asarray(lines["rigid-body formulation"].get_xdata())
+    seed = lines[next(k for k in lines if k.startswith("seed"))].get_ydata()[0]
+    # below 1 Hz the rigid body's scale factor is H/Kv: 0 % deviation; the seed sits at −0.72 %
+    assert np.max(np.abs(rigid[f < 1.0])) < 0.05
+    assert seed == pytest.approx(-0.72, abs=0.02)
+    low, high = deviation.get_ylim()
+    assert low < seed < high
+
+
+def test_pole_map_counts_coincident_poles_and_keeps_legends_off_the_poles(rep):
+    figure = pole_map(rep)
+    assert len(figure.axes) == 8 and len(figure.legends) == 1
+    assert all(ax.get_legend() is None for ax in figure.axes)
+    counts = [t.get_text() for ax in figure.axes for t in ax.texts]
+    # the decoupled loops are two identical axes: their real poles are double
+    assert sum(t == "×2" for t in counts) >= 10
+    legend = [t.get_text() for t in figure.legends[0].get_texts()]
+    assert {"loop mode", "hidden", "exogenous (case angle)"} <= set(legend)
+
+
+def test_digital_floor_draws_unstable_implementations_faint(rep):
+    figure = digital_floor(rep)
+    unstable = [line for ax in figure.axes for line in ax.get_lines()
+                if NOT_EVIDENCE in line.get_label()]
+    stable = [line for ax in figure.axes for line in ax.get_lines()
+              if "Tustin" in line.get_label()]
+    assert unstable and stable
+    assert all((line.get_alpha() or 1.0) < 0.5 for line in unstable)
+    assert all((line.get_alpha() or 1.0) == 1.0 for line in stable)
+    for ax in figure.axes:
+        assert ax.get_legend().get_title().get_text().startswith("stability:")
+        assert abs(ax.get_ylim()[0]) < FLOOR_DB and abs(ax.get_ylim()[1]) < FLOOR_DB
