@@ -383,7 +383,7 @@ def mismatch(rep: Reproduction) -> Figure:
     """Position-coupling attenuation at 1 Hz vs error of each nominal parameter, under-
     and over-estimates; stable loops solid, unstable dotted, hypotheses marked."""
     figure, axes = _figure("Seed Figs. 6, 12 — position-coupling attenuation at 1 Hz vs "
-                           "nominal error (solid: stable loops)", 2, height=4.8)
+                           "nominal error (solid: stable loops)", 2, height=5.6)
     for ax, sign, side in ((axes[0], -1.0, "under"), (axes[1], 1.0, "over")):
         for result in rep.mismatch:
             keep = np.sign(result.relative_error) == sign
@@ -408,7 +408,7 @@ def mismatch(rep: Reproduction) -> Figure:
         ax.set_ylabel("attenuation at 1 Hz (dB)")
         ax.set_ylim(-30, 160)
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=6, ncol=2, loc="lower left")
+        _legend_below(ax, 3)  # inside, it hid the seed's lines and the hypotheses
     return _finish(figure)
 
 
@@ -513,10 +513,12 @@ def robust_design(rep: Reproduction) -> Figure:
                     label=_flagged(f"{label}, {whirl} whirl", status))
         if whirl == "forward":
             ax.plot(f[worst], db(values[worst]), "o", color=styles[inner], ms=5)
-            ax.annotate(f"|1 + L| = {values[worst]:.2g} ({db(values[worst]):.0f} dB) at "
-                        f"{f[worst]:.0f} Hz", (f[worst], db(values[worst])),
-                        textcoords="offset points", xytext=(8, 2), fontsize=8,
-                        color=styles[inner])
+            # the minima listed in the empty low-frequency corner, not beside the curves
+            ax.text(0.02, 0.05 + 0.07 * (inner == "seed"),
+                    f"● {'seed' if inner == 'seed' else 'damped'} D: min |1 + L| = "
+                    f"{values[worst]:.2g} "
+                    f"({db(values[worst]):.0f} dB) at {f[worst]:.0f} Hz",
+                    transform=ax.transAxes, fontsize=8, color=styles[inner])
     if not comparison.return_difference:
         ax.text(0.5, 0.5, "anisotropic set: no whirl modes", transform=ax.transAxes,
                 ha="center")
