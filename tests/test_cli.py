@@ -258,7 +258,7 @@ ARGUMENT_COMBINATIONS = [
     pytest.param(["frf", "--loop", "plain", "--stiffness-comp", "1", "--freq-hz", "1"],
                  ["plain", "stiffness_comp = 1"], id="plain-with-stiffness-comp"),
     pytest.param(["stability", "--outer", "rigid-body", "--outer-damping", "1"],
-                 ["outer_damping = 1", "zeta < 1"], id="outer-damping-1"),
+                 ["--outer-damping '1'", "0 <= ZETA < 1"], id="outer-damping-1"),
 ]
 
 
@@ -335,6 +335,13 @@ def test_params_json_with_nominal(capsys, tmp_path):
     assert summary["nominal_parameters"]["rotor"]["C"] == 5.0e-11
     assert rel(summary["nominal_parameters"]["rotor"]["lambda"], 5.0e-11 * OMEGA) < 1e-15
     assert "nominal.toml" in summary["nominal_source"]
+    # the nominal set's error against the true one, and what it builds
+    assert summary["nominal_errors"]["rotor"]["C"] == pytest.approx(5.0e-11 / C - 1,
+                                                                    rel=1e-12)
+    assert summary["nominal_errors"]["rotor"]["Je"] == 0.0
+    assert rel(summary["nominal_derived"]["lambda"][0], 5.0e-11 * OMEGA) < 1e-15
+    assert rel(summary["derived"]["lambda"][0], C * OMEGA) < 1e-15
+    assert summary["built_from_nominal"]["net_stiffness_at_k1_n_m_per_rad"] == [0.0, 0.0]
 
 
 def _frf_from_json(text: str):
@@ -451,7 +458,10 @@ def test_stability_verdict(capsys, args, verdict, status):
 def test_stability_text(capsys):
     code, out, err = run(capsys, "stability")
     assert code == 0 and err == ""
-    assert out.startswith("verdict: stable")
+    lines = out.splitlines()
+    assert lines[0] == ("loop: the full loop (rigid-body, stiffness-comp 1, inner damped, "
+                        "outer paper), continuous; parameters: default (seed Table 1)")
+    assert lines[1].startswith("verdict: stable")
 
 
 # --------------------------------------------------------------------------------------

@@ -256,7 +256,8 @@ def test_stability_exit_status(capsys, request, case, verdict, status):
     assert summary["poles"]
     code, out, err = run(capsys, "stability", *args)
     assert code == status, err
-    assert verdict in out.splitlines()[0]
+    assert out.startswith("loop: the ")                     # the loop it analysed
+    assert out.splitlines()[1].startswith(f"verdict: {verdict}")
     assert len(out.splitlines()) > 3                        # the whole text report
 
 
@@ -284,7 +285,8 @@ def test_sweep_checks_the_preset_loop_not_the_command_line_loop(capsys, tmp_path
         code, out, err = run(capsys, "sweep", "--test", "inner-verify", *given,
                              *TINY_SWEEP, "--out", tmp_path / "refused")
         assert code == 2 and out == "", err
-        assert_one_line(err, f"mesg sweep: {given[0]}: ", "inner")
+        assert_one_line(err, f"mesg sweep: {' '.join(given)}: " if given[0] == "--outer"
+                        else f"mesg sweep: {given[0]}: ", "inner")
     assert not (tmp_path / "refused").exists()
     code, out, err = run(capsys, "sweep", "--test", "inner-verify",
                          *TINY_SWEEP, "--out", tmp_path / "inner")
@@ -402,7 +404,8 @@ def test_simulate_warns_before_running_an_unstable_loop(capsys, tmp_path, monkey
     assert err == ""                                      # nothing more after the run
     assert target.exists()
     lines = out.splitlines()
-    assert lines[0].startswith("loop: the digital (zoh) loop unstable: largest |z| = ")
+    assert lines[0].startswith("simulate: the ") and "digital (zoh;" in lines[0]
+    assert lines[1].startswith("loop: the digital (zoh) loop unstable: largest |z| = ")
     assert all(line.endswith("(UNSTABLE LOOP)") for line in lines), out
     assert any(line.startswith("DAC saturated:") for line in lines)
 
@@ -412,7 +415,8 @@ def test_simulate_of_a_stable_loop_says_nothing_more(capsys, tmp_path, slow_dsp)
                          "--freq-hz", "100", "--amplitude-mv", "1", "--duration-s", "0.05",
                          "--out", tmp_path / "run.npz")
     assert code == 0 and err == "", err
-    assert "LOOP)" not in out and not out.startswith("loop:")
+    assert "LOOP)" not in out and "\nloop:" not in out
+    assert out.startswith("simulate: the ")
 
 
 # --------------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from mesg.blocks.controller import ControllerDesign
+from mesg.blocks.decouplers import added_damping
 from mesg.lti import DiskMargin, SisoMargins
 from mesg.margins import BreakPointMargins, gain_margins
 from mesg.params import GyroParams, derived, parameter_units
@@ -104,31 +105,91 @@ def verification_summary(v: DesignVerification) -> dict:
     }
 
 
-def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDesign,
-                   verification: DesignVerification | None = None) -> dict:
-    """Parameters, derived values, the controller and (given) the design's verification
-    on the DSP loop, JSON-ready."""
+def _derived_summary(params: GyroParams) -> dict:
     d = derived(params)
-    c = design.controller
-    return {
-        "source": params.source,
-        "nominal_source": nominal.source,
-        "parameters": params.to_mapping(),
-        "nominal_parameters": nominal.to_mapping(),
-        "units": parameter_units(),
-        "derived": {
-            "H": d.H, "lambda": list(d.lam), "Kc": list(d.Kc), "nutation_hz": d.nutation_hz,
+    return {"H": d.H, "lambda": list(d.lam), "Kc": list(d.Kc), "nutation_hz": d.nutation_hz,
             "negative_stiffness_hz": list(d.negative_stiffness_hz),
             "precession_corner_hz": list(d.precession_corner_hz),
             "scale_factor_mv_per_dps": list(d.scale_factor_mv_per_dps),
-            "range_dps": list(d.range_dps),
+            "range_dps": list(d.range_dps)}
+
+
+def _per_axis(value) -> list | None:
+    if value is None or isinstance(value, str):
+        return None
+    return list(value) if isinstance(value, list | tuple) else [value, value]
+
+
+def relative_error(true, nominal) -> float | list | None:
+    """(nominal - true) / true of one parameter (a number, or ``[x, y]`` when either
+    value is per axis); 0 where they are equal, None where it does not apply (a
+    missing value, a true value of 0 that the nominal one differs from)."""
+    t, n = _per_axis(true), _per_axis(nominal)
+    if t is None or n is None:
+        return None
+    errors = [0.0 if b == a else (None if a == 0 else _clean((b - a) / a))
+              for a, b in zip(t, n, strict=True)]
+    scalar = not isinstance(true, list | tuple) and not isinstance(nominal, list | tuple)
+    return errors[0] if scalar or errors[0] == errors[1] and t[0] == t[1] and n[0] == n[1] \
+        else errors
+
+
+def nominal_errors(true: dict, nominal: dict) -> dict:
+    """Relative error of every nominal parameter against the true one, by section (the
+    rotor and the electronics: what the true plant has; the controller section is the
+    design's specification, not a physical value): :func:`relative_error`."""
+    out = {}
+    for section in ("rotor", "electronics"):
+        t, n = true.get(section, {}), nominal.get(section, {})
+        out[section] = {key: relative_error(t.get(key), n.get(key))
+                        for key in [*t, *(k for k in n if k not in t)]}
+    return out
+
+
+def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDesign,
+                   verification: DesignVerification | None = None, *,
+                   inner: str | None = None) -> dict:
+    """Parameters, derived values, the controller and (given) the design's verification
+    on the DSP loop, JSON-ready.
+
+    ``params`` is the true plant (``parameters``, ``derived``), ``nominal`` the set the
+    design believes (``nominal_parameters``, ``nominal_derived``); ``nominal_errors``
+    holds (nominal - true) / true of each rotor and electronics parameter and
+    ``built_from_nominal`` what the nominal set builds: Kc, the net spring it leaves at
+    k = 1 in the true plant, and the damped inner decoupler's c_d and corner (``inner``,
+    default the verification's decoupler, else ``damped``)."""
+    c = design.controller
+    inner = inner or (verification.inner if verification is not None else "damped")
+    true_map, nominal_map = params.to_mapping(), nominal.to_mapping()
+    true_e, nom_e = params.electronics, nominal.electronics
+    # k Kv Ka Kc Ks - Kn at k = 1 (as mesg.loop.Loop.net_stiffness writes it)
+    net = [nom_e.Kn[i] * (true_e.Kv[i] * true_e.Ka[i] * true_e.Ks[i])
+           / (nom_e.Kv[i] * nom_e.Ka[i] * nom_e.Ks[i]) - true_e.Kn[i] for i in range(2)]
+    c_d, w_h = added_damping(nominal, inner)
+    return {
+        "source": params.source,
+        "nominal_source": nominal.source,
+        "parameters": true_map,
+        "nominal_parameters": nominal_map,
+        "nominal_errors": nominal_errors(true_map, nominal_map),
+        "units": parameter_units(),
+        "derived": _derived_summary(params),
+        "nominal_derived": _derived_summary(nominal),
+        "built_from_nominal": {
+            "Kc": list(derived(nominal).Kc),
+            "net_stiffness_at_k1_n_m_per_rad": [_clean(x) for x in net],
+            "net_stiffness_at_k1_of_kn": [_clean(n / kn) if kn else None
+                                          for n, kn in zip(net, true_e.Kn, strict=True)],
+            "inner_decoupler": inner,
+            "inner_damping_c_d_n_m_s_per_rad": c_d,
+            "inner_damping_corner_hz": w_h / (2.0 * math.pi),
         },
         "controller": {
             "num": [float(x) for x in c.num.real], "den": [float(x) for x in c.den.real],
             "zeros_rad_s": [[z.real, z.imag] for z in c.zeros],
             "poles_rad_s": [[p.real, p.imag] for p in c.poles],
             "designed": design.designed,
-            "specs": nominal.to_mapping()["controller"],
+            "specs": nominal_map["controller"],
             "achieved": {
                 "crossover_hz": _clean(design.crossover_hz),
                 "lead_center_hz": _clean(design.lead_center_hz),
@@ -146,34 +207,136 @@ def params_summary(params: GyroParams, nominal: GyroParams, design: ControllerDe
 
 
 def _pair_text(values) -> str:
+    if values is None:
+        return "-"
     values = list(values) if isinstance(values, list | tuple) else [values]
     if len(values) == 2 and values[0] == values[1]:
         values = values[:1]
-    return ", ".join(f"{v:.6g}" for v in values)
+    return ", ".join("n/a" if v is None else f"{v:.6g}" for v in values)
+
+
+def _error_text(error) -> str:
+    """A relative error for the text: blank when 0 (equal), ``n/a`` when it does not
+    apply, else signed per cent (per axis when they differ)."""
+    errors = error if isinstance(error, list) else [error]
+    if all(e == 0.0 for e in errors):
+        return ""
+    if len(errors) == 2 and errors[0] == errors[1]:
+        errors = errors[:1]
+    return ", ".join("n/a" if e is None else f"{100 * e:+.3g} %" for e in errors)
+
+
+#: (key of the derived summary, label, unit) in the order printed.
+_DERIVED_ROWS = (("Kc", "Kc = Kn/(Ks Kv Ka)", "V/V (Table 1: V/rad)"),
+                 ("nutation_hz", "nutation", "Hz"),
+                 ("negative_stiffness_hz", "negative stiffness pole", "Hz"),
+                 ("precession_corner_hz", "precession corner", "Hz"),
+                 ("scale_factor_mv_per_dps", "scale factor", "mV/(deg/s)"),
+                 ("range_dps", "measuring range", "deg/s (+-)"))
+
+#: Notes on the resolved H and lambda of a parameter table.
+_RESOLVED = {"H": ("Jz x spin", lambda r: r["Jz"] * r["spin_rpm"] * math.pi / 30.0),
+             "lambda": ("C x spin", lambda r: [c * r["spin_rpm"] * math.pi / 30.0
+                                               for c in _per_axis(r["C"])])}
+
+
+def _resolved_note(body: dict, key: str) -> str:
+    """`` (= Jz x spin)`` after H (`` (= C x spin)`` after lambda) when the set derives
+    it; `` (given)`` when a file gave another value."""
+    if key not in _RESOLVED:
+        return ""
+    what, value = _RESOLVED[key]
+    derived_value = value(body)
+    given = _per_axis(body[key])
+    same = all(math.isclose(a, b, rel_tol=1e-12) for a, b in
+               zip(given, _per_axis(derived_value), strict=True))
+    return f" (= {what})" if same else " (given, not " + what + ")"
+
+
+def _parameter_rows(summary: dict, two_sets: bool) -> list[str]:
+    true, nominal = summary["parameters"], summary["nominal_parameters"]
+    errors = summary.get("nominal_errors") or nominal_errors(true, nominal)
+    lines = []
+    for section in ("rotor", "electronics"):
+        lines.append(f"[{section}]")
+        t, n = true[section], nominal.get(section, {})
+        for key in [*t, *(k for k in n if k not in t)]:
+            unit = summary["units"][section].get(key, "")
+            if two_sets:
+                note = _resolved_note(t, key) if key in t else ""
+                lines.append(f"  {key:<24} {_pair_text(t.get(key)):<22} "
+                             f"{_pair_text(n.get(key)):<22} "
+                             f"{_error_text(errors[section].get(key)):<14} {unit}{note}")
+            else:
+                lines.append(f"  {key:<24} {_pair_text(t[key]):<28} {unit}"
+                             f"{_resolved_note(t, key)}")
+    return lines
+
+
+def _derived_rows(summary: dict, two_sets: bool) -> list[str]:
+    true, nominal = summary["derived"], summary.get("nominal_derived", summary["derived"])
+    lines = []
+    for key, label, unit in _DERIVED_ROWS:
+        if two_sets:
+            lines.append(f"  {label:<24} {_pair_text(true[key]):<22} "
+                         f"{_pair_text(nominal[key]):<22} "
+                         f"{_error_text(relative_error(true[key], nominal[key])):<14} {unit}")
+        else:
+            lines.append(f"  {label:<24} {_pair_text(true[key]):<28} {unit}")
+    return lines
+
+
+_KC_LABEL = "Kc (the loop's, k = 1)"
+
+
+def _built_lines(summary: dict, two_sets: bool) -> list[str]:
+    """What the nominal set builds in the loop (Kc, D, O) and, when it is not the true
+    plant, the net spring its Kc leaves there."""
+    built = summary.get("built_from_nominal")
+    if built is None:
+        return []
+    whose = "the nominal set's" if two_sets else "this set's"
+    if two_sets:
+        net, share = built["net_stiffness_at_k1_n_m_per_rad"], \
+            built["net_stiffness_at_k1_of_kn"]
+        share_text = "" if all(x is None for x in share) else \
+            ": " + ", ".join("n/a" if x is None else f"{100 * x:+.3g} %" for x in
+                             (share[:1] if share[0] == share[1] else share)) + " of Kn"
+        lines = ["the loop that runs: the true plant, with Gc designed from and Kc, D(s) and "
+                 "O(s) built from the nominal set:",
+                 f"  {_KC_LABEL:<24} {_pair_text(built['Kc']):<28} V/V, {whose}",
+                 f"  {'net spring at k = 1':<24} {_pair_text(net):<28} N m/rad = k Kv Ka Kc "
+                 f"Ks - Kn of the true plant{share_text} (0: proper compensation; < 0: "
+                 "negative stiffness left)"]
+    else:
+        lines = ["the loop that runs: Gc designed from, and Kc, D(s) and O(s) built from, "
+                 "this set (no --nominal: the designer knows the plant)"]
+    lines.append(f"  D(s) (seed Eq. 7) and O(s) (Eq. 9, or the rigid-body O) from {whose} Je, "
+                 "C, H, lambda (and Kv, Ka between the axes)")
+    if built["inner_decoupler"] == "damped":
+        lines.append(f"  damped D: c_d = inner_damping_ratio x H = "
+                     f"{built['inner_damping_c_d_n_m_s_per_rad']:.4g} N m s/rad, high-pass "
+                     f"corner w_h = inner_damping_corner x nutation = "
+                     f"{built['inner_damping_corner_hz']:.4g} Hz ({whose})")
+    return lines
 
 
 def format_params_text(summary: dict) -> str:
-    """Render :func:`params_summary` for a terminal."""
-    lines = [f"parameters: {summary['source']}"]
-    if summary["nominal_source"] != summary["source"]:
-        lines.append(f"nominal (designs Gc, Kc, D, O): {summary['nominal_source']}")
-    for section, body in summary["parameters"].items():
-        if section == "controller":
-            continue
-        lines.append(f"[{section}]")
-        for key, value in body.items():
-            unit = summary["units"][section].get(key, "")
-            lines.append(f"  {key:<24} {_pair_text(value):<28} {unit}")
-    dv = summary["derived"]
-    lines += ["derived",
-              f"  {'H':<24} {_pair_text(dv['H']):<28} N m s",
-              f"  {'lambda':<24} {_pair_text(dv['lambda']):<28} N m/rad",
-              f"  {'Kc':<24} {_pair_text(dv['Kc']):<28} V/V (Table 1: V/rad)",
-              f"  {'nutation':<24} {_pair_text(dv['nutation_hz']):<28} Hz",
-              f"  {'negative stiffness pole':<24} {_pair_text(dv['negative_stiffness_hz']):<28} Hz",
-              f"  {'precession corner':<24} {_pair_text(dv['precession_corner_hz']):<28} Hz",
-              f"  {'scale factor':<24} {_pair_text(dv['scale_factor_mv_per_dps']):<28} mV/(deg/s)",
-              f"  {'measuring range':<24} {_pair_text(dv['range_dps']):<28} deg/s (+-)"]
+    """Render :func:`params_summary` for a terminal: the true plant and, when another set
+    designs the loop (``--nominal``), the nominal set beside it with each parameter's
+    relative error; what the nominal set builds; the controller and its verification."""
+    two_sets = summary["nominal_source"] != summary["source"]
+    if two_sets:
+        lines = [f"true plant (what runs): {summary['source']}",
+                 f"nominal set (what the designer believes: designs Gc, builds Kc, D, O): "
+                 f"{summary['nominal_source']}",
+                 f"  {'':<24} {'true':<22} {'nominal':<22} {'nominal error':<14} unit"]
+    else:
+        lines = [f"parameters: {summary['source']} (the true plant and the nominal set)"]
+    lines += _parameter_rows(summary, two_sets)
+    lines.append("derived" + (" (true plant, nominal set, nominal error)" if two_sets else ""))
+    lines += _derived_rows(summary, two_sets)
+    lines += _built_lines(summary, two_sets)
     c = summary["controller"]
     a = c["achieved"]
     lines.append("controller Gc(s) " + ("(designed from the specs below)" if c["designed"]

@@ -577,17 +577,33 @@ def test_table_1_does_not_warn(tmp_path):
 
 
 @pytest.mark.parametrize(("rotor", "fragments", "absent"), [
-    pytest.param({"Jz": 1.6e-12}, ["Jz/Je_x", "2.23", "exceeds 2"], None, id="above-2"),
-    pytest.param({"Jz": 5.0e-13}, ["Jz/Je_x", "0.697", "< 1"], None, id="below-1"),
-    pytest.param({"Je": [7.17e-13, 6.0e-13]}, ["Jz/Je_y", "exceeds 2"], "Je_x",
-                 id="above-2-y-only"),
+    pytest.param({"Jz": 1.6e-12}, ["Jz/Je = 2.23 exceeds 2", "Jz <= 2 Je"], None,
+                 id="above-2"),
+    pytest.param({"Jz": 5.0e-13}, ["Jz/Je = 0.697 < 1", "longer than it is wide"], None,
+                 id="below-1"),
+    # Je_x + Je_y = 1.317e-12 < Jz = 1.43e-12: the triangle inequality fails
+    pytest.param({"Je": [7.17e-13, 6.0e-13]},
+                 ["Jz = 1.43e-12 kg m^2 exceeds Je_x + Je_y = 1.317e-12 kg m^2",
+                  "no rigid body allows", "triangle inequality"], "Jz/Je", id="above-sum"),
+    # a radial moment above the other two together
+    pytest.param({"Je": [2.0e-12, 0.5e-12]},
+                 ["Je_x = 2e-12 kg m^2 exceeds Je_y + Jz = 1.93e-12 kg m^2"], "Jz = 1.43",
+                 id="je-x-above-sum"),
+    pytest.param({"Je": [0.5e-12, 2.0e-12]},
+                 ["Je_y = 2e-12 kg m^2 exceeds Je_x + Jz = 1.93e-12 kg m^2"], "Je_x =",
+                 id="je-y-above-sum"),
+    # Jz = 1.43e-12 < sqrt(Je_x Je_y) = 1.475e-12: nutation below the spin rate
+    pytest.param({"Je": [1.5e-12, 1.45e-12]},
+                 ["Jz = 1.43e-12 kg m^2 < sqrt(Je_x Je_y) = 1.475e-12 kg m^2",
+                  "0.97 x the spin rate"], "exceeds", id="below-geometric-mean"),
 ])
 def test_odd_inertia_ratio_warns(rotor, fragments, absent):
     with pytest.warns(MesgWarning) as record:
         params_from_mapping({"rotor": rotor})
     messages = " | ".join(str(w.message) for w in record if w.category is MesgWarning)
+    assert len(record) == 1, messages
     for fragment in fragments:
-        assert fragment in messages
+        assert fragment in messages, (fragment, messages)
     if absent:
         assert absent not in messages
 
@@ -599,11 +615,36 @@ def test_odd_inertia_ratio_warns_from_file(tmp_path):
     assert str(path) in str(record[0].message)
 
 
-def test_ratio_of_exactly_two_does_not_warn():
+@pytest.mark.parametrize("rotor", [
+    pytest.param({"Jz": 2 * JE}, id="thin-disc-2Je"),
+    pytest.param({"Jz": 2 * JE * (1 + 0.9e-3)}, id="2Je-within-the-slack"),
+    pytest.param({"Jz": JE}, id="sphere"),
+    # the user's rotor: Jz/Je_x = 2.2 > 2 but Je_x + Je_y = 1.55e-12 >= Jz = 1.43e-12
+    pytest.param({"Je": [6.5e-13, 9.0e-13]}, id="anisotropic-jz-over-2je-x"),
+    pytest.param({"Je": [6.5e-13, 9.0e-13], "Jz": 1.55e-12}, id="jz-equal-to-the-sum"),
+    pytest.param({"Je": [6.5e-13, 9.0e-13], "Jz": 1.55e-12 * (1 + 0.9e-3)},
+                 id="jz-sum-within-the-slack"),
+    pytest.param({"Je": [1.93e-12, 0.5e-12]}, id="je-x-equal-to-the-sum"),
+    # Jz/Je_x = 0.95 < 1 but Jz = 1.43e-12 > sqrt(Je_x Je_y) = 1.22e-12: nutation above spin
+    pytest.param({"Je": [1.5e-12, 1.0e-12]}, id="anisotropic-jz-below-je-x"),
+])
+def test_a_rigid_body_does_not_warn(rotor):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        params_from_mapping({"rotor": {"Jz": 2 * JE}})
-        params_from_mapping({"rotor": {"Jz": JE}})
+        params_from_mapping({"rotor": rotor})
+
+
+@pytest.mark.parametrize(("rotor", "fragment"), [
+    pytest.param({"Jz": 2 * JE * (1 + 1.1e-3)}, "Jz/Je = 2 exceeds 2", id="2Je-past-the-slack"),
+    pytest.param({"Je": [6.5e-13, 9.0e-13], "Jz": 1.55e-12 * (1 + 1.1e-3)},
+                 "exceeds Je_x + Je_y = 1.55e-12 kg m^2", id="jz-sum-past-the-slack"),
+    pytest.param({"Je": [1.93e-12 * (1 + 1.1e-3), 0.5e-12]}, "exceeds Je_y + Jz",
+                 id="je-x-sum-past-the-slack"),
+])
+def test_the_rigid_body_boundary_warns_just_past_it(rotor, fragment):
+    with pytest.warns(MesgWarning, match="no rigid body allows") as record:
+        params_from_mapping({"rotor": rotor})
+    assert fragment in str(record[0].message), str(record[0].message)
 
 
 def test_large_compute_delay_warns():

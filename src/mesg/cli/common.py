@@ -118,6 +118,105 @@ def check_stability(args, loop: Loop, options: DigitalOptions | None = None) -> 
     return status
 
 
+# --------------------------------------------------------------------------------------
+# The loop a result comes from, as a heading names it
+# --------------------------------------------------------------------------------------
+
+def loop_name(loop: Loop) -> str:
+    """The loop's blocks: configuration, formulation, stiffness-compensation ratio, and
+    the inner and outer decouplers when the loop has them (the rigid-body outer
+    decoupler with its damping ratio) -- :func:`mesg.guard.loop_label` plus the outer
+    decoupler.
+
+    Examples: ``the full loop (rigid-body, stiffness-comp 1, inner damped, outer
+    paper)``, ``the plain loop (paper, stiffness-comp 0)``.
+    """
+    options = loop.options
+    parts = [options.formulation.value, f"stiffness-comp {options.k:g}"]
+    if options.configuration.has_inner:
+        parts.append(f"inner {options.inner.value}")
+    if options.configuration.has_outer:
+        outer = f"outer {options.outer.value}"
+        if options.outer.value == "rigid-body":
+            outer += f" zeta {options.outer_damping:g}"
+        parts.append(outer)
+    return f"the {options.configuration.value} loop ({', '.join(parts)})"
+
+
+def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float | None:
+    """The prewarp / gain-match frequency in force (None when it cannot be resolved:
+    the library refuses that loop with its own message)."""
+    from mesg.digital.model import prewarp_frequency
+    from mesg.errors import ConfigurationError
+
+    try:
+        return prewarp_frequency(loop, options)
+    except ConfigurationError:
+        return None
+
+
+def domain_text(loop: Loop, options: DigitalOptions | None) -> str:
+    """``continuous``, or the DSP as it is built: ``digital (tustin prewarped at 1253 Hz,
+    the design's crossover; 20000 Hz, compute delay 0.25 samples)``, with the ADC's
+    word length and the pick-off noise when there are any."""
+    if options is None:
+        return "continuous"
+    method = options.method.value
+    words = [method]
+    if method in PREWARPED_METHODS:
+        hz = _prewarp_hz(loop, options)
+        if hz is not None:
+            how = " prewarped" if method == "tustin" else ", gain matched"
+            words = [f"{method}{how} at {hz:.4g} Hz"
+                     + (", the design's crossover" if options.prewarp_hz is None else "")]
+    e = loop.plant.electronics
+    details = [f"{e.sample_rate_hz:g} Hz", f"compute delay {e.compute_delay_samples:g} samples"]
+    if options.adc_bits is not None:
+        details.append(f"ADC {options.adc_bits} bits over +-{options.adc_range_v:g} V")
+    if options.noise_v_per_rthz:
+        details.append(f"pick-off noise {options.noise_v_per_rthz:g} V/sqrt(Hz)")
+    return f"digital ({words[0]}; {', '.join(details)})"
+
+
+def sets_text(loop: Loop) -> str:
+    """The parameter sets: ``parameters: SOURCE``, or the true plant's and the nominal
+    set's (which designs Gc and builds Kc, D and O) when they differ."""
+    plant, nominal = loop.plant, loop.nominal
+    if nominal is plant or nominal.source == plant.source:
+        return f"parameters: {plant.source}"
+    return (f"true plant: {plant.source}; nominal (designs Gc, builds Kc, D, O): "
+            f"{nominal.source}")
+
+
+def loop_heading(loop: Loop, options: DigitalOptions | None = None) -> str:
+    """Everything that names the loop a result comes from, in one line: its blocks
+    (:func:`loop_name`), the domain (:func:`domain_text`) and the parameter sets
+    (:func:`sets_text`)."""
+    return f"{loop_name(loop)}, {domain_text(loop, options)}; {sets_text(loop)}"
+
+
+def loop_record(loop: Loop, options: DigitalOptions | None = None) -> dict:
+    """:func:`loop_heading` as JSON-ready fields (``label`` is the heading itself)."""
+    o = loop.options
+    record = {"label": loop_heading(loop, options),
+              "configuration": o.configuration.value, "model": o.formulation.value,
+              "stiffness_comp": o.k,
+              "inner": o.inner.value if o.configuration.has_inner else None,
+              "outer": o.outer.value if o.configuration.has_outer else None,
+              "outer_damping": o.outer_damping if o.configuration.has_outer
+              and o.outer.value == "rigid-body" else None,
+              "domain": "continuous" if options is None else "digital",
+              "parameters": loop.plant.source, "nominal": loop.nominal.source}
+    if options is not None:
+        e = loop.plant.electronics
+        record.update(method=options.method.value,
+                      prewarp_hz=_prewarp_hz(loop, options)
+                      if options.method.value in PREWARPED_METHODS else None,
+                      sample_rate_hz=e.sample_rate_hz,
+                      compute_delay_samples=e.compute_delay_samples)
+    return record
+
+
 def flag_csv(text: str, status: LoopStability | None) -> str:
     """CSV text with a leading ``# stability: ...`` comment line when the loop is not stable
     (mesg's CSV readers skip ``#`` lines); unchanged when stable."""

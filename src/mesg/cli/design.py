@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mesg.cli.common import UsageError, refuse
+from mesg.cli.common import UsageError, loop_record, refuse
 from mesg.cli.options import (
     add_digital,
     add_inner,
@@ -127,6 +127,8 @@ def robustness(args) -> int:
     if result.worst_damping > 0:
         margins = break_point_margins(worst_loop, "dac", args.domain, digital)
     summary = {
+        "loop": loop_record(Loop.build(plant, options, nominal=nominal, design=design),
+                            digital),
         "box": box.describe(), "domain": args.domain, "inner_decoupler": args.inner,
         "vertices": result.vertices, "unstable_vertices": result.unstable_vertices,
         "stable": result.stable, "nominal_damping": result.nominal_damping,
@@ -154,12 +156,18 @@ def _format(summary: dict, format_break_points) -> str:
         moved = [f"{k} x{v:.4g}" for k, v in values.items() if abs(v - 1) > 1e-12]
         return ", ".join(moved) or "nominal"
 
-    lines = [f"box ({summary['domain']}, inner decoupler {summary['inner_decoupler']}): "
+    def damping(value: float) -> str:
+        return f"{value:.4g}" + (" (UNSTABLE LOOP)" if value <= 0 else "")
+
+    lines = [f"loop: {summary['loop']['label']} (the box's true.NAME factors act on the "
+             "true plant, estimate.NAME on the nominal set)",
+             f"box ({summary['domain']}, inner decoupler {summary['inner_decoupler']}): "
              f"{summary['box']}",
              f"vertices: {summary['vertices']}, unstable: {summary['unstable_vertices']}",
-             f"smallest pole damping ratio: nominal {summary['nominal_damping']:.4g}, worst "
-             f"vertex {summary['worst_vertex_damping']:.4g}, worst point "
-             f"{summary['worst_damping']:.4g}",
+             f"smallest pole damping ratio (<= 0: unstable): nominal "
+             f"{damping(summary['nominal_damping'])}, worst vertex "
+             f"{damping(summary['worst_vertex_damping'])}, worst point "
+             f"{damping(summary['worst_damping'])}",
              f"worst point: {point(summary['worst_point'])}"]
     margins = summary["dac_margins_at_worst_point"]
     if margins is None:

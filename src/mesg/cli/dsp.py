@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from mesg.cli.common import UsageError, check_stability, emit, refuse
+from mesg.cli.common import UsageError, check_stability, emit, loop_heading, refuse
 from mesg.cli.options import (
     DEFAULT_ADC_RANGE_V,
     add_allow_unstable,
@@ -235,4 +235,6 @@ def quantize(args) -> None:
     if args.format == "json":
         emit(quantize_json(study, best, specs))
     else:
-        emit(quantize_table(study, best, specs))
+        # the table's heading, then the loop it studies
+        heading, _, table = quantize_table(study, best, specs).partition("\n")
+        emit(f"{heading}; of {loop_heading(loop, options)}\n{table}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mesg.cli.common import UsageError, check_stability
+from mesg.cli.common import UsageError, check_stability, loop_heading, loop_name
 from mesg.cli.options import (
     add_allow_unstable,
     add_digital,
@@ -87,7 +87,6 @@ def _analysis(args):
                          "least 10 series")
     import numpy as np
 
-    from mesg.guard import loop_label
     from mesg.io.atomic import OutputFolder
     from mesg.noise.analysis import analyse_noise
     from mesg.noise.sources import load_noise
@@ -102,7 +101,7 @@ def _analysis(args):
     analysis = analyse_noise(loop, spec, duration_s=duration, rng=rng, options=options,
                              n_bootstrap=args.bootstrap, allow_unstable=args.allow_unstable,
                              progress=_progress(args.quiet))
-    return loop, options, analysis, loop_label(loop)
+    return loop, options, analysis, loop_name(loop)
 
 
 def _write(args, analysis, label, sheet=None) -> None:
@@ -163,4 +162,5 @@ def datasheet(args) -> None:
         print(f"{row.label}: {value}{bound} {row.unit}")
     for note in sheet.notes:
         print(f"note: {note}")
-    print(f"written: {args.out}/datasheet.md, datasheet.json and the noise outputs")
+    print(f"written: {args.out}/datasheet.md, datasheet.json and the noise outputs: the "
+          f"datasheet of {loop_heading(loop, options)}")

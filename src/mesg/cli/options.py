@@ -100,6 +100,19 @@ def nonnegative_int_arg(option: str):
     return _whole_number_arg(option, 0)
 
 
+def damping_arg(text: str) -> float:
+    """``--outer-damping``: a damping ratio 0 <= zeta < 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--outer-damping {text!r}: expected a damping "
+                                         "ratio 0 <= ZETA < 1") from None
+    if not 0.0 <= value < 1.0:  # also NaN
+        raise argparse.ArgumentTypeError(f"--outer-damping {text!r}: expected a damping "
+                                         "ratio 0 <= ZETA < 1")
+    return value
+
+
 def ratio_arg(text: str) -> float:
     """``--stiffness-comp``: a finite ratio >= 0."""
     try:
@@ -203,12 +216,21 @@ def add_loop(parser: argparse.ArgumentParser) -> None:
                         help="stiffness-compensation ratio: 0 none, 1 proper (default: 0 for "
                              "plain, 1 otherwise)")
     parser.add_argument("--outer", choices=OUTER_DECOUPLERS, default=None,
-                        help="outer decoupler of the full loop: the seed's Eq. 9 (exact for "
-                             "the paper model) or the one exact for the rigid body "
+                        help="outer decoupler O(s), --loop full only (no other loop has "
+                             "one): 'paper', the seed's Eq. 9 (exact for the paper model; on "
+                             "the rigid body it removes almost nothing), or 'rigid-body', "
+                             "exact for the rigid body, with undamped poles at the nutation "
+                             "frequency (a marginal loop; see --outer-damping) "
                              f"(default: {DEFAULT_OUTER})")
-    parser.add_argument("--outer-damping", type=float, default=None, metavar="ZETA",
-                        help="damping ratio of the rigid-body outer decoupler, 0 <= ZETA < 1 "
-                             "(default: 0)")
+    parser.add_argument("--outer-damping", type=damping_arg, default=None, metavar="ZETA",
+                        help="damping ratio of the rigid-body outer decoupler's nutation "
+                             "poles, 0 <= ZETA < 1, with --outer rigid-body only (default: "
+                             "0: exact, but the loop is marginal). Its price: the rate "
+                             "coupling (rigid-body model) becomes a flat floor of 20 "
+                             "log10(ZETA/sqrt(1 - ZETA^2)) dB, about 20 log10 ZETA, from DC "
+                             "to about 10 Hz, whatever the inner decoupler: -40 dB at 0.01, "
+                             "-26 dB at 0.05, -20 dB at 0.1 (on Table 1 the seed's O gives "
+                             "-52 dB at 1 Hz; only ZETA below 0.0024 beats it there)")
     add_inner(parser)
     add_params(parser)
 
@@ -297,17 +319,21 @@ def _loop_refusals(args, configuration: str | None) -> str:
     """Refuse the loop options the loop does not have; the configuration measured."""
     config = configuration or args.loop or DEFAULT_LOOP
     if args.inner is not None and config not in ("inner", "full"):
-        raise refuse(args.command, "--inner", f"the {config} loop has no inner decoupler "
-                     "(the inner and full loops do)")
+        raise refuse(args.command, f"--inner {args.inner}", f"the {config} loop has no "
+                     "inner decoupler (only the inner and full loops have D)")
     if config != "full":
         for option, value in (("--outer", args.outer), ("--outer-damping",
                                                           args.outer_damping)):
             if value is not None:
-                raise refuse(args.command, option, f"the {config} loop has no outer "
-                             "decoupler (the full loop does)")
+                raise refuse(args.command, f"{option} {value:g}" if option ==
+                             "--outer-damping" else f"{option} {value}",
+                             f"the {config} loop has no outer decoupler (only the full "
+                             "loop has O)")
     if args.outer_damping is not None and args.outer != "rigid-body":
-        raise refuse(args.command, "--outer-damping", "damps the rigid-body outer "
-                     "decoupler only; add --outer rigid-body")
+        given = "--outer paper" if args.outer else "--outer paper (the default)"
+        raise refuse(args.command, f"--outer-damping {args.outer_damping:g}",
+                     f"{given} has no damping to set: --outer-damping damps the rigid-body "
+                     "outer decoupler only; add --outer rigid-body")
     return config
 
 

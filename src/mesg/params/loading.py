@@ -524,17 +524,53 @@ def _rotor_within_sampling(rotor: Rotor, electronics: Electronics, ctx: _Context
                 "DSP model samples the rotor exactly)")
 
 
+#: Relative slack of the rigid-body inertia rule: moments rounded to a few digits (a
+#: thin disc's Jz = 2 Je to the last digit given) are not warned about.
+INERTIA_SLACK = 1e-3
+
+
+def inertia_warnings(rotor: Rotor) -> list[str]:
+    """What is physically odd about the rotor's principal moments (Jz axial, Je_x and
+    Je_y radial), one sentence each; empty when nothing is.
+
+    A rigid body's principal moments obey the triangle inequality: each is at most the
+    sum of the other two, Jz <= Je_x + Je_y (Jz <= 2 Je when isotropic: a thin disc is
+    the limit), Je_x <= Je_y + Jz and Je_y <= Je_x + Jz (within :data:`INERTIA_SLACK`).
+    A rotor with Jz < sqrt(Je_x Je_y) is longer than it is wide: its nutation
+    Jz omega / sqrt(Je_x Je_y) lies below the spin rate.
+    """
+    jx, jy = rotor.Je
+    jz = rotor.Jz
+    slack = 1.0 + INERTIA_SLACK
+    rule = ("principal moments obey the triangle inequality Jz <= Je_x + Je_y, "
+            "Je_x <= Je_y + Jz, Je_y <= Je_x + Jz")
+    out = []
+    if jx == jy:
+        if jz > 2.0 * jx * slack:
+            out.append(f"Jz/Je = {jz / jx:.3g} exceeds 2, which no rigid body allows "
+                       f"(its {rule}; isotropic: Jz <= 2 Je)")
+        elif jz < jx:
+            out.append(f"Jz/Je = {jz / jx:.3g} < 1: a rotor longer than it is wide; its "
+                       "nutation falls below the spin rate")
+        return out
+    for name, value, others, total in (("Jz", jz, "Je_x + Je_y", jx + jy),
+                                       ("Je_x", jx, "Je_y + Jz", jy + jz),
+                                       ("Je_y", jy, "Je_x + Jz", jx + jz)):
+        if value > total * slack:
+            out.append(f"{name} = {value:.4g} kg m^2 exceeds {others} = {total:.4g} kg m^2, "
+                       f"which no rigid body allows (its {rule})")
+    mean = math.sqrt(jx * jy)
+    if jz < mean:
+        out.append(f"Jz = {jz:.4g} kg m^2 < sqrt(Je_x Je_y) = {mean:.4g} kg m^2: a rotor "
+                   f"longer than it is wide; its nutation (Jz/sqrt(Je_x Je_y) = "
+                   f"{jz / mean:.3g} x the spin rate) falls below the spin rate")
+    return out
+
+
 def _warn_if_odd(params: GyroParams, ctx: _Context) -> None:
     r = params.rotor
-    for axis, je in zip("xy", r.Je, strict=True):
-        ratio = r.Jz / je
-        if ratio > 2.0 * (1.0 + 1e-3):
-            warnings.warn(f"{ctx.name}: Jz/Je_{axis} = {ratio:.3g} exceeds 2, which no rigid "
-                          "body allows (Jx + Jy >= Jz)", MesgWarning, stacklevel=3)
-        elif ratio < 1.0:
-            warnings.warn(f"{ctx.name}: Jz/Je_{axis} = {ratio:.3g} < 1: a rotor longer than "
-                          "it is wide; nutation falls below the spin rate", MesgWarning,
-                          stacklevel=3)
+    for message in inertia_warnings(r):
+        warnings.warn(f"{ctx.name}: {message}", MesgWarning, stacklevel=3)
     if r.gap_m is not None and r.radius_m is not None and r.gap_m >= r.radius_m:
         warnings.warn(f"{ctx.name}: gap_m = {r.gap_m:g} m >= radius_m = {r.radius_m:g} m: an "
                       "electrode gap at the rim as large as the rotor's radius is not a "
