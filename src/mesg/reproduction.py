@@ -199,7 +199,8 @@ def open_loop_poles(params: GyroParams) -> np.ndarray:
     return poles[np.lexsort((-poles.imag, -poles.real))]
 
 
-def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproduction:
+def reproduce(params: GyroParams, *, pool: Executor | None = None,
+              progress: Callable[[str], None] | None = None) -> Reproduction:
     """Rebuild the seed's analysis on ``params``.
 
     Parameters
@@ -210,12 +211,26 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
         Worker processes (:func:`mesg.report.workers.worker_pool`): the design
         comparison's two rows (their box searches, the longest part) run in them while
         this process computes the rest; the result is the same.
+    progress : callable, optional
+        Called with one line as each stage ends, naming it and its time (a first run
+        also compiles the numba kernels and the engine's C, seconds per stage).
 
     Returns
     -------
     Reproduction
     """
+    import time
+
+    say = progress or (lambda line: None)
+    clock = [time.perf_counter()]
+
+    def done(stage: str) -> None:
+        now = time.perf_counter()
+        say(f"{stage} ({now - clock[0]:.1f} s)")
+        clock[0] = now
+
     design = design_controller(params)
+    done(f"controller designed: crossover {design.crossover_hz:.4g} Hz")
     nyquist = params.electronics.sample_rate_hz / 2
     comparison_grid = np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS)
     from mesg.report.workers import result_or_compute, submit_or_none
@@ -233,15 +248,23 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None) -> Reproducti
         loops[options] = loop_stability(loop)
         if options in FIGURE_LOOPS:
             reports[options] = stability(loop)
+    done(f"responses and stability of {len(responses)} loops")
     mismatch = mismatch_study(params, design)
+    done(f"mismatch study: {len(mismatch)} nominal parameters")
     floor, labels, excitation = digital_results(
         params, design, Loop.build(params, seed_loop("inner"), design=design))
+    done(f"the {params.electronics.sample_rate_hz / 1e3:g} kHz DSP: {len(labels)} "
+         "implementations, the excitation limit")
     comparison = comparison_of(
         [result_or_compute(future, design_row, params, design, inner, comparison_grid)
          for inner, future in zip(DECOUPLERS, pending, strict=True)], comparison_grid)
+    done(f"design comparison: {' and '.join(DECOUPLERS)} D over the parameter box"
+         + (" (in worker processes, beside the rest)" if pool is not None else ""))
     rep = Reproduction(params, design, (), responses, reports, loops, mismatch, floor,
                        labels, excitation, open_loop_poles(params), comparison)
-    return dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))
+    rep = dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))
+    done(f"{len(rep.claims)} claims")
+    return rep
 
 
 # ----------------------------------------------------------------------------------

@@ -60,10 +60,10 @@ def run(tmp_path_factory):
     with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(out), \
             contextlib.redirect_stderr(err):
         patch.setattr(writer, "readings", caught)
-        status = main(["reproduce", "--params", str(DATA), "--out", str(folder), "--quiet"])
+        status = main(["reproduce", "--params", str(DATA), "--out", str(folder)])
     assert (status, out.getvalue()) == (0, ""), err.getvalue()
     assert len(seen) == 1
-    return {"rep": seen[0], "folder": folder,
+    return {"rep": seen[0], "folder": folder, "progress": err.getvalue().splitlines(),
             "summary": json.loads((folder / "summary.json").read_text(encoding="utf-8")),
             "markdown": (folder / "report.md").read_text(encoding="utf-8"),
             "html": (folder / "report.html").read_text(encoding="utf-8")}
@@ -106,6 +106,20 @@ def _prose(run) -> str:
 
 def _claim(run, claim_id) -> dict:
     return next(c for c in run["summary"]["claims"] if c["id"] == claim_id)
+
+
+def test_every_stage_of_the_analysis_reports_its_time(run):
+    """The analysis is not silent: a line as each stage ends, with its seconds."""
+    lines = run["progress"]
+    stages = ("controller designed", "responses and stability of", "mismatch study",
+              "kHz DSP", "design comparison", "claims (")
+    timed = [line for line in lines if re.search(r"\(\d+\.\d s\)$", line)]
+    for stage in stages:
+        assert sum(stage in line for line in timed) == 1, (stage, lines)
+    order = [next(i for i, line in enumerate(lines) if stage in line) for stage in stages]
+    assert order == sorted(order)
+    assert order[-1] < next(i for i, line in enumerate(lines) if "figure " in line)
+    assert all(line.startswith("mesg: ") for line in lines)
 
 
 def test_the_file_is_not_table1(run):

@@ -67,7 +67,7 @@ def runs(tmp_path_factory, table1_reproduction):
     table1 = mesg.load_params().to_mapping()
     calls = []
 
-    def session_reproduction(params, pool=None):  # the analysis, computed once per session
+    def session_reproduction(params, pool=None, progress=None):  # computed once per session
         assert params.to_mapping() == table1
         calls.append(params)
         return table1_reproduction

@@ -20,6 +20,8 @@ from mesg.cli.common import (
     check_stability,
     emit,
     flag_csv,
+    loop_heading,
+    loop_record,
     refuse,
     stability_flag,
     warn_stability,
@@ -148,7 +150,7 @@ def reproduce(args) -> None:
         say(f"reproducing the seed's analysis on {params.source}")
         pool = worker_pool(args.jobs)
         try:
-            rep = run_reproduction(params, pool=pool)
+            rep = run_reproduction(params, pool=pool, progress=say)
             say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
             write_report(rep, folder, say, pool=pool)
         except BaseException:  # an error, Ctrl-C, SIGTERM: end the workers at once
@@ -301,8 +303,13 @@ def frf(args) -> None:
         from mesg.digital import digital_frf
 
         response = digital_frf(loop, frequencies, options)
+    record = loop_record(loop, options)
     response = replace(require_finite_frf(response, "mesg frf"),
-                       metadata={**response.metadata, "stability": status.to_dict()})
+                       metadata={**response.metadata, "loop": record["label"],
+                                 "outer_damping": record["outer_damping"],
+                                 **({} if options is None
+                                    else {"prewarp_hz": record["prewarp_hz"]}),
+                                 "stability": status.to_dict()})
     emit(frf_to_json(response) if fmt == "json" else flag_csv(frf_to_csv(response), status),
          args.out)
 
@@ -351,10 +358,11 @@ def stability(args) -> int:
                           gain_db=spec.min_gain_margin_db,
                           phase_deg=spec.min_phase_margin_deg) \
         if report.verdict == "stable" else ()
-    summary = with_break_points(summary, margins, spec.min_gain_margin_db,
-                                spec.min_phase_margin_deg)
+    summary = {"loop": loop_record(loop, options),
+               **with_break_points(summary, margins, spec.min_gain_margin_db,
+                                   spec.min_phase_margin_deg)}
     emit(strict_json.dumps(summary) if args.format == "json"
-         else format_stability_text(summary))
+         else f"loop: {summary['loop']['label']}\n" + format_stability_text(summary))
     return STABILITY_EXIT[report.verdict]
 
 
@@ -507,7 +515,32 @@ def simulate(args) -> None:
         write_run_plot(result, args.plot, f"{args.input} {args.waveform}, "
                        f"{loop.options.configuration.value} loop, {args.model}")
     summary = format_run_summary(result, args.input, waveform, amplitude)
+    heading = f"simulate: {loop_heading(loop, options)}; {_stimulus_text(args)}"
     if not status.stable:
         summary = "".join(f"{line}{status.flag}\n" for line in
-                          [f"loop: the {status.describe()}", *summary.splitlines()])
+                          [heading, f"loop: the {status.describe()}", *summary.splitlines()])
+    else:
+        summary = f"{heading}\n{summary}"
     sys.stdout.write(summary)
+
+
+def _stimulus_text(args) -> str:
+    """What a time run drove: the input, the waveform with its frequencies, amplitude
+    (in the unit given) and start, and the duration."""
+    first = f"input {args.input}: {args.waveform}"
+    if args.freq_hz is not None:
+        first += f" at {', '.join(f'{f:g}' for f in args.freq_hz)} Hz"
+    words = [first]
+    if args.waveform == "csv":
+        words.append(f"profile {args.profile}")
+    elif args.input.startswith("rate"):
+        value = 1.0 if args.amplitude_dps is None else args.amplitude_dps
+        words.append(f"slope {value:g} deg/s per s" if args.waveform == "ramp"
+                     else f"amplitude {value:g} deg/s")
+    else:
+        words.append(f"amplitude {5.0 if args.amplitude_mv is None else args.amplitude_mv:g}"
+                     " mV")
+    if args.start_s:
+        words.append(f"starting at {args.start_s:g} s")
+    words.append(f"{args.duration_s:g} s run")
+    return ", ".join(words)
