@@ -473,6 +473,7 @@ def test_requirement_within_not_positive(within):
 @pytest.mark.parametrize("loop", ["stiffness", "plain"])
 def test_position_attenuation_on_a_loop_without_d(loop):
     data = changed((("design",), "loop", loop))
+    data["design"].pop("inner", None)  # a D setting on a loop without D is refused first
     refused(data, "[[requirements]] #3", "position_attenuation",
             f"[design] loop = {loop!r}", "no D")
 
@@ -544,3 +545,25 @@ def test_bad_design(key, value, fragment):
 
 def test_design_not_a_table():
     refused(changed(((), "design", "full")), "[design] must be a table")
+
+
+@pytest.mark.parametrize(("changes", "fragments"), [
+    ({"loop": "inner", "outer": "rigid-body"},
+     ("[design] outer = 'rigid-body' with loop = 'inner'", "only the full loop")),
+    ({"loop": "full", "outer": "paper", "outer_damping": 0.05},
+     ("[design] outer_damping = 0.05", "outer = 'paper'", "rigid-body outer decoupler")),
+    ({"loop": "stiffness", "inner": "damped"},
+     ("[design] inner = 'damped' with loop = 'stiffness'", "drop inner")),
+])
+def test_a_design_setting_the_loop_would_ignore_is_refused(changes, fragments):
+    data = copy.deepcopy(BASE)
+    data["design"] = {key: value for key, value in data["design"].items()
+                      if key not in ("inner", "outer", "outer_damping")}
+    data["design"].update(changes)
+    refused(data, *fragments)
+
+
+def test_the_rigid_body_outer_decoupler_takes_its_damping():
+    data = copy.deepcopy(BASE)
+    data["design"].update(loop="full", outer="rigid-body", outer_damping=0.05)
+    assert spec_from_mapping(data).design.outer_damping == 0.05

@@ -407,9 +407,24 @@ def _design(body: dict, where: _Where, folder: Path | None) -> DesignSpec:
             values[key] = _number(body[key], where, f"[design] {key}")
     design = DesignSpec(**values)
     try:  # the options are checked where they are defined
-        design_options(design)
+        loop, _ = design_options(design)
     except ConfigurationError as exc:
         raise ConfigurationError(f"{where}: [design] {exc}") from None
+    # a decoupler setting the loop does not use would be ignored without a word
+    if "outer" in body and design.outer != "paper" and not loop.configuration.has_outer:
+        raise ConfigurationError(f"{where}: [design] outer = {design.outer!r} with loop = "
+                                 f"{design.loop!r}: only the full loop has an outer "
+                                 "decoupler; use loop = \"full\" or drop outer")
+    if design.outer_damping != 0.0 and (loop.outer.value != "rigid-body"
+                                        or not loop.configuration.has_outer):
+        raise ConfigurationError(f"{where}: [design] outer_damping = {design.outer_damping!r}"
+                                 f" with loop = {design.loop!r}, outer = {design.outer!r}: "
+                                 "only the rigid-body outer decoupler of the full loop has "
+                                 "poles to damp; use loop = \"full\", outer = \"rigid-body\"")
+    if "inner" in body and not loop.configuration.has_inner:
+        raise ConfigurationError(f"{where}: [design] inner = {design.inner!r} with loop = "
+                                 f"{design.loop!r}: only the inner and full loops have an "
+                                 "inner decoupler; drop inner")
     return design
 
 
