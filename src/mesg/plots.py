@@ -138,7 +138,7 @@ def _draw_db(ax, curves: list[_Curve], marks: tuple[float, ...] = (), *,
     ax.set_yticks(ticks)
 
 
-def _flagged(label: str, status: LoopStability) -> str:
+def flagged_label(label: str, status: LoopStability) -> str:
     """``label``, with the verdict appended unless the loop is stable."""
     if status.unstable:
         return f"{label} ({NOT_EVIDENCE})"
@@ -173,7 +173,7 @@ def fig4_rate_coupling(rep: Reproduction) -> Figure:
         curves = []
         for color, (label, options, style) in zip(_CYCLE, loops, strict=False):
             frf = rep.response(options)
-            curves.append(_Curve(_flagged(label, rep.loop_status(options)), frf.frequency_hz,
+            curves.append(_Curve(flagged_label(label, rep.loop_status(options)), frf.frequency_hz,
                                  rate_coupling_db(frf), {"linestyle": style, "color": color}))
         _draw_db(ax, curves, _ABSTRACT + _CONCLUSION)
         _seed_marks(ax, _ABSTRACT, "kv", "seed abstract (1 Hz)")
@@ -417,7 +417,7 @@ _DIGITAL_STYLES = {"continuous": ("k", "-"), "tustin": ("tab:blue", "-"),
                    "zoh": ("tab:red", ":"), "matched": ("tab:orange", ":")}
 
 
-def _variant_label(rep: Reproduction, name: str, loops: tuple[str, ...]) -> str:
+def variant_label(rep: Reproduction, name: str, loops: tuple[str, ...]) -> str:
     if name == "continuous":
         return "continuous"
     status = [rep.digital_floor.stability[name][key] for key in loops]
@@ -436,7 +436,7 @@ def _digital_curve(rep: Reproduction, name: str, values: np.ndarray,
     if name != "continuous" and any(rep.digital_floor.stability[name][key].unstable
                                     for key in loops):
         line.update(lw=0.8, alpha=0.45)
-    return _Curve(_variant_label(rep, name, loops), rep.digital_floor.frequency_hz, values,
+    return _Curve(variant_label(rep, name, loops), rep.digital_floor.frequency_hz, values,
                   line)
 
 
@@ -510,7 +510,7 @@ def robust_design(rep: Reproduction) -> Figure:
         status = comparison.stability[inner]
         worst = int(np.argmin(values))
         ax.semilogx(f, db(values), color=styles[inner], ls="-" if whirl == "forward" else "--",
-                    label=_flagged(f"{label}, {whirl} whirl", status))
+                    label=flagged_label(f"{label}, {whirl} whirl", status))
         if whirl == "forward":
             ax.plot(f[worst], db(values[worst]), "o", color=styles[inner], ms=5)
             # the minima listed in the empty low-frequency corner, not beside the curves

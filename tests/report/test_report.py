@@ -268,21 +268,34 @@ def html_text(folder) -> str:
     return (folder / "report.html").read_text(encoding="utf-8")
 
 
+_SCRIPT = re.compile(r"<script\b([^>]*)>(.*?)</script>", flags=re.IGNORECASE | re.DOTALL)
+
+
 def test_html_is_self_contained(html_text):
-    references = re.findall(r"""\b(?:src|href)\s*=\s*["']?([^"'\s>]*)""", html_text,
+    """No script, style or image from elsewhere: the one script bundle is plotly.js (its
+    source holds URL strings it never loads; tests/report/test_browser.py checks that
+    the page fetches nothing), every other reference is data: or an anchor."""
+    scripts = _SCRIPT.findall(html_text)
+    assert all(not re.search(r"\ssrc\s*=", attrs, flags=re.IGNORECASE) for attrs, _ in scripts)
+    bundles = [body for _, body in scripts if re.match(r"/\*\*\s*\* plotly\.js v", body)]
+    assert len(bundles) == 1
+    for _, body in scripts:
+        assert body is bundles[0] or "http" not in body.lower()
+    markup = _SCRIPT.sub("<script></script>", html_text)
+    references = re.findall(r"""\b(?:src|href)\s*=\s*["']?([^"'\s>]*)""", markup,
                             flags=re.IGNORECASE)
     assert references
     for ref in references:
         assert ref.startswith(("data:", "#")), ref[:80]
-    without_data = re.sub(r"data:[^\"'\s>]*", "data:", html_text)
+    without_data = re.sub(r"data:[^\"'\s>]*", "data:", markup)
     assert "http" not in without_data.lower()
-    assert "<link" not in html_text.lower()
-    assert not re.search(r"<script[^>]*\ssrc\s*=", html_text, flags=re.IGNORECASE)
+    assert "<link" not in markup.lower()
 
 
 def test_html_embeds_every_figure(html_text, folder):
-    embedded = re.findall(r"""src\s*=\s*["']data:image/png;base64,([A-Za-z0-9+/=]+)["']""",
-                          html_text)
+    embedded = re.findall(
+        r"""<img\b[^>]*\bsrc\s*=\s*["']data:image/png;base64,([A-Za-z0-9+/=]+)["']""",
+        html_text)
     assert len(embedded) == len(NAMES)
     decoded = [base64.b64decode(data, validate=True) for data in embedded]
     assert all(png[:8] == PNG_SIGNATURE for png in decoded)

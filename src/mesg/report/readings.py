@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from mesg.claims import NOT_EVIDENCE, at_floor
+from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
 from mesg.loop import LoopOptions
 from mesg.mismatch import MISMATCH_RANGE, SEED_ATTENUATION_10HZ_DB
 from mesg.params import derived
@@ -67,7 +67,16 @@ EVIDENCE = {
 
 
 def _v(rep: Reproduction, claim_id: str, digits: str = ".1f") -> str:
-    return format(rep.claim(claim_id).value, digits)
+    """A claim's value as the text quotes it; a figure in dB at the floating-point floor
+    as its bound (the number itself is rounding noise)."""
+    claim = rep.claim(claim_id)
+    if claim.floor_bound_db is not None:
+        return _floor_text(claim.value)
+    return format(claim.value, digits)
+
+
+def _floor_text(value_db: float) -> str:
+    return f"≤ −{FLOOR_DB:.0f}" if value_db < 0 else f"≥ {FLOOR_DB:.0f}"
 
 
 def _at(rep: Reproduction, options: LoopOptions, f_hz: float) -> float:
@@ -104,7 +113,8 @@ def _fig4(rep: Reproduction) -> str:
             f"{d_alone:+.1f} dB (paper). ")
     if at_floor(full_paper):
         text += ("With the seed's O(s) the paper formulation is decoupled exactly (Eq. 10): "
-                 f"the curve is the floating-point floor ({full_paper:.0f} dB), not the "
+                 f"the curve is the floating-point floor ({_floor_text(full_paper)} dB), not "
+                 "the "
                  f"seed's Simulink {SEED['coupling_full_abstract_db'].value:g} dB (abstract) "
                  f"or {SEED['coupling_full_conclusion_db'].value:g} dB (conclusion). ")
     else:
@@ -131,7 +141,8 @@ def _fig6(rep: Reproduction) -> str:
     attenuation = rep.claim("position_attenuation_1hz_db").value
     if at_floor(attenuation):
         return text + ("the y position does not move at all (Eq. 12): the I2 curve is rounding "
-                       f"noise, an attenuation of {attenuation:.0f} dB at 1 Hz. The seed's "
+                       f"noise, an attenuation of {_floor_text(attenuation)} dB at 1 Hz. The "
+                       "seed's "
                        f"{_SIMULATED:g} dB (simulated) and {_MEASURED:g} dB (measured) "
                        "therefore measure imperfections, studied in the mismatch figure.")
     return text + (f"the attenuation is {attenuation:.0f} dB at 1 Hz (the seed's "

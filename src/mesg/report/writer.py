@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 import math
@@ -15,6 +14,7 @@ from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
 from mesg.io import strict_json, write_atomic
 from mesg.io.atomic import OutputFolder
 from mesg.plots import FIGURES
+from mesg.report import interactive, page
 from mesg.report.readings import INCONSISTENCIES, TITLES, defaults_text, readings
 from mesg.report.workers import FORMATS, render_figures
 from mesg.reproduction import Reproduction
@@ -125,35 +125,46 @@ _STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:
           "line-height:1.45}table{border-collapse:collapse;font-size:.85em}"
           "td,th{border:1px solid #ccc;padding:.25em .5em;vertical-align:top}"
           "td.n{text-align:right;white-space:nowrap}img{max-width:100%}"
-          "code,pre{background:#f4f4f4}")
+          "code,pre{background:#f4f4f4}"
+          "#claims{width:100%}"
+          "th{background:#f4f4f4;position:sticky;top:0}"
+          "th button{font:inherit;font-weight:bold;border:0;background:none;padding:0;"
+          "cursor:pointer;white-space:nowrap}"
+          "th[aria-sort=ascending] button::after{content:' \\25B2'}"
+          "th[aria-sort=descending] button::after{content:' \\25BC'}"
+          "th[aria-sort=none] button::after{content:' \\21C5';color:#aaa}"
+          "section{margin-top:2.5em}section:target h3{background:#fff3c4}"
+          ".plot{width:100%;margin:.5em 0}details.static summary{cursor:pointer;color:#555;"
+          "font-size:.9em}")
 
 
 def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes]) -> str:
     e = html.escape
     summary = params_summary(rep.params, rep.params, rep.design)
-    rows = "".join(
-        f"<tr><td><code>{e(c.id)}</code></td><td class=n>{e(_fmt(c.seed_value))}</td>"
-        f"<td class=n>{e(_fmt(c.value, c.unit))}</td><td>{e(c.unit)}</td><td>{e(c.model)}</td>"
-        f"<td>{e(c.stability_text())}</td><td>{e(c.where)}</td><td>{e(c.note)}</td></tr>"
-        for c in rep.claims)
-    figures = "".join(
-        f"<h3>{e(TITLES[name])}</h3><img alt='{e(TITLES[name])}' "
-        f"src='data:image/png;base64,{base64.b64encode(pngs[name]).decode()}'>"
-        f"<p>{e(paragraphs[name])}</p>" for name, _ in FIGURES)
+    specs = interactive.plot_specs(rep)
+    figures = "".join(page.figure_section(name, TITLES[name], specs.get(name, []), pngs[name],
+                                          paragraphs[name]) for name, _ in FIGURES)
     defaults = "".join(f"<li><b>{e(n)}.</b> {e(t)}</li>" for n, t in defaults_text(rep))
     seed = "".join(f"<li>{e(t)}</li>" for t in INCONSISTENCIES)
     return (
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
+        "<meta name=viewport content='width=device-width,initial-scale=1'>"
         f"<title>mesg reproduction</title><style>{_STYLE}</style></head><body>"
         f"<h1>mesg reproduction of Sun et al., Sensors 2016, 16, 1747</h1>"
         f"<p>mesg {e(__version__)}; parameters: {e(rep.params.source)}.</p>"
-        f"<h2>Claims</h2><p>{e(_LOOP_COLUMN)}</p><table><tr><th>id</th><th>seed</th><th>mesg</th><th>unit</th>"
-        f"<th>model</th><th>loop</th><th>where</th><th>note</th></tr>{rows}</table>"
-        f"<h2>Figures</h2>{figures}"
+        f"<h2>Claims</h2><p>{e(_LOOP_COLUMN)} Click a column's header to sort by it (again: "
+        "descending, a third time: the table's order); the figure column links to the "
+        "figure a claim belongs to.</p>"
+        f"{page.claims_table(rep.claims, _fmt, TITLES)}"
+        "<h2>Figures</h2><p>Each figure is drawn interactively (drag to zoom, double-click "
+        "to reset, hover for values, click a legend entry to hide its curve); its PNG, as "
+        "in report.md, is folded under it.</p>"
+        f"{figures}"
         f"<h2>Parameters and controller</h2><pre>{e(json.dumps(summary['parameters'], indent=1))}"
         f"</pre><pre>{e(json.dumps(summary['controller'], indent=1))}</pre>"
         f"<h2>Defaults the seed leaves out</h2><ul>{defaults}</ul>"
-        f"<h2>The seed's own inconsistencies</h2><ul>{seed}</ul></body></html>\n")
+        f"<h2>The seed's own inconsistencies</h2><ul>{seed}</ul>"
+        f"{page.scripts([p for plots in specs.values() for p in plots])}</body></html>\n")
 
 
 def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
