@@ -104,8 +104,10 @@ def _draw_db(ax, curves: list[_Curve], marks: tuple[float, ...] = (), *,
     """
     from matplotlib.ticker import MaxNLocator
 
+    # A curve mostly at the floor sets no range: its few points just short of it are
+    # rounding noise too (another gyro's -246 dB beside <= -250 dB); they fall outside.
     finite = [c.values_db[np.isfinite(c.values_db) & (np.abs(c.values_db) < FLOOR_DB)]
-              for c in curves]
+              for c in curves if np.mean(~(np.abs(c.values_db) < FLOOR_DB)) < 0.5]
     data = np.concatenate(finite + [np.asarray(marks, dtype=float)])
     low, high = _nice_limits(float(data.min()), float(data.max())) if data.size else (-1, 1)
     exact = [c for c in curves if np.any(~(np.isfinite(c.values_db)

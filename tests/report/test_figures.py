@@ -72,6 +72,15 @@ def test_a_curve_partly_at_the_floor_keeps_its_finite_part():
     assert "partly: exact where in the band" in lines
 
 
+def test_a_curve_mostly_at_the_floor_sets_no_range():
+    values = np.full(F.size, -320.0)
+    values[[10, 11]] = -246.0  # rounding noise just short of the floor
+    ax = _axes()
+    _draw_db(ax, [_Curve("data", F, np.full(F.size, -30.0)), _Curve("exact", F, values)])
+    assert ax.get_ylim()[0] > -100.0
+    assert "exact: exact where in the band" in [line.get_label() for line in ax.get_lines()]
+
+
 def test_marks_widen_the_axis_and_no_band_without_an_exact_curve():
     ax = _axes()
     _draw_db(ax, [_Curve("a", F, np.full(F.size, -20.0))], marks=(-146.0,))
