@@ -272,6 +272,27 @@ def test_compare_picks_the_named_path_of_a_sweep(sweep_dir, capsys):
     assert "magnitude error max" in out
 
 
+def test_compare_a_dsp_sweep_with_the_continuous_model_hints_at_the_digital_one(
+        sweep_dir, capsys):
+    """The virtual bench measures the DSP: its inner-loop position coupling is the DSP's
+    finite floor, which the continuous loop decouples exactly; the hint names the
+    digital model's error and the option."""
+    args = ("compare", sweep_dir[0] / "frf.csv", "--loop", "inner", "--path", "excite_x:pos_y")
+    code, out, err = run(capsys, *args)
+    assert code == 0, err
+    first, hint = out.splitlines()
+    assert "(continuous)" in first
+    error = float(re.search(r"magnitude error max (\S+) dB", first).group(1))
+    assert error > 10.0
+    assert hint.startswith("hint: against the 20 kHz DSP model the magnitude error is ")
+    assert hint.endswith("compare with --domain digital")
+    digital = float(re.search(r"error is (\S+) dB", hint).group(1))
+    code, out, err = run(capsys, *args, "--domain", "digital")
+    assert code == 0 and "hint" not in out
+    assert float(re.search(r"magnitude error max (\S+) dB", out).group(1)) == digital
+    assert digital < 0.01
+
+
 def test_compare_a_path_the_file_does_not_hold_exits_2(sweep_dir, capsys):
     code, out, err = run(capsys, "compare", sweep_dir[0] / "frf.csv", "--loop", "inner",
                          "--path", "rate_x:drive_y")
@@ -301,9 +322,11 @@ def test_turntable_prints_and_writes_json(tmp_path, capsys):
     code, out, err = run(capsys, "turntable", "--out", out_file)
     assert code == 0, err
     assert err == ""
-    assert out.count("\n") == 1
+    assert out.count("\n") == 2
     match = re.fullmatch(r"scale factor (\S+) mV/\(deg/s\), nonlinearity \S+ % FS, "
-                         r"asymmetry \S+ %, range \+-(\S+) deg/s\n", out)
+                         r"asymmetry \S+ %, fitted over 8 of 8 rates \(-180 to 180 deg/s\)\n"
+                         r"linear range \+-(\S+) deg/s \(the largest rate the DAC "
+                         r"rebalances without saturating\)\n", out)
     assert match, out
     assert float(match.group(1)) == pytest.approx(SCALE_MV_PER_DPS, rel=1e-5)
     assert float(match.group(2)) == pytest.approx(RANGE_DPS, rel=5e-3)
@@ -393,3 +416,150 @@ def test_import_writes_json_for_a_json_out(capsys, tmp_path):
     assert code == 0 and "(SDF, " in err and ", )" not in err, err
     document = json.loads(out.read_text())
     assert document["frequency_hz"][0] > 0 and len(document["frequency_hz"]) == 401
+
+
+# --------------------------------------------------------------------------------------
+# what a user sees (issue 10): import by content, refused extensions, saturated rates,
+# points below the noise, the stiffness figure
+# --------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["x.txt", "x", "x.CSV.bak", "x.DAT"])
+def test_import_refuses_an_out_extension_it_cannot_write(tmp_path, capsys, name):
+    code, out, err = run(capsys, "import", SDF_FILE, "--out", tmp_path / name)
+    assert (code, out) == (2, "")
+    assert_one_line(err, "mesg import: --out", ".csv or .json")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_import_json_reads_back_the_sdf(tmp_path, capsys):
+    out_file = tmp_path / "meas.JSON"
+    code, _, err = run(capsys, "import", SDF_FILE, "--out", out_file)
+    assert code == 0, err
+    assert_one_line(err, "401 points", "(JSON)")
+    document = strict_json(out_file.read_text())
+    sdf = read_sdf(SDF_FILE)
+    (response,) = document["responses"]
+    np.testing.assert_array_equal(document["frequency_hz"], sdf.frequency_hz)
+    np.testing.assert_array_equal(np.array(response["re"]) + 1j * np.array(response["im"]),
+                                  sdf.path("ch1", "ch2"))
+
+
+def test_import_tells_formats_apart_by_content(tmp_path, capsys):
+    """A CSV named .txt was taken for a DSA ASCII set ("lacks x.HDR"); an SDF file named
+    .csv for a CSV: each is read as what it holds."""
+    code, csv_text, err = run(capsys, "import", SDF_FILE)
+    assert code == 0, err
+    (tmp_path / "meas.txt").write_text(csv_text, encoding="utf-8")
+    code, again, err = run(capsys, "import", tmp_path / "meas.txt")
+    assert code == 0, err
+    assert again == csv_text
+    (tmp_path / "sdf.csv").write_bytes(SDF_FILE.read_bytes())
+    code, from_sdf, err = run(capsys, "import", tmp_path / "sdf.csv")
+    assert code == 0, err
+    assert from_sdf == csv_text
+
+
+def test_import_of_an_unknown_file_is_one_line(tmp_path, capsys):
+    lone = tmp_path / "lone.TXT"
+    lone.write_text("2.2e-03\n2.1e-03\n", encoding="utf-8")
+    code, out, err = run(capsys, "import", lone)
+    assert (code, out) == (1, "")
+    assert_one_line(err, str(lone), "without its DSA ASCII header lone.HDR", "'2.2e-03'")
+    junk = tmp_path / "junk.dat"
+    junk.write_bytes(b"\x01\x02binary")
+    code, out, err = run(capsys, "import", junk)
+    assert (code, out) == (1, "")
+    assert_one_line(err, str(junk), "not an FRF file mesg reads", "binary data",
+                    "SDF binary", "DSA ASCII", "CSV")
+
+
+def test_turntable_names_the_saturated_rates(tmp_path, capsys):
+    out_file = tmp_path / "t.json"
+    code, out, err = run(capsys, "turntable", "--rates-dps", "-300,-100,0,100,300",
+                         "--out", out_file)
+    assert code == 0, err
+    lines = out.splitlines()
+    assert "fitted over 3 of 5 rates (-100 to 100 deg/s)" in lines[0]
+    match = re.fullmatch(r"linear range \+-(\S+) deg/s .*", lines[1])
+    assert match and float(match.group(1)) == pytest.approx(RANGE_DPS, rel=5e-3)
+    assert lines[2].startswith("saturated, left out of the fit: -300, 300 deg/s (beyond "
+                               "the range")
+    document = strict_json(out_file.read_text())
+    assert document["saturated_rates_dps"] == [-300.0, 300.0]
+    assert document["fitted_rates_dps"] == [-100.0, 0.0, 100.0]
+    # the same line without the saturated rates: it differs now
+    code, quiet, _ = run(capsys, "turntable", "--rates-dps", "-100,0,100")
+    assert quiet.splitlines()[0] != lines[0] and len(quiet.splitlines()) == 2
+
+
+def test_sweep_leaves_out_points_below_the_noise_and_says_what_to_change(tmp_path, capsys):
+    """The decoupled path pos_y sits below the pick-off noise at low frequency: its
+    points are left out of the largest error (was: "72.5 dB, 171 deg"), counted, and
+    the hint names the options to change."""
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", "--f-min", "2",
+                         "--f-max", "20", "--points", "3", "--noise", "1e-5", "--quiet",
+                         "--out", tmp_path / "n")
+    assert code == 0, err
+    pos_y = next(line for line in out.splitlines() if "-> pos_y" in line)
+    assert "no point to compare with the digital model: 3 with SNR too low" in pos_y
+    pos_x = next(line for line in out.splitlines() if "-> pos_x" in line)
+    assert float(re.search(r"model (\S+) dB", pos_x).group(1)) < 1.0
+    hint = out.splitlines()[-1]
+    assert hint.startswith("  hint: points below the noise floor: raise --level-mv (now 5)")
+    assert "--integrate-cycles (now 10)" in hint
+    summary = strict_json((tmp_path / "n" / "summary.json").read_text())
+    error = summary["error_vs_digital_model"]["pos_y"]
+    assert error["max_abs_db"] is None and error["left_out"]["low_snr"] == 3
+    assert error["max_abs_db_all_points"] > 10
+
+
+def test_stiffness_sweep_draws_the_stiffness(tmp_path, capsys):
+    code, out, err = run(capsys, "sweep", "--test", "stiffness", "--f-min", "10",
+                         "--f-max", "100", "--points", "3", "--quiet", "--out",
+                         tmp_path / "s")
+    assert code == 0, err
+    assert "wrote frf.csv, sweep.png, stiffness.png, summary.json" in out
+    line = next(ln for ln in out.splitlines() if "suspension stiffness" in ln)
+    low, high = (float(v) for v in re.search(r"stiffness (\S+) to (\S+) N m/rad",
+                                             line).groups())
+    assert 1e-5 < low <= high < 2e-5
+    assert (tmp_path / "s" / "stiffness.png").read_bytes().startswith(PNG_SIGNATURE)
+    summary = strict_json((tmp_path / "s" / "summary.json").read_text())
+    np.testing.assert_allclose(summary["suspension_stiffness_n_m_per_rad"],
+                               summary["model_suspension_stiffness_n_m_per_rad"], rtol=1e-3)
+    assert all(u < 1e-3 * s for u, s in zip(
+        summary["suspension_stiffness_uncertainty_n_m_per_rad"],
+        summary["suspension_stiffness_n_m_per_rad"], strict=True))
+
+
+def test_compare_leaves_out_a_sweeps_noisy_points(tmp_path, capsys):
+    code, _, err = run(capsys, "sweep", "--test", "inner-verify", "--f-min", "2",
+                       "--f-max", "400", "--points", "4", "--noise", "1e-5", "--quiet",
+                       "--out", tmp_path / "n")
+    assert code == 0, err
+    code, out, err = run(capsys, "compare", tmp_path / "n" / "frf.csv", "--loop", "inner",
+                         "--domain", "digital", "--path", "excite_x:pos_y")
+    assert code == 0, err
+    # the default noise seed (0) makes it the same 3 points each time
+    assert "1 point at 400 Hz" in out
+    assert "; 3 of 4 points left out: 3 with SNR too low (95 % uncertainty >= 50 % of " \
+           "the value)" in out, out
+    assert float(re.search(r"magnitude error max (\S+) dB", out).group(1)) < 3
+
+
+@pytest.mark.parametrize("name", ["cmp.pdf", "cmp", "cmp.jpg"])
+def test_compare_refuses_a_plot_it_cannot_write(tmp_path, capsys, name):
+    code, out, err = run(capsys, "compare", SDF_FILE, "--loop", "inner", "--path",
+                         "excite_x:pos_x", "--plot", tmp_path / name)
+    assert (code, out) == (2, "")
+    assert_one_line(err, "mesg compare: --plot", ".png or .svg")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_compare_svg_plot_is_the_same_bytes_twice(tmp_path, capsys):
+    for name in ("a.svg", "b.svg"):
+        code, _, err = run(capsys, "compare", SDF_FILE, "--loop", "inner", "--path",
+                           "excite_x:pos_x", "--plot", tmp_path / name)
+        assert code == 0, err
+    data = (tmp_path / "a.svg").read_bytes()
+    assert data.startswith(b"<?xml") and data == (tmp_path / "b.svg").read_bytes()

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from support.cli import assert_one_line, run
 
-from mesg.cli import build_parser
+from mesg.cli import build_parser, main
 from mesg.cli.common import domain_text, loop_heading, loop_name, loop_record
 from mesg.digital import DigitalOptions
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
@@ -362,3 +362,15 @@ def test_the_inertia_warning_follows_the_triangle_inequality(capsys, tmp_path, r
         assert err == ""
     else:
         assert_one_line(err, f"mesg: warning: {path}: {warned}")
+
+
+def test_simulate_refuses_a_plot_it_cannot_write_before_it_runs(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    code = main(["simulate", "--input", "rate_x", "--waveform", "sine", "--freq-hz", "10",
+                 "--amplitude-dps", "1", "--duration-s", "0.05", "--out", str(out),
+                 "--plot", str(tmp_path / "run.pdf")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip() == (f"mesg simulate: --plot {str(tmp_path / 'run.pdf')!r}: expected "
+                           "a .png or .svg file")
+    assert not out.exists()  # refused before anything ran or was written

@@ -11,10 +11,12 @@ import pytest
 from mesg.bench.analyzer import SweepResult, SweepSettings
 from mesg.bench.procedures import VibrationTableResult, run_preset
 from mesg.bench.summaries import (
+    LOW_SNR_RATIO,
     ErrorStatistics,
     Verdict,
     comparison_window,
     error_statistics,
+    low_snr,
     summarize_sweep,
     vibration_verdicts,
 )
@@ -34,18 +36,21 @@ def _model() -> FrequencyResponse:
     return FrequencyResponse(F, data, ("excite_x",), ("pos_x", "pos_y"))
 
 
-def _sweep(gain: np.ndarray, phase_deg: np.ndarray, lost_from: int | None = None
-           ) -> SweepResult:
-    """The model times known errors (per point, both outputs the same), NaN after a loss."""
+def _sweep(gain: np.ndarray, phase_deg: np.ndarray, lost_from: int | None = None, *,
+           saturated=(False, False, False, False), contact=(False, False, False, False),
+           relative_uncertainty=None) -> SweepResult:
+    """The model times known errors (per point, both outputs the same), NaN after a loss;
+    the uncertainty a fraction of each value (0 by default)."""
     model = _model()
     error = (10 ** (gain / 20) * np.exp(1j * np.radians(phase_deg)))[:, None, None]
     data = model.data * error                                 # (n, out=2, in=1)
     if lost_from is not None:
         data[lost_from:] = np.nan
     frf = FrequencyResponse(F, data, ("excite_x",), ("pos_x", "pos_y"))
-    return SweepResult(frf, np.zeros(data.shape), np.array([False, True, True, False]),
-                       lost_from is not None, np.full(F.size, 5e-3), 1.25,
-                       np.array([False, False, True, False]))
+    u = np.zeros(data.shape) if relative_uncertainty is None else \
+        np.abs(data) * np.asarray(relative_uncertainty, dtype=float)[:, None, None]
+    return SweepResult(frf, u, np.array(saturated), lost_from is not None,
+                       np.full(F.size, 5e-3), 1.25, np.array(contact))
 
 
 def test_summarize_sweep_finds_the_largest_errors():
@@ -53,15 +58,64 @@ def test_summarize_sweep_finds_the_largest_errors():
     phase = np.array([-2.0, 1.0, 3.5, -0.5])
     summary = summarize_sweep(_sweep(gain, phase), _model())
     assert summary.points == 4
-    assert summary.saturated_points == 2 and summary.contact_points == 1
+    assert summary.saturated_points == 0 and summary.contact_points == 0
     assert summary.lost_index is None and summary.lost_hz is None
     assert [e.output for e in summary.errors] == ["pos_x", "pos_y"]
     for e in summary.errors:
         assert e.source == "excite_x"
         assert e.max_abs_db == pytest.approx(0.4, abs=1e-9)
         assert e.max_abs_deg == pytest.approx(3.5, abs=1e-9)
-    assert summary.errors_dict()["pos_y"] == {"max_abs_db": pytest.approx(0.4, abs=1e-9),
-                                              "max_abs_deg": pytest.approx(3.5, abs=1e-9)}
+        assert (e.compared, e.left_out, e.worst_ratio) == (4, 0, None)
+    document = summary.errors_dict()["pos_y"]
+    assert document["max_abs_db"] == pytest.approx(0.4, abs=1e-9)
+    assert document["max_abs_deg"] == pytest.approx(3.5, abs=1e-9)
+    assert document["compared_points"] == 4
+    assert document["left_out"] == {"low_snr": 0, "saturated": 0, "contact": 0}
+
+
+def test_summarize_sweep_leaves_out_saturated_and_contact_points():
+    """A saturated point measures the clipped, nonlinear loop and a point with contact a
+    rotor at its stops: neither is compared with the linear model, both are counted."""
+    gain = np.array([0.1, -9.0, 6.0, 0.0])        # the large errors at the flagged points
+    phase = np.array([1.0, 90.0, -60.0, -0.5])
+    summary = summarize_sweep(_sweep(gain, phase, saturated=(False, True, False, False),
+                                     contact=(False, True, True, False)), _model())
+    assert summary.saturated_points == 1 and summary.contact_points == 2
+    for e in summary.errors:
+        assert e.max_abs_db == pytest.approx(0.1, abs=1e-9)
+        assert e.max_abs_deg == pytest.approx(1.0, abs=1e-9)
+        # point 1 counts as saturated only; point 2 as contact
+        assert (e.compared, e.saturated_points, e.contact_points) == (2, 1, 1)
+        assert e.all_max_abs_db == pytest.approx(9.0, abs=1e-9)
+        assert e.all_max_abs_deg == pytest.approx(90.0, abs=1e-9)
+
+
+def test_summarize_sweep_leaves_out_points_below_the_noise():
+    """A point whose 95 % half-width is at least half its value (SNR < 2) is left out of
+    the largest error; the worst ratio is reported for the hint."""
+    gain = np.array([0.2, 30.0, -0.3, 52.0])       # the noise "errors" at points 1 and 3
+    phase = np.array([2.0, 170.0, -1.0, -150.0])
+    ratios = np.array([0.01, 3.0, LOW_SNR_RATIO * 0.999, LOW_SNR_RATIO])
+    summary = summarize_sweep(_sweep(gain, phase, relative_uncertainty=ratios), _model())
+    for e in summary.errors:
+        assert e.max_abs_db == pytest.approx(0.3, abs=1e-9)
+        assert e.max_abs_deg == pytest.approx(2.0, abs=1e-9)
+        assert (e.compared, e.low_snr_points, e.left_out) == (2, 2, 2)
+        assert e.worst_ratio == pytest.approx(3.0, rel=1e-12)
+        assert e.all_max_abs_db == pytest.approx(52.0, abs=1e-9)
+    assert summary.worst_ratio == pytest.approx(3.0, rel=1e-12)
+    everything = summarize_sweep(_sweep(gain, phase, relative_uncertainty=np.full(4, 2.0)),
+                                 _model())
+    assert all(e.max_abs_db is None and e.compared == 0 and e.low_snr_points == 4
+               for e in everything.errors)
+
+
+def test_low_snr_is_the_uncertainty_against_the_value():
+    values = np.array([1.0, 1j, -2.0, np.nan, 0.0])
+    u = np.array([0.49, 0.5, 0.1, 0.0, 0.0])
+    np.testing.assert_array_equal(low_snr(values, u), [False, True, False, False, True])
+    np.testing.assert_array_equal(low_snr(values, u, ratio=0.05), [True, True, True, False,
+                                                                    True])
 
 
 def test_summarize_sweep_leaves_out_the_points_after_a_lost_rotor():
@@ -72,6 +126,7 @@ def test_summarize_sweep_leaves_out_the_points_after_a_lost_rotor():
     (e,) = summary.errors
     assert e.max_abs_db == pytest.approx(0.2, abs=1e-9)
     assert e.max_abs_deg == pytest.approx(1.5, abs=1e-9)
+    assert (e.compared, e.left_out) == (2, 0)      # not measured is not "left out"
     nothing = summarize_sweep(_sweep(gain, phase, lost_from=0), _model())
     assert nothing.lost_index == 0
     assert all(e.max_abs_db is None and e.max_abs_deg is None for e in nothing.errors)

@@ -23,35 +23,88 @@ if TYPE_CHECKING:
     from mesg.bench.procedures import VibrationTableResult
     from mesg.response import FrequencyResponse
 
-__all__ = ["ErrorStatistics", "PathError", "SweepSummary", "Verdict", "VibrationVerdict",
-           "comparison_window", "error_statistics", "summarize_sweep", "vibration_verdicts"]
+__all__ = ["LOW_SNR_RATIO", "ErrorStatistics", "PathError", "StiffnessEstimate",
+           "SweepSummary", "Verdict", "VibrationVerdict", "comparison_window",
+           "error_statistics", "low_snr", "stiffness_estimate", "summarize_sweep",
+           "vibration_verdicts"]
 
 
 # --------------------------------------------------------------------------------------
 # Sweep against the model
 # --------------------------------------------------------------------------------------
 
+#: A measured point is left out of a sweep's error statistics when the half-width of
+#: its 95 % uncertainty is at least this fraction of its magnitude (an SNR under 2,
+#: 6 dB): its magnitude is then known to no better than -6/+3.5 dB and its phase to no
+#: better than +-30 deg, and a large "error" says nothing about the model.
+LOW_SNR_RATIO = 0.5
+
+
+def low_snr(values: np.ndarray, uncertainty: np.ndarray,
+            ratio: float = LOW_SNR_RATIO) -> np.ndarray:
+    """Where a measurement's uncertainty is comparable to its value:
+    ``uncertainty >= ratio |values|`` (NaN values, the points after a lost rotor, are
+    not flagged: they were not measured)."""
+    values = np.asarray(values)
+    u = np.asarray(uncertainty, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(values) & ~(u < ratio * np.abs(values))
+
+
 @dataclass(frozen=True)
 class PathError:
-    """The largest error of one measured path against the model.
+    """The largest error of one measured path against the model, over the points that
+    measure the linear loop: not after a lost rotor, not with the DAC saturated or the
+    rotor touching, and not where the uncertainty is comparable to the value
+    (:func:`low_snr`).
 
     Attributes
     ----------
     source, output : str
         The path (the sweep's source signal and one measured output).
     max_abs_db, max_abs_deg : float or None
-        Largest magnitude (dB) and phase (degrees) error over the measured points; None
-        when no point was measured (the rotor was lost at the first point).
+        Largest magnitude (dB) and phase (degrees) error over the compared points; None
+        when there is none.
+    compared : int
+        The points compared.
+    low_snr_points, saturated_points, contact_points : int
+        The measured points left out, by reason (a point with several reasons counts
+        under the first).
+    worst_ratio : float or None
+        The largest uncertainty / |value| of the low-SNR points (how far the SNR falls
+        short: the level must rise by ``worst_ratio / LOW_SNR_RATIO`` to compare them
+        all), None without any.
+    all_max_abs_db, all_max_abs_deg : float or None
+        The same maxima over every measured point, left-out ones included.
     """
 
     source: str
     output: str
     max_abs_db: float | None
     max_abs_deg: float | None
+    compared: int = 0
+    low_snr_points: int = 0
+    saturated_points: int = 0
+    contact_points: int = 0
+    worst_ratio: float | None = None
+    all_max_abs_db: float | None = None
+    all_max_abs_deg: float | None = None
+
+    @property
+    def left_out(self) -> int:
+        """Measured points not compared."""
+        return self.low_snr_points + self.saturated_points + self.contact_points
 
     def to_dict(self) -> dict:
         """JSON-ready form (``summary.json``'s ``error_vs_digital_model`` entries)."""
-        return {"max_abs_db": self.max_abs_db, "max_abs_deg": self.max_abs_deg}
+        return {"max_abs_db": self.max_abs_db, "max_abs_deg": self.max_abs_deg,
+                "compared_points": self.compared,
+                "left_out": {"low_snr": self.low_snr_points,
+                             "saturated": self.saturated_points,
+                             "contact": self.contact_points},
+                "low_snr_rule": f"95 % uncertainty >= {LOW_SNR_RATIO:g} |value|",
+                "max_abs_db_all_points": self.all_max_abs_db,
+                "max_abs_deg_all_points": self.all_max_abs_deg}
 
 
 @dataclass(frozen=True)
@@ -83,10 +136,26 @@ class SweepSummary:
         """Output name -> :meth:`PathError.to_dict`."""
         return {e.output: e.to_dict() for e in self.errors}
 
+    @property
+    def worst_ratio(self) -> float | None:
+        """The largest :attr:`PathError.worst_ratio` (None: no low-SNR point)."""
+        ratios = [e.worst_ratio for e in self.errors if e.worst_ratio is not None]
+        return max(ratios) if ratios else None
+
+
+def _largest(values: np.ndarray) -> float | None:
+    values = values[np.isfinite(values)]
+    return float(np.max(np.abs(values))) if values.size else None
+
 
 def summarize_sweep(result: SweepResult, model: FrequencyResponse,
                     outputs: tuple[str, ...] | None = None) -> SweepSummary:
     """Counts and the largest error of each path of a sweep against a model.
+
+    The errors are taken over the points that measure the linear loop: the points
+    after a lost rotor are not measured; those with the DAC saturated or the rotor
+    touching the electrodes, and, path by path, those whose 95 % uncertainty is at least
+    :data:`LOW_SNR_RATIO` of the value (:func:`low_snr`), are left out and counted.
 
     Parameters
     ----------
@@ -111,19 +180,113 @@ def summarize_sweep(result: SweepResult, model: FrequencyResponse,
     if outputs is None:
         outputs = tuple(o for o in result.frf.outputs if o in model.outputs)
     measured = ~np.isnan(result.frf.data[:, 0, 0])
+    saturated = measured & np.asarray(result.saturated, dtype=bool)
+    contact = measured & ~saturated & np.broadcast_to(
+        np.asarray(result.contact, dtype=bool), f.shape)
     errors = []
     for name in outputs:
+        row = result.frf.outputs.index(name)
+        values = result.frf.path(source, name)
+        noisy = low_snr(values, result.uncertainty[:, row, 0]) & measured & ~saturated \
+            & ~contact
+        keep = measured & ~saturated & ~contact & ~noisy
         with np.errstate(divide="ignore", invalid="ignore"):
-            e_db, e_deg = frf_errors(result.frf.path(source, name)[measured],
-                                     model.path(source, name)[measured])
-        errors.append(PathError(source, name,
-                                float(np.max(np.abs(e_db))) if e_db.size else None,
-                                float(np.max(np.abs(e_deg))) if e_deg.size else None))
+            e_db, e_deg = frf_errors(values[measured], model.path(source, name)[measured])
+            ratios = result.uncertainty[noisy, row, 0] / np.abs(values[noisy])
+        kept = keep[measured]
+        errors.append(PathError(
+            source, name, _largest(e_db[kept]), _largest(e_deg[kept]),
+            compared=int(keep.sum()), low_snr_points=int(noisy.sum()),
+            saturated_points=int(saturated.sum()), contact_points=int(contact.sum()),
+            worst_ratio=float(np.max(ratios)) if ratios.size else None,
+            all_max_abs_db=_largest(e_db), all_max_abs_deg=_largest(e_deg)))
     lost_index = int(np.argmin(measured)) if result.lost else None
     return SweepSummary(points=int(f.size), saturated_points=int(np.sum(result.saturated)),
                         contact_points=int(np.sum(result.contact)), lost_index=lost_index,
                         lost_hz=None if lost_index is None else float(f[lost_index]),
                         errors=tuple(errors))
+
+
+@dataclass(frozen=True)
+class StiffnessEstimate:
+    """The suspension stiffness a ``stiffness`` sweep measures, with its uncertainty.
+
+    Attributes
+    ----------
+    frequency_hz : ndarray
+    stiffness : ndarray
+        S = |Ks Kv drive/(pos - excite) - (1 - k) Kn|, N m/rad (NaN where not measured).
+    uncertainty : ndarray
+        Its half-width, N m/rad: the largest change of S while drive and pos - excite
+        stay within their 95 % half-widths (|d/q| (e_d + e_q)/(1 - e_q), e the relative
+        half-widths; the channels' errors are not independent, so they add); inf where
+        pos - excite's half-width reaches its value (S is not determined there).
+    low_snr : ndarray of bool
+        ``uncertainty >= LOW_SNR_RATIO stiffness``.
+    model : ndarray or None
+        The same formula on the model's drive and pos (on ``model_frequency_hz``).
+    model_frequency_hz : ndarray or None
+    """
+
+    frequency_hz: np.ndarray
+    stiffness: np.ndarray
+    uncertainty: np.ndarray
+    low_snr: np.ndarray
+    model: np.ndarray | None = None
+    model_frequency_hz: np.ndarray | None = None
+
+
+def _stiffness(ks_kv: float, kn: float, k: float, drive: np.ndarray, pos: np.ndarray
+               ) -> np.ndarray:
+    from mesg.blocks.controller import suspension_stiffness
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return suspension_stiffness(ks_kv * drive / (pos - 1.0), kn, k)
+
+
+def stiffness_estimate(loop, result: SweepResult, model: FrequencyResponse | None = None,
+                       source: str = "excite_x") -> StiffnessEstimate:
+    """The suspension stiffness of a ``stiffness`` sweep (the seed's stiffness test:
+    Ka Gc = drive / (pos - excite), :func:`mesg.bench.procedures.
+    suspension_stiffness_from_sweep`), its uncertainty, and the model's.
+
+    Parameters
+    ----------
+    loop : mesg.Loop
+        The loop measured (its plant's Ks, Kv, Kn and its compensation ratio k).
+    result : mesg.bench.analyzer.SweepResult
+        A sweep of ``drive_x`` and ``pos_x`` from ``source``.
+    model : FrequencyResponse, optional
+        The model's response (any frequencies) with the same two paths.
+
+    Returns
+    -------
+    StiffnessEstimate
+    """
+    e = loop.plant.electronics
+    ks_kv, kn, k = e.Ks[0] * e.Kv[0], e.Kn[0], loop.options.k
+    frf = result.frf
+    drive, pos = frf.path(source, "drive_x"), frf.path(source, "pos_x")
+    u_drive = result.uncertainty[:, frf.outputs.index("drive_x"), 0]
+    u_pos = result.uncertainty[:, frf.outputs.index("pos_x"), 0]
+    value = _stiffness(ks_kv, kn, k, drive, pos)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # |d'/q' - d/q| <= |d/q| (e_d + e_q)/(1 - e_q), e the relative half-widths of
+        # d = drive and q = pos - excite: the bound where both lie within theirs
+        e_d, e_q = u_drive / np.abs(drive), u_pos / np.abs(pos - 1.0)
+        loop_part = ks_kv * np.abs(drive / (pos - 1.0))
+        spread = np.where(e_q < 1.0, loop_part * (e_d + e_q) / (1.0 - e_q), np.inf)
+    measured = np.isfinite(value)
+    spread = np.where(measured, spread, np.nan)
+    with np.errstate(invalid="ignore"):
+        noisy = measured & ~(spread < LOW_SNR_RATIO * value)
+    curve = model_f = None
+    if model is not None:
+        model_f = np.asarray(model.frequency_hz)
+        curve = _stiffness(ks_kv, kn, k, model.path(source, "drive_x"),
+                           model.path(source, "pos_x"))
+    return StiffnessEstimate(np.asarray(frf.frequency_hz), value, spread, noisy, curve,
+                             model_f)
 
 
 # --------------------------------------------------------------------------------------

@@ -50,6 +50,10 @@ def _numbers(values) -> str:
     return ",".join(f"{v:g}" for v in values)
 
 
+def _listed(values) -> str:
+    return ", ".join(f"{v:g}" for v in values)
+
+
 # --------------------------------------------------------------------------------------
 # sweep
 # --------------------------------------------------------------------------------------
@@ -81,7 +85,8 @@ def add_sweep(p: argparse.ArgumentParser) -> None:
                         "analog side (--noise, --adc-bits) stays the bench's, the "
                         "discretisation is the export's (default: the Python model)")
     p.add_argument("--out", metavar="DIR", required=True,
-                   help="folder for frf.csv, sweep.png, summary.json")
+                   help="folder for frf.csv, sweep.png, summary.json (and stiffness.png "
+                        "for --test stiffness)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_allow_unstable(p)
     add_max_memory(p)
@@ -192,11 +197,12 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
                 controller=None) -> None:
     import numpy as np
 
-    from mesg.bench.procedures import PRESETS, run_preset, suspension_stiffness_from_sweep
-    from mesg.bench.summaries import summarize_sweep
+    from mesg.bench.procedures import PRESETS, run_preset
+    from mesg.bench.summaries import stiffness_estimate, summarize_sweep
     from mesg.digital import digital_frf
     from mesg.finite import require_finite, require_finite_document, require_finite_frf
-    from mesg.io.sweep import overlay_png, sweep_csv, write_json
+    from mesg.io.bode_figure import stiffness_figure
+    from mesg.io.sweep import figure_png, sweep_csv, sweep_png, write_json
 
     loop, result = run_preset(base, args.test, settings,
                               stiffness_comp=args.stiffness_comp, options=options, rng=rng,
@@ -210,7 +216,6 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
     model = digital_frf(loop, f, options)
     source = result.frf.inputs[0]
     outputs = tuple(o for o in result.frf.outputs if o in OUTPUTS)
-    paths = [((source, o), (source, o)) for o in outputs]
     measured = ~np.isnan(result.frf.data[:, 0, 0])  # the points after a lost rotor: NaN
     require_finite_frf(replace(result.frf, frequency_hz=f[measured],
                                data=result.frf.data[measured]), "mesg sweep: the measured FRF")
@@ -220,8 +225,9 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
     dense = digital_frf(loop, np.geomspace(f[0], f[-1], 600), options)  # the model's curve
     bench = f"virtual 35670A, compiled C {compiled['precision']}" if compiled else \
         "virtual 35670A"
-    emit(overlay_png(result.frf, dense, paths, f"mesg sweep --test {args.test} ({bench}) "
-                     f"vs digital model{flag}", result.saturated), out / "sweep.png")
+    written = ["frf.csv", "sweep.png"]
+    emit(sweep_png(result, model, dense, outputs, f"mesg sweep --test {args.test} ({bench}) "
+                   f"vs digital model{flag}"), out / "sweep.png")
     found = summarize_sweep(result, model, outputs)
     summary = {"test": args.test, "description": PRESETS[args.test].description,
                "loop": {**{k: v for k, v in result.frf.metadata.items()
@@ -236,27 +242,107 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
                "error_vs_digital_model": found.errors_dict(), "stability": status.to_dict()}
     if compiled:
         summary["controller"] = compiled
+    stiffness = None
     if args.test == "stiffness":
-        stiffness = suspension_stiffness_from_sweep(loop, result)
+        stiffness = stiffness_estimate(loop, result, dense)
+        model_s = stiffness_estimate(loop, result, model).model
         summary["suspension_stiffness_n_m_per_rad"] = [
-            float(v) if m else None for v, m in zip(stiffness, measured, strict=True)]
+            float(v) if m else None for v, m in zip(stiffness.stiffness, measured,
+                                                    strict=True)]
+        summary["suspension_stiffness_uncertainty_n_m_per_rad"] = [
+            float(v) if m and np.isfinite(v) else None
+            for v, m in zip(stiffness.uncertainty, measured, strict=True)]
+        summary["suspension_stiffness_low_snr"] = stiffness.low_snr.tolist()
+        summary["model_suspension_stiffness_n_m_per_rad"] = [float(v) for v in model_s]
+        emit(figure_png(stiffness_figure(stiffness, f"mesg sweep --test stiffness "
+                                         f"({bench}): suspension stiffness{flag}")),
+             out / "stiffness.png")
+        written.append("stiffness.png")
     write_json(out / "summary.json", require_finite_document("mesg sweep: summary.json",
                                                              summary))
+    written.append("summary.json")
     lost = (f" ROTOR LOST at point {found.lost_index} ({found.lost_hz:g} Hz): the loop could "
             "not hold it (saturation or an unstable loop); later points are not measured;"
             ) if found.lost_index is not None else ""
     sys.stdout.write(f"{args.test}: {found.points} points, {found.saturated_points} with the "
                      f"DAC saturated, {found.contact_points} with rotor contact,{lost} "
-                     f"{result.simulated_s:.3g} s simulated; wrote frf.csv, "
-                     f"sweep.png, summary.json in {args.out}{flag}\n")
+                     f"{result.simulated_s:.3g} s simulated; wrote {', '.join(written)} in "
+                     f"{args.out}{flag}\n")
     if compiled:
         sys.stdout.write(f"  controller: the {what} ({compiled['method']}, "
                          f"{compiled['structure']} sections) in place of the Python model "
                          "of the DSP; the plant, DAC, ADC and noise are the bench's\n")
     for e in found.errors:
-        if e.max_abs_db is not None:
-            sys.stdout.write(f"  {source} -> {e.output}: max |error| vs digital model "
-                             f"{e.max_abs_db:.3g} dB, {e.max_abs_deg:.3g} deg{flag}\n")
+        sys.stdout.write(f"  {source} -> {e.output}: {_path_error_text(e)}{flag}\n")
+    if stiffness is not None:
+        sys.stdout.write(_stiffness_text(stiffness, model_s, measured) + flag + "\n")
+    if found.worst_ratio is not None:
+        sys.stdout.write(_low_snr_hint(args, found.worst_ratio) + flag + "\n")
+    if found.saturated_points:
+        sys.stdout.write(f"  hint: the DAC saturated at {found.saturated_points} of "
+                         f"{found.points} points (left out of the errors: the clipped loop "
+                         f"is not the linear model): lower --level-mv (now {args.level_mv:g})"
+                         + (f" or --noise (now {args.noise:g} V/sqrt(Hz))" if args.noise
+                            else "") + flag + "\n")
+
+
+def _left_out_text(e) -> str:
+    from mesg.bench.summaries import LOW_SNR_RATIO
+
+    reasons = [(e.low_snr_points, "SNR too low, their 95 % uncertainty >= "
+                                  f"{100 * LOW_SNR_RATIO:g} % of the value"),
+               (e.saturated_points, "the DAC saturated"),
+               (e.contact_points, "rotor contact")]
+    return "; ".join(f"{n} with {why}" for n, why in reasons if n)
+
+
+def _path_error_text(e) -> str:
+    """One path's line of ``mesg sweep``: the largest error over the compared points,
+    and how many were left out and why."""
+    if e.max_abs_db is None:
+        if not e.left_out:
+            return "no point measured (the rotor was lost at the first)"
+        return f"no point to compare with the digital model: {_left_out_text(e)}"
+    text = f"max |error| vs digital model {e.max_abs_db:.3g} dB, {e.max_abs_deg:.3g} deg"
+    if e.left_out:
+        text += (f" over {e.compared} point{'s' if e.compared != 1 else ''}; {e.left_out} "
+                 f"left out: {_left_out_text(e)}")
+    return text
+
+
+def _stiffness_text(estimate, model, measured) -> str:
+    import numpy as np
+
+    good = measured & ~estimate.low_snr
+    n_low = int(np.sum(measured & estimate.low_snr))
+    if not good.any():
+        return (f"  suspension stiffness: not determined at any point ({n_low} with the "
+                "uncertainty >= 50 % of the value); see stiffness.png")
+    s, u, f = estimate.stiffness[good], estimate.uncertainty[good], \
+        estimate.frequency_hz[good]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        deviation = 100 * np.max(np.abs(s / model[good] - 1.0))
+    text = (f"  suspension stiffness {s.min():.4g} to {s.max():.4g} N m/rad over "
+            f"{f.min():g}-{f.max():g} Hz (largest uncertainty {np.max(u / s) * 100:.2g} %), "
+            f"within {deviation:.2g} % of the digital model; see stiffness.png")
+    if n_low:
+        text += f" ({n_low} points left out: uncertainty >= 50 % of the value)"
+    return text
+
+
+def _low_snr_hint(args, worst_ratio: float) -> str:
+    """What to change for the points whose uncertainty is comparable to their value: the
+    uncertainty falls as 1/level and 1/sqrt(integration time)."""
+    import math
+
+    from mesg.bench.summaries import LOW_SNR_RATIO
+
+    factor = worst_ratio / LOW_SNR_RATIO
+    return (f"  hint: points below the noise floor: raise --level-mv (now {args.level_mv:g})"
+            f" about {math.ceil(factor * 10) / 10:g} times, or --integrate-cycles (now "
+            f"{args.integrate_cycles:g}) about {math.ceil(factor ** 2):g} times, to bring "
+            "the worst within the limit (a path the loop decouples may stay below the noise "
+            "whatever the level; a level past the DAC's range saturates it)")
 
 
 # --------------------------------------------------------------------------------------
@@ -292,9 +378,15 @@ def turntable(args) -> None:
     status = result.stability or status
     # a rate that lost the rotor has no steady output (NaN): null, left out of the fit
     drive = [float(v) if math.isfinite(v) else None for v in result.outputs_v]
+    saturated = np.asarray(result.saturated, dtype=bool)
+    contact = np.asarray(result.contact, dtype=bool)
+    fitted = result.rates_dps[~saturated & ~contact]
+    lost = result.rates_dps[~np.isfinite(result.outputs_v)]
     document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": drive,
-                "saturated": result.saturated.tolist(),
-                "contact": np.asarray(result.contact, dtype=bool).tolist(),
+                "saturated": saturated.tolist(), "contact": contact.tolist(),
+                "fitted_rates_dps": fitted.tolist(),
+                "saturated_rates_dps": result.rates_dps[saturated].tolist(),
+                "lost_rates_dps": lost.tolist(),
                 "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
                 "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
                 # asymmetry needs rates of both signs: null (and "n/a") without
@@ -308,8 +400,19 @@ def turntable(args) -> None:
                  else "n/a (needs positive and negative rates)")
     sys.stdout.write(f"scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
                      f"nonlinearity {result.nonlinearity_pct_fs:.3g} % FS, asymmetry "
-                     f"{asymmetry}, range +-{result.range_dps:.5g} deg/s{status.flag}\n")
-    touching = result.rates_dps[np.asarray(result.contact, dtype=bool)]
+                     f"{asymmetry}, fitted over {fitted.size} of {result.rates_dps.size} "
+                     f"rates ({fitted.min():g} to {fitted.max():g} deg/s){status.flag}\n")
+    sys.stdout.write(f"linear range +-{result.range_dps:.5g} deg/s (the largest rate the DAC "
+                     f"rebalances without saturating){status.flag}\n")
+    if saturated.any():
+        rates = result.rates_dps[saturated]
+        beyond = np.abs(rates) > result.range_dps
+        why = ("beyond the range: the DAC clips" if beyond.all() else
+               "the DAC clipped (in the run-up or at the rate)")
+        lost_note = (f"; the rotor was lost at {_listed(lost)} deg/s" if lost.size else "")
+        sys.stdout.write(f"saturated, left out of the fit: {_listed(rates)} deg/s ({why}"
+                         f"{lost_note}){status.flag}\n")
+    touching = result.rates_dps[contact & ~saturated]
     if touching.size:
         sys.stdout.write("rates with rotor contact (left out of the fit): "
                          + ", ".join(f"{r:g}" for r in touching) + " deg/s\n")
@@ -406,29 +509,48 @@ def vibration(args) -> None:
 # import
 # --------------------------------------------------------------------------------------
 
+#: What ``mesg import --out`` writes, by the file's extension.
+IMPORT_FORMATS = {".csv": "CSV", ".json": "JSON"}
+
+
 def add_import(p: argparse.ArgumentParser) -> None:
     """Options of ``mesg import``."""
-    p.add_argument("file", help="the analyzer file (SDF, DSA ASCII, CSV)")
+    p.add_argument("file", help="the analyzer file: SDF binary, a DSA ASCII set "
+                   "(BASE.HDR/.X/.TXT) or CSV, told apart by their content")
     p.add_argument("--out", metavar="FILE",
-                   help="write the FRF here: .json as JSON, anything else as CSV "
-                        "(default: CSV on stdout)")
+                   help="write the FRF here: FILE.csv as mesg's FRF CSV, FILE.json as its "
+                        "FRF JSON (default: CSV on stdout)")
+
+
+def import_out_format(out: str | None) -> str:
+    """``csv`` or ``json`` for ``--out`` (csv without it); a UsageError (exit 2, before
+    anything is read) for another extension."""
+    if out is None:
+        return "csv"
+    suffix = Path(out).suffix.lower()
+    if suffix not in IMPORT_FORMATS:
+        raise UsageError(f"mesg import: --out {out!r}: extension {suffix or '(none)'!r}: "
+                         f"expected {' or '.join(IMPORT_FORMATS)} (mesg's FRF "
+                         f"{' or '.join(IMPORT_FORMATS.values())})")
+    return IMPORT_FORMATS[suffix].lower()
 
 
 def import_file(args) -> None:
     """``mesg import``: an analyzer file as mesg's FRF CSV (or JSON for a .json --out)."""
+    kind = import_out_format(args.out)
     from mesg.finite import require_finite_frf
     from mesg.io import frf_to_csv, frf_to_json
     from mesg.io.analyzer import read_measured
 
     frf = require_finite_frf(read_measured(args.file), f"mesg import: {args.file}")
-    as_json = bool(args.out) and args.out.lower().endswith(".json")
-    text = frf_to_json(frf) if as_json else frf_to_csv(frf)
+    text = frf_to_json(frf) if kind == "json" else frf_to_csv(frf)
     if args.out:
         emit(text, args.out)
-        kind = ", ".join(v for v in (frf.metadata.get("format"), frf.metadata.get("data_type"))
+        what = ", ".join(v for v in (frf.metadata.get("format"), frf.metadata.get("data_type"))
                          if v)
-        sys.stderr.write(f"mesg: {frf.frequency_hz.size} points ({kind}) "
-                         f"{frf.frequency_hz[0]:g} to {frf.frequency_hz[-1]:g} Hz -> {args.out}\n")
+        sys.stderr.write(f"mesg: {frf.frequency_hz.size} points ({what}) "
+                         f"{frf.frequency_hz[0]:g} to {frf.frequency_hz[-1]:g} Hz -> {args.out} "
+                         f"({kind.upper()})\n")
     else:
         sys.stdout.write(text)
 
@@ -448,7 +570,9 @@ def add_compare(p: argparse.ArgumentParser) -> None:
                    help="compare from here (default: the first measured point)")
     p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=None, metavar="HZ",
                    help="compare up to here (default: the last measured point)")
-    p.add_argument("--plot", metavar="PNG", help="also draw the overlay (default: no plot)")
+    p.add_argument("--plot", metavar="PNG", help="also draw the comparison: magnitude, "
+                   "unwrapped phase and the error in dB and degrees, to a .png or .svg "
+                   "(default: no plot)")
     add_allow_unstable(p)
 
 
@@ -462,8 +586,12 @@ def compare(args) -> None:
     if model_in not in INPUTS or model_out not in OUTPUTS:
         raise UsageError(f"mesg compare: --path {args.path!r}: inputs {', '.join(INPUTS)}; "
                          f"outputs {', '.join(OUTPUTS)}")
+    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg"):
+        raise UsageError(f"mesg compare: --plot {args.plot!r}: expected a .png or .svg file")
     refuse_unused(args)
     options = digital_options(args)
+
+    import numpy as np
 
     from mesg.bench.summaries import comparison_window, error_statistics
     from mesg.errors import ConfigurationError
@@ -488,34 +616,112 @@ def compare(args) -> None:
     if not keep.any():
         raise UsageError("mesg compare: no measured point inside the frequency window")
     f = measured.frequency_hz[keep]
-    if options is None:
-        from mesg.loop import closed_loop_frf
-
-        model = closed_loop_frf(loop, f)
-    else:
-        from mesg.digital import digital_frf
-
-        model = digital_frf(loop, f, options)
+    model = _model_frf(loop, f, options)
     values = measured.data[keep, 0, 0]
+    # a sweep CSV of mesg's carries each point's uncertainty and the DAC's saturation:
+    # the points it measured below the noise, or saturated, are left out as in sweep
+    extras = _sweep_columns(args.measured, measured)
+    uncertainty = noisy = saturated = None
+    left_out = np.zeros(f.size, dtype=bool)
+    reasons = []
+    if extras is not None:
+        from mesg.bench.summaries import LOW_SNR_RATIO, low_snr
+
+        u = extras.uncertainty.get((model_in, model_out))
+        if u is None and len(extras.uncertainty) == 1:
+            u = next(iter(extras.uncertainty.values()))
+        if u is not None and u.shape == keep.shape:
+            uncertainty = u[keep]
+            noisy = low_snr(values, uncertainty)
+        saturated = None if extras.saturated is None or \
+            extras.saturated.shape != keep.shape else extras.saturated[keep]
+        if saturated is not None and saturated.any():
+            left_out |= saturated
+            reasons.append(f"{int(saturated.sum())} with the DAC saturated")
+        if noisy is not None and (noisy & ~left_out).any():
+            reasons.append(f"{int((noisy & ~left_out).sum())} with SNR too low (95 % "
+                           f"uncertainty >= {100 * LOW_SNR_RATIO:g} % of the value)")
+            left_out |= noisy
+    if left_out.all():
+        raise UsageError(f"mesg compare: {args.measured}: no point to compare in the window: "
+                         + "; ".join(reasons))
+    used = ~left_out
     try:
-        stats = error_statistics(f, values, model.path(model_in, model_out))
+        stats = error_statistics(f[used], values[used], model.path(model_in, model_out)[used])
     except ConfigurationError:
         raise UsageError(f"mesg compare: the model's {model_in} -> {model_out} is exactly 0 "
                          "here (decoupled): compare against a path the model drives") from None
     for name in ("max_abs_db", "rms_db", "max_abs_deg", "rms_deg"):
         require_finite(f"mesg compare: {args.measured} vs the model: {name}",
                        getattr(stats, name))
+    dropped = (f"; {int(left_out.sum())} of {f.size} points left out: " + "; ".join(reasons)
+               ) if reasons else ""
+    span = (f"{stats.points} points {stats.f_min_hz:g}-{stats.f_max_hz:g} Hz"
+            if stats.points > 1 else f"1 point at {stats.f_min_hz:g} Hz")
     sys.stdout.write(f"{args.measured} vs model {model_in}->{model_out} ({args.domain}), "
-                     f"{stats.points} points {stats.f_min_hz:g}-{stats.f_max_hz:g} Hz: "
+                     f"{span}: "
                      f"magnitude error max {stats.max_abs_db:.3g} dB, rms {stats.rms_db:.3g} "
                      f"dB; phase error max {stats.max_abs_deg:.3g} deg, rms "
-                     f"{stats.rms_deg:.3g} deg{note}{flag}\n")
+                     f"{stats.rms_deg:.3g} deg{dropped}{note}{flag}\n")
+    if options is None and stats.max_abs_db > 1.0:
+        sys.stdout.write(_digital_hint(loop, f[used], values[used], model_in, model_out,
+                                       stats.max_abs_db))
     if args.plot:
-        from mesg.io.sweep import overlay_png
-        from mesg.response import FrequencyResponse
+        from mesg.io.bode_figure import ComparedPath, comparison_figure
+        from mesg.io.run_plot import figure_format, render
 
-        sub = FrequencyResponse(f, values[:, None, None], ("ch1",), ("ch2",))
-        emit(overlay_png(sub, model, [(("ch1", "ch2"), (model_in, model_out))],
-                         f"{Path(args.measured).name} vs model {model_in}→{model_out} "
-                         f"({args.domain}, loop {loop.options.configuration.value}, "
-                         f"{args.model}){flag}"), args.plot)
+        curve_f = np.geomspace(f[0], f[-1], 600) if f.size < 600 and f[-1] > f[0] else f
+        curve = _model_frf(loop, curve_f, options).path(model_in, model_out)
+        path = ComparedPath(f"{model_in}→{model_out}", f, values,
+                            model.path(model_in, model_out), curve_f, curve, uncertainty,
+                            noisy)
+        figure = comparison_figure(
+            [path], f"{Path(args.measured).name} vs model {model_in}→{model_out} "
+            f"({args.domain}, loop {loop.options.configuration.value}, {args.model}){flag}",
+            saturated=saturated)
+        from mesg.io.atomic import write_atomic
+
+        write_atomic(args.plot, render(figure, figure_format(args.plot)))
+
+
+def _digital_hint(loop, f, values, model_in: str, model_out: str, error_db: float) -> str:
+    """A hint when the continuous model misses a measurement that the (stable) DSP model
+    meets ten times better: a sweep of mesg's bench, or of the real DSP, is the
+    digital loop's (``--domain digital``); empty otherwise."""
+    from mesg.bench.summaries import error_statistics
+    from mesg.digital import digital_frf
+    from mesg.digital.model import DigitalOptions
+    from mesg.guard import loop_stability
+
+    options = DigitalOptions()
+    below = f < loop.plant.electronics.sample_rate_hz / 2  # where the DSP's response is
+    if not below.any() or not loop_stability(loop, options).stable:
+        return ""
+    f, values = f[below], values[below]
+    digital = error_statistics(f, values, digital_frf(loop, f, options).path(model_in,
+                                                                           model_out))
+    if not digital.max_abs_db < 0.1 * error_db:
+        return ""
+    return (f"hint: against the {loop.plant.electronics.sample_rate_hz / 1e3:g} kHz DSP "
+            f"model the magnitude error is {digital.max_abs_db:.3g} dB, not "
+            f"{error_db:.3g} dB: the measurement looks like the digital loop's; compare "
+            "with --domain digital\n")
+
+
+def _model_frf(loop, f, options):
+    if options is None:
+        from mesg.loop import closed_loop_frf
+
+        return closed_loop_frf(loop, f)
+    from mesg.digital import digital_frf
+
+    return digital_frf(loop, f, options)
+
+
+def _sweep_columns(path, measured):
+    """A sweep CSV's uncertainty and saturated columns (None for another file)."""
+    if measured.metadata.get("format") != "CSV":
+        return None
+    from mesg.io.sweep import read_sweep_columns
+
+    return read_sweep_columns(path)

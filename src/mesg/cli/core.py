@@ -423,6 +423,8 @@ def simulate(args) -> None:
     out_lower = args.out.lower()
     if not out_lower.endswith((".csv", ".npz")):
         raise UsageError(f"mesg simulate: --out {args.out!r}: expected a .csv or .npz file")
+    if args.plot is not None and not args.plot.lower().endswith((".png", ".svg")):
+        raise UsageError(f"mesg simulate: --plot {args.plot!r}: expected a .png or .svg file")
     if args.plot is not None and os.path.realpath(args.plot) == os.path.realpath(args.out):
         raise UsageError(f"mesg simulate: --plot {args.plot!r}: is the --out file; the plot "
                          "needs a file of its own (e.g. run.png)")

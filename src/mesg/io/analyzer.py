@@ -17,6 +17,10 @@ measured trace is the analyzer's channel 2 / channel 1, input ``ch1``, output ``
   ``magnitude_db`` and ``phase_deg``, or ``magnitude`` and ``phase_deg``; mesg's own
   FRF export (``re(IN->OUT)``/``im(IN->OUT)`` pairs) reads back whole.
 
+:func:`read_measured` tells the three apart by their content (:func:`detect_format`),
+not by their names: analyzers and users name files freely (``.DAT``, ``.SDF``,
+``.txt``), and a CSV named ``.txt`` is not a DSA ASCII set.
+
 A trace that is not a frequency response (an auto-power spectrum, a time record) is
 refused with a message naming what it is, as is an empty trace. Header metadata is kept in
 ``FrequencyResponse.metadata``. Every file is read through :mod:`mesg.files`: regular
@@ -298,13 +302,107 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
     return FrequencyResponse(f, h[:, None, None], ("ch1",), ("ch2",), meta)
 
 
-def read_measured(path: str | Path) -> FrequencyResponse:
-    """Read an FRF file by its kind: ``.csv``, a DSA ASCII set (``.HDR``/``.X``/``.TXT``
-    or a base name with a ``.HDR`` beside it), else SDF binary."""
+_DSA_SUFFIXES = (".HDR", ".X", ".TXT", ".Z")
+#: What a DSA ASCII header holds near its top (the 35670A writes SDF_FILE_HDR first).
+_DSA_MARKS = (b"SDF_FILE_HDR", b"dataType")
+_SNIFF = 4096
+_KINDS = ("SDF binary (it starts with b'B\\x00'), a DSA ASCII set (BASE.HDR, a text "
+          "header naming SDF_FILE_HDR, beside BASE.X and BASE.TXT) or CSV (a header row "
+          "with frequency_hz, comma-separated)")
+
+
+def _dsa_header_beside(path: Path) -> Path | None:
+    """The ``BASE.HDR`` (any case of the suffix) of a set that ``path`` names or belongs
+    to (``BASE``, ``BASE.X``, ``BASE.TXT``, ``BASE.Z``), if it exists."""
+    base = path.with_suffix("") if path.suffix.upper() in _DSA_SUFFIXES else path
+    if not base.name:
+        return None
+    for suffix in (".HDR", ".hdr", ".Hdr"):
+        candidate = base.with_name(base.name + suffix)
+        if is_regular_file(candidate):
+            return candidate
+    return None
+
+
+def _is_dsa_header(data: bytes) -> bool:
+    head = data[:_SNIFF]
+    return any(mark in head for mark in _DSA_MARKS)
+
+
+def _first_text_line(data: bytes) -> str | None:
+    """The first line that is neither blank nor a ``#`` comment, when the file's start
+    is text (UTF-8, a byte-order mark allowed, no NUL); None for binary data."""
+    head = data[:_SNIFF]
+    if head.startswith(b"\xef\xbb\xbf"):
+        head = head[3:]
+    if any(byte < 0x20 and byte not in b"\t\n\r\x0c" for byte in head):
+        return None   # control bytes: binary data
+    text = head.decode("utf-8", errors="replace")
+    if text.count("\ufffd") > 2:
+        return None
+    for line in text.splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            return line.strip()
+    return ""
+
+
+def detect_format(path: str | Path) -> str:
+    """Which reader an FRF file needs, from its content: ``"sdf"``, ``"dsa"`` or
+    ``"csv"`` (the extension only breaks a tie: a ``.csv`` that is neither SDF nor a DSA
+    header is read as CSV, so that its error names the line).
+
+    * SDF: the file starts with the SDF identifier ``b"B\\x00"``;
+    * DSA ASCII: the file is a DSA header (``SDF_FILE_HDR`` or ``dataType`` in its first
+      4 KiB), or a member (``.X``, ``.TXT``, ``.Z``) or the base name of a set whose
+      ``BASE.HDR`` exists (a missing member is then named by :func:`read_dsa_ascii`);
+    * CSV: text whose first line (past blank and ``#`` lines) has a comma.
+
+    Raises
+    ------
+    MeasuredDataError
+        Missing, unreadable, not a regular file, over the size limit, or none of the
+        three (naming what the file starts with and what is allowed).
+    """
     path = Path(input_name(path, "analyzer file", MeasuredDataError))
+    if not os.path.lexists(path):
+        if _dsa_header_beside(path) is not None:
+            return "dsa"   # BASE, or a missing member of a set: read_dsa_ascii names it
+        if path.suffix.lower() == ".csv":
+            return "csv"   # "no such CSV file"
+    data = read_input_bytes(path, noun="analyzer file", max_bytes=ANALYZER_LIMIT,
+                            error=MeasuredDataError)
+    from mesg.io.sdf import IDENTIFIER
+
+    if data.startswith(IDENTIFIER):
+        return "sdf"
+    if _is_dsa_header(data):
+        return "dsa"
+    if path.suffix.upper() in _DSA_SUFFIXES[1:] and _dsa_header_beside(path) is not None:
+        return "dsa"
+    line = _first_text_line(data)
+    if line and "," in line:
+        return "csv"
     if path.suffix.lower() == ".csv":
-        return read_csv_frf(path)
-    if path.suffix.upper() in (".HDR", ".X", ".TXT", ".Z") or \
-            (path.name and is_regular_file(path.with_name(path.name + ".HDR"))):
+        return "csv"
+    if path.suffix.upper() in (".X", ".TXT") and line is not None:
+        raise MeasuredDataError(
+            f"{path}: a column of numbers without its DSA ASCII header "
+            f"{path.with_suffix('.HDR').name} beside it, and not CSV (no comma in its first "
+            f"line {line[:40]!r}); expected {_KINDS}")
+    start = data[:8]
+    what = "an empty file" if not data else \
+        (f"text whose first line is {line[:40]!r}" if line is not None
+         else f"binary data starting with {start!r}")
+    raise MeasuredDataError(f"{path}: not an FRF file mesg reads: {what}; expected {_KINDS}")
+
+
+def read_measured(path: str | Path) -> FrequencyResponse:
+    """Read an FRF file of any of the three formats, told apart by its content
+    (:func:`detect_format`), not by its extension: a CSV named ``.txt`` is read as CSV,
+    an SDF file named ``.csv`` as SDF."""
+    kind = detect_format(path)
+    if kind == "sdf":
+        return read_sdf(path)
+    if kind == "dsa":
         return read_dsa_ascii(path)
-    return read_sdf(path)
+    return read_csv_frf(path)

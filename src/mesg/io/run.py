@@ -9,6 +9,10 @@ memory, :func:`stream_run_csv` from the chunks of :func:`mesg.digital.simulate.
 simulate_chunks` as they are simulated, in bounded memory whatever the run's length,
 with the summary's numbers (:class:`RunDigest`) gathered on the way. Both write the same
 bytes, through the atomic temporary (:func:`mesg.io.atomic.atomic_stream`).
+
+The summary (:func:`format_run_summary`) gives each waveform its figures: a sine's
+steady-state amplitude and phase per output, and those of :mod:`mesg.io.run_summary`
+(step, ramp, constant, multisine, chirp); the plot is :mod:`mesg.io.run_plot`'s.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from mesg.digital.inputs import MultiSine, Sine, Waveform, tone
 from mesg.digital.model import Y_NAMES
 from mesg.digital.simulate import SimulationChunk, SimulationResult
 from mesg.io.atomic import atomic_stream, write_atomic
+from mesg.io.run_summary import Collector, RunMetrics, collect, metric_lines
 from mesg.loop.config import INPUTS
 
 COLUMNS = ("time_s", *INPUTS, *Y_NAMES, "saturated")
@@ -80,6 +85,11 @@ class RunDigest:
         :func:`mesg.digital.inputs.tone` fits it (the whole periods of the run's second
         half); None without a single drive frequency, a record shorter than a period,
         or a lost rotor.
+    metrics : RunMetrics or None
+        The waveform's figures (:mod:`mesg.io.run_summary`): step, ramp, constant,
+        multisine, chirp; None for a sine, a profile or a lost rotor.
+    period_s : float
+        The sample period.
     """
 
     samples: int
@@ -89,6 +99,8 @@ class RunDigest:
     contact_tilt_rad: float | None
     max_tilt_rad: float | None
     tones: dict[str, complex] | None
+    metrics: RunMetrics | None = None
+    period_s: float = math.nan
 
 
 class _ToneFit:
@@ -163,6 +175,7 @@ def stream_run_csv(chunks: Iterable[SimulationChunk], path: str, *, steps: int,
     """
     frequency = _drive_frequency(waveform)
     fit = _ToneFit(frequency, steps, period_s) if frequency is not None else None
+    collector = Collector(waveform, steps, period_s) if waveform is not None else None
     samples = saturated = 0
     last: SimulationChunk | None = None
     with atomic_stream(path) as stream:
@@ -175,39 +188,38 @@ def stream_run_csv(chunks: Iterable[SimulationChunk], path: str, *, steps: int,
             saturated += int(chunk.saturated.sum())
             if fit is not None and chunk.lost_index is None:
                 fit.add(chunk)
+            if collector is not None and chunk.lost_index is None:
+                collector.add(chunk.time_s, chunk.signals)
             last = chunk
     lost = None if last is None else last.lost_index
     contact = None if last is None else last.contact
     tones = fit.tones() if fit is not None and lost is None else None
+    metrics = collector.result() if collector is not None and lost is None else None
     return RunDigest(samples, saturated, None if lost is None else lost * period_s,
                      None if contact is None else contact[0] * period_s,
-                     None if contact is None else contact[1], max_tilt_rad, tones)
+                     None if contact is None else contact[1], max_tilt_rad, tones,
+                     metrics, period_s)
 
 
-def write_run_plot(result: SimulationResult, path: str, title: str) -> None:
-    """Plot every output against time into a PNG, atomically."""
-    from matplotlib.figure import Figure
+def write_run_plot(result: SimulationResult, path: str, title: str, *,
+                   input_name: str | None = None, dac_limit_v: float | None = None) -> None:
+    """The run's figure (:func:`mesg.io.run_plot.run_figure`: the input, then every
+    output against time, the loss and contact marked) into a PNG (or an SVG for a
+    ``.svg`` path), atomically; the same bytes for the same run.
 
-    figure = Figure(figsize=(8, 7))
-    axes = figure.subplots(4, 1, sharex=True)
-    groups = (("pos", "V"), ("drive", "V"), ("rate_out", "V"), ("dac", "V"))
-    for ax, (group, unit) in zip(axes, groups, strict=True):
-        for axis in "xy":
-            ax.plot(result.time_s, result.signals[f"{group}_{axis}"], lw=0.8,
-                    label=f"{group}_{axis}")
-        ax.set_ylabel(f"{group} ({unit})")
-        ax.legend(fontsize=7, loc="upper right")
-        ax.grid(True, alpha=0.3)
-    if result.any_saturated:
-        axes[3].fill_between(result.time_s, 0, 1, where=result.saturated, color="r",
-                             alpha=0.2, transform=axes[3].get_xaxis_transform(),
-                             label="DAC saturated")
-    axes[-1].set_xlabel("time (s)")
-    figure.suptitle(title, fontsize=10)
-    figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    write_atomic(path, buffer.getvalue())
+    Raises
+    ------
+    ConfigurationError
+        ``path`` names another kind of file (:func:`mesg.io.run_plot.figure_format`).
+    """
+    from mesg.errors import ConfigurationError
+    from mesg.io.run_plot import figure_format, render, run_figure
+
+    fmt = figure_format(path)
+    if fmt is None:
+        raise ConfigurationError(f"--plot {path!r}: expected a .png or .svg file")
+    figure = run_figure(result, title, input_name=input_name, dac_limit_v=dac_limit_v)
+    write_atomic(path, render(figure, fmt))
 
 
 def _tones(result: SimulationResult, freq: float) -> dict[str, complex] | None:
@@ -219,10 +231,15 @@ def _tones(result: SimulationResult, freq: float) -> dict[str, complex] | None:
 
 def format_run_summary(result: SimulationResult | RunDigest, input_name: str,
                        waveform: Waveform, amplitude: float) -> str:
-    """Steady-state amplitude and phase of each output at the drive frequency (per unit
-    input amplitude) for a sine, whether the DAC saturated, and when the rotor's rim
-    touched the electrodes (only when it did); of a run in memory or of the digest of
-    a streamed one."""
+    """The summary of a run, of a run in memory or of the digest of a streamed one.
+
+    For a sine, the steady-state amplitude and phase of each output at the drive
+    frequency (per unit input amplitude); for the other waveforms their figures
+    (:mod:`mesg.io.run_summary`: a step's rise, overshoot and settling, a ramp's slope
+    and lag, a constant's steady value, the response at a multisine's tones and along a
+    chirp); then when the rotor was lost, when its rim touched the electrodes (only when
+    it did), and whether the DAC saturated.
+    """
     lines = []
     freq = _drive_frequency(waveform)
     if freq is not None and result.lost_at_s is None:
@@ -233,6 +250,14 @@ def format_run_summary(result: SimulationResult | RunDigest, input_name: str,
             h = value / amplitude * scale
             lines.append(f"{name}: {abs(h):.6g} {unit}, phase {math.degrees(np.angle(h)):.3f}"
                          f" deg at {freq:g} Hz")
+    elif result.lost_at_s is None:
+        if isinstance(result, RunDigest):
+            found, period = result.metrics, result.period_s
+        else:
+            found = collect(result, waveform)
+            period = float(result.time_s[1] - result.time_s[0]) if result.time_s.size > 1 \
+                else math.nan
+        lines += metric_lines(found, input_name, amplitude, period)
     if result.lost_at_s is not None:
         lines.append(f"rotor lost: position reading left the ADC range at {result.lost_at_s:g} s")
     if result.contact_at_s is not None:

@@ -1,0 +1,221 @@
+"""The figure of a time run (``mesg simulate --plot``).
+
+Five panels against time: the input driven (deg/s for a rate, mV for an excitation),
+then the position, drive, rate output and DAC signals of both axes. When the rotor was
+lost, the time axis ends shortly after the loss, which a vertical line marks on every
+panel; so does the first rotor contact. The run-up to a loss (the DAC saturated until
+the rotor reached its stops: the loop no longer acts, the DSP's numbers grow without
+bound) does not set the scale: each panel is scaled to the run before it, the blow-up
+is shaded, and a panel whose signal leaves that scale says how far it went.
+
+:func:`run_figure` builds the :class:`matplotlib.figure.Figure` (no pyplot, no global
+state); :func:`to_png` renders it with no date or version in the file, so the same run
+gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mesg.digital.simulate import SimulationResult
+from mesg.loop.config import INPUTS
+
+__all__ = ["FIGURE_FORMATS", "BlowUp", "blow_up", "figure_format", "render", "run_figure",
+           "to_png"]
+
+#: Saturated samples closer than this are one episode of a blow-up, s (several periods
+#: of the nutation and of the crossover).
+EPISODE_GAP_S = 0.02
+#: A panel is clipped when its signal after the blow-up's onset leaves the range before
+#: it by more than this factor of that range.
+CLIP_FACTOR = 2.0
+
+_GROUPS = (("pos", "pos (V)"), ("drive", "drive (V)"), ("rate_out", "rate_out (V)"),
+           ("dac", "dac (V)"))
+
+
+@dataclass(frozen=True)
+class BlowUp:
+    """The run-up to a lost rotor.
+
+    Attributes
+    ----------
+    onset_s : float
+        The first sample of the DAC's last saturated episode before the loss (episodes
+        closer than :data:`EPISODE_GAP_S` merged).
+    lost_s : float
+        When the rotor was lost.
+    onset_index, lost_index : int
+    """
+
+    onset_s: float
+    lost_s: float
+    onset_index: int
+    lost_index: int
+
+
+def blow_up(result: SimulationResult) -> BlowUp | None:
+    """The blow-up before the rotor was lost: None when it was not lost, when the DAC
+    was not saturated up to the loss (nothing to clip: the signals until the loss are
+    the loop's), or when the saturation started with the run (the whole run is the
+    blow-up)."""
+    if result.lost_at_s is None or result.time_s.size < 2:
+        return None
+    t = result.time_s
+    period = float(t[1] - t[0])
+    lost = min(int(round(result.lost_at_s / period)), t.size)
+    gap = max(int(round(EPISODE_GAP_S / period)), 1)
+    saturated = np.flatnonzero(result.saturated[:lost])
+    if not saturated.size or lost - saturated[-1] > gap:
+        return None
+    jumps = np.flatnonzero(np.diff(saturated) > gap)
+    onset = int(saturated[jumps[-1] + 1] if jumps.size else saturated[0])
+    if onset < max(10, lost // 20):
+        return None
+    return BlowUp(float(t[onset]), float(result.lost_at_s), onset, lost)
+
+
+def _driven(result: SimulationResult, input_name: str | None) -> list[str]:
+    if input_name is not None:
+        return [input_name]
+    return [n for n in INPUTS if n in result.signals and np.any(result.signals[n] != 0)]
+
+
+def _range(values: np.ndarray) -> tuple[float, float] | None:
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return None
+    return float(finite.min()), float(finite.max())
+
+
+def _clip(ax, series: list[np.ndarray], up: BlowUp, unit: str, label: str) -> None:
+    """Scale ``ax`` to the run before ``up``'s onset when the signals leave that range
+    by more than :data:`CLIP_FACTOR`, and say how far they went."""
+    before = [_range(s[:up.onset_index]) for s in series]
+    after = [_range(s[up.onset_index:up.lost_index]) for s in series]
+    before = [b for b in before if b is not None]
+    after = [a for a in after if a is not None]
+    if not before or not after:
+        return
+    lo, hi = min(b[0] for b in before), max(b[1] for b in before)
+    span = max(hi - lo, 1e-12 * max(abs(lo), abs(hi), 1e-300))
+    far_lo, far_hi = min(a[0] for a in after), max(a[1] for a in after)
+    if far_hi - hi <= CLIP_FACTOR * span and lo - far_lo <= CLIP_FACTOR * span:
+        return
+    margin = 0.15 * span
+    ax.set_ylim(lo - margin, hi + margin)
+    extreme = far_hi if abs(far_hi) >= abs(far_lo) else far_lo
+    ax.text(0.01, 0.04, f"clipped: {label} reaches {extreme:.3g} {unit} in the blow-up",
+            transform=ax.transAxes, fontsize=7, color="darkred", va="bottom")
+
+
+def _mark(ax, t: float, color: str, style: str) -> None:
+    ax.axvline(t, color=color, ls=style, lw=1.0)
+
+
+def run_figure(result: SimulationResult, title: str, *, input_name: str | None = None,
+               dac_limit_v: float | None = None):
+    """The figure of ``result``.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    title : str
+    input_name : str, optional
+        The input driven (default: every input that is not identically 0).
+    dac_limit_v : float, optional
+        Drawn as dashed lines on the DAC panel (default: none).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Five axes, top to bottom: input, pos, drive, rate_out, dac.
+    """
+    from matplotlib.figure import Figure
+
+    t = result.time_s
+    figure = Figure(figsize=(8, 9))
+    axes = figure.subplots(5, 1, sharex=True,
+                           gridspec_kw={"height_ratios": [0.8, 1, 1, 1, 1]})
+    driven = _driven(result, input_name)
+    top = axes[0]
+    rate = any(n.startswith("rate") for n in driven)
+    for name in driven:
+        values = result.signals[name]
+        values = np.degrees(values) if name.startswith("rate") else 1e3 * values
+        top.plot(t, values, lw=0.9, color="k" if len(driven) == 1 else None, label=name)
+    top.set_ylabel("input (deg/s)" if rate else "input (mV)")
+    if driven:
+        top.legend(fontsize=7, loc="upper right")
+    up = blow_up(result)
+    for ax, (group, label) in zip(axes[1:], _GROUPS, strict=True):
+        series = []
+        for axis, color in (("x", "tab:blue"), ("y", "tab:orange")):
+            values = result.signals[f"{group}_{axis}"]
+            ax.plot(t, values, lw=0.8, color=color, label=f"{group}_{axis}")
+            series.append(values)
+        ax.set_ylabel(label)
+        if up is not None and group != "dac":
+            _clip(ax, series, up, "V", group)
+    dac = axes[-1]
+    if dac_limit_v is not None:
+        for sign in (1, -1):
+            dac.axhline(sign * dac_limit_v, color="gray", ls="--", lw=0.8)
+    if result.any_saturated:
+        dac.fill_between(t, 0, 1, where=result.saturated, color="r", alpha=0.2,
+                         transform=dac.get_xaxis_transform(), label="DAC saturated")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if up is not None:
+            ax.axvspan(up.onset_s, up.lost_s, color="r", alpha=0.08)
+        if result.lost_at_s is not None:
+            _mark(ax, result.lost_at_s, "darkred", "--")
+        if result.contact_at_s is not None:
+            _mark(ax, result.contact_at_s, "darkorange", ":")
+    for ax in axes[1:]:
+        ax.legend(fontsize=7, loc="upper right")
+    notes = []
+    if result.lost_at_s is not None:
+        notes.append(f"rotor lost at {result.lost_at_s:g} s (dashed)")
+        if up is not None:
+            notes.append(f"DAC saturated from {up.onset_s:g} s to the loss (shaded)")
+        end = result.lost_at_s
+        top.set_xlim(t[0], end + 0.04 * max(end - t[0], 2 * (t[1] - t[0])))
+    if result.contact_at_s is not None:
+        notes.append(f"rotor contact at {result.contact_at_s:g} s (dotted)")
+    if notes:
+        top.set_title("; ".join(notes), fontsize=8, color="darkred")
+    axes[-1].set_xlabel("time (s)")
+    figure.suptitle(title, fontsize=10)
+    figure.tight_layout()
+    return figure
+
+
+#: The figure files mesg writes, by extension.
+FIGURE_FORMATS = {".png": "png", ".svg": "svg"}
+
+
+def figure_format(path) -> str | None:
+    """``png`` or ``svg`` for a file named so (any case), None for another name."""
+    return FIGURE_FORMATS.get(Path(str(path)).suffix.lower())
+
+
+def render(figure, fmt: str = "png", dpi: int = 100) -> bytes:
+    """``figure`` as PNG or SVG bytes, without a date or version and with fixed SVG ids
+    (the same figure, the same bytes)."""
+    import matplotlib
+
+    buffer = io.BytesIO()
+    metadata = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
+    with matplotlib.rc_context({"svg.hashsalt": "mesg"}):
+        figure.savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
+    return buffer.getvalue()
+
+
+def to_png(figure, dpi: int = 100) -> bytes:
+    """``figure`` as PNG bytes (:func:`render`)."""
+    return render(figure, "png", dpi)
