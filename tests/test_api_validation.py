@@ -116,6 +116,8 @@ def test_finite_frf_is_returned(loop):
      r"^MultiSine: 1 amplitudes, 2 frequencies"),
     (lambda: MultiSine((1.0,), (math.nan,)), ConfigurationError,
      r"^MultiSine: frequencies_hz\[0\] = nan"),
+    (lambda: MultiSine((1.0, 1.0), (10.0, 10.0)), ConfigurationError,
+     r"^MultiSine: frequencies_hz\[1\] = 10\.0 is given twice: expected distinct tones$"),
     (lambda: Sampled(np.array([0.0, 0.0]), np.array([1.0, 2.0])), ConfigurationError,
      r"time_s\[1\] = 0\.0 does not exceed"),
 ])

@@ -374,3 +374,13 @@ def test_simulate_refuses_a_plot_it_cannot_write_before_it_runs(tmp_path, capsys
     assert err.strip() == (f"mesg simulate: --plot {str(tmp_path / 'run.pdf')!r}: expected "
                            "a .png or .svg file")
     assert not out.exists()  # refused before anything ran or was written
+
+
+def test_params_nominal_notes_how_each_set_resolves_h(tmp_path, capsys):
+    nominal = tmp_path / "nominal.toml"
+    nominal.write_text("[rotor]\nH = 2.0e-9\n", encoding="utf-8")
+    assert main(["params", "--nominal", str(nominal)]) in (0, 4)
+    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()
+            if line.startswith("  H ") or line.startswith("  lambda ")}
+    assert rows["H"].endswith("(true: = Jz x spin; nominal: given, not Jz x spin)")
+    assert rows["lambda"].endswith("N m/rad (= C x spin)")  # both sets derive it alike

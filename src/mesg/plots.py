@@ -91,6 +91,19 @@ def _nice_limits(low: float, high: float) -> tuple[float, float]:
     return step * math.floor((low - margin) / step), step * math.ceil((high + margin) / step)
 
 
+def floor_mask(values_db: np.ndarray, side: str) -> np.ndarray:
+    """Where a curve in dB is at the floating-point floor on ``side`` (``"below"``:
+    <= -FLOOR_DB, a coupling's exact zero; ``"above"``: >= FLOOR_DB, an exact
+    attenuation); a NaN is a gap, never the floor. A curve at the floor at half its
+    points or more is at the floor wherever it is finite: its few points short of it
+    are rounding noise too (another gyro's -246 dB beside <= -250 dB)."""
+    values_db = np.asarray(values_db, dtype=float)
+    at = values_db <= -FLOOR_DB if side == "below" else values_db >= FLOOR_DB
+    if at.mean() >= 0.5:
+        at = at | np.isfinite(values_db)
+    return at
+
+
 def _draw_db(ax, curves: list[_Curve], marks: tuple[float, ...] = (), *,
              exact_side: str = "below") -> None:
     """Draw dB curves on a log frequency axis scaled to what they show.
@@ -104,20 +117,19 @@ def _draw_db(ax, curves: list[_Curve], marks: tuple[float, ...] = (), *,
     """
     from matplotlib.ticker import MaxNLocator
 
-    # A curve mostly at the floor sets no range: its few points just short of it are
-    # rounding noise too (another gyro's -246 dB beside <= -250 dB); they fall outside.
-    finite = [c.values_db[np.isfinite(c.values_db) & (np.abs(c.values_db) < FLOOR_DB)]
-              for c in curves if np.mean(~(np.abs(c.values_db) < FLOOR_DB)) < 0.5]
-    data = np.concatenate(finite + [np.asarray(marks, dtype=float)])
+    floors = [floor_mask(c.values_db, exact_side) for c in curves]
+    shown = [np.where(floor, np.nan, c.values_db) for c, floor in zip(curves, floors,
+                                                                      strict=True)]
+    data = np.concatenate([v[np.isfinite(v)] for v in shown]
+                          + [np.asarray(marks, dtype=float)])
     low, high = _nice_limits(float(data.min()), float(data.max())) if data.size else (-1, 1)
-    exact = [c for c in curves if np.any(~(np.isfinite(c.values_db)
-                                           & (np.abs(c.values_db) < FLOOR_DB)))]
-    for c in curves:
-        shown = np.where(np.abs(c.values_db) < FLOOR_DB, c.values_db, np.nan)
-        if np.any(np.isfinite(shown)):
-            ax.semilogx(c.frequency_hz, shown, label=c.label, **c.style)
+    for c, values in zip(curves, shown, strict=True):
+        if np.any(np.isfinite(values)):
+            ax.semilogx(c.frequency_hz, values, label=c.label, **c.style)
     ticks = [t for t in MaxNLocator(nbins=8, steps=[1, 2, 2.5, 5, 10]).tick_values(low, high)
              if low <= t <= high]
+    exact = [(c, floor, np.any(np.isfinite(values)))
+             for c, floor, values in zip(curves, floors, shown, strict=True) if floor.any()]
     if exact:
         band = 0.14 * (high - low) + 2.0 * len(exact)
         edge, far = (low, low - band) if exact_side == "below" else (high, high + band)
@@ -125,14 +137,13 @@ def _draw_db(ax, curves: list[_Curve], marks: tuple[float, ...] = (), *,
                    hatch="///", lw=0.0, zorder=0)
         bound = f"below −{FLOOR_DB:.0f} dB" if exact_side == "below" else \
             f"above {FLOOR_DB:.0f} dB"
-        ax.text(0.01, (edge + far) / 2, f"exact: {bound} (floating-point floor)",
+        # the label in the band's outer part, the curves in its inner part: none hidden
+        ax.text(0.01, edge + 0.78 * (far - edge), f"exact: {bound} (floating-point floor)",
                 transform=ax.get_yaxis_transform(), ha="left", va="center", fontsize=7,
-                color="0.25", bbox={"facecolor": "white", "edgecolor": "none", "pad": 1.0})
-        for index, c in enumerate(exact):
-            level = edge + (far - edge) * (index + 1) / (len(exact) + 1)
-            partly = np.any(np.abs(c.values_db[np.isfinite(c.values_db)]) < FLOOR_DB)
-            where = np.where(np.abs(c.values_db) < FLOOR_DB, np.nan, level)
-            ax.semilogx(c.frequency_hz, where,
+                color="0.25")
+        for index, (c, floor, partly) in enumerate(exact):
+            level = edge + 0.5 * (far - edge) * (index + 1) / (len(exact) + 1)
+            ax.semilogx(c.frequency_hz, np.where(floor, level, np.nan),
                         label=f"{c.label}: exact{' where in the band' if partly else ''}",
                         **c.style)
         low, high = (far, high) if exact_side == "below" else (low, far)
@@ -192,9 +203,12 @@ def fig6_position_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 6: position coupling excite_x → pos_y without (I1) and with (I2) D."""
     figure, (ax,) = _figure("Seed Fig. 6 — position coupling excite_x → pos_y")
     i1, i2 = rep.response(seed_loop("stiffness")), rep.response(seed_loop("inner"))
-    _draw_db(ax, [_Curve("I1: without D(s)", i1.frequency_hz, db(i1.path("excite_x", "pos_y")),
+    without, with_d = (flagged_label(label, rep.loop_status(seed_loop(configuration)))
+                       for label, configuration in (("I1: without D(s)", "stiffness"),
+                                                    ("I2: with D(s) (Eq. 12)", "inner")))
+    _draw_db(ax, [_Curve(without, i1.frequency_hz, db(i1.path("excite_x", "pos_y")),
                          {"color": _CYCLE[0]}),
-                  _Curve("I2: with D(s) (Eq. 12)", i2.frequency_hz,
+                  _Curve(with_d, i2.frequency_hz,
                          db(i2.path("excite_x", "pos_y")),
                          {"color": _CYCLE[1], "linestyle": "--"})])
     ax.set_xlabel("frequency (Hz)")
@@ -209,14 +223,21 @@ def fig8_outer_coupling(rep: Reproduction) -> Figure:
     figure, (ax,) = _figure("Seed Fig. 8 — outer decoupler on the excitation path")
     inner, full = rep.response(seed_loop("inner")), rep.response(seed_loop("full"))
     f = inner.frequency_hz
+
+    def no_o(label: str) -> str:
+        return flagged_label(label, rep.loop_status(seed_loop("inner")))
+
+    def seed_o(label: str) -> str:
+        return flagged_label(label, rep.loop_status(seed_loop("full")))
+
     _draw_db(ax, [
-        _Curve("O1: excite_x → drive_y (no O)", f, db(inner.path("excite_x", "drive_y")),
+        _Curve(no_o("O1: excite_x → drive_y (no O)"), f, db(inner.path("excite_x", "drive_y")),
                {"color": _CYCLE[0], "lw": 2.4, "alpha": 0.6}),
-        _Curve("O2: excite_x → rate_out_y (seed O), on O1", f,
+        _Curve(seed_o("O2: excite_x → rate_out_y (seed O), on O1"), f,
                db(full.path("excite_x", "rate_out_y")), {"color": _CYCLE[1], "ls": "--"}),
-        _Curve("excite_x → drive_x (no O)", f, db(inner.path("excite_x", "drive_x")),
+        _Curve(no_o("excite_x → drive_x (no O)"), f, db(inner.path("excite_x", "drive_x")),
                {"color": _CYCLE[2], "ls": ":"}),
-        _Curve("excite_x → rate_out_x (seed O): removed", f,
+        _Curve(seed_o("excite_x → rate_out_x (seed O): removed"), f,
                db(full.path("excite_x", "rate_out_x")), {"color": _CYCLE[3], "ls": "-."})])
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("|output / excite_x| (dB, V/V)")
@@ -237,8 +258,9 @@ def fig10_closed_loop(rep: Reproduction) -> Figure:
         frf = rep.response(case.options)
         name = _CASE_NAMES.get(case.k, "under-compensated" if case.k < 1 else
                                "over-compensated")
-        curves.append(_Curve(f"{case.name}: k = {case.k:g} ({name})", frf.frequency_hz,
-                             db(frf.path("excite_x", "pos_x"))))
+        curves.append(_Curve(flagged_label(f"{case.name}: k = {case.k:g} ({name})",
+                                           rep.loop_status(case.options)),
+                             frf.frequency_hz, db(frf.path("excite_x", "pos_x"))))
     _draw_db(ax, curves)
     ax.axvspan(10, 100, color="0.9", zorder=0, label="10–100 Hz")
     ax.axhline(0.0, color="k", lw=0.6)
@@ -255,7 +277,8 @@ def fig11_stiffness(rep: Reproduction) -> Figure:
     f = rep.response(STIFFNESS_CASES[0].options).frequency_hz
     for case in STIFFNESS_CASES:
         ax.loglog(f, suspension_stiffness(rep.design, rep.params, case.k, f),
-                  label=f"{case.name}: k = {case.k:g}")
+                  label=flagged_label(f"{case.name}: k = {case.k:g}",
+                                      rep.loop_status(case.options)))
     ref = rep.design.reference_hz
     ax.axvline(ref, color="k", lw=0.8, ls=":",
                label=f"+{rep.design.stiffness_increase_pct:.1f} % at {ref:.3g} Hz")
@@ -273,24 +296,33 @@ def scale_factor(rep: Reproduction) -> Figure:
                                       "stiffness compensation, no decoupler", 2)
     to_dps = math.pi / 180 * 1e3
     e = rep.params.electronics
-    ideal = rep.params.rotor.H / e.Kv[0] * to_dps
+    # rate_x is rebalanced by the y torquer: its reference is H / Kv_y
+    ideal = rep.params.rotor.H / e.Kv[1] * to_dps
+    name = "H/Kv" if e.Kv[0] == e.Kv[1] else "H/Kv_y"
     seed = SEED["scale_factor_mv_per_dps"].value
     styles = {"paper": {"color": "tab:blue", "lw": 1.4},
               "rigid-body": {"color": "tab:orange", "lw": 3.0, "alpha": 0.55, "zorder": 3}}
     for panel in (ax, deviation):
         panel.axhline(ideal if panel is ax else 0.0, color="k", lw=0.9, ls=":", zorder=1,
-                      label=f"H/Kv = {ideal:.2f}")
+                      label=f"{name} = {ideal:.2f}")
         panel.axhline(seed if panel is ax else 100 * (seed / ideal - 1), color="r", lw=0.9,
                       ls="--", zorder=1,
                       label=f"seed {seed:g} ({100 * (seed / ideal - 1):+.2f} %)")
+    spread = [abs(100 * (seed / ideal - 1))]
     for model in ("rigid-body", "paper"):
-        frf = rep.response(seed_loop("stiffness", model))
+        options = seed_loop("stiffness", model)
+        frf = rep.response(options)
         values = np.abs(frf.path("rate_x", "drive_y")) * to_dps
-        ax.loglog(frf.frequency_hz, values, label=f"{model} formulation", **styles[model])
-        deviation.semilogx(frf.frequency_hz, 100 * (values / ideal - 1),
-                           label=f"{model} formulation", **styles[model])
-    deviation.set_ylim(-5.0, 5.0)
-    deviation.set_title("deviation from H/Kv (±5 %)", fontsize=10)
+        label = flagged_label(f"{model} formulation", rep.loop_status(options))
+        ax.loglog(frf.frequency_hz, values, label=label, **styles[model])
+        relative = 100 * (values / ideal - 1)
+        deviation.semilogx(frf.frequency_hz, relative, label=label, **styles[model])
+        if model == "rigid-body":  # its flat part, below the loop's dynamics
+            spread.append(float(np.max(np.abs(relative[frf.frequency_hz <= 10.0]),
+                                       initial=0.0)))
+    limit = max(5.0, 5.0 * math.ceil(1.3 * max(spread) / 5.0))
+    deviation.set_ylim(-limit, limit)
+    deviation.set_title(f"deviation from {name} (±{limit:g} %)", fontsize=10)
     deviation.set_ylabel("deviation (%)")
     ax.set_title("scale factor", fontsize=10)
     ax.set_ylabel("scale factor (mV/(°/s))")
@@ -314,19 +346,24 @@ def _pole_kind(pole) -> str:
     return "rotor mode kept by a cancellation" if pole.note else "loop mode"
 
 
-def coincident(values: np.ndarray, rtol: float = 1e-6) -> list[tuple[complex, int]]:
-    """Groups of poles at the same place (within ``rtol`` of their size, or 1e-9 rad/s):
-    each group's first pole and how many there are, for the groups of two or more."""
+def overlapping(values: np.ndarray, y_span_hz: float, linthresh: float = 10.0
+                ) -> list[tuple[complex, int]]:
+    """Groups of poles that one marker of the pole map covers: within 0.03 of Re p on
+    the symlog axis (linear within ``linthresh`` rad/s, decades beyond) and within 1.5 %
+    of ``y_span_hz`` in Im p / 2π. Each group of two or more as its first pole and its
+    size (the x and y axes of a decoupled loop give every pole twice)."""
     values = np.asarray(values, dtype=complex)
+    x = np.sign(values.real) * np.log10(1.0 + np.abs(values.real) / linthresh)
+    y = values.imag / (2 * np.pi)
     taken = np.zeros(values.size, dtype=bool)
     groups = []
-    for i, value in enumerate(values):
+    for i in range(values.size):
         if taken[i]:
             continue
-        same = ~taken & (np.abs(values - value) <= rtol * abs(value) + 1e-9)
+        same = ~taken & (np.abs(x - x[i]) <= 0.03) & (np.abs(y - y[i]) <= 0.015 * y_span_hz)
         taken |= same
         if same.sum() > 1:
-            groups.append((complex(value), int(same.sum())))
+            groups.append((complex(values[i]), int(same.sum())))
     return groups
 
 
@@ -344,7 +381,7 @@ def _symlog_ticks(values: np.ndarray, linthresh: float) -> list[float]:
 
 def pole_map(rep: Reproduction) -> Figure:
     """Closed-loop poles of each configuration, hidden and cancelled modes marked, and
-    the number of poles where several coincide."""
+    the number of poles where one marker covers several (:func:`overlapping`)."""
     figure = Figure(figsize=(12.0, 6.8))
     figure.suptitle("Closed-loop poles of the whole interconnection (proper compensation; "
                     "plain: none)", fontsize=11)
@@ -362,13 +399,13 @@ def pole_map(rep: Reproduction) -> Figure:
                                              marker, color=color, mfc="none", ms=7, ls="none",
                                              label=label)[0]
             values = np.array([p.value for p in poles])
-            for value, count in coincident(values):
+            top = max(float(np.max(np.abs(values.imag))) / (2 * np.pi), 100.0)
+            for value, count in overlapping(values, 2.5 * top):
                 ax.annotate(f"×{count}", (value.real, value.imag / (2 * np.pi)),
                             textcoords="offset points", xytext=(0, 6), ha="center",
                             fontsize=6)
             ax.set_xscale("symlog", linthresh=10.0)
             ax.set_xticks(_symlog_ticks(values.real, 10.0))
-            top = max(float(np.max(np.abs(values.imag))) / (2 * np.pi), 100.0)
             ax.set_ylim(-1.25 * top, 1.25 * top)
             ax.set_title(f"{configuration}, {model}: {report.verdict}", fontsize=9)
             ax.grid(True, alpha=0.3)
@@ -377,7 +414,7 @@ def pole_map(rep: Reproduction) -> Figure:
     # one legend for the eight panels, under them, where it hides no pole
     figure.legend(list(handles.values()), list(handles), loc="lower center",
                   ncol=len(handles), fontsize=8, frameon=False,
-                  title="×n: n poles at one place (within 1e-6 relative)", title_fontsize=8)
+                  title="×n: n poles under one marker", title_fontsize=8)
     return _finish(figure, bottom=0.08)
 
 
@@ -447,7 +484,7 @@ def digital_floor(rep: Reproduction) -> Figure:
     Tustin without prewarp, at the crossover and at the nutation; ZOH; matched."""
     fs = rep.params.electronics.sample_rate_hz
     figure, (left, right) = _figure(f"Seed Figs. 4, 6 in the {fs / 1e3:g} kHz DSP — "
-                                    "decoupling floor per implementation", 2, height=6.4)
+                                    "decoupling floor per implementation", 2, height=7.2)
     floor = rep.digital_floor
     seed_positions = tuple(SEED_POSITION_ATTENUATION_DB.values()) + (SEED_ATTENUATION_10HZ_DB,)
     _draw_db(left, [_digital_curve(rep, name, values, ("stiffness", "inner"))
@@ -469,7 +506,8 @@ def digital_floor(rep: Reproduction) -> Figure:
     for ax, loops in ((left, "the stiffness and inner loops"), (right, "the full loop")):
         ax.set_xlabel("frequency (Hz)")
         ax.grid(True, which="major", alpha=0.3)
-        _legend_below(ax, 2, title=f"stability: {loops} in each DSP")
+        # one column: the labels of unstable variants are long ("… — not evidence")
+        _legend_below(ax, 1, title=f"stability: {loops} in each DSP")
     return _finish(figure)
 
 
@@ -516,11 +554,10 @@ def robust_design(rep: Reproduction) -> Figure:
         if whirl == "forward":
             ax.plot(f[worst], db(values[worst]), "o", color=styles[inner], ms=5)
             # the minima listed in the empty low-frequency corner, not beside the curves
-            ax.text(0.02, 0.05 + 0.07 * (inner == "seed"),
+            ax.text(0.02, 0.05 + 0.07 * (inner == "seed"), flagged_label(
                     f"● {'seed' if inner == 'seed' else 'damped'} D: min |1 + L| = "
-                    f"{values[worst]:.2g} "
-                    f"({db(values[worst]):.0f} dB) at {f[worst]:.0f} Hz",
-                    transform=ax.transAxes, fontsize=8, color=styles[inner])
+                    f"{values[worst]:.2g} ({db(values[worst]):.0f} dB) at {f[worst]:.0f} Hz",
+                    status), transform=ax.transAxes, fontsize=8, color=styles[inner])
     if not comparison.return_difference:
         ax.text(0.5, 0.5, "anisotropic set: no whirl modes", transform=ax.transAxes,
                 ha="center")
@@ -529,7 +566,7 @@ def robust_design(rep: Reproduction) -> Figure:
     ax.set_ylabel("|1 + L| (dB)")
     ax.grid(True, which="major", alpha=0.3)
     if comparison.return_difference:  # else there is nothing to name (and matplotlib warns)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper right")  # off the minima's corner, lower left
     return _finish(figure)
 
 

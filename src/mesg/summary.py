@@ -264,6 +264,9 @@ def _parameter_rows(summary: dict, two_sets: bool) -> list[str]:
             unit = summary["units"][section].get(key, "")
             if two_sets:
                 note = _resolved_note(t, key) if key in t else ""
+                other = _resolved_note(n, key) if key in n else note
+                if other != note:  # the sets resolve it differently: say which does what
+                    note = f" (true: {note[2:-1]}; nominal: {other[2:-1]})"
                 lines.append(f"  {key:<24} {_pair_text(t.get(key)):<22} "
                              f"{_pair_text(n.get(key)):<22} "
                              f"{_error_text(errors[section].get(key)):<14} {unit}{note}")

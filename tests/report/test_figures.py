@@ -1,6 +1,6 @@
 """The reproduction's figures show the physics (issue 10): exact decouplings as a labelled
 floor band instead of −400 dB noise, axes scaled to the curves, the seed's figures at
-their frequency, unstable loops faint and named, coincident poles counted."""
+their frequency, unstable loops faint and named, poles under one marker counted."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.plots import (
     _Curve,
     _draw_db,
-    coincident,
     digital_floor,
     fig4_rate_coupling,
     fig6_position_coupling,
     fig8_outer_coupling,
     fig10_closed_loop,
+    overlapping,
     pole_map,
     scale_factor,
 )
@@ -63,12 +63,12 @@ def test_an_exact_attenuation_goes_to_a_band_above():
 
 
 def test_a_curve_partly_at_the_floor_keeps_its_finite_part():
-    values = np.where(F < 10, -60.0, -300.0)
+    values = np.where(F < 100, -60.0, -300.0)  # three quarters data
     ax = _axes()
     _draw_db(ax, [_Curve("partly", F, values)])
     lines = {line.get_label(): line for line in _data_lines(ax)}
     data = np.asarray(lines["partly"].get_ydata(), dtype=float)
-    assert np.all(data[F < 10] == -60.0) and np.all(np.isnan(data[F >= 10]))
+    assert np.all(data[F < 100] == -60.0) and np.all(np.isnan(data[F >= 100]))
     assert "partly: exact where in the band" in lines
 
 
@@ -78,7 +78,11 @@ def test_a_curve_mostly_at_the_floor_sets_no_range():
     ax = _axes()
     _draw_db(ax, [_Curve("data", F, np.full(F.size, -30.0)), _Curve("exact", F, values)])
     assert ax.get_ylim()[0] > -100.0
-    assert "exact: exact where in the band" in [line.get_label() for line in ax.get_lines()]
+    # its two points short of the floor are drawn in the band with the rest, one entry
+    labels = [line.get_label() for line in _data_lines(ax)]
+    assert labels == ["data", "exact: exact"]
+    band = np.asarray(_data_lines(ax)[1].get_ydata(), dtype=float)
+    assert np.all(np.isfinite(band)) and np.ptp(band) == 0.0
 
 
 def test_marks_widen_the_axis_and_no_band_without_an_exact_curve():
@@ -89,9 +93,27 @@ def test_marks_widen_the_axis_and_no_band_without_an_exact_curve():
     assert not ax.texts and not ax.patches
 
 
-def test_coincident_counts_groups_of_two_or_more():
-    poles = np.array([-1.0 + 2j, -1.0 + 2j, -1.0 + 2j + 1e-12, -5.0, -5.0 * (1 + 1e-3), 0.0, 0.0])
-    assert coincident(poles) == [(-1 + 2j, 3), (0j, 2)]
+def test_overlapping_counts_the_poles_one_marker_covers():
+    # a double pole, a conjugate pair 0.05 Hz apart on a 1000 Hz axis, two poles far apart
+    pair = -185.0 + 2j * np.pi * np.array([0.05, -0.05])
+    poles = np.array([-1e4 + 2j * np.pi * 400, -1e4 + 2j * np.pi * 400, *pair, -5.0, -5000.0])
+    groups = overlapping(poles, 1000.0)
+    assert [count for _, count in groups] == [2, 2]
+    assert groups[0][0] == poles[0] and groups[1][0] == pair[0]
+    # a tenth of a decade apart on the symlog axis is two markers
+    assert overlapping(np.array([-1000.0, -1260.0]), 1000.0) == []
+    assert overlapping(np.array([-1000.0, -1010.0]), 1000.0) == [(-1000 + 0j, 2)]
+
+
+def test_nan_is_a_gap_and_the_far_side_of_the_floor_is_data():
+    values = np.full(F.size, -40.0)
+    values[5] = np.nan
+    values[6] = 300.0  # a coupling of +300 dB is no exact zero
+    ax = _axes()
+    _draw_db(ax, [_Curve("data", F, values)])
+    assert [line.get_label() for line in _data_lines(ax)] == ["data"]
+    assert not ax.patches  # no band
+    assert ax.get_ylim()[1] >= 300.0
 
 
 # --- the reproduction's figures -------------------------------------------------------
@@ -155,7 +177,7 @@ def test_scale_factor_shows_both_formulations_apart_from_the_reference_lines(rep
     assert low < seed < high
 
 
-def test_pole_map_counts_coincident_poles_and_keeps_legends_off_the_poles(rep):
+def test_pole_map_counts_overlapping_poles_and_keeps_legends_off_the_poles(rep):
     figure = pole_map(rep)
     assert len(figure.axes) == 8 and len(figure.legends) == 1
     assert all(ax.get_legend() is None for ax in figure.axes)

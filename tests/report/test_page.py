@@ -172,9 +172,10 @@ def test_floor_values_are_drawn_on_a_labelled_strip_not_as_data(specs, plots):
     assert "yaxis3" in attenuation.layout  # an exact decoupling is a floor above
 
 
-def test_a_curve_mostly_at_the_floor_does_not_set_the_range():
-    """Rounding noise just short of the floor (other_gyro's -246 dB beside ≤ -250 dB)
-    stays a data point, but the y-range comes from the physical curve."""
+def test_a_curve_mostly_at_the_floor_is_all_floor():
+    """Rounding noise just short of the floor (other_gyro's -246 dB beside ≤ -250 dB) is
+    the floor too: the curve is drawn on the strip whole, under one name, and the y-range
+    comes from the physical curve."""
     f = np.geomspace(0.1, 2000.0, 50)
     noise = np.full(50, -np.inf)
     noise[[3, 7]] = -246.0
@@ -186,11 +187,10 @@ def test_a_curve_mostly_at_the_floor_does_not_set_the_range():
     assert plot.layout["yaxis"]["range"] == [-70.0, 20.0]
     main = _by_name(plot)
     assert main["physical"]["y"][10] is None
-    assert [y for y in main["removed: exact where on the floor strip"]["y"]
-            if y is not None] == [-246.0, -246.0]
+    assert "removed: exact (floor)" not in main and len(main) == 1
     strip = [t for t in plot.data if t["yaxis"] == "y2"]
-    assert len(strip) == 1 and strip[0]["y"].count(-FLOOR_DB) == 48
-    assert not strip[0]["showlegend"]  # named once, by its main-axis part
+    assert len(strip) == 1 and strip[0]["y"].count(-FLOOR_DB) == 50
+    assert strip[0]["name"] == "removed: exact (floor)" and strip[0]["showlegend"]
     assert plot.layout["xaxis"]["anchor"] == "y2"  # the x axis under the strip
 
 

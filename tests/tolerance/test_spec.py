@@ -473,13 +473,16 @@ def test_requirement_within_not_positive(within):
 @pytest.mark.parametrize("loop", ["stiffness", "plain"])
 def test_position_attenuation_on_a_loop_without_d(loop):
     data = changed((("design",), "loop", loop))
-    data["design"].pop("inner", None)  # a D setting on a loop without D is refused first
+    for key in ("inner", "outer"):  # a D or O setting on a loop without it is refused first
+        data["design"].pop(key, None)
     refused(data, "[[requirements]] #3", "position_attenuation",
             f"[design] loop = {loop!r}", "no D")
 
 
 def test_position_attenuation_on_the_inner_loop_is_accepted():
-    spec = spec_from_mapping(changed((("design",), "loop", "inner")))
+    data = changed((("design",), "loop", "inner"))
+    data["design"].pop("outer")  # the inner loop has no O to set
+    spec = spec_from_mapping(data)
     assert spec.design.loop == "inner"
     assert spec.requirements[2].column == "position_attenuation_db@10Hz"
 
@@ -550,6 +553,9 @@ def test_design_not_a_table():
 @pytest.mark.parametrize(("changes", "fragments"), [
     ({"loop": "inner", "outer": "rigid-body"},
      ("[design] outer = 'rigid-body' with loop = 'inner'", "only the full loop")),
+    ({"loop": "inner", "outer": "paper"},  # the default, but named: as the CLI refuses it
+     ("[design] outer = 'paper' with loop = 'inner'", "only the full loop")),
+    ({"loop": "full", "outer": "rigid-body", "outer_damping": 0.0, "inner": "seed"}, None),
     ({"loop": "full", "outer": "paper", "outer_damping": 0.05},
      ("[design] outer_damping = 0.05", "outer = 'paper'", "rigid-body outer decoupler")),
     ({"loop": "stiffness", "inner": "damped"},
@@ -560,7 +566,10 @@ def test_a_design_setting_the_loop_would_ignore_is_refused(changes, fragments):
     data["design"] = {key: value for key, value in data["design"].items()
                       if key not in ("inner", "outer", "outer_damping")}
     data["design"].update(changes)
-    refused(data, *fragments)
+    if fragments is None:  # a setting the loop uses is taken
+        assert spec_from_mapping(data).design.outer == changes["outer"]
+    else:
+        refused(data, *fragments)
 
 
 def test_the_rigid_body_outer_decoupler_takes_its_damping():

@@ -11,6 +11,7 @@ import argparse
 import math
 import os
 import sys
+import textwrap
 import time
 
 from mesg.cli.common import (
@@ -513,11 +514,14 @@ def simulate(args) -> None:
                                      rng=noise_rng(args))
         check_run(result)
         write_run(result, args.out)
-    if args.plot:
-        write_run_plot(result, args.plot, f"{args.input} {args.waveform}, "
-                       f"{loop.options.configuration.value} loop, {args.model}")
+    heading = f"simulate: {loop_heading(loop, options)}; {_stimulus_text(args, amplitude)}"
+    if args.plot:  # titled as the text is: the loop, the DSP, its verdict when not stable
+        write_run_plot(result, args.plot, textwrap.fill(
+                           f"{args.input} {args.waveform}: {loop_heading(loop, options)}"
+                           f"{status.flag}", 110),
+                       input_name=args.input,
+                       dac_limit_v=loop.plant.electronics.dac_limit_v)
     summary = format_run_summary(result, args.input, waveform, amplitude)
-    heading = f"simulate: {loop_heading(loop, options)}; {_stimulus_text(args)}"
     if not status.stable:
         summary = "".join(f"{line}{status.flag}\n" for line in
                           [heading, f"loop: the {status.describe()}", *summary.splitlines()])
@@ -526,22 +530,21 @@ def simulate(args) -> None:
     sys.stdout.write(summary)
 
 
-def _stimulus_text(args) -> str:
-    """What a time run drove: the input, the waveform with its frequencies, amplitude
-    (in the unit given) and start, and the duration."""
+def _stimulus_text(args, amplitude: float) -> str:
+    """What a time run drove: the input, the waveform with its frequencies, ``amplitude``
+    (SI, as it runs: rad/s or V; a ramp's is a slope per second) in the unit given, and
+    the start and duration."""
     first = f"input {args.input}: {args.waveform}"
     if args.freq_hz is not None:
         first += f" at {', '.join(f'{f:g}' for f in args.freq_hz)} Hz"
     words = [first]
+    value, unit = ((math.degrees(amplitude), "deg/s") if args.input.startswith("rate")
+                   else (1e3 * amplitude, "mV"))
     if args.waveform == "csv":
         words.append(f"profile {args.profile}")
-    elif args.input.startswith("rate"):
-        value = 1.0 if args.amplitude_dps is None else args.amplitude_dps
-        words.append(f"slope {value:g} deg/s per s" if args.waveform == "ramp"
-                     else f"amplitude {value:g} deg/s")
     else:
-        words.append(f"amplitude {5.0 if args.amplitude_mv is None else args.amplitude_mv:g}"
-                     " mV")
+        words.append(f"slope {value:g} {unit} per s" if args.waveform == "ramp"
+                     else f"amplitude {value:g} {unit}")
     if args.start_s:
         words.append(f"starting at {args.start_s:g} s")
     words.append(f"{args.duration_s:g} s run")

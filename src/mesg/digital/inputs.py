@@ -192,6 +192,9 @@ class MultiSine(Waveform):
             if not f > 0:
                 raise ConfigurationError(f"MultiSine: frequencies_hz[{index}] = {f!r}: "
                                          "expected a frequency > 0 Hz")
+            if f in self.frequencies_hz[:index]:  # one tone twice: no response to tell apart
+                raise ConfigurationError(f"MultiSine: frequencies_hz[{index}] = {f!r} is "
+                                         "given twice: expected distinct tones")
 
     @property
     def max_frequency_hz(self) -> float:

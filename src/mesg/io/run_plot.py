@@ -163,8 +163,13 @@ def run_figure(result: SimulationResult, title: str, *, input_name: str | None =
             _clip(ax, series, up, "V", group)
     dac = axes[-1]
     if dac_limit_v is not None:
-        for sign in (1, -1):
-            dac.axhline(sign * dac_limit_v, color="gray", ls="--", lw=0.8)
+        peak = max(float(np.max(np.abs(result.signals[f"dac_{axis}"]), initial=0.0))
+                   for axis in "xy")
+        if peak >= 0.2 * dac_limit_v:  # near enough to matter: the limit on the axis
+            for sign in (1, -1):
+                dac.axhline(sign * dac_limit_v, color="gray", ls="--", lw=0.8)
+        else:  # far below it: named, not drawn, so the command keeps its scale
+            dac.set_ylabel(f"dac (V; limit ±{dac_limit_v:g})")
     if result.any_saturated:
         dac.fill_between(t, 0, 1, where=result.saturated, color="r", alpha=0.2,
                          transform=dac.get_xaxis_transform(), label="DAC saturated")

@@ -24,7 +24,7 @@ import numpy as np
 
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.mismatch import SEED_ATTENUATION_10HZ_DB
-from mesg.plots import FIGURES, flagged_label, variant_label
+from mesg.plots import FIGURES, flagged_label, floor_mask, variant_label
 from mesg.reproduction import (
     CONFIGURATIONS,
     SEED_POSITION_ATTENUATION_DB,
@@ -187,14 +187,15 @@ def _db_plot(figure: str, index: int, title: str, curves: Sequence[Curve], y_tit
     companions: list[tuple[Curve, np.ndarray, str]] = []
     for curve in curves:
         y = np.asarray(curve.y, dtype=float)
-        below, above = y <= -FLOOR_DB, y >= FLOOR_DB  # nan is neither: a gap
+        # nan is neither: a gap; a curve mostly at the floor is there wherever it is finite
+        below, above = floor_mask(y, "below"), floor_mask(y, "above") & ~floor_mask(y, "below")
         shown = np.where(below | above, np.nan, y)
         floor = below | above
-        if floor.mean() < 0.5:
-            finite.append(shown[np.isfinite(shown)])
+        finite.append(shown[np.isfinite(shown)])
         name = curve.name
         if floor.any():
-            name += ": exact (floor)" if floor.all() else ": exact where on the floor strip"
+            name += (": exact where on the floor strip" if np.isfinite(shown).any()
+                     else ": exact (floor)")
         named = Curve(name, curve.x, y, curve.color, curve.dash, curve.width, curve.legend,
                       curve.group or name)
         if np.isfinite(shown).any():
@@ -281,10 +282,14 @@ def _fig4(rep: Reproduction) -> list[Plot]:
 
 def _fig6(rep: Reproduction) -> list[Plot]:
     i1, i2 = rep.response(seed_loop("stiffness")), rep.response(seed_loop("inner"))
-    curves = [Curve("I1: without D(s)", i1.frequency_hz, db(i1.path("excite_x", "pos_y")),
-                    COLORS[0]),
-              Curve("I2: with D(s) (Eq. 12)", i2.frequency_hz, db(i2.path("excite_x", "pos_y")),
-                    COLORS[1], "dash")]
+
+    def named(label: str, configuration: str) -> str:
+        return flagged_label(label, rep.loop_status(seed_loop(configuration)))
+
+    curves = [Curve(named("I1: without D(s)", "stiffness"), i1.frequency_hz,
+                    db(i1.path("excite_x", "pos_y")), COLORS[0]),
+              Curve(named("I2: with D(s) (Eq. 12)", "inner"), i2.frequency_hz,
+                    db(i2.path("excite_x", "pos_y")), COLORS[1], "dash")]
     return [_db_plot("fig6_position_coupling", 0, "Fig. 6: position coupling excite_x → pos_y",
                      curves, "|pos_y / excite_x| (dB, V/V)")]
 
@@ -292,13 +297,17 @@ def _fig6(rep: Reproduction) -> list[Plot]:
 def _fig8(rep: Reproduction) -> list[Plot]:
     inner, full = rep.response(seed_loop("inner")), rep.response(seed_loop("full"))
     f = inner.frequency_hz
-    curves = [Curve("O1: excite_x → drive_y (no O)", f, db(inner.path("excite_x", "drive_y")),
-                    COLORS[0], width=3.5),
-              Curve("O2: excite_x → rate_out_y (seed O), on O1", f,
+
+    def named(label: str, configuration: str) -> str:
+        return flagged_label(label, rep.loop_status(seed_loop(configuration)))
+
+    curves = [Curve(named("O1: excite_x → drive_y (no O)", "inner"), f,
+                    db(inner.path("excite_x", "drive_y")), COLORS[0], width=3.5),
+              Curve(named("O2: excite_x → rate_out_y (seed O), on O1", "full"), f,
                     db(full.path("excite_x", "rate_out_y")), COLORS[1], "dash"),
-              Curve("excite_x → drive_x (no O)", f, db(inner.path("excite_x", "drive_x")),
-                    COLORS[2], "dot"),
-              Curve("excite_x → rate_out_x (seed O): removed", f,
+              Curve(named("excite_x → drive_x (no O)", "inner"), f,
+                    db(inner.path("excite_x", "drive_x")), COLORS[2], "dot"),
+              Curve(named("excite_x → rate_out_x (seed O): removed", "full"), f,
                     db(full.path("excite_x", "rate_out_x")), COLORS[3], "dashdot")]
     return [_db_plot("fig8_outer_coupling", 0, "Fig. 8: the outer decoupler on the excitation "
                      "path", curves, "|output / excite_x| (dB, V/V)")]
@@ -338,11 +347,13 @@ def _scale_factor(rep: Reproduction) -> list[Plot]:
         curves.append(Curve(flagged_label(f"{model} formulation", rep.loop_status(options)),
                             frf.frequency_hz, np.abs(frf.path("rate_x", "drive_y")) * to_dps,
                             color, dash, width))
-    ideal = rep.params.rotor.H / rep.params.electronics.Kv[0] * to_dps
+    kv = rep.params.electronics.Kv
+    ideal = rep.params.rotor.H / kv[1] * to_dps  # rate_x is rebalanced by the y torquer
     seed = SEED["scale_factor_mv_per_dps"].value
     f = curves[0].x
-    curves += [Curve(f"H/Kv = {ideal:.2f}", f[[0, -1]], np.array([ideal, ideal]), "#000", "dot",
-                     1.2),
+    reference = "H/Kv" if kv[0] == kv[1] else "H/Kv_y"
+    curves += [Curve(f"{reference} = {ideal:.2f}", f[[0, -1]], np.array([ideal, ideal]),
+                     "#000", "dot", 1.2),
                Curve(f"seed {seed:g}", f[[0, -1]], np.array([seed, seed]), "#d62728", "dash",
                      1.2)]
     return [_log_plot("scale_factor", 0, "Scale factor (seed §2.1): |rate_x → drive_y|, "
@@ -544,10 +555,12 @@ def _robust_design(rep: Reproduction) -> list[Plot]:
                             comparison.frequency_hz, db(values), colors.get(inner, COLORS[0]),
                             "solid" if whirl == "forward" else "dash"))
     marks = []
-    for curve in curves:
-        if "forward" in curve.name:
+    for (inner, whirl), curve in zip(comparison.return_difference, curves, strict=True):
+        if whirl == "forward":
             worst = int(np.argmin(curve.y))
-            marks.append(_marks(f"smallest |1 + L|, {curve.name.split(',')[0]}",
+            label = "seed's D" if inner == "seed" else "damped D"
+            marks.append(_marks(flagged_label(f"smallest |1 + L|, {label}",
+                                              comparison.stability[inner]),
                                 [curve.x[worst]], [curve.y[worst]], "circle", curve.color))
     zero = {"type": "line", "xref": "paper", "x0": 0, "x1": 1, "yref": "y", "y0": 0, "y1": 0,
             "line": {"color": "#000", "width": 0.8}, "layer": "below"}

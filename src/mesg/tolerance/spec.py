@@ -411,12 +411,12 @@ def _design(body: dict, where: _Where, folder: Path | None) -> DesignSpec:
     except ConfigurationError as exc:
         raise ConfigurationError(f"{where}: [design] {exc}") from None
     # a decoupler setting the loop does not use would be ignored without a word
-    if "outer" in body and design.outer != "paper" and not loop.configuration.has_outer:
+    if "outer" in body and not loop.configuration.has_outer:
         raise ConfigurationError(f"{where}: [design] outer = {design.outer!r} with loop = "
                                  f"{design.loop!r}: only the full loop has an outer "
                                  "decoupler; use loop = \"full\" or drop outer")
-    if design.outer_damping != 0.0 and (loop.outer.value != "rigid-body"
-                                        or not loop.configuration.has_outer):
+    if "outer_damping" in body and (loop.outer.value != "rigid-body"
+                                    or not loop.configuration.has_outer):
         raise ConfigurationError(f"{where}: [design] outer_damping = {design.outer_damping!r}"
                                  f" with loop = {design.loop!r}, outer = {design.outer!r}: "
                                  "only the rigid-body outer decoupler of the full loop has "
