@@ -317,14 +317,23 @@ def test_compare_empty_window_exits_2(capsys):
 # turntable and vibration-table
 # --------------------------------------------------------------------------------------
 
+def test_turntable_with_too_few_rates_names_the_option(capsys):
+    code, out, err = run(capsys, "turntable", "--rates-dps", "100,200")
+    assert (code, out) == (2, "")
+    assert_one_line(err, "mesg turntable: --rates-dps 100,200: 2 rate(s): give at least 3")
+
+
 def test_turntable_prints_and_writes_json(tmp_path, capsys):
     out_file = tmp_path / "turntable.json"
     code, out, err = run(capsys, "turntable", "--out", out_file)
     assert code == 0, err
     assert err == ""
     assert out.count("\n") == 2
-    match = re.fullmatch(r"scale factor (\S+) mV/\(deg/s\), nonlinearity \S+ % FS, "
-                         r"asymmetry \S+ %, fitted over 8 of 8 rates \(-180 to 180 deg/s\)\n"
+    # the simulated loop is linear: its nonlinearity and asymmetry are rounding, named so
+    rounding = r"< 1e-09 %s \(rounding: the loop is linear\)"
+    match = re.fullmatch(r"scale factor (\S+) mV/\(deg/s\), nonlinearity "
+                         + rounding % "% FS" + ", asymmetry " + rounding % "%"
+                         + r", fitted over 8 of 8 rates \(-180 to 180 deg/s\)\n"
                          r"linear range \+-(\S+) deg/s \(the largest rate the DAC "
                          r"rebalances without saturating\)\n", out)
     assert match, out

@@ -186,8 +186,11 @@ def fig4_rate_coupling(rep: Reproduction) -> Figure:
         curves = []
         for color, (label, options, style) in zip(_CYCLE, loops, strict=False):
             frf = rep.response(options)
+            line = {"linestyle": style, "color": color}
+            if options == plain:  # thick and light: it runs under the Kc-on curve
+                line.update(lw=3.2, alpha=0.5)
             curves.append(_Curve(flagged_label(label, rep.loop_status(options)), frf.frequency_hz,
-                                 rate_coupling_db(frf), {"linestyle": style, "color": color}))
+                                 rate_coupling_db(frf), line))
         _draw_db(ax, curves, _ABSTRACT + _CONCLUSION)
         _seed_marks(ax, _ABSTRACT, "kv", "seed abstract (1 Hz)")
         _seed_marks(ax, _CONCLUSION, "r^", "seed conclusion (1 Hz)")

@@ -259,7 +259,8 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None,
         [result_or_compute(future, design_row, params, design, inner, comparison_grid)
          for inner, future in zip(DECOUPLERS, pending, strict=True)], comparison_grid)
     done(f"design comparison: {' and '.join(DECOUPLERS)} D over the parameter box"
-         + (" (in worker processes, beside the rest)" if pool is not None else ""))
+         + ("; run in worker processes beside the stages above, waited for"
+            if pool is not None else ""))
     rep = Reproduction(params, design, (), responses, reports, loops, mismatch, floor,
                        labels, excitation, open_loop_poles(params), comparison)
     rep = dataclasses.replace(rep, claims=CLAIMS.evaluate(rep))
@@ -353,7 +354,8 @@ def _scale_factor(rep: Reproduction) -> Claim:
     options, seed = seed_loop("stiffness", "rigid-body"), SEED["scale_factor_mv_per_dps"]
     sf = abs(rep.response(options).path("rate_x", "drive_y")[0])
     sf_mv = 1e3 * sf * math.pi / 180
-    h_over_kv = derived(rep.params).scale_factor_mv_per_dps[0]
+    # rate_x -> drive_y is rebalanced by the y torquer: H / Kv_y
+    h_over_kv = derived(rep.params).scale_factor_mv_per_dps[1]
     return make_claim(
         "scale_factor_mv_per_dps", "scale factor at the drive voltage, rigid body, "
         f"{FREQUENCY_HZ[0]:g} Hz", seed.value, sf_mv, "mV/(deg/s)", seed.where, "rigid-body",

@@ -242,3 +242,25 @@ def test_the_sweep_figure_marks_where_the_rotor_was_lost():
     assert all(_vlines_at(ax, f_lost) for ax in figure.axes)
     assert not any(_vlines_at(ax, f_lost) for ax in
                    sweep_figure(result, points, dense, ("pos_x",), "held").axes)
+
+
+def test_a_measurement_far_from_the_model_keeps_its_own_smooth_phase():
+    """A measured phase that wanders 200° and more from the model's (another system:
+    the HP 35665A file against a gyro path) is not folded onto the model's branch, which
+    would draw 360° steps where the error crosses ±180°; it is unwrapped along itself."""
+    from mesg.io.bode_figure import model_branch_phase_deg
+
+    f = np.geomspace(20.0, 2e4, 400)
+    s = 2j * np.pi * f
+    model = 1e3 / (s + 2e3) ** 2 * np.exp(-s * 1e-4)  # down to about -460°
+    measured = 3e3 / (s + 3e2)  # a first-order lag: 0 to -90°
+    _, phase = model_branch_phase_deg(f, measured, model, f, model)
+    assert np.max(np.abs(np.diff(phase))) < 5.0  # smooth: no 360° step
+    expected = np.degrees(np.angle(measured))
+    shift = np.round((phase - expected) / 360.0)
+    assert np.ptp(shift) == 0  # one branch throughout
+    assert np.allclose(phase - 360.0 * shift, expected)
+    # near the model, the measured point stays on the model's branch
+    _, near = model_branch_phase_deg(f, model * np.exp(0.1j), model, f, model)
+    _, exact = model_branch_phase_deg(f, model, model, f, model)
+    assert np.allclose(near - exact, np.degrees(0.1))

@@ -374,6 +374,10 @@ def turntable(args) -> None:
     options = digital_options(args)
     loop = build_loop(args)
     status = check_stability(args, loop, options)
+    if len(args.rates_dps) < 3:
+        given = ",".join(f"{r:g}" for r in args.rates_dps)
+        raise UsageError(f"mesg turntable: --rates-dps {given}: {len(args.rates_dps)} "
+                         "rate(s): give at least 3, e.g. -100,0,100")
     result = run_turntable(loop, np.asarray(args.rates_dps), options=options)
     status = result.stability or status
     # a rate that lost the rotor has no steady output (NaN): null, left out of the fit
@@ -396,11 +400,11 @@ def turntable(args) -> None:
     require_finite_document("mesg turntable", document)
     if args.out:
         write_json(args.out, document)
-    asymmetry = (f"{result.asymmetry_pct:.3g} %" if document["asymmetry_pct"] is not None
+    asymmetry = (_rounding(result.asymmetry_pct, "%") if document["asymmetry_pct"] is not None
                  else "n/a (needs positive and negative rates)")
     sys.stdout.write(f"scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
-                     f"nonlinearity {result.nonlinearity_pct_fs:.3g} % FS, asymmetry "
-                     f"{asymmetry}, fitted over {fitted.size} of {result.rates_dps.size} "
+                     f"nonlinearity {_rounding(result.nonlinearity_pct_fs, '% FS')}, "
+                     f"asymmetry {asymmetry}, fitted over {fitted.size} of {result.rates_dps.size} "
                      f"rates ({fitted.min():g} to {fitted.max():g} deg/s){status.flag}\n")
     sys.stdout.write(f"linear range +-{result.range_dps:.5g} deg/s (the largest rate the DAC "
                      f"rebalances without saturating){status.flag}\n")
@@ -706,6 +710,19 @@ def _digital_hint(loop, f, values, model_in: str, model_out: str, error_db: floa
             f"model the magnitude error is {digital.max_abs_db:.3g} dB, not "
             f"{error_db:.3g} dB: the measurement looks like the digital loop's; compare "
             "with --domain digital\n")
+
+
+#: A turntable figure in % below this is the rounding of an exactly linear loop (the
+#: linear model's relative rounding is ~1e-16; a real nonlinearity is ppm and above).
+ROUNDING_PCT = 1e-9
+
+
+def _rounding(value_pct: float, unit: str) -> str:
+    """A turntable nonlinearity or asymmetry; below :data:`ROUNDING_PCT` as the bound,
+    not as a number: the simulated loop is linear, and the figure is rounding."""
+    if abs(value_pct) < ROUNDING_PCT:
+        return f"< {ROUNDING_PCT:g} {unit} (rounding: the loop is linear)"
+    return f"{value_pct:.3g} {unit}"
 
 
 def _model_frf(loop, f, options):

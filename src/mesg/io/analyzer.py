@@ -308,7 +308,8 @@ _DSA_MARKS = (b"SDF_FILE_HDR", b"dataType")
 _SNIFF = 4096
 _KINDS = ("SDF binary (it starts with b'B\\x00'), a DSA ASCII set (BASE.HDR, a text "
           "header naming SDF_FILE_HDR, beside BASE.X and BASE.TXT) or CSV (a header row "
-          "with frequency_hz, comma-separated)")
+          "with frequency_hz, comma-separated) or mesg's FRF JSON (an object with "
+          "frequency_hz and responses)")
 
 
 def _dsa_header_beside(path: Path) -> Path | None:
@@ -347,14 +348,15 @@ def _first_text_line(data: bytes) -> str | None:
 
 
 def detect_format(path: str | Path) -> str:
-    """Which reader an FRF file needs, from its content: ``"sdf"``, ``"dsa"`` or
-    ``"csv"`` (the extension only breaks a tie: a ``.csv`` that is neither SDF nor a DSA
+    """Which reader an FRF file needs, from its content: ``"sdf"``, ``"dsa"``, ``"json"``
+    or ``"csv"`` (the extension only breaks a tie: a ``.csv`` that is neither SDF nor a DSA
     header is read as CSV, so that its error names the line).
 
     * SDF: the file starts with the SDF identifier ``b"B\\x00"``;
     * DSA ASCII: the file is a DSA header (``SDF_FILE_HDR`` or ``dataType`` in its first
       4 KiB), or a member (``.X``, ``.TXT``, ``.Z``) or the base name of a set whose
       ``BASE.HDR`` exists (a missing member is then named by :func:`read_dsa_ascii`);
+    * JSON: text starting with ``{`` (mesg's FRF JSON, :mod:`mesg.io.frf_json`);
     * CSV: text whose first line (past blank and ``#`` lines) has a comma.
 
     Raises
@@ -379,6 +381,8 @@ def detect_format(path: str | Path) -> str:
         return "dsa"
     if path.suffix.upper() in _DSA_SUFFIXES[1:] and _dsa_header_beside(path) is not None:
         return "dsa"
+    if data.lstrip().startswith(b"{"):
+        return "json"  # before CSV: mesg's JSON is one line with commas
     line = _first_text_line(data)
     if line and "," in line:
         return "csv"
@@ -405,4 +409,12 @@ def read_measured(path: str | Path) -> FrequencyResponse:
         return read_sdf(path)
     if kind == "dsa":
         return read_dsa_ascii(path)
+    if kind == "json":
+        from mesg.io.frf_json import frf_from_json
+
+        return frf_from_json(read_input_bytes(path, noun="analyzer file",
+                                             max_bytes=ANALYZER_LIMIT,
+                                             error=MeasuredDataError).decode("utf-8",
+                                                                             "replace"),
+                             str(path))
     return read_csv_frf(path)

@@ -93,7 +93,10 @@ def model_branch_phase_deg(frequency_hz: np.ndarray, measured: np.ndarray,
     The model's phase is unwrapped along its curve (``model_frequency_hz``, increasing)
     and interpolated (in log frequency) at the measured points to choose the branch of
     the exact ``angle(model_at_points)``; the measured phase is that plus the wrapped
-    error ``angle(measured / model_at_points)``.
+    error ``angle(measured / model_at_points)`` while that error stays clear of ±180°
+    (within 150°). A measurement further from the model (another system, a wrong path)
+    would jump by 360° wherever its error crosses ±180°, a step the data do not have:
+    it is unwrapped along its own points instead, on the branch nearest the model's.
     """
     curve = _unwrapped_deg(model)
     f = np.asarray(frequency_hz, dtype=float)
@@ -104,7 +107,14 @@ def model_branch_phase_deg(frequency_hz: np.ndarray, measured: np.ndarray,
     at_points = exact + 360.0 * np.round((guess - exact) / 360.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         error = wrap_deg(np.degrees(np.angle(measured / model_at_points)))
-    return at_points, at_points + error
+    finite = np.isfinite(error)
+    if not np.any(np.abs(error[finite]) > 150.0):
+        return at_points, at_points + error
+    own = _unwrapped_deg(np.asarray(measured))
+    both = finite & np.isfinite(own)
+    shift = 360.0 * np.round(np.median(at_points[both] - own[both]) / 360.0) if both.any() \
+        else 0.0
+    return at_points, own + shift
 
 
 def _bars(values: np.ndarray, u: np.ndarray | None, floor: float):

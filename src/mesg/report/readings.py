@@ -360,8 +360,9 @@ def readings(rep: Reproduction) -> dict[str, str]:
         "scale_factor": (
             f"The rigid body's scale factor is {sf.value:.2f} mV/(°/s) at "
             f"{rep.response(seed_loop('stiffness', 'rigid-body')).frequency_hz[0]:g} Hz against "
-            "H/Kv = "
-            f"{d.scale_factor_mv_per_dps[0]:.2f}. The paper formulation's -Omega/s feeds the "
+            "H/Kv_y = "
+            f"{d.scale_factor_mv_per_dps[1]:.2f} (the y torquer rebalances a rate about x). "
+            "The paper formulation's -Omega/s feeds the "
             "case rate through the lambda term too, so its scale factor rises as lambda/s "
             f"below C/(2 pi Jz) = {d.precession_corner_hz[0]:.2f} Hz: an artefact of the "
             "block form, not physics."),
