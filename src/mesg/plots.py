@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.guard import LoopStability
+from mesg.loop import LoopOptions
 from mesg.mismatch import SEED_ATTENUATION_10HZ_DB
 from mesg.reproduction import (
     CONFIGURATIONS,
@@ -169,22 +170,30 @@ def _seed_marks(ax, values: tuple[float, ...], marker: str, label: str) -> None:
     ax.plot([1.0] * len(values), values, marker, ms=6, ls="none", label=label)
 
 
+def fig4_loops(model: str) -> list[tuple[str, LoopOptions]]:
+    """The loops of seed Fig. 4 in one formulation, with their legend names, in drawing
+    order (both renderers, :mod:`mesg.report.interactive` too): no compensation, Kc on
+    (the seed's curve), D, D with the seed's O, and on the rigid body its own O."""
+    plain = stiffness_case(0.0, model)
+    loops = [(f"plain: no compensation (k = {plain.k:g})", plain),
+             ("no decoupling, Kc on (the seed's curve)", seed_loop("stiffness", model)),
+             ("inner D(s)", seed_loop("inner", model)),
+             ("inner + seed O(s) (Eq. 9)", seed_loop("full", model))]
+    if model == "rigid-body":
+        loops.append(("inner + rigid-body O(s)", seed_loop("full", model, outer="rigid-body")))
+    return loops
+
+
 def fig4_rate_coupling(rep: Reproduction) -> Figure:
     """Seed Fig. 4: cross-axis rate coupling without decoupling, inner, inner + outer."""
     figure, (left, right) = _figure("Seed Fig. 4 — cross-axis rate coupling "
                                     "|rate_x→rate_out_x| / |rate_x→rate_out_y|", 2, height=5.6)
     for ax, model in ((left, "paper"), (right, "rigid-body")):
         plain = stiffness_case(0.0, model)
-        loops = [(f"plain: no compensation (k = {plain.k:g})", plain, (0, (1, 3))),
-                 ("no decoupling, Kc on (the seed's curve)", seed_loop("stiffness", model),
-                  "-"),
-                 ("inner D(s)", seed_loop("inner", model), "--"),
-                 ("inner + seed O(s) (Eq. 9)", seed_loop("full", model), "-.")]
-        if model == "rigid-body":
-            loops.append(("inner + rigid-body O(s)",
-                          seed_loop("full", model, outer="rigid-body"), ":"))
+        styles = ((0, (1, 3)), "-", "--", "-.", ":")
         curves = []
-        for color, (label, options, style) in zip(_CYCLE, loops, strict=False):
+        for color, style, (label, options) in zip(_CYCLE, styles, fig4_loops(model),
+                                                  strict=False):
             frf = rep.response(options)
             line = {"linestyle": style, "color": color}
             if options == plain:  # thick and light: it runs under the Kc-on curve
@@ -341,7 +350,8 @@ _POLE_KINDS = (("loop mode", "x", "k"), ("hidden", "o", "tab:blue"),
                ("exogenous (case angle)", "s", "tab:green"))
 
 
-def _pole_kind(pole) -> str:
+def pole_kind(pole) -> str:
+    """The pole map's name for a closed-loop pole's kind (both renderers)."""
     if pole.exogenous:
         return "exogenous (case angle)"
     if pole.hidden:
@@ -396,7 +406,7 @@ def pole_map(rep: Reproduction) -> Figure:
             report = rep.stability_report(seed_loop(configuration, model))
             poles = report.poles
             for label, marker, color in _POLE_KINDS:
-                chosen = [p.value for p in poles if _pole_kind(p) == label]
+                chosen = [p.value for p in poles if pole_kind(p) == label]
                 if chosen:
                     handles[label] = ax.plot(np.real(chosen), np.imag(chosen) / (2 * np.pi),
                                              marker, color=color, mfc="none", ms=7, ls="none",

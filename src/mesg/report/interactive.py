@@ -24,14 +24,20 @@ import numpy as np
 
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.mismatch import SEED_ATTENUATION_10HZ_DB
-from mesg.plots import FIGURES, flagged_label, floor_mask, variant_label
+from mesg.plots import (
+    FIGURES,
+    fig4_loops,
+    flagged_label,
+    floor_mask,
+    pole_kind,
+    variant_label,
+)
 from mesg.reproduction import (
     CONFIGURATIONS,
     SEED_POSITION_ATTENUATION_DB,
     STIFFNESS_CASES,
     Reproduction,
     seed_loop,
-    stiffness_case,
     suspension_stiffness,
 )
 from mesg.response import db, rate_coupling_db
@@ -256,17 +262,10 @@ def _vertical(x0: float, x1: float | None, name: str) -> dict:
 def _fig4(rep: Reproduction) -> list[Plot]:
     plots = []
     for index, model in enumerate(("paper", "rigid-body")):
-        plain = stiffness_case(0.0, model)
-        loops = [(f"plain: no compensation (k = {plain.k:g})", plain, "dot"),
-                 ("no decoupling, Kc on (the seed's curve)", seed_loop("stiffness", model),
-                  "solid"),
-                 ("inner D(s)", seed_loop("inner", model), "dash"),
-                 ("inner + seed O(s) (Eq. 9)", seed_loop("full", model), "dashdot")]
-        if model == "rigid-body":
-            loops.append(("inner + rigid-body O(s)",
-                          seed_loop("full", model, outer="rigid-body"), "longdash"))
+        dashes = ("dot", "solid", "dash", "dashdot", "longdash")
         curves = []
-        for color, (label, options, dash) in zip(COLORS, loops, strict=False):
+        for color, dash, (label, options) in zip(COLORS, dashes, fig4_loops(model),
+                                                 strict=False):
             frf = rep.response(options)
             curves.append(Curve(flagged_label(label, rep.loop_status(options)), frf.frequency_hz,
                                 rate_coupling_db(frf), color, dash))
@@ -371,14 +370,6 @@ _POLE_KINDS = (("loop mode", "x-thin-open", "#000"), ("hidden", "circle-open", "
                ("exogenous (case angle)", "square-open", "#2ca02c"))
 
 
-def _pole_kind(pole) -> str:
-    if pole.exogenous:
-        return "exogenous (case angle)"
-    if pole.hidden:
-        return "hidden"
-    return "rotor mode kept by a cancellation" if pole.note else "loop mode"
-
-
 def _pole_text(pole, count: int) -> str:
     p = pole.value
     parts = [f"p = {p.real:.5g} {'+' if p.imag >= 0 else '−'} {abs(p.imag):.5g}j rad/s",
@@ -409,7 +400,7 @@ def _pole_map(rep: Reproduction) -> list[Plot]:
             for kind, symbol, color in _POLE_KINDS:
                 chosen = [(p, int(np.sum(np.abs(values - p.value)
                                          <= 1e-6 * abs(p.value) + 1e-9)))
-                          for p in report.poles if _pole_kind(p) == kind]
+                          for p in report.poles if pole_kind(p) == kind]
                 if not chosen:
                     continue
                 data.append({
