@@ -237,3 +237,22 @@ def test_the_design_comparison_names_each_loops_own_verdict(run):
                 in sentence or "loop is unstable (" in sentence), sentence
     if "loop is unstable (" in paragraph:
         assert "not compared further" in paragraph and "at a cost of" not in paragraph
+
+
+def test_every_claim_links_to_a_figure_of_its_page(run):
+    """The claim-to-figure mapping reads ids and ``where``, not Table 1: this gyro's claims
+    link to figures its page has (the formulation's own to none), and its plot specs
+    flag the DSP loops that are unstable here."""
+    from mesg.plots import FIGURES
+    from mesg.report import interactive, page
+
+    names = [name for name, _ in FIGURES]
+    for claim in run["rep"].claims:
+        name = page.figure_of(claim)
+        assert (name is None) == (claim.id in FORMULATION_ONLY), (claim.id, name)
+        assert name is None or (name in names and f"<section id='{name}'>" in run["html"]), \
+            (claim.id, name)
+    specs = interactive.plot_specs(run["rep"])
+    text = page.plots_json([p for figure in specs.values() for p in figure])
+    json.loads(text, parse_constant=lambda token: pytest.fail(f"non-JSON {token}"))
+    assert NOT_EVIDENCE in text  # this gyro's DSP loop is unstable: its curves say so

@@ -3,8 +3,9 @@ specs drawn from the reproduction, their strict JSON, the floating-point floor, 
 from each claim to its figure, the sortable table's markup.
 
 The specs are built from the session's Table 1 reproduction (``table1_reproduction``);
-the claim-to-figure mapping is also checked on ``tests/data/other_gyro.toml``, whose
-reproduction is computed here (slow). ``test_browser.py`` draws the page in Chromium.
+the claim-to-figure mapping is also checked on ``tests/data/other_gyro.toml``, in
+``test_other_gyro.py`` on the reproduction it renders. ``test_browser.py`` draws the page
+in Chromium.
 """
 
 from __future__ import annotations
@@ -15,12 +16,10 @@ import json
 import math
 import re
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import mesg
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE, make_claim
 from mesg.guard import LoopStability
 from mesg.plots import FIGURES
@@ -31,7 +30,6 @@ from mesg.reproduction import seed_loop
 NAMES = [name for name, _ in FIGURES]
 FORMULATION_ONLY = {"H", "lambda", "Kc", "nutation_hz", "negative_stiffness_hz",
                     "open_loop_growth_per_s", "open_loop_whirl_hz"}
-OTHER = Path(__file__).resolve().parent.parent / "data" / "other_gyro.toml"
 # claim id prefix -> the figure it must link to
 EXPECTED = {"coupling_": "fig4_rate_coupling", "position_attenuation_": "fig6_position_coupling",
             "outer_": "fig8_outer_coupling", "closed_loop_": "fig10_closed_loop",
@@ -250,22 +248,6 @@ def test_every_claim_links_to_its_figure(rep):
     _check_mapping(rep.claims)
     linked = {page.figure_of(c) for c in rep.claims} - {None}
     assert linked == set(NAMES) - {"pole_map"}
-
-
-@pytest.mark.slow
-def test_every_claim_of_another_gyro_links_to_its_figure():
-    """The mapping reads ids and ``where``, not Table 1: another gyro's claims (a subset
-    of the mismatch claims, other notes) map the same way, and its page's specs are
-    strict JSON."""
-    from mesg.reproduction import reproduce
-
-    other = reproduce(mesg.load_params(OTHER))
-    _check_mapping(other.claims)
-    specs = interactive.plot_specs(other)
-    assert list(specs) == NAMES
-    text = page.plots_json([p for figure in specs.values() for p in figure])
-    _strict_loads(text)
-    assert NOT_EVIDENCE in text  # this gyro's DSP loop is unstable: its curves say so
 
 
 def test_figure_of_rules():
