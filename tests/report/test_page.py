@@ -144,8 +144,10 @@ def test_pole_map_has_every_configuration_and_marks_hidden_modes(rep, specs):
 
 
 def test_floor_values_are_drawn_on_a_labelled_strip_not_as_data(specs, plots):
-    in_db = [p for p in plots if p.figure != "pole_map" and p.layout["yaxis"]["type"] == "linear"]
-    assert len(in_db) == len(plots) - 4  # pole map, Fig. 11, scale factor, excitation
+    in_db = [p for p in plots if p.figure != "pole_map" and p.layout["yaxis"]["type"] == "linear"
+             and "dB" in p.layout["yaxis"]["title"]["text"]]
+    # all but the pole map, Fig. 11, the scale factor and its deviation (%), the excitation
+    assert len(in_db) == len(plots) - 5
     for p in in_db:
         for trace in p.data:
             values = [y for y in trace["y"] if y is not None]
@@ -391,3 +393,19 @@ def test_scripts_embed_plotly_and_no_source(plots):
     for _, body in blocks[2:]:
         assert "http" not in body
     assert len(page.plotly_js()) > 3_000_000
+
+
+def test_the_scale_factor_has_its_deviation_plot(specs):
+    """As the PNG: the deviation from H/Kv_y in %, where the rigid body (0 %) and the
+    seed's 16.05 (−0.72 %) part, on an axis that holds both."""
+    absolute, deviation = specs["scale_factor"]
+    assert absolute.layout["yaxis"]["type"] == "log"
+    assert deviation.layout["yaxis"]["title"]["text"] == "deviation (%)"
+    traces = {t["name"]: t for t in deviation.data}
+    rigid = traces["rigid-body formulation"]
+    low = [y for x, y in zip(rigid["x"], rigid["y"], strict=True) if x < 1.0]
+    assert max(abs(y) for y in low) < 0.05
+    seed = next(t for name, t in traces.items() if name.startswith("seed"))
+    assert seed["y"][0] == pytest.approx(-0.72, abs=0.02)
+    low_limit, high_limit = deviation.layout["yaxis"]["range"]
+    assert low_limit < seed["y"][0] < 0.0 < high_limit and high_limit == -low_limit

@@ -355,9 +355,22 @@ def _scale_factor(rep: Reproduction) -> list[Plot]:
                      "#000", "dot", 1.2),
                Curve(f"seed {seed:g}", f[[0, -1]], np.array([seed, seed]), "#d62728", "dash",
                      1.2)]
-    return [_log_plot("scale_factor", 0, "Scale factor (seed §2.1): |rate_x → drive_y|, "
-                      "stiffness compensation, no decoupler", curves, "scale factor (mV/(°/s))",
-                      "mV/(°/s)")]
+    absolute = _log_plot("scale_factor", 0, "Scale factor (seed §2.1): |rate_x → drive_y|, "
+                         "stiffness compensation, no decoupler", curves,
+                         "scale factor (mV/(°/s))", "mV/(°/s)")
+    # where the formulations and the seed part: the deviation from the reference, in %
+    deviations = [Curve(c.name, c.x, 100.0 * (c.y / ideal - 1.0), c.color, c.dash, c.width)
+                  for c in curves]
+    rigid = deviations[1]
+    spread = [abs(100.0 * (seed / ideal - 1.0)),
+              float(np.max(np.abs(rigid.y[rigid.x <= 10.0]), initial=0.0))]
+    limit = max(5.0, 5.0 * math.ceil(1.3 * max(spread) / 5.0))
+    layout = _layout(f"Deviation from {reference} (±{limit:g} %)", "frequency (Hz)",
+                     "deviation (%)", [c.name for c in deviations])
+    layout["yaxis"]["range"] = [-limit, limit]
+    deviation = Plot("scale_factor", "plot-scale_factor-1",
+                     tuple(_line(c, c.y, "%") for c in deviations), layout)
+    return [absolute, deviation]
 
 
 def _symlog(x: float) -> float:
