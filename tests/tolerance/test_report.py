@@ -38,9 +38,10 @@ from support.cli import run
 import mesg
 from mesg.loop import Loop, closed_loop_frf
 from mesg.params import params_from_mapping
+from mesg.params.writing import params_toml
 from mesg.tolerance.analysis import binomial_interval, sensitivity_ranking
 from mesg.tolerance.metrics import design_for
-from mesg.tolerance.report import WORST, params_toml, write_tolerance_report
+from mesg.tolerance.report import WORST, write_tolerance_report
 from mesg.tolerance.run import read_columns, run_tolerance
 from mesg.tolerance.sampling import true_plants
 from mesg.tolerance.sensitivity import coupling_sensitivities, dimension_spread

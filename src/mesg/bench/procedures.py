@@ -108,15 +108,21 @@ PRESETS = {
 }
 
 
-def preset_loop(loop: Loop, preset: Preset, stiffness_comp: float | None = None) -> Loop:
-    """``loop`` (plant, nominal, design, formulation) in the preset's configuration."""
+def preset_options(options: LoopOptions, preset: Preset,
+                   stiffness_comp: float | None = None) -> LoopOptions:
+    """``options`` (formulation, decouplers) in the preset's configuration; k = 0 of a
+    stiffness test measures the plain loop."""
     configuration = preset.configuration
     if stiffness_comp == 0 and configuration == "stiffness":
         configuration = "plain"
         stiffness_comp = None
-    return replace(loop, options=LoopOptions(configuration, loop.options.formulation,
-                                             stiffness_comp, loop.options.outer,
-                                             loop.options.outer_damping, loop.options.inner))
+    return LoopOptions(configuration, options.formulation, stiffness_comp, options.outer,
+                       options.outer_damping, options.inner)
+
+
+def preset_loop(loop: Loop, preset: Preset, stiffness_comp: float | None = None) -> Loop:
+    """``loop`` (plant, nominal, design, formulation) in the preset's configuration."""
+    return replace(loop, options=preset_options(loop.options, preset, stiffness_comp))
 
 
 def run_preset(loop: Loop, name: str, settings: SweepSettings | None = None, *,

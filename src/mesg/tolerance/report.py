@@ -25,6 +25,7 @@ import numpy as np
 from mesg import __version__
 from mesg.io import strict_json, write_atomic
 from mesg.params.model import GyroParams
+from mesg.params.writing import params_toml
 from mesg.tolerance.analysis import (
     YIELD,
     Sensitivity,
@@ -80,35 +81,6 @@ def findings(spec: ToleranceSpec, nominal: GyroParams, data: dict[str, np.ndarra
                           for i, state in enumerate(STATES)}
     return Findings(yield_table(spec, data), ranking, rows, coupling,
                     worst_samples(data, WORST), counts)
-
-
-def _toml_value(value) -> str:
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(float(value))
-
-
-def _printable(text: str) -> str:
-    """``text`` with the characters a TOML comment may not hold escaped (\\xNN)."""
-    return "".join(c if c == "\t" or (c.isprintable() and c != "\x7f")
-                   else f"\\x{ord(c):02x}" for c in text)
-
-
-def params_toml(params: GyroParams, header: str) -> str:
-    """A parameter file of ``params`` (every value written exactly, H and lambda
-    resolved, the pick-off skew always stated) that :func:`mesg.load_params` reads back
-    to the same set."""
-    mapping = params.to_mapping()
-    mapping["electronics"]["pickoff_skew_rad"] = params.electronics.pickoff_skew_rad
-    lines = ["# " + _printable(line) if line else "#" for line in header.splitlines()]
-    for section in ("rotor", "electronics", "controller"):
-        lines += ["", f"[{section}]"]
-        lines += [f"{key} = {_toml_value(value)}" for key, value in mapping[section].items()]
-    return "\n".join(lines) + "\n"
 
 
 def _stable_values(spec: ToleranceSpec, data: dict, index: int) -> np.ndarray:
