@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from typing import NoReturn
 
 from mesg import __version__
-from mesg.cli import bench, core, design, dsp, noise, tolerance
+from mesg.cli import bench, core, design, dsp, ident, noise, tolerance
+from mesg.cli import fit as fit_command
 from mesg.cli.common import GUARD_EPILOG, HelpFormatter, Parser, UsageError
 from mesg.errors import MesgError
 from mesg.guard import EXIT_MARGINAL, EXIT_UNSTABLE, UnstableLoopError
@@ -86,6 +87,13 @@ COMMANDS: dict[str, Command] = {
                       bench.add_import, bench.import_file),
     "compare": Command("a measured FRF against the model: overlay and errors",
                        bench.add_compare, bench.compare, GUARD_EPILOG),
+    "identify": Command("the physical parameters (Je, C, H, lambda, Kn, gains, delay) from "
+                        "measured FRFs, several tests at once: estimates, 95 %% intervals, "
+                        "what the data cannot determine", ident.add_identify, ident.identify,
+                        ident.IDENTIFY_EPILOG),
+    "fit": Command("a stable rational model of a measured path by vector fitting: "
+                   "--order N or --auto", fit_command.add_fit, fit_command.fit,
+                   fit_command.FIT_EPILOG),
     "export": Command("the DSP side of the loop as C99 (float64, float32, Q31, Q15)",
                       dsp.add_export, dsp.export, dsp.EXPORT_EPILOG),
     "quantize": Command("what each word length does to the loop: hidden mode, decoupling, "

@@ -1,0 +1,298 @@
+"""``mesg identify``: the physical parameters from measured FRFs (:mod:`mesg.ident`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mesg.cli.common import (
+    FORMULATIONS,
+    INNER_DECOUPLERS,
+    OUTER_DECOUPLERS,
+    PRESET_CONFIGURATIONS,
+    UsageError,
+    refuse,
+)
+from mesg.cli.options import (
+    add_digital,
+    add_params,
+    bounded_int_arg,
+    damping_arg,
+    digital_options,
+    nonnegative_int_arg,
+)
+
+IDENTIFY_EPILOG = """\
+what is fitted:
+  Each FILE is the measurement of one bench test (--test, one per file or one for all):
+  inner-verify, outer-verify, closed-loop, stiffness. Its model is the loop that test
+  measures, with the DSP designed from --nominal (the set the measured loop ran with;
+  default: the start) and the plant's free parameters (--fit) moved from the start
+  (--params). A file with signal names (mesg's sweep CSV, mesg frf JSON) gives its
+  paths; an analyzer's single channel-2/channel-1 response needs --path.
+
+  Parameters (x/y suffixes move one axis, the bare name both by one factor):
+    Je C H lam Kn Kv Ka Ks      physical values (lam: the orthogonal-damping lambda)
+    gain                        the product Kv Ka Ks (moved through Kv)
+    spin                        the spin rate: H and lam move together
+    delay                       the DSP's computation delay, samples
+    skew                        the pick-off's non-orthogonality, rad
+  Default --fit: Je,C,H,lam,Kn (per axis for an anisotropic start). An electrical test
+  sees the rotor only relative to the gain Kv Ka Ks: freeing the gain and every rotor
+  parameter together is refused as not identifiable, naming the combination.
+
+weights and intervals:
+  mesg's sweep CSV carries each point's 95 % uncertainty: complex least squares
+  weighted by it. Other files: log-magnitude and phase, every point alike. The 95 %
+  intervals come from the Jacobian at the estimate, scaled by the residual variance.
+
+refusals (exit 1, one line): too few points, a file whose paths the test does not
+  measure, no start converged, a parameter or combination the data do not determine
+  (named, with the bench tests that would determine it), a fitted loop that is
+  unstable, a model that still misses the data after the fit.
+"""
+
+
+def _per_file(text: str | None, count: int, option: str, convert) -> list:
+    """A comma-separated option: one value for every file, or one per file."""
+    if text is None:
+        return [None] * count
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) not in (1, count):
+        raise UsageError(f"mesg identify: {option} {text!r}: expected one value, or one per "
+                         f"file ({count})")
+    values = [convert(p) for p in parts]
+    return values * count if len(values) == 1 else values
+
+
+def _test(text: str) -> str:
+    if text not in PRESET_CONFIGURATIONS:
+        raise UsageError(f"mesg identify: --test {text!r}: expected one of "
+                         f"{', '.join(PRESET_CONFIGURATIONS)}")
+    return text
+
+
+def _ratio(text: str) -> float | None:
+    if text in ("", "-"):
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 <= value <= 10:
+        raise UsageError(f"mesg identify: --stiffness-comp {text!r}: expected a ratio 0 to 10 "
+                         "(or - for a file whose test has none)")
+    return value
+
+
+def _path(text: str | None) -> tuple[str, str] | None:
+    if text is None:
+        return None
+    from mesg.cli.common import INPUTS, OUTPUTS
+
+    parts = text.split(":")
+    if len(parts) != 2 or parts[0] not in INPUTS or parts[1] not in OUTPUTS:
+        raise UsageError(f"mesg identify: --path {text!r}: expected INPUT:OUTPUT with inputs "
+                         f"{', '.join(INPUTS)}; outputs {', '.join(OUTPUTS)}")
+    return parts[0], parts[1]
+
+
+def add_identify(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg identify``."""
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="measured FRFs: SDF, DSA ASCII, CSV (mesg's sweep CSV with its "
+                        "uncertainty), mesg frf JSON")
+    p.add_argument("--test", required=True, metavar="TEST[,TEST...]",
+                   help=f"the bench test of each file ({', '.join(PRESET_CONFIGURATIONS)}); "
+                        "one for all files or one per file")
+    p.add_argument("--stiffness-comp", metavar="K[,K...]", default=None,
+                   help="k of the closed-loop and stiffness tests (default 1); one for all "
+                        "or one per file, - for a file whose test has none")
+    p.add_argument("--path", metavar="INPUT:OUTPUT", default=None,
+                   help="the path an analyzer's single-channel file measured, e.g. "
+                        "excite_x:pos_y (default: a file with signal names gives its own)")
+    p.add_argument("--fit", metavar="NAMES", default=None,
+                   help="free parameters, comma-separated (default: Je,C,H,lam,Kn; see "
+                        "below)")
+    p.add_argument("--model", choices=FORMULATIONS, default="rigid-body",
+                   help="rotor formulation of the model")
+    p.add_argument("--inner", choices=INNER_DECOUPLERS, default=None,
+                   help="the inner decoupler the measured inner and full loops ran "
+                        "(default: damped)")
+    p.add_argument("--outer", choices=OUTER_DECOUPLERS, default=None,
+                   help="the outer decoupler the measured full loop ran (default: paper)")
+    p.add_argument("--outer-damping", type=damping_arg, default=None, metavar="ZETA",
+                   help="its damping, with --outer rigid-body (default: 0)")
+    add_params(p)
+    add_digital(p, domain="digital")
+    p.add_argument("--starts", type=bounded_int_arg("--starts", 0, 100), default=2,
+                   metavar="N", help="random starts within +-30 %% of --params, besides it "
+                                     "and the starts read off the data (default: 2)")
+    p.add_argument("--seed", type=nonnegative_int_arg("--seed"), default=0,
+                   help="seed of the random starts (default: 0)")
+    p.add_argument("--max-iterations", type=bounded_int_arg("--max-iterations", 5, 100000),
+                   default=100, metavar="N", help="per start (default: 100)")
+    p.add_argument("--out", metavar="TOML", default=None,
+                   help="write the identified set as a parameter file (--params/--nominal "
+                        "read it; default: print only)")
+    p.add_argument("--json", metavar="FILE", default=None,
+                   help="write the estimates, intervals, correlation and misfits as JSON "
+                        "(default: none)")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="draw each path: measured, fitted model, start (.png or .svg; "
+                        "default: none)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines (default: one per start, on stderr)")
+
+
+def _refuse_unused(args, tests: list[str]) -> None:
+    configurations = {PRESET_CONFIGURATIONS[t] for t in tests}
+    if args.inner is not None and not configurations & {"inner", "full"}:
+        raise refuse("identify", f"--inner {args.inner}", "none of the tests measures a loop "
+                     "with the inner decoupler (inner-verify and outer-verify do)")
+    if (args.outer is not None or args.outer_damping is not None) and \
+            "full" not in configurations:
+        option = "--outer" if args.outer is not None else "--outer-damping"
+        raise refuse("identify", option, "none of the tests measures the full loop (only "
+                     "outer-verify does)")
+    if args.outer_damping is not None and args.outer != "rigid-body":
+        raise refuse("identify", f"--outer-damping {args.outer_damping:g}", "damps the "
+                     "rigid-body outer decoupler only; add --outer rigid-body")
+    for option in ("out", "json", "plot"):
+        value = getattr(args, option)
+        allowed = {"out": (".toml",), "json": (".json",), "plot": (".png", ".svg")}[option]
+        if value is not None and Path(value).suffix.lower() not in allowed:
+            raise UsageError(f"mesg identify: --{option} {value!r}: expected a "
+                             f"{' or '.join(allowed)} file")
+
+
+def identify(args) -> None:
+    """``mesg identify``: fit, print the estimates, write the identified set."""
+    count = len(args.files)
+    tests = _per_file(args.test, count, "--test", _test)
+    ks = _per_file(args.stiffness_comp, count, "--stiffness-comp", _ratio)
+    path = _path(args.path)
+    _refuse_unused(args, tests)
+    for test, k, name in zip(tests, ks, args.files, strict=True):
+        if k is not None and PRESET_CONFIGURATIONS[test] != "stiffness":
+            raise refuse("identify", f"--stiffness-comp {k:g}", f"{name}: the {test} test has "
+                         "no stiffness-compensation ratio")
+    options = digital_options(args)
+
+    from mesg.ident.parameters import parse_names
+    from mesg.io.analyzer import read_measured
+    from mesg.loop import LoopOptions
+    from mesg.params import load_params
+
+    start = load_params(args.params)
+    nominal = load_params(args.nominal, base=start) if args.nominal else start
+    names = parse_names(args.fit) if args.fit is not None else None
+    base = LoopOptions("full", args.model, None, args.outer or "paper",
+                       args.outer_damping or 0.0, args.inner or "damped")
+
+    from mesg.ident.experiments import experiment_from_frf
+
+    experiments = []
+    nyquist = start.electronics.sample_rate_hz / 2
+    for file, test, k in zip(args.files, tests, ks, strict=True):
+        measured = read_measured(file)
+        uncertainty = None
+        if measured.metadata.get("format") == "CSV":
+            from mesg.io.sweep import read_sweep_columns
+
+            columns = read_sweep_columns(file)
+            uncertainty = columns.uncertainty if columns is not None else None
+        if k is None and PRESET_CONFIGURATIONS[test] == "stiffness":
+            k = 1.0
+        experiment, dropped = experiment_from_frf(
+            measured, test, path=path, uncertainty=uncertainty, options=base,
+            stiffness_comp=k, digital=options, name=file, nyquist_hz=nyquist)
+        if dropped:
+            sys.stderr.write(f"mesg: {file}: {dropped} of {measured.frequency_hz.size} points "
+                             "left out (not finite, zero, or at or above the DSP's Nyquist "
+                             f"frequency {nyquist:g} Hz)\n")
+        experiments.append(experiment)
+
+    from mesg.ident.greybox import FitSettings
+    from mesg.ident.greybox import identify as run_identify
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            sys.stderr.write(f"mesg: {line}\n")
+
+    result = run_identify(experiments, start, nominal=nominal, names=names,
+                          settings=FitSettings(random_starts=args.starts, seed=args.seed,
+                                               max_iterations=args.max_iterations),
+                          progress=say)
+    sys.stdout.write(report_text(result, experiments, args))
+    _write_outputs(args, result, experiments)
+
+
+def report_text(result, experiments, args) -> str:
+    """The printed report: estimates with intervals, correlations, misfits."""
+    points = sum(e.points for e in experiments)
+    lines = [f"identified {', '.join(result.names)} from {len(experiments)} file"
+             f"{'s' if len(experiments) > 1 else ''} ({points} points, "
+             f"{sum(len(e.paths) for e in experiments)} paths); the DSP designed from "
+             f"{args.nominal or args.params or 'Table 1'}",
+             f"  {'parameter':<10} {'start':>12} {'estimate':>14} "
+             f"{'95 % interval':>29}  {'rel. std':>9}  unit"]
+    for name, unit, s, v, lo, hi, r in zip(result.names, result.units, result.start_values,
+                                           result.values, result.lower, result.upper,
+                                           result.relative_std, strict=True):
+        lines.append(f"  {name:<10} {s:>12.5g} {v:>14.8g} [{lo:>12.6g}, {hi:>12.6g}]  "
+                     f"{r:>9.2g}  {unit}")
+    n = len(result.names)
+    strong = [(result.names[i], result.names[j], result.correlation[i, j])
+              for i in range(n) for j in range(i + 1, n)
+              if abs(result.correlation[i, j]) > 0.9]
+    if strong:
+        lines.append("  strongly correlated (|r| > 0.9): " + ", ".join(
+            f"{a}-{b} {r:+.3f}" for a, b, r in strong))
+    lines.append(f"  fit: reduced chi-square {result.reduced_chi2:.4g} ({result.dof} degrees "
+                 f"of freedom), Jacobian condition {result.condition:.3g}, "
+                 f"{result.evaluations} model evaluations, {len(result.starts)} starts "
+                 f"(best: {min(result.starts, key=lambda s: s.cost).label})")
+    for e in result.experiments:
+        chi = f", reduced chi-square {e.reduced_chi2:.3g}" if e.reduced_chi2 is not None \
+            else ""
+        lines.append(f"  {e.name} ({e.test}, {e.points} points): misfit {e.rms_db:.3g} dB, "
+                     f"{e.rms_deg:.3g} deg rms (max {e.max_db:.3g} dB, {e.max_deg:.3g} deg; "
+                     f"start {e.start_rms_db:.3g} dB, {e.start_rms_deg:.3g} deg){chi}; "
+                     f"loop {e.stability}")
+    return "\n".join(lines) + "\n"
+
+
+def _write_outputs(args, result, experiments) -> None:
+    written = []
+    if args.out:
+        from mesg.io.atomic import write_atomic
+        from mesg.params.writing import params_toml
+
+        header = (f"Identified by mesg identify from {', '.join(args.files)}\n"
+                  f"(tests: {args.test}; free: {', '.join(result.names)}; the DSP designed "
+                  f"from {args.nominal or args.params or 'Table 1'}).\n"
+                  + "\n".join(f"{n} = {v:.10g} {u}, 95 % [{lo:.6g}, {hi:.6g}]"
+                              for n, u, v, lo, hi in zip(result.names, result.units,
+                                                         result.values, result.lower,
+                                                         result.upper, strict=True)))
+        write_atomic(args.out, params_toml(result.estimate, header))
+        written.append(args.out)
+    if args.json:
+        from mesg.io.sweep import write_json
+
+        write_json(args.json, {"files": list(args.files), "tests": args.test,
+                               **result.to_dict()})
+        written.append(args.json)
+    if args.plot:
+        from mesg.ident.figure import identification_figure
+        from mesg.io.atomic import write_atomic
+        from mesg.io.run_plot import figure_format, render
+
+        figure = identification_figure(experiments, result.fitted, result.started,
+                                       f"mesg identify: {', '.join(result.names)}")
+        write_atomic(args.plot, render(figure, figure_format(args.plot)))
+        written.append(args.plot)
+    if written:
+        sys.stdout.write(f"wrote {', '.join(written)}\n")

@@ -1,0 +1,646 @@
+"""Grey-box identification: the physical parameters that make the exact model of each
+test meet its measurement, all tests at once.
+
+The fit
+-------
+Weighted complex least squares (:meth:`mesg.ident.experiments.Experiment.residuals`)
+over the free parameters' coordinates (:mod:`mesg.ident.parameters`: log factors for
+positive quantities), by scipy's trust-region reflective solver within the physical
+bounds, from several starts:
+
+1. the start the user gave (``--params``);
+2. from the data: a measured resonance peak against the start model's (the nutation
+   mode, H/sqrt(Je_x Je_y)) rescales Je so that the model's peak sits at the measured
+   one; the low-frequency level of a drive path against the model's (what the loop
+   needs to hold the rotor: the rotor's impedance over the gain Kv Ka Ks) rescales the
+   free impedance parameters, or the gain;
+3. random starts within +-30 % of the given one (seeded: the same fit every run).
+
+The best converged start wins.
+
+What the data determine
+-----------------------
+At the estimate, a central-difference Jacobian J of the weighted residuals (in the
+dimensionless coordinates, so that its singular values compare across units) gives
+
+* the rank: a right singular vector whose singular value is below
+  :data:`RANK_TOLERANCE` of the largest is a combination of parameters that leaves
+  every response unchanged — e.g. Kv_x against Ka_x, of which every electrical test
+  sees only the product; it is named (``Kv_x^1 Ka_x^-1``) and refused, with the bench
+  tests that would determine it (their Jacobians at the estimate);
+* the covariance s^2 (J^T J)^-1, s^2 the residual variance per degree of freedom (so
+  intervals rest on the weights' relative sizes, not on their absolute level, as
+  scipy's ``curve_fit`` without ``absolute_sigma``); a parameter whose 95 % interval
+  spans more than a factor :data:`MAX_INTERVAL_FACTOR` is refused as not determined;
+* the 95 % interval (Student's t of m - n degrees of freedom) — on the log coordinate
+  for positive quantities, so the interval is p exp(+-t sigma_u), never below 0 — and
+  the correlation matrix.
+
+The estimate is refused also when the fit did not converge, when its loop is unstable
+in any test (a loop that was measured was stable), and when the model still misses the
+data (:data:`MAX_REDUCED_CHI2` and a visible misfit with uncertainties,
+:data:`MAX_RMS_DB` / :data:`MAX_RMS_DEG` without): then the test or path does not
+describe the file.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesg.blocks.controller import ControllerDesign, design_controller
+from mesg.errors import ConfigurationError, MesgError
+from mesg.ident.experiments import Experiment
+from mesg.ident.parameters import (
+    apply,
+    check_names,
+    default_names,
+    parameter,
+    start_value,
+    value_of,
+)
+from mesg.params.model import GyroParams
+
+#: A singular value of the scaled Jacobian below this fraction of the largest marks a
+#: combination of parameters the data do not move (finite differences leave ~1e-10).
+RANK_TOLERANCE = 1e-6
+#: A parameter whose 95 % interval spans more than this factor is not determined.
+MAX_INTERVAL_FACTOR = 2.0
+#: With uncertainties: a reduced chi-square above this, with an rms misfit above
+#: MIN_VISIBLE_DB or MIN_VISIBLE_DEG, means the model misses the data (a noiseless
+#: virtual sweep states uncertainties below its own settling transients: a chi-square
+#: of 100 at 1e-6 dB is a model that describes the data).
+MAX_REDUCED_CHI2 = 100.0
+MIN_VISIBLE_DB = 0.1
+MIN_VISIBLE_DEG = 1.0
+#: Without uncertainties: an rms misfit above these means the model misses the data.
+MAX_RMS_DB = 3.0
+MAX_RMS_DEG = 20.0
+#: A bench test determines a direction of relative parameter change when its log
+#: response moves along it by more than this, rms (a 1 % change: 1e-6 of the response).
+DETERMINED_SLOPE = 1e-4
+#: Relative step of the central differences of the covariance's Jacobian.
+JACOBIAN_STEP = 1e-5
+_IMPEDANCE = ("Je", "C", "H", "lam", "Kn", "spin")
+
+
+class IdentificationError(MesgError, ValueError):
+    """The data cannot give the parameters asked for: too few points, a fit that did
+    not converge, a model that misses the data, an unstable fitted loop."""
+
+
+class NotIdentifiableError(IdentificationError):
+    """Some parameters, or combinations of them, are not determined by the data.
+
+    Attributes
+    ----------
+    combinations : tuple of str
+        Each undetermined combination, written as a product of powers.
+    parameters : tuple of str
+        The free parameters involved.
+    determined_by : tuple of str
+        Bench tests whose responses would determine them (empty: none of mesg's).
+    """
+
+    def __init__(self, message: str, combinations: tuple[str, ...],
+                 parameters: tuple[str, ...], determined_by: tuple[str, ...]) -> None:
+        super().__init__(message)
+        self.combinations = combinations
+        self.parameters = parameters
+        self.determined_by = determined_by
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """How :func:`identify` searches.
+
+    Attributes
+    ----------
+    random_starts : int
+        Random starts besides the given one and those from the data.
+    data_starts : bool
+        Also start from what the data say (the resonance peak, the drive level).
+    spread : float
+        Random starts lie within a factor 1 +- spread of the given start.
+    seed : int
+        Seed of the random starts.
+    max_iterations : int
+        Per start (function evaluations of the solver, Jacobians not counted).
+    confidence : float
+        Of the reported intervals.
+    """
+
+    random_starts: int = 2
+    data_starts: bool = True
+    spread: float = 0.3
+    seed: int = 0
+    max_iterations: int = 100
+    confidence: float = 0.95
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.random_starts, int) and 0 <= self.random_starts <= 100):
+            raise ConfigurationError(f"random_starts = {self.random_starts!r}: expected an "
+                                     "integer 0 to 100")
+        if not 0 <= self.spread < 1:
+            raise ConfigurationError(f"spread = {self.spread!r}: expected 0 <= spread < 1")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 5):
+            raise ConfigurationError(f"max_iterations = {self.max_iterations!r}: expected "
+                                     "an integer >= 5")
+        if not 0 < self.confidence < 1:
+            raise ConfigurationError(f"confidence = {self.confidence!r}: expected 0 < c < 1")
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    """One start of the search: where it began, where it ended, its cost."""
+
+    label: str
+    cost: float
+    converged: bool
+    evaluations: int
+
+
+@dataclass(frozen=True)
+class ExperimentFit:
+    """How the model meets one experiment, at the start and at the estimate.
+
+    Attributes
+    ----------
+    name, test : str
+    points : int
+    rms_db, max_db, rms_deg, max_deg : float
+        Misfit at the estimate: 20 log10 |model/data| and the phase of model/data.
+    start_rms_db, start_rms_deg : float
+        The same at the start.
+    reduced_chi2 : float or None
+        Of this experiment's weighted residuals (None without uncertainties).
+    stability : str
+        Of the measured loop on the estimate (stable, marginal).
+    """
+
+    name: str
+    test: str
+    points: int
+    rms_db: float
+    max_db: float
+    rms_deg: float
+    max_deg: float
+    start_rms_db: float
+    start_rms_deg: float
+    reduced_chi2: float | None
+    stability: str
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The result of :func:`identify`.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The free parameters.
+    units : tuple of str
+    start, estimate : GyroParams
+        The start and the plant with the estimates.
+    start_values, values, lower, upper : ndarray
+        Per name: start, estimate and the ends of its interval.
+    relative_std : ndarray
+        Standard deviation of each estimate relative to it (of its log coordinate;
+        absolute for the delay and skew).
+    correlation : ndarray, shape (n, n)
+    singular_values : ndarray
+        Of the scaled Jacobian, descending.
+    reduced_chi2 : float
+        Weighted residual sum of squares per degree of freedom.
+    dof : int
+    confidence : float
+    experiments : tuple of ExperimentFit
+    starts : tuple of StartOutcome
+    evaluations : int
+        Model evaluations in all (the Jacobians' included).
+    nominal : GyroParams
+        The set the measured DSP was designed from.
+    fitted, started : tuple of ndarray
+        Per experiment, the model of its paths at the estimate and at the start.
+    """
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    start: GyroParams
+    estimate: GyroParams
+    start_values: np.ndarray
+    values: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    relative_std: np.ndarray
+    correlation: np.ndarray
+    singular_values: np.ndarray
+    reduced_chi2: float
+    dof: int
+    confidence: float
+    experiments: tuple[ExperimentFit, ...]
+    starts: tuple[StartOutcome, ...]
+    evaluations: int
+    nominal: GyroParams
+    fitted: tuple[np.ndarray, ...]
+    started: tuple[np.ndarray, ...]
+
+    @property
+    def condition(self) -> float:
+        """Condition number of the scaled Jacobian."""
+        return float(self.singular_values[0] / self.singular_values[-1])
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return {
+            "parameters": {name: {"unit": unit, "start": float(s), "estimate": float(v),
+                                  "lower": float(lo), "upper": float(hi),
+                                  "relative_std": float(r)}
+                           for name, unit, s, v, lo, hi, r in zip(
+                               self.names, self.units, self.start_values, self.values,
+                               self.lower, self.upper, self.relative_std, strict=True)},
+            "confidence": self.confidence,
+            "correlation": self.correlation.tolist(),
+            "singular_values": self.singular_values.tolist(),
+            "condition": self.condition,
+            "reduced_chi2": self.reduced_chi2, "dof": self.dof,
+            "experiments": [vars(e) for e in self.experiments],
+            "starts": [vars(s) for s in self.starts],
+            "evaluations": self.evaluations,
+        }
+
+
+class _Problem:
+    """The stacked residuals of all experiments as a function of the coordinates."""
+
+    def __init__(self, experiments: Sequence[Experiment], start: GyroParams,
+                 nominal: GyroParams, design: ControllerDesign, names: tuple[str, ...]):
+        self.experiments = tuple(experiments)
+        self.start, self.nominal, self.design, self.names = start, nominal, design, names
+        self.evaluations = 0
+
+    def plant(self, u: np.ndarray) -> GyroParams:
+        return apply(self.start, self.names, u)
+
+    def models(self, u: np.ndarray) -> list[np.ndarray]:
+        self.evaluations += 1
+        plant = self.plant(u)
+        with np.errstate(all="ignore"):
+            return [e.model(plant, self.nominal, self.design) for e in self.experiments]
+
+    def residuals(self, u: np.ndarray) -> np.ndarray:
+        try:
+            models = self.models(u)
+        except MesgError:  # a trial plant whose response is not finite: far from data
+            return np.full(self.size, 1e150)
+        r = np.concatenate([e.residuals(m) for e, m in zip(self.experiments, models,
+                                                            strict=True)])
+        return np.where(np.isfinite(r), r, 1e150)
+
+    @property
+    def size(self) -> int:
+        return 2 * sum(e.points for e in self.experiments)
+
+    def jacobian(self, u: np.ndarray, step: float = JACOBIAN_STEP) -> np.ndarray:
+        columns = []
+        for k in range(u.size):
+            du = np.zeros_like(u)
+            du[k] = step
+            columns.append((self.residuals(u + du) - self.residuals(u - du)) / (2 * step))
+        return np.stack(columns, axis=1)
+
+
+def _bounds(names: tuple[str, ...], start: GyroParams) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = [], []
+    for name in names:
+        p = parameter(name)
+        lo, hi = p.lower, p.upper
+        if name == "delay":  # bounds of the delay itself, in samples, moved to u
+            lo, hi = lo - start_value(start, name), hi - start_value(start, name)
+        lower.append(lo)
+        upper.append(hi)
+    return np.array(lower), np.array(upper)
+
+
+def _peak_frequency(f: np.ndarray, values: np.ndarray) -> float | None:
+    """The frequency of the sharpest interior maximum of |values| (a resonance), None
+    when there is no maximum standing 3 dB above both its neighbourhoods."""
+    mag = np.abs(values)
+    best, best_height = None, 0.0
+    for i in range(2, mag.size - 2):
+        if mag[i] >= mag[i - 1] and mag[i] >= mag[i + 1]:
+            left, right = mag[:i].min(), mag[i + 1:].min()
+            height = mag[i] / max(left, right)
+            if height > math.sqrt(2) and height > best_height:
+                best, best_height = float(f[i]), height
+    return best
+
+
+def _data_starts(problem: _Problem, names: tuple[str, ...]) -> list[tuple[str, np.ndarray]]:
+    """Starts read off the data against the start model (see the module docstring)."""
+    u0 = np.zeros(len(names))
+    models = problem.models(u0)
+    starts = []
+    je = [i for i, n in enumerate(names) if n.split("_")[0] == "Je"]
+    if je:
+        ratios = []
+        for e, m in zip(problem.experiments, models, strict=True):
+            for k in range(len(e.paths)):
+                measured = _peak_frequency(e.frequency_hz, e.data[:, k])
+                modelled = _peak_frequency(e.frequency_hz, m[:, k])
+                if measured and modelled:
+                    ratios.append(modelled / measured)
+        if ratios:
+            u = u0.copy()
+            u[je] = math.log(float(np.median(ratios)))
+            starts.append(("the measured resonance peak (H/Je)", u))
+    drives = []
+    for e, m in zip(problem.experiments, models, strict=True):
+        for k, (_, output) in enumerate(e.paths):
+            if output.startswith("drive"):
+                low = slice(0, max(1, min(5, e.frequency_hz.size // 10)))
+                drives.append(float(np.median(np.abs(e.data[low, k] / m[low, k]))))
+    if drives and np.isfinite(drives).all() and min(drives) > 0:
+        rho = float(np.median(drives))
+        u = u0.copy()
+        impedance = [i for i, n in enumerate(names) if n.split("_")[0] in _IMPEDANCE]
+        gains = [i for i, n in enumerate(names) if n.split("_")[0] in ("gain", "Kv", "Ka",
+                                                                       "Ks")]
+        if impedance:
+            u[impedance] = math.log(rho)
+        elif gains:
+            u[gains[0]] = -math.log(rho)
+        if impedance or gains:
+            starts.append(("the low-frequency drive level (impedance / gain)", u))
+    return starts
+
+
+def _combination(vector: np.ndarray, names: tuple[str, ...]) -> tuple[str, tuple[str, ...]]:
+    """A null vector as a product of powers (``Kv^1 Ka^-1``) and the names in it."""
+    big = np.abs(vector) >= 0.2 * np.abs(vector).max()
+    # scaled so that the largest power is 1 in size and the first one named is positive
+    ref = np.abs(vector).max() * np.sign(vector[np.flatnonzero(big)[0]])
+    terms, involved = [], []
+    for name, v, keep in zip(names, vector, big, strict=True):
+        if keep:
+            power = v / ref
+            shown = f"{power:.2g}"
+            terms.append(f"{name}^{shown}" if parameter(name).log else f"{shown}·{name}")
+            involved.append(name)
+    return " ".join(terms), tuple(involved)
+
+
+def _preset_slopes(problem: _Problem, u: np.ndarray, directions: np.ndarray
+                   ) -> dict[str, list[float]]:
+    """Per bench preset, the rms slope of its log response along each of ``directions``
+    (columns of relative parameter change) at ``u``, on the experiments' band; a preset
+    whose response is not finite there is left out."""
+    from mesg.bench.procedures import PRESETS
+    from mesg.ident.experiments import loop_options_for, path_values
+    from mesg.loop.config import Loop
+
+    f = np.unique(np.concatenate([e.frequency_hz for e in problem.experiments]))
+    f = np.geomspace(f[0], f[-1], min(60, f.size)) if f.size > 1 else f
+    base = problem.experiments[0]
+    out = {}
+    for name, preset in PRESETS.items():
+        options = loop_options_for(name, base.options,
+                               1.0 if preset.configuration == "stiffness" else None)
+        paths = [(preset.source, o) for o in preset.outputs]
+
+        def response(v, options=options, paths=paths):
+            loop = Loop(problem.plant(v), problem.nominal, problem.design, options)
+            with np.errstate(all="ignore"):
+                return np.log(path_values(loop, f, paths, base.digital).ravel())
+
+        try:
+            h0 = response(u)
+            slopes = [(response(u + JACOBIAN_STEP * d) - h0) / JACOBIAN_STEP
+                      for d in directions.T]
+        except MesgError:
+            continue
+        if all(np.isfinite(x).all() for x in slopes):
+            out[name] = [float(np.sqrt(np.mean(np.abs(x) ** 2))) for x in slopes]
+    return out
+
+
+def _tests_determining(problem: _Problem, u: np.ndarray, directions: np.ndarray
+                       ) -> tuple[str, ...]:
+    """The bench presets whose log response moves along every one of ``directions`` by
+    more than :data:`DETERMINED_SLOPE` rms: a direction a preset does not see moves it
+    only by the differences' rounding (~1e-9)."""
+    return tuple(name for name, slopes in _preset_slopes(problem, u, directions).items()
+                 if min(slopes) > DETERMINED_SLOPE)
+
+
+def _misfit(e: Experiment, model: np.ndarray) -> tuple[float, float, float, float]:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = model / e.data
+    db = 20 * np.log10(np.abs(ratio))
+    deg = np.degrees(np.angle(ratio))
+    return (float(np.sqrt(np.mean(db ** 2))), float(np.max(np.abs(db))),
+            float(np.sqrt(np.mean(deg ** 2))), float(np.max(np.abs(deg))))
+
+
+def identify(experiments: Sequence[Experiment], start: GyroParams, *,
+             nominal: GyroParams | None = None, design: ControllerDesign | None = None,
+             names: Sequence[str] | None = None, settings: FitSettings | None = None,
+             progress: Callable[[str], None] | None = None) -> Identification:
+    """Fit the physical parameters ``names`` to every experiment at once.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        The measurements, each with the model of its test.
+    start : GyroParams
+        Starting values (and the values of every parameter not freed).
+    nominal : GyroParams, optional
+        The set the measured DSP was designed from (its Kc, D, O, Gc); default ``start``.
+    design : ControllerDesign, optional
+        The DSP's controller design; default: designed from ``nominal``.
+    names : sequence of str, optional
+        Free parameters (:data:`mesg.ident.parameters.PARAMETER_NAMES`); default
+        :func:`mesg.ident.parameters.default_names`.
+    settings : FitSettings, optional
+    progress : callable, optional
+        Called with one line as each start ends.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    ConfigurationError
+        Bad names or settings.
+    NotIdentifiableError
+        A combination of parameters, or a parameter, the data do not determine (named,
+        with the tests that would).
+    IdentificationError
+        Too few points, no start converged, the fitted loop unstable, or the model
+        still missing the data.
+    """
+    from scipy.optimize import least_squares
+    from scipy.special import stdtrit
+
+    experiments = tuple(experiments)
+    if not experiments:
+        raise ConfigurationError("identify: no experiment given")
+    for e in experiments:
+        if not isinstance(e, Experiment):
+            raise ConfigurationError(f"identify: {e!r} is not a mesg.ident.Experiment")
+    settings = settings or FitSettings()
+    nominal = start if nominal is None else nominal
+    design = design_controller(nominal) if design is None else design
+    names = check_names(default_names(start) if names is None else names, start)
+    n = len(names)
+    points = sum(e.points for e in experiments)
+    if points < n + 2:
+        raise IdentificationError(
+            f"identify: {points} measured points for {n} parameters ({', '.join(names)}): "
+            f"expected at least {n + 2} (n + 2); measure more points or free fewer")
+    problem = _Problem(experiments, start, nominal, design, names)
+    lower, upper = _bounds(names, start)
+    starts = [("the given start", np.zeros(n))]
+    if settings.data_starts:
+        starts += _data_starts(problem, names)
+    rng = np.random.default_rng(settings.seed)
+    for k in range(settings.random_starts):
+        u = np.array([rng.uniform(math.log(1 - settings.spread), math.log(1 + settings.spread))
+                      if parameter(name).log else 0.5 * settings.spread * rng.uniform(-1, 1)
+                      for name in names])
+        starts.append((f"random start {k + 1}", u))
+    outcomes, best = [], None
+    for label, u in starts:
+        u = np.clip(u, lower + 1e-12, upper - 1e-12)
+        fit = least_squares(problem.residuals, u, bounds=(lower, upper), method="trf",
+                            x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12,
+                            max_nfev=settings.max_iterations)
+        converged = bool(fit.status > 0)
+        outcomes.append(StartOutcome(label, float(fit.cost), converged, int(fit.nfev)))
+        if progress is not None:
+            progress(f"start from {label}: cost {fit.cost:.6g}"
+                     f"{'' if converged else ' (not converged)'}, {fit.nfev} iterations")
+        if converged and (best is None or fit.cost < best.cost):
+            best = fit
+    if best is None:
+        raise IdentificationError(
+            f"identify: no start converged in {settings.max_iterations} iterations "
+            f"({len(starts)} starts; best cost {min(o.cost for o in outcomes):.3g}); "
+            "raise the iterations, give a closer start (--params) or free fewer parameters")
+    u = best.x
+    r = problem.residuals(u)
+    dof = r.size - n
+    chi2 = float(r @ r) / dof
+    fits, models, start_models = _experiment_fits(problem, u, r)
+    J = problem.jacobian(u)
+    _, s, vt = np.linalg.svd(J, full_matrices=False)
+    _refuse_rank_deficient(problem, u, s, vt)
+    covariance = chi2 * (vt.T / s ** 2) @ vt
+    std = np.sqrt(np.diag(covariance))
+    t = float(stdtrit(dof, 0.5 + settings.confidence / 2))
+    starts_values = np.array([start_value(start, name) for name in names])
+    values = np.array([value_of(v0, name, x) for v0, name, x in zip(starts_values, names, u,
+                                                                     strict=True)])
+    logs = np.array([parameter(name).log for name in names])
+    _refuse_wide(problem, u, logs & (t * std > math.log(MAX_INTERVAL_FACTOR)), t * std,
+                 settings.confidence)
+    with np.errstate(over="ignore"):
+        lo = np.where(logs, values * np.exp(-t * std), values - t * std)
+        hi = np.where(logs, values * np.exp(t * std), values + t * std)
+    correlation = covariance / np.outer(std, std)
+    units = tuple(parameter(name).unit for name in names)
+    return Identification(names, units, start, problem.plant(u), starts_values, values, lo,
+                          hi, std, correlation, s, chi2, dof, settings.confidence, fits,
+                          tuple(outcomes), problem.evaluations, nominal, models, start_models)
+
+
+def _experiment_fits(problem: _Problem, u: np.ndarray, r: np.ndarray
+                     ) -> tuple[tuple[ExperimentFit, ...], tuple, tuple]:
+    """Each experiment's misfit at the estimate and the start, and its loop's stability;
+    refused when the fitted loop is unstable or the model still misses the data."""
+    from mesg.guard import loop_stability
+
+    n = len(problem.names)
+    estimate = problem.plant(u)
+    start_models = tuple(problem.models(np.zeros(n)))
+    models = tuple(problem.models(u))
+    fits, offset = [], 0
+    for e, model, model0 in zip(problem.experiments, models, start_models, strict=True):
+        part = r[offset:offset + 2 * e.points]
+        offset += 2 * e.points
+        rms_db, max_db, rms_deg, max_deg = _misfit(e, model)
+        reduced = float(part @ part) / max(1.0, part.size * (1 - n / r.size)) \
+            if e.sigma is not None else None
+        visible = rms_db > MIN_VISIBLE_DB or rms_deg > MIN_VISIBLE_DEG
+        if (e.sigma is not None and reduced > MAX_REDUCED_CHI2 and visible) or \
+                (e.sigma is None and (rms_db > MAX_RMS_DB or rms_deg > MAX_RMS_DEG)):
+            raise IdentificationError(
+                f"identify: the {e.test} model does not describe {e.name}: after the fit "
+                f"its misfit is {rms_db:.3g} dB, {rms_deg:.3g} deg rms"
+                + (f" (reduced chi-square {reduced:.3g}; the measurement's own scale is 1)"
+                   if reduced is not None else f" (at most {MAX_RMS_DB:g} dB, "
+                                               f"{MAX_RMS_DEG:g} deg allowed)")
+                + "; is it that test and that path, with that DSP (--domain, --method)?")
+        status = loop_stability(e.loop(estimate, problem.nominal, problem.design), e.digital)
+        if status.unstable:
+            raise IdentificationError(
+                f"identify: on the fitted plant the {e.test} loop of {e.name} is unstable "
+                f"({status.describe()}); a loop that was measured was stable: the fit is "
+                "not a physical estimate (give a closer start, or check the test and the "
+                "nominal set)")
+        s_db, _, s_deg, _ = _misfit(e, model0)
+        fits.append(ExperimentFit(e.name, e.test, e.points, rms_db, max_db, rms_deg, max_deg,
+                                  s_db, s_deg, reduced, status.verdict))
+    return tuple(fits), models, start_models
+
+
+def _refuse_rank_deficient(problem: _Problem, u: np.ndarray, s: np.ndarray,
+                           vt: np.ndarray) -> None:
+    """Refuse the combinations along which no response moves, naming them and the bench
+    tests that would determine them."""
+    deficient = s < RANK_TOLERANCE * s[0]
+    if not deficient.any():
+        return
+    combos = [_combination(v, problem.names) for v in vt[deficient]]
+    involved = tuple(dict.fromkeys(p for _, ps in combos for p in ps))
+    tests = _tests_determining(problem, u, vt[deficient].T)
+    which = (f"the {' or '.join(tests)} test would determine it" if tests else
+             "no swept-sine test of the bench determines it")
+    raise NotIdentifiableError(
+        f"identify: the data do not determine {'; '.join(c for c, _ in combos)} (every "
+        f"response is unchanged along it: singular value {s[-1] / s[0]:.1e} of the "
+        f"largest); hold one of {', '.join(involved)} (leave it out of --fit), or measure "
+        f"more: {which}", tuple(c for c, _ in combos), involved, tests)
+
+
+def _refuse_wide(problem: _Problem, u: np.ndarray, wide: np.ndarray, half: np.ndarray,
+                 confidence: float) -> None:
+    """Refuse the parameters whose interval spans more than the allowed factor, naming
+    the bench test whose response moves most with each."""
+    if not wide.any():
+        return
+    involved = tuple(np.array(problem.names)[wide])
+    factor = float(np.exp(min(float(half[wide].max()), 700.0)))
+    shown = f"{factor:.3g}" if factor < 1e6 else "more than 1e6"
+    best = _most_sensitive(problem, u, np.flatnonzero(wide))
+    pronoun = "it" if len(involved) == 1 else "them"
+    hint = f"; the {best} test's response moves most with {pronoun}" if best else ""
+    raise NotIdentifiableError(
+        f"identify: the data determine {', '.join(involved)} only within a factor {shown} "
+        f"({100 * confidence:g} %); hold {pronoun} (leave out "
+        f"of --fit), or measure longer, with more points or over a wider band{hint}",
+        involved, involved, (best,) if best else ())
+
+
+def _most_sensitive(problem: _Problem, u: np.ndarray, indices: np.ndarray) -> str | None:
+    """The bench preset whose log response moves most (rms) with the parameters at
+    ``indices`` (the smallest of their slopes counts)."""
+    best, best_slope = None, 0.0
+    for name, slopes in _preset_slopes(problem, u, np.eye(u.size)[:, indices]).items():
+        if min(slopes) > best_slope:
+            best, best_slope = name, min(slopes)
+    return best
