@@ -439,6 +439,19 @@ def add_vibration(p: argparse.ArgumentParser) -> None:
                    help="installation misalignment: the fraction of the table rate that "
                         "appears about the other axis, dB")
     add_dsp_noise(p)
+    p.add_argument("--identify", action="store_true",
+                   help="after the table run, separate the misalignment from the loop's own "
+                        "coupling (mesg.ident.vibration): the table is run again with the gyro "
+                        "normal and reversed (indexed 180 deg about its input axis), and the "
+                        "estimates are printed next to the values the virtual table was given")
+    p.add_argument("--single-mounting", action="store_true",
+                   help="with --identify: the normal mounting only (the separation then rests "
+                        "on the model's shapes alone)")
+    p.add_argument("--from-csv", metavar="FILE",
+                   help="identify from measured table runs instead (columns frequency_hz, "
+                        "cross_re, cross_im, sensing_re, sensing_im and/or reversed_...; "
+                        "optional ..._sigma); the loop options give the model (its nominal set) "
+                        "(default: none, the virtual table)")
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
     add_allow_unstable(p)
 
@@ -456,8 +469,74 @@ def _db(value: float) -> str:
     return f"{value:7.2f} dB" if math.isfinite(value) else "    n/a   "
 
 
+def _identification_lines(ident, prefix: str, loop_coupling=None,
+                          table_db: float | None = None) -> list[str]:
+    """The printed lines of a vibration-table identification."""
+    import math
+
+    import numpy as np
+
+    def interval(pair) -> str:
+        return "[" + ", ".join(f"{v:.2f}" if math.isfinite(v) else "-inf" for v in pair) + "]"
+
+    eps = ident.misalignment
+    given = (f" (table given {table_db:g} dB, +{10 ** (table_db / 20):.4g})"
+             if table_db is not None else "")
+    lines = [f"{prefix}identified misalignment {ident.misalignment_db:.3f} dB "
+             f"{interval(ident.misalignment_db_interval)} 95 %, eps = {eps.real:+.5g} "
+             f"+- {ident.misalignment_halfwidth[0]:.2g}, quadrature {eps.imag:+.2g} "
+             f"+- {ident.misalignment_halfwidth[1]:.2g}{given}\n"]
+    for i, f_hz in enumerate(ident.frequency_hz):
+        c = ident.coupling[i]
+        own = ""
+        if loop_coupling is not None:
+            z = loop_coupling[i]
+            own = (f"; loop alone {20 * math.log10(abs(z)):.3f} dB "
+                   f"{math.degrees(np.angle(z)):+.1f} deg")
+        lines.append(f"{prefix}{f_hz:>8.4g} Hz: own coupling {20 * math.log10(abs(c)):.3f} dB "
+                     f"{interval(ident.coupling_db_interval[i])} "
+                     f"{math.degrees(np.angle(c)):+.1f} deg{own}; nominal model "
+                     f"{20 * math.log10(abs(ident.model_coupling[i])):.3f} dB\n")
+    physical = []
+    for name, value, (low, high) in zip(ident.parameters, ident.parameter_errors,
+                                        ident.parameter_intervals, strict=True):
+        physical.append(f"{name} {100 * value:+.3g} % [{100 * low:+.3g}, {100 * high:+.3g}]"
+                        if math.isfinite(value) else f"{name} not separated")
+    if physical:
+        lines.append(f"{prefix}true plant over nominal: {', '.join(physical)}\n")
+    lines.append(f"{prefix}identifiability: {ident.verdict} (condition number "
+                 f"{ident.condition_number:.3g})\n")
+    return lines
+
+
+def _vibration_from_csv(args, loop, options, status) -> None:
+    """``mesg vibration-table --from-csv``: identify from measured table runs."""
+    from mesg.ident.vibration import identify_vibration, read_vibration_csv
+    from mesg.io.sweep import write_json
+
+    given = [option for option, value, default in (
+        ("--freq-hz", args.freq_hz, DEFAULT_VIBRATION_HZ),
+        ("--amplitude-dps", args.amplitude_dps, (10.0,)),
+        ("--misalignment-db", args.misalignment_db, -80.0)) if value != default]
+    given += [f"--{name.replace('_', '-')}" for name in ("noise", "adc_bits", "adc_range_v",
+                                                         "seed")
+              if getattr(args, name, None) is not None]
+    for option in given + (["--identify"] if args.identify else []) + \
+            (["--single-mounting"] if args.single_mounting else []):
+        raise refuse(args.command, option, "with --from-csv the table runs are the file's "
+                     "(no virtual table is run)")
+    data = read_vibration_csv(args.from_csv)
+    ident = identify_vibration(loop, data, options=options)
+    if args.out:
+        write_json(args.out, {"source": data.source, "identification": ident.to_dict(),
+                              "stability": status.to_dict()})
+    sys.stdout.write("".join(_identification_lines(ident, "")))
+
+
 def vibration(args) -> None:
-    """``mesg vibration-table``: where is the loop's own cross-coupling visible?"""
+    """``mesg vibration-table``: where is the loop's own cross-coupling visible? With
+    ``--identify`` or ``--from-csv``: the misalignment and the loop's own coupling
+    separated (:mod:`mesg.ident.vibration`)."""
     refuse_unused(args)
     import math
 
@@ -468,10 +547,16 @@ def vibration(args) -> None:
     from mesg.finite import require_finite_document
     from mesg.io.sweep import write_json
 
+    if args.single_mounting and not args.identify:
+        raise refuse(args.command, "--single-mounting", "only with --identify")
     check_seed(args)
     options = digital_options(args)
     rng = noise_rng(args)
     loop = build_loop(args)
+    if args.from_csv:
+        status = check_stability(args, loop, options)
+        _vibration_from_csv(args, loop, options, status)
+        return
     nyquist = loop.plant.electronics.sample_rate_hz / 2
     if max(args.freq_hz) >= nyquist:
         raise UsageError(f"mesg vibration-table: --freq-hz {max(args.freq_hz):g}: must lie "
@@ -501,6 +586,24 @@ def vibration(args) -> None:
                          f"{_db(v.coupling_db)}, loop alone {_db(v.loop_coupling_db)}"
                          f"{noise_text}, misalignment {v.misalignment_db:g} dB: "
                          f"{v.verdict.text}{point_status.flag}\n")
+        if args.identify:
+            from mesg.ident.vibration import (
+                identify_vibration,
+                loop_ratios,
+                run_vibration_table,
+            )
+
+            data = run_vibration_table(loop, np.asarray(args.freq_hz), float(amplitude),
+                                       misalignment_db=args.misalignment_db,
+                                       mountings=(1,) if args.single_mounting else (1, -1),
+                                       options=options, rng=rng)
+            ident = identify_vibration(loop, data, options=options)
+            own = loop_ratios(loop, data.frequency_hz, options)[0]
+            documents[-1]["identification"] = {
+                **ident.to_dict(), "table_misalignment_db": args.misalignment_db,
+                "loop_coupling": [[float(z.real), float(z.imag)] for z in own]}
+            lines += _identification_lines(ident, f"{amplitude:>7.4g} deg/s ", own,
+                                           args.misalignment_db)
     document = documents[0] if len(documents) == 1 else \
         {"stability": status.to_dict(), "amplitudes": documents}
     require_finite_document("mesg vibration-table", document)
