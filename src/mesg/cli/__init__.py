@@ -91,6 +91,9 @@ COMMANDS: dict[str, Command] = {
                         "measured FRFs, several tests at once: estimates, 95 %% intervals, "
                         "what the data cannot determine", ident.add_identify, ident.identify,
                         ident.IDENTIFY_EPILOG),
+    "retune": Command("rebuild Kc, D and O from an identified set and measure on the virtual "
+                      "bench the couplings before, after and with the exact parameters",
+                      ident.add_retune, ident.retune, ident.RETUNE_EPILOG),
     "fit": Command("a stable rational model of a measured path by vector fitting: "
                    "--order N or --auto", fit_command.add_fit, fit_command.fit,
                    fit_command.FIT_EPILOG),

@@ -1,4 +1,5 @@
-"""``mesg identify``: the physical parameters from measured FRFs (:mod:`mesg.ident`)."""
+"""``mesg identify`` and ``mesg retune``: the physical parameters from measured FRFs, and
+the loop rebuilt on them (:mod:`mesg.ident`)."""
 
 from __future__ import annotations
 
@@ -16,11 +17,15 @@ from mesg.cli.common import (
 )
 from mesg.cli.options import (
     add_digital,
+    add_dsp_noise,
     add_params,
     bounded_int_arg,
     damping_arg,
     digital_options,
+    noise_rng,
     nonnegative_int_arg,
+    points_arg,
+    positive_float_arg,
 )
 
 IDENTIFY_EPILOG = """\
@@ -293,6 +298,167 @@ def _write_outputs(args, result, experiments) -> None:
         figure = identification_figure(experiments, result.fitted, result.started,
                                        f"mesg identify: {', '.join(result.names)}")
         write_atomic(args.plot, render(figure, figure_format(args.plot)))
+        written.append(args.plot)
+    if written:
+        sys.stdout.write(f"wrote {', '.join(written)}\n")
+
+
+RETUNE_EPILOG = """\
+what it shows:
+  The virtual bench's rotor is --params (on the bench the true plant is known). Three
+  DSPs run on it, built (Gc, Kc, D, O) from --nominal (before: what the loop ran with),
+  from --identified (after: mesg identify's output) and from --params itself (exact:
+  the best any identification can reach). Each is swept as the seed does: inner-verify
+  (position coupling pos_y/pos_x, Figs. 6, 12), the stiffness loop (the same without D:
+  D's attenuation) and outer-verify (O's residual rate_out_x/rate_out_y, Fig. 8).
+  Every loop's stability in the DSP comes first; a loop that is not stable is not
+  swept, and its numbers are NaN, flagged.
+"""
+
+
+def add_retune(p: argparse.ArgumentParser) -> None:
+    """Options of ``mesg retune``."""
+    p.add_argument("--identified", required=True, metavar="TOML",
+                   help="the identified set (mesg identify --out), applied over --params as "
+                        "--nominal is")
+    p.add_argument("--model", choices=FORMULATIONS, default="rigid-body",
+                   help="rotor formulation of the bench's plant")
+    p.add_argument("--inner", choices=INNER_DECOUPLERS, default=None,
+                   help="inner decoupler D of every design (default: damped)")
+    p.add_argument("--outer", choices=OUTER_DECOUPLERS, default=None,
+                   help="outer decoupler O of every design (default: paper)")
+    p.add_argument("--outer-damping", type=damping_arg, default=None, metavar="ZETA",
+                   help="its damping, with --outer rigid-body (default: 0)")
+    add_params(p)
+    add_digital(p, domain=None)
+    add_dsp_noise(p)
+    p.add_argument("--f-min", type=positive_float_arg("--f-min"), default=1.0, metavar="HZ",
+                   help="sweep start (default: 1 Hz)")
+    p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=1000.0,
+                   metavar="HZ", help="sweep stop (default: 1000 Hz)")
+    p.add_argument("--points", type=points_arg, default=31,
+                   help="log-spaced points (default: 31)")
+    p.add_argument("--verify", action="store_true",
+                   help="also verify the retuned design: DSP margins at every break point "
+                        "and robust stability over the parameter box (several seconds; "
+                        "default: off)")
+    p.add_argument("--json", metavar="FILE", default=None,
+                   help="write every design's curves and stability as JSON (default: none)")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="draw the three designs' couplings (.png or .svg; default: none)")
+
+
+def retune(args) -> int | None:
+    """``mesg retune``: before, after and exact designs on the virtual bench."""
+    if args.outer_damping is not None and args.outer != "rigid-body":
+        raise refuse("retune", f"--outer-damping {args.outer_damping:g}", "damps the "
+                     "rigid-body outer decoupler only; add --outer rigid-body")
+    for option, allowed in (("json", (".json",)), ("plot", (".png", ".svg"))):
+        value = getattr(args, option)
+        if value is not None and Path(value).suffix.lower() not in allowed:
+            raise UsageError(f"mesg retune: --{option} {value!r}: expected a "
+                             f"{' or '.join(allowed)} file")
+    options = digital_options(args)
+    from mesg.bench.analyzer import SweepSettings
+    from mesg.errors import ConfigurationError
+    from mesg.ident.retune import retune_on_bench
+    from mesg.loop import LoopOptions
+    from mesg.params import load_params
+
+    try:
+        settings = SweepSettings(args.f_min, args.f_max, points=args.points)
+    except ConfigurationError as exc:
+        raise UsageError(f"mesg retune: {exc}") from None
+    plant = load_params(args.params)
+    before = load_params(args.nominal, base=plant) if args.nominal else plant
+    after = load_params(args.identified, base=plant)
+    base = LoopOptions("full", args.model, None, args.outer or "paper",
+                       args.outer_damping or 0.0, args.inner or "damped")
+    result = retune_on_bench(plant, before, after, options=base, settings=settings,
+                             digital=options, rng=noise_rng(args))
+    sys.stdout.write(retune_text(result, args))
+    if args.verify:
+        sys.stdout.write(_verification_text(plant, after, args.inner or "damped"))
+    _write_retune(args, result)
+    return None
+
+
+def _stability_text(design) -> str:
+    return ", ".join(f"{test} {status.verdict}" for test, status in design.stability.items())
+
+
+def retune_text(result, args) -> str:
+    """The printed comparison of the three designs."""
+    import numpy as np
+
+    names = {"before": args.nominal or args.params or "Table 1",
+             "after": args.identified, "exact": f"the plant {args.params or 'Table 1'}"}
+    f = result.frequency_hz
+    lines = [f"retune on the virtual bench (plant: {args.params or 'Table 1'}), "
+             f"{f.size} points {f[0]:g}-{f[-1]:g} Hz; the DSP built from: "
+             + "; ".join(f"{d.label} {names[d.label]}" for d in result.designs)]
+    for d in result.designs:
+        flag = "" if d.stable else " (UNSTABLE LOOP: its couplings are not measured)"
+        lines.append(f"  {d.label}: {_stability_text(d)}{flag}")
+    shown = np.unique(np.linspace(0, f.size - 1, min(f.size, 8)).round().astype(int))
+    for quantity, heading in (("position_coupling_db", "position coupling pos_y/pos_x, "
+                                                       "dB (seed Figs. 6, 12)"),
+                              ("position_attenuation_db", "attenuation by D, dB"),
+                              ("outer_residual_db", "outer residual rate_out_x/rate_out_y, "
+                                                    "dB (seed Fig. 8)")):
+        lines.append(f"  {heading}:")
+        lines.append("    " + f"{'f, Hz':>9}" + "".join(f"{d.label:>10}"
+                                                       for d in result.designs))
+        for i in shown:
+            lines.append("    " + f"{f[i]:>9.4g}" + "".join(
+                f"{getattr(d, quantity)[i]:>10.1f}" for d in result.designs))
+    def gap(label: str, quantity: str) -> str:
+        value = result.worst_gap_db(label, quantity)
+        return f"{value:.3g} dB" if np.isfinite(value) else "not measured (unstable loop)"
+
+    for label in ("before", "after"):
+        lines.append(f"  worst |{label} - exact|: position coupling "
+                     f"{gap(label, 'position_coupling_db')}, attenuation "
+                     f"{gap(label, 'position_attenuation_db')}, outer residual "
+                     f"{gap(label, 'outer_residual_db')}")
+    return "\n".join(lines) + "\n"
+
+
+def _verification_text(plant, identified, inner: str) -> str:
+    from mesg.blocks.controller import design_controller
+    from mesg.verification import verify_design
+
+    verification = verify_design(identified, design_controller(identified), inner,
+                                 plant=plant)
+    if not verification.failures:
+        return ("  the retuned design meets its specifications on the bench's plant: DSP "
+                "margins at every break point, robust over the box\n")
+    return "  the retuned design misses: " + "; ".join(verification.failures) + "\n"
+
+
+def _write_retune(args, result) -> None:
+    written = []
+    if args.json:
+        from mesg.io.sweep import write_json
+
+        write_json(args.json, {
+            "frequency_hz": result.frequency_hz.tolist(),
+            "designs": [{"label": d.label, "stable": d.stable,
+                         "stability": {t: s.to_dict() for t, s in d.stability.items()},
+                         "position_coupling_db": d.position_coupling_db.tolist(),
+                         "position_attenuation_db": d.position_attenuation_db.tolist(),
+                         "outer_residual_db": d.outer_residual_db.tolist()}
+                        for d in result.designs]})
+        written.append(args.json)
+    if args.plot:
+        from mesg.ident.figure import retune_figure
+        from mesg.io.atomic import write_atomic
+        from mesg.io.run_plot import figure_format, render
+
+        write_atomic(args.plot, render(retune_figure(result, "mesg retune: before, after "
+                                                             "and exact designs on the "
+                                                             "virtual bench"),
+                                       figure_format(args.plot)))
         written.append(args.plot)
     if written:
         sys.stdout.write(f"wrote {', '.join(written)}\n")

@@ -68,3 +68,35 @@ def identification_figure(experiments: Sequence[Experiment], fitted: Sequence[np
     axes[0, 0].legend(fontsize=8, loc="best")
     figure.suptitle(title, fontsize=10)
     return figure
+
+
+def retune_figure(result, title: str):
+    """The couplings of each design of a :class:`mesg.ident.retune.RetuneResult`:
+    position coupling, D's position attenuation and O's residual, against frequency.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(8, 9), layout="constrained")
+    axes = figure.subplots(3, 1, sharex=True)
+    panels = (("position_coupling_db", "position coupling, dB\npos_y / pos_x (Figs. 6, 12)"),
+              ("position_attenuation_db", "attenuation by D, dB\nwithout D / with D"),
+              ("outer_residual_db", "outer residual, dB\nrate_out_x / rate_out_y (Fig. 8)"))
+    styles = {"before": ("C3", "--", 1.2), "after": ("C0", "-", 2.4),
+              "exact": ("k", ":", 1.4)}
+    for ax, (quantity, label) in zip(axes, panels, strict=True):
+        for design in result.designs:
+            color, style, width = styles[design.label]
+            flag = "" if design.stable else " (UNSTABLE LOOP: not measured)"
+            ax.semilogx(result.frequency_hz, getattr(design, quantity), style, color=color,
+                        lw=width, marker="o", ms=3,
+                        label=f"{design.label}{flag}")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8, title="DSP built from", title_fontsize=8)
+    axes[-1].set_xlabel("frequency, Hz")
+    figure.suptitle(title, fontsize=10)
+    return figure
