@@ -261,3 +261,29 @@ def test_pooled_sigma_is_unbiased_for_chi_square_variances():
     interior = pooled[:, 3:-3]  # a full window (the trend of sigma is pooled in log)
     assert interior.mean() == pytest.approx(1.0, rel=0.01)
     assert interior.std() < raw.std() / 2
+
+
+def test_a_delay_the_data_need_is_added_and_one_they_do_not_is_held():
+    """Data of a DSP with 0.75 samples of computation delay, fitted from the start's
+    0.25: the delay is freed, the residual collapses and it is kept at 0.75; data with
+    the start's own delay leave it held."""
+    from mesg.ident.greybox import identify_with_delay
+
+    true = isotropic_gyro()
+    design = design_controller(true)
+    f = np.geomspace(5, 3000, 25)
+    names = ("Je", "H", "Kn")
+    slow = replace(true, electronics=replace(true.electronics, compute_delay_samples=0.75))
+    start = off_by_30_percent(true, names, seed=2)
+    experiments = exact_experiments(slow, true, design, ("closed-loop", "inner-verify"), f)
+    result, decision = identify_with_delay(experiments, start, nominal=true, design=design,
+                                           names=names, settings=ONE_START)
+    assert decision.kept and decision.estimate == pytest.approx(0.75, abs=1e-6)
+    assert result.names == (*names, "delay")
+    assert relative_errors(result, slow)[:3].max() < 1e-6
+    assert result.start_values[-1] == 0.25 and result.start is start
+    held = exact_experiments(true, true, design, ("closed-loop", "inner-verify"), f)
+    result, decision = identify_with_delay(held, start, nominal=true, design=design,
+                                           names=names, settings=ONE_START)
+    assert not decision.kept and "do not need it" in decision.text
+    assert result.names == names

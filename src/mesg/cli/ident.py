@@ -120,6 +120,11 @@ def add_identify(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fit", metavar="NAMES", default=None,
                    help="free parameters, comma-separated (default: Je,C,H,lam,Kn; see "
                         "below)")
+    p.add_argument("--delay", choices=["auto", "held"], default="auto",
+                   help="auto: after the fit, free the DSP's computation delay too and keep "
+                        "it where the data need one (an F-test at 1 %%, and a change over "
+                        "0.01 samples); held: keep the --params value (default: auto; "
+                        "--fit ...,delay fits it always)")
     p.add_argument("--model", choices=FORMULATIONS, default="rigid-body",
                    help="rotor formulation of the model")
     p.add_argument("--inner", choices=INNER_DECOUPLERS, default=None,
@@ -219,19 +224,26 @@ def identify(args) -> None:
                              f"frequency {nyquist:g} Hz)\n")
         experiments.append(experiment)
 
-    from mesg.ident.greybox import FitSettings
+    from mesg.ident.greybox import FitSettings, identify_with_delay
     from mesg.ident.greybox import identify as run_identify
 
     def say(line: str) -> None:
         if not args.quiet:
             sys.stderr.write(f"mesg: {line}\n")
 
-    result = run_identify(experiments, start, nominal=nominal, names=names,
-                          settings=FitSettings(random_starts=args.starts, seed=args.seed,
-                                               max_iterations=args.max_iterations),
-                          progress=say)
+    settings = FitSettings(random_starts=args.starts, seed=args.seed,
+                           max_iterations=args.max_iterations)
+    decision = None
+    if args.delay == "auto":
+        result, decision = identify_with_delay(experiments, start, nominal=nominal,
+                                               names=names, settings=settings, progress=say)
+    else:
+        result = run_identify(experiments, start, nominal=nominal, names=names,
+                              settings=settings, progress=say)
     sys.stdout.write(report_text(result, experiments, args))
-    _write_outputs(args, result, experiments)
+    if decision is not None:
+        sys.stdout.write(f"  {decision.text}\n")
+    _write_outputs(args, result, experiments, decision)
 
 
 def report_text(result, experiments, args) -> str:
@@ -269,7 +281,7 @@ def report_text(result, experiments, args) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_outputs(args, result, experiments) -> None:
+def _write_outputs(args, result, experiments, decision=None) -> None:
     written = []
     if args.out:
         from mesg.io.atomic import write_atomic
@@ -288,7 +300,8 @@ def _write_outputs(args, result, experiments) -> None:
         from mesg.io.sweep import write_json
 
         write_json(args.json, {"files": list(args.files), "tests": args.test,
-                               **result.to_dict()})
+                               **result.to_dict(),
+                               "delay": None if decision is None else vars(decision)})
         written.append(args.json)
     if args.plot:
         from mesg.ident.figure import identification_figure

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -644,3 +644,106 @@ def _most_sensitive(problem: _Problem, u: np.ndarray, indices: np.ndarray) -> st
         if min(slopes) > best_slope:
             best, best_slope = name, min(slopes)
     return best
+
+
+#: The delay is added only when it lowers the residual significantly (an F-test at
+#: this level) ...
+DELAY_TEST_LEVEL = 0.01
+#: ... and moves by more than this many samples from the start's (a smaller change is
+#: not a delay the data need).
+MIN_DELAY_CHANGE = 0.01
+
+
+@dataclass(frozen=True)
+class DelayDecision:
+    """Whether the data need a computation delay other than the start's.
+
+    Attributes
+    ----------
+    kept : bool
+        The delay was fitted and kept.
+    estimate, lower, upper : float
+        The fitted delay and its interval, samples (NaN when the data did not
+        determine it).
+    p_value : float
+        Of the F-test of the residual's drop (NaN when not tested).
+    text : str
+        The decision in one line.
+    """
+
+    kept: bool
+    estimate: float
+    lower: float
+    upper: float
+    p_value: float
+    text: str
+
+
+def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
+                        nominal: GyroParams | None = None,
+                        design: ControllerDesign | None = None,
+                        names: Sequence[str] | None = None,
+                        settings: FitSettings | None = None,
+                        progress: Callable[[str], None] | None = None
+                        ) -> tuple[Identification, DelayDecision | None]:
+    """:func:`identify`, then the same with the computation delay freed too, from its
+    estimate; the delay is kept where the data need one: the residual drops by more than
+    chance allows (F-test, :data:`DELAY_TEST_LEVEL`) and the delay moves by more than
+    :data:`MIN_DELAY_CHANGE` samples. A ``names`` that already holds ``delay`` is fitted
+    once (decision None).
+
+    Returns
+    -------
+    (Identification, DelayDecision or None)
+        The identification kept (its start and start models are the given start's).
+    """
+    from scipy.special import fdtrc
+
+    nominal = start if nominal is None else nominal
+    design = design_controller(nominal) if design is None else design
+    names = check_names(default_names(start) if names is None else names, start)
+    without = identify(experiments, start, nominal=nominal, design=design, names=names,
+                       settings=settings, progress=progress)
+    if "delay" in names:
+        return without, None
+    settings = settings or FitSettings()
+    delay0 = start_value(start, "delay")
+    try:
+        freed = identify(experiments, without.estimate, nominal=nominal, design=design,
+                         names=(*names, "delay"),
+                         settings=FitSettings(random_starts=0, data_starts=False,
+                                              max_iterations=settings.max_iterations,
+                                              confidence=settings.confidence))
+    except IdentificationError as exc:
+        nan = math.nan
+        return without, DelayDecision(False, nan, nan, nan, nan, "delay held at "
+                                      f"{delay0:g} samples: freeing it, {exc}".replace(
+                                          "identify: ", ""))
+    rss_without = without.reduced_chi2 * without.dof
+    rss_with = freed.reduced_chi2 * freed.dof
+    f_statistic = (rss_without - rss_with) / (rss_with / freed.dof) if rss_with > 0 \
+        else math.inf
+    p_value = float(fdtrc(1, freed.dof, max(f_statistic, 0.0)))
+    k = freed.names.index("delay")
+    estimate = float(freed.values[k])
+    kept = p_value < DELAY_TEST_LEVEL and abs(estimate - delay0) > MIN_DELAY_CHANGE
+    interval = f"{estimate:.4g} samples [{freed.lower[k]:.4g}, {freed.upper[k]:.4g}]"
+    if kept:
+        text = (f"delay fitted: {interval}, the start's {delay0:g}; the residual falls by "
+                f"{100 * (1 - rss_with / rss_without):.3g} % (F-test p = {p_value:.2g})")
+        starts = np.append(without.start_values, delay0)
+        chosen = replace(freed, start=start, start_values=starts, started=without.started,
+                         experiments=tuple(
+                             replace(e, start_rms_db=s.start_rms_db,
+                                     start_rms_deg=s.start_rms_deg)
+                             for e, s in zip(freed.experiments, without.experiments,
+                                             strict=True)),
+                         starts=without.starts + freed.starts,
+                         evaluations=without.evaluations + freed.evaluations)
+        return chosen, DelayDecision(True, estimate, float(freed.lower[k]),
+                                     float(freed.upper[k]), p_value, text)
+    text = (f"delay held at {delay0:g} samples: freed, it comes to {interval} and the "
+            f"residual falls by {100 * (1 - rss_with / rss_without):.2g} % (F-test p = "
+            f"{p_value:.2g}): the data do not need it")
+    return without, DelayDecision(False, estimate, float(freed.lower[k]),
+                                  float(freed.upper[k]), p_value, text)
