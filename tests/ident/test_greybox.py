@@ -23,9 +23,9 @@ from mesg.ident.experiments import (
     DEFAULT_DSP,
     Experiment,
     experiment_from_sweep,
+    loop_options_for,
     path_values,
     pooled_sigma,
-    loop_options_for,
 )
 from mesg.ident.greybox import (
     FitSettings,

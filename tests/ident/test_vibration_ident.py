@@ -82,7 +82,8 @@ def test_reversal_separates_noiseless(data, loop, own):
     assert abs(ident.misalignment - EPS) <= 1e-9 * EPS
     assert ident.misalignment_db_interval[0] <= -80.0 <= ident.misalignment_db_interval[1]
     np.testing.assert_allclose(ident.coupling, own, rtol=1e-9)
-    np.testing.assert_allclose(ident.parameter_errors, TRUE_ERRORS, atol=1e-5)
+    # the fit frees Kn too (DEFAULT_PARAMETERS), whose true error here is 0
+    np.testing.assert_allclose(ident.parameter_errors, np.append(TRUE_ERRORS, 0.0), atol=1e-5)
     assert ident.unseparated == ()
 
 
@@ -115,7 +116,9 @@ def test_noisy_true_misalignment_inside_interval(loop):
     assert low <= -80.0 <= high and high - low < 3.0
     # lambda and C move the coupling by about -100 dB per unit: the noise hides them
     assert ident.unseparated and all("lam" in u or "C" in u for u in ident.unseparated)
-    assert np.isnan(ident.parameter_errors[2:]).all()
+    assert np.isnan(ident.parameter_errors[2:4]).all()
+    low, high = ident.parameter_intervals[4]  # Kn, whose true error is 0, is determined
+    assert low <= 0.0 <= high
 
 
 def test_unmodelled_error_biases_one_mounting_not_the_reversal(nominal):
@@ -132,7 +135,7 @@ def test_unmodelled_error_biases_one_mounting_not_the_reversal(nominal):
 def test_one_frequency_one_mounting_refused(data, loop):
     one = _normal_only(data)
     single = VibrationData(F_HZ[:1], (1,), one.cross[:, :1], one.sensing[:, :1])
-    with pytest.raises(IdentificationError, match="2 real data for 6 unknowns.*cannot be "
+    with pytest.raises(IdentificationError, match="2 real data for 7 unknowns.*cannot be "
                                                   "separated"):
         identify_vibration(loop, single)
     with pytest.raises(IdentificationError, match="no degrees of freedom"):

@@ -61,7 +61,8 @@ The physical description
 ------------------------
 The residual coupling is also fitted as the model's coupling with the true plant
 moved from the nominal set by relative errors dp (``parameters``, names of
-:mod:`mesg.ident.parameters`; default the decoupler parameters H, Je, lambda, C):
+:mod:`mesg.ident.parameters`; default what D, O and Kc are built from: H, Je, lambda,
+C, Kn):
 weighted nonlinear least squares (Gauss-Newton, the Jacobian by central differences of
 the exact z-domain model) jointly with eps, intervals from the LS covariance (the
 measurement uncertainties if given, else the residual scatter with Student-t quantiles).
@@ -97,8 +98,10 @@ __all__ = ["DEFAULT_PARAMETERS", "RCOND", "IdentificationError", "VibrationData"
            "VibrationIdentification", "identify_vibration", "read_vibration_csv",
            "run_vibration_table"]
 
-#: The decoupler parameters D and O are built from (relative errors of the true plant).
-DEFAULT_PARAMETERS = ("H", "Je", "lam", "C")
+#: What D, O and Kc are built from (relative errors of the true plant): without Kn, a
+#: compensation error is absorbed by H and Je moving together (measured: both 25 % off
+#: for a true Kn 5 % off the nominal set, on Table 1 at 3-100 Hz).
+DEFAULT_PARAMETERS = ("H", "Je", "lam", "C", "Kn")
 #: Relative singular value (column-scaled Jacobian) below which a direction has no
 #: effect on the data the model can resolve (its finite differences are good to about
 #: 1e-10): a combination the frequencies cannot separate whatever the noise.
