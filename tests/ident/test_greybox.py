@@ -206,9 +206,10 @@ def test_a_parameter_the_band_barely_sees_is_refused_as_undetermined():
     rng = np.random.default_rng(0)
     noisy = clean.data * (1 + 1e-3 * (rng.standard_normal(clean.data.shape)
                                       + 1j * rng.standard_normal(clean.data.shape)))
-    with pytest.raises(NotIdentifiableError, match="only within a factor"):
+    with pytest.raises(NotIdentifiableError, match="only within a factor") as caught:
         identify([replace(clean, data=noisy)], true, nominal=true, design=design,
                  names=("Je",), settings=ONE_START)
+    assert caught.value.kind == "wide"
 
 
 def test_too_few_points_refused(inner_and_closed):

@@ -27,6 +27,7 @@ from typing import NoReturn
 
 from mesg import __version__
 from mesg.cli import bench, core, design, dsp, ident, noise, tolerance
+from mesg.cli import calibrate as calibrate_command
 from mesg.cli import fit as fit_command
 from mesg.cli.common import GUARD_EPILOG, HelpFormatter, Parser, UsageError
 from mesg.errors import MesgError
@@ -94,6 +95,11 @@ COMMANDS: dict[str, Command] = {
     "retune": Command("rebuild Kc, D and O from an identified set and measure on the virtual "
                       "bench the couplings before, after and with the exact parameters",
                       ident.add_retune, ident.retune, ident.RETUNE_EPILOG),
+    "calibrate": Command("stiffness: the compensation ratio k* (net spring 0) from "
+                         "closed-loop sweeps at several k, their scores, the stiffness "
+                         "increase, the calibrated parameter file",
+                         calibrate_command.add_calibrate, calibrate_command.calibrate,
+                         calibrate_command.CALIBRATE_EPILOG),
     "fit": Command("a stable rational model of a measured path by vector fitting: "
                    "--order N or --auto", fit_command.add_fit, fit_command.fit,
                    fit_command.FIT_EPILOG),

@@ -52,9 +52,12 @@ def add_fit(p: argparse.ArgumentParser) -> None:
                    help="fit from here (default: the first measured point)")
     p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=None, metavar="HZ",
                    help="fit up to here (default: the last measured point)")
-    p.add_argument("--weight", choices=("relative", "uniform"), default="relative",
+    p.add_argument("--weight", choices=("relative", "uniform", "uncertainty"),
+                   default="relative",
                    help="relative: the complex error relative to |H| (even over decades); "
-                        "uniform: the absolute error")
+                        "uniform: the absolute error; uncertainty: over each point's "
+                        "standard error from a sweep CSV's 95 %% uncertainty column, and "
+                        "--auto stops at the noise level (default: relative)")
     p.add_argument("--out", metavar="JSON", default=None,
                    help="write the model (poles, residues, d, residuals, source, band) as "
                         "JSON (default: not written)")
@@ -130,15 +133,44 @@ def fit(args) -> None:
         raise UsageError(f"mesg fit: no measured point of {args.file} inside the frequency "
                          f"window ({f[0]:g} to {f[-1]:g} Hz measured)")
     f, h = f[keep], values[keep]
-    weights = relative_weights(h) if args.weight == "relative" else None
+    sigma = _standard_errors(args, measured, inp, out, keep) \
+        if args.weight == "uncertainty" else None
+    weights = relative_weights(h) if args.weight == "relative" else \
+        (None if sigma is None else 1.0 / sigma)
     if args.auto:
-        model = auto_fit(f, h, weights=weights, max_order=args.max_order or DEFAULT_MAX_ORDER)
+        model = auto_fit(f, h, weights=None if sigma is not None else weights, sigma=sigma,
+                         max_order=args.max_order or DEFAULT_MAX_ORDER)
     else:
         model = vector_fit(f, h, args.order, weights=weights)
         from dataclasses import replace
 
         model = replace(model, order_rule=f"given (--order {args.order})")
     _report(args, inp, out, f, h, model)
+
+
+def _standard_errors(args, measured, inp: str, out: str, keep):
+    """Each kept point's standard error from a sweep CSV's 95 % uncertainty column (as
+    :mod:`mesg.ident.experiments` converts it: 8 blocks, Student's t), refused for a file
+    without one."""
+    from scipy.special import stdtrit
+
+    from mesg.ident.experiments import SWEEP_BLOCKS, SWEEP_CONFIDENCE
+
+    columns = None
+    if measured.metadata.get("format") == "CSV":
+        from mesg.io.sweep import read_sweep_columns
+
+        columns = read_sweep_columns(args.file)
+    half = None if columns is None else columns.uncertainty.get((inp, out))
+    if half is None:
+        raise UsageError(f"mesg fit: --weight uncertainty: {args.file} has no uncertainty "
+                         f"column for {inp}->{out} (mesg sweep's frf.csv has unc(...) "
+                         "columns); use --weight relative or uniform")
+    sigma = half[keep] / stdtrit(SWEEP_BLOCKS - 1, 0.5 + SWEEP_CONFIDENCE / 2)
+    if not (sigma > 0).all():
+        raise UsageError(f"mesg fit: --weight uncertainty: {args.file} states an uncertainty "
+                         "of 0 at some point; use --weight relative or uniform")
+    return sigma
 
 
 def _report(args, inp: str, out: str, f, h, model) -> None:

@@ -255,11 +255,16 @@ def report_text(result, experiments, args) -> str:
              f"{args.nominal or args.params or 'Table 1'}",
              f"  {'parameter':<10} {'start':>12} {'estimate':>14} "
              f"{'95 % interval':>29}  {'rel. std':>9}  unit"]
-    for name, unit, s, v, lo, hi, r in zip(result.names, result.units, result.start_values,
-                                           result.values, result.lower, result.upper,
-                                           result.relative_std, strict=True):
-        lines.append(f"  {name:<10} {s:>12.5g} {v:>14.8g} [{lo:>12.6g}, {hi:>12.6g}]  "
+    for name, unit, s, v, lo, hi, r, linear in zip(
+            result.names, result.units, result.start_values, result.values, result.lower,
+            result.upper, result.relative_std, result.linear, strict=True):
+        mark = " " if linear else "*"
+        lines.append(f"  {name:<10} {s:>12.5g} {v:>14.8g} [{lo:>12.6g}, {hi:>12.6g}]{mark} "
                      f"{r:>9.2g}  {unit}")
+    if not result.linear.all():
+        lines.append("  * approximate: the residual does not rise at the interval's ends as the "
+                     "linearised model says (the response bends within it); measure more to "
+                     "narrow it")
     n = len(result.names)
     strong = [(result.names[i], result.names[j], result.correlation[i, j])
               for i in range(n) for j in range(i + 1, n)

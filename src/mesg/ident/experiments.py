@@ -20,10 +20,12 @@ narrow (measured: the true value inside the 95 % interval of one parameter in 73
 trials). The variances are therefore pooled over :data:`SIGMA_POOL` neighbouring points
 of the path (a running mean of log sigma^2, corrected for that mean's bias for a
 chi-square of 14 degrees of freedom): the noise level varies smoothly with frequency,
-and the pooled weights have about 100 degrees of freedom (coverage 90-92 %; see
-``tests/ident/test_greybox_noise.py``). The uncertainty is floored at
-:data:`SIGMA_FLOOR` of the value: a noiseless virtual sweep states uncertainties at the
-level of the model's own rounding, which no model evaluation can meet.
+and the pooled weights have about 100 degrees of freedom (coverage 93 %; see
+``tests/ident/test_greybox_noise.py``). A pooled value never goes below the point's own
+(a point beside a notch must not borrow its smooth neighbours' smaller uncertainty).
+The uncertainty is floored at :data:`SIGMA_FLOOR` of the value: a noiseless virtual
+sweep states uncertainties at the level of the model's own rounding, which no model
+evaluation can meet.
 """
 
 from __future__ import annotations
@@ -257,8 +259,11 @@ def experiment_from_frf(frf: FrequencyResponse, test: str, *,
         raise MeasuredDataError(f"{label}: no point to fit (none is finite, non-zero and "
                                 "below the DSP's Nyquist frequency)")
     if sigma is not None:
-        sigma = np.maximum(pooled_sigma(sigma[keep], 2 * (blocks - 1)),
-                           SIGMA_FLOOR * np.abs(data[keep]))
+        # never below the point's own: pooling must not over-weight a point whose own
+        # uncertainty is high where the response changes fast (a notch beside smooth
+        # neighbours: measured, C fitted to the noise of the outer loop's nutation notch)
+        sigma = np.maximum(np.maximum(pooled_sigma(sigma[keep], 2 * (blocks - 1)),
+                                      sigma[keep]), SIGMA_FLOOR * np.abs(data[keep]))
     experiment = Experiment(label, test, loop_options, f[keep].copy(), chosen,
                             data[keep].copy(), sigma, digital)
     return experiment, int((~keep).sum())

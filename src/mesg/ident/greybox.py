@@ -32,9 +32,13 @@ dimensionless coordinates, so that its singular values compare across units) giv
   intervals rest on the weights' relative sizes, not on their absolute level, as
   scipy's ``curve_fit`` without ``absolute_sigma``); a parameter whose 95 % interval
   spans more than a factor :data:`MAX_INTERVAL_FACTOR` is refused as not determined;
-* the 95 % interval (Student's t of m - n degrees of freedom) — on the log coordinate
-  for positive quantities, so the interval is p exp(+-t sigma_u), never below 0 — and
-  the correlation matrix.
+* the 95 % interval: where the residual sum of squares has risen by t^2 s^2 (Student's
+  t of m - n degrees of freedom), searched on the model along the direction the
+  covariance says the other parameters follow, from the Jacobian's t sigma (where a
+  linear model would reach it); on the log coordinate for positive quantities, so never
+  below 0. A weakly determined parameter that the noise pushed to where the response is
+  steeper has a narrow Jacobian interval but a wide one here (the "linear" flag says
+  which intervals the model's curvature made asymmetric); and the correlation matrix.
 
 The estimate is refused also when the fit did not converge, when its loop is unstable
 in any test (a loop that was measured was stable), and when the model still misses the
@@ -79,6 +83,12 @@ MIN_VISIBLE_DEG = 1.0
 #: Without uncertainties: an rms misfit above these means the model misses the data.
 MAX_RMS_DB = 3.0
 MAX_RMS_DEG = 20.0
+#: An interval is "linear" when both ends found on the model lie within this fraction
+#: of the Jacobian's t sigma; otherwise it is marked approximate (asymmetric).
+LINEARITY_TOLERANCE = 0.3
+#: The search for an interval's end doubles the step at most this often, then bisects.
+_LIKELIHOOD_DOUBLINGS = 6
+_LIKELIHOOD_BISECTIONS = 5
 #: A bench test determines a direction of relative parameter change when its log
 #: response moves along it by more than this, rms (a 1 % change: 1e-6 of the response).
 DETERMINED_SLOPE = 1e-4
@@ -102,15 +112,21 @@ class NotIdentifiableError(IdentificationError):
     parameters : tuple of str
         The free parameters involved.
     determined_by : tuple of str
-        Bench tests whose responses would determine them (empty: none of mesg's).
+        Bench tests whose responses would determine them (empty: none of mesg's; for a
+        ``wide`` refusal, the test whose response moves most with them).
+    kind : str
+        ``"rank"``: combinations along which no response moves; ``"wide"``: parameters
+        the data determine only within more than :data:`MAX_INTERVAL_FACTOR`.
     """
 
     def __init__(self, message: str, combinations: tuple[str, ...],
-                 parameters: tuple[str, ...], determined_by: tuple[str, ...]) -> None:
+                 parameters: tuple[str, ...], determined_by: tuple[str, ...],
+                 kind: str = "rank") -> None:
         super().__init__(message)
         self.combinations = combinations
         self.parameters = parameters
         self.determined_by = determined_by
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -225,6 +241,10 @@ class Identification:
         The set the measured DSP was designed from.
     fitted, started : tuple of ndarray
         Per experiment, the model of its paths at the estimate and at the start.
+    linear : ndarray of bool
+        Per name: both ends of the interval found on the model lie within
+        :data:`LINEARITY_TOLERANCE` of the Jacobian's t sigma; False marks an interval
+        the model's curvature made asymmetric.
     """
 
     names: tuple[str, ...]
@@ -247,6 +267,7 @@ class Identification:
     nominal: GyroParams
     fitted: tuple[np.ndarray, ...]
     started: tuple[np.ndarray, ...]
+    linear: np.ndarray
 
     @property
     def condition(self) -> float:
@@ -258,10 +279,11 @@ class Identification:
         return {
             "parameters": {name: {"unit": unit, "start": float(s), "estimate": float(v),
                                   "lower": float(lo), "upper": float(hi),
-                                  "relative_std": float(r)}
-                           for name, unit, s, v, lo, hi, r in zip(
+                                  "relative_std": float(r), "interval_linear": bool(k)}
+                           for name, unit, s, v, lo, hi, r, k in zip(
                                self.names, self.units, self.start_values, self.values,
-                               self.lower, self.upper, self.relative_std, strict=True)},
+                               self.lower, self.upper, self.relative_std, self.linear,
+                               strict=True)},
             "confidence": self.confidence,
             "correlation": self.correlation.tolist(),
             "singular_values": self.singular_values.tolist(),
@@ -546,16 +568,81 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
     values = np.array([value_of(v0, name, x) for v0, name, x in zip(starts_values, names, u,
                                                                      strict=True)])
     logs = np.array([parameter(name).log for name in names])
-    _refuse_wide(problem, u, logs & (t * std > math.log(MAX_INTERVAL_FACTOR)), t * std,
+    wald = t * std
+    _refuse_wide(problem, u, logs & (wald > math.log(MAX_INTERVAL_FACTOR)), wald,
+                 settings.confidence)
+    below, above = _likelihood_ends(problem, u, float(r @ r), covariance, wald,
+                                    t * t * chi2, lower, upper)
+    widest = np.maximum(below, above)
+    _refuse_wide(problem, u, logs & (widest > math.log(MAX_INTERVAL_FACTOR)), widest,
                  settings.confidence)
     with np.errstate(over="ignore"):
-        lo = np.where(logs, values * np.exp(-t * std), values - t * std)
-        hi = np.where(logs, values * np.exp(t * std), values + t * std)
+        lo = np.array([value_of(v0, n, x - b) for v0, n, x, b in zip(
+            starts_values, names, u, below, strict=True)])
+        hi = np.array([value_of(v0, n, x + a) for v0, n, x, a in zip(
+            starts_values, names, u, above, strict=True)])
+    linear = (np.abs(below / wald - 1) <= LINEARITY_TOLERANCE) & \
+        (np.abs(above / wald - 1) <= LINEARITY_TOLERANCE)
     correlation = covariance / np.outer(std, std)
     units = tuple(parameter(name).unit for name in names)
     return Identification(names, units, start, problem.plant(u), starts_values, values, lo,
                           hi, std, correlation, s, chi2, dof, settings.confidence, fits,
-                          tuple(outcomes), problem.evaluations, nominal, models, start_models)
+                          tuple(outcomes), problem.evaluations, nominal, models, start_models,
+                          linear)
+
+
+def _likelihood_ends(problem: _Problem, u: np.ndarray, rss: float, covariance: np.ndarray,
+                     wald: np.ndarray, target: float, lower: np.ndarray, upper: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """How far each coordinate can move down and up (the others following as the
+    covariance says they would) before the residual sum of squares rises by ``target``
+    (t^2 s^2: the interval's level), searched on the model itself.
+
+    Along d_j = cov[:, j] / cov[j, j] a model linear in the coordinates rises by exactly
+    ``target`` at the Jacobian's t sigma_j (``wald``), so the search starts there: a rise
+    below the target doubles the step (at most :data:`_LIKELIHOOD_DOUBLINGS` times, or to
+    the bound), then bisects. This catches a weakly determined parameter that the noise
+    has pushed to where the response is steeper: there the Jacobian's interval is
+    narrow, but the data allow far more (measured: C estimated 2.4x its true value with
+    a Jacobian interval of +-12 %)."""
+    below, above = np.empty(u.size), np.empty(u.size)
+    for j in range(u.size):
+        d = covariance[:, j] / covariance[j, j]
+        above[j] = _end_along(problem, u, rss, d, target, wald[j], lower, upper)
+        below[j] = _end_along(problem, u, rss, -d, target, wald[j], lower, upper)
+    return below, above
+
+
+def _end_along(problem: _Problem, u: np.ndarray, rss: float, d: np.ndarray, target: float,
+               step: float, lower: np.ndarray, upper: np.ndarray) -> float:
+    """The distance along ``d`` (|d_j| = 1) at which the residual sum of squares has
+    risen by ``target``; the distance to the bounds when it does not rise that far."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limits = np.where(d > 0, (upper - u) / d, np.where(d < 0, (lower - u) / d, np.inf))
+    reach = float(np.min(limits[limits >= 0], initial=np.inf))
+
+    def rise(delta: float) -> float:
+        r = problem.residuals(u + delta * d)
+        return float(r @ r) - rss
+
+    low, high, delta = 0.0, None, min(step, reach)
+    for _ in range(_LIKELIHOOD_DOUBLINGS):
+        if rise(delta) >= target:
+            high = delta
+            break
+        low = delta
+        if delta >= reach:
+            return reach
+        delta = min(2 * delta, reach)
+    if high is None:
+        return low
+    for _ in range(_LIKELIHOOD_BISECTIONS):
+        middle = math.sqrt(low * high) if low > 0 else 0.5 * high
+        if rise(middle) >= target:
+            high = middle
+        else:
+            low = middle
+    return 0.5 * (low + high)
 
 
 def _experiment_fits(problem: _Problem, u: np.ndarray, r: np.ndarray
@@ -633,7 +720,7 @@ def _refuse_wide(problem: _Problem, u: np.ndarray, wide: np.ndarray, half: np.nd
         f"identify: the data determine {', '.join(involved)} only within a factor {shown} "
         f"({100 * confidence:g} %); hold {pronoun} (leave out "
         f"of --fit), or measure longer, with more points or over a wider band{hint}",
-        involved, involved, (best,) if best else ())
+        involved, involved, (best,) if best else (), kind="wide")
 
 
 def _most_sensitive(problem: _Problem, u: np.ndarray, indices: np.ndarray) -> str | None:
