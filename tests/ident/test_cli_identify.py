@@ -138,8 +138,46 @@ def test_bad_arguments_exit_2(capsys, tmp_path, args, fragments):
     assert_one_line(stderr, *fragments)
 
 
-def test_unknown_parameter_name_exit_1(capsys, sweeps):
+def test_unknown_parameter_name_exit_2(capsys, sweeps):
     code, _, stderr = run(capsys, "identify", sweeps / "closed-loop" / "frf.csv", "--test",
                           "closed-loop", "--fit", "Je,Jee")
+    assert code == 2
+    assert_one_line(stderr, "--fit 'Je,Jee'", "parameter 'Jee'", "Je_x")
+
+
+def test_saturated_points_are_left_out(capsys, sweeps, tmp_path):
+    """A sweep CSV's saturated points are not the linear loop: left out of the fit (a
+    point marked saturated and spoiled still gives the true rotor)."""
+    import numpy as np
+
+    lines = (sweeps / "closed-loop" / "frf.csv").read_text(encoding="utf-8").splitlines()
+    header = lines[0].split(",")
+    rows = [line.split(",") for line in lines[1:]]
+    rows[5][header.index("re(excite_x->pos_x)")] = "0.5"  # a clipped, wrong point
+    rows[5][header.index("saturated")] = "1"
+    spoiled = tmp_path / "spoiled.csv"
+    spoiled.write_text("\n".join([lines[0], *(",".join(r) for r in rows)]) + "\n",
+                       encoding="utf-8")
+    out = tmp_path / "id.toml"
+    code, stdout, stderr = run(capsys, "identify", spoiled, "--test", "closed-loop",
+                               "--params", sweeps / "true.toml", "--nominal",
+                               sweeps / "nominal.toml", "--fit", "Je,Kn", "--starts", "0",
+                               "--delay", "held", "--out", out, "--quiet")
+    assert code == 0, stderr
+    assert "(16 points, 1 paths)" in stdout
+    true, identified = load_params(sweeps / "true.toml"), load_params(out)
+    assert np.isclose(identified.rotor.Je[0], true.rotor.Je[0], rtol=1e-6)
+
+
+def test_files_with_and_without_uncertainty_are_not_mixed(capsys, sweeps, tmp_path):
+    from mesg.io.analyzer import read_measured
+    from mesg.io.frf_csv import frf_to_csv
+
+    plain = tmp_path / "plain.csv"
+    plain.write_text(frf_to_csv(read_measured(sweeps / "inner-verify" / "frf.csv")),
+                     encoding="utf-8")
+    code, _, stderr = run(capsys, "identify", sweeps / "closed-loop" / "frf.csv", plain,
+                          "--test", "closed-loop,inner-verify", "--params",
+                          sweeps / "true.toml", "--starts", "0", "--quiet")
     assert code == 1
-    assert_one_line(stderr, "parameter 'Jee'", "Je_x")
+    assert_one_line(stderr, "carry each point's uncertainty", "plain.csv")

@@ -197,8 +197,9 @@ def test_the_scale_of_the_rotor_against_the_gain_is_not_identifiable(inner_and_c
 
 
 def test_a_parameter_the_band_barely_sees_is_refused_as_undetermined():
-    """The delay is seen only at high frequency: from noisy low-band data alone its
-    interval spans more than the allowed factor and it is refused, not estimated."""
+    """Je is seen only where the rotor's inertia matters, above the band: from noisy
+    1-3 Hz data of the closed loop its interval reaches more than a factor 2 and it is
+    refused, not estimated."""
     true = isotropic_gyro()
     design = design_controller(true)
     f = np.geomspace(1, 3, 8)

@@ -62,7 +62,8 @@ def test_after_retuning_the_couplings_are_the_exact_designs(retuned):
     _, _, _, result = retuned
     assert all(d.stable for d in result.designs)
     for quantity in ("position_coupling_db", "position_attenuation_db", "outer_residual_db"):
-        assert result.worst_gap_db("after", quantity) < 1.0
+        assert result.worst_gap_db("after", quantity) < 1.0  # the acceptance
+        assert result.worst_gap_db("after", quantity) < 1e-3  # measured: ~1e-7 dB
         assert result.worst_gap_db("before", quantity) > 20.0  # the nominal set was off
     exact = result.design("exact")
     assert np.isfinite(exact.position_coupling_db).all()

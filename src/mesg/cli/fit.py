@@ -113,6 +113,8 @@ def fit(args) -> None:
     if args.f_min is not None and args.f_max is not None and args.f_min >= args.f_max:
         raise UsageError(f"mesg fit: --f-min {args.f_min:g} Hz is not below --f-max "
                          f"{args.f_max:g} Hz")
+    if args.out is not None and Path(args.out).suffix.lower() != ".json":
+        raise UsageError(f"mesg fit: --out {args.out!r}: expected a .json file")
     if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg"):
         raise UsageError(f"mesg fit: --plot {args.plot!r}: expected a .png or .svg file")
 

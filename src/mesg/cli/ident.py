@@ -190,7 +190,11 @@ def identify(args) -> None:
                          "no stiffness-compensation ratio")
     options = digital_options(args)
 
-    from mesg.ident.parameters import parse_names
+    from dataclasses import replace
+
+    import numpy as np
+
+    from mesg.ident.parameters import check_names, parse_names
     from mesg.io.analyzer import read_measured
     from mesg.loop import LoopOptions
     from mesg.params import load_params
@@ -198,6 +202,13 @@ def identify(args) -> None:
     start = load_params(args.params)
     nominal = load_params(args.nominal, base=start) if args.nominal else start
     names = parse_names(args.fit) if args.fit is not None else None
+    if names is not None:
+        from mesg.errors import ConfigurationError
+
+        try:
+            check_names(names, start)
+        except ConfigurationError as exc:
+            raise UsageError(f"mesg identify: --fit {args.fit!r}: {exc}") from None
     base = LoopOptions("full", args.model, None, args.outer or "paper",
                        args.outer_damping or 0.0, args.inner or "damped")
 
@@ -213,6 +224,12 @@ def identify(args) -> None:
 
             columns = read_sweep_columns(file)
             uncertainty = columns.uncertainty if columns is not None else None
+            if columns is not None and columns.saturated is not None and \
+                    columns.saturated.shape == measured.frequency_hz.shape:
+                # the DAC clipped there: not the linear loop the model is (left out)
+                data = measured.data.copy()
+                data[columns.saturated] = np.nan
+                measured = replace(measured, data=data)
         if k is None and PRESET_CONFIGURATIONS[test] == "stiffness":
             k = 1.0
         experiment, dropped = experiment_from_frf(
@@ -248,19 +265,22 @@ def identify(args) -> None:
 
 def report_text(result, experiments, args) -> str:
     """The printed report: estimates with intervals, correlations, misfits."""
+    from mesg.ident.parameters import parameter
     points = sum(e.points for e in experiments)
     lines = [f"identified {', '.join(result.names)} from {len(experiments)} file"
              f"{'s' if len(experiments) > 1 else ''} ({points} points, "
              f"{sum(len(e.paths) for e in experiments)} paths); the DSP designed from "
              f"{args.nominal or args.params or 'Table 1'}",
              f"  {'parameter':<10} {'start':>12} {'estimate':>14} "
-             f"{'95 % interval':>29}  {'rel. std':>9}  unit"]
+             f"{'95 % interval':>29}  {'rel. std':>9}  unit (interval: where the misfit "
+             "has risen by t^2 s^2)"]
     for name, unit, s, v, lo, hi, r, linear in zip(
             result.names, result.units, result.start_values, result.values, result.lower,
             result.upper, result.relative_std, result.linear, strict=True):
         mark = " " if linear else "*"
+        spread = f"{r:>9.2g}" if parameter(name).log else f"{'abs ' + format(r, '.2g'):>9}"
         lines.append(f"  {name:<10} {s:>12.5g} {v:>14.8g} [{lo:>12.6g}, {hi:>12.6g}]{mark} "
-                     f"{r:>9.2g}  {unit}")
+                     f"{spread}  {unit}")
     if not result.linear.all():
         lines.append("  * approximate: the residual does not rise at the interval's ends as the "
                      "linearised model says (the response bends within it); measure more to "
@@ -327,8 +347,10 @@ what it shows:
   DSPs run on it, built (Gc, Kc, D, O) from --nominal (before: what the loop ran with),
   from --identified (after: mesg identify's output) and from --params itself (exact:
   the best any identification can reach). Each is swept as the seed does: inner-verify
-  (position coupling pos_y/pos_x, Figs. 6, 12), the stiffness loop (the same without D:
-  D's attenuation) and outer-verify (O's residual rate_out_x/rate_out_y, Fig. 8).
+  (the position coupling pos_y/pos_x), the stiffness loop (excite_x -> pos_y without D
+  over with D: the position attenuation of the seed's Figs. 6, 12) and outer-verify
+  (rate_out_x/rate_out_y: the x output of an x excitation, what O removes). Exit 3 when
+  the loop built from the identified set is not stable.
   Every loop's stability in the DSP comes first; a loop that is not stable is not
   swept, and its numbers are NaN, flagged.
 """
@@ -398,6 +420,12 @@ def retune(args) -> int | None:
     if args.verify:
         sys.stdout.write(_verification_text(plant, after, args.inner or "damped"))
     _write_retune(args, result)
+    if not result.design("after").stable:
+        from mesg.guard import EXIT_UNSTABLE
+
+        sys.stderr.write("mesg: retune: the loop built from the identified set is not stable "
+                         "on the bench (see above)\n")
+        return EXIT_UNSTABLE
     return None
 
 
@@ -420,10 +448,13 @@ def retune_text(result, args) -> str:
         lines.append(f"  {d.label}: {_stability_text(d)}{flag}")
     shown = np.unique(np.linspace(0, f.size - 1, min(f.size, 8)).round().astype(int))
     for quantity, heading in (("position_coupling_db", "position coupling pos_y/pos_x, "
-                                                       "dB (seed Figs. 6, 12)"),
-                              ("position_attenuation_db", "attenuation by D, dB"),
-                              ("outer_residual_db", "outer residual rate_out_x/rate_out_y, "
-                                                    "dB (seed Fig. 8)")):
+                                                       "dB"),
+                              ("position_attenuation_db", "position attenuation by D: "
+                                                          "excite_x -> pos_y without D over "
+                                                          "with D, dB (seed Figs. 6, 12)"),
+                              ("outer_residual_db", "outer residual rate_out_x/rate_out_y "
+                                                    "of outer-verify (what O removes), "
+                                                    "dB")):
         lines.append(f"  {heading}:")
         lines.append("    " + f"{'f, Hz':>9}" + "".join(f"{d.label:>10}"
                                                        for d in result.designs))

@@ -82,9 +82,10 @@ def retune_figure(result, title: str):
 
     figure = Figure(figsize=(8, 9), layout="constrained")
     axes = figure.subplots(3, 1, sharex=True)
-    panels = (("position_coupling_db", "position coupling, dB\npos_y / pos_x (Figs. 6, 12)"),
-              ("position_attenuation_db", "attenuation by D, dB\nwithout D / with D"),
-              ("outer_residual_db", "outer residual, dB\nrate_out_x / rate_out_y (Fig. 8)"))
+    panels = (("position_coupling_db", "position coupling, dB\npos_y / pos_x"),
+              ("position_attenuation_db", "attenuation by D, dB\npos_y without D / with D "
+                                          "(Figs. 6, 12)"),
+              ("outer_residual_db", "outer residual, dB\nrate_out_x / rate_out_y"))
     styles = {"before": ("C3", "--", 1.2), "after": ("C0", "-", 2.4),
               "exact": ("k", ":", 1.4)}
     for ax, (quantity, label) in zip(axes, panels, strict=True):

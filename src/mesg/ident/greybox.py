@@ -31,7 +31,9 @@ dimensionless coordinates, so that its singular values compare across units) giv
 * the covariance s^2 (J^T J)^-1, s^2 the residual variance per degree of freedom (so
   intervals rest on the weights' relative sizes, not on their absolute level, as
   scipy's ``curve_fit`` without ``absolute_sigma``); a parameter whose 95 % interval
-  spans more than a factor :data:`MAX_INTERVAL_FACTOR` is refused as not determined;
+  reaches more than a factor :data:`MAX_INTERVAL_FACTOR` either side (a delay or skew:
+  spans more than :data:`MAX_INTERVAL_SPAN` of its range) is refused as not determined;
+  an estimate on the bound of the search is refused as no minimum;
 * the 95 % interval: where the residual sum of squares has risen by t^2 s^2 (Student's
   t of m - n degrees of freedom), searched on the model along the direction the
   covariance says the other parameters follow, from the Jacobian's t sigma (where a
@@ -59,6 +61,8 @@ from mesg.blocks.controller import ControllerDesign, design_controller
 from mesg.errors import ConfigurationError, MesgError
 from mesg.ident.experiments import Experiment
 from mesg.ident.parameters import (
+    MAX_DELAY_SAMPLES,
+    POSITIVE_RANGE,
     apply,
     check_names,
     default_names,
@@ -71,8 +75,12 @@ from mesg.params.model import GyroParams
 #: A singular value of the scaled Jacobian below this fraction of the largest marks a
 #: combination of parameters the data do not move (finite differences leave ~1e-10).
 RANK_TOLERANCE = 1e-6
-#: A parameter whose 95 % interval spans more than this factor is not determined.
+#: A positive parameter whose 95 % interval reaches more than this factor below or
+#: above its estimate is not determined.
 MAX_INTERVAL_FACTOR = 2.0
+#: A delay or skew whose 95 % interval spans more than this fraction of its search range
+#: (10 samples, 0.4 rad) is not determined.
+MAX_INTERVAL_SPAN = 0.25
 #: With uncertainties: a reduced chi-square above this, with an rms misfit above
 #: MIN_VISIBLE_DB or MIN_VISIBLE_DEG, means the model misses the data (a noiseless
 #: virtual sweep states uncertainties below its own settling transients: a chi-square
@@ -90,8 +98,9 @@ LINEARITY_TOLERANCE = 0.3
 _LIKELIHOOD_DOUBLINGS = 6
 _LIKELIHOOD_BISECTIONS = 5
 #: A bench test determines a direction of relative parameter change when its log
-#: response moves along it by more than this, rms (a 1 % change: 1e-6 of the response).
-DETERMINED_SLOPE = 1e-4
+#: response moves along it by more than this, rms (a 1 % change: 1e-4 of the response,
+#: what a swept-sine analyzer resolves with a few hundred cycles).
+DETERMINED_SLOPE = 1e-2
 #: Relative step of the central differences of the covariance's Jacobian.
 JACOBIAN_STEP = 1e-5
 _IMPEDANCE = ("Je", "C", "H", "lam", "Kn", "spin")
@@ -524,6 +533,16 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
         raise IdentificationError(
             f"identify: {points} measured points for {n} parameters ({', '.join(names)}): "
             f"expected at least {n + 2} (n + 2); measure more points or free fewer")
+    weighted = {e.sigma is not None for e in experiments}
+    if len(weighted) > 1:
+        raise IdentificationError(
+            "identify: "
+            + ", ".join(e.name for e in experiments if e.sigma is not None)
+            + " carry each point's uncertainty, "
+            + ", ".join(e.name for e in experiments if e.sigma is None)
+            + " do not: their residuals are on different scales (complex over the "
+            "uncertainty, log-magnitude and phase) and one fit cannot weigh them against "
+            "each other; fit them separately or give all files with uncertainties")
     problem = _Problem(experiments, start, nominal, design, names)
     lower, upper = _bounds(names, start)
     starts = [("the given start", np.zeros(n))]
@@ -545,7 +564,8 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
         outcomes.append(StartOutcome(label, float(fit.cost), converged, int(fit.nfev)))
         if progress is not None:
             progress(f"start from {label}: cost {fit.cost:.6g}"
-                     f"{'' if converged else ' (not converged)'}, {fit.nfev} iterations")
+                     f"{'' if converged else ' (not converged)'}, {fit.nfev} solver "
+                     "evaluations")
         if converged and (best is None or fit.cost < best.cost):
             best = fit
     if best is None:
@@ -558,6 +578,15 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
     dof = r.size - n
     chi2 = float(r @ r) / dof
     fits, models, start_models = _experiment_fits(problem, u, r)
+    at_bound = tuple(n for n, x, lo_u, hi_u in zip(names, u, lower, upper, strict=True)
+                     if min(x - lo_u, hi_u - x) < 1e-9 * max(1.0, hi_u - lo_u))
+    if at_bound:
+        pronoun = "it" if len(at_bound) == 1 else "them"
+        raise NotIdentifiableError(
+            f"identify: {', '.join(at_bound)} ran to the bound of the search (a factor "
+            f"{POSITIVE_RANGE:g} from the start; the delay 0 to {MAX_DELAY_SAMPLES:g} "
+            f"samples): the data do not hold {pronoun} there; hold {pronoun} (leave out of "
+            "--fit) or give a closer start (--params)", at_bound, at_bound, (), kind="wide")
     J = problem.jacobian(u)
     _, s, vt = np.linalg.svd(J, full_matrices=False)
     _refuse_rank_deficient(problem, u, s, vt)
@@ -569,12 +598,12 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
                                                                      strict=True)])
     logs = np.array([parameter(name).log for name in names])
     wald = t * std
-    _refuse_wide(problem, u, logs & (wald > math.log(MAX_INTERVAL_FACTOR)), wald,
-                 settings.confidence)
+    span = upper - lower
+    _refuse_wide(problem, u, _too_wide(logs, wald, wald, span), wald, settings.confidence)
     below, above = _likelihood_ends(problem, u, float(r @ r), covariance, wald,
                                     t * t * chi2, lower, upper)
     widest = np.maximum(below, above)
-    _refuse_wide(problem, u, logs & (widest > math.log(MAX_INTERVAL_FACTOR)), widest,
+    _refuse_wide(problem, u, _too_wide(logs, below, above, span), widest,
                  settings.confidence)
     with np.errstate(over="ignore"):
         lo = np.array([value_of(v0, n, x - b) for v0, n, x, b in zip(
@@ -692,16 +721,56 @@ def _refuse_rank_deficient(problem: _Problem, u: np.ndarray, s: np.ndarray,
     deficient = s < RANK_TOLERANCE * s[0]
     if not deficient.any():
         return
-    combos = [_combination(v, problem.names) for v in vt[deficient]]
+    basis = _sparse_basis(vt[deficient])
+    combos = [_combination(v, problem.names) for v in basis]
     involved = tuple(dict.fromkeys(p for _, ps in combos for p in ps))
-    tests = _tests_determining(problem, u, vt[deficient].T)
+    tests = _tests_determining(problem, u, (basis / np.linalg.norm(basis, axis=1)[:, None]).T)
     which = (f"the {' or '.join(tests)} test would determine it" if tests else
              "no swept-sine test of the bench determines it")
     raise NotIdentifiableError(
         f"identify: the data do not determine {'; '.join(c for c, _ in combos)} (every "
-        f"response is unchanged along it: singular value {s[-1] / s[0]:.1e} of the "
-        f"largest); hold one of {', '.join(involved)} (leave it out of --fit), or measure "
+        f"response is unchanged along {'it' if len(combos) == 1 else 'each'}: singular "
+        f"value {s[-1] / s[0]:.1e} of the "
+        f"largest); hold {_how_many(len(combos))} of {', '.join(involved)} (leave "
+        f"{'it' if len(combos) == 1 else 'them'} out of --fit), or measure "
         f"more: {which}", tuple(c for c, _ in combos), involved, tests)
+
+
+def _too_wide(logs: np.ndarray, below: np.ndarray, above: np.ndarray, span: np.ndarray
+              ) -> np.ndarray:
+    """Per parameter: its interval reaches more than a factor :data:`MAX_INTERVAL_FACTOR`
+    below or above the estimate (positive quantities), or spans more than
+    :data:`MAX_INTERVAL_SPAN` of its search range (the delay, the skew)."""
+    widest = np.maximum(below, above)
+    return np.where(logs, widest > math.log(MAX_INTERVAL_FACTOR),
+                    below + above > MAX_INTERVAL_SPAN * span)
+
+
+def _sparse_basis(null: np.ndarray) -> np.ndarray:
+    """The rows of ``null`` (an orthonormal basis of the undetermined directions) in
+    reduced row echelon form: the same span, each combination with as few parameters as
+    elimination gives (``Kv^1 Ks^-1`` and ``Ka^1 Ks^-1`` rather than two rotations of
+    them)."""
+    basis = null.copy()
+    row = 0
+    for column in range(basis.shape[1]):
+        if row == basis.shape[0]:
+            break
+        pivot = row + int(np.argmax(np.abs(basis[row:, column])))
+        if abs(basis[pivot, column]) < 1e-3:  # noise of the SVD, not a direction
+            continue
+        basis[[row, pivot]] = basis[[pivot, row]]
+        basis[row] /= basis[row, column]
+        for other in range(basis.shape[0]):
+            if other != row:
+                basis[other] -= basis[other, column] * basis[row]
+        row += 1
+    basis[np.abs(basis) < 1e-3] = 0.0
+    return basis[:row]
+
+
+def _how_many(count: int) -> str:
+    return {1: "one", 2: "two", 3: "three"}.get(count, str(count))
 
 
 def _refuse_wide(problem: _Problem, u: np.ndarray, wide: np.ndarray, half: np.ndarray,
@@ -791,8 +860,8 @@ def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
     names = check_names(default_names(start) if names is None else names, start)
     without = identify(experiments, start, nominal=nominal, design=design, names=names,
                        settings=settings, progress=progress)
-    if "delay" in names:
-        return without, None
+    if "delay" in names or all(e.digital is None for e in experiments):
+        return without, None  # the continuous model has no computation delay
     settings = settings or FitSettings()
     delay0 = start_value(start, "delay")
     try:

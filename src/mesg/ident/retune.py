@@ -5,11 +5,12 @@ D and O — from the identified set instead (:meth:`mesg.loop.Loop.build` with i
 nominal). On the virtual bench the true plant is known, so each design is measured the
 way the seed measures it:
 
-* **position coupling** (seed Figs. 6, 12): the inner-verify sweep, excite_x -> pos_y
-  over excite_x -> pos_x, dB; the **position attenuation** of D is the coupling of the
-  stiffness loop (no D, the same Kc) over it;
-* **outer residual** (seed Figs. 7, 8): the outer-verify sweep, excite_x -> rate_out_x
-  over excite_x -> rate_out_y, dB: the x output of an x excitation is what O removes.
+* **position coupling**: the inner-verify sweep, excite_x -> pos_y over excite_x ->
+  pos_x, dB; the **position attenuation** of D (seed Figs. 6, 12): excite_x -> pos_y of
+  the stiffness loop (no D, the same Kc) over that of the inner loop;
+* **outer residual**: the outer-verify sweep (seed Fig. 7), excite_x -> rate_out_x over
+  excite_x -> rate_out_y, dB: the x output of an x excitation, which O removes (the
+  seed's Fig. 8 attenuation, drive_y over rate_out_y, is unchanged by O).
 
 Three designs are measured on the same plant and sweep: *before* (the nominal set the
 loop ran with), *after* (the identified set) and *exact* (the true plant itself, the
@@ -49,6 +50,7 @@ class DesignOnBench:
     stability : dict of str to LoopStability
         Per test (inner-verify, outer-verify, stiffness), the DSP loop's verdict.
     position_coupling_db, outer_residual_db, position_attenuation_db : ndarray
+        (the attenuation as the seed defines it: excite_x -> pos_y without D over with D)
         Per sweep frequency (NaN where the loop was not stable or the rotor was lost).
     """
 
@@ -122,8 +124,12 @@ def _measure(plant: GyroParams, nominal: GyroParams, label: str, options: LoopOp
     inner, outer, stiff = (results[t] for t in ("inner-verify", "outer-verify", "stiffness"))
     coupling = _ratio_db(inner, "pos_y", "pos_x") if inner is not None else nothing
     residual = _ratio_db(outer, "rate_out_x", "rate_out_y") if outer is not None else nothing
-    without_d = _ratio_db(stiff, "pos_y", "pos_x") if stiff is not None else nothing
-    return DesignOnBench(label, nominal, stability, coupling, residual, without_d - coupling)
+    attenuation = nothing
+    if inner is not None and stiff is not None:  # the seed's: excite_x -> pos_y without D
+        with np.errstate(divide="ignore", invalid="ignore"):  # over with D
+            attenuation = 20 * np.log10(np.abs(stiff.frf.path("excite_x", "pos_y")
+                                               / inner.frf.path("excite_x", "pos_y")))
+    return DesignOnBench(label, nominal, stability, coupling, residual, attenuation)
 
 
 def retune_on_bench(plant: GyroParams, before: GyroParams, after: GyroParams, *,

@@ -830,7 +830,10 @@ def identify_vibration(loop: Loop, data: VibrationData, *,
                                       "more frequencies")
         wa = w[:, None] * A
         var = np.real(np.diag(np.linalg.inv(wa.conj().T @ wa)))
-        var = var * (1.0 if absolute else chi2 / dof) / 2  # each component (circular)
+        # per real component (circular): with sigmas (the rms of |error| of a complex
+        # value) half the complex variance; without, the residual's variance per real
+        # component, chi2 / dof (dof counts real components)
+        var = var * (0.5 if absolute else chi2 / dof)
         coupling, eps = sol[:n], complex(sol[n])
         eps_cov = np.eye(2) * var[n]
         c_cov = [np.eye(2) * v for v in var[:n]]
