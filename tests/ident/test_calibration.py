@@ -174,7 +174,8 @@ def test_noisy_sweeps_interval_holds_the_true_k_star(noisy):
 
 def test_explicit_names_are_not_held_but_refused(noisy):
     _, nominal, experiments = noisy
-    with pytest.raises(NotIdentifiableError, match="C, lam"):
+    # C (with lambda) is what noise leaves undetermined: refused, named, not held
+    with pytest.raises(NotIdentifiableError, match=r"C(, lam)? (only within|ran to the bound)"):
         calibrate_stiffness(experiments, nominal, names=("Je", "C", "H", "lam", "Kn"),
                             hold_undetermined=False)
 

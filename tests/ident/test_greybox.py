@@ -289,3 +289,27 @@ def test_a_delay_the_data_need_is_added_and_one_they_do_not_is_held():
                                            names=names, settings=ONE_START)
     assert not decision.kept and "do not need it" in decision.text
     assert result.names == names
+
+
+def test_a_point_far_outside_its_stated_uncertainty_is_down_weighted():
+    """Closed-loop data with a stated uncertainty of 1e-3 of the response and noise to
+    match, one point off by 40 of its sigmas (an analyzer's block scatter understating
+    the error): Student-t weights keep the fit on the truth (plain least squares would be
+    pulled by it) and the point is named."""
+    true = isotropic_gyro()
+    design = design_controller(true)
+    f = np.geomspace(5, 1000, 30)
+    (clean,) = exact_experiments(true, true, design, ("closed-loop",), f)
+    rng = np.random.default_rng(4)
+    sigma = 1e-3 * np.abs(clean.data)
+    noise = sigma / np.sqrt(2) * (rng.standard_normal(sigma.shape)
+                                  + 1j * rng.standard_normal(sigma.shape))
+    noise[20] += 40 * sigma[20]
+    names = ("Je", "H", "Kn")
+    result = identify([replace(clean, data=clean.data + noise, sigma=sigma)], true,
+                      nominal=true, design=design, names=names, settings=ONE_START)
+    truth = np.array([start_value(true, n) for n in names])
+    assert np.all((result.lower <= truth) & (truth <= result.upper))
+    # measured: 1.3e-3 at most (H); weighted alike, the point pulls Kn 5.6e-3 off
+    assert relative_errors(result, true).max() < 2e-3
+    assert any(f"{f[20]:.4g} Hz" in note and "weight" in note for note in result.understated)

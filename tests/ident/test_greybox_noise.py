@@ -5,10 +5,10 @@ white pick-off noise of 1e-5 V/sqrt(Hz) at the ADC (a few per cent of the respon
 the top of the band), fitted for Je, H and Kn from a start 15-20 % off:
 
 * over 50 seeded sweeps the true values lie inside the reported 95 % intervals in 93 %
-  of the 150 cases (Je 94 %, H 96 %, Kn 90 %; measured on this machine, deterministic
+  of the 150 cases (Je 94 %, H 96 %, Kn 88 %; measured on this machine, deterministic
   for the seeds), within the 90-99 % the issue asks;
 * four times the integration cycles halve the intervals (1/sqrt(N)): measured ratio
-  1.82-1.96 (per parameter) from 10 to 40 cycles;
+  1.79-1.95 (per parameter) from 10 to 40 cycles;
 * the estimates are unbiased: their mean error is within 3 standard errors of 0.
 """
 

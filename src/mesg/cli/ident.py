@@ -296,6 +296,8 @@ def report_text(result, experiments, args) -> str:
                  f"of freedom), Jacobian condition {result.condition:.3g}, "
                  f"{result.evaluations} model evaluations, {len(result.starts)} starts "
                  f"(best: {min(result.starts, key=lambda s: s.cost).label})")
+    for note in result.understated:
+        lines.append(f"  note: {note}")
     for e in result.experiments:
         chi = f", reduced chi-square {e.reduced_chi2:.3g}" if e.reduced_chi2 is not None \
             else ""

@@ -97,6 +97,14 @@ LINEARITY_TOLERANCE = 0.3
 #: The search for an interval's end doubles the step at most this often, then bisects.
 _LIKELIHOOD_DOUBLINGS = 6
 _LIKELIHOOD_BISECTIONS = 5
+#: Degrees of freedom of a point's stated uncertainty (8 blocks of a complex ratio):
+#: its standardised error is Student-t with these, and weighted as such.
+UNCERTAINTY_DOF = 14
+#: A parameter more than this share of whose information comes from one measured point
+#: is named (its interval rests on that point).
+ONE_POINT_SHARE = 0.5
+#: Re-weighted fits at most (the weights settle in two to four).
+REWEIGHT_PASSES = 6
 #: A bench test determines a direction of relative parameter change when its log
 #: response moves along it by more than this, rms (a 1 % change: 1e-4 of the response,
 #: what a swept-sine analyzer resolves with a few hundred cycles).
@@ -250,6 +258,12 @@ class Identification:
         The set the measured DSP was designed from.
     fitted, started : tuple of ndarray
         Per experiment, the model of its paths at the estimate and at the start.
+    understated : tuple of str
+        Warnings on the weights: the points whose Student-t weight fell below a half
+        (their error far exceeds their stated uncertainty), and the parameters whose
+        information comes mostly from one point (:data:`ONE_POINT_SHARE`), each named.
+    fitted_experiments : tuple of Experiment
+        The experiments as fitted (uncertainties over the square roots of the weights).
     linear : ndarray of bool
         Per name: both ends of the interval found on the model lie within
         :data:`LINEARITY_TOLERANCE` of the Jacobian's t sigma; False marks an interval
@@ -277,6 +291,8 @@ class Identification:
     fitted: tuple[np.ndarray, ...]
     started: tuple[np.ndarray, ...]
     linear: np.ndarray
+    understated: tuple[str, ...] = ()
+    fitted_experiments: tuple = ()
 
     @property
     def condition(self) -> float:
@@ -301,6 +317,7 @@ class Identification:
             "experiments": [vars(e) for e in self.experiments],
             "starts": [vars(s) for s in self.starts],
             "evaluations": self.evaluations,
+            "understated_points": list(self.understated),
         }
 
 
@@ -573,7 +590,8 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
             f"identify: no start converged in {settings.max_iterations} iterations "
             f"({len(starts)} starts; best cost {min(o.cost for o in outcomes):.3g}); "
             "raise the iterations, give a closer start (--params) or free fewer parameters")
-    u = best.x
+    u, understated = _reweight_understated(problem, best.x, lower, upper, settings,
+                                           progress)
     r = problem.residuals(u)
     dof = r.size - n
     chi2 = float(r @ r) / dof
@@ -614,10 +632,116 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
         (np.abs(above / wald - 1) <= LINEARITY_TOLERANCE)
     correlation = covariance / np.outer(std, std)
     units = tuple(parameter(name).unit for name in names)
+    understated = understated + _resting_on_one_point(problem, J)
     return Identification(names, units, start, problem.plant(u), starts_values, values, lo,
                           hi, std, correlation, s, chi2, dof, settings.confidence, fits,
                           tuple(outcomes), problem.evaluations, nominal, models, start_models,
-                          linear)
+                          linear, understated, problem.experiments)
+
+
+def _reweight_understated(problem: _Problem, u: np.ndarray, lower: np.ndarray,
+                          upper: np.ndarray, settings: FitSettings,
+                          progress: Callable[[str], None] | None
+                          ) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Iteratively re-weighted least squares for a Student-t error: each point with a
+    stated uncertainty gets the weight (nu + 2) / (nu + |z|^2), z its standardised
+    complex error at the fit (on the typical point's scale: the median |z|^2 is that of
+    a chi-square of 2) and nu = :data:`UNCERTAINTY_DOF` the degrees of freedom of that
+    uncertainty, until the weights settle (at most :data:`REWEIGHT_PASSES` fits).
+    ``problem.experiments`` are replaced by the re-weighted ones.
+
+    Why: a point's uncertainty is itself an estimate (the scatter of 8 sub-blocks), so
+    its standardised error is Student-t, not normal: a weight of 1 for every point, as
+    plain least squares gives, lets a point whose uncertainty came out far too small
+    pull the fit. It happens where noise passes a lightly damped mode: the noise is
+    narrowband, correlated over longer than a sub-block, and the scatter understates
+    the error several times (measured: 7 sigma at the outer loop's nutation notch, which
+    alone pulled C to 2.4 times its value). A typical point (|z|^2 about 2) keeps its
+    weight; a 7-sigma one keeps a seventh.
+
+    Returns
+    -------
+    (ndarray, tuple of str)
+        The coordinates and, per point whose weight fell below a half, what it was.
+    """
+    from scipy.optimize import least_squares
+
+    if all(e.sigma is None for e in problem.experiments):
+        return u, ()
+    original = problem.experiments
+    weights = [None if e.sigma is None else np.ones(e.data.shape) for e in original]
+    nu = UNCERTAINTY_DOF
+    for _ in range(REWEIGHT_PASSES):
+        r = problem.residuals(u)
+        offset, errors = 0, []
+        for e, e0 in zip(problem.experiments, original, strict=True):
+            size = e.points
+            part = r[offset:offset + 2 * size]
+            offset += 2 * size
+            # the error against the point's own stated uncertainty (not the re-weighted)
+            errors.append(None if e0.sigma is None else
+                          (part[:size] ** 2 + part[size:] ** 2).reshape(e.data.shape)
+                          * (e.sigma / e0.sigma) ** 2)
+        # on the scale of the typical point (the median |z|^2 over that of chi-square 2,
+        # 2 ln 2): the uncertainties' common level is the residual variance's business
+        level = float(np.median(np.concatenate([z.ravel() for z in errors
+                                                if z is not None]))) / (2 * math.log(2))
+        new_weights = [None if z is None else (nu + 2) / (nu + z / max(level, 1e-300))
+                       for z in errors]
+        change = max(float(np.max(np.abs(w - w0))) for w, w0 in zip(new_weights, weights,
+                                                                     strict=True)
+                     if w is not None)
+        weights = new_weights
+        problem.experiments = tuple(
+            e if w is None else replace(e, sigma=e.sigma / np.sqrt(w))
+            for e, w in zip(original, weights, strict=True))
+        if change < 1e-3:
+            break
+        u = least_squares(problem.residuals, u, bounds=(lower, upper), method="trf",
+                          x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12,
+                          max_nfev=settings.max_iterations).x
+    notes = []
+    for e, w in zip(original, weights, strict=True):
+        if w is None:
+            continue
+        for i, k in zip(*np.nonzero(w < 0.5), strict=True):
+            notes.append(f"{e.name} {e.paths[k][0]}->{e.paths[k][1]} at "
+                         f"{e.frequency_hz[i]:.4g} Hz: error "
+                         f"{math.sqrt(((nu + 2) / w[i, k] - nu) / 2):.3g} times the typical "
+                         f"point's against its stated uncertainty, weight {w[i, k]:.2g}")
+    if notes and progress is not None:
+        progress(f"{len(notes)} point(s) far outside their stated uncertainty, "
+                 "down-weighted (Student-t)")
+    return u, tuple(notes)
+
+
+def _resting_on_one_point(problem: _Problem, J: np.ndarray) -> tuple[str, ...]:
+    """The parameters more than :data:`ONE_POINT_SHARE` of whose information (the sum
+    of squares of their Jacobian column) comes from one measured point (all the paths
+    of one experiment at one frequency: one record), each named with that point: its
+    interval then rests on that one point's stated uncertainty."""
+    info = J ** 2
+    notes, offset = [], 0
+    shares = []
+    for e in problem.experiments:
+        size = e.points
+        part = info[offset:offset + 2 * size]
+        offset += 2 * size
+        per_point = (part[:size] + part[size:]).reshape(*e.data.shape, -1).sum(axis=1)
+        shares.append((e, per_point))
+    total = info.sum(axis=0)
+    for j, name in enumerate(problem.names):
+        if total[j] <= 0:
+            continue
+        e, per_point = max(shares, key=lambda item: item[1][:, j].max())
+        i = int(np.argmax(per_point[:, j]))
+        share = float(per_point[i, j] / total[j])
+        if share > ONE_POINT_SHARE:
+            notes.append(f"{name}: {100 * share:.0f} % of what the data say of it comes from "
+                         f"{e.name} at {e.frequency_hz[i]:.4g} Hz alone; its interval rests "
+                         "on that point's stated uncertainty (least reliable at a sharp "
+                         "notch or peak)")
+    return tuple(notes)
 
 
 def _likelihood_ends(problem: _Problem, u: np.ndarray, rss: float, covariance: np.ndarray,
