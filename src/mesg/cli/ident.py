@@ -92,7 +92,7 @@ def _ratio(text: str) -> float | None:
 
 
 def _path(text: str | None) -> tuple[str, str] | None:
-    if text is None:
+    if text in (None, "", "-"):
         return None
     from mesg.cli.common import INPUTS, OUTPUTS
 
@@ -114,9 +114,10 @@ def add_identify(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stiffness-comp", metavar="K[,K...]", default=None,
                    help="k of the closed-loop and stiffness tests (default 1); one for all "
                         "or one per file, - for a file whose test has none")
-    p.add_argument("--path", metavar="INPUT:OUTPUT", default=None,
+    p.add_argument("--path", metavar="IN:OUT[,IN:OUT...]", default=None,
                    help="the path an analyzer's single-channel file measured, e.g. "
-                        "excite_x:pos_y (default: a file with signal names gives its own)")
+                        "excite_x:pos_y; one for all files or one per file, - for a file "
+                        "with signal names (default: such a file gives its own)")
     p.add_argument("--fit", metavar="NAMES", default=None,
                    help="free parameters, comma-separated (default: Je,C,H,lam,Kn; see "
                         "below)")
@@ -182,7 +183,7 @@ def identify(args) -> None:
     count = len(args.files)
     tests = _per_file(args.test, count, "--test", _test)
     ks = _per_file(args.stiffness_comp, count, "--stiffness-comp", _ratio)
-    path = _path(args.path)
+    paths = _per_file(args.path, count, "--path", _path)
     _refuse_unused(args, tests)
     for test, k, name in zip(tests, ks, args.files, strict=True):
         if k is not None and PRESET_CONFIGURATIONS[test] != "stiffness":
@@ -216,7 +217,7 @@ def identify(args) -> None:
 
     experiments = []
     nyquist = start.electronics.sample_rate_hz / 2
-    for file, test, k in zip(args.files, tests, ks, strict=True):
+    for file, test, k, path in zip(args.files, tests, ks, paths, strict=True):
         measured = read_measured(file)
         uncertainty = None
         if measured.metadata.get("format") == "CSV":

@@ -90,6 +90,7 @@ from mesg.digital.simulate import MAX_STEPS, simulate_runs
 from mesg.errors import ConfigurationError, MeasuredDataError, MesgError
 from mesg.files import CsvTable, read_csv_table
 from mesg.finite import real_number, require_instance
+from mesg.ident.greybox import IdentificationError
 from mesg.ident.parameters import apply, check_names, parameter
 from mesg.loop import Loop
 from mesg.response import check_frequency_axis
@@ -120,10 +121,6 @@ _NOISE_BINS = 8
 _WIDE = math.log(2.0)
 _MOUNTING_NAMES = {1: "normal", -1: "reversed"}
 _Z95 = 1.959963984540054
-
-
-class IdentificationError(ConfigurationError):
-    """The runs cannot separate the misalignment from the loop's coupling."""
 
 
 @dataclass(frozen=True)
@@ -591,9 +588,9 @@ def read_vibration_csv(path: str | Path) -> VibrationData:
 def _quantile(dof: int, absolute: bool) -> float:
     if absolute:
         return _Z95
-    from scipy.stats import t as student
+    from scipy.special import stdtrit  # Student's t quantile, without scipy.stats
 
-    return float(student.ppf(0.975, dof))
+    return float(stdtrit(dof, 0.975))
 
 
 @dataclass(frozen=True)
