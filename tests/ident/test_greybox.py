@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from support.ident_gyros import anisotropic_gyro, isotropic_gyro
 
 from mesg.bench.analyzer import SweepSettings
 from mesg.bench.procedures import PRESETS, run_preset
@@ -35,30 +36,8 @@ from mesg.ident.greybox import (
 )
 from mesg.ident.parameters import apply, check_names, start_value
 from mesg.loop import Loop
-from mesg.params import load_params
 
 ONE_START = FitSettings(random_starts=0, data_starts=False)
-
-
-def isotropic_gyro():
-    """A heavier, faster rotor with less damping and a stiffer negative spring."""
-    p = load_params()
-    r = p.rotor
-    w = r.spin_rad_s * 1.25
-    return replace(p, rotor=replace(r, Je=(9.0e-13, 9.0e-13), spin_rpm=r.spin_rpm * 1.25,
-                                    H=r.Jz * w, C=(3.0e-11, 3.0e-11),
-                                    lam=(3.0e-11 * w, 3.0e-11 * w)),
-                   electronics=replace(p.electronics, Kn=(4.0e-6, 4.0e-6)))
-
-
-def anisotropic_gyro():
-    p = load_params()
-    r = p.rotor
-    w = r.spin_rad_s * 1.1
-    return replace(p, rotor=replace(r, Je=(8.0e-13, 9.5e-13), spin_rpm=r.spin_rpm * 1.1,
-                                    H=r.Jz * w, C=(3.0e-11, 3.6e-11),
-                                    lam=(3.0e-11 * w, 3.6e-11 * w)),
-                   electronics=replace(p.electronics, Kn=(3.8e-6, 4.3e-6)))
 
 
 def exact_experiments(true, nominal, design, tests, f):
@@ -313,3 +292,21 @@ def test_a_point_far_outside_its_stated_uncertainty_is_down_weighted():
     # measured: 1.3e-3 at most (H); weighted alike, the point pulls Kn 5.6e-3 off
     assert relative_errors(result, true).max() < 2e-3
     assert any(f"{f[20]:.4g} Hz" in note and "weight" in note for note in result.understated)
+
+
+def test_anisotropic_gyro_from_bench_sweeps():
+    """The anisotropic rotor's nine per-axis parameters from sweeps of the virtual
+    analyzer (time domain), each 30 % off at the start: back to better than 1e-6."""
+    true = anisotropic_gyro()
+    nominal = replace(true, rotor=replace(true.rotor, Je=(8.3e-13, 9.2e-13),
+                                          H=true.rotor.H * 1.02))
+    loop = Loop.build(true, nominal=nominal)
+    settings = SweepSettings(2, 2000, points=21, settle_min_s=0.5)
+    experiments = []
+    for test, k in (("inner-verify", None), ("outer-verify", None), ("closed-loop", 1.0)):
+        _, sweep = run_preset(loop, test, settings, stiffness_comp=k)
+        experiments.append(experiment_from_sweep(sweep, test, stiffness_comp=k))
+    names = ("Je_x", "Je_y", "C_x", "C_y", "H", "lam_x", "lam_y", "Kn_x", "Kn_y")
+    result = identify(experiments, off_by_30_percent(true, names, seed=1), nominal=nominal,
+                      names=names, settings=ONE_START)
+    assert relative_errors(result, true).max() < 1e-6

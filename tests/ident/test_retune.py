@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from support.cli import assert_one_line, run
+from support.ident_gyros import isotropic_gyro as gyro
 
 from mesg.bench.analyzer import SweepSettings
 from mesg.bench.procedures import run_preset
@@ -19,18 +20,7 @@ from mesg.ident.experiments import experiment_from_sweep
 from mesg.ident.greybox import FitSettings, identify
 from mesg.ident.retune import retune_on_bench
 from mesg.loop import Loop
-from mesg.params import load_params
 from mesg.params.writing import params_toml
-
-
-def gyro():
-    p = load_params()
-    r = p.rotor
-    w = r.spin_rad_s * 1.25
-    return replace(p, rotor=replace(r, Je=(9.0e-13, 9.0e-13), spin_rpm=r.spin_rpm * 1.25,
-                                    H=r.Jz * w, C=(3.0e-11, 3.0e-11),
-                                    lam=(3.0e-11 * w, 3.0e-11 * w)),
-                   electronics=replace(p.electronics, Kn=(4.0e-6, 4.0e-6)))
 
 
 def five_percent_off(true):

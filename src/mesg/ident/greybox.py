@@ -73,8 +73,11 @@ from mesg.ident.parameters import (
 from mesg.params.model import GyroParams
 
 #: A singular value of the scaled Jacobian below this fraction of the largest marks a
-#: combination of parameters the data do not move (finite differences leave ~1e-10).
-RANK_TOLERANCE = 1e-6
+#: combination of parameters the data do not move: the structural ones measured here sit
+#: at 1e-9 to 4e-9 (the differences' rounding), a weakly determined parameter of
+#: noiseless data at 1e-6 (lambda_x of an anisotropic rotor): that one is the intervals'
+#: business, not the rank's.
+RANK_TOLERANCE = 1e-7
 #: A positive parameter whose 95 % interval reaches more than this factor below or
 #: above its estimate is not determined.
 MAX_INTERVAL_FACTOR = 2.0
