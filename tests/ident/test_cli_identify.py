@@ -164,7 +164,7 @@ def test_saturated_points_are_left_out(capsys, sweeps, tmp_path):
                                sweeps / "nominal.toml", "--fit", "Je,Kn", "--starts", "0",
                                "--delay", "held", "--out", out, "--quiet")
     assert code == 0, stderr
-    assert "(16 points, 1 paths)" in stdout
+    assert "(16 points, 1 path)" in stdout
     true, identified = load_params(sweeps / "true.toml"), load_params(out)
     assert np.isclose(identified.rotor.Je[0], true.rotor.Je[0], rtol=1e-6)
 

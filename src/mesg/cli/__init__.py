@@ -89,7 +89,7 @@ COMMANDS: dict[str, Command] = {
     "compare": Command("a measured FRF against the model: overlay and errors",
                        bench.add_compare, bench.compare, GUARD_EPILOG),
     "identify": Command("the physical parameters (Je, C, H, lambda, Kn, gains, delay) from "
-                        "measured FRFs, several tests at once: estimates, 95 %% intervals, "
+                        "measured FRFs, several tests at once: estimates with intervals, "
                         "what the data cannot determine", ident.add_identify, ident.identify,
                         ident.IDENTIFY_EPILOG),
     "retune": Command("rebuild Kc, D and O from an identified set and measure on the virtual "

@@ -79,7 +79,7 @@ def _test(text: str) -> str:
 
 
 def _ratio(text: str) -> float | None:
-    if text in ("", "-"):
+    if text in ("", "-", "none"):
         return None
     try:
         value = float(text)
@@ -87,12 +87,12 @@ def _ratio(text: str) -> float | None:
         value = float("nan")
     if not 0 <= value <= 10:
         raise UsageError(f"mesg identify: --stiffness-comp {text!r}: expected a ratio 0 to 10 "
-                         "(or - for a file whose test has none)")
+                         "(or none for a file whose test has none)")
     return value
 
 
 def _path(text: str | None) -> tuple[str, str] | None:
-    if text in (None, "", "-"):
+    if text in (None, "", "-", "none"):
         return None
     from mesg.cli.common import INPUTS, OUTPUTS
 
@@ -113,11 +113,12 @@ def add_identify(p: argparse.ArgumentParser) -> None:
                         "one for all files or one per file")
     p.add_argument("--stiffness-comp", metavar="K[,K...]", default=None,
                    help="k of the closed-loop and stiffness tests (default 1); one for all "
-                        "or one per file, - for a file whose test has none")
+                        "or one per file, none for a file whose test has none (e.g. "
+                        "none,1)")
     p.add_argument("--path", metavar="IN:OUT[,IN:OUT...]", default=None,
                    help="the path an analyzer's single-channel file measured, e.g. "
-                        "excite_x:pos_y; one for all files or one per file, - for a file "
-                        "with signal names (default: such a file gives its own)")
+                        "excite_x:pos_y; one for all files or one per file, none for a "
+                        "file with signal names (default: such a file gives its own)")
     p.add_argument("--fit", metavar="NAMES", default=None,
                    help="free parameters, comma-separated (default: Je,C,H,lam,Kn; see "
                         "below)")
@@ -264,17 +265,21 @@ def identify(args) -> None:
     _write_outputs(args, result, experiments, decision)
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def report_text(result, experiments, args) -> str:
     """The printed report: estimates with intervals, correlations, misfits."""
     from mesg.ident.parameters import parameter
     points = sum(e.points for e in experiments)
     lines = [f"identified {', '.join(result.names)} from {len(experiments)} file"
              f"{'s' if len(experiments) > 1 else ''} ({points} points, "
-             f"{sum(len(e.paths) for e in experiments)} paths); the DSP designed from "
+             f"{_count(sum(len(e.paths) for e in experiments), 'path')}); the DSP designed "
+             "from "
              f"{args.nominal or args.params or 'Table 1'}",
              f"  {'parameter':<10} {'start':>12} {'estimate':>14} "
-             f"{'95 % interval':>29}  {'rel. std':>9}  unit (interval: where the misfit "
-             "has risen by t^2 s^2)"]
+             f"{'95 % interval':>29}  {'rel. std':>9}  unit"]
     for name, unit, s, v, lo, hi, r, linear in zip(
             result.names, result.units, result.start_values, result.values, result.lower,
             result.upper, result.relative_std, result.linear, strict=True):
@@ -319,9 +324,11 @@ def _write_outputs(args, result, experiments, decision=None) -> None:
                   f"(tests: {args.test}; free: {', '.join(result.names)}; the DSP designed "
                   f"from {args.nominal or args.params or 'Table 1'}).\n"
                   + "\n".join(f"{n} = {v:.10g} {u}, 95 % [{lo:.6g}, {hi:.6g}]"
-                              for n, u, v, lo, hi in zip(result.names, result.units,
-                                                         result.values, result.lower,
-                                                         result.upper, strict=True)))
+                              + ("" if linear else " (approximate: asymmetric)")
+                              for n, u, v, lo, hi, linear in zip(
+                                  result.names, result.units, result.values, result.lower,
+                                  result.upper, result.linear, strict=True))
+                  + "".join(f"\nnote: {note}" for note in result.understated))
         write_atomic(args.out, params_toml(result.estimate, header))
         written.append(args.out)
     if args.json:

@@ -90,6 +90,8 @@ MAX_INTERVAL_SPAN = 0.25
 #: of 100 at 1e-6 dB is a model that describes the data).
 MAX_REDUCED_CHI2 = 100.0
 MIN_VISIBLE_DB = 0.1
+#: ... and above this whatever the misfit in dB (a model 100 uncertainties off).
+MAX_REDUCED_CHI2_ALWAYS = 1e4
 MIN_VISIBLE_DEG = 1.0
 #: Without uncertainties: an rms misfit above these means the model misses the data.
 MAX_RMS_DB = 3.0
@@ -106,6 +108,8 @@ UNCERTAINTY_DOF = 14
 #: A parameter more than this share of whose information comes from one measured point
 #: is named (its interval rests on that point).
 ONE_POINT_SHARE = 0.5
+#: Frequencies listed in a note, at most.
+MAX_LISTED = 4
 #: Re-weighted fits at most (the weights settle in two to four).
 REWEIGHT_PASSES = 6
 #: A bench test determines a direction of relative parameter change when its log
@@ -320,7 +324,8 @@ class Identification:
             "experiments": [vars(e) for e in self.experiments],
             "starts": [vars(s) for s in self.starts],
             "evaluations": self.evaluations,
-            "understated_points": list(self.understated),
+            "notes": list(self.understated),
+            "correlation_order": list(self.names),
         }
 
 
@@ -593,12 +598,16 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
             f"identify: no start converged in {settings.max_iterations} iterations "
             f"({len(starts)} starts; best cost {min(o.cost for o in outcomes):.3g}); "
             "raise the iterations, give a closer start (--params) or free fewer parameters")
+    original = problem.experiments
     u, understated = _reweight_understated(problem, best.x, lower, upper, settings,
                                            progress)
     r = problem.residuals(u)
     dof = r.size - n
     chi2 = float(r @ r) / dof
-    fits, models, start_models = _experiment_fits(problem, u, r)
+    J = problem.jacobian(u)
+    _, s, vt = np.linalg.svd(J, full_matrices=False)
+    _refuse_rank_deficient(problem, u, s, vt)
+    fits, models, start_models = _experiment_fits(problem, u, original)
     at_bound = tuple(n for n, x, lo_u, hi_u in zip(names, u, lower, upper, strict=True)
                      if min(x - lo_u, hi_u - x) < 1e-9 * max(1.0, hi_u - lo_u))
     if at_bound:
@@ -608,9 +617,6 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
             f"{POSITIVE_RANGE:g} from the start; the delay 0 to {MAX_DELAY_SAMPLES:g} "
             f"samples): the data do not hold {pronoun} there; hold {pronoun} (leave out of "
             "--fit) or give a closer start (--params)", at_bound, at_bound, (), kind="wide")
-    J = problem.jacobian(u)
-    _, s, vt = np.linalg.svd(J, full_matrices=False)
-    _refuse_rank_deficient(problem, u, s, vt)
     covariance = chi2 * (vt.T / s ** 2) @ vt
     std = np.sqrt(np.diag(covariance))
     t = float(stdtrit(dof, 0.5 + settings.confidence / 2))
@@ -705,13 +711,20 @@ def _reweight_understated(problem: _Problem, u: np.ndarray, lower: np.ndarray,
                           max_nfev=settings.max_iterations).x
     notes = []
     for e, w in zip(original, weights, strict=True):
-        if w is None:
+        if w is None or not (w < 0.5).any():
             continue
-        for i, k in zip(*np.nonzero(w < 0.5), strict=True):
-            notes.append(f"{e.name} {e.paths[k][0]}->{e.paths[k][1]} at "
-                         f"{e.frequency_hz[i]:.4g} Hz: error "
-                         f"{math.sqrt(((nu + 2) / w[i, k] - nu) / 2):.3g} times the typical "
-                         f"point's against its stated uncertainty, weight {w[i, k]:.2g}")
+        low = np.argwhere(w < 0.5)
+        worst = tuple(low[np.argmin(w[tuple(low.T)])])
+        where = ", ".join(f"{e.frequency_hz[i]:.4g} Hz" for i in
+                          np.unique(low[:, 0])[:MAX_LISTED])
+        more = f" and {len(np.unique(low[:, 0])) - MAX_LISTED} more" \
+            if len(np.unique(low[:, 0])) > MAX_LISTED else ""
+        ratio = math.sqrt(((nu + 2) / w[worst] - nu) / 2)
+        notes.append(f"{e.name}: {len(low)} of {w.size} points far outside their stated "
+                     f"uncertainty, down-weighted (at {where}{more}; the worst "
+                     f"{ratio:.3g} times the typical point's, at "
+                     f"{e.frequency_hz[worst[0]]:.4g} Hz, "
+                     f"{e.paths[worst[1]][0]}->{e.paths[worst[1]][1]})")
     if notes and progress is not None:
         progress(f"{len(notes)} point(s) far outside their stated uncertainty, "
                  "down-weighted (Student-t)")
@@ -801,33 +814,38 @@ def _end_along(problem: _Problem, u: np.ndarray, rss: float, d: np.ndarray, targ
     return 0.5 * (low + high)
 
 
-def _experiment_fits(problem: _Problem, u: np.ndarray, r: np.ndarray
+def _experiment_fits(problem: _Problem, u: np.ndarray, original: Sequence[Experiment]
                      ) -> tuple[tuple[ExperimentFit, ...], tuple, tuple]:
-    """Each experiment's misfit at the estimate and the start, and its loop's stability;
-    refused when the fitted loop is unstable or the model still misses the data."""
+    """Each experiment's misfit at the estimate and the start (its reduced chi-square
+    against the uncertainties it stated: ``original``, not the re-weighted ones, so that
+    a whole file the fit down-weighted shows), and its loop's stability; refused when
+    the fitted loop is unstable or the model still misses the data."""
     from mesg.guard import loop_stability
 
     n = len(problem.names)
+    total = 2 * sum(e.points for e in original)
     estimate = problem.plant(u)
     start_models = tuple(problem.models(np.zeros(n)))
     models = tuple(problem.models(u))
-    fits, offset = [], 0
-    for e, model, model0 in zip(problem.experiments, models, start_models, strict=True):
-        part = r[offset:offset + 2 * e.points]
-        offset += 2 * e.points
+    fits = []
+    for e, model, model0 in zip(original, models, start_models, strict=True):
         rms_db, max_db, rms_deg, max_deg = _misfit(e, model)
-        reduced = float(part @ part) / max(1.0, part.size * (1 - n / r.size)) \
-            if e.sigma is not None else None
+        reduced = None
+        if e.sigma is not None:
+            part = e.residuals(model)
+            reduced = float(part @ part) / max(1.0, part.size * (1 - n / total))
         visible = rms_db > MIN_VISIBLE_DB or rms_deg > MIN_VISIBLE_DEG
-        if (e.sigma is not None and reduced > MAX_REDUCED_CHI2 and visible) or \
+        if (e.sigma is not None and (reduced > MAX_REDUCED_CHI2_ALWAYS or (
+                reduced > MAX_REDUCED_CHI2 and visible))) or \
                 (e.sigma is None and (rms_db > MAX_RMS_DB or rms_deg > MAX_RMS_DEG)):
             raise IdentificationError(
                 f"identify: the {e.test} model does not describe {e.name}: after the fit "
                 f"its misfit is {rms_db:.3g} dB, {rms_deg:.3g} deg rms"
-                + (f" (reduced chi-square {reduced:.3g}; the measurement's own scale is 1)"
+                + (f", {math.sqrt(reduced):.3g} times its stated uncertainty (rms)"
                    if reduced is not None else f" (at most {MAX_RMS_DB:g} dB, "
                                                f"{MAX_RMS_DEG:g} deg allowed)")
-                + "; is it that test and that path, with that DSP (--domain, --method)?")
+                + "; is it that test and that path, with its k (--stiffness-comp), and the "
+                "DSP it ran: built from --nominal, with --domain/--method?")
         status = loop_stability(e.loop(estimate, problem.nominal, problem.design), e.digital)
         if status.unstable:
             raise IdentificationError(
@@ -962,6 +980,12 @@ class DelayDecision:
     text: str
 
 
+def _stated_rss(experiments: Sequence[Experiment], models: Sequence[np.ndarray]) -> float:
+    """The residual sum of squares of ``models`` against the experiments as stated."""
+    return float(sum(float(r @ r) for r in (e.residuals(m) for e, m in zip(
+        experiments, models, strict=True))))
+
+
 def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
                         nominal: GyroParams | None = None,
                         design: ControllerDesign | None = None,
@@ -1002,8 +1026,9 @@ def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
         return without, DelayDecision(False, nan, nan, nan, nan, "delay held at "
                                       f"{delay0:g} samples: freeing it, {exc}".replace(
                                           "identify: ", ""))
-    rss_without = without.reduced_chi2 * without.dof
-    rss_with = freed.reduced_chi2 * freed.dof
+    # both on the uncertainties the files stated (each fit re-weights its own points)
+    rss_without = _stated_rss(experiments, without.fitted)
+    rss_with = _stated_rss(experiments, freed.fitted)
     f_statistic = (rss_without - rss_with) / (rss_with / freed.dof) if rss_with > 0 \
         else math.inf
     p_value = float(fdtrc(1, freed.dof, max(f_statistic, 0.0)))
@@ -1013,7 +1038,7 @@ def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
     interval = f"{estimate:.4g} samples [{freed.lower[k]:.4g}, {freed.upper[k]:.4g}]"
     if kept:
         text = (f"delay fitted: {interval}, the start's {delay0:g}; the residual falls by "
-                f"{100 * (1 - rss_with / rss_without):.3g} % (F-test p = {p_value:.2g})")
+                f"{100 * (1 - rss_with / rss_without):.2f} % (F-test p = {p_value:.2g})")
         starts = np.append(without.start_values, delay0)
         chosen = replace(freed, start=start, start_values=starts, started=without.started,
                          experiments=tuple(
@@ -1025,8 +1050,11 @@ def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
                          evaluations=without.evaluations + freed.evaluations)
         return chosen, DelayDecision(True, estimate, float(freed.lower[k]),
                                      float(freed.upper[k]), p_value, text)
-    text = (f"delay held at {delay0:g} samples: freed, it comes to {interval} and the "
-            f"residual falls by {100 * (1 - rss_with / rss_without):.2g} % (F-test p = "
-            f"{p_value:.2g}): the data do not need it")
+    why = (f"it moves by only {abs(estimate - delay0):.2g} samples (less than "
+           f"{MIN_DELAY_CHANGE:g})" if p_value < DELAY_TEST_LEVEL else
+           f"the residual falls by {100 * (1 - rss_with / rss_without):.2f} % only (F-test "
+           f"p = {p_value:.2g})")
+    text = (f"delay held at {delay0:g} samples: freed, it comes to {interval}, but {why}: "
+            "the data do not need it")
     return without, DelayDecision(False, estimate, float(freed.lower[k]),
                                   float(freed.upper[k]), p_value, text)

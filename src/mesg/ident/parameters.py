@@ -105,7 +105,12 @@ def parameter(name: str) -> Parameter:
         An unknown name (the message lists the known ones).
     """
     if name not in _UNITS:
-        raise ConfigurationError(f"parameter {name!r}: expected one of "
+        import difflib
+
+        near = difflib.get_close_matches(name, PARAMETER_NAMES, n=1, cutoff=0.5) or \
+            [n for n in PARAMETER_NAMES if n.lower() == name.lower()]
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise ConfigurationError(f"parameter {name!r}: {hint}expected one of "
                                  f"{', '.join(PARAMETER_NAMES)}")
     unit, text = _UNITS[name]
     if name == "delay":
@@ -245,7 +250,13 @@ def default_names(start: GyroParams) -> tuple[str, ...]:
     return ("Je_x", "Je_y", "C_x", "C_y", "H", "lam_x", "lam_y", "Kn_x", "Kn_y")
 
 
+#: The parameter files' spelling of lambda, accepted for the fit's ``lam``.
+ALIASES = {"lambda": "lam", "lambda_x": "lam_x", "lambda_y": "lam_y"}
+
+
 def parse_names(text: str) -> tuple[str, ...]:
-    """A comma-separated list of names (``"Je,C,H"``), blanks ignored."""
-    return tuple(part.strip() for part in text.split(",") if part.strip())
+    """A comma-separated list of names (``"Je,C,H"``), blanks ignored, ``lambda`` read as
+    ``lam``."""
+    return tuple(ALIASES.get(part.strip(), part.strip()) for part in text.split(",")
+                 if part.strip())
 
