@@ -16,7 +16,11 @@ bounds, from several starts:
    free impedance parameters, or the gain;
 3. random starts within +-30 % of the given one (seeded: the same fit every run).
 
-The best converged start wins.
+The best converged start wins. Points with a stated uncertainty are then re-weighted as
+Student-t errors (that uncertainty is itself an estimate, of 14 degrees of freedom) and
+the fit repeated until the weights settle: a point far outside its stated uncertainty —
+narrowband noise at a lightly damped mode, which the analyzer's sub-block scatter
+understates — no longer pulls the fit, and is named.
 
 What the data determine
 -----------------------
@@ -44,9 +48,11 @@ dimensionless coordinates, so that its singular values compare across units) giv
 
 The estimate is refused also when the fit did not converge, when its loop is unstable
 in any test (a loop that was measured was stable), and when the model still misses the
-data (:data:`MAX_REDUCED_CHI2` and a visible misfit with uncertainties,
-:data:`MAX_RMS_DB` / :data:`MAX_RMS_DEG` without): then the test or path does not
-describe the file.
+data of any file, judged against the uncertainty that file stated
+(:data:`MAX_REDUCED_CHI2` and a visible misfit, or :data:`MAX_REDUCED_CHI2_ALWAYS`;
+:data:`MAX_RMS_DB` / :data:`MAX_RMS_DEG` without uncertainties): then the test, its k,
+the path or the nominal set does not describe the file. A parameter most of whose
+information comes from one measured point is named (:data:`ONE_POINT_SHARE`).
 """
 
 from __future__ import annotations
