@@ -114,7 +114,11 @@ def test_model_at_k_star_is_flatter_than_every_measured_k(noiseless):
     for measured, modelled in zip(c.measured, c.modelled, strict=True):
         assert c.predicted.deviation_db < measured.deviation_db, measured
         assert c.predicted.deviation_db < modelled.deviation_db, modelled
-        assert measured.band_points == 6 and modelled.band_points == 201
+        # the fitted model is scored on the measured curve's own points: the two agree
+        assert measured.band_points == modelled.band_points == 6
+        assert modelled.deviation_db == pytest.approx(measured.deviation_db, abs=1e-3)
+        assert modelled.ripple_db == pytest.approx(measured.ripple_db, abs=1e-3)
+    assert c.predicted.band_points == 201  # the model at k*: the dense band
     assert c.predicted.deviation_db < 0.25
     # the ripple hardly depends on k and does not rank the curves (module docstring)
     ripples = [s.ripple_db for s in c.modelled]

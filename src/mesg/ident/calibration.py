@@ -471,9 +471,14 @@ def calibrate_stiffness(experiments: Sequence[Experiment], nominal: GyroParams, 
         return path_values(loop, f, (PATH,), digital)[:, 0]
 
     def model(k: float, label: str, set_: GyroParams = nominal,
-              design_: ControllerDesign = design) -> tuple[CurveScore, np.ndarray]:
-        inner, outer = curve(k, band, set_, design_), curve(k, dense, set_, design_)
-        deviation, ripple, points = flatness(band, inner, band_hz)
+              design_: ControllerDesign = design, grid: np.ndarray | None = None
+              ) -> tuple[CurveScore, np.ndarray]:
+        """The model's score at k: its flatness on ``grid`` (a measured curve's own
+        frequencies, so that the two compare point for point; default the dense band),
+        its peak on the dense axis."""
+        at = band if grid is None else grid
+        inner, outer = curve(k, at, set_, design_), curve(k, dense, set_, design_)
+        deviation, ripple, points = flatness(at, inner, band_hz)
         top, where, edge = peak(dense, outer)
         return CurveScore(label, float(k), deviation, ripple, points, top, where, edge), outer
 
@@ -483,7 +488,7 @@ def calibrate_stiffness(experiments: Sequence[Experiment], nominal: GyroParams, 
         column = e.paths.index(PATH)
         measured.append(score_curve(e.frequency_hz, e.data[:, column], label=e.name,
                                     k=e.options.k, band_hz=band_hz))
-        score, curves[e.options.k] = model(e.options.k, "model")
+        score, curves[e.options.k] = model(e.options.k, "model", grid=e.frequency_hz)
         modelled.append(score)
     predicted, curves[k_star] = model(k_star, "model at k*")
     flattest_k = _flattest(lambda k: flatness(band, curve(k, band), band_hz)[0], k_star)
