@@ -88,10 +88,11 @@ from mesg.digital.inputs import Sine, tone
 from mesg.digital.model import DigitalOptions
 from mesg.digital.simulate import MAX_STEPS, simulate_runs
 from mesg.errors import ConfigurationError, MeasuredDataError, MesgError
-from mesg.files import CsvTable, read_csv_table
+from mesg.files import read_csv_table
 from mesg.finite import real_number, require_instance
 from mesg.ident.greybox import IdentificationError
 from mesg.ident.parameters import apply, check_names, parameter
+from mesg.io.analyzer import cell_numbers
 from mesg.loop import Loop
 from mesg.response import check_frequency_axis
 
@@ -480,26 +481,6 @@ _CSV_SIGMAS = {1: ("cross_sigma", "sensing_sigma"),
                -1: ("reversed_cross_sigma", "reversed_sensing_sigma")}
 
 
-def _numbers(table: CsvTable) -> tuple[np.ndarray, list[int]]:
-    rows, lines = [], []
-    for line, cells in table.rows:
-        if len(cells) != len(table.header):
-            raise MeasuredDataError(f"{table.where(line)}: {len(cells)} values for "
-                                    f"{len(table.header)} columns")
-        try:
-            values = [float(c) for c in cells]
-        except ValueError:
-            raise MeasuredDataError(f"{table.where(line)}: {','.join(cells).strip()!r}: "
-                                    "expected numbers") from None
-        for column, value in zip(table.header, values, strict=True):
-            if not math.isfinite(value):
-                raise MeasuredDataError(f"{table.where(line)}: {column} = {value!r}: "
-                                        "expected a finite number")
-        rows.append(values)
-        lines.append(line)
-    return np.array(rows), lines
-
-
 def read_vibration_csv(path: str | Path) -> VibrationData:
     """Vibration-table tones from CSV.
 
@@ -553,7 +534,7 @@ def read_vibration_csv(path: str | Path) -> VibrationData:
     if any(sigma_given) and not all(sigma_given):
         raise MeasuredDataError(f"{table.where()}: sigmas for one mounting only; give them "
                                 "for every mounting or none")
-    values, lines = _numbers(table)
+    values, lines = cell_numbers(table)
     col = {name: values[:, i] for i, name in enumerate(header)}
     f = col["frequency_hz"]
     for i in range(f.size):

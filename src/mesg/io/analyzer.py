@@ -200,7 +200,7 @@ def read_dsa_ascii(base: str | Path) -> FrequencyResponse:
                              metadata)
 
 
-def _cell_numbers(table: CsvTable) -> tuple[np.ndarray, list[int]]:
+def cell_numbers(table: CsvTable) -> tuple[np.ndarray, list[int]]:
     """The data rows of ``table`` as a float array (one row per line) and their line
     numbers; every cell a finite number."""
     rows, numbers = [], []
@@ -256,7 +256,7 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
     if "frequency_hz" not in header:
         raise MeasuredDataError(f"{table.where()}: no 'frequency_hz' column; header has "
                                 f"{', '.join(header)}")
-    values, numbers = _cell_numbers(table)
+    values, numbers = cell_numbers(table)
     col = {name: values[:, i] for i, name in enumerate(header)}
     f = col["frequency_hz"]
     i = first_bad_frequency(f)
