@@ -10,7 +10,10 @@ For the full loop on Table 1 (rigid-body and paper formulations) this times
 (``mesg.loop.statespace.loop_statespace``, diagonally balanced with
 ``scipy.linalg.matrix_balance`` first, best of 3) on N log-spaced frequencies from
 0.1 Hz to 10 kHz, then measures both against the 50-digit mpmath reference of
-``tests/support/mp_reference.py`` at K of those frequencies.
+``tests/support/mp_reference.py`` at K of those frequencies. An entry's error
+counts relative to the larger of its magnitude and its componentwise (Skeel)
+rounding bound in the block equations (``solution_scale``): a decoupled residue is
+a sum of terms of its column's size.
 
 Exit status 1 when mesg's error exceeds 1e-12 relative (1e-13 of the column maximum
 for floor entries) or when the speed ratio is below 50; see benchmarks/README.md.
@@ -42,6 +45,7 @@ from support.mp_reference import (  # noqa: E402
     mp_closed_loop,
     mp_outer,
     rounding_scale,
+    solution_scale,
     to_numpy,
 )
 
@@ -92,7 +96,8 @@ def run_one(formulation: str, points: int, samples: int, warmup: int = 3) -> dic
     index = np.unique(np.round(np.linspace(0, points - 1, min(samples, points))).astype(int))
     ref = np.array([to_numpy(mp_closed_loop(loop, f[i])) for i in index])
     outer = np.array([to_numpy(mp_outer(loop, f[i])) for i in index])
-    scale = rounding_scale(ref, outer)
+    scale = np.maximum(rounding_scale(ref, outer),
+                       np.array([solution_scale(loop, f[i]) for i in index]))
     mesg_rel, mesg_floor = masked_errors(ours[index], ref, scale=scale)
     ctrl_rel, ctrl_floor = masked_errors(theirs[index], ref, scale=scale)
     worst = int(index[np.argmax([masked_errors(ours[i], ref[k], scale=scale[k])[0]
@@ -205,8 +210,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['control_s']:>9.4f} {r['ratio']:>7.1f}  {r['mesg_rel_err']:>8.1e} "
               f"{r['mesg_floor_err']:>8.1e}  {r['control_rel_err']:>11.1e} "
               f"{r['control_floor_err']:>8.1e}")
-    print("rel: max relative error of entries above 1e-9 of their input column's maximum;"
-          " floor: max error of the others, in units of that maximum.")
+    print("rel: max relative error of entries above 1e-9 of their input column's maximum,"
+          " over the larger of the entry and its Skeel rounding bound; floor: max error"
+          " of the others, in units of that maximum.")
 
     failures = []
     for r in results:

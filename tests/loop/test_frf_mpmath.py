@@ -186,3 +186,22 @@ def test_reference_routines_agree():
                 err = max(abs(drive[i, j] - closed[2 + i, 2 + j]) for i in range(2)
                           for j in range(2))
                 assert err <= mpmath.mpf(10) ** (-40) * mpmath.norm(drive), (name, f)
+
+
+def test_solution_scale_resolves_a_decoupled_residue():
+    """Near 1 Hz the full rigid-body loop's excite_y -> pos_x entry is a residue of
+    about 3e-9 of its column, left where D's decoupling (the damped D, mesg's
+    default) cancels terms of the column's size: its Skeel bound is 1e5-1e6 times
+    the entry, and mesg's error is within 1e-12 of the larger of the two everywhere
+    (``bench_frf``'s rule)."""
+    loop = make_loop("table1", "full", "rigid-body", inner="damped")
+    f = 1.001
+    reference = to_numpy(mp_closed_loop(loop, f))
+    scale = ref.solution_scale(loop, f)
+    assert np.all(scale >= 0.5 * np.abs(reference))
+    residue = abs(reference[0, 3]) / np.abs(reference[:, 3]).max()
+    assert 1e-9 < residue < 1e-8
+    assert scale[0, 3] > 1e5 * abs(reference[0, 3])
+    actual = mesg.closed_loop_frf(loop, np.array([f])).data[0]
+    bound = np.maximum(np.abs(reference), scale)
+    assert np.max(np.abs(actual - reference) / bound) < 1e-12

@@ -278,6 +278,41 @@ def rounding_scale(reference, outer) -> np.ndarray:
     return scale
 
 
+def solution_scale(loop, f_hz) -> np.ndarray:
+    """Per-entry magnitude of the closed loop (6, 4) below which no backward-stable
+    double-precision solve of the block equations can resolve an entry.
+
+    The componentwise (Skeel) bound of the 12-unknown system A X = b: rounding A's and
+    b's entries to half an ulp each moves X by up to eps |A^-1| (|A| |X| + |b|), which
+    is far above eps |X| where a decoupler makes X cancel (a residual coupling of a
+    few 1e-9 of its column is the sum of terms of the column's size). The output
+    rows follow: pos = Ks theta, drive = Vd, rate_out = O Vd (adding |O| |Vd|, the
+    rounding of O's own entries, as :func:`rounding_scale` does).
+    """
+    with mpmath.workdps(DPS):
+        s = _s_of(f_hz)
+        opts = loop.options
+        A, true, nom, _ = _loop_system(loop, s, broken=False)
+        N = true.rate_input(s, opts.formulation.value)
+        rhs = mpmath.matrix(_N_UNKNOWNS, 4)
+        for i in range(2):
+            for j in range(2):
+                rhs[_THETA + i, j] = N[i, j]
+            rhs[_E + i, 2 + i] = -1
+        inverse = mpmath.inverse(A)
+        X = inverse * rhs
+        outer = to_numpy(mp_outer(loop, f_hz))
+        a_abs, inv_abs = np.abs(to_numpy(A)), np.abs(to_numpy(inverse))
+        x_abs, b_abs = np.abs(to_numpy(X)), np.abs(to_numpy(rhs))
+    unknowns = inv_abs @ (a_abs @ x_abs + b_abs)
+    ks = np.abs(np.asarray(loop.plant.electronics.Ks, dtype=float))
+    scale = np.empty((6, 4))
+    scale[0:2] = ks[:, None] * unknowns[_THETA:_THETA + 2]
+    scale[2:4] = unknowns[_VD:_VD + 2]
+    scale[4:6] = np.abs(outer) @ (unknowns[_VD:_VD + 2] + x_abs[_VD:_VD + 2])
+    return scale
+
+
 def masked_errors(actual, reference, *, rel_floor: float = 1e-9, scale=None
                   ) -> tuple[float, float]:
     """Worst errors of ``actual`` against ``reference`` (both (..., n_out, n_in)).
