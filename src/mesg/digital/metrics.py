@@ -109,6 +109,16 @@ class WindowFit:
 # Constant: the steady value
 # --------------------------------------------------------------------------------------
 
+def _run_whole(accumulator, t: np.ndarray, values: np.ndarray, one: bool, empty: str):
+    """An accumulator run once over a whole record: its result per column, or the
+    single result of a 1-D record; ``empty`` is the refusal when it finds none."""
+    accumulator.add(t, values)
+    found = accumulator.result()
+    if found is None:
+        raise ConfigurationError(empty)
+    return found[0] if one else found
+
+
 @dataclass(frozen=True)
 class SteadyValue:
     """The mean and the peak-to-peak ripple of a signal over the last
@@ -145,12 +155,8 @@ def steady_value(time_s, y, *, tail: float = FINAL_TAIL) -> SteadyValue | list[S
     Returns a :class:`SteadyValue`, or a list of them for an ``(n, m)`` ``y``.
     """
     t, values = check_record(time_s, y)
-    acc = SteadyAccumulator(t[-1], values.shape[1], tail=tail, t_start=t[0])
-    acc.add(t, values)
-    found = acc.result()
-    if found is None:
-        raise ConfigurationError("steady_value: no sample in the tail window")
-    return found[0] if np.ndim(y) == 1 else found
+    return _run_whole(SteadyAccumulator(t[-1], values.shape[1], tail=tail, t_start=t[0]),
+                      t, values, np.ndim(y) == 1, "steady_value: no sample in the tail window")
 
 
 # --------------------------------------------------------------------------------------
@@ -255,11 +261,8 @@ def ramp_metrics(time_s, y, *, slope: float, start_s: float = 0.0, tail: float =
         raise ConfigurationError(f"ramp_metrics: slope = {slope!r}: expected a finite, "
                                  "non-zero slope")
     acc = RampAccumulator(slope, start_s, t[-1], values.shape[1], tail=tail, t_start=t[0])
-    acc.add(t, values)
-    found = acc.result()
-    if found is None:
-        raise ConfigurationError("ramp_metrics: too few samples in the fit window")
-    return found[0] if np.ndim(y) == 1 else found
+    return _run_whole(acc, t, values, np.ndim(y) == 1,
+                      "ramp_metrics: too few samples in the fit window")
 
 
 # --------------------------------------------------------------------------------------
@@ -526,8 +529,4 @@ def step_metrics(time_s, y, *, start_s: float = 0.0, band: float = STEP_BAND,
                                      f"ends at {t[-1]:g} s")
     acc = StepAccumulator(start_s, t[-1], values.shape[1], band=band, tail=tail,
                           keep=t.size)
-    acc.add(t, values)
-    found = acc.result()
-    if found is None:
-        raise ConfigurationError("step_metrics: no sample after the step")
-    return found[0] if np.ndim(y) == 1 else found
+    return _run_whole(acc, t, values, np.ndim(y) == 1, "step_metrics: no sample after the step")
