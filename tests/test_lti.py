@@ -98,6 +98,28 @@ def test_no_crossing_at_zero_frequency_for_a_pole_there_or_a_callable_that_fails
         assert [c.margin for c in margins.phase_crossings] == [pytest.approx(24.1095, abs=1e-4)]
 
 
+def test_a_pole_at_z_1_that_rounding_leaves_finite_is_no_crossing_at_zero_frequency():
+    """A state-space loop whose A has the eigenvalue 1 only to rounding: L(0) comes out
+    -7.6e12, real negative, which read as a crossing would be a 257 dB gain decrease
+    (mesg's digital pick-off margin printed 348 dB so). L grows as 1/f towards 0 Hz:
+    it is a pole at z = 1, and there is no crossing at 0 Hz; a truly finite L(0) keeps
+    its crossing (the test above)."""
+    period = 5e-5
+    basis = np.array([[1.0, 0.3], [0.7, 1.0]])
+    a = basis @ np.diag([1.0, 0.5]) @ np.linalg.inv(basis)
+    b, c = np.array([1.0, 0.2]), np.array([0.4, 1.0])
+
+    def loop(s):
+        z = np.exp(np.atleast_1d(s) * period)
+        return np.array([-1e-3 * (c @ np.linalg.solve(zz * np.eye(2) - a, b)) for zz in z])
+
+    dc = loop(np.zeros(1))[0]
+    assert np.isfinite(dc) and dc.real < -1e12 and abs(dc.imag) == 0
+    margins = siso_margins(loop, 1e-3, 0.999 / (2 * period), period_s=period)
+    assert all(c.frequency_hz > 0 for c in margins.phase_crossings)
+    assert margins.downward_gain_margin_db == -np.inf
+
+
 def _sampled_integrator(s, gain=1.5, period=1e-3):
     return gain / (np.exp(s * period) - 1)
 

@@ -311,7 +311,10 @@ def _band_end_crossings(loop: Callable[[np.ndarray], np.ndarray], f: np.ndarray,
 
     L(0) finite and real negative gives a crossing at 0 Hz. If L(0) is nan or the
     callable raises an arithmetic or singular-matrix error there, the band start is
-    examined instead; if L(0) is infinite (a pole at 0), nothing. The band top (the
+    examined instead; if L(0) is infinite (a pole at 0), nothing, and likewise if L(0)
+    is finite but L grows as 1/f or faster down to 1e-6 of the band start: a pole at
+    0 that rounding left finite (a sampled loop's z - 1 at z = 1, which would
+    otherwise read as a gain margin of some 300 dB). The band top (the
     Nyquist frequency of a sampled loop) gives a crossing where L is real negative.
     A band end counts only if arg L reaches 180 deg there (|sin arg L| at least 1000
     times smaller than at the next grid point), not if it creeps towards it like the
@@ -324,13 +327,24 @@ def _band_end_crossings(loop: Callable[[np.ndarray], np.ndarray], f: np.ndarray,
     except (ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError):
         dc = complex(np.nan, np.nan)  # e.g. a singular solve at s = 0
     if np.isfinite(dc):
-        if _on_negative_axis(dc, _AXIS_TOLERANCE):
+        if _on_negative_axis(dc, _AXIS_TOLERANCE) and not _pole_at_zero(loop, f[0]):
             ends.append(Crossing(0.0, _gain_margin_db(dc)))
     elif not np.isinf(dc) and not any(c.frequency_hz <= f[1] for c in interior):
         ends += _touching_end(f[0], values[0], values[1])
     if not any(c.frequency_hz >= f[-2] for c in interior):
         ends += _touching_end(f[-1], values[-1], values[-2])
     return ends
+
+
+_POLE_AT_ZERO_SPAN = 1e-6
+"""How far below the band start :func:`_pole_at_zero` follows L towards 0 Hz."""
+
+
+def _pole_at_zero(loop: Callable[[np.ndarray], np.ndarray], f_low_hz: float) -> bool:
+    """True if |L| grows at least as 1/f from ``f_low_hz`` down to a millionth of it:
+    a pole at s = 0 (or within that millionth of it), whatever L(0) rounds to."""
+    low, lower = np.abs(_evaluate(loop, np.array([f_low_hz, _POLE_AT_ZERO_SPAN * f_low_hz])))
+    return bool(np.isfinite(lower) and lower > 0.1 * low / _POLE_AT_ZERO_SPAN)
 
 
 def _touching_end(f_hz: float, value: complex, neighbour: complex) -> list[Crossing]:
