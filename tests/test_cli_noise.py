@@ -8,7 +8,13 @@ One run of each command in the default suite:
 * ``mesg noise --duration 10 --seed 3 --bootstrap 10 --quiet``: nothing on stderr; the
   printed N, B, K are noise.json's fit of the record;
 * ``mesg datasheet`` with the same record: one printed line per datasheet row, equal to
-  datasheet.json, and the same noise.json bytes as ``mesg noise`` with that seed.
+  datasheet.json (each interval with its coverage), and the same noise.json bytes as
+  ``mesg noise`` with that seed;
+* the units of that one run agree in all its outputs: the console, datasheet.md,
+  noise.md, datasheet.json, noise.json and the Allan and PSD figures' labels and legends
+  (captured as the run draws them) spell angle random walk deg/sqrt(h), bias instability
+  deg/h, rate random walk deg/h/sqrt(h) and the density deg/h/sqrt(Hz), IEEE 952's, with
+  the same numbers.
 
 Refusals are one line on stderr, no traceback, the exit status of mesg.cli's EPILOG
 (2 bad arguments, 1 bad file or value, 3 unstable loop) and nothing written. The
@@ -27,6 +33,7 @@ from pathlib import Path
 import pytest
 from support.cli import assert_one_line, run
 
+import mesg.noise.report
 from mesg.cli import main
 from mesg.cli.noise import NOISE_EPILOG
 from mesg.io.atomic import MARKER
@@ -54,15 +61,35 @@ def base(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def results(base):
+def drawn():
+    """The text of every figure the datasheet run writes, as it is drawn: {stem: (y
+    label, legend labels)} (filled by :func:`results`)."""
+    return {}
+
+
+@pytest.fixture(scope="module")
+def results(base, drawn):
     """The three end-to-end runs, once per module: {name: (status, out, err, folder)}."""
     out = {}
+    original = mesg.noise.report.figure_bytes
+
+    def recording(figure, fmt):
+        ax = figure.axes[0]
+        label = ax.get_ylabel()
+        stem = "allan" if label.startswith("Allan") else \
+            "rate_psd" if label.startswith("rate noise") else "tilt_psd"
+        drawn[stem] = (ax.get_ylabel(), [t.get_text() for t in ax.get_legend().get_texts()])
+        return original(figure, fmt)
+
     for name, args in (("analytic", ("noise", "--analytic-only")),
                        ("noise", ("noise", *RECORD)),
                        ("datasheet", ("datasheet", *RECORD))):
         folder = base / name
         stdout, stderr = io.StringIO(), io.StringIO()
-        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr), \
+                pytest.MonkeyPatch.context() as patch:
+            if name == "datasheet":
+                patch.setattr(mesg.noise.report, "figure_bytes", recording)
             code = main([str(a) for a in (*args, "--out", folder)])
         out[name] = (code, stdout.getvalue(), stderr.getvalue(), folder)
     return out
@@ -109,14 +136,16 @@ def test_noise_with_a_record(results):
     assert doc["run"]["ieee952"][0]["n_bootstrap"] == 10
     record = next(line for line in out.splitlines() if line.startswith("record 10 s: "))
     fit = doc["run"]["ieee952"][1]       # the rate about x: rate_out_y
-    for term, scale, unit in (("N", 1 / 60, "deg/sqrt(h)"), ("B", 1.0, "deg/h"),
-                              ("K", 60.0, "deg/h/sqrt(h)")):
-        entry = fit[term]
+    for term, label, unit in (("N", "angle random walk", "deg/sqrt(h)"),
+                              ("B", "bias instability (IEEE 952 B)", "deg/h"),
+                              ("K", "rate random walk", "deg/h/sqrt(h)")):
+        entry = fit[term]                # in the datasheet's units
+        assert entry["unit"] == unit
         if entry["determined"]:
-            expected = (f"{term} {entry['value'] * scale:.3g} ({entry['lower'] * scale:.3g}-"
-                        f"{entry['upper'] * scale:.3g}) {unit}")
+            expected = (f"{label}, x: {entry['value']:.4g} {unit} ({entry['lower']:.3g}-"
+                        f"{entry['upper']:.3g}, 95 %)")
         else:
-            expected = f"{term} not determined (< {entry['upper'] * scale:.3g} {unit})"
+            expected = f"{label}, x: not determined (< {entry['upper']:.3g} {unit}, 95 %)"
         assert expected in record, (expected, record)
     # N and B may or may not be determined in 10 s (the record shows what it can)
     assert "not determined" in record      # K, in 10 s
@@ -138,15 +167,119 @@ def test_datasheet(results):
     lines = out.splitlines()
     assert len(lines) == len(rows) + 1 + len(sheet["notes"])
     for line, row in zip(lines, rows, strict=False):
-        assert line.startswith(f"{row['label']}: "), (line, row["label"])
-        assert line.split(" (")[0].endswith(row["unit"]) or line.endswith(row["unit"])
+        coverage = "" if row["coverage"] is None else f", {100 * row['coverage']:.3g} %"
         if row["value"] is None:
-            assert "not determined" in line
+            expected = f"{row['label']}: not determined (< {row['upper']:.3g} {row['unit']}" \
+                f"{coverage})"
+        elif row["upper"] is None:
+            expected = f"{row['label']}: {row['value']:.4g} {row['unit']}"
         else:
-            assert line.startswith(f"{row['label']}: {row['value']:.4g}"), (line, row)
+            expected = (f"{row['label']}: {row['value']:.4g} {row['unit']} "
+                        f"({row['lower']:.3g}-{row['upper']:.3g}{coverage})")
+        assert line == expected
+        assert (row["upper"] is None) == (row["coverage"] is None), row["key"]
+    # the resolution's interval is the Allan deviation's 1-sigma one, the fit's 95 %
+    by_key = {row["key"]: line for row, line in zip(rows, lines, strict=False)}
+    assert by_key["resolution_x"].endswith(", 68.3 %)")
+    assert by_key["rrw_x"].endswith(", 95 %)")
+    # the bandwidth, and the notch below it named
+    assert by_key["bandwidth_x"] == f"-3 dB bandwidth, x: {_row(rows, 'bandwidth_x'):.4g} Hz"
+    assert _row(rows, "bandwidth_x") > 2000.0
+    assert by_key["notch_1_x"].startswith("notch (the nutation), x: 40")
+    assert by_key["notch_1_depth_x"].startswith("notch depth (re 1 Hz), x: -6.")
+    assert by_key["notch_1_width_x"].startswith("notch width at -3 dB, x: 7.")
     assert lines[-1].startswith(f"written: {folder}/datasheet.md")
     sf = next(row for row in rows if row["key"] == "scale_factor_x")
     assert sf["value"] == pytest.approx(16.17, rel=1e-3)
+
+
+def _row(rows, key):
+    return next(row["value"] for row in rows if row["key"] == key)
+
+
+#: IEEE Std 952's units, spelled one way.
+ARW, BIAS, RRW, DENSITY = "deg/sqrt(h)", "deg/h", "deg/h/sqrt(h)", "deg/h/sqrt(Hz)"
+
+
+def _md_table(text: str, header_start: str) -> list[list[str]]:
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header_start))
+    out = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        out.append([cell.strip() for cell in line.strip("|").split("|")])
+    return out
+
+
+def test_units_agree_in_every_output_of_one_run(results, drawn):
+    """One datasheet run: the console, datasheet.md, noise.md, datasheet.json, noise.json
+    and the Allan / PSD figures carry the same units, spelled the same, with the same
+    numbers (ARW 3 significant figures in the legend)."""
+    code, out, err, folder = results["datasheet"]
+    assert code == 0, err
+    sheet = strict_loads((folder / "datasheet.json").read_text(encoding="utf-8"))
+    noise = strict_loads((folder / "noise.json").read_text(encoding="utf-8"))
+    sheet_md = (folder / "datasheet.md").read_text(encoding="utf-8")
+    noise_md = (folder / "noise.md").read_text(encoding="utf-8")
+    rows = {row["key"]: row for row in sheet["rows"]}
+    expected = {"arw_x": ARW, "bias_instability_x": BIAS, "rrw_x": RRW,
+                "noise_density_1hz_x": DENSITY, "resolution_x": BIAS}
+    # datasheet.json
+    for key, unit in expected.items():
+        assert rows[key]["unit"] == unit, key
+    # noise.json: the units map, the IEEE 952 fits of the record and the exact curve
+    assert noise["units"]["rate_asd_dph"] == DENSITY and noise["units"]["adev_dph"] == BIAS
+    fit = noise["run"]["ieee952"][1]          # the rate about x
+    exact = noise["analytic_allan"]["ieee952"][1]
+    for term, unit in (("N", ARW), ("B", BIAS), ("K", RRW)):
+        assert fit[term]["unit"] == exact[term]["unit"] == noise["units"]["ieee952"][term] \
+            == unit
+    assert noise["run"]["allan"][1]["unit"] == BIAS
+    assert rows["arw_x"]["upper"] == pytest.approx(fit["N"]["upper"], rel=1e-12)
+    assert rows["arw_x"]["analytic"] == pytest.approx(exact["N"]["value"], rel=1e-12)
+    # console: the unit right after each value
+    lines = {line.split(": ")[0]: line for line in out.splitlines()}
+    for key, unit in expected.items():
+        line = lines[rows[key]["label"]]
+        value = rows[key]["value"]
+        assert (f": {value:.4g} {unit}" in line) if value is not None else \
+            (f" {unit}, " in line), line
+    # datasheet.md: the unit column
+    md_rows = {r[0]: r for r in _md_table(sheet_md, "| figure of merit |")}
+    for key, unit in expected.items():
+        assert md_rows[rows[key]["label"]][4] == unit, key
+    # noise.md: the IEEE 952 table's unit column and values, the density heading
+    terms = {r[0]: r for r in _md_table(noise_md, "| term |")}
+    for term, name, unit in (("N", "angle random walk", ARW), ("B", "bias instability", BIAS),
+                             ("K", "rate random walk", RRW)):
+        row = terms[f"{name} ({term})"]
+        assert row[4] == unit
+        assert float(row[3]) == pytest.approx(exact[term]["value"], rel=1e-3)
+        if fit[term]["determined"]:
+            assert float(row[1]) == pytest.approx(fit[term]["value"], rel=1e-3)
+    assert f"## Rate-equivalent noise at 1 Hz ({DENSITY}, one-sided" in noise_md
+    # the figures, as drawn
+    allan_label, allan_legend = drawn["allan"]
+    psd_label, _ = drawn["rate_psd"]
+    assert allan_label == f"Allan deviation ({BIAS})"
+    assert psd_label == f"rate noise, one-sided ({DENSITY})"
+    determined = [t for t in ("N", "B", "K") if fit[t]["determined"]]
+    assert determined, "the 10 s record determines neither N nor B"
+    for term, name, unit in (("N", "angle random walk", ARW), ("B", "bias instability", BIAS),
+                             ("K", "rate random walk", RRW)):
+        entries = [t for t in allan_legend if t.startswith(f"{name} ({term}) ")]
+        if fit[term]["determined"]:
+            assert entries == [f"{name} ({term}) {fit[term]['value']:.3g} {unit}"]
+        else:
+            assert entries == []
+    coverage = noise["run"]["allan"][1]["confidence"]
+    assert f"simulated record ({100 * coverage:.3g} % intervals)" in allan_legend
+    # no other spelling anywhere
+    for text in (out, sheet_md, noise_md, json.dumps(sheet), json.dumps(noise),
+                 allan_label, psd_label, *allan_legend):
+        for other in ("√", "sqrt(s)", "deg/h s", "/rtHz", "dph/"):
+            assert other not in text, other
 
 
 def test_datasheet_and_noise_share_the_analysis(results):

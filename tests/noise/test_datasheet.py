@@ -10,12 +10,15 @@
   B = sqrt(pi h_-1), K = sqrt(2 pi^2 h_-2) from the PSD's low-frequency power laws)
   within 1 % once fitted beyond the loop's dynamics, and so does ``analytic_fit``, which
   starts where the IEEE 952 model holds the exact curve within 0.1 % (128 ms on Table 1;
-  from 10 / bandwidth, 25 ms, its N was 12.8 % high). A 200 s record's 95 % bootstrap
-  intervals hold the analytic B, and N or its bound; over 100 s records (seeds 0..9)
-  they held B in 95 % and N in 80 % of the axis records (the coverage test).
+  from 10 / (the end of the flat band, 396.7 Hz), 25 ms, its N was 12.8 % high). A
+  200 s record's 95 % bootstrap intervals hold the analytic B, and N or its bound; over
+  100 s records (seeds 0..9) they held B in 95 % and N in 80 % of the axis records (the
+  coverage test).
 * ``mesg.noise.datasheet.datasheet``: the rows, keys and units; ARW = N/60 and
-  RRW = 60 K of the run's fit with their intervals; the resolution is the record's
-  Allan deviation at 1 s; the response rows are ``rate_response``'s; the turntable rows
+  RRW = 60 K of the run's fit with their intervals and the fit's coverage (95 %); the
+  resolution is the record's Allan deviation at 1 s with its chi-square interval's
+  (68.3 %); the response rows are ``rate_response``'s (the bandwidth, the peak, the
+  nutation notch's centre, depth and width); the turntable rows
   equal ``turntable`` on the same rates (Table 1 and an anisotropic set, whose range
   uses the sensing axis y); an undithered 16-bit ADC and an unstable loop are noted.
 """
@@ -220,13 +223,16 @@ def test_analytic_only_is_fast_and_has_no_record(analytic, table1_loop):
     # the taus reach a quarter of the default 200 s record, in octaves of 1 ms
     assert analysis.tau_s[0] == pytest.approx(1e-3) and analysis.tau_s[-1] <= 50.0
     assert np.allclose(np.diff(np.log2(analysis.tau_s)), 1.0)
-    bandwidth = np.min(rate_response(table1_loop, "digital").bandwidth_hz)
-    # the fit starts at the first octave >= 10 / bandwidth where the model holds the
+    # the loop's dynamics start at the end of its flat band (the nutation notch's lower
+    # edge, 396.7 Hz on Table 1), not at its bandwidth (2.84 kHz)
+    flat_to = np.min(rate_response(table1_loop, "digital").flat_to_hz)
+    assert flat_to == pytest.approx(396.7, abs=0.1)
+    # the fit starts at the first octave >= 10 / flat_to where the model holds the
     # exact curve within 0.1 % (fit_start)
     start = int(np.flatnonzero(analysis.tau_s == analysis.fit_from_tau_s)[0])
-    assert analysis.fit_from_tau_s >= FIT_FROM_BANDWIDTHS / bandwidth
+    assert analysis.fit_from_tau_s >= FIT_FROM_BANDWIDTHS / flat_to
     assert fit_start(analysis.tau_s, analysis.analytic_adev,
-                     FIT_FROM_BANDWIDTHS / bandwidth) == (start, analysis.fit_residual)
+                     FIT_FROM_BANDWIDTHS / flat_to) == (start, analysis.fit_residual)
     assert analysis.fit_residual <= 1e-3
     assert np.all(np.isfinite(analysis.analytic_adev) & (analysis.analytic_adev > 0))
 
@@ -317,8 +323,10 @@ def test_record_interval_coverage(table1_loop, spec):
 
 UNITS = {"arw": "deg/sqrt(h)", "bias_instability": "deg/h", "rrw": "deg/h/sqrt(h)",
          "noise_density_1hz": "deg/h/sqrt(Hz)", "resolution": "deg/h",
-         "scale_factor": "mV/(deg/s)", "bandwidth": "Hz", "phase_10hz": "deg",
-         "phase_50hz": "deg", "phase_100hz": "deg"}
+         "scale_factor": "mV/(deg/s)", "bandwidth": "Hz", "peak": "dB",
+         "peak_frequency": "Hz", "notch_1": "Hz", "notch_1_depth": "dB",
+         "notch_1_width": "Hz", "phase_10hz": "deg", "phase_50hz": "deg",
+         "phase_100hz": "deg"}
 GLOBAL_UNITS = {"cross_axis_coupling": "dB", "nonlinearity": "% FS", "asymmetry": "%",
                 "range": "deg/s"}
 
@@ -352,6 +360,13 @@ def test_rows_keys_and_units(sheet):
         row = sheet.row(key)
         assert row.unit == unit, key
         assert row.label and row.source in ("simulation", "analytic", "frf", "turntable")
+    # every interval says its coverage; a row without one claims none
+    for row in sheet.rows:
+        if row.upper is None:
+            assert row.lower is None and row.coverage is None, row.key
+        else:
+            assert 0 < row.coverage < 1, row.key
+    assert {row.coverage for row in sheet.rows if row.upper is not None} == {0.95, 0.683}
     with pytest.raises(KeyError):
         sheet.row("no_such_row")
     assert sheet.notes == ()              # the default model is dithered, the loop stable
@@ -371,6 +386,7 @@ def test_noise_rows_are_the_runs_fit_converted(sheet, recorded):
                                                  rel=1e-12)
             assert row.upper == pytest.approx(upper * scale, rel=1e-12)
             assert row.lower == pytest.approx(lower * scale, rel=1e-12, abs=0.0)
+            assert row.coverage == fit.confidence == 0.95
             if determined:
                 assert row.value == pytest.approx(value * scale, rel=1e-12)
             else:
@@ -391,6 +407,8 @@ def test_resolution_is_the_allan_deviation_at_1s(sheet, recorded):
         row = sheet.row(f"resolution_{axis}")
         assert (row.value, row.lower, row.upper) == pytest.approx(
             (adev.adev[i], adev.lower[i], adev.upper[i]), rel=1e-12)
+        # the Allan deviation's bars are 1-sigma chi-square intervals, not the fit's 95 %
+        assert row.coverage == adev.confidence == 0.683
         assert row.analytic == pytest.approx(recorded.analytic_adev[i, a], rel=1e-12)
 
 
@@ -415,6 +433,19 @@ def test_response_rows_are_the_digital_rate_response(sheet, table1_loop):
             r.scale_factor_mv_per_dps[a], rel=1e-12)
         assert sheet.row(f"bandwidth_{axis}").value == pytest.approx(r.bandwidth_hz[a],
                                                                       rel=1e-12)
+        assert sheet.row(f"peak_{axis}").value == pytest.approx(r.peak_db[a], rel=1e-12)
+        assert sheet.row(f"peak_frequency_{axis}").value == pytest.approx(r.peak_hz[a],
+                                                                           rel=1e-12)
+        (notch,) = r.notches[a]
+        assert sheet.row(f"notch_1_{axis}").value == pytest.approx(notch.centre_hz,
+                                                                    rel=1e-12)
+        assert sheet.row(f"notch_1_depth_{axis}").value == pytest.approx(notch.depth_db,
+                                                                          rel=1e-12)
+        assert sheet.row(f"notch_1_width_{axis}").value == pytest.approx(notch.width_hz,
+                                                                          rel=1e-12)
+        assert sheet.row(f"notch_1_{axis}").label == f"notch (the nutation), {axis}"
+        # the datasheet's bandwidth is not the notch's lower edge
+        assert sheet.row(f"bandwidth_{axis}").value > 5 * notch.upper_hz
         for f in PHASE_AT_HZ:
             assert sheet.row(f"phase_{f:g}hz_{axis}").value == pytest.approx(
                 r.phase_deg[f][a], abs=1e-12)

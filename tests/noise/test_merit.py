@@ -1,32 +1,42 @@
 """mesg.noise.merit.rate_response against independent routes.
 
-The -3 dB bandwidth, the phases, the scale factor and the cross-axis coupling of the rate
-output are recomputed here from the public FRFs (``mesg.loop.closed_loop_frf`` — the
-compiled closed form, not the loop description merit evaluates — and
-``mesg.digital.frf.digital_frf``) and, for Table 1, from the loop rebuilt in
-python-control (tests/support/python_control.py):
+The -3 dB bandwidth, the notches, the peak, the phases, the scale factor and the
+cross-axis coupling of the rate output are recomputed here from the public FRFs
+(``mesg.loop.closed_loop_frf`` — the compiled closed form, not the loop description merit
+evaluates — and ``mesg.digital.frf.digital_frf``) and, for Table 1, from the loop rebuilt
+in python-control (tests/support/python_control.py). The synthetic responses whose
+crossings are known in closed form are tests/noise/test_band_edges.py.
 
-* at the reported bandwidth |H(f_bw) / H(1 Hz)| = 1/sqrt(2) to 1e-6 on the independent
-  route, and it is the FIRST such frequency: on a dense grid (with a band of 0.01 %
-  steps around the nutation frequency H/Je, where the full loop's response dips) the
-  normalised response stays above 1/sqrt(2) from 1 Hz up to it;
+* the bandwidth is the LAST downward -3 dB crossing: |H(f_bw) / H(1 Hz)| = 1/sqrt(2) to
+  1e-6 on the independent route, and on a dense grid (0.2 % steps, 0.01 % within +-4 % of
+  the nutation frequency H/Je) the normalised response stays below 1/sqrt(2) above it;
+* every dip below -3 dB beneath it is a reported notch: the dense grid has exactly as
+  many, each edge is a -3 dB point of the independent FRF (to 1e-6) lying in the grid
+  step where the grid crosses, the centre is a local minimum there and the depth is the
+  independent FRF's magnitude at it; the full loop's one notch is the nutation's (the
+  seed's O(s) carries the free nutation poles outside the feedback), the inner loop has
+  none;
+* the flat band ends at the first crossing (the notch's lower edge);
 * the scale factor is H/Kv of the sensing axis (16.17 mV/(deg/s) on Table 1) within
   0.1 %; isotropic loops give equal axes, the anisotropic set (Kv_x < Kv_y) gives
   SF_x = H/Kv_y < SF_y = H/Kv_x;
 * the phases at 10, 50, 100 Hz and the coupling (20 log10 cross / sensing at 1 Hz, the
   worse axis) equal the independent route's;
-* the digital and the continuous bandwidths of the full loop agree within 1 %.
+* the digital and the continuous notches agree within 1.5 %; their bandwidths do not
+  (2844 against 2283 Hz on Table 1: above 1 kHz the DSP's response rises 4.5 dB, the
+  continuous one 2.4 dB), each checked on its own independent FRF.
 
-The 30,000 rpm rotor (Je 9e-13): its continuous full loop dips below -3 dB in a 2.5 Hz
-wide notch at 794 Hz, which a plain 1200-point log grid (0.97 % steps, 7.7 Hz there)
-stepped over (2202 Hz was reported); the search grid is now refined across every
-lightly damped pole (793.86 Hz; the digital loop's 794.8 Hz).
+The sets: Table 1, an anisotropic one (Je, Kv per axis), a 30,000 rpm rotor (Je 9e-13,
+whose nutation notch is 2.5 Hz wide at 794 Hz: a plain 1200-point log grid, 0.97 % steps,
+stepped over it) and tests/data/other_gyro.toml (30,000 rpm, more gas damping, a
+stronger torquer).
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,17 +45,19 @@ import mesg
 from mesg.digital.frf import digital_frf
 from mesg.errors import ConfigurationError
 from mesg.loop import Loop, LoopOptions, closed_loop_frf
-from mesg.noise.merit import CONTINUOUS_TOP_HZ, PHASE_AT_HZ, rate_response
-from mesg.params import params_from_mapping
+from mesg.noise.merit import CONTINUOUS_TOP_HZ, NOTCH_MAX_WIDTH, PHASE_AT_HZ, rate_response
+from mesg.params import load_params, params_from_mapping
 
 HALF_POWER = 1 / math.sqrt(2)
 #: (input, output) of each axis's sensing path and of its cross path.
 SENSING = (("rate_x", "rate_out_y"), ("rate_y", "rate_out_x"))
 CROSS = (("rate_x", "rate_out_x"), ("rate_y", "rate_out_y"))
 DOMAINS = ("continuous", "digital")
+SETS = ("table1", "anisotropic", "fast", "other")
 
 FAST = {"rotor": {"spin_rpm": 30000.0, "Je": 9.0e-13}}
 ANISOTROPIC = {"rotor": {"Je": [7.0e-13, 7.4e-13]}, "electronics": {"Kv": [1.9e-9, 2.0e-9]}}
+OTHER = Path(__file__).resolve().parent.parent / "data" / "other_gyro.toml"
 
 
 def _params(name: str):
@@ -53,13 +65,16 @@ def _params(name: str):
         return mesg.load_params()
     with warnings.catch_warnings():  # the fast rotor's Jz/Je > 2 is warned about
         warnings.simplefilter("ignore")
+        if name == "other":
+            return load_params(OTHER)
         return params_from_mapping(FAST if name == "fast" else ANISOTROPIC)
 
 
 @pytest.fixture(scope="module")
 def loops() -> dict[str, Loop]:
-    return {name: Loop.build(_params(name), LoopOptions("full"))
-            for name in ("table1", "fast", "anisotropic")}
+    out = {name: Loop.build(_params(name), LoopOptions("full")) for name in SETS}
+    out["table1 inner"] = Loop.build(_params("table1"), LoopOptions("inner"))
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -80,11 +95,16 @@ def _top(loop: Loop, domain: str) -> float:
         0.999 * loop.plant.electronics.sample_rate_hz / 2
 
 
+def _nutation_hz(loop: Loop) -> float:
+    rotor = loop.plant.rotor
+    return rotor.H / math.sqrt(rotor.Je[0] * rotor.Je[1]) / (2 * np.pi)
+
+
 def _dense_grid(loop: Loop, domain: str) -> np.ndarray:
     """1 Hz to the search's top in 0.2 % steps, and 0.01 % steps within +-4 % of the
     nutation frequency (where the full loop's rate response has its notch)."""
     top = _top(loop, domain)
-    nutation = loop.plant.rotor.H / np.mean(loop.plant.rotor.Je) / (2 * np.pi)
+    nutation = _nutation_hz(loop)
     coarse = np.geomspace(1.0, top, int(np.log(top) / np.log(1.002)))
     band = np.geomspace(0.96 * nutation, 1.04 * nutation, 800)
     return np.unique(np.concatenate([coarse, band[band < top]]))
@@ -95,8 +115,7 @@ def dense(loops):
     """The independent normalised sensing responses on the dense grid, per (set, domain):
     (grid, |H/H(1 Hz)| of shape (n, 2))."""
     out = {}
-    for name in ("table1", "anisotropic", "fast"):
-        loop = loops[name]
+    for name, loop in loops.items():
         for domain in DOMAINS:
             f = _dense_grid(loop, domain)
             with np.errstate(all="ignore"):
@@ -114,42 +133,102 @@ def _normalised_at(loop, domain, f_hz, axis) -> complex:
     return complex(h[1] / h[0])
 
 
+def _grid_crossings(f: np.ndarray, normalised: np.ndarray) -> list[tuple[float, float, bool]]:
+    """(last grid point before, first after, downward?) of every -3 dB crossing."""
+    above = normalised >= HALF_POWER
+    k = np.flatnonzero(above[1:] != above[:-1])
+    return [(float(f[i]), float(f[i + 1]), bool(above[i])) for i in k]
+
+
+def _in_step(value: float, step: tuple[float, float, bool]) -> bool:
+    return step[0] * (1 - 1e-9) <= value <= step[1] * (1 + 1e-9)
+
+
+ALL = [(name, domain) for name in (*SETS, "table1 inner") for domain in DOMAINS]
+
+
 # --------------------------------------------------------------------------------------
-# Bandwidth
+# Bandwidth, notches, peak
 # --------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("domain", DOMAINS)
-@pytest.mark.parametrize("name", ["table1", "anisotropic"])
-def test_bandwidth_is_the_half_power_point_of_the_independent_frf(loops, responses, name,
-                                                                   domain):
+@pytest.mark.parametrize(("name", "domain"), ALL)
+def test_bandwidth_and_notch_edges_are_half_power_points_of_the_independent_frf(
+        loops, responses, name, domain):
     r = responses[name, domain]
     assert not r.bandwidth_bounded.any()
     for axis in range(2):
-        ratio = abs(_normalised_at(loops[name], domain, r.bandwidth_hz[axis], axis))
-        assert ratio == pytest.approx(HALF_POWER, abs=1e-6), (axis, ratio)
+        edges = [r.bandwidth_hz[axis]] + [f for n in r.notches[axis]
+                                          for f in (n.lower_hz, n.upper_hz)]
+        for f in edges:
+            ratio = abs(_normalised_at(loops[name], domain, f, axis))
+            assert ratio == pytest.approx(HALF_POWER, abs=1e-6), (axis, f, ratio)
 
 
-@pytest.mark.parametrize(("name", "domain"), [
-    ("table1", "continuous"), ("table1", "digital"), ("anisotropic", "continuous"),
-    ("anisotropic", "digital"), ("fast", "digital"),
-    ("fast", "continuous")])
-def test_bandwidth_is_the_first_half_power_crossing(dense, responses, name, domain):
-    """Nowhere between 1 Hz and the reported bandwidth does the independent normalised
-    response fall below 1/sqrt(2), and it does within one grid step above it."""
+@pytest.mark.parametrize(("name", "domain"), ALL)
+def test_every_crossing_of_the_dense_grid_is_reported(dense, responses, name, domain):
+    """The dense grid's last crossing is the bandwidth's (and the response stays below
+    -3 dB above it); each earlier dip is one reported notch, its edges in the grid steps
+    where the grid crosses; the flat band ends at the first crossing."""
     f, normalised = dense[name, domain]
     r = responses[name, domain]
     for axis in range(2):
-        below = np.flatnonzero(normalised[:, axis] < HALF_POWER)
-        assert below.size, "the response never falls by 3 dB on the grid"
-        first = f[below[0]]
-        before = f[below[0] - 1]
-        # the crossing lies between the last grid point above and the first below
-        assert before * (1 - 1e-9) <= r.bandwidth_hz[axis] <= first * (1 + 1e-9), \
-            (axis, before, first, r.bandwidth_hz[axis])
+        steps = _grid_crossings(f, normalised[:, axis])
+        assert steps and steps[-1][2], "the response does not end below -3 dB on the grid"
+        assert _in_step(r.bandwidth_hz[axis], steps[-1]), (axis, steps[-1], r.bandwidth_hz)
+        assert np.all(normalised[f > steps[-1][1], axis] < HALF_POWER)
+        dips = list(zip(steps[:-1:2], steps[1:-1:2], strict=True))
+        notches = r.notches[axis]
+        assert len(notches) == len(dips), (axis, dips, notches)
+        for notch, (down, up) in zip(notches, dips, strict=True):
+            assert down[2] and not up[2]
+            assert _in_step(notch.lower_hz, down) and _in_step(notch.upper_hz, up)
+        assert _in_step(r.flat_to_hz[axis], steps[0])
+        assert r.edges[axis].regained == ()
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+@pytest.mark.parametrize("name", SETS)
+def test_the_full_loop_has_one_notch_the_nutation(loops, dense, responses, name, domain):
+    """Its centre is a local minimum of the independent FRF with the reported depth, no
+    deeper than the dense grid's minimum inside it; it is narrow, sits below the
+    bandwidth and is named the nutation: the free rotor's nutation frequency (about
+    H/sqrt(Je_x Je_y)) lies inside it in the continuous loop, and within one width of it
+    in the DSP, whose Tustin image of O (prewarped at the crossover) has its nutation
+    poles 1.5 % higher (404.9 Hz on Table 1: the notch lies between the two)."""
+    loop, r = loops[name], responses[name, domain]
+    f, normalised = dense[name, domain]
+    assert r.nutation_hz == pytest.approx(_nutation_hz(loop), rel=1e-3)
+    for axis in range(2):
+        (notch,) = r.notches[axis]
+        assert notch.origin == "nutation"
+        if domain == "continuous":
+            assert notch.lower_hz < r.nutation_hz < notch.upper_hz
+        else:
+            assert notch.lower_hz - notch.width_hz < r.nutation_hz < notch.centre_hz
+        assert notch.lower_hz < notch.centre_hz < notch.upper_hz < r.bandwidth_hz[axis]
+        assert notch.width_hz == pytest.approx(notch.upper_hz - notch.lower_hz, rel=1e-15)
+        assert 0 < notch.width_hz < 0.03 * notch.centre_hz <= NOTCH_MAX_WIDTH * notch.centre_hz
+        at = abs(_normalised_at(loop, domain, notch.centre_hz, axis))
+        assert notch.depth_db == pytest.approx(20 * math.log10(at), abs=1e-6)
+        assert notch.depth_db < -20 * math.log10(math.sqrt(2))
+        for step in (1e-4, -1e-4):
+            beside = abs(_normalised_at(loop, domain, notch.centre_hz * (1 + step), axis))
+            assert beside > at
+        inside = (f > notch.lower_hz) & (f < notch.upper_hz)
+        assert at <= np.min(normalised[inside, axis]) * (1 + 1e-9)
+
+
+def test_the_inner_loop_has_no_notch(responses):
+    """No O(s), no notch: its bandwidth is its first crossing."""
+    for domain in DOMAINS:
+        r = responses["table1 inner", domain]
+        assert r.notches == ((), ())
+        assert np.array_equal(r.flat_to_hz, r.bandwidth_hz)
 
 
 def test_bandwidth_against_python_control(loops, responses):
-    """Table 1's continuous bandwidth on the loop rebuilt in python-control."""
+    """Table 1's continuous bandwidth and notch edges on the loop rebuilt in
+    python-control."""
     from support.python_control import balanced_frequency_response, python_control_loop
 
     system = python_control_loop(loops["table1"])
@@ -157,30 +236,60 @@ def test_bandwidth_against_python_control(loops, responses):
     outputs = ["pos_x", "pos_y", "drive_x", "drive_y", "rate_out_x", "rate_out_y"]
     inputs = list(mesg.INPUTS)
     for axis, (i, o) in enumerate(SENSING):
-        h = balanced_frequency_response(system, np.array([1.0, r.bandwidth_hz[axis]]))
+        (notch,) = r.notches[axis]
+        f = np.array([1.0, r.bandwidth_hz[axis], notch.lower_hz, notch.upper_hz])
+        h = balanced_frequency_response(system, f)
         path = h[:, outputs.index(o), inputs.index(i)]
-        assert abs(path[1] / path[0]) == pytest.approx(HALF_POWER, abs=1e-6)
+        assert np.abs(path[1:] / path[0]) == pytest.approx([HALF_POWER] * 3, abs=1e-6)
 
 
-@pytest.mark.parametrize("name", ["table1", "anisotropic",
-                                  "fast"])
-def test_digital_and_continuous_bandwidths_agree(responses, name):
-    """The DSP's 20 kHz sampling barely moves the full loop's -3 dB point (its notch at
-    the nutation frequency, a few hundred Hz): within 1 %."""
+@pytest.mark.parametrize("name", SETS)
+def test_digital_and_continuous_notches_agree(responses, name):
+    """The DSP's 20 kHz sampling barely moves the nutation notch (within 1.5 %: the
+    DSP's O is a Tustin image of the seed's) nor the flat band; the bandwidths, a few kHz
+    up where the DSP's hold and delay act, differ by tens of percent (checked each on
+    its own FRF above)."""
     c, d = responses[name, "continuous"], responses[name, "digital"]
-    assert np.allclose(d.bandwidth_hz, c.bandwidth_hz, rtol=0.01), \
-        (c.bandwidth_hz, d.bandwidth_hz)
+    assert np.allclose(d.flat_to_hz, c.flat_to_hz, rtol=0.01)
+    for axis in range(2):
+        assert d.notches[axis][0].centre_hz == pytest.approx(c.notches[axis][0].centre_hz,
+                                                             rel=0.015)
+    assert np.all(d.bandwidth_hz > 1.1 * c.bandwidth_hz)
 
 
-@pytest.mark.parametrize("domain", DOMAINS)
-def test_peak_is_the_largest_gain_below_the_bandwidth(dense, responses, domain):
-    f, normalised = dense["table1", domain]
-    r = responses["table1", domain]
-    inside = (f >= 1.0) & (f <= r.bandwidth_hz[0])
-    peak = 20 * np.log10(max(np.max(normalised[inside, 0]), 1.0))
-    assert peak > 0.3                         # the response rises before its notch
-    assert r.peak_db[0] == pytest.approx(peak, abs=0.05)
-    assert r.peak_db[0] <= peak + 1e-9        # a grid maximum cannot exceed the true one
+@pytest.mark.parametrize(("name", "domain"), ALL)
+def test_peak_is_the_largest_gain_below_the_bandwidth(loops, dense, responses, name, domain):
+    """No lower than the dense grid's largest value below the bandwidth (it is refined
+    between grid points), the independent FRF's value at the reported frequency, and a
+    local maximum there."""
+    f, normalised = dense[name, domain]
+    r = responses[name, domain]
+    for axis in range(2):
+        inside = (f >= 1.0) & (f <= r.bandwidth_hz[axis])
+        grid_peak = 20 * np.log10(max(np.max(normalised[inside, axis]), 1.0))
+        assert grid_peak > 1.0                 # every one of these rises before it falls
+        assert r.peak_db[axis] >= grid_peak - 1e-9
+        assert r.peak_db[axis] == pytest.approx(grid_peak, abs=0.01)
+        peak_hz = r.peak_hz[axis]
+        at = abs(_normalised_at(loops[name], domain, peak_hz, axis))
+        assert r.peak_db[axis] == pytest.approx(20 * math.log10(at), abs=1e-9)
+        for step in (1e-3, -1e-3):
+            assert abs(_normalised_at(loops[name], domain, peak_hz * (1 + step), axis)) < at
+
+
+def test_table1_figures(responses):
+    """What the datasheet says of Table 1 (docs/noise.md): the DSP's bandwidth 2.84 kHz
+    with a 4.5 dB peak near 1.2 kHz; its nutation notch 6.5 dB deep and 7.5 Hz wide at
+    402 Hz; the flat band to 396.7 Hz (the old, notch-ending bandwidth)."""
+    d = responses["table1", "digital"]
+    assert d.bandwidth_hz[0] == pytest.approx(2844, rel=1e-3)
+    assert d.peak_db[0] == pytest.approx(4.55, abs=0.01)
+    assert d.peak_hz[0] == pytest.approx(1187, rel=0.01)
+    (notch,) = d.notches[0]
+    assert notch.centre_hz == pytest.approx(401.8, abs=0.1)
+    assert notch.depth_db == pytest.approx(-6.54, abs=0.01)
+    assert notch.width_hz == pytest.approx(7.54, abs=0.01)
+    assert d.flat_to_hz[0] == pytest.approx(396.74, abs=0.01)
 
 
 # --------------------------------------------------------------------------------------

@@ -31,7 +31,7 @@ from mesg.io.strict_json import dumps
 from mesg.loop import Loop, LoopOptions
 from mesg.noise.allan import TERMS
 from mesg.noise.analysis import analyse_noise
-from mesg.noise.datasheet import datasheet
+from mesg.noise.datasheet import IEEE952_UNITS, datasheet
 from mesg.noise.propagate import SENSING
 from mesg.noise.report import (
     allan_figure,
@@ -113,7 +113,9 @@ def test_analytic_only_document(loop):
     terms = _table(noise_markdown(analytic, LABEL), "| term |")
     assert [row[1] for row in terms] == ["—"] * len(TERMS)     # no record column
     assert [float(row[3]) for row in terms] == pytest.approx(
-        [analytic.analytic_fit[X][t] for t in TERMS], rel=1e-3, abs=1e-12)
+        [analytic.analytic_fit[X][t] * IEEE952_UNITS[t][0] for t in TERMS], rel=1e-3,
+        abs=1e-12)
+    assert [row[4] for row in terms] == [IEEE952_UNITS[t][1] for t in TERMS]
 
 
 def test_noise_json_is_strict_and_holds_the_analysis(written, analysis):
@@ -140,7 +142,12 @@ def test_noise_json_is_strict_and_holds_the_analysis(written, analysis):
     assert allan["tau_s"] == pytest.approx(analysis.tau_s.tolist(), rel=1e-15)
     assert np.allclose(allan["adev_dph"], analysis.analytic_adev.T, rtol=1e-15)
     for axis in range(2):
-        assert allan["ieee952"][axis] == pytest.approx(analysis.analytic_fit[axis], rel=1e-15)
+        for term, value in analysis.analytic_fit[axis].items():
+            scale, unit, name = IEEE952_UNITS[term]
+            entry = allan["ieee952"][axis][term]
+            assert (entry["unit"], entry["name"]) == (unit, name)
+            assert entry["value"] == pytest.approx(value * scale, rel=1e-15)
+    assert doc["units"]["ieee952"] == {t: IEEE952_UNITS[t][1] for t in TERMS}
     assert doc["quantiser_dither_steps"] == pytest.approx(analysis.dither, rel=1e-15)
     assert doc["noise_model"]["pickoff_v_per_rthz"] == analysis.spec.noise.pickoff_v_per_rthz
     assert doc["noise_model"]["adc_bits"] == analysis.spec.noise.adc_bits
@@ -156,15 +163,18 @@ def test_noise_json_holds_the_record(written, analysis):
         adev = analysis.run_adev[axis]
         assert np.allclose(run["allan"][axis]["adev_dph"], adev.adev, rtol=1e-15)
         assert np.allclose(run["allan"][axis]["lower"], adev.lower, rtol=1e-15)
+        assert run["allan"][axis]["confidence"] == adev.confidence
         fit = analysis.run_fit[axis]
+        assert run["ieee952"][axis]["confidence"] == fit.confidence
         for term in fit.terms:
             value, lower, upper, determined = fit.value(term)
+            scale, unit, _ = IEEE952_UNITS[term]
             entry = run["ieee952"][axis][term]
-            assert entry["determined"] is determined
-            assert entry["upper"] == pytest.approx(upper, rel=1e-15)
+            assert entry["determined"] is determined and entry["unit"] == unit
+            assert entry["upper"] == pytest.approx(upper * scale, rel=1e-15)
             if determined:
-                assert entry["value"] == pytest.approx(value, rel=1e-15)
-                assert entry["lower"] == pytest.approx(lower, rel=1e-15)
+                assert entry["value"] == pytest.approx(value * scale, rel=1e-15)
+                assert entry["lower"] == pytest.approx(lower * scale, rel=1e-15)
             else:
                 assert entry["value"] is None       # NaN in the object, null in the file
     assert any(not d for d in analysis.run_fit[X].determined)   # a null was written
@@ -183,6 +193,27 @@ def test_datasheet_json_holds_the_rows(written, sheet):
         else:
             assert entry["value"] == pytest.approx(float(row.value), rel=1e-15)
     assert datasheet_document(sheet, LABEL)["rows"][0]["key"] == doc["rows"][0]["key"]
+    coverage = {entry["key"]: entry["coverage"] for entry in doc["rows"]}
+    assert coverage["arw_x"] == 0.95 and coverage["resolution_y"] == 0.683
+    assert coverage["bandwidth_x"] is None
+    # the rate response's -3 dB features, per axis
+    response = doc["response"]
+    assert response["domain"] == "digital"
+    assert response["nutation_hz"] == pytest.approx(sheet.response.nutation_hz, rel=1e-15)
+    for a, axis in enumerate("xy"):
+        entry, edges = response["axes"][axis], sheet.response.edges[a]
+        assert entry["bandwidth_hz"] == pytest.approx(edges.bandwidth_hz, rel=1e-15)
+        assert entry["flat_to_hz"] == pytest.approx(edges.flat_to_hz, rel=1e-15)
+        assert entry["bandwidth_bounded"] is False
+        (notch,) = entry["notches"]
+        assert notch["origin"] == "nutation"
+        assert notch["width_hz"] == pytest.approx(notch["upper_hz"] - notch["lower_hz"],
+                                                  rel=1e-12)
+        assert notch["centre_hz"] == pytest.approx(edges.notches[0].centre_hz, rel=1e-15)
+        assert notch["depth_db"] == pytest.approx(edges.notches[0].depth_db, rel=1e-15)
+    # the anisotropic axes' notches differ
+    assert response["axes"]["x"]["notches"][0]["depth_db"] != pytest.approx(
+        response["axes"]["y"]["notches"][0]["depth_db"], rel=1e-3)
 
 
 def test_figures_are_byte_identical_for_identical_runs(tmp_path, loop, written):
@@ -227,11 +258,14 @@ def test_noise_markdown_tables(written, analysis):
     assert float(sources[-1][1].strip("*")) == pytest.approx(d.rate_asd_dph(d.total)[i, X],
                                                              rel=1e-3)
     terms = _table(text, "| term |")
-    assert [row[0] for row in terms] == list(TERMS)
+    assert [row[0] for row in terms] == [f"{IEEE952_UNITS[t][2]} ({t})" for t in TERMS]
+    assert "| term | record | interval (95 %) |" in text
     n = dict(zip(TERMS, terms, strict=True))["N"]
     value, lower, upper, determined = analysis.run_fit[X].value("N")
-    assert determined and float(n[1]) == pytest.approx(value, rel=1e-3)
-    assert float(n[3]) == pytest.approx(analysis.analytic_fit[X]["N"], rel=1e-3)
+    # N in deg/h sqrt(s) is the angle random walk N/60 in deg/sqrt(h)
+    assert determined and float(n[1]) == pytest.approx(value / 60, rel=1e-3)
+    assert float(n[3]) == pytest.approx(analysis.analytic_fit[X]["N"] / 60, rel=1e-3)
+    assert n[4] == "deg/sqrt(h)"
     tones = _table(text, "| tone |")
     assert [row[0] for row in tones] == [t.name for t in analysis.disturbances.tones]
 
@@ -248,8 +282,19 @@ def test_datasheet_markdown_has_a_row_per_figure(written, sheet):
     rrw = sheet.row("rrw_x")
     if rrw.value is None:
         assert by_label[rrw.label][1] == "not determined"
-        assert by_label[rrw.label][2].startswith("< ")
-    assert "ARW = N/60" in text
+        assert by_label[rrw.label][2] == f"< {rrw.upper:.3g} (95 %)"
+    # every interval cell says its own coverage: the fit's 95 %, the Allan bars' 68.3 %
+    assert "| interval (coverage) |" in text
+    arw, resolution = sheet.row("arw_y"), sheet.row("resolution_x")
+    assert by_label[arw.label][2] == f"{arw.lower:.3g} – {arw.upper:.3g} (95 %)"
+    assert by_label[resolution.label][2] == \
+        f"{resolution.lower:.3g} – {resolution.upper:.3g} (68.3 %)"
+    for row in sheet.rows:
+        cell = by_label[row.label][2]
+        assert (cell == "") == (row.upper is None), row.key
+        if cell:
+            assert cell.endswith(f"({100 * row.coverage:.3g} %)"), (row.key, cell)
+    assert "angle random walk N/60 deg/sqrt(h)" in text
 
 
 def test_spectra_csv_columns(written, analysis):

@@ -119,8 +119,8 @@ COMMANDS: dict[str, Command] = {
                      "spectra, Allan deviation, IEEE 952 coefficients, disturbance tones",
                      noise.add_noise, noise.noise, noise.NOISE_EPILOG),
     "datasheet": Command("the figures of merit in one table: ARW, bias instability, RRW, "
-                         "resolution, bandwidth, phase, scale factor, nonlinearity, "
-                         "asymmetry, coupling, range", noise.add_noise, noise.datasheet,
+                         "resolution, bandwidth, peak, notches, phase, scale factor, "
+                         "nonlinearity, asymmetry, coupling, range", noise.add_noise, noise.datasheet,
                          noise.NOISE_EPILOG),
 }
 

@@ -114,8 +114,9 @@ def _write(args, analysis, label, sheet=None) -> None:
 
 def noise(args) -> None:
     """``mesg noise``."""
-    from mesg.noise.datasheet import CONVERSIONS
+    from mesg.noise.datasheet import DENSITY_UNIT, noise_rows
     from mesg.noise.propagate import SENSING
+    from mesg.noise.report import row_line
 
     loop, _, analysis, label = _analysis(args)
     _write(args, analysis, label)
@@ -123,17 +124,13 @@ def noise(args) -> None:
     total = d.rate_asd_dph(d.total)
     at = d.index_at(1.0)
     x, y = SENSING["x"], SENSING["y"]
-    print(f"noise: {label}: {total[at, x]:.4g} deg/h/sqrt(Hz) at 1 Hz (about x; about y "
+    print(f"noise: {label}: {total[at, x]:.4g} {DENSITY_UNIT} at 1 Hz (about x; about y "
           f"{total[at, y]:.4g}), digital, analytic{d.stability.flag}")
     if analysis.run is not None:
-        fit = analysis.run_fit[x]
-        parts = []
-        for term, (scale, unit, _) in CONVERSIONS.items():
-            value, lo, hi, determined = fit.value(term)
-            parts.append(f"{term} {value * scale:.3g} ({lo * scale:.3g}-{hi * scale:.3g}) {unit}"
-                         if determined else f"{term} not determined (< {hi * scale:.3g} {unit})")
-        print(f"record {analysis.run.duration_s:g} s: " + "; ".join(parts)
-              + " (about x, 95 %)")
+        rows = [row for row in noise_rows(analysis)
+                if row.key in ("arw_x", "bias_instability_x", "rrw_x")]
+        print(f"record {analysis.run.duration_s:g} s: "
+              + "; ".join(row_line(row) for row in rows))
     if analysis.run is not None and analysis.run.saturated_samples:
         print(f"warning: the DAC clipped at {analysis.run.saturated_samples} samples of the "
               "record: the linear analysis does not hold there", file=sys.stderr)
@@ -149,17 +146,14 @@ def datasheet(args) -> None:
     """``mesg datasheet``."""
     loop, options, analysis, label = _analysis(args)
     from mesg.noise.datasheet import datasheet as build
+    from mesg.noise.report import row_line
 
     if not args.quiet:
         sys.stderr.write("noise: turntable (nonlinearity, asymmetry, range)\n")
     sheet = build(loop, analysis, options)
     _write(args, analysis, label, sheet)
     for row in sheet.rows:
-        value = "not determined" if row.value is None else f"{row.value:.4g}"
-        bound = "" if row.upper is None else (
-            f" (< {row.upper:.3g})" if row.value is None else
-            f" ({row.lower:.3g}-{row.upper:.3g})")
-        print(f"{row.label}: {value}{bound} {row.unit}")
+        print(row_line(row))
     for note in sheet.notes:
         print(f"note: {note}")
     print(f"written: {args.out}/datasheet.md, datasheet.json and the noise outputs: the "

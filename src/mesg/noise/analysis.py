@@ -56,7 +56,8 @@ GRID_PER_DECADE = 400
 #: of the Allan deviation at a few ms, a lightly damped mode's ringing): it is fitted from
 #: the shortest tau (an octave of the record's) from which it describes the exact
 #: analytic Allan deviation within FIT_RESIDUAL at every tau, and never below
-#: FIT_FROM_BANDWIDTHS / (the rate output's -3 dB bandwidth).
+#: FIT_FROM_BANDWIDTHS / (the end of the rate output's flat band: its first -3 dB
+#: crossing, the lower edge of the nutation notch on the seed's full loop).
 FIT_FROM_BANDWIDTHS = 10.0
 FIT_RESIDUAL = 0.001
 #: Terms fitted: the record's taus start at the block average (1 ms by default), where
@@ -99,8 +100,8 @@ class NoiseAnalysis:
         :func:`mesg.noise.propagate.dither_steps`.
     disturbances : DisturbanceReport
     response : RateResponse
-        The digital rate response (bandwidth, phase, scale factor, coupling) the fit's
-        start is measured from and the datasheet reports.
+        The digital rate response (bandwidth, notches, phase, scale factor, coupling)
+        the datasheet reports; the end of its flat band bounds the fit's start.
     """
 
     spec: NoiseSpec
@@ -200,13 +201,13 @@ def analyse_noise(loop: Loop, spec: NoiseSpec, *, duration_s: float | None,
     analytic = np.column_stack([np.sqrt(allan_variance_from_psd(
         lambda x, a=axis: psd(x)[..., a], tau, fs)) for axis in range(2)])
     response = rate_response(loop, DIGITAL, options)
-    bandwidth = float(np.min(response.bandwidth_hz))
-    start, residual = fit_start(tau, analytic, FIT_FROM_BANDWIDTHS / bandwidth)
+    flat_to = float(np.min(response.flat_to_hz))
+    start, residual = fit_start(tau, analytic, FIT_FROM_BANDWIDTHS / flat_to)
     if start is None:
         raise ConfigurationError(
             f"duration_s = {record:g}: the Allan deviation reaches {tau[-1]:.3g} s, which "
             f"leaves fewer than {len(FIT_TERMS) + 1} taus above ten times the loop's "
-            f"response time ({FIT_FROM_BANDWIDTHS / bandwidth:.3g} s) for the IEEE 952 "
+            f"response time ({FIT_FROM_BANDWIDTHS / flat_to:.3g} s) for the IEEE 952 "
             "terms; record longer")
     fit_from = float(tau[start])
     fitted = np.arange(tau.size) >= start

@@ -11,13 +11,16 @@ identical numbers):
 
 ``noise.json`` holds every number (strict JSON, NaN as null), ``noise.md`` the summary,
 ``spectra.csv`` the analytic spectra; the datasheet adds ``datasheet.json`` and
-``datasheet.md``. Every figure title and table names the loop and its stability.
+``datasheet.md``. Every figure title and table names the loop and its stability, every
+interval its coverage. Units are spelled one way everywhere (console, Markdown, JSON,
+figure labels and legends): those of :mod:`mesg.noise.datasheet` (IEEE Std 952's).
 """
 
 from __future__ import annotations
 
 import io
 import math
+import textwrap
 from dataclasses import asdict
 from pathlib import Path
 
@@ -28,7 +31,14 @@ from mesg.guard import LoopStability
 from mesg.io.strict_json import dumps
 from mesg.noise.allan import TERMS, model_adev
 from mesg.noise.analysis import NoiseAnalysis
-from mesg.noise.datasheet import Datasheet
+from mesg.noise.datasheet import (
+    DENSITY_UNIT,
+    IEEE952_UNITS,
+    RATE_UNIT,
+    Datasheet,
+    Row,
+)
+from mesg.noise.merit import NOTCH_MAX_WIDTH
 from mesg.noise.propagate import SENSING
 
 #: The rate channel the figures and tables show: the rate about x (read on rate_out_y).
@@ -37,6 +47,11 @@ _X_AXIS = "rate about x (rate_out_y)"
 
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
             "tab:pink", "tab:olive", "tab:cyan")
+
+
+def _title(text: str) -> str:
+    """A figure title wrapped to the figure's width (the loop's name is long)."""
+    return textwrap.fill(text, 100, break_on_hyphens=False)
 
 
 def _flag(status: LoopStability) -> str:
@@ -66,10 +81,11 @@ def rate_psd_figure(analysis: NoiseAnalysis, label: str) -> Figure:
               label="total, continuous loop")
     ax.set_ylim(bottom=floor)
     ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("rate noise, one-sided (deg/h/√Hz)")
+    ax.set_ylabel(f"rate noise, one-sided ({DENSITY_UNIT})")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="upper right")
-    ax.set_title(f"rate-output noise, {_X_AXIS}: {label}{_flag(d.stability)}", fontsize=9)
+    ax.set_title(_title(f"rate-output noise, {_X_AXIS}: {label}{_flag(d.stability)}"),
+                 fontsize=9)
     figure.tight_layout()
     return figure
 
@@ -86,7 +102,8 @@ def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
         ax.errorbar(adev.tau_s, adev.adev, yerr=[adev.adev - adev.lower,
                                                   adev.upper - adev.adev],
                     fmt="o", ms=3, color="tab:blue", capsize=2,
-                    label=f"simulated record ({adev.confidence:.0%} intervals)")
+                    label=f"simulated record ({coverage_text(adev.confidence)} "
+                    "intervals)")
         fit = analysis.run_fit[X]
         fine = np.geomspace(analysis.fit_from_tau_s, tau[-1], 200)
         ax.loglog(fine, model_adev(dict(zip(fit.terms, fit.fitted, strict=True)), fine),
@@ -95,14 +112,15 @@ def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
         for term, style in (("N", ":"), ("B", "-."), ("K", ":")):
             value, _, _, determined = fit.value(term)
             if determined:
+                scale, unit, name = IEEE952_UNITS[term]
                 ax.loglog(fine, model_adev({term: value}, fine), color="0.5", ls=style,
-                          lw=0.8, label=f"{term} = {value:.3g}")
+                          lw=0.8, label=f"{name} ({term}) {value * scale:.3g} {unit}")
     ax.set_xlabel("averaging time τ (s)")
-    ax.set_ylabel("Allan deviation (deg/h)")
+    ax.set_ylabel(f"Allan deviation ({RATE_UNIT})")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=7)
-    ax.set_title(f"Allan deviation, {_X_AXIS}: {label}"
-                 f"{_flag(analysis.digital.stability)}", fontsize=9)
+    ax.set_title(_title(f"Allan deviation, {_X_AXIS}: {label}"
+                        f"{_flag(analysis.digital.stability)}"), fontsize=9)
     figure.tight_layout()
     return figure
 
@@ -126,10 +144,11 @@ def tilt_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     ax.loglog(d.frequency_hz, total, color="black", lw=1.6, label="total, digital loop")
     ax.set_ylim(bottom=floor)
     ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("rotor tilt, one-sided (rad/√Hz)")
+    ax.set_ylabel("rotor tilt, one-sided (rad/sqrt(Hz))")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title(f"rotor tilt noise, x axis: {label}{_flag(d.stability)}", fontsize=9)
+    ax.set_title(_title(f"rotor tilt noise, x axis: {label}{_flag(d.stability)}"),
+                 fontsize=9)
     figure.tight_layout()
     return figure
 
@@ -158,6 +177,11 @@ def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
             for f in (0.01, 1.0, 100.0)}
     document = {
         "loop": label,
+        # the unit of every key that holds (or starts with) each of these names
+        "units": {"rate_asd_dph": DENSITY_UNIT, "adev_dph": RATE_UNIT,
+                  "rate_equivalent_dph": RATE_UNIT, "tilt_rad": "rad", "rate_out_v": "V",
+                  "tau_s": "s", "frequency_hz": "Hz", "scale_factor_v_per_rad_s": "V/(rad/s)",
+                  "ieee952": {t: IEEE952_UNITS[t][1] for t in TERMS}},
         "stability": {"continuous": c.stability.to_dict(), "digital": d.stability.to_dict()},
         "noise_model": {"source": analysis.spec.source, **asdict(analysis.spec.noise)},
         "scale_factor_v_per_rad_s": d.scale_factor.tolist(),
@@ -168,7 +192,7 @@ def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
         "quantiser_dither_steps": analysis.dither,
         "analytic_allan": {"tau_s": analysis.tau_s.tolist(),
                            "adev_dph": analysis.analytic_adev.T.tolist(),
-                           "ieee952": [dict(f) for f in analysis.analytic_fit]},
+                           "ieee952": [_analytic_fit_dict(f) for f in analysis.analytic_fit]},
         "disturbances": _disturbances(analysis),
     }
     if analysis.run is not None:
@@ -179,7 +203,8 @@ def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
             "saturated_samples": run.saturated_samples, "lost_at_s": run.lost_at_s,
             "allan": [{"tau_s": a.tau_s.tolist(), "adev_dph": a.adev.tolist(),
                        "lower": a.lower.tolist(), "upper": a.upper.tolist(),
-                       "edf": a.edf.tolist(), "confidence": a.confidence}
+                       "edf": a.edf.tolist(), "confidence": a.confidence,
+                       "unit": RATE_UNIT}
                       for a in analysis.run_adev],
             "ieee952": [_fit_dict(f) for f in analysis.run_fit]}
     return document
@@ -187,18 +212,24 @@ def noise_document(analysis: NoiseAnalysis, label: str) -> dict:
 
 def _fit_dict(fit) -> dict:
     """An IEEE 952 fit as JSON: per term its value (null when not determined), interval
-    and unit."""
-    from mesg.noise.allan import UNITS
-
+    and name in the datasheet's unit (:data:`~mesg.noise.datasheet.IEEE952_UNITS`)."""
     out = {}
     for term in fit.terms:
         value, lower, upper, determined = fit.value(term)
-        out[term] = {"value": value if determined else None, "lower": lower, "upper": upper,
-                     "determined": determined, "unit": UNITS[term].replace("unit", "deg/h")}
+        scale, unit, name = IEEE952_UNITS[term]
+        out[term] = {"name": name, "value": value * scale if determined else None,
+                     "lower": lower * scale, "upper": upper * scale,
+                     "determined": determined, "unit": unit}
     out["confidence"] = fit.confidence
     out["n_bootstrap"] = fit.n_bootstrap
     out["fitted_from_tau_s"] = float(fit.tau_s[0])
     return out
+
+
+def _analytic_fit_dict(fit: dict[str, float]) -> dict:
+    """The exact curve's IEEE 952 coefficients as JSON, in the datasheet's units."""
+    return {term: {"name": IEEE952_UNITS[term][2], "value": value * IEEE952_UNITS[term][0],
+                   "unit": IEEE952_UNITS[term][1]} for term, value in fit.items()}
 
 
 def _disturbances(analysis: NoiseAnalysis) -> dict:
@@ -222,7 +253,7 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
     lines = [f"# Noise of {label}", "",
              f"- digital loop: {d.stability.describe()}; continuous: {c.stability.describe()}",
              f"- noise model: {analysis.spec.source}", "",
-             f"## Rate-equivalent noise at 1 Hz (deg/h/√Hz, one-sided, {_X_AXIS})", "",
+             f"## Rate-equivalent noise at 1 Hz ({DENSITY_UNIT}, one-sided, {_X_AXIS})", "",
              "| source | digital | continuous |", "| --- | ---: | ---: |"]
     for k, name in enumerate(d.sources):
         lines.append(f"| {name} | {d.rate_asd_dph()[k, i, X]:.4g} | "
@@ -238,19 +269,25 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
             "NOT dithered: a dead band, the additive model does not hold"
         lines.append(f"- {name.upper()}: the noise above 1 Hz spans {steps:.3g} steps "
                      f"({verdict})")
-    lines += ["", f"## IEEE 952 coefficients ({_X_AXIS}; rate in deg/h; fitted from tau = "
+    coverage = "" if analysis.run is None else \
+        f" ({coverage_text(analysis.run_fit[X].confidence)})"
+    lines += ["", f"## IEEE 952 coefficients ({_X_AXIS}; fitted from tau = "
               f"{analysis.fit_from_tau_s:.3g} s, where the model describes the exact Allan "
               f"deviation within {100 * analysis.fit_residual:.2g} %)", "",
-              "| term | record | 95 % interval | exact analytic |", "| --- | ---: | --- | ---: |"]
+              f"| term | record | interval{coverage} | exact analytic | unit |",
+              "| --- | ---: | --- | ---: | --- |"]
     for t in TERMS:
-        analytic = analysis.analytic_fit[X].get(t, math.nan)
+        scale, unit, name = IEEE952_UNITS[t]
+        analytic = analysis.analytic_fit[X].get(t, math.nan) * scale
         if analysis.run is None:
-            lines.append(f"| {t} | — | — | {analytic:.4g} |")
+            lines.append(f"| {name} ({t}) | — | — | {analytic:.4g} | {unit} |")
             continue
         value, lo, hi, determined = analysis.run_fit[X].value(t)
-        shown = f"{value:.4g}" if determined else "not determined"
-        interval = f"{lo:.3g} – {hi:.3g}" if determined else f"< {hi:.3g}"
-        lines.append(f"| {t} | {shown} | {interval} | {analytic:.4g} |")
+        shown = f"{value * scale:.4g}" if determined else "not determined"
+        interval = f"{lo * scale:.3g} – {hi * scale:.3g}" if determined else \
+            f"< {hi * scale:.3g}"
+        lines.append(f"| {name} ({t}) | {shown} | {interval} | {analytic:.4g} | {unit} |")
+    lines += ["", _IEEE952_NOTE]
     r = analysis.disturbances
     lines += ["", f"## Disturbance tones (the nutation mode: {r.nutation_hz:.1f} Hz, damping "
               f"{r.nutation_damping:.3g})", "",
@@ -263,28 +300,82 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+_IEEE952_NOTE = ("IEEE Std 952's coefficients of a rate in deg/h against tau in s: angle "
+                 "random walk N/60 deg/sqrt(h), rate random walk 60 K deg/h/sqrt(h), bias "
+                 "instability B deg/h (the Allan deviation's flat floor is 0.664 B), angle "
+                 "quantisation Q in arcsec, rate ramp 3600 R deg/h^2.")
+
+
+def coverage_text(coverage: float) -> str:
+    """A coverage probability as the tables print it: 0.95 -> ``95 %``, 0.683 ->
+    ``68.3 %``."""
+    return f"{100 * coverage:.3g} %"
+
+
+def interval_text(row: Row, dash: str = " – ") -> str:
+    """The row's interval with its coverage (``""`` without one): ``lo – hi (95 %)``, or
+    ``< hi (95 %)`` under a bound."""
+    if row.upper is None:
+        return ""
+    coverage = "" if row.coverage is None else f" ({coverage_text(row.coverage)})"
+    if row.value is None:
+        return f"< {row.upper:.3g}{coverage}"
+    return f"{row.lower:.3g}{dash}{row.upper:.3g}{coverage}"
+
+
+def row_line(row: Row) -> str:
+    """One datasheet row as the console prints it: ``label: value unit``, then its
+    interval and coverage."""
+    if row.value is None:
+        bound = "" if row.upper is None else f" (< {row.upper:.3g} {row.unit}" + (
+            "" if row.coverage is None else f", {coverage_text(row.coverage)}") + ")"
+        return f"{row.label}: not determined{bound}"
+    interval = "" if row.upper is None else (
+        f" ({row.lower:.3g}-{row.upper:.3g}" + (
+            "" if row.coverage is None else f", {coverage_text(row.coverage)}") + ")")
+    return f"{row.label}: {row.value:.4g} {row.unit}{interval}"
+
+
+def _response_dict(sheet: Datasheet) -> dict:
+    r = sheet.response
+    axes = {}
+    for a, axis in enumerate("xy"):
+        edges = r.edges[a]
+        axes[axis] = {
+            "bandwidth_hz": edges.bandwidth_hz, "bandwidth_bounded": edges.bounded,
+            "flat_to_hz": edges.flat_to_hz, "peak_db": edges.peak_db,
+            "peak_hz": edges.peak_hz,
+            "notches": [{**asdict(n), "width_hz": n.width_hz} for n in edges.notches],
+            "regained_hz": [list(band) for band in edges.regained]}
+    return {"domain": r.domain, "search_top_hz": r.top_hz, "nutation_hz": r.nutation_hz,
+            "definition": "bandwidth: the last downward -3 dB crossing (the response stays "
+                          "below -3 dB above it); notches: the dips below -3 dB beneath it "
+                          f"at most {100 * NOTCH_MAX_WIDTH:.3g} % of their centre frequency "
+                          "wide at -3 dB; depths in dB re the response at 1 Hz",
+            "axes": axes}
+
+
 def datasheet_document(sheet: Datasheet, label: str) -> dict:
-    """The datasheet as JSON."""
+    """The datasheet as JSON: the rows, the notes and the rate response's -3 dB
+    features."""
     return {"loop": label, "notes": list(sheet.notes),
-            "rows": [asdict(row) for row in sheet.rows]}
+            "rows": [asdict(row) for row in sheet.rows],
+            "response": _response_dict(sheet)}
 
 
 def datasheet_markdown(sheet: Datasheet, label: str) -> str:
     """The datasheet as one Markdown table."""
-    lines = [f"# Datasheet of {label}", "", "| figure of merit | value | 95 % interval | "
+    lines = [f"# Datasheet of {label}", "", "| figure of merit | value | interval (coverage) | "
              "exact analytic | unit | from | note |", "| --- | ---: | --- | ---: | --- | --- | "
              "--- |"]
     for row in sheet.rows:
         value = "not determined" if row.value is None else f"{row.value:.4g}"
-        interval = "" if row.upper is None else (
-            f"< {row.upper:.3g}" if row.value is None else f"{row.lower:.3g} – {row.upper:.3g}")
         analytic = "" if row.analytic is None else f"{row.analytic:.4g}"
-        lines.append(f"| {row.label} | {value} | {interval} | {analytic} | {row.unit} | "
-                     f"{row.source} | {row.note} |")
+        lines.append(f"| {row.label} | {value} | {interval_text(row)} | {analytic} | "
+                     f"{row.unit} | {row.source} | {row.note} |")
     if sheet.notes:
         lines += [""] + [f"- **{note}**" for note in sheet.notes]
-    lines += ["", "ARW = N/60 and RRW = 60 K of IEEE Std 952 (rate in deg/h); B is IEEE 952's "
-              "bias-instability coefficient (the Allan deviation's flat floor is 0.664 B)."]
+    lines += ["", _IEEE952_NOTE]
     return "\n".join(lines) + "\n"
 
 
