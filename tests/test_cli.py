@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 import pytest
-from support.cli import run
+from support.cli import assert_one_line, run
 
 import mesg
 
@@ -406,7 +406,10 @@ def test_frf_out_json_is_inferred_and_atomic(capsys, tmp_path):
     target = tmp_path / "frf.json"
     target.write_text("old content\n")
     code, out, err = run(capsys, "frf", "--freq-hz", "1,10", "--out", str(target))
-    assert code == 0 and err == "" and out == ""
+    assert code == 0 and err == ""
+    assert out == (f"wrote {target}: JSON, 2 frequencies x 6 outputs x 4 inputs, the full "
+                   "loop (rigid-body, stiffness-comp 1, inner damped, outer paper), "
+                   "continuous; parameters: default (seed Table 1)\n")
     _frf_from_json(target.read_text())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frf.json"]
 
@@ -414,11 +417,28 @@ def test_frf_out_json_is_inferred_and_atomic(capsys, tmp_path):
 def test_frf_out_csv(capsys, tmp_path):
     target = tmp_path / "frf.csv"
     code, out, err = run(capsys, "frf", "--freq-hz", "1,10", "--out", str(target))
-    assert code == 0 and err == "" and out == ""
+    assert code == 0 and err == "" and out.startswith(f"wrote {target}: CSV, 2 frequencies")
     text = target.read_text()
     assert text.startswith("frequency_hz,re(rate_x->pos_x),im(rate_x->pos_x),")
     assert len(text.splitlines()) == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frf.csv"]
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (("--out", "x.txt"), ("--out 'x.txt'", "extension '.txt'", "expected .csv or .json")),
+    (("--out", "x"), ("extension '(none)'",)),
+    (("--format", "json", "--out", "x.csv"),
+     ("--format json with --out 'x.csv'", "the extension says csv", "--format csv")),
+    (("--format", "csv", "--out", "X.JSON"), ("the extension says json",)),
+])
+def test_frf_out_extension_must_name_the_format(capsys, tmp_path, monkeypatch, args, fragments):
+    """Refused in one line before anything runs, and nothing written (a JSON in a .csv
+    was written silently)."""
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "frf", "--freq-hz", "1,10", *args)
+    assert code == 2 and out == ""
+    assert_one_line(err, "mesg frf:", *fragments)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_nominal_file_changes_the_frf(capsys, tmp_path):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mesg.choices import (  # noqa: F401 - INPUTS ... re-exported for the option groups
@@ -223,6 +224,28 @@ def flag_csv(text: str, status: LoopStability | None) -> str:
     if status is None or status.stable:
         return text
     return f"# stability: {status.describe()}{status.flag}\n{text}"
+
+
+FRF_FILE_FORMATS = {".csv": "csv", ".json": "json"}
+"""The extensions of mesg's FRF files and the format each holds."""
+
+
+def frf_out_format(command: str, out: str | None, given: str | None = None) -> str:
+    """``csv`` or ``json`` for an FRF written to ``out`` (``given``: the ``--format``
+    asked for; csv on stdout without either). A UsageError before anything runs for
+    another extension, or an extension that contradicts ``given``."""
+    if out is None:
+        return given or "csv"
+    suffix = Path(out).suffix.lower()
+    if suffix not in FRF_FILE_FORMATS:
+        raise UsageError(f"mesg {command}: --out {out!r}: extension {suffix or '(none)'!r}: "
+                         f"expected {' or '.join(FRF_FILE_FORMATS)} (mesg's FRF CSV or JSON)")
+    implied = FRF_FILE_FORMATS[suffix]
+    if given is not None and given != implied:
+        raise UsageError(f"mesg {command}: --format {given} with --out {out!r}: the "
+                         f"extension says {implied}; give a .{given} file or --format "
+                         f"{implied}")
+    return implied
 
 
 def emit(text: str, out: str | None = None) -> None:

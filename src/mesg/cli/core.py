@@ -21,6 +21,7 @@ from mesg.cli.common import (
     check_stability,
     emit,
     flag_csv,
+    frf_out_format,
     loop_heading,
     loop_record,
     refuse,
@@ -286,11 +287,10 @@ def frf(args) -> None:
     from mesg.io import frf_to_csv, frf_to_json
 
     refuse_unused(args)
+    fmt = frf_out_format("frf", args.out, args.format)
     frequencies = _frequencies(args)
     options = digital_options(args)
     loop = build_loop(args)
-    fmt = args.format or ("json" if args.out and args.out.lower().endswith(".json")
-                          else "csv")
     from mesg.resources import digital_states, estimate_frf
 
     within_memory(args, estimate_frf(frequencies.size, fmt=fmt, digital=options is not None,
@@ -313,6 +313,10 @@ def frf(args) -> None:
                                  "stability": status.to_dict()})
     emit(frf_to_json(response) if fmt == "json" else flag_csv(frf_to_csv(response), status),
          args.out)
+    if args.out is not None:
+        print(f"wrote {args.out}: {fmt.upper()}, {frequencies.size} frequencies x "
+              f"{len(response.outputs)} outputs x {len(response.inputs)} inputs, "
+              f"{record['label']}")
 
 
 # --------------------------------------------------------------------------------------
