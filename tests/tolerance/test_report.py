@@ -159,10 +159,40 @@ def test_the_coupling_table(report, table1):
             assert row[path]["db_at_one_spread"] == pytest.approx(
                 20 * math.log10(abs(cs.nominal[0, k] + spread[d] * cs.slopes[d, 0, k])),
                 abs=1e-12)
+            nominal_db = 20 * math.log10(abs(cs.nominal[0, k]))
+            assert row[path]["nominal_db"] == pytest.approx(nominal_db, abs=1e-12)
+            assert row[path]["nominal_at_floor"] == (abs(nominal_db) >= 250)
+            assert row[path]["floor_bound_db"] == -250
+            if not (row[path]["nominal_at_floor"] or row[path]["at_floor"]):
+                assert row[path]["change_db"] == pytest.approx(
+                    row[path]["db_at_one_spread"] - nominal_db, abs=1e-12)
     mis = rows[spec.names.index("misalignment")]
     assert mis["rate x"]["slope_abs"] == pytest.approx(1.0, abs=1e-4)
     assert mis["rate y"]["slope_abs"] == pytest.approx(1.0, abs=1e-4)
     assert spread[spec.names.index("pickoff_skew")] == pytest.approx(4e-3 / math.sqrt(12))
+
+
+def test_coupling_cells_name_the_floor():
+    """An exact decoupling reads as one, never as -271.4 dB from a slope of 4e-31 (the
+    full loop's position couplings under the damped D sit at the floor)."""
+    from mesg.tolerance.report import _coupling_cell
+
+    def cell(nominal_db, value_db, change_db_or_none, slope, *, change_floor=False):
+        return {"slope_abs": slope, "nominal_db": nominal_db,
+                "nominal_at_floor": nominal_db is None or abs(nominal_db) >= 250,
+                "db_at_one_spread": value_db,
+                "at_floor": value_db is None or abs(value_db) >= 250,
+                "change_at_floor": change_floor, "change_db": change_db_or_none,
+                "floor_bound_db": -250}
+
+    assert _coupling_cell(cell(-267.9, -271.4, None, 4.17e-31, change_floor=True)) == (
+        "exact (≤ −250 dB), unchanged")
+    assert _coupling_cell(cell(-78.4, -78.4, 0.0, 8e-22, change_floor=True)) == (
+        "-78.4 dB, unchanged (change ≤ −250 dB)")
+    assert _coupling_cell(cell(-267.6, -140.2, None, 4.9e-6)) == (
+        "slope 4.9e-06; -140.2 dB (exact at the nominal set)")
+    assert _coupling_cell(cell(-60.2, -60.0, 0.2, 0.00174)) == (
+        "slope 0.00174; -60.0 dB (+0.20 dB from -60.2)")
 
 
 def test_the_worst_samples(report):

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mesg import __version__
+from mesg.claims import FLOOR_DB, at_floor
 from mesg.io import strict_json, write_atomic
 from mesg.params.model import GyroParams
 from mesg.params.writing import params_toml
@@ -193,9 +194,23 @@ def _figure_bytes(fig, fmt: str) -> bytes:
     return buffer.getvalue()
 
 
+def _db(value: float) -> float | None:
+    return 20 * math.log10(value) if value > 0 else None
+
+
+def _floor(value_db: float | None) -> bool:
+    """At the floating-point floor (or exactly 0): an exact decoupling, not a number."""
+    return value_db is None or at_floor(value_db)
+
+
 def _coupling_rows(spec: ToleranceSpec, result: Findings) -> list[dict]:
-    """Per dimension and frequency: the closed-form slope of each coupling ratio and the
-    coupling (dB) that one spread of that dimension alone gives, |r0 + sigma S|."""
+    """Per dimension and frequency: the closed-form slope of each coupling ratio, the
+    coupling (dB) that one spread of that dimension alone gives, |r0 + sigma S|, and
+    what that spread changes of the nominal coupling |r0|.
+
+    A coupling at the floating-point floor (|dB| >= FLOOR_DB) is flagged ``at_floor``
+    and carries ``floor_bound_db``, as the reproduction's claims do; so is a change
+    sigma |S| below the floor (the slope is then rounding, not a sensitivity)."""
     c = result.coupling
     spread = dimension_spread(spec)
     rows = []
@@ -204,12 +219,35 @@ def _coupling_rows(spec: ToleranceSpec, result: Findings) -> list[dict]:
             row = {"dimension": name, "frequency_hz": float(f), "spread": float(spread[d])}
             for k, path in enumerate(c.paths):
                 slope = c.slopes[d, j, k]
-                value = abs(c.nominal[j, k] + spread[d] * slope)
+                nominal_db = _db(abs(c.nominal[j, k]))
+                value_db = _db(abs(c.nominal[j, k] + spread[d] * slope))
+                step_db = _db(abs(spread[d] * slope))
                 row[path] = {"slope_abs": float(abs(slope)),
-                             "db_at_one_spread": (20 * math.log10(value) if value > 0
-                                                  else None)}
+                             "nominal_db": nominal_db,
+                             "nominal_at_floor": _floor(nominal_db),
+                             "db_at_one_spread": value_db,
+                             "at_floor": _floor(value_db),
+                             "change_at_floor": _floor(step_db),
+                             "change_db": (None if _floor(nominal_db) or _floor(value_db)
+                                           else value_db - nominal_db),
+                             "floor_bound_db": -FLOOR_DB}
             rows.append(row)
     return rows
+
+
+def _coupling_cell(cell: dict) -> str:
+    """One path's coupling at one spread, in words when a value is at the floor."""
+    bound = f"≤ −{FLOOR_DB:.0f} dB"
+    if cell["change_at_floor"]:
+        return (f"exact ({bound}), unchanged" if cell["nominal_at_floor"]
+                else f"{cell['nominal_db']:.1f} dB, unchanged (change {bound})")
+    slope = f"slope {cell['slope_abs']:.3g}"
+    if cell["at_floor"]:
+        return f"{slope}; exact ({bound})"
+    if cell["nominal_at_floor"]:
+        return f"{slope}; {cell['db_at_one_spread']:.1f} dB (exact at the nominal set)"
+    return (f"{slope}; {cell['db_at_one_spread']:.1f} dB "
+            f"({cell['change_db']:+.2f} dB from {cell['nominal_db']:.1f})")
 
 
 def _metric_value(data: dict, requirement, index: int):
@@ -331,10 +369,7 @@ def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str,
     coupling = []
     for row in doc["coupling_sensitivities"]:
         cells = [row["dimension"], f"{row['frequency_hz']:g}", f"{row['spread']:.3g}"]
-        for path in result.coupling.paths:
-            v = row[path]["db_at_one_spread"]
-            cells.append(f"slope {row[path]['slope_abs']:.3g}; "
-                         + ("exact" if v is None else f"{v:.1f} dB"))
+        cells += [_coupling_cell(row[path]) for path in result.coupling.paths]
         coupling.append(cells)
     worst = [[str(w["rank"]), str(w["sample"]), w["limited_by"], f"{w['worst_margin']:.3g}",
               ", ".join(_deviation_text(spec, k, v) for k, v in w["deviations"].items()),
@@ -347,7 +382,9 @@ def _tables(spec: ToleranceSpec, doc: dict, result: Findings) -> list[tuple[str,
          "verdict (all requirements) and on each requirement's margin; most influential "
          "first", ["dimension", *labels], sens),
         ("Closed-form coupling sensitivities at the nominal set: the slope |dr/dx| of each "
-         "coupling ratio and the coupling one spread of that parameter alone gives",
+         "coupling ratio, the coupling one spread of that parameter alone gives and its "
+         f"change from the nominal coupling (a value at the floating-point floor, "
+         f"|dB| >= {FLOOR_DB:.0f}, is an exact decoupling and named so)",
          ["dimension", "f (Hz)", "spread", *result.coupling.paths], coupling),
         ("Worst samples: the requirement that limits each and its margin in its unit "
          "(-inf: a stability requirement failed, or the loop a requirement needs is "
