@@ -527,3 +527,12 @@ def test_a_sigterm_wrapped_by_an_import_is_still_a_termination(capsys, monkeypat
     monkeypatch.setattr(cli, "_run", wrapped)
     assert cli.main(["params"]) == 143
     assert capsys.readouterr().err == "mesg: terminated\n"
+
+
+def test_an_unknown_option_points_at_its_subcommands_help(capsys):
+    """`mesg robustness --loop full` pointed at `mesg --help`, which does not list
+    robustness's options."""
+    code, out, err = run(capsys, "robustness", "--loop", "full")
+    assert code == 2 and out == ""
+    assert_one_line(err, "mesg robustness: unrecognized arguments: --loop full",
+                    "(see 'mesg robustness --help')")

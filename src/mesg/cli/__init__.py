@@ -231,6 +231,20 @@ def entry() -> NoReturn:
     os._exit(status["code"])
 
 
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The arguments; an unknown option after a subcommand is that subcommand's error,
+    pointing at its own help (argparse leaves it to the top-level parser, whose help
+    does not list the subcommand's options)."""
+    parser = build_parser()
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        command = getattr(args, "command", None)
+        prog = f"mesg {command}" if command else "mesg"
+        raise UsageError(f"{prog}: unrecognized arguments: {' '.join(extras)} "
+                         f"(see '{prog} --help')")
+    return args
+
+
 def _main(argv: Sequence[str] | None) -> int:
     def show_warning(message, category, filename, lineno, file=None, line=None):
         sys.stderr.write(f"mesg: warning: {message}\n")
@@ -239,7 +253,7 @@ def _main(argv: Sequence[str] | None) -> int:
     with warnings.catch_warnings():
         warnings.showwarning = show_warning
         try:
-            args = build_parser().parse_args(argv)
+            args = _parse(argv)
             code = _run(args)
             sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
             return code
