@@ -818,3 +818,69 @@ def test_why_not_exact_names_what_in_the_parameters_breaks_the_exact_decouplings
     skewed = params_from_mapping({"rotor": {"Je": [7.17e-13, 7.6e-13]},
                                   "electronics": {"antialias_hz": 9000.0}})
     assert why_not_exact(skewed).startswith("an anisotropic set and the 9000 Hz")
+
+
+# --- the nutation's damping, quoted as what it is ----------------------------------------
+
+
+def _quote(pole: complex) -> str:
+    """How the notes quote a mode (three digits of damping ratio, four of frequency)."""
+    return f"damping ratio {-pole.real / abs(pole):.3g} at {abs(pole) / (2 * math.pi):.4g} Hz"
+
+
+def _least_damped(values: np.ndarray) -> complex:
+    values = values[np.abs(values) > 0]
+    return complex(values[np.argmin(-values.real / np.abs(values))])
+
+
+def test_free_rotor_nutation_damping_from_its_closed_form(rep):
+    """The free rotor's nutation pole is the root of Je s^2 + (C - iH) s - i lambda = 0
+    near iH/Je (det M(s) = 0 in complex form, DESIGN §1). Its damping ratio is about
+    C (Jz - Je)/(Jz H): lambda = C omega moves the real part from -C/Je to about
+    -C/Je + C/Jz, half the (-C + iH)/Je of a rotor without it on Table 1 (Jz ~ 2 Je).
+    The nutation claim, the pole map and the seed's design note quote that pole."""
+    from mesg.report.readings import readings
+
+    roots = np.roots([TABLE1.Je, TABLE1.C - 1j * H, -1j * LAM])
+    free = complex(roots[np.argmax(np.abs(roots))])
+    zeta = -free.real / abs(free)
+    assert zeta == pytest.approx(TABLE1.C * (TABLE1.Jz - TABLE1.Je) / (TABLE1.Jz * H), rel=0.01)
+    without_lambda = (-TABLE1.C + 1j * H) / TABLE1.Je
+    assert -without_lambda.real / abs(without_lambda) == pytest.approx(2 * zeta, rel=0.01)
+    seed_row = rep.design_comparison.rows["seed"]
+    assert seed_row.nutation_continuous == pytest.approx(free, rel=1e-9)
+    for text in (rep.claim("nutation_hz").note,
+                 rep.claim("design_dac_gain_margin_down_db_seed").note,
+                 readings(rep)["pole_map"]):
+        assert _quote(free) in text
+
+
+@pytest.mark.parametrize("inner", ["seed", "damped"])
+def test_each_loops_nutation_mode_is_its_least_damped_pole(rep, params, inner):
+    """The design comparison's nutation modes against numpy's eigenvalues of the loop that
+    runs (inner configuration, rigid body): continuous, and the 20 kHz DSP's as
+    s = ln z / T. On Table 1 the mode followed is the least damped pole of either loop,
+    which is what the notes say."""
+    from mesg.digital.model import digital_loop
+    from mesg.verification import verification_options
+
+    row = rep.design_comparison.rows[inner]
+    loop = mesg.Loop.build(params, verification_options(inner), design=rep.design)
+    continuous = _least_damped(np.linalg.eigvals(loop_statespace(loop).A))
+    z = np.linalg.eigvals(digital_loop(loop).linear().A)
+    sampled = _least_damped(np.log(z[np.abs(z) > 1e-300]) * params.electronics.sample_rate_hz)
+    for mine, theirs in ((row.nutation_continuous, continuous),
+                         (row.nutation_digital, sampled)):
+        assert mine.real == pytest.approx(theirs.real, rel=1e-6)
+        assert abs(mine.imag) == pytest.approx(abs(theirs.imag), rel=1e-6)
+    assert row.damping == pytest.approx(-sampled.real / abs(sampled), rel=1e-9)
+    assert row.nutation_is_least_damped
+    note = rep.claim(f"design_dac_gain_margin_down_db_{inner}").note
+    assert f"{_quote(sampled)} in the 20 kHz DSP" in note
+    assert _quote(continuous) in note
+    nutation_hz = H / TABLE1.Je / (2 * math.pi)
+    if inner == "seed":  # the DSP moves the free rotor's mode only a little
+        assert abs(sampled) / (2 * math.pi) == pytest.approx(nutation_hz, rel=0.05)
+    else:  # the damped D moves it down and damps it
+        assert abs(continuous) / (2 * math.pi) < 0.8 * nutation_hz
+        assert -continuous.real / abs(continuous) > 0.3

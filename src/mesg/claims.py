@@ -21,6 +21,11 @@ reads (:mod:`mesg.reproduction`, :mod:`mesg.reproduction_digital`,
 
 :data:`FLOOR_DB` is the one home of the floating-point floor: a figure in dB beyond it
 is rounding noise of an exact zero (an exact decoupling), :func:`at_floor`.
+
+A claim that is a property of one measuring axis is one claim on an isotropic set (both
+axes have it; it keeps its seed id, computed on axis x) and one per axis on an
+anisotropic set, ids ending ``_x`` and ``_y`` (:func:`axis_ids`); which claims those are,
+and why, is in :mod:`mesg.reproduction`'s docstring.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from mesg.errors import ConfigurationError
 from mesg.guard import LoopStability
 
 NOT_EVIDENCE = "unstable loop — not evidence"
+CLAIM_AXES = ("x", "y")
 FLOOR_DB = 250.0  # |x| beyond this many dB: the floating-point floor of an exact zero
 
 
@@ -140,6 +146,27 @@ def make_claim(claim_id: str, description: str, seed_value: float | None, value:
                 + "; ".join(s.describe() for s in unstable))
     return Claim(claim_id, description, seed_value, float(value), unit, where, model,
                  note, stability)
+
+
+def axis_ids(claim_id: str, isotropic: bool) -> dict[str, str]:
+    """The ids of a per-axis claim, by axis.
+
+    Parameters
+    ----------
+    claim_id : str
+        The claim's id on an isotropic set (the seed's, e.g. ``range_dps``).
+    isotropic : bool
+        Whether the parameter set is isotropic (:attr:`mesg.params.GyroParams.isotropic`).
+
+    Returns
+    -------
+    dict
+        ``{"x": claim_id}`` for an isotropic set (one claim holds for both axes), else
+        ``{"x": claim_id + "_x", "y": claim_id + "_y"}``.
+    """
+    if isotropic:
+        return {"x": claim_id}
+    return {axis: f"{claim_id}_{axis}" for axis in CLAIM_AXES}
 
 
 ClaimFunction = Callable[[Any], "Claim | Iterable[Claim]"]

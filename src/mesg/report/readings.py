@@ -4,6 +4,13 @@ Every number quoted comes from the reproduction itself, and every conclusion is 
 from the numbers of the parameter set actually used, so the text cannot drift from the
 results. A paragraph whose claims come from an unstable loop states no conclusion: it
 says which loops are unstable instead (:func:`readings`).
+
+Axes: the figures draw axis x (a rate about x read on rate_out_y, the excitation
+excite_x); on an anisotropic set each paragraph says so and quotes axis x's claims (the
+``_x`` ids), the ``_y`` claims giving axis y (:meth:`Reproduction.axis_claim`), and its
+conclusions rest on both axes' claims (:data:`EVIDENCE` names the isotropic ids). The
+nutation's damping is quoted as :mod:`mesg.reproduction_design` names it: the free
+rotor's nutation pole in the continuous loop, the DSP's mode apart.
 """
 
 from __future__ import annotations
@@ -23,6 +30,8 @@ from mesg.reproduction import (
     seed_loop,
     stiffness_case,
 )
+from mesg.reproduction_design import mode_text
+from mesg.reproduction_loops import AXIS
 from mesg.response import rate_coupling_db
 from mesg.seed import SEED, TABLE1, agrees
 
@@ -44,7 +53,8 @@ TITLES = {
     "robust_design": "Why mesg's default D is not the seed's",
 }
 
-# The claims each paragraph draws its conclusions from.
+# The claims each paragraph draws its conclusions from (isotropic ids; on an anisotropic
+# set both axes' claims, _evidence).
 EVIDENCE = {
     "fig4_rate_coupling": [f"coupling_1hz_db_{c}_{m}" for c in ("plain", "kc_only", "inner",
                                                                  "full")
@@ -66,10 +76,29 @@ EVIDENCE = {
 }
 
 
+def _evidence(rep: Reproduction, name: str) -> list:
+    """The claims paragraph ``name`` rests on: :data:`EVIDENCE`'s, each for every axis it
+    is made for."""
+    return [rep.axis_claim(claim_id, axis) for claim_id in EVIDENCE[name]
+            for axis in rep.claim_axes]
+
+
+def _c(rep: Reproduction, claim_id: str):
+    """Axis x's claim ``claim_id`` (its isotropic id): what the figures draw."""
+    return rep.axis_claim(claim_id, "x")
+
+
+def _drawn(rep: Reproduction, what: str) -> str:
+    """On an anisotropic set, the opening that says the paragraph is axis x's."""
+    if rep.params.isotropic:
+        return ""
+    return f"For {what} (axis x, as drawn; the claims ending _y give axis y): "
+
+
 def _v(rep: Reproduction, claim_id: str, digits: str = ".1f") -> str:
-    """A claim's value as the text quotes it; a figure in dB at the floating-point floor
-    as its bound (the number itself is rounding noise)."""
-    claim = rep.claim(claim_id)
+    """Axis x's claim's value as the text quotes it; a figure in dB at the floating-point
+    floor as its bound (the number itself is rounding noise)."""
+    claim = _c(rep, claim_id)
     if claim.floor_bound_db is not None:
         return _floor_text(claim.value)
     return format(claim.value, digits)
@@ -86,7 +115,7 @@ def _at(rep: Reproduction, options: LoopOptions, f_hz: float) -> float:
 
 def _guarded(rep: Reproduction, name: str, text: str) -> str:
     """``text``, unless a claim it rests on is not evidence."""
-    bad = [rep.claim(i) for i in EVIDENCE[name] if not rep.claim(i).evidence]
+    bad = [c for c in _evidence(rep, name) if not c.evidence]
     if not bad:
         return text
     return (f"{NOT_EVIDENCE}: on these parameters the loops behind "
@@ -98,12 +127,13 @@ def _guarded(rep: Reproduction, name: str, text: str) -> str:
 
 def _fig4(rep: Reproduction) -> str:
     slope = _at(rep, seed_loop("stiffness"), 10.0) - _at(rep, seed_loop("stiffness"), 1.0)
-    full_paper = rep.claim("coupling_1hz_db_full_paper").value
-    inner_rb = rep.claim("coupling_1hz_db_inner_rigid_body").value
-    full_rb = rep.claim("coupling_1hz_db_full_rigid_body").value
-    d_alone = (rep.claim("coupling_1hz_db_inner_paper").value
-               - rep.claim("coupling_1hz_db_kc_only_paper").value)
-    text = ("With stiffness compensation and no decoupling (the seed's curve) the rate "
+    full_paper = _c(rep, "coupling_1hz_db_full_paper").value
+    inner_rb = _c(rep, "coupling_1hz_db_inner_rigid_body").value
+    full_rb = _c(rep, "coupling_1hz_db_full_rigid_body").value
+    d_alone = (_c(rep, "coupling_1hz_db_inner_paper").value
+               - _c(rep, "coupling_1hz_db_kc_only_paper").value)
+    text = _drawn(rep, "a rate about x") + (
+            "With stiffness compensation and no decoupling (the seed's curve) the rate "
             f"coupling at 1 Hz is {_v(rep, 'coupling_1hz_db_kc_only_paper')} dB (paper "
             f"formulation) and {_v(rep, 'coupling_1hz_db_kc_only_rigid_body')} dB (rigid "
             f"body), changing by {slope:+.1f} dB from 1 to 10 Hz (paper); without any "
@@ -124,8 +154,10 @@ def _fig4(rep: Reproduction) -> str:
     if abs(full_rb - inner_rb) < 3.0:
         text += (" — almost nothing removed, which matches the seed's experimental 'no "
                  "obvious improvement'")
-    rigid = rep.claim("coupling_1hz_db_full_rigid_body_rigid_outer")
-    return text + (f"; the rigid-body O(s) gives {_v(rep, rigid.id, '.0f')} dB, and its loop "
+    rigid = _c(rep, "coupling_1hz_db_full_rigid_body_rigid_outer")
+    return text + (f"; the rigid-body O(s) gives "
+                   f"{_v(rep, 'coupling_1hz_db_full_rigid_body_rigid_outer', '.0f')} dB, and "
+                   "its loop "
                    f"is {rigid.verdict} (undamped poles at the nutation frequency).")
 
 
@@ -134,11 +166,12 @@ def _fig6(rep: Reproduction) -> str:
     curve = np.abs(i1.path("excite_x", "pos_y"))
     peak_hz = float(i1.frequency_hz[int(np.argmax(curve))])
     nutation = derived(rep.params).nutation_hz
-    text = ("Without D(s) an x excitation moves the y position through the gyroscopic "
+    text = _drawn(rep, "an x excitation") + (
+            "Without D(s) an x excitation moves the y position through the gyroscopic "
             "coupling, " + ("with a peak near the nutation frequency" if abs(
                 peak_hz / nutation - 1.0) < 0.2 else f"with a peak at {peak_hz:.0f} Hz "
                 f"(nutation {nutation:.0f} Hz)") + "; with D(s) built from the true parameters ")
-    attenuation = rep.claim("position_attenuation_1hz_db").value
+    attenuation = _c(rep, "position_attenuation_1hz_db").value
     if at_floor(attenuation):
         return text + ("the y position does not move at all (Eq. 12): the I2 curve is rounding "
                        f"noise, an attenuation of {_floor_text(attenuation)} dB at 1 Hz. The "
@@ -152,7 +185,8 @@ def _fig6(rep: Reproduction) -> str:
 
 def _fig11(rep: Reproduction) -> str:
     design, seed = rep.design, SEED["stiffness_increase_pct"].value
-    text = ("The suspension stiffness |Ks Ka Kv Gc - (1 - k) Kn| rises by "
+    text = _drawn(rep, "the x channel") + (
+            "The suspension stiffness |Ks Ka Kv Gc - (1 - k) Kn| rises by "
             f"{_v(rep, 'stiffness_increase_pct')} % from no to proper compensation at "
             f"{design.reference_hz:.3g} Hz")
     if not design.designed:
@@ -166,9 +200,10 @@ def _fig11(rep: Reproduction) -> str:
 
 
 def _fig8(rep: Reproduction) -> str:
-    value = rep.claim("outer_attenuation_10hz_db").value
+    value = _c(rep, "outer_attenuation_10hz_db").value
     exact = abs(value) < 0.01
-    text = "With D(s) in the loop an x excitation produces a y drive D21 Gc e_x. "
+    text = _drawn(rep, "an x excitation") + ("With D(s) in the loop an x excitation produces "
+                                             "a y drive D21 Gc e_x. ")
     if exact:
         text += ("The seed's O(s) maps the drive pair (1, -b/a) Ka Gc e_x to (0, -b/a) Ka Gc "
                  "e_x: it removes the x output and leaves the y output exactly as it was, so "
@@ -183,9 +218,10 @@ def _fig8(rep: Reproduction) -> str:
 
 
 def _fig10(rep: Reproduction) -> str:
-    flat = rep.claim("closed_loop_flatness_db").value
-    peaks = {n: rep.claim(f"resonance_peak_db_{n}").value for n in ("c1", "c2", "c3")}
-    text = (f"Proper compensation (C2) stays within {flat:.2f} dB of 0 dB from 10 to 100 Hz"
+    flat = _c(rep, "closed_loop_flatness_db").value
+    peaks = {n: _c(rep, f"resonance_peak_db_{n}").value for n in ("c1", "c2", "c3")}
+    text = _drawn(rep, "excite_x -> pos_x") + (
+            f"Proper compensation (C2) stays within {flat:.2f} dB of 0 dB from 10 to 100 Hz"
             + (", as the seed shows" if flat < 0.5 else ", not flat as in the seed")
             + f". Peaks: C1 {peaks['c1']:.2f} dB, C2 {peaks['c2']:.2f} dB, C3 "
             f"{peaks['c3']:.2f} dB. ")
@@ -204,10 +240,15 @@ def _pole_map(rep: Reproduction) -> str:
     nutation = [p for p in rep.stability_report(seed_loop("inner")).poles
                 if p.note == "rotor nutation"]
     if nutation:
+        sampled = rep.design_comparison.rows["seed"].nutation_digital
+        fs_khz = rep.params.electronics.sample_rate_hz / 1e3
         text += ("D(s) cancels the rotor's nutation and precession modes; they stay in the "
-                 f"loop (nutation at {nutation[0].frequency_hz:.1f} Hz, damping ratio "
-                 f"{nutation[0].damping:.4f}), hidden from the inputs they are cancelled "
-                 "for, so only the poles of the whole interconnection show them. ")
+                 "continuous loop with the free rotor's own poles (nutation: "
+                 f"{mode_text(nutation[0].value)}), hidden from the inputs they are "
+                 "cancelled for, so only the poles of the whole interconnection show them"
+                 + (f"; in the {fs_khz:g} kHz DSP (rigid body, s = ln z / T) the nutation "
+                    f"mode moves to {mode_text(sampled)}" if np.isfinite(sampled) else "")
+                 + ". ")
     return text + ("The paper formulation's two poles at 0 are the case-angle integrator of "
                    "-Omega/s, driven by the input alone.")
 
@@ -218,7 +259,8 @@ def _mismatch(rep: Reproduction) -> str:
     hypotheses = [h for r in rep.mismatch for h in r.hypotheses]
     stable = [h for h in hypotheses if h.stable]
     excluded = [h for h in hypotheses if not h.stable]
-    text = (f"One nominal parameter mis-estimated at a time, {100 * low:+.0f} % to "
+    text = _drawn(rep, "excite_x -> pos_y") + (
+            f"One nominal parameter mis-estimated at a time, {100 * low:+.0f} % to "
             f"{100 * high:+.0f} %; solid curves are stable loops. ")
     minima = [r.stable_minimum_db for r in d_params if math.isfinite(r.stable_minimum_db)]
     if minima and not any(h.stable for r in d_params for h in r.hypotheses):
@@ -243,9 +285,10 @@ def _mismatch(rep: Reproduction) -> str:
 
 def _digital(rep: Reproduction) -> str:
     floor, labels = rep.digital_floor, rep.digital_labels
-    att1 = rep.claim("digital_position_attenuation_1hz_db").value
-    att10 = rep.claim("digital_position_attenuation_10hz_db").value
-    text = (f"In the DSP, with {labels['tustin']}, D(s) attenuates the position coupling by "
+    att1 = _c(rep, "digital_position_attenuation_1hz_db").value
+    att10 = _c(rep, "digital_position_attenuation_10hz_db").value
+    text = _drawn(rep, "excite_x and a rate about x") + (
+            f"In the DSP, with {labels['tustin']}, D(s) attenuates the position coupling by "
             f"{att1:.1f} dB at 1 Hz and {att10:.1f} dB at 10 Hz"
             + (f", above the seed's {_SIMULATED:g} / {_MEASURED:g} / "
                f"{SEED_ATTENUATION_10HZ_DB:g} dB, so digitisation alone does not explain them"
@@ -279,9 +322,10 @@ def _segments(frequency_hz: np.ndarray, labels: tuple[str, ...]) -> str:
 
 
 def _max_excitation(rep: Reproduction) -> str:
-    claim = rep.claim("max_excitation_10hz_mv")
+    claim = _c(rep, "max_excitation_10hz_mv")
     limit = rep.excitation
-    return (f"The steady-state DAC command per volt of excitation sets the largest sine that "
+    return _drawn(rep, "excite_x") + (
+            f"The steady-state DAC command per volt of excitation sets the largest sine that "
             f"does not clip: {claim.value:.0f} mV at 10 Hz. The path with the larger share "
             f"of the DAC command is {_segments(limit.frequency_hz, limit.limiting_path)}. "
             f"At 10 Hz: {claim.note}.")
@@ -313,10 +357,11 @@ def _robust_design(rep: Reproduction) -> str:
     text.append(f"The specifications are {spec.min_gain_margin_db:g} dB both ways and "
                 f"{spec.min_phase_margin_deg:g} deg at every break point.")
     if all(row.status.stable for row in rows.values()):
-        cost = (rep.claim("design_position_coupling_100hz_db_damped").value
-                - rep.claim("design_position_coupling_100hz_db_seed").value)
+        cost = (_c(rep, "design_position_coupling_100hz_db_damped").value
+                - _c(rep, "design_position_coupling_100hz_db_seed").value)
         text.append(_return_difference(rep) + f"at a cost of {cost:+.1f} dB of position "
-                    "coupling at 100 Hz in the DSP.")
+                    "coupling at 100 Hz in the DSP"
+                    + ("" if rep.params.isotropic else " (axis x, excite_x -> pos_y)") + ".")
     else:
         text.append(f"The two are not compared further: one of them is unstable ({NOT_EVIDENCE}).")
     return " ".join(text) + (" The reproduction's other figures use the seed's D and O, as "
@@ -328,7 +373,8 @@ def _return_difference(rep: Reproduction) -> str:
     comparison = rep.design_comparison
     curves = comparison.return_difference
     if not curves:
-        return "The return difference per whirl mode is not defined for an anisotropic set; "
+        return ("The return difference per whirl mode is not defined for an anisotropic set; "
+                "the damping comes ")
     f = comparison.frequency_hz
 
     def smallest(inner: str) -> tuple[float, float]:
@@ -350,22 +396,24 @@ def _return_difference(rep: Reproduction) -> str:
 def readings(rep: Reproduction) -> dict[str, str]:
     """A paragraph per figure name of :data:`mesg.plots.FIGURES`."""
     d = derived(rep.params)
-    sf = rep.claim("scale_factor_mv_per_dps")
+    sf = _c(rep, "scale_factor_mv_per_dps")
+    x = AXIS["x"]  # the figure's rate_x, rebalanced by the y torquer
+    y = "" if rep.params.isotropic else "_y"
     paragraphs = {
         "fig4_rate_coupling": _fig4(rep),
         "fig6_position_coupling": _fig6(rep),
         "fig8_outer_coupling": _fig8(rep),
         "fig10_closed_loop": _fig10(rep),
         "fig11_stiffness": _fig11(rep),
-        "scale_factor": (
+        "scale_factor": _drawn(rep, "a rate about x") + (
             f"The rigid body's scale factor is {sf.value:.2f} mV/(°/s) at "
             f"{rep.response(seed_loop('stiffness', 'rigid-body')).frequency_hz[0]:g} Hz against "
             "H/Kv_y = "
-            f"{d.scale_factor_mv_per_dps[1]:.2f} (the y torquer rebalances a rate about x). "
-            "The paper formulation's -Omega/s feeds the "
-            "case rate through the lambda term too, so its scale factor rises as lambda/s "
-            f"below C/(2 pi Jz) = {d.precession_corner_hz[0]:.2f} Hz: an artefact of the "
-            "block form, not physics."),
+            f"{d.scale_factor_mv_per_dps[x.torquer]:.2f} (the y torquer rebalances a rate "
+            "about x). The paper formulation's -Omega/s feeds the "
+            f"case rate through the lambda term too, so its scale factor rises as lambda{y}/s "
+            f"below C{y}/(2 pi Jz) = {d.precession_corner_hz[x.torquer]:.2f} Hz: an artefact "
+            "of the block form, not physics."),
         "pole_map": _pole_map(rep),
         "mismatch": _mismatch(rep),
         "digital_floor": _digital(rep),
@@ -399,7 +447,7 @@ def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
     else:
         controller = "An explicit Gc(s) from the parameter file (no design)."
     verdicts = rep.digital_verdicts
-    rng = rep.claim("measuring_range_digital_dps")
+    rng = _c(rep, "measuring_range_digital_dps")
     seed_range, seed_lag = SEED["range_dps"].value, SEED["lag_at_crossover_deg"].value
     if not rng.evidence:
         dac = f"; the simulated range comes from an unstable DSP loop ({NOT_EVIDENCE})."
@@ -409,6 +457,10 @@ def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
         dac = f": the value that reproduces the seed's ±{seed_range:g} °/s range."
     else:
         dac = f"; the simulated range is {rng.value:.1f} °/s against the seed's ±{seed_range:g}."
+    if not rep.params.isotropic:
+        other = rep.axis_claim("measuring_range_digital_dps", "y")
+        dac = dac[:-1] + (f" (axis x, a rate about x on the y DAC; axis y: {other.value:.1f} "
+                          "°/s).")
     cases = ", ".join(f"{case.k:g}" for case in STIFFNESS_CASES)
     return [
         ("Controller Gc(s)", controller),
@@ -425,7 +477,11 @@ def defaults_text(rep: Reproduction) -> list[tuple[str, str]]:
          "seed group reported."),
         ("DAC limit", f"±{e.dac_limit_v:g} V at the controller output" + dac),
         ("C1/C2/C3", f"k = {cases}: none, proper and double stiffness compensation."),
-        ("Coupling", "The cross-axis-to-sensing ratio of the rate output for a rate about x."),
+        ("Coupling", "The cross-axis-to-sensing ratio of the rate output for a rate about x "
+         "(axis x: rate_x -> rate_out_x over rate_x -> rate_out_y)"
+         + ("." if rep.params.isotropic else
+            "; axis y's claims (ids ending _y) are the mirror, rate_y -> rate_out_y over "
+            "rate_y -> rate_out_x.")),
         ("Mismatch study", "One nominal parameter mis-estimated at a time in Kc and D, "
          f"{100 * MISMATCH_RANGE[0]:+.0f} % to {100 * MISMATCH_RANGE[1]:+.0f} %, with Gc "
          "kept from the true set; a hypothesis counts only when its loops are stable, "
