@@ -177,3 +177,46 @@ def test_disk_margin_agrees_with_python_control(table1, design):
     dm, _, dpm = control.disk_margins(L, omega, skew=0.0)
     assert report.disk.alpha == pytest.approx(dm, rel=1e-6)
     assert report.disk.phase_margin_deg == pytest.approx(dpm, rel=1e-6)
+
+
+def _free_nutation(params):
+    """The free rotor's nutation pole from its own equation (a root of det M = 0 on
+    the x axis' data, a = j b: Je s^2 + (C - jH) s - j lambda = 0), not from mesg's
+    pole computation: (frequency Hz, damping ratio, 1/|re| s)."""
+    r = params.rotor
+    roots = np.roots([r.Je[0], r.C[0] - 1j * r.H, -1j * r.lam[0]])
+    pole = roots[np.argmax(np.abs(roots))]
+    return abs(pole) / (2 * np.pi), -pole.real / abs(pole), 1.0 / -pole.real
+
+
+def _faster_gyro():
+    """Table 1 spun at 18,000 rpm with a lighter, less damped rotor (H, lambda follow)."""
+    from mesg.params import params_from_mapping
+
+    mapping = mesg.load_params().to_mapping()
+    rotor = {"Jz": 1.2e-12, "Je": 6.4e-13, "spin_rpm": 18000.0, "C": 3.0e-11}
+    return params_from_mapping({**mapping, "rotor": rotor}, source="18,000 rpm")
+
+
+@pytest.mark.parametrize("make_params", [mesg.load_params, _faster_gyro])
+def test_lightly_damped_output_pole_is_named_beside_the_table(make_params):
+    """O(s) carries the free rotor's nutation poles outside the feedback: stable, no
+    margin measures them, yet they ring in the rate output. The report names them with
+    their decay time (a tester saw nothing flag a damping of 0.004)."""
+    from mesg.summary import format_stability_text, lightly_damped_lines, stability_summary
+
+    params = make_params()
+    text = format_stability_text(stability_summary(stability(mesg.Loop.build(params))))
+    lines = [line for line in text.splitlines() if line.startswith("lightly damped:")]
+    f_hz, damping, tau_s = _free_nutation(params)
+    assert len(lines) == 1, text
+    assert f"{f_hz:.5g} Hz, damping {damping:.3g}, decays as exp(-t/{tau_s * 1e3:.3g} ms)" \
+        in lines[0]
+    assert "in O, outside the feedback" in lines[0] and "excited by rate" in lines[0]
+    poles = [{"re": -1.0, "im": 2 * np.pi * 10, "frequency_hz": 10.0, "damping": 0.016,
+              "block": "inner", "hidden": True, "excited_by": [], "exogenous": False},
+             {"re": -100.0, "im": 2 * np.pi * 10, "frequency_hz": 10.0, "damping": 0.85,
+              "block": "inner", "hidden": False, "excited_by": ["rate"], "exogenous": False}]
+    assert lightly_damped_lines(poles) == [
+        "lightly damped: 10 Hz, damping 0.016, decays as exp(-t/1e+03 ms) (10 cycles); a "
+        "hidden mode: no input or output of the loop shows it; excited by no input"]

@@ -391,8 +391,9 @@ def _format_verification(v: dict) -> list[str]:
     box = v["box"]
     if box is not None:
         lines.append(f"  box {box['ranges']}: {box['vertices']} corners, "
-                     f"{box['unstable_vertices']} unstable; smallest pole damping "
-                     f"{box['worst_damping']:.3g} (nominal {box['nominal_damping']:.3g})")
+                     f"{box['unstable_vertices']} unstable; smallest damping ratio of any "
+                     f"pole of the {box['domain']} loop {box['worst_damping']:.3g} (nominal "
+                     f"{box['nominal_damping']:.3g})")
         lines.append("  the design holds the whole box (mesg robustness searches beyond it)"
                      if v["largest_box_scale"] >= 1.0 else
                      f"  largest box held: {v['largest_box_scale']:.3g} x the box's log-ranges")
@@ -457,11 +458,44 @@ def digital_stability_summary(report) -> dict:
     }
 
 
+LIGHT_DAMPING = 0.05
+"""A pole pair less damped than this rings for more than about three cycles to 1/e:
+the stability report names it beside the table, whatever the verdict."""
+
+
+def lightly_damped_lines(poles: list[dict]) -> list[str]:
+    """One line per lightly damped (damping ratio below :data:`LIGHT_DAMPING`) stable
+    oscillatory pole pair of a stability summary: where it is, how long it rings, what
+    excites it, and whether the feedback sees it (O is outside the loop: its poles ring
+    in the rate output and no margin measures them)."""
+    lines = []
+    for p in poles:
+        re, im, damping = p["re"], p["im"], p["damping"]
+        if (re is None or im is None or not im > 0 or not 0 < damping < LIGHT_DAMPING
+                or p["exogenous"]):
+            continue
+        tau_ms = 1e3 / -re
+        cycles = p["frequency_hz"] * tau_ms * 1e-3
+        if p["hidden"]:
+            where = "a hidden mode: no input or output of the loop shows it"
+        elif p["block"] == "outer":
+            where = ("in O, outside the feedback: it rings in the rate output after every "
+                     "rate change, and no margin measures it")
+        else:
+            where = f"in the loop ({p['block']})"
+        excited = ", ".join(p["excited_by"]) or "no input"
+        lines.append(f"lightly damped: {p['frequency_hz']:.5g} Hz, damping {damping:.3g}, "
+                     f"decays as exp(-t/{tau_ms:.3g} ms) ({cycles:.3g} cycles); {where}; "
+                     f"excited by {excited}")
+    return lines
+
+
 def _format_digital(summary: dict) -> str:
     lines = [f"verdict: {summary['verdict']} (digital, {summary['method']}, "
              f"{summary['sample_rate_hz']:g} Hz; largest |z| of a loop pole "
              f"{summary['max_abs_z']:.6f})",
-             f"{'|z|':>10} {'arg z (deg)':>12} {'f (Hz)':>11} {'damping':>9}  block       flags"]
+             f"{'|z|':>10} {'arg z (deg)':>12} {'f_n (Hz)':>11} {'damping':>9}  block       "
+             "flags   (f_n, damping: of s = ln(z)/T)"]
     for p in summary["poles"]:
         z = complex(p["z_re"], p["z_im"])
         flags = ["exogenous (case-angle integrator)"] if p["exogenous"] else \
@@ -471,6 +505,7 @@ def _format_digital(summary: dict) -> str:
         f = "inf" if p["frequency_hz"] is None else f"{p['frequency_hz']:.5g}"
         lines.append(f"{abs(z):>10.6f} {math.degrees(math.atan2(z.imag, z.real)):>12.4f} "
                      f"{f:>11} {p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
+    lines += lightly_damped_lines(summary["poles"])
     if "break_points" in summary:
         return "\n".join(lines + _break_point_lines(summary, "exact sampled-data")) + "\n"
     m = summary["margins"]
@@ -516,12 +551,13 @@ def format_stability_text(summary: dict) -> str:
         elif p["hidden"]:
             flags.append("hidden")
         elif p["excited_by"] != ["rate", "excite"]:
-            flags.append("not excited by " + ", ".join(
-                g for g in ("rate", "excite") if g not in p["excited_by"]))
+            flags.append("excited by " + (" and ".join(p["excited_by"]) or "no input")
+                         + " only" * bool(p["excited_by"]))
         if p["note"]:
             flags.append(p["note"])
         lines.append(f"{p['re']:>14.6g} {p['im']:>14.6g} {p['frequency_hz']:>11.5g} "
                      f"{p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
+    lines += lightly_damped_lines(summary["poles"])
     if "break_points" in summary:
         return "\n".join(lines + _break_point_lines(summary, "continuous")) + "\n"
     m = summary["margins"]
