@@ -536,3 +536,23 @@ def test_an_unknown_option_points_at_its_subcommands_help(capsys):
     assert code == 2 and out == ""
     assert_one_line(err, "mesg robustness: unrecognized arguments: --loop full",
                     "(see 'mesg robustness --help')")
+
+
+def test_a_loop_marginal_only_through_o_keeps_its_feedback_margins(capsys):
+    """The rigid-body O with zeta 0 has undamped poles outside the feedback: the verdict
+    stays marginal (EXIT_MARGINAL), and the margins printed are the
+    feedback loop's, the same as with a damped O (they were withheld: "no margins")."""
+    from mesg.guard import EXIT_MARGINAL
+
+    code, out, _ = run(capsys, "stability", "--loop", "full", "--outer", "rigid-body")
+    assert code == EXIT_MARGINAL
+    assert "the loop is marginal only through O's poles, outside the feedback" in out
+    margins = out[out.index("continuous margins at every break point"):]
+    code, damped, _ = run(capsys, "stability", "--loop", "full", "--outer", "rigid-body",
+                          "--outer-damping", "0.05")
+    assert code == 0
+    assert margins == damped[damped.index("continuous margins at every break point"):]
+    code, out, _ = run(capsys, "stability", "--loop", "full", "--outer", "rigid-body",
+                       "--format", "json")
+    summary = json.loads(out)
+    assert summary["verdict"] == "marginal" and len(summary["break_points"]) == 3

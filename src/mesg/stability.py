@@ -217,6 +217,13 @@ def verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
     return "stable", max_real
 
 
+def feedback_verdict(poles: tuple[Pole, ...]) -> tuple[str, float]:
+    """:func:`verdict` over the poles inside the feedback: O (block ``outer``) filters
+    the drive into the rate output outside the loop, so its poles (the rigid-body O's
+    undamped nutation pair) make the loop marginal without touching its margins."""
+    return verdict(tuple(p for p in poles if p.block != "outer"))
+
+
 def _tolerance(pole: Pole) -> float:
     if not np.isfinite(pole.value):
         return 0.0

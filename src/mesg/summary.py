@@ -523,6 +523,9 @@ def _format_digital(summary: dict) -> str:
 
 def _break_point_lines(summary: dict, kind: str) -> list[str]:
     rows = summary["break_points"]
+    if rows and "margins_note" in summary:
+        return [summary["margins_note"], *_break_point_lines(
+            {k: v for k, v in summary.items() if k != "margins_note"}, kind)]
     if not rows:
         return [f"no margins: the loop is {summary['verdict']} (margins are defined about a "
                 "stable closed loop)"]

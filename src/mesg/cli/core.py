@@ -357,15 +357,23 @@ def stability(args) -> int:
         within_memory(args, estimate_digital_stability(digital_states(loop, options)))
         report = digital_stability(loop, options)
         summary = digital_stability_summary(report)
-    # Margins are defined for a stable loop only (Nyquist about a stable closed loop).
+    # Margins are defined for a stable feedback loop only (Nyquist about a stable
+    # closed loop); O's poles are outside it.
+    from mesg.stability import feedback_verdict
+
     spec = loop.nominal.controller
+    feedback_stable = feedback_verdict(report.poles)[0] == "stable"
     margins = all_margins(loop, options, domains=(args.domain,),
                           gain_db=spec.min_gain_margin_db,
                           phase_deg=spec.min_phase_margin_deg) \
-        if report.verdict == "stable" else ()
+        if report.verdict == "stable" or feedback_stable else ()
     summary = {"loop": loop_record(loop, options),
                **with_break_points(summary, margins, spec.min_gain_margin_db,
                                    spec.min_phase_margin_deg)}
+    if report.verdict != "stable" and feedback_stable:
+        summary["margins_note"] = (f"the loop is {report.verdict} only through O's poles, "
+                                   "outside the feedback: the margins below are the "
+                                   "feedback loop's")
     emit(strict_json.dumps(summary) if args.format == "json"
          else f"loop: {summary['loop']['label']}\n" + format_stability_text(summary))
     return STABILITY_EXIT[report.verdict]
