@@ -18,6 +18,7 @@ from mesg.errors import ConfigurationError, MeasuredDataError
 from mesg.ident.rational import (
     RationalFit,
     auto_fit,
+    data_order_cap,
     evaluate_rational,
     relative_weights,
     starting_poles,
@@ -176,8 +177,48 @@ def test_auto_respects_max_order_and_the_points():
     assert max(n for n, _ in fit.candidates) == 3 and fit.order <= 3
     assert "order 3 is the cap" in fit.order_rule
     few = auto_fit(f[:6], h[:6], max_order=20, lookahead=10)
-    assert max(n for n, _ in few.candidates) == 4  # 6 points: at most 4 poles
-    assert "above M - 2" in few.order_rule
+    # 6 complex points: 2N + 1 real unknowns (with d) at most 6, so N <= 2
+    assert max(n for n, _ in few.candidates) == 2 == data_order_cap(6)
+    assert "above what 6 points determine: 2N + 1 real unknowns at most 6" in few.order_rule
+    assert data_order_cap(21) == 10 and data_order_cap(21, proportional=True) == 9
+
+
+def test_auto_never_picks_an_order_whose_poles_still_move():
+    """A tester's 21-point sweep got order 12 'NOT converged' with exit 0: an order
+    whose relocation did not converge is left out of the choice while a converged one
+    exists, and the rule names it."""
+    from dataclasses import replace
+
+    from mesg.ident.rational import _choice
+
+    f = grid(60)
+    h = truth(f)
+    exact = vector_fit(f, h, 6, weights=relative_weights(h))
+    assert exact.converged
+    moving = replace(exact, order=5, converged=False)  # as good, poles still moving
+    assert _choice([moving, exact], target=0.0, factor=2.0) is exact
+    assert _choice([moving], target=0.0, factor=2.0) is moving  # none converged: kept
+    auto = auto_fit(f, h, weights=relative_weights(h), max_iterations=3)
+    assert auto.converged and auto.order == 6
+    assert "orders 1, 2, 3, 4, 5 left out: the poles did not converge" in auto.order_rule
+
+
+def test_a_resonance_between_the_measured_points_is_named():
+    """zeta 0.0003 at 590 Hz is 0.35 Hz wide: on a 10 Hz grid no point sits on it, and
+    its height is the model's guess; a 0.05 pair is resolved."""
+    from mesg.ident.rational import resonances_between_points
+
+    f = np.arange(500.0, 701.0, 10.0)
+    sharp = 2 * np.pi * 590.0 * (-0.0003 + 1j * np.sqrt(1 - 0.0003**2))
+    broad = 2 * np.pi * 640.0 * (-0.05 + 1j * np.sqrt(1 - 0.05**2))
+    found = resonances_between_points([sharp, np.conj(sharp), broad, np.conj(broad)], f)
+    assert len(found) == 1
+    f_p, damping, width, gap = found[0]
+    assert f_p == pytest.approx(590.0, rel=1e-12) and damping == pytest.approx(3e-4)
+    assert width == pytest.approx(2 * 3e-4 * 590.0) and gap == pytest.approx(10.0)
+    # a resonance outside the band is not judged
+    assert resonances_between_points([2j * np.pi * 900.0 - 1.0, -2j * np.pi * 900.0 - 1.0],
+                                     f) == ()
 
 
 # --------------------------------------------------------------------------------------

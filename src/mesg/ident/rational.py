@@ -31,11 +31,13 @@ whose residual reaches the target (the noise level when an uncertainty is given 
 weighted rms of 1 with weights 1/sigma — otherwise 1e-10 of the weighted data's rms, the
 numerical floor), or when ``lookahead`` (default 4: two more pole pairs) orders above the
 current choice have not beaten it by the factor, or at ``max_order`` (default 20, and at
-most M - 2 for M points). The justification: once the model has the poles the data
-support, further poles fit noise or rounding, which lowers the residual by a few per cent
-(about sqrt(1 - P/2M) for P more real unknowns), never by a factor of 2, while a missing
-pole or pair costs more than that; the lookahead of two pairs lets a pair that resolves
-two poles only together (an odd order between them may not help) still count.
+most (M - 1)/2 for M points with d: no more real unknowns than complex points). An order
+whose poles did not converge is not chosen while a converged one exists. The
+justification: once the model has the poles the data support, further poles fit noise or
+rounding, which lowers the residual by a few per cent (about sqrt(1 - P/2M) for P more
+real unknowns), never by a factor of 2, while a missing pole or pair costs more than that;
+the lookahead of two pairs lets a pair that resolves two poles only together (an odd order
+between them may not help) still count.
 
 Pure functions on arrays; :class:`RationalFit` is the frozen result.
 """
@@ -51,7 +53,8 @@ from mesg.errors import ConfigurationError, MeasuredDataError
 from mesg.response import check_frequency_axis, db
 
 __all__ = ["DEFAULT_FACTOR", "DEFAULT_LOOKAHEAD", "DEFAULT_MAX_ORDER", "NUMERICAL_FLOOR",
-           "RationalFit", "auto_fit", "evaluate_rational", "relative_weights", "starting_poles",
+           "RationalFit", "auto_fit", "data_order_cap", "evaluate_rational", "relative_weights",
+           "resonances_between_points", "starting_poles",
            "vector_fit"]
 
 #: Extra complex points a model of N poles needs beyond N (2N + 3 real unknowns in the
@@ -419,6 +422,10 @@ class RationalFit:
         How the order was chosen.
     candidates : tuple of (int, float)
         :func:`auto_fit`: each order fitted and its weighted rms residual.
+    between_points : tuple of (float, float, float, float)
+        Resonances the data do not resolve (:func:`resonances_between_points`): per
+        pole pair (frequency Hz, damping ratio, half-power width Hz, gap Hz between the
+        measured points around it).
     """
 
     poles: np.ndarray
@@ -441,6 +448,7 @@ class RationalFit:
     points: int
     order_rule: str = "given"
     candidates: tuple[tuple[int, float], ...] = field(default=())
+    between_points: tuple[tuple[float, float, float, float], ...] = field(default=())
 
     @property
     def stable(self) -> bool:
@@ -533,7 +541,10 @@ class RationalFit:
                              "max_relative": self.max_relative, "worst_hz": self.worst_hz},
                 "band": {"f_min_hz": self.f_min_hz, "f_max_hz": self.f_max_hz,
                          "points": self.points},
-                "candidates": [{"order": n, "weighted_rms": r} for n, r in self.candidates]}
+                "candidates": [{"order": n, "weighted_rms": r} for n, r in self.candidates],
+                "resonances_between_points": [
+                    {"frequency_hz": fr, "damping_ratio": z, "width_hz": w, "gap_hz": g}
+                    for fr, z, w, g in self.between_points]}
 
 
 def _ordered(poles: np.ndarray, residues: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -621,13 +632,54 @@ def vector_fit(frequency_hz, response, order: int, *, weights=None, constant: bo
                        iterations=iterations, converged=converged,
                        weighted_rms=float(np.sqrt(np.mean(np.abs(w * (model - h)) ** 2))),
                        **_statistics(f, h, model), f_min_hz=float(f[0]),
-                       f_max_hz=float(f[-1]), points=int(f.size))
+                       f_max_hz=float(f[-1]), points=int(f.size),
+                       between_points=resonances_between_points(poles, f))
+
+
+def resonances_between_points(poles, frequency_hz) -> tuple[tuple[float, float, float,
+                                                                       float], ...]:
+    """The pole pairs whose resonance falls between the measured frequencies.
+
+    A pair at f_p with damping ratio zeta has a half-power width of about 2 zeta f_p;
+    where that is under half the gap between the two measured frequencies around f_p,
+    no point sits on the resonance, and its height and damping are the model's guess,
+    not the data's. Pairs outside the measured band are not judged (the band's edges
+    say nothing of them either way).
+
+    Returns
+    -------
+    tuple of (frequency Hz, damping ratio, width Hz, gap Hz), by frequency
+    """
+    p = np.asarray(poles, dtype=complex)
+    f = np.sort(np.asarray(frequency_hz, dtype=float))
+    found = []
+    for pole in p[p.imag > 0]:
+        f_p = abs(pole) / (2 * np.pi)
+        if not f[0] < f_p < f[-1]:
+            continue
+        i = int(np.searchsorted(f, f_p))
+        gap = float(f[i] - f[i - 1])
+        damping = float(-pole.real / abs(pole))
+        width = 2 * damping * f_p
+        if width < 0.5 * gap:
+            found.append((float(f_p), damping, float(width), gap))
+    return tuple(sorted(found))
 
 
 def _choice(fits: list[RationalFit], target: float, factor: float) -> RationalFit:
-    """The smallest order fitted whose residual is at most max(target, factor * best)."""
-    bound = max(target, factor * min(fit.weighted_rms for fit in fits))
-    return next(fit for fit in fits if fit.weighted_rms <= bound)
+    """The smallest order fitted whose residual is at most max(target, factor * best),
+    among the orders whose pole relocation converged (all of them if none did): a model
+    whose poles still move is not a fit of its order."""
+    pool = [fit for fit in fits if fit.converged] or fits
+    bound = max(target, factor * min(fit.weighted_rms for fit in pool))
+    return next(fit for fit in pool if fit.weighted_rms <= bound)
+
+
+def data_order_cap(points: int, constant: bool = True, proportional: bool = False) -> int:
+    """The largest order :func:`auto_fit` tries on ``points`` complex values: a model
+    of N poles has 2N real unknowns (poles and residues) plus d and e; at most as many
+    as the complex points, i.e. at least two real data per unknown."""
+    return (points - int(constant) - int(proportional)) // 2
 
 
 def auto_fit(frequency_hz, response, *, max_order: int = DEFAULT_MAX_ORDER, weights=None,
@@ -642,7 +694,9 @@ def auto_fit(frequency_hz, response, *, max_order: int = DEFAULT_MAX_ORDER, weig
     fitted whose weighted rms residual is at most ``max(target, factor * best)``. The
     search stops when a residual reaches the target (1 with ``sigma``: the noise level;
     else ``floor`` times the weighted data's rms), when ``lookahead`` orders above the
-    current choice have not improved on it by ``factor``, or at ``max_order`` (or M - 2).
+    current choice have not improved on it by ``factor``, or at ``max_order`` (or
+    :func:`data_order_cap`). Orders whose poles did not converge are not chosen while
+    a converged one exists.
 
     Parameters
     ----------
@@ -685,9 +739,13 @@ def auto_fit(frequency_hz, response, *, max_order: int = DEFAULT_MAX_ORDER, weig
         w = _check_weights(weights, f.size)
         target = floor * float(np.sqrt(np.mean(np.abs(w * h) ** 2)))
         why = f"the numerical floor ({floor:g} of the weighted data's rms)"
-    cap = min(max_order, f.size - EXTRA_POINTS)
+    data_cap = min(f.size - EXTRA_POINTS, data_order_cap(f.size, constant, proportional))
+    cap = min(max_order, data_cap)
     if cap < 1:
         _check_order(1, f.size)
+        raise MeasuredDataError(f"{f.size} frequency points: too few for a model with "
+                                "both poles and residues fitted (at least two real data "
+                                "per unknown); give more points")
     fits: list[RationalFit] = []
     stop = ""
     for n in range(1, cap + 1):
@@ -703,13 +761,19 @@ def auto_fit(frequency_hz, response, *, max_order: int = DEFAULT_MAX_ORDER, weig
                     "improvement on it")
             break
     else:
-        stop = f"order {cap} is the cap" + (f" (max_order {max_order} above M - 2 = {cap})"
-                                           if cap < max_order else "")
+        stop = f"order {cap} is the cap" + (
+            f" (max_order {max_order} above what {f.size} points determine: 2N + "
+            f"{int(constant) + int(proportional)} real unknowns at most {f.size})"
+            if cap < max_order else "")
     best = min(fits, key=lambda fit: fit.weighted_rms)
     chosen = _choice(fits, target, factor)
     how = (f"the smallest order at {why}" if chosen.weighted_rms <= target else
            f"the smallest order within {factor:g}x of the best weighted rms residual "
            f"({best.weighted_rms:.3g} at order {best.order})")
+    unconverged = [fit.order for fit in fits if not fit.converged]
+    if unconverged and chosen.converged:
+        how += (f"; order{'s' * (len(unconverged) > 1)} "
+                f"{', '.join(map(str, unconverged))} left out: the poles did not converge")
     rule = f"auto: {how}; orders 1-{fits[-1].order} tried, stopped as {stop}"
     candidates = tuple((fit.order, fit.weighted_rms) for fit in fits)
     return replace(chosen, order_rule=rule, candidates=candidates)
