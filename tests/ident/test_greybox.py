@@ -292,6 +292,15 @@ def test_a_point_far_outside_its_stated_uncertainty_is_down_weighted():
     # measured: 1.3e-3 at most (H); weighted alike, the point pulls Kn 5.6e-3 off
     assert relative_errors(result, true).max() < 2e-3
     assert any(f"{f[20]:.4g} Hz" in note and "weight" in note for note in result.understated)
+    # The fit's reduced chi-square is on the re-weighted residuals (the outlier counts
+    # little); the stated one pools the file's own, against its stated uncertainties (a
+    # tester saw 0.47 overall beside 1.5-6.6 per file and could not tell which was which).
+    (fit,) = result.experiments
+    n_free, points = len(names), 2 * clean.points
+    assert result.stated_reduced_chi2 * result.dof == pytest.approx(
+        fit.reduced_chi2 * points * (1 - n_free / points), rel=1e-12)
+    assert result.stated_reduced_chi2 > 20 * result.reduced_chi2  # the 40-sigma point
+    assert result.to_dict()["stated_reduced_chi2"] == result.stated_reduced_chi2
 
 
 def test_anisotropic_gyro_from_bench_sweeps():

@@ -260,7 +260,9 @@ class Identification:
     singular_values : ndarray
         Of the scaled Jacobian, descending.
     reduced_chi2 : float
-        Weighted residual sum of squares per degree of freedom.
+        Weighted residual sum of squares per degree of freedom, with the weights the fit
+        used (the Student-t re-weighting lowers those of points far off their stated
+        uncertainty: the intervals are scaled by it).
     dof : int
     confidence : float
     experiments : tuple of ExperimentFit
@@ -306,6 +308,9 @@ class Identification:
     linear: np.ndarray
     understated: tuple[str, ...] = ()
     fitted_experiments: tuple = ()
+    stated_reduced_chi2: float | None = None
+    """The same against the uncertainties the files stated (None without them): the
+    experiments' own reduced chi-squares pooled, comparable with theirs."""
 
     @property
     def condition(self) -> float:
@@ -327,6 +332,7 @@ class Identification:
             "singular_values": self.singular_values.tolist(),
             "condition": self.condition,
             "reduced_chi2": self.reduced_chi2, "dof": self.dof,
+            "stated_reduced_chi2": self.stated_reduced_chi2,
             "experiments": [vars(e) for e in self.experiments],
             "starts": [vars(s) for s in self.starts],
             "evaluations": self.evaluations,
@@ -648,10 +654,14 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
     correlation = covariance / np.outer(std, std)
     units = tuple(parameter(name).unit for name in names)
     understated = understated + _resting_on_one_point(problem, J)
+    stated = None
+    if all(e.sigma is not None for e in original):
+        stated = sum(float(part @ part) for part in (
+            e.residuals(m) for e, m in zip(original, models, strict=True))) / dof
     return Identification(names, units, start, problem.plant(u), starts_values, values, lo,
                           hi, std, correlation, s, chi2, dof, settings.confidence, fits,
                           tuple(outcomes), problem.evaluations, nominal, models, start_models,
-                          linear, understated, problem.experiments)
+                          linear, understated, problem.experiments, stated)
 
 
 def _reweight_understated(problem: _Problem, u: np.ndarray, lower: np.ndarray,
