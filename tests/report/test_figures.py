@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
 
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE
+from mesg.figures.model import Axis, Curve, FigureModel, Markers, Style, db_panel
 from mesg.plots import (
-    _Curve,
-    _draw_db,
     digital_floor,
+    draw,
     fig4_rate_coupling,
     fig6_position_coupling,
     fig8_outer_coupling,
@@ -25,8 +24,20 @@ from mesg.plots import (
 F = np.logspace(-1, 3, 50)
 
 
-def _axes() -> object:
-    return Figure().subplots()
+def _curve(label: str, values) -> Curve:
+    return Curve(label, F, np.broadcast_to(values, F.shape), "model", Style("#1f77b4"))
+
+
+def _draw_db(curves: list[Curve], marks: tuple[float, ...] = (), *,
+             exact_side: str = "below"):
+    """The axes of a one-panel figure model of ``curves`` in dB (the floor rule of
+    :func:`mesg.figures.model.db_panel`), ``marks`` as the seed's markers at 1 Hz."""
+    markers = [Markers("seed", [1.0] * len(marks), marks, "circle", "#000000", "seed")
+               ] if marks else []
+    panel = db_panel("", curves, Axis("frequency (Hz)", "log"), "coupling (dB)",
+                     floor_side=exact_side, markers=markers)
+    (ax,) = draw(FigureModel("synthetic", "synthetic", (panel,))).axes
+    return ax
 
 
 def _data_lines(ax) -> list:
@@ -37,9 +48,8 @@ def _data_lines(ax) -> list:
 
 
 def test_an_exact_coupling_goes_to_a_band_below_the_data_not_to_minus_400_db():
-    ax = _axes()
     noise = -330.0 - 70.0 * np.random.default_rng(1).random(F.size)  # an exact zero's dB
-    _draw_db(ax, [_Curve("physics", F, -40.0 + 10 * np.log10(F)), _Curve("exact", F, noise)])
+    ax = _draw_db([_curve("physics", -40.0 + 10 * np.log10(F)), _curve("exact", noise)])
     low, high = ax.get_ylim()
     # the data span −50…−10 dB: axis −60…0 dB rounded out, then the band below −60 dB
     assert -90.0 <= low < -60.0 and high == 0.0
@@ -54,9 +64,8 @@ def test_an_exact_coupling_goes_to_a_band_below_the_data_not_to_minus_400_db():
 
 
 def test_an_exact_attenuation_goes_to_a_band_above():
-    ax = _axes()
-    _draw_db(ax, [_Curve("finite", F, 80.0 - 20 * np.log10(F)),
-                  _Curve("continuous", F, np.full(F.size, np.inf))], exact_side="above")
+    ax = _draw_db([_curve("finite", 80.0 - 20 * np.log10(F)),
+                   _curve("continuous", np.full(F.size, np.inf))], exact_side="above")
     low, high = ax.get_ylim()
     assert high > 120.0 and high < FLOOR_DB and low >= 10.0 - 20
     assert any(f"above {FLOOR_DB:.0f} dB" in t.get_text() for t in ax.texts)
@@ -64,8 +73,7 @@ def test_an_exact_attenuation_goes_to_a_band_above():
 
 def test_a_curve_partly_at_the_floor_keeps_its_finite_part():
     values = np.where(F < 100, -60.0, -300.0)  # three quarters data
-    ax = _axes()
-    _draw_db(ax, [_Curve("partly", F, values)])
+    ax = _draw_db([_curve("partly", values)])
     lines = {line.get_label(): line for line in _data_lines(ax)}
     data = np.asarray(lines["partly"].get_ydata(), dtype=float)
     assert np.all(data[F < 100] == -60.0) and np.all(np.isnan(data[F >= 100]))
@@ -75,8 +83,7 @@ def test_a_curve_partly_at_the_floor_keeps_its_finite_part():
 def test_a_curve_mostly_at_the_floor_sets_no_range():
     values = np.full(F.size, -320.0)
     values[[10, 11]] = -246.0  # rounding noise just short of the floor
-    ax = _axes()
-    _draw_db(ax, [_Curve("data", F, np.full(F.size, -30.0)), _Curve("exact", F, values)])
+    ax = _draw_db([_curve("data", np.full(F.size, -30.0)), _curve("exact", values)])
     assert ax.get_ylim()[0] > -100.0
     # its two points short of the floor are drawn in the band with the rest, one entry
     labels = [line.get_label() for line in _data_lines(ax)]
@@ -86,8 +93,7 @@ def test_a_curve_mostly_at_the_floor_sets_no_range():
 
 
 def test_marks_widen_the_axis_and_no_band_without_an_exact_curve():
-    ax = _axes()
-    _draw_db(ax, [_Curve("a", F, np.full(F.size, -20.0))], marks=(-146.0,))
+    ax = _draw_db([_curve("a", np.full(F.size, -20.0))], marks=(-146.0,))
     low, high = ax.get_ylim()
     assert low <= -146.0 and high >= -20.0 and low > -FLOOR_DB
     assert not ax.texts and not ax.patches
@@ -109,8 +115,7 @@ def test_nan_is_a_gap_and_the_far_side_of_the_floor_is_data():
     values = np.full(F.size, -40.0)
     values[5] = np.nan
     values[6] = 300.0  # a coupling of +300 dB is no exact zero
-    ax = _axes()
-    _draw_db(ax, [_Curve("data", F, values)])
+    ax = _draw_db([_curve("data", values)])
     assert [line.get_label() for line in _data_lines(ax)] == ["data"]
     assert not ax.patches  # no band
     assert ax.get_ylim()[1] >= 300.0
@@ -179,13 +184,36 @@ def test_scale_factor_shows_both_formulations_apart_from_the_reference_lines(rep
 
 def test_pole_map_counts_overlapping_poles_and_keeps_legends_off_the_poles(rep):
     figure = pole_map(rep)
-    assert len(figure.axes) == 8 and len(figure.legends) == 1
+    # every loop with a stability report, the rigid body's full loop with its own O too
+    assert len(figure.axes) == len(rep.stability) == 9 and len(figure.legends) == 1
     assert all(ax.get_legend() is None for ax in figure.axes)
     counts = [t.get_text() for ax in figure.axes for t in ax.texts]
     # the decoupled loops are two identical axes: their real poles are double
     assert sum(t == "×2" for t in counts) >= 10
     legend = [t.get_text() for t in figure.legends[0].get_texts()]
     assert {"loop mode", "hidden", "exogenous (case angle)"} <= set(legend)
+    # the legend sits in the grid's free cell (the paper row has a panel fewer), inside
+    # the figure and clear of every panel
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    box = figure.legends[0].get_window_extent(FigureCanvasAgg(figure).get_renderer())
+    frame = figure.bbox
+    assert frame.x0 <= box.x0 < box.x1 <= frame.x1 and frame.y0 <= box.y0 < box.y1 <= frame.y1
+    assert not any(box.overlaps(ax.get_window_extent()) for ax in figure.axes)
+    titles = [ax.get_title() for ax in figure.axes]
+    assert "full, rigid-body, rigid-body O(s)\nmarginal" in titles
+    assert sum(t.endswith("\nstable") for t in titles) == 8
+    # row by row: the rigid body's five loops on top, the paper formulation's four under
+    assert all("rigid-body" in t for t in titles[:5])
+    assert not any("rigid-body" in t for t in titles[5:])
+    for ax in figure.axes[5:]:  # the bottom row has a free cell, and the legend in it
+        assert ax.get_subplotspec().rowspan.start == 1
+    # one Re axis: the same limits and ticks in every panel, all poles inside
+    limits = {ax.get_xlim() for ax in figure.axes}
+    assert len(limits) == 1
+    (low, high), reals = limits.pop(), [p.value.real for r in rep.stability.values()
+                                        for p in r.poles]
+    assert low < min(reals) and max(reals) < high
 
 
 def test_digital_floor_draws_unstable_implementations_faint(rep):

@@ -21,8 +21,19 @@ import numpy as np
 import pytest
 
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE, make_claim
+from mesg.figures import FIGURES
+from mesg.figures.model import (
+    FAINT_OPACITY,
+    FAINT_WIDTH,
+    FLOOR_BELOW_LABEL,
+    Axis,
+    Curve,
+    FigureModel,
+    Style,
+    db_panel,
+    nice_limits,
+)
 from mesg.guard import LoopStability
-from mesg.plots import FIGURES
 from mesg.report import interactive, page
 from mesg.report.writer import _fmt
 from mesg.reproduction import seed_loop
@@ -115,29 +126,45 @@ def test_every_trace_has_a_legend_name_and_a_hover(plots):
             assert len(trace["x"]) == len(trace["y"]), (p.div, trace["name"])
 
 
-def test_pole_map_has_every_configuration_and_marks_hidden_modes(rep, specs):
+def test_pole_map_has_every_loop_and_marks_hidden_modes(rep, specs):
+    """A subplot per loop with a stability report: the four configurations in both
+    formulations and the rigid body's full loop with its own O, flagged marginal."""
+    from mesg.figures.studies import loop_name
+
     (plot,) = specs["pole_map"]
     xaxes = [k for k in plot.layout if re.fullmatch(r"xaxis\d*", k)]
-    assert len(xaxes) == 8 and len([k for k in plot.layout if k.startswith("yaxis")]) == 8
-    titles = [a["text"] for a in plot.layout["annotations"]]
-    assert len(titles) == 8
+    assert len(xaxes) == len(rep.stability) == 9
+    assert len([k for k in plot.layout if k.startswith("yaxis")]) == 9
+    titles = [a["text"] for a in plot.layout["annotations"] if a["yref"] == "paper"]
+    assert len(titles) == 9
     kinds = {t["name"] for t in plot.data}
     assert {"loop mode", "hidden", "exogenous (case angle)"} <= kinds
-    for n, (model, configuration) in enumerate((m, c) for m in ("rigid-body", "paper")
-                                               for c in ("plain", "stiffness", "inner", "full")):
-        report = rep.stability_report(seed_loop(configuration, model))
-        assert report.verdict in titles[n] and f"{configuration}, {model}" in titles[n]
+    panels = [title.split("<br>")[0] for title in titles]
+    assert sorted(panels) == sorted(loop_name(options) for options in rep.stability)
+    assert panels[:5] == [name for name in panels if "rigid-body" in name]  # the top row
+    for options, report in rep.stability.items():
+        n = panels.index(loop_name(options))
+        assert titles[n] == f"{loop_name(options)}<br>{report.verdict}"
         traces = [t for t in plot.data if t["xaxis"] == f"x{n + 1}"]
         assert sum(len(t["x"]) for t in traces) == len(report.poles)
         hidden = sum(len(t["x"]) for t in traces if t["name"] == "hidden")
         assert hidden == sum(p.hidden and not p.exogenous for p in report.poles)
+    assert "full, rigid-body, rigid-body O(s)<br>marginal" in titles
     # the Re axis: a symmetric log, its ticks in order and labelled with the real values
     ticks = plot.layout["xaxis"]["tickvals"]
     assert ticks == sorted(ticks) and 0.0 in ticks
     symlog = interactive._symlog
     assert symlog(-1e4) == -symlog(1e4) and symlog(0.0) == 0.0
-    assert "−1e4" in plot.layout["xaxis"]["ticktext"]
+    assert symlog(-1e4) in ticks and "−1e4" in plot.layout["xaxis"]["ticktext"]
     assert all(plot.layout[k]["tickvals"] == ticks for k in xaxes)
+    # every pole inside its panel's ranges
+    for options, report in rep.stability.items():
+        n = panels.index(loop_name(options)) + 1
+        suffix = "" if n == 1 else str(n)
+        (low, high), (bottom, top) = (plot.layout[f"xaxis{suffix}"]["range"],
+                                      plot.layout[f"yaxis{suffix}"]["range"])
+        for p in report.poles:
+            assert low < symlog(p.value.real) < high and bottom < p.value.imag / 2 / math.pi < top
 
 
 # --- the floating-point floor -------------------------------------------------------------
@@ -164,7 +191,7 @@ def test_floor_values_are_drawn_on_a_labelled_strip_not_as_data(specs, plots):
     assert strip["ticktext"] == [f"≤ −{FLOOR_DB:.0f}"] and strip["fixedrange"]
     assert any("floating-point floor" in a["text"] for a in fig4_paper.layout["annotations"])
     exact = [t for t in fig4_paper.data if t.get("yaxis") == "y2"]
-    assert [t["name"] for t in exact] == ["inner + seed O(s) (Eq. 9): exact (floor)"]
+    assert [t["name"] for t in exact] == ["inner + seed O(s) (Eq. 9): exact"]
     assert exact[0]["showlegend"]  # it has no point on the main axis: the strip's is named
     (fig6,) = specs["fig6_position_coupling"]
     assert "yaxis2" in fig6.layout and "yaxis3" not in fig6.layout
@@ -181,23 +208,27 @@ def test_a_curve_mostly_at_the_floor_is_all_floor():
     noise[[3, 7]] = -246.0
     physical = np.linspace(-60.0, 10.0, 50)
     physical[10] = np.nan  # undefined: a gap
-    plot = interactive._db_plot("fig8_outer_coupling", 0, "t", [
-        interactive.Curve("physical", f, physical, "#000"),
-        interactive.Curve("removed", f, noise, "#f00")], "coupling (dB)")
+    panel = db_panel("", [Curve("physical", f, physical, "model", Style("#000000")),
+                          Curve("removed", f, noise, "removed", Style("#ff0000"))],
+                     Axis("frequency (Hz)", "log"), "coupling (dB)")
+    (plot,) = interactive.plots_of(FigureModel("fig8_outer_coupling", "t", (panel,)))
     assert plot.layout["yaxis"]["range"] == [-70.0, 20.0]
     main = _by_name(plot)
     assert main["physical"]["y"][10] is None
-    assert "removed: exact (floor)" not in main and len(main) == 1
+    assert "removed: exact" not in main and len(main) == 1
     strip = [t for t in plot.data if t["yaxis"] == "y2"]
     assert len(strip) == 1 and strip[0]["y"].count(-FLOOR_DB) == 50
-    assert strip[0]["name"] == "removed: exact (floor)" and strip[0]["showlegend"]
+    assert strip[0]["name"] == "removed: exact" and strip[0]["showlegend"]
     assert plot.layout["xaxis"]["anchor"] == "y2"  # the x axis under the strip
+    assert plot.layout["yaxis2"]["domain"] == [0.0, 0.07]
+    assert any(a["text"] == FLOOR_BELOW_LABEL for a in plot.layout["annotations"])
 
 
-def test_nice_range():
-    assert interactive._nice_range(np.array([-43.7, 16.5])) == [-50.0, 20.0]
-    assert interactive._nice_range(np.array([-2.5, 2.4])) == [-3.0, 3.0]
-    assert interactive._nice_range(np.array([])) == [-1.0, 1.0]
+def test_nice_limits():
+    assert nice_limits(np.array([-43.7, 16.5])) == (-50.0, 20.0)
+    assert nice_limits(np.array([-2.5, 2.4])) == (-3.0, 3.0)
+    assert nice_limits(np.array([np.nan, -np.inf])) == (-1.0, 1.0)
+    assert nice_limits(np.array([])) == (-1.0, 1.0)
 
 
 # --- stability in the legends -------------------------------------------------------------
@@ -218,7 +249,8 @@ def test_unstable_and_marginal_loops_say_so_in_their_legend(rep, specs):
             (name,) = [n for n in names if n.startswith(rep.digital_labels[variant])]
             assert (NOT_EVIDENCE in name) == unstable, name
             trace = next(t for t in plot.data if t["name"] == name)
-            assert trace["opacity"] == (0.5 if unstable else 1.0)
+            assert trace["opacity"] == (FAINT_OPACITY if unstable else 1.0)
+            assert (trace["line"]["width"] <= FAINT_WIDTH) == unstable
     assert any(NOT_EVIDENCE in t["name"] for t in specs["digital_floor"][0].data)
 
 

@@ -355,12 +355,14 @@ def test_every_axes_has_labels_with_units(figures, name):
         assert _UNIT.search(ax.get_ylabel()), (name, ax.get_title(), ax.get_ylabel())
 
 
-def test_pole_map_labels_its_outer_panels(figures):
+def test_pole_map_labels_its_outer_panels(figures, rep):
+    """One panel per loop with a stability report (nine: the marginal full loop with
+    the rigid-body O included), row by row, rigid-body row first."""
     axes = figures["pole_map"].axes
-    assert len(axes) == 8
-    for ax in axes[4:]:
+    assert len(axes) == len(rep.stability) == 9
+    for ax in axes[5:]:
         assert _UNIT.search(ax.get_xlabel())
-    for ax in (axes[0], axes[4]):
+    for ax in (axes[0], axes[5]):
         assert _UNIT.search(ax.get_ylabel())
 
 
