@@ -62,7 +62,7 @@ def identification_figure(experiments: Sequence[Experiment], fitted: Sequence[np
         mag.set_title(f"{e.name}\n{e.test}: {source}→{output}", fontsize=9)
         mag.set_ylabel("magnitude, dB")
         phase.set_ylabel("phase, deg")
-        phase.set_xlabel("frequency, Hz")
+        phase.set_xlabel("frequency (Hz)")
         for ax in (mag, phase):
             ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="best")
@@ -98,6 +98,6 @@ def retune_figure(result, title: str):
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8, title="DSP built from", title_fontsize=8)
-    axes[-1].set_xlabel("frequency, Hz")
+    axes[-1].set_xlabel("frequency (Hz)")
     figure.suptitle(title, fontsize=10)
     return figure
