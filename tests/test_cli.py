@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 import pytest
-from support.cli import assert_one_line, run
+from support.cli import run
 
 import mesg
 
@@ -209,7 +209,7 @@ def test_zero_values_accepted(capsys, tmp_path, text, verdict):
         assert out.startswith("frequency_hz,")
     else:
         assert_one_line(err, "mesg: warning:", "continuous loop marginal", "(MARGINAL LOOP)")
-        comment, header = out.splitlines()[:2]
+        header, comment = out.splitlines()[:2]
         assert comment.startswith("# stability: continuous loop marginal")
         assert header.startswith("frequency_hz,")
 
@@ -379,7 +379,7 @@ def test_frf_json_schema_and_values(capsys):
 def test_frf_csv_log_grid(capsys):
     code, out, err = run(capsys, "frf", "--f-min", "1", "--f-max", "1000", "--points", "7")
     assert code == 0 and err == ""
-    rows = list(csv.reader(io.StringIO(out)))
+    rows = [r for r in csv.reader(io.StringIO(out)) if not r[0].startswith("#")]
     header, body = rows[0], rows[1:]
     expected_header = ["frequency_hz"]
     for i in INPUTS:
@@ -420,7 +420,7 @@ def test_frf_out_csv(capsys, tmp_path):
     assert code == 0 and err == "" and out.startswith(f"wrote {target}: CSV, 2 frequencies")
     text = target.read_text()
     assert text.startswith("frequency_hz,re(rate_x->pos_x),im(rate_x->pos_x),")
-    assert len(text.splitlines()) == 3
+    assert len([line for line in text.splitlines() if not line.startswith("#")]) == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frf.csv"]
 
 

@@ -5,6 +5,7 @@ errors with the documented exit status.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import csv
 import io
@@ -55,6 +56,11 @@ def run_captured(*args: str) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
+def table_rows(stream) -> list[list[str]]:
+    """The CSV rows of ``stream`` without the metadata block's ``#`` lines."""
+    return [row for row in csv.reader(stream) if not row[0].startswith("#")]
+
+
 def assert_one_line(err: str, *fragments: str) -> None:
     assert err.endswith("\n"), repr(err)
     assert err.count("\n") == 1, repr(err)
@@ -96,7 +102,7 @@ def test_sweep_runs_and_reports(sweep_dir):
 def test_sweep_csv_has_the_documented_columns(sweep_dir, inner_loop):
     out = sweep_dir[0]
     with open(out / "frf.csv", newline="") as stream:
-        rows = list(csv.reader(stream))
+        rows = table_rows(stream)
     assert rows[0] == ["frequency_hz",
                        "re(excite_x->pos_y)", "im(excite_x->pos_y)", "unc(excite_x->pos_y)",
                        "re(excite_x->pos_x)", "im(excite_x->pos_x)", "unc(excite_x->pos_x)",
@@ -187,7 +193,7 @@ def test_import_then_compare(tmp_path, capsys):
     assert code == 0, err
     assert out == ""
     assert_one_line(err, "401 points", "SDF", "Frequency response", "20 to 20000 Hz")
-    rows = list(csv.reader(x_csv.open(newline="")))
+    rows = table_rows(x_csv.open(newline=""))
     assert rows[0] == ["frequency_hz", "re(ch1->ch2)", "im(ch1->ch2)"]
     table = np.array(rows[1:], dtype=float)
     sdf = read_sdf(SDF_FILE)
@@ -209,7 +215,10 @@ def test_import_to_stdout_is_the_csv(capsys):
     assert code == 0, err
     lines = out.splitlines()
     assert lines[0] == "frequency_hz,re(ch1->ch2),im(ch1->ch2)"
-    assert len(lines) == 402
+    assert len([line for line in lines if not line.startswith("#")]) == 402
+    # the analyzer file's header, kept as metadata; no loop (an analyzer names none)
+    assert "# format = SDF" in lines and "# data_type = Frequency response" in lines
+    assert not any(line.startswith("# configuration") for line in lines)
 
 
 def test_compare_a_virtual_measurement_with_its_model(tmp_path, capsys):
@@ -272,12 +281,22 @@ def test_compare_picks_the_named_path_of_a_sweep(sweep_dir, capsys):
     assert "magnitude error max" in out
 
 
+def _without_header(source: Path, target: Path) -> Path:
+    """``source`` as an older mesg (or a spreadsheet) wrote it: no metadata block."""
+    target.write_text("".join(line for line in source.read_text(encoding="utf-8")
+                              .splitlines(keepends=True) if not line.startswith("#")),
+                      encoding="utf-8")
+    return target
+
+
 def test_compare_a_dsp_sweep_with_the_continuous_model_hints_at_the_digital_one(
-        sweep_dir, capsys):
+        sweep_dir, capsys, tmp_path):
     """The virtual bench measures the DSP: its inner-loop position coupling is the DSP's
     finite floor, which the continuous loop decouples exactly; the hint names the
-    digital model's error and the option."""
-    args = ("compare", sweep_dir[0] / "frf.csv", "--loop", "inner", "--path", "excite_x:pos_y")
+    digital model's error and the option. (A file whose header names the digital loop
+    is compared with it: the hint is for files that name none.)"""
+    old = _without_header(sweep_dir[0] / "frf.csv", tmp_path / "old.csv")
+    args = ("compare", old, "--loop", "inner", "--path", "excite_x:pos_y")
     code, out, err = run(capsys, *args)
     assert code == 0, err
     first, hint = out.splitlines()
@@ -291,6 +310,223 @@ def test_compare_a_dsp_sweep_with_the_continuous_model_hints_at_the_digital_one(
     assert code == 0 and "hint" not in out
     assert float(re.search(r"magnitude error max (\S+) dB", out).group(1)) == digital
     assert digital < 0.01
+
+
+# --------------------------------------------------------------------------------------
+# the files say which loop they hold; compare, identify and fit read it
+# --------------------------------------------------------------------------------------
+
+def test_the_sweep_csv_header_names_the_loop_the_dsp_and_the_units(sweep_dir, inner_loop):
+    from mesg.cli.common import loop_record
+    from mesg.digital import DigitalOptions
+    from mesg.io.analyzer import read_csv_header
+
+    header = read_csv_header(sweep_dir[0] / "frf.csv")
+    record = loop_record(inner_loop, DigitalOptions())
+    assert header.kind == "sweep"
+    meta = header.metadata
+    assert meta["test"] == "inner-verify" and meta["loop"] == record["label"]
+    for key in ("configuration", "model", "stiffness_comp", "inner", "outer",
+                "outer_damping", "domain", "method", "parameters", "nominal",
+                "sample_rate_hz", "compute_delay_samples"):
+        assert meta[key] == record[key], key
+    assert meta["prewarp_hz"] == pytest.approx(record["prewarp_hz"], rel=1e-15)
+    assert (meta["domain"], meta["outer"], meta["level_v"], meta["adc_bits"]) == \
+        ("digital", None, 0.005, None)
+    assert meta["units"]["excite_x"] == "V" and meta["stability"]["verdict"] == "stable"
+    assert header.column_units == ("Hz", *["V/V"] * 6, "V", "0/1")
+    # the table reads as the module documents, the block skipped
+    table = np.loadtxt(sweep_dir[0] / "frf.csv", delimiter=",", comments="#", skiprows=1)
+    assert table.shape == (8, 9)
+
+
+def test_compare_of_an_inner_sweep_without_loop_options_models_the_inner_loop(
+        sweep_dir, capsys, tmp_path):
+    """Was: the full continuous loop, silently (33 dB off on pos_y)."""
+    code, out, err = run(capsys, "compare", sweep_dir[0] / "frf.csv", "--path",
+                         "excite_x:pos_y")
+    assert code == 0 and err == "", err
+    assert "vs model excite_x->pos_y (digital)" in out
+    assert "; the loop from the file's header: the inner loop (rigid-body, " \
+           "stiffness-comp 1, inner damped)" in out
+    assert float(re.search(r"magnitude error max (\S+) dB", out).group(1)) < 0.01
+    assert float(re.search(r"phase error max (\S+) deg", out).group(1)) < 0.1
+    # the same numbers without the header: today's default, said in the line
+    old = _without_header(sweep_dir[0] / "frf.csv", tmp_path / "old.csv")
+    code, out, err = run(capsys, "compare", old, "--path", "excite_x:pos_y")
+    assert code == 0, err
+    first = out.splitlines()[0]
+    assert "(continuous)" in first and "; loop assumed: the full loop (rigid-body, " \
+        "stiffness-comp 1, inner damped, outer paper), the default (the file names no " \
+        "loop; give --loop)" in first
+    assert float(re.search(r"magnitude error max (\S+) dB", first).group(1)) > 10
+
+
+@pytest.mark.parametrize(("option", "entry"), [
+    (["--loop", "full"], "configuration = inner"),
+    (["--model", "paper"], "model = rigid-body"),
+    (["--stiffness-comp", "0.5"], "stiffness_comp = 1"),
+    (["--inner", "seed"], "inner = damped"),
+    (["--domain", "continuous"], "domain = digital"),
+    (["--method", "zoh"], "method = tustin"),
+    (["--prewarp-hz", "100"], "prewarp_hz = 1401.7"),
+])
+def test_compare_refuses_an_option_the_files_header_contradicts(sweep_dir, capsys, option,
+                                                                entry):
+    target = sweep_dir[0] / "frf.csv"
+    code, out, err = run(capsys, "compare", target, "--path", "excite_x:pos_y", *option)
+    assert (code, out) == (2, "")
+    assert_one_line(err, f"mesg compare: {' '.join(option)} contradicts {target}'s header "
+                         f"({entry}", "drop " + option[0])
+
+
+def test_compare_accepts_options_that_agree_with_the_header(sweep_dir, capsys):
+    code, out, err = run(capsys, "compare", sweep_dir[0] / "frf.csv", "--path",
+                         "excite_x:pos_x", "--loop", "inner", "--domain", "digital",
+                         "--stiffness-comp", "1", "--model", "rigid-body")
+    assert code == 0, err
+    assert float(re.search(r"magnitude error max (\S+) dB", out).group(1)) < 0.05
+
+
+def test_compare_of_an_analyzer_file_says_which_loop_it_assumed(capsys):
+    code, out, err = run(capsys, "compare", SDF_FILE, "--path", "excite_x:pos_x")
+    assert code == 0, err
+    assert "(continuous)" in out and "; loop assumed: the full loop (rigid-body, " \
+        "stiffness-comp 1, inner damped, outer paper), the default" in out
+
+
+def test_compare_notes_parameter_sets_other_than_the_files(tmp_path, capsys):
+    target = tmp_path / "frf.json"
+    gyro = str(Path("tests/data/other_gyro.toml"))
+    code, _, err = run(capsys, "frf", "--loop", "stiffness", "--params", gyro,
+                       "--f-min", "1", "--f-max", "100", "--points", "5", "--out", target)
+    assert code == 0, err
+    code, out, err = run(capsys, "compare", target, "--path", "excite_x:pos_x")
+    assert code == 0, err
+    assert "the loop from the file's header: the stiffness loop (rigid-body, " \
+           "stiffness-comp 1)" in out
+    assert f"the file's header names the parameters {gyro}, the model's are default " \
+           "(seed Table 1)" in out
+    code, out, err = run(capsys, "compare", target, "--path", "excite_x:pos_x",
+                         "--params", gyro)
+    assert code == 0, err
+    assert "magnitude error max 0 dB" in out and "names the parameters" not in out
+
+
+def test_a_header_no_loop_option_allows_is_one_line(sweep_dir, tmp_path, capsys):
+    text = (sweep_dir[0] / "frf.csv").read_text(encoding="utf-8")
+    bad = tmp_path / "bad.csv"
+    bad.write_text(text.replace("# model = rigid-body", "# model = wobbly"),
+                   encoding="utf-8")
+    code, out, err = run(capsys, "compare", bad, "--path", "excite_x:pos_y")
+    assert (code, out) == (1, "")
+    assert_one_line(err, f"{bad}: header model = 'wobbly': expected one of rigid-body, paper")
+
+
+def test_identify_refuses_a_test_or_option_the_header_contradicts(sweep_dir, capsys):
+    target = sweep_dir[0] / "frf.csv"
+    code, out, err = run(capsys, "identify", target, "--test", "closed-loop", "--quiet")
+    assert (code, out) == (2, "")
+    assert_one_line(err, f"mesg identify: --test closed-loop contradicts {target}'s header "
+                         "(test = inner-verify)")
+    code, out, err = run(capsys, "identify", target, "--test", "inner-verify", "--model",
+                         "paper", "--quiet")
+    assert (code, out) == (2, "")
+    assert_one_line(err, f"--model paper contradicts {target}'s header (model = rigid-body)")
+    code, out, err = run(capsys, "identify", target, "--test", "inner-verify", "--method",
+                         "zoh", "--quiet")
+    assert (code, out) == (2, "")
+    assert_one_line(err, "--method zoh contradicts", "(method = tustin)")
+
+
+def test_identify_models_the_loop_the_header_names(sweep_dir, capsys):
+    """Without loop options, an inner sweep is fitted through the digital inner loop its
+    header names (the start is the true set: the misfit is the analyzer's)."""
+    target = sweep_dir[0] / "frf.csv"
+    code, out, err = run(capsys, "identify", target, "--test", "inner-verify", "--fit",
+                         "Je", "--starts", "0", "--delay", "held", "--quiet")
+    assert code == 0, err
+    assert out.splitlines()[-1] == (
+        "  loop options from the files' headers: --model rigid-body, --inner damped, "
+        f"--domain digital, --method tustin, --prewarp-hz 1401.73 ({target})")
+    misfit = float(re.search(r"misfit (\S+) dB", out).group(1))
+    assert misfit < 1e-3
+
+
+def test_files_of_two_loops_are_refused_naming_both():
+    from mesg.cli.bench_compare import loop_from_files
+    from mesg.cli.common import UsageError
+
+    files = [("a.csv", {"model": "paper"}), ("b.csv", {"inner": "damped"})]
+    args = argparse.Namespace(model=None, inner="damped")
+    taken = loop_from_files(args, "identify", files, ("model", "inner"))
+    assert (args.model, taken) == ("paper", {"model": "a.csv"})
+    args = argparse.Namespace(model=None, inner="damped")
+    with pytest.raises(UsageError, match=r"^mesg identify: a.csv's header \(model = paper\) "
+                                         r"contradicts c.csv's header \(model = rigid-body\): "
+                                         "give files of one loop$"):
+        loop_from_files(args, "identify", [*files, ("c.csv", {"model": "rigid-body"})],
+                        ("model", "inner"))
+
+
+def test_fit_says_which_loop_the_file_was_measured_on(sweep_dir, tmp_path, capsys):
+    out = tmp_path / "fit.json"
+    code, stdout, err = run(capsys, "fit", sweep_dir[0] / "frf.csv", "--path",
+                            "excite_x:pos_x", "--order", "4", "--out", out)
+    assert code == 0, err
+    assert "; measured on the inner loop (rigid-body, digital tustin), test inner-verify " \
+           "(the file's header)" in stdout.splitlines()[0]
+    measured = json.loads(out.read_text())["measured_loop"]
+    assert (measured["configuration"], measured["test"]) == ("inner", "inner-verify")
+
+
+# --------------------------------------------------------------------------------------
+# what lost the rotor
+# --------------------------------------------------------------------------------------
+
+def test_a_rotor_lost_to_the_adcs_quantisation_is_not_blamed_on_the_level(tmp_path, capsys):
+    """Was: "lower --level-mv", which does nothing for a 4-bit ADC."""
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", "--points", "5",
+                         "--adc-bits", "4", "--quiet", "--out", tmp_path / "q")
+    assert code == 0, err
+    first, *_, hint = out.splitlines()
+    assert "ROTOR LOST at point 0 (1 Hz): the ADC's quantisation drives the DAC past its " \
+           "limit; later points are not measured" in first
+    assert hint.startswith("  hint: the DAC saturated at 1 of 5 points")
+    assert "not the source level" in hint and "half its 1.25 V step (--adc-bits 4 over " \
+        "+-10 V)" in hint and hint.endswith("raise --adc-bits to at least 10")
+    assert "lower --level-mv" not in out
+    summary = strict_json((tmp_path / "q" / "summary.json").read_text())
+    assert summary["saturation_cause"] == "quantisation"
+    # the bits it asks for hold the rotor, the DAC within its limit
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", "--points", "2",
+                         "--f-min", "10", "--f-max", "20", "--adc-bits", "10", "--quiet",
+                         "--out", tmp_path / "q10")
+    assert code == 0, err
+    assert out.startswith("inner-verify: 2 points, 0 with the DAC saturated, 0 with rotor "
+                          "contact, 2.25 s simulated")
+    assert "hint: the DAC saturated" not in out
+
+
+def test_a_rotor_lost_to_the_level_is_told_to_lower_it_below_the_limit(tmp_path, capsys):
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", "--points", "2",
+                         "--f-min", "10", "--f-max", "20", "--level-mv", "4000", "--quiet",
+                         "--out", tmp_path / "l")
+    assert code == 0, err
+    assert "ROTOR LOST at point 0 (10 Hz): the source level drives the DAC past its limit" \
+        in out
+    hint = out.splitlines()[-1]
+    limit = float(re.search(r"lower --level-mv below (\S+) \(now 4000\)$", hint).group(1))
+    assert "the source level drives the DAC to" in hint
+    assert 900 < limit < 4000
+    summary = strict_json((tmp_path / "l" / "summary.json").read_text())
+    assert summary["saturation_cause"] == "level"
+    # below the level it names, the DAC stays within its limit
+    code, out, err = run(capsys, "sweep", "--test", "inner-verify", "--points", "2",
+                         "--f-min", "10", "--f-max", "20", "--level-mv",
+                         f"{0.9 * limit:g}", "--quiet", "--out", tmp_path / "l2")
+    assert code == 0, err
+    assert out.startswith("inner-verify: 2 points, 0 with the DAC saturated")
 
 
 def test_compare_a_path_the_file_does_not_hold_exits_2(sweep_dir, capsys):
@@ -461,11 +697,20 @@ def test_import_tells_formats_apart_by_content(tmp_path, capsys):
     (tmp_path / "meas.txt").write_text(csv_text, encoding="utf-8")
     code, again, err = run(capsys, "import", tmp_path / "meas.txt")
     assert code == 0, err
-    assert again == csv_text
+
+    def provenance(text: str) -> tuple[list[str], list[str]]:
+        """The lines naming the file read, and the rest."""
+        lines = text.splitlines()
+        where = [line for line in lines if line.startswith(("# source = ", "# format = "))]
+        return where, [line for line in lines if line not in where]
+
+    assert provenance(again)[1] == provenance(csv_text)[1]
+    assert provenance(again)[0] == [f"# source = {tmp_path / 'meas.txt'}", "# format = CSV"]
     (tmp_path / "sdf.csv").write_bytes(SDF_FILE.read_bytes())
     code, from_sdf, err = run(capsys, "import", tmp_path / "sdf.csv")
     assert code == 0, err
-    assert from_sdf == csv_text
+    assert provenance(from_sdf)[1] == provenance(csv_text)[1]
+    assert provenance(from_sdf)[0] == [f"# source = {tmp_path / 'sdf.csv'}", "# format = SDF"]
 
 
 def test_import_of_an_unknown_file_is_one_line(tmp_path, capsys):

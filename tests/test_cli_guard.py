@@ -139,20 +139,23 @@ def test_frf_allow_unstable_flags_the_csv_and_mesg_reads_it_back(capsys, tmp_pat
     code, out, err = run(capsys, "frf", *unstable_continuous, "--freq-hz", "1,10",
                          "--out", target, "--allow-unstable")
     assert code == 0, err
-    assert out == ""
+    assert out.startswith(f"wrote {target}: CSV")
     assert_warned(err)
     lines = target.read_text().splitlines()
+    assert lines[0].startswith("frequency_hz,re(rate_x->pos_x),")
+    # after the names, so that loadtxt(skiprows=1, comments="#") reads the table
     assert re.fullmatch(r"# stability: continuous loop unstable: largest Re\(p\) = \+\S+ "
-                        r"rad/s \(UNSTABLE LOOP\)", lines[0]), lines[0]
-    assert lines[1].startswith("frequency_hz,re(rate_x->pos_x),")
-    assert len(lines) == 4
+                        r"rad/s \(UNSTABLE LOOP\)", lines[1]), lines[1]
+    assert len([line for line in lines if not line.startswith("#")]) == 3
+    table = np.loadtxt(target, delimiter=",", comments="#", skiprows=1)
+    assert table.shape == (2, 49)
     back = read_csv_frf(target)                                  # the comment is skipped
     loop = Loop.build(load_params(files["weak"]), LoopOptions("plain"))
     np.testing.assert_array_equal(back.data, closed_loop_frf(loop, back.frequency_hz).data)
     code, out, err = run(capsys, "import", target)               # and by mesg import
     assert code == 0, err
     assert out.startswith("frequency_hz,")
-    code, out, err = run(capsys, "compare", target, "--loop", "inner", "--path",
+    code, out, err = run(capsys, "compare", target, "--path",
                          "excite_x:pos_x")                       # and by compare
     assert code == 0 and err == "", err
     assert "magnitude error max" in out and "LOOP)" not in out
@@ -199,8 +202,8 @@ def test_marginal_loop_is_not_refused_but_flagged(capsys):
     code, out, err = run(capsys, "frf", *MARGINAL, "--freq-hz", "1,10")
     assert code == 0, err
     assert_warned(err, "marginal")
-    assert out.startswith("# stability: continuous loop marginal")
-    assert out.splitlines()[0].endswith("(MARGINAL LOOP)")
+    assert out.splitlines()[1].startswith("# stability: continuous loop marginal")
+    assert out.splitlines()[1].endswith("(MARGINAL LOOP)")
     code, out, err = run(capsys, "frf", *MARGINAL, "--freq-hz", "1", "--format", "json")
     assert code == 0
     assert json.loads(out)["metadata"]["stability"]["verdict"] == "marginal"
@@ -318,7 +321,7 @@ def test_sweep_allow_unstable_flags_summary_csv_and_lines(capsys, tmp_path, unst
     assert summary["stability"]["max_abs_z"] > 1.0
     lines = out.splitlines()
     assert lines and all(line.endswith("(UNSTABLE LOOP)") for line in lines), out
-    first = (out_dir / "frf.csv").read_text().splitlines()[0]
+    first = (out_dir / "frf.csv").read_text().splitlines()[1]
     assert first.startswith("# stability: digital (zoh) loop unstable")
     assert first.endswith("(UNSTABLE LOOP)")
 

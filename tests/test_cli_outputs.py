@@ -217,6 +217,53 @@ def test_frf_json_metadata_names_the_loop(capsys):
                                    "damped, outer rigid-body zeta 0.1), continuous;")
 
 
+@pytest.mark.parametrize("domain", [[], ["--domain", "digital", "--method", "matched"]],
+                         ids=["continuous", "digital"])
+def test_frf_csv_header_and_json_metadata_are_the_same(capsys, tmp_path, domain):
+    """The CSV's metadata block (mesg.io.csv_header) and the JSON's metadata: the same
+    keys and values, the loop's, and each CSV column's unit."""
+    from mesg.io.analyzer import read_csv_header
+
+    args = ["frf", "--loop", "full", "--outer", "rigid-body", "--outer-damping", "0.05",
+            "--model", "paper", "--freq-hz", "1,30", *domain]
+    code, out, err = run(capsys, *args, "--format", "json")
+    assert code == 0, err
+    meta = json.loads(out)["metadata"]
+    target = tmp_path / "frf.csv"
+    code, _, err = run(capsys, *args, "--out", target)
+    assert code == 0, err
+    header = read_csv_header(target)
+    assert header.kind == "frequency response"
+    assert header.metadata == meta
+    assert (meta["configuration"], meta["model"], meta["outer"], meta["outer_damping"]) == \
+        ("full", "paper", "rigid-body", 0.05)
+    assert meta["domain"] == ("digital" if domain else "continuous")
+    if domain:
+        assert meta["method"] == "matched" and meta["prewarp_hz"] > 0
+    names = target.read_text(encoding="utf-8").splitlines()[0].split(",")
+    units = dict(zip(names, header.column_units, strict=True))
+    assert units["frequency_hz"] == "Hz"
+    assert units["re(rate_y->rate_out_x)"] == "V/(rad/s)"
+    assert units["im(excite_x->pos_y)"] == "V/V"
+
+
+def test_simulate_csv_names_its_units(capsys, tmp_path):
+    from mesg.io.analyzer import read_csv_header
+
+    target = tmp_path / "run.csv"
+    code, _, err = run(capsys, "simulate", "--input", "rate_y", "--waveform", "step",
+                       "--duration-s", "0.01", "--out", target)
+    assert code == 0, err
+    header = read_csv_header(target)
+    assert header.kind == "simulation run"
+    assert header.metadata["units"]["rate_y"] == "rad/s"
+    assert header.metadata["units"]["dac_x"] == "V"
+    names = target.read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert dict(zip(names, header.column_units, strict=True))["time_s"] == "s"
+    table = np.loadtxt(target, delimiter=",", comments="#", skiprows=1)
+    assert table.shape == (200, len(names))
+
+
 def test_simulate_summary_starts_with_the_loop_and_the_stimulus(capsys, tmp_path):
     code, out, err = run(capsys, "simulate", "--loop", "stiffness", "--input", "excite_y",
                          "--waveform", "step", "--start-s", "0.002", "--amplitude-mv", "2",

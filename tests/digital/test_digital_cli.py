@@ -13,6 +13,7 @@ import pytest
 from digital_support import table1_loop
 from support.cli import run
 
+from mesg import __version__
 from mesg.digital import DigitalOptions, digital_frf
 from mesg.digital.inputs import Sine
 from mesg.digital.simulate import simulate
@@ -46,6 +47,11 @@ def test_simulate_writes_csv_plot_and_summary(tmp_path, capsys):
     with open(csv_path, newline="", encoding="utf-8") as handle:
         rows = list(csv.reader(handle))
     assert rows[0] == HEADER
+    # the metadata block (mesg.io.csv_header) right after the names: the units
+    block = [row for row in rows if row[0].startswith("#")]
+    assert block[0] == [f"# mesg {__version__} simulation run"]
+    assert ["# units.rate_x = rad/s"] in block
+    rows = [row for row in rows if not row[0].startswith("#")]
     assert len(rows) - 1 == 2 * FS
     data = np.array(rows[1:], dtype=float)
     assert np.allclose(np.diff(data[:, 0]), 1.0 / FS, rtol=1e-9, atol=0)
@@ -154,7 +160,7 @@ def test_digital_frf_csv_matches_library(capsys):
     code, out, err = run(capsys, "frf", "--domain", "digital", "--method", "zoh",
                          "--loop", "stiffness", "--freq-hz", "10,1000,9999")
     assert code == 0, err
-    rows = list(csv.reader(out.splitlines()))
+    rows = [row for row in csv.reader(out.splitlines()) if not row[0].startswith("#")]
     header, data = rows[0], np.array(rows[1:], dtype=float)
     assert data[:, 0].tolist() == [10.0, 1000.0, 9999.0]
     frf = digital_frf(table1_loop("stiffness"), np.array([10.0, 1000.0, 9999.0]),

@@ -241,6 +241,8 @@ def test_corpus_case(tmp_path, case):
         lines = done.out.splitlines()
         assert len(lines) >= 2 and lines[0].startswith("frequency_hz,"), done.out[:500]
         for line in lines[1:]:
+            if line.startswith("#"):  # the metadata block after the names
+                continue
             assert all(math.isfinite(float(v)) for v in line.split(",")), line
         return
     assert done.code in (1, 2), (done.code, done.out[-500:], done.err[-2000:])

@@ -152,7 +152,7 @@ def test_saturated_points_are_left_out(capsys, sweeps, tmp_path):
 
     lines = (sweeps / "closed-loop" / "frf.csv").read_text(encoding="utf-8").splitlines()
     header = lines[0].split(",")
-    rows = [line.split(",") for line in lines[1:]]
+    rows = [line.split(",") for line in lines[1:] if not line.startswith("#")]
     rows[5][header.index("re(excite_x->pos_x)")] = "0.5"  # a clipped, wrong point
     rows[5][header.index("saturated")] = "1"
     spoiled = tmp_path / "spoiled.csv"

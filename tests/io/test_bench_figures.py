@@ -124,6 +124,75 @@ def test_the_run_png_is_the_same_bytes_each_time(tmp_path):
     assert b"Software" not in (tmp_path / "a.png").read_bytes()[:200]
 
 
+def _decoupled_run() -> SimulationResult:
+    """A 30 Hz excitation of a decoupled loop: pos_y and dac_y 95 dB below pos_x and
+    dac_x (the cross-axis outputs), drive_y comparable to drive_x."""
+    t = np.arange(0, 0.2, PERIOD)
+    signals = {name: np.zeros(t.size) for name in ("rate_x", "rate_y", "excite_x",
+                                                    "excite_y", *Y_NAMES)}
+    tone = np.sin(2 * math.pi * 30 * t)
+    cross = 10 ** (-95 / 20)
+    signals["excite_x"] = 5e-3 * tone
+    signals["pos_x"] = 5e-3 * tone
+    signals["pos_y"] = 5e-3 * cross * np.sin(2 * math.pi * 30 * t + 1.0)
+    signals["drive_x"], signals["drive_y"] = 0.04 * tone, 0.01 * np.cos(2 * math.pi * 30 * t)
+    signals["rate_out_x"], signals["rate_out_y"] = signals["drive_x"], signals["drive_y"]
+    signals["dac_x"], signals["dac_y"] = 1.0 * tone, 1.0 * cross * tone
+    return SimulationResult(t, signals, np.zeros(t.size, bool))
+
+
+def _line(axes, label: str):
+    (line,) = [ln for ax in axes for ln in ax.lines if ln.get_label() == label]
+    return line
+
+
+def _fills_its_scale(line) -> float:
+    """The span of a line's data over the span of its axis' limits."""
+    data = line.get_ydata()
+    lo, hi = line.axes.get_ylim()
+    assert lo <= np.min(data) and np.max(data) <= hi, (line.get_label(), lo, hi)
+    return float((np.max(data) - np.min(data)) / (hi - lo))
+
+
+def test_a_cross_axis_output_far_below_the_direct_one_gets_its_own_scale():
+    result = _decoupled_run()
+    figure = run_figure(result, "decoupled", input_name="excite_x", dac_limit_v=1.25)
+    axes = figure.axes
+    assert len(axes) == 7          # five panels, and a right-hand scale for pos and dac
+    pos, dac = axes[1], axes[4]
+    assert pos.get_ylabel() == "pos_x (V)" and dac.get_ylabel() == "dac_x (V)"
+    for name in ("pos_x", "pos_y", "dac_x", "dac_y", "drive_x"):
+        assert _fills_its_scale(_line(axes, name)) > 0.5, name  # dac_x: and its limit
+    # a quarter of drive_x: comparable, on the same scale, and readable there
+    assert 0.2 < _fills_its_scale(_line(axes, "drive_y")) < 0.5
+    pos_y, dac_y = _line(axes, "pos_y"), _line(axes, "dac_y")
+    assert pos_y.axes is not pos and pos_y.axes.get_ylabel() == "pos_y (V)"
+    assert pos_y.axes.get_shared_x_axes().joined(pos_y.axes, pos)
+    assert dac_y.axes is not dac
+    # on the x signal's scale it would be the flat line the user saw: 1e-5 of the panel
+    lo, hi = pos.get_ylim()
+    assert np.ptp(pos_y.get_ydata()) / (hi - lo) < 1e-4
+    # the comparable drive signals keep one scale
+    assert _line(axes, "drive_x").axes is _line(axes, "drive_y").axes is axes[2]
+    # one legend names both scales' signals
+    assert [t.get_text() for t in pos.get_legend().get_texts()] == ["pos_x", "pos_y"]
+    # the DAC's limit is drawn where a signal comes near it: dac_x's scale, not dac_y's
+    limits = [ln for ln in dac.lines if ln.get_linestyle() == "--"]
+    assert sorted(ln.get_ydata()[0] for ln in limits) == [-1.25, 1.25]
+    assert not [ln for ln in dac_y.axes.lines if ln.get_linestyle() == "--"]
+
+
+def test_own_scales_only_when_one_signal_is_far_below_the_other():
+    from mesg.io.run_plot import OWN_SCALE_RATIO, own_scales
+
+    x = np.sin(np.linspace(0, 6, 50))
+    assert not own_scales(x, x / OWN_SCALE_RATIO * 1.01)
+    assert own_scales(x, x / OWN_SCALE_RATIO * 0.99)
+    assert own_scales(x / OWN_SCALE_RATIO * 0.99, x)     # whichever is the small one
+    assert not own_scales(x, np.zeros(50))               # nothing to show on its own
+    assert not own_scales(x, np.full(50, np.nan))        # not measured (lost rotor)
+
+
 # --------------------------------------------------------------------------------------
 # Measured against model
 # --------------------------------------------------------------------------------------

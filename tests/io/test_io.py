@@ -58,7 +58,8 @@ def test_json_round_trips_every_value_exactly(frf):
 
 
 def test_csv_round_trips_every_value_exactly(frf):
-    rows = list(csv.reader(io.StringIO(frf_to_csv(frf))))
+    rows = [row for row in csv.reader(io.StringIO(frf_to_csv(frf)))
+            if not row[0].startswith("#")]  # the metadata block (mesg.io.csv_header)
     header, body = rows[0], np.array(rows[1:], dtype=float)
     assert header[0] == "frequency_hz"
     assert len(header) == 1 + 2 * len(frf.inputs) * len(frf.outputs)

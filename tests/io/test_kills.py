@@ -233,7 +233,8 @@ def test_simulate_killed_by_sigterm_removes_its_temporary(tmp_path):
     command = time.monotonic() - begin - startup
     assert process.returncode == 0, err
     whole = target.read_bytes()
-    assert len(whole.splitlines()) == 40_001
+    # the column names and 40 000 samples (the metadata block's "#" lines aside)
+    assert len([line for line in whole.splitlines() if not line.startswith(b"#")]) == 40_001
 
     def stop(process: subprocess.Popen) -> None:
         """SIGTERM: before mesg's handler (start-up) or after main restored it (exit) the

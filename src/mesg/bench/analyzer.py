@@ -162,7 +162,8 @@ class SweepResult:
     lost : bool
         The rotor left the pick-off range; the points from there on are NaN.
     level_v : ndarray, shape (n,)
-        The source level used at each point (auto-level may change it).
+        The source level used at each point (auto-level may change it): at the point
+        where the rotor was lost, the level that lost it; 0 after it.
     simulated_s : float
         Total simulated time of the sweep.
     contact : ndarray of bool, shape (n,)
@@ -368,6 +369,7 @@ def swept_sine(loop: Loop, source: str, outputs: Sequence[str],
             t = clock + np.arange(n_settle + n_int) * T
             if gone[0] >= 0:
                 lost = True
+                levels[index] = used  # the level that lost it (what its cause is judged by)
                 saturated[index] = bool(sat[0].any())
                 contact[index] = first_contact(loop, y[0][:, pos_rows]) is not None
                 break

@@ -23,10 +23,10 @@ if TYPE_CHECKING:
     from mesg.bench.procedures import VibrationTableResult
     from mesg.response import FrequencyResponse
 
-__all__ = ["LOW_SNR_RATIO", "ErrorStatistics", "PathError", "StiffnessEstimate",
-           "SweepSummary", "Verdict", "VibrationVerdict", "comparison_window",
-           "error_statistics", "low_snr", "stiffness_estimate", "summarize_sweep",
-           "vibration_verdicts"]
+__all__ = ["CAUSES", "LOW_SNR_RATIO", "ErrorStatistics", "PathError", "SaturationCauses",
+           "StiffnessEstimate", "SweepSummary", "Verdict", "VibrationVerdict",
+           "comparison_window", "error_statistics", "low_snr", "saturation_causes",
+           "stiffness_estimate", "summarize_sweep", "vibration_verdicts"]
 
 
 # --------------------------------------------------------------------------------------
@@ -205,6 +205,157 @@ def summarize_sweep(result: SweepResult, model: FrequencyResponse,
                         contact_points=int(np.sum(result.contact)), lost_index=lost_index,
                         lost_hz=None if lost_index is None else float(f[lost_index]),
                         errors=tuple(errors))
+
+
+#: What loses a swept rotor, or saturates its DAC (:attr:`SaturationCauses.cause`).
+CAUSES = ("unstable", "level", "range", "quantisation", "noise", "unknown")
+#: Frequencies of the linear grid over (0, Nyquist) on which the ADC's and the noise's
+#: way to the DAC is evaluated (midpoints: the mean of |H|^2 over it is the noise
+#: variance's integral by the midpoint rule).
+CAUSE_GRID_POINTS = 2048
+
+
+@dataclass(frozen=True)
+class SaturationCauses:
+    """What drove a sweep's DAC to its limit or lost its rotor, each candidate as the
+    amplitude it asks for alone in the linear DSP model, against the limit it meets.
+
+    Attributes
+    ----------
+    dac_limit_v : float
+        The DAC's limit, V.
+    level_dac_v : float
+        The source level through the loop to the DAC at the points concerned (the
+        largest), V.
+    level_dac_limit_v : float
+        The largest source level that keeps that within the DAC's limit there, V.
+    level_pos_v, adc_range_v : float
+        The source level through the loop to the position pick-off (the largest), and the
+        ADC's range +-V whose crossing is what loses the rotor.
+    level_pos_limit_v : float
+        The largest source level that keeps the position within the ADC's range there.
+    adc_step_v : float
+        The ADC's quantisation step, V (0: ideal ADC).
+    quantisation_dac_v : float
+        Half an ADC step on both pick-offs, through the loop to the DAC, at the worst
+        frequency (the DAC swing the ADC's rounding can set up alone), V.
+    adc_bits_needed : int or None
+        The fewest ADC bits over the same range that keep ``quantisation_dac_v`` within the
+        DAC's limit (None without quantisation, or beyond 32 bits).
+    noise_dac_v : float
+        Three standard deviations of the pick-off noise at the DAC, V.
+    noise_limit_v_per_rthz : float
+        The noise density that keeps that within the DAC's limit (inf without noise
+        gain), V/sqrt(Hz).
+    unstable : bool
+        The DSP loop swept is unstable.
+    """
+
+    dac_limit_v: float
+    level_dac_v: float
+    level_dac_limit_v: float
+    level_pos_v: float
+    adc_range_v: float
+    level_pos_limit_v: float
+    adc_step_v: float
+    quantisation_dac_v: float
+    adc_bits_needed: int | None
+    noise_dac_v: float
+    noise_limit_v_per_rthz: float
+    unstable: bool
+
+    @property
+    def ratios(self) -> dict[str, float]:
+        """Each candidate's amplitude over the limit it meets (>= 1: enough alone)."""
+        return {"level": self.level_dac_v / self.dac_limit_v,
+                "range": self.level_pos_v / self.adc_range_v,
+                "quantisation": self.quantisation_dac_v / self.dac_limit_v,
+                "noise": self.noise_dac_v / self.dac_limit_v}
+
+    @property
+    def cause(self) -> str:
+        """One of :data:`CAUSES`: ``unstable`` for an unstable loop, else the candidate
+        with the largest :attr:`ratios` when it reaches its limit alone, else
+        ``unknown``."""
+        if self.unstable:
+            return "unstable"
+        name, ratio = max(self.ratios.items(), key=lambda item: item[1])
+        return name if ratio >= 1.0 else "unknown"
+
+
+def saturation_causes(loop, result: SweepResult, options=None) -> SaturationCauses | None:
+    """What saturated the DAC of a sweep, or lost its rotor (None when neither
+    happened).
+
+    The candidates, each from the linear DSP model (:func:`mesg.digital.model.
+    digital_loop`) at the points where the DAC saturated and the point where the rotor
+    was lost: the source level through the loop to the DAC, and to the position
+    pick-off (the rotor is lost when the position leaves the ADC's range); the ADC's
+    rounding, half a step on both pick-offs, through the loop to the DAC at the worst
+    frequency; three standard deviations of the pick-off noise at the DAC. A coarse ADC
+    loses the rotor at any level: its rounding alone drives the DAC to the limit, and
+    lowering the level does nothing for it.
+
+    Parameters
+    ----------
+    loop : mesg.Loop
+        The loop swept.
+    result : mesg.bench.analyzer.SweepResult
+    options : mesg.digital.DigitalOptions, optional
+        The DSP, ADC and noise of the sweep.
+
+    Returns
+    -------
+    SaturationCauses or None
+    """
+    from mesg.digital.frf import frequency_response_z
+    from mesg.digital.model import W_COLUMNS, W_NOISE, Y_NAMES, DigitalOptions, digital_loop
+
+    options = options or DigitalOptions()
+    f = np.asarray(result.frf.frequency_hz)
+    concerned = np.asarray(result.saturated, dtype=bool).copy()
+    measured = ~np.isnan(result.frf.data[:, 0, 0])
+    if result.lost:
+        concerned[int(np.argmin(measured))] = True
+    if not concerned.any():
+        return None
+    e = loop.plant.electronics
+    system = digital_loop(loop, options).linear()
+    source = result.frf.inputs[0]
+    dac = [Y_NAMES.index("dac_x"), Y_NAMES.index("dac_y")]
+    pos = [Y_NAMES.index("pos_x"), Y_NAMES.index("pos_y")]
+    at = f[concerned]
+    level = np.asarray(result.level_v, dtype=float)[concerned]
+    with np.errstate(all="ignore"):  # a pole on the unit circle: inf, the loop unstable
+        to_dac = np.abs(frequency_response_z(system, at, dac, {source: W_COLUMNS[source]}))
+        to_pos = np.abs(frequency_response_z(system, at, pos, {source: W_COLUMNS[source]}))
+        grid = (np.arange(CAUSE_GRID_POINTS) + 0.5) * (e.sample_rate_hz / 2 /
+                                                         CAUSE_GRID_POINTS)
+        noise = np.abs(frequency_response_z(system, grid, dac,
+                                            {"noise_x": (W_NOISE[0],),
+                                             "noise_y": (W_NOISE[1],)}))
+    dac_gain, pos_gain = float(to_dac.max()), float(to_pos.max())
+    level_dac = float(np.max(level * to_dac.max(axis=(1, 2))))
+    level_pos = float(np.max(level * to_pos.max(axis=(1, 2))))
+    worst = float(noise.sum(axis=2).max())  # both pick-offs' rounding at once
+    step = options.adc_step_v
+    needed = None
+    if step > 0 and worst > 0:
+        bits = math.floor(math.log2(options.adc_range_v * worst / e.dac_limit_v)) + 1
+        needed = max(2, bits) if bits <= 32 else None
+    sigma = options.noise_v_per_rthz * math.sqrt(e.sample_rate_hz / 2)
+    rms_gain = float(np.sqrt(np.max(np.mean(np.sum(noise ** 2, axis=2), axis=0))))
+    stability = result.stability
+    return SaturationCauses(
+        dac_limit_v=e.dac_limit_v, level_dac_v=level_dac,
+        level_dac_limit_v=e.dac_limit_v / dac_gain if dac_gain > 0 else math.inf,
+        level_pos_v=level_pos, adc_range_v=options.adc_range_v,
+        level_pos_limit_v=options.adc_range_v / pos_gain if pos_gain > 0 else math.inf,
+        adc_step_v=step, quantisation_dac_v=step / 2 * worst, adc_bits_needed=needed,
+        noise_dac_v=3 * sigma * rms_gain,
+        noise_limit_v_per_rthz=(e.dac_limit_v / (3 * rms_gain * math.sqrt(
+            e.sample_rate_hz / 2)) if rms_gain > 0 else math.inf),
+        unstable=stability is not None and stability.unstable)
 
 
 @dataclass(frozen=True)

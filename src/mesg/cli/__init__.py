@@ -120,8 +120,8 @@ COMMANDS: dict[str, Command] = {
                      noise.add_noise, noise.noise, noise.NOISE_EPILOG),
     "datasheet": Command("the figures of merit in one table: ARW, bias instability, RRW, "
                          "resolution, bandwidth, peak, notches, phase, scale factor, "
-                         "nonlinearity, asymmetry, coupling, range", noise.add_noise, noise.datasheet,
-                         noise.NOISE_EPILOG),
+                         "nonlinearity, asymmetry, coupling, range", noise.add_noise,
+                         noise.datasheet, noise.NOISE_EPILOG),
 }
 
 _TRACEBACK_HELP = "show the traceback of an internal error instead of one line (as MESG_DEBUG=1)"

@@ -1,4 +1,5 @@
-"""Bench commands: ``sweep``, ``turntable``, ``vibration-table``, ``import``, ``compare``.
+"""Bench commands: ``sweep``, ``turntable``, ``vibration-table``, ``import``, ``compare``
+(the last in :mod:`mesg.cli.bench_compare`, registered from here).
 
 Every one that reports numbers from a steady state checks the stability of the loop it
 evaluates first (:func:`mesg.cli.common.check_stability`): the DSP with its ``--method``
@@ -14,18 +15,20 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from mesg.cli.bench_compare import add_compare, compare  # noqa: F401 - registered here
 from mesg.cli.common import (
-    INPUTS,
     OUTPUTS,
     PRESET_CONFIGURATIONS,
     UsageError,
     check_stability,
     emit,
     flag_csv,
+    loop_record,
     refuse,
 )
 from mesg.cli.core import check_seed
 from mesg.cli.options import (
+    DEFAULT_SEED,
     add_allow_unstable,
     add_digital,
     add_dsp_noise,
@@ -198,7 +201,7 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
     import numpy as np
 
     from mesg.bench.procedures import PRESETS, run_preset
-    from mesg.bench.summaries import stiffness_estimate, summarize_sweep
+    from mesg.bench.summaries import saturation_causes, stiffness_estimate, summarize_sweep
     from mesg.digital import digital_frf
     from mesg.finite import require_finite, require_finite_document, require_finite_frf
     from mesg.io.bode_figure import stiffness_figure
@@ -221,7 +224,8 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
                                data=result.frf.data[measured]), "mesg sweep: the measured FRF")
     require_finite("mesg sweep: the measured FRF's uncertainty", result.uncertainty[measured],
                    where=f[measured], unit="Hz")
-    emit(flag_csv(sweep_csv(result), status), out / "frf.csv")
+    emit(flag_csv(sweep_csv(result, _sweep_metadata(args, loop, options)), status),
+         out / "frf.csv")
     dense = digital_frf(loop, np.geomspace(f[0], f[-1], 600), options)  # the model's curve
     bench = f"virtual 35670A, compiled C {compiled['precision']}" if compiled else \
         "virtual 35670A"
@@ -242,6 +246,9 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
                "error_vs_digital_model": found.errors_dict(), "stability": status.to_dict()}
     if compiled:
         summary["controller"] = compiled
+    causes = saturation_causes(loop, result, options)
+    if causes is not None:
+        summary["saturation_cause"] = causes.cause
     stiffness = None
     if args.test == "stiffness":
         stiffness = stiffness_estimate(loop, result, dense)
@@ -261,8 +268,8 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
     write_json(out / "summary.json", require_finite_document("mesg sweep: summary.json",
                                                              summary))
     written.append("summary.json")
-    lost = (f" ROTOR LOST at point {found.lost_index} ({found.lost_hz:g} Hz): the loop could "
-            "not hold it (saturation or an unstable loop); later points are not measured;"
+    lost = (f" ROTOR LOST at point {found.lost_index} ({found.lost_hz:g} Hz): "
+            f"{CAUSE_PHRASES[causes.cause]}; later points are not measured;"
             ) if found.lost_index is not None else ""
     sys.stdout.write(f"{args.test}: {found.points} points, {found.saturated_points} with the "
                      f"DAC saturated, {found.contact_points} with rotor contact,{lost} "
@@ -278,12 +285,76 @@ def _sweep_into(args, out: Path, base, settings, options, rng, status,
         sys.stdout.write(_stiffness_text(stiffness, model_s, measured) + flag + "\n")
     if found.worst_ratio is not None:
         sys.stdout.write(_low_snr_hint(args, found.worst_ratio) + flag + "\n")
+    if causes is not None:
+        sys.stdout.write(f"  hint: {_saturation_hint(args, found, causes, options)}{flag}\n")
+
+
+def _sweep_metadata(args, loop, options) -> dict:
+    """What ``frf.csv``'s header adds to the sweep's own metadata: the test, the loop as
+    :func:`mesg.cli.common.loop_record` names it (``loop`` its heading), the source level,
+    the ADC and the pick-off noise."""
+    record = loop_record(loop, options)
+    noisy = bool(options.noise_v_per_rthz)
+    return {"test": args.test, "loop": record.pop("label"), **record,
+            "level_v": 1e-3 * args.level_mv,
+            "adc_bits": options.adc_bits,
+            "adc_range_v": options.adc_range_v if options.adc_bits is not None else None,
+            "noise_v_per_rthz": options.noise_v_per_rthz,
+            "seed": (DEFAULT_SEED if args.seed is None else args.seed) if noisy else None}
+
+
+#: What lost the rotor, by :attr:`mesg.bench.summaries.SaturationCauses.cause`, as the
+#: sweep's first line says it.
+CAUSE_PHRASES = {
+    "unstable": "the loop swept is unstable",
+    "level": "the source level drives the DAC past its limit",
+    "range": "the source level drives the position past the ADC's range",
+    "quantisation": "the ADC's quantisation drives the DAC past its limit",
+    "noise": "the pick-off noise drives the DAC past its limit",
+    "unknown": "the loop could not hold it (saturation or an unstable loop)"}
+
+
+def _saturation_hint(args, found, causes, options) -> str:
+    """What saturated the DAC or lost the rotor (:func:`mesg.bench.summaries.
+    saturation_causes`), and the option that removes it."""
+    limit = f"+-{causes.dac_limit_v:g} V"
     if found.saturated_points:
-        sys.stdout.write(f"  hint: the DAC saturated at {found.saturated_points} of "
-                         f"{found.points} points (left out of the errors: the clipped loop "
-                         f"is not the linear model): lower --level-mv (now {args.level_mv:g})"
-                         + (f" or --noise (now {args.noise:g} V/sqrt(Hz))" if args.noise
-                            else "") + flag + "\n")
+        what = (f"the DAC saturated at {found.saturated_points} of {found.points} points "
+                "(left out of the errors: the clipped loop is not the linear model)")
+    else:
+        what = f"the rotor was lost at point {found.lost_index} ({found.lost_hz:g} Hz)"
+    now = f"(now {args.level_mv:g})"
+    cause = causes.cause
+    if cause == "level":
+        return (f"{what}: the source level drives the DAC to {causes.level_dac_v:.3g} V "
+                f"there, over its {limit}: lower --level-mv below "
+                f"{1e3 * causes.level_dac_limit_v:.4g} {now}")
+    if cause == "range":
+        return (f"{what}: the source level drives the position to {causes.level_pos_v:.3g} V "
+                f"there, past the ADC's +-{causes.adc_range_v:g} V: lower --level-mv below "
+                f"{1e3 * causes.level_pos_limit_v:.4g} {now}")
+    if cause == "quantisation":
+        more = (f"raise --adc-bits to at least {causes.adc_bits_needed}"
+                if causes.adc_bits_needed is not None else "raise --adc-bits")
+        return (f"{what}: not the source level (it asks {causes.level_dac_v:.2g} V of the "
+                f"DAC) but the ADC's quantisation: half its {causes.adc_step_v:.3g} V step "
+                f"(--adc-bits {options.adc_bits} over +-{causes.adc_range_v:g} V) drives "
+                f"the DAC to {causes.quantisation_dac_v:.3g} V through the loop, over its "
+                f"{limit}, at any level: {more}")
+    if cause == "noise":
+        return (f"{what}: the pick-off noise (--noise {options.noise_v_per_rthz:g} "
+                f"V/sqrt(Hz)) reaches {causes.noise_dac_v:.3g} V at the DAC (3 sigma), "
+                f"over its {limit}: lower --noise below {causes.noise_limit_v_per_rthz:.2g}")
+    if cause == "unstable":
+        return (f"{what}: the DSP loop swept is unstable, its DAC runs to the limit at any "
+                "level: change the design or --method (mesg stability --domain digital "
+                "names its poles)")
+    return (f"{what}: none of the source level ({causes.level_dac_v:.3g} V at the DAC), the "
+            f"ADC's quantisation ({causes.quantisation_dac_v:.3g} V) or the pick-off noise "
+            f"({causes.noise_dac_v:.3g} V) reaches the DAC's {limit} alone: lower --level-mv "
+            f"{now}"
+            + (f" or --noise (now {options.noise_v_per_rthz:g} V/sqrt(Hz))"
+               if options.noise_v_per_rthz else ""))
 
 
 def _left_out_text(e) -> str:
@@ -662,159 +733,6 @@ def import_file(args) -> None:
         sys.stdout.write(text)
 
 
-# --------------------------------------------------------------------------------------
-# compare
-# --------------------------------------------------------------------------------------
-
-def add_compare(p: argparse.ArgumentParser) -> None:
-    """Options of ``mesg compare``."""
-    p.add_argument("measured", help="the measured FRF (SDF, DSA ASCII, CSV, mesg's CSV)")
-    add_loop(p)
-    add_digital(p)
-    p.add_argument("--path", required=True, metavar="INPUT:OUTPUT",
-                   help="the model path the measurement corresponds to, e.g. excite_x:pos_y")
-    p.add_argument("--f-min", type=positive_float_arg("--f-min"), default=None, metavar="HZ",
-                   help="compare from here (default: the first measured point)")
-    p.add_argument("--f-max", type=positive_float_arg("--f-max"), default=None, metavar="HZ",
-                   help="compare up to here (default: the last measured point)")
-    p.add_argument("--plot", metavar="PNG", help="also draw the comparison: magnitude, "
-                   "unwrapped phase and the error in dB and degrees, to a .png or .svg "
-                   "(default: no plot)")
-    add_allow_unstable(p)
-
-
-def compare(args) -> None:
-    """``mesg compare``: a measured FRF against the model, errors and overlay."""
-    try:
-        model_in, model_out = args.path.split(":")
-    except ValueError:
-        raise UsageError(f"mesg compare: --path {args.path!r}: expected INPUT:OUTPUT, e.g. "
-                         "excite_x:pos_y") from None
-    if model_in not in INPUTS or model_out not in OUTPUTS:
-        raise UsageError(f"mesg compare: --path {args.path!r}: inputs {', '.join(INPUTS)}; "
-                         f"outputs {', '.join(OUTPUTS)}")
-    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg"):
-        raise UsageError(f"mesg compare: --plot {args.plot!r}: expected a .png or .svg file")
-    refuse_unused(args)
-    options = digital_options(args)
-
-    import numpy as np
-
-    from mesg.bench.summaries import comparison_window, error_statistics
-    from mesg.errors import ConfigurationError
-    from mesg.finite import require_finite
-    from mesg.io.analyzer import read_measured
-
-    measured = read_measured(args.measured)
-    if measured.data.shape[1:] != (1, 1):
-        if model_in in measured.inputs and model_out in measured.outputs:
-            measured = measured.select([model_in], [model_out])  # mesg's own multi-path CSV
-        else:
-            raise UsageError(
-                f"mesg compare: {args.measured} holds paths of {', '.join(measured.inputs)} -> "
-                f"{', '.join(measured.outputs)}, not {model_in} -> {model_out}")
-    loop = build_loop(args)
-    status = check_stability(args, loop, options)
-    flag = status.flag
-    nyquist = None if options is None else loop.plant.electronics.sample_rate_hz / 2
-    keep, cut = comparison_window(measured.frequency_hz, args.f_min, args.f_max, nyquist)
-    note = (f" (points at or above the DSP's Nyquist frequency {nyquist:g} Hz left out)"
-            if cut else "")
-    if not keep.any():
-        raise UsageError("mesg compare: no measured point inside the frequency window")
-    f = measured.frequency_hz[keep]
-    model = _model_frf(loop, f, options)
-    values = measured.data[keep, 0, 0]
-    # a sweep CSV of mesg's carries each point's uncertainty and the DAC's saturation:
-    # the points it measured below the noise, or saturated, are left out as in sweep
-    extras = _sweep_columns(args.measured, measured)
-    uncertainty = noisy = saturated = None
-    left_out = np.zeros(f.size, dtype=bool)
-    reasons = []
-    if extras is not None:
-        from mesg.bench.summaries import LOW_SNR_RATIO, low_snr
-
-        u = extras.uncertainty.get((model_in, model_out))
-        if u is None and len(extras.uncertainty) == 1:
-            u = next(iter(extras.uncertainty.values()))
-        if u is not None and u.shape == keep.shape:
-            uncertainty = u[keep]
-            noisy = low_snr(values, uncertainty)
-        saturated = None if extras.saturated is None or \
-            extras.saturated.shape != keep.shape else extras.saturated[keep]
-        if saturated is not None and saturated.any():
-            left_out |= saturated
-            reasons.append(f"{int(saturated.sum())} with the DAC saturated")
-        if noisy is not None and (noisy & ~left_out).any():
-            reasons.append(f"{int((noisy & ~left_out).sum())} with SNR too low (95 % "
-                           f"uncertainty >= {100 * LOW_SNR_RATIO:g} % of the value)")
-            left_out |= noisy
-    if left_out.all():
-        raise UsageError(f"mesg compare: {args.measured}: no point to compare in the window: "
-                         + "; ".join(reasons))
-    used = ~left_out
-    try:
-        stats = error_statistics(f[used], values[used], model.path(model_in, model_out)[used])
-    except ConfigurationError:
-        raise UsageError(f"mesg compare: the model's {model_in} -> {model_out} is exactly 0 "
-                         "here (decoupled): compare against a path the model drives") from None
-    for name in ("max_abs_db", "rms_db", "max_abs_deg", "rms_deg"):
-        require_finite(f"mesg compare: {args.measured} vs the model: {name}",
-                       getattr(stats, name))
-    dropped = (f"; {int(left_out.sum())} of {f.size} points left out: " + "; ".join(reasons)
-               ) if reasons else ""
-    span = (f"{stats.points} points {stats.f_min_hz:g}-{stats.f_max_hz:g} Hz"
-            if stats.points > 1 else f"1 point at {stats.f_min_hz:g} Hz")
-    sys.stdout.write(f"{args.measured} vs model {model_in}->{model_out} ({args.domain}), "
-                     f"{span}: "
-                     f"magnitude error max {stats.max_abs_db:.3g} dB, rms {stats.rms_db:.3g} "
-                     f"dB; phase error max {stats.max_abs_deg:.3g} deg, rms "
-                     f"{stats.rms_deg:.3g} deg{dropped}{note}{flag}\n")
-    if options is None and stats.max_abs_db > 1.0:
-        sys.stdout.write(_digital_hint(loop, f[used], values[used], model_in, model_out,
-                                       stats.max_abs_db))
-    if args.plot:
-        from mesg.io.bode_figure import ComparedPath, comparison_figure
-        from mesg.io.run_plot import figure_format, render
-
-        curve_f = np.geomspace(f[0], f[-1], 600) if f.size < 600 and f[-1] > f[0] else f
-        curve = _model_frf(loop, curve_f, options).path(model_in, model_out)
-        path = ComparedPath(f"{model_in}→{model_out}", f, values,
-                            model.path(model_in, model_out), curve_f, curve, uncertainty,
-                            noisy)
-        figure = comparison_figure(
-            [path], f"{Path(args.measured).name} vs model {model_in}→{model_out} "
-            f"({args.domain}, loop {loop.options.configuration.value}, {args.model}){flag}",
-            saturated=saturated)
-        from mesg.io.atomic import write_atomic
-
-        write_atomic(args.plot, render(figure, figure_format(args.plot)))
-
-
-def _digital_hint(loop, f, values, model_in: str, model_out: str, error_db: float) -> str:
-    """A hint when the continuous model misses a measurement that the (stable) DSP model
-    meets ten times better: a sweep of mesg's bench, or of the real DSP, is the
-    digital loop's (``--domain digital``); empty otherwise."""
-    from mesg.bench.summaries import error_statistics
-    from mesg.digital import digital_frf
-    from mesg.digital.model import DigitalOptions
-    from mesg.guard import loop_stability
-
-    options = DigitalOptions()
-    below = f < loop.plant.electronics.sample_rate_hz / 2  # where the DSP's response is
-    if not below.any() or not loop_stability(loop, options).stable:
-        return ""
-    f, values = f[below], values[below]
-    digital = error_statistics(f, values, digital_frf(loop, f, options).path(model_in,
-                                                                           model_out))
-    if not digital.max_abs_db < 0.1 * error_db:
-        return ""
-    return (f"hint: against the {loop.plant.electronics.sample_rate_hz / 1e3:g} kHz DSP "
-            f"model the magnitude error is {digital.max_abs_db:.3g} dB, not "
-            f"{error_db:.3g} dB: the measurement looks like the digital loop's; compare "
-            "with --domain digital\n")
-
-
 #: A turntable figure in % below this is the rounding of an exactly linear loop (the
 #: linear model's relative rounding is ~1e-16; a real nonlinearity is ppm and above).
 ROUNDING_PCT = 1e-9
@@ -826,22 +744,3 @@ def _rounding(value_pct: float, unit: str) -> str:
     if abs(value_pct) < ROUNDING_PCT:
         return f"< {ROUNDING_PCT:g} {unit} (rounding: the loop is linear)"
     return f"{value_pct:.3g} {unit}"
-
-
-def _model_frf(loop, f, options):
-    if options is None:
-        from mesg.loop import closed_loop_frf
-
-        return closed_loop_frf(loop, f)
-    from mesg.digital import digital_frf
-
-    return digital_frf(loop, f, options)
-
-
-def _sweep_columns(path, measured):
-    """A sweep CSV's uncertainty and saturated columns (None for another file)."""
-    if measured.metadata.get("format") != "CSV":
-        return None
-    from mesg.io.sweep import read_sweep_columns
-
-    return read_sweep_columns(path)

@@ -48,7 +48,7 @@ stability guard:
   Unstable: one line on stderr naming the loop, the domain and the largest Re(p) or |z|,
   and exit status {EXIT_UNSTABLE} (nothing is computed or written), unless --allow-unstable:
   then it runs, warns on stderr, and flags every output: "(UNSTABLE LOOP)" on printed
-  lines, "stability" in JSON (FRF metadata, summaries), a leading "# stability: ..."
+  lines, "stability" in JSON (FRF metadata, summaries), a "# stability: ..."
   comment line in CSV. A marginal loop is not refused but flagged the same way
   ("(MARGINAL LOOP)").
 
@@ -219,11 +219,14 @@ def loop_record(loop: Loop, options: DigitalOptions | None = None) -> dict:
 
 
 def flag_csv(text: str, status: LoopStability | None) -> str:
-    """CSV text with a leading ``# stability: ...`` comment line when the loop is not stable
-    (mesg's CSV readers skip ``#`` lines); unchanged when stable."""
+    """CSV text with a ``# stability: ...`` comment line right after the column names
+    when the loop is not stable (mesg's CSV readers skip ``#`` lines, and
+    ``loadtxt(skiprows=1, comments="#")`` still reads the table); unchanged when
+    stable."""
     if status is None or status.stable:
         return text
-    return f"# stability: {status.describe()}{status.flag}\n{text}"
+    names, _, rest = text.partition("\n")
+    return f"{names}\n# stability: {status.describe()}{status.flag}\n{rest}"
 
 
 FRF_FILE_FORMATS = {".csv": "csv", ".json": "json"}

@@ -511,6 +511,10 @@ def simulate(args) -> None:
     status = loop_stability(loop, options)
     warn_stability(args.command, loop, status, "running it anyway (no steady state; the rotor "
                    f"may be lost); its summary is flagged{stability_flag(status)}")
+    record = loop_record(loop, options)
+    run_metadata = {"loop": record.pop("label"), **record, "input": args.input,
+                    "waveform": args.waveform, "amplitude": amplitude,
+                    "duration_s": args.duration_s, "stability": status.to_dict()}
     if streamed:
         from mesg.io.run import stream_run_csv
 
@@ -519,13 +523,14 @@ def simulate(args) -> None:
                                        options=options, initial_tilt_rad=tilt,
                                        rng=noise_rng(args)),
             args.out, steps=steps, period_s=period, waveform=waveform,
-            max_tilt_rad=loop.plant.rotor.max_tilt_rad, check=check_chunk)
+            max_tilt_rad=loop.plant.rotor.max_tilt_rad, check=check_chunk,
+            metadata=run_metadata)
     else:
         result = simulation.simulate(loop, args.duration_s, {args.input: waveform},
                                      options=options, initial_tilt_rad=tilt,
                                      rng=noise_rng(args))
         check_run(result)
-        write_run(result, args.out)
+        write_run(result, args.out, metadata=run_metadata)
     heading = f"simulate: {loop_heading(loop, options)}; {_stimulus_text(args, amplitude)}"
     if args.plot:  # titled as the text is: the loop, the DSP, its verdict when not stable
         write_run_plot(result, args.plot, textwrap.fill(

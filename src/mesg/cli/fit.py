@@ -147,7 +147,9 @@ def fit(args) -> None:
         from dataclasses import replace
 
         model = replace(model, order_rule=f"given (--order {args.order})")
-    _report(args, inp, out, f, h, model)
+    from mesg.io.file_loop import named_loop
+
+    _report(args, inp, out, f, h, model, named_loop(measured.metadata, args.file))
 
 
 def _standard_errors(args, measured, inp: str, out: str, keep):
@@ -175,7 +177,19 @@ def _standard_errors(args, measured, inp: str, out: str, keep):
     return sigma
 
 
-def _report(args, inp: str, out: str, f, h, model) -> None:
+def _measured_on(named: dict) -> str:
+    """The loop a file's header names, in a few words: ``the inner loop (rigid-body,
+    digital tustin)``."""
+    words = [named.get("model", "")]
+    if named.get("domain"):
+        words.append(" ".join(w for w in (named["domain"], named.get("method", "")) if w))
+    what = f"the {named['configuration']} loop ({', '.join(w for w in words if w)})"
+    return f"{what}, test {named['test']}" if "test" in named else what
+
+
+def _report(args, inp: str, out: str, f, h, model, named: dict | None = None) -> None:
+    """Print the fit (and the loop the file says it measured, ``named``), write its JSON
+    and plot."""
     import numpy as np
 
     from mesg.finite import require_finite_document
@@ -188,7 +202,8 @@ def _report(args, inp: str, out: str, f, h, model) -> None:
     stable = (f"stable: all {model.order} poles in the left half plane" if model.stable
               else "NOT stable")
     lines = [f"fit {name} {inp}->{out}: {model.points} points {model.f_min_hz:g}-"
-             f"{model.f_max_hz:g} Hz, {args.weight} weighting",
+             f"{model.f_max_hz:g} Hz, {args.weight} weighting"
+             + (f"; measured on {_measured_on(named)} (the file's header)" if named else ""),
              f"  order {model.order}: {model.order_rule}",
              f"  residual: magnitude rms {model.rms_db:.3g} dB, max {model.max_db:.3g} dB; "
              f"phase rms {model.rms_deg:.3g} deg, max {model.max_deg:.3g} deg; relative "
@@ -207,6 +222,8 @@ def _report(args, inp: str, out: str, f, h, model) -> None:
 
         document = {"source": str(args.file), "path": {"input": inp, "output": out},
                     "weighting": args.weight, **model.to_dict()}
+        if named:
+            document["measured_loop"] = named
         write_atomic(args.out, strict_json.dumps(require_finite_document(
             f"mesg fit: {args.out}", document)))
         written.append(args.out)

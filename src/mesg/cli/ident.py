@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from mesg.cli.bench_compare import defaults_from_file
 from mesg.cli.common import (
     FORMULATIONS,
     INNER_DECOUPLERS,
@@ -156,6 +157,73 @@ def add_identify(p: argparse.ArgumentParser) -> None:
                         "default: none)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines (default: one per start, on stderr)")
+    defaults_from_file(p, FILE_OPTIONS, FILE_FALLBACKS)
+
+
+#: The loop options ``identify`` takes from the files' headers when they are not given
+#: (the configuration and k are each file's test's).
+FILE_OPTIONS = ("model", "inner", "outer", "outer_damping", "domain", "method",
+                "prewarp_hz")
+#: What they fall back to when no file names them.
+FILE_FALLBACKS = {"model": "rigid-body", "domain": "digital"}
+
+
+def _loops_of_files(args, tests: list[str], ks: list) -> tuple[list, list, dict]:
+    """Read the files and take what their headers name (:func:`mesg.cli.bench_compare.
+    loop_from_files`): the loop options not given, and each stiffness test's k when
+    ``--stiffness-comp`` gives none; refuse what contradicts them. Returns the files'
+    FRFs, the loops they name (None for a file that names none) and the options taken."""
+    from mesg.cli.bench_compare import loop_from_files, read_or_error
+    from mesg.io.file_loop import KEYS, named_loop
+
+    reads = [read_or_error(file) for file in args.files]
+    named = [None if m is None else named_loop(m.metadata, file)
+             for file, (m, _) in zip(args.files, reads, strict=True)]
+    taken = loop_from_files(args, "identify", [(f, n) for f, n in zip(args.files, named,
+                                                                       strict=True) if n],
+                            FILE_OPTIONS)
+    for dest, fallback in FILE_FALLBACKS.items():
+        if getattr(args, dest) is None:
+            setattr(args, dest, fallback)
+    key = KEYS["stiffness_comp"]
+    for i, (file, test, loop) in enumerate(zip(args.files, tests, named, strict=True)):
+        if loop is None or PRESET_CONFIGURATIONS[test] != "stiffness" or \
+                "stiffness_comp" not in loop:
+            continue
+        if ks[i] is None:
+            ks[i] = loop["stiffness_comp"]
+        elif not key.same(ks[i], loop["stiffness_comp"]):
+            raise UsageError(f"mesg identify: --stiffness-comp {ks[i]:g} contradicts "
+                             f"{file}'s header (stiffness_comp = {loop['stiffness_comp']:g}):"
+                             " drop it to model the loop the file was measured on")
+    return reads, named, taken
+
+
+def _taken_text(args, taken: dict[str, str]) -> str:
+    """The line naming the loop options taken from the files' headers, file by file."""
+    from mesg.io.file_loop import LOOP_KEYS
+
+    by_file: dict[str, list[str]] = {}
+    for key in LOOP_KEYS:
+        if key.dest in taken:
+            by_file.setdefault(taken[key.dest], []).append(
+                f"{key.option} {key.text(getattr(args, key.dest))}")
+    return "  loop options from the files' headers: " + "; ".join(
+        f"{', '.join(options)} ({file})" for file, options in by_file.items()) + "\n"
+
+
+def _check_test(file: str, test: str, named, experiment) -> None:
+    """Refuse a ``--test`` whose loop is not the one the file's header names."""
+    if not named:
+        return
+    if named.get("test", test) != test:
+        raise UsageError(f"mesg identify: --test {test} contradicts {file}'s header (test = "
+                         f"{named['test']}): give the test that measured it")
+    modelled = experiment.options.configuration.value
+    if named["configuration"] != modelled:
+        raise UsageError(f"mesg identify: --test {test} (the {modelled} loop) contradicts "
+                         f"{file}'s header (configuration = {named['configuration']}): give "
+                         "the test that measured it")
 
 
 def _refuse_unused(args, tests: list[str]) -> None:
@@ -190,14 +258,17 @@ def identify(args) -> None:
         if k is not None and PRESET_CONFIGURATIONS[test] != "stiffness":
             raise refuse("identify", f"--stiffness-comp {k:g}", f"{name}: the {test} test has "
                          "no stiffness-compensation ratio")
+    reads, named, taken = _loops_of_files(args, tests, ks)
     options = digital_options(args)
+    for _, unreadable in reads:
+        if unreadable is not None:
+            raise unreadable
 
     from dataclasses import replace
 
     import numpy as np
 
     from mesg.ident.parameters import check_names, parse_names
-    from mesg.io.analyzer import read_measured
     from mesg.loop import LoopOptions
     from mesg.params import load_params
 
@@ -218,8 +289,8 @@ def identify(args) -> None:
 
     experiments = []
     nyquist = start.electronics.sample_rate_hz / 2
-    for file, test, k, path in zip(args.files, tests, ks, paths, strict=True):
-        measured = read_measured(file)
+    for file, test, k, path, (measured, _), loop in zip(args.files, tests, ks, paths, reads,
+                                                        named, strict=True):
         uncertainty = None
         if measured.metadata.get("format") == "CSV":
             from mesg.io.sweep import read_sweep_columns
@@ -237,6 +308,7 @@ def identify(args) -> None:
         experiment, dropped = experiment_from_frf(
             measured, test, path=path, uncertainty=uncertainty, options=base,
             stiffness_comp=k, digital=options, name=file, nyquist_hz=nyquist)
+        _check_test(file, test, loop, experiment)
         if dropped:
             sys.stderr.write(f"mesg: {file}: {dropped} of {measured.frequency_hz.size} points "
                              "left out (not finite, zero, or at or above the DSP's Nyquist "
@@ -260,6 +332,8 @@ def identify(args) -> None:
         result = run_identify(experiments, start, nominal=nominal, names=names,
                               settings=settings, progress=say)
     sys.stdout.write(report_text(result, experiments, args))
+    if taken:
+        sys.stdout.write(_taken_text(args, taken))
     if decision is not None:
         sys.stdout.write(f"  {decision.text}\n")
     _write_outputs(args, result, experiments, decision)

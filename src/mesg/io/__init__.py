@@ -3,6 +3,9 @@
 * :mod:`~mesg.io.atomic` — write to a temporary file in the target folder, then
   rename, so an interrupted run never leaves a half-written output.
 * :mod:`~mesg.io.frf_json` / :mod:`~mesg.io.frf_csv` — frequency responses.
+* :mod:`~mesg.io.csv_header` — the metadata block of every CSV mesg writes (the loop,
+  the units), and :mod:`~mesg.io.file_loop` — the loop a measured file names, as the
+  commands that model a measurement read it.
 * reading every input file safely (regular files only, size limits, UTF-8 byte-order
   marks, CSV tables) is :mod:`mesg.files`, a leaf module, since the parameter files
   (the top layer) are read with it too.

@@ -15,7 +15,9 @@ measured trace is the analyzer's channel 2 / channel 1, input ``ch1``, output ``
   fails on a two-column ``.TXT``, i.e. on every frequency response.
 * **CSV**: a header row, then ``frequency_hz`` with either ``re`` and ``im`` columns, or
   ``magnitude_db`` and ``phase_deg``, or ``magnitude`` and ``phase_deg``; mesg's own
-  FRF export (``re(IN->OUT)``/``im(IN->OUT)`` pairs) reads back whole.
+  FRF export (``re(IN->OUT)``/``im(IN->OUT)`` pairs) reads back whole. The metadata
+  block of mesg's CSV files (:mod:`mesg.io.csv_header`: the loop, the units) becomes
+  the response's metadata; a file without one reads as before.
 
 :func:`read_measured` tells the three apart by their content (:func:`detect_format`),
 not by their names: analyzers and users name files freely (``.DAT``, ``.SDF``,
@@ -36,12 +38,14 @@ import os
 import re
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mesg.errors import MeasuredDataError
 from mesg.files import (
     ANALYZER_LIMIT,
+    CSV_LIMIT,
     HEADER_LIMIT,
     CsvTable,
     input_name,
@@ -51,6 +55,9 @@ from mesg.files import (
     read_input_text,
 )
 from mesg.response import FrequencyResponse, first_bad_frequency, frequency_axis_problem
+
+if TYPE_CHECKING:
+    from mesg.io.csv_header import CsvHeader
 
 _FRF_TYPES = {"Frequency response", "FREQ_RESP_DATA", "FRF_DATA", "Transfer function"}
 
@@ -222,6 +229,22 @@ def cell_numbers(table: CsvTable) -> tuple[np.ndarray, list[int]]:
     return np.array(rows), numbers
 
 
+def read_csv_header(path: str | Path) -> CsvHeader | None:
+    """The metadata block of a mesg CSV file (:func:`mesg.io.csv_header.parse_header`),
+    None for a file without one. Read as :func:`mesg.files.read_csv_table` reads tables.
+
+    Raises
+    ------
+    MeasuredDataError
+        The file cannot be read, or its block is malformed (named, with the line).
+    """
+    from mesg.io.csv_header import parse_header
+
+    text = read_input_text(path, noun="CSV file", max_bytes=CSV_LIMIT,
+                           error=MeasuredDataError)
+    return parse_header(text, input_name(path, "CSV file", MeasuredDataError))
+
+
 def _finite_response(h: np.ndarray, col: dict[str, np.ndarray], numbers: list[int],
                      table: CsvTable) -> np.ndarray:
     """``h`` (n, ...) when every value is finite, else a MeasuredDataError naming the
@@ -251,6 +274,7 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
     """
     table = read_csv_table(path, noun="CSV file", error=MeasuredDataError)
     source, header = table.source, table.header
+    written = read_csv_header(path)
     if not table.rows:
         raise MeasuredDataError(f"{source}: needs a header row and at least one data row")
     if "frequency_hz" not in header:
@@ -264,7 +288,8 @@ def read_csv_frf(path: str | Path) -> FrequencyResponse:
         raise MeasuredDataError(
             f"{table.where(numbers[i])}: frequency_hz = {f[i]:g} must be positive and "
             "exceed the previous row's" + (f" ({f[i - 1]:g})" if i else ""))
-    meta = _metadata(source, "CSV")
+    meta = _metadata(source, "CSV") if written is None else \
+        {**written.metadata, **_metadata(source, "CSV")}
     if "re" in col and "im" in col:
         h = col["re"] + 1j * col["im"]
     elif "phase_deg" in col and ("magnitude_db" in col or "magnitude" in col):

@@ -5,7 +5,12 @@ Format::
     {"frequency_hz": [...],
      "responses": [{"input": "rate_x", "output": "drive_y", "re": [...], "im": [...]},
                    ...],                  # every input-output pair, inputs outer
-     "metadata": {...}}
+     "metadata": {...},
+     "mesg": "0.1.0"}                     # the version that wrote it
+
+``metadata`` holds the same keys as the metadata block of the CSV form
+(:mod:`mesg.io.csv_header`): the loop, its domain, the parameter sets, the signals'
+units.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import math
 
 import numpy as np
 
+from mesg import __version__
 from mesg.errors import MeasuredDataError
 from mesg.io import strict_json
 from mesg.response import FrequencyResponse, frequency_axis_problem
@@ -29,7 +35,8 @@ def frf_to_json(frf: FrequencyResponse) -> str:
             responses.append({"input": input_name, "output": output_name,
                               "re": values.real.tolist(), "im": values.imag.tolist()})
     return strict_json.dumps({"frequency_hz": frf.frequency_hz.tolist(),
-                              "responses": responses, "metadata": frf.metadata})
+                              "responses": responses, "metadata": frf.metadata,
+                              "mesg": __version__})
 
 
 def _numbers(values, where: str) -> np.ndarray:

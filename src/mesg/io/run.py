@@ -1,8 +1,10 @@
 """Simulation runs as files: CSV or NPZ, a plot, and the one-line-per-output summary.
 
-CSV: a header ``time_s,<inputs>,<outputs>,dac_x,dac_y,saturated`` and one row per
-sample (17 significant digits). NPZ: the same arrays by name, plus ``lost_at_s``
-(NaN when the rotor was never lost).
+CSV: a header ``time_s,<inputs>,<outputs>,dac_x,dac_y,saturated``, the metadata block
+of :mod:`mesg.io.csv_header` (kind ``simulation run``: the signals' units, each column's
+unit, and the caller's metadata: the loop, its DSP, the input), then one row per sample
+(17 significant digits). NPZ: the same arrays by name, plus ``lost_at_s`` (NaN when the
+rotor was never lost).
 
 A CSV is written in blocks of rows, never as one text: :func:`write_run` from a run in
 memory, :func:`stream_run_csv` from the chunks of :func:`mesg.digital.simulate.
@@ -19,7 +21,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -29,15 +31,31 @@ from mesg.digital.inputs import MultiSine, Sine, Waveform, tone
 from mesg.digital.model import Y_NAMES
 from mesg.digital.simulate import SimulationChunk, SimulationResult
 from mesg.io.atomic import atomic_stream, write_atomic
+from mesg.io.csv_header import FLAG_UNIT, RUN, header_lines
 from mesg.io.run_summary import Collector, RunMetrics, collect, metric_lines
 from mesg.loop.config import INPUTS
 
 COLUMNS = ("time_s", *INPUTS, *Y_NAMES, "saturated")
+#: The unit of each signal of a run (SI, as the engine runs: a rate in rad/s, every
+#: voltage in V).
+SIGNAL_UNITS = {**{name: "rad/s" if name.startswith("rate_") else "V" for name in INPUTS},
+                **dict.fromkeys(Y_NAMES, "V")}
+#: The unit of each column of the CSV.
+COLUMN_UNITS = ("s", *(SIGNAL_UNITS[name] for name in COLUMNS[1:-1]), FLAG_UNIT)
 _CSV_ROWS = 1 << 15  # rows formatted at a time
 
 
 def _columns(result: SimulationResult) -> list[str]:
     return list(COLUMNS)
+
+
+def run_csv_head(metadata: Mapping | None = None) -> bytes:
+    """The column names and the metadata block of a run's CSV: ``metadata`` (the loop,
+    the input; none by default) with the signals' units (``units``)."""
+    document = {**(metadata or {}), "units": {**SIGNAL_UNITS,
+                                              **(metadata or {}).get("units", {})}}
+    text = ",".join(COLUMNS) + "\n" + header_lines(RUN, document, COLUMN_UNITS)
+    return text.encode("utf-8")
 
 
 def _write_csv_rows(stream: BinaryIO, time_s: np.ndarray, signals, saturated: np.ndarray
@@ -53,8 +71,11 @@ def _write_csv_rows(stream: BinaryIO, time_s: np.ndarray, signals, saturated: np
         np.savetxt(stream, block, delimiter=",", fmt="%.17g")
 
 
-def write_run(result: SimulationResult, path: str) -> None:
-    """Write ``result`` to ``path`` (.csv or .npz), atomically."""
+def write_run(result: SimulationResult, path: str, *,
+              metadata: Mapping | None = None) -> None:
+    """Write ``result`` to ``path`` (.csv or .npz), atomically; a CSV carries
+    ``metadata`` (the loop, the input: JSON-ready values) in its metadata block
+    (:func:`run_csv_head`)."""
     names = _columns(result)
     if path.lower().endswith(".npz"):
         arrays = {"time_s": result.time_s, **result.signals,
@@ -65,7 +86,7 @@ def write_run(result: SimulationResult, path: str) -> None:
         write_atomic(path, buffer.getvalue())
         return
     with atomic_stream(path) as stream:
-        stream.write((",".join(names) + "\n").encode("utf-8"))
+        stream.write(run_csv_head(metadata))
         _write_csv_rows(stream, result.time_s, result.signals, result.saturated)
 
 
@@ -145,7 +166,8 @@ def _drive_frequency(waveform: Waveform | None) -> float | None:
 def stream_run_csv(chunks: Iterable[SimulationChunk], path: str, *, steps: int,
                    period_s: float, waveform: Waveform | None = None,
                    max_tilt_rad: float | None = None,
-                   check: Callable[[SimulationChunk], None] | None = None) -> RunDigest:
+                   check: Callable[[SimulationChunk], None] | None = None,
+                   metadata: Mapping | None = None) -> RunDigest:
     """Write a run to ``path`` as CSV while it is simulated, one chunk at a time.
 
     The file is the one :func:`write_run` writes of the same run, byte for byte, and
@@ -168,6 +190,8 @@ def stream_run_csv(chunks: Iterable[SimulationChunk], path: str, *, steps: int,
         The loop's contact tilt (``loop.plant.rotor.max_tilt_rad``), for the digest.
     check : callable, optional
         Called with each chunk before it is written (e.g. a finiteness check).
+    metadata : mapping, optional
+        For the CSV's metadata block (:func:`run_csv_head`), as :func:`write_run`.
 
     Returns
     -------
@@ -179,7 +203,7 @@ def stream_run_csv(chunks: Iterable[SimulationChunk], path: str, *, steps: int,
     samples = saturated = 0
     last: SimulationChunk | None = None
     with atomic_stream(path) as stream:
-        stream.write((",".join(COLUMNS) + "\n").encode("utf-8"))
+        stream.write(run_csv_head(metadata))
         for chunk in chunks:
             if check is not None:
                 check(chunk)

@@ -1,7 +1,11 @@
 """The figure of a time run (``mesg simulate --plot``).
 
 Five panels against time: the input driven (deg/s for a rate, mV for an excitation),
-then the position, drive, rate output and DAC signals of both axes. When the rotor was
+then the position, drive, rate output and DAC signals of both axes. The two axes' signals
+share a scale when they are comparable; when one spans less than 1/:data:`OWN_SCALE_RATIO`
+of the other (the cross-axis output of a decoupled loop, tens of dB below the direct
+one), the y axis's signal gets its own scale on the right, in its colour, so that
+neither draws as a flat line. When the rotor was
 lost, the time axis ends shortly after the loss, which a vertical line marks on every
 panel; so does the first rotor contact. The run-up to a loss (the DAC saturated until
 the rotor reached its stops: the loop no longer acts, the DSP's numbers grow without
@@ -24,8 +28,8 @@ import numpy as np
 from mesg.digital.simulate import SimulationResult
 from mesg.loop.config import INPUTS
 
-__all__ = ["FIGURE_FORMATS", "BlowUp", "blow_up", "figure_format", "render", "run_figure",
-           "to_png"]
+__all__ = ["FIGURE_FORMATS", "OWN_SCALE_RATIO", "BlowUp", "blow_up", "figure_format",
+           "own_scales", "render", "run_figure", "to_png"]
 
 #: Saturated samples closer than this are one episode of a blow-up, s (several periods
 #: of the nutation and of the crossover).
@@ -33,6 +37,11 @@ EPISODE_GAP_S = 0.02
 #: A panel is clipped when its signal after the blow-up's onset leaves the range before
 #: it by more than this factor of that range.
 CLIP_FACTOR = 2.0
+#: The x and y signals of a panel get a scale each when the larger's span exceeds the
+#: smaller's by more than this factor (on a shared scale the smaller would fill under a
+#: tenth of the panel).
+OWN_SCALE_RATIO = 10.0
+_COLORS = {"x": "tab:blue", "y": "tab:orange"}
 
 _GROUPS = (("pos", "pos (V)"), ("drive", "drive (V)"), ("rate_out", "rate_out (V)"),
            ("dac", "dac (V)"))
@@ -113,6 +122,59 @@ def _clip(ax, series: list[np.ndarray], up: BlowUp, unit: str, label: str) -> No
             transform=ax.transAxes, fontsize=7, color="darkred", va="bottom")
 
 
+def _span(values: np.ndarray, up: BlowUp | None) -> float:
+    """The span of a signal's finite values before the blow-up (the whole run without
+    one): what its scale must show."""
+    found = _range(values[:up.onset_index] if up is not None else values)
+    return 0.0 if found is None else found[1] - found[0]
+
+
+def own_scales(x: np.ndarray, y: np.ndarray, up: BlowUp | None = None) -> bool:
+    """Whether the x and y signals of a panel need a scale each: both vary, and one's
+    span exceeds the other's by more than :data:`OWN_SCALE_RATIO`."""
+    a, b = sorted((_span(x, up), _span(y, up)))
+    return a > 0 and b > OWN_SCALE_RATIO * a
+
+
+def _panel(ax, result: SimulationResult, group: str, label: str, up: BlowUp | None,
+           dac_limit_v: float | None) -> list:
+    """One output panel: ``group``'s x and y signals, on one scale or (see
+    :func:`own_scales`) the y signal on its own scale on the right; returns the panel's
+    scales (``ax``, and the right one when there is one)."""
+    signals = {axis: result.signals[f"{group}_{axis}"] for axis in "xy"}
+    split = own_scales(signals["x"], signals["y"], up)
+    scales = {"x": ax, "y": ax.twinx() if split else ax}
+    for axis, values in signals.items():
+        scales[axis].plot(result.time_s, values, lw=0.8, color=_COLORS[axis],
+                          label=f"{group}_{axis}")
+    unit = label[len(group):].strip()
+    if split:
+        for axis, scale in scales.items():
+            scale.set_ylabel(f"{group}_{axis} {unit}", color=_COLORS[axis])
+            scale.tick_params(axis="y", colors=_COLORS[axis])
+    else:
+        ax.set_ylabel(label)
+    if up is not None and group != "dac":
+        if split:
+            for axis, scale in scales.items():
+                _clip(scale, [signals[axis]], up, "V", f"{group}_{axis}")
+        else:
+            _clip(ax, list(signals.values()), up, "V", group)
+    if group == "dac" and dac_limit_v is not None:
+        drawn = False
+        for scale, series in ((ax, [signals["x"]] if split else list(signals.values())),
+                              *(((scales["y"], [signals["y"]]),) if split else ())):
+            peak = max(float(np.max(np.abs(v), initial=0.0)) for v in series)
+            if peak >= 0.2 * dac_limit_v:  # near enough to matter: the limit on the axis
+                for sign in (1, -1):
+                    scale.axhline(sign * dac_limit_v, color="gray", ls="--", lw=0.8)
+                drawn = True
+        if not drawn:  # far below it: named, not drawn, so the command keeps its scale
+            ax.set_ylabel(f"{'dac_x' if split else 'dac'} (V; limit ±{dac_limit_v:g})",
+                          color=_COLORS["x"] if split else "black")
+    return list(dict.fromkeys(scales.values()))
+
+
 def _mark(ax, t: float, color: str, style: str) -> None:
     ax.axvline(t, color=color, ls=style, lw=1.0)
 
@@ -133,7 +195,9 @@ def run_figure(result: SimulationResult, title: str, *, input_name: str | None =
     Returns
     -------
     matplotlib.figure.Figure
-        Five axes, top to bottom: input, pos, drive, rate_out, dac.
+        Five axes, top to bottom: input, pos, drive, rate_out, dac (``figure.axes[:5]``);
+        then the right-hand scale of each output panel whose y signal has its own
+        (:func:`own_scales`).
     """
     from matplotlib.figure import Figure
 
@@ -152,24 +216,9 @@ def run_figure(result: SimulationResult, title: str, *, input_name: str | None =
     if driven:
         top.legend(fontsize=7, loc="upper right")
     up = blow_up(result)
-    for ax, (group, label) in zip(axes[1:], _GROUPS, strict=True):
-        series = []
-        for axis, color in (("x", "tab:blue"), ("y", "tab:orange")):
-            values = result.signals[f"{group}_{axis}"]
-            ax.plot(t, values, lw=0.8, color=color, label=f"{group}_{axis}")
-            series.append(values)
-        ax.set_ylabel(label)
-        if up is not None and group != "dac":
-            _clip(ax, series, up, "V", group)
+    panels = [_panel(ax, result, group, label, up, dac_limit_v)
+              for ax, (group, label) in zip(axes[1:], _GROUPS, strict=True)]
     dac = axes[-1]
-    if dac_limit_v is not None:
-        peak = max(float(np.max(np.abs(result.signals[f"dac_{axis}"]), initial=0.0))
-                   for axis in "xy")
-        if peak >= 0.2 * dac_limit_v:  # near enough to matter: the limit on the axis
-            for sign in (1, -1):
-                dac.axhline(sign * dac_limit_v, color="gray", ls="--", lw=0.8)
-        else:  # far below it: named, not drawn, so the command keeps its scale
-            dac.set_ylabel(f"dac (V; limit ±{dac_limit_v:g})")
     if result.any_saturated:
         dac.fill_between(t, 0, 1, where=result.saturated, color="r", alpha=0.2,
                          transform=dac.get_xaxis_transform(), label="DAC saturated")
@@ -181,8 +230,10 @@ def run_figure(result: SimulationResult, title: str, *, input_name: str | None =
             _mark(ax, result.lost_at_s, "darkred", "--")
         if result.contact_at_s is not None:
             _mark(ax, result.contact_at_s, "darkorange", ":")
-    for ax in axes[1:]:
-        ax.legend(fontsize=7, loc="upper right")
+    for scales in panels:  # one legend a panel, for both of its scales
+        scales[0].legend(handles=[h for scale in scales
+                                  for h in scale.get_legend_handles_labels()[0]],
+                         fontsize=7, loc="upper right")
     notes = []
     if result.lost_at_s is not None:
         notes.append(f"rotor lost at {result.lost_at_s:g} s (dashed)")

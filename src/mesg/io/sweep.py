@@ -3,12 +3,17 @@ against the model (:mod:`mesg.io.bode_figure`), and the summary (JSON).
 
 Sweep CSV columns: ``frequency_hz``, then per measured channel ``re(SRC->OUT)``,
 ``im(SRC->OUT)``, ``unc(SRC->OUT)`` (half-width of the confidence interval, absolute),
-then ``level_v`` and ``saturated`` (0/1).
+then ``level_v`` and ``saturated`` (0/1). Right after the column names, the metadata
+block of :mod:`mesg.io.csv_header` (kind ``sweep``): the loop swept (configuration,
+model, decouplers, ``domain = digital``, the DSP's method), the analyzer's settings, what
+the caller adds (``mesg sweep``: the test, the prewarp frequency, the ADC and noise) and
+each column's unit.
 """
 
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,25 +22,43 @@ from mesg.bench.analyzer import SweepResult
 from mesg.io import strict_json
 from mesg.io.atomic import write_atomic
 from mesg.io.bode_figure import ComparedPath, comparison_figure
+from mesg.io.csv_header import FLAG_UNIT, SWEEP, header_lines, response_unit
 from mesg.io.run_plot import to_png
 from mesg.response import FrequencyResponse
 
 
-def sweep_csv(result: SweepResult) -> str:
-    """The sweep as CSV text."""
+def sweep_csv(result: SweepResult, metadata: Mapping | None = None) -> str:
+    """The sweep as CSV text: the column names, the metadata block, one row per point.
+
+    Parameters
+    ----------
+    result : SweepResult
+    metadata : mapping, optional
+        Entries added to (or replacing) the sweep's own metadata (``result.frf.
+        metadata``, which is always of the DSP loop: ``domain = digital``).
+    """
     frf = result.frf
     names = ["frequency_hz"]
+    units: list[str] | None = ["Hz"]
     columns = [frf.frequency_hz]
     source = frf.inputs[0]
+    signal_units = frf.metadata.get("units")
     for row, output in enumerate(frf.outputs):
         values = frf.data[:, row, 0]
         names += [f"re({source}->{output})", f"im({source}->{output})",
                   f"unc({source}->{output})"]
         columns += [values.real, values.imag, result.uncertainty[:, row, 0]]
+        unit = response_unit(signal_units, source, output)
+        units = None if units is None or unit is None else units + [unit] * 3
     names += ["level_v", "saturated"]
     columns += [result.level_v, result.saturated.astype(float)]
+    if units is not None:
+        units += [signal_units.get(source, "V"), FLAG_UNIT]
+    document = {**frf.metadata, **(metadata or {})}
+    document.setdefault("domain", "digital")
     buffer = io.StringIO()
     buffer.write(",".join(names) + "\n")
+    buffer.write(header_lines(SWEEP, document, units))
     np.savetxt(buffer, np.column_stack(columns), delimiter=",", fmt="%.17g")
     return buffer.getvalue()
 
