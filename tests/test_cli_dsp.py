@@ -77,10 +77,14 @@ def test_export_q15_writes_the_folder_and_the_format_table(cli, capsys, q15_fold
                         rf"{manifest['multiply_adds']} multiply-adds per sample, coupled "
                         r"sections", lines[1]), lines[1]
     assert lines[2].startswith("  scaling l1 over the adc envelope (ADC +-10 V;")
-    assert lines[3].split() == ["signal", "format", "bound", "bound", "from"]
+    assert lines[3].startswith("  largest sinusoidal rate without DAC saturation at the "
+                               "worst frequency: ")
+    assert lines[4].startswith("  constant rates up to the measuring range (the DAC's "
+                               "limit at DC: ")
+    assert lines[5].split() == ["signal", "format", "bound", "bound", "from"]
     table = {}
     end = next(i for i, line in enumerate(lines) if line.startswith("  error against"))
-    for line in lines[4:end]:
+    for line in lines[6:end]:
         m = re.fullmatch(rf"  (\S+) +(Q-?\d+\.-?\d+) +({NUMBER})  (ADC range|closed loop)",
                          line)
         assert m, line

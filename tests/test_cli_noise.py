@@ -78,7 +78,9 @@ def results(base, drawn):
         label = ax.get_ylabel()
         stem = "allan" if label.startswith("Allan") else \
             "rate_psd" if label.startswith("rate noise") else "tilt_psd"
-        drawn[stem] = (ax.get_ylabel(), [t.get_text() for t in ax.get_legend().get_texts()])
+        # the legend is the figure's, under the axes (mesg.noise.report._legend_below)
+        (legend,) = figure.legends
+        drawn[stem] = (ax.get_ylabel(), [t.get_text() for t in legend.get_texts()])
         return original(figure, fmt)
 
     for name, args in (("analytic", ("noise", "--analytic-only")),

@@ -20,6 +20,7 @@ import csv
 import io
 import json
 import math
+import re
 import warnings
 
 import numpy as np
@@ -39,6 +40,8 @@ from mesg.noise.report import (
     figure_bytes,
     noise_document,
     noise_markdown,
+    rate_psd_figure,
+    tilt_figure,
     write_noise_outputs,
 )
 from mesg.noise.sources import SOURCES, load_noise, noise_from_mapping
@@ -267,7 +270,120 @@ def test_noise_markdown_tables(written, analysis):
     assert float(n[3]) == pytest.approx(analysis.analytic_fit[X]["N"] / 60, rel=1e-3)
     assert n[4] == "deg/sqrt(h)"
     tones = _table(text, "| tone |")
-    assert [row[0] for row in tones] == [t.name for t in analysis.disturbances.tones]
+    r = analysis.disturbances
+    assert [row[0] for row in tones] == [t.name for t in r.disturbance_tones]
+    assert "vibration" not in [row[0] for row in tones]     # the measurand: its own table
+    for row, tone in zip(tones, r.disturbance_tones, strict=True):
+        assert float(row[3]) == pytest.approx(np.max(tone.rate_equivalent_dph), rel=1e-3)
+        assert float(row[5]) == pytest.approx(np.max(tone.tilt_rad), rel=1e-2)
+        assert float(row[6]) == pytest.approx(tone.nutation_tilt_rad, rel=1e-2)
+        assert float(row[7].rstrip(" %")) == pytest.approx(100 * tone.nutation_tilt_share,
+                                                           rel=1e-2)
+        assert row[4] == "neither" if tone.rings_through is None else \
+            row[4].startswith(("O's nutation pole (", "the loop's nutation mode ("))
+    # both nutation poles named with their frequency and damping, as mesg stability has
+    assert (f"- the loop's nutation mode (in the feedback): {r.nutation.frequency_hz:.5g} Hz, "
+            f"damping {r.nutation.damping:.4g}") in text
+    assert (f"- O's nutation pole (the free rotor's): {r.outer_nutation.frequency_hz:.5g} Hz, "
+            f"damping {r.outer_nutation.damping:.4g}; outside the feedback") in text
+    (vibration,) = _table(text, "| input |")
+    vib = r.rate_inputs[0]
+    assert vibration[0] == "vibration (about x)"
+    assert float(vibration[3]) == pytest.approx(vib.rate_equivalent_dph[X] / 3600, rel=1e-3)
+    assert float(vibration[4]) == pytest.approx(vib.reading_gain, rel=1e-4)
+    assert float(vibration[6]) == pytest.approx(vib.rate_equivalent_dph[1 - X], rel=1e-3)
+    assert "a rate input (the measurand)" in text
+
+
+def test_noise_json_holds_the_tones_and_the_two_poles(written, analysis):
+    folder, _ = written
+    doc = strict_loads((folder / "noise.json").read_text(encoding="utf-8"))["disturbances"]
+    r = analysis.disturbances
+    assert doc["loop_nutation_mode"] == {"name": "the loop's nutation mode",
+                                         "frequency_hz": pytest.approx(r.nutation_hz),
+                                         "damping": pytest.approx(r.nutation_damping),
+                                         "in_feedback": True}
+    assert doc["outer_nutation_pole"]["in_feedback"] is False
+    assert doc["outer_nutation_pole"]["damping"] == pytest.approx(r.outer_nutation.damping)
+    assert [t["name"] for t in doc["tones"]] == [t.name for t in r.disturbance_tones]
+    assert [t["name"] for t in doc["rate_inputs"]] == ["vibration"]
+    for entry, tone in zip(doc["tones"], r.disturbance_tones, strict=True):
+        term = entry["loop_nutation_mode"]
+        assert term["tilt_term_rad"] == pytest.approx(tone.nutation.tilt_rad.tolist())
+        assert term["tilt_share"] == pytest.approx(tone.nutation.tilt_share.tolist())
+        assert entry["outer_nutation_pole"]["rate_out_share"] == pytest.approx(
+            tone.outer.rate_out_share.tolist())
+        assert entry["rings_through"] == tone.rings_through
+    assert doc["rate_inputs"][0]["reading_gain"] == pytest.approx(r.rate_inputs[0].reading_gain)
+    assert "cancel" in doc["definitions"]["share"]
+
+
+def test_tone_lines_of_a_loop_without_o():
+    """The inner loop has no O: no outer pole is named, no tone rings through one, and the
+    vibration still has its own table."""
+    from mesg.noise.disturbances import disturbance_responses
+    from mesg.noise.report import _disturbance_lines
+    from mesg.noise.sources import Disturbances
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        inner = Loop.build(params_from_mapping(ANISOTROPIC), LoopOptions("inner"))
+    r = disturbance_responses(inner, Disturbances())
+    text = "\n".join(_disturbance_lines(r))
+    assert "- no outer decoupler O: the rate output has no pole outside the feedback" in text
+    assert "O's nutation pole" not in text.split("| tone |")[1].split("Rate output")[0]
+    assert f"(in the feedback): {r.nutation.frequency_hz:.5g} Hz" in text
+    assert [row[0] for row in _table(text, "| input |")] == ["vibration (about x)"]
+
+
+@pytest.mark.parametrize("build", [rate_psd_figure, allan_figure, tilt_figure])
+def test_legends_sit_below_the_axes(analysis, build):
+    """Each figure's legend is under the axes: its box does not overlap the data area,
+    and lies inside the figure (nothing cut off)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    figure = build(analysis, LABEL)
+    canvas = FigureCanvasAgg(figure)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    (ax,) = figure.axes
+    assert ax.get_legend() is None
+    (legend,) = figure.legends
+    box, data = legend.get_window_extent(renderer), ax.get_window_extent(renderer)
+    assert box.y1 < data.y0          # below the data area, with nothing overlapping
+    assert not box.overlaps(data)
+    assert ax.xaxis.label.get_window_extent(renderer).y0 > box.y1   # and below the label
+    page = figure.bbox
+    assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0
+
+
+def test_rate_psd_marks_both_nutation_poles_above_the_curves(analysis):
+    figure = rate_psd_figure(analysis, LABEL)
+    (ax,) = figure.axes
+    r = analysis.disturbances
+    marks = {line.get_label(): line for line in ax.get_lines() if line.get_marker() == "v"}
+    for pole in (r.nutation, r.outer_nutation):
+        (mark,) = [m for label, m in marks.items() if label.startswith(pole.name)]
+        assert mark.get_xdata()[0] == pytest.approx(pole.frequency_hz)
+    curves = [line for line in ax.get_lines() if line.get_marker() != "v"]
+    top = max(np.max(line.get_ydata()) for line in curves)
+    low, high = np.log10(ax.get_ylim())
+    highest = (math.log10(top) - low) / (high - low)    # axes fraction
+    assert all(m.get_ydata()[0] > highest for m in marks.values())
+
+
+def test_no_label_repeats_its_term(written, analysis):
+    """No doubled IEEE 952 label ("bias instability (IEEE 952 B) (B)") in noise.md,
+    datasheet.md or the Allan legend."""
+    folder, _ = written
+    figure = allan_figure(analysis, LABEL)
+    texts = [(folder / "noise.md").read_text(encoding="utf-8"),
+             (folder / "datasheet.md").read_text(encoding="utf-8"),
+             *[t.get_text() for t in figure.legends[0].get_texts()]]
+    for text in texts:
+        for line in text.splitlines():
+            for term in TERMS:
+                assert len(re.findall(rf"\({term}\)|952 {term}\)", line)) <= 1, line
 
 
 def test_datasheet_markdown_has_a_row_per_figure(written, sheet):

@@ -63,7 +63,8 @@ def _add_scaling(p: argparse.ArgumentParser) -> None:
     p.add_argument("--envelope", choices=ENVELOPES, default=None,
                    help="fixed point: bounds for any DSP input within the ADC range (adc; "
                         "rows that integrate from the closed loop) or for the closed loop "
-                        "within its linear range (loop) (default: adc)")
+                        "up to the largest sinusoidal rate and excitation without DAC "
+                        "saturation (loop) (default: adc)")
     p.add_argument("--coefficients", choices=COEFFICIENTS, default=None,
                    help="fixed point: each coefficient its own exponent (term) or one per "
                         "row, a section's common Q format (row) (default: term)")
@@ -165,10 +166,13 @@ def export(args) -> None:
     if result.design is not None:
         sc = result.scaling
         lines.append(f"  scaling {sc.norm.value} over the {sc.envelope.value} envelope "
-                     f"(ADC +-{sc.input_range_v:g} V; loop linear range "
-                     f"{math.degrees(sc.rate_range):.4g} deg/s, excitation "
-                     f"{sc.excite_range_v * 1e3:.4g} mV); coefficients per "
-                     f"{result.design.coefficients.value}")
+                     f"(ADC +-{sc.input_range_v:g} V; coefficients per "
+                     f"{result.design.coefficients.value})")
+        lines.append(f"  largest sinusoidal rate without DAC saturation at the worst "
+                     f"frequency: {math.degrees(sc.rate_range):.4g} deg/s{_at(sc.rate_range_hz)}"
+                     f" (excitation: {sc.excite_range_v * 1e3:.4g} mV"
+                     f"{_at(sc.excite_range_hz)}); the closed-loop rows' bounds hold up to it")
+        lines.append(f"  {constant_rates_text(result.constant)}")
         lines.append(f"  {'signal':34s} {'format':>8s} {'bound':>11s}  bound from")
         for row in result.design.rows:
             if row.target in net.node_names:
@@ -197,6 +201,30 @@ def export(args) -> None:
         for name, c, r, sigma in bound_rows(b):
             lines.append(f"  {name:12s} {c:13.3e} {r:12.3e} {sigma:15.3e}")
     emit("\n".join(lines) + "\n")
+
+
+def _at(frequency_hz: float) -> str:
+    return "" if math.isnan(frequency_hz) else f" at {frequency_hz:.5g} Hz"
+
+
+def constant_rates_text(constant) -> str:
+    """Whether constant rates up to the measuring range fit the fixed-point words, in one
+    line (:class:`mesg.dsp.scaling.ConstantRates`)."""
+    if not constant.steady:
+        return ("constant rates: the closed loop has a pole at z = 1 (no steady state "
+                "under a constant rate), so no format holds them for ever")
+    rx, ry = (math.degrees(v) for v in constant.range_rad_s)
+    head = (f"constant rates up to the measuring range (the DAC's limit at DC: +-{rx:.5g} "
+            f"deg/s about x, +-{ry:.5g} deg/s about y)")
+    if constant.covered:
+        row, fraction = constant.fullest
+        return (f"{head}: covered, every word holds both at once (the fullest, {row}, at "
+                f"{100 * fraction:.3g} % of its format)")
+    limits = [f"{row} saturates above {math.degrees(at):.4g} deg/s about {axis}"
+              for at, row, axis in zip(constant.saturates_at_rad_s, constant.saturating_row,
+                                       "xy", strict=True) if row]
+    return (f"{head}: NOT covered: {', '.join(limits) or 'both at once overflow a word'} "
+            "(a word saturates, never wraps)")
 
 
 def _q(row, precision: str) -> str:

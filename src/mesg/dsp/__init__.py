@@ -4,7 +4,8 @@ scaling, generated C, and what quantisation does to the loop.
 * :mod:`.network` — the DSP blocks of the loop's description as rows of accumulations
   (coupled-form sections), the structure every precision implements;
 * :mod:`.scaling` — per-row bounds from L1 / L-infinity norms, open loop from the ADC
-  range and, for rows that integrate, closed loop from the loop's linear range;
+  range and, for rows that integrate, closed loop up to the largest sinusoidal rate
+  and excitation without DAC saturation;
 * :mod:`.arithmetic` — the precisions (float64, float32, Q31, Q15 and any word length),
   Q formats, coefficient quantisation and the accumulator shifts;
 * :mod:`.codegen` — C99 source and header for one precision;

@@ -24,12 +24,12 @@ sample, as long as no row saturates and the loop stays linear. A loop whose clos
 is unstable has no bound; :func:`roundoff_bound` refuses it.
 
 What ``mesg export`` reports (:func:`implementation_bound`) is the a-priori form, for
-any case rate and excitation within the loop's linear range (the envelope of
-:mod:`mesg.dsp.scaling`): the coefficient part as the L1 norm of the difference between
-the exact and the quantised closed loops, from those inputs to each output, times their
-amplitudes; the roundoff part as above, for a run of any length, with floating point's
-eps taken at the row bounds (the envelope's edge). The analog side is ideal there (no
-pick-off noise, no ADC quantiser of its own).
+any case rate and excitation within the largest sinusoids without DAC saturation (the
+envelope of :mod:`mesg.dsp.scaling`): the coefficient part as the L1 norm of the
+difference between the exact and the quantised closed loops, from those inputs to each
+output, times their amplitudes; the roundoff part as above, for a run of any length,
+with floating point's eps taken at the row bounds (the envelope's edge). The analog side
+is ideal there (no pick-off noise, no ADC quantiser of its own).
 """
 
 from __future__ import annotations

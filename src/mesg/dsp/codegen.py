@@ -206,8 +206,8 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
     if bound is not None:
         lines += [f" * Error against the exact DSP in closed loop, for case rates within "
                   f"+-{bound.rate_range:.4g} rad/s and",
-                  f" *   excitations within +-{bound.excite_range_v:.4g} V (the loop's "
-                  "linear range), per output, V:",
+                  f" *   excitations within +-{bound.excite_range_v:.4g} V (the largest "
+                  "sinusoids without DAC saturation), per output, V:",
                   " *   coefficient quantisation <= C, roundoff <= R (guaranteed), "
                   "roundoff sigma S (white-noise model):"]
         for name, c, r, sigma in bound_rows(bound):
@@ -384,7 +384,8 @@ def _manifest(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None
             "loop": dict(context.loop), "scaling": dict(context.scaling),
             "parameters": dict(context.parameters),
             "error_bound_v": None if bound is None else {
-                "rate_range_rad_s": bound.rate_range, "excite_range_v": bound.excite_range_v,
+                "rate_within_rad_s": bound.rate_range,
+                "excitation_within_v": bound.excite_range_v,
                 "outputs": {name: {"coefficient": c, "roundoff": r, "roundoff_sigma": sd}
                             for name, c, r, sd in bound_rows(bound)}}}
     return json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n"

@@ -25,7 +25,15 @@ from mesg.dsp.bounds import ImplementationBound, implementation_bound
 from mesg.dsp.codegen import ExportContext, generate
 from mesg.dsp.compiled import outer_facts
 from mesg.dsp.network import DspNetwork, Structure, dsp_network
-from mesg.dsp.scaling import Envelope, Norm, Scaling, closed_loop_system, row_bounds
+from mesg.dsp.scaling import (
+    ConstantRates,
+    Envelope,
+    Norm,
+    Scaling,
+    closed_loop_system,
+    constant_rates,
+    row_bounds,
+)
 from mesg.io.atomic import OutputFolder
 from mesg.loop.config import Loop
 from mesg.loop.frf import loop_metadata
@@ -44,6 +52,8 @@ class Export:
     #: The closed loop's largest |z| with the coefficients this precision stores (None
     #: when not computed); at 1 or more the export has no bound and says so.
     quantized_radius: float | None = None
+    #: Fixed point: whether constant rates up to the measuring range fit every word.
+    constant: ConstantRates | None = None
 
 
 def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions | None = None,
@@ -89,19 +99,20 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
     options = options or DigitalOptions()
     arith = arithmetic(precision)
     network = dsp_network(loop, options, structure)
-    scaling = design = bound = None
+    scaling = design = bound = constant = None
     scaling_facts: dict[str, object] = {"kind": "none (floating point)"}
     if not arith.floating:
         scaling = row_bounds(loop, network, norm, envelope, options.adc_range_v, rate_range,
                              excite_range_v, options)
         design = fixed_design(network, scaling.bounds, arith.bits, options.adc_range_v,
                               coefficients)
+        constant = constant_rates(loop, network, full_scale(design, arith.bits), options)
         scaling_facts = {"norm": scaling.norm.value, "envelope": scaling.envelope.value,
                          "adc_range_v": scaling.input_range_v,
-                         "rate_range_rad_s": _finite(scaling.rate_range),
-                         "excite_range_v": _finite(scaling.excite_range_v),
+                         **envelope_facts(scaling),
                          "closed_loop_rows": sorted(scaling.closed_loop),
-                         "coefficients": design.coefficients.value}
+                         "coefficients": design.coefficients.value,
+                         "constant_rates": constant_facts(constant)}
     quantized_radius = None
     if with_bound and not flag:
         quantized_radius = _quantized_radius(loop, network, arith, design, options)
@@ -129,7 +140,46 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
                             parameters=nominal, version=__version__, scaling=scaling_facts)
     files = generate(network, arith.name, context, design, bound)
     return Export(files, network, Precision(arith.name), scaling, design, bound,
-                  quantized_radius)
+                  quantized_radius, constant)
+
+
+#: What the closed-loop envelope's amplitudes are (the manifest says it beside them).
+ENVELOPE_MEANING = ("the largest sinusoidal case rate (and excitation) without DAC "
+                    "saturation, at the worst frequency (where the loop's gain to the DAC "
+                    "peaks); the closed-loop rows' bounds hold for any waveform within it. "
+                    "Not the measuring range: see constant_rates")
+
+
+def full_scale(design: FixedDesign, word: int) -> dict[str, float]:
+    """The largest value each row's format holds, (2^(W-1) - 1) 2^e, real units."""
+    top = (1 << (word - 1)) - 1
+    return {row.target: top * 2.0 ** row.exponent for row in design.rows}
+
+
+def envelope_facts(scaling: Scaling) -> dict[str, object]:
+    """The closed-loop envelope as the manifest writes it (:data:`ENVELOPE_MEANING`)."""
+    return {"largest_sinusoidal_rate_rad_s": _finite(scaling.rate_range),
+            "largest_sinusoidal_rate_hz": _finite(scaling.rate_range_hz),
+            "largest_sinusoidal_excitation_v": _finite(scaling.excite_range_v),
+            "largest_sinusoidal_excitation_hz": _finite(scaling.excite_range_hz),
+            "largest_sinusoid_meaning": ENVELOPE_MEANING}
+
+
+def constant_facts(constant: ConstantRates) -> dict[str, object]:
+    """:class:`~mesg.dsp.scaling.ConstantRates` as the manifest writes it."""
+    if not constant.steady:
+        return {"steady": False, "covered": False}
+    row, fraction = constant.fullest
+    return {"steady": True, "covered": constant.covered,
+            "measuring_range_rad_s": list(constant.range_rad_s),
+            "fullest_row": row, "fullest_fraction_of_full_scale": fraction,
+            "saturates_at_rad_s": [_finite(v) for v in constant.saturates_at_rad_s],
+            "saturating_row": list(constant.saturating_row),
+            "meaning": "measuring range: the constant rate about x (about y), alone, at "
+                       "which a DAC channel reaches its limit at DC; fraction: a row's "
+                       "steady value with both rates at their range at once over the "
+                       "largest value its format holds; saturates_at: the constant rate "
+                       "about each axis, alone, at which the first row reaches it"}
 
 
 def radius_text(radius: float) -> str:
@@ -151,6 +201,7 @@ def _quantized_radius(loop: Loop, network: DspNetwork, arith, design,
 
 def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
+
 
 
 def _plain(metadata: dict) -> dict:

@@ -142,6 +142,20 @@ def peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, points
     pole's angle (where a light damping puts the peak). A pole on the circle gives a
     large finite value there (about 1e7 for an integrator), not inf: tell such
     elements by :func:`impulse_norms`' convergence flags."""
+    return peak_gain_at(A, B, C, D, points)[0]
+
+
+def peak_gain_at(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                 points: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`peak_gain` and where each element peaks, rad/sample (0 for a static
+    element, whose gain D is the same everywhere).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        The peaks and their angles, both outputs x inputs; an infinite peak (a singular
+        zI - A on the grid) has angle nan.
+    """
     poles = np.linalg.eigvals(A) if A.size else np.zeros(0)
     angles = np.abs(np.angle(poles))
     # Beside each pole's angle, not on it: a pole on the circle (D's integrator) makes
@@ -151,11 +165,17 @@ def peak_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, points
     z = np.exp(1j * grid)
     n = A.shape[0]
     peak = np.abs(D).astype(float)
-    for chunk in np.array_split(z, max(1, z.size // 512)):
+    where = np.zeros(peak.shape)
+    for chunk, w in zip(np.array_split(z, max(1, z.size // 512)),
+                        np.array_split(grid, max(1, z.size // 512)), strict=True):
         M = chunk[:, None, None] * np.eye(n) - A
         try:
             H = C @ np.linalg.solve(M, np.broadcast_to(B, (chunk.size,) + B.shape)) + D
         except np.linalg.LinAlgError:
-            return np.full(peak.shape, np.inf)
-        peak = np.maximum(peak, np.max(np.abs(H), axis=0))
-    return peak
+            return np.full(peak.shape, np.inf), np.full(peak.shape, np.nan)
+        gains = np.abs(H)
+        best = np.argmax(gains, axis=0)
+        higher = np.max(gains, axis=0) > peak
+        peak = np.where(higher, np.max(gains, axis=0), peak)
+        where = np.where(higher, w[best], where)
+    return peak, where

@@ -14,16 +14,21 @@ For each row target (node or state) of a :class:`~mesg.dsp.network.DspNetwork`:
   closed loop is stable. A row that sees a mode on the unit circle the loop does not
   close around (the rigid-body outer decoupler without damping has one) has no bound
   at all and is refused by name. The bound is the same norm of
-  the closed digital loop from the case rate and the excitation, for inputs within the
-  loop's **linear range**: the largest sinusoidal rate (and excitation) amplitude at
-  which no DAC channel reaches its limit, at the worst frequency (``rate_range`` and
-  ``excite_range`` override them). That bound is conditional: it holds while the loop
-  is linear (an arbitrary waveform of that amplitude can clip the DAC, whose clamp then
-  limits the drive) and leaves out the pick-off noise; past it the row saturates (never
-  wraps) like an anti-windup clamp.
+  the closed digital loop from the case rate and the excitation, for inputs up to the
+  **largest sinusoids without DAC saturation** (:func:`largest_sinusoids`): the
+  sinusoidal rate (and excitation) amplitude at which a DAC channel reaches its limit at
+  the worst frequency, where the loop's gain to the DAC peaks (``rate_range`` and
+  ``excite_range`` override them). It is not the measuring range: a constant rate
+  loads the DAC less per deg/s than a sinusoid at the worst frequency, so the DAC limit
+  at DC is higher. That bound is conditional: it holds while the loop is linear (an
+  arbitrary waveform of that amplitude can clip the DAC, whose clamp then limits the
+  drive) and leaves out the pick-off noise; past it the row saturates (never wraps) like
+  an anti-windup clamp.
 
 :func:`row_bounds` returns both kinds in one :class:`Scaling`, which also says for each
-row which one set it.
+row which one set it. :func:`constant_rates` says whether the constant rates up to the
+measuring range (the DAC's limit at DC) fit every format: each row's DC gain from the
+rate times that range, against the largest value its format holds.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 
 from mesg.digital.model import DigitalOptions, LinearDiscrete, lure_with_dsp, next_name
 from mesg.dsp.network import DspNetwork
-from mesg.dsp.norms import impulse_norms, peak_gain
+from mesg.dsp.norms import impulse_norms, peak_gain, peak_gain_at
 from mesg.errors import ConfigurationError
 from mesg.loop.config import Loop
 
@@ -46,7 +51,7 @@ class Envelope(enum.StrEnum):
     """Which inputs the bounds hold for."""
 
     ADC = "adc"     # any DSP input within the ADC range (closed loop only where it must)
-    LOOP = "loop"   # the closed loop within its linear range, every row
+    LOOP = "loop"   # the closed loop up to the largest sinusoids, every row
 
 
 class Norm(enum.StrEnum):
@@ -72,12 +77,16 @@ class Scaling:
     input_range_v : float
         The ADC range, the bound of every DSP input.
     rate_range : float
-        Case-rate amplitude of the closed-loop bounds, rad/s.
+        Case-rate amplitude of the closed-loop bounds, rad/s: by default the largest
+        sinusoidal rate without DAC saturation (:func:`largest_sinusoids`).
     excite_range_v : float
-        Excitation amplitude of the closed-loop bounds, V.
+        Excitation amplitude of the closed-loop bounds, V (by default likewise).
     spectral_radius : float
         The closed digital loop's largest |z|, the DSP's modes outside the feedback (the
         outer decoupler's) included.
+    rate_range_hz, excite_range_hz : float
+        The worst frequencies of the default amplitudes, Hz; nan for an amplitude the
+        caller gave.
     """
 
     bounds: Mapping[str, float]
@@ -88,6 +97,68 @@ class Scaling:
     rate_range: float
     excite_range_v: float
     spectral_radius: float
+    rate_range_hz: float = math.nan
+    excite_range_hz: float = math.nan
+
+
+@dataclass(frozen=True)
+class SinusoidLimit:
+    """The largest sinusoids the closed digital loop takes without saturating its DAC.
+
+    Attributes
+    ----------
+    rate_rad_s, rate_hz : float
+        The case-rate amplitude (either axis) at which a DAC channel reaches its limit
+        at the worst frequency, and that frequency.
+    excite_v, excite_hz : float
+        The same for the excitation.
+    """
+
+    rate_rad_s: float
+    rate_hz: float
+    excite_v: float
+    excite_hz: float
+
+
+@dataclass(frozen=True)
+class ConstantRates:
+    """Whether constant case rates up to the measuring range fit every fixed-point word
+    (:func:`constant_rates`).
+
+    Attributes
+    ----------
+    steady : bool
+        False when the closed loop has a pole at z = 1 (a constant rate has no steady
+        state: the paper formulation's case angle); the other fields are then nan/empty.
+    range_rad_s : tuple of float
+        The measuring range about x and about y: the constant rate, alone, at which a
+        DAC channel reaches its limit at DC, rad/s.
+    fraction : dict of str to float
+        Per row, its steady value with both rates at their range at once (worst signs)
+        over the largest value its format holds.
+    saturates_at_rad_s : tuple of float
+        Per axis, the constant rate, alone, at which the first word reaches the end of
+        its format (inf when none does), rad/s ...
+    saturating_row : tuple of str
+        ... and that word ("" for none).
+    """
+
+    steady: bool
+    range_rad_s: tuple[float, float]
+    fraction: Mapping[str, float]
+    saturates_at_rad_s: tuple[float, float]
+    saturating_row: tuple[str, str]
+
+    @property
+    def covered(self) -> bool:
+        """Every word holds both rates at their range at once."""
+        return self.steady and max(self.fraction.values(), default=0.0) <= 1.0
+
+    @property
+    def fullest(self) -> tuple[str, float]:
+        """The row nearest the end of its format, and its fraction."""
+        row = max(self.fraction, key=self.fraction.get)
+        return row, self.fraction[row]
 
 
 def rate_input(lin: LinearDiscrete, name: str, inputs: tuple[str, ...]
@@ -120,24 +191,89 @@ def closed_loop_system(loop: Loop, network: DspNetwork, injections: bool = False
     return lure_with_dsp(loop, ss, extra, options)
 
 
-def linear_range(loop: Loop, network: DspNetwork, options: DigitalOptions | None = None
-                 ) -> tuple[float, float]:
-    """(rate amplitude rad/s, excitation amplitude V) at which a sinusoid at the worst
-    frequency brings a DAC channel to its limit, in the closed loop with ``network``."""
+def largest_sinusoids(loop: Loop, network: DspNetwork,
+                      options: DigitalOptions | None = None) -> SinusoidLimit:
+    """The case-rate and excitation amplitudes at which a sinusoid at the worst frequency
+    brings a DAC channel to its limit, in the closed loop with ``network``, and those
+    frequencies (:class:`SinusoidLimit`)."""
     lure = closed_loop_system(loop, network, options=options)
     lin = lure.linear()
     dac_rows = [lure.outputs.index(name) for name in network.dac]
-    ranges = []
+    found = []
     for names in (("rate_x", "rate_y"), ("excite_x", "excite_y")):
-        worst = 0.0
+        worst, angle = 0.0, math.nan
         for name in names:
             if name not in lure.inputs:
                 continue
             b, d = rate_input(lin, name, lure.inputs)
-            peak = peak_gain(lin.A, b[:, None], lin.C[dac_rows], d[dac_rows, None])
-            worst = max(worst, float(np.max(peak)))
-        ranges.append(network.dac_limit / worst if worst > 0 else math.inf)
-    return ranges[0], ranges[1]
+            peak, where = peak_gain_at(lin.A, b[:, None], lin.C[dac_rows], d[dac_rows, None])
+            k = int(np.argmax(peak))
+            if peak.flat[k] > worst:
+                worst, angle = float(peak.flat[k]), float(where.flat[k])
+        found += [network.dac_limit / worst if worst > 0 else math.inf,
+                  angle / (2 * math.pi * network.period_s)]
+    return SinusoidLimit(*found)
+
+
+def linear_range(loop: Loop, network: DspNetwork, options: DigitalOptions | None = None
+                 ) -> tuple[float, float]:
+    """(rate amplitude rad/s, excitation amplitude V) of :func:`largest_sinusoids`."""
+    limit = largest_sinusoids(loop, network, options)
+    return limit.rate_rad_s, limit.excite_v
+
+
+def constant_rates(loop: Loop, network: DspNetwork, full_scale: Mapping[str, float],
+                   options: DigitalOptions | None = None) -> ConstantRates:
+    """Whether constant rates up to the measuring range fit the fixed-point formats.
+
+    The steady closed loop under a constant case rate (held first-order, so the rate
+    sequence is constant too) is G(1) = C (I - A)^-1 b + d. The measuring range about
+    each axis is the rate at which the first DAC channel reaches the DAC limit there;
+    each row's steady value with both rates at their range at once (worst signs) is
+    compared with ``full_scale``, the largest value its format holds.
+
+    Parameters
+    ----------
+    loop : Loop
+    network : DspNetwork
+    full_scale : mapping of str to float
+        Per row target (node or state), the largest value of its format (e.g.
+        (2^(W-1) - 1) 2^e).
+    options : DigitalOptions, optional
+
+    Returns
+    -------
+    ConstantRates
+    """
+    lure = closed_loop_system(loop, network, options=options)
+    lin = lure.linear()
+    n = lin.A.shape[0]
+    if np.min(np.abs(np.linalg.eigvals(lin.A) - 1.0)) < 1e-9:
+        return ConstantRates(False, (math.nan, math.nan), {}, (math.nan, math.nan), ("", ""))
+    out_names = set(network.statespace().outputs)
+    targets = list(full_scale)
+    rows = [lure.outputs.index(t if t in out_names else f"state:{t}") for t in targets]
+    dac_rows = [lure.outputs.index(name) for name in network.dac]
+    gains, ranges = [], []
+    for name in ("rate_x", "rate_y"):
+        b, d = rate_input(lin, name, lure.inputs)
+        steady = np.linalg.solve(np.eye(n) - lin.A, b)
+        dac = np.abs(lin.C[dac_rows] @ steady + d[dac_rows])
+        ranges.append(network.dac_limit / float(np.max(dac)))
+        gains.append(np.abs(lin.C[rows] @ steady + d[rows]))
+    gain = np.column_stack(gains)                        # rows x (about x, about y)
+    scale = np.array([full_scale[t] for t in targets])
+    fraction = (gain @ np.array(ranges)) / scale
+    saturates, which = [], []
+    for axis in range(2):
+        with np.errstate(divide="ignore"):
+            at = np.where(gain[:, axis] > 0, scale / gain[:, axis], math.inf)
+        k = int(np.argmin(at))
+        saturates.append(float(at[k]))
+        which.append(targets[k] if math.isfinite(at[k]) else "")
+    return ConstantRates(True, (ranges[0], ranges[1]),
+                         dict(zip(targets, (float(f) for f in fraction), strict=True)),
+                         (saturates[0], saturates[1]), (which[0], which[1]))
 
 
 def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
@@ -155,13 +291,14 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
         ``l1`` (any input within range) or ``linf`` (sinusoids within range).
     envelope : Envelope or str
         ``adc``: open-loop bounds from the ADC range, closed-loop ones only for rows that
-        integrate; ``loop``: every row from the closed loop within its linear range
+        integrate; ``loop``: every row from the closed loop up to the largest sinusoids
         (tighter: the ADC range is far larger than the position a working loop leaves;
         a row that exceeds it saturates).
     input_range_v : float
         The ADC range, V (the DSP inputs' bound).
     rate_range, excite_range_v : float, optional
-        The closed-loop envelope; default the loop's linear range (:func:`linear_range`).
+        The closed-loop envelope; default the largest sinusoids without DAC saturation
+        (:func:`largest_sinusoids`).
     options : DigitalOptions, optional
 
     Returns
@@ -204,10 +341,13 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
     outside = set(network.states) - set(network.feedback_states())
     keep = [i for i, name in enumerate(lure.states) if name not in outside]
     feedback_radius = float(np.max(np.abs(np.linalg.eigvals(lin.A[np.ix_(keep, keep)]))))
+    rate_hz = excite_hz = math.nan
     if rate_range is None or excite_range_v is None:
-        default_rate, default_excite = linear_range(loop, network, options)
-        rate_range = default_rate if rate_range is None else rate_range
-        excite_range_v = default_excite if excite_range_v is None else excite_range_v
+        limit = largest_sinusoids(loop, network, options)
+        if rate_range is None:
+            rate_range, rate_hz = limit.rate_rad_s, limit.rate_hz
+        if excite_range_v is None:
+            excite_range_v, excite_hz = limit.excite_v, limit.excite_hz
     for name, value in (("rate range", rate_range), ("excitation range", excite_range_v)):
         if not (math.isfinite(value) and value >= 0):
             raise ConfigurationError(f"{name} {value!r}: expected a finite value >= 0")
@@ -244,5 +384,5 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
                     "format exists")
             bounds[target] = float(total)
     return Scaling(bounds, frozenset(integrating), norm, envelope, input_range_v, float(rate_range),
-                   float(excite_range_v), radius)
+                   float(excite_range_v), radius, rate_hz, excite_hz)
 

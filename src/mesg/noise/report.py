@@ -4,12 +4,18 @@ Figures are built without pyplot, PNG and SVG with fixed metadata (identical byt
 identical numbers):
 
 * ``rate_psd``: each source's rate-equivalent density through the digital loop, the
-  digital and continuous totals and the simulated record's Welch estimate;
+  digital and continuous totals and the simulated record's Welch estimate, with the
+  loop's nutation mode and O's nutation pole marked above the curves;
 * ``allan``: the record's overlapping Allan deviation with its confidence intervals, the
   exact analytic curve and the fitted IEEE 952 model with its N, B, K asymptotes;
 * ``tilt_psd``: the rotor's tilt density per source and in the record.
 
-``noise.json`` holds every number (strict JSON, NaN as null), ``noise.md`` the summary,
+Each legend sits under its axes, where it hides no curve, and each figure is laid out
+once (:func:`_freeze_layout`).
+
+``noise.json`` holds every number (strict JSON, NaN as null), ``noise.md`` the summary
+(the disturbance tones with the two nutation poles, and the angular vibration apart: a
+rate input, the measurand),
 ``spectra.csv`` the analytic spectra; the datasheet adds ``datasheet.json`` and
 ``datasheet.md``. Every figure title and table names the loop and its stability, every
 interval its coverage. Units are spelled one way everywhere (console, Markdown, JSON,
@@ -38,6 +44,13 @@ from mesg.noise.datasheet import (
     Datasheet,
     Row,
 )
+from mesg.noise.disturbances import (
+    LOOP_NUTATION,
+    OUTER_NUTATION,
+    RESONANCE_GAIN,
+    RINGING_SHARE,
+    DisturbanceReport,
+)
 from mesg.noise.merit import NOTCH_MAX_WIDTH
 from mesg.noise.propagate import SENSING
 
@@ -54,6 +67,30 @@ def _title(text: str) -> str:
     return textwrap.fill(text, 100, break_on_hyphens=False)
 
 
+def _figure(width_in: float, height_in: float) -> tuple[Figure, object]:
+    """A figure with one axes, laid out so that a legend below it fits
+    (:func:`_legend_below`)."""
+    figure = Figure(figsize=(width_in, height_in), layout="constrained")
+    return figure, figure.subplots()
+
+
+def _legend_below(figure: Figure, ax, columns: int) -> None:
+    """The axes' legend under the axes and their label, outside the data area, where it
+    hides no curve (the constrained layout makes room for it)."""
+    handles, labels = ax.get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside lower center", ncol=columns, fontsize=7,
+                  frameon=False)
+
+
+def _freeze_layout(figure: Figure) -> Figure:
+    """Lay the figure out once and keep it: the constrained layout starts from the
+    previous positions, so a PNG drawn before the SVG would move the SVG's by rounding
+    (and change its bytes)."""
+    figure.draw_without_rendering()
+    figure.set_layout_engine("none")
+    return figure
+
+
 def _flag(status: LoopStability) -> str:
     return "" if status.stable else f" — {status.describe().upper()}"
 
@@ -62,8 +99,7 @@ def rate_psd_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     """Rate-equivalent densities of the rate about x (the y axis is in noise.json and
     spectra.csv)."""
     d, c = analysis.digital, analysis.continuous
-    figure = Figure(figsize=(7.6, 4.8))
-    ax = figure.subplots()
+    figure, ax = _figure(7.6, 6.2)
     per_source = d.rate_asd_dph()
     floor = np.max(d.rate_asd_dph(d.total)[:, X]) * 1e-4
     for k, name in enumerate(d.sources):
@@ -79,21 +115,28 @@ def rate_psd_figure(analysis: NoiseAnalysis, label: str) -> Figure:
               label="total, digital loop (exact)")
     ax.loglog(c.frequency_hz, c.rate_asd_dph(c.total)[:, X], color="black", lw=1.0, ls="--",
               label="total, continuous loop")
-    ax.set_ylim(bottom=floor)
+    # a decade of room above the highest curve for the two nutation poles' marks (one
+    # above the other: they are often a few per cent apart), where they hide no curve
+    top = max(np.max(line.get_ydata()) for line in ax.get_lines())
+    ax.set_ylim(floor, 10 * top)
+    r = analysis.disturbances
+    for pole, face, height in ((r.nutation, "none", 0.96), (r.outer_nutation, "0.2", 0.9)):
+        if pole is not None:
+            ax.plot([pole.frequency_hz], [height], "v", ms=6, color="0.2", mfc=face,
+                    transform=ax.get_xaxis_transform(), ls="none",
+                    label=f"{pole.name}: {_pole_text(pole)}")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(f"rate noise, one-sided ({DENSITY_UNIT})")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    _legend_below(figure, ax, 2)
     ax.set_title(_title(f"rate-output noise, {_X_AXIS}: {label}{_flag(d.stability)}"),
                  fontsize=9)
-    figure.tight_layout()
-    return figure
+    return _freeze_layout(figure)
 
 
 def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     """Allan deviation of the record (rate about x) with intervals, analytic and fitted."""
-    figure = Figure(figsize=(7.0, 4.8))
-    ax = figure.subplots()
+    figure, ax = _figure(7.0, 5.6)
     tau = analysis.tau_s
     ax.loglog(tau, analysis.analytic_adev[:, X], color="black", lw=1.6,
               label="exact, from the digital loop's PSD")
@@ -118,18 +161,16 @@ def allan_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     ax.set_xlabel("averaging time τ (s)")
     ax.set_ylabel(f"Allan deviation ({RATE_UNIT})")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend_below(figure, ax, 2)
     ax.set_title(_title(f"Allan deviation, {_X_AXIS}: {label}"
                         f"{_flag(analysis.digital.stability)}"), fontsize=9)
-    figure.tight_layout()
-    return figure
+    return _freeze_layout(figure)
 
 
 def tilt_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     """The rotor's tilt density per source (axis x)."""
     d = analysis.digital
-    figure = Figure(figsize=(7.6, 4.6))
-    ax = figure.subplots()
+    figure, ax = _figure(7.6, 5.4)
     tilt = d.tilt_asd()
     total = d.tilt_asd(d.total)[:, 0]
     floor = np.max(total) * 1e-4
@@ -146,11 +187,10 @@ def tilt_figure(analysis: NoiseAnalysis, label: str) -> Figure:
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("rotor tilt, one-sided (rad/sqrt(Hz))")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    _legend_below(figure, ax, 3)
     ax.set_title(_title(f"rotor tilt noise, x axis: {label}{_flag(d.stability)}"),
                  fontsize=9)
-    figure.tight_layout()
-    return figure
+    return _freeze_layout(figure)
 
 
 def figure_bytes(figure: Figure, fmt: str) -> bytes:
@@ -232,18 +272,46 @@ def _analytic_fit_dict(fit: dict[str, float]) -> dict:
                    "unit": IEEE952_UNITS[term][1]} for term, value in fit.items()}
 
 
+def _pole_dict(pole) -> dict | None:
+    if pole is None:
+        return None
+    return {"name": pole.name, "frequency_hz": pole.frequency_hz, "damping": pole.damping,
+            "in_feedback": pole.in_feedback}
+
+
+def _term_dict(term) -> dict | None:
+    if term is None:
+        return None
+    return {"tilt_term_rad": term.tilt_rad.tolist(), "tilt_share": term.tilt_share.tolist(),
+            "rate_out_term_v": term.rate_out_v.tolist(),
+            "rate_out_share": term.rate_out_share.tolist(),
+            "resonance_gain": term.resonance_gain}
+
+
+def _tone_dict(t) -> dict:
+    out = {"name": t.name, "frequency_hz": t.frequency_hz, "amplitude": t.amplitude,
+           "unit": t.unit, "rate_out_v": t.rate_out_v.tolist(),
+           "rate_equivalent_dph": t.rate_equivalent_dph.tolist(),
+           "tilt_rad": t.tilt_rad.tolist(), "loop_nutation_mode": _term_dict(t.nutation),
+           "outer_nutation_pole": _term_dict(t.outer)}
+    if t.rate_input:
+        out.update(reading_gain=t.reading_gain, reading_phase_deg=t.reading_phase_deg)
+    else:
+        out.update(rings_through=t.rings_through,
+                   tilt_cancelled_by_hz=t.tilt_cancelled_by_hz,
+                   tilt_cancelled_share=t.tilt_cancelled_share)
+    return out
+
+
 def _disturbances(analysis: NoiseAnalysis) -> dict:
     r = analysis.disturbances
     return {"nutation_hz": r.nutation_hz, "nutation_damping": r.nutation_damping,
+            "loop_nutation_mode": _pole_dict(r.nutation),
+            "outer_nutation_pole": _pole_dict(r.outer_nutation),
+            "definitions": {"share": _SHARE_DEFINITION, "rings_through": _RINGING_DEFINITION},
             "stability": r.stability.to_dict(),
-            "tones": [{"name": t.name, "frequency_hz": t.frequency_hz,
-                       "amplitude": t.amplitude, "unit": t.unit,
-                       "rate_out_v": t.rate_out_v.tolist(),
-                       "rate_equivalent_dph": t.rate_equivalent_dph.tolist(),
-                       "tilt_rad": t.tilt_rad.tolist(),
-                       "nutation_mode_tilt_rad": t.nutation_tilt_rad,
-                       "nutation_mode_rate_out_v": t.nutation_rate_out_v}
-                      for t in r.tones]}
+            "tones": [_tone_dict(t) for t in r.disturbance_tones],
+            "rate_inputs": [_tone_dict(t) for t in r.rate_inputs]}
 
 
 def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
@@ -288,16 +356,98 @@ def noise_markdown(analysis: NoiseAnalysis, label: str) -> str:
             f"< {hi * scale:.3g}"
         lines.append(f"| {name} ({t}) | {shown} | {interval} | {analytic:.4g} | {unit} |")
     lines += ["", _IEEE952_NOTE]
-    r = analysis.disturbances
-    lines += ["", f"## Disturbance tones (the nutation mode: {r.nutation_hz:.1f} Hz, damping "
-              f"{r.nutation_damping:.3g})", "",
-              "| tone | Hz | amplitude | rate output (deg/h) | tilt (rad) | nutation-mode "
-              "tilt (rad) |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
-    for t in r.tones:
-        lines.append(f"| {t.name} | {t.frequency_hz:.4g} | {t.amplitude:.3g} {t.unit} | "
-                     f"{np.max(t.rate_equivalent_dph):.4g} | {np.max(t.tilt_rad):.3g} | "
-                     f"{t.nutation_tilt_rad:.3g} |")
+    lines += _disturbance_lines(analysis.disturbances)
     return "\n".join(lines) + "\n"
+
+
+_SHARE_DEFINITION = (
+    "a pole pair's term is its part of the steady response in the modal expansion over "
+    "the closed loop's right and left eigenvectors (docs/noise.md); its share is the "
+    "term's projection on the whole response, Re(term conj(y)) / |y|^2. The shares of "
+    "all pairs (and of a direct feedthrough) add up to 100 %, but the terms are not "
+    "orthogonal: a term can be larger than the whole (a share above 100 %) where other "
+    "pairs' terms cancel part of it")
+_RINGING_DEFINITION = (
+    f"a tone's rate output rings through a pole when the pole pair's term carries at "
+    f"least {100 * RINGING_SHARE:.3g} % of it and the tone is in the pole's resonance: "
+    f"the pair's gain re DC, 1 / |1 - r^2 + 2j zeta r| (r = f / f_n), is at least "
+    f"{RESONANCE_GAIN:g} (a term can carry most of an output off its resonance: a "
+    "partial fraction, no ringing)")
+
+
+def _pole_text(pole) -> str:
+    """A pole as ``mesg stability`` prints it: 582.77 Hz, damping 0.004228."""
+    return f"{pole.frequency_hz:.5g} Hz, damping {pole.damping:.4g}"
+
+
+def _percent(share: float) -> str:
+    return "—" if not math.isfinite(share) else f"{100 * share:.3g} %"
+
+
+def _value(value: float) -> str:
+    return "—" if not math.isfinite(value) else f"{value:.3g}"
+
+
+def _rings_cell(tone) -> str:
+    if tone.rings_through is None:
+        return "neither"
+    term = tone.outer if tone.rings_through == OUTER_NUTATION else tone.nutation
+    name = "O's nutation pole" if tone.rings_through == OUTER_NUTATION else \
+        "the loop's nutation mode"
+    return f"{name} (gain {term.resonance_gain:.3g})"
+
+
+def _disturbance_lines(r: DisturbanceReport) -> list[str]:
+    """The disturbance tones' table and the rate inputs' (the measurand), with the
+    poles they are split on and what a share means."""
+    lines = ["", "## Disturbance tones", ""]
+    if r.nutation is not None:
+        lines.append(f"- {LOOP_NUTATION} (in the feedback): {_pole_text(r.nutation)}")
+    else:
+        lines.append(f"- {LOOP_NUTATION}: none found (no closed-loop pole near the free "
+                     "rotor's nutation with a share in the rotor's states)")
+    if r.outer_nutation is not None:
+        lines.append(f"- {OUTER_NUTATION}: {_pole_text(r.outer_nutation)}; outside the "
+                     "feedback, in the rate output only (not in the tilt, not a margin)")
+    else:
+        lines.append("- no outer decoupler O: the rate output has no pole outside the "
+                     "feedback")
+    if r.disturbance_tones:
+        lines += ["", "| tone | Hz | amplitude | rate output (deg/h) | rate output rings "
+                  "through | tilt (rad) | the loop's nutation mode's term in the tilt "
+                  "(rad) | its share of the tilt |",
+                  "| --- | ---: | ---: | ---: | --- | ---: | ---: | ---: |"]
+        for t in r.disturbance_tones:
+            lines.append(f"| {t.name} | {t.frequency_hz:.4g} | {t.amplitude:.3g} {t.unit} | "
+                         f"{np.max(t.rate_equivalent_dph):.4g} | {_rings_cell(t)} | "
+                         f"{np.max(t.tilt_rad):.3g} | {_value(t.nutation_tilt_rad)} | "
+                         f"{_percent(t.nutation_tilt_share)} |")
+        lines += ["", "Rate output and tilt: the larger axis.", "",
+                  f"- rings through: {_RINGING_DEFINITION}; in brackets the pole's gain "
+                  "at the tone;",
+                  f"- share: {_SHARE_DEFINITION}."]
+        for t in r.disturbance_tones:
+            if math.isfinite(t.tilt_cancelled_by_hz):
+                lines.append(f"- {t.name}: the loop's nutation mode's term is "
+                             f"{_percent(t.nutation_tilt_share)} of the tilt because the "
+                             f"{t.tilt_cancelled_by_hz:.5g} Hz pair's term "
+                             f"({_percent(t.tilt_cancelled_share)}) cancels part of it.")
+    if r.rate_inputs:
+        sense, cross = SENSING["x"], SENSING["y"]
+        lines += ["", "## Angular vibration: a rate input (the measurand)", "",
+                  f"A case rate is what the gyro measures: its output on rate_out_"
+                  f"{'xy'[sense]} is the reading, not an error. What it disturbs is the "
+                  f"other channel (rate_out_{'xy'[cross]}) and the rotor's tilt.", "",
+                  f"| input | Hz | amplitude | reading on rate_out_{'xy'[sense]} (deg/s) | "
+                  "gain re 1 Hz | phase re 1 Hz (deg) | "
+                  f"cross axis, rate_out_{'xy'[cross]} (deg/h) | tilt (rad) |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for t in r.rate_inputs:
+            lines.append(f"| {t.name} (about x) | {t.frequency_hz:.4g} | {t.amplitude:.3g} "
+                         f"{t.unit} | {t.rate_equivalent_dph[sense] / 3600:.4g} | "
+                         f"{t.reading_gain:.5g} | {t.reading_phase_deg:.3g} | "
+                         f"{t.rate_equivalent_dph[cross]:.4g} | {np.max(t.tilt_rad):.3g} |")
+    return lines
 
 
 _IEEE952_NOTE = ("IEEE Std 952's coefficients of a rate in deg/h against tau in s: angle "
