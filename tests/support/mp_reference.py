@@ -190,6 +190,19 @@ def _loop_system(loop, s, broken: bool):
     return A, true, nom, gc
 
 
+def _closed_system(loop, s):
+    """The closed loop's block equations A X = rhs at ``s`` (rhs: the four inputs,
+    rate_x, rate_y, excite_x, excite_y, as columns) and the true and nominal sets."""
+    A, true, nom, _ = _loop_system(loop, s, broken=False)
+    N = true.rate_input(s, loop.options.formulation.value)
+    rhs = mpmath.matrix(_N_UNKNOWNS, 4)
+    for i in range(2):
+        for j in range(2):
+            rhs[_THETA + i, j] = N[i, j]       # rate inputs
+        rhs[_E + i, 2 + i] = -1                # excitation inputs
+    return A, rhs, true, nom
+
+
 def mp_closed_loop_at_s(loop, s) -> mpmath.matrix:
     """The closed loop at complex ``s`` (an mpmath number): a 6x4 matrix, outputs
     (pos_x, pos_y, drive_x, drive_y, rate_out_x, rate_out_y) by inputs
@@ -197,13 +210,7 @@ def mp_closed_loop_at_s(loop, s) -> mpmath.matrix:
     with mpmath.workdps(DPS):
         s = mpmath.mpc(s)
         opts = loop.options
-        A, true, nom, _ = _loop_system(loop, s, broken=False)
-        N = true.rate_input(s, opts.formulation.value)
-        rhs = mpmath.matrix(_N_UNKNOWNS, 4)
-        for i in range(2):
-            for j in range(2):
-                rhs[_THETA + i, j] = N[i, j]       # rate inputs
-            rhs[_E + i, 2 + i] = -1                # excitation inputs
+        A, rhs, true, nom = _closed_system(loop, s)
         X = mpmath.inverse(A) * rhs
         outer = (nom.outer(s, opts.outer.value, opts.outer_damping)
                  if opts.configuration.has_outer else _eye2())
@@ -290,15 +297,7 @@ def solution_scale(loop, f_hz) -> np.ndarray:
     rounding of O's own entries, as :func:`rounding_scale` does).
     """
     with mpmath.workdps(DPS):
-        s = _s_of(f_hz)
-        opts = loop.options
-        A, true, nom, _ = _loop_system(loop, s, broken=False)
-        N = true.rate_input(s, opts.formulation.value)
-        rhs = mpmath.matrix(_N_UNKNOWNS, 4)
-        for i in range(2):
-            for j in range(2):
-                rhs[_THETA + i, j] = N[i, j]
-            rhs[_E + i, 2 + i] = -1
+        A, rhs, _, _ = _closed_system(loop, _s_of(f_hz))
         inverse = mpmath.inverse(A)
         X = inverse * rhs
         outer = to_numpy(mp_outer(loop, f_hz))
