@@ -163,3 +163,67 @@ def test_unwritable_output_exit_1(capsys, tmp_path):
                                "--out", tmp_path / "no" / "model.json")
     assert code == 1
     assert_one_line(stderr, "mesg: error:", "does not exist")
+
+
+@pytest.fixture(scope="module")
+def sparse_sharp_csv(tmp_path_factory):
+    """A real pole at 30 Hz and a pair at 590 Hz, damping 0.001 (1.18 Hz wide), measured
+    at 21 log-spaced points 1-1000 Hz: the measured points around 590 Hz are 501.2 and
+    707.9 Hz, 206.8 Hz apart, so none sits on the resonance."""
+    f = np.geomspace(1.0, 1e3, 21)
+    two_pi = 2 * np.pi
+    wn, zeta = two_pi * 590.0, 0.001
+    pair = complex(-zeta * wn, wn * np.sqrt(1 - zeta ** 2))
+    h = evaluate_rational(np.array([-two_pi * 30.0, pair, pair.conjugate()]),
+                          two_pi * np.array([30.0, 5j, -5j]), 0.2, 0.0, f)
+    frf = FrequencyResponse(f, h[:, None, None], ("excite_x",), ("rate_out_x",))
+    path = tmp_path_factory.mktemp("sharp") / "sharp.csv"
+    path.write_text(frf_to_csv(frf))
+    return path
+
+
+def test_a_resonance_between_measured_points_is_a_warning(capsys, sparse_sharp_csv, tmp_path):
+    out = tmp_path / "sharp.json"
+    code, stdout, stderr = run(capsys, "fit", sparse_sharp_csv, "--auto", "--out", out)
+    assert code == 0, stderr
+    assert stderr == ""  # converged: the resonance is a warning of the report, not an error
+    assert "order 3: auto: the smallest order at the numerical floor" in stdout
+    assert ("  warning: the pair at 590 Hz, damping 0.001, is 1.2 Hz wide and falls between "
+            "measured points 207 Hz apart: its height and damping are the model's, not the "
+            "data's") in stdout
+    between = json.loads(out.read_text())["resonances_between_points"]
+    assert len(between) == 1
+    assert between[0]["frequency_hz"] == pytest.approx(590.0, rel=1e-9)
+    assert between[0]["damping_ratio"] == pytest.approx(0.001, rel=1e-6)
+    assert between[0]["width_hz"] == pytest.approx(2 * 0.001 * 590.0, rel=1e-6)
+    f = np.geomspace(1.0, 1e3, 21)
+    assert between[0]["gap_hz"] == pytest.approx(f[19] - f[18], rel=1e-12)
+
+
+def test_the_figure_title_marks_the_resonance_and_the_non_convergence(sparse_sharp_csv):
+    from mesg.cli.fit import _figure_title
+    from mesg.ident.rational import auto_fit, vector_fit
+    from mesg.io.analyzer import read_measured
+
+    measured = read_measured(sparse_sharp_csv)
+    f, h = measured.frequency_hz, measured.data[:, 0, 0]
+    title = _figure_title("sharp.csv", "excite_x", "rate_out_x", auto_fit(f, h))
+    assert title == ("sharp.csv excite_x→rate_out_x: rational fit, order 3 (model = fit)\n"
+                     "peak between measured points (the model's, not the data's) at 590 Hz")
+    title = _figure_title("sharp.csv", "excite_x", "rate_out_x", vector_fit(f, h, 5))
+    assert title.splitlines()[1].startswith("NOT converged; peak between measured points")
+    clean = vector_fit(f, h, 1)  # a real pole only: nothing to mark
+    assert clean.converged and not clean.between_points
+    assert "\n" not in _figure_title("sharp.csv", "excite_x", "rate_out_x", clean)
+
+
+def test_a_given_order_that_does_not_converge_warns_on_stderr(capsys, sparse_sharp_csv):
+    code, stdout, stderr = run(capsys, "fit", sparse_sharp_csv, "--order", "5")
+    assert code == 0
+    warning = ("order 5: the pole relocation did not converge in 100 iterations (the poles "
+               "still move): the model is the last iterate, not a fit of that order; try "
+               "another --order or --auto")
+    assert stderr == f"mesg: warning: fit sharp.csv excite_x->rate_out_x: {warning}\n"
+    assert f"  warning: {warning}" in stdout
+    assert "pole relocation NOT converged after 100 iterations" in stdout
+    assert "warning: the pair at 590 Hz" in stdout

@@ -5,6 +5,7 @@ refused, and one-line refusals of bad arguments."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -69,6 +70,11 @@ def test_sweeps_identified_and_written_as_a_parameter_file(capsys, sweeps):
     assert code == 0, stderr
     assert "identified Je, C, H, lam, Kn from 2 files (51 points, 3 paths)" in stdout
     assert "wrote" in stdout and "start from the given start" in stderr
+    # the composed nominal set (--nominal over --params), as sweep names it
+    assert f"the DSP designed from {sweeps / 'start.toml'} + {sweeps / 'nominal.toml'}" \
+        in stdout
+    # the sweeps name true.toml + nominal.toml: the same set by value, so no warning
+    assert "warning" not in stderr
     true, identified = load_params(sweeps / "true.toml"), load_params(out)
     for got, want in ((identified.rotor.Je[0], true.rotor.Je[0]),
                       (identified.rotor.C[0], true.rotor.C[0]),
@@ -84,9 +90,117 @@ def test_sweeps_identified_and_written_as_a_parameter_file(capsys, sweeps):
     assert len(document["correlation"]) == 5 and document["experiments"][0]["test"] == \
         "inner-verify"
     assert plot.read_bytes().startswith(b"\x89PNG")
+    _check_statistics(stdout, stderr, document)
+    _check_intervals(stdout, document)
     # the identified file is a parameter file the rest of mesg reads
     code, stdout, stderr = run(capsys, "params", "--params", out)
     assert code in (0, 4), stderr
+
+
+STATISTICS = re.compile(r"fit: reduced chi-square (\S+) against the stated uncertainties "
+                        r"\(as each file's below\), (\S+) with the Student-t weights of "
+                        r"the fit \(which scale the intervals\); (\d+) degrees of freedom")
+START_LINE = re.compile(r"start from the given start: ends at reduced chi-square (\S+) against "
+                   r"the stated uncertainties")
+ROW = re.compile(r"^  (\w+) +\S+ +(\S+) +\[ *(\S+), +(\S+)\]")
+
+
+def _check_statistics(stdout: str, stderr: str, document: dict) -> None:
+    """The overall reduced chi-squares printed are the fit's two (against the stated
+    uncertainties and with the Student-t weights), each named; each start's is twice its
+    cost per degree of freedom."""
+    stated, weighted, dof = STATISTICS.search(stdout).groups()
+    assert float(stated) == pytest.approx(document["stated_reduced_chi2"], rel=1e-3)
+    assert float(weighted) == pytest.approx(document["reduced_chi2"], rel=1e-3)
+    assert int(dof) == document["dof"]
+    for e in document["experiments"]:
+        assert f"reduced chi-square {e['reduced_chi2']:.3g} against its stated " \
+            "uncertainties" in stdout
+    given = document["starts"][0]
+    assert given["label"] == "the given start"
+    # 51 complex points, 5 free parameters: 97 degrees of freedom
+    assert given["reduced_chi2"] == pytest.approx(2 * given["cost"] / (2 * 51 - 5),
+                                                  rel=1e-12)
+    assert float(START_LINE.search(stderr).group(1)) == pytest.approx(given["reduced_chi2"],
+                                                                 rel=1e-3)
+    assert "cost" not in stderr
+
+
+def _check_intervals(stdout: str, document: dict) -> None:
+    """Every printed interval's ends differ from the printed estimate (the intervals of
+    noiseless sweeps are 1e-8 wide), and read back as the JSON's to their digits."""
+    rows = {m.group(1): m.groups()[1:] for m in map(ROW.match, stdout.splitlines()) if m
+            and m.group(1) in document["parameters"]}
+    assert set(rows) == set(document["parameters"])
+    for name, (estimate, lower, upper) in rows.items():
+        want = document["parameters"][name]
+        assert lower != estimate != upper, (name, rows[name])
+        digits = len(lower.split("e")[0].replace(".", "").lstrip("-"))
+        for text, key in ((estimate, "estimate"), (lower, "lower"), (upper, "upper")):
+            assert float(text) == pytest.approx(want[key], rel=10 ** (1 - digits))
+        assert float(lower) < float(estimate) < float(upper)
+
+
+def test_interval_digits_tell_the_ends_from_the_estimate():
+    from mesg.ident.greybox import interval_digits, interval_text
+
+    value = 7.17e-13
+    # relative half-widths 1e-9 and 2e-9: two digits past the ninth decade
+    assert interval_digits(value, value * (1 - 1e-9), value * (1 + 2e-9)) == 11
+    assert interval_text(value, value * (1 - 1e-9), value * (1 + 2e-9)) == \
+        "7.17e-13 [7.1699999928e-13, 7.1700000143e-13]"
+    assert interval_text(1.5, 1.2, 1.9) == "1.5 [1.2, 1.9]"  # a wide one: the minimum
+    assert interval_digits(1.5, 1.2, 1.9, minimum=6) == 6
+    # an end that rounding at the decade count still merges: one more digit
+    assert interval_digits(0.9999995, 0.9999985, 1.0000005) == 8
+
+
+def test_residual_change_is_worded_by_its_sign():
+    from mesg.ident.greybox import residual_change_text, statistic_name
+
+    assert residual_change_text(100.0, 90.0) == "falls by 10.00 %"
+    assert residual_change_text(100.0, 100.03) == "rises by 0.03 %"
+    assert residual_change_text(100.0, 100.001) == "does not change"
+    assert statistic_name(True) == "reduced chi-square"
+    assert statistic_name(False) == "residual variance of ln H"
+
+
+def test_a_file_measured_under_another_nominal_set_warns(capsys, sweeps):
+    """The sweeps ran on a DSP built from true.toml + nominal.toml (their header);
+    identify without --nominal assumes true.toml: warned in one line naming both."""
+    code, _, stderr = run(capsys, "identify", sweeps / "closed-loop" / "frf.csv", "--test",
+                          "closed-loop", "--params", sweeps / "true.toml", "--fit", "Je",
+                          "--starts", "0", "--delay", "held", "--quiet")
+    warning = stderr.splitlines(keepends=True)[0]
+    assert_one_line(warning, "mesg: warning:", f"{sweeps / 'closed-loop' / 'frf.csv'} was "
+                    f"measured with the DSP built from {sweeps / 'true.toml'} + "
+                    f"{sweeps / 'nominal.toml'} (its header), identify assumes "
+                    f"{sweeps / 'true.toml'}; they differ in electronics.Kn 4.2e-06 against "
+                    "4e-06 assumed; rotor.C 3.1e-11 against 3e-11 assumed; rotor.H ",
+                    "and 3 more;",
+                    "--nominal is applied over --params")
+
+
+def test_a_sweeps_summary_names_the_nominal_set_of_a_csv_without_header(capsys, sweeps,
+                                                                         tmp_path):
+    """An older sweep's frf.csv has no header: its summary.json beside it names the sets
+    (a file not found says so instead of the differences)."""
+    folder = tmp_path / "old"
+    folder.mkdir()
+    lines = (sweeps / "closed-loop" / "frf.csv").read_text(encoding="utf-8").splitlines()
+    (folder / "frf.csv").write_text("\n".join(line for line in lines
+                                              if not line.startswith("#")) + "\n",
+                                    encoding="utf-8")
+    summary = {"loop": {"parameters": "bench.toml", "nominal": "bench.toml + dsp.toml"}}
+    (folder / "summary.json").write_text(json.dumps(summary), encoding="utf-8")
+    code, _, stderr = run(capsys, "identify", folder / "frf.csv", "--test", "closed-loop",
+                          "--params", sweeps / "true.toml", "--nominal",
+                          sweeps / "nominal.toml", "--fit", "Je", "--starts", "0",
+                          "--delay", "held", "--quiet")
+    assert code == 0, stderr
+    assert_one_line(stderr, "mesg: warning:", "built from bench.toml + dsp.toml "
+                    f"({folder / 'summary.json'}), identify assumes {sweeps / 'true.toml'} + "
+                    f"{sweeps / 'nominal.toml'} (its files cannot be read here")
 
 
 def test_not_identifiable_named_with_exit_1(capsys, sweeps):
@@ -178,6 +292,7 @@ def test_files_with_and_without_uncertainty_are_not_mixed(capsys, sweeps, tmp_pa
                      encoding="utf-8")
     code, _, stderr = run(capsys, "identify", sweeps / "closed-loop" / "frf.csv", plain,
                           "--test", "closed-loop,inner-verify", "--params",
-                          sweeps / "true.toml", "--starts", "0", "--quiet")
+                          sweeps / "true.toml", "--nominal", sweeps / "nominal.toml",
+                          "--starts", "0", "--quiet")
     assert code == 1
     assert_one_line(stderr, "carry each point's uncertainty", "plain.csv")

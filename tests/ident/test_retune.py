@@ -92,6 +92,11 @@ def test_cli_retune(capsys, tmp_path, retuned):
                                "--json", out, "--plot", plot)
     assert code == 0, stderr
     assert "after: inner-verify stable, outer-verify stable, stiffness stable" in stdout
+    # each design named by the set it composes (the file applied over --params)
+    plant = tmp_path / "true.toml"
+    assert (f"retune on the virtual bench (plant: {plant}), 9 points 2-1000 Hz; the DSP "
+            f"built from: before {plant} + {tmp_path / 'nominal.toml'}; after {plant} + "
+            f"{tmp_path / 'identified.toml'}; exact the plant {plant}\n") in stdout
     gap = float(stdout.split("worst |after - exact|: position coupling ")[1].split()[0])
     assert gap < 1.0
     assert plot.read_bytes().startswith(b"\x89PNG")

@@ -103,6 +103,36 @@ def _pole_lines(fit) -> list[str]:
     return lines
 
 
+def between_points_text(resonance: tuple[float, float, float, float]) -> str:
+    """The warning on one resonance the measured points miss
+    (:attr:`mesg.ident.rational.RationalFit.between_points`: frequency, damping ratio,
+    half-power width and the gap of the measured points around it)."""
+    frequency_hz, damping, width_hz, gap_hz = resonance
+    return (f"the pair at {frequency_hz:.4g} Hz, damping {damping:.2g}, is {width_hz:.2g} Hz "
+            f"wide and falls between measured points {gap_hz:.3g} Hz apart: its height and "
+            "damping are the model's, not the data's")
+
+
+def not_converged_text(model) -> str:
+    """The warning on a model whose pole relocation did not converge."""
+    return (f"order {model.order}: the pole relocation did not converge in "
+            f"{model.iterations} iterations (the poles still move): the model is the last "
+            "iterate, not a fit of that order; try another --order or --auto")
+
+
+def _figure_title(name: str, inp: str, out: str, model) -> str:
+    """The figure's title: what was fitted, and the warnings (not converged, the
+    resonances between measured points, marked by frequency)."""
+    title = f"{name} {inp}→{out}: rational fit, order {model.order} (model = fit)"
+    marks = []
+    if not model.converged:
+        marks.append("NOT converged")
+    if model.between_points:
+        marks.append("peak between measured points (the model's, not the data's) at "
+                     + ", ".join(f"{r[0]:.4g} Hz" for r in model.between_points))
+    return title + ("\n" + "; ".join(marks) if marks else "")
+
+
 def fit(args) -> None:
     """``mesg fit``: a stable rational model of one measured path, printed and written."""
     if args.max_order is not None and not args.auto:
@@ -201,6 +231,11 @@ def _report(args, inp: str, out: str, f, h, model, named: dict | None = None) ->
                  "(the poles still move: the model is the last iterate)")
     stable = (f"stable: all {model.order} poles in the left half plane" if model.stable
               else "NOT stable")
+    warnings = [between_points_text(r) for r in model.between_points]
+    if not model.converged:
+        warnings.insert(0, not_converged_text(model))
+        sys.stderr.write(f"mesg: warning: fit {name} {inp}->{out}: "
+                         f"{not_converged_text(model)}\n")
     lines = [f"fit {name} {inp}->{out}: {model.points} points {model.f_min_hz:g}-"
              f"{model.f_max_hz:g} Hz, {args.weight} weighting"
              + (f"; measured on {_measured_on(named)} (the file's header)" if named else ""),
@@ -211,7 +246,8 @@ def _report(args, inp: str, out: str, f, h, model, named: dict | None = None) ->
              f"(largest at {model.worst_hz:.6g} Hz)",
              f"  {stable}; {converged}",
              "  poles:", *_pole_lines(model),
-             f"  d = {model.d:.6g}"]
+             f"  d = {model.d:.6g}",
+             *(f"  warning: {w}" for w in warnings)]
     if model.candidates:
         lines.append("  orders tried (weighted rms residual): " + ", ".join(
             f"{n}: {r:.3g}" for n, r in model.candidates))
@@ -236,7 +272,7 @@ def _report(args, inp: str, out: str, f, h, model, named: dict | None = None) ->
         figure = comparison_figure(
             [ComparedPath(f"{inp}→{out}", f, h, model.evaluate(f), dense,
                           model.evaluate(dense))],
-            f"{name} {inp}→{out}: rational fit, order {model.order} (model = fit)")
+            _figure_title(name, inp, out, model))
         write_atomic(args.plot, render(figure, figure_format(args.plot)))
         written.append(args.plot)
     if written:

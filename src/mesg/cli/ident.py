@@ -212,6 +212,105 @@ def _taken_text(args, taken: dict[str, str]) -> str:
         f"{', '.join(options)} ({file})" for file, options in by_file.items()) + "\n"
 
 
+#: How a composed parameter set's name joins its files (:func:`mesg.params.load_params`
+#: with a base: ``"g.toml + nom18k.toml"``).
+COMPOSED = " + "
+#: The name of the embedded Table 1 set.
+TABLE_1 = "default (seed Table 1)"
+#: Differences listed in the nominal-mismatch warning, at most.
+MAX_DIFFERENCES = 3
+
+
+def recorded_sets(file: str, metadata: dict) -> tuple[str, str, str] | None:
+    """The true plant's and the nominal set's names that made ``file``, and where they
+    were read: its ``# parameters``/``# nominal`` header lines, else the ``summary.json``
+    a sweep wrote beside its ``frf.csv`` (``"loop": {"parameters", "nominal"}``); None
+    when neither names them."""
+    from mesg.io.file_loop import parameter_sets
+
+    sets = parameter_sets(metadata)
+    if sets is not None:
+        return (*sets, "its header")
+    summary = Path(file).parent / "summary.json"
+    if Path(file).name != "frf.csv" or not summary.is_file():
+        return None
+    import json
+
+    try:
+        loop = json.loads(summary.read_text(encoding="utf-8")).get("loop")
+    except (OSError, ValueError, AttributeError):
+        return None
+    sets = parameter_sets(loop) if isinstance(loop, dict) else None
+    return None if sets is None else (*sets, str(summary))
+
+
+def _composed_set(name: str, beside: Path):
+    """The parameter set a composed name reads as (``a.toml + b.toml``: b over a), each
+    file found from the working directory or from ``beside`` and its parent (where a
+    sweep's folder sits); None when a part cannot be read."""
+    from mesg.errors import MesgError
+    from mesg.params import load_params
+
+    params = None
+    for part in name.split(COMPOSED):
+        if part == TABLE_1:
+            params = load_params(None, base=params)
+            continue
+        found = next((c for c in (Path(part), beside / part, beside.parent / part)
+                      if c.is_file()), None)
+        if found is None:
+            return None
+        try:
+            params = load_params(found, base=params)
+        except MesgError:
+            return None
+    return params
+
+
+def _differences(recorded: dict, assumed: dict, prefix: str = "") -> list[str]:
+    """The entries of two :meth:`mesg.params.GyroParams.to_mapping` that differ, as
+    ``controller.lead_ratio 30 against 15 assumed`` (the file's value first)."""
+    found = []
+    for key in sorted(set(recorded) | set(assumed)):
+        a, b = recorded.get(key), assumed.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            found += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            found.append(f"{prefix}{key} {'none' if a is None else format_value(a)} "
+                         f"against {'none' if b is None else format_value(b)} assumed")
+    return found
+
+
+def format_value(value) -> str:
+    """A parameter value in a warning: a number to 6 digits, a pair as [x, y]."""
+    if isinstance(value, list):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def nominal_mismatch(file: str, metadata: dict, nominal) -> str | None:
+    """The one-line warning when ``file`` names a nominal set (:func:`recorded_sets`)
+    other than ``nominal``, the one identify is about to assume; None when they are the
+    same set (by name, or by value when the named files can be read)."""
+    recorded = recorded_sets(file, metadata)
+    if recorded is None or recorded[1] == nominal.source:
+        return None
+    _, name, where = recorded
+    composed = _composed_set(name, Path(file).parent)
+    if composed is not None:
+        differ = _differences(composed.to_mapping(), nominal.to_mapping())
+        if not differ:
+            return None
+        how = ("; they differ in " + "; ".join(differ[:MAX_DIFFERENCES])
+               + (f" and {len(differ) - MAX_DIFFERENCES} more" if len(differ) >
+                  MAX_DIFFERENCES else ""))
+    else:
+        how = " (its files cannot be read here to compare the values)"
+    return (f"mesg: warning: {file} was measured with the DSP built from {name} ({where}), "
+            f"identify assumes {nominal.source}{how}; --nominal is applied over --params: "
+            "give both so that they compose to the set the loop ran with\n")
+
+
 def _check_test(file: str, test: str, named, experiment) -> None:
     """Refuse a ``--test`` whose loop is not the one the file's header names."""
     if not named:
@@ -309,6 +408,9 @@ def identify(args) -> None:
             measured, test, path=path, uncertainty=uncertainty, options=base,
             stiffness_comp=k, digital=options, name=file, nyquist_hz=nyquist)
         _check_test(file, test, loop, experiment)
+        mismatch = nominal_mismatch(file, measured.metadata, nominal)
+        if mismatch is not None:
+            sys.stderr.write(mismatch)
         if dropped:
             sys.stderr.write(f"mesg: {file}: {dropped} of {measured.frequency_hz.size} points "
                              "left out (not finite, zero, or at or above the DSP's Nyquist "
@@ -345,22 +447,31 @@ def _count(n: int, noun: str) -> str:
 
 def report_text(result, experiments, args) -> str:
     """The printed report: estimates with intervals, correlations, misfits."""
+    from mesg.ident.greybox import interval_digits, statistic_name
     from mesg.ident.parameters import parameter
     points = sum(e.points for e in experiments)
+    # each row with the digits that tell its interval's ends from its estimate
+    texts = []
+    for v, lo, hi in zip(result.values, result.lower, result.upper, strict=True):
+        d = interval_digits(float(v), float(lo), float(hi), minimum=6)
+        texts.append((f"{v:.{d}g}", f"{lo:.{d}g}", f"{hi:.{d}g}"))
+    width = [max(len(t[k]) for t in texts) for k in range(3)]
+    width[0] = max(width[0], 14)
+    interval_width = max(29, width[1] + width[2] + 4)
     lines = [f"identified {', '.join(result.names)} from {len(experiments)} file"
              f"{'s' if len(experiments) > 1 else ''} ({points} points, "
              f"{_count(sum(len(e.paths) for e in experiments), 'path')}); the DSP designed "
-             "from "
-             f"{args.nominal or args.params or 'Table 1'}",
-             f"  {'parameter':<10} {'start':>12} {'estimate':>14} "
-             f"{'95 % interval':>29}  {'rel. std':>9}  unit"]
-    for name, unit, s, v, lo, hi, r, linear in zip(
-            result.names, result.units, result.start_values, result.values, result.lower,
-            result.upper, result.relative_std, result.linear, strict=True):
+             f"from {result.nominal.source}",
+             f"  {'parameter':<10} {'start':>12} {'estimate':>{width[0]}} "
+             f"{'95 % interval':>{interval_width}}  {'rel. std':>9}  unit"]
+    for name, unit, s, (v, lo, hi), r, linear in zip(
+            result.names, result.units, result.start_values, texts, result.relative_std,
+            result.linear, strict=True):
         mark = " " if linear else "*"
         spread = f"{r:>9.2g}" if parameter(name).log else f"{'abs ' + format(r, '.2g'):>9}"
-        lines.append(f"  {name:<10} {s:>12.5g} {v:>14.8g} [{lo:>12.6g}, {hi:>12.6g}]{mark} "
-                     f"{spread}  {unit}")
+        ends = f"[{lo:>{width[1]}}, {hi:>{width[2]}}]"
+        lines.append(f"  {name:<10} {s:>12.5g} {v:>{width[0]}} {ends:>{interval_width}}"
+                     f"{mark} {spread}  {unit}")
     if not result.linear.all():
         lines.append("  * approximate: the residual does not rise at the interval's ends as the "
                      "linearised model says (the response bends within it); measure more to "
@@ -372,15 +483,22 @@ def report_text(result, experiments, args) -> str:
     if strong:
         lines.append("  strongly correlated (|r| > 0.9): " + ", ".join(
             f"{a}-{b} {r:+.3f}" for a, b, r in strong))
-    lines.append(f"  fit: reduced chi-square {result.reduced_chi2:.4g} ({result.dof} degrees "
-                 f"of freedom), Jacobian condition {result.condition:.3g}, "
+    if result.stated_reduced_chi2 is not None:
+        statistic = (f"reduced chi-square {result.stated_reduced_chi2:.4g} against the "
+                     "stated uncertainties (as each file's below), "
+                     f"{result.reduced_chi2:.4g} with the Student-t weights of the fit "
+                     "(which scale the intervals)")
+    else:
+        statistic = f"{statistic_name(False)} {result.reduced_chi2:.4g}"
+    lines.append(f"  fit: {statistic}; {result.dof} degrees "
+                 f"of freedom, Jacobian condition {result.condition:.3g}, "
                  f"{result.evaluations} model evaluations, {len(result.starts)} starts "
                  f"(best: {min(result.starts, key=lambda s: s.cost).label})")
     for note in result.understated:
         lines.append(f"  note: {note}")
     for e in result.experiments:
-        chi = f", reduced chi-square {e.reduced_chi2:.3g}" if e.reduced_chi2 is not None \
-            else ""
+        chi = (f", reduced chi-square {e.reduced_chi2:.3g} against its stated uncertainties"
+               if e.reduced_chi2 is not None else "")
         lines.append(f"  {e.name} ({e.test}, {e.points} points): misfit {e.rms_db:.3g} dB, "
                      f"{e.rms_deg:.3g} deg rms (max {e.max_db:.3g} dB, {e.max_deg:.3g} deg; "
                      f"start {e.start_rms_db:.3g} dB, {e.start_rms_deg:.3g} deg){chi}; "
@@ -391,17 +509,21 @@ def report_text(result, experiments, args) -> str:
 def _write_outputs(args, result, experiments, decision=None) -> None:
     written = []
     if args.out:
+        from mesg.ident.greybox import interval_digits
         from mesg.io.atomic import write_atomic
         from mesg.params.writing import params_toml
 
+        estimates = []
+        for n, u, v, lo, hi, linear in zip(result.names, result.units, result.values,
+                                           result.lower, result.upper, result.linear,
+                                           strict=True):
+            d = interval_digits(float(v), float(lo), float(hi), minimum=6)
+            estimates.append(f"{n} = {v:.{max(d, 10)}g} {u}, 95 % [{lo:.{d}g}, {hi:.{d}g}]"
+                             + ("" if linear else " (approximate: asymmetric)"))
         header = (f"Identified by mesg identify from {', '.join(args.files)}\n"
                   f"(tests: {args.test}; free: {', '.join(result.names)}; the DSP designed "
-                  f"from {args.nominal or args.params or 'Table 1'}).\n"
-                  + "\n".join(f"{n} = {v:.10g} {u}, 95 % [{lo:.6g}, {hi:.6g}]"
-                              + ("" if linear else " (approximate: asymmetric)")
-                              for n, u, v, lo, hi, linear in zip(
-                                  result.names, result.units, result.values, result.lower,
-                                  result.upper, result.linear, strict=True))
+                  f"from {result.nominal.source}).\n"
+                  + "\n".join(estimates)
                   + "".join(f"\nnote: {note}" for note in result.understated))
         write_atomic(args.out, params_toml(result.estimate, header))
         written.append(args.out)
@@ -521,12 +643,12 @@ def retune_text(result, args) -> str:
     """The printed comparison of the three designs."""
     import numpy as np
 
-    names = {"before": args.nominal or args.params or "Table 1",
-             "after": args.identified, "exact": f"the plant {args.params or 'Table 1'}"}
+    plant = result.design("exact").nominal.source
     f = result.frequency_hz
-    lines = [f"retune on the virtual bench (plant: {args.params or 'Table 1'}), "
+    lines = [f"retune on the virtual bench (plant: {plant}), "
              f"{f.size} points {f[0]:g}-{f[-1]:g} Hz; the DSP built from: "
-             + "; ".join(f"{d.label} {names[d.label]}" for d in result.designs)]
+             + "; ".join(f"{d.label} " + (f"the plant {plant}" if d.label == "exact" else
+                                          d.nominal.source) for d in result.designs)]
     for d in result.designs:
         flag = "" if d.stable else " (UNSTABLE LOOP: its couplings are not measured)"
         lines.append(f"  {d.label}: {_stability_text(d)}{flag}")

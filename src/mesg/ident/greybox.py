@@ -201,12 +201,76 @@ class FitSettings:
 
 @dataclass(frozen=True)
 class StartOutcome:
-    """One start of the search: where it began, where it ended, its cost."""
+    """One start of the search: where it began, where it ended, its cost.
+
+    Attributes
+    ----------
+    label : str
+    cost : float
+        Half the weighted residual sum of squares where the start's search ended
+        (scipy's ``least_squares`` cost).
+    converged : bool
+    evaluations : int
+    reduced_chi2 : float
+        The same per degree of freedom, ``2 cost / (2 M - n)``: with stated
+        uncertainties the reduced chi-square against them (comparable with
+        :attr:`Identification.stated_reduced_chi2`), else the residual variance of
+        log-magnitude and phase (:func:`statistic_name`).
+    """
 
     label: str
     cost: float
     converged: bool
     evaluations: int
+    reduced_chi2: float = math.nan
+
+
+def statistic_name(weighted: bool) -> str:
+    """What a residual sum of squares per degree of freedom is called: a reduced
+    chi-square against stated uncertainties (``weighted``), else the residual variance of
+    ln H (its real part the log-magnitude in nepers, its imaginary part the phase in
+    rad)."""
+    return "reduced chi-square" if weighted else "residual variance of ln H"
+
+
+def interval_digits(value: float, lower: float, upper: float, minimum: int = 3) -> int:
+    """The significant digits that print ``value`` and the ends of its interval
+    ``[lower, upper]`` as different numbers: two more than the decades between the
+    value and its nearer end (at least ``minimum``, at most 17, the digits of a double).
+
+    >>> interval_digits(7.17e-13, 7.17e-13 * (1 - 1e-9), 7.17e-13 * (1 + 2e-9))
+    11
+    """
+    values = (value, lower, upper)
+    if not all(math.isfinite(v) for v in values):
+        return minimum
+    nearer = min(abs(value - lower), abs(upper - value))
+    scale = max(abs(value), abs(lower), abs(upper))
+    digits = minimum
+    if nearer > 0 and scale > 0:
+        # (less a hair, so that an exact power of ten is not a decade more)
+        digits = max(minimum, math.ceil(math.log10(scale / nearer) - 1e-6) + 2)
+    digits = min(digits, 17)
+    while digits < 17 and (f"{lower:.{digits}g}" == f"{value:.{digits}g}" or
+                           f"{upper:.{digits}g}" == f"{value:.{digits}g}"):
+        digits += 1  # an end that rounding still merges with the value
+    return digits
+
+
+def interval_text(value: float, lower: float, upper: float, minimum: int = 3) -> str:
+    """``value [lower, upper]`` with :func:`interval_digits` digits."""
+    d = interval_digits(value, lower, upper, minimum)
+    return f"{value:.{d}g} [{lower:.{d}g}, {upper:.{d}g}]"
+
+
+def residual_change_text(before: float, after: float) -> str:
+    """How a residual sum of squares went from ``before`` to ``after``, in words:
+    ``falls by 1.23 %``, ``rises by 0.03 %``, or ``does not change`` when the change
+    rounds to 0.00 %."""
+    change = 100 * (1 - after / before) if before > 0 else 0.0
+    if f"{abs(change):.2f}" == "0.00":
+        return "does not change"
+    return f"{'falls' if change > 0 else 'rises'} by {abs(change):.2f} %"
 
 
 @dataclass(frozen=True)
@@ -592,15 +656,21 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
                       for name in names])
         starts.append((f"random start {k + 1}", u))
     outcomes, best = [], None
+    dof_of_start = problem.size - n
+    weighted_fit = all(e.sigma is not None for e in experiments)
     for label, u in starts:
         u = np.clip(u, lower + 1e-12, upper - 1e-12)
         fit = least_squares(problem.residuals, u, bounds=(lower, upper), method="trf",
                             x_scale=1.0, ftol=1e-12, xtol=1e-12, gtol=1e-12,
                             max_nfev=settings.max_iterations)
         converged = bool(fit.status > 0)
-        outcomes.append(StartOutcome(label, float(fit.cost), converged, int(fit.nfev)))
+        reduced = 2 * float(fit.cost) / dof_of_start
+        outcomes.append(StartOutcome(label, float(fit.cost), converged, int(fit.nfev),
+                                     reduced))
         if progress is not None:
-            progress(f"start from {label}: cost {fit.cost:.6g}"
+            against = " against the stated uncertainties" if weighted_fit else ""
+            progress(f"start from {label}: ends at {statistic_name(weighted_fit)} "
+                     f"{reduced:.4g}{against}"
                      f"{'' if converged else ' (not converged)'}, {fit.nfev} solver "
                      "evaluations")
         if converged and (best is None or fit.cost < best.cost):
@@ -608,7 +678,8 @@ def identify(experiments: Sequence[Experiment], start: GyroParams, *,
     if best is None:
         raise IdentificationError(
             f"identify: no start converged in {settings.max_iterations} iterations "
-            f"({len(starts)} starts; best cost {min(o.cost for o in outcomes):.3g}); "
+            f"({len(starts)} starts; best {statistic_name(weighted_fit)} "
+            f"{min(o.reduced_chi2 for o in outcomes):.3g}); "
             "raise the iterations, give a closer start (--params) or free fewer parameters")
     original = problem.experiments
     u, understated = _reweight_understated(problem, best.x, lower, upper, settings,
@@ -1051,10 +1122,12 @@ def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
     k = freed.names.index("delay")
     estimate = float(freed.values[k])
     kept = p_value < DELAY_TEST_LEVEL and abs(estimate - delay0) > MIN_DELAY_CHANGE
-    interval = f"{estimate:.4g} samples [{freed.lower[k]:.4g}, {freed.upper[k]:.4g}]"
+    interval = interval_text(estimate, float(freed.lower[k]), float(freed.upper[k]), 4)
+    interval = interval.replace(" [", " samples [", 1)
+    change = residual_change_text(rss_without, rss_with)
     if kept:
-        text = (f"delay fitted: {interval}, the start's {delay0:g}; the residual falls by "
-                f"{100 * (1 - rss_with / rss_without):.2f} % (F-test p = {p_value:.2g})")
+        text = (f"delay fitted: {interval}, the start's {delay0:g}; the residual {change} "
+                f"(F-test p = {p_value:.2g})")
         starts = np.append(without.start_values, delay0)
         chosen = replace(freed, start=start, start_values=starts, started=without.started,
                          experiments=tuple(
@@ -1068,8 +1141,8 @@ def identify_with_delay(experiments: Sequence[Experiment], start: GyroParams, *,
                                      float(freed.upper[k]), p_value, text)
     why = (f"it moves by only {abs(estimate - delay0):.2g} samples (less than "
            f"{MIN_DELAY_CHANGE:g})" if p_value < DELAY_TEST_LEVEL else
-           f"the residual falls by {100 * (1 - rss_with / rss_without):.2f} % only (F-test "
-           f"p = {p_value:.2g})")
+           f"the residual {change}{' only' if change.startswith('falls') else ''} "
+           f"(F-test p = {p_value:.2g})")
     text = (f"delay held at {delay0:g} samples: freed, it comes to {interval}, but {why}: "
             "the data do not need it")
     return without, DelayDecision(False, estimate, float(freed.lower[k]),
