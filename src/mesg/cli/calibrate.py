@@ -643,6 +643,16 @@ def _increase_lines(r, pct: str) -> list[str]:
     return lines
 
 
+def _chi2_text(identification) -> str:
+    """The fit's statistics, each named: against the stated uncertainties and with the
+    Student-t weights of the fit (which scale the intervals)."""
+    fitted = f"{identification.reduced_chi2:.4g} with the Student-t weights of the fit"
+    if identification.stated_reduced_chi2 is None:
+        return f"; residual variance of ln H {identification.reduced_chi2:.4g}"
+    return (f"; reduced chi-square {identification.stated_reduced_chi2:.4g} against the "
+            f"stated uncertainties, {fitted}")
+
+
 def report_text(result, sources, args, truth: tuple[float, float] | None = None) -> str:
     """The printed report: k* per axis (or the one k*) with its interval, the scores,
     the stiffness increase."""
@@ -655,11 +665,11 @@ def report_text(result, sources, args, truth: tuple[float, float] | None = None)
     ks = ", ".join(f"{k:g}" for k in r.ratios)
     lines = [f"stiffness calibration from {len(sources)} closed-loop sweep"
              f"{'s' if len(sources) > 1 else ''} ({paths} at k = {ks}); the DSP "
-             f"designed from {args.nominal or args.params or 'Table 1'}",
+             f"designed from {r.identification.nominal.source}",
              f"  fitted {', '.join(r.names)}"
              + (f"; held at the nominal (not determined): {', '.join(r.held)}" if r.held
                 else "")
-             + f"; reduced chi-square {r.identification.reduced_chi2:.4g}"]
+             + _chi2_text(r.identification)]
     lines += _one_k_lines(r, pct, truth) if r.one_k_star is not None else \
         _per_axis_lines(r, pct, truth)
     low, high = r.band_hz
@@ -694,7 +704,7 @@ def _header(result, sources, args) -> str:
     lines = [f"Stiffness compensation calibrated by mesg calibrate stiffness from "
              f"{', '.join(sources)}",
              f"(k = {', '.join(f'{k:g}' for k in r.ratios)}; the DSP designed from "
-             f"{args.nominal or args.params or 'Table 1'}; fitted {', '.join(r.names)}"
+             f"{r.identification.nominal.source}; fitted {', '.join(r.names)}"
              + (f"; held {', '.join(r.held)}" if r.held else "") + ")."]
     if r.one_k_star is not None:
         k, low, high = r.one_k_star
