@@ -5,7 +5,8 @@ Tustin DSP loop is unstable), the matplotlib figure (:mod:`mesg.plots`) and the 
 specs (:mod:`mesg.report.interactive`) are read back and compared with each other and
 with the model: the same curves, markers and reference lines (labels, counts, data),
 the same legend entries, floor bands, stability flags, titles and axes; the pole map
-has a panel for each of its nine loops in both, the marginal one flagged.
+has a panel for each of its nine loops in both, the marginal one flagged; the seed's
+figures are drawn on Table 1's figures and on no other gyro's, in both.
 
 The specs keep :data:`~mesg.report.interactive.DIGITS` significant digits (the page's
 size): a spec's number is compared with the exact rounding of the static figure's.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections import Counter
 from pathlib import Path
 
@@ -25,6 +27,7 @@ from mesg.claims import FLOOR_DB, NOT_EVIDENCE
 from mesg.errors import ConfigurationError, NotFoundError
 from mesg.figures import FIGURE_NAMES, FIGURES, figure_model
 from mesg.figures import model as fm
+from mesg.figures.curves import shows_seed
 from mesg.figures.model import FAINT_OPACITY, FigureModel, Panel, db_panel
 from mesg.figures.studies import loop_name
 from mesg.guard import LoopStability
@@ -32,6 +35,7 @@ from mesg.plots import FIGURES as STATIC
 from mesg.plots import draw
 from mesg.report import interactive
 from mesg.reproduction import seed_loop
+from mesg.seed import is_table1
 
 OTHER = Path(__file__).resolve().parent.parent / "data" / "other_gyro.toml"
 
@@ -308,6 +312,77 @@ def test_the_pole_map_has_nine_loops_in_both(rep, drawn):
         verdict = NOT_EVIDENCE if rep.loop_status(options).unstable else report.verdict
         assert f"{loop_name(options)}\n{verdict}" in titles
     assert [p.cell for p in model.panels] == sorted(p.cell for p in model.panels)
+
+
+# --- the seed's figures: on Table 1's figures only -------------------------------------------
+
+#: per figure, how many seed figures (markers and lines, role "seed") each panel has on
+#: Table 1: Fig. 4's abstract and conclusion; the scale factor's seed line; the mismatch
+#: study's simulated and measured attenuations; the DSP floor's attenuations (1 Hz, 10 Hz)
+#: and rate couplings; the excitation limit. None on another gyro.
+SEED_ITEMS = {"fig4_rate_coupling": [2, 2], "scale_factor": [1, 1], "mismatch": [2, 2],
+              "digital_floor": [3, 2], "max_excitation": [1]}
+
+
+def _seed_labels(panel: Panel) -> list[str]:
+    return ([m.label for m in panel.markers if m.role == "seed"]
+            + [r.label for r in panel.references if r.role == "seed"])
+
+
+SEED_FIGURE_LABEL = re.compile(r"^seed (abstract|conclusion|simulated|measured|[0-9.]+ )"
+                               r"|^seed:|^hypothesis|for the seed's")
+
+
+def _seedlike(label: str) -> bool:
+    """A label that names a seed figure or a hypothesis aimed at one (not "the seed's
+    curve", "seed D" or "seed O(s)", which name loops and designs)."""
+    return SEED_FIGURE_LABEL.search(label) is not None
+
+
+@pytest.mark.parametrize("name", FIGURE_NAMES)
+def test_the_seed_figures_are_drawn_for_table1_only_in_both(rep, drawn, name):
+    """Table 1: each figure's seed figures, in the model and drawn by both renderers at
+    the model's values; another gyro (tests/data/other_gyro.toml): none in the model,
+    no hypothesis aimed at them, and no such label in either rendering."""
+    table1 = is_table1(rep.params)
+    expected = SEED_ITEMS.get(name, [0] * len(drawn[name][0].panels))
+    for count, (panel, ax, (traces, shapes, _, _, _)) in zip(expected, _panels(drawn, name),
+                                                            strict=True):
+        static, spec = _static_items(ax), _spec_items(traces, shapes)
+        labels = _seed_labels(panel)
+        assert len(labels) == (count if table1 else 0), (name, panel.title, labels)
+        for label in labels:
+            assert label in static and label in spec, (name, label)
+        legend = [t.get_text() for t in ax.get_legend().get_texts()] if ax.get_legend() else []
+        drawn_seedlike = {label for label in [*static, *spec, *legend] if _seedlike(label)}
+        if table1:
+            assert set(labels) <= drawn_seedlike
+        else:
+            assert not drawn_seedlike, (name, drawn_seedlike)
+            assert not [m for m in panel.markers if m.role == "hypothesis"]
+    if name == "mismatch" and table1:  # Table 1's hypotheses are marked, and keyed
+        assert any(m.role == "hypothesis" for p in drawn[name][0].panels for m in p.markers)
+        assert all(any(k.label.startswith("hypothesis") for k in p.keys)
+                   for p in drawn[name][0].panels)
+
+
+def test_the_seed_figures_follow_the_values_not_the_file_name(table1_reproduction):
+    """Table 1's values under another name still get the seed's markers; Table 1 with one
+    value moved by 1e-6 does not."""
+    params = table1_reproduction.params
+    renamed = dataclasses.replace(params, source="elsewhere/my_gyro.toml")
+    assert is_table1(renamed) and shows_seed(dataclasses.replace(table1_reproduction,
+                                                                 params=renamed))
+    moved = dataclasses.replace(params, electronics=dataclasses.replace(
+        params.electronics, Kv=tuple(v * (1 + 1e-6) for v in params.electronics.Kv)))
+    moved_rep = dataclasses.replace(table1_reproduction, params=moved)
+    assert not shows_seed(moved_rep)
+    for build in (dict(FIGURES)["fig4_rate_coupling"], dict(FIGURES)["max_excitation"]):
+        model = build(moved_rep)
+        assert not any(_seed_labels(p) for p in model.panels)
+        ax = draw(model).axes[0]
+        assert not [line for line in ax.get_lines() if _seedlike(line.get_label())]
+        assert not [t for t in interactive.plots_of(model)[0].data if _seedlike(t["name"])]
 
 
 # --- injected cases: both renderers follow the model ------------------------------------------

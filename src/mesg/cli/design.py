@@ -141,7 +141,8 @@ def robustness(args) -> int:
 
         grid = stability_map(nominal, design, options, box, names, map_points,
                              args.domain, digital, plant)
-        write_map_png(grid, args.out, f"{nominal.source}, inner decoupler {args.inner}")
+        write_map_png(grid, args.out, f"{nominal.source}, inner decoupler {args.inner}",
+                      plant=plant, nominal=nominal)
         summary["map"] = {"dimensions": list(names), "file": args.out,
                           "unstable_fraction": float(np.mean(grid.damping <= 0))}
     if args.format == "json":

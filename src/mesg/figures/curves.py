@@ -8,6 +8,15 @@ Every curve is labelled with the stability of the loop it came from
 dB panel follows the floor rule (:func:`~mesg.figures.model.db_panel`), and the seed's
 figures are markers where the seed states them. The pole map and the studies (mismatch,
 DSP, excitation, design comparison) are in :mod:`mesg.figures.studies`.
+
+The seed's figures (its measured and simulated couplings, attenuations, scale factor,
+excitation limit, and the mismatch hypotheses that aim at them) are drawn only when the
+parameter set is the seed's Table 1 (:func:`shows_seed`, comparing the rotor's and
+electronics' values, not the file's name). They were measured or simulated on the
+seed's gyro: beside another gyro's curves they would invite a comparison that means
+nothing, and would widen the axes to values that gyro never reaches. The claims table
+keeps its seed column for every set (a comparison asked for, and labelled as such); a
+figure is read by eye, so it shows only what belongs to the gyro it draws.
 """
 
 from __future__ import annotations
@@ -38,7 +47,7 @@ from mesg.reproduction import (
     suspension_stiffness,
 )
 from mesg.response import db, rate_coupling_db
-from mesg.seed import SEED
+from mesg.seed import SEED, is_table1
 
 FREQUENCY = Axis("frequency (Hz)", "log")
 ABSTRACT_DB = (SEED["coupling_kc_only_abstract_db"].value,
@@ -46,6 +55,14 @@ ABSTRACT_DB = (SEED["coupling_kc_only_abstract_db"].value,
 CONCLUSION_DB = (SEED["coupling_kc_only_conclusion_db"].value,
                  SEED["coupling_full_conclusion_db"].value)
 BLACK, RED = "#000000", "#d62728"
+
+
+def shows_seed(rep: Reproduction) -> bool:
+    """The seed's figures belong on ``rep``'s figures: its parameter set is the seed's
+    Table 1 (:func:`mesg.seed.is_table1`: the rotor and electronics values; the controller
+    specification and the DSP may differ, since the seed's numbers are still of the
+    same gyro)."""
+    return is_table1(rep.params)
 
 
 def seed_markers(label: str, x: tuple[float, ...], y: tuple[float, ...], symbol: str,
@@ -79,11 +96,14 @@ _FIG4_STYLES = (Style(PALETTE[0], "dot", 3.2, 0.5), Style(PALETTE[1]),
 
 def fig4_rate_coupling(rep: Reproduction) -> FigureModel:
     """Seed Fig. 4: cross-axis rate coupling without decoupling, inner, inner + outer, in
-    both formulations, the seed's abstract and conclusion figures at 1 Hz."""
-    marks = (seed_markers("seed abstract (1 Hz)", (1.0, 1.0), ABSTRACT_DB, "triangle-down",
-                          BLACK, ("seed abstract, Kc only", "seed abstract, full")),
-             seed_markers("seed conclusion (1 Hz)", (1.0, 1.0), CONCLUSION_DB, "triangle-up",
-                          RED, ("seed conclusion, Kc only", "seed conclusion, full")))
+    both formulations, and for Table 1 the seed's abstract and conclusion figures at 1 Hz."""
+    marks = ()
+    if shows_seed(rep):
+        marks = (seed_markers("seed abstract (1 Hz)", (1.0, 1.0), ABSTRACT_DB, "triangle-down",
+                              BLACK, ("seed abstract, Kc only", "seed abstract, full")),
+                 seed_markers("seed conclusion (1 Hz)", (1.0, 1.0), CONCLUSION_DB,
+                              "triangle-up", RED,
+                              ("seed conclusion, Kc only", "seed conclusion, full")))
     panels = []
     for column, model in enumerate(("paper", "rigid-body")):
         curves = []
@@ -186,13 +206,13 @@ _SCALE_STYLES = {"paper": Style(PALETTE[0], width=1.4),
 def scale_factor(rep: Reproduction) -> FigureModel:
     """Scale factor |rate_x → drive_y| in both formulations (the paper form's λ/s), and
     each one's deviation from H/Kv_y (the y torquer rebalances a rate about x), where
-    the formulations and the seed's figure part."""
+    the formulations (and, for Table 1, the seed's figure) part."""
     to_dps = math.pi / 180 * 1e3
     kv = rep.params.electronics.Kv
     ideal = rep.params.rotor.H / kv[1] * to_dps
     name = "H/Kv" if kv[0] == kv[1] else "H/Kv_y"
-    seed = SEED["scale_factor_mv_per_dps"].value
-    seed_pct = 100 * (seed / ideal - 1)
+    seed = SEED["scale_factor_mv_per_dps"].value if shows_seed(rep) else None
+    seed_pct = 0.0 if seed is None else 100 * (seed / ideal - 1)
     absolute, deviation = [], []
     rigid_flat = 0.0
     for model in ("paper", "rigid-body"):  # the rigid body drawn last: on top
@@ -207,10 +227,12 @@ def scale_factor(rep: Reproduction) -> FigureModel:
             rigid_flat = float(np.max(np.abs(relative[frf.frequency_hz <= 10.0]), initial=0.0))
     limit = max(5.0, 5.0 * math.ceil(1.3 * max(abs(seed_pct), rigid_flat) / 5.0))
 
-    def references(reference: float, seed_value: float) -> tuple[Reference, ...]:
-        return (Reference("y", reference, f"{name} = {ideal:.2f}", Style(BLACK, "dot", 0.9)),
-                Reference("y", seed_value, f"seed {seed:g} ({seed_pct:+.2f} %)",
-                          Style(RED, "dash", 0.9), role="seed"))
+    def references(reference: float, seed_value: float | None) -> tuple[Reference, ...]:
+        ideal_line = Reference("y", reference, f"{name} = {ideal:.2f}", Style(BLACK, "dot", 0.9))
+        if seed is None:
+            return (ideal_line,)
+        return (ideal_line, Reference("y", seed_value, f"seed {seed:g} ({seed_pct:+.2f} %)",
+                                      Style(RED, "dash", 0.9), role="seed"))
 
     panels = (log_panel("scale factor", absolute, FREQUENCY, "scale factor (mV/(°/s))",
                         references=references(ideal, seed), cell=(0, 0)),

@@ -7,6 +7,11 @@ The pole map has a panel for every loop with a stability report
 formulations and the full loop of the rigid body with its own O, which is marginal),
 one row per formulation; each panel's title carries its loop's verdict, flagged as
 the curves' labels are.
+
+As in :mod:`mesg.figures.curves`, the seed's figures (the attenuations it simulated and
+measured, its rate couplings, its excitation limit) and the mismatch hypotheses that aim
+at them are drawn only for the seed's Table 1 (:func:`~mesg.figures.curves.shows_seed`):
+they are numbers of the seed's gyro, not of another one.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from mesg.figures.curves import (
     FREQUENCY,
     RED,
     seed_markers,
+    shows_seed,
 )
 from mesg.figures.model import (
     PALETTE,
@@ -190,14 +196,16 @@ def pole_map(rep: Reproduction) -> FigureModel:
 # --- the mismatch study ---------------------------------------------------------------------
 
 MISMATCH_MAX_DB = 160.0  # attenuation beyond this is no error the seed's 14-17 dB approach
-_KEYS = (Key("hypothesis, stable loops", BLACK, symbol="circle"),
-         Key(f"hypothesis, {NOT_EVIDENCE}", BLACK, symbol="x"),
-         Key("unstable loop", BLACK, style=Style(BLACK, "dot", 0.9)))
+_HYPOTHESIS_KEYS = (Key("hypothesis, stable loops", BLACK, symbol="circle"),
+                    Key(f"hypothesis, {NOT_EVIDENCE}", BLACK, symbol="x"))
+_UNSTABLE_KEY = Key("unstable loop", BLACK, style=Style(BLACK, "dot", 0.9))
 
 
 def mismatch(rep: Reproduction) -> FigureModel:
     """Position-coupling attenuation at 1 Hz vs error of each nominal parameter, under-
-    and over-estimates; stable loops solid, every loop dotted, hypotheses marked."""
+    and over-estimates; stable loops solid, every loop dotted; for Table 1 the seed's
+    attenuations and the hypotheses (the errors that give them) marked."""
+    seed = shows_seed(rep)
     panels = []
     for column, (sign, side) in enumerate(((-1.0, "under"), (1.0, "over"))):
         curves, markers = [], []
@@ -210,7 +218,7 @@ def mismatch(rep: Reproduction) -> FigureModel:
                        curve(f"{result.parameter} (unstable loop)", x, y,
                              Style(color, "dot", 0.9), role="unstable", legend=False,
                              group=result.parameter)]
-            for h in result.hypotheses:
+            for h in result.hypotheses if seed else ():  # aimed at the seed's figures
                 if np.sign(h.relative_error) == sign:
                     status = worst(h.stability)
                     markers.append(Markers(
@@ -222,12 +230,13 @@ def mismatch(rep: Reproduction) -> FigureModel:
         seeds = tuple(Reference("y", value, f"seed {label} {value} dB",
                                 Style(BLACK, "dash" if label == "simulated" else "dot", 0.8),
                                 role="seed")
-                      for label, value in SEED_POSITION_ATTENUATION_DB.items())
+                      for label, value in SEED_POSITION_ATTENUATION_DB.items() if seed)
         panels.append(db_panel(f"nominal {side}-estimated", curves,
                                Axis(f"nominal {side}-estimate (%)", "log"),
                                "attenuation at 1 Hz (dB)", floor_side="above",
                                markers=markers, references=seeds, max_db=MISMATCH_MAX_DB,
-                               keys=_KEYS, cell=(0, column)))
+                               keys=(*(_HYPOTHESIS_KEYS if seed else ()), _UNSTABLE_KEY),
+                               cell=(0, column)))
     return FigureModel("mismatch", "Seed Figs. 6, 12 — position-coupling attenuation at 1 Hz "
                        "vs nominal error (solid: stable loops)", tuple(panels), (1, 2))
 
@@ -260,10 +269,10 @@ def _variant_curves(rep: Reproduction, values: dict[str, np.ndarray],
     return out
 
 
-def digital_floor(rep: Reproduction) -> FigureModel:
-    """Decoupling floor of the DSP against the continuous loop, per implementation:
-    Tustin without prewarp, at the crossover and at the nutation; ZOH; matched."""
-    floor = rep.digital_floor
+def _seed_floor_markers() -> tuple[tuple[Markers, ...], tuple[Markers, ...]]:
+    """The seed's figures on the DSP-floor panels: its position-coupling attenuations
+    (simulated and measured at 1 Hz, measured at 10 Hz) and its full-loop rate couplings
+    (abstract and conclusion, 1 Hz)."""
     simulated, measured = SEED_POSITION_ATTENUATION_DB.values()
     position = (seed_markers("seed simulated (1 Hz)", (1.0,), (simulated,), "triangle-down",
                              BLACK),
@@ -274,6 +283,15 @@ def digital_floor(rep: Reproduction) -> FigureModel:
                          BLACK),
             seed_markers("seed conclusion (1 Hz)", (1.0,), (CONCLUSION_DB[1],), "triangle-up",
                          RED))
+    return position, rate
+
+
+def digital_floor(rep: Reproduction) -> FigureModel:
+    """Decoupling floor of the DSP against the continuous loop, per implementation:
+    Tustin without prewarp, at the crossover and at the nutation; ZOH; matched; for
+    Table 1 the seed's attenuations and rate couplings marked."""
+    floor = rep.digital_floor
+    position, rate = _seed_floor_markers() if shows_seed(rep) else ((), ())
     panels = (db_panel("inner loop: position-coupling attenuation by D(s)",
                        _variant_curves(rep, floor.position_attenuation_db, ("stiffness", "inner")),
                        FREQUENCY, "attenuation (dB)", floor_side="above", markers=position,
@@ -290,7 +308,7 @@ def digital_floor(rep: Reproduction) -> FigureModel:
 
 def max_excitation(rep: Reproduction) -> FigureModel:
     """Largest excitation without DAC saturation vs frequency, its two paths, contact,
-    against the seed's 10 mV."""
+    and for Table 1 the seed's 10 mV."""
     limit = rep.excitation
     dac = rep.params.electronics.dac_limit_v
     f = limit.frequency_hz
@@ -304,11 +322,11 @@ def max_excitation(rep: Reproduction) -> FigureModel:
         paths.append(("rotor rim touches", 1e3 * limit.contact_limited_v,
                       Style(PALETTE[3], "dashdot")))
     seed = SEED["max_excitation_mv"].value
+    references = (Reference("y", seed, f"seed: keep below {seed:g} mV",
+                            Style(RED, "dash", 1.2), role="seed"),) if shows_seed(rep) else ()
     panel = log_panel("", [curve(label, f, y, style, limit.stability)
                            for label, y, style in paths],
-                      FREQUENCY, "amplitude (mV peak)",
-                      references=(Reference("y", seed, f"seed: keep below {seed:g} mV",
-                                            Style(RED, "dash", 1.2), role="seed"),))
+                      FREQUENCY, "amplitude (mV peak)", references=references)
     title = "Seed §3.2 — largest excitation without DAC saturation (inner loop, DSP)"
     if not limit.stability.stable:  # the flag on a line of its own: the title is long
         title += "\n" + flagged_label("", limit.stability).strip()
