@@ -212,11 +212,20 @@ def test_lightly_damped_output_pole_is_named_beside_the_table(make_params):
     assert len(lines) == 1, text
     assert f"{f_hz:.5g} Hz, damping {damping:.3g}, decays as exp(-t/{tau_s * 1e3:.3g} ms)" \
         in lines[0]
-    assert "in O, outside the feedback" in lines[0] and "excited by rate" in lines[0]
+    assert "in O, outside the feedback: it rings in the rate output after every change " \
+        "of rate" in lines[0]
     poles = [{"re": -1.0, "im": 2 * np.pi * 10, "frequency_hz": 10.0, "damping": 0.016,
               "block": "inner", "hidden": True, "excited_by": [], "exogenous": False},
              {"re": -100.0, "im": 2 * np.pi * 10, "frequency_hz": 10.0, "damping": 0.85,
               "block": "inner", "hidden": False, "excited_by": ["rate"], "exogenous": False}]
+    # an undamped pole is named so whatever sign rounding left on it (1e-16 either way)
+    for re in (-1e-16, 1e-16):
+        marginal = {**poles[0], "re": re, "damping": -re / (2 * np.pi * 400), "hidden": False,
+                    "block": "outer", "excited_by": ["excite"], "frequency_hz": 400.0,
+                    "im": 2 * np.pi * 400}
+        assert lightly_damped_lines([marginal]) == [
+            "undamped (marginal): 400 Hz, does not decay; in O, outside the feedback: it "
+            "rings in the rate output after every change of excite, and no margin measures it"]
     assert lightly_damped_lines(poles) == [
         "lightly damped: 10 Hz, damping 0.016, decays as exp(-t/1e+03 ms) (10 cycles); a "
         "hidden mode: no input or output of the loop shows it; excited by no input"]

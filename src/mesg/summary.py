@@ -463,30 +463,46 @@ LIGHT_DAMPING = 0.05
 the stability report names it beside the table, whatever the verdict."""
 
 
-def lightly_damped_lines(poles: list[dict]) -> list[str]:
-    """One line per lightly damped (damping ratio below :data:`LIGHT_DAMPING`) stable
-    oscillatory pole pair of a stability summary: where it is, how long it rings, what
-    excites it, and whether the feedback sees it (O is outside the loop: its poles ring
-    in the rate output and no margin measures them)."""
+def lightly_damped_lines(poles: list[dict], period_s: float | None = None) -> list[str]:
+    """One line per lightly damped (damping ratio below :data:`LIGHT_DAMPING`) or
+    undamped oscillatory pole pair of a stability summary (``period_s``: a DSP's, whose
+    ``re``/``im`` are ln(z)/T): where it is, how long it rings, what excites it, and
+    whether the feedback sees it (O is outside the loop: its poles ring in the rate
+    output and no margin measures them). A pole on the stability boundary within the
+    verdict's tolerance is "undamped (marginal)", whatever the sign its rounding left."""
+    import numpy as np
+
+    from mesg.stability import pole_tolerance
+
     lines = []
     for p in poles:
         re, im, damping = p["re"], p["im"], p["damping"]
-        if (re is None or im is None or not im > 0 or not 0 < damping < LIGHT_DAMPING
-                or p["exogenous"]):
+        if re is None or im is None or not im > 0 or p["exogenous"]:
             continue
-        tau_ms = 1e3 / -re
-        cycles = p["frequency_hz"] * tau_ms * 1e-3
+        tolerance = float(pole_tolerance(np.array([complex(re, im)]), period_s)[0])
+        marginal = abs(re) <= tolerance
+        if not marginal and not 0 < damping < LIGHT_DAMPING:
+            continue  # well damped, or unstable (the verdict says so)
+        inputs = " and ".join(p["excited_by"])
         if p["hidden"]:
             where = "a hidden mode: no input or output of the loop shows it"
         elif p["block"] == "outer":
-            where = ("in O, outside the feedback: it rings in the rate output after every "
-                     "rate change, and no margin measures it")
+            where = ("in O, outside the feedback: it rings in the rate output"
+                     + (f" after every change of {inputs}" if inputs else "")
+                     + ", and no margin measures it")
         else:
             where = f"in the loop ({p['block']})"
-        excited = ", ".join(p["excited_by"]) or "no input"
+        excited = "" if p["block"] == "outer" and not p["hidden"] else (
+            f"; excited by {inputs}" if inputs else "; excited by no input")
+        if marginal:
+            lines.append(f"undamped (marginal): {p['frequency_hz']:.5g} Hz, does not decay; "
+                         f"{where}{excited}")
+            continue
+        tau_ms = 1e3 / -re
+        cycles = p["frequency_hz"] * tau_ms * 1e-3
         lines.append(f"lightly damped: {p['frequency_hz']:.5g} Hz, damping {damping:.3g}, "
-                     f"decays as exp(-t/{tau_ms:.3g} ms) ({cycles:.3g} cycles); {where}; "
-                     f"excited by {excited}")
+                     f"decays as exp(-t/{tau_ms:.3g} ms) ({cycles:.3g} cycles); {where}"
+                     f"{excited}")
     return lines
 
 
@@ -505,7 +521,7 @@ def _format_digital(summary: dict) -> str:
         f = "inf" if p["frequency_hz"] is None else f"{p['frequency_hz']:.5g}"
         lines.append(f"{abs(z):>10.6f} {math.degrees(math.atan2(z.imag, z.real)):>12.4f} "
                      f"{f:>11} {p['damping']:>9.4g}  {p['block']:<11} {'; '.join(flags)}")
-    lines += lightly_damped_lines(summary["poles"])
+    lines += lightly_damped_lines(summary["poles"], 1.0 / summary["sample_rate_hz"])
     if "break_points" in summary:
         return "\n".join(lines + _break_point_lines(summary, "exact sampled-data")) + "\n"
     m = summary["margins"]

@@ -311,3 +311,12 @@ def test_files_of_x_under_an_anisotropic_params_calibrate_x_only(capsys, bench, 
     assert "axis y: not calibrated: no excite_y -> pos_y sweep" in stdout
     assert load_params(out).electronics.Kn == pytest.approx((found * 3.65e-6, 3.65e-6),
                                                             rel=1e-9)
+
+
+def test_k_star_interval_ends_are_told_from_k_star():
+    """A noiseless virtual calibration's interval is 1e-9 wide: at 8 digits it printed
+    '95 % [1, 1]'."""
+    from mesg.cli.calibrate import _k_text
+
+    assert _k_text(1.0, 1 - 1e-9, 1 + 1e-9, "95 %") == "1  (95 % [0.999999999, 1.000000001])"
+    assert _k_text(1.05, 1.04, 1.06, "95 %") == "1.05  (95 % [1.04, 1.06])"

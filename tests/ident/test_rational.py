@@ -384,3 +384,22 @@ def test_bad_auto_settings(kwargs, match):
 def test_auto_with_too_few_points():
     with pytest.raises(MeasuredDataError, match="needs at least 3 points"):
         auto_fit([1.0, 2.0], [1.0 + 1j, 2.0])
+
+
+def test_the_rule_quotes_the_best_of_the_orders_it_chooses_from():
+    """The order rule's 'best weighted rms residual' was taken over every order, also
+    those left out for not converging: order 9 read 'within 2x' of a best 600x below
+    it. On Table 1's excite_x -> pos_x at 40 points the orders above 10 do not
+    converge; the best quoted is a converged order's, and the chosen is within 2x."""
+    import re
+
+    import mesg
+
+    f = np.geomspace(1, 3000, 40)
+    h = mesg.closed_loop_frf(mesg.Loop.build(mesg.load_params()), f).data[:, 0, 2]
+    fit = auto_fit(f, h, weights=relative_weights(h))
+    match = re.search(r"best weighted rms residual \((\S+) at order (\d+)\)", fit.order_rule)
+    assert match, fit.order_rule
+    assert vector_fit(f, h, int(match.group(2)), weights=relative_weights(h)).converged
+    assert "left out: the poles did not converge" in fit.order_rule
+    assert fit.converged and fit.weighted_rms <= 2 * float(match.group(1))

@@ -297,3 +297,11 @@ def test_a_streamed_run_csv_has_the_same_header(tmp_path):
     stream_run_csv([chunk], str(tmp_path / "b.csv"), steps=result.time_s.size,
                    period_s=5e-5, metadata=metadata)
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+@pytest.mark.parametrize("value", [10**400, float("nan"), -1.0, "bogus", True])
+def test_a_header_number_out_of_range_is_one_error(value):
+    """A 400-digit integer raised OverflowError through compare ('internal error')."""
+    with pytest.raises(MeasuredDataError, match=r"f.csv: header stiffness_comp = .*: "
+                                                r"expected a number >= 0"):
+        named_loop({"configuration": "full", "stiffness_comp": value}, "f.csv")

@@ -557,15 +557,24 @@ def _fitted(axis) -> tuple[float, float, float]:
     return axis.k_star, axis.k_lower, axis.k_upper
 
 
+def _k_text(k: float, low: float, high: float, pct: str) -> str:
+    """``k  (95 % [low, high])`` with the digits that tell the ends from ``k`` (a
+    noiseless virtual calibration's interval is 1e-9 wide: [1, 1] at 8 digits)."""
+    from mesg.ident.greybox import interval_digits
+
+    d = interval_digits(k, low, high, minimum=8)
+    return f"{k:.{max(d, 10)}g}  ({pct} [{low:.{d}g}, {high:.{d}g}])"
+
+
 def _one_k_lines(r, pct: str, truth) -> list[str]:
     k, low, high = r.one_k_star
     x, y = r.axes
-    lines = [f"  k* = {k:.10g}  ({pct} [{low:.8g}, {high:.8g}]): the ratio of net spring 0 "
+    lines = [f"  k* = {_k_text(k, low, high, pct)}: the ratio of net spring 0 "
              "(proper compensation)"]
     if r.ratio is not None:  # both fitted per axis; they agree
         q, q_low, q_high = r.ratio
-        lines.append(f"    of k*_x = {x.k_star:.8g} ({pct} [{x.k_lower:.8g}, {x.k_upper:.8g}])"
-                     f" and k*_y = {y.k_star:.8g} ({pct} [{y.k_lower:.8g}, {y.k_upper:.8g}]), "
+        lines.append(f"    of k*_x = {_k_text(x.k_star, x.k_lower, x.k_upper, pct)}"
+                     f" and k*_y = {_k_text(y.k_star, y.k_lower, y.k_upper, pct)}, "
                      f"which agree (k*_y/k*_x = {q:.6g}, {pct} [{q_low:.6g}, {q_high:.6g}]): "
                      "one Kn, their least-variance combination")
     nominal = (x.kn_nominal, y.kn_nominal)
@@ -595,8 +604,8 @@ def _per_axis_lines(r, pct: str, truth) -> list[str]:
     lines = []
     for a in r.axes:
         if a.calibrated:
-            lines.append(f"  axis {a.axis}: k* = {a.k_star:.10g}  ({pct} [{a.k_lower:.8g}, "
-                         f"{a.k_upper:.8g}]); Kn_cal = k* Kn_nom = {a.kn_calibrated:.8g} "
+            lines.append(f"  axis {a.axis}: k* = {_k_text(a.k_star, a.k_lower, a.k_upper, pct)}"
+                         f"; Kn_cal = k* Kn_nom = {a.kn_calibrated:.8g} "
                          f"N m/rad ({pct} [{a.kn_lower:.6g}, {a.kn_upper:.6g}]; nominal "
                          f"{a.kn_nominal:.6g})")
             continue

@@ -753,7 +753,7 @@ def auto_fit(frequency_hz, response, *, max_order: int = DEFAULT_MAX_ORDER, weig
                                proportional=proportional, max_iterations=max_iterations,
                                tolerance=tolerance))
         chosen = _choice(fits, target, factor)
-        if fits[-1].weighted_rms <= target:
+        if fits[-1].converged and fits[-1].weighted_rms <= target:
             stop = f"order {n} reached {why}"
             break
         if n >= chosen.order + lookahead:
@@ -765,7 +765,8 @@ def auto_fit(frequency_hz, response, *, max_order: int = DEFAULT_MAX_ORDER, weig
             f" (max_order {max_order} above what {f.size} points determine: 2N + "
             f"{int(constant) + int(proportional)} real unknowns at most {f.size})"
             if cap < max_order else "")
-    best = min(fits, key=lambda fit: fit.weighted_rms)
+    best = min([fit for fit in fits if fit.converged] or fits,
+               key=lambda fit: fit.weighted_rms)  # the pool _choice picks from
     chosen = _choice(fits, target, factor)
     how = (f"the smallest order at {why}" if chosen.weighted_rms <= target else
            f"the smallest order within {factor:g}x of the best weighted rms residual "

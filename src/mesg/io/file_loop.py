@@ -71,7 +71,11 @@ class LoopKey:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise MeasuredDataError(f"{source}: header {self.key} = {value!r}: expected "
                                     f"{allowed}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            raise MeasuredDataError(f"{source}: header {self.key} = {value!r}: expected "
+                                    f"{allowed}") from None
         above = number > self.low if self.low_open else number >= self.low
         if not (math.isfinite(number) and above and number < self.high):
             raise MeasuredDataError(f"{source}: header {self.key} = {value!r}: expected "
