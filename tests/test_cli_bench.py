@@ -553,6 +553,26 @@ def test_compare_empty_window_exits_2(capsys):
 # turntable and vibration-table
 # --------------------------------------------------------------------------------------
 
+#: The lines before a vibration table's rows: the loop, the ratio and "visible".
+VIBRATION_HEADER_LINES = 3
+
+
+def _turntable_axis_lines(out: str, axis: str) -> str:
+    """The lines of one axis of ``mesg turntable``'s output (after the loop line and the
+    axis's own heading), unindented."""
+    lines = out.splitlines()
+    assert lines[0].startswith("turntable: the "), out
+    heading = {"x": "rate about x (rate_x), read on drive_y:",
+               "y": "rate about y (rate_y), read on drive_x:"}[axis]
+    start = lines.index(heading) + 1
+    block = []
+    for line in lines[start:]:
+        if not line.startswith("  "):
+            break
+        block.append(line[2:])
+    return "".join(f"{line}\n" for line in block)
+
+
 def test_turntable_with_too_few_rates_names_the_option(capsys):
     code, out, err = run(capsys, "turntable", "--rates-dps", "100,200")
     assert (code, out) == (2, "")
@@ -564,6 +584,7 @@ def test_turntable_prints_and_writes_json(tmp_path, capsys):
     code, out, err = run(capsys, "turntable", "--out", out_file)
     assert code == 0, err
     assert err == ""
+    out = _turntable_axis_lines(out, "x")
     assert out.count("\n") == 2
     # the simulated loop is linear: its nonlinearity and asymmetry are rounding, named so
     rounding = r"< 1e-09 %s \(rounding: the loop is linear\)"
@@ -589,14 +610,14 @@ def test_turntable_prints_only_without_out(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code, out, err = run(capsys, "turntable", "--rates-dps=-60,20,60")
     assert code == 0, err
-    assert out.startswith("scale factor ")
+    assert _turntable_axis_lines(out, "x").startswith("scale factor ")
     assert list(tmp_path.iterdir()) == []
 
 
 def test_turntable_accepts_a_rate_list_starting_negative(capsys):
     code, out, err = run(capsys, "turntable", "--rates-dps", "-60,20,60")
     assert code == 0, err
-    assert out.startswith("scale factor ")
+    assert _turntable_axis_lines(out, "x").startswith("scale factor ")
 
 
 def test_turntable_bad_rates_exit_2(capsys):
@@ -610,7 +631,7 @@ def test_vibration_table_prints_and_writes_json(tmp_path, capsys):
     code, out, err = run(capsys, "vibration-table", "--loop", "full", "--model", "paper",
                          "--freq-hz", "1,100", "--out", out_file)
     assert code == 0, err
-    lines = out.splitlines()
+    lines = out.splitlines()[VIBRATION_HEADER_LINES:]
     assert len(lines) == 2
     assert lines[0].split()[:4] == ["10", "deg/s", "1", "Hz:"]
     assert lines[0].endswith("hidden by the misalignment")
@@ -635,7 +656,7 @@ def test_vibration_table_with_noise_and_amplitudes(capsys):
                          "--freq-hz", "100", "--amplitude-dps", "0.1,10,300",
                          "--noise", "1e-5")
     assert code == 0, err
-    small, large, beyond = out.splitlines()
+    small, large, beyond = out.splitlines()[VIBRATION_HEADER_LINES:]
     assert small.endswith("hidden by the pick-off noise")
     assert large.endswith("visible")
     assert "DAC saturated or rotor lost" in beyond
@@ -732,7 +753,7 @@ def test_turntable_names_the_saturated_rates(tmp_path, capsys):
     code, out, err = run(capsys, "turntable", "--rates-dps", "-300,-100,0,100,300",
                          "--out", out_file)
     assert code == 0, err
-    lines = out.splitlines()
+    lines = _turntable_axis_lines(out, "x").splitlines()
     assert "fitted over 3 of 5 rates (-100 to 100 deg/s)" in lines[0]
     match = re.fullmatch(r"linear range \+-(\S+) deg/s .*", lines[1])
     assert match and float(match.group(1)) == pytest.approx(RANGE_DPS, rel=5e-3)
@@ -743,6 +764,7 @@ def test_turntable_names_the_saturated_rates(tmp_path, capsys):
     assert document["fitted_rates_dps"] == [-100.0, 0.0, 100.0]
     # the same line without the saturated rates: it differs now
     code, quiet, _ = run(capsys, "turntable", "--rates-dps", "-100,0,100")
+    quiet = _turntable_axis_lines(quiet, "x")
     assert quiet.splitlines()[0] != lines[0] and len(quiet.splitlines()) == 2
 
 
@@ -817,3 +839,117 @@ def test_compare_svg_plot_is_the_same_bytes_twice(tmp_path, capsys):
         assert code == 0, err
     data = (tmp_path / "a.svg").read_bytes()
     assert data.startswith(b"<?xml") and data == (tmp_path / "b.svg").read_bytes()
+
+
+# --------------------------------------------------------------------------------------
+# turntable per axis, vibration-table headers (an anisotropic rotor)
+# --------------------------------------------------------------------------------------
+
+#: An anisotropic 18,000 rpm MESG: Kv_x 2.1e-9 and Kv_y 1.95e-9 give the two axes
+#: different scale factors (H/Kv of the torquer that holds each) and ranges.
+GYRO_18K = """
+[rotor]
+Jz = 2.0e-12
+Je = [1.00e-12, 1.06e-12]
+spin_rpm = 18000.0
+C = [3.0e-11, 3.6e-11]
+gap_m = 3e-6
+radius_m = 1.5e-3
+
+[electronics]
+Kv = [2.1e-9, 1.95e-9]
+Ka = 2.54
+Ks = 600.0
+Kn = [4.0e-6, 4.2e-6]
+dac_limit_v = 1.25
+sample_rate_hz = 20000.0
+compute_delay_samples = 0.25
+
+[controller]
+lead_ratio = 30
+inner_damping_ratio = 0.2
+inner_damping_corner = 0.6
+"""
+H_18K = 2.0e-12 * 18000.0 * 2 * math.pi / 60
+KV_18K = (2.1e-9, 1.95e-9)
+
+
+@pytest.fixture(scope="module")
+def gyro_18k(tmp_path_factory):
+    path = tmp_path_factory.mktemp("g18k") / "g.toml"
+    path.write_text(GYRO_18K)
+    return path
+
+
+def test_turntable_measures_both_axes_of_an_anisotropic_rotor(gyro_18k, tmp_path, capsys):
+    """Rate about x is held by the y torquer (drive_y = H/Kv_y rate), rate about y by
+    the x torquer (drive_x = -H/Kv_x rate); each range is that torquer's static limit
+    Ka dac_limit Kv / H."""
+    out_file = tmp_path / "t.json"
+    code, out, err = run(capsys, "turntable", "--params", gyro_18k, "--rates-dps",
+                         "-150,-50,-10,10,50,150", "--out", out_file)
+    assert code == 0, err
+    assert out.startswith("turntable: the full loop (rigid-body")
+    assert f"parameters: {gyro_18k}" in out.splitlines()[0]
+    document = strict_json(out_file.read_text())
+    for axis, sign, torquer in (("x", 1.0, 1), ("y", -1.0, 0)):
+        lines = _turntable_axis_lines(out, axis).splitlines()
+        scale = float(re.match(r"scale factor (\S+) mV", lines[0]).group(1))
+        closed = sign * 1e3 * H_18K / KV_18K[torquer] * math.radians(1.0)
+        assert scale == pytest.approx(closed, rel=1e-5)
+        limit = math.degrees(2.54 * 1.25 * KV_18K[torquer] / H_18K)
+        span = float(re.match(r"linear range \+-(\S+) deg/s", lines[1]).group(1))
+        assert span == pytest.approx(limit, rel=2e-3)
+        block = document["axes"][axis]
+        assert (block["input"], block["output"]) == (f"rate_{axis}",
+                                                     f"drive_{'y' if axis == 'x' else 'x'}")
+        assert block["scale_factor_mv_per_dps"] == pytest.approx(closed, rel=1e-5)
+        assert block["range_dps"] == pytest.approx(span, rel=1e-4)
+        assert block["saturated_rates_dps"] == [-150.0, 150.0]
+    assert document["axes"]["y"]["range_dps"] > document["axes"]["x"]["range_dps"] + 5
+
+
+def test_turntable_axis_y_alone_and_x_alone_on_an_anisotropic_rotor(gyro_18k, capsys):
+    code, out, err = run(capsys, "turntable", "--params", gyro_18k, "--rates-dps",
+                         "-50,10,50", "--axis", "y")
+    assert code == 0, err
+    assert "rate about x" not in out
+    scale = float(re.match(r"scale factor (\S+) mV", _turntable_axis_lines(out, "y")).group(1))
+    assert scale == pytest.approx(-1e3 * H_18K / KV_18K[0] * math.radians(1.0), rel=1e-5)
+    code, out, err = run(capsys, "turntable", "--params", gyro_18k, "--rates-dps",
+                         "-50,10,50", "--axis", "x")
+    assert code == 0, err
+    assert "rate about y" not in out and "the rotor is anisotropic" in out
+
+
+def test_turntable_of_an_isotropic_rotor_rates_about_x_and_names_it(capsys):
+    code, out, err = run(capsys, "turntable", "--rates-dps", "-60,20,60")
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("turntable: the full loop") and "parameters:" in lines[0]
+    assert lines[1] == "rate about x (rate_x), read on drive_y:"
+    assert "rate about y" not in out
+
+
+def test_vibration_table_names_its_loop_ratio_units_and_visible(capsys, tmp_path):
+    out_file = tmp_path / "v.json"
+    code, out, err = run(capsys, "vibration-table", "--freq-hz", "1,100", "--identify",
+                         "--out", out_file)
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("vibration-table: the full loop")
+    assert "coupling = |rate_out_x| / |rate_out_y| at the table frequency" in lines[1]
+    assert "eps = 0.0001 rad" in lines[1]  # -80 dB
+    assert lines[2].startswith("visible: the loop's own coupling is at least 6 dB above "
+                               "both the misalignment and the pick-off noise floor")
+    assert lines[3].startswith("identified: eps, the misalignment angle in rad")
+    identified = next(line for line in lines if "identified misalignment" in line)
+    eps = float(re.search(r"eps = (\S+) rad", identified).group(1))
+    assert eps == pytest.approx(1e-4, rel=1e-6)
+    # "visible" as defined in the header: the JSON's verdicts follow it
+    document = strict_json(out_file.read_text())
+    own = np.array(document["loop_coupling_db"])
+    expected = (own >= document["misalignment_db"] + 6.0) & ~np.array(document["saturated"])
+    assert document["visible"] == expected.tolist()
+    rows = lines[4:6]
+    assert [row.endswith(": visible") for row in rows] == document["visible"]

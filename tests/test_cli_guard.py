@@ -346,7 +346,7 @@ def test_vibration_table_allow_unstable_flags_every_line(capsys, tmp_path, unsta
     assert code == 0, err
     assert_warned(err)
     lines = out.splitlines()
-    assert len(lines) == 2
+    assert len(lines) == 5  # three header lines: the loop, the ratio, "visible"
     assert all(line.endswith("(UNSTABLE LOOP)") for line in lines), out
     document = json.loads(target.read_text())
     assert document["stability"]["verdict"] == "unstable"

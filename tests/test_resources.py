@@ -103,6 +103,12 @@ def _old_csv(result) -> bytes:
     return buffer.getvalue().encode("utf-8")
 
 
+def _table(data: bytes) -> bytes:
+    """A run CSV without its ``#`` metadata block (the old format's bytes)."""
+    return b"".join(line for line in data.splitlines(keepends=True)
+                    if not line.startswith(b"#"))
+
+
 def test_streamed_csv_equals_the_in_memory_one_bit_for_bit(loop, tmp_path):
     """Noise, quantisation, a rate (first-order hold: the next sample) and chunks of an
     odd size: the chunks continue exactly, the file is the same bytes."""
@@ -122,7 +128,8 @@ def test_streamed_csv_equals_the_in_memory_one_bit_for_bit(loop, tmp_path):
         simulation.simulate_chunks(loop, 0.4, stimuli, options=options,
                                    rng=np.random.default_rng(3), chunk_steps=1000),
         str(streamed), steps=steps, period_s=period, waveform=stimuli["rate_x"])
-    assert streamed.read_bytes() == memory.read_bytes() == _old_csv(whole)
+    assert streamed.read_bytes() == memory.read_bytes()
+    assert _table(memory.read_bytes()) == _old_csv(whole)
     args = ("rate_x", stimuli["rate_x"], math.radians(2.0))
     assert format_run_summary(digest, *args) == format_run_summary(whole, *args)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["memory.csv", "streamed.csv"]
@@ -138,7 +145,7 @@ def test_streamed_lost_rotor_matches(loop, tmp_path):
     digest = stream_run_csv(simulation.simulate_chunks(loop, 0.3, stimuli, chunk_steps=500),
                             str(path), steps=steps, period_s=period,
                             waveform=stimuli["rate_x"])
-    assert path.read_bytes() == _old_csv(whole)
+    assert _table(path.read_bytes()) == _old_csv(whole)
     assert digest.lost_at_s == whole.lost_at_s
     args = ("rate_x", stimuli["rate_x"], math.radians(2000.0))
     assert format_run_summary(digest, *args) == format_run_summary(whole, *args)
@@ -242,7 +249,7 @@ def test_a_long_csv_run_streams_under_a_limit_its_in_memory_run_exceeds(capsys, 
              limit="250 MiB")
     code, out, err = run(capsys, *args, "--out", tmp_path / "r.csv")
     assert code == 0 and err == "", err
-    assert len((tmp_path / "r.csv").read_bytes().splitlines()) == 600_001
+    assert len(_table((tmp_path / "r.csv").read_bytes()).splitlines()) == 600_001
     assert "DAC saturated: no (0 of 600000 samples)" in out
 
 
@@ -276,7 +283,7 @@ def test_streamed_csv_runs_in_bounded_memory(tmp_path):
     held = estimate_simulation(1_200_000, output="csv").bytes / MIB
     assert long < short + 64, (short, long)
     assert long < held - 200, (long, held)
-    assert len((tmp_path / "r.csv").read_bytes().splitlines()) == 1_200_001
+    assert len(_table((tmp_path / "r.csv").read_bytes()).splitlines()) == 1_200_001
 
 
 @pytest.mark.slow
@@ -334,4 +341,4 @@ def test_under_rlimit_as_the_streamed_run_finishes_where_the_held_one_fails(tmp_
         done = subprocess.run([sys.executable, "-c", code, mode], capture_output=True,
                               text=True, cwd=tmp_path, timeout=600)
         assert done.stdout.strip() == expected, (mode, done.stdout, done.stderr[-2000:])
-    assert len((tmp_path / "r.csv").read_bytes().splitlines()) == 800_001
+    assert len(_table((tmp_path / "r.csv").read_bytes()).splitlines()) == 800_001

@@ -20,13 +20,123 @@ from mesg.response import frf_errors
 
 if TYPE_CHECKING:
     from mesg.bench.analyzer import SweepResult
-    from mesg.bench.procedures import VibrationTableResult
+    from mesg.bench.procedures import TurntableResult, VibrationTableResult
+    from mesg.digital.model import DigitalOptions
     from mesg.response import FrequencyResponse
 
 __all__ = ["CAUSES", "LOW_SNR_RATIO", "ErrorStatistics", "PathError", "SaturationCauses",
-           "StiffnessEstimate", "SweepSummary", "Verdict", "VibrationVerdict",
+           "StiffnessEstimate", "SweepSummary", "TURNTABLE_AXES", "Verdict", "VibrationVerdict",
            "comparison_window", "error_statistics", "low_snr", "saturation_causes",
-           "stiffness_estimate", "summarize_sweep", "vibration_verdicts"]
+           "stiffness_estimate", "summarize_sweep", "axis_turntable", "vibration_verdicts"]
+
+
+# --------------------------------------------------------------------------------------
+# Turntable about either axis
+# --------------------------------------------------------------------------------------
+
+#: The rate input of each turntable axis and the torquer drive that rebalances it: a
+#: rate about x precesses the rotor about y, so the y torquer (drive_y) holds it, and
+#: the other way round.
+TURNTABLE_AXES = {"x": ("rate_x", "drive_y"), "y": ("rate_y", "drive_x")}
+
+
+def _axis_range_dps(loop, axis: str, options: DigitalOptions | None, rise_s: float,
+                    hold_s: float, tolerance_dps: float = 0.01, rng=None) -> float:
+    """The largest constant rate about ``axis`` that the loop rebalances without
+    saturating its DAC, deg/s (bisection around the static limit Ka dac_limit Kv / H of
+    the axis whose torquer holds it)."""
+    from mesg.digital.inputs import SmoothStep
+    from mesg.digital.simulate import simulate
+
+    rate_input, drive = TURNTABLE_AXES[axis]
+    torquer = 1 if drive.endswith("y") else 0
+
+    def saturates(rate_dps: float) -> bool:
+        run = simulate(loop, rise_s + hold_s, {rate_input: SmoothStep(math.radians(rate_dps),
+                                                                      rise_s)},
+                       options=options, rng=rng)
+        return run.any_saturated or run.lost_at_s is not None
+
+    e = loop.plant.electronics
+    guess = math.degrees(e.Ka[torquer] * e.dac_limit_v * e.Kv[torquer] / loop.plant.rotor.H)
+    low, high = 0.5 * guess, 1.5 * guess
+    if saturates(low) or not saturates(high):
+        raise ConfigurationError(
+            f"turntable about {axis}: the loop does not rebalance half of the static range "
+            f"Ka dac_limit Kv/H = {guess:.4g} deg/s without saturating, or still does at "
+            "1.5x; the range search needs a loop near its static limit")
+    while high - low > tolerance_dps:
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if saturates(mid) else (mid, high)
+    return low
+
+
+def axis_turntable(loop, rates_dps: np.ndarray, *, axis: str = "x",
+                   options: DigitalOptions | None = None, rise_s: float = 0.5,
+                   hold_s: float = 0.3, rng: np.random.Generator | None = None
+                   ) -> TurntableResult:
+    """:func:`mesg.bench.procedures.turntable` about either axis: constant rates about
+    ``axis``, each reached smoothly over ``rise_s`` and held ``hold_s``; the steady
+    output is the mean over the last half of the hold of the drive that rebalances it
+    (:data:`TURNTABLE_AXES`: drive_y for x, drive_x for y).
+
+    Axis x is :func:`~mesg.bench.procedures.turntable` itself. The scale factor of axis
+    ``a`` is +-H / Kv of the other axis's torquer (rate about x: H / Kv_y; about y:
+    -H / Kv_x), and its range the largest rate that torquer holds within the DAC.
+
+    Raises
+    ------
+    ConfigurationError
+        ``axis`` is not x or y, or the rates are refused as by the procedure.
+    """
+    from mesg.bench.procedures import TurntableResult, scale_factor_fit, turntable
+    from mesg.digital.inputs import SmoothStep
+    from mesg.digital.model import DigitalOptions as Options
+    from mesg.digital.simulate import simulate_runs
+    from mesg.finite import require_finite
+    from mesg.guard import loop_stability
+
+    if axis not in TURNTABLE_AXES:
+        raise ConfigurationError(f"turntable: axis = {axis!r}: expected 'x' or 'y'")
+    # the procedure checks the rates and the loop (the same for either axis)
+    if axis == "x":
+        return turntable(loop, rates_dps, options=options, rise_s=rise_s, hold_s=hold_s,
+                         rng=rng)
+    rate_input, drive = TURNTABLE_AXES[axis]
+    from mesg.bench.procedures import MAX_TABLE_RATE_DPS, _check_bench
+
+    _check_bench("turntable", loop, options)
+    rates = np.asarray(rates_dps, dtype=float)
+    if rates.ndim != 1 or rates.size < 3 or not np.all(np.isfinite(rates)):
+        raise ConfigurationError(f"turntable: rates_dps: {rates.size} rates: give at least "
+                                 "3 finite ones (a 1-D list)")
+    if np.unique(rates).size < 2 or not np.any(rates):
+        raise ConfigurationError(f"turntable: rates_dps = {rates.tolist()}: a scale factor "
+                                 "needs at least 2 different rates, not all 0 deg/s")
+    if np.max(np.abs(rates)) > MAX_TABLE_RATE_DPS:
+        raise ConfigurationError(f"turntable: rates_dps: {np.max(np.abs(rates)):g} deg/s: "
+                                 f"expected |rate| <= {MAX_TABLE_RATE_DPS:g} deg/s")
+    status = loop_stability(loop, options or Options())
+    outputs, saturated, contact = [], [], []
+    stimuli = [{rate_input: SmoothStep(math.radians(rate), rise_s)} for rate in rates]
+    for first in range(0, len(stimuli), 64):  # memory bounded whatever the list
+        for run in simulate_runs(loop, rise_s + hold_s, stimuli[first:first + 64],
+                                 options=options, rng=rng):
+            tail = run.time_s >= rise_s + hold_s / 2
+            outputs.append(float(np.mean(run.signals[drive][tail])))
+            saturated.append(run.any_saturated or run.lost_at_s is not None)
+            contact.append(run.contact)
+    outputs = np.array(outputs)
+    ok = ~np.array(saturated) & ~np.array(contact)
+    if ok.sum() < 3 or np.unique(rates[ok]).size < 2:
+        raise ConfigurationError(f"turntable about {axis}: fewer than 3 rates (2 different) "
+                                 "without DAC saturation or rotor contact")
+    require_finite(f"turntable: the steady {drive}", outputs[ok], where=rates[ok],
+                   unit="deg/s")
+    slope, nonlinearity, asymmetry = scale_factor_fit(rates[ok], outputs[ok])
+    return TurntableResult(rates, outputs, 1e3 * slope, nonlinearity, asymmetry,
+                           _axis_range_dps(loop, axis, options, rise_s, hold_s, rng=rng),
+                           np.array(saturated), contact=np.array(contact), stability=status)
 
 
 # --------------------------------------------------------------------------------------

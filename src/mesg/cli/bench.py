@@ -23,6 +23,7 @@ from mesg.cli.common import (
     check_stability,
     emit,
     flag_csv,
+    loop_heading,
     loop_record,
     refuse,
 )
@@ -427,18 +428,84 @@ def add_turntable(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rates-dps", type=signed_list_arg, default=DEFAULT_RATES_DPS,
                    metavar="R1,R2,...",
                    help=f"table rates, deg/s (default: {_numbers(DEFAULT_RATES_DPS)})")
+    p.add_argument("--axis", choices=("x", "y", "both"), default=None,
+                   help="the table's axis: rate about x read on drive_y, about y read on "
+                        "drive_x (default: both for an anisotropic --params, x otherwise)")
     p.add_argument("--out", metavar="FILE", help="summary JSON (default: print only)")
     add_allow_unstable(p)
 
 
-def turntable(args) -> None:
-    """``mesg turntable``: scale factor, linearity, asymmetry and range."""
-    refuse_unused(args)
+def _turntable_document(result, axis: str, status) -> dict:
+    """The JSON fields of one axis's turntable result."""
     import math
 
     import numpy as np
 
-    from mesg.bench.procedures import turntable as run_turntable
+    from mesg.bench.summaries import TURNTABLE_AXES
+
+    rate_input, drive_name = TURNTABLE_AXES[axis]
+    # a rate that lost the rotor has no steady output (NaN): null, left out of the fit
+    drive = [float(v) if math.isfinite(v) else None for v in result.outputs_v]
+    saturated = np.asarray(result.saturated, dtype=bool)
+    contact = np.asarray(result.contact, dtype=bool)
+    return {"axis": axis, "input": rate_input, "output": drive_name,
+            "rates_dps": result.rates_dps.tolist(), f"{drive_name}_v": drive,
+            "saturated": saturated.tolist(), "contact": contact.tolist(),
+            "fitted_rates_dps": result.rates_dps[~saturated & ~contact].tolist(),
+            "saturated_rates_dps": result.rates_dps[saturated].tolist(),
+            "lost_rates_dps": result.rates_dps[~np.isfinite(result.outputs_v)].tolist(),
+            "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
+            "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
+            # asymmetry needs rates of both signs: null (and "n/a") without
+            "asymmetry_pct": (result.asymmetry_pct if math.isfinite(result.asymmetry_pct)
+                              else None),
+            "range_dps": result.range_dps, "stability": status.to_dict()}
+
+
+def _turntable_lines(result, axis: str, flag: str) -> list[str]:
+    """The printed lines of one axis's turntable result."""
+    import math
+
+    import numpy as np
+
+    from mesg.bench.summaries import TURNTABLE_AXES
+
+    rate_input, drive_name = TURNTABLE_AXES[axis]
+    saturated = np.asarray(result.saturated, dtype=bool)
+    contact = np.asarray(result.contact, dtype=bool)
+    fitted = result.rates_dps[~saturated & ~contact]
+    lost = result.rates_dps[~np.isfinite(result.outputs_v)]
+    asymmetry = (_rounding(result.asymmetry_pct, "%") if math.isfinite(result.asymmetry_pct)
+                 else "n/a (needs positive and negative rates)")
+    lines = [f"rate about {axis} ({rate_input}), read on {drive_name}:",
+             f"  scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
+             f"nonlinearity {_rounding(result.nonlinearity_pct_fs, '% FS')}, "
+             f"asymmetry {asymmetry}, fitted over {fitted.size} of {result.rates_dps.size} "
+             f"rates ({fitted.min():g} to {fitted.max():g} deg/s){flag}",
+             f"  linear range +-{result.range_dps:.5g} deg/s (the largest rate the DAC "
+             f"rebalances without saturating){flag}"]
+    if saturated.any():
+        rates = result.rates_dps[saturated]
+        beyond = np.abs(rates) > result.range_dps
+        why = ("beyond the range: the DAC clips" if beyond.all() else
+               "the DAC clipped (in the run-up or at the rate)")
+        lost_note = (f"; the rotor was lost at {_listed(lost)} deg/s" if lost.size else "")
+        lines.append(f"  saturated, left out of the fit: {_listed(rates)} deg/s ({why}"
+                     f"{lost_note}){flag}")
+    touching = result.rates_dps[contact & ~saturated]
+    if touching.size:
+        lines.append("  rates with rotor contact (left out of the fit): "
+                     + ", ".join(f"{r:g}" for r in touching) + " deg/s")
+    return lines
+
+
+def turntable(args) -> None:
+    """``mesg turntable``: scale factor, linearity, asymmetry and range, per axis."""
+    refuse_unused(args)
+    import numpy as np
+
+    from mesg.bench.summaries import axis_turntable
+    from mesg.errors import ConfigurationError
     from mesg.finite import require_finite_document
     from mesg.io.sweep import write_json
 
@@ -449,48 +516,34 @@ def turntable(args) -> None:
         given = ",".join(f"{r:g}" for r in args.rates_dps)
         raise UsageError(f"mesg turntable: --rates-dps {given}: {len(args.rates_dps)} "
                          "rate(s): give at least 3, e.g. -100,0,100")
-    result = run_turntable(loop, np.asarray(args.rates_dps), options=options)
-    status = result.stability or status
-    # a rate that lost the rotor has no steady output (NaN): null, left out of the fit
-    drive = [float(v) if math.isfinite(v) else None for v in result.outputs_v]
-    saturated = np.asarray(result.saturated, dtype=bool)
-    contact = np.asarray(result.contact, dtype=bool)
-    fitted = result.rates_dps[~saturated & ~contact]
-    lost = result.rates_dps[~np.isfinite(result.outputs_v)]
-    document = {"rates_dps": result.rates_dps.tolist(), "drive_y_v": drive,
-                "saturated": saturated.tolist(), "contact": contact.tolist(),
-                "fitted_rates_dps": fitted.tolist(),
-                "saturated_rates_dps": result.rates_dps[saturated].tolist(),
-                "lost_rates_dps": lost.tolist(),
-                "scale_factor_mv_per_dps": result.scale_factor_mv_per_dps,
-                "nonlinearity_pct_fs": result.nonlinearity_pct_fs,
-                # asymmetry needs rates of both signs: null (and "n/a") without
-                "asymmetry_pct": (result.asymmetry_pct if math.isfinite(result.asymmetry_pct)
-                                  else None),
-                "range_dps": result.range_dps, "stability": status.to_dict()}
+    choice = args.axis or ("x" if loop.plant.isotropic else "both")
+    axes = ("x", "y") if choice == "both" else (choice,)
+    results = {}
+    for axis in axes:
+        try:
+            results[axis] = axis_turntable(loop, np.asarray(args.rates_dps), axis=axis,
+                                           options=options)
+        except ConfigurationError as exc:
+            if axis == "x":
+                raise
+            raise UsageError(f"mesg turntable: --axis y: {exc}") from None
+        status = results[axis].stability or status
+    documents = {axis: _turntable_document(result, axis, status)
+                 for axis, result in results.items()}
+    # one axis: its fields at the top level (as before --axis); both: one block per axis
+    document = (next(iter(documents.values())) if len(documents) == 1
+                else {"axes": documents, "stability": status.to_dict()})
+    document = {"loop": loop_heading(loop, options), **document}
     require_finite_document("mesg turntable", document)
     if args.out:
         write_json(args.out, document)
-    asymmetry = (_rounding(result.asymmetry_pct, "%") if document["asymmetry_pct"] is not None
-                 else "n/a (needs positive and negative rates)")
-    sys.stdout.write(f"scale factor {result.scale_factor_mv_per_dps:.6g} mV/(deg/s), "
-                     f"nonlinearity {_rounding(result.nonlinearity_pct_fs, '% FS')}, "
-                     f"asymmetry {asymmetry}, fitted over {fitted.size} of {result.rates_dps.size} "
-                     f"rates ({fitted.min():g} to {fitted.max():g} deg/s){status.flag}\n")
-    sys.stdout.write(f"linear range +-{result.range_dps:.5g} deg/s (the largest rate the DAC "
-                     f"rebalances without saturating){status.flag}\n")
-    if saturated.any():
-        rates = result.rates_dps[saturated]
-        beyond = np.abs(rates) > result.range_dps
-        why = ("beyond the range: the DAC clips" if beyond.all() else
-               "the DAC clipped (in the run-up or at the rate)")
-        lost_note = (f"; the rotor was lost at {_listed(lost)} deg/s" if lost.size else "")
-        sys.stdout.write(f"saturated, left out of the fit: {_listed(rates)} deg/s ({why}"
-                         f"{lost_note}){status.flag}\n")
-    touching = result.rates_dps[contact & ~saturated]
-    if touching.size:
-        sys.stdout.write("rates with rotor contact (left out of the fit): "
-                         + ", ".join(f"{r:g}" for r in touching) + " deg/s\n")
+    lines = [f"turntable: {loop_heading(loop, options)}{status.flag}"]
+    if choice == "x" and not loop.plant.isotropic:
+        lines.append("axis x only (--axis x): the rotor is anisotropic, --axis y or both "
+                     "measures the other axis's scale factor and range")
+    for axis, result in results.items():
+        lines += _turntable_lines(result, axis, status.flag)
+    sys.stdout.write("\n".join(lines) + "\n")
 
 
 # --------------------------------------------------------------------------------------
@@ -540,6 +593,32 @@ def _db(value: float) -> str:
     return f"{value:7.2f} dB" if math.isfinite(value) else "    n/a   "
 
 
+#: The margin by which the loop's own coupling must exceed both the misalignment and
+#: the noise floor to be "visible" (:func:`mesg.bench.procedures.vibration_table`).
+VISIBLE_MARGIN_DB = 6.0
+
+
+def _vibration_header(loop, options, misalignment_db: float, identify: bool,
+                      flag: str) -> list[str]:
+    """The lines that say which loop a vibration table ran, which ratio its dB are and
+    what "visible" means."""
+    eps = 10 ** (misalignment_db / 20)
+    lines = [f"vibration-table: {loop_heading(loop, options)}\n",
+             f"table: a sine rate about x (rate_x), the misalignment {misalignment_db:g} dB "
+             f"adding eps = {eps:.4g} rad of it about y (rate_y); coupling = "
+             "|rate_out_x| / |rate_out_y| at the table frequency (the cross-axis output "
+             "over the sensing one), dB; \"loop alone\": the same without misalignment "
+             "or noise\n",
+             f"visible: the loop's own coupling is at least {VISIBLE_MARGIN_DB:g} dB above "
+             "both the misalignment and the pick-off noise floor, without DAC saturation "
+             "or rotor contact (a change of the loop's decoupling shows on this table)\n"]
+    if identify:
+        lines.append("identified: eps, the misalignment angle in rad (in phase with the "
+                     "table rate, and in quadrature), and the loop's own coupling "
+                     "rate_out_x / rate_out_y, dB and deg\n")
+    return [line[:-1] + flag + "\n" for line in lines]
+
+
 def _identification_lines(ident, prefix: str, loop_coupling=None,
                           table_db: float | None = None) -> list[str]:
     """The printed lines of a vibration-table identification."""
@@ -551,11 +630,11 @@ def _identification_lines(ident, prefix: str, loop_coupling=None,
         return "[" + ", ".join(f"{v:.2f}" if math.isfinite(v) else "-inf" for v in pair) + "]"
 
     eps = ident.misalignment
-    given = (f" (table given {table_db:g} dB, +{10 ** (table_db / 20):.4g})"
+    given = (f" (table given {table_db:g} dB, +{10 ** (table_db / 20):.4g} rad)"
              if table_db is not None else "")
     lines = [f"{prefix}identified misalignment {ident.misalignment_db:.3f} dB "
-             f"{interval(ident.misalignment_db_interval)} 95 %, eps = {eps.real:+.5g} "
-             f"+- {ident.misalignment_halfwidth[0]:.2g}, quadrature {eps.imag:+.2g} "
+             f"{interval(ident.misalignment_db_interval)} 95 %, eps = {eps.real:+.5g} rad "
+             f"+- {ident.misalignment_halfwidth[0]:.2g}, quadrature {eps.imag:+.2g} rad "
              f"+- {ident.misalignment_halfwidth[1]:.2g}{given}\n"]
     for i, f_hz in enumerate(ident.frequency_hz):
         c = ident.coupling[i]
@@ -680,7 +759,10 @@ def vibration(args) -> None:
     require_finite_document("mesg vibration-table", document)
     if args.out:
         write_json(args.out, document)
-    sys.stdout.write("".join(lines))
+    # after the runs, which refuse a misalignment out of range before it is used here
+    header = _vibration_header(loop, options, args.misalignment_db, args.identify,
+                               status.flag)
+    sys.stdout.write("".join(header + lines))
 
 
 # --------------------------------------------------------------------------------------

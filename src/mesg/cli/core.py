@@ -11,7 +11,6 @@ import argparse
 import math
 import os
 import sys
-import textwrap
 import time
 
 from mesg.cli.common import (
@@ -470,7 +469,8 @@ def simulate(args) -> None:
     import mesg.digital.simulate as simulation
     from mesg.digital.inputs import make_waveform, read_profile_csv
     from mesg.errors import ConfigurationError
-    from mesg.io.run import format_run_summary, write_run, write_run_plot
+    from mesg.io.run import write_run, write_run_plot
+    from mesg.io.run_summary import SaturationTracker
 
     profile = read_profile_csv(args.profile, args.input) if args.profile else None
     try:
@@ -518,10 +518,11 @@ def simulate(args) -> None:
     if streamed:
         from mesg.io.run import stream_run_csv
 
+        tracker = SaturationTracker()
         result = stream_run_csv(
-            simulation.simulate_chunks(loop, args.duration_s, {args.input: waveform},
-                                       options=options, initial_tilt_rad=tilt,
-                                       rng=noise_rng(args)),
+            _watch_saturation(simulation.simulate_chunks(
+                loop, args.duration_s, {args.input: waveform}, options=options,
+                initial_tilt_rad=tilt, rng=noise_rng(args)), tracker),
             args.out, steps=steps, period_s=period, waveform=waveform,
             max_tilt_rad=loop.plant.rotor.max_tilt_rad, check=check_chunk,
             metadata=run_metadata)
@@ -531,20 +532,81 @@ def simulate(args) -> None:
                                      rng=noise_rng(args))
         check_run(result)
         write_run(result, args.out, metadata=run_metadata)
+        held = (result.time_s.size if result.lost_at_s is None
+                else int(round(result.lost_at_s / period)))
+        tracker = SaturationTracker()
+        tracker.add(result.time_s[:held], result.saturated[:held])
     heading = f"simulate: {loop_heading(loop, options)}; {_stimulus_text(args, amplitude)}"
     if args.plot:  # titled as the text is: the loop, the DSP, its verdict when not stable
-        write_run_plot(result, args.plot, textwrap.fill(
-                           f"{args.input} {args.waveform}: {loop_heading(loop, options)}"
-                           f"{status.flag}", 110),
+        # wrapped to the figure's width by the figure itself
+        write_run_plot(result, args.plot,
+                       f"{args.input} {args.waveform}: {loop_heading(loop, options)}"
+                       f"{status.flag}",
                        input_name=args.input,
                        dac_limit_v=loop.plant.electronics.dac_limit_v)
-    summary = format_run_summary(result, args.input, waveform, amplitude)
+    summary = _run_summary(result, args, waveform, amplitude, tracker.result(),
+                           loop.plant.rotor.max_tilt_rad, period)
     if not status.stable:
         summary = "".join(f"{line}{status.flag}\n" for line in
                           [heading, f"loop: the {status.describe()}", *summary.splitlines()])
     else:
         summary = f"{heading}\n{summary}"
     sys.stdout.write(summary)
+
+
+def _watch_saturation(chunks, tracker):
+    """The ``chunks`` of a streamed run, unchanged, each one's saturation flags up to a
+    lost rotor fed to ``tracker`` (a :class:`~mesg.io.run_summary.SaturationTracker`)."""
+    seen = 0
+    for chunk in chunks:
+        held = chunk.time_s.size
+        if chunk.lost_index is not None:
+            held = min(max(chunk.lost_index - seen, 0), held)
+        tracker.add(chunk.time_s[:held], chunk.saturated[:held])
+        seen += chunk.time_s.size
+        yield chunk
+
+
+def _run_summary(result, args, waveform, amplitude: float, saturation,
+                 max_tilt_rad: float, period_s: float) -> str:
+    """The summary of a run (in memory or the digest of a streamed one): the waveform's
+    figures, then its events in time order (:func:`mesg.io.run_summary.event_lines`).
+
+    A run that lost its rotor gets the figures of its samples before the DAC first
+    saturated (before the loss when it never did), labelled as such.
+    """
+    from mesg.io.run import format_run_summary
+    from mesg.io.run_summary import (
+        collect_before,
+        collect_csv_before,
+        event_lines,
+        metric_lines,
+    )
+
+    lines = format_run_summary(result, args.input, waveform, amplitude).splitlines()
+    # format_run_summary ends with its own event lines (lost, contact, DAC saturated),
+    # replaced here by the ones in time order with the saturation's times
+    events = 1 + (result.lost_at_s is not None) + (result.contact_at_s is not None)
+    lines = lines[:-events]
+    if result.lost_at_s is not None:
+        lost_index = int(round(result.lost_at_s / period_s))
+        end = lost_index if saturation.first_index is None else min(
+            saturation.first_index, lost_index)
+        if hasattr(result, "signals"):
+            early = collect_before(result, waveform, end)
+        else:
+            early = collect_csv_before(args.out, waveform, end, period_s)
+        early_lines = metric_lines(early, args.input, amplitude, period_s)
+        if early_lines:
+            cause = ("the DAC first saturated" if saturation.first_index is not None
+                     and saturation.first_index <= lost_index else "the rotor was lost")
+            lines.append(f"the run before {cause} (t < {end * period_s:g} s; the figures "
+                         "below use only those samples):")
+            lines += early_lines
+    lines += event_lines(saturation, input_name=args.input, waveform=waveform,
+                         lost_at_s=result.lost_at_s, contact_at_s=result.contact_at_s,
+                         contact_tilt_rad=result.contact_tilt_rad, max_tilt_rad=max_tilt_rad)
+    return "\n".join(lines) + "\n"
 
 
 def _stimulus_text(args, amplitude: float) -> str:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesg.io.run_plot import wrapped_suptitle
 from mesg.response import db
 
 __all__ = ["ComparedPath", "comparison_figure", "model_branch_phase_deg",
@@ -37,6 +38,24 @@ _COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:cyan", "tab
             "tab:pink", "tab:gray")
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 _STYLES = ("-", "--", ":", "-.")
+#: The model curves are drawn above the measured points (matplotlib's lines and
+#: markers default to 2).
+MODEL_ZORDER = 3
+#: Above this many measured points, the markers are drawn small, thin and half
+#: transparent, so that the model line stays visible through them.
+DENSE_POINTS = 200
+
+
+def _marker_size(points: int, index: int, paths: int) -> tuple[float, float, float]:
+    """Marker size, edge width and opacity of path ``index`` of ``paths`` with
+    ``points`` measured points: each path's markers are smaller than the one drawn
+    before it, so that a later path, drawn on top, leaves the earlier one visible
+    around it."""
+    dense = points > DENSE_POINTS
+    base = 2.5 if dense else 4.0
+    shrink = 1.0 - 0.45 * index / max(paths - 1, 1)
+    return base * (1.0 + 0.6 * (paths > 1)) * shrink, 0.5 if dense else 1.0, \
+        0.6 if dense else 1.0
 
 
 @dataclass(frozen=True)
@@ -204,20 +223,23 @@ def comparison_figure(paths: list[ComparedPath], title: str, *,
             at = np.interp(np.log(f[j]), np.log(p.model_frequency_hz), model_curve_phase)
             model_curve_phase = model_curve_phase + 360.0 * np.round(
                 (model_phase[j] - at) / 360.0)
+        # the model above the measured points, so that dense data cannot hide it
         mag.semilogx(p.model_frequency_hz, db(p.model), color="k", ls=style, lw=1.1,
-                     label=f"model {p.label}")
-        phase.semilogx(p.model_frequency_hz, model_curve_phase, color="k", ls=style, lw=1.1)
+                     label=f"model {p.label}", zorder=MODEL_ZORDER)
+        phase.semilogx(p.model_frequency_hz, model_curve_phase, color="k", ls=style, lw=1.1,
+                       zorder=MODEL_ZORDER)
         with np.errstate(divide="ignore", invalid="ignore"):
             e_db = db(p.measured / p.model_at_points)
         e_deg = measured_phase - model_phase
-        ms = 4 if n <= 200 else 2
+        ms, mew, alpha = _marker_size(n, i, len(paths))
         for mask, hollow, suffix in ((measured_ok & ~noisy, False, ""),
                                      (measured_ok & noisy, True, " (SNR too low)")):
             if not mask.any():
                 continue
             face = "white" if hollow else colour
-            kw = dict(fmt=marker, ms=ms, color=colour, mfc=face, mec=colour,
-                      elinewidth=0.7, capsize=0, ls="none", ecolor=colour)
+            kw = dict(fmt=marker, ms=ms, mew=mew, color=colour, mfc=face, mec=colour,
+                      elinewidth=0.7 if n <= DENSE_POINTS else 0.4, capsize=0, ls="none",
+                      ecolor=colour, alpha=alpha)
             if hollow:
                 kw["ecolor"] = (*to_rgb(colour), 0.35)
             mag.errorbar(f[mask], db(p.measured[mask]),
@@ -227,7 +249,8 @@ def comparison_figure(paths: list[ComparedPath], title: str, *,
             pb = None if phase_bars is None else phase_bars[mask]
             phase.errorbar(f[mask], measured_phase[mask], yerr=pb, **kw)
             err_db.errorbar(f[mask], e_db[mask], yerr=None if mag_bars is None else
-                            np.vstack([mag_bars[0][mask], mag_bars[1][mask]]), **kw)
+                            np.vstack([mag_bars[0][mask], mag_bars[1][mask]]),
+                            label=f"{p.label}{suffix}", **kw)
             err_deg.errorbar(f[mask], e_deg[mask], yerr=pb, **kw)
         used = measured_ok & ~noisy & ~saturated & ~contact
         compared_db.append(e_db[used])
@@ -276,11 +299,13 @@ def comparison_figure(paths: list[ComparedPath], title: str, *,
     for ax in (mag, phase, err_db, err_deg):
         ax.grid(True, which="both", alpha=0.25)
     mag.legend(fontsize=7, ncol=2 if len(paths) > 1 else 1, loc="best")
+    if len(paths) > 1:  # which series is which, where they overlap
+        err_db.legend(fontsize=7, ncol=min(len(paths), 4), loc="best")
     if any(p.uncertainty is not None for p in paths):
         err_db.set_title("error bars: 95 % uncertainty; hollow: uncertainty >= 50 % of "
                          "the value (left out of the error); triangles: beyond the panel",
                          fontsize=7)
-    figure.suptitle(title, fontsize=10)
+    wrapped_suptitle(figure, title, fontsize=10)
     figure.tight_layout()
     return figure
 
@@ -338,6 +363,6 @@ def stiffness_figure(estimate, title: str):
     ax.legend(fontsize=8)
     ax.set_title("S = |Ks Kv drive/(pos - excite) - (1 - k) Kn|; error bars: from the "
                  "channels' 95 % uncertainty", fontsize=8)
-    figure.suptitle(title, fontsize=10)
+    wrapped_suptitle(figure, title, fontsize=10)
     figure.tight_layout()
     return figure

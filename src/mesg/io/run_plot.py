@@ -29,7 +29,7 @@ from mesg.digital.simulate import SimulationResult
 from mesg.loop.config import INPUTS
 
 __all__ = ["FIGURE_FORMATS", "OWN_SCALE_RATIO", "BlowUp", "blow_up", "figure_format",
-           "own_scales", "render", "run_figure", "to_png"]
+           "own_scales", "render", "run_figure", "to_png", "wrapped_suptitle"]
 
 #: Saturated samples closer than this are one episode of a blow-up, s (several periods
 #: of the nutation and of the crossover).
@@ -101,9 +101,11 @@ def _range(values: np.ndarray) -> tuple[float, float] | None:
     return float(finite.min()), float(finite.max())
 
 
-def _clip(ax, series: list[np.ndarray], up: BlowUp, unit: str, label: str) -> None:
+def _clip(ax, series: list[np.ndarray], up: BlowUp, unit: str, label: str,
+          row: int = 0) -> None:
     """Scale ``ax`` to the run before ``up``'s onset when the signals leave that range
-    by more than :data:`CLIP_FACTOR`, and say how far they went."""
+    by more than :data:`CLIP_FACTOR`, and say how far they went (the note on text row
+    ``row`` from the panel's bottom: a panel's two scales each have their own)."""
     before = [_range(s[:up.onset_index]) for s in series]
     after = [_range(s[up.onset_index:up.lost_index]) for s in series]
     before = [b for b in before if b is not None]
@@ -118,7 +120,8 @@ def _clip(ax, series: list[np.ndarray], up: BlowUp, unit: str, label: str) -> No
     margin = 0.15 * span
     ax.set_ylim(lo - margin, hi + margin)
     extreme = far_hi if abs(far_hi) >= abs(far_lo) else far_lo
-    ax.text(0.01, 0.04, f"clipped: {label} reaches {extreme:.3g} {unit} in the blow-up",
+    ax.text(0.01, 0.04 + 0.1 * row,
+            f"clipped: {label} reaches {extreme:.3g} {unit} in the blow-up",
             transform=ax.transAxes, fontsize=7, color="darkred", va="bottom")
 
 
@@ -156,8 +159,8 @@ def _panel(ax, result: SimulationResult, group: str, label: str, up: BlowUp | No
         ax.set_ylabel(label)
     if up is not None and group != "dac":
         if split:
-            for axis, scale in scales.items():
-                _clip(scale, [signals[axis]], up, "V", f"{group}_{axis}")
+            for row, (axis, scale) in enumerate(scales.items()):
+                _clip(scale, [signals[axis]], up, "V", f"{group}_{axis}", row)
         else:
             _clip(ax, list(signals.values()), up, "V", group)
     if group == "dac" and dac_limit_v is not None:
@@ -246,9 +249,45 @@ def run_figure(result: SimulationResult, title: str, *, input_name: str | None =
     if notes:
         top.set_title("; ".join(notes), fontsize=8, color="darkred")
     axes[-1].set_xlabel("time (s)")
-    figure.suptitle(title, fontsize=10)
+    wrapped_suptitle(figure, title, fontsize=10)
     figure.tight_layout()
     return figure
+
+
+def wrapped_suptitle(figure, text: str, *, fontsize: float = 10, width_fraction: float = 0.96):
+    """Set ``text`` as the figure's title, wrapped at word boundaries so that every line
+    fits within ``width_fraction`` of the figure's width (a line break in ``text`` is
+    kept). Lay the figure out afterwards (``tight_layout``), which leaves room for it.
+
+    Returns
+    -------
+    matplotlib.text.Text
+        The title.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.font_manager import FontProperties
+
+    canvas = figure.canvas if isinstance(figure.canvas, FigureCanvasAgg) else \
+        FigureCanvasAgg(figure)
+    renderer = canvas.get_renderer()
+    font = FontProperties(size=fontsize)
+    room = width_fraction * figure.bbox.width
+
+    def width(line: str) -> float:
+        return renderer.get_text_width_height_descent(line, font, ismath=False)[0]
+
+    lines = []
+    for paragraph in text.split("\n"):
+        line = ""
+        for word in paragraph.split():
+            candidate = f"{line} {word}" if line else word
+            if line and width(candidate) > room:
+                lines.append(line)
+                line = word
+            else:
+                line = candidate
+        lines.append(line)
+    return figure.suptitle("\n".join(lines), fontsize=fontsize)
 
 
 #: The figure files mesg writes, by extension.

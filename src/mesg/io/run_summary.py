@@ -28,7 +28,13 @@ from mesg.digital import tones
 from mesg.digital.inputs import Chirp, Constant, MultiSine, Ramp, Step, Waveform
 from mesg.digital.model import Y_NAMES
 
-__all__ = ["Collector", "RunMetrics", "collect", "metric_lines"]
+__all__ = ["STARTUP_TRANSIENT_S", "Collector", "RunMetrics", "Saturation",
+           "SaturationTracker", "collect", "collect_before", "collect_csv_before",
+           "event_lines", "metric_lines", "saturation_of"]
+
+#: Saturation that ends within this time of the run's first sample is the loop's
+#: start-up transient (the controller's states filling from zero), not the stimulus.
+STARTUP_TRANSIENT_S = 5e-3
 
 #: Blocks of a streamed step past :data:`mesg.digital.metrics.STEP_KEEP` (at most this
 #: many, whatever the run's length).
@@ -159,6 +165,168 @@ def collect(result, waveform: Waveform) -> RunMetrics | None:
     held = t.size if result.lost_at_s is None else int(round(result.lost_at_s / period))
     collector.add(t[:held], {name: result.signals[name][:held] for name in Y_NAMES})
     return collector.result()
+
+
+def collect_before(result, waveform: Waveform, end_index: int) -> RunMetrics | None:
+    """:class:`Collector` over the samples of a run in memory before ``end_index`` (e.g.
+    the first saturated sample of a run that then lost its rotor)."""
+    t = result.time_s
+    held = min(int(end_index), t.size)
+    if held < 2:
+        return None
+    collector = Collector(waveform, held, float(t[1] - t[0]))
+    collector.add(t[:held], {name: result.signals[name][:held] for name in Y_NAMES})
+    return collector.result()
+
+
+def collect_csv_before(path: str, waveform: Waveform, end_index: int, period_s: float,
+                       *, block_rows: int = 20000) -> RunMetrics | None:
+    """:class:`Collector` over the first ``end_index`` samples of a run's CSV
+    (:func:`mesg.io.run.write_run`), read back in blocks of ``block_rows`` (a streamed run
+    that lost its rotor: its figures up to the first saturation)."""
+    if end_index < 2:
+        return None
+    collector = Collector(waveform, int(end_index), period_s)
+    with open(path, encoding="utf-8") as stream:
+        names = stream.readline().strip().split(",")
+        where = [names.index(name) for name in ("time_s", *Y_NAMES)]
+        rows: list[list[float]] = []
+        taken = 0
+
+        def feed() -> None:
+            block = np.array(rows, dtype=float)
+            collector.add(block[:, 0], {name: block[:, k + 1]
+                                        for k, name in enumerate(Y_NAMES)})
+            rows.clear()
+
+        for line in stream:
+            if taken >= end_index:
+                break
+            if line.startswith("#") or not line.strip():
+                continue
+            fields = line.split(",")
+            rows.append([float(fields[k]) for k in where])
+            taken += 1
+            if len(rows) >= block_rows:
+                feed()
+        if rows:
+            feed()
+    return collector.result()
+
+
+# --------------------------------------------------------------------------------------
+# The DAC's saturation and the run's events
+# --------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Saturation:
+    """When the DAC saturated in a run.
+
+    Attributes
+    ----------
+    count, samples : int
+        Saturated samples, and the samples looked at (up to a lost rotor).
+    first_s, last_s : float or None
+        The times of the first and last saturated samples (None: never saturated).
+    first_index : int or None
+        The index of the first saturated sample.
+    episodes : int
+        Runs of consecutive saturated samples.
+    """
+
+    count: int
+    samples: int
+    first_s: float | None
+    last_s: float | None
+    first_index: int | None
+    episodes: int
+
+    @property
+    def startup_only(self) -> bool:
+        """Every saturated sample lies within :data:`STARTUP_TRANSIENT_S` of the start."""
+        return self.last_s is not None and self.last_s <= STARTUP_TRANSIENT_S
+
+
+class SaturationTracker:
+    """:class:`Saturation` of a run fed in order, whole or chunk by chunk (:meth:`add`)."""
+
+    def __init__(self) -> None:
+        self.count = self.samples = self.episodes = 0
+        self.first_s: float | None = None
+        self.last_s: float | None = None
+        self.first_index: int | None = None
+        self._previous = False
+
+    def add(self, time_s: np.ndarray, saturated: np.ndarray) -> None:
+        """The next samples' times and saturation flags."""
+        flags = np.asarray(saturated, dtype=bool)
+        hits = np.flatnonzero(flags)
+        if hits.size:
+            if self.first_s is None:
+                self.first_s = float(time_s[hits[0]])
+                self.first_index = self.samples + int(hits[0])
+            self.last_s = float(time_s[hits[-1]])
+            starts = np.flatnonzero(np.diff(np.concatenate([[self._previous], flags])
+                                            .astype(np.int8)) == 1)
+            self.episodes += int(starts.size)
+            self.count += int(hits.size)
+        if flags.size:
+            self._previous = bool(flags[-1])
+        self.samples += int(flags.size)
+
+    def result(self) -> Saturation:
+        return Saturation(self.count, self.samples, self.first_s, self.last_s,
+                          self.first_index, self.episodes)
+
+
+def saturation_of(time_s: np.ndarray, saturated: np.ndarray, held: int | None = None
+                  ) -> Saturation:
+    """:class:`Saturation` of a run in memory, over its first ``held`` samples (all by
+    default; those up to a lost rotor)."""
+    tracker = SaturationTracker()
+    end = len(time_s) if held is None else min(int(held), len(time_s))
+    tracker.add(np.asarray(time_s)[:end], np.asarray(saturated)[:end])
+    return tracker.result()
+
+
+def _saturation_line(sat: Saturation, input_name: str, waveform: Waveform,
+                     lost: bool) -> str:
+    of = (f"{sat.count} of the {sat.samples} samples up to the loss" if lost
+          else f"{sat.count} of {sat.samples} samples")
+    if not sat.count:
+        return f"DAC saturated: no ({of})"
+    if sat.startup_only:
+        return (f"DAC saturated: during the start-up transient only (the first "
+                f"{_ms(sat.last_s)}: {of})")
+    span = (f"at t = {sat.first_s:g} s" if sat.first_s == sat.last_s
+            else f"from t = {sat.first_s:g} s to {sat.last_s:g} s")
+    if sat.episodes > 1:
+        span += f" in {sat.episodes} episodes"
+    if isinstance(waveform, Ramp):
+        value = float(waveform.values(np.array([sat.first_s]))[0])
+        u = _Units(input_name, 1.0)
+        span += f" (first at an input of {u.input(value)})"
+    return f"DAC saturated: {span} ({of})"
+
+
+def event_lines(saturation: Saturation, *, input_name: str, waveform: Waveform,
+                lost_at_s: float | None, contact_at_s: float | None,
+                contact_tilt_rad: float | None, max_tilt_rad: float | None) -> list[str]:
+    """The run's events in time order: the DAC's saturation (from its first saturated
+    sample; a run that never saturated says so last), the rim's first contact with the
+    electrodes and the loss of the rotor."""
+    timed = []
+    if lost_at_s is not None:
+        timed.append((lost_at_s, 2, "rotor lost: position reading left the ADC range at "
+                                    f"{lost_at_s:g} s"))
+    if contact_at_s is not None:
+        timed.append((contact_at_s, 1, f"rotor contact at t = {contact_at_s:g} s: tilt "
+                                       f"{1e6 * contact_tilt_rad:.6g} urad >= gap/radius "
+                                       f"{1e6 * max_tilt_rad:.6g} urad"))
+    line = _saturation_line(saturation, input_name, waveform, lost_at_s is not None)
+    when = saturation.first_s if saturation.first_s is not None else math.inf
+    timed.append((when, 0, line))
+    return [text for _, _, text in sorted(timed, key=lambda event: event[:2])]
 
 
 # --------------------------------------------------------------------------------------
