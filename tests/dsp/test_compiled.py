@@ -191,8 +191,8 @@ def test_compiled_within_the_error_bound(analysis, implementation, stimulus):
 #: Ceilings of worst_case / max|y_C - y_q| (envelope "loop" for fixed point), per output
 #: group, from the measurements of the docstring below with about 1.5x headroom.
 LOOSENESS = {
-    "q31": {POS: 10.0, DRIVE: 10.0, DAC: 10.0, RATE: 60.0},
-    "q15": {POS: 10.0, DRIVE: 10.0, DAC: 10.0, RATE: 60.0},
+    "q31": {POS: 10.0, DRIVE: 10.0, DAC: 10.0, RATE: 80.0},
+    "q15": {POS: 10.0, DRIVE: 10.0, DAC: 10.0, RATE: 80.0},
     "float32": {POS: 100.0, DRIVE: 100.0, DAC: 100.0, RATE: 700.0},
 }
 
@@ -206,19 +206,22 @@ def test_bound_looseness(analysis, implementation, stimulus):
     ======== ========= ========= ========= ===========
     format   pos       drive     dac       rate_out
     ======== ========= ========= ========= ===========
-    q31      3.4-5.5   1.6-2.9   1.6-2.9   27-35
-    q15      3.4-6.2   1.7-3.0   1.7-3.0   14-41
+    q31      3.9-6.2   1.6-3.0   1.6-3.0   27-44
+    q15      4.2-6.4   1.5-3.0   1.6-3.0   12-53
     float32  26-72     10-53     11-61     223-481
     ======== ========= ========= ========= ===========
 
-    asserted <= 10x for fixed point on pos, drive and dac. The rate outputs are looser:
+    asserted <= 10x for fixed point on pos, drive and dac (O's words, sized for constant
+    rates up to the measuring range, are coarser than the sinusoids alone need, and
+    their guaranteed roundoff grows with them: the rate outputs went from 27-35 and
+    14-41 to the figures above). The rate outputs are looser:
     they are O's output, and the worst case adds every injection's impulse response in
     absolute value, i.e. assumes the rounding errors align in sign with O's lightly
     damped nutation resonance sample after sample, which real rounding never does for
     long. Float32 is looser still: its bound is gamma_n sum |c_j| max|v_j| per row, the
     largest possible relative error at the run's peak values at every sample, while
     float rounding is relative to the values of the moment and not adversarial. (With
-    the ADC envelope, Q15's bounds are up to 440x the observed error: its formats leave
+    the ADC envelope, Q15's bounds are up to 456x the observed error: its formats leave
     the loop's signals a few LSBs, not tested here.)
     """
     a = analysis(implementation, stimulus)
@@ -247,10 +250,10 @@ def test_sigma_model(analysis, implementation, stimulus):
     float32, whose rounding is relative and small at small values; measured minima
     1.9 and 0.18).
 
-    Q15's rate outputs under the sine reach 8.4 sigma (9.7 for a variant of the same
-    stimulus): the 413 Hz, 2 mV excitation sits next to O's nutation resonance and the
-    drive signal it sees is a few Q15 LSBs, so the rounding error is correlated with
-    the signal and concentrated at the resonance, not white; their ceiling is 15."""
+    Q15's rate outputs under the sine reach 9.8 sigma: the 413 Hz, 2 mV excitation sits
+    next to O's nutation resonance and the drive signal it sees is a few Q15 LSBs, so
+    the rounding error is correlated with the signal and concentrated at the resonance,
+    not white; their ceiling is 15."""
     a = analysis(implementation, stimulus)
     sigma = a["bound"].sigma
     coefficient = _peak(a["y_q"] - a["y_ref"])

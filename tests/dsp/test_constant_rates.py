@@ -1,7 +1,7 @@
 """The two ranges ``mesg export`` reports for fixed point (mesg.dsp.scaling): the largest
 sinusoidal rate without DAC saturation at the worst frequency (the closed-loop rows'
-envelope, formerly printed as the "loop linear range"), and whether constant rates up
-to the measuring range (the DAC's limit at DC) fit every fixed-point word.
+envelope, formerly printed as the "loop linear range"), and the constant rates up to the
+measuring range (the DAC's limit at DC), which every fixed-point word now holds.
 
 * the largest sinusoid: the DAC gain at the reported worst frequency times the amplitude
   is the DAC limit, and no frequency of an independent dense grid has a larger gain;
@@ -11,10 +11,12 @@ to the measuring range (the DAC's limit at DC) fit every fixed-point word.
   of each axis (Table 1 and an anisotropic gyro, whose axes differ);
 * a row's saturation threshold: the linear closed loop run in time under a constant
   rate 1 % below and above it ends below and above the row's full scale;
-* end to end: the compiled Q31 export (Table 1, seed D) under a constant rate 10 %
-  below the first threshold stays within its a-priori error bound at every output; at
-  five times the threshold (still inside the measuring range) a saturated word throws
-  the cross-axis rate output ten times beyond it;
+* end to end: the closed-loop rows are sized for constant rates up to the measuring
+  range too, so the compiled Q31 export (Table 1, seed D) under a constant rate at 0.95
+  of the measuring range (one axis, and both at once with either sign) and under 0.95
+  of the largest sinusoid at its worst frequency stays within its a-priori error bound
+  at every output (before, 190 deg/s threw the cross-axis rate output 107 times beyond
+  it: a word of O saturated);
 * the manifest and the console say it under the new names, never "linear range".
 """
 
@@ -31,9 +33,10 @@ from support.table1 import table1_loop
 
 from mesg.digital.engine import pack
 from mesg.digital.engine import run as engine_run
-from mesg.digital.inputs import SmoothStep
+from mesg.digital.inputs import Sine, SmoothStep
 from mesg.digital.model import W_NAMES, Y_NAMES, DigitalOptions, digital_loop
 from mesg.digital.simulate import input_array
+from mesg.dsp.arithmetic import arithmetic, quantized_network
 from mesg.dsp.compiled import compile_export
 from mesg.dsp.export import export_dsp, full_scale, write_export
 from mesg.dsp.network import dsp_network
@@ -172,33 +175,81 @@ def test_a_row_saturates_where_constant_rates_say(name):
     assert constant.fraction[row] == pytest.approx(expected / scale[row], rel=1e-6)
 
 
-def test_constant_rates_inside_the_measuring_range_overflow_the_q31_export():
-    """Table 1's Q31 export (seed D, the ADC envelope): below the first threshold the
-    compiled code stays within its error bound; at five times it (190 deg/s, inside the
-    196 deg/s measuring range) a saturated word of O throws the cross-axis rate output
-    ten times beyond the bound. The export says so."""
-    ex = export("table1")
-    constant = ex.constant
-    assert not constant.covered
-    threshold = min(constant.saturates_at_rad_s)
-    assert 0.1 < threshold / min(constant.range_rad_s) < 0.3
-    system = digital_loop(loop("table1"))
+@pytest.mark.parametrize("precision", ["q31", "q15"])
+@pytest.mark.parametrize("name", ["table1", "anisotropic"])
+def test_formats_hold_constant_rates_up_to_the_measuring_range(name, precision):
+    """Both axes at their measuring range at once fit every word, for either gyro and
+    word: a row whose bound the constant rates set fills more than half its format
+    (one exponent finer would not hold it), and no word saturates inside the range."""
+    ex = export(name, precision)
+    constant, scaling = ex.constant, ex.scaling
+    assert constant.covered
+    assert scaling.measuring_range_rad_s == pytest.approx(constant.range_rad_s, rel=1e-12)
+    assert scaling.constant_rate_rows
+    for row in scaling.constant_rate_rows:
+        assert 0.5 < constant.fraction[row] <= 1.0, row
+    for axis in range(2):
+        assert constant.saturates_at_rad_s[axis] > constant.range_rad_s[axis]
+
+
+def _compiled_errors(ex, waveforms: list[dict], steps: int) -> list[np.ndarray]:
+    """Per run of ``waveforms`` (inputs by name), the compiled export's largest error
+    against the model's loop at every output (:data:`Y_NAMES`), over its error bound;
+    the DAC never clips and the rotor is never lost."""
     import tempfile
     from pathlib import Path
 
+    system = digital_loop(loop("table1"))
+    errors = []
     with tempfile.TemporaryDirectory() as folder:
-        runner = compile_export(write_export(ex, Path(folder) / "q31"),
+        runner = compile_export(write_export(ex, Path(folder) / "export"),
                                 cache=Path(folder) / "lib").runner(system)
-        errors = {}
-        for factor in (0.9, 5.0):
-            w = input_array({"rate_x": SmoothStep(factor * threshold, 0.05)}, 20000,
-                            system.period_s, system=system)
+        for inputs in waveforms:
+            w = input_array(inputs, steps, system.period_s, system=system)
             y_c, saturated, lost = runner.run(w[None])
             y_ref, _, _ = engine_run(pack([system]), w[None])
-            assert lost[0] == -1 and not saturated.any()     # the DAC never clips
-            errors[factor] = np.max(np.abs(y_c[0] - y_ref[0]), axis=0) / ex.bound.total
-    assert np.all(errors[0.9] <= 1.0), dict(zip(Y_NAMES, errors[0.9], strict=True))
-    assert np.max(errors[5.0][4:6]) > 10.0, dict(zip(Y_NAMES, errors[5.0], strict=True))
+            assert lost[0] == -1 and not saturated.any(), inputs   # the DAC never clips
+            errors.append(np.max(np.abs(y_c[0] - y_ref[0]), axis=0) / ex.bound.total)
+    return errors
+
+
+def test_constant_rates_up_to_the_measuring_range_fit_the_q31_export():
+    """Table 1's Q31 export (seed D, the ADC envelope): O's cross-axis section states,
+    once 107 times beyond the error bound at 190 deg/s, are now sized for the measuring
+    range. At 0.95 of it (186.6 deg/s; about x alone, and both axes at once with either
+    sign) and under the largest sinusoid at its worst frequency (0.95 of it) the
+    compiled code stays within its a-priori error bound at every output; the words
+    no longer saturate first inside the measuring range."""
+    ex = export("table1")
+    constant = ex.constant
+    assert constant.covered and constant.fullest[1] <= 1.0
+    assert min(constant.saturates_at_rad_s) > min(constant.range_rad_s)
+    # the bound also covers the constant rates' coefficient error: the exact and the
+    # quantised closed loops' DC gains differ by at most it at the measuring range
+    assert ex.bound.measuring_range_rad_s == pytest.approx(constant.range_rad_s, rel=1e-12)
+    dc = []
+    for network in (ex.network, quantized_network(ex.network, arithmetic("q31"), ex.design)):
+        lin = closed_loop_system(loop("table1"), network).linear()
+        n, y = lin.A.shape[0], len(Y_NAMES)
+        gain = [lin.C[:y] @ np.linalg.solve(np.eye(n) - lin.A, lin.B[:, cols].sum(axis=1))
+                + lin.D[:y, cols].sum(axis=1)
+                for cols in (_held_rate_columns(r, lin) for r in ("rate_x", "rate_y"))]
+        dc.append(np.column_stack(gain))
+    difference = np.abs(dc[0] - dc[1]) @ np.array(constant.range_rad_s)
+    assert np.all(difference <= ex.bound.coefficient * (1 + 1e-9))
+    rx, ry = (0.95 * r for r in constant.range_rad_s)
+    rise = 0.05
+    limit = ex.scaling
+    waveforms = [{"rate_x": SmoothStep(rx, rise)},
+                 {"rate_x": SmoothStep(rx, rise), "rate_y": SmoothStep(ry, rise)},
+                 {"rate_x": SmoothStep(rx, rise), "rate_y": SmoothStep(-ry, rise)},
+                 {"rate_x": Sine(0.95 * limit.rate_range, limit.rate_range_hz)}]
+    errors = _compiled_errors(ex, waveforms, 20000)
+    for inputs, error in zip(waveforms, errors, strict=True):
+        assert np.all(error <= 1.0), (inputs, dict(zip(Y_NAMES, error, strict=True)))
+    # the constant rates load the cross-axis rate output's words: its error is the
+    # roundoff the bound counts, not nothing
+    assert np.max(errors[0][4:6]) > 1e-3, dict(zip(Y_NAMES, errors[0], strict=True))
 
 
 def test_constant_rates_without_a_steady_state():
@@ -223,10 +274,12 @@ def test_manifest_and_console_name_the_two_ranges(capsys, tmp_path):
     assert scaling["largest_sinusoidal_rate_rad_s"] == pytest.approx(ex.scaling.rate_range)
     assert scaling["largest_sinusoidal_rate_hz"] == pytest.approx(ex.scaling.rate_range_hz)
     facts = scaling["constant_rates"]
-    assert facts["covered"] is False and facts["steady"] is True
+    assert facts["covered"] is True and facts["steady"] is True
     assert facts["measuring_range_rad_s"] == pytest.approx(list(ex.constant.range_rad_s))
     assert facts["saturating_row"] == list(ex.constant.saturating_row)
     assert set(manifest["error_bound_v"]) >= {"rate_within_rad_s", "excitation_within_v"}
+    assert manifest["error_bound_v"]["constant_rates_within_rad_s"] == pytest.approx(
+        list(ex.constant.range_rad_s), rel=1e-12)
     lines = out.splitlines()
     assert "linear range" not in out
     sinusoid = next(line for line in lines if "largest sinusoidal rate" in line)
@@ -238,11 +291,22 @@ def test_manifest_and_console_name_the_two_ranges(capsys, tmp_path):
     constant = next(line for line in lines if line.startswith("  constant rates"))
     r = math.degrees(ex.constant.range_rad_s[0])
     assert f"(the DAC's limit at DC: +-{r:.5g} deg/s about x" in constant
-    assert ": NOT covered: " in constant
-    assert (f"{ex.constant.saturating_row[0]} saturates above "
-            f"{math.degrees(ex.constant.saturates_at_rad_s[0]):.4g} deg/s about x") in constant
-    # floating point has no formats, and says nothing of them
+    row, fraction = ex.constant.fullest
+    assert constant.endswith(
+        f": covered, the formats hold them, every word both at once (the fullest, {row}, "
+        f"at {100 * fraction:.3g} % of its format)")
+    assert "NOT covered" not in out
+    error = next(line for line in lines if line.startswith("  error against the exact"))
+    assert (f"case rates within {math.degrees(ex.scaling.rate_range):.4g} deg/s or constant "
+            "up to the measuring range and excitations") in error
+    header = (tmp_path / "q31" / "mesg_dsp.h").read_text(encoding="utf-8")
+    rx, ry = ex.constant.range_rad_s
+    assert (f" and constant rates within +-{rx:.4g}, +-{ry:.4g} rad/s about x, y (the "
+            "measuring range)") in header
+    # floating point has no formats, and says nothing of them (its error bound, taken
+    # at the loop envelope's rows, covers the constant rates too)
     code, out, _ = run(capsys, "export", "--format", "c", "--precision", "float64", "--out",
                        tmp_path / "f64")
-    assert code == 0 and "constant rates" not in out and "largest sinusoidal" not in out
+    assert code == 0 and "largest sinusoidal" not in out
+    assert not any(line.startswith("  constant rates") for line in out.splitlines())
     assert export_dsp(loop("table1"), "float64", with_bound=False).constant is None

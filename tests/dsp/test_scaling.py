@@ -11,6 +11,9 @@
   responses from the case rate (held first-order: it enters at k and k + 1) and the
   excitation, simulated sample by sample, times the linear range; the linear range
   puts the DAC at its limit at the worst frequency;
+* every closed-loop row's bound is at least its steady value under constant rates at the
+  measuring range (both axes, the signs that add; run in time), and equals it for O's
+  sections, which it sets (their sinusoid bound is several times smaller);
 * ``linf`` bounds never exceed ``l1`` ones; static rows get |c| range exactly;
 * ``closed_loop_system`` with the network is the model's digital loop;
 * bad arguments and an unstable loop (ZOH with the seed's D) raise ConfigurationError.
@@ -193,6 +196,57 @@ def test_closed_loop_bound_of_the_integrator(loop, network, adc):
                     + adc.excite_range_v * sum(_closed_loop_l1(lin, row, n, steps)
                                                for n in ("excite_x", "excite_y")))
         assert adc.bounds[target] == pytest.approx(expected, rel=1e-8), target
+
+
+def _steady_by_run(lin, rows: list[int], rates: tuple[float, float],
+                   seconds: float = 8.0) -> np.ndarray:
+    """The outputs ``rows`` at the end of a run of the linear closed loop from rest under
+    constant rates (rad/s) about x and y (each held first-order: its next-sample column
+    fed too), scipy.signal.dlsim."""
+    from scipy.signal import dlsim
+
+    cols = [W_NAMES.index(n) for n in ("rate_x", "rate_next_x", "rate_y", "rate_next_y")]
+    steps = int(seconds / lin.period_s)
+    u = np.tile([rates[0], rates[0], rates[1], rates[1]], (steps, 1))
+    _, y, _ = dlsim((lin.A, lin.B[:, cols], lin.C[rows], lin.D[np.ix_(rows, cols)],
+                     lin.period_s), u)
+    return y[-1]
+
+
+def test_closed_loop_rows_hold_constant_rates_at_the_measuring_range(loop, network, adc):
+    """Every closed-loop row's bound is at least its steady value under constant rates at
+    the measuring range (both axes at once, the signs that add), run in time; O's
+    sections, which integrate the rate, are set by it (their sinusoid bound is far
+    below), D's integrator and the DAC commands keep their sinusoid bound."""
+    lure = closed_loop_system(loop, network)
+    lin = lure.linear()
+    targets = sorted(adc.closed_loop)
+    rows = [lure.outputs.index(t if t in lure.outputs else f"state:{t}") for t in targets]
+    dac = [Y_NAMES.index("dac_x"), Y_NAMES.index("dac_y")]
+    # the measuring range: the DAC limit over the steady DAC command, per axis
+    measuring = [network.dac_limit / np.max(np.abs(_steady_by_run(lin, dac, unit)))
+                 for unit in ((1.0, 0.0), (0.0, 1.0))]
+    assert adc.measuring_range_rad_s == pytest.approx(measuring, rel=1e-6)
+    steady = np.max([np.abs(_steady_by_run(lin, rows, (sx * measuring[0], sy * measuring[1])))
+                     for sx in (1, -1) for sy in (1, -1)], axis=0)
+    for target, value in zip(targets, steady, strict=True):
+        if target in adc.constant_rate_rows:
+            assert adc.bounds[target] == pytest.approx(value, rel=1e-5), target
+        else:
+            assert adc.bounds[target] >= value * (1 - 1e-6), target
+    sections = {f"outer.rate_out_{a}.drive_{b}.{k}" for a in "xy" for b in "xy" for k in (0, 1)}
+    assert sections <= adc.constant_rate_rows <= adc.closed_loop
+    assert not adc.constant_rate_rows & (INTEGRATORS | {"dac_x", "dac_y"})
+    # the cross-axis section: its sinusoid bound (the L1 norm times the largest
+    # sinusoids) is several times below its steady value at the measuring range
+    row = lure.outputs.index("state:outer.rate_out_x.drive_y.0")
+    radius = np.abs(np.linalg.eigvals(lin.A)).max()
+    steps = int(math.log(1e-10) / math.log(radius)) + 1
+    sinusoid = (adc.rate_range * sum(_closed_loop_l1(lin, row, n, steps)
+                                     for n in ("rate_x", "rate_y"))
+                + adc.excite_range_v * sum(_closed_loop_l1(lin, row, n, steps)
+                                           for n in ("excite_x", "excite_y")))
+    assert adc.bounds["outer.rate_out_x.drive_y.0"] > 3.0 * sinusoid
 
 
 def test_linear_range_puts_the_dac_at_its_limit(loop, network, adc):

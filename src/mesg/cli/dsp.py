@@ -176,7 +176,8 @@ def export(args) -> None:
         lines.append(f"  {'signal':34s} {'format':>8s} {'bound':>11s}  bound from")
         for row in result.design.rows:
             if row.target in net.node_names:
-                origin = "closed loop" if row.target in sc.closed_loop else "ADC range"
+                origin = ("constant rates" if row.target in sc.constant_rate_rows
+                          else "closed loop" if row.target in sc.closed_loop else "ADC range")
                 lines.append(f"  {row.target:34s} {_q(row, args.precision):>8s} "
                              f"{row.bound:11.4g}  {origin}")
     if result.bound is not None and result.design is not None:
@@ -193,9 +194,11 @@ def export(args) -> None:
         from mesg.dsp.codegen import bound_rows
 
         b = result.bound
+        constant = ("" if math.isnan(b.measuring_range_rad_s[0]) else
+                    " or constant up to the measuring range")
         lines.append(f"  error against the exact DSP in closed loop, case rates within "
-                     f"{math.degrees(b.rate_range):.4g} deg/s and excitations within "
-                     f"{b.excite_range_v * 1e3:.4g} mV:")
+                     f"{math.degrees(b.rate_range):.4g} deg/s{constant} and excitations "
+                     f"within {b.excite_range_v * 1e3:.4g} mV:")
         lines.append(f"  {'output':12s} {'coefficients':>13s} {'roundoff <=':>12s} "
                      f"{'roundoff sigma':>15s}  (V)")
         for name, c, r, sigma in bound_rows(b):
@@ -218,8 +221,8 @@ def constant_rates_text(constant) -> str:
             f"deg/s about x, +-{ry:.5g} deg/s about y)")
     if constant.covered:
         row, fraction = constant.fullest
-        return (f"{head}: covered, every word holds both at once (the fullest, {row}, at "
-                f"{100 * fraction:.3g} % of its format)")
+        return (f"{head}: covered, the formats hold them, every word both at once (the "
+                f"fullest, {row}, at {100 * fraction:.3g} % of its format)")
     limits = [f"{row} saturates above {math.degrees(at):.4g} deg/s about {axis}"
               for at, row, axis in zip(constant.saturates_at_rad_s, constant.saturating_row,
                                        "xy", strict=True) if row]

@@ -25,9 +25,11 @@ is unstable has no bound; :func:`roundoff_bound` refuses it.
 
 What ``mesg export`` reports (:func:`implementation_bound`) is the a-priori form, for
 any case rate and excitation within the largest sinusoids without DAC saturation (the
-envelope of :mod:`mesg.dsp.scaling`): the coefficient part as the L1 norm of the
-difference between the exact and the quantised closed loops, from those inputs to each
-output, times their amplitudes; the roundoff part as above, for a run of any length,
+envelope of :mod:`mesg.dsp.scaling`) and for constant rates up to the measuring range:
+the coefficient part as the L1 norm of the difference between the exact and the
+quantised closed loops, from those inputs to each output, times their amplitudes, or
+the difference of their DC gains times the measuring range when larger; the roundoff
+part as above, for a run of any length,
 with floating point's eps taken at the row bounds (the envelope's edge). The analog side
 is ideal there (no pick-off noise, no ADC quantiser of its own).
 """
@@ -162,12 +164,16 @@ class ImplementationBound:
     rate_range : float
         rad/s.
     excite_range_v : float
+    measuring_range_rad_s : tuple of float
+        The constant rates about x and y the coefficient part also covers, rad/s (nan:
+        none).
     """
 
     coefficient: np.ndarray
     roundoff: RoundoffBound
     rate_range: float
     excite_range_v: float
+    measuring_range_rad_s: tuple[float, float] = (float("nan"), float("nan"))
 
     @property
     def total(self) -> np.ndarray:
@@ -176,10 +182,12 @@ class ImplementationBound:
 
 
 def _difference_norms(loop: Loop, exact: DspNetwork, quantized: DspNetwork,
-                      options: DigitalOptions | None) -> np.ndarray:
+                      options: DigitalOptions | None) -> tuple[np.ndarray, np.ndarray | None]:
     """L1 norms (outputs x [rate_x, rate_y, excite_x, excite_y]) of the closed loop with
-    ``exact`` minus the closed loop with ``quantized``."""
-    parts = []
+    ``exact`` minus the closed loop with ``quantized``, and |G_exact(1) - G_quantized(1)|
+    (outputs x [rate_x, rate_y]) of the two from a constant rate (None when either has a
+    pole at z = 1)."""
+    parts, dc = [], []
     for net in (exact, quantized):
         lure = closed_loop_system(loop, net, options=options)
         lin = lure.linear()
@@ -188,17 +196,24 @@ def _difference_norms(loop: Loop, exact: DspNetwork, quantized: DspNetwork,
         columns = [rate_input(lin, n, lure.inputs) for n in names]
         parts.append((lin.A, np.column_stack([b for b, _ in columns]), lin.C[rows],
                       np.column_stack([d for _, d in columns])[rows]))
+        A, B, C, D = parts[-1]
+        eye = np.eye(A.shape[0])
+        if names[:2] == ["rate_x", "rate_y"] and np.min(np.abs(np.linalg.eigvals(A) - 1.0)) >= 1e-9:
+            dc.append(C @ np.linalg.solve(eye - A, B[:, :2]) + D[:, :2])
     (A1, B1, C1, D1), (A2, B2, C2, D2) = parts
     n1, n2 = A1.shape[0], A2.shape[0]
     A = np.zeros((n1 + n2, n1 + n2))
     A[:n1, :n1], A[n1:, n1:] = A1, A2
-    return impulse_norms(A, np.vstack([B1, B2]), np.hstack([C1, -C2]), D1 - D2).l1
+    norms = impulse_norms(A, np.vstack([B1, B2]), np.hstack([C1, -C2]), D1 - D2).l1
+    return norms, (np.abs(dc[0] - dc[1]) if len(dc) == 2 else None)
 
 
 def implementation_bound(loop: Loop, network: DspNetwork, arith: Arithmetic,
                          design: FixedDesign | None, bounds: Mapping[str, float],
                          rate_range: float, excite_range_v: float, input_range_v: float,
-                         options: DigitalOptions | None = None) -> ImplementationBound:
+                         options: DigitalOptions | None = None,
+                         measuring_range_rad_s: tuple[float, float] | None = None
+                         ) -> ImplementationBound:
     """The a-priori bound ``mesg export`` reports (module docstring).
 
     Parameters
@@ -216,15 +231,26 @@ def implementation_bound(loop: Loop, network: DspNetwork, arith: Arithmetic,
         The envelope of the inputs.
     input_range_v : float
         The DSP inputs' bound.
+    options : DigitalOptions, optional
+    measuring_range_rad_s : tuple of float, optional
+        The constant rates about x and y the bound also holds for (the measuring range,
+        :attr:`mesg.dsp.scaling.Scaling.measuring_range_rad_s`): the coefficient part is
+        then the larger of the envelope's and |G_exact(1) - G_quantized(1)| times them.
     """
     quantized = quantized_network(network, arith, design)
-    norms = _difference_norms(loop, network, quantized, options)
+    norms, dc = _difference_norms(loop, network, quantized, options)
     feeds = np.array([rate_range, rate_range, excite_range_v, excite_range_v])[:norms.shape[1]]
+    coefficient = norms @ feeds
+    covered = (float("nan"), float("nan"))
+    if (measuring_range_rad_s is not None and dc is not None
+            and all(np.isfinite(measuring_range_rad_s))):
+        coefficient = np.maximum(coefficient, dc @ np.asarray(measuring_range_rad_s))
+        covered = (float(measuring_range_rad_s[0]), float(measuring_range_rad_s[1]))
     peaks = {**bounds, **dict.fromkeys(network.inputs, input_range_v)}
     eps, var = row_errors(quantized, arith, design, peaks)
-    return ImplementationBound(norms @ feeds, roundoff_bound(loop, quantized, eps, var,
+    return ImplementationBound(coefficient, roundoff_bound(loop, quantized, eps, var,
                                                              options=options),
-                               rate_range, excite_range_v)
+                               rate_range, excite_range_v, covered)
 
 
 def coefficient_error(loop: Loop, exact: DspNetwork, quantized: DspNetwork, w: np.ndarray,

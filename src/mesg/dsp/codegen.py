@@ -207,7 +207,8 @@ def _header(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None,
         lines += [f" * Error against the exact DSP in closed loop, for case rates within "
                   f"+-{bound.rate_range:.4g} rad/s and",
                   f" *   excitations within +-{bound.excite_range_v:.4g} V (the largest "
-                  "sinusoids without DAC saturation), per output, V:",
+                  "sinusoids without DAC saturation)"
+                  + _constant_rates_clause(bound) + ", per output, V:",
                   " *   coefficient quantisation <= C, roundoff <= R (guaranteed), "
                   "roundoff sigma S (white-noise model):"]
         for name, c, r, sigma in bound_rows(bound):
@@ -386,9 +387,21 @@ def _manifest(network: DspNetwork, arith: Arithmetic, design: FixedDesign | None
             "error_bound_v": None if bound is None else {
                 "rate_within_rad_s": bound.rate_range,
                 "excitation_within_v": bound.excite_range_v,
+                "constant_rates_within_rad_s": [
+                    None if math.isnan(v) else v for v in bound.measuring_range_rad_s],
                 "outputs": {name: {"coefficient": c, "roundoff": r, "roundoff_sigma": sd}
                             for name, c, r, sd in bound_rows(bound)}}}
     return json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def _constant_rates_clause(bound) -> str:
+    """" and constant rates within +-x, +-y rad/s about x, y (the measuring range)" when
+    the bound covers them, else ""."""
+    rx, ry = bound.measuring_range_rad_s
+    if math.isnan(rx):
+        return ""
+    return (f" and constant rates within +-{rx:.4g}, +-{ry:.4g} rad/s about x, y (the "
+            "measuring range)")
 
 
 def generate(network: DspNetwork, precision: Precision | str, context: ExportContext,

@@ -124,7 +124,7 @@ def export_dsp(loop: Loop, precision: Precision | str, options: DigitalOptions |
         bound = implementation_bound(loop, network, arith, design, envelope_bounds.bounds,
                                      envelope_bounds.rate_range,
                                      envelope_bounds.excite_range_v, options.adc_range_v,
-                                     options)
+                                     options, envelope_bounds.measuring_range_rad_s)
     from mesg import __version__
 
     nominal = loop.nominal.to_mapping()

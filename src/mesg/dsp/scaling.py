@@ -18,17 +18,24 @@ For each row target (node or state) of a :class:`~mesg.dsp.network.DspNetwork`:
   **largest sinusoids without DAC saturation** (:func:`largest_sinusoids`): the
   sinusoidal rate (and excitation) amplitude at which a DAC channel reaches its limit at
   the worst frequency, where the loop's gain to the DAC peaks (``rate_range`` and
-  ``excite_range`` override them). It is not the measuring range: a constant rate
-  loads the DAC less per deg/s than a sinusoid at the worst frequency, so the DAC limit
-  at DC is higher. That bound is conditional: it holds while the loop is linear (an
-  arbitrary waveform of that amplitude can clip the DAC, whose clamp then limits the
-  drive) and leaves out the pick-off noise; past it the row saturates (never wraps) like
-  an anti-windup clamp.
+  ``excite_range`` override them), **or its steady value under constant rates up to
+  the measuring range, whichever is larger**. The measuring range is not the largest
+  sinusoid: a constant rate loads the DAC less per deg/s than a sinusoid at the worst
+  frequency, so the DAC's limit at DC is higher (about six times on Table 1), and a
+  row that integrates the rate (the outer decoupler's sections) holds a steady value
+  there far above its sinusoid bound. The steady value is G(1) = C (I - A)^-1 b + d of
+  the closed loop from each axis's rate, times that axis's measuring range, both axes
+  at once with the signs that add (:func:`steady_rate_gains`); a loop with a pole at
+  z = 1 (no steady state) keeps its sinusoid bound. That bound is conditional: it
+  holds while the loop is linear (an arbitrary waveform of that amplitude can clip
+  the DAC, whose clamp then limits the drive) and leaves out the pick-off noise; past
+  it the row saturates (never wraps) like an anti-windup clamp.
 
 :func:`row_bounds` returns both kinds in one :class:`Scaling`, which also says for each
 row which one set it. :func:`constant_rates` says whether the constant rates up to the
 measuring range (the DAC's limit at DC) fit every format: each row's DC gain from the
-rate times that range, against the largest value its format holds.
+rate times that range, against the largest value its format holds (with the formats
+:func:`row_bounds` sizes, every word holds them).
 """
 
 from __future__ import annotations
@@ -87,6 +94,13 @@ class Scaling:
     rate_range_hz, excite_range_hz : float
         The worst frequencies of the default amplitudes, Hz; nan for an amplitude the
         caller gave.
+    measuring_range_rad_s : tuple of float
+        The constant rate about x and about y, alone, at which a DAC channel reaches its
+        limit at DC, rad/s (nan when no row is closed-loop or the loop has no steady
+        state).
+    constant_rate_rows : frozenset of str
+        The closed-loop rows whose bound is their steady value under constant rates at
+        the measuring range (it exceeds their sinusoid bound).
     """
 
     bounds: Mapping[str, float]
@@ -99,6 +113,8 @@ class Scaling:
     spectral_radius: float
     rate_range_hz: float = math.nan
     excite_range_hz: float = math.nan
+    measuring_range_rad_s: tuple[float, float] = (math.nan, math.nan)
+    constant_rate_rows: frozenset[str] = frozenset()
 
 
 @dataclass(frozen=True)
@@ -222,6 +238,44 @@ def linear_range(loop: Loop, network: DspNetwork, options: DigitalOptions | None
     return limit.rate_rad_s, limit.excite_v
 
 
+def steady_rate_gains(lure, network: DspNetwork, targets: list[str]
+                      ) -> tuple[np.ndarray, tuple[float, float]] | None:
+    """The closed loop's steady response to constant case rates, and the measuring range.
+
+    Parameters
+    ----------
+    lure : LureSystem
+        The closed digital loop with ``network`` (:func:`closed_loop_system`).
+    network : DspNetwork
+    targets : list of str
+        Row targets (nodes or states).
+
+    Returns
+    -------
+    (gain, range_rad_s) or None
+        ``gain[i, a]``: |G(1)| = |C (I - A)^-1 b + d| from a constant rate about axis a
+        (x, y; held first-order, so the rate sequence is constant too) to ``targets[i]``,
+        per rad/s; ``range_rad_s``: per axis, the rate, alone, at which the first DAC
+        channel reaches the DAC limit at DC. None when the closed loop has a pole at
+        z = 1 (a constant rate has no steady state).
+    """
+    lin = lure.linear()
+    n = lin.A.shape[0]
+    if np.min(np.abs(np.linalg.eigvals(lin.A) - 1.0)) < 1e-9:
+        return None
+    out_names = set(network.statespace().outputs)
+    rows = [lure.outputs.index(t if t in out_names else f"state:{t}") for t in targets]
+    dac_rows = [lure.outputs.index(name) for name in network.dac]
+    gains, ranges = [], []
+    for name in ("rate_x", "rate_y"):
+        b, d = rate_input(lin, name, lure.inputs)
+        steady = np.linalg.solve(np.eye(n) - lin.A, b)
+        dac = np.abs(lin.C[dac_rows] @ steady + d[dac_rows])
+        ranges.append(network.dac_limit / float(np.max(dac)))
+        gains.append(np.abs(lin.C[rows] @ steady + d[rows]))
+    return np.column_stack(gains), (ranges[0], ranges[1])
+
+
 def constant_rates(loop: Loop, network: DspNetwork, full_scale: Mapping[str, float],
                    options: DigitalOptions | None = None) -> ConstantRates:
     """Whether constant rates up to the measuring range fit the fixed-point formats.
@@ -246,22 +300,11 @@ def constant_rates(loop: Loop, network: DspNetwork, full_scale: Mapping[str, flo
     ConstantRates
     """
     lure = closed_loop_system(loop, network, options=options)
-    lin = lure.linear()
-    n = lin.A.shape[0]
-    if np.min(np.abs(np.linalg.eigvals(lin.A) - 1.0)) < 1e-9:
-        return ConstantRates(False, (math.nan, math.nan), {}, (math.nan, math.nan), ("", ""))
-    out_names = set(network.statespace().outputs)
     targets = list(full_scale)
-    rows = [lure.outputs.index(t if t in out_names else f"state:{t}") for t in targets]
-    dac_rows = [lure.outputs.index(name) for name in network.dac]
-    gains, ranges = [], []
-    for name in ("rate_x", "rate_y"):
-        b, d = rate_input(lin, name, lure.inputs)
-        steady = np.linalg.solve(np.eye(n) - lin.A, b)
-        dac = np.abs(lin.C[dac_rows] @ steady + d[dac_rows])
-        ranges.append(network.dac_limit / float(np.max(dac)))
-        gains.append(np.abs(lin.C[rows] @ steady + d[rows]))
-    gain = np.column_stack(gains)                        # rows x (about x, about y)
+    steady = steady_rate_gains(lure, network, targets)
+    if steady is None:
+        return ConstantRates(False, (math.nan, math.nan), {}, (math.nan, math.nan), ("", ""))
+    gain, ranges = steady
     scale = np.array([full_scale[t] for t in targets])
     fraction = (gain @ np.array(ranges)) / scale
     saturates, which = [], []
@@ -271,7 +314,7 @@ def constant_rates(loop: Loop, network: DspNetwork, full_scale: Mapping[str, flo
         k = int(np.argmin(at))
         saturates.append(float(at[k]))
         which.append(targets[k] if math.isfinite(at[k]) else "")
-    return ConstantRates(True, (ranges[0], ranges[1]),
+    return ConstantRates(True, ranges,
                          dict(zip(targets, (float(f) for f in fraction), strict=True)),
                          (saturates[0], saturates[1]), (which[0], which[1]))
 
@@ -293,7 +336,8 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
         ``adc``: open-loop bounds from the ADC range, closed-loop ones only for rows that
         integrate; ``loop``: every row from the closed loop up to the largest sinusoids
         (tighter: the ADC range is far larger than the position a working loop leaves;
-        a row that exceeds it saturates).
+        a row that exceeds it saturates). Either way a closed-loop row's bound is at
+        least its steady value under constant rates at the measuring range.
     input_range_v : float
         The ADC range, V (the DSP inputs' bound).
     rate_range, excite_range_v : float, optional
@@ -383,6 +427,16 @@ def row_bounds(loop: Loop, network: DspNetwork, norm: Norm | str = Norm.L1,
                     f"near the unit circle{hint}, so it has no bound and no fixed-point "
                     "format exists")
             bounds[target] = float(total)
+    measuring = (math.nan, math.nan)
+    by_constant_rates: set[str] = set()
+    steady = steady_rate_gains(lure, network, integrating) if integrating else None
+    if steady is not None:
+        gain, measuring = steady
+        for target, value in zip(integrating, gain @ np.array(measuring), strict=True):
+            if value > bounds[target]:
+                bounds[target] = float(value)
+                by_constant_rates.add(target)
     return Scaling(bounds, frozenset(integrating), norm, envelope, input_range_v, float(rate_range),
-                   float(excite_range_v), radius, rate_hz, excite_hz)
+                   float(excite_range_v), radius, rate_hz, excite_hz, measuring,
+                   frozenset(by_constant_rates))
 
