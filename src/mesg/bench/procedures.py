@@ -253,13 +253,11 @@ def scale_factor_fit(rates_dps: np.ndarray, outputs_v: np.ndarray
             float(asymmetry))
 
 
-def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | None = None,
-              rise_s: float = 0.5, hold_s: float = 0.3,
-              rng: np.random.Generator | None = None) -> TurntableResult:
-    """Constant rates about x, each reached smoothly and held; the steady drive_y is the
-    mean over the last half of the hold."""
-    from mesg.digital.analyses import measuring_range_dps
-
+def check_turntable(loop: Loop, rates_dps, options: DigitalOptions | None, rise_s: float,
+                    hold_s: float) -> tuple[np.ndarray, float, float]:
+    """The turntable's loop and arguments checked (whichever axis it rates about): the
+    rates as an array of at least 3 finite values, 2 different and not all 0, within
+    :data:`MAX_TABLE_RATE_DPS`; ``rise_s`` and ``hold_s`` positive."""
     _check_bench("turntable", loop, options)
     rates = real_array("turntable", "rates_dps", rates_dps)
     if rates.ndim != 1 or rates.size < 3:
@@ -273,6 +271,17 @@ def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | No
                                  f"expected |rate| <= {MAX_TABLE_RATE_DPS:g} deg/s")
     rise_s = real_number("turntable", "rise_s", rise_s, positive=True, unit="s")
     hold_s = real_number("turntable", "hold_s", hold_s, positive=True, unit="s")
+    return rates, rise_s, hold_s
+
+
+def turntable(loop: Loop, rates_dps: np.ndarray, *, options: DigitalOptions | None = None,
+              rise_s: float = 0.5, hold_s: float = 0.3,
+              rng: np.random.Generator | None = None) -> TurntableResult:
+    """Constant rates about x, each reached smoothly and held; the steady drive_y is the
+    mean over the last half of the hold."""
+    from mesg.digital.analyses import measuring_range_dps
+
+    rates, rise_s, hold_s = check_turntable(loop, rates_dps, options, rise_s, hold_s)
     status = loop_stability(loop, options or DigitalOptions())
     outputs, saturated, contact = [], [], []
     stimuli = [{"rate_x": SmoothStep(math.radians(rate), rise_s)} for rate in rates]

@@ -103,19 +103,9 @@ def axis_turntable(loop, rates_dps: np.ndarray, *, axis: str = "x",
         return turntable(loop, rates_dps, options=options, rise_s=rise_s, hold_s=hold_s,
                          rng=rng)
     rate_input, drive = TURNTABLE_AXES[axis]
-    from mesg.bench.procedures import MAX_TABLE_RATE_DPS, _check_bench
+    from mesg.bench.procedures import check_turntable
 
-    _check_bench("turntable", loop, options)
-    rates = np.asarray(rates_dps, dtype=float)
-    if rates.ndim != 1 or rates.size < 3 or not np.all(np.isfinite(rates)):
-        raise ConfigurationError(f"turntable: rates_dps: {rates.size} rates: give at least "
-                                 "3 finite ones (a 1-D list)")
-    if np.unique(rates).size < 2 or not np.any(rates):
-        raise ConfigurationError(f"turntable: rates_dps = {rates.tolist()}: a scale factor "
-                                 "needs at least 2 different rates, not all 0 deg/s")
-    if np.max(np.abs(rates)) > MAX_TABLE_RATE_DPS:
-        raise ConfigurationError(f"turntable: rates_dps: {np.max(np.abs(rates)):g} deg/s: "
-                                 f"expected |rate| <= {MAX_TABLE_RATE_DPS:g} deg/s")
+    rates, rise_s, hold_s = check_turntable(loop, rates_dps, options, rise_s, hold_s)
     status = loop_stability(loop, options or Options())
     outputs, saturated, contact = [], [], []
     stimuli = [{rate_input: SmoothStep(math.radians(rate), rise_s)} for rate in rates]
