@@ -159,15 +159,22 @@ def require_stable(status: LoopStability, what: str, allow_unstable: bool = Fals
 
 def loop_label(loop: Loop) -> str:
     """The loop as messages name it: configuration, formulation, stiffness-compensation
-    ratio, and the inner decoupler when the loop has one.
+    ratio, and the inner and outer decouplers when the loop has them (the rigid-body
+    outer decoupler with its damping ratio: a marginal loop is often marginal there).
 
-    Examples: ``the full loop (rigid-body, stiffness-comp 1, inner damped)``,
-    ``the plain loop (paper, stiffness-comp 0)``.
+    Examples: ``the full loop (rigid-body, stiffness-comp 1, inner damped, outer
+    paper)``, ``the plain loop (paper, stiffness-comp 0)``.
     """
     options = loop.options
-    inner = f", inner {options.inner.value}" if options.configuration.has_inner else ""
-    return (f"the {options.configuration.value} loop ({options.formulation.value}, "
-            f"stiffness-comp {options.k:g}{inner})")
+    parts = [options.formulation.value, f"stiffness-comp {options.k:g}"]
+    if options.configuration.has_inner:
+        parts.append(f"inner {options.inner.value}")
+    if options.configuration.has_outer:
+        outer = f"outer {options.outer.value}"
+        if options.outer.value == "rigid-body":
+            outer += f" zeta {options.outer_damping:g}"
+        parts.append(outer)
+    return f"the {options.configuration.value} loop ({', '.join(parts)})"
 
 
 def guard_loop(loop: Loop, options: DigitalOptions | None = None, *, what: str,

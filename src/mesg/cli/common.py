@@ -125,23 +125,9 @@ def check_stability(args, loop: Loop, options: DigitalOptions | None = None) -> 
 
 def loop_name(loop: Loop) -> str:
     """The loop's blocks: configuration, formulation, stiffness-compensation ratio, and
-    the inner and outer decouplers when the loop has them (the rigid-body outer
-    decoupler with its damping ratio) -- :func:`mesg.guard.loop_label` plus the outer
-    decoupler.
-
-    Examples: ``the full loop (rigid-body, stiffness-comp 1, inner damped, outer
-    paper)``, ``the plain loop (paper, stiffness-comp 0)``.
+    the inner and outer decouplers when the loop has them (:func:`mesg.guard.loop_label`).
     """
-    options = loop.options
-    parts = [options.formulation.value, f"stiffness-comp {options.k:g}"]
-    if options.configuration.has_inner:
-        parts.append(f"inner {options.inner.value}")
-    if options.configuration.has_outer:
-        outer = f"outer {options.outer.value}"
-        if options.outer.value == "rigid-body":
-            outer += f" zeta {options.outer_damping:g}"
-        parts.append(outer)
-    return f"the {options.configuration.value} loop ({', '.join(parts)})"
+    return loop_label(loop)
 
 
 def _prewarp_hz(loop: Loop, options: DigitalOptions) -> float | None:
