@@ -697,8 +697,10 @@ def report_text(result, sources, args, truth: tuple[float, float] | None = None)
                 lines.append(_score_row("  fitted model", modelled))
         suffix = "" if r.one_k_star is not None else f"_{a.axis}"
         if a.predicted is not None:
-            lines.append(_score_row(f"model at k*{suffix}", a.predicted))
-            lines.append(_score_row("flattest model", a.flattest))
+            lines.append(_score_row(f"model at k*{suffix} ({a.predicted.band_points} in band)",
+                                    a.predicted))
+            lines.append(_score_row(f"flattest model ({a.flattest.band_points} in band)",
+                                    a.flattest))
         if a.calibrated_score is not None:
             lines.append(_score_row("calibrated set at k = 1 (Gc redesigned)",
                                     a.calibrated_score))
