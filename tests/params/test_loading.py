@@ -441,6 +441,20 @@ def test_subset_override_keeps_the_rest(tmp_path):
     assert params.source == str(tmp_path / "params.toml")
 
 
+def test_a_file_applied_over_itself_is_named_once(tmp_path):
+    """`--params f --nominal f` printed 'the DSP designed from f + f'; applying a file
+    again changes nothing, so it is named once; another file is added to the name."""
+    path = str(write(tmp_path, "[electronics]\nKs = 600.0\n"))
+    once = load_params(path)
+    twice = load_params(path, base=once)
+    assert twice == once and twice.source == once.source == path
+    other = tmp_path / "other.toml"
+    other.write_text("[rotor]\nC = 5e-11\n")
+    composed = load_params(str(other), base=once)
+    assert composed.source == f"{path} + {other}"
+    assert load_params(str(other), base=composed).source == composed.source
+
+
 def test_spin_rate_moves_H_and_lambda(tmp_path):
     params = load_params(write(tmp_path, "[rotor]\nspin_rpm = 6000.0\n"))
     omega = 6000.0 * 2.0 * math.pi / 60.0

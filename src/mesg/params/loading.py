@@ -619,7 +619,12 @@ def load_params(path: str | Path | None = None, *, base: GyroParams | None = Non
         return params_from_mapping({}, source="default (seed Table 1)")
     data, text = _read_toml(path)
     path = Path(path)
-    source = str(path) if base is None else f"{base.source} + {path}"
+    if base is None:
+        source = str(path)
+    elif base.source == str(path) or base.source.endswith(f" + {path}"):
+        source = base.source  # a file applied over itself again changes nothing
+    else:
+        source = f"{base.source} + {path}"
     return params_from_mapping(data, base=base_mapping, source=source, text=text)
 
 
