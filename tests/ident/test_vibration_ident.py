@@ -194,7 +194,9 @@ def test_cli_identify_prints_estimate_next_to_table(tmp_path, capsys):
     lines = text.splitlines()
     assert len([x for x in lines if x.endswith("visible")]) == 3  # the table's lines stay
     assert "identified misalignment -80.000 dB" in text and "(table given -80 dB" in text
-    assert text.count("own coupling") == 3 and text.count("loop alone") == 6
+    rows = [x for x in lines if x.startswith(" ")]  # the header lines define the terms
+    assert sum("own coupling" in x for x in rows) == 3
+    assert sum(x.count("loop alone") for x in rows) == 6
     assert "Je -1.78 %" in text and "separated by reversal" in text
     document = json.loads(out.read_text())
     ident = document["identification"]
