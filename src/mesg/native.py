@@ -12,12 +12,20 @@ local user cannot plant a library there for mesg to load.
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import os
 import shutil
 import stat
 import subprocess
 import tempfile
+import warnings
 from pathlib import Path
+
+from mesg.errors import MesgWarning
+
+#: Compiler name -> what its build depends on besides the source (``compiler_identity``).
+_IDENTITY: dict[str, str] = {}
 
 
 def compiler() -> str | None:
@@ -69,3 +77,83 @@ def cache_folder(kind: str) -> Path | None:
         if _private(base) and _private(folder) and os.access(folder, os.W_OK):
             return folder
     return None
+
+
+#: Compiler name -> digest of what ``-march=native`` means for it.
+_NATIVE_TARGETS: dict[str, str] = {}
+
+
+def native_target(name: str) -> str:
+    """What ``-march=native`` means on this machine (the library is built for it): the
+    compiler's whole target description (every ``-m`` feature it enables), else — a
+    compiler that does not print one — the processor's feature flags, so that a cache
+    shared between machines never hands one a library for another's instructions."""
+    if name not in _NATIVE_TARGETS:
+        text = ""
+        try:
+            done = subprocess.run([name, "-march=native", "-Q", "--help=target"],
+                                  capture_output=True, text=True, timeout=30, check=False)
+            text = done.stdout if done.returncode == 0 else ""
+        except (OSError, subprocess.SubprocessError):
+            pass
+        if "-march=" not in text:
+            try:
+                with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as info:
+                    text = next((line for line in info if line.startswith(("flags",
+                                                                            "Features"))),
+                                "") or "unknown"
+            except OSError:
+                text = f"unknown {os.uname().machine} host {os.uname().nodename}"
+        _NATIVE_TARGETS[name] = hashlib.sha256(text.encode()).hexdigest()
+    return _NATIVE_TARGETS[name]
+
+
+def build(text: str, flags: tuple[str, ...], symbol: str, wrap, target: str, fallback: str):
+    """The kernel ``wrap(function)`` of the C function ``symbol`` of one source: loaded
+    from the cache, or built into it (once more if the cached library does not load);
+    None, with one warning, when that fails. ``target``: what else the build depends
+    on (what ``-march=native`` resolves to: :func:`native_target`), part of the
+    library's digest; ``fallback``: what runs instead, the warning's last clause."""
+    name = compiler()
+    folder = cache_folder("kernels") if name is not None else None
+    if name is None or folder is None:
+        return None
+    if name not in _IDENTITY:
+        _IDENTITY[name] = compiler_identity(name)
+    digest = hashlib.sha256(f"{_IDENTITY[name]}\n{target}\n"
+                            f"{' '.join(flags)}\n{text}".encode()).hexdigest()[:20]
+    library = folder / f"{symbol}_{digest}.so"
+    problem = None
+    for attempt in range(2):
+        try:
+            if attempt or not library.exists():
+                _compile(name, flags, text, folder, library)
+            function = getattr(ctypes.CDLL(str(library)), symbol)
+            break
+        except (OSError, subprocess.SubprocessError) as error:
+            problem = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
+            library.unlink(missing_ok=True)  # a partial or foreign file: build it again
+    else:
+        warnings.warn(f"the native kernel {symbol} could not be built ({problem}); "
+                      f"{fallback}", MesgWarning, stacklevel=4)
+        return None
+    return wrap(function)
+
+
+def _compile(name: str, flags, text: str, folder, library) -> None:
+    handle, c_path = tempfile.mkstemp(suffix=".c", prefix=".mesg_run_", dir=folder)
+    so_path = c_path[:-2] + ".so"
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        built = subprocess.run([name, *flags, "-o", so_path, c_path, "-lm"],
+                               capture_output=True, text=True, check=False, timeout=300)
+        if built.returncode != 0:
+            raise OSError(f"{name} failed: {built.stderr.strip()[:300]}")
+        os.replace(so_path, library)
+    finally:
+        for leftover in (c_path, so_path):
+            try:
+                os.unlink(leftover)
+            except OSError:
+                pass

@@ -21,6 +21,7 @@ import pytest
 from support.table1 import table1_design, table1_loop
 
 import mesg.digital.engine as engine
+from mesg import native
 from mesg.digital import lanes, straight
 from mesg.digital.engine import pack
 from mesg.digital.engine import run as engine_run
@@ -705,8 +706,10 @@ def test_masked_entries_in_the_source_and_the_key():
 
 
 def test_block_arrays():
-    """Each entry's LANES values next to each other, zero where a member lacks it; the
-    masks -1 where the member has the entry, 0 where not, (masked * LANES,) int64."""
+    """Each entry that differs between members has its LANES values next to each other,
+    zero where a member lacks it; an entry all members share has one value, after the
+    four matrices' vectors; the masks -1 where the member has the entry, 0 where not,
+    (masked * LANES,) int64."""
     from mesg.digital.engine import _work_matrices
 
     system = digital_loop(table1_loop("inner"))
@@ -723,16 +726,23 @@ def test_block_arrays():
     masks = masks.reshape(layout.masked, lanes.LANES)
     dense = [_work_matrices(systems[b]) for b in lanes_of]
     index = 0
+    assert len(values) == 8
     for m in range(4):
         assert values[m].dtype == np.float64 and values[m].flags.c_contiguous
-        n = sum(c.size for c in layout.columns[m])
+        shared = [layout.is_shared(m, r) for r in range(len(layout.columns[m]))]
+        n = sum(int((~one).sum()) for one in shared)
         assert values[m].shape == (n * lanes.LANES,)
+        assert values[4 + m].shape == (sum(int(one.sum()) for one in shared),)
         table = values[m].reshape(n, lanes.LANES)
-        e = 0
+        e = f = 0
         for r, (cols, part) in enumerate(zip(layout.columns[m], layout.partial[m],
                                              strict=True)):
-            for col, partial in zip(cols, part, strict=True):
+            for col, partial, one in zip(cols, part, shared[r], strict=True):
                 expected = np.array([d[m][r, col] for d in dense])
+                if one:  # every member has it, with the same value
+                    assert not partial and np.all(expected == values[4 + m][f])
+                    f += 1
+                    continue
                 assert np.array_equal(table[e], expected)  # zero where it is lacking
                 if partial:
                     assert np.array_equal(masks[index], np.where(expected != 0.0, -1, 0))
@@ -754,8 +764,8 @@ def test_one_library_per_layout(tmp_path, monkeypatch):
     monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(lanes, "_LOADED", {})
     system = digital_loop(table1_loop("inner"))
-    first = _layout([system] * 4)
-    other = _layout([_perturbed(system, b + 1) for b in range(4)])
+    first = _layout([_perturbed(system, b + 1) for b in range(4)])
+    other = _layout([_perturbed(system, b + 5) for b in range(4)])  # the same entries vary
     changed = _layout([_without(system, "A")] * 4)
     masked = _layout([system, _without(system, "A")] * 2)
     assert masked.masked == 1
@@ -778,6 +788,11 @@ def test_one_library_per_layout(tmp_path, monkeypatch):
     assert lanes.kernel_for(other) is not None
     assert lanes.kernel_for(masked) is not None
     assert libraries() == 4
+    # members alike in every entry share all their coefficients: scalars, another source
+    alike = _layout([system] * 4)
+    assert alike.entries == first.entries and alike.key != first.key
+    assert all(one.all() for group in alike.shared for one in group)
+    assert lanes.kernel_for(alike) is not None and libraries() == 5
 
 
 def test_the_engine_switch_is_read_at_each_call(monkeypatch, blocks):
@@ -809,8 +824,8 @@ def test_a_failing_lane_build_keeps_the_single_runs(tmp_path, monkeypatch, block
     monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", "false")
     monkeypatch.setattr(lanes, "_LOADED", {})
-    monkeypatch.setattr(lanes, "_TARGET", {})
-    monkeypatch.setattr(straight, "_IDENTITY", {})
+    monkeypatch.setattr(native, "_NATIVE_TARGETS", {})
+    monkeypatch.setattr(native, "_IDENTITY", {})
     with pytest.warns(MesgWarning, match="could not be built.*single-run kernels"):
         got = _batch(systems, w)
     assert blocks == []

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from support.table1 import table1_loop
 
+from mesg import native
 from mesg.digital import straight
 from mesg.digital.engine import _run_serial, pack
 from mesg.digital.engine import run as engine_run
@@ -240,9 +241,44 @@ def test_a_failing_compiler_warns_and_keeps_the_ellpack_kernel(tmp_path, monkeyp
     monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", "false")
     monkeypatch.setattr(straight, "_LOADED", {})
-    monkeypatch.setattr(straight, "_IDENTITY", {})
+    monkeypatch.setattr(native, "_IDENTITY", {})
     packed = pack([digital_loop(table1_loop("stiffness"))])
     with pytest.warns(MesgWarning, match="could not be built"):
         assert straight.kernel_for(packed) is None
     w = np.zeros((1, 30, packed.n_w))
     assert engine_run(packed, w)[2][0] == -1  # the ELLPACK kernel ran
+
+
+def test_row_blocks_cover_every_row_once_and_share_columns():
+    """Every state and output row sits in exactly one block of at most WIDTH rows; a
+    block's rows take their coefficients from their own ELLPACK entries, in column
+    order; the 18 state rows of Table 1's full loop (210 non-zeros) take 3 blocks of 40
+    vector statements, fewer than rows taken eight at a time in order (42)."""
+    packed = pack([digital_loop(table1_loop("full"))])
+    for matrix in (2, 3):
+        columns, counts = packed.columns[matrix][0], packed.counts[matrix][0]
+        pattern = straight.patterns(columns, counts)
+        plan = straight.BlockPlan.of(pattern)
+        rows = sorted(r for block in plan.rows for r in block)
+        assert rows == list(range(len(pattern)))
+        assert all(len(block) <= straight.WIDTH for block in plan.rows)
+        width = packed.values[matrix].shape[2]
+        gather = plan.gather(pattern, width).reshape(-1, straight.WIDTH)
+        at = 0
+        for block, union, lanes in zip(plan.rows, plan.columns, plan.lanes, strict=True):
+            for c, have in zip(union, lanes, strict=True):
+                for lane in range(straight.WIDTH):
+                    index = gather[at, lane]
+                    if lane in have:
+                        r, j = divmod(int(index), width)
+                        assert r == block[lane] and pattern[r][j] == c
+                    else:
+                        assert index == -1
+                at += 1
+    pattern = straight.patterns(packed.columns[3][0], packed.counts[3][0])
+    plan = straight.BlockPlan.of(pattern)
+    in_order = sum(len(set().union(*pattern[first:first + straight.WIDTH]))
+                   for first in range(0, len(pattern), straight.WIDTH))
+    cost = sum(len(union) for union in plan.columns)
+    assert sum(len(p) for p in pattern) == 210
+    assert len(plan.rows) == 3 and cost == 40 and in_order == 42

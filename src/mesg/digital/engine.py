@@ -19,10 +19,11 @@ Every configuration and both formulations go through this one kernel; nothing is
 written by hand per configuration. Results of a batch equal one-at-a-time runs exactly (the
 same arithmetic in the same order). Every run takes generated C when a C compiler is
 there: a single run the straight-line kernel of :mod:`mesg.digital.straight` (the same
-arithmetic unrolled for the loop's pattern, about 3x the ELLPACK kernel), a batch of at
-least four members lane blocks of :mod:`mesg.digital.lanes` (eight members at a time
-on vector instructions, about 2x more per thread), the blocks and the single runs on a
-pool of threads when the work is large; all bitwise identical. The ELLPACK kernels
+arithmetic unrolled for the loop's pattern, its rows in vector blocks: about 7x the
+ELLPACK kernel), a batch of at least four members lane blocks of
+:mod:`mesg.digital.lanes` (eight members at a time on vector instructions), the blocks
+and the single runs on a pool of threads when the work is large; all bitwise
+identical. The ELLPACK kernels
 remain the route without a compiler (or with ``MESG_ENGINE=ellpack``;
 ``MESG_ENGINE=single`` keeps batches off the lane blocks).
 """

@@ -2,35 +2,42 @@
 
 The ELLPACK kernel of :mod:`mesg.digital.engine` spends its time loading each
 coefficient's column index before it can load the value it multiplies. For a single
-run the pattern is fixed, so :func:`kernel_for` writes the whole run out as C — one
-statement per non-zero, its column a literal, its value read from the packed value
-arrays at a literal offset — builds it with the system compiler and calls it through
-ctypes. The arithmetic is the ELLPACK kernel's own, in the same order: each row summed
-from 0.0 in its non-zeros' order, every product and sum rounded on its own
-(``-ffp-contract=off``, no fast-math), the same ADC range check, quantiser (``rint``,
-round half to even, as ``np.round``), DAC clamp, DAC quantiser and lost-rotor rule. So
-the results are **bitwise identical** (``tests/digital/test_straight.py``); only the index loads are
-gone.
+run the pattern is fixed, so :func:`kernel_for` writes the whole run out as C — every
+column a literal, every coefficient read from an array at a literal offset — builds it
+with the system compiler and calls it through ctypes.
 
-The source depends on the pattern only (the coefficients stay in the value arrays), so
-every loop of the same structure — configuration, formulation, options, and the same
-coefficients exactly zero — shares one library, whatever its parameter values. It is
-built once into the private per-user cache of :func:`mesg.native.cache_folder`
-(``$MESG_CACHE_DIR``, ``$XDG_CACHE_HOME/mesg``, ``~/.cache/mesg``, or a 0700 folder in
-the system's temporary folder), named by the source's hash, and loaded from there afterwards
-(about 0.1-0.3 s to build; the digest also covers the compiler's target and version,
-a library that fails to load is rebuilt once, and a build that fails warns once and
-leaves that structure to the ELLPACK kernel). Statements of :data:`GROUP` rows are
-interleaved (each row's sum is a chain of dependent additions; chains side by side keep
-the pipeline full), each row still summed in its own order. A batch runs its members
-in the lane blocks of :mod:`mesg.digital.lanes` where four or more fit one, the others
-through this kernel, on a pool of threads (ctypes releases the GIL) when there are
-2^19 steps of work in all. ``fastmath=True``
-(:func:`mesg.digital.engine.run`) builds a variant the compiler may reassociate (and
-contract into FMAs where the target has them; x86-64 without ``-march`` does not): not
-bitwise, about 3e-13 of an output's scale on Table 1. Without a C compiler,
-or with ``MESG_ENGINE=ellpack``, the engine keeps its ELLPACK kernels. Numba was tried
-first for the same source: as fast, but 12 s to compile each structure.
+The output and state rows are summed in vector blocks of :data:`WIDTH` rows
+(:class:`BlockPlan`: rows that share their columns go together — on Table 1's full
+loop 22 state rows of 321 non-zeros become 3 blocks and 48 vector statements, the 8
+output rows one block of 24). A statement broadcasts one work value and multiplies it
+by the block's coefficients for that column; a row that lacks the column keeps its
+sum's very bits through a mask. So each lane does its row's arithmetic exactly as the
+ELLPACK kernel does — summed from 0.0 over its non-zeros in ascending column order,
+every product and sum rounded on its own (``-ffp-contract=off``, no fast-math) — and
+the ADC and DAC rows (two each) are scalar sums in the same order, with the same ADC
+range check, quantiser (``rint``, round half to even, as ``np.round``), DAC clamp, DAC
+quantiser and lost-rotor rule. The results are **bitwise identical**
+(``tests/digital/test_straight.py``); the index loads are gone and a vector statement
+does the work of up to eight scalar ones.
+
+The source depends on the pattern only (the coefficients stay in arrays, gathered into
+the blocks' order on each call), so every loop of the same structure — configuration,
+formulation, options, and the same coefficients exactly zero — shares one library,
+whatever its parameter values. It is built for this machine (``-march=native``: the
+vector width is the point) once into the private per-user cache of
+:func:`mesg.native.cache_folder` (``$MESG_CACHE_DIR``, ``$XDG_CACHE_HOME/mesg``,
+``~/.cache/mesg``, or a 0700 folder in the system's temporary folder), named by the
+source's hash, and loaded from there afterwards (about 0.1-0.3 s to build; the digest
+also covers the compiler's version and what ``-march=native`` means here, a library
+that fails to load is rebuilt once, and a build that fails warns once and leaves that
+structure to the ELLPACK kernel). A batch runs its members in the lane blocks of
+:mod:`mesg.digital.lanes` where four or more fit one, the others through this kernel,
+on a pool of threads (ctypes releases the GIL) when there are 2^19 steps of work in
+all. ``fastmath=True`` (:func:`mesg.digital.engine.run`) builds a variant with two
+accumulators per block that the compiler may also reassociate and contract into FMAs:
+not bitwise, about 1e-13 of an output's scale on Table 1. Without a C compiler, or
+with ``MESG_ENGINE=ellpack``, the engine keeps its ELLPACK kernels. Numba was tried
+first for the scalar source: as fast, but 12 s to compile each structure.
 """
 
 from __future__ import annotations
@@ -38,43 +45,34 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import subprocess
-import tempfile
 import threading
-import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
-from mesg.errors import MesgWarning
-from mesg.native import cache_folder, compiler, compiler_identity
+from mesg.native import build, compiler, native_target
 
 #: Bumped when the generated source changes (the hash covers it anyway).
-GENERATOR_VERSION = 4
-#: Rows summed side by side, their statements interleaved (measured best of 1, 2, 4,
-#: 8, 12 and 18 on Table 1's full loop; see :func:`rows`).
+GENERATOR_VERSION = 5
+#: Rows per vector block of the output and state rows (eight doubles: one AVX-512
+#: register, two AVX2 ones).
+WIDTH = 8
+#: ``fastmath``: accumulators per block, so that a block's sum is several shorter chains.
+SPLIT = 2
+#: Scalar rows summed side by side, their statements interleaved (:func:`interleaved`:
+#: here the ADC and DAC rows, in :mod:`mesg.digital.lanes` every row; measured best of
+#: 1, 2, 4, 8, 12 and 18 on Table 1's full loop).
 GROUP = 8
-FLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
+FLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=off", "-fno-fast-math", "-fPIC",
+         "-shared")
 #: ``fastmath=True``: the compiler may reassociate the sums (and contract products into
 #: them where the target has FMA); NaN and infinities keep their meaning, so a lost rotor
 #: still reads NaN. Not bitwise.
-FAST_FLAGS = ("-std=c99", "-O3", "-ffp-contract=fast", "-fassociative-math",
+FAST_FLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=fast", "-fassociative-math",
               "-fno-signed-zeros", "-fno-trapping-math", "-fPIC", "-shared")
 #: Pattern key or source digest -> kernel (None: that build failed in this process).
 _LOADED: dict[str, object] = {}
 _BUILD_LOCK = threading.Lock()
-_IDENTITY: dict[str, str] = {}
-
-
-def rows(targets: list[str], values: str, width: int, numbers, columns, counts
-         ) -> list[str]:
-    """The statements of rows ``numbers`` of one packed matrix (``columns``, ``counts``:
-    its index arrays), written to ``targets``. The rows' statements are interleaved —
-    each row's sum is a chain of dependent additions, and chains side by side keep the
-    pipeline full — while each row is still summed from 0.0 in its own order, so
-    the arithmetic is that of a row at a time (the ELLPACK kernel's)."""
-    return interleaved(targets, "0.0", [
-        [f"{{a}} += {values}[{r * width + j}] * u[{int(columns[r][j])}];"
-         for j in range(int(counts[r]))] for r in numbers])
 
 
 def interleaved(targets: list[str], zero: str, statements: list[list[str]]) -> list[str]:
@@ -95,31 +93,154 @@ def grouped(count: int) -> list[list[int]]:
     return [list(range(first, min(first + GROUP, count))) for first in range(0, count, GROUP)]
 
 
-def source(columns, counts, widths, n_x: int, n_w: int) -> str:
+def patterns(columns, counts) -> list[tuple[int, ...]]:
+    """Each row's non-zero columns (ascending: the order its sum takes them in)."""
+    return [tuple(int(c) for c in columns[r][:int(counts[r])]) for r in range(len(counts))]
+
+
+def row_blocks(pattern: list[tuple[int, ...]]) -> list[list[int]]:
+    """Rows in blocks of at most :data:`WIDTH`, chosen so that each block's rows share
+    most of their columns (a block costs one vector statement per column any of its
+    rows has): a block starts from the largest set of rows with one pattern and takes
+    in every row whose columns it already has; rows taken in order, :data:`WIDTH` at a
+    time, where that costs less."""
+    remaining = list(range(len(pattern)))
+    blocks = []
+    while remaining:
+        alike: dict[tuple[int, ...], list[int]] = {}
+        for r in remaining:
+            alike.setdefault(pattern[r], []).append(r)
+        seed = max(alike, key=lambda p: (len(alike[p]), len(p), -alike[p][0]))
+        block, union = alike[seed][:WIDTH], set(seed)
+        for r in remaining:
+            if len(block) < WIDTH and r not in block and union.issuperset(pattern[r]):
+                block.append(r)
+        blocks.append(sorted(block))
+        remaining = [r for r in remaining if r not in block]
+    in_order = [list(range(first, min(first + WIDTH, len(pattern))))
+                for first in range(0, len(pattern), WIDTH)]
+    return min((blocks, in_order), key=lambda chosen: sum(
+        len(set().union(*(pattern[r] for r in block))) for block in chosen))
+
+
+@dataclass(frozen=True)
+class BlockPlan:
+    """Rows of one matrix in vector blocks: per block its rows (lane l holds row
+    ``rows[l]``), the columns any of them has (ascending) and, per column, the lanes
+    that have it."""
+
+    rows: tuple[tuple[int, ...], ...]
+    columns: tuple[tuple[int, ...], ...]
+    lanes: tuple[tuple[tuple[int, ...], ...], ...]
+
+    @classmethod
+    def of(cls, pattern: list[tuple[int, ...]]) -> BlockPlan:
+        rows, columns, lanes = [], [], []
+        for block in row_blocks(pattern):
+            union = sorted(set().union(*(pattern[r] for r in block)))
+            rows.append(tuple(block))
+            columns.append(tuple(union))
+            lanes.append(tuple(tuple(lane for lane, r in enumerate(block) if c in pattern[r])
+                               for c in union))
+        return cls(tuple(rows), tuple(columns), tuple(lanes))
+
+    def gather(self, columns, width: int) -> np.ndarray:
+        """Where each block coefficient comes from in the flattened ELLPACK values
+        (``row * width + j``), -1 where its lane has no entry: block after block,
+        column after column, :data:`WIDTH` lanes each."""
+        index = []
+        for block, union in zip(self.rows, self.columns, strict=True):
+            at = {c: i for i, c in enumerate(union)}
+            part = np.full((len(union), WIDTH), -1, dtype=np.int64)
+            for lane, r in enumerate(block):
+                for j, c in enumerate(columns[r]):
+                    part[at[c], lane] = r * width + j
+            index.append(part.ravel())
+        return np.concatenate(index) if index else np.zeros(0, dtype=np.int64)
+
+
+def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False) -> str:
     """The C source of one pattern (``columns``, ``counts``: the packed system's four
-    ELLPACK index arrays and row counts of member 0; ``widths``: their widths)."""
+    ELLPACK index arrays and row counts of member 0; ``widths``: their widths).
+
+    The ADC and DAC rows (two each, on the loop's critical path) are scalar sums, two
+    side by side. The output and state rows run in vector blocks of :data:`WIDTH` rows
+    (:class:`BlockPlan`): one statement per column any row of the block has, the
+    column's value broadcast, its coefficients a vector; a row without that column keeps
+    its sum's very bits through a mask, so each lane still sums exactly its own row's
+    non-zeros in their order. The state lives in the work vector block by block (a
+    block's new values are one vector store). ``fastmath``: two accumulators per block,
+    added at the end (and FMA contraction from the flags)."""
     cq, cs, cy, cx = columns
     nq, ns, ny, nx = counts
-    wq, ws, wy, wx = widths
-    n_u = n_x + n_w + 4
-    iw, im, iv = n_x, n_x + n_w, n_x + n_w + 2
+    wq, ws, _, _ = widths
     n_y = len(ny)
+    split = SPLIT if fastmath else 1
+    plans = (BlockPlan.of(patterns(cy, ny)), BlockPlan.of(patterns(cx, nx)))
+    slot = {r: b * WIDTH + lane for b, block in enumerate(plans[1].rows)
+            for lane, r in enumerate(block)}
+    iw = WIDTH * len(plans[1].rows)
+    im, iv = iw + n_w, iw + n_w + 2
+    n_u = iv + 2
+
+    def at(c: int) -> int:
+        return slot[c] if c < n_x else iw + c - n_x
+
+    def scalar_rows(targets, values, width, cols, cnts) -> list[str]:
+        return interleaved(targets, "0.0", [
+            [f"{{a}} += {values}[{r * width + j}] * u[{at(int(cols[r][j]))}];"
+             for j in range(int(cnts[r]))] for r in range(len(targets))])
+
+    def block_rows(plan: BlockPlan, values: str, name: str) -> list[str]:
+        statements, first = [], 0
+        for b, (union, lanes) in enumerate(zip(plan.columns, plan.lanes, strict=True)):
+            row = []
+            for i, (c, have) in enumerate(zip(union, lanes, strict=True)):
+                acc = f"{name}{b}_{i % split}"
+                term = f"{acc} + {values}[{first + i}] * u[{at(c)}]"
+                if len(have) == len(plan.rows[b]):
+                    row.append(f"        {acc} = {term};")
+                else:
+                    mask = ", ".join("-1" if lane in have else "0" for lane in range(WIDTH))
+                    row.append(f"        {acc} = KEEP({acc}, {term}, ((ivec){{{mask}}}));")
+            statements.append(row)
+            first += len(union)
+        lines = [f"        {name}{b}_{s} = zero;" for b in range(len(statements))
+                 for s in range(split)]
+        for j in range(max((len(row) for row in statements), default=0)):
+            lines += [row[j] for row in statements if j < len(row)]
+        if split > 1:  # pairwise: (a0 + a1) + (a2 + a3)
+            lines += [f"        {name}{b}_0 = " + " + ".join(
+                f"({name}{b}_{s} + {name}{b}_{s + 1})" if s + 1 < split else f"{name}{b}_{s}"
+                for s in range(0, split, 2)) + ";" for b in range(len(statements))]
+        return lines
+
+    accumulators = [f"{name}{b}_{s}" for name, plan in zip("yx", plans, strict=True)
+                    for b in range(len(plan.rows)) for s in range(split)]
     lines = ["/* Generated by mesg.digital.straight: one loop structure's run. */",
-             "#include <math.h>", "",
-             "#include <stdint.h>", "",
-             "int64_t mesg_run(const double *vq, const double *vs, const double *vy,",
-             "                 const double *vx, double adc_step, double adc_limit,",
+             "#include <math.h>", "#include <stdint.h>", "",
+             f"typedef double vec __attribute__((vector_size({8 * WIDTH})));",
+             "/* the coefficients and outputs need not be aligned */",
+             f"typedef double uvec __attribute__((vector_size({8 * WIDTH}), aligned(8)));",
+             f"typedef int64_t ivec __attribute__((vector_size({8 * WIDTH})));",
+             "/* t where the lane has the entry, a (its very bits) where it has not */",
+             "#define KEEP(a, t, m) ((vec)((((ivec)(t)) & (m)) | (((ivec)(a)) & ~(m))))", "",
+             "int64_t mesg_run(const double *vq, const double *vs, const double *vy_,",
+             "                 const double *vx_, double adc_step, double adc_limit,",
              "                 double dac_limit, double dac_step, const double *x0,",
              "                 const double *w,",
              "                 int64_t steps, double *y, unsigned char *saturated, double *xf)",
              "{",
-             f"    double u[{n_u}] = {{0}};", f"    double nxt[{max(n_x, 1)}];",
+             f"    double u[{n_u}] __attribute__((aligned({8 * WIDTH}))) = {{0}};",
+             "    const uvec *vy = (const uvec *)vy_, *vx = (const uvec *)vx_;",
+             "    const vec zero = {0.0};",
              "    double c0, c1, q, " + ", ".join(f"a{i}" for i in range(GROUP)) + ";",
-             "    int64_t k, kk;", "    int j, r, flag;",
-             f"    for (j = 0; j < {n_x}; ++j) u[j] = x0[j];",
+             *([f"    vec {', '.join(accumulators)};"] if accumulators else []),
+             "    int64_t k, kk;", "    int j, r, flag;", "    (void)vy; (void)vx;",
+             *[f"    u[{slot[r]}] = x0[{r}];" for r in range(n_x)],
              "    for (k = 0; k < steps; ++k) {",
              f"        for (j = 0; j < {n_w}; ++j) u[{iw} + j] = w[k * {n_w} + j];"]
-    lines += rows([f"u[{im}]", f"u[{im + 1}]"], "vq", wq, [0, 1], cq, nq)
+    lines += scalar_rows([f"u[{im}]", f"u[{im + 1}]"], "vq", wq, cq, nq)
     lines += [f"        if (fabs(u[{im}]) > adc_limit || fabs(u[{im + 1}]) > adc_limit) {{",
               "            for (kk = k; kk < steps; ++kk) {",
               "                saturated[kk] = 0;",
@@ -134,7 +255,7 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
               "                q = (-adc_limit > q) ? -adc_limit : q;",
               f"                u[{im} + j] = (adc_limit < q) ? adc_limit : q;",
               "            }", "        }"]
-    lines += rows(["c0", "c1"], "vs", ws, [0, 1], cs, ns)
+    lines += scalar_rows(["c0", "c1"], "vs", ws, cs, ns)
     lines += ["        flag = 0;"]
     for r in range(2):
         lines += [f"        if (c{r} > dac_limit) {{ u[{iv + r}] = dac_limit; flag = 1; }}",
@@ -148,12 +269,17 @@ def source(columns, counts, widths, n_x: int, n_w: int) -> str:
               f"                u[{iv} + j] = (dac_limit < q) ? dac_limit : q;",
               "            }", "        }",
               "        saturated[k] = (unsigned char)flag;"]
-    for group in grouped(n_y):
-        lines += rows([f"y[k * {n_y} + {r}]" for r in group], "vy", wy, group, cy, ny)
-    for group in grouped(len(nx)):
-        lines += rows([f"nxt[{r}]" for r in group], "vx", wx, group, cx, nx)
-    lines += [f"        for (j = 0; j < {n_x}; ++j) u[j] = nxt[j];", "    }",
-              f"    for (j = 0; j < {n_x}; ++j) xf[j] = u[j];", "    return -1;", "}", ""]
+    lines += block_rows(plans[0], "vy", "y")
+    for b, block in enumerate(plans[0].rows):
+        if block == tuple(range(block[0], block[0] + WIDTH)):
+            lines.append(f"        *(uvec *)(y + k * {n_y} + {block[0]}) = y{b}_0;")
+        else:
+            lines += [f"        y[k * {n_y} + {r}] = y{b}_0[{lane}];"
+                      for lane, r in enumerate(block)]
+    lines += block_rows(plans[1], "vx", "x")
+    lines += [f"        *(vec *)(u + {b * WIDTH}) = x{b}_0;" for b in range(len(plans[1].rows))]
+    lines += ["    }", *[f"    xf[{r}] = u[{slot[r]}];" for r in range(n_x)],
+              "    return -1;", "}", ""]
     return "\n".join(lines)
 
 
@@ -182,76 +308,39 @@ def kernel_for(packed, member: int = 0, fastmath: bool = False):
         return _LOADED[key]
     with _BUILD_LOCK:
         if key not in _LOADED:
-            _LOADED[key] = build(source(columns, counts, widths, packed.n_x, packed.n_w),
-                                 flags, "mesg_run", _wrap)
+            name = compiler()
+            gathers = tuple(BlockPlan.of(patterns(columns[m], counts[m])).gather(
+                patterns(columns[m], counts[m]), widths[m]) for m in (2, 3))
+            _LOADED[key] = build(
+                source(columns, counts, widths, packed.n_x, packed.n_w, fastmath), flags,
+                "mesg_run", lambda function: _wrap(function, gathers),
+                native_target(name) if name is not None else "",
+                "this loop structure runs on the ELLPACK kernel, several times slower")
     return _LOADED[key]
 
 
-def build(text: str, flags: tuple[str, ...], symbol: str, wrap, target: str = "",
-          fallback: str = "the ELLPACK kernel, about 3x slower"):
-    """The kernel ``wrap(function)`` of the C function ``symbol`` of one source: loaded
-    from the cache, or built into it (once more if the cached library does not load);
-    None, with one warning, when that fails. ``target``: what else the build depends
-    on (what ``-march=native`` resolves to), part of the library's digest; ``fallback``:
-    what runs instead, for the warning."""
-    name = compiler()
-    folder = cache_folder("kernels") if name is not None else None
-    if name is None or folder is None:
-        return None
-    if name not in _IDENTITY:
-        _IDENTITY[name] = compiler_identity(name)
-    digest = hashlib.sha256(f"{GENERATOR_VERSION}\n{_IDENTITY[name]}\n{target}\n"
-                            f"{' '.join(flags)}\n{text}".encode()).hexdigest()[:20]
-    library = folder / f"{symbol}_{digest}.so"
-    problem = None
-    for attempt in range(2):
-        try:
-            if attempt or not library.exists():
-                _compile(name, flags, text, folder, library)
-            function = getattr(ctypes.CDLL(str(library)), symbol)
-            break
-        except (OSError, subprocess.SubprocessError) as error:
-            problem = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
-            library.unlink(missing_ok=True)  # a partial or foreign file: build it again
-    else:
-        warnings.warn(f"the engine kernel {symbol} could not be built ({problem}); "
-                      f"this loop structure runs on {fallback}",
-                      MesgWarning, stacklevel=4)
-        return None
-    return wrap(function)
+def blocked(values: np.ndarray, gather: np.ndarray) -> np.ndarray:
+    """One matrix's ELLPACK values in the kernel's block order (zero where a lane has no
+    entry)."""
+    flat = np.ascontiguousarray(values, dtype=np.float64).ravel()
+    return np.where(gather >= 0, flat[np.maximum(gather, 0)], 0.0) if flat.size else \
+        np.zeros(gather.shape)
 
 
-def _compile(name: str, flags, text: str, folder, library) -> None:
-    handle, c_path = tempfile.mkstemp(suffix=".c", prefix=".mesg_run_", dir=folder)
-    so_path = c_path[:-2] + ".so"
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        built = subprocess.run([name, *flags, "-o", so_path, c_path, "-lm"],
-                               capture_output=True, text=True, check=False, timeout=300)
-        if built.returncode != 0:
-            raise OSError(f"{name} failed: {built.stderr.strip()[:300]}")
-        os.replace(so_path, library)
-    finally:
-        for leftover in (c_path, so_path):
-            try:
-                os.unlink(leftover)
-            except OSError:
-                pass
-
-
-def _wrap(function):
-    """The Python side of one loaded ``mesg_run``."""
-    double_p = ctypes.POINTER(ctypes.c_double)
+def _wrap(function, gathers: tuple[np.ndarray, np.ndarray]):
+    """The Python side of one loaded ``mesg_run`` (``gathers``: where the output and
+    state blocks' coefficients come from, :meth:`BlockPlan.gather`)."""
+    address = ctypes.c_void_p  # plain integers: ndarray.ctypes.data_as costs microseconds
     function.restype = ctypes.c_int64
-    function.argtypes = [double_p, double_p, double_p, double_p, ctypes.c_double,
-                         ctypes.c_double, ctypes.c_double, ctypes.c_double, double_p,
-                         double_p, ctypes.c_int64,
-                         double_p, ctypes.POINTER(ctypes.c_ubyte), double_p]
+    function.argtypes = [address, address, address, address, ctypes.c_double,
+                         ctypes.c_double, ctypes.c_double, ctypes.c_double, address,
+                         address, ctypes.c_int64, address, address, address]
 
     def kernel(vq, vs, vy, vx, adc_step, adc_limit, dac_limit, dac_step, x0, w, y,
                saturated, xf):
-        arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (vq, vs, vy, vx, x0, w)]
+        arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (vq, vs)] + \
+            [blocked(vy, gathers[0]), blocked(vx, gathers[1])] + \
+            [np.ascontiguousarray(a, dtype=np.float64) for a in (x0, w)]
         if arrays[4].shape != xf.shape or y.shape != (w.shape[0], y.shape[1]) or \
                 saturated.shape != (w.shape[0],):
             raise ValueError("straight-line kernel: array shapes do not fit")
@@ -260,15 +349,10 @@ def _wrap(function):
         outs = [o if o.flags.c_contiguous and o.dtype == kind else np.empty(o.shape, kind)
                 for o, kind in ((y, np.float64), (saturated, np.bool_), (xf, np.float64))]
 
-        def p(a):
-            return a.ctypes.data_as(double_p)
-
-        lost = int(function(p(arrays[0]), p(arrays[1]), p(arrays[2]), p(arrays[3]),
-                            float(adc_step), float(adc_limit), float(dac_limit),
-                            float(dac_step), p(arrays[4]), p(arrays[5]), int(w.shape[0]),
-                            p(outs[0]),
-                            outs[1].ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)),
-                            p(outs[2])))
+        lost = int(function(*(a.ctypes.data for a in arrays[:4]), float(adc_step),
+                            float(adc_limit), float(dac_limit), float(dac_step),
+                            arrays[4].ctypes.data, arrays[5].ctypes.data, int(w.shape[0]),
+                            *(o.ctypes.data for o in outs)))
         for given, written in zip((y, saturated, xf), outs, strict=True):
             if given is not written:
                 given[...] = written
