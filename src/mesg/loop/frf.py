@@ -14,9 +14,12 @@ against phi_e inside the loop's bandwidth, where it would cost log10|loop gain|
 digits)
 a 2x2 complex solve per frequency (Cramer's rule) in one compiled, parallel pass with
 no temporaries; true parameters in M, N, Kv, Ka, Ks, Kn, nominal ones in Kc, D, O and
-the design of Gc. Nothing is approximated, so the result is exact to rounding: the
-tests compare it with the seed's closed forms, the complex (isotropic) form, the
-state-space interconnection, python-control and mpmath.
+the design of Gc. Where a C compiler is there the pass runs in the vector C of
+:mod:`mesg.loop.frf_vector` (eight frequencies per instruction, bitwise the numba
+kernel's values, about 4x faster per thread), else in the numba kernel below.
+Nothing is approximated, so the result is exact to rounding: the tests compare it with
+the seed's closed forms, the complex (isotropic) form, the state-space
+interconnection, python-control and mpmath.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -32,6 +36,7 @@ from mesg.blocks.decouplers import damping_coefficient, inner_decoupler, outer_d
 from mesg.blocks.rotor import mass_matrix, rate_matrix
 from mesg.errors import ArgumentTypeError, ConfigurationError
 from mesg.finite import require_finite_frf
+from mesg.loop import frf_vector
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.loop.description import describe, has_fast_path, pair
 from mesg.params.model import KA_X, KA_Y, KS_X, KS_Y, KV_X, KV_Y
@@ -199,6 +204,18 @@ def _return_ratio_parallel(s_values, p, q, gc_gain, gc_zeros, gc_poles, inner, d
 # function jitted twice: numba's disk cache keys on the function, so the two variants
 # would share a file.)
 PARALLEL_MIN_POINTS = 256
+#: The vector C kernel of :mod:`mesg.loop.frf_vector` is the closed loop's route where a
+#: C compiler is there, from this many points on: its call through ctypes costs about
+#: 60 us more than the numba kernel's, which a point at a quarter of the numba kernel's
+#: cost pays back from about 100 points (the two give the same bits, so the choice
+#: changes no value).
+VECTOR_MIN_POINTS = 128
+#: The vector kernel splits the points between threads from this many on. Measured
+#: (benchmarks/bench_frf.py --threshold, 2 vCPUs): its divisions keep the two busy
+#: together no faster than one up to 65536 points (the vCPUs share one divider); a
+#: larger result (over glibc's 32 MB mmap limit) is fresh memory whose first touch the
+#: two threads share, 1.5x faster at 1e5 points.
+VECTOR_THREADS_MIN_POINTS = 65536
 _CLOSED_LOOP = (_closed_loop_serial, _closed_loop_parallel)
 _RETURN_RATIO = (_return_ratio_serial, _return_ratio_parallel)
 
@@ -305,15 +322,25 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
         slots = np.full(len(OUTPUTS), -1, dtype=np.int64)
         for slot, name in enumerate(outputs):
             slots[OUTPUTS.index(name)] = slot
-        try:
-            _kernel(_CLOSED_LOOP, f.size)(
-                s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
-                *_controller_arrays(loop), opts.formulation.code,
-                opts.configuration.has_inner, np.array(loop.inner_damping), outer,
-                damping_coefficient(loop.nominal, opts.outer_damping),
-                np.array(loop.net_stiffness), columns, slots, out)
-        except ZeroDivisionError:  # the 2x2 loop matrix underflowed to exactly singular
-            out[:] = _singular_points(s, out)
+        arguments = (s, loop.plant.plant_vector(), loop.nominal.plant_vector(),
+                     *_controller_arrays(loop), opts.formulation.code,
+                     opts.configuration.has_inner, np.array(loop.inner_damping), outer,
+                     damping_coefficient(loop.nominal, opts.outer_damping),
+                     np.array(loop.net_stiffness), columns, slots)
+        vector = frf_vector.kernel() if f.size >= VECTOR_MIN_POINTS else None
+        if vector is not None:
+            threads = numba.get_num_threads() if f.size >= VECTOR_THREADS_MIN_POINTS else 1
+            status = vector(*arguments, out, threads=threads)
+            if status == frf_vector.SINGULAR:
+                out[:] = _singular_points(s, out)
+            elif status == frf_vector.FINITE:  # checked as written: no second pass
+                return FrequencyResponse(f, out, inputs, outputs,
+                                         {**loop_metadata(loop), "domain": "continuous"})
+        else:
+            try:
+                _kernel(_CLOSED_LOOP, f.size)(*arguments, out)
+            except ZeroDivisionError:  # the 2x2 loop matrix underflowed to exactly singular
+                out[:] = _singular_points(s, out)
     elif out is None:
         out = general_frf(loop, f, inputs, outputs)
     else:
