@@ -420,5 +420,8 @@ class _Continuous:
     phase_rad: float
 
     def values(self, t: np.ndarray) -> np.ndarray:
-        return self.level * np.sin(self.phase_rad + 2 * math.pi * self.frequency_hz
-                                   * np.asarray(t))
+        # level sin(phase + (2 pi f) t), the same operations in place (no temporaries)
+        out = np.multiply(2 * math.pi * self.frequency_hz, np.asarray(t, dtype=np.float64))
+        np.add(self.phase_rad, out, out=out)
+        np.sin(out, out=out)
+        return np.multiply(self.level, out, out=out)
