@@ -74,3 +74,12 @@ def difference(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, str]:
         return float("inf"), "non-finite"
     worst = int(np.argmax(rel))
     return float(rel[worst]), Y_NAMES[worst]
+
+
+#: The ELLPACK single run's rate when issue 11 was filed (its text: 5.3 M steps/s,
+#: 178-204 ns/step). This VM's speed changes by up to 6x from day to day; that kernel,
+#: unchanged since, is the yardstick the engine's absolute rates are scaled by to compare
+#: with the issue's figures (printed beside the rate measured, never instead of it; the
+#: sweep, partly Python, slows differently and is compared with an older tree instead).
+ISSUE_ELLPACK_STEPS_PER_S = 5.3e6
+

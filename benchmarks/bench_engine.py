@@ -37,7 +37,14 @@ import warnings
 import control
 import numba
 import numpy as np
-from _common import best_of, difference, environment, prime_memory, write_json
+from _common import (
+    ISSUE_ELLPACK_STEPS_PER_S,
+    best_of,
+    difference,
+    environment,
+    prime_memory,
+    write_json,
+)
 
 import mesg
 from mesg.digital import lanes
@@ -349,6 +356,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'lane blocks / ELLPACK batch':<28} {c['ellpack_s'] / c['batch_s']:>8.2f}x   "
           f"{c['batch_steps_per_s'] / 1e6:.1f} M aggregate steps/s (issue 11 target >= 60 M "
           f"on 2 threads; groups {c['lane_groups']})")
+    speed = ISSUE_ELLPACK_STEPS_PER_S / a["ellpack_steps_per_s"]
+    c["at_issue_speed_steps_per_s"] = c["batch_steps_per_s"] * speed
+    print(f"{'  at the filing speed':<28} {c['at_issue_speed_steps_per_s'] / 1e6:>7.1f}M   "
+          f"aggregate steps/s: the batch x {speed:.2f}, the ELLPACK single run's "
+          f"{ISSUE_ELLPACK_STEPS_PER_S / 1e6:g} M steps/s when the issue was filed over its "
+          f"{a['ellpack_steps_per_s'] / 1e6:.2f} M in this run")
     print(f"{'lane blocks / single kernels':<28} {c['single_kernels_s'] / c['batch_s']:>8.2f}x"
           f"   the same batch, both on {c['threads']} threads")
     print(f"{'2 threads / 1 thread':<28} {c['thread_speedup']:>8.2f}x   lane blocks (issue 11 "

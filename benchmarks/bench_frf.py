@@ -118,28 +118,45 @@ def run_one(formulation: str, points: int, samples: int, warmup: int = 3) -> dic
 
 
 def threshold_table() -> list[dict]:
-    """The serial and the parallel driver of the compiled FRF against the points, warm
-    (best of 5 x 20 calls each), and a reused ``out=`` buffer against a fresh one: what
-    ``mesg.loop.frf.PARALLEL_MIN_POINTS`` is set from."""
+    """The FRF's routes against the points, warm (best of 5 x 20 calls each): the vector
+    C kernel on one thread and split between threads (what
+    ``mesg.loop.frf.VECTOR_THREADS_MIN_POINTS`` is set from), and the numba kernel's
+    serial and parallel drivers (``PARALLEL_MIN_POINTS``; below 4096 points the serial
+    one was the route when issue 11 was filed); then, at 1e5 points, a reused ``out=``
+    buffer against a fresh one and one requested path against all 24."""
     import timeit
 
     import mesg.loop.frf as frf
 
     loop = mesg.Loop.build(mesg.load_params())
-    rows, keep = [], frf.PARALLEL_MIN_POINTS
+    rows = []
+    keep = frf.PARALLEL_MIN_POINTS, frf.VECTOR_THREADS_MIN_POINTS
+    engine = os.environ.get("MESG_ENGINE")
+
+    def best(f) -> float:
+        mesg.closed_loop_frf(loop, f)
+        return min(timeit.repeat(lambda: mesg.closed_loop_frf(loop, f), number=20,
+                                 repeat=5)) / 20
+
     try:
         for n in (16, 32, 64, 128, 256, 1024, 4096, 16384):
             f = np.geomspace(F_MIN_HZ, F_MAX_HZ, n)
-            times = []
-            for threshold in (10**12, 1):  # serial, then parallel
+            row = {"points": n}
+            for key, vector_threshold in (("vector_serial_s", 10**12),
+                                          ("vector_threads_s", 1)):
+                frf.VECTOR_THREADS_MIN_POINTS = vector_threshold
+                row[key] = best(f)
+            os.environ["MESG_ENGINE"] = "ellpack"  # the numba kernel
+            for key, threshold in (("numba_serial_s", 10**12), ("numba_parallel_s", 1)):
                 frf.PARALLEL_MIN_POINTS = threshold
-                mesg.closed_loop_frf(loop, f)
-                times.append(min(timeit.repeat(lambda f=f: mesg.closed_loop_frf(loop, f),
-                                               number=20, repeat=5)) / 20)
-            rows.append({"points": n, "serial_s": times[0], "parallel_s": times[1],
-                         "parallel_speedup": times[0] / times[1]})
+                row[key] = best(f)
+            _restore(engine)
+            row["route_s"] = min(row["vector_serial_s"], row["vector_threads_s"])
+            row["over_numba_serial"] = row["numba_serial_s"] / row["route_s"]
+            rows.append(row)
     finally:
-        frf.PARALLEL_MIN_POINTS = keep
+        frf.PARALLEL_MIN_POINTS, frf.VECTOR_THREADS_MIN_POINTS = keep
+        _restore(engine)
     f = np.geomspace(F_MIN_HZ, F_MAX_HZ, 100_000)
     buffer = np.empty((f.size, 6, 4), complex)
     fresh = min(timeit.repeat(lambda: mesg.closed_loop_frf(loop, f), number=5, repeat=3)) / 5
@@ -154,12 +171,19 @@ def threshold_table() -> list[dict]:
     return rows
 
 
+def _restore(engine: str | None) -> None:
+    if engine is None:
+        os.environ.pop("MESG_ENGINE", None)
+    else:
+        os.environ["MESG_ENGINE"] = engine
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--threshold", action="store_true",
-                        help="only measure the serial/parallel crossing, the out= "
-                             "buffer (what PARALLEL_MIN_POINTS is set from) and one "
-                             "requested path against all 24")
+                        help="only measure the routes against the points (what "
+                             "VECTOR_THREADS_MIN_POINTS and PARALLEL_MIN_POINTS are set "
+                             "from), the out= buffer and one requested path against all 24")
     parser.add_argument("--points", type=int, default=100_000,
                         help="number of log-spaced frequencies (default 100000)")
     parser.add_argument("--samples", type=int, default=40,
@@ -175,12 +199,15 @@ def main(argv: list[str] | None = None) -> int:
 
         warnings.simplefilter("ignore", mesg.errors.MesgWarning)
         rows = threshold_table()
-        print(f"compiled FRF, full loop, Table 1, warm; {numba.get_num_threads()} numba "
-              f"threads; PARALLEL_MIN_POINTS = {frf.PARALLEL_MIN_POINTS}")
-        print(f"{'points':>7} {'serial ms':>10} {'parallel ms':>12} {'speedup':>8}")
+        print(f"compiled FRF, full loop, Table 1, warm; {numba.get_num_threads()} threads; "
+              f"VECTOR_THREADS_MIN_POINTS = {frf.VECTOR_THREADS_MIN_POINTS}, "
+              f"PARALLEL_MIN_POINTS = {frf.PARALLEL_MIN_POINTS} (numba)")
+        print(f"{'points':>7} {'C 1 thread':>11} {'C threads':>10} {'numba 1':>9} "
+              f"{'numba par':>10} {'best C / numba 1':>17}   (ms per call)")
         for row in rows[:-1]:
-            print(f"{row['points']:>7} {1e3 * row['serial_s']:>10.3f} "
-                  f"{1e3 * row['parallel_s']:>12.3f} {row['parallel_speedup']:>8.2f}")
+            print(f"{row['points']:>7} {1e3 * row['vector_serial_s']:>11.4f} "
+                  f"{1e3 * row['vector_threads_s']:>10.4f} {1e3 * row['numba_serial_s']:>9.4f} "
+                  f"{1e3 * row['numba_parallel_s']:>10.4f} {row['over_numba_serial']:>16.2f}x")
         last = rows[-1]
         print(f"{last['points']} points: a fresh result {1e3 * last['fresh_s']:.2f} ms, "
               f"a reused out= buffer {1e3 * last['out_buffer_s']:.2f} ms; one path "
@@ -195,12 +222,16 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", mesg.errors.MesgWarning)
     prime_s = prime_memory(args.prime_mb)
     results = [run_one(form, args.points, args.samples, args.warmup) for form in FORMULATIONS]
+    from mesg.loop import frf_vector
+
+    route = ("the vector C kernel (mesg.loop.frf_vector)" if frf_vector.kernel() is not None
+             else "the numba kernel (no C compiler, or MESG_ENGINE=ellpack)")
 
     print(f"full loop, Table 1, {args.points} log-spaced points "
           f"{F_MIN_HZ:g} Hz - {F_MAX_HZ:g} Hz; errors vs mpmath (50 digits) at "
           f"{results[0]['samples']} of them; {os.cpu_count()} CPUs, "
-          f"{numba.get_num_threads()} numba threads; primed {args.prime_mb} MB in "
-          f"{prime_s:.2f} s")
+          f"{numba.get_num_threads()} threads; primed {args.prime_mb} MB in "
+          f"{prime_s:.2f} s; mesg's route: {route}")
     header = (f"{'formulation':<11} {'points':>7} {'mesg s':>9} {'control s':>9} {'ratio':>7}"
               f"  {'mesg rel':>8} {'floor':>8}  {'control rel':>11} {'floor':>8}")
     print(header)
@@ -238,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         payload = {"benchmark": "closed_loop_frf vs control.frequency_response",
                    "limits": {"rel": REL_TOL, "floor": FLOOR_TOL, "ratio": RATIO_TARGET},
                    "repeats": {"mesg": MESG_REPEATS, "control": CONTROL_REPEATS},
-                   "warmup_calls": args.warmup, "prime_mb": args.prime_mb,
+                   "warmup_calls": args.warmup, "prime_mb": args.prime_mb, "route": route,
                    "environment": environment(), "results": results,
                    "failures": failures, "ok": not failures}
         write_json(args.json, payload)
