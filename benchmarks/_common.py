@@ -79,7 +79,7 @@ def difference(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, str]:
 #: The ELLPACK single run's rate when issue 11 was filed (its text: 5.3 M steps/s,
 #: 178-204 ns/step). This VM's speed changes by up to 6x from day to day; that kernel,
 #: unchanged since, is the yardstick the engine's absolute rates are scaled by to compare
-#: with the issue's figures (printed beside the rate measured, never instead of it; the
-#: sweep, partly Python, slows differently and is compared with an older tree instead).
+#: with the issue's figures (printed beside the rate measured, never instead of it;
+#: bench_sweep.py and bench_reproduce.py compare with the issue's tree in one run).
 ISSUE_ELLPACK_STEPS_PER_S = 5.3e6
 
