@@ -847,38 +847,14 @@ def test_compare_svg_plot_is_the_same_bytes_twice(tmp_path, capsys):
 
 #: An anisotropic 18,000 rpm MESG: Kv_x 2.1e-9 and Kv_y 1.95e-9 give the two axes
 #: different scale factors (H/Kv of the torquer that holds each) and ranges.
-GYRO_18K = """
-[rotor]
-Jz = 2.0e-12
-Je = [1.00e-12, 1.06e-12]
-spin_rpm = 18000.0
-C = [3.0e-11, 3.6e-11]
-gap_m = 3e-6
-radius_m = 1.5e-3
-
-[electronics]
-Kv = [2.1e-9, 1.95e-9]
-Ka = 2.54
-Ks = 600.0
-Kn = [4.0e-6, 4.2e-6]
-dac_limit_v = 1.25
-sample_rate_hz = 20000.0
-compute_delay_samples = 0.25
-
-[controller]
-lead_ratio = 30
-inner_damping_ratio = 0.2
-inner_damping_corner = 0.6
-"""
+GYRO_18K = Path(__file__).resolve().parent / "data" / "gyro_18k.toml"
 H_18K = 2.0e-12 * 18000.0 * 2 * math.pi / 60
 KV_18K = (2.1e-9, 1.95e-9)
 
 
 @pytest.fixture(scope="module")
-def gyro_18k(tmp_path_factory):
-    path = tmp_path_factory.mktemp("g18k") / "g.toml"
-    path.write_text(GYRO_18K)
-    return path
+def gyro_18k():
+    return GYRO_18K
 
 
 def test_turntable_measures_both_axes_of_an_anisotropic_rotor(gyro_18k, tmp_path, capsys):

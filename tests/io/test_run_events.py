@@ -9,6 +9,7 @@ import csv
 import io
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,29 +26,7 @@ from mesg.io.run_summary import (
 
 #: An anisotropic 18,000 rpm MESG (the trial's g.toml): its y torquer (Kv_y 1.95e-9)
 #: holds +-94 deg/s about x, its x torquer (Kv_x 2.1e-9) +-101 deg/s about y.
-GYRO_18K = """
-[rotor]
-Jz = 2.0e-12
-Je = [1.00e-12, 1.06e-12]
-spin_rpm = 18000.0
-C = [3.0e-11, 3.6e-11]
-gap_m = 3e-6
-radius_m = 1.5e-3
-
-[electronics]
-Kv = [2.1e-9, 1.95e-9]
-Ka = 2.54
-Ks = 600.0
-Kn = [4.0e-6, 4.2e-6]
-dac_limit_v = 1.25
-sample_rate_hz = 20000.0
-compute_delay_samples = 0.25
-
-[controller]
-lead_ratio = 30
-inner_damping_ratio = 0.2
-inner_damping_corner = 0.6
-"""
+GYRO_18K = Path(__file__).resolve().parent.parent / "data" / "gyro_18k.toml"
 H = 2.0e-12 * 18000.0 * 2 * math.pi / 60  # N m s
 KV_X = 2.1e-9
 
@@ -66,10 +45,8 @@ def _number(pattern: str, text: str) -> float:
 
 
 @pytest.fixture(scope="module")
-def gyro(tmp_path_factory):
-    path = tmp_path_factory.mktemp("gyro") / "g.toml"
-    path.write_text(GYRO_18K)
-    return path
+def gyro():
+    return GYRO_18K
 
 
 RAMP = ("--input", "rate_y", "--waveform", "ramp", "--amplitude-dps", "200", "--start-s",
