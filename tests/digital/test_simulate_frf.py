@@ -270,3 +270,11 @@ def test_cli_initial_tilt(tmp_path, capsys):
     assert main(["simulate", "--input", "excite_x", "--waveform", "constant",
                  "--initial-tilt-urad", "1,2,3", "--out", str(out)]) == 2
     assert "X,Y" in capsys.readouterr().err
+
+
+def test_measuring_range_refuses_an_unknown_axis():
+    from mesg.errors import ConfigurationError
+
+    loop = Loop.build(params_from_mapping({}), LoopOptions("full"))
+    with pytest.raises(ConfigurationError, match=r"axis = 'z': expected 'x' or 'y'"):
+        measuring_range_dps(loop, axis="z")

@@ -40,37 +40,6 @@ __all__ = ["CAUSES", "LOW_SNR_RATIO", "ErrorStatistics", "PathError", "Saturatio
 TURNTABLE_AXES = {"x": ("rate_x", "drive_y"), "y": ("rate_y", "drive_x")}
 
 
-def _axis_range_dps(loop, axis: str, options: DigitalOptions | None, rise_s: float,
-                    hold_s: float, tolerance_dps: float = 0.01, rng=None) -> float:
-    """The largest constant rate about ``axis`` that the loop rebalances without
-    saturating its DAC, deg/s (bisection around the static limit Ka dac_limit Kv / H of
-    the axis whose torquer holds it)."""
-    from mesg.digital.inputs import SmoothStep
-    from mesg.digital.simulate import simulate
-
-    rate_input, drive = TURNTABLE_AXES[axis]
-    torquer = 1 if drive.endswith("y") else 0
-
-    def saturates(rate_dps: float) -> bool:
-        run = simulate(loop, rise_s + hold_s, {rate_input: SmoothStep(math.radians(rate_dps),
-                                                                      rise_s)},
-                       options=options, rng=rng)
-        return run.any_saturated or run.lost_at_s is not None
-
-    e = loop.plant.electronics
-    guess = math.degrees(e.Ka[torquer] * e.dac_limit_v * e.Kv[torquer] / loop.plant.rotor.H)
-    low, high = 0.5 * guess, 1.5 * guess
-    if saturates(low) or not saturates(high):
-        raise ConfigurationError(
-            f"turntable about {axis}: the loop does not rebalance half of the static range "
-            f"Ka dac_limit Kv/H = {guess:.4g} deg/s without saturating, or still does at "
-            "1.5x; the range search needs a loop near its static limit")
-    while high - low > tolerance_dps:
-        mid = 0.5 * (low + high)
-        low, high = (low, mid) if saturates(mid) else (mid, high)
-    return low
-
-
 def axis_turntable(loop, rates_dps: np.ndarray, *, axis: str = "x",
                    options: DigitalOptions | None = None, rise_s: float = 0.5,
                    hold_s: float = 0.3, rng: np.random.Generator | None = None
@@ -90,6 +59,7 @@ def axis_turntable(loop, rates_dps: np.ndarray, *, axis: str = "x",
         ``axis`` is not x or y, or the rates are refused as by the procedure.
     """
     from mesg.bench.procedures import TurntableResult, scale_factor_fit, turntable
+    from mesg.digital.analyses import measuring_range_dps
     from mesg.digital.inputs import SmoothStep
     from mesg.digital.model import DigitalOptions as Options
     from mesg.digital.simulate import simulate_runs
@@ -125,7 +95,8 @@ def axis_turntable(loop, rates_dps: np.ndarray, *, axis: str = "x",
                    unit="deg/s")
     slope, nonlinearity, asymmetry = scale_factor_fit(rates[ok], outputs[ok])
     return TurntableResult(rates, outputs, 1e3 * slope, nonlinearity, asymmetry,
-                           _axis_range_dps(loop, axis, options, rise_s, hold_s, rng=rng),
+                           measuring_range_dps(loop, options, rise_s, hold_s, rng=rng, axis=axis,
+                                               what=f"turntable about {axis}"),
                            np.array(saturated), contact=np.array(contact), stability=status)
 
 

@@ -223,21 +223,28 @@ def max_excitation(loop: Loop, frequency_hz: np.ndarray,
 def measuring_range_dps(loop: Loop, options: DigitalOptions | None = None,
                         rise_s: float = 0.5, hold_s: float = 0.3,
                         tolerance_dps: float = 0.01,
-                        rng: np.random.Generator | None = None) -> float:
-    """The largest constant case rate about x (reached smoothly over ``rise_s``, then
-    held) that the digital loop rebalances without saturating its DAC, deg/s
-    (bisection on simulated runs)."""
+                        rng: np.random.Generator | None = None, *, axis: str = "x",
+                        what: str = "measuring range") -> float:
+    """The largest constant case rate about ``axis`` (reached smoothly over ``rise_s``,
+    then held) that the digital loop rebalances without saturating its DAC, deg/s
+    (bisection on simulated runs, around the static limit Ka dac_limit Kv / H of the
+    torquer that holds it: the y torquer for a rate about x, the x one about y).
+    ``what`` names the search in its error."""
+    if axis not in ("x", "y"):
+        raise ConfigurationError(f"axis = {axis!r}: expected 'x' or 'y'")
+    torquer = 1 if axis == "x" else 0
+
     def saturates(rate_dps: float) -> bool:
-        stimulus = {"rate_x": SmoothStep(math.radians(rate_dps), rise_s)}
+        stimulus = {f"rate_{axis}": SmoothStep(math.radians(rate_dps), rise_s)}
         run = simulate(loop, rise_s + hold_s, stimulus, options=options, rng=rng)
         return run.any_saturated or run.lost_at_s is not None
 
     e = loop.plant.electronics
-    guess = math.degrees(e.Ka[1] * e.dac_limit_v * e.Kv[1] / loop.plant.rotor.H)
+    guess = math.degrees(e.Ka[torquer] * e.dac_limit_v * e.Kv[torquer] / loop.plant.rotor.H)
     low, high = 0.5 * guess, 1.5 * guess
     if saturates(low) or not saturates(high):
         raise ConfigurationError(
-            "measuring range: the loop does not rebalance half of the static range "
+            f"{what}: the loop does not rebalance half of the static range "
             f"Ka dac_limit Kv/H = {guess:.4g} deg/s without saturating, or still does at 1.5x; "
             "the range search needs a loop near its static limit")
     while high - low > tolerance_dps:
