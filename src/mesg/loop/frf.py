@@ -316,6 +316,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
                                  f"complex128 array of shape {shape}; got {got}")
     opts = loop.options
     outer = opts.outer.code if opts.configuration.has_outer else 0
+    checked = False
     if has_fast_path(loop):
         out = np.empty(shape, dtype=np.complex128) if out is None else out
         columns = np.array([INPUTS.index(name) for name in inputs], dtype=np.int64)
@@ -333,9 +334,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
             status = vector(*arguments, out, threads=threads)
             if status == frf_vector.SINGULAR:
                 out[:] = _singular_points(s, out)
-            elif status == frf_vector.FINITE:  # checked as written: no second pass
-                return FrequencyResponse(f, out, inputs, outputs,
-                                         {**loop_metadata(loop), "domain": "continuous"})
+            checked = status == frf_vector.FINITE  # checked as written: no second pass
         else:
             try:
                 _kernel(_CLOSED_LOOP, f.size)(*arguments, out)
@@ -347,7 +346,7 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
         out[...] = general_frf(loop, f, inputs, outputs)
     response = FrequencyResponse(f, out, inputs, outputs,
                                  {**loop_metadata(loop), "domain": "continuous"})
-    return require_finite_frf(response, "closed_loop_frf")
+    return response if checked else require_finite_frf(response, "closed_loop_frf")
 
 
 def _names(what: str, given: Sequence[str] | None, allowed: tuple[str, ...]
