@@ -83,7 +83,12 @@ def _finish(figure: Figure, bottom: float = 0.0) -> Figure:
                                                 and high / low >= 10.0):
                 axis.set_major_formatter(FuncFormatter(_decade))
                 axis.set_minor_formatter(NullFormatter())
-    figure.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
+    # A rect makes tight_layout measure every axes twice; the whole figure's needs once.
+    figure.tight_layout(rect=(0.0, bottom, 1.0, 1.0) if bottom else None)
+    # tight_layout leaves a placeholder engine behind, and savefig runs a figure with any
+    # engine through a whole dry draw first: two of a figure's five layout passes, for
+    # the same bytes.
+    figure.set_layout_engine(None)
     return figure
 
 

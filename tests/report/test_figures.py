@@ -228,3 +228,22 @@ def test_digital_floor_draws_unstable_implementations_faint(rep):
     for ax in figure.axes:
         assert ax.get_legend().get_title().get_text().startswith("stability:")
         assert abs(ax.get_ylim()[0]) < FLOOR_DB and abs(ax.get_ylim()[1]) < FLOOR_DB
+
+
+@pytest.mark.parametrize("build", [fig10_closed_loop, digital_floor],
+                         ids=["legend inside", "legend below"])
+def test_a_drawn_figure_is_laid_out_once_and_saved_in_one_draw(rep, build):
+    """tight_layout's margins stay, but no layout engine is left on the figure: with one
+    (even tight_layout's placeholder) savefig draws the whole figure twice per file."""
+    import io
+
+    figure = build(rep)
+    assert figure.get_layout_engine() is None
+    params = figure.subplotpars  # tight_layout's, not matplotlib's 0.125 / 0.9 / 0.11
+    assert 0.0 < params.left < 0.125 and 0.9 < params.right < 1.0 and 0.0 < params.bottom < 0.5
+    draws = []
+    original = figure.draw
+    figure.draw = lambda renderer: (draws.append(1), original(renderer))[1]
+    figure.savefig(io.BytesIO(), format="png", dpi=110)
+    figure.savefig(io.BytesIO(), format="svg")
+    assert len(draws) == 2
