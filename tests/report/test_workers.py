@@ -127,3 +127,63 @@ def test_a_design_row_from_a_worker_is_the_reproductions(table1_reproduction):
     # rows computed anywhere make the comparison
     again = comparison_of([(rep.design_comparison.rows["seed"], {}), (row, curves)], grid)
     assert again.rows["damped"] is row and np.array_equal(again.frequency_hz, grid)
+
+
+def test_the_slowest_figures_are_figures_and_go_first():
+    from mesg.figures import FIGURE_NAMES
+
+    assert set(workers.SLOWEST_FIGURES) <= set(FIGURE_NAMES)
+    assert len(set(workers.SLOWEST_FIGURES)) == len(workers.SLOWEST_FIGURES)
+    order = sorted(FIGURE_NAMES, key=workers._render_rank)
+    assert tuple(order[:len(workers.SLOWEST_FIGURES)]) == workers.SLOWEST_FIGURES
+    # the others keep report order behind them (a stable sort)
+    rest = [n for n in FIGURE_NAMES if n not in workers.SLOWEST_FIGURES]
+    assert order[len(workers.SLOWEST_FIGURES):] == rest
+
+
+class _Recording(Executor):
+    """A pool that records what it was given, in order, and runs it here."""
+
+    def __init__(self):
+        self.names: list[str] = []
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.names.append(args[-1])
+        future: Future = Future()
+        future.set_result(fn(*args))
+        return future
+
+
+def test_figures_are_handed_out_slowest_first_and_returned_in_report_order(
+        table1_reproduction):
+    names = ("fig10_closed_loop", "scale_factor", "robust_design", "pole_map")
+    pool = _Recording()
+    rendered = [name for name, _ in workers.render_figures(table1_reproduction, names, pool)]
+    assert pool.names == ["pole_map", "scale_factor", "fig10_closed_loop", "robust_design"]
+    assert rendered == list(names)
+
+
+def test_a_pool_starts_without_the_writer_the_figures_or_matplotlib():
+    """mesg reproduce starts its pool before importing the analysis and the writer, so
+    that the pool's server imports them beside it: the workers module needs neither,
+    and a pool's server is running as soon as the pool exists."""
+    code = ("import sys\n"
+            "from mesg.report import workers\n"
+            "heavy = sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib' or m in "
+            "('mesg.report.writer', 'mesg.plots', 'mesg.reproduction', 'scipy'))\n"
+            "pool = workers.worker_pool(2)\n"
+            "from multiprocessing import forkserver\n"
+            "running = forkserver._forkserver._forkserver_pid is not None\n"
+            "workers.close_pool(pool)\n"
+            "print(heavy, running)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert done.stdout.strip() == "[] True", done.stdout + done.stderr
+
+
+def test_the_report_package_imports_its_writer_on_first_use():
+    import mesg.report
+
+    assert mesg.report.write_report is mesg.report.writer.write_report
+    with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
+        mesg.report.not_a_name  # noqa: B018

@@ -135,9 +135,7 @@ def reproduce(args) -> None:
     """``mesg reproduce``: the seed's analysis into a report folder."""
     from mesg.io.atomic import OutputFolder
     from mesg.params import load_params
-    from mesg.report import write_report
     from mesg.report.workers import close_pool, worker_pool
-    from mesg.reproduction import reproduce as run_reproduction
 
     def say(line: str) -> None:
         if not args.quiet:
@@ -149,8 +147,12 @@ def reproduce(args) -> None:
     # the report is built beside the folder and swapped in whole.
     with OutputFolder(args.out) as folder:
         say(f"reproducing the seed's analysis on {params.source}")
+        # The pool first: its server's imports run beside the two below.
         pool = worker_pool(args.jobs)
         try:
+            from mesg.report import write_report
+            from mesg.reproduction import reproduce as run_reproduction
+
             rep = run_reproduction(params, pool=pool, progress=say)
             say(f"analysis done in {time.perf_counter() - start:.1f} s; writing {args.out}")
             write_report(rep, folder, say, pool=pool)

@@ -7,10 +7,16 @@ offline: interactive plots of every figure drawn by the embedded plotly.js
 (:mod:`mesg.report.page`), each figure's PNG as the static fallback, styles inline.
 """
 
-from mesg.report.writer import (
-    claims_markdown_table,
-    summary_document,
-    write_report,
-)
+from __future__ import annotations
 
 __all__ = ["claims_markdown_table", "summary_document", "write_report"]
+
+
+def __getattr__(name: str):
+    # Imported on first use, so that mesg.report.workers starts a pool (mesg reproduce does
+    # so first of all) without importing the writer, the figures and the analysis.
+    if name in __all__:
+        from mesg.report import writer
+
+        return getattr(writer, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

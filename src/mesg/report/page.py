@@ -44,7 +44,7 @@ def figure_of(claim: Claim, names: Sequence[str] = FIGURE_NAMES) -> str | None:
     ----------
     claim : Claim
     names : sequence of str
-        The figures there are (default: :data:`mesg.plots.FIGURES`).
+        The figures there are (default: :data:`mesg.figures.FIGURE_NAMES`).
 
     Returns
     -------

@@ -394,7 +394,7 @@ def _return_difference(rep: Reproduction) -> str:
 
 
 def readings(rep: Reproduction) -> dict[str, str]:
-    """A paragraph per figure name of :data:`mesg.plots.FIGURES`."""
+    """A paragraph per figure name of :data:`mesg.figures.FIGURE_NAMES`."""
     d = derived(rep.params)
     sf = _c(rep, "scale_factor_mv_per_dps")
     x = AXIS["x"]  # the figure's rate_x, rebalanced by the y torquer

@@ -11,7 +11,13 @@ would copy in an unknown state. Each worker receives the pickled
 :class:`~mesg.reproduction.Reproduction` as bytes, unpickles it once (kept by its
 digest) and returns the files' bytes; the figures are the same function of the same
 data with the same settings, so the bytes equal a serial rendering's
-(``tests/report/test_workers.py``, ``tests/report/test_report.py``).
+(``tests/report/test_workers.py``, ``tests/report/test_report.py``). The slowest figures
+(:data:`SLOWEST_FIGURES`) are handed out first, so that the last to finish is a short
+one; they come back in the order asked for.
+
+:func:`worker_pool` starts the server at once: ``mesg reproduce`` makes its pool before
+it imports the analysis and the writer, so that the server's imports run beside its own
+(a worker is forked only when they are done, and the first submit waits for that).
 
 Workers ignore Ctrl-C (the parent handles it and ends them: :func:`close_pool`) and
 leave within 0.2 s of the parent's death, even by SIGKILL (then the server, which
@@ -82,8 +88,14 @@ def worker_pool(jobs: int | None = None) -> Executor | None:
     try:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(list(PRELOAD))
-        return ProcessPoolExecutor(max_workers=jobs, mp_context=context,
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context,
                                    initializer=_worker_start, initargs=(os.getpid(),))
+        # Started now, the server's imports run beside the caller's; started by the first
+        # submit, they would block it (a worker is forked only once they are done).
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+        return pool
     except (OSError, ValueError) as error:
         warnings.warn(f"no worker processes ({error}); the report renders in one process",
                       MesgWarning, stacklevel=2)
@@ -216,6 +228,19 @@ def render_figures(rep, names: tuple[str, ...], pool: Executor | None
         return
     data = pickle.dumps(rep, protocol=pickle.HIGHEST_PROTOCOL)
     digest = hashlib.sha256(data).hexdigest()
-    futures = [submit_or_none(pool, _render_pickled, data, digest, name) for name in names]
-    for name, future in zip(names, futures, strict=True):
-        yield name, result_or_compute(future, render, rep, name)
+    futures = {name: submit_or_none(pool, _render_pickled, data, digest, name)
+               for name in sorted(names, key=_render_rank)}
+    for name in names:
+        yield name, result_or_compute(futures[name], render, rep, name)
+
+
+#: The figures that take longest to render, longest first (Table 1's report: 4.5 s, then
+#: 2.4 to 2.8 s; the others 1.1 to 1.3 s, on a 2-vCPU VM). They go to the workers first,
+#: so that the last figure to finish is a short one.
+SLOWEST_FIGURES = ("pole_map", "mismatch", "digital_floor", "fig4_rate_coupling",
+                   "scale_factor")
+
+
+def _render_rank(name: str) -> int:
+    return (SLOWEST_FIGURES.index(name) if name in SLOWEST_FIGURES
+            else len(SLOWEST_FIGURES))

@@ -11,9 +11,9 @@ from pathlib import Path
 
 from mesg import __version__
 from mesg.claims import FLOOR_DB, NOT_EVIDENCE, at_floor
+from mesg.figures import FIGURE_NAMES
 from mesg.io import strict_json, write_atomic
 from mesg.io.atomic import OutputFolder
-from mesg.plots import FIGURES
 from mesg.report import interactive, page
 from mesg.report.readings import INCONSISTENCIES, TITLES, defaults_text, readings
 from mesg.report.workers import FORMATS, render_figures
@@ -100,7 +100,7 @@ def _markdown(rep: Reproduction, paragraphs: dict[str, str]) -> str:
     out = [f"# mesg reproduction of Sun et al., Sensors 2016, 16, 1747 (mesg {__version__})",
            "", f"Parameters: {rep.params.source}.", "", "## Claims", "", _LOOP_COLUMN, "",
            claims_markdown_table(rep), "## Figures", ""]
-    for name, _ in FIGURES:
+    for name in FIGURE_NAMES:
         out += [f"### {TITLES[name]}", "", f"![{TITLES[name]}]({name}.png)", "",
                 paragraphs[name], ""]
     out += ["## Parameters", "", "```json", json.dumps(rep.params.to_mapping(), indent=1),
@@ -143,7 +143,7 @@ def _html(rep: Reproduction, paragraphs: dict[str, str], pngs: dict[str, bytes])
     summary = params_summary(rep.params, rep.params, rep.design)
     specs = interactive.plot_specs(rep)
     figures = "".join(page.figure_section(name, TITLES[name], specs.get(name, []), pngs[name],
-                                          paragraphs[name]) for name, _ in FIGURES)
+                                          paragraphs[name]) for name in FIGURE_NAMES)
     defaults = "".join(f"<li><b>{e(n)}.</b> {e(t)}</li>" for n, t in defaults_text(rep))
     seed = "".join(f"<li>{e(t)}</li>" for t in INCONSISTENCIES)
     return (
@@ -198,7 +198,7 @@ def write_report(rep: Reproduction, out_dir: str | Path | OutputFolder,
     say = progress or (lambda line: None)
     written: list[Path] = []
     pngs: dict[str, bytes] = {}
-    for name, files in render_figures(rep, tuple(name for name, _ in FIGURES), pool):
+    for name, files in render_figures(rep, FIGURE_NAMES, pool):
         for fmt in FORMATS:
             written.append(write_atomic(out / f"{name}.{fmt}", files[fmt]))
         pngs[name] = files["png"]
