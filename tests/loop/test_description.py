@@ -448,3 +448,41 @@ def test_an_external_input_is_one_definition(table1, design, monkeypatch):
     np.testing.assert_allclose(measured, expected, rtol=1e-6)
     with pytest.raises(ConfigurationError, match="input 'nowhere_x'"):
         lure.input_columns("nowhere_x")
+
+
+def test_equal_loops_share_their_blocks_and_equal_a_build_from_nothing(table1, design,
+                                                                        monkeypatch):
+    """describe remembers the plant's blocks by the true set and the DSP's by the nominal
+    set, the controller and the options (mesg.memo): a box search's corners share them,
+    read-only, and the description is the one built from nothing, bit for bit."""
+    import dataclasses
+
+    import mesg.loop.description as description
+    from mesg.memo import Memory
+
+    loop = mesg.Loop.build(table1, mesg.LoopOptions("full"), design=design)
+    first, again = describe(loop), describe(loop)
+    assert all(a.model is b.model for a, b in zip(first.blocks, again.blocks, strict=True))
+    with pytest.raises(ValueError, match="read-only"):
+        first.block("rotor").model.A[0, 0] = 1.0
+    # another true set shares the DSP's blocks, not the plant's
+    heavier = dataclasses.replace(loop, plant=params_from_mapping(
+        {"rotor": {"Je": [7.6e-13, 7.6e-13]}}))
+    other = describe(heavier)
+    assert other.block("controller").model is first.block("controller").model
+    assert other.block("inner").model is first.block("inner").model
+    assert other.block("rotor").model is not first.block("rotor").model
+    # another estimate shares the plant's, not the DSP's
+    estimate = dataclasses.replace(loop, nominal=heavier.plant)
+    mixed = describe(estimate)
+    assert mixed.block("rotor").model is first.block("rotor").model
+    assert mixed.block("inner").model is not first.block("inner").model
+    monkeypatch.setattr(description, "_BLOCKS", Memory())
+    fresh = describe(loop)
+    for a, b in zip(first.blocks, fresh.blocks, strict=True):
+        assert a.name == b.name and a.domain is b.domain and a.model is not b.model
+        for m in "ABCD":
+            assert np.array_equal(getattr(a.model, m).view(np.int64),
+                                  getattr(b.model, m).view(np.int64)), (a.name, m)
+        assert (a.model.inputs, a.model.outputs, a.model.states) == \
+            (b.model.inputs, b.model.outputs, b.model.states)

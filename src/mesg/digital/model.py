@@ -33,8 +33,6 @@ excite_y[k], noise_x[k], noise_y[k]). With Q and sat the identity it is linear, 
 from __future__ import annotations
 
 import math
-import threading
-from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -60,6 +58,7 @@ from mesg.loop.description import (
     pair,
 )
 from mesg.lti import StateSpaceBlock, connect
+from mesg.memo import Memory
 
 W_NAMES = ("rate_x", "rate_y", "rate_next_x", "rate_next_y", "excite_x", "excite_y",
            "noise_x", "noise_y")
@@ -323,11 +322,9 @@ def converter_sides(description: LoopDescription) -> Partition:
     return sides
 
 
-#: Discretised DSPs and sampled plants by content (:func:`_remembered`): a box search or a
-#: population rebuilds the same controller and decouplers, or the same plant, many times.
-_REMEMBERED: OrderedDict = OrderedDict()
-_REMEMBERED_SIZE = 256
-_REMEMBERED_LOCK = threading.Lock()
+#: Discretised DSPs and sampled plants by content: a box search or a population rebuilds
+#: the same controller and decouplers, or the same plant, many times.
+_REMEMBERED = Memory(256)
 
 
 def _content(block: Block) -> tuple:
@@ -338,23 +335,8 @@ def _content(block: Block) -> tuple:
 
 
 def _remembered(key: tuple, build: Callable[[], object]):
-    """``build()``, or what it returned for the same ``key`` before (LRU of
-    :data:`_REMEMBERED_SIZE`); the arrays of what is kept are made read-only, since
-    every later build with that key shares them."""
-    with _REMEMBERED_LOCK:
-        if key in _REMEMBERED:
-            _REMEMBERED.move_to_end(key)
-            return _REMEMBERED[key]
-    value = build()
-    for name in ("A", "B", "C", "D", "Phi", "G_new", "G_old", "G_rate0", "G_rate1"):
-        array = getattr(value, name, None)
-        if isinstance(array, np.ndarray):
-            array.flags.writeable = False
-    with _REMEMBERED_LOCK:
-        _REMEMBERED[key] = value
-        while len(_REMEMBERED) > _REMEMBERED_SIZE:
-            _REMEMBERED.popitem(last=False)
-    return value
+    """``build()``, or what it returned for the same ``key`` before (read-only)."""
+    return _REMEMBERED.get(key, build)
 
 
 def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: DigitalOptions
@@ -505,14 +487,16 @@ def _assemble(loop: Loop, options: DigitalOptions, break_at: str | None,
     Dq = np.zeros((2, len(w_names)))
     Dq[:, w_cols(W_NOISE_NAMES)] = np.eye(2)
     rows = {name: i for i, name in enumerate(dsp.outputs)}
+    # Every DSP output as a row of x, of w and of the ADC readings m; each use picks rows.
+    dsp_C = np.zeros((len(dsp.outputs), n))
+    dsp_C[:, id_] = dsp.C
+    dsp_D = np.zeros((len(dsp.outputs), len(w_names)))
+    dsp_D[:, w_cols(sides.dsp_inputs)] = dsp.D[:, ext_in]
+    dsp_F = dsp.D[:, adc_in]
 
     def dsp_map(names: tuple[str, ...]):
         r = [rows[name] for name in names]
-        C = np.zeros((len(r), n))
-        C[:, id_] = dsp.C[r]
-        D = np.zeros((len(r), len(w_names)))
-        D[:, w_cols(sides.dsp_inputs)] = dsp.D[np.ix_(r, ext_in)]
-        return C, D, dsp.D[np.ix_(r, adc_in)]
+        return dsp_C[r], dsp_D[r], dsp_F[r]
 
     Cs, Ds, Fs = dsp_map(sides.dac)
     y_names = Y_NAMES + extra_y + extra_outputs

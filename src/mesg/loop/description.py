@@ -81,6 +81,7 @@ from mesg.blocks.rotor import rotor_statespace
 from mesg.errors import ConfigurationError
 from mesg.loop.config import INPUTS, OUTPUTS, Loop
 from mesg.lti import StateSpaceBlock, Zpk, connect, solve_each
+from mesg.memo import Memory, exact_key
 
 
 class Domain(enum.StrEnum):
@@ -460,6 +461,13 @@ def _insertions(loop: Loop) -> list[Insertion]:
     return [i for make in OPTIONAL_BLOCKS if (i := make(loop)) is not None]
 
 
+#: The loop's blocks by exactly what they are built from (:mod:`mesg.memo`): the plant's
+#: (and the drive output's, scaled by the true Ka) by the true set and the formulation,
+#: the DSP's by the nominal set, the controller and the options. A box search's corners
+#: share them: 1,024 corners of the default box are 32 plants and 32 sets of estimates.
+_BLOCKS = Memory(512)
+
+
 def describe(loop: Loop) -> LoopDescription:
     """The loop's blocks and signals (the table in the module docstring), with the
     optional blocks of :data:`OPTIONAL_BLOCKS` that the loop has.
@@ -473,28 +481,47 @@ def describe(loop: Loop) -> LoopDescription:
     LoopDescription
         External inputs :data:`~mesg.loop.INPUTS`, outputs :data:`~mesg.loop.OUTPUTS`.
     """
-    plant, opts = loop.plant, loop.options
+    c = loop.design.controller
+    rotor, pickoff, drive, amplifier, torquer = _BLOCKS.get(
+        ("plant", exact_key(loop.plant, loop.options.formulation)),
+        lambda: _plant_blocks(loop))
+    error, controller, inner, stiffness, command, outer = _BLOCKS.get(
+        ("dsp", exact_key(loop.nominal, loop.options, c.gain, c.zeros.dtype.str,
+                          c.zeros.size, c.poles.dtype.str, c.poles.size),
+         c.zeros.tobytes(), c.poles.tobytes()),
+        lambda: _dsp_blocks(loop))
+    blocks = (rotor, pickoff, error, controller, inner, drive, stiffness, command,
+              amplifier, torquer, outer)
+    return insert(LoopDescription(blocks, INPUTS, OUTPUTS), _insertions(loop))
+
+
+def _plant_blocks(loop: Loop) -> tuple[Block, ...]:
+    """The blocks that depend on the true set: rotor, pickoff, drive, amplifier, torquer."""
+    plant = loop.plant
     e = plant.electronics
-    analog, dsp = Domain.ANALOG, Domain.DSP
-    blocks = [
-        Block("rotor", analog, rotor_statespace(plant, opts.formulation)),
-        _gain("pickoff", analog, e.pickoff_matrix(), pair("theta"), pair("pos")),
-        _gain("error", dsp, np.hstack([np.eye(2), -np.eye(2)]), pair("pos") + pair("excite"),
-              pair("err")),
-        _controller(loop),
-        _inner(loop),
-        # The rate output Vd = Ka ud is scaled by the true Ka (the amplifier's real gain,
-        # as the seed's drive voltage is measured after it), not by a nominal value.
-        _gain("drive", dsp, np.diag(e.Ka), pair("ud"), pair("drive")),
-        _gain("stiffness", dsp, np.diag(loop.stiffness_gain), pair("pos"), pair("stiff")),
-        _gain("command", dsp, np.hstack([np.eye(2), np.eye(2)]), pair("ud") + pair("stiff"),
-              pair("dac")),
-        _gain("amplifier", analog, np.diag(e.Ka), pair("dac"), pair("vc")),
-        _gain("torquer", analog, np.hstack([-np.diag(e.Kv), np.diag(e.Kn)]),
-              pair("vc") + pair("theta"), pair("torque")),
-        _outer(loop),
-    ]
-    return insert(LoopDescription(tuple(blocks), INPUTS, OUTPUTS), _insertions(loop))
+    analog = Domain.ANALOG
+    return (Block("rotor", analog, rotor_statespace(plant, loop.options.formulation)),
+            _gain("pickoff", analog, e.pickoff_matrix(), pair("theta"), pair("pos")),
+            # The rate output Vd = Ka ud is scaled by the true Ka (the amplifier's real
+            # gain, as the seed's drive voltage is measured after it), not a nominal value.
+            _gain("drive", Domain.DSP, np.diag(e.Ka), pair("ud"), pair("drive")),
+            _gain("amplifier", analog, np.diag(e.Ka), pair("dac"), pair("vc")),
+            _gain("torquer", analog, np.hstack([-np.diag(e.Kv), np.diag(e.Kn)]),
+                  pair("vc") + pair("theta"), pair("torque")))
+
+
+def _dsp_blocks(loop: Loop) -> tuple[Block, ...]:
+    """The blocks the DSP computes from the nominal set, the controller and the options:
+    error, controller, inner, stiffness, command, outer."""
+    dsp = Domain.DSP
+    return (_gain("error", dsp, np.hstack([np.eye(2), -np.eye(2)]),
+                  pair("pos") + pair("excite"), pair("err")),
+            _controller(loop),
+            _inner(loop),
+            _gain("stiffness", dsp, np.diag(loop.stiffness_gain), pair("pos"), pair("stiff")),
+            _gain("command", dsp, np.hstack([np.eye(2), np.eye(2)]),
+                  pair("ud") + pair("stiff"), pair("dac")),
+            _outer(loop))
 
 
 def insert(description: LoopDescription, insertions: Sequence[Insertion]) -> LoopDescription:
