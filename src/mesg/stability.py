@@ -168,31 +168,32 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
     eigenvalues, left, right, weights = _participation(A_bal)
     values = eigenvalues if period_s is None else _s_equivalent(eigenvalues, period_s)
     groups = _INPUT_GROUPS if input_groups is None else input_groups
-    blocks = [name.split(".")[0] for name in model.states]
+    # Every pole's measures at once (a pole per column of left, right and weights).
+    blocks = list(dict.fromkeys(name.split(".")[0] for name in model.states))
     exogenous_states = np.array([name.startswith("rotor.psi") for name in model.states])
+    left_norm = np.linalg.norm(left, axis=0)
+    reach = {group: np.linalg.norm(left.conj().T @ B[:, cols], axis=1) / left_norm
+             for group, cols in groups.items() if max(cols) < B.shape[1]}
+    controllable = np.max(list(reach.values()), axis=0)
+    observable = np.linalg.norm(C @ right, axis=0) / np.linalg.norm(right, axis=0)
+    # each block's share, its states' weights added in state order
+    share = np.zeros((len(blocks), len(values)))
+    np.add.at(share, [blocks.index(name.split(".")[0]) for name in model.states], weights)
+    exogenous = weights[exogenous_states].sum(axis=0) > 0.5
     poles = []
     for i, value in enumerate(values):
-        v, w = right[:, i], left[:, i]
-        reach = {group: np.linalg.norm(w.conj() @ B[:, cols]) / np.linalg.norm(w)
-                 for group, cols in groups.items() if max(cols) < B.shape[1]}
-        controllable = max(reach.values())
-        observable = np.linalg.norm(C @ v) / np.linalg.norm(v)
         note = next((name for name, refs in (known or {}).items()
                      if np.isfinite(value) and np.min(np.abs(refs - value)) < 1e-6 * abs(value)),
                     "")
-        share: dict[str, float] = {}
-        for block, weight in zip(blocks, weights[:, i], strict=True):
-            share[block] = share.get(block, 0.0) + weight
-        exogenous = bool(weights[exogenous_states, i].sum() > 0.5)
         magnitude = abs(value)
         finite = np.isfinite(magnitude) and magnitude > 0
         poles.append(Pole(
             value=complex(value), frequency_hz=magnitude / (2 * np.pi),
             damping=float(-value.real / magnitude) if finite else 1.0,
-            block=max(share, key=share.get),
-            hidden=bool(min(controllable, observable) < HIDDEN_TOLERANCE),
-            excited_by=tuple(g for g, r in reach.items() if r >= HIDDEN_TOLERANCE),
-            exogenous=exogenous, note=note,
+            block=blocks[int(np.argmax(share[:, i]))],
+            hidden=bool(min(controllable[i], observable[i]) < HIDDEN_TOLERANCE),
+            excited_by=tuple(g for g, r in reach.items() if r[i] >= HIDDEN_TOLERANCE),
+            exogenous=bool(exogenous[i]), note=note,
             z=None if period_s is None else complex(eigenvalues[i]), period_s=period_s))
     return tuple(sorted(poles, key=lambda p: (p.frequency_hz, p.value.imag)))
 
