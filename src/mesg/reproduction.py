@@ -355,15 +355,17 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None,
     done(f"controller designed: crossover {design.crossover_hz:.4g} Hz")
     nyquist = params.electronics.sample_rate_hz / 2
     comparison_grid = np.geomspace(1.0, 0.999 * nyquist, DESIGN_POINTS)
-    from mesg.report.workers import result_or_compute, submit_or_none
+    from mesg.report.workers import result_or_compute, submit_soon
 
-    pending = [submit_or_none(pool, design_row, params, design, inner, comparison_grid)
-               for inner in DECOUPLERS]
     # Axis y of mesg's x-only analyses is axis x of the swapped set (module docstring).
     swapped = (swapped_axes(params) if not params.isotropic
                and params.electronics.pickoff_skew_rad == 0.0 else None)
-    pending_y = None if swapped is None else submit_or_none(pool, axis_analyses, swapped,
-                                                             design)
+    calls = [(design_row, params, design, inner, comparison_grid) for inner in DECOUPLERS]
+    if swapped is not None:
+        calls.append((axis_analyses, swapped, design))
+    futures = submit_soon(pool, calls)
+    pending = futures[:len(DECOUPLERS)]
+    pending_y = None if swapped is None else futures[-1]
     responses: dict[LoopOptions, FrequencyResponse] = {}
     reports: dict[LoopOptions, StabilityReport] = {}
     loops: dict[LoopOptions, LoopStability] = {}

@@ -187,3 +187,53 @@ def test_the_report_package_imports_its_writer_on_first_use():
     assert mesg.report.write_report is mesg.report.writer.write_report
     with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
         mesg.report.not_a_name  # noqa: B018
+
+
+class _Slow(Executor):
+    """A pool whose submit blocks until released (a forkserver still importing), then
+    runs the work here, recording the order it was given."""
+
+    def __init__(self):
+        import threading
+
+        self.release = threading.Event()
+        self.order: list = []
+
+    def submit(self, fn, /, *args, **kwargs):
+        assert self.release.wait(30)
+        self.order.append(args[1:])
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args))
+        except Exception as error:  # noqa: BLE001 - as a pool's future holds it
+            future.set_exception(error)
+        return future
+
+
+def test_submit_soon_returns_before_the_pool_takes_the_work():
+    pool = _Slow()
+    futures = workers.submit_soon(pool, [(divmod, 7, 2), (divmod, 9, 4), (pow, 2, 10)])
+    assert len(futures) == 3 and not any(f.done() for f in futures)  # the pool still blocks
+    pool.release.set()
+    assert [workers.result_or_compute(f, print, "not called") for f in futures] == \
+        [(3, 1), (2, 1), 1024]
+    assert pool.order == [(7, 2), (9, 4), (2, 10)]  # submitted in the order given
+    assert workers.submit_soon(None, [(divmod, 7, 2)]) == [None]
+
+
+def test_work_the_pool_refuses_through_submit_soon_is_computed_here():
+    (future,) = workers.submit_soon(_Full(), [(divmod, 7, 2)])
+    with pytest.warns(MesgWarning, match=r"cannot take work \(Resource temporarily "
+                                         r"unavailable\); computing in this process"):
+        assert workers.result_or_compute(future, divmod, 7, 2) == (3, 1)
+    (future,) = workers.submit_soon(_Broken(), [(divmod, 7, 2)])
+    with pytest.warns(MesgWarning, match="a worker process stopped"):
+        assert workers.result_or_compute(future, divmod, 7, 2) == (3, 1)
+
+
+def test_an_error_in_work_from_submit_soon_is_raised_in_the_caller():
+    pool = _Slow()
+    pool.release.set()
+    (future,) = workers.submit_soon(pool, [(divmod, 7, 0)])
+    with pytest.raises(ZeroDivisionError):
+        workers.result_or_compute(future, print, "not called")

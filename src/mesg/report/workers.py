@@ -42,7 +42,7 @@ import signal
 import threading
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 
 from mesg.errors import ArgumentTypeError, ConfigurationError, MesgWarning
@@ -162,12 +162,57 @@ def submit_or_none(pool: Executor | None, function, *args) -> Future | None:
         return None
 
 
+class _NotTaken(BrokenExecutor):
+    """The pool refused a submission made by :func:`submit_soon`'s thread."""
+
+
+def submit_soon(pool: Executor | None, calls: Sequence[tuple]) -> list[Future | None]:
+    """A future per ``(function, *args)`` of ``calls``, returned at once; None each
+    without a pool.
+
+    The first submit to a new pool waits until its first worker is forked, which a
+    forkserver does only once its imports are done (seconds); here a thread makes the
+    submissions, in order, while the caller goes on. A submission the pool refuses
+    leaves its future failed, and :func:`result_or_compute` computes it here.
+    """
+    if pool is None:
+        return [None] * len(calls)
+    futures: list[Future] = [Future() for _ in calls]
+
+    def submit() -> None:
+        for (function, *args), outer in zip(calls, futures, strict=True):
+            try:
+                inner = pool.submit(_recorded, function, *args)
+            except (BrokenExecutor, OSError, RuntimeError) as error:
+                outer.set_exception(_NotTaken(str(error)))
+                continue
+            except BaseException as error:  # raised to the caller, never a lost future
+                outer.set_exception(error)
+                continue
+            inner.add_done_callback(lambda done, outer=outer: _copy(done, outer))
+
+    threading.Thread(target=submit, name="mesg-submit", daemon=True).start()
+    return list(futures)
+
+
+def _copy(done: Future, outer: Future) -> None:
+    if done.cancelled():
+        outer.cancel()
+    elif done.exception() is not None:
+        outer.set_exception(done.exception())
+    else:
+        outer.set_result(done.result())
+
+
 def result_or_compute(future: Future | None, function, *args):
     """``future``'s result, or ``function(*args)`` computed here when there is no future
     or its worker broke (with a warning); an error the function raised is raised."""
     if future is not None:
         try:
             result, caught = future.result()
+        except _NotTaken as error:
+            warnings.warn(f"the worker processes cannot take work ({error}); computing in "
+                          "this process", MesgWarning, stacklevel=2)
         except (BrokenExecutor, OSError) as error:
             warnings.warn(f"a worker process stopped ({error}); computing in this process",
                           MesgWarning, stacklevel=2)
