@@ -360,12 +360,12 @@ def reproduce(params: GyroParams, *, pool: Executor | None = None,
     # Axis y of mesg's x-only analyses is axis x of the swapped set (module docstring).
     swapped = (swapped_axes(params) if not params.isotropic
                and params.electronics.pickoff_skew_rad == 0.0 else None)
-    calls = [(design_row, params, design, inner, comparison_grid) for inner in DECOUPLERS]
-    if swapped is not None:
-        calls.append((axis_analyses, swapped, design))
+    # axis y first: the longest piece (a mismatch study and the DSP's analyses)
+    calls = [] if swapped is None else [(axis_analyses, swapped, design)]
+    calls += [(design_row, params, design, inner, comparison_grid) for inner in DECOUPLERS]
     futures = submit_soon(pool, calls)
-    pending = futures[:len(DECOUPLERS)]
-    pending_y = None if swapped is None else futures[-1]
+    pending_y = None if swapped is None else futures[0]
+    pending = futures[len(calls) - len(DECOUPLERS):]
     responses: dict[LoopOptions, FrequencyResponse] = {}
     reports: dict[LoopOptions, StabilityReport] = {}
     loops: dict[LoopOptions, LoopStability] = {}
