@@ -67,7 +67,8 @@ MAX_JOBS = 256
 
 def worker_pool(jobs: int | None = None) -> Executor | None:
     """A pool of ``jobs`` worker processes (default :func:`default_jobs`), None for one
-    job or when no pool can start (then everything runs in this process).
+    job or when no pool can start (then everything runs in this process). Its server
+    starts now, and imports :data:`PRELOAD` while the caller goes on.
 
     Raises
     ------
