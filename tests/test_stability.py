@@ -229,3 +229,12 @@ def test_lightly_damped_output_pole_is_named_beside_the_table(make_params):
     assert lightly_damped_lines(poles) == [
         "lightly damped: 10 Hz, damping 0.016, decays as exp(-t/1e+03 ms) (10 cycles); a "
         "hidden mode: no input or output of the loop shows it; excited by no input"]
+
+
+def test_a_loop_without_states_has_no_poles():
+    from mesg.lti import StateSpaceBlock
+    from mesg.stability import classify_poles
+
+    static = StateSpaceBlock(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.eye(2),
+                             ("a", "b"), ("c", "d"), ())
+    assert classify_poles(static) == ()

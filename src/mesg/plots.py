@@ -73,6 +73,7 @@ def _decade(value: float, _position=None) -> str:
 
 
 def _finish(figure: Figure, bottom: float = 0.0) -> Figure:
+    from matplotlib import rc_context
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
     for ax in figure.axes:
@@ -88,7 +89,9 @@ def _finish(figure: Figure, bottom: float = 0.0) -> Figure:
     # tight_layout leaves a placeholder engine behind, and savefig runs a figure with any
     # engine through a whole dry draw first: two of a figure's five layout passes, for
     # the same bytes.
-    figure.set_layout_engine(None)
+    # (None means the rc's engine: a user's figure.autolayout would bring one back)
+    with rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        figure.set_layout_engine(None)
     return figure
 
 

@@ -166,6 +166,8 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
     B = B / np.maximum(np.linalg.norm(B, axis=0, keepdims=True), 1e-300)
     C = C / np.maximum(np.linalg.norm(C, axis=1, keepdims=True), 1e-300)
     eigenvalues, left, right, weights = _participation(A_bal)
+    if eigenvalues.size == 0:  # a static loop: no poles
+        return ()
     values = eigenvalues if period_s is None else _s_equivalent(eigenvalues, period_s)
     groups = _INPUT_GROUPS if input_groups is None else input_groups
     # Every pole's measures at once (a pole per column of left, right and weights).

@@ -247,3 +247,11 @@ def test_a_drawn_figure_is_laid_out_once_and_saved_in_one_draw(rep, build):
     figure.savefig(io.BytesIO(), format="png", dpi=110)
     figure.savefig(io.BytesIO(), format="svg")
     assert len(draws) == 2
+
+
+def test_a_users_autolayout_setting_brings_no_layout_engine_back(rep):
+    import matplotlib
+
+    with matplotlib.rc_context({"figure.autolayout": True}):
+        figure = fig10_closed_loop(rep)
+    assert figure.get_layout_engine() is None

@@ -237,3 +237,32 @@ def test_an_error_in_work_from_submit_soon_is_raised_in_the_caller():
     (future,) = workers.submit_soon(pool, [(divmod, 7, 0)])
     with pytest.raises(ZeroDivisionError):
         workers.result_or_compute(future, print, "not called")
+
+
+def test_aborting_a_pool_ends_its_running_workers():
+    """close_pool(abort=True) ends a worker in the middle of its work (Ctrl-C, SIGTERM):
+    the workers' list is taken before shutdown() drops it."""
+    import time
+
+    pool = workers.worker_pool(2)
+    future = pool.submit(time.sleep, 60)
+    deadline = time.monotonic() + 60
+    while not future.running() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert future.running()
+    processes = list(pool._processes.values())
+    started = time.monotonic()
+    workers.close_pool(pool, abort=True)
+    for process in processes:
+        process.join(10)
+        assert not process.is_alive()
+    assert time.monotonic() - started < 10  # not the 60 s of the work
+
+
+def test_a_malformed_call_fails_its_future_and_the_rest_still_run():
+    pool = _Slow()
+    pool.release.set()
+    bad, good = workers.submit_soon(pool, [(), (divmod, 7, 2)])
+    with pytest.raises(ValueError):
+        bad.result(timeout=10)
+    assert workers.result_or_compute(good, print, "not called") == (3, 1)

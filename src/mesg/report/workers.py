@@ -111,9 +111,11 @@ def close_pool(pool: Executor | None, *, abort: bool = False) -> None:
     if not abort:
         pool.shutdown()
         return
+    # concurrent.futures has no public way to end running workers before Python 3.14;
+    # their list is taken first, as shutdown() drops it
+    processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
-    # concurrent.futures has no public way to end running workers before Python 3.14
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    for process in processes:
         try:
             process.terminate()
         except (OSError, AttributeError):
@@ -181,8 +183,9 @@ def submit_soon(pool: Executor | None, calls: Sequence[tuple]) -> list[Future | 
     futures: list[Future] = [Future() for _ in calls]
 
     def submit() -> None:
-        for (function, *args), outer in zip(calls, futures, strict=True):
+        for call, outer in zip(calls, futures, strict=True):
             try:
+                function, *args = call
                 inner = pool.submit(_recorded, function, *args)
             except (BrokenExecutor, OSError, RuntimeError) as error:
                 outer.set_exception(_NotTaken(str(error)))
