@@ -86,10 +86,9 @@ def _finish(figure: Figure, bottom: float = 0.0) -> Figure:
                 axis.set_minor_formatter(NullFormatter())
     # A rect makes tight_layout measure every axes twice; the whole figure's needs once.
     figure.tight_layout(rect=(0.0, bottom, 1.0, 1.0) if bottom else None)
-    # tight_layout leaves a placeholder engine behind, and savefig runs a figure with any
-    # engine through a whole dry draw first: two of a figure's five layout passes, for
-    # the same bytes.
-    # (None means the rc's engine: a user's figure.autolayout would bring one back)
+    # tight_layout leaves a placeholder engine behind, and savefig gives a figure with any
+    # engine a whole dry draw first (two of five layout passes, for the same bytes). None
+    # alone would mean the rc's engine, which a user's figure.autolayout sets.
     with rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
         figure.set_layout_engine(None)
     return figure

@@ -171,7 +171,8 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
     values = eigenvalues if period_s is None else _s_equivalent(eigenvalues, period_s)
     groups = _INPUT_GROUPS if input_groups is None else input_groups
     # Every pole's measures at once (a pole per column of left, right and weights).
-    blocks = list(dict.fromkeys(name.split(".")[0] for name in model.states))
+    state_blocks = [name.split(".")[0] for name in model.states]
+    blocks = list(dict.fromkeys(state_blocks))
     exogenous_states = np.array([name.startswith("rotor.psi") for name in model.states])
     left_norm = np.linalg.norm(left, axis=0)
     reach = {group: np.linalg.norm(left.conj().T @ B[:, cols], axis=1) / left_norm
@@ -180,7 +181,7 @@ def classify_poles(model: StateSpaceBlock, known: dict[str, np.ndarray] | None =
     observable = np.linalg.norm(C @ right, axis=0) / np.linalg.norm(right, axis=0)
     # each block's share, its states' weights added in state order
     share = np.zeros((len(blocks), len(values)))
-    np.add.at(share, [blocks.index(name.split(".")[0]) for name in model.states], weights)
+    np.add.at(share, [blocks.index(block) for block in state_blocks], weights)
     exogenous = weights[exogenous_states].sum(axis=0) > 0.5
     poles = []
     for i, value in enumerate(values):

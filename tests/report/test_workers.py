@@ -35,7 +35,7 @@ def test_a_real_pool_renders_the_bytes_of_this_process(table1_reproduction):
     try:
         pooled = dict(workers.render_figures(table1_reproduction, NAMES, pool))
         # a warning raised in a worker is raised again here, for the caller's filters
-        future = workers.submit_or_none(pool, warnings.warn, "from a worker", MesgWarning)
+        (future,) = workers.submit_soon(pool, [(warnings.warn, "from a worker", MesgWarning)])
         with pytest.warns(MesgWarning, match="from a worker"):
             assert workers.result_or_compute(future, print, "not called") is None
     finally:
@@ -112,8 +112,8 @@ def test_a_design_row_from_a_worker_is_the_reproductions(table1_reproduction):
     grid = rep.design_comparison.frequency_hz
     pool = workers.worker_pool(2)
     try:
-        future = workers.submit_or_none(pool, design_row, rep.params, rep.design, "damped",
-                                        grid)
+        (future,) = workers.submit_soon(pool, [(design_row, rep.params, rep.design, "damped",
+                                                 grid)])
         row, curves = workers.result_or_compute(future, design_row, rep.params, rep.design,
                                                 "damped", grid)
     finally:
@@ -141,25 +141,14 @@ def test_the_slowest_figures_are_figures_and_go_first():
     assert order[len(workers.SLOWEST_FIGURES):] == rest
 
 
-class _Recording(Executor):
-    """A pool that records what it was given, in order, and runs it here."""
-
-    def __init__(self):
-        self.names: list[str] = []
-
-    def submit(self, fn, /, *args, **kwargs):
-        self.names.append(args[-1])
-        future: Future = Future()
-        future.set_result(fn(*args))
-        return future
-
-
 def test_figures_are_handed_out_slowest_first_and_returned_in_report_order(
         table1_reproduction):
     names = ("fig10_closed_loop", "scale_factor", "robust_design", "pole_map")
-    pool = _Recording()
+    pool = _Slow()
+    pool.release.set()
     rendered = [name for name, _ in workers.render_figures(table1_reproduction, names, pool)]
-    assert pool.names == ["pole_map", "scale_factor", "fig10_closed_loop", "robust_design"]
+    assert [args[-1] for args in pool.order] == ["pole_map", "scale_factor",
+                                                 "fig10_closed_loop", "robust_design"]
     assert rendered == list(names)
 
 

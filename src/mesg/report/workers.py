@@ -152,19 +152,6 @@ def _alive(pid: int) -> bool:
         return True
 
 
-def submit_or_none(pool: Executor | None, function, *args) -> Future | None:
-    """``pool.submit(function, *args)``; None without a pool or when the pool cannot take
-    the work (the caller then computes it itself), with a warning."""
-    if pool is None:
-        return None
-    try:
-        return pool.submit(_recorded, function, *args)
-    except (BrokenExecutor, OSError, RuntimeError) as error:
-        warnings.warn(f"the worker processes cannot take work ({error}); computing in this "
-                      "process", MesgWarning, stacklevel=2)
-        return None
-
-
 class _NotTaken(BrokenExecutor):
     """The pool refused a submission made by :func:`submit_soon`'s thread."""
 
@@ -277,8 +264,9 @@ def render_figures(rep, names: tuple[str, ...], pool: Executor | None
         return
     data = pickle.dumps(rep, protocol=pickle.HIGHEST_PROTOCOL)
     digest = hashlib.sha256(data).hexdigest()
-    futures = {name: submit_or_none(pool, _render_pickled, data, digest, name)
-               for name in sorted(names, key=_render_rank)}
+    order = sorted(names, key=_render_rank)
+    futures = dict(zip(order, submit_soon(pool, [(_render_pickled, data, digest, name)
+                                                 for name in order]), strict=True))
     for name in names:
         yield name, result_or_compute(futures[name], render, rep, name)
 
