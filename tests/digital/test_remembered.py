@@ -1,6 +1,6 @@
 """The digital model's memory of discretised DSPs and sampled plants
-(mesg.digital.model._remembered): a loop built again shares them, read-only, and
-equals a build from nothing bit for bit; another plant or DSP is built anew; the
+(mesg.digital.model._REMEMBERED, a mesg.memo.Memory): a loop built again shares them,
+read-only, and equals a build from nothing bit for bit; another plant or DSP is built anew; the
 matched map is never remembered."""
 
 from __future__ import annotations

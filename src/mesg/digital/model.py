@@ -33,7 +33,7 @@ excite_y[k], noise_x[k], noise_y[k]). With Q and sat the identity it is linear, 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -334,11 +334,6 @@ def _content(block: Block) -> tuple:
             *((a.shape, a.dtype.str, a.tobytes()) for a in (m.A, m.B, m.C, m.D)))
 
 
-def _remembered(key: tuple, build: Callable[[], object]):
-    """``build()``, or what it returned for the same ``key`` before (read-only)."""
-    return _REMEMBERED.get(key, build)
-
-
 def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: DigitalOptions
          ) -> StateSpaceBlock:
     """The DSP's difference equations: inputs the ADC readings and the DSP's external
@@ -355,7 +350,7 @@ def _dsp(loop: Loop, sides: Partition, outputs: tuple[str, ...], options: Digita
         return build()
     key = ("dsp", period, prewarp, options.method.value, sides.adc, sides.dsp_inputs,
            sides.dac, outputs, tuple(_content(b) for b in sides.dsp))
-    return _remembered(key, build)
+    return _REMEMBERED.get(key, build)
 
 
 def dsp_statespace(loop: Loop, options: DigitalOptions | None = None,
@@ -392,7 +387,7 @@ def _sampled_plant(loop: Loop, sides: Partition) -> SampledPlant:
     e = loop.plant.electronics
     key = ("plant", e.sample_period_s, e.compute_delay_samples % 1.0, sides.dac,
            sides.analog_inputs, sides.adc, tuple(_content(b) for b in sides.analog))
-    return _remembered(key, lambda: _sample_analog(loop, sides))
+    return _REMEMBERED.get(key, lambda: _sample_analog(loop, sides))
 
 
 def _sample_analog(loop: Loop, sides: Partition) -> SampledPlant:
