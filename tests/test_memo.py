@@ -67,16 +67,18 @@ def test_memory_is_safe_from_several_threads():
 
     def work():
         for i in range(200):
-            results.append(memory.get(i % 50, lambda i=i: (i % 50, np.arange(3))))
+            results.append((i % 50, memory.get(i % 50, lambda i=i: (i % 50, np.arange(3)))))
 
     threads = [threading.Thread(target=work) for _ in range(4)]
     for thread in threads:
         thread.start()
     for thread in threads:
         thread.join()
-    assert len(results) == 800 and all(key == value[0] for key, value in
-                                       zip([i % 50 for _ in range(4) for i in range(200)],
-                                           results, strict=False))
+    # the threads' appends interleave in any order: each result is checked against its
+    # own key
+    assert len(results) == 800 and all(key == value[0] for key, value in results)
+    assert sorted(key for key, _ in results) == sorted(i % 50 for _ in range(4)
+                                                        for i in range(200))
 
 
 @pytest.mark.parametrize("size", [0, -1, 2.5, True, "3"])

@@ -80,14 +80,12 @@ def cache_folder(kind: str) -> Path | None:
 
 
 #: Compiler name -> digest of what ``-march=native`` means for it.
-_NATIVE_TARGETS: dict[str, str] = {}
+_NATIVE_TARGETS: dict[str, tuple[str, int]] = {}
 
 
-def native_target(name: str) -> str:
-    """What ``-march=native`` means on this machine (the library is built for it): the
-    compiler's whole target description (every ``-m`` feature it enables), else — a
-    compiler that does not print one — the processor's feature flags, so that a cache
-    shared between machines never hands one a library for another's instructions."""
+def _describe_target(name: str) -> tuple[str, int]:
+    """The digest of what ``-march=native`` means here (see :func:`native_target`) and
+    how many doubles one vector register of that target holds."""
     if name not in _NATIVE_TARGETS:
         text = ""
         try:
@@ -96,7 +94,10 @@ def native_target(name: str) -> str:
             text = done.stdout if done.returncode == 0 else ""
         except (OSError, subprocess.SubprocessError):
             pass
-        if "-march=" not in text:
+        if "-march=" in text:
+            enabled = {line.split()[0] for line in text.splitlines()
+                       if line.split()[-1:] == ["[enabled]"]}
+        else:
             try:
                 with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as info:
                     text = next((line for line in info if line.startswith(("flags",
@@ -104,8 +105,27 @@ def native_target(name: str) -> str:
                                 "") or "unknown"
             except OSError:
                 text = f"unknown {os.uname().machine} host {os.uname().nodename}"
-        _NATIVE_TARGETS[name] = hashlib.sha256(text.encode()).hexdigest()
+            enabled = {f"-m{flag}" for flag in text.split()}
+        doubles = 8 if "-mavx512f" in enabled else 4 if "-mavx" in enabled else 2
+        _NATIVE_TARGETS[name] = (hashlib.sha256(text.encode()).hexdigest(), doubles)
     return _NATIVE_TARGETS[name]
+
+
+def native_target(name: str) -> str:
+    """What ``-march=native`` means on this machine (the library is built for it): the
+    compiler's whole target description (every ``-m`` feature it enables), else — a
+    compiler that does not print one — the processor's feature flags, so that a cache
+    shared between machines never hands one a library for another's instructions."""
+    return _describe_target(name)[0]
+
+
+def native_doubles(name: str | None) -> int:
+    """Doubles per vector register of the target ``-march=native`` builds for: 8 with
+    AVX-512, 4 with AVX, else 2 (SSE2, NEON). The generated kernels write their vectors
+    of eight in pieces of this width: GCC lowers a vector wider than the target's
+    registers through the stack (on an AVX2 machine the straight-line kernel ran no
+    faster than the ELLPACK one it replaces). None (no compiler): 2."""
+    return 2 if name is None else _describe_target(name)[1]
 
 
 def build(text: str, flags: tuple[str, ...], symbol: str, wrap, target: str, fallback: str):

@@ -6,6 +6,8 @@ per loop structure; the ELLPACK kernel when switched off."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from support.table1 import table1_loop
@@ -60,6 +62,27 @@ def test_bitwise_on_every_configuration(configuration, formulation):
     _compare(digital_loop(loop), {"rate_x": Sine(0.01, 37.0), "excite_y": Sine(0.002, 413.0)})
 
 
+@pytest.mark.parametrize("doubles", [2, 4, 8])
+@pytest.mark.parametrize("configuration", ["inner", "full"])
+def test_bitwise_at_every_vector_width(configuration, doubles, tmp_path, monkeypatch):
+    """A block of WIDTH rows written as vectors of 2, 4 or 8 doubles (SSE2 or NEON, AVX,
+    AVX-512; the compiler lowers a width its target lacks): the same bits."""
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(straight, "_LOADED", {})
+    monkeypatch.setattr(straight, "native_doubles", lambda name: doubles)
+    system = digital_loop(table1_loop(configuration, inner="damped"))
+    _compare(system, {"rate_x": Sine(0.01, 37.0), "excite_y": Sine(0.002, 413.0)},
+             rng=np.random.default_rng(2))
+    source = straight.source(*_pattern_of(pack([system])), doubles=doubles)
+    assert f"vector_size({8 * doubles})" in source
+    assert doubles == 8 or "vector_size(64)" not in source
+
+
+def _pattern_of(packed):
+    return (tuple(c[0] for c in packed.columns), tuple(n[0] for n in packed.counts),
+            tuple(v.shape[2] for v in packed.values), packed.n_x, packed.n_w)
+
+
 @pytest.mark.parametrize("method", ["zoh", "matched"])
 def test_bitwise_with_quantiser_noise_and_other_methods(method):
     loop = table1_loop("full", inner="damped")
@@ -85,14 +108,19 @@ def test_bitwise_with_an_optional_block():
 
 
 def test_one_library_per_structure(tmp_path, monkeypatch):
-    """Loops of one structure with other parameter values share the kernel (the values
-    stay in the packed arrays); another structure gets its own; the library is built
-    once into the cache folder."""
+    """Loops of one structure with other numbers share the kernel (the values stay in
+    the packed arrays); another structure gets its own; the library is built once into
+    the cache folder. The other numbers are the loop's non-zeros scaled: another
+    parameter set (Ks = 600) may also move round-off entries of about 1e-20 to or
+    from exact zero, by how the machine's BLAS rounds, and so be another structure."""
     monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(straight, "_LOADED", {})
-    first = pack([digital_loop(table1_loop("full", inner="damped"))])
-    other = pack([digital_loop(Loop.build(params_from_mapping({"electronics": {"Ks": 600.0}}),
-                                          LoopOptions("full", inner="damped")))])
+    system = digital_loop(table1_loop("full", inner="damped"))
+    first = pack([system])
+    other = pack([dataclasses.replace(system, **{
+        name: getattr(system, name) * 1.25 for name in ("A", "E", "Bq", "Bs", "Cs", "Fs",
+                                                          "Cy")})])
+    assert not np.array_equal(other.values[3], first.values[3])
     kernel = straight.kernel_for(first)
     assert straight.kernel_for(other) is kernel
     assert straight.kernel_for(pack([digital_loop(table1_loop("inner"))])) is not kernel
@@ -252,8 +280,10 @@ def test_a_failing_compiler_warns_and_keeps_the_ellpack_kernel(tmp_path, monkeyp
 def test_row_blocks_cover_every_row_once_and_share_columns():
     """Every state and output row sits in exactly one block of at most WIDTH rows; a
     block's rows take their coefficients from their own ELLPACK entries, in column
-    order; the 18 state rows of Table 1's full loop (210 non-zeros) take 3 blocks of 40
-    vector statements, fewer than rows taken eight at a time in order (42)."""
+    order; the plan never costs more vector statements than rows taken WIDTH at a time
+    in order (Table 1's full loop: 40 against 42 where the state rows have 210
+    non-zeros, 41 against 41 where the machine's round-off leaves 181), and rows of two
+    patterns in turn go to one block per pattern."""
     packed = pack([digital_loop(table1_loop("full"))])
     for matrix in (2, 3):
         columns, counts = packed.columns[matrix][0], packed.counts[matrix][0]
@@ -275,10 +305,19 @@ def test_row_blocks_cover_every_row_once_and_share_columns():
                     else:
                         assert index == -1
                 at += 1
+    def in_order(pattern):
+        return sum(len(set().union(*pattern[first:first + straight.WIDTH]))
+                   for first in range(0, len(pattern), straight.WIDTH))
+
+    def cost(plan):
+        return sum(len(union) for union in plan.columns)
+
     pattern = straight.patterns(packed.columns[3][0], packed.counts[3][0])
     plan = straight.BlockPlan.of(pattern)
-    in_order = sum(len(set().union(*pattern[first:first + straight.WIDTH]))
-                   for first in range(0, len(pattern), straight.WIDTH))
-    cost = sum(len(union) for union in plan.columns)
-    assert sum(len(p) for p in pattern) == 210
-    assert len(plan.rows) == 3 and cost == 40 and in_order == 42
+    assert len(plan.rows) == 3 and cost(plan) <= in_order(pattern)
+    alternating = [tuple(range(10)) if r % 2 == 0 else tuple(range(10, 20))
+                   for r in range(2 * straight.WIDTH)]
+    plan = straight.BlockPlan.of(alternating)
+    assert sorted(sorted(block) for block in plan.rows) == [
+        list(range(0, 2 * straight.WIDTH, 2)), list(range(1, 2 * straight.WIDTH, 2))]
+    assert cost(plan) == 20 and in_order(alternating) == 40

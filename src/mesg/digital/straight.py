@@ -50,10 +50,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesg.native import build, compiler, native_target
+from mesg.native import build, compiler, native_doubles, native_target
 
 #: Bumped when the generated source changes (the hash covers it anyway).
-GENERATOR_VERSION = 5
+GENERATOR_VERSION = 6
 #: Rows per vector block of the output and state rows (eight doubles: one AVX-512
 #: register, two AVX2 ones).
 WIDTH = 8
@@ -159,7 +159,8 @@ class BlockPlan:
         return np.concatenate(index) if index else np.zeros(0, dtype=np.int64)
 
 
-def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False) -> str:
+def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False,
+           doubles: int = WIDTH) -> str:
     """The C source of one pattern (``columns``, ``counts``: the packed system's four
     ELLPACK index arrays and row counts of member 0; ``widths``: their widths).
 
@@ -170,7 +171,11 @@ def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False) 
     its sum's very bits through a mask, so each lane still sums exactly its own row's
     non-zeros in their order. The state lives in the work vector block by block (a
     block's new values are one vector store). ``fastmath``: two accumulators per block,
-    added at the end (and FMA contraction from the flags)."""
+    added at the end (and FMA contraction from the flags). ``doubles``: the target's
+    vector width (:func:`mesg.native.native_doubles`); a block's vector of
+    :data:`WIDTH` rows is written as ``WIDTH // doubles`` vectors of that width, each
+    statement once per piece (a piece whose rows all lack the column has none), so
+    that the compiler keeps them in registers — the same arithmetic per row."""
     cq, cs, cy, cx = columns
     nq, ns, ny, nx = counts
     wq, ws, _, _ = widths
@@ -196,33 +201,43 @@ def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False) 
         for b, (union, lanes) in enumerate(zip(plan.columns, plan.lanes, strict=True)):
             row = []
             for i, (c, have) in enumerate(zip(union, lanes, strict=True)):
-                acc = f"{name}{b}_{i % split}"
-                term = f"{acc} + {values}[{first + i}] * u[{at(c)}]"
-                if len(have) == len(plan.rows[b]):
-                    row.append(f"        {acc} = {term};")
-                else:
-                    mask = ", ".join("-1" if lane in have else "0" for lane in range(WIDTH))
-                    row.append(f"        {acc} = KEEP({acc}, {term}, ((ivec){{{mask}}}));")
+                for p in range(parts):
+                    piece = range(p * doubles, (p + 1) * doubles)
+                    if not any(lane in have for lane in piece):
+                        continue  # no row of this piece has the column
+                    acc = f"{name}{b}_{i % split}_{p}"
+                    term = f"{acc} + {values}[{(first + i) * parts + p}] * u[{at(c)}]"
+                    if all(lane in have or lane >= len(plan.rows[b]) for lane in piece):
+                        row.append(f"        {acc} = {term};")
+                    else:
+                        mask = ", ".join("-1" if lane in have else "0" for lane in piece)
+                        row.append(f"        {acc} = KEEP({acc}, {term}, ((ivec){{{mask}}}));")
             statements.append(row)
             first += len(union)
-        lines = [f"        {name}{b}_{s} = zero;" for b in range(len(statements))
-                 for s in range(split)]
+        lines = [f"        {name}{b}_{s}_{p} = zero;" for b in range(len(statements))
+                 for s in range(split) for p in range(parts)]
         for j in range(max((len(row) for row in statements), default=0)):
             lines += [row[j] for row in statements if j < len(row)]
         if split > 1:  # pairwise: (a0 + a1) + (a2 + a3)
-            lines += [f"        {name}{b}_0 = " + " + ".join(
-                f"({name}{b}_{s} + {name}{b}_{s + 1})" if s + 1 < split else f"{name}{b}_{s}"
-                for s in range(0, split, 2)) + ";" for b in range(len(statements))]
+            lines += [f"        {name}{b}_0_{p} = " + " + ".join(
+                f"({name}{b}_{s}_{p} + {name}{b}_{s + 1}_{p})" if s + 1 < split
+                else f"{name}{b}_{s}_{p}" for s in range(0, split, 2)) + ";"
+                for b in range(len(statements)) for p in range(parts)]
         return lines
 
-    accumulators = [f"{name}{b}_{s}" for name, plan in zip("yx", plans, strict=True)
-                    for b in range(len(plan.rows)) for s in range(split)]
+    if doubles not in (2, 4, 8):
+        raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
+    parts = WIDTH // doubles
+    accumulators = [f"{name}{b}_{s}_{p}" for name, plan in zip("yx", plans, strict=True)
+                    for b in range(len(plan.rows)) for s in range(split)
+                    for p in range(parts)]
     lines = ["/* Generated by mesg.digital.straight: one loop structure's run. */",
              "#include <math.h>", "#include <stdint.h>", "",
-             f"typedef double vec __attribute__((vector_size({8 * WIDTH})));",
+             f"/* a block of {WIDTH} rows is {parts} vector(s) of this target's width */",
+             f"typedef double vec __attribute__((vector_size({8 * doubles})));",
              "/* the coefficients and outputs need not be aligned */",
-             f"typedef double uvec __attribute__((vector_size({8 * WIDTH}), aligned(8)));",
-             f"typedef int64_t ivec __attribute__((vector_size({8 * WIDTH})));",
+             f"typedef double uvec __attribute__((vector_size({8 * doubles}), aligned(8)));",
+             f"typedef int64_t ivec __attribute__((vector_size({8 * doubles})));",
              "/* t where the lane has the entry, a (its very bits) where it has not */",
              "#define KEEP(a, t, m) ((vec)((((ivec)(t)) & (m)) | (((ivec)(a)) & ~(m))))", "",
              "int64_t mesg_run(const double *vq, const double *vs, const double *vy_,",
@@ -272,12 +287,14 @@ def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False) 
     lines += block_rows(plans[0], "vy", "y")
     for b, block in enumerate(plans[0].rows):
         if block == tuple(range(block[0], block[0] + WIDTH)):
-            lines.append(f"        *(uvec *)(y + k * {n_y} + {block[0]}) = y{b}_0;")
+            lines += [f"        *(uvec *)(y + k * {n_y} + {block[0] + p * doubles}) = y{b}_0_{p};"
+                      for p in range(parts)]
         else:
-            lines += [f"        y[k * {n_y} + {r}] = y{b}_0[{lane}];"
+            lines += [f"        y[k * {n_y} + {r}] = y{b}_0_{lane // doubles}[{lane % doubles}];"
                       for lane, r in enumerate(block)]
     lines += block_rows(plans[1], "vx", "x")
-    lines += [f"        *(vec *)(u + {b * WIDTH}) = x{b}_0;" for b in range(len(plans[1].rows))]
+    lines += [f"        *(vec *)(u + {b * WIDTH + p * doubles}) = x{b}_0_{p};"
+              for b in range(len(plans[1].rows)) for p in range(parts)]
     lines += ["    }", *[f"    xf[{r}] = u[{slot[r]}];" for r in range(n_x)],
               "    return -1;", "}", ""]
     return "\n".join(lines)
@@ -312,7 +329,8 @@ def kernel_for(packed, member: int = 0, fastmath: bool = False):
             gathers = tuple(BlockPlan.of(patterns(columns[m], counts[m])).gather(
                 patterns(columns[m], counts[m]), widths[m]) for m in (2, 3))
             _LOADED[key] = build(
-                source(columns, counts, widths, packed.n_x, packed.n_w, fastmath), flags,
+                source(columns, counts, widths, packed.n_x, packed.n_w, fastmath,
+                       native_doubles(name)), flags,
                 "mesg_run", lambda function: _wrap(function, gathers),
                 native_target(name) if name is not None else "",
                 "this loop structure runs on the ELLPACK kernel, several times slower")
