@@ -192,7 +192,10 @@ def _population(count, inner, spread=lambda b: b, je=1e-3, c=-1e-3):
 def test_bitwise_on_a_parameter_spread(monkeypatch, blocks):
     """Je and C varied through the parameters: the members' round-off zeros differ
     (their patterns are not one), and all of them run under the union, each lane still
-    its member's single run."""
+    its member's single run. (How many entries differ depends on how the machine's
+    BLAS rounds — 2 % of the union on one CPU, 28 % on another — so the union is made
+    the plan whatever the share; the share rule has tests of its own.)"""
+    monkeypatch.setattr(lanes, "MAX_MASKED_SHARE", 1.0)
     systems = _population(12, "damped", spread=lambda b: b % 3, c=-2e-3)
     assert not _same_pattern(systems)
     (layout, members), = lanes.plan(pack(systems))
@@ -207,16 +210,23 @@ def test_bitwise_on_a_parameter_spread(monkeypatch, blocks):
 
 def test_a_real_population_runs_as_one_masked_group(monkeypatch, blocks):
     """13 loops of Je (1 + 1e-3 b), C (1 - 1e-3 b): entries of ~1e-16 exactly zero in
-    some members. One group of all 13 under the union, a few masked entries; each
-    member's outputs (their 64-bit patterns: signed zeros count), saturation flags, lost
-    sample and final state those of MESG_ENGINE=single, of its own single run and of
-    the ELLPACK kernel."""
+    some members. One group of all 13 under the union, masked entries; each member's
+    outputs (their 64-bit patterns: signed zeros count), saturation flags, lost sample
+    and final state those of MESG_ENGINE=single, of its own single run and of the
+    ELLPACK kernel. (The union is the plan here whatever share of it is masked: that
+    share depends on the machine's BLAS.)"""
     systems = _population(13, "seed")
     packed = pack(systems)
     assert not _same_pattern(systems)
+    union = lanes.layout(packed, range(13))
+    natural = lanes.plan(packed)
+    if union.masked <= lanes.MAX_MASKED_SHARE * union.entries:
+        assert [m for _, m in natural] == [list(range(13))]
+    else:  # one group per pattern of MIN_MEMBERS members or more, if any
+        assert all(len(m) >= lanes.MIN_MEMBERS for _, m in natural)
+    monkeypatch.setattr(lanes, "MAX_MASKED_SHARE", 1.0)
     (layout, members), = lanes.plan(packed)
-    assert members == list(range(13))
-    assert 0 < layout.masked <= lanes.MAX_MASKED_SHARE * layout.entries
+    assert members == list(range(13)) and layout.masked > 0
     assert layout.key == lanes.layout(packed, range(13)).key
     w = _inputs(systems)
     y, saturated, lost, final = _compare(systems, w, monkeypatch, blocks)
@@ -436,6 +446,72 @@ def test_a_nan_state_in_one_lane(monkeypatch, blocks):
 
 
 # 5 ---------------------------------------------------------------------------------
+
+
+@pytest.mark.filterwarnings("ignore::mesg.errors.MesgWarning")  # the filter's phase cost
+@pytest.mark.parametrize("doubles", [2, 4, 8])
+@pytest.mark.parametrize("antialias", [False, True])
+def test_bitwise_at_every_vector_width(doubles, antialias, tmp_path, monkeypatch, blocks):
+    """The block's lanes as vectors of 2, 4 or 8 doubles (SSE2 or NEON, AVX, AVX-512;
+    the compiler lowers a width its target lacks): with quantisers on some lanes, DAC
+    saturation, a lane lost, a padded block, with and without an anti-alias filter's
+    states; the inputs and outputs through the transposes; every lane its member's
+    single run, bit for bit."""
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(lanes, "_LOADED", {})
+    monkeypatch.setattr(lanes, "native_doubles", lambda name: doubles)
+    plant = params_from_mapping({"electronics": {"antialias_hz": 8000.0}} if antialias
+                                else {})
+    loop = Loop.build(plant, LoopOptions("full", inner="damped"))
+    options = [DigitalOptions(adc_bits=14), DigitalOptions(), DigitalOptions(dac_bits=12),
+               DigitalOptions(), DigitalOptions(adc_bits=12, dac_bits=10), DigitalOptions()]
+    systems = [_perturbed(digital_loop(loop, o), b) for b, o in enumerate(options)]
+    assert _same_pattern(systems)
+    w = _inputs(systems, 2000, stimuli=lambda b: {
+        "rate_x": Sine((0.01, 0.02, 0.01, 6.0, 0.01, 0.03)[b], 5.0 + b),
+        "excite_x": Sine((0.002, 0.05, 0.002, 0.002, 0.002, 0.002)[b], 2000.0 - b)})
+    y, saturated, lost, final = _compare(systems, w, monkeypatch, blocks)
+    assert blocks == [list(range(6))]
+    assert lost[3] >= 0 and np.all(np.delete(lost, 3) == -1)  # one lane lost
+    assert saturated[1].any()  # one lane clipped at the DAC
+    _check_lost_rule(y, saturated, lost, final)
+    source = lanes.source(blocks.layouts[0], doubles)
+    assert f"vector_size({8 * doubles})" in source
+    assert doubles == 8 or "vector_size(64)" not in source
+    assert "win[0][0] = " in source and "yk[r] = LANE(out[r], l);" not in source
+
+
+def _widened(system, inputs: int, outputs: int):
+    """``system`` with ``inputs`` more inputs that nothing reads (zero columns of E, Dq,
+    Ds and Dy) and ``outputs`` more recorded outputs (copies of its last one): counts
+    of inputs and outputs no vector width divides."""
+    extra_in = {name: np.hstack([getattr(system, name),
+                                 np.zeros((getattr(system, name).shape[0], inputs))])
+                for name in ("E", "Dq", "Ds", "Dy")}
+    rows = {name: np.vstack([extra_in.get(name, getattr(system, name)),
+                             np.repeat(extra_in.get(name, getattr(system, name))[-1:],
+                                       outputs, axis=0)]) for name in ("Cy", "Dy", "Fy", "Gy")}
+    return dataclasses.replace(system, **{**extra_in, **rows},
+                               inputs=system.inputs + tuple(f"spare_{i}" for i in range(inputs)),
+                               outputs=system.outputs + tuple(f"copy_{i}" for i in range(outputs)))
+
+
+@pytest.mark.parametrize("doubles", [2, 4, 8])
+def test_counts_no_vector_width_divides(doubles, tmp_path, monkeypatch, blocks):
+    """Nine inputs and nine outputs: the inputs gathered one by one and the outputs
+    stored lane by lane instead of the transposes, at every width; bit for bit."""
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(lanes, "_LOADED", {})
+    monkeypatch.setattr(lanes, "native_doubles", lambda name: doubles)
+    system = _widened(digital_loop(table1_loop("full", inner="damped")), 1, 1)
+    systems = [_perturbed(system, b) for b in range(5)]
+    w = _inputs(systems, 1500)
+    w[:, :, -1] = 0.25  # the spare input is set, and read by nobody
+    y, _, lost, _ = _compare(systems, w, monkeypatch, blocks)
+    assert blocks == [list(range(5))] and np.all(lost == -1)
+    assert y.shape[2] == 9 and np.array_equal(y[:, :, -1], y[:, :, -2])
+    source = lanes.source(blocks.layouts[0], doubles)
+    assert "win[0][0] = " not in source and "yk[r] = LANE(out[r], l);" in source
 
 
 def _state_systems(count=8):

@@ -28,8 +28,8 @@ the group has with the very same value (the controller's, D's and O's, when only
 plant varies: 385 of Table 1's 433 under a Je and C spread) is one scalar broadcast to
 the lanes, not a vector of eight; only the entries that differ are vectors
 (:attr:`Layout.shared`, part of the kernel's key). The ADC range check and the DAC
-clamp are vector comparisons, inputs no member ever sets are never gathered, and the
-outputs reach each member's record through an 8 x 8 transpose.
+clamp are vector comparisons, and a sample's inputs and outputs move between the
+members' records and the lanes through square transposes.
 
 A lane whose rotor is lost keeps the single run's rule — NaN outputs and no saturation
 from that sample on, a NaN final state — and from then on computes zeros, so that no
@@ -37,7 +37,10 @@ garbage grows in it; when every lane is lost the block stops. A short last block
 padded with lanes that repeat its last member and write to scratch.
 
 The kernel is built for the machine it runs on (``-march=native``: the vector width is
-the point of it; the autovectoriser is off, the vectors are explicit) and cached like
+the point of it; the autovectoriser is off, the vectors are explicit), each quantity's
+eight lanes written as vectors of the target's width (:func:`mesg.native.native_doubles`:
+two of four doubles with AVX2, where GCC lowers a vector of eight through the stack and
+the block ran at half the speed), and cached like
 the single kernels, its digest covering the compiler, its flags and the target
 ``-march=native`` resolves to. :func:`mesg.digital.engine.run` plans a batch once per
 packed system and runs the blocks, and any single runs, on a pool of threads when the
@@ -54,13 +57,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesg.digital.straight import GROUP, grouped, interleaved
-from mesg.native import build, compiler, native_target
+from mesg.digital.straight import GROUP, interleaved
+from mesg.native import build, compiler, native_doubles, native_target
 
-#: Members per block: eight doubles are one AVX-512 register, two AVX2 ones.
+#: Members per block: eight doubles are one AVX-512 register, two AVX2 ones, four SSE2
+#: or NEON ones.
 LANES = 8
 #: Bumped when the generated source changes (the hash covers it anyway).
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 FLAGS = ("-std=c99", "-O3", "-march=native", "-fno-tree-vectorize",
          "-fno-tree-slp-vectorize", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 #: ``fastmath=True``, as for the single kernels: not bitwise.
@@ -183,11 +187,14 @@ def plan(packed) -> list[tuple[Layout, list[int]]]:
             if len(group) >= MIN_MEMBERS]
 
 
-def _rows(layout: Layout, matrix: int, targets: list[str], numbers: list[int]) -> list[str]:
-    """Rows ``numbers`` of one matrix for every lane at once, their statements
-    interleaved as in :func:`mesg.digital.straight.interleaved` (each row summed from zero in
-    its own order); an entry some lanes lack goes through its mask."""
-    values = _VALUES[matrix]
+def _rows(layout: Layout, matrix: int, targets: list[str], numbers: list[int],
+          doubles: int) -> list[str]:
+    """Rows ``numbers`` of one matrix for every lane at once, each row's lanes in
+    ``LANES // doubles`` pieces (``targets[i]`` the array of row i's pieces), their
+    statements interleaved as in :func:`mesg.digital.straight.interleaved` (each row
+    summed from zero in its own order); an entry some lanes lack goes through its
+    mask."""
+    values, parts = _VALUES[matrix], LANES // doubles
     # each entry's place among the row-ordered vector entries or the shared scalars
     place, counted = {}, [0, 0]
     for r in range(len(layout.columns[matrix])):
@@ -200,74 +207,91 @@ def _rows(layout: Layout, matrix: int, targets: list[str], numbers: list[int]) -
         for j in np.flatnonzero(part):
             mask_of[(r, int(j))] = mask_base + len(mask_of)
 
-    def statement(r: int, j: int) -> str:
+    def statement(r: int, j: int, p: int) -> str:
         one, at = place[(r, j)]
-        v = f"s{values}[{at}]" if one else f"{values}[{at}]"
-        x = f"u[{int(layout.columns[matrix][r][j])}]"
+        v = f"s{values}[{at}]" if one else f"{values}[{at * parts + p}]"
+        x = f"u[{int(layout.columns[matrix][r][j])}][{p}]"
         if (r, j) in mask_of:
-            return f"{{a}} = MASKED({{a}}, {v}, {x}, mk[{mask_of[(r, j)]}]);"
+            return f"{{a}} = MASKED({{a}}, {v}, {x}, mk[{mask_of[(r, j)] * parts + p}]);"
         return f"{{a}} += {v} * {x};"
 
-    return interleaved(targets, "zero", [
-        [statement(r, j) for j in range(layout.columns[matrix][r].size)] for r in numbers])
+    return interleaved([f"{target}[{p}]" for target in targets for p in range(parts)], "zero", [
+        [statement(r, j, p) for j in range(layout.columns[matrix][r].size)]
+        for r in numbers for p in range(parts)])
 
 
 def _transpose(rows: list[str], targets: list[str]) -> list[str]:
-    """An 8 x 8 transpose in three rounds of two-source shuffles: ``targets[l]`` gets
-    element l of every vector in ``rows``, in order (one member's outputs)."""
-    assert len(rows) == len(targets) == LANES == 8
+    """A square transpose of ``len(rows)`` vectors (2, 4 or 8) in rounds of two-source
+    shuffles: ``targets[l]`` gets element l of every vector in ``rows``, in order."""
+    size = len(rows)
+    assert len(targets) == size and size in (2, 4, 8)
     lines, current = [], list(rows)
-    held = [[(r, lane) for lane in range(8)] for r in range(8)]  # what each vector holds
-    for step, width in enumerate((1, 2, 4)):
-        low = [((i // width) % 2) * 8 + (i // (2 * width)) * 2 * width + i % width
-               for i in range(8)]
-        named, now = [f"t{step}_{i}" for i in range(8)], [None] * 8
-        for a in (a for a in range(8) if (a // width) % 2 == 0):
+    held = [[(r, lane) for lane in range(size)] for r in range(size)]  # what each holds
+    width, step = 1, 0
+    while width < size:
+        low = [((i // width) % 2) * size + (i // (2 * width)) * 2 * width + i % width
+               for i in range(size)]
+        named, now = [f"t{step}_{i}" for i in range(size)], [None] * size
+        for a in (a for a in range(size) if (a // width) % 2 == 0):
             b = a + width
             for target, pick in ((a, low), (b, [index + width for index in low])):
                 lines.append(f"        {named[target]} = SHUFFLE({current[a]}, {current[b]}, "
                              + ", ".join(str(v) for v in pick) + ");")
                 now[target] = [(held[a] + held[b])[v] for v in pick]
         current, held = named, now
+        width, step = 2 * width, step + 1
     for i, contents in enumerate(held):
         lane = contents[0][1]
-        assert contents == [(r, lane) for r in range(8)]
+        assert contents == [(r, lane) for r in range(size)]
         lines.append(f"        {targets[lane]} = {current[i]};")
     return lines
 
 
-def source(layout: Layout) -> str:
+def source(layout: Layout, doubles: int = LANES) -> str:
     """The C source of ``layout`` for a block of :data:`LANES` members.
 
-    Every work value and coefficient is a GCC vector of the block's lanes; the arithmetic
-    on them is element by element, each element rounded as the scalar operation would
-    be, so a lane is its member's single run. An entry only some lanes have is added
-    through a bit mask (the sum kept, bit for bit, in the lanes without it). The ADC
-    range check and the DAC clamp are vector comparisons (a lane's values where the
-    scalar run would take them), per lane only when a lane is lost or a quantiser is on;
-    inputs no lane ever sets are never gathered; the outputs reach each member's record
-    through an 8 x 8 transpose; the state is double-buffered."""
+    Every work value and coefficient holds the block's lanes in ``LANES // doubles``
+    GCC vectors of ``doubles`` (the target's width, :func:`mesg.native.native_doubles`:
+    a vector wider than the target's registers GCC lowers through the stack); the
+    arithmetic on them is element by element, each element rounded as the scalar
+    operation would be, so a lane is its member's single run. An entry only some lanes
+    have is added through a bit mask (the sum kept, bit for bit, in the lanes without
+    it). The ADC range check and the DAC clamp are vector comparisons (a lane's values
+    where the scalar run would take them), per lane only when a lane is lost or a
+    quantiser is on; the inputs and the outputs reach the lanes through square
+    transposes of ``doubles``; the state is double-buffered."""
+    if doubles not in (2, 4, 8):
+        raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
     n_x, n_w = layout.n_x, layout.n_w
     n_u = n_x + n_w + 4
     iw, im, iv = n_x, n_x + n_w, n_x + n_w + 2
     n_y = len(layout.columns[2])
-    L = LANES
-    gather = ", ".join(f"wl[{lane}][o]" for lane in range(L))
+    L, D, P = LANES, doubles, LANES // doubles
+    # rows summed side by side: GROUP vector accumulators in all, whatever the pieces
+    rows_per_group = max(1, GROUP // P)
+
+    def groups(count: int) -> list[list[int]]:
+        return [list(range(first, min(first + rows_per_group, count)))
+                for first in range(0, count, rows_per_group)]
+
     lines = ["/* Generated by mesg.digital.lanes: one loop structure's run, "
-             f"{L} members at a time. */",
+             f"{L} members at a time, in {P} vector(s) of {D}. */",
              "#include <math.h>", "#include <stdint.h>", "#include <string.h>", "",
-             f"typedef double vec __attribute__((vector_size({8 * L})));",
+             f"typedef double vec __attribute__((vector_size({8 * D})));",
              "/* the coefficients and records need not be aligned */",
-             f"typedef double uvec __attribute__((vector_size({8 * L}), aligned(8)));",
-             f"typedef int64_t ivec __attribute__((vector_size({8 * L})));",
-             f"typedef int64_t uivec __attribute__((vector_size({8 * L}), aligned(8)));",
+             f"typedef double uvec __attribute__((vector_size({8 * D}), aligned(8)));",
+             f"typedef int64_t ivec __attribute__((vector_size({8 * D})));",
+             f"typedef int64_t uivec __attribute__((vector_size({8 * D}), aligned(8)));",
              "/* a + v u where the lane has the entry, a (its very bits) where it has not */",
              "#define MASKED(a, v, x, m) ((vec)((((ivec)((a) + (v) * (x))) & (m)) | "
              "(((ivec)(a)) & ~(m))))",
              "#define ABS(x) ((vec)(((ivec)(x)) & (ivec){" +
-             ", ".join(["0x7fffffffffffffffLL"] * L) + "}))",
+             ", ".join(["0x7fffffffffffffffLL"] * D) + "}))",
              "#define PICK(m, a, b) ((vec)((((ivec)(a)) & (m)) | (((ivec)(b)) & ~(m))))",
-             "/* elements i0..i7 of the 16 of a and b (GCC's and clang's spellings) */",
+             f"/* lane l of an array of {P} pieces */",
+             f"#define LANE(v, l) ((v)[(l) / {D}][(l) % {D}])",
+             f"/* elements i0..i{D - 1} of the {2 * D} of a and b (GCC's and clang's "
+             "spellings) */",
              "#if defined(__clang__)",
              "#define SHUFFLE(a, b, ...) __builtin_shufflevector(a, b, __VA_ARGS__)",
              "#else",
@@ -276,7 +300,7 @@ def source(layout: Layout) -> str:
              "static int any(ivec m)",
              "{",
              "    int64_t t = 0;",
-             f"    for (int l = 0; l < {L}; ++l) t |= m[l];",
+             f"    for (int l = 0; l < {D}; ++l) t |= m[l];",
              "    return t != 0;",
              "}", "",
              f"int64_t {SYMBOL}(const double *vq_, const double *vs_,",
@@ -293,97 +317,114 @@ def source(layout: Layout) -> str:
              "    const uvec *vq = (const uvec *)vq_, *vs = (const uvec *)vs_;",
              "    const uvec *vy = (const uvec *)vy_, *vx = (const uvec *)vx_;",
              "    const vec zero = {0.0};",
-             f"    vec ua[{n_u}], ub[{n_u}], cmd[2], out[{max(n_y, 1)}];",
-             "    vec *u = ua, *nxt = ub, *swap;",
+             f"    vec ua[{n_u}][{P}], ub[{n_u}][{P}], cmd[2][{P}], out[{max(n_y, 1)}][{P}];",
+             f"    vec (*u)[{P}] = ua, (*nxt)[{P}] = ub, (*swap)[{P}];",
              "    vec " + ", ".join(f"a{i}" for i in range(GROUP)) + ";",
-             "    vec " + ", ".join(f"t{r}_{i}" for r in range(3) for i in range(L)) + ";",
-             "    vec adc_lim, dac_lim, flags;",
-             "    const vec one = {" + ", ".join(["1.0"] * L) + "};",
-             "    ivec hi, lo;",
+             "    vec " + ", ".join(f"t{r}_{i}" for r in range(D.bit_length() - 1)
+                                for i in range(D)) + ";",
+             f"    vec adc_lim[{P}], dac_lim[{P}], flags[{P}], win[{L}][{max(n_w // D, 1)}];",
+             "    const vec one = {" + ", ".join(["1.0"] * D) + "};",
+             "    ivec hi, lo, over;",
              f"    const double *wl[{L}];",
-             f"    int alive[{L}], used[{max(n_w, 1)}];",
+             f"    int alive[{L}];",
              "    int adc_quantise = 0, dac_quantise = 0;",
-             "    double q, c;", "    int64_t k, kk, o;", "    int j, l, r, held;",
-             "    uint64_t bits;",
-             "    (void)mk; (void)hi; (void)lo; (void)o; (void)bits;",
+             "    double q;", "    int64_t k, kk, o;", "    int j, l, p, r, held;",
+             "    (void)mk; (void)o; (void)win;",
              "    (void)vq; (void)vs; (void)vy; (void)vx; (void)svq; (void)svs; (void)svy; "
              "(void)svx;",
-             f"    for (j = 0; j < {n_u}; ++j) ua[j] = ub[j] = zero;",
-             f"    for (j = 0; j < {max(n_w, 1)}; ++j) used[j] = 0;",
+             f"    for (j = 0; j < {n_u}; ++j) for (p = 0; p < {P}; ++p) "
+             "ua[j][p] = ub[j][p] = zero;",
              f"    for (l = 0; l < {L}; ++l) {{",
              "        alive[l] = 1; lost[l] = -1; wl[l] = w[l];",
-             "        adc_lim[l] = adc_limit[l]; dac_lim[l] = dac_limit[l];",
+             "        LANE(adc_lim, l) = adc_limit[l]; LANE(dac_lim, l) = dac_limit[l];",
              "        adc_quantise |= adc_step[l] > 0.0; dac_quantise |= dac_step[l] > 0.0;",
-             f"        for (j = 0; j < {n_x}; ++j) u[j][l] = x0[l][j];",
-             "        /* an input no lane ever sets (not even to -0.0) stays zero */",
-             f"        for (o = 0; o < steps * {n_w}; ++o) {{",
-             "            memcpy(&bits, w[l] + o, sizeof bits);",
-             f"            if (bits) used[o % {max(n_w, 1)}] = 1;",
-             "        }",
+             f"        for (j = 0; j < {n_x}; ++j) LANE(u[j], l) = x0[l][j];",
              "    }",
              f"    held = {L};",
              "    for (k = 0; k < steps && held > 0; ++k) {"]
-    lines += [line for j in range(n_w) for line in (
-        f"        if (used[{j}]) {{ o = k * {n_w} + {j}; u[{iw + j}] = (vec){{{gather}}}; }}",)]
+    if n_w % D == 0 and n_w > 0:
+        # each lane's inputs of a sample are contiguous: loaded in vectors, transposed
+        for c in range(n_w // D):
+            lines += [f"        win[{lane}][{c}] = *(const uvec *)(wl[{lane}] + k * {n_w} + "
+                      f"{c * D});" for lane in range(L)]
+            for p in range(P):
+                lines += _transpose([f"win[{p * D + i}][{c}]" for i in range(D)],
+                                    [f"u[{iw + c * D + i}][{p}]" for i in range(D)])
+    else:
+        for j in range(n_w):
+            lines.append(f"        o = k * {n_w} + {j};")
+            lines += [f"        u[{iw + j}][{p}] = (vec){{" +
+                      ", ".join(f"wl[{p * D + i}][o]" for i in range(D)) + "};"
+                      for p in range(P)]
     lines += [f"        if (held < {L})",
               f"            for (l = 0; l < {L}; ++l)",
-              f"                if (!alive[l]) for (j = 0; j < {n_w}; ++j) u[{iw} + j][l] = 0.0;"]
-    lines += _rows(layout, 0, [f"u[{im}]", f"u[{im + 1}]"], [0, 1])
-    lines += [f"        if (adc_quantise || any((ABS(u[{im}]) > adc_lim) | "
-              f"(ABS(u[{im + 1}]) > adc_lim)))",
+              f"                if (!alive[l]) for (j = 0; j < {n_w}; ++j) "
+              f"LANE(u[{iw} + j], l) = 0.0;"]
+    lines += _rows(layout, 0, [f"u[{im}]", f"u[{im + 1}]"], [0, 1], D)
+    lines += ["        over = (ivec){0};",
+              f"        for (p = 0; p < {P}; ++p) over |= (ABS(u[{im}][p]) > adc_lim[p]) | "
+              f"(ABS(u[{im + 1}][p]) > adc_lim[p]);",
+              "        if (adc_quantise || any(over))",
               f"        for (l = 0; l < {L}; ++l) {{",
               "            if (!alive[l]) continue;",
-              f"            if (fabs(u[{im}][l]) > adc_limit[l] || "
-              f"fabs(u[{im + 1}][l]) > adc_limit[l]) {{",
+              f"            if (fabs(LANE(u[{im}], l)) > adc_limit[l] || "
+              f"fabs(LANE(u[{im + 1}], l)) > adc_limit[l]) {{",
               "                /* the single run's rule from here; the lane computes zeros */",
               "                alive[l] = 0; lost[l] = k; --held;",
-              f"                for (j = 0; j < {n_u}; ++j) u[j][l] = 0.0;",
+              f"                for (j = 0; j < {n_u}; ++j) LANE(u[j], l) = 0.0;",
               "                continue;",
               "            }",
               "            if (adc_step[l] > 0.0) {",
               "                for (j = 0; j < 2; ++j) {",
-              f"                    q = rint(u[{im} + j][l] / adc_step[l]) * adc_step[l];",
+              f"                    q = rint(LANE(u[{im} + j], l) / adc_step[l]) * adc_step[l];",
               "                    q = (-adc_limit[l] > q) ? -adc_limit[l] : q;",
-              f"                    u[{im} + j][l] = (adc_limit[l] < q) ? adc_limit[l] : q;",
+              f"                    LANE(u[{im} + j], l) = (adc_limit[l] < q) ? adc_limit[l] : q;",
               "                }",
               "            }",
               "        }"]
-    lines += _rows(layout, 1, ["cmd[0]", "cmd[1]"], [0, 1])
+    lines += _rows(layout, 1, ["cmd[0]", "cmd[1]"], [0, 1], D)
     lines += ["        /* the scalar run's clamp: over the limit, under minus it, else c */",
-              "        flags = zero;",
-              "        for (j = 0; j < 2; ++j) {",
-              "            hi = cmd[j] > dac_lim; lo = cmd[j] < -dac_lim;",
-              f"            u[{iv} + j] = PICK(hi, dac_lim, PICK(lo, -dac_lim, cmd[j]));",
-              "            flags = PICK(hi | lo, one, flags);",
+              f"        for (p = 0; p < {P}; ++p) {{",
+              "            flags[p] = zero;",
+              "            for (j = 0; j < 2; ++j) {",
+              "                hi = cmd[j][p] > dac_lim[p]; lo = cmd[j][p] < -dac_lim[p];",
+              f"                u[{iv} + j][p] = PICK(hi, dac_lim[p], PICK(lo, -dac_lim[p], "
+              "cmd[j][p]));",
+              "                flags[p] = PICK(hi | lo, one, flags[p]);",
+              "            }",
               "        }",
               "        if (dac_quantise)",
               f"        for (l = 0; l < {L}; ++l) {{",
               "            if (dac_step[l] > 0.0) {",
               "                for (j = 0; j < 2; ++j) {",
-              f"                    q = rint(u[{iv} + j][l] / dac_step[l]) * dac_step[l];",
+              f"                    q = rint(LANE(u[{iv} + j], l) / dac_step[l]) * dac_step[l];",
               "                    q = (-dac_limit[l] > q) ? -dac_limit[l] : q;",
-              f"                    u[{iv} + j][l] = (dac_limit[l] < q) ? dac_limit[l] : q;",
+              f"                    LANE(u[{iv} + j], l) = (dac_limit[l] < q) ? dac_limit[l] : q;",
               "                }",
               "            }",
               "        }",
               f"        for (l = 0; l < {L}; ++l) "
-              "saturated[l][k] = (unsigned char)(flags[l] != 0.0);"]
-    for group in grouped(n_y):
-        lines += _rows(layout, 2, [f"out[{r}]" for r in group], group)
-    if n_y == L:
-        lines += _transpose([f"out[{r}]" for r in range(L)],
-                            [f"*(uvec *)(y[{lane}] + k * {n_y})" for lane in range(L)])
+              "saturated[l][k] = (unsigned char)(LANE(flags, l) != 0.0);"]
+    for group in groups(n_y):
+        lines += _rows(layout, 2, [f"out[{r}]" for r in group], group, D)
+    if n_y % D == 0 and n_y > 0:
+        # each lane's outputs of a sample are contiguous: transposed, stored in vectors
+        for c in range(n_y // D):
+            for p in range(P):
+                lines += _transpose([f"out[{c * D + i}][{p}]" for i in range(D)],
+                                    [f"*(uvec *)(y[{p * D + i}] + k * {n_y} + {c * D})"
+                                     for i in range(D)])
     else:
         lines += [f"        for (l = 0; l < {L}; ++l) {{", "            double *yk = y[l] + "
-                  f"k * {n_y};", f"            for (r = 0; r < {n_y}; ++r) yk[r] = out[r][l];",
-                  "        }"]
-    for group in grouped(len(layout.columns[3])):
-        lines += _rows(layout, 3, [f"nxt[{r}]" for r in group], group)
+                  f"k * {n_y};", f"            for (r = 0; r < {n_y}; ++r) "
+                  "yk[r] = LANE(out[r], l);", "        }"]
+    for group in groups(len(layout.columns[3])):
+        lines += _rows(layout, 3, [f"nxt[{r}]" for r in group], group, D)
     lines += ["        swap = u; u = nxt; nxt = swap;",
               "    }",
               f"    for (l = 0; l < {L}; ++l) {{",
               "        if (alive[l]) {",
-              f"            for (j = 0; j < {n_x}; ++j) xf[l][j] = u[j][l];",
+              f"            for (j = 0; j < {n_x}; ++j) xf[l][j] = LANE(u[j], l);",
               "            continue;",
               "        }",
               f"        for (j = 0; j < {n_x}; ++j) xf[l][j] = NAN;",
@@ -420,7 +461,8 @@ def kernel_for(layout: Layout, fastmath: bool = False):
         if key not in _LOADED:
             name = compiler()
             identity = native_target(name) if name is not None else ""
-            _LOADED[key] = build(source(layout), flags, SYMBOL, _wrap, identity,
+            _LOADED[key] = build(source(layout, native_doubles(name)), flags, SYMBOL,
+                                 _wrap, identity,
                                  "this batch runs on the single-run kernels")
     return _LOADED[key]
 
