@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 import warnings
 
 import control
@@ -197,12 +198,7 @@ def part_c(loop, batch: int, steps: int) -> dict:
     # the same batch on the engines the lane blocks replace, and on one thread
     t_single, _, single = best_of(lambda: with_engine("single", lambda: run(packed_all, ws)))
     t_ellpack, _, ellpack = best_of(lambda: with_engine("ellpack", lambda: run(packed_all, ws)))
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        t_one, _, one = best_of(lambda: run(packed_all, ws))
-    finally:
-        numba.set_num_threads(threads)
+    t_one, one, t_two, per_cpu = thread_scaling(packed_all, ws)
     engines_equal = all(np.array_equal(r[0], y_b, equal_nan=True)
                         and np.array_equal(r[1], sat_b)
                         and np.array_equal(r[2], lost_b) for r in (single, ellpack, one))
@@ -227,9 +223,46 @@ def part_c(loop, batch: int, steps: int) -> dict:
             "single_kernels_s": t_single, "single_kernels_steps_per_s": total / t_single,
             "ellpack_s": t_ellpack, "ellpack_steps_per_s": total / t_ellpack,
             "one_thread_s": t_one, "one_thread_steps_per_s": total / t_one,
-            "thread_speedup": t_one / t_batch, "engines_equal": bool(engines_equal),
+            "two_threads_s": t_two, "thread_speedup": t_one / t_two,
+            "cpu_alone_s": per_cpu,
+            "thread_ceiling": (sum(1 / t for t in per_cpu.values()) * min(per_cpu.values())
+                               if len(per_cpu) >= 2 else float("nan")),
+            "engines_equal": bool(engines_equal),
             "lane_groups": [{"members": len(m), "entries": g.entries, "masked": g.masked}
                             for g, m in groups]}
+
+
+def thread_scaling(packed, ws, rounds: int = 2 * REPEATS):
+    """The batch on 2 threads, on 1 thread, and on 1 thread pinned to each of the first
+    two CPUs in turn, the four interleaved ``rounds`` times (best of each): the gain
+    from the second thread, and the gain the two CPUs' own speeds allow in the same
+    minutes. (On a VM one virtual CPU can run at half the other's speed for minutes
+    while the host is busy; no second thread then gains 1.8x.)"""
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    threads = numba.get_num_threads()
+    times: dict[str, list[float]] = {"two": [], "one": []}
+    one = None
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        run(packed, ws)
+        times["two"].append(time.perf_counter() - t0)
+        numba.set_num_threads(1)
+        try:
+            t0 = time.perf_counter()
+            one = run(packed, ws)
+            times["one"].append(time.perf_counter() - t0)
+            for cpu in cpus[:2] if len(cpus) >= 2 else []:
+                os.sched_setaffinity(0, {cpu})
+                try:
+                    t0 = time.perf_counter()
+                    run(packed, ws)
+                    times.setdefault(f"cpu{cpu}", []).append(time.perf_counter() - t0)
+                finally:
+                    os.sched_setaffinity(0, cpus)
+        finally:
+            numba.set_num_threads(threads)
+    per_cpu = {name: min(t) for name, t in times.items() if name.startswith("cpu")}
+    return min(times["one"]), one, min(times["two"]), per_cpu
 
 
 def with_engine(mode: str, call):
@@ -365,7 +398,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'lane blocks / single kernels':<28} {c['single_kernels_s'] / c['batch_s']:>8.2f}x"
           f"   the same batch, both on {c['threads']} threads")
     print(f"{'2 threads / 1 thread':<28} {c['thread_speedup']:>8.2f}x   lane blocks (issue 11 "
-          "target >= 1.8x on an idle machine)")
+          "target >= 1.8x on an idle machine); the two CPUs alone allow "
+          f"{c['thread_ceiling']:.2f}x now (" + ", ".join(
+              f"{name} {c['batch'] * c['steps'] / t / 1e6:.1f} M/s"
+              for name, t in c["cpu_alone_s"].items()) + ")")
     if grow:
         print("batch cost against the work (ns per member-step): " + ", ".join(
             f"{r['members']}x{r['steps']}: {r['ns_per_member_step']:.1f}" for r in grow))
