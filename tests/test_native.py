@@ -72,3 +72,18 @@ def test_this_machine_agrees_with_its_compiler():
                             capture_output=True, text=True, check=True).stdout
     expected = 8 if "__AVX512F__" in macros else 4 if "__AVX__" in macros else 2
     assert native.native_doubles(name) == expected
+
+
+def test_the_compiler_follows_cc_and_path(monkeypatch, tmp_path):
+    """The compiler is looked up once per $CC and $PATH, and again when either changes."""
+    tool = tmp_path / "mycc"
+    tool.write_text("#!/bin/sh\nexit 0\n")
+    tool.chmod(0o755)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setenv("CC", "mycc")
+    assert native.compiler() == "mycc"
+    monkeypatch.setenv("CC", "nonexistent-cc")
+    assert native.compiler() is None  # neither it, cc nor gcc on this PATH
+    monkeypatch.setenv("PATH", str(tmp_path / "nowhere"))
+    monkeypatch.setenv("CC", "mycc")
+    assert native.compiler() is None

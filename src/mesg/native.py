@@ -28,12 +28,18 @@ from mesg.errors import MesgWarning
 _IDENTITY: dict[str, str] = {}
 
 
+#: ($CC, $PATH) -> the compiler found for them: the engine asks before every run, and
+#: a search of the path is ten stat calls (18 ms over a 101-point sweep).
+_FOUND: dict[tuple[str | None, str | None], str | None] = {}
+
+
 def compiler() -> str | None:
     """The system C compiler: ``$CC``, else ``cc``, else ``gcc``; None without one."""
-    for name in (os.environ.get("CC"), "cc", "gcc"):
-        if name and shutil.which(name):
-            return name
-    return None
+    key = (os.environ.get("CC"), os.environ.get("PATH"))
+    if key not in _FOUND:
+        _FOUND[key] = next((name for name in (key[0], "cc", "gcc")
+                            if name and shutil.which(name)), None)
+    return _FOUND[key]
 
 
 def compiler_identity(name: str) -> str:

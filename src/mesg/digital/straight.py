@@ -7,24 +7,27 @@ column a literal, every coefficient read from an array at a literal offset — b
 with the system compiler and calls it through ctypes.
 
 The output and state rows are summed in vector blocks of :data:`WIDTH` rows
-(:class:`BlockPlan`: rows that share their columns go together — on Table 1's full
-loop 22 state rows of 321 non-zeros become 3 blocks and 48 vector statements, the 8
-output rows one block of 24). A statement broadcasts one work value and multiplies it
-by the block's coefficients for that column; a row that lacks the column keeps its
-sum's very bits through a mask. So each lane does its row's arithmetic exactly as the
-ELLPACK kernel does — summed from 0.0 over its non-zeros in ascending column order,
-every product and sum rounded on its own (``-ffp-contract=off``, no fast-math) — and
-the ADC and DAC rows (two each) are scalar sums in the same order, with the same ADC
-range check, quantiser (``rint``, round half to even, as ``np.round``), DAC clamp, DAC
-quantiser and lost-rotor rule. The results are **bitwise identical**
-(``tests/digital/test_straight.py``); the index loads are gone and a vector statement
-does the work of up to eight scalar ones.
+(:class:`BlockPlan`: rows that share their columns go together — with one machine's
+round-off, on Table 1's full loop 22 state rows of 321 non-zeros become 3 blocks and 48
+vector statements, the 8 output rows one block of 24). A statement broadcasts one work
+value and multiplies it by the block's coefficients for that column; a row that lacks
+the column keeps its sum's very bits through a mask. So each lane does its row's
+arithmetic exactly as the ELLPACK kernel does — summed from 0.0 over its non-zeros in
+ascending column order, every product and sum rounded on its own (``-ffp-contract=off``,
+no fast-math) — and the ADC and DAC rows (two each) are scalar sums in the same order,
+with the same ADC range check, quantiser (``rint``, round half to even, as
+``np.round``), DAC clamp, DAC quantiser and lost-rotor rule. The results are **bitwise
+identical** (``tests/digital/test_straight.py``); the index loads are gone and a vector
+statement does the work of up to eight scalar ones.
 
 The source depends on the pattern only (the coefficients stay in arrays, gathered into
 the blocks' order on each call), so every loop of the same structure — configuration,
 formulation, options, and the same coefficients exactly zero — shares one library,
 whatever its parameter values. It is built for this machine (``-march=native``: the
-vector width is the point) once into the private per-user cache of
+vector width is the point; a block of eight rows is written as vectors of the target's
+own width, :func:`mesg.native.native_doubles` — two of four doubles with AVX2, one with
+AVX-512 — since GCC lowers wider vectors through the stack) once into the private
+per-user cache of
 :func:`mesg.native.cache_folder` (``$MESG_CACHE_DIR``, ``$XDG_CACHE_HOME/mesg``,
 ``~/.cache/mesg``, or a 0700 folder in the system's temporary folder), named by the
 source's hash, and loaded from there afterwards (about 0.1-0.3 s to build; the digest
