@@ -924,6 +924,7 @@ def test_a_batch_on_the_thread_pool_equals_the_serial_run(monkeypatch, blocks):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", spy)
+    monkeypatch.setattr(engine, "_POOLS", {})
     system = digital_loop(table1_loop("inner"))
     systems = [_perturbed(system, b) for b in range(35)]
     steps = 20000

@@ -216,7 +216,8 @@ def test_a_wrong_initial_state_is_refused():
 
 def test_a_batch_with_enough_work_runs_on_the_thread_pool(monkeypatch):
     """Under xdist numba has one thread; with two, a batch of 2^19 steps in all goes to
-    the pool, and equals its members run one by one."""
+    the pool (made once, kept for the next batch), and equals its members run one by
+    one."""
     import concurrent.futures
 
     import mesg.digital.engine as engine
@@ -230,6 +231,7 @@ def test_a_batch_with_enough_work_runs_on_the_thread_pool(monkeypatch):
 
     monkeypatch.setattr(engine.numba, "get_num_threads", lambda: 2)
     monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", spy)
+    monkeypatch.setattr(engine, "_POOLS", {})
     systems = [digital_loop(table1_loop("full", inner="damped"))] * 2
     packed = pack(systems)
     steps = 1 << 18
@@ -237,6 +239,7 @@ def test_a_batch_with_enough_work_runs_on_the_thread_pool(monkeypatch):
                               s.period_s, system=s) for b, s in enumerate(systems)])
     y, _, _ = engine_run(packed, w)
     assert used == [2]
+    assert np.array_equal(engine_run(packed, w)[0], y) and used == [2]  # the pool is kept
     single = pack(systems[:1])
     for b in range(2):
         assert np.array_equal(y[b], engine_run(single, w[b:b + 1])[0][0])
@@ -321,3 +324,27 @@ def test_row_blocks_cover_every_row_once_and_share_columns():
     assert sorted(sorted(block) for block in plan.rows) == [
         list(range(0, 2 * straight.WIDTH, 2)), list(range(1, 2 * straight.WIDTH, 2))]
     assert cost(plan) == 20 and in_order(alternating) == 40
+
+
+def test_a_forked_child_makes_its_own_thread_pool():
+    """A child forked after the parent ran a pooled batch has none of its threads: the
+    kept pools are dropped in the child, which makes its own."""
+    import multiprocessing
+
+    import mesg.digital.engine as engine
+
+    engine._thread_pool(2).submit(int).result()
+    assert 2 in engine._POOLS
+    context = multiprocessing.get_context("fork")
+    queue = context.SimpleQueue()
+    child = context.Process(target=_report_pools, args=(queue,))
+    child.start()
+    child.join(30)
+    assert child.exitcode == 0 and queue.get() == ([], 7)
+
+
+def _report_pools(queue):
+    import mesg.digital.engine as engine
+
+    before = sorted(engine._POOLS)
+    queue.put((before, engine._thread_pool(2).submit(int, "7").result()))

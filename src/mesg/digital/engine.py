@@ -31,6 +31,7 @@ remain the route without a compiler (or with ``MESG_ENGINE=ellpack``;
 from __future__ import annotations
 
 import os
+import threading
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -235,11 +236,29 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
         for job in jobs:
             one(job)
     else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            list(pool.map(one, jobs))
+        list(_thread_pool(threads).map(one, jobs))
     return True
+
+
+#: Thread count -> a pool kept for later batches: starting threads for every batch
+#: delayed the second thread's first block by 1-5 ms of a 45 ms batch.
+_POOLS: dict = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _thread_pool(threads: int):
+    """This process's pool of ``threads`` threads (made on first use)."""
+    with _POOLS_LOCK:
+        if threads not in _POOLS:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _POOLS[threads] = ThreadPoolExecutor(max_workers=threads,
+                                                 thread_name_prefix="mesg-engine")
+        return _POOLS[threads]
+
+
+if hasattr(os, "register_at_fork"):  # a forked child has none of the parent's threads
+    os.register_at_fork(after_in_child=_POOLS.clear)
 
 
 #: Per packed system and (fastmath, MESG_ENGINE): its jobs, so that a system run again
