@@ -75,6 +75,29 @@ def test_bitwise_mismatched_and_anisotropic(configuration):
             assert _bitwise(*_both(loop, s))
 
 
+@pytest.mark.parametrize("doubles", [2, 4, 8])
+def test_bitwise_at_every_vector_width(doubles, tmp_path, monkeypatch):
+    """Vectors of 2, 4 or 8 frequencies (SSE2 or NEON, AVX, AVX-512; the compiler lowers
+    a width its target lacks): the same bits, with a short tail and on two threads, and
+    a zero divisor still reported."""
+    from mesg import native
+
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(frf_vector, "_LOADED", [])
+    monkeypatch.setattr(native, "native_doubles", lambda name: doubles)
+    options = mesg.LoopOptions("full", "paper", inner="damped")
+    loop = mesg.Loop.build(params_from_mapping(ANISOTROPIC), options,
+                           nominal=mesg.load_params())
+    for points, threads in ((1, 1), (doubles + 3, 1), (4099, 2)):
+        s = 2j * np.pi * np.logspace(-1, 4, points)
+        assert _bitwise(*_both(loop, s, threads=threads))
+    assert f"vector_size({8 * doubles})" in frf_vector.source(doubles)
+    assert list(tmp_path.glob("kernels/mesg_frf_*.so"))  # built at this width, here
+    zero = _arguments(mesg.Loop.build(mesg.load_params(), mesg.LoopOptions("inner")),
+                      np.array([0j, 1j, 2j]))  # a_y = 0 at s = 0, as below
+    assert frf_vector.kernel()(*zero, np.empty((3, 6, 4), complex)) == frf_vector.SINGULAR
+
+
 @pytest.mark.parametrize("points", [1, 7, 8, 9, 17, 4099])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_any_number_of_points_and_threads(points, threads):
