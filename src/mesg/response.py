@@ -21,6 +21,10 @@ from mesg.errors import ConfigurationError
 def first_bad_frequency(f: np.ndarray) -> int | None:
     """Index of the first point of the 1-D float array ``f`` that is not finite, not
     > 0 Hz or not above its predecessor; None when there is none."""
+    # the usual case in four passes without temporaries of indices (a third of the time
+    # of a 1e3-point closed_loop_frf went to finding no bad point, twice)
+    if f.size and np.isfinite(f).all() and f[0] > 0 and (f[1:] > f[:-1]).all():
+        return None
     bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))
     with np.errstate(invalid="ignore"):  # inf - inf: that point is already in ``bad``
         steps = np.flatnonzero(np.diff(f) <= 0) + 1
@@ -104,6 +108,19 @@ class FrequencyResponse:
             check_frequency_axis(f)
         object.__setattr__(self, "frequency_hz", f)
         object.__setattr__(self, "data", d)
+
+    @classmethod
+    def _from_checked(cls, frequency_hz: np.ndarray, data: np.ndarray,
+                      inputs: tuple[str, ...], outputs: tuple[str, ...],
+                      metadata: dict) -> FrequencyResponse:
+        """A response whose maker has checked its axis (a float64 frequency axis) and
+        built ``data`` (complex128, shaped to the axis and the names) itself: the model
+        FRF, where checking the axis again cost a twentieth of a 1e3-point call."""
+        response = object.__new__(cls)
+        for name, value in (("frequency_hz", frequency_hz), ("data", data),
+                            ("inputs", inputs), ("outputs", outputs), ("metadata", metadata)):
+            object.__setattr__(response, name, value)
+        return response
 
     def path(self, input_name: str, output_name: str) -> np.ndarray:
         """The complex response from ``input_name`` to ``output_name``, shape (n,)."""

@@ -317,7 +317,8 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
     opts = loop.options
     outer = opts.outer.code if opts.configuration.has_outer else 0
     checked = False
-    if has_fast_path(loop):
+    fast = has_fast_path(loop)
+    if fast:
         out = np.empty(shape, dtype=np.complex128) if out is None else out
         columns = np.array([INPUTS.index(name) for name in inputs], dtype=np.int64)
         slots = np.full(len(OUTPUTS), -1, dtype=np.int64)
@@ -344,8 +345,11 @@ def closed_loop_frf(loop: Loop, frequency_hz: np.ndarray, *,
         out = general_frf(loop, f, inputs, outputs)
     else:
         out[...] = general_frf(loop, f, inputs, outputs)
-    response = FrequencyResponse(f, out, inputs, outputs,
-                                 {**loop_metadata(loop), "domain": "continuous"})
+    metadata = {**loop_metadata(loop), "domain": "continuous"}
+    # the compiled route's out was made or checked above for its shape, and the axis is
+    # frequency_axis's: not checked again
+    response = FrequencyResponse._from_checked(f, out, inputs, outputs, metadata) \
+        if fast else FrequencyResponse(f, out, inputs, outputs, metadata)
     return response if checked else require_finite_frf(response, "closed_loop_frf")
 
 
