@@ -326,6 +326,7 @@ def test_row_blocks_cover_every_row_once_and_share_columns():
     assert cost(plan) == 20 and in_order(alternating) == 40
 
 
+@pytest.mark.filterwarnings("ignore:This process.*is multi-threaded:DeprecationWarning")
 def test_a_forked_child_makes_its_own_thread_pool():
     """A child forked after the parent ran a pooled batch has none of its threads: the
     kept pools are dropped in the child, which makes its own."""

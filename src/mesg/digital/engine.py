@@ -236,12 +236,22 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
         for job in jobs:
             one(job)
     else:
-        list(_thread_pool(threads).map(one, jobs))
+        from concurrent.futures import wait
+
+        futures = [_thread_pool(threads).submit(one, job) for job in jobs]
+        try:
+            for future in futures:
+                future.result()
+        finally:  # nothing left writing into the caller's arrays when run() returns
+            for future in futures:
+                future.cancel()
+            wait(futures)
     return True
 
 
 #: Thread count -> a pool kept for later batches: starting threads for every batch
-#: delayed the second thread's first block by 1-5 ms of a 45 ms batch.
+#: delayed the second thread's first block by 1-5 ms of a 45 ms batch. Batches run at
+#: once from several threads share it.
 _POOLS: dict = {}
 _POOLS_LOCK = threading.Lock()
 
@@ -257,8 +267,16 @@ def _thread_pool(threads: int):
         return _POOLS[threads]
 
 
-if hasattr(os, "register_at_fork"):  # a forked child has none of the parent's threads
-    os.register_at_fork(after_in_child=_POOLS.clear)
+def _forget_pools() -> None:
+    """In a forked child: none of the parent's threads exist there, and the lock may
+    have been held by one of them at the fork."""
+    global _POOLS_LOCK
+    _POOLS.clear()
+    _POOLS_LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pools)
 
 
 #: Per packed system and (fastmath, MESG_ENGINE): its jobs, so that a system run again

@@ -4,7 +4,7 @@
 (a 2x2 complex solve and a few dozen complex products); the numba kernel does it one
 frequency at a time in scalar arithmetic. :func:`source` is the same computation written
 over GCC vectors of as many frequencies as one register of the target holds
-(:func:`mesg.native.native_doubles`: eight with AVX-512, four with AVX2) — each complex
+(:func:`mesg.native.native_doubles`: eight with AVX-512, four with AVX or AVX2) — each complex
 value a pair of vectors, real and imaginary parts — built once for this machine
 (``-march=native``) into the per-user cache of :mod:`mesg.native` and called through
 ctypes, the frequency range split between threads (ctypes releases the GIL).
@@ -310,6 +310,18 @@ def _pool(threads: int):
             _POOLS[threads] = ThreadPoolExecutor(max_workers=threads,
                                                  thread_name_prefix="mesg-frf")
         return _POOLS[threads]
+
+
+def _forget_pools() -> None:
+    """In a forked child: none of the parent's threads exist there (a kept pool would
+    take work and never run it), and the lock may have been held at the fork."""
+    global _LOCK
+    _POOLS.clear()
+    _LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pools)
 
 
 def _wrap(function):
