@@ -87,3 +87,13 @@ def test_the_compiler_follows_cc_and_path(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path / "nowhere"))
     monkeypatch.setenv("CC", "mycc")
     assert native.compiler() is None
+
+
+def test_a_compiler_installed_later_is_found(monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setenv("CC", "latecc")
+    assert native.compiler() is None
+    tool = tmp_path / "latecc"
+    tool.write_text("#!/bin/sh\nexit 0\n")
+    tool.chmod(0o755)
+    assert native.compiler() == "latecc"

@@ -29,16 +29,20 @@ _IDENTITY: dict[str, str] = {}
 
 
 #: ($CC, $PATH) -> the compiler found for them: the engine asks before every run, and
-#: a search of the path is ten stat calls (18 ms over a 101-point sweep).
-_FOUND: dict[tuple[str | None, str | None], str | None] = {}
+#: a search of the path is ten stat calls (18 ms over a 101-point sweep). Not finding
+#: one is not remembered: a compiler installed later is found.
+_FOUND: dict[tuple[str | None, str | None], str] = {}
 
 
 def compiler() -> str | None:
     """The system C compiler: ``$CC``, else ``cc``, else ``gcc``; None without one."""
     key = (os.environ.get("CC"), os.environ.get("PATH"))
     if key not in _FOUND:
-        _FOUND[key] = next((name for name in (key[0], "cc", "gcc")
-                            if name and shutil.which(name)), None)
+        found = next((name for name in (key[0], "cc", "gcc")
+                      if name and shutil.which(name)), None)
+        if found is None:
+            return None
+        _FOUND[key] = found
     return _FOUND[key]
 
 

@@ -208,13 +208,15 @@ def test_bitwise_on_a_parameter_spread(monkeypatch, blocks):
     _assert_bitwise(got, _batch(systems, w, monkeypatch=monkeypatch, mode="ellpack"))
 
 
-def test_a_real_population_runs_as_one_masked_group(monkeypatch, blocks):
+@pytest.mark.parametrize("doubles", [2, 4, 8])
+def test_a_real_population_runs_as_one_masked_group(doubles, tmp_path, monkeypatch, blocks):
     """13 loops of Je (1 + 1e-3 b), C (1 - 1e-3 b): entries of ~1e-16 exactly zero in
     some members. One group of all 13 under the union, masked entries; each member's
     outputs (their 64-bit patterns: signed zeros count), saturation flags, lost sample
     and final state those of MESG_ENGINE=single, of its own single run and of the
     ELLPACK kernel. (The union is the plan here whatever share of it is masked: that
     share depends on the machine's BLAS.)"""
+    _at_width(doubles, monkeypatch, tmp_path)
     systems = _population(13, "seed")
     packed = pack(systems)
     assert not _same_pattern(systems)
@@ -457,9 +459,7 @@ def test_bitwise_at_every_vector_width(doubles, antialias, tmp_path, monkeypatch
     saturation, a lane lost, a padded block, with and without an anti-alias filter's
     states; the inputs and outputs through the transposes; every lane its member's
     single run, bit for bit."""
-    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(lanes, "_LOADED", {})
-    monkeypatch.setattr(lanes, "native_doubles", lambda name: doubles)
+    _at_width(doubles, monkeypatch, tmp_path)
     plant = params_from_mapping({"electronics": {"antialias_hz": 8000.0}} if antialias
                                 else {})
     loop = Loop.build(plant, LoopOptions("full", inner="damped"))
@@ -481,6 +481,13 @@ def test_bitwise_at_every_vector_width(doubles, antialias, tmp_path, monkeypatch
     assert "win[0][0] = " in source and "yk[r] = LANE(out[r], l);" not in source
 
 
+def _at_width(doubles, monkeypatch, tmp_path) -> None:
+    """Lane kernels built (into their own cache) with vectors of ``doubles``."""
+    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(lanes, "_LOADED", {})
+    monkeypatch.setattr(lanes, "native_doubles", lambda name: doubles)
+
+
 def _widened(system, inputs: int, outputs: int):
     """``system`` with ``inputs`` more inputs that nothing reads (zero columns of E, Dq,
     Ds and Dy) and ``outputs`` more recorded outputs (copies of its last one): counts
@@ -500,9 +507,7 @@ def _widened(system, inputs: int, outputs: int):
 def test_counts_no_vector_width_divides(doubles, tmp_path, monkeypatch, blocks):
     """Nine inputs and nine outputs: the inputs gathered one by one and the outputs
     stored lane by lane instead of the transposes, at every width; bit for bit."""
-    monkeypatch.setenv("MESG_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(lanes, "_LOADED", {})
-    monkeypatch.setattr(lanes, "native_doubles", lambda name: doubles)
+    _at_width(doubles, monkeypatch, tmp_path)
     system = _widened(digital_loop(table1_loop("full", inner="damped")), 1, 1)
     systems = [_perturbed(system, b) for b in range(5)]
     w = _inputs(systems, 1500)
@@ -648,13 +653,16 @@ def test_the_masked_share_threshold():
     assert lanes.plan(pack([system] * (lanes.MIN_MEMBERS - 1))) == []
 
 
-def test_infinite_and_nan_inputs_on_an_entry_a_lane_lacks(monkeypatch, blocks):
+@pytest.mark.parametrize("doubles", [2, 4, 8])
+def test_infinite_and_nan_inputs_on_an_entry_a_lane_lacks(doubles, tmp_path, monkeypatch,
+                                                           blocks):
     """Two members without the entries of rate_x (a column of E) and noise_x (one of
     Dq) read +-inf and NaN there: their single runs never touch those inputs, but their
     lanes multiply them by a zero coefficient (0 inf = NaN) — the masks must keep the
     sums' bits. (A sum that is -0.0 cannot be made: every row is summed from +0.0, and
     +0.0 + -0.0 is +0.0 in round to nearest; so without inf or NaN an unmasked add of
     the zero would leave the bits as they are anyway.)"""
+    _at_width(doubles, monkeypatch, tmp_path)
     system = digital_loop(table1_loop("full", inner="damped"), DigitalOptions(adc_bits=14))
     rate, noise = system.inputs.index("rate_x"), system.inputs.index("noise_x")
     E, Dq = system.E.copy(), system.Dq.copy()
@@ -951,3 +959,34 @@ def test_a_packed_system_is_read_only():
                   packed.adc_limit, packed.dac_limit, packed.dac_step):
         with pytest.raises(ValueError, match="read-only"):
             array[...] = 0
+
+
+def test_a_failing_block_leaves_nothing_running(monkeypatch):
+    """A block that raises on the pool: run() re-raises only once no other block is
+    still writing into the batch's arrays (the ones not started are cancelled)."""
+    import threading
+    import time
+
+    monkeypatch.setattr(engine, "_POOLS", {})
+    monkeypatch.setattr(engine.numba, "get_num_threads", lambda: 2)
+    started, finished, lock = [], [], threading.Lock()
+    real = engine._run_block
+
+    def flaky(kernel, arrays, packed, members, *args):
+        with lock:
+            started.append(members[0])
+            first = len(started) == 1
+        if first:
+            raise RuntimeError("block failed")
+        time.sleep(0.3)
+        real(kernel, arrays, packed, members, *args)
+        with lock:
+            finished.append(members[0])
+
+    monkeypatch.setattr(engine, "_run_block", flaky)
+    system = digital_loop(table1_loop("inner"))
+    systems = [_perturbed(system, b) for b in range(32)]
+    w = _inputs(systems, 20000)
+    with pytest.raises(RuntimeError, match="block failed"):
+        _batch(systems, w)
+    assert len(started) >= 2 and sorted(finished) == sorted(started[1:])

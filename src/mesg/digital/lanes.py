@@ -3,10 +3,10 @@
 A population — Monte Carlo samples, the rates of a turntable test, a parameter grid —
 is many runs of loops of one structure: the plant's numbers vary, where the non-zeros
 sit barely does. :func:`kernel_for` writes the straight-line run of
-:mod:`mesg.digital.straight` once more with every quantity a GCC vector of ``LANES``
-members (``u[n]`` holds the n-th work value of eight members, each coefficient's eight
-values lie side by side), so that every statement is one vector multiply and one add
-instead of eight of each.
+:mod:`mesg.digital.straight` once more with every quantity held for ``LANES`` members in
+GCC vectors (``u[n]`` holds the n-th work value of eight members, each coefficient's
+eight values lie side by side), so that every statement is a vector multiply and add
+per register of lanes instead of one of each per member.
 
 Each lane does exactly the single kernel's arithmetic in its order (each row summed
 from 0.0 over its non-zeros in ascending column order, every product and sum rounded
@@ -29,7 +29,8 @@ plant varies: 385 of Table 1's 433 under a Je and C spread) is one scalar broadc
 the lanes, not a vector of eight; only the entries that differ are vectors
 (:attr:`Layout.shared`, part of the kernel's key). The ADC range check and the DAC
 clamp are vector comparisons, and a sample's inputs and outputs move between the
-members' records and the lanes through square transposes.
+members' records and the lanes through square transposes (lane by lane where the
+vector width does not divide their count).
 
 A lane whose rotor is lost keeps the single run's rule — NaN outputs and no saturation
 from that sample on, a NaN final state — and from then on computes zeros, so that no
@@ -259,7 +260,9 @@ def source(layout: Layout, doubles: int = LANES) -> str:
     it). The ADC range check and the DAC clamp are vector comparisons (a lane's values
     where the scalar run would take them), per lane only when a lane is lost or a
     quantiser is on; the inputs and the outputs reach the lanes through square
-    transposes of ``doubles``; the state is double-buffered."""
+    transposes of ``doubles`` (one by one where ``doubles`` does not divide their
+    count); the state is double-buffered. ``doubles`` defaults to AVX-512's eight;
+    :func:`kernel_for` passes the target's."""
     if doubles not in (2, 4, 8):
         raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
     n_x, n_w = layout.n_x, layout.n_w
@@ -268,7 +271,9 @@ def source(layout: Layout, doubles: int = LANES) -> str:
     n_y = len(layout.columns[2])
     L, D, P = LANES, doubles, LANES // doubles
     # rows summed side by side: GROUP vector accumulators in all, whatever the pieces
+    # (the ADC and DAC rows, two, take 2 P of them)
     rows_per_group = max(1, GROUP // P)
+    assert 2 * P <= GROUP
 
     def groups(count: int) -> list[list[int]]:
         return [list(range(first, min(first + rows_per_group, count)))

@@ -18,7 +18,7 @@ no fast-math) — and the ADC and DAC rows (two each) are scalar sums in the sam
 with the same ADC range check, quantiser (``rint``, round half to even, as
 ``np.round``), DAC clamp, DAC quantiser and lost-rotor rule. The results are **bitwise
 identical** (``tests/digital/test_straight.py``); the index loads are gone and a vector
-statement does the work of up to eight scalar ones.
+statement does the work of as many scalar ones as the target's vector holds.
 
 The source depends on the pattern only (the coefficients stay in arrays, gathered into
 the blocks' order on each call), so every loop of the same structure — configuration,
@@ -178,7 +178,8 @@ def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False,
     vector width (:func:`mesg.native.native_doubles`); a block's vector of
     :data:`WIDTH` rows is written as ``WIDTH // doubles`` vectors of that width, each
     statement once per piece (a piece whose rows all lack the column has none), so
-    that the compiler keeps them in registers — the same arithmetic per row."""
+    that the compiler keeps them in registers — the same arithmetic per row (default
+    eight, AVX-512's; :func:`kernel_for` passes the target's)."""
     cq, cs, cy, cx = columns
     nq, ns, ny, nx = counts
     wq, ws, _, _ = widths
