@@ -89,7 +89,8 @@ def cache_folder(kind: str) -> Path | None:
     return None
 
 
-#: Compiler name -> digest of what ``-march=native`` means for it.
+#: Compiler name -> digest of what ``-march=native`` means for it, and the doubles per
+#: vector register of that target.
 _NATIVE_TARGETS: dict[str, tuple[str, int]] = {}
 
 

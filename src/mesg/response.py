@@ -21,8 +21,8 @@ from mesg.errors import ConfigurationError
 def first_bad_frequency(f: np.ndarray) -> int | None:
     """Index of the first point of the 1-D float array ``f`` that is not finite, not
     > 0 Hz or not above its predecessor; None when there is none."""
-    # the usual case in four passes without temporaries of indices (a third of the time
-    # of a 1e3-point closed_loop_frf went to finding no bad point, twice)
+    # the usual case in four passes without temporaries of indices (a fifth of a
+    # 1e3-point closed_loop_frf went to finding no bad point, twice)
     if f.size and np.isfinite(f).all() and f[0] > 0 and (f[1:] > f[:-1]).all():
         return None
     bad = np.flatnonzero(~np.isfinite(f) | (f <= 0))

@@ -16,7 +16,8 @@ a 2x2 complex solve per frequency (Cramer's rule) in one compiled, parallel pass
 no temporaries; true parameters in M, N, Kv, Ka, Ks, Kn, nominal ones in Kc, D, O and
 the design of Gc. Where a C compiler is there the pass runs in the vector C of
 :mod:`mesg.loop.frf_vector` (as many frequencies per instruction as a vector register
-holds, bitwise the numba kernel's values, 2-4x faster per thread), else in the numba kernel below.
+holds, bitwise the numba kernel's values, 2-4x faster per thread), else in the numba
+kernel below.
 Nothing is approximated, so the result is exact to rounding: the tests compare it with
 the seed's closed forms, the complex (isotropic) form, the state-space
 interconnection, python-control and mpmath.
