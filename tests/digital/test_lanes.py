@@ -30,6 +30,7 @@ from mesg.digital.model import DigitalOptions, digital_loop
 from mesg.digital.simulate import input_array
 from mesg.loop import Loop, LoopOptions
 from mesg.params import params_from_mapping
+from mesg.thread_pools import ThreadPools
 
 STEPS = 3000
 #: The matrices whose non-zeros are scaled per member (the pattern stays).
@@ -932,7 +933,7 @@ def test_a_batch_on_the_thread_pool_equals_the_serial_run(monkeypatch, blocks):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", spy)
-    monkeypatch.setattr(engine, "_POOLS", {})
+    monkeypatch.setattr(engine, "_POOLS", ThreadPools("mesg-engine"))
     system = digital_loop(table1_loop("inner"))
     systems = [_perturbed(system, b) for b in range(35)]
     steps = 20000
@@ -967,7 +968,7 @@ def test_a_failing_block_leaves_nothing_running(monkeypatch):
     import threading
     import time
 
-    monkeypatch.setattr(engine, "_POOLS", {})
+    monkeypatch.setattr(engine, "_POOLS", ThreadPools("mesg-engine"))
     monkeypatch.setattr(engine.numba, "get_num_threads", lambda: 2)
     started, finished, lock = [], [], threading.Lock()
     real = engine._run_block

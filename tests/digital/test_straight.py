@@ -21,6 +21,7 @@ from mesg.digital.model import DigitalOptions, digital_loop
 from mesg.digital.simulate import input_array
 from mesg.loop import Loop, LoopOptions
 from mesg.params import params_from_mapping
+from mesg.thread_pools import ThreadPools
 
 STEPS = 6000
 
@@ -231,7 +232,7 @@ def test_a_batch_with_enough_work_runs_on_the_thread_pool(monkeypatch):
 
     monkeypatch.setattr(engine.numba, "get_num_threads", lambda: 2)
     monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", spy)
-    monkeypatch.setattr(engine, "_POOLS", {})
+    monkeypatch.setattr(engine, "_POOLS", ThreadPools("mesg-engine"))
     systems = [digital_loop(table1_loop("full", inner="damped"))] * 2
     packed = pack(systems)
     steps = 1 << 18
@@ -334,7 +335,7 @@ def test_a_forked_child_makes_its_own_thread_pool():
 
     import mesg.digital.engine as engine
 
-    engine._thread_pool(2).submit(int).result()
+    engine._POOLS.get(2).submit(int).result()
     assert 2 in engine._POOLS
     context = multiprocessing.get_context("fork")
     queue = context.SimpleQueue()
@@ -347,5 +348,5 @@ def test_a_forked_child_makes_its_own_thread_pool():
 def _report_pools(queue):
     import mesg.digital.engine as engine
 
-    before = sorted(engine._POOLS)
-    queue.put((before, engine._thread_pool(2).submit(int, "7").result()))
+    before = [n for n in (1, 2) if n in engine._POOLS]
+    queue.put((before, engine._POOLS.get(2).submit(int, "7").result()))

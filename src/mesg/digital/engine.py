@@ -31,7 +31,6 @@ remain the route without a compiler (or with ``MESG_ENGINE=ellpack``;
 from __future__ import annotations
 
 import os
-import threading
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -42,6 +41,7 @@ from numba import njit, prange
 
 from mesg.digital.model import LureSystem
 from mesg.errors import ConfigurationError
+from mesg.thread_pools import ThreadPools
 
 
 @dataclass(frozen=True, eq=False)  # compared and hashed by identity (the jobs' cache)
@@ -238,7 +238,7 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
     else:
         from concurrent.futures import wait
 
-        futures = [_thread_pool(threads).submit(one, job) for job in jobs]
+        futures = [_POOLS.get(threads).submit(one, job) for job in jobs]
         try:
             for future in futures:
                 future.result()
@@ -249,34 +249,9 @@ def _run_straight(packed: PackedSystem, x0, w, y, saturated, lost, xf,
     return True
 
 
-#: Thread count -> a pool kept for later batches: starting threads for every batch
-#: delayed the second thread's first block by 1-5 ms of a 45 ms batch. Batches run at
-#: once from several threads share it.
-_POOLS: dict = {}
-_POOLS_LOCK = threading.Lock()
-
-
-def _thread_pool(threads: int):
-    """This process's pool of ``threads`` threads (made on first use)."""
-    with _POOLS_LOCK:
-        if threads not in _POOLS:
-            from concurrent.futures import ThreadPoolExecutor
-
-            _POOLS[threads] = ThreadPoolExecutor(max_workers=threads,
-                                                 thread_name_prefix="mesg-engine")
-        return _POOLS[threads]
-
-
-def _forget_pools() -> None:
-    """In a forked child: none of the parent's threads exist there, and the lock may
-    have been held by one of them at the fork."""
-    global _POOLS_LOCK
-    _POOLS.clear()
-    _POOLS_LOCK = threading.Lock()
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pools)
+#: The batches' threads, kept from batch to batch (starting two for every batch delayed
+#: the second one's first block by 1-5 ms of a 45 ms batch).
+_POOLS = ThreadPools("mesg-engine")
 
 
 #: Per packed system and (fastmath, MESG_ENGINE): its jobs, so that a system run again

@@ -38,6 +38,7 @@ import threading
 import numpy as np
 
 from mesg.params import model
+from mesg.thread_pools import ThreadPools
 
 #: Frequencies a thread's share is a multiple of (the widest vector: eight doubles, one
 #: AVX-512 register; the kernel's own vectors are the target's width).
@@ -279,8 +280,10 @@ def source(doubles: int) -> str:
             .replace("@ABS@", ", ".join(["0x7fffffffffffffffLL"] * doubles)))
 
 _LOADED: list = []
-_POOLS: dict = {}
 _LOCK = threading.Lock()
+#: Kept for the process: starting threads for each call would cost more than a small
+#: response.
+_POOLS = ThreadPools("mesg-frf")
 
 
 def kernel():
@@ -300,28 +303,14 @@ def kernel():
     return _LOADED[0]
 
 
-def _pool(threads: int):
-    """One pool of ``threads`` threads kept for the process (starting threads for each
-    call would cost more than a small response)."""
-    with _LOCK:
-        if threads not in _POOLS:
-            from concurrent.futures import ThreadPoolExecutor
-
-            _POOLS[threads] = ThreadPoolExecutor(max_workers=threads,
-                                                 thread_name_prefix="mesg-frf")
-        return _POOLS[threads]
-
-
-def _forget_pools() -> None:
-    """In a forked child: none of the parent's threads exist there (a kept pool would
-    take work and never run it), and the lock may have been held at the fork."""
+def _renew_lock() -> None:
+    """In a forked child: the lock may have been held by a thread of the parent's."""
     global _LOCK
-    _POOLS.clear()
     _LOCK = threading.Lock()
 
 
 if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_forget_pools)
+    os.register_at_fork(after_in_child=_renew_lock)
 
 
 def _wrap(function):
@@ -361,7 +350,7 @@ def _wrap(function):
         # whole vectors to each thread
         edges = [min(n, WIDTH * round(n * t / threads / WIDTH)) for t in range(threads + 1)]
         edges[-1] = n
-        codes = list(_pool(threads).map(lambda t: part(edges[t], edges[t + 1]),
+        codes = list(_POOLS.get(threads).map(lambda t: part(edges[t], edges[t + 1]),
                                         range(threads)))
         return SINGULAR if SINGULAR in codes else max(codes)
 
