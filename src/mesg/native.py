@@ -130,6 +130,17 @@ def native_target(name: str) -> str:
     return _describe_target(name)[0]
 
 
+#: The vector widths (doubles) the generated kernels are written for.
+VECTOR_DOUBLES = (2, 4, 8)
+
+
+def check_doubles(doubles: int) -> int:
+    """``doubles`` when it is a width of :data:`VECTOR_DOUBLES`, else ValueError."""
+    if doubles not in VECTOR_DOUBLES:
+        raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
+    return doubles
+
+
 def native_doubles(name: str | None) -> int:
     """Doubles per vector register of the target ``-march=native`` builds for: 8 with
     AVX-512, 4 with AVX, else 2 (SSE2, NEON). The generated kernels write their vectors

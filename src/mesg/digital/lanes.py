@@ -59,7 +59,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesg.digital.straight import GROUP, interleaved
-from mesg.native import build, compiler, native_doubles, native_target
+from mesg.native import (
+    VECTOR_DOUBLES,
+    build,
+    check_doubles,
+    compiler,
+    native_doubles,
+    native_target,
+)
 
 #: Members per block: eight doubles are one AVX-512 register, two AVX2 ones, four SSE2
 #: or NEON ones.
@@ -225,7 +232,7 @@ def _transpose(rows: list[str], targets: list[str]) -> list[str]:
     """A square transpose of ``len(rows)`` vectors (2, 4 or 8) in rounds of two-source
     shuffles: ``targets[l]`` gets element l of every vector in ``rows``, in order."""
     size = len(rows)
-    assert len(targets) == size and size in (2, 4, 8)
+    assert len(targets) == size and size in VECTOR_DOUBLES
     lines, current = [], list(rows)
     held = [[(r, lane) for lane in range(size)] for r in range(size)]  # what each holds
     width, step = 1, 0
@@ -263,8 +270,7 @@ def source(layout: Layout, doubles: int = LANES) -> str:
     transposes of ``doubles`` (one by one where ``doubles`` does not divide their
     count); the state is double-buffered. ``doubles`` defaults to AVX-512's eight;
     :func:`kernel_for` passes the target's."""
-    if doubles not in (2, 4, 8):
-        raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
+    check_doubles(doubles)
     n_x, n_w = layout.n_x, layout.n_w
     n_u = n_x + n_w + 4
     iw, im, iv = n_x, n_x + n_w, n_x + n_w + 2

@@ -53,7 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesg.native import build, compiler, native_doubles, native_target
+from mesg.native import build, check_doubles, compiler, native_doubles, native_target
 
 #: Bumped when the generated source changes (the hash covers it anyway).
 GENERATOR_VERSION = 6
@@ -229,8 +229,7 @@ def source(columns, counts, widths, n_x: int, n_w: int, fastmath: bool = False,
                 for b in range(len(statements)) for p in range(parts)]
         return lines
 
-    if doubles not in (2, 4, 8):
-        raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
+    check_doubles(doubles)
     parts = WIDTH // doubles
     accumulators = [f"{name}{b}_{s}_{p}" for name, plan in zip("yx", plans, strict=True)
                     for b in range(len(plan.rows)) for s in range(split)

@@ -273,11 +273,13 @@ def source(doubles: int) -> str:
     :func:`mesg.native.native_doubles`: GCC lowers a vector wider than the target's
     registers through the stack, and the kernel of eight ran at a quarter of its speed
     on an AVX2 machine); each frequency's arithmetic is the same at any width."""
-    if doubles not in (2, 4, 8):
-        raise ValueError(f"doubles = {doubles!r}: expected 2, 4 or 8")
+    from mesg.native import check_doubles
+
+    check_doubles(doubles)
     return (_TEMPLATE.replace("@BYTES@", str(8 * doubles)).replace("@D@", str(doubles))
             .replace("@SPLAT@", ", ".join(["d"] * doubles))
             .replace("@ABS@", ", ".join(["0x7fffffffffffffffLL"] * doubles)))
+
 
 _LOADED: list = []
 _LOCK = threading.Lock()
